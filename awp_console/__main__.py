@@ -1,0 +1,3 @@
+from awp_console.cli import main
+
+raise SystemExit(main())

@@ -1,0 +1,61 @@
+"""The ``awp-console`` command.
+
+Each sub-command lives in its own module under :mod:`awp_console.commands` exposing
+``add_parser(subparsers)``, which registers its options and sets ``func(args) -> int``. Modules
+keep heavy imports inside ``func`` so ``awp-console kinematics`` never loads viser or the plant.
+Every :class:`AwpError` (and argument error) ends as one clear line on stderr and a non-zero exit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from awp_console.errors import AwpError
+
+# sub-command modules, in help order
+COMMANDS = [
+    "awp_console.commands.serve",
+    "awp_console.commands.kinematics",
+    "awp_console.commands.shaper",
+    "awp_console.commands.experiment",
+    "awp_console.commands.bench",
+    "awp_console.commands.can",
+]
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, no usage dump
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="awp-console", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as e:
+            if e.name == name:  # not written yet
+                continue
+            raise
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except AwpError as e:
+        sys.stderr.write(f"awp-console {args.command}: error: {e}\n")
+        return 1
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

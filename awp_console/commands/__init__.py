@@ -1,0 +1,1 @@
+"""Sub-commands of ``awp-console``; see :mod:`awp_console.cli`."""

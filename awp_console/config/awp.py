@@ -1,0 +1,289 @@
+"""The 24 m AWP machine file (``kind: awp``) as typed, frozen dataclasses.
+
+Sections, following design.md section 1:
+- ``geometry``, ``hardware``, ``limits``, ``sensors``: facts from drawings and data sheets that
+  both the plant and the controller may use;
+- ``plant``: the twin's "true" physics (see :mod:`awp_console.config.awp_plant`); the controller
+  never reads it;
+- ``controller``: the ECU's estimates and tuning; the plant never reads it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from awp_console.config.awp_plant import PlantParams
+from awp_console.config.schema import CheckError, bounded
+
+
+@dataclass(frozen=True)
+class Range:
+    """A closed interval [min, max] in the unit named by the key."""
+
+    min: float
+    max: float
+
+    def _check(self) -> None:
+        if not self.max > self.min:
+            raise CheckError("max", f"expected max > min, got min={self.min}, max={self.max}")
+
+    def clamp(self, v: float) -> float:
+        return self.min if v < self.min else self.max if v > self.max else v
+
+    def contains(self, v: float, tol: float = 0.0) -> bool:
+        return self.min - tol <= v <= self.max + tol
+
+
+@dataclass(frozen=True)
+class DHRow:
+    """One row of a Denavit-Hartenberg table (paper Table II, eq. 2)."""
+
+    joint: str
+    type: Literal["revolute", "prismatic"]
+    a_m: float
+    alpha_deg: float
+    d_m: float = 0.0  # constant part of d (prismatic joints add the joint value)
+    theta_deg: float = 0.0  # constant part of theta (revolute joints add the joint value)
+    coupled_to: str | None = None  # joint not independent: value = coupling_gain * coupled_to
+    coupling_gain: float = 1.0
+
+
+@dataclass(frozen=True)
+class LiftMount:
+    """Lift-cylinder mount of eq. 11: A on the turntable, B on the boom, O1 the boom pivot."""
+
+    L_AO1_m: float = bounded(gt=0, unit="m")
+    L_BO1_m: float = bounded(gt=0, unit="m")
+    angle_O0O1A_deg: float = bounded(min=0, max=360, unit="deg")
+    angle_BO1O3_deg: float = bounded(min=-90, max=90, unit="deg")
+
+
+@dataclass(frozen=True)
+class Chassis:
+    """Drawn dimensions of the carrier (scene and stability only)."""
+
+    length_m: float = bounded(gt=0)
+    width_m: float = bounded(gt=0)
+    rear_track_m: Range  # extendable rear axle
+    turntable_radius_m: float = bounded(gt=0)
+
+
+@dataclass(frozen=True)
+class Geometry:
+    base_height_m: float = bounded(min=0, unit="m")  # O0 above ground
+    dh: tuple[DHRow, ...]
+    lift_mount: LiftMount
+    l3_retracted_m: float = bounded(gt=0, unit="m")  # l3 at zero telescope-cylinder stroke
+    tele_ratio: float = bounded(gt=0)  # l3 travel per telescope-cylinder travel (linkage)
+    chassis: Chassis
+
+    def _check(self) -> None:
+        names = [r.joint for r in self.dh]
+        for need in ("theta1", "theta2", "l3", "theta5"):
+            if need not in names:
+                raise CheckError("dh", f"DH table needs a row for joint {need!r}, has {names}")
+        for i, r in enumerate(self.dh):
+            if r.coupled_to is not None and r.coupled_to not in names:
+                raise CheckError(f"dh[{i}].coupled_to", f"unknown joint {r.coupled_to!r}")
+
+    @property
+    def L_O0O1_m(self) -> float:
+        """Pivot offset from the slew axis: a_1 of Table II."""
+        return self.dh[0].a_m
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    bore_m: float = bounded(gt=0, unit="m")
+    rod_m: float = bounded(gt=0, unit="m")
+    closed_length_m: float = bounded(min=0, unit="m")  # pin-to-pin (lift) or 0 (tele)
+    stroke_m: float = bounded(gt=0, unit="m")
+
+    def _check(self) -> None:
+        if not self.rod_m < self.bore_m:
+            raise CheckError("rod_m", f"rod {self.rod_m} m must be smaller than bore {self.bore_m} m")
+
+    @property
+    def area_piston_m2(self) -> float:
+        return 3.141592653589793 / 4 * self.bore_m**2
+
+    @property
+    def area_annulus_m2(self) -> float:
+        return 3.141592653589793 / 4 * (self.bore_m**2 - self.rod_m**2)
+
+
+@dataclass(frozen=True)
+class RotaryDrive:
+    """Hydraulic motor and gear: flow per joint radian = displacement * gear ratio."""
+
+    displacement_m3_rev: float = bounded(gt=0, unit="m^3/rev")
+    gear_ratio: float = bounded(gt=0)
+
+    @property
+    def flow_per_rad_m3(self) -> float:
+        return self.displacement_m3_rev / (2 * 3.141592653589793) * self.gear_ratio
+
+
+@dataclass(frozen=True)
+class ValveSection:
+    max_flow_m3s: float = bounded(gt=0, unit="m^3/s")
+
+
+@dataclass(frozen=True)
+class Valves:
+    slew: ValveSection
+    lift: ValveSection
+    tele: ValveSection
+    yaw: ValveSection
+
+
+@dataclass(frozen=True)
+class Hardware:
+    lift_cylinder: Cylinder
+    tele_cylinder: Cylinder
+    slew_drive: RotaryDrive
+    yaw_drive: RotaryDrive
+    valves: Valves
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    theta1_deg: Range
+    theta2_deg: Range
+    l3_m: Range
+    theta5_deg: Range
+
+
+@dataclass(frozen=True)
+class CartesianLimits:
+    """Operator rates in closed-loop mode and the work envelope in frame O0."""
+
+    v_xy_max_mps: float = bounded(gt=0)
+    v_z_max_mps: float = bounded(gt=0)
+    phi_rate_max_deg_s: float = bounded(gt=0)
+    reach_max_m: float = bounded(gt=0)  # radial distance of the tip from the slew axis
+    z_min_m: float = 0.0  # tip height in O0 (O0 is base_height_m above ground)
+
+
+@dataclass(frozen=True)
+class Limits:
+    joints: JointLimits
+    cartesian: CartesianLimits
+
+
+@dataclass(frozen=True)
+class Sensor:
+    rate_hz: float = bounded(gt=0, max=10000)
+    noise_std: float = bounded(min=0)  # in the sensor's unit (m, rad, m/s^2)
+    quantization: float = bounded(min=0)  # LSB in the sensor's unit; 0 = none
+    latency_s: float = bounded(min=0, max=1)
+
+
+@dataclass(frozen=True)
+class Sensors:
+    lift_laser: Sensor  # lift-cylinder pin-to-pin length l_AB, m
+    tele_laser: Sensor  # telescope-cylinder stroke, m
+    slew_encoder: Sensor  # theta1, rad
+    yaw_encoder: Sensor  # theta5, rad
+    tip_accelerometer: Sensor  # 3 axes, m/s^2
+    valve_status: Sensor  # actual flow and port pressures of each valve section
+
+
+@dataclass(frozen=True)
+class AxisGains:
+    """Eq. 13 in velocity units: q = A_dir * (kf*ydot_d + kp*e + ki*int(e)).
+
+    ``A_dir`` is the actuator's flow per unit of motion in the commanded direction (piston or
+    annulus area for cylinders, displacement*gear for motors), so one gain set serves both
+    directions and the flow gains differ by the area ratio, as the paper notes.
+    """
+
+    kf: float = bounded(min=0)
+    kp_per_s: float = bounded(min=0, unit="1/s")
+    ki_per_s2: float = bounded(min=0, unit="1/s^2")
+    integral_limit: float = bounded(min=0)  # anti-windup clamp on int(e), actuator units * s
+
+
+@dataclass(frozen=True)
+class AxisSet:
+    slew: AxisGains
+    lift: AxisGains
+    tele: AxisGains
+    yaw: AxisGains
+
+
+@dataclass(frozen=True)
+class DeflectionEstimate:
+    """Controller estimates for eqs. 9-10 (uniform beam), plus the root compliance it omits."""
+
+    EI_Nm2: float = bounded(gt=0)
+    rho_kg_m: float = bounded(min=0)
+    tip_mass_kg: float = bounded(min=0)  # basket, rotator and leveller, without payload
+    root_stiffness_Nm_rad: float | None = None  # None: eq. 10 only (beam bending)
+
+
+@dataclass(frozen=True)
+class ShaperTable:
+    """Calibration f_omega(l3), f_zeta(l3) of eq. 14, linearly interpolated."""
+
+    l3_m: tuple[float, ...] = bounded(increasing=True)
+    omega_rad_s: tuple[float, ...] = bounded(gt=0)
+    zeta: tuple[float, ...] = bounded(min=0, lt=1)
+
+    def _check(self) -> None:
+        n = len(self.l3_m)
+        if n < 2:
+            raise CheckError("l3_m", f"expected at least 2 points, got {n}")
+        for key in ("omega_rad_s", "zeta"):
+            if len(getattr(self, key)) != n:
+                raise CheckError(key, f"expected {n} items (one per l3_m), got {len(getattr(self, key))}")
+
+
+@dataclass(frozen=True)
+class ShaperCalibration:
+    lift: ShaperTable  # lift-plane mode, shapes the lift flow
+    slew: ShaperTable  # lateral (slew-plane) mode, shapes the slew flow
+
+
+@dataclass(frozen=True)
+class FixedShaper:
+    """The paper's conventional ZV: constant design frequency and damping."""
+
+    omega_rad_s: float = bounded(gt=0)
+    zeta: float = bounded(min=0, lt=1)
+
+
+@dataclass(frozen=True)
+class Safety:
+    deadman_timeout_s: float = bounded(gt=0, max=5)
+    stop_ramp_s: float = bounded(gt=0, max=5)  # flow ramp to zero on release/timeout
+    stale_cycles: int = bounded(min=1, max=100)  # a message older than this many cycles is stale
+
+
+@dataclass(frozen=True)
+class ControllerParams:
+    rate_hz: float = bounded(gt=0, max=2000)
+    axis: AxisSet
+    deflection: DeflectionEstimate
+    payload_kg: float = bounded(min=0)  # assumed load in the basket
+    shaper: ShaperCalibration
+    fixed_zv: FixedShaper
+    safety: Safety
+    shaper_calibration_file: str | None = None  # YAML written by `experiment calibrate`
+    open_loop_deadband: float = bounded(min=0, lt=0.5, default=0.05)  # stick fraction
+
+
+@dataclass(frozen=True)
+class AwpMachine:
+    kind: Literal["awp"]
+    name: str
+    description: str
+    geometry: Geometry
+    hardware: Hardware
+    limits: Limits
+    sensors: Sensors
+    plant: PlantParams
+    controller: ControllerParams
+    rated_payload_kg: float = bounded(gt=0)
+    source: str = ""  # path of the file it came from (set by the loader)

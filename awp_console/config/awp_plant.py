@@ -1,0 +1,73 @@
+"""The ``plant:`` section of an AWP machine file: the twin's "true" physics.
+
+Only ``sim/`` reads these values; the controller has its own estimates (design.md section 1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from awp_console.config.schema import CheckError, bounded
+
+
+@dataclass(frozen=True)
+class BoomSection:
+    """One telescope section (outer first); overlaps take the outer section's EI, masses add."""
+
+    length_m: float = bounded(gt=0, unit="m")
+    EI_lift_Nm2: float = bounded(gt=0, unit="N m^2")  # bending in the lift (vertical) plane
+    EI_slew_Nm2: float = bounded(gt=0, unit="N m^2")  # bending in the slew (lateral) plane
+    mass_per_length_kg_m: float = bounded(gt=0, unit="kg/m")
+
+
+@dataclass(frozen=True)
+class ModalDamping:
+    """zeta(l3) = zeta_ref * (l3_ref / l3) ** exponent for the dominant mode of each plane."""
+
+    zeta_ref: float = bounded(gt=0, lt=1)
+    l3_ref_m: float = bounded(gt=0, unit="m")
+    exponent: float = bounded(min=0, max=3)
+
+
+@dataclass(frozen=True)
+class Boom:
+    sections: tuple[BoomSection, ...]
+    min_overlap_m: float = bounded(gt=0, unit="m")
+    basket_mass_kg: float = bounded(min=0, unit="kg")  # basket, rotator, leveller
+    damping_lift: ModalDamping
+    damping_slew: ModalDamping
+
+    def _check(self) -> None:
+        if len(self.sections) < 1:
+            raise CheckError("sections", "expected at least one section")
+
+
+@dataclass(frozen=True)
+class RootCompliance:
+    """Compliance at the boom root, in series with the beam (design.md section 4.1)."""
+
+    lift_structure_Nm_rad: float = bounded(gt=0)  # turntable/chassis, lift plane
+    slew_structure_Nm_rad: float = bounded(gt=0)  # turntable, slew ring and gear, slew plane
+    oil_bulk_modulus_Pa: float = bounded(gt=0)
+    lift_line_volume_m3: float = bounded(min=0)  # hose + valve volume on each cylinder side
+    slew_motor_volume_m3: float = bounded(min=0)  # trapped oil per motor side
+
+
+@dataclass(frozen=True)
+class ValveDynamics:
+    """Flow-demand valve: spool loop as 2nd-order lag, deadband, pressure compensation."""
+
+    bandwidth_hz: float = bounded(gt=0, max=200)
+    damping: float = bounded(gt=0, max=2)
+    deadband_frac: float = bounded(min=0, lt=0.5)  # of max flow
+    supply_pressure_Pa: float = bounded(gt=0)
+    compensator_margin_Pa: float = bounded(min=0)  # pressure drop the compensator needs
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    step_s: float = bounded(gt=0, max=0.01, unit="s")
+    seed: int = bounded(min=0)
+    boom: Boom
+    root: RootCompliance
+    valves: ValveDynamics

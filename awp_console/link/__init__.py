@@ -1,0 +1,33 @@
+"""Machine links: one interface (:class:`MachineLink`), backends looked up by name, imported lazily.
+
+``open_link("twin", machine)`` never imports CAN code; ``open_link("can", machine, ...)`` never
+imports the plant.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from awp_console.link.base import MachineLink
+from awp_console.link.signals import AXES, AccelSample, Reading, SensorFrame, ValveDemands, ValveStatus
+
+# name -> "module:Class"
+BACKENDS = {
+    "twin": "awp_console.link.twin:TwinLink",
+    "can": "awp_console.link.can_link:CanLink",
+}
+
+
+def open_link(kind: str, machine: Any, **options: Any) -> MachineLink:
+    """Create the link backend ``kind`` for ``machine`` (an :class:`AwpMachine`)."""
+    try:
+        target = BACKENDS[kind]
+    except KeyError:
+        raise ValueError(f"unknown link {kind!r}: expected one of {', '.join(BACKENDS)}") from None
+    module, cls = target.split(":")
+    return getattr(importlib.import_module(module), cls)(machine, **options)
+
+
+__all__ = ["AXES", "AccelSample", "MachineLink", "Reading", "SensorFrame", "ValveDemands",
+           "ValveStatus", "open_link", "BACKENDS"]

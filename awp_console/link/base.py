@@ -1,0 +1,97 @@
+"""The machine-link base class: public calls here, small private hooks in each backend.
+
+Modelled on python-can's ``BusABC``: the base owns validation, read-only enforcement, timeouts and
+staleness; a backend overrides only ``_send``, ``_receive``, ``_advance`` and ``_close``.
+
+Time is explicit. ``advance(dt_s)`` moves the link's clock: the twin link steps its plant, a CAN
+link to a real machine just lets time pass (or waits, when paced). ``time_s`` is link time.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any
+
+from awp_console.errors import LinkError, LinkTimeout
+from awp_console.link.signals import SensorFrame, ValveDemands
+
+
+class MachineLink(ABC):
+    #: a read-only link (monitor mode, replay) never transmits
+    read_only: bool = False
+
+    def __init__(self, machine: Any, *, read_only: bool = False):
+        self.machine = machine
+        self.read_only = read_only or self.read_only
+        self._last_frame: SensorFrame | None = None
+        self._closed = False
+        safety = machine.controller.safety
+        self.stale_cycles = safety.stale_cycles
+        s = machine.sensors
+        # staleness horizon per reading (design.md section 5: older than 3 cycles)
+        self._stale_after_s = {
+            "theta1_rad": self.stale_cycles / s.slew_encoder.rate_hz + s.slew_encoder.latency_s,
+            "l_ab_m": self.stale_cycles / s.lift_laser.rate_hz + s.lift_laser.latency_s,
+            "tele_stroke_m": self.stale_cycles / s.tele_laser.rate_hz + s.tele_laser.latency_s,
+            "theta5_rad": self.stale_cycles / s.yaw_encoder.rate_hz + s.yaw_encoder.latency_s,
+        }
+
+    # -- public API -------------------------------------------------------------------------
+    def send_demands(self, demands: ValveDemands) -> None:
+        """Send flow demands to the valves. Raises LinkError on a read-only link."""
+        if self.read_only:
+            raise LinkError(f"{type(self).__name__} is read-only (monitor/replay): demands not sent")
+        if self._closed:
+            raise LinkError(f"{type(self).__name__} is closed")
+        demands.check_finite()
+        self._send(demands)
+
+    def read_sensors(self, timeout_s: float | None = 0.0) -> SensorFrame:
+        """The latest sensor frame. Raises LinkTimeout if none arrived within ``timeout_s``."""
+        frame = self._receive(timeout_s)
+        if frame is None:
+            if self._last_frame is None:
+                raise LinkTimeout(f"{type(self).__name__}: no sensor data within {timeout_s} s")
+            frame = self._last_frame
+        self._last_frame = frame
+        return frame
+
+    def stale_signals(self, frame: SensorFrame, now_s: float | None = None) -> list[str]:
+        """Names of the readings in ``frame`` older than ``stale_cycles`` of their rate."""
+        now = self.time_s if now_s is None else now_s
+        return [name for name, r in frame.readings().items() if now - r.t_s > self._stale_after_s[name]]
+
+    def advance(self, dt_s: float) -> None:
+        """Move link time on by ``dt_s`` (the twin steps its plant)."""
+        if dt_s < 0:
+            raise ValueError(f"advance: dt_s must be >= 0, got {dt_s}")
+        self._advance(dt_s)
+
+    @property
+    @abstractmethod
+    def time_s(self) -> float:
+        """Link time, s."""
+
+    def close(self) -> None:
+        if not self._closed:
+            self._closed = True
+            self._close()
+
+    def __enter__(self) -> "MachineLink":
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # -- backend hooks ----------------------------------------------------------------------
+    @abstractmethod
+    def _send(self, demands: ValveDemands) -> None: ...
+
+    @abstractmethod
+    def _receive(self, timeout_s: float | None) -> SensorFrame | None: ...
+
+    def _advance(self, dt_s: float) -> None:
+        pass
+
+    def _close(self) -> None:
+        pass

@@ -1,0 +1,93 @@
+"""What crosses the machine link: valve flow demands one way, sensor readings the other.
+
+Plain frozen dataclasses with slots (fast to build at 100 Hz), SI units, signed flows
+(positive = extend / counter-clockwise / up). Axis order everywhere: :data:`AXES`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+AXES = ("slew", "lift", "tele", "yaw")
+
+
+@dataclass(frozen=True, slots=True)
+class ValveDemands:
+    """Flow demand per valve section, m^3/s, signed (positive extends the actuator)."""
+
+    slew_m3s: float = 0.0
+    lift_m3s: float = 0.0
+    tele_m3s: float = 0.0
+    yaw_m3s: float = 0.0
+    t_s: float = 0.0
+
+    def as_tuple(self) -> tuple[float, float, float, float]:
+        return (self.slew_m3s, self.lift_m3s, self.tele_m3s, self.yaw_m3s)
+
+    @classmethod
+    def from_tuple(cls, q: tuple[float, float, float, float] | list[float], t_s: float = 0.0) -> "ValveDemands":
+        return cls(float(q[0]), float(q[1]), float(q[2]), float(q[3]), t_s)
+
+    def is_neutral(self) -> bool:
+        return self.slew_m3s == 0.0 and self.lift_m3s == 0.0 and self.tele_m3s == 0.0 and self.yaw_m3s == 0.0
+
+    def check_finite(self) -> None:
+        for name, v in zip(AXES, self.as_tuple()):
+            if not math.isfinite(v):
+                raise ValueError(f"valve demand {name}_m3s is not finite ({v})")
+
+
+NEUTRAL = ValveDemands()
+
+
+@dataclass(frozen=True, slots=True)
+class Reading:
+    """One sensor value and the time it was measured (link time, s)."""
+
+    value: float
+    t_s: float
+
+
+@dataclass(frozen=True, slots=True)
+class AccelSample:
+    """Tip accelerometer sample, m/s^2, in the basket frame (x forward along the boom's
+    horizontal projection, y left, z up), gravity removed."""
+
+    t_s: float
+    ax_mps2: float
+    ay_mps2: float
+    az_mps2: float
+
+
+@dataclass(frozen=True, slots=True)
+class ValveStatus:
+    """Valve section feedback: measured flow, port pressures, fault code (0 = none)."""
+
+    flow_m3s: float
+    p_a_Pa: float
+    p_b_Pa: float
+    fault: int = 0
+    t_s: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class SensorFrame:
+    """Everything the ECU knows about the machine at time ``t_s``.
+
+    The actuator-space measurement Y_a of the paper: slew encoder theta1, lift-cylinder pin-to-pin
+    length l_AB, telescope-cylinder stroke, basket yaw encoder theta5; plus the tip accelerometer
+    samples that arrived since the previous frame (oldest first) and valve status in AXES order.
+    """
+
+    t_s: float
+    theta1_rad: Reading
+    l_ab_m: Reading
+    tele_stroke_m: Reading
+    theta5_rad: Reading
+    accel: tuple[AccelSample, ...] = ()
+    valves: tuple[ValveStatus, ...] = ()
+
+    def readings(self) -> dict[str, Reading]:
+        return {"theta1_rad": self.theta1_rad, "l_ab_m": self.l_ab_m,
+                "tele_stroke_m": self.tele_stroke_m, "theta5_rad": self.theta5_rad}
