@@ -16,6 +16,19 @@ from awp_console.errors import LinkError, LinkTimeout
 from awp_console.link.signals import SensorFrame, ValveDemands
 
 
+def stale_horizons_s(machine: Any) -> dict[str, float]:
+    """Age (s) beyond which each actuator-space reading is stale: ``stale_cycles`` cycles of its
+    sensor's rate plus its latency (design.md section 5)."""
+    n = machine.controller.safety.stale_cycles
+    s = machine.sensors
+    return {
+        "theta1_rad": n / s.slew_encoder.rate_hz + s.slew_encoder.latency_s,
+        "l_ab_m": n / s.lift_laser.rate_hz + s.lift_laser.latency_s,
+        "tele_stroke_m": n / s.tele_laser.rate_hz + s.tele_laser.latency_s,
+        "theta5_rad": n / s.yaw_encoder.rate_hz + s.yaw_encoder.latency_s,
+    }
+
+
 class MachineLink(ABC):
     #: a read-only link (monitor mode, replay) never transmits
     read_only: bool = False
@@ -25,16 +38,8 @@ class MachineLink(ABC):
         self.read_only = read_only or self.read_only
         self._last_frame: SensorFrame | None = None
         self._closed = False
-        safety = machine.controller.safety
-        self.stale_cycles = safety.stale_cycles
-        s = machine.sensors
-        # staleness horizon per reading (design.md section 5: older than 3 cycles)
-        self._stale_after_s = {
-            "theta1_rad": self.stale_cycles / s.slew_encoder.rate_hz + s.slew_encoder.latency_s,
-            "l_ab_m": self.stale_cycles / s.lift_laser.rate_hz + s.lift_laser.latency_s,
-            "tele_stroke_m": self.stale_cycles / s.tele_laser.rate_hz + s.tele_laser.latency_s,
-            "theta5_rad": self.stale_cycles / s.yaw_encoder.rate_hz + s.yaw_encoder.latency_s,
-        }
+        self.stale_cycles = machine.controller.safety.stale_cycles
+        self._stale_after_s = stale_horizons_s(machine)
 
     # -- public API -------------------------------------------------------------------------
     def send_demands(self, demands: ValveDemands) -> None:
