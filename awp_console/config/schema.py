@@ -33,8 +33,10 @@ def bounded(*, min: float | None = None, max: float | None = None, gt: float | N
             lt: float | None = None, increasing: bool = False, length: int | None = None,
             default: Any = dataclasses.MISSING, unit: str | None = None) -> Any:
     """A dataclass field with bounds checked at load time."""
-    meta = {k: v for k, v in dict(min=min, max=max, gt=gt, lt=lt, increasing=increasing,
-                                    length=length, unit=unit).items() if v not in (None, False)}
+    meta: dict[str, Any] = {k: v for k, v in dict(min=min, max=max, gt=gt, lt=lt, length=length,
+                                                  unit=unit).items() if v is not None}
+    if increasing:
+        meta["increasing"] = True
     if default is dataclasses.MISSING:
         return dataclasses.field(metadata=meta)
     if isinstance(default, (list, dict)):

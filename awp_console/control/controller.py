@@ -1,0 +1,319 @@
+"""The coordinated controller of the paper's Fig. 2, one tick at ``controller.rate_hz``.
+
+    X_d --IK (eq. 8)--> Theta_d --SDC (eq. 10)--> Theta'_d --eq. 11-12--> Y_d --eq. 13--> U --ramp-->
+    --shaper (eqs. 14-19, lift and slew)--> U_s
+
+Inputs are only what the machine's sensors report (a :class:`SensorFrame`) and the operator's
+intent (an :class:`OperatorCommand`); the output is the valve flow demand ``U_s``.
+
+Modes (paper section IV):
+- ``open_loop``: each stick drives one valve section's flow, as on the original machine;
+- ``cartesian``: the sticks set the tip velocity; X_d is integrated from it, starting from the
+  measured (deflected) tip pose when the mode is engaged.
+
+Safety (design.md section 7): motion needs ``enable`` held; releasing it, a stale sensor, an
+overload or a fault ramps every flow to zero over ``safety.stop_ramp_s`` (through the shaper, so
+the boom stops without ringing); e-stop sets zero flow at once, bypasses the shaper and latches
+until :meth:`Controller.reset_estop`. The unshaped command U is rate-limited to full flow per
+``stop_ramp_s``, so no mode switch or enable press can make a valve command jump.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal
+
+from awp_console.config.awp import AwpMachine
+from awp_console.control.axis import AxisController, AxisDrive
+from awp_console.control.deflection import delta_theta2
+from awp_console.control.kinematics import Actuators, Joints, Kinematics, Pose
+from awp_console.control.shaping import AxisShaper
+from awp_console.errors import InputError
+from awp_console.link.base import stale_horizons_s
+from awp_console.link.signals import AXES, SensorFrame, ValveDemands
+
+Mode = Literal["open_loop", "cartesian"]
+MODES = ("open_loop", "cartesian")
+SHAPER_KINDS = ("none", "zv", "tvzv", "zvd", "ei")
+
+
+@dataclass(frozen=True, slots=True)
+class CartesianTarget:
+    """A scripted X_d (and its rate) that replaces the stick integration in cartesian mode."""
+
+    pose: Pose
+    rate: Pose = Pose(0.0, 0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True, slots=True)
+class OperatorCommand:
+    """The operator's intent for one tick.
+
+    ``sticks``: four values in [-1, 1]. Open loop: (slew, lift, tele, yaw) flow fractions.
+    Cartesian: (vx, vy, vz, phi_rate) fractions of ``limits.cartesian``.
+    ``speed``: range multiplier in (0, 1] (creep 0.25, normal 1.0).
+    """
+
+    mode: Mode = "open_loop"
+    sticks: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)
+    enable: bool = False
+    estop: bool = False
+    speed: float = 1.0
+    target: CartesianTarget | None = None
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise InputError(f"operator command: mode {self.mode!r} is not one of {', '.join(MODES)}")
+        if len(self.sticks) != 4:
+            raise InputError(f"operator command: expected 4 stick values, got {len(self.sticks)}")
+        for name, v in zip(("stick 1 x", "stick 1 y", "stick 2 x", "stick 2 y"), self.sticks):
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or not -1.0 <= v <= 1.0:
+                raise InputError(f"operator command: joystick value {name} = {v!r} is not a number in [-1, 1]")
+        if not isinstance(self.speed, (int, float)) or not 0.0 < self.speed <= 1.0:
+            raise InputError(f"operator command: speed {self.speed!r} is not in (0, 1]")
+
+
+NEUTRAL_COMMAND = OperatorCommand()
+
+
+@dataclass(frozen=True, slots=True)
+class ControllerStatus:
+    """What the console and experiments may show about the ECU's state after a tick."""
+
+    t_s: float
+    mode: str
+    enabled: bool  # motion allowed this tick
+    joints: Joints  # measured (rigid) joint values
+    actuators: Actuators  # measured actuator coordinates Y_a
+    tip: Pose  # estimated tip: FK of measured joints with the SDC sag estimate
+    x_d: Pose | None  # desired tip (cartesian mode)
+    u: tuple[float, ...]  # unshaped flow demand U (after the ramp)
+    u_s: tuple[float, ...]  # shaped flow demand U_s sent to the valves
+    omega_n: dict[str, float]  # current shaper design frequency per shaped axis
+    zeta: dict[str, float]
+    delay_s: dict[str, float]  # current last-impulse delay per shaped axis
+    shaper: str
+    sdc: bool
+    payload_kg: float
+    estop_latched: bool
+    clamped: bool  # X_d held at the envelope / a joint limit
+    alarms: tuple[str, ...] = ()
+    faults: tuple[str, ...] = ()
+
+
+class Controller:
+    """The ECU logic. Create once per machine; call :meth:`step` every ``1/rate_hz`` s."""
+
+    def __init__(self, machine: AwpMachine, *, shaper: str = "tvzv", sdc: bool = True):
+        self.machine = machine
+        c = machine.controller
+        self.rate_hz = c.rate_hz
+        self.dt_s = 1.0 / c.rate_hz
+        self.kin = Kinematics(machine)
+        hw = machine.hardware
+        v = hw.valves
+        lift, tele = hw.lift_cylinder, hw.tele_cylinder
+        r = machine.geometry.tele_ratio
+        self.drives = (
+            AxisDrive(hw.slew_drive.flow_per_rad_m3, hw.slew_drive.flow_per_rad_m3, v.slew.max_flow_m3s),
+            AxisDrive(lift.area_piston_m2, lift.area_annulus_m2, v.lift.max_flow_m3s),
+            # the telescope axis is controlled in l3 (Table I); cylinder moves l3 / tele_ratio
+            AxisDrive(tele.area_piston_m2 / r, tele.area_annulus_m2 / r, v.tele.max_flow_m3s),
+            AxisDrive(hw.yaw_drive.flow_per_rad_m3, hw.yaw_drive.flow_per_rad_m3, v.yaw.max_flow_m3s),
+        )
+        g = c.axis
+        self.axes = tuple(AxisController(gains, drive, self.dt_s)
+                          for gains, drive in zip((g.slew, g.lift, g.tele, g.yaw), self.drives))
+        self._max_flow = tuple(d.max_flow_m3s for d in self.drives)
+        self._ramp_step = tuple(q * self.dt_s / c.safety.stop_ramp_s for q in self._max_flow)
+        self._stale_after = stale_horizons_s(machine)
+        self._shaper_kind = "none"
+        fixed = (c.fixed_zv.omega_rad_s, c.fixed_zv.zeta)
+        self.shapers = {
+            "slew": AxisShaper("none", c.rate_hz, table=c.shaper.slew, fixed=fixed),
+            "lift": AxisShaper("none", c.rate_hz, table=c.shaper.lift, fixed=fixed),
+        }
+        self.set_shaper(shaper)
+        self.sdc = sdc
+        self.payload_kg = c.payload_kg
+        lim = machine.limits.cartesian
+        self._v_max = (lim.v_xy_max_mps, lim.v_xy_max_mps, lim.v_z_max_mps, math.radians(lim.phi_rate_max_deg_s))
+        self._brake_s = c.safety.stop_ramp_s
+        self.reset()
+
+    # -- settings ---------------------------------------------------------------------------
+    def set_shaper(self, kind: str) -> None:
+        if kind not in SHAPER_KINDS:
+            raise InputError(f"shaper {kind!r} is not one of {', '.join(SHAPER_KINDS)}")
+        self._shaper_kind = kind
+        for s in self.shapers.values():
+            s.set_kind(kind)
+
+    @property
+    def shaper_kind(self) -> str:
+        return self._shaper_kind
+
+    def set_sdc(self, on: bool) -> None:
+        self.sdc = bool(on)
+        self._x_d = None  # re-engage from the measured pose: no jump when SDC toggles mid-move
+
+    def set_payload(self, payload_kg: float) -> None:
+        if not math.isfinite(payload_kg) or payload_kg < 0:
+            raise InputError(f"payload {payload_kg!r} kg must be a number >= 0")
+        self.payload_kg = float(payload_kg)
+        self._x_d = None
+
+    def reset(self) -> None:
+        """Back to rest: no X_d, integrators cleared, shapers refilled with zero, e-stop cleared."""
+        for a in self.axes:
+            a.reset()
+        for s in self.shapers.values():
+            s.bypass(0.0)
+        self._u = [0.0, 0.0, 0.0, 0.0]
+        self._x_d: Pose | None = None
+        self._mode: str = "open_loop"
+        self._estop_latched = False
+        self._faults: list[str] = []
+        self.status: ControllerStatus | None = None
+
+    def reset_estop(self) -> None:
+        """Clear a latched e-stop and the latched faults (the operator's reset)."""
+        self._estop_latched = False
+        self._faults = []
+
+    # -- the tick ---------------------------------------------------------------------------
+    def measured(self, frame: SensorFrame) -> tuple[Actuators, Joints]:
+        kin = self.kin
+        a = Actuators(frame.theta1_rad.value, frame.l_ab_m.value,
+                      kin.l3_from_stroke(frame.tele_stroke_m.value), frame.theta5_rad.value)
+        return a, kin.to_joints(a)
+
+    def estimated_tip(self, j: Joints) -> Pose:
+        """Tip pose estimate: the rigid boom rotated by the predicted sag (eq. 10 + root)."""
+        if not self.sdc:
+            return self.kin.fk(j)
+        d = delta_theta2(j.l3, j.theta2, self.machine.controller.deflection, self.payload_kg)
+        return self.kin.fk(Joints(j.theta1, j.theta2 + d, j.l3, j.theta5))
+
+    def step(self, t_s: float, frame: SensorFrame, cmd: OperatorCommand) -> ValveDemands:
+        y_a, j_a = self.measured(frame)
+        alarms: list[str] = []
+        stale = [name for name, r in frame.readings().items() if t_s - r.t_s > self._stale_after[name]]
+        for name in stale:
+            fault = f"stale sensor {name}"
+            if fault not in self._faults:
+                self._faults.append(fault)
+        load = getattr(frame, "load_kg", None)
+        if load is not None and load.value > self.machine.rated_payload_kg:
+            alarms.append(f"overload {load.value:.0f} kg > rated {self.machine.rated_payload_kg:.0f} kg")
+        if cmd.estop:
+            self._estop_latched = True
+        if cmd.mode != self._mode:
+            self._mode = cmd.mode
+            self._x_d = None  # re-engage from the measured pose
+        motion = cmd.enable and not self._estop_latched and not self._faults and not alarms
+
+        clamped = False
+        if self._estop_latched:
+            target = (0.0, 0.0, 0.0, 0.0)
+        elif not motion:
+            target = (0.0, 0.0, 0.0, 0.0)
+            self._x_d = None
+            for a in self.axes:
+                a.reset()
+        elif cmd.mode == "open_loop":
+            target = self._open_loop(cmd)
+            self._x_d = None
+        else:
+            target, clamped = self._cartesian(cmd, y_a, j_a)
+
+        # rate limit U (bumpless mode switches, ramped stops), then shape lift and slew
+        u = self._u
+        for i in range(4):
+            step = self._ramp_step[i]
+            du = target[i] - u[i]
+            u[i] += step if du > step else -step if du < -step else du
+        l3 = j_a.l3
+        slew_s, lift_s = self.shapers["slew"], self.shapers["lift"]
+        if self._estop_latched:  # e-stop bypasses the shaper and the ramp
+            u[0] = u[1] = u[2] = u[3] = 0.0
+            u_s = (slew_s.bypass(0.0), lift_s.bypass(0.0), 0.0, 0.0)
+        else:
+            u_s = (slew_s.step(u[0], l3), lift_s.step(u[1], l3), u[2], u[3])
+        self.status = ControllerStatus(
+            t_s=t_s, mode=self._mode, enabled=motion, joints=j_a, actuators=y_a,
+            tip=self.estimated_tip(j_a), x_d=self._x_d, u=tuple(u), u_s=u_s,
+            omega_n={"slew": slew_s.omega_n, "lift": lift_s.omega_n},
+            zeta={"slew": slew_s.zeta, "lift": lift_s.zeta},
+            delay_s={"slew": slew_s.delay_s, "lift": lift_s.delay_s},
+            shaper=self._shaper_kind, sdc=self.sdc, payload_kg=self.payload_kg,
+            estop_latched=self._estop_latched, clamped=clamped,
+            alarms=tuple(alarms), faults=tuple(self._faults))
+        return ValveDemands(u_s[0], u_s[1], u_s[2], u_s[3], t_s)
+
+    def _open_loop(self, cmd: OperatorCommand) -> tuple[float, float, float, float]:
+        db = self.machine.controller.open_loop_deadband
+        out = []
+        for stick, qmax in zip(cmd.sticks, self._max_flow):
+            mag = abs(stick)
+            frac = 0.0 if mag <= db else (mag - db) / (1.0 - db)
+            out.append(math.copysign(frac * cmd.speed * qmax, stick) if frac else 0.0)
+        return out[0], out[1], out[2], out[3]
+
+    def _cartesian(self, cmd: OperatorCommand, y_a: Actuators, j_a: Joints):
+        kin, dt = self.kin, self.dt_s
+        if self._x_d is None:  # engage: X_d from the measured (deflected) tip, as in the paper
+            self._x_d = self.estimated_tip(j_a)
+            for a in self.axes:
+                a.reset()
+        x = self._x_d
+        if cmd.target is not None:
+            x_new, rate = cmd.target.pose, cmd.target.rate
+        else:
+            k = cmd.speed
+            vm = self._v_max
+            s = cmd.sticks
+            rate = Pose(s[0] * vm[0] * k, s[1] * vm[1] * k, s[2] * vm[2] * k, s[3] * vm[3] * k)
+            rate = self._brake_near_limits(x, rate, j_a.theta1)
+            x_new = Pose(x.x + rate.x * dt, x.y + rate.y * dt, x.z + rate.z * dt, x.phi + rate.phi * dt)
+        j_d, clamped = kin.ik_clamped(x_new, j_a.theta1)  # Theta_d (eq. 8)
+        if clamped:  # hold X_d at the reachable pose: stop at the envelope, never jump
+            x_new = kin.fk(j_d)
+            rate = Pose(0.0, 0.0, 0.0, 0.0)
+        self._x_d = x_new
+        if self.sdc:  # Theta'_d (eq. 10 at the measured l3, theta2)
+            d = delta_theta2(j_a.l3, j_a.theta2, self.machine.controller.deflection, self.payload_kg)
+            j_d = Joints(j_d.theta1, j_d.theta2 - d, j_d.l3, j_d.theta5)
+        y_d = kin.to_actuators(j_d)  # Y_d (eqs. 11-12)
+        ydot = kin.actuator_rates(j_d, rate)
+        a = self.axes
+        q = (a[0].step(y_d.theta1, ydot.theta1, y_a.theta1),
+             a[1].step(y_d.l_ab, ydot.l_ab, y_a.l_ab),
+             a[2].step(y_d.l3, ydot.l3, y_a.l3),
+             a[3].step(y_d.theta5, ydot.theta5, y_a.theta5))
+        return q, clamped
+
+    def _brake_near_limits(self, x: Pose, rate: Pose, theta1_near: float) -> Pose:
+        """Slow the Cartesian rate so that X_d can stop before a joint limit (linear braking
+        zone of one ``stop_ramp_s`` of travel), instead of hitting it at full speed."""
+        kin = self.kin
+        j, _ = kin.ik_clamped(x, theta1_near)
+        jr = kin.joint_rates(j, rate)
+        lim = self.machine.limits.joints
+        scale = 1.0
+        for value, v, rng, unit in ((j.theta1, jr.theta1, lim.theta1_deg, math.pi / 180),
+                                    (j.theta2, jr.theta2, lim.theta2_deg, math.pi / 180),
+                                    (j.l3, jr.l3, lim.l3_m, 1.0),
+                                    (j.theta5, jr.theta5, lim.theta5_deg, math.pi / 180)):
+            dist = (rng.max * unit - value) if v > 0 else (value - rng.min * unit)
+            travel = abs(v) * self._brake_s
+            if travel > 1e-12 and dist < travel:
+                scale = min(scale, max(dist, 0.0) / travel)
+        if scale >= 1.0:
+            return rate
+        return Pose(rate.x * scale, rate.y * scale, rate.z * scale, rate.phi * scale)
+
+
+__all__ = ["AXES", "CartesianTarget", "Controller", "ControllerStatus", "MODES", "NEUTRAL_COMMAND",
+           "OperatorCommand", "SHAPER_KINDS"]

@@ -1,0 +1,93 @@
+"""Machine-file loading and validation errors (real YAML files on disk)."""
+
+from __future__ import annotations
+
+import dataclasses
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from awp_console.config import MACHINES_DIR, load_machine, read_yaml
+from awp_console.errors import ConfigError
+
+
+def _raw() -> dict:
+    return read_yaml(MACHINES_DIR / "awp24.yaml")
+
+
+def _write(tmp_path: Path, raw: dict) -> Path:
+    p = tmp_path / "machine.yaml"
+    p.write_text(yaml.safe_dump(raw))
+    return p
+
+
+def test_awp24_loads_into_frozen_dataclasses():
+    m = load_machine("awp24")
+    assert m.name == "awp24"
+    assert m.geometry.L_O0O1_m > 0
+    assert len(m.geometry.dh) == 5
+    assert m.controller.shaper.lift.l3_m[0] < m.controller.shaper.lift.l3_m[-1]
+    assert m.hardware.lift_cylinder.area_piston_m2 > m.hardware.lift_cylinder.area_annulus_m2
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        m.controller.rate_hz = 1.0  # type: ignore[misc]
+
+
+def test_exponent_floats_without_dot_or_sign_are_numbers():
+    m = load_machine("awp24")
+    assert m.plant.boom.sections[0].EI_lift_Nm2 == pytest.approx(1.55e8)
+
+
+def _set(raw: dict, path: str, value) -> None:
+    keys = path.split(".")
+    d = raw
+    for k in keys[:-1]:
+        d = d[int(k)] if isinstance(d, list) else d[k]
+    if value is KeyError:
+        del d[keys[-1]]
+    else:
+        d[keys[-1]] = value
+
+
+@pytest.mark.parametrize("path, value, key_path, words", [
+    ("controller.rate_hz", "fast", "controller.rate_hz", "wrong type"),
+    ("controller.axis.lift.kp_per_s", -1.0, "controller.axis.lift.kp_per_s", "out of range"),
+    ("controller.safety", KeyError, "controller.safety", "missing key"),
+    ("limits.joints.theta2_deg.mystery", 1.0, "limits.joints.theta2_deg.mystery", "unknown key"),
+    ("controller.shaper.lift.l3_m", [8.75, 22.0, 15.0], "controller.shaper.lift.l3_m", "not monotonic"),
+    ("controller.shaper.slew.zeta", [0.03, 0.02], "controller.shaper.slew.zeta", "expected 3 items"),
+    ("limits.joints.l3_m", {"min": 22.0, "max": 8.0}, "limits.joints.l3_m.max", "max > min"),
+    ("geometry.dh.1.type", "spherical", "geometry.dh[1].type", "one of"),
+    ("kind", "crane", "kind", "expected one of"),
+])
+def test_validation_errors_name_file_key_and_expectation(tmp_path, path, value, key_path, words):
+    raw = _raw()
+    _set(raw, path, value)
+    p = _write(tmp_path, raw)
+    with pytest.raises(ConfigError) as e:
+        load_machine(p)
+    msg = str(e.value)
+    assert msg.startswith(str(p)), msg
+    assert f": {key_path}:" in msg, msg
+    assert words in msg, msg
+
+
+def test_invalid_yaml_names_line(tmp_path):
+    p = tmp_path / "bad.yaml"
+    p.write_text("kind: awp\nname: [unclosed\n")
+    with pytest.raises(ConfigError, match=r"invalid YAML: line \d+"):
+        load_machine(p)
+
+
+def test_cli_reports_config_error_as_one_line_without_traceback(tmp_path):
+    raw = _raw()
+    _set(raw, "controller.rate_hz", "fast")
+    p = _write(tmp_path, raw)
+    r = subprocess.run([sys.executable, "-m", "awp_console", "kinematics", "--machine", str(p),
+                        "--fk", "0", "-45", "10", "0"], capture_output=True, text=True)
+    assert r.returncode != 0
+    assert "Traceback" not in r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "controller.rate_hz" in lines[0], r.stderr
