@@ -1,0 +1,396 @@
+"""Input shapers: ZV, ZVD, EI and the paper's time-varying ZV (section III.E, eqs. 14-19).
+
+Shapers are tiny pure functions in a table (Klipper ``shaper_defs`` style): each takes the mode's
+natural frequency ``omega_rad_s`` and damping ratio ``zeta`` and returns ``(amplitudes, times_s)``
+with the amplitudes summing to 1 and the first impulse at t = 0. :func:`residual_vibration` is the
+Singer-Seering measure every shaper is checked against.
+
+:class:`AxisShaper` runs one of them at the control rate on one flow demand (the controller makes
+one for the lift flow, lift-plane mode, and one for the slew flow, lateral mode: eq. 19 lists only
+the lift entry and drops the slew flow, design.md section 3). Delays are read from a ring buffer of
+past commands with linear interpolation between ticks, so a delay of 0.5731 s is 57.31 ticks,
+not 57.
+
+Seed typo fixed here (eqs. 15-16): the paper writes K = exp(+zeta*pi/sqrt(1-zeta^2)), which with
+A1 = 1/(1+K), A2 = K/(1+K) gives A1 < A2 and leaves residual vibration (7.8 % of the unshaped
+at the paper's zeta = 0.026, where the corrected ZV leaves 1e-16). Zero residual needs A2/A1 = exp(-zeta*pi/sqrt(1-zeta^2)): the second impulse meets
+the first impulse's response after it decayed for half a damped period. So K carries a minus sign.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from dataclasses import dataclass
+from typing import Callable
+
+from awp_console.config.awp import ShaperTable
+from awp_console.errors import InputError
+
+Impulses = tuple[tuple[float, ...], tuple[float, ...]]  # (amplitudes, times_s)
+
+KINDS = ("none", "zv", "zvd", "ei", "tvzv")
+_NAN = float("nan")
+
+
+# -- the shapers: pure functions ----------------------------------------------------------------
+
+def _check_mode(omega_rad_s: float, zeta: float, max_zeta: float = 0.99) -> None:
+    if not (math.isfinite(omega_rad_s) and omega_rad_s > 0.0):
+        raise InputError(f"omega {omega_rad_s!r} rad/s must be a finite number > 0")
+    if not (0.0 <= zeta <= max_zeta):
+        raise InputError(f"zeta {zeta!r} must be in [0, {max_zeta}] (an underdamped mode)")
+
+
+def _zv_raw(omega_rad_s: float, zeta: float) -> tuple[float, float]:
+    """(A1, dT2) of the ZV shaper, unchecked (the per-tick path of the time-varying ZV)."""
+    s = math.sqrt(1.0 - zeta * zeta)
+    k = math.exp(-zeta * math.pi / s)  # eqs. 15-16 with the sign typo fixed (see module doc)
+    return 1.0 / (1.0 + k), math.pi / (omega_rad_s * s)  # A1 (eq. 15), dT2 (eq. 18)
+
+
+def none(omega_rad_s: float = _NAN, zeta: float = _NAN) -> Impulses:
+    """No shaping: one unit impulse at t = 0 (the arguments are ignored)."""
+    return (1.0,), (0.0,)
+
+
+def zv(omega_rad_s: float, zeta: float) -> Impulses:
+    """Zero Vibration shaper (eqs. 15-18, K sign fixed): two impulses half a damped period apart."""
+    _check_mode(omega_rad_s, zeta)
+    a1, dt2 = _zv_raw(omega_rad_s, zeta)
+    return (a1, 1.0 - a1), (0.0, dt2)
+
+
+def zvd(omega_rad_s: float, zeta: float) -> Impulses:
+    """Zero Vibration and Derivative shaper [1]: V and dV/domega vanish at the design point."""
+    _check_mode(omega_rad_s, zeta)
+    s = math.sqrt(1.0 - zeta * zeta)
+    k = math.exp(-zeta * math.pi / s)
+    n = (1.0 + k) ** 2
+    half = math.pi / (omega_rad_s * s)
+    a1, a2 = 1.0 / n, 2.0 * k / n
+    return (a1, a2, 1.0 - a1 - a2), (0.0, half, 2.0 * half)
+
+
+EI_MAX_ZETA = 0.4  # the range of the damped-EI fit below (Klipper's max_damping_ratio too)
+
+
+def ei(omega_rad_s: float, zeta: float, vtol: float = 0.05) -> Impulses:
+    """Extra-Insensitive shaper: V = vtol at the design point (a hump), V = 0 at two frequencies
+    either side of it (about +-14 % for vtol = 0.05), so V <= vtol over a wide band.
+
+    Undamped it is exact: A = ((1+vtol)/4, (1-vtol)/2, (1+vtol)/4), t = (0, T/2, T). With damping,
+    Singhose's polynomial fits in zeta and vtol (as Klipper uses them) give the amplitudes and the
+    middle time; they are accurate near vtol = 0.05 (V at the design point within 2 % of vtol
+    for zeta <= 0.2).
+    """
+    _check_mode(omega_rad_s, zeta, EI_MAX_ZETA)
+    if not (0.0 < vtol <= 0.2):
+        raise InputError(f"vtol {vtol!r} must be in (0, 0.2] (a fraction of the unshaped vibration)")
+    v, z = vtol, zeta
+    period = 2.0 * math.pi / (omega_rad_s * math.sqrt(1.0 - z * z))
+    a1 = (0.24968 + 0.24961 * v) + ((0.80008 + 1.23328 * v) + (0.49599 + 3.17316 * v) * z) * z
+    a3 = (0.25149 + 0.21474 * v) + ((-0.83249 + 1.41498 * v) + (0.85181 - 4.90094 * v) * z) * z
+    t2 = 0.4999 + ((0.46159 + 8.57843 * v) * v
+                   + ((4.26169 - 108.644 * v) * v + (1.75601 + 336.989 * v) * v * z) * z) * z
+    return (a1, 1.0 - a1 - a3, a3), (0.0, t2 * period, period)
+
+
+@dataclass(frozen=True)
+class ShaperDef:
+    """One entry of :data:`SHAPERS`: what the console lists and the CLI accepts."""
+
+    name: str
+    function: Callable[..., Impulses]
+    n_impulses: int
+    description: str
+    max_zeta: float = 0.99
+    scheduled: bool = False  # parameters follow l3 every tick (eq. 14) instead of being fixed
+
+
+SHAPERS: dict[str, ShaperDef] = {
+    "none": ShaperDef("none", none, 1, "no shaping"),
+    "zv": ShaperDef("zv", zv, 2, "ZV, fixed omega and zeta (the paper's conventional shaper)"),
+    "zvd": ShaperDef("zvd", zvd, 3, "ZVD, fixed; robust, twice the ZV delay"),
+    "ei": ShaperDef("ei", ei, 3, "extra-insensitive, fixed; V <= 5 % over the widest band",
+                    max_zeta=EI_MAX_ZETA),
+    "tvzv": ShaperDef("tvzv", zv, 2, "time-varying ZV: omega and zeta from l3 (eqs. 14-19)",
+                      scheduled=True),
+}
+
+
+def residual_vibration(amplitudes, times_s, omega_rad_s: float, zeta: float) -> float:
+    """Singer-Seering residual vibration V(omega, zeta) of an impulse sequence, as a fraction of
+    the vibration a single impulse of the same total size leaves (1.0 = no reduction)."""
+    wd = omega_rad_s * math.sqrt(1.0 - zeta * zeta)
+    t_end = max(times_s)
+    c = s = 0.0
+    for a, t in zip(amplitudes, times_s):
+        e = a * math.exp(-zeta * omega_rad_s * (t_end - t))
+        c += e * math.cos(wd * t)
+        s += e * math.sin(wd * t)
+    return math.hypot(c, s) / abs(sum(amplitudes))
+
+
+def insensitive_band(amplitudes, times_s, omega_rad_s: float, zeta: float,
+                     vmax: float = 0.05) -> tuple[float, float]:
+    """The frequency band (lo, hi) around omega_rad_s, in rad/s, in which V <= vmax: how far the
+    real mode may be from the design before the shaper lets more than vmax through.
+    (A scan in 0.1 % steps from 0.3 to 3 times omega; (nan, nan) if V > vmax at the design.)"""
+    def ok(w: float) -> bool:
+        return residual_vibration(amplitudes, times_s, w, zeta) <= vmax
+
+    if not ok(omega_rad_s):
+        return _NAN, _NAN
+    lo = hi = omega_rad_s
+    step = 0.001 * omega_rad_s
+    while lo - step > 0.3 * omega_rad_s and ok(lo - step):
+        lo -= step
+    while hi + step < 3.0 * omega_rad_s and ok(hi + step):
+        hi += step
+    return lo, hi
+
+
+def design_for_l3(table: ShaperTable, l3: float) -> tuple[float, float]:
+    """(f_omega(l3), f_zeta(l3)) of eq. 14: linear interpolation in the calibration table,
+    clamped at its ends."""
+    if not math.isfinite(l3):
+        raise InputError(f"l3 {l3!r} m must be a finite number")
+    return _interp(table.l3_m, table.omega_rad_s, table.zeta, l3)
+
+
+def _interp(xs, ys, zs, x: float) -> tuple[float, float]:
+    if x <= xs[0]:
+        return ys[0], zs[0]
+    if x >= xs[-1]:
+        return ys[-1], zs[-1]
+    i = bisect_right(xs, x)
+    f = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+    return ys[i - 1] + f * (ys[i] - ys[i - 1]), zs[i - 1] + f * (zs[i] - zs[i - 1])
+
+
+def max_zv_delay(table: ShaperTable, samples_per_segment: int = 64) -> float:
+    """The longest dT2 (eq. 18) the table can ask for, over the interpolated curve."""
+    best = 0.0
+    xs = table.l3_m
+    for i in range(len(xs) - 1):
+        for j in range(samples_per_segment + 1):
+            x = xs[i] + (xs[i + 1] - xs[i]) * j / samples_per_segment
+            best = max(best, _zv_raw(*_interp(xs, table.omega_rad_s, table.zeta, x))[1])
+    return best
+
+
+# -- the shaper on one axis, stepped at the control rate ----------------------------------------
+
+class AxisShaper:
+    """Shapes one flow demand at ``rate_hz``.
+
+    - ``kind``: one of :data:`KINDS`; "zv", "zvd", "ei" use ``fixed`` = (omega_rad_s, zeta),
+      "tvzv" designs a ZV every tick from the measured ``l3`` and ``table`` (eqs. 14-18).
+    - History: a ring buffer sized once for the longest delay the table and ``fixed`` can ask for,
+      filled with ``initial`` (never zeros), read with linear interpolation between ticks.
+    - The applied last-impulse delay (:attr:`delay_s`) follows its design value at no more than
+      one tick per tick: the read point t - delay never moves backwards (no replay of old
+      commands) and never skips ahead by more than a tick (no dropped commands). At the boom's
+      real telescoping speed dT2 changes by ~1e-4 tick per tick, so the limit never bites there;
+      it bites on a jump of l3 (a sensor step) and on :meth:`set_kind`.
+    - :meth:`set_kind` is bumpless: the old shaper's delays shrink to zero at one tick per tick,
+      then the new one's grow from zero (a constant history makes the growth invisible).
+    - A stop (u -> 0 and stays) is exactly zero at every tick t >= t_stop + delay_s.
+    - :meth:`bypass` (e-stop) outputs u unshaped and refills the history with u.
+    """
+
+    def __init__(self, kind: str, rate_hz: float, *, table: ShaperTable | None = None,
+                 fixed: tuple[float, float] | None = None, initial: float = 0.0, name: str = ""):
+        if not (math.isfinite(rate_hz) and rate_hz > 0.0):
+            raise InputError(f"shaper rate {rate_hz!r} Hz must be a finite number > 0")
+        if not math.isfinite(initial):
+            raise InputError(f"shaper initial command {initial!r} must be finite")
+        self.name = name
+        self.rate_hz = float(rate_hz)
+        self._dt = 1.0 / self.rate_hz
+        self._table = table
+        self._fixed: tuple[float, float] | None = None
+        if fixed is not None:
+            self._fixed = self._check_fixed(fixed)
+        self._buf: list[float] = [float(initial)] * 2
+        self._k = 0  # index of the newest sample (tick counter)
+        self._ensure_capacity(self._longest_delay())
+        self._pending: tuple | None = None
+        self._l3 = _NAN
+        self._apply(self._shape(kind))
+        self._d = self._D  # history is constant: start at the design delay
+
+    # -- set-up (never in the tick) -------------------------------------------------------------
+    def _check_fixed(self, fixed) -> tuple[float, float]:
+        try:
+            omega, zeta = (float(v) for v in fixed)
+        except (TypeError, ValueError):
+            raise InputError(f"{self._who()}fixed must be (omega_rad_s, zeta), got {fixed!r}") from None
+        _check_mode(omega, zeta)
+        return omega, zeta
+
+    def _who(self) -> str:
+        return f"shaper {self.name}: " if self.name else "shaper: "
+
+    def _longest_delay(self) -> float:
+        d = max_zv_delay(self._table) if self._table is not None else 0.0
+        if self._fixed is not None:
+            d = max(d, zvd(*self._fixed)[1][-1])  # zvd and ei end one damped period after t = 0
+        return d
+
+    def _ensure_capacity(self, delay_s: float) -> None:
+        n = int(math.ceil(delay_s * self.rate_hz * 1.01)) + 3  # the read needs sample i+1 too
+        old, m, k = self._buf, len(self._buf), self._k
+        if n <= m:
+            return
+        oldest = old[(k + 1) % m]
+        new = [oldest] * n
+        for j in range(m):  # newest first, same absolute tick indices
+            new[(k - j) % n] = old[(k - j) % m]
+        self._buf = new
+
+    def _shape(self, kind: str):
+        """(kind, amplitudes, delay fractions c_i, design last delay, omega, zeta) for ``kind``."""
+        if kind not in SHAPERS:
+            raise InputError(f"{self._who()}kind {kind!r} is not one of {', '.join(KINDS)}")
+        if kind == "none":
+            return kind, (1.0,), (0.0,), 0.0, _NAN, _NAN
+        if kind == "tvzv":
+            if self._table is None:
+                raise InputError(f"{self._who()}kind 'tvzv' needs the calibration table (table=)")
+            return kind, (_NAN, _NAN), (0.0, 1.0), 0.0, _NAN, _NAN  # designed in step()
+        if self._fixed is None:
+            raise InputError(f"{self._who()}kind {kind!r} needs fixed=(omega_rad_s, zeta)")
+        amps, times = SHAPERS[kind].function(*self._fixed)
+        last = times[-1]
+        return kind, tuple(amps), tuple(t / last for t in times), last, *self._fixed
+
+    def _apply(self, shape) -> None:
+        self._kind, self._amps, self._c, self._D, self._omega, self._zeta = shape
+        self._scheduled = self._kind == "tvzv"
+        if self._scheduled and self._l3 == self._l3:  # known l3: design now
+            self._design(self._l3)
+
+    def _design(self, l3: float) -> None:
+        t = self._table
+        omega, zeta = _interp(t.l3_m, t.omega_rad_s, t.zeta, l3)  # eq. 14
+        a1, dt2 = _zv_raw(omega, zeta)  # eqs. 15-18
+        self._amps = (a1, 1.0 - a1)  # sum exactly 1 (1 - a1 is exact for a1 in [0.5, 1])
+        self._D, self._omega, self._zeta = dt2, omega, zeta
+
+    def set_kind(self, kind: str, *, fixed: tuple[float, float] | None = None) -> None:
+        """Switch shaper without a bump; the history is kept. ``fixed`` replaces (omega, zeta)."""
+        if fixed is not None:
+            self._fixed = self._check_fixed(fixed)
+            self._ensure_capacity(self._longest_delay())
+        shape = self._shape(kind)
+        if self._d == 0.0:
+            self._pending = None
+            self._apply(shape)
+        else:
+            self._pending = shape  # applied once the current delays have shrunk to zero
+
+    # -- the tick -------------------------------------------------------------------------------
+    def step(self, u: float, l3: float) -> float:
+        """One tick: push ``u``, return the shaped command. ``l3`` (m) schedules "tvzv"."""
+        u = float(u)
+        if u - u != 0.0:  # NaN or +-inf
+            raise InputError(f"{self._who()}command {u!r} is not finite")
+        buf = self._buf
+        n = len(buf)
+        k = self._k + 1
+        self._k = k
+        buf[k % n] = u
+        if self._scheduled:
+            l3 = float(l3)
+            if l3 == l3:  # a NaN l3 holds the previous design
+                self._l3 = l3
+                self._design(l3)
+            elif self._D == 0.0 and self._omega != self._omega:
+                raise InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
+        target = 0.0 if self._pending is not None else self._D
+        d, dt = self._d, self._dt
+        d = d + dt if target > d + dt else d - dt if target < d - dt else target
+        self._d = d
+        if d == 0.0:
+            out = u
+        else:
+            amps, cs = self._amps, self._c
+            out = amps[0] * u  # c_0 = 0: the first impulse is the newest sample
+            rate = self.rate_hz
+            for j in range(1, len(amps)):
+                x = cs[j] * d * rate  # delay in ticks
+                i = int(x)
+                f = x - i
+                if f > 0.999999999:  # float noise just below a whole tick
+                    i += 1
+                    f = 0.0
+                v = buf[(k - i) % n]
+                if f > 0.0:
+                    v += f * (buf[(k - i - 1) % n] - v)
+                out += amps[j] * v
+        if self._pending is not None and d == 0.0:
+            shape, self._pending = self._pending, None
+            self._apply(shape)
+        return out
+
+    def bypass(self, u: float) -> float:
+        """E-stop: return ``u`` unshaped and fill the whole history with it (no jump on return)."""
+        u = float(u)
+        buf = self._buf
+        buf[:] = [u] * len(buf)
+        self._k += 1
+        if self._pending is not None:  # a constant history makes any switch bumpless
+            shape, self._pending = self._pending, None
+            self._apply(shape)
+        self._d = self._D
+        return u
+
+    # -- what the console shows -----------------------------------------------------------------
+    @property
+    def kind(self) -> str:
+        """The kind being applied (a pending switch shows once the old delays reach zero)."""
+        return self._kind
+
+    @property
+    def omega_n(self) -> float:
+        """Design natural frequency, rad/s (nan for "none", and for "tvzv" before the first l3)."""
+        return self._omega
+
+    @property
+    def zeta(self) -> float:
+        """Design damping ratio (nan for "none", and for "tvzv" before the first l3)."""
+        return self._zeta
+
+    @property
+    def delay_s(self) -> float:
+        """The last impulse's applied delay, s (dT2 of eq. 18 for ZV once settled)."""
+        return self._d
+
+    @property
+    def design_delay_s(self) -> float:
+        """The last impulse's design delay, s (what delay_s converges to)."""
+        return self._D
+
+    @property
+    def amplitudes(self) -> tuple[float, ...]:
+        return tuple(self._amps)
+
+    @property
+    def times_s(self) -> tuple[float, ...]:
+        """The impulse times applied now (design times scaled to :attr:`delay_s`)."""
+        return tuple(c * self._d for c in self._c)
+
+    @property
+    def mean_delay_s(self) -> float:
+        """sum(A_i t_i): extra travel after a stop = this times the flow (design.md section 7)."""
+        return sum(a * c * self._d for a, c in zip(self._amps, self._c))
+
+    @property
+    def history_len(self) -> int:
+        return len(self._buf)
+
+
+__all__ = ["KINDS", "SHAPERS", "ShaperDef", "AxisShaper", "zv", "zvd", "ei", "none",
+           "residual_vibration", "insensitive_band", "design_for_l3", "max_zv_delay", "EI_MAX_ZETA"]
