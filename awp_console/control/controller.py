@@ -172,6 +172,7 @@ class Controller:
             s.bypass(0.0)
         self._u = [0.0, 0.0, 0.0, 0.0]
         self._x_d: Pose | None = None
+        self._j_d: Joints | None = None  # rigid joints of X_d (previous tick)
         self._mode: str = "open_loop"
         self._estop_latched = False
         self._faults: list[str] = []
@@ -265,6 +266,7 @@ class Controller:
         kin, dt = self.kin, self.dt_s
         if self._x_d is None:  # engage: X_d from the measured (deflected) tip, as in the paper
             self._x_d = self.estimated_tip(j_a)
+            self._j_d = None
             for a in self.axes:
                 a.reset()
         x = self._x_d
@@ -275,13 +277,14 @@ class Controller:
             vm = self._v_max
             s = cmd.sticks
             rate = Pose(s[0] * vm[0] * k, s[1] * vm[1] * k, s[2] * vm[2] * k, s[3] * vm[3] * k)
-            rate = self._brake_near_limits(x, rate, j_a.theta1)
+            rate = self._brake_near_limits(self._j_d or kin.ik_clamped(x, j_a.theta1)[0], rate)
             x_new = Pose(x.x + rate.x * dt, x.y + rate.y * dt, x.z + rate.z * dt, x.phi + rate.phi * dt)
         j_d, clamped = kin.ik_clamped(x_new, j_a.theta1)  # Theta_d (eq. 8)
         if clamped:  # hold X_d at the reachable pose: stop at the envelope, never jump
             x_new = kin.fk(j_d)
             rate = Pose(0.0, 0.0, 0.0, 0.0)
         self._x_d = x_new
+        self._j_d = j_d
         if self.sdc:  # Theta'_d (eq. 10 at the measured l3, theta2)
             d = delta_theta2(j_a.l3, j_a.theta2, self.machine.controller.deflection, self.payload_kg)
             j_d = Joints(j_d.theta1, j_d.theta2 - d, j_d.l3, j_d.theta5)
@@ -294,12 +297,11 @@ class Controller:
              a[3].step(y_d.theta5, ydot.theta5, y_a.theta5))
         return q, clamped
 
-    def _brake_near_limits(self, x: Pose, rate: Pose, theta1_near: float) -> Pose:
+    def _brake_near_limits(self, j: Joints, rate: Pose) -> Pose:
         """Slow the Cartesian rate so that X_d can stop before a joint limit (linear braking
-        zone of one ``stop_ramp_s`` of travel), instead of hitting it at full speed."""
-        kin = self.kin
-        j, _ = kin.ik_clamped(x, theta1_near)
-        jr = kin.joint_rates(j, rate)
+        zone of one ``stop_ramp_s`` of travel), instead of hitting it at full speed.
+        ``j``: the rigid joints of the current X_d."""
+        jr = self.kin.joint_rates(j, rate)
         lim = self.machine.limits.joints
         scale = 1.0
         for value, v, rng, unit in ((j.theta1, jr.theta1, lim.theta1_deg, math.pi / 180),
