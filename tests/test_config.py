@@ -91,3 +91,24 @@ def test_cli_reports_config_error_as_one_line_without_traceback(tmp_path):
     assert "Traceback" not in r.stderr
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and "controller.rate_hz" in lines[0], r.stderr
+
+
+def test_shaper_calibration_file_replaces_the_inline_table(tmp_path):
+    raw = _raw()
+    raw["controller"]["shaper_calibration_file"] = "cal.yaml"
+    (tmp_path / "cal.yaml").write_text(yaml.safe_dump({"shaper": {
+        "lift": {"l3_m": [9.0, 22.0], "omega_rad_s": [15.0, 5.0], "zeta": [0.03, 0.02]},
+        "slew": {"l3_m": [9.0, 22.0], "omega_rad_s": [12.0, 4.0], "zeta": [0.03, 0.02]}}}))
+    m = load_machine(_write(tmp_path, raw))
+    assert m.controller.shaper.lift.l3_m == (9.0, 22.0)
+    assert m.controller.shaper.slew.omega_rad_s == (12.0, 4.0)
+
+
+def test_bad_calibration_file_names_its_own_path(tmp_path):
+    raw = _raw()
+    raw["controller"]["shaper_calibration_file"] = "cal.yaml"
+    (tmp_path / "cal.yaml").write_text(yaml.safe_dump({"shaper": {
+        "lift": {"l3_m": [22.0, 9.0], "omega_rad_s": [15.0, 5.0], "zeta": [0.03, 0.02]},
+        "slew": {"l3_m": [9.0, 22.0], "omega_rad_s": [12.0, 4.0], "zeta": [0.03, 0.02]}}}))
+    with pytest.raises(ConfigError, match=r"cal\.yaml: shaper\.lift\.l3_m: table is not monotonic"):
+        load_machine(_write(tmp_path, raw))

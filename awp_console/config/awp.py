@@ -10,7 +10,9 @@ Sections, following design.md section 1:
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Literal
 
 from awp_console.config.awp_plant import PlantParams
@@ -287,3 +289,23 @@ class AwpMachine:
     controller: ControllerParams
     rated_payload_kg: float = bounded(gt=0)
     source: str = ""  # path of the file it came from (set by the loader)
+
+    def _resolve(self, path: Path) -> "AwpMachine":
+        """Apply ``controller.shaper_calibration_file`` (relative to the machine file): its
+        ``shaper:`` section (written by ``awp-console experiment calibrate``) replaces the
+        inline table."""
+        cal = self.controller.shaper_calibration_file
+        if cal is None:
+            return self
+        from awp_console.config import read_yaml
+        from awp_console.config.schema import build
+
+        cal_path = (path.parent / cal) if not Path(cal).is_absolute() else Path(cal)
+        raw = read_yaml(cal_path)
+        if not isinstance(raw, dict) or "shaper" not in raw:
+            from awp_console.errors import ConfigError
+
+            raise ConfigError(str(cal_path), "shaper", "missing key: expected a mapping with lift and slew tables")
+        table = build(ShaperCalibration, raw["shaper"], file=str(cal_path), path="shaper")
+        controller = dataclasses.replace(self.controller, shaper=table)
+        return dataclasses.replace(self, controller=controller)
