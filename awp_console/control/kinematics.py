@@ -271,7 +271,11 @@ class Kinematics:
                 and self.L + r <= self.reach_max + tol)
 
     def _project_rz(self, r: float, z: float) -> tuple[float, float]:
-        """Nearest point of the reachable (r, z) region: it lies on a boundary piece or a corner."""
+        """Nearest point of the reachable (r, z) region: the point itself if inside, else a
+        foot on one boundary piece (arcs l3 = const, rays theta2 = const, lines z = z_min and
+        reach = reach_max) or a corner where two pieces meet."""
+        if self._feasible_rz(r, z, 0.0):
+            return r, z
         radii = (self.l3_min, self.l3_max)
         dirs = [(-math.sin(t), math.cos(t)) for t in (self._t2_lo, self._t2_hi)]
         zmin, rmax = self.z_min, self.reach_max - self.L
