@@ -330,3 +330,9 @@ def test_cli_errors_are_one_line(args, needle):
     assert r.returncode != 0
     assert needle in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+@given(st.tuples(st.floats(-7, 7), st.floats(-2.2, 0.0), st.floats(5, 30), st.floats(-2, 2)))
+def test_within_limits_agrees_with_violations(q):
+    j = Joints(*q)
+    assert K.within_limits(j) == (not K.violations(j))

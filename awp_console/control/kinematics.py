@@ -118,8 +118,10 @@ class Kinematics:
         self.l_ab_min, self.l_ab_max = cyl.closed_length_m, cyl.closed_length_m + cyl.stroke_m
         self._check_lift_branch()
         # theta2 range the cylinder stroke allows, intersected with the joint limits
-        self._t2_lo = max(self.t2_min, self.theta2_from_l_ab(self.l_ab_min, clip=True))
-        self._t2_hi = min(self.t2_max, self.theta2_from_l_ab(self.l_ab_max, clip=True))
+        self._t2_stroke = tuple(sorted((self.theta2_from_l_ab(self.l_ab_min, clip=True),
+                                        self.theta2_from_l_ab(self.l_ab_max, clip=True))))
+        self._t2_lo = max(self.t2_min, self._t2_stroke[0])
+        self._t2_hi = min(self.t2_max, self._t2_stroke[1])
         # telescope linkage: l3 = l3_retracted + tele_ratio * stroke
         self._l3_0, self._tele_ratio = g.l3_retracted_m, g.tele_ratio
         self.closed_form = self._closed_form_matches()
@@ -212,9 +214,11 @@ class Kinematics:
                 key = f"{name}_deg" if unit == "deg" else f"{name}_m"
                 out.append(f"{name} = {f(v):.3f} {unit} outside limits.joints.{key} "
                            f"[{f(lo):g}, {f(hi):g}]")
-        l_ab = self.l_ab(j.theta2)
-        if not self.l_ab_min - _TOL <= l_ab <= self.l_ab_max + _TOL:
-            out.append(f"lift cylinder L_AB = {l_ab:.3f} m outside its stroke "
+        # the stroke as the theta2 range it allows (same test as within_limits)
+        t2_stroke_lo, t2_stroke_hi = self._t2_stroke
+        if not t2_stroke_lo - _TOL <= j.theta2 <= t2_stroke_hi + _TOL:
+            l_ab = self.l_ab(j.theta2)
+            out.append(f"lift cylinder L_AB = {l_ab:.4f} m outside its stroke "
                        f"[{self.l_ab_min:g}, {self.l_ab_max:g}] m (hardware.lift_cylinder)")
         rho = self.L - j.l3 * math.sin(j.theta2)
         z = j.l3 * math.cos(j.theta2)
@@ -227,7 +231,15 @@ class Kinematics:
 
     def within_limits(self, j: Joints) -> bool:
         """Joint limits, lift-cylinder stroke and the Cartesian envelope all respected."""
-        return not self.violations(j)
+        t2, l3 = j.theta2, j.l3
+        if not (self.t1_min - _TOL <= j.theta1 <= self.t1_max + _TOL
+                and self._t2_lo - _TOL <= t2 <= self._t2_hi + _TOL  # joint limits and lift stroke
+                and self.l3_min - _TOL <= l3 <= self.l3_max + _TOL
+                and self.t5_min - _TOL <= j.theta5 <= self.t5_max + _TOL
+                and l3 * math.cos(t2) >= self.z_min - _TOL
+                and abs(self.L - l3 * math.sin(t2)) <= self.reach_max + _TOL):
+            return False
+        return True
 
     def ik(self, p: Pose, theta1_near: float = 0.0) -> Joints:
         """Joints that put the tip at ``p``; the theta1 branch nearest ``theta1_near`` in its limits.
@@ -236,8 +248,8 @@ class Kinematics:
         """
         self._need_closed_form()
         j = self._solve(p.x, p.y, p.z, p.phi, theta1_near)
-        bad = self.violations(j)
-        if bad:
+        if not self.within_limits(j):
+            bad = self.violations(j)
             raise UnreachableError(f"target x={p.x:.3f} m y={p.y:.3f} m z={p.z:.3f} m "
                                    f"phi={_deg(p.phi):.2f} deg is unreachable: " + "; ".join(bad))
         return j
@@ -251,7 +263,7 @@ class Kinematics:
         """
         self._need_closed_form()
         j = self._solve(p.x, p.y, p.z, p.phi, theta1_near)
-        if not self.violations(j):
+        if self.within_limits(j):
             return j, False
         t1 = min(max(j.theta1, self.t1_min), self.t1_max)
         t5 = min(max(j.theta5, self.t5_min), self.t5_max)
