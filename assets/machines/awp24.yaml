@@ -71,20 +71,29 @@ plant:
     damping_lift: {zeta_ref: 0.026, l3_ref_m: 15.70, exponent: 0.6}
     damping_slew: {zeta_ref: 0.026, l3_ref_m: 15.70, exponent: 0.6}
   root:
-    lift_structure_Nm_rad: 5.0e7
-    slew_structure_Nm_rad: 3.0e7
+    # In series with the oil columns. Lift: the cylinder's oil (lever arm and stroke from eq. 11)
+    # is 9.2e7 N m/rad with the boom horizontal; 1.21e8 of structure puts the series root at
+    # 5.2e7, which gives 9.2 rad/s at half extension, boom horizontal, rated load (design.md 4.1).
+    lift_structure_Nm_rad: 1.21e8
+    # Slew: ring, pinion and turntable; with the slew motor's trapped oil (8.5e7 N m/rad at the
+    # turntable) the lateral mode lands on the same 9.2 rad/s at half extension, boom horizontal.
+    slew_structure_Nm_rad: 1.35e8
     oil_bulk_modulus_Pa: 1.4e9
-    lift_line_volume_m3: 2.0e-3
-    slew_motor_volume_m3: 5.0e-4
+    lift_line_volume_m3: 2.0e-3    # hose + valve volume on each cylinder side
+    slew_motor_volume_m3: 3.0e-5   # per motor side: valve block flanged on the motor
   valves: {bandwidth_hz: 6.0, damping: 0.8, deadband_frac: 0.02, supply_pressure_Pa: 2.5e7, compensator_margin_Pa: 1.5e6}
+  load_cell: {rate_hz: 10.0, noise_std: 2.0, quantization: 0.5, latency_s: 0.05}   # basket load sensing, kg
+  pressure_sensor: {noise_std: 2.0e4, quantization: 1.0e4}   # valve port pressures, Pa
+  start_pose: {theta1_deg: 0.0, theta2_deg: -75.0, l3_m: 8.75, theta5_deg: 0.0}  # boom 15 deg up, retracted
+  modal_refresh_s: 0.01          # the plant re-reads its modal table every 10 ms
 
 controller:
   rate_hz: 100.0
-  axis:                            # eq. 13, velocity units (see AxisGains)
-    slew: {kf: 1.0, kp_per_s: 1.5, ki_per_s2: 0.3, integral_limit: 0.05}
-    lift: {kf: 1.0, kp_per_s: 1.5, ki_per_s2: 0.3, integral_limit: 0.05}
-    tele: {kf: 1.0, kp_per_s: 1.5, ki_per_s2: 0.3, integral_limit: 0.10}
-    yaw:  {kf: 1.0, kp_per_s: 1.5, ki_per_s2: 0.3, integral_limit: 0.05}
+  axis:                            # eq. 13, velocity units (see AxisGains); ki = kp^2/4: critically damped PI on an integrating actuator
+    slew: {kf: 1.0, kp_per_s: 2.0, ki_per_s2: 1.0, integral_limit: 0.05}
+    lift: {kf: 1.0, kp_per_s: 2.0, ki_per_s2: 1.0, integral_limit: 0.05}
+    tele: {kf: 1.0, kp_per_s: 2.0, ki_per_s2: 1.0, integral_limit: 0.10}
+    yaw:  {kf: 1.0, kp_per_s: 2.0, ki_per_s2: 1.0, integral_limit: 0.05}
   deflection:                      # eqs. 9-10 estimates (uniform beam) + root compliance
     EI_Nm2: 2.3e8
     rho_kg_m: 150.0

@@ -65,9 +65,41 @@ class ValveDynamics:
 
 
 @dataclass(frozen=True)
+class LoadCell:
+    """Basket load-sensing cell (payload, kg), read by the ECU for the overload alarm."""
+
+    rate_hz: float = bounded(gt=0, max=1000)
+    noise_std: float = bounded(min=0, unit="kg")
+    quantization: float = bounded(min=0, unit="kg")
+    latency_s: float = bounded(min=0, max=1)
+
+
+@dataclass(frozen=True)
+class PressureSensor:
+    """Port pressure sensors embedded in the valve sections (reported with valve status)."""
+
+    noise_std: float = bounded(min=0, unit="Pa")
+    quantization: float = bounded(min=0, unit="Pa")
+
+
+@dataclass(frozen=True)
+class StartPose:
+    """The twin's default initial joints."""
+
+    theta1_deg: float
+    theta2_deg: float
+    l3_m: float = bounded(gt=0)
+    theta5_deg: float
+
+
+@dataclass(frozen=True)
 class PlantParams:
     step_s: float = bounded(gt=0, max=0.01, unit="s")
     seed: int = bounded(min=0)
     boom: Boom
     root: RootCompliance
     valves: ValveDynamics
+    load_cell: LoadCell
+    pressure_sensor: PressureSensor
+    start_pose: StartPose
+    modal_refresh_s: float = bounded(gt=0, max=0.1, unit="s")

@@ -1,0 +1,58 @@
+"""The twin link: the :mod:`sim.awp` plant in process, no encoding (design.md section 1).
+
+``advance(dt)`` steps the plant in ``plant.step_s`` substeps (a fractional remainder is carried
+to the next call, so time never drifts); ``read_sensors()`` returns what the ECU would see.
+``truth()`` is for experiments and the console's truth overlay, never for the controller.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from awp_console.link.base import MachineLink
+from awp_console.link.signals import SensorFrame, ValveDemands
+
+
+class TwinLink(MachineLink):
+    """MachineLink to the in-process digital twin of an AWP machine."""
+
+    def __init__(self, machine: Any, *, initial: Any = None, payload_kg: float | None = None,
+                 seed: int | None = None, read_only: bool = False):
+        super().__init__(machine, read_only=read_only)
+        from sim.awp import AwpPlant  # the plant is imported only when a twin link is opened
+
+        self.plant = AwpPlant(machine, initial=initial, payload_kg=payload_kg, seed=seed)
+        self._pending_s = 0.0
+
+    @property
+    def time_s(self) -> float:
+        return self.plant.t_s
+
+    def _send(self, demands: ValveDemands) -> None:
+        self.plant.set_demands(demands)
+
+    def _advance(self, dt_s: float) -> None:
+        step = self.plant.dt
+        self._pending_s += dt_s
+        n = int(self._pending_s / step + 1e-9)
+        if n:
+            self._pending_s -= n * step
+            self.plant.run_steps(n)
+
+    def _receive(self, timeout_s: float | None) -> SensorFrame | None:
+        return self.plant.sensor_frame()
+
+    # -- twin only --------------------------------------------------------------------------
+    def truth(self):
+        """Ground truth (:class:`sim.awp.Truth`): true tip, deflection, modal state."""
+        return self.plant.truth()
+
+    def set_payload(self, kg: float) -> None:
+        """Change the basket load, kg (0 .. 120 % of rated)."""
+        self.plant.set_payload(kg)
+
+    def reset(self, joints: Any = None, payload_kg: float | None = None) -> None:
+        """Restart the twin at rest at ``joints`` (None: the start pose), time 0."""
+        self.plant.reset(joints, payload_kg)
+        self._pending_s = 0.0
+        self._last_frame = None

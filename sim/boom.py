@@ -1,0 +1,157 @@
+"""Flexible telescoping boom: Euler-Bernoulli finite elements of the telescoped sections.
+
+One plane at a time (lift plane or slew plane): transverse displacement w(x) and slope along the
+boom axis x in [0, l3], a rotational spring k_root at the pivot (oil column in series with the
+structure, see :mod:`sim.hydraulics`), a lumped tip mass (basket + payload). Where sections
+overlap the bending stiffness is the outer section's EI and the masses per length add
+(design.md section 4.1). numpy/scipy only here: this is start-up precomputation, never the step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+
+from awp_console.errors import ConfigError
+
+
+@dataclass(frozen=True)
+class Section:
+    length: float
+    EI: float
+    rho: float  # mass per length, kg/m
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Where each section starts along the boom for a given l3 (outer section starts at 0)."""
+
+    sections: tuple[Section, ...]
+    l3_retracted: float
+
+    def starts(self, l3: float) -> tuple[float, ...]:
+        """Stage k extends by k*e, e = (l3 - l3_ret)/(n-1): all stages move together.
+
+        Retracted, the inner sections' starts are spread evenly between 0 and the tip section's
+        start (l3_ret - L_tip), so every overlap shrinks by the same amount.
+        """
+        n = len(self.sections)
+        if n == 1:
+            return (0.0,)
+        tip0 = self.l3_retracted - self.sections[-1].length
+        e = (l3 - self.l3_retracted) / (n - 1)
+        return tuple(k * tip0 / (n - 1) + k * e for k in range(n))
+
+    def overlaps(self, l3: float) -> tuple[float, ...]:
+        s = self.starts(l3)
+        return tuple(s[k] + self.sections[k].length - s[k + 1] for k in range(len(s) - 1))
+
+    def properties_at(self, x: float, l3: float) -> tuple[float, float]:
+        """(EI of the outermost section covering x, sum of masses per length covering x)."""
+        ei, rho = None, 0.0
+        for s0, sec in zip(self.starts(l3), self.sections):
+            if s0 <= x <= s0 + sec.length:
+                if ei is None:
+                    ei = sec.EI
+                rho += sec.rho
+        if ei is None:
+            raise ValueError(f"x = {x} m is not covered by any section at l3 = {l3} m")
+        return ei, rho
+
+
+def layout_from_machine(machine, plane: str) -> Layout:
+    boom = machine.plant.boom
+    key = "EI_lift_Nm2" if plane == "lift" else "EI_slew_Nm2"
+    secs = tuple(Section(s.length_m, getattr(s, key), s.mass_per_length_kg_m) for s in boom.sections)
+    lay = Layout(secs, machine.geometry.l3_retracted_m)
+    l3_max = machine.limits.joints.l3_m.max
+    for i, ov in enumerate(lay.overlaps(l3_max)):
+        if ov < boom.min_overlap_m - 1e-9:
+            raise ConfigError(machine.source, f"plant.boom.sections[{i + 1}]",
+                              f"overlap {ov:.3f} m at l3 = {l3_max} m is below min_overlap_m "
+                              f"{boom.min_overlap_m} m")
+    return lay
+
+
+@dataclass(frozen=True)
+class BeamMatrices:
+    x: np.ndarray  # node positions, m
+    K: np.ndarray  # free DOFs: (w, slope) per node; the root w is fixed, the root slope free
+    M: np.ndarray
+
+
+def assemble(layout: Layout, l3: float, k_root: float, tip_mass: float,
+             elements: int = 24) -> BeamMatrices:
+    """Stiffness and consistent mass matrices; nodes also at every section end and start."""
+    cuts = {0.0, l3}
+    for s0, sec in zip(layout.starts(l3), layout.sections):
+        for c in (s0, s0 + sec.length):
+            if 0.0 < c < l3:
+                cuts.add(c)
+    cuts = sorted(cuts)
+    xs = [0.0]
+    for a, b in zip(cuts[:-1], cuts[1:]):
+        n = max(1, math.ceil((b - a) / l3 * elements))
+        xs.extend(a + (b - a) * (i + 1) / n for i in range(n))
+    x = np.array(xs)
+    ndof = 2 * len(x)
+    K = np.zeros((ndof, ndof))
+    M = np.zeros((ndof, ndof))
+    for e in range(len(x) - 1):
+        h = x[e + 1] - x[e]
+        ei, rho = layout.properties_at(0.5 * (x[e] + x[e + 1]), l3)
+        ke = ei / h**3 * np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+                                   [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]])
+        me = rho * h / 420 * np.array([[156, 22 * h, 54, -13 * h], [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+                                       [54, 13 * h, 156, -22 * h], [-13 * h, -3 * h * h, -22 * h, 4 * h * h]])
+        i = 2 * e
+        K[i:i + 4, i:i + 4] += ke
+        M[i:i + 4, i:i + 4] += me
+    K[1, 1] += k_root
+    M[-2, -2] += tip_mass
+    keep = np.arange(1, ndof)  # drop the root displacement (pinned)
+    return BeamMatrices(x, K[np.ix_(keep, keep)], M[np.ix_(keep, keep)])
+
+
+def _translation(bm: BeamMatrices) -> np.ndarray:
+    t = np.zeros(bm.K.shape[0])
+    t[1::2] = 1.0  # w DOFs of nodes 1..n (index 0 is the root slope)
+    return t
+
+
+def _rotation(bm: BeamMatrices) -> np.ndarray:
+    r = np.zeros(bm.K.shape[0])
+    r[0] = 1.0
+    r[1::2] = bm.x[1:]
+    r[2::2] = 1.0
+    return r
+
+
+@dataclass(frozen=True)
+class Mode:
+    """Dominant mode, shape normalised to unit tip displacement."""
+
+    omega: float  # rad/s
+    gamma_rot: float  # participation of a root angular acceleration, m per rad
+    gamma_trans: float  # participation of a uniform transverse acceleration (gravity), -
+    root_per_tip: float  # root-spring rotation per metre of tip displacement, rad/m
+
+
+def first_mode(layout: Layout, l3: float, k_root: float, tip_mass: float, elements: int = 24) -> Mode:
+    bm = assemble(layout, l3, k_root, tip_mass, elements)
+    w, v = scipy.linalg.eigh(bm.K, bm.M, subset_by_index=[0, 0])
+    phi = v[:, 0] / v[-2, 0]
+    mstar = phi @ bm.M @ phi
+    return Mode(float(math.sqrt(w[0])), float(phi @ bm.M @ _rotation(bm) / mstar),
+                float(phi @ bm.M @ _translation(bm) / mstar), float(phi[0]))
+
+
+def static_tip(layout: Layout, l3: float, k_root: float, tip_mass: float, accel: float = 1.0,
+               elements: int = 24) -> tuple[float, float]:
+    """(tip displacement, root rotation) under a uniform transverse acceleration ``accel``."""
+    bm = assemble(layout, l3, k_root, tip_mass, elements)
+    u = np.linalg.solve(bm.K, bm.M @ _translation(bm) * accel)
+    return float(u[-2]), float(u[0])

@@ -1,0 +1,127 @@
+"""The Flexible Beam Test Bed twin: segmented beam + hydraulic base actuator, stepped per cycle.
+
+``FbtbPlant(machine, length_m=4.0)``; ``step(xv_V)`` advances one TeleGRIP cycle (1 ms): the
+actuator turns the valve command and the base's velocity into a torque (held over the cycle, as
+the thesis returns ``Tg[99]`` to TeleGRIP), then the beam advances by its exact zero-order-hold
+discretization. ``translate(to_length_m, duration_s)`` starts mass shifting (2 <-> 4 m); masses are
+moved in steps every ``mass_update_s`` (0.1 s, thesis section 2.4.2); at each update the joint
+angles and rates are kept and the discretization is recomputed. ``state`` is a :class:`FbtbState`
+(time, base angle/rate/acceleration, section angles, tip position, torque, pressure, length) for
+the experiments and a console to draw.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from awp_console.config.fbtb import FbtbMachine
+from awp_console.errors import InputError
+from sim import fbtb_beam
+from sim.fbtb_hydraulics import Actuator
+
+
+@dataclass(frozen=True)
+class FbtbState:
+    t_s: float
+    theta_rad: float  # base (actuator) angle
+    theta_dot_rad_s: float
+    theta_ddot_rad_s2: float
+    section_angles_rad: tuple[float, ...]  # absolute angle of each section, base first
+    tip_xy_m: tuple[float, float]  # platform centroid in the horizontal plane
+    torque_Nm: float
+    pressure_Pa: float
+    length_m: float  # nominal length: 2 + 2 * extension fraction
+    platform_radius_m: float
+
+
+class FbtbPlant:
+    def __init__(self, machine: FbtbMachine, length_m: float = 4.0, theta_rad: float = 0.0):
+        self.machine = machine
+        self.beam = machine.plant.beam
+        self.dt = machine.plant.step_s
+        self.actuator = Actuator(machine.plant.hydraulics, self.dt)
+        self._lam = self._lam_of(length_m)
+        self._move: tuple[float, float, float, float] | None = None  # (t0, T, lam0, lam1)
+        self._platform_s: float | None = None
+        self._extending = True
+        n = len(self.beam.section_length_m)
+        self._n = n
+        self.x = np.zeros(2 * n)
+        self.x[0] = theta_rad
+        self.t = 0.0
+        self._ticks = 0
+        self._update_every = max(1, round(self.beam.mass_update_s / self.dt))
+        self._rebuild()
+        self._accel = 0.0
+
+    @staticmethod
+    def _lam_of(length_m: float) -> float:
+        if not 2.0 - 1e-9 <= length_m <= 4.0 + 1e-9:
+            raise InputError(f"fbtb: length {length_m} m outside the 2..4 m of mass shifting")
+        return (length_m - 2.0) / 2.0
+
+    def translate(self, to_length_m: float, duration_s: float) -> None:
+        """Shift mass from the present length to ``to_length_m`` over ``duration_s``, from now."""
+        if not duration_s > 0:
+            raise InputError(f"fbtb: translation time {duration_s} s must be > 0")
+        lam1 = self._lam_of(to_length_m)
+        self._extending = lam1 >= self._lam
+        self._move = (self.t, duration_s, self._lam, lam1)
+
+    def _rebuild(self) -> None:
+        self.layout = fbtb_beam.layout(self.beam, self._lam, self._platform_s, self._extending)
+        Ad, Bd = fbtb_beam.discretize(self.beam, self.layout, self.dt)
+        self._Ad, self._Bd = Ad, Bd
+        self._acc_row, self._acc_gain = fbtb_beam.accel_row(self.beam, self.layout)
+
+    def _update_masses(self) -> None:
+        t0, T, lam0, lam1 = self._move
+        s = min(1.0, (self.t - t0) / T)
+        self._lam = lam0 + (lam1 - lam0) * s
+        self._platform_s = s
+        self._rebuild()
+        if s >= 1.0:
+            self._move = None
+
+    def step(self, xv_V: float) -> FbtbState:
+        """One cycle with valve command ``xv_V`` (volts); returns the new state."""
+        x = self.x
+        tau = self.actuator.cycle(xv_V, float(x[self._n]))
+        self.x = x = self._Ad @ x + self._Bd * tau
+        self.t = (self._ticks + 1) * self.dt
+        self._ticks += 1
+        self._accel = float(self._acc_row @ x) + self._acc_gain * tau
+        if self._move is not None and self._ticks % self._update_every == 0:
+            self._update_masses()
+        return self.state_light()
+
+    def state_light(self) -> tuple[float, float, float, float]:
+        """(t, theta, theta_dot, theta_ddot) without building the full state (fast loops)."""
+        return self.t, float(self.x[0]), float(self.x[self._n]), self._accel
+
+    @property
+    def length_m(self) -> float:
+        return 2.0 + 2.0 * self._lam
+
+    @property
+    def state(self) -> FbtbState:
+        q = [float(v) for v in self.x[: self._n]]
+        angles, psi = [], 0.0
+        for v in q:
+            psi += v
+            angles.append(psi)
+        radii = fbtb_beam.joint_radii(self.beam)
+        r = self.layout.platform_radius_m
+        xs = ys = 0.0
+        for k, (a, L, ang) in enumerate(zip(radii, self.beam.section_length_m, angles)):
+            last = k == self._n - 1 or radii[k + 1] > r
+            seg = (r - a) if last else L
+            xs += seg * math.cos(ang)
+            ys += seg * math.sin(ang)
+            if last:
+                break
+        return FbtbState(self.t, q[0], float(self.x[self._n]), self._accel, tuple(angles), (xs, ys),
+                         self.actuator.torque_Nm, self.actuator.pressure_Pa, self.length_m, r)
