@@ -47,6 +47,7 @@ class VehicleNode:
         self.command_stale = False
         self._ever_commanded = False
         self.frame: SensorFrame | None = None
+        self.publish(self.twin.read_sensors())  # a machine on the bus publishes before any ECU asks
 
     @property
     def time_s(self) -> float:
@@ -122,4 +123,18 @@ class VehicleNode:
         self.twin.close()
 
 
-__all__ = ["VehicleNode"]
+__all__ = ["VehicleNode", "virtual_rig"]
+
+
+def virtual_rig(machine: Any, channel: str = "awp", **plant_options: Any):
+    """An ECU-side CanLink and a VehicleNode meeting on a ``virtual`` channel, in lockstep.
+
+    The link is opened first so it hears the node's first frames (a machine publishes before any
+    ECU asks); ``link.advance(dt)`` steps the node. Returns ``(link, node)``.
+    """
+    from awp_console.link.can_link import CanLink
+
+    link = CanLink(machine, interface="virtual", channel=channel, rx="poll")
+    node = VehicleNode(machine, interface="virtual", channel=channel, **plant_options)
+    link.lockstep = (node,)
+    return link, node

@@ -1,0 +1,153 @@
+"""Opening python-can buses, and a guard that detects a dead bus and reopens it.
+
+:class:`GuardedBus` wraps any python-can bus. It turns the socketcand client's silent failure (its
+``recv`` returns None at once, forever, when the server has gone: design.md section 5) into a
+:class:`BusDead` exception, so a Notifier thread or a polling loop sees a real error.
+:class:`BusKeeper` owns the guarded bus, counts errors and reopens it: at once for ``virtual``, in a
+background thread otherwise (the socketcand client retries its connect for 10 s, which must not
+stall the control loop). While the bus is down, sends are dropped (and counted) and receives
+return nothing, so a caller's staleness checks take over.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from typing import Any, Callable
+
+import can
+
+from awp_console.errors import LinkError
+
+log = logging.getLogger(__name__)
+
+HUB_HOST = "127.0.0.1"
+HUB_PORT = 29536  # socketcand's default port
+SPIN_LIMIT = 50  # consecutive instant empty receives (with a timeout) that mean a dead client
+
+
+class BusDead(can.CanOperationError):
+    """The underlying bus stopped working (server gone, bus closed)."""
+
+
+def bus_config(interface: str, channel: str, bitrate: int | None, options: dict[str, Any]) -> dict[str, Any]:
+    """Keyword arguments for ``can.Bus``; fills socketcand's host/port with the local hub's."""
+    cfg: dict[str, Any] = {"interface": interface, "channel": channel, **options}
+    if bitrate is not None:
+        cfg["bitrate"] = bitrate
+    if interface == "socketcand":
+        cfg.setdefault("host", HUB_HOST)
+        cfg.setdefault("port", HUB_PORT)
+        cfg.setdefault("tcp_tune", True)
+    if interface == "virtual":
+        cfg.setdefault("preserve_timestamps", True)  # logs carry link time, not wall time
+    return cfg
+
+
+def open_bus(cfg: dict[str, Any]) -> can.BusABC:
+    try:
+        return can.Bus(**cfg)
+    except (can.CanError, OSError, TimeoutError, ValueError, ImportError) as e:
+        where = f"{cfg.get('interface')}:{cfg.get('channel')}"
+        if cfg.get("interface") == "socketcand":
+            where += f" at {cfg['host']}:{cfg['port']} (is `awp-console can-hub` running?)"
+        raise LinkError(f"cannot open CAN bus {where}: {e}") from e
+
+
+class GuardedBus(can.BusABC):
+    """A pass-through bus that raises :class:`BusDead` when the inner bus only spins."""
+
+    def __init__(self, inner: can.BusABC):
+        self.inner = inner
+        self._spins = 0
+        super().__init__(channel=inner.channel_info)
+        self.channel_info = f"guarded {inner.channel_info}"
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        # call the inner _recv_internal directly: BusABC.recv would hide the spin inside its own
+        # wait-until-timeout loop (a dead socketcand client returns at once, every time)
+        t0 = time.perf_counter()
+        msg, filtered = self.inner._recv_internal(timeout)
+        if msg is not None:
+            self._spins = 0
+            return msg, filtered
+        if timeout is not None and timeout >= 0.005 and time.perf_counter() - t0 < 0.1 * timeout:
+            self._spins += 1
+            if self._spins >= SPIN_LIMIT:
+                raise BusDead(f"{self.inner.channel_info}: receive returns at once with nothing "
+                              f"({self._spins} times): server gone")
+        return None, True
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.inner.send(msg, timeout)
+
+    def shutdown(self) -> None:
+        super().shutdown()
+        try:
+            self.inner.shutdown()
+        except Exception:  # noqa: BLE001 - a dead bus may fail to close
+            pass
+
+
+class BusKeeper:
+    """Owns a guarded bus; ``fail(exc)`` reports an error and reopens the bus."""
+
+    def __init__(self, cfg: dict[str, Any], on_event: Callable[[str], None]):
+        self.cfg = cfg
+        self._on_event = on_event
+        self.bus: GuardedBus | None = GuardedBus(open_bus(cfg))
+        self.errors = 0
+        self.reconnects = 0
+        self._reopening = False
+        self._closed = False
+        self._lock = threading.Lock()
+        self.generation = 0  # bumps on every reopen (a Notifier must follow)
+
+    @property
+    def up(self) -> bool:
+        return self.bus is not None
+
+    def fail(self, exc: BaseException) -> None:
+        """Record a bus error and reopen the bus (idempotent while a reopen is pending)."""
+        with self._lock:
+            self.errors += 1
+            if self._reopening or self._closed:
+                return
+            self._reopening = True
+            old, self.bus = self.bus, None
+        self._on_event(f"bus error on {self.cfg['interface']}:{self.cfg['channel']}: {exc}")
+        if old is not None:
+            old.shutdown()
+        if self.cfg["interface"] == "virtual":
+            self._reopen()
+        else:
+            threading.Thread(target=self._reopen, name="can-reopen", daemon=True).start()
+
+    def _reopen(self) -> None:
+        delay = 0.05
+        while not self._closed:
+            try:
+                bus = GuardedBus(open_bus(self.cfg))
+            except LinkError as e:
+                log.debug("reopen failed: %s", e)
+                time.sleep(delay)
+                delay = min(delay * 2, 1.0)
+                continue
+            with self._lock:
+                if self._closed:
+                    bus.shutdown()
+                    return
+                self.bus = bus
+                self.reconnects += 1
+                self.generation += 1
+                self._reopening = False
+            self._on_event(f"bus {self.cfg['interface']}:{self.cfg['channel']} reopened")
+            return
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            bus, self.bus = self.bus, None
+        if bus is not None:
+            bus.shutdown()

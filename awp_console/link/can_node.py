@@ -1,0 +1,200 @@
+"""One node on the bus: transmit with alive counters, receive, decode, check, count, report.
+
+Shared by the ECU side (:class:`awp_console.link.can_link.CanLink`) and the vehicle node
+(:mod:`sim.vehicle`). Receiving is either polled (``poll()``, deterministic: used when nodes run in
+lockstep on a ``virtual`` bus) or a python-can :class:`can.Notifier` thread, whose silent death
+(design.md section 5) the :meth:`CanEndpoint.check` watchdog detects, reports and repairs.
+
+A frame that fails a check (unknown id, malformed, out of range, wrong alive counter) is counted
+in :attr:`CanEndpoint.stats`, reported through ``on_event`` (and :attr:`events`), and ignored.
+Raw listeners (a recorder, a console feed) see every frame before the checks.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import deque
+from typing import Any, Callable
+
+import can
+
+from awp_console.errors import LinkError
+from awp_console.link.can_bus import BusKeeper
+from awp_console.link.codec import ALIVE, ALIVE_MODULO, CanCodec, FrameError
+
+log = logging.getLogger(__name__)
+
+STAT_KEYS = ("rx", "tx", "tx_dropped", "unknown", "malformed", "out_of_range", "alive", "bus_errors",
+             "reconnects", "notifier_restarts")
+
+
+class CanEndpoint:
+    """Bus + codec + receive bookkeeping for one node. ``clock()`` gives the node's time, s."""
+
+    def __init__(self, cfg: dict[str, Any], clock: Callable[[], float], *, codec: CanCodec | None = None,
+                 threaded: bool = False, read_only: bool = False,
+                 on_message: Callable[[str, dict[str, float], float], None] | None = None,
+                 raw_listeners: tuple[Callable[[can.Message], None], ...] = (), name: str = "node"):
+        self.name = name
+        self.codec = codec or CanCodec()
+        self.clock = clock
+        self.read_only = read_only
+        self.on_message = on_message
+        self.raw_listeners = list(raw_listeners)
+        self.stats = dict.fromkeys(STAT_KEYS, 0)
+        self.events: deque[tuple[float, str]] = deque(maxlen=200)
+        self.latest: dict[str, tuple[dict[str, float], float]] = {}
+        self._alive_rx: dict[str, int] = {}
+        self._alive_tx: dict[str, int] = {}
+        self._wall0 = time.time()
+        self._lock = threading.Lock()
+        self.keeper = BusKeeper(cfg, self.report)
+        self.threaded = threaded
+        self._notifier: can.Notifier | None = None
+        self._generation = self.keeper.generation
+        if threaded:
+            self._start_notifier()
+
+    # -- reporting ------------------------------------------------------------------------------
+    def report(self, text: str) -> None:
+        self.events.append((self.clock(), text))
+        log.warning("%s: %s", self.name, text)
+
+    def _count(self, kind: str, text: str) -> None:
+        self.stats[kind] += 1
+        # report the first few of each kind, then every 100th (a flood must not flood the log)
+        n = self.stats[kind]
+        if n <= 5 or n % 100 == 0:
+            self.report(f"{kind} #{n}: {text}")
+
+    # -- transmit -------------------------------------------------------------------------------
+    def next_alive(self, message: str) -> int:
+        a = self._alive_tx.get(message, -1) + 1
+        self._alive_tx[message] = a % ALIVE_MODULO
+        return a % ALIVE_MODULO
+
+    def transmit(self, msg: can.Message) -> bool:
+        """Send one frame; False (counted, reported) if the bus is down or refused it."""
+        if self.read_only:
+            raise LinkError(f"{self.name} is listen-only: refusing to transmit")
+        bus = self.keeper.bus
+        if bus is None:
+            self.stats["tx_dropped"] += 1
+            return False
+        msg.timestamp = self._wall0 + self.clock()
+        try:
+            bus.send(msg)
+        except Exception as e:  # noqa: BLE001 - any driver/socket error is a bus error
+            self.stats["tx_dropped"] += 1
+            self._bus_failed(e)
+            return False
+        self.stats["tx"] += 1
+        return True
+
+    def send(self, message: str, build: Callable[[int], can.Message]) -> bool:
+        """Encode with the next alive counter of ``message`` (``build(alive)``) and transmit."""
+        return self.transmit(build(self.next_alive(message)))
+
+    # -- receive --------------------------------------------------------------------------------
+    def handle(self, msg: can.Message, t_s: float | None = None) -> str | None:
+        """Check and store one received frame; returns its message name or None if rejected."""
+        t = self.clock() if t_s is None else t_s
+        for fn in self.raw_listeners:
+            fn(msg)
+        try:
+            name, values = self.codec.decode(msg)
+        except FrameError as e:
+            self._count(e.kind, str(e))
+            return None
+        alive = int(values[ALIVE])
+        with self._lock:
+            prev = self._alive_rx.get(name)
+            self._alive_rx[name] = alive  # resync: one bad counter costs one frame, not all
+            if prev is not None and alive != (prev + 1) % ALIVE_MODULO:
+                bad = True
+            else:
+                bad = False
+                self.latest[name] = (values, t)
+                self.stats["rx"] += 1
+        if bad:
+            self._count("alive", f"{name}: alive counter {alive}, expected {(prev + 1) % ALIVE_MODULO}")
+            return None
+        if self.on_message is not None:
+            self.on_message(name, values, t)
+        return name
+
+    def poll(self, timeout_s: float = 0.0, limit: int = 100000) -> int:
+        """Drain the bus (waiting up to ``timeout_s`` for the first frame); frames handled."""
+        if self.threaded:
+            self.check()
+            return 0
+        bus = self.keeper.bus
+        if bus is None:
+            return 0
+        n = 0
+        try:
+            msg = bus.recv(timeout_s if timeout_s else 0.0)
+            while msg is not None and n < limit:
+                self.handle(msg)
+                n += 1
+                msg = bus.recv(0.0)
+        except can.CanError as e:
+            self._bus_failed(e)
+        return n
+
+    # -- faults and the watchdog ----------------------------------------------------------------
+    def _bus_failed(self, exc: BaseException) -> None:
+        self.stats["bus_errors"] += 1
+        self.keeper.fail(exc)
+        with self._lock:
+            self._alive_rx.clear()
+
+    def _start_notifier(self) -> None:
+        bus = self.keeper.bus
+        if bus is None:
+            return
+        self._notifier = can.Notifier(bus, [self._on_rx], timeout=0.1)
+        self._generation = self.keeper.generation
+
+    def _on_rx(self, msg: can.Message) -> None:
+        self.handle(msg)
+
+    def notifier_alive(self) -> bool:
+        n = self._notifier
+        return n is not None and n.exception is None and all(
+            r.is_alive() for r in n._readers if isinstance(r, threading.Thread))
+
+    def check(self) -> None:
+        """Watchdog (threaded mode): restart a dead Notifier, follow a reopened bus."""
+        if not self.threaded:
+            return
+        n = self._notifier
+        if n is not None and not self.notifier_alive():
+            exc = n.exception
+            self.report(f"notifier thread died: {type(exc).__name__}: {exc}" if exc else "notifier thread died")
+            self._stop_notifier()
+            if isinstance(exc, (can.CanError, OSError)):
+                self._bus_failed(exc)
+            self.stats["notifier_restarts"] += 1
+        elif n is not None and self._generation != self.keeper.generation:
+            self._stop_notifier()
+        if self._notifier is None and self.keeper.bus is not None:
+            self._start_notifier()
+
+    def _stop_notifier(self) -> None:
+        n, self._notifier = self._notifier, None
+        if n is not None:
+            n.stop(timeout=0.5)
+
+    @property
+    def counts(self) -> dict[str, int]:
+        s = dict(self.stats)
+        s["bus_errors"] = max(s["bus_errors"], self.keeper.errors)
+        s["reconnects"] = self.keeper.reconnects
+        return s
+
+    def close(self) -> None:
+        self._stop_notifier()
+        self.keeper.close()
