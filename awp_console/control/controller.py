@@ -26,7 +26,7 @@ from typing import Literal
 
 from awp_console.config.awp import AwpMachine
 from awp_console.control.axis import AxisController, AxisDrive
-from awp_console.control.deflection import delta_theta2
+from awp_console.control.deflection import compensate, delta_theta2
 from awp_console.control.kinematics import Actuators, Joints, Kinematics, Pose
 from awp_console.control.shaping import AxisShaper
 from awp_console.errors import InputError
@@ -36,6 +36,7 @@ from awp_console.link.signals import AXES, SensorFrame, ValveDemands
 Mode = Literal["open_loop", "cartesian"]
 MODES = ("open_loop", "cartesian")
 SHAPER_KINDS = ("none", "zv", "tvzv", "zvd", "ei")
+_FLOW_MARGIN = 0.85  # share of a valve's flow the Cartesian feedforward may use (rest: PI)
 
 
 @dataclass(frozen=True, slots=True)
@@ -140,6 +141,12 @@ class Controller:
         lim = machine.limits.cartesian
         self._v_max = (lim.v_xy_max_mps, lim.v_xy_max_mps, lim.v_z_max_mps, math.radians(lim.phi_rate_max_deg_s))
         self._brake_s = c.safety.stop_ramp_s
+        jl = machine.limits.joints
+        rad = math.radians
+        self._joint_ranges = ((rad(jl.theta1_deg.min), rad(jl.theta1_deg.max)),
+                              (rad(jl.theta2_deg.min), rad(jl.theta2_deg.max)),
+                              (jl.l3_m.min, jl.l3_m.max),
+                              (rad(jl.theta5_deg.min), rad(jl.theta5_deg.max)))
         self.reset()
 
     # -- settings ---------------------------------------------------------------------------
@@ -277,7 +284,7 @@ class Controller:
             vm = self._v_max
             s = cmd.sticks
             rate = Pose(s[0] * vm[0] * k, s[1] * vm[1] * k, s[2] * vm[2] * k, s[3] * vm[3] * k)
-            rate = self._brake_near_limits(self._j_d or kin.ik_clamped(x, j_a.theta1)[0], rate)
+            rate = self._limit_rate(self._j_d or kin.ik_clamped(x, j_a.theta1)[0], rate)
             x_new = Pose(x.x + rate.x * dt, x.y + rate.y * dt, x.z + rate.z * dt, x.phi + rate.phi * dt)
         j_d, clamped = kin.ik_clamped(x_new, j_a.theta1)  # Theta_d (eq. 8)
         if clamped:  # hold X_d at the reachable pose: stop at the envelope, never jump
@@ -286,8 +293,7 @@ class Controller:
         self._x_d = x_new
         self._j_d = j_d
         if self.sdc:  # Theta'_d (eq. 10 at the measured l3, theta2)
-            d = delta_theta2(j_a.l3, j_a.theta2, self.machine.controller.deflection, self.payload_kg)
-            j_d = Joints(j_d.theta1, j_d.theta2 - d, j_d.l3, j_d.theta5)
+            j_d = compensate(j_d, j_a.l3, j_a.theta2, self.machine.controller.deflection, self.payload_kg)
         y_d = kin.to_actuators(j_d)  # Y_d (eqs. 11-12)
         ydot = kin.actuator_rates(j_d, rate)
         a = self.axes
@@ -297,21 +303,27 @@ class Controller:
              a[3].step(y_d.theta5, ydot.theta5, y_a.theta5))
         return q, clamped
 
-    def _brake_near_limits(self, j: Joints, rate: Pose) -> Pose:
-        """Slow the Cartesian rate so that X_d can stop before a joint limit (linear braking
-        zone of one ``stop_ramp_s`` of travel), instead of hitting it at full speed.
+    def _limit_rate(self, j: Joints, rate: Pose) -> Pose:
+        """Scale the operator's Cartesian rate down (direction kept, so the path stays straight):
+        - so that no actuator needs more than ``_FLOW_MARGIN`` of its valve's flow (coordinated
+          motion: the slowest axis sets the pace instead of saturating and bending the path);
+        - so that X_d can stop before a joint limit (linear braking zone of one ``stop_ramp_s``
+          of travel) instead of hitting it at full speed.
         ``j``: the rigid joints of the current X_d."""
-        jr = self.kin.joint_rates(j, rate)
-        lim = self.machine.limits.joints
+        kin = self.kin
+        jr = kin.joint_rates(j, rate)
+        v_act = (jr.theta1, kin.dl_ab_dtheta2(j.theta2) * jr.theta2, jr.l3, jr.theta5)
         scale = 1.0
-        for value, v, rng, unit in ((j.theta1, jr.theta1, lim.theta1_deg, math.pi / 180),
-                                    (j.theta2, jr.theta2, lim.theta2_deg, math.pi / 180),
-                                    (j.l3, jr.l3, lim.l3_m, 1.0),
-                                    (j.theta5, jr.theta5, lim.theta5_deg, math.pi / 180)):
-            dist = (rng.max * unit - value) if v > 0 else (value - rng.min * unit)
-            travel = abs(v) * self._brake_s
+        for v, drive in zip(v_act, self.drives):
+            q = abs(drive.flow(v))
+            if q * scale > _FLOW_MARGIN * drive.max_flow_m3s:
+                scale = _FLOW_MARGIN * drive.max_flow_m3s / q
+        for value, v, (lo, hi) in zip((j.theta1, j.theta2, j.l3, j.theta5),
+                                      (jr.theta1, jr.theta2, jr.l3, jr.theta5), self._joint_ranges):
+            dist = (hi - value) if v > 0 else (value - lo)
+            travel = abs(v) * scale * self._brake_s
             if travel > 1e-12 and dist < travel:
-                scale = min(scale, max(dist, 0.0) / travel)
+                scale *= max(dist, 0.0) / travel
         if scale >= 1.0:
             return rate
         return Pose(rate.x * scale, rate.y * scale, rate.z * scale, rate.phi * scale)
