@@ -13,8 +13,9 @@ not 57.
 
 Seed typo fixed here (eqs. 15-16): the paper writes K = exp(+zeta*pi/sqrt(1-zeta^2)), which with
 A1 = 1/(1+K), A2 = K/(1+K) gives A1 < A2 and leaves residual vibration (7.8 % of the unshaped
-at the paper's zeta = 0.026, where the corrected ZV leaves 1e-16). Zero residual needs A2/A1 = exp(-zeta*pi/sqrt(1-zeta^2)): the second impulse meets
-the first impulse's response after it decayed for half a damped period. So K carries a minus sign.
+at the paper's zeta = 0.026; the corrected ZV leaves 1e-16). Zero residual needs
+A2/A1 = exp(-zeta*pi/sqrt(1-zeta^2)): the second impulse must be smaller, as the first impulse's
+response has decayed for half a damped period when it arrives. So K carries a minus sign.
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ def _check_mode(omega_rad_s: float, zeta: float, max_zeta: float = 0.99) -> None
     if not (math.isfinite(omega_rad_s) and omega_rad_s > 0.0):
         raise InputError(f"omega {omega_rad_s!r} rad/s must be a finite number > 0")
     if not (0.0 <= zeta <= max_zeta):
-        raise InputError(f"zeta {zeta!r} must be in [0, {max_zeta}] (an underdamped mode)")
+        why = "an underdamped mode" if max_zeta >= 0.99 else "the range of the shaper's fit"
+        raise InputError(f"zeta {zeta!r} must be in [0, {max_zeta}] ({why})")
 
 
 def _zv_raw(omega_rad_s: float, zeta: float) -> tuple[float, float]:
@@ -79,10 +81,11 @@ def ei(omega_rad_s: float, zeta: float, vtol: float = 0.05) -> Impulses:
     """Extra-Insensitive shaper: V = vtol at the design point (a hump), V = 0 at two frequencies
     either side of it (about +-14 % for vtol = 0.05), so V <= vtol over a wide band.
 
-    Undamped it is exact: A = ((1+vtol)/4, (1-vtol)/2, (1+vtol)/4), t = (0, T/2, T). With damping,
+    Undamped: A = ((1+vtol)/4, (1-vtol)/2, (1+vtol)/4), t = (0, T/2, T). With damping,
     Singhose's polynomial fits in zeta and vtol (as Klipper uses them) give the amplitudes and the
-    middle time; they are accurate near vtol = 0.05 (V at the design point within 2 % of vtol
-    for zeta <= 0.2).
+    middle time. Measured for vtol = 0.05, zeta <= 0.2: V at the design point within 2.5 % of vtol,
+    the two side zeros below 5e-4 (at about 0.86 and 1.14 omega). For vtol far from 0.05 the fit
+    drifts (vtol = 0.01: V at design 0.0089-0.0116).
     """
     _check_mode(omega_rad_s, zeta, EI_MAX_ZETA)
     if not (0.0 < vtol <= 0.2):
@@ -120,16 +123,21 @@ SHAPERS: dict[str, ShaperDef] = {
 
 
 def residual_vibration(amplitudes, times_s, omega_rad_s: float, zeta: float) -> float:
-    """Singer-Seering residual vibration V(omega, zeta) of an impulse sequence, as a fraction of
-    the vibration a single impulse of the same total size leaves (1.0 = no reduction)."""
+    """Singer-Seering residual vibration V(omega, zeta) of an impulse sequence: the vibration
+    amplitude left after the last impulse, as a fraction of the amplitude a single impulse of the
+    same total size starts (1.0 = no reduction):
+    V = exp(-zeta*omega*t_N) * |sum A_i exp(zeta*omega*t_i) exp(j*omega_d*t_i)| / sum A_i."""
+    total = sum(amplitudes)
+    if total == 0.0:
+        raise InputError("residual vibration: the amplitudes sum to zero")
     wd = omega_rad_s * math.sqrt(1.0 - zeta * zeta)
-    t_end = max(times_s)
+    t_end = max(t for a, t in zip(amplitudes, times_s) if a != 0.0)  # trailing zeros change nothing
     c = s = 0.0
     for a, t in zip(amplitudes, times_s):
         e = a * math.exp(-zeta * omega_rad_s * (t_end - t))
         c += e * math.cos(wd * t)
         s += e * math.sin(wd * t)
-    return math.hypot(c, s) / abs(sum(amplitudes))
+    return math.hypot(c, s) / abs(total)
 
 
 def insensitive_band(amplitudes, times_s, omega_rad_s: float, zeta: float,
@@ -317,7 +325,9 @@ class AxisShaper:
             out = u
         else:
             amps, cs = self._amps, self._c
-            out = amps[0] * u  # c_0 = 0: the first impulse is the newest sample
+            # u + sum_j A_j (u(t - tau_j) - u): equal to sum_j A_j u(t - tau_j) as the A_j sum to
+            # 1 (c_0 = 0: the first impulse reads u itself), and exactly u for a constant history
+            out = u
             rate = self.rate_hz
             for j in range(1, len(amps)):
                 x = cs[j] * d * rate  # delay in ticks
@@ -329,7 +339,7 @@ class AxisShaper:
                 v = buf[(k - i) % n]
                 if f > 0.0:
                     v += f * (buf[(k - i - 1) % n] - v)
-                out += amps[j] * v
+                out += amps[j] * (v - u)
         if self._pending is not None and d == 0.0:
             shape, self._pending = self._pending, None
             self._apply(shape)

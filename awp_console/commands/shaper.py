@@ -1,0 +1,83 @@
+"""``awp-console shaper``: print the impulses of an input shaper.
+
+    awp-console shaper --kind zv|zvd|ei --omega RAD_S --zeta Z [--vtol V] [--json]
+    awp-console shaper --kind zv|zvd|ei|tvzv --l3 M [--machine awp24] [--axis lift|slew] [--json]
+
+With ``--l3`` omega and zeta come from the machine file's calibration table (eq. 14, the lift
+plane's mode for ``--axis lift``, the lateral mode for ``--axis slew``); "tvzv" is the ZV the
+time-varying shaper applies at that boom length, so it needs ``--l3``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+KINDS = ("zv", "zvd", "ei", "tvzv")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("shaper", help="print an input shaper's impulses (amplitudes, times)")
+    p.add_argument("--kind", required=True, choices=KINDS, help="shaper type")
+    p.add_argument("--omega", type=float, metavar="RAD_S", help="mode natural frequency, rad/s")
+    p.add_argument("--zeta", type=float, metavar="Z", help="mode damping ratio, 0 <= Z < 1")
+    p.add_argument("--l3", type=float, metavar="M", help="boom length: omega, zeta from the table")
+    p.add_argument("--machine", default="awp24", help="machine file name or path (with --l3)")
+    p.add_argument("--axis", choices=("lift", "slew"), default="lift",
+                   help="which mode's table (with --l3): lift plane or lateral (slew)")
+    p.add_argument("--vtol", type=float, default=0.05, help="EI: vibration tolerance (fraction)")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.set_defaults(func=run)
+
+
+def _design(args: argparse.Namespace) -> tuple[float, float, dict]:
+    """(omega, zeta, extra JSON keys) from --omega/--zeta or from --l3 and the machine's table."""
+    from awp_console.errors import InputError
+
+    given = [n for n in ("omega", "zeta") if getattr(args, n) is not None]
+    if args.l3 is not None:
+        if given:
+            raise InputError(f"give either --l3 or --omega/--zeta, not both (got --l3 and --{given[0]})")
+        from awp_console.config import load_machine
+        from awp_console.control.shaping import design_for_l3
+
+        machine = load_machine(args.machine)
+        calibration = getattr(getattr(machine, "controller", None), "shaper", None)
+        if calibration is None:
+            raise InputError(f"machine {machine.name!r} has no shaper calibration table")
+        omega, zeta = design_for_l3(getattr(calibration, args.axis), args.l3)
+        return omega, zeta, {"l3_m": args.l3, "machine": machine.name, "axis": args.axis}
+    if args.kind == "tvzv":
+        raise InputError("--kind tvzv is scheduled on the boom length: give --l3 M "
+                         "(for fixed omega and zeta use --kind zv)")
+    if len(given) < 2:
+        missing = " and ".join(f"--{n}" for n in ("omega", "zeta") if n not in given)
+        raise InputError(f"--kind {args.kind} needs {missing} (or --l3 M for the machine's table)")
+    return args.omega, args.zeta, {}
+
+
+def run(args: argparse.Namespace) -> int:
+    from awp_console.control.shaping import SHAPERS, insensitive_band, residual_vibration
+
+    omega, zeta, extra = _design(args)
+    kwargs = {"vtol": args.vtol} if args.kind == "ei" else {}
+    amps, times = SHAPERS[args.kind].function(omega, zeta, **kwargs)
+    band = insensitive_band(amps, times, omega, zeta, vmax=0.10)
+    out = {
+        "kind": args.kind, "omega_rad_s": omega, "zeta": zeta,
+        "amplitudes": list(amps), "times_s": list(times), "delay_s": times[-1],
+        "residual_vibration": residual_vibration(amps, times, omega, zeta),
+        "band_v10pct_rad_s": list(band), **kwargs, **extra,
+    }
+    if args.json:
+        print(json.dumps(out, indent=2))
+        return 0
+    where = f"  (l3 = {args.l3:g} m, {extra['axis']} table of {extra['machine']})" if extra else ""
+    print(f"{args.kind}: omega {omega:.4g} rad/s, zeta {zeta:.4g}{where}")
+    print(f"  {'impulse':>7s} {'amplitude':>10s} {'time_s':>9s}")
+    for i, (a, t) in enumerate(zip(amps, times), 1):
+        print(f"  {i:7d} {a:10.6f} {t:9.5f}")
+    print(f"  delay {times[-1]:.4f} s, residual vibration at the design point "
+          f"{100 * out['residual_vibration']:.3g} %, V <= 10 % for omega in "
+          f"{band[0]:.3f}..{band[1]:.3f} rad/s")
+    return 0
