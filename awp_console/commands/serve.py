@@ -1,0 +1,34 @@
+"""``awp-console serve``: the browser console (viser) on the twin or a CAN link.
+
+Binds 127.0.0.1:8080 by default and prints the real URL; a taken port is a one-line error and
+``--port 0`` picks a free one. On any other host the console is read-only unless
+``--operator-pin`` is given; ``--monitor`` (CAN only) never sends to the machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("serve", help="serve the browser console (3D twin, joystick, live plots)")
+    p.add_argument("--machine", default="awp24", help="machine file name or path (awp24, fbtb)")
+    p.add_argument("--link", choices=("twin", "can"), default="twin", help="the simulated twin or a CAN bus")
+    p.add_argument("--can-interface", default="socketcand",
+                   help="python-can interface for --link can (socketcand, socketcan, pcan, virtual, ...)")
+    p.add_argument("--can-channel", default=None, help="python-can channel for --link can")
+    p.add_argument("--monitor", action="store_true", help="watch a real machine on CAN: never send")
+    p.add_argument("--host", default="127.0.0.1",
+                   help="address to bind (default 127.0.0.1; elsewhere read-only unless --operator-pin)")
+    p.add_argument("--port", type=int, default=8080, help="TCP port (0 picks a free one)")
+    p.add_argument("--operator-pin", default=None, help="PIN a browser must enter to take control")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from awp_console.console.app import ServeOptions, run_console
+
+    opts = ServeOptions(machine=args.machine, link=args.link, can_interface=args.can_interface,
+                        can_channel=args.can_channel, monitor=args.monitor, host=args.host,
+                        port=args.port, operator_pin=args.operator_pin)
+    return run_console(opts)

@@ -1,0 +1,95 @@
+"""Headless Chromium for tests and benchmarks (design.md section 6), and a tiny watcher client.
+
+Debian ``/usr/bin/chromium`` driven by the playwright PyPI package (never ``playwright install``);
+a fresh user-data dir per launch. :class:`Watcher` is a bare websocket client that speaks viser's
+wire format and only counts what arrives: cheap stand-ins for many watching browsers.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import shutil
+import tempfile
+import threading
+import time
+from contextlib import contextmanager
+
+CHROMIUM = "/usr/bin/chromium"
+ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync",
+        "--enable-unsafe-swiftshader"]
+VIEWPORT = {"width": 800, "height": 500}
+
+
+@contextmanager
+def chromium():
+    """Yield a playwright browser context factory: ``new_page()`` opens a fresh page."""
+    from playwright.sync_api import sync_playwright
+
+    user_dir = tempfile.mkdtemp(prefix="awp-chromium-")
+    with sync_playwright() as pw:
+        ctx = pw.chromium.launch_persistent_context(user_dir, executable_path=CHROMIUM, headless=True,
+                                                    args=ARGS, viewport=VIEWPORT)
+        try:
+            yield pw, ctx
+        finally:
+            ctx.close()
+            shutil.rmtree(user_dir, ignore_errors=True)
+
+
+def wait_for(pred, timeout_s: float = 20.0, poll_s: float = 0.05) -> bool:
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        if pred():
+            return True
+        time.sleep(poll_s)
+    return bool(pred())
+
+
+class Watcher:
+    """Counts viser message windows and scene/plot updates reaching one websocket client."""
+
+    def __init__(self, url: str):
+        import viser
+
+        self.url = url.replace("http://", "ws://")
+        self.protocol = f"viser-v{viser.__version__}"
+        self.windows = 0
+        self.messages = 0
+        self.first_s = None
+        self.last_s = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=lambda: asyncio.run(self._run()), daemon=True)
+
+    def start(self) -> "Watcher":
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=3.0)
+
+    def reset_counts(self) -> None:
+        self.windows = self.messages = 0
+        self.first_s = self.last_s = None
+
+    async def _run(self) -> None:
+        import websockets
+
+        async with websockets.connect(self.url, subprotocols=[self.protocol], max_size=None,
+                                      compression=None) as ws:
+            while not self._stop.is_set():
+                try:
+                    raw = await asyncio.wait_for(ws.recv(), timeout=0.2)
+                except asyncio.TimeoutError:
+                    continue
+                now = time.monotonic()
+                self.windows += 1
+                self.first_s = self.first_s or now
+                self.last_s = now
+                self.messages += 1
+
+    def rate_hz(self) -> float:
+        if self.first_s is None or self.last_s is None or self.last_s <= self.first_s:
+            return 0.0
+        return (self.windows - 1) / (self.last_s - self.first_s)

@@ -1,0 +1,164 @@
+"""GUI panels and the on-screen joystick, built once; the app wires their callbacks.
+
+Shared (``server.gui``, one message for all browsers): drive buttons, machine settings, scenario,
+status and plots. Per browser (``client.gui`` / ``client.scene``): the access panel (role, take
+or release control, PIN) and the two joystick knobs, which float in front of that browser's
+camera (a HUD frame that follows ``client.camera``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from awp_console.console import plots
+from awp_console.console.joystick import MODES, SPEED_RANGES
+from awp_console.console.scenarios import SCENARIOS
+from awp_console.control.controller import SHAPER_KINDS
+
+SHAPER_LABELS = {"none": "none", "zv": "ZV (fixed)", "tvzv": "time-varying ZV", "zvd": "ZVD", "ei": "EI"}
+HUD_DISTANCE_M = 3.0
+KNOB_TRAVEL = 0.09  # knob travel at full deflection, fraction of the HUD half-height
+KNOB_RADIUS = 0.06
+KNOB_SPOTS = {"left": (-0.62, 0.55), "right": (0.02, 0.55)}  # (x of half-width, y of half-height)
+
+
+@dataclass
+class SharedPanels:
+    mode: object
+    speed: object
+    enable: object
+    estop: object
+    reset: object
+    shaper: object
+    sdc: object
+    payload: object
+    track: object
+    exaggeration: object
+    scenario: object
+    start_scenario: object
+    scenario_text: object
+    holder_text: object
+    status: object
+    plot_accel: object
+    plot_spectrum: object
+    plot_tracking: object
+    plot_flows: object
+
+
+def build_shared(gui, machine, controller, access_text: str) -> SharedPanels:
+    gui.configure_theme(control_width="medium", dark_mode=False)
+    holder_text = gui.add_markdown(f"**control**: nobody  \n{access_text}")
+    with gui.add_folder("Drive"):
+        mode = gui.add_dropdown("mode", options=MODES, initial_value="open_loop")
+        speed = gui.add_dropdown("speed range", options=tuple(SPEED_RANGES), initial_value="normal")
+        enable = gui.add_button("ENABLE (hold)", color="green", icon="hand-stop")
+        estop = gui.add_button("E-STOP", color="red", icon="alert-octagon")
+        reset = gui.add_button("reset e-stop / faults", color="gray")
+        gui.add_markdown("Drag a knob with **Shift** held (the trigger on the handle), or hold ENABLE "
+                         "with a second finger and drag. Left: slew/lift (x/y), right: yaw/tele (phi/z).")
+    with gui.add_folder("Machine"):
+        shaper = gui.add_dropdown("shaper", options=SHAPER_KINDS, initial_value=controller.shaper_kind)
+        sdc = gui.add_checkbox("deflection compensation", initial_value=controller.sdc)
+        payload = gui.add_slider("payload (kg)", min=0.0, max=float(machine.rated_payload_kg), step=1.0,
+                                 initial_value=float(controller.payload_kg))
+        rt = machine.geometry.chassis.rear_track_m
+        track = gui.add_slider("rear axle track (m)", min=rt.min, max=rt.max, step=0.01, initial_value=rt.max)
+        exaggeration = gui.add_slider("bending exaggeration", min=1.0, max=20.0, step=1.0, initial_value=5.0)
+    with gui.add_folder("Scenario"):
+        scenario = gui.add_dropdown("scenario", options=SCENARIOS, initial_value="free")
+        start_scenario = gui.add_button("start / restart scenario")
+        scenario_text = gui.add_markdown("free operation")
+    with gui.add_folder("Status"):
+        status = gui.add_markdown("waiting for the machine ...")
+    with gui.add_folder("Plots"):
+        plot_accel = plots.add_uplot(gui, plots.ACCEL)
+        plot_spectrum = plots.add_uplot(gui, plots.SPECTRUM)
+        plot_tracking = plots.add_uplot(gui, plots.TRACKING)
+        plot_flows = plots.add_uplot(gui, plots.FLOWS)
+    return SharedPanels(mode, speed, enable, estop, reset, shaper, sdc, payload, track, exaggeration,
+                        scenario, start_scenario, scenario_text, holder_text, status,
+                        plot_accel, plot_spectrum, plot_tracking, plot_flows)
+
+
+@dataclass
+class ClientPanels:
+    role: object
+    pin: object | None
+    take: object
+    release: object
+    hud: object
+    knobs: dict
+    bases: dict
+    rests: dict
+    travel: float = 0.1
+
+
+def build_client(client, needs_pin: bool) -> ClientPanels:
+    gui = client.gui
+    with gui.add_folder("Access", order=-100):
+        role = gui.add_markdown("you are watching (read-only)")
+        pin = gui.add_text("operator PIN", initial_value="") if needs_pin else None
+        take = gui.add_button("take control", color="blue")
+        release = gui.add_button("release control", color="gray")
+    hud = client.scene.add_frame("/hud", show_axes=False)
+    knobs, bases, rests = {}, {}, {}
+    for name in KNOB_SPOTS:
+        # the disc's axis along the camera's view direction (HUD z)
+        bases[name] = client.scene.add_cylinder(f"/hud/{name}_base", radius=1.0, height=0.01,
+                                                color=(90, 90, 90), opacity=0.5)
+        knobs[name] = client.scene.add_icosphere(f"/hud/{name}_knob", radius=1.0, color=(30, 110, 220))
+        rests[name] = (0.0, 0.0, HUD_DISTANCE_M)
+    cp = ClientPanels(role, pin, take, release, hud, knobs, bases, rests)
+    place_hud(client, cp)
+    return cp
+
+
+def place_hud(client, cp: ClientPanels) -> None:
+    """Put the HUD frame on the camera and the knobs in the lower part of the view."""
+    cam = client.camera
+    cp.hud.wxyz = tuple(cam.wxyz)
+    cp.hud.position = tuple(cam.position)
+    fov = cam.fov if cam.fov > 0 else math.radians(50.0)
+    aspect = cam.image_width / cam.image_height if cam.image_height > 0 else 1.5
+    half_h = HUD_DISTANCE_M * math.tan(fov / 2)
+    half_w = half_h * aspect
+    cp.travel = KNOB_TRAVEL * half_h
+    for name, (fx, fy) in KNOB_SPOTS.items():
+        rest = (fx * half_w, fy * half_h, HUD_DISTANCE_M)
+        cp.rests[name] = rest
+        cp.knobs[name].position = rest
+        cp.knobs[name].scale = KNOB_RADIUS * half_h
+        cp.bases[name].position = (rest[0], rest[1], rest[2] + 0.05)
+        cp.bases[name].scale = (cp.travel + KNOB_RADIUS * half_h, cp.travel + KNOB_RADIUS * half_h, 1.0)
+
+
+def knob_position(rest: tuple[float, float, float], value: tuple[float, float], travel: float
+                  ) -> tuple[float, float, float]:
+    """Knob position in the HUD (OpenCV camera frame: x right, y down) for a deflection."""
+    return (rest[0] + value[0] * travel, rest[1] - value[1] * travel, rest[2])
+
+
+def status_markdown(snap, arbiter_reason: str, kin) -> str:
+    """The status panel text from a runtime snapshot."""
+    st = snap.status
+    if st is None:
+        return "no controller status: " + ("; ".join(snap.faults) or "waiting")
+    j, a = st.joints, st.actuators
+    lines = [
+        f"**{'MOVING ENABLED' if st.enabled else 'stopped'}**: {arbiter_reason}",
+        f"theta1 {math.degrees(j.theta1):7.1f} deg, elevation {math.degrees(j.theta2) + 90:6.1f} deg, "
+        f"l3 {j.l3:6.2f} m, theta5 {math.degrees(j.theta5):6.1f} deg",
+        f"l_AB {a.l_ab:.3f} m, tip x {st.tip.x:.2f} y {st.tip.y:.2f} z {st.tip.z:.2f} m",
+        "omega_n " + ", ".join(f"{k} {v:.2f} rad/s" for k, v in st.omega_n.items())
+        + "; zeta " + ", ".join(f"{k} {v:.3f}" for k, v in st.zeta.items()),
+        f"shaper {st.shaper}, SDC {'on' if st.sdc else 'off'}, payload {st.payload_kg:.0f} kg"
+        + (", X_d clamped at the envelope" if st.clamped else ""),
+    ]
+    if st.estop_latched:
+        lines.append("**E-STOP LATCHED**")
+    for x in st.alarms:
+        lines.append(f"alarm: {x}")
+    for x in st.faults + snap.faults:
+        lines.append(f"fault: {x}")
+    return "  \n".join(lines)

@@ -1,0 +1,119 @@
+"""Live plots: fixed-size ring buffers (pure numpy), the spectrum, and the uPlot handles.
+
+Data arrive per control tick (100 Hz) and per accelerometer sample (200 Hz); plots are rebuilt
+from the buffers at the display rate by assigning ``handle.data`` (full arrays each time, viser's
+fast path, design.md section 6). Time axes show seconds relative to now (-10..0).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+WINDOW_S = 10.0
+DISPLAY_POINTS = 500  # per series per plot: 4 x 500 float64 = 16 KiB a frame
+M3S_TO_LPM = 60000.0
+
+
+class Ring:
+    """Last ``capacity`` samples of ``channels`` values with a time stamp each."""
+
+    def __init__(self, capacity: int, channels: int):
+        self.t = np.full(capacity, np.nan)
+        self.v = np.full((capacity, channels), np.nan)
+        self.n = 0  # samples ever written
+        self.capacity = capacity
+
+    def append(self, t_s: float, values: tuple[float, ...]) -> None:
+        i = self.n % self.capacity
+        self.t[i] = t_s
+        self.v[i] = values
+        self.n += 1
+
+    def clear(self) -> None:
+        self.t[:] = np.nan
+        self.v[:] = np.nan
+        self.n = 0
+
+    def ordered(self) -> tuple[np.ndarray, np.ndarray]:
+        """(t, v) oldest first, only the samples written."""
+        if self.n <= self.capacity:
+            return self.t[: self.n], self.v[: self.n]
+        i = self.n % self.capacity
+        return np.concatenate((self.t[i:], self.t[:i])), np.concatenate((self.v[i:], self.v[:i]))
+
+    def window(self, now_s: float, window_s: float = WINDOW_S, points: int = DISPLAY_POINTS
+               ) -> tuple[np.ndarray, np.ndarray]:
+        """Samples of the last ``window_s``, decimated to at most ``points``; t relative to now."""
+        t, v = self.ordered()
+        keep = t >= now_s - window_s
+        t, v = t[keep], v[keep]
+        step = max(1, math.ceil(len(t) / points))
+        return t[::step] - now_s, v[::step]
+
+
+def spectrum(samples: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """One-sided amplitude spectrum (Hann window, mean removed): (omega rad/s, amplitude).
+
+    ``samples`` is (n,) or (n, k); amplitude is scaled so a sine of amplitude A peaks near A.
+    """
+    x = np.asarray(samples, dtype=float)
+    if x.ndim == 1:
+        x = x[:, None]
+    n = x.shape[0]
+    if n < 8:
+        return np.zeros(0), np.zeros((0, x.shape[1]))
+    w = np.hanning(n)
+    xf = np.fft.rfft((x - x.mean(axis=0)) * w[:, None], axis=0)
+    amp = 2.0 * np.abs(xf) / w.sum()
+    omega = 2 * np.pi * np.fft.rfftfreq(n, 1.0 / rate_hz)
+    return omega, amp
+
+
+def marker(omega: np.ndarray, at: float | None, height: float) -> np.ndarray:
+    """A spike series marking ``at`` (rad/s) on the frequency axis: zero elsewhere."""
+    out = np.zeros(len(omega))
+    if at is None or len(omega) < 2 or not math.isfinite(at):
+        return out
+    i = int(np.argmin(np.abs(omega - at)))
+    out[i] = height
+    return out
+
+
+@dataclass(frozen=True)
+class PlotSpec:
+    title: str
+    labels: tuple[str, ...]
+    colors: tuple[str, ...]
+    x_label: str = "t (s)"
+    y_label: str = ""
+
+
+ACCEL = PlotSpec("tip acceleration (m/s^2)", ("ax", "ay", "az"), ("#d62728", "#2ca02c", "#1f77b4"))
+SPECTRUM = PlotSpec("spectrum of tip acceleration", ("|ay| slew plane", "|az| lift plane",
+                                                     "slew shaper w", "lift shaper w"),
+                    ("#2ca02c", "#1f77b4", "#9467bd", "#ff7f0e"), x_label="omega (rad/s)")
+TRACKING = PlotSpec("tracking error (m)", ("|X_d - tip|", "laser to edge"), ("#d62728", "#8c564b"))
+FLOWS = PlotSpec("flow demand (L/min)", ("lift U", "lift U_s", "slew U", "slew U_s"),
+                 ("#aec7e8", "#1f77b4", "#98df8a", "#2ca02c"))
+
+
+def add_uplot(gui, spec: PlotSpec, height: int = 170):
+    """Create one uPlot chart with empty data; returns the handle."""
+    n = len(spec.labels)
+    data = tuple(np.zeros(2) for _ in range(n + 1))
+    series = ({"label": spec.x_label},) + tuple(
+        {"label": lab, "stroke": col, "width": 1.5, "spanGaps": False}
+        for lab, col in zip(spec.labels, spec.colors))
+    return gui.add_uplot(data=data, series=series, title=spec.title, height=height,
+                         scales={"x": {"time": False}}, legend={"show": True})
+
+
+def as_data(t: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, ...]:
+    """uPlot data tuple (x first)."""
+    if len(t) < 2:
+        return tuple(np.zeros(2) for _ in range(cols.shape[1] + 1))
+    return (np.ascontiguousarray(t, dtype=float),) + tuple(
+        np.ascontiguousarray(cols[:, j], dtype=float) for j in range(cols.shape[1]))

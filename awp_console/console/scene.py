@@ -1,0 +1,170 @@
+"""The 3D twin in viser: handles created once, assigned per frame (style.md 9).
+
+Shared by every browser (``server.scene``). Per frame only the moving parts are assigned: the
+turntable's rotation, the boom's batched box instances, the lift cylinder, the basket, the laser
+dot and (at a lower rate) the tip paths. Geometry comes from :mod:`awp_console.console.geometry`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from awp_console.console import geometry as geo
+
+UNIT_BOX_V = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)], dtype=np.float32)
+UNIT_BOX_F = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
+                       [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]], dtype=np.uint32)
+PATH_POINTS = 400
+
+
+def _wxyz_z(angle: float) -> tuple[float, float, float, float]:
+    return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
+
+
+def _segment(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    """Position, wxyz and length of a unit-x box stretched from a to b."""
+    d = b - a
+    n = float(np.linalg.norm(d))
+    x = d / n
+    ref = np.array([0.0, 0.0, 1.0]) if abs(x[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    y = np.cross(ref, x)
+    y /= np.linalg.norm(y)
+    z = np.cross(x, y)
+    q = geo._quat_from_frames(x[None], y[None], z[None])[0]
+    return 0.5 * (a + b), q, n
+
+
+class TwinScene:
+    def __init__(self, scene, machine, building=None):
+        self.scene, self.m = scene, machine
+        g = machine.geometry
+        self.L01 = g.L_O0O1_m
+        self.base = g.base_height_m
+        self.lengths = tuple(s.length_m for s in machine.plant.boom.sections)  # drawn shape only
+        self.l3_min = g.l3_retracted_m
+        lm = g.lift_mount
+        self.mount = (lm.L_AO1_m, lm.L_BO1_m, math.radians(lm.angle_O0O1A_deg), math.radians(lm.angle_BO1O3_deg))
+        self.building = building
+        self.exaggeration = 1.0
+        self._build_static()
+
+    # -- once ---------------------------------------------------------------------------
+    def _build_static(self) -> None:
+        s, g, z0 = self.scene, self.m.geometry, -self.m.geometry.base_height_m
+        s.set_up_direction("+z")
+        s.add_grid("/ground", width=80.0, height=80.0, cell_size=1.0, section_size=5.0,
+                   position=(4.0, 0.0, z0), plane="xy")
+        ch = g.chassis
+        wheel_r = 0.55
+        body_h = 0.7
+        body_z = z0 + wheel_r + 0.45
+        s.add_box("/chassis/body", dimensions=(ch.length_m, ch.width_m, body_h), color=(200, 200, 200),
+                  position=(-0.4, 0.0, body_z))
+        front_x, rear_x = -0.4 + ch.length_m * 0.32, -0.4 - ch.length_m * 0.32
+        for side in (-1, 1):
+            s.add_cylinder(f"/chassis/front_wheel_{side}", radius=wheel_r, height=0.45, color=(30, 30, 30),
+                           position=(front_x, side * (ch.width_m / 2 - 0.1), z0 + wheel_r), wxyz=(0.7071, 0.7071, 0, 0))
+        self.axle = s.add_box("/chassis/rear_axle", dimensions=(0.25, ch.rear_track_m.min, 0.25),
+                              color=(80, 80, 80), position=(rear_x, 0.0, z0 + wheel_r))
+        self.rear_wheels = [s.add_cylinder(f"/chassis/rear_wheel_{side}", radius=wheel_r, height=0.45,
+                                           color=(30, 30, 30), wxyz=(0.7071, 0.7071, 0, 0),
+                                           position=(rear_x, side * ch.rear_track_m.min / 2, z0 + wheel_r))
+                            for side in (-1, 1)]
+        self._rear_x, self._wheel_z = rear_x, z0 + wheel_r
+        self.set_track(ch.rear_track_m.min)
+        # turntable frame rotates with theta1; children in its own coordinates
+        self.turntable = s.add_frame("/turntable", show_axes=False)
+        tt_z = body_z + body_h / 2
+        s.add_cylinder("/turntable/disc", radius=ch.turntable_radius_m, height=0.35, color=(240, 200, 40),
+                       position=(0.0, 0.0, tt_z + 0.175))
+        s.add_box("/turntable/tower", dimensions=(1.2, 0.9, -tt_z - 0.35), color=(240, 200, 40),
+                  position=(self.L01 * 0.5, 0.0, (tt_z + 0.35) / 2))
+        s.add_box("/turntable/counterweight", dimensions=(1.0, 2.0, 0.9), color=(90, 90, 90),
+                  position=(-1.4, 0.0, tt_z + 0.8))
+        lim = self.m.limits
+        env = geo.envelope_outline(self.L01, (math.radians(lim.joints.theta2_deg.min), math.radians(lim.joints.theta2_deg.max)),
+                                   (lim.joints.l3_m.min, lim.joints.l3_m.max), lim.cartesian.z_min_m,
+                                   lim.cartesian.reach_max_m)
+        s.add_line_segments("/turntable/envelope", points=np.stack([env[:-1], env[1:]], axis=1),
+                            colors=(120, 170, 255), line_width=1.5)
+        pose = geo.boom_pose(self.L01, 0.0, -math.pi / 2, self.l3_min)
+        p, q, sc, col = geo.boom_instances(pose, self.lengths, self.l3_min, np.zeros(3))
+        self.boom = s.add_batched_meshes_simple("/boom", vertices=UNIT_BOX_V, faces=UNIT_BOX_F, batched_wxyzs=q,
+                                                batched_positions=p, batched_scales=sc, batched_colors=col,
+                                                lod="off", flat_shading=True)
+        self.barrel = s.add_box("/lift/barrel", dimensions=(1.0, 0.2, 0.2), color=(60, 60, 60))
+        self.rod = s.add_box("/lift/rod", dimensions=(1.0, 0.11, 0.11), color=(210, 210, 220))
+        self.basket = s.add_frame("/basket", show_axes=False)
+        s.add_box("/basket/floor", dimensions=(0.9, 1.8, 0.1), color=(240, 200, 40), position=(0.55, 0, -1.0))
+        for i, (px, py, dx, dy) in enumerate(((0.55, 0.9, 0.9, 0.05), (0.55, -0.9, 0.9, 0.05),
+                                              (1.0, 0.0, 0.05, 1.8), (0.1, 0.0, 0.05, 1.8))):
+            s.add_box(f"/basket/rail{i}", dimensions=(dx, dy, 0.06), color=(240, 200, 40), position=(px, py, 0.05))
+            s.add_box(f"/basket/post{i}", dimensions=(0.05, 0.05, 1.05), color=(240, 200, 40),
+                      position=(px + (dx / 2 - 0.03 if dx > 0.1 else 0), py + (dy / 2 - 0.03 if dy > 0.1 else 0), -0.48))
+        self.payload = s.add_box("/basket/payload", dimensions=(0.4, 0.4, 0.5), color=(160, 82, 45), position=(0.55, 0.3, -0.7))
+        self.laser_beam = s.add_line_segments("/laser/beam", points=np.zeros((1, 2, 3)), colors=(255, 0, 0),
+                                              line_width=2.0, visible=False)
+        self.laser_dot = s.add_icosphere("/laser/dot", radius=0.15, color=(255, 0, 0), visible=False)
+        self.path_d = s.add_line_segments("/paths/desired", points=np.zeros((1, 2, 3)), colors=(0, 200, 0), line_width=2.0)
+        self.path_a = s.add_line_segments("/paths/actual", points=np.zeros((1, 2, 3)), colors=(230, 90, 20), line_width=2.0)
+        if self.building is not None:
+            self._build_building()
+
+    def _build_building(self) -> None:
+        b, s, z0 = self.building, self.scene, -self.base
+        s.add_box("/building/box", dimensions=(b.x_max - b.x_min, b.y_max - b.y_min, b.height_m),
+                  color=(190, 170, 150), opacity=0.85,
+                  position=((b.x_min + b.x_max) / 2, (b.y_min + b.y_max) / 2, z0 + b.height_m / 2))
+        pts = b.edge_path - np.array([0.02, 0, 0])
+        s.add_line_segments("/building/edge", points=np.stack([pts[:-1], pts[1:]], axis=1), colors=(20, 20, 20), line_width=4.0)
+        s.add_icosphere("/building/start", radius=0.25, color=(0, 200, 0), position=tuple(pts[0]))
+        s.add_icosphere("/building/end", radius=0.25, color=(220, 0, 0), position=tuple(pts[-1]))
+
+    # -- settings -------------------------------------------------------------------------
+    def set_track(self, track_m: float) -> None:
+        rng = self.m.geometry.chassis.rear_track_m
+        track = rng.clamp(track_m)
+        self.axle.dimensions = (0.25, track, 0.25)
+        for side, w in zip((-1, 1), self.rear_wheels):
+            w.position = (self._rear_x, side * track / 2, self._wheel_z)
+
+    # -- per frame ------------------------------------------------------------------------
+    def update(self, joints, tip_deflection: np.ndarray, payload_kg: float, laser: tuple | None) -> None:
+        """Assign the moving parts. ``joints`` is a Joints; deflection in O0, m (not exaggerated)."""
+        t1, t2, l3, t5 = joints.theta1, joints.theta2, joints.l3, joints.theta5
+        pose = geo.boom_pose(self.L01, t1, t2, l3)
+        d = tip_deflection * self.exaggeration
+        p, q, sc, _ = geo.boom_instances(pose, self.lengths, self.l3_min, d)
+        self.turntable.wxyz = _wxyz_z(t1)
+        self.boom.batched_positions = p
+        self.boom.batched_wxyzs = q
+        self.boom.batched_scales = sc
+        a, b = geo.lift_pins(self.L01, t1, t2, *self.mount)
+        lab = float(np.linalg.norm(b - a))
+        closed = self.m.hardware.lift_cylinder.closed_length_m
+        barrel_end = a + (b - a) * min(1.0, closed * 0.95 / lab)
+        for h, (u, v) in ((self.barrel, (a, barrel_end)), (self.rod, (a + (b - a) * 0.3, b))):
+            c, w, n = _segment(u, v)
+            h.position, h.wxyz = tuple(c), tuple(w)
+            h.scale = (n, 1.0, 1.0)
+        tip = pose.tip + d
+        self.basket.position = tuple(tip)
+        self.basket.wxyz = _wxyz_z(t1 + t5)  # level: theta4 = -theta2 keeps the floor horizontal
+        k = max(0.05, payload_kg / self.m.rated_payload_kg)
+        self.payload.scale = (1.0, 1.0, min(2.0, k))
+        self.payload.visible = payload_kg > 0
+        if laser is None:
+            self.laser_dot.visible = self.laser_beam.visible = False
+        else:
+            origin, hit = laser
+            self.laser_dot.position = tuple(hit)
+            self.laser_beam.points = np.array([[origin, hit]])
+            self.laser_dot.visible = self.laser_beam.visible = True
+
+    def update_paths(self, desired: np.ndarray, actual: np.ndarray) -> None:
+        for h, pts in ((self.path_d, desired), (self.path_a, actual)):
+            pts = pts[~np.isnan(pts).any(axis=1)][-PATH_POINTS:]
+            if len(pts) >= 2:
+                h.points = np.stack([pts[:-1], pts[1:]], axis=1)
