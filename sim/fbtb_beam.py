@@ -131,18 +131,24 @@ class Mode:
     zeta: float
 
 
-def modes(beam: Beam, lay: Layout, clamped: bool = True, count: int = 2) -> tuple[Mode, ...]:
-    """Lowest oscillatory modes: base clamped (actuator locked) or free (pinned base)."""
+def modes(beam: Beam, lay: Layout, base: tuple[float, float, float] | None = None,
+          count: int = 2) -> tuple[Mode, ...]:
+    """Lowest oscillatory modes. ``base=None``: base clamped (actuator locked); otherwise the base
+    is held by a servo acting as (stiffness N m/rad, damping N m s/rad, added inertia kg m^2)."""
     M = mass_matrix(beam, lay)
     K, C = stiffness_damping(beam)
-    if clamped:
+    if base is None:
         M, K, C = M[1:, 1:], K[1:, 1:], C[1:, 1:]
+    else:
+        K[0, 0] += base[0]
+        C[0, 0] += base[1]
+        M[0, 0] += base[2]
     n = M.shape[0]
     Minv = np.linalg.inv(M)
     A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ K, -Minv @ C]])
     lam = np.linalg.eigvals(A)
     osc = sorted((x for x in lam if x.imag > 1e-9), key=abs)
-    return tuple(Mode(abs(x) / (2 * math.pi), -x.real / abs(x)) for x in osc[:count])
+    return tuple(Mode(float(abs(x)) / (2 * math.pi), float(-x.real / abs(x))) for x in osc[:count])
 
 
 def discretize(beam: Beam, lay: Layout, dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -1,0 +1,92 @@
+# The PNL Flexible Beam Test Bed as simulated in the thesis "Modeling and Control of a
+# Hydraulically Actuated Flexible Robot Link of Variable Length" (seed 001, chapters 2-4 and the
+# C source of Appendix A). SI units inside; the thesis's inch/psi values and units are kept in
+# the comments (1 in = 0.0254 m, 1 psi = 6894.757 Pa, 1 lbf in = 0.1129848 N m).
+kind: fbtb
+name: fbtb
+description: PNL Flexible Beam Test Bed, 6 rigid sections + 5 torsional springs, hydraulic base actuator
+
+plant:
+  beam:
+    # Sections base -> tip. The code names the parts beam_16.4 / beam_32.8: 16.4 in = 0.41656 m,
+    # 32.8 in = 0.83312 m (the text rounds to 0.42 / 0.83 m); 4.1656 m in all (text: 4.17 m).
+    section_length_m: [0.41656, 0.83312, 0.83312, 0.83312, 0.83312, 0.41656]
+    # Fig. 3a via the code: m = 18.7459 kg (end sections), M = 37.4918 kg (text: 18.8 / 37.6 kg);
+    # 187.459 kg in all (text: 187.7 kg).
+    mass_4m_kg: [18.7459, 37.4918, 37.4918, 37.4918, 37.4918, 18.7459]
+    # Fig. 3b is missing; the code's start values for 2 -> 4 m give it: 2m, 2M, 2M, then three
+    # near-massless sections ("about 0.01 kg": TeleGRIP rejects zero mass). The 2M entries are
+    # trimmed by 0.01 kg each (code: 74.9835) so that both layouts carry the same 187.459 kg.
+    mass_2m_kg: [37.4818, 74.9736, 74.9736, 0.01, 0.01, 0.01]
+    joint_stiffness_Nm_rad: 39500.0     # 39.5 kN m/rad between sections (text, section 2.1)
+    joint_damping_Nms_rad: 90.4         # 90.4 N m/(rad/s)
+    # 70 kg Schilling Titan II + 170 kg platform, one point mass (the code moves four parts:
+    # pallet, azimuth, upperarm, forearm; their masses and frames are not given).
+    platform_mass_kg: 240.0
+    platform_radius_4m_m: 4.1656        # at the beam end
+    platform_radius_2m_m: 2.0           # "placed two meters from the base of the beam" (2.4.2)
+    # code: the centroid moves by 2175 mm * g(s), g = s/5, s/3, s on s < 0.2, < 0.6, <= 1 of the
+    # translation time (jumps at 0.2 and 0.6); linear: g = s.
+    platform_profile: code
+    mass_update_s: 0.1                  # "the cycle time is updated every one-tenth of a second"
+  hydraulics:
+    flow_model: orifice                 # orifice: eq. 9; linear: eq. 10
+    Cv_m3_s_V_Pa05: 1.1999e-8           # code Cv = 0.0608 in^3/(s V psi^0.5) = 5 gpm at 1000 psi, 10 V
+    Kq_m3_s_V: 3.1545e-5                # code Kq = 1.925 in^3/(s V) (= Cv sqrt(1000 psi))
+    Kc_m3_s_Pa: 1.1408e-11              # code Kc = 0.0048 in^3/(s psi)
+    supply_pressure_Pa: 2.0684271e7     # code Ps = 3000 psi ("made up"); text 2.07e7 N/m^2
+    bulk_modulus_Pa: 6.894757e8         # code beta_e = 100000 psi
+    total_volume_m3: 3.12993e-3         # code Vt = 191 in^3
+    displacement_m3_rad: 8.91948e-4     # code Dm = 54.43 in^3/rad (controller's DM 0.0008919444)
+    leakage_m3_s_Pa: 0.0                # code Ctm = 0.0
+    motor_inertia_kg_m2: 0.274779       # code Jm = 2.432 "lbf/(in/s^2)", read as lbf in s^2
+    motor_damping_Nms_rad: 564.924      # code Bm = 5000 lbf in s/rad ("I made this up")
+    # eq. 12's Cd*Dm*mu = 0.05 * 54.43 * 0.1 = 0.272, added to Bm in the code, read as lbf in s/rad
+    motor_extra_damping_Nms_rad: 0.0307488
+    coulomb_coefficient: 0.1            # code Cf: friction torque Dm*Cf*Ps (eqs. 14-20, code)
+    rk4_step_s: 1.0e-5                  # eqs. 13-21: 100 substeps per 1 ms TeleGRIP cycle
+    # The code starts every 1 ms call from PL[0] = 0 (no pressure memory); true carries PL over.
+    pressure_memory: false
+    integrator: fast                    # fast (shown to match) or rk4 (the thesis's 100 substeps)
+    torque_limit_Nm: 1000.0             # section 3.3: saturation
+    torque_deadband_Nm: 8.0             # section 3.3: below 8 N m the torque returned is zero
+  step_s: 0.001                         # TeleGRIP's 1000 Hz cycle; torque held over a cycle
+
+controller:
+  Dm_m3_rad: 8.919444e-4                # code DM
+  supply_pressure_Pa: 2.0684271e7       # code PS
+  # Eq. 5 needs the valve coefficient. The text's 262.58 lacks the rated flow and the code's
+  # CV = 6.936e-11 is 173x (= sqrt(30000)) below the plant's Cv; we use the plant's value, so
+  # the feedforward asks for the flow the planned velocity needs (design.md section 3).
+  Cv_m3_s_V_Pa05: 1.1999e-8
+  feedforward_gain: 1.0                 # code aux1 = 1
+  # eqs. 6-7: code Jbeam = Mbeam l_beam^2 / 3, Mbeam = beam + platform + arm parts (427.459 kg),
+  # l_beam updated to 2, 3 or 4 m as the length changes (section 2.4.2)
+  inertia_mass_kg: 427.459
+  inertia_lengths_m: [2.0, 3.0, 4.0]
+  tunings:
+    # section 2.3; notches at the first two clamped modes of that length (experiment fbtb-modes);
+    # the pole/zero ratio (code aux3) is not given: ours, chosen for the thesis's rise times.
+    4m: {length_m: 4.0, Kp_V_rad: 268.0, Kd_V_s_rad: 3.0, aux_V_m2_N: 2.6e-8,
+         notch_hz: [0.195, 2.94], pole_ratio: 1.0}
+    2m: {length_m: 2.0, Kp_V_rad: 780.0, Kd_V_s_rad: 2.2, aux_V_m2_N: 4.0e-8,
+         notch_hz: [0.654, 9.35], pole_ratio: 1.0}
+  # ours: gains and pole ratio interpolated with length between the two tunings (the code's
+  # commented-out lines), notches from this mode table, inertia from the rigid-body table
+  scheduled:
+    length_m: [2.0, 2.5, 3.0, 3.5, 4.0]
+    notch1_hz: [0.654, 0.467, 0.347, 0.263, 0.195]     # fbtb-modes, servo "scheduled"
+    notch2_hz: [9.21, 5.90, 4.33, 3.48, 2.92]
+    inertia_kg_m2: [1231.0, 1964.0, 2871.0, 3957.0, 5249.0]   # fbtb-modes, rigid J
+
+experiment:
+  start_deg: 20.0                       # section 4.1: from 20 deg to 0 deg
+  target_deg: 0.0
+  duration_s: 30.0
+  # TeleGRIP's planner is not described: we plan a quintic (zero velocity and acceleration at
+  # both ends) joint move of this duration, then the notch filter shapes it.
+  profile: quintic
+  move_time_s: 1.0
+  translation_time_s: 7.0               # Table 1; Table 2 varies it
+  table2_translation_times_s: [7.0, 5.0, 1.0, 0.5, 0.1]
+  band: 0.05                            # 5 % rise and settling band, of the 20 deg move

@@ -1,0 +1,159 @@
+"""The thesis's Flexible Beam Test Bed machine file (``kind: fbtb``) as typed, frozen dataclasses.
+
+``plant`` is the twin's truth (read only by ``sim/fbtb*.py``); ``controller`` holds the tunings and
+the controller's own estimates; ``experiment`` the set-up of the thesis's Tables 1-2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+from awp_console.config.schema import CheckError, bounded
+
+
+@dataclass(frozen=True)
+class Beam:
+    """Six rigid sections joined by five torsional springs/dampers (thesis section 2.1)."""
+
+    section_length_m: tuple[float, ...] = bounded(gt=0, unit="m")
+    mass_4m_kg: tuple[float, ...] = bounded(gt=0, unit="kg")
+    mass_2m_kg: tuple[float, ...] = bounded(gt=0, unit="kg")
+    joint_stiffness_Nm_rad: float = bounded(gt=0)
+    joint_damping_Nms_rad: float = bounded(min=0)
+    platform_mass_kg: float = bounded(min=0, unit="kg")
+    platform_radius_4m_m: float = bounded(gt=0, unit="m")
+    platform_radius_2m_m: float = bounded(gt=0, unit="m")
+    platform_profile: Literal["code", "linear"] = "code"
+    mass_update_s: float = bounded(gt=0, max=1.0, default=0.1, unit="s")
+
+    def _check(self) -> None:
+        n = len(self.section_length_m)
+        if n < 2:
+            raise CheckError("section_length_m", f"expected at least 2 sections, got {n}")
+        for key in ("mass_4m_kg", "mass_2m_kg"):
+            if len(getattr(self, key)) != n:
+                raise CheckError(key, f"expected {n} items (one per section), got {len(getattr(self, key))}")
+        m4, m2 = sum(self.mass_4m_kg), sum(self.mass_2m_kg)
+        if abs(m4 - m2) > 1e-3 * m4:
+            raise CheckError("mass_2m_kg", f"total {m2:.4f} kg differs from mass_4m_kg total {m4:.4f} kg: "
+                                           "mass shifting must conserve the beam's mass")
+        if not self.platform_radius_2m_m < self.platform_radius_4m_m:
+            raise CheckError("platform_radius_2m_m", "must be smaller than platform_radius_4m_m")
+
+
+@dataclass(frozen=True)
+class Hydraulics:
+    """Servo valve + rotary actuator, thesis eqs. 9-22 (constants converted from the code)."""
+
+    flow_model: Literal["orifice", "linear"]
+    Cv_m3_s_V_Pa05: float = bounded(gt=0)
+    Kq_m3_s_V: float = bounded(gt=0)
+    Kc_m3_s_Pa: float = bounded(min=0)
+    supply_pressure_Pa: float = bounded(gt=0)
+    bulk_modulus_Pa: float = bounded(gt=0)
+    total_volume_m3: float = bounded(gt=0)
+    displacement_m3_rad: float = bounded(gt=0)
+    leakage_m3_s_Pa: float = bounded(min=0)
+    motor_inertia_kg_m2: float = bounded(gt=0)
+    motor_damping_Nms_rad: float = bounded(min=0)
+    motor_extra_damping_Nms_rad: float = bounded(min=0)
+    coulomb_coefficient: float = bounded(min=0, max=1)
+    rk4_step_s: float = bounded(gt=0, max=1e-3, unit="s")
+    pressure_memory: bool
+    integrator: Literal["fast", "rk4"]
+    torque_limit_Nm: float = bounded(gt=0)
+    torque_deadband_Nm: float = bounded(min=0)
+
+    def _check(self) -> None:
+        if not self.torque_deadband_Nm < self.torque_limit_Nm:
+            raise CheckError("torque_deadband_Nm", "must be smaller than torque_limit_Nm")
+
+
+@dataclass(frozen=True)
+class FbtbPlant:
+    beam: Beam
+    hydraulics: Hydraulics
+    step_s: float = bounded(gt=0, max=0.01, unit="s")
+
+    def _check(self) -> None:
+        n = self.step_s / self.hydraulics.rk4_step_s
+        if abs(n - round(n)) > 1e-6 or round(n) < 1:
+            raise CheckError("hydraulics.rk4_step_s", f"must divide step_s ({self.step_s} s) evenly")
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """One gain set of eq. 8 and its robust notch filter."""
+
+    length_m: float = bounded(gt=0, unit="m")
+    Kp_V_rad: float = bounded(min=0)
+    Kd_V_s_rad: float = bounded(min=0)
+    aux_V_m2_N: float = bounded(min=0)
+    notch_hz: tuple[float, ...] = bounded(gt=0, increasing=True, unit="Hz")
+    pole_ratio: float = bounded(gt=0, max=20)  # low-pass poles at pole_ratio * notch frequency
+
+
+@dataclass(frozen=True)
+class Scheduled:
+    """Our gain-scheduled variant: notch frequencies and inertia tabulated against length."""
+
+    length_m: tuple[float, ...] = bounded(gt=0, increasing=True, unit="m")
+    notch1_hz: tuple[float, ...] = bounded(gt=0, unit="Hz")
+    notch2_hz: tuple[float, ...] = bounded(gt=0, unit="Hz")
+    inertia_kg_m2: tuple[float, ...] = bounded(gt=0)
+
+    def _check(self) -> None:
+        n = len(self.length_m)
+        if n < 2:
+            raise CheckError("length_m", f"expected at least 2 points, got {n}")
+        for key in ("notch1_hz", "notch2_hz", "inertia_kg_m2"):
+            if len(getattr(self, key)) != n:
+                raise CheckError(key, f"expected {n} items (one per length_m), got {len(getattr(self, key))}")
+
+
+@dataclass(frozen=True)
+class FbtbController:
+    Dm_m3_rad: float = bounded(gt=0)
+    supply_pressure_Pa: float = bounded(gt=0)
+    Cv_m3_s_V_Pa05: float = bounded(gt=0)
+    feedforward_gain: float = bounded(min=0)
+    inertia_mass_kg: float = bounded(gt=0)
+    inertia_lengths_m: tuple[float, ...] = bounded(gt=0, increasing=True)
+    tunings: dict[str, Tuning]
+    scheduled: Scheduled
+
+    def _check(self) -> None:
+        for need in ("2m", "4m"):
+            if need not in self.tunings:
+                raise CheckError("tunings", f"needs a tuning named {need!r}, has {sorted(self.tunings)}")
+        for name, t in self.tunings.items():
+            if len(t.notch_hz) != 2:
+                raise CheckError(f"tunings.{name}.notch_hz", f"expected 2 notches, got {len(t.notch_hz)}")
+
+
+@dataclass(frozen=True)
+class Experiment:
+    start_deg: float
+    target_deg: float
+    duration_s: float = bounded(gt=0, max=600, unit="s")
+    profile: Literal["quintic", "cubic", "step"]
+    move_time_s: float = bounded(min=0, unit="s")
+    translation_time_s: float = bounded(gt=0, unit="s")
+    table2_translation_times_s: tuple[float, ...] = bounded(gt=0, unit="s")
+    band: float = bounded(gt=0, lt=1, default=0.05)
+
+    def _check(self) -> None:
+        if self.start_deg == self.target_deg:
+            raise CheckError("target_deg", "must differ from start_deg")
+
+
+@dataclass(frozen=True)
+class FbtbMachine:
+    kind: Literal["fbtb"]
+    name: str
+    description: str
+    plant: FbtbPlant
+    controller: FbtbController
+    experiment: Experiment
+    source: str = ""  # path of the file it came from (set by the loader)

@@ -1,0 +1,132 @@
+"""The thesis's base-actuator controller (eq. 8) and our gain-scheduled variant.
+
+``x_v = Kp (th_fd - th) + Kd (th_fd' - th') + x_vd + aux (P_d - P_act)`` (eq. 8) with
+- the velocity feedforward ``x_vd = Dm th_fd' / (Cv sqrt(Ps - tau/Dm))`` (eq. 5, scaled by the
+  code's ``aux1`` = 1; ``tau`` is the previous cycle's actuator torque, as in the code);
+- the pressure feedback ``P_d = J th_fd''/Dm``, ``P_act = J th''/Dm`` (eqs. 6-7);
+- ``th_fd`` etc. the planned trajectory through a cascade of two robust notches (one cascade per
+  channel: position, velocity, acceleration, as the code's ``digital_filters``).
+
+Tunings: ``"2m"`` and ``"4m"`` (thesis section 2.3): fixed gains and notches; ``J`` as the code,
+``Mbeam l_beam^2 / 3`` with ``l_beam`` updated to the nearest of 2, 3, 4 m as the length changes
+(it omits most of the platform's inertia: about 43 % of the rigid value at 4 m).
+``"scheduled"`` (ours): Kp, Kd, aux and the pole ratio interpolated linearly with length between
+the two tunings (the code's commented-out lines), notch frequencies and the rigid-body inertia
+from the machine file's tables. The controller is told the beam's length (it is commanded).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from awp_console.config.fbtb import FbtbController as ControllerParams
+from awp_console.config.fbtb import Experiment
+from awp_console.control.notch import NotchCascade
+from awp_console.errors import InputError
+
+TUNINGS = ("2m", "4m", "scheduled")
+
+
+def _interp(x: float, xs: tuple[float, ...], ys: tuple[float, ...]) -> float:
+    if x <= xs[0]:
+        return ys[0]
+    for i in range(1, len(xs)):
+        if x <= xs[i]:
+            f = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
+            return ys[i - 1] + f * (ys[i] - ys[i - 1])
+    return ys[-1]
+
+
+@dataclass(frozen=True)
+class JointMove:
+    """The planned joint move (TeleGRIP's planner is undocumented: quintic, cubic or a step)."""
+
+    start: float
+    end: float
+    duration_s: float
+    profile: str = "quintic"
+
+    @classmethod
+    def from_experiment(cls, e: Experiment) -> "JointMove":
+        return cls(math.radians(e.start_deg), math.radians(e.target_deg), e.move_time_s, e.profile)
+
+    def at(self, t: float) -> tuple[float, float, float]:
+        """(position, velocity, acceleration) at time t from the start of the move."""
+        d, T = self.end - self.start, self.duration_s
+        if self.profile == "step" or T <= 0.0:
+            return (self.end if t >= 0.0 else self.start), 0.0, 0.0
+        if t <= 0.0:
+            return self.start, 0.0, 0.0
+        if t >= T:
+            return self.end, 0.0, 0.0
+        s = t / T
+        if self.profile == "cubic":
+            return (self.start + d * (3 * s * s - 2 * s ** 3), d * (6 * s - 6 * s * s) / T,
+                    d * (6 - 12 * s) / (T * T))
+        return (self.start + d * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5),
+                d * (30 * s * s - 60 * s ** 3 + 30 * s ** 4) / T,
+                d * (60 * s - 180 * s * s + 120 * s ** 3) / (T * T))
+
+
+@dataclass(frozen=True)
+class Gains:
+    Kp: float
+    Kd: float
+    aux: float
+    notch_hz: tuple[float, float]
+    pole_ratio: float
+    inertia: float
+
+
+class FbtbControl:
+    """One controller instance per run: ``step(plan, measured, torque, length_m) -> x_v`` (volts)."""
+
+    def __init__(self, params: ControllerParams, tuning: str, dt: float, theta0: float, length_m: float):
+        if tuning not in TUNINGS:
+            raise InputError(f"fbtb controller: unknown tuning {tuning!r}: expected one of {', '.join(TUNINGS)}")
+        self.p = params
+        self.tuning = tuning
+        self.dt = dt
+        self._length = length_m
+        self.gains = self.gains_at(length_m)
+        g = self.gains
+        self._f = [NotchCascade(g.notch_hz, g.pole_ratio, dt, x0) for x0 in (theta0, 0.0, 0.0)]
+        self.filtered = (theta0, 0.0, 0.0)
+
+    def gains_at(self, length_m: float) -> Gains:
+        p = self.p
+        if self.tuning != "scheduled":
+            t = p.tunings[self.tuning]
+            l_beam = min(p.inertia_lengths_m, key=lambda v: abs(v - length_m))
+            J = p.inertia_mass_kg * l_beam * l_beam / 3.0  # the code's Jbeam
+            return Gains(t.Kp_V_rad, t.Kd_V_s_rad, t.aux_V_m2_N, t.notch_hz, t.pole_ratio, J)
+        t2, t4 = p.tunings["2m"], p.tunings["4m"]
+        f = min(1.0, max(0.0, (length_m - t2.length_m) / (t4.length_m - t2.length_m)))
+
+        def mix(a: float, b: float) -> float:
+            return a + f * (b - a)
+
+        s = p.scheduled
+        notch = (_interp(length_m, s.length_m, s.notch1_hz), _interp(length_m, s.length_m, s.notch2_hz))
+        return Gains(mix(t2.Kp_V_rad, t4.Kp_V_rad), mix(t2.Kd_V_s_rad, t4.Kd_V_s_rad),
+                     mix(t2.aux_V_m2_N, t4.aux_V_m2_N), notch, mix(t2.pole_ratio, t4.pole_ratio),
+                     _interp(length_m, s.length_m, s.inertia_kg_m2))
+
+    def step(self, plan: tuple[float, float, float], measured: tuple[float, float, float],
+             torque_Nm: float, length_m: float) -> float:
+        if abs(length_m - self._length) > 1e-4:
+            self._length = length_m
+            self.gains = self.gains_at(length_m)
+            if self.tuning == "scheduled":
+                for f in self._f:
+                    f.retune(self.gains.notch_hz, self.gains.pole_ratio)
+        g, p = self.gains, self.p
+        fx, fv, fa = (f.step(u) for f, u in zip(self._f, plan))
+        self.filtered = (fx, fv, fa)
+        th, thd, thdd = measured
+        dm = p.Dm_m3_rad
+        head = p.supply_pressure_Pa - torque_Nm / dm
+        xvd = p.feedforward_gain * dm * fv / (p.Cv_m3_s_V_Pa05 * math.sqrt(head if head > 0.0 else 0.0) + 1e-30)  # eq. 5
+        dp = g.inertia * (fa - thdd) / dm  # eqs. 6-7: P_d - P_act
+        return g.Kp * (fx - th) + g.Kd * (fv - thd) + xvd + g.aux * dp  # eq. 8
