@@ -385,18 +385,20 @@ class Kinematics:
         slew rate saturates instead of blowing up; outside it the result is exact. l3 >= the
         retracted length > 0, so the other rows are never singular.
         """
+        return Joints(*self._rates(j, pose_rate))
+
+    def _rates(self, j: Joints, pose_rate: Pose) -> tuple[float, float, float, float]:
         c1, s1 = math.cos(j.theta1), math.sin(j.theta1)
         c2, s2 = math.cos(j.theta2), math.sin(j.theta2)
-        vr = c1 * pose_rate.x + s1 * pose_rate.y
-        vt = -s1 * pose_rate.x + c1 * pose_rate.y
+        xd, yd, zd = pose_rate.x, pose_rate.y, pose_rate.z
+        vr = c1 * xd + s1 * yd
         rho = self.L - j.l3 * s2
         if abs(rho) < _RHO_MIN_M:
             rho = _RHO_MIN_M if rho >= 0.0 else -_RHO_MIN_M
-        t1d = vt / rho
-        return Joints(t1d, (-c2 * vr - s2 * pose_rate.z) / j.l3, -s2 * vr + c2 * pose_rate.z,
-                      pose_rate.phi - t1d)
+        t1d = (c1 * yd - s1 * xd) / rho
+        return t1d, (-c2 * vr - s2 * zd) / j.l3, c2 * zd - s2 * vr, pose_rate.phi - t1d
 
     def actuator_rates(self, j: Joints, pose_rate: Pose) -> Actuators:
         """Actuator velocities [theta1_dot, L_AB_dot, l3_dot, theta5_dot] (eq. 13 feedforward)."""
-        q = self.joint_rates(j, pose_rate)
-        return Actuators(q.theta1, self.dl_ab_dtheta2(j.theta2) * q.theta2, q.l3, q.theta5)
+        t1d, t2d, l3d, t5d = self._rates(j, pose_rate)
+        return Actuators(t1d, self.dl_ab_dtheta2(j.theta2) * t2d, l3d, t5d)
