@@ -1,0 +1,212 @@
+"""Console state without a browser: arbitration, deadman/heartbeat, joystick mapping, geometry, plots."""
+
+import math
+
+import numpy as np
+import pytest
+
+from awp_console.config import load_machine
+from awp_console.console import geometry as geo
+from awp_console.console.arbitration import Access, Arbiter
+from awp_console.console.joystick import Stick, deflection, stick_axes
+from awp_console.console.plots import Ring, marker, spectrum
+from awp_console.console.scenarios import EdgeFollow, VibrationTest, load_building
+from awp_console.control.kinematics import Joints, Kinematics
+from awp_console.errors import InputError
+
+T = 0.5  # deadman timeout of the machine file
+
+
+def held(arb: Arbiter, cid: int, t0: float, t1: float, dt: float = 0.1) -> None:
+    t = t0
+    while t <= t1 + 1e-9:
+        arb.enable_hold(cid, t)
+        t += dt
+
+
+def test_only_one_client_holds_control_and_others_see_who():
+    arb = Arbiter(Access(), T)
+    arb.connect(1, "alice")
+    arb.connect(2, "bob")
+    assert arb.request(1) == (True, "you hold control")
+    ok, msg = arb.request(2)
+    assert not ok and "alice holds control" in msg
+    arb.disconnect(1)  # closing the tab frees control
+    assert arb.holder is None and arb.request(2)[0]
+
+
+def test_remote_host_is_read_only_without_pin_and_needs_the_pin_with_one():
+    arb = Arbiter(Access.for_host("0.0.0.0", None, False), T)
+    arb.connect(1)
+    assert not arb.request(1)[0] and arb.access.read_only
+    arb = Arbiter(Access.for_host("0.0.0.0", "4711", False), T)
+    arb.connect(1)
+    assert arb.request(1, "1234") == (False, "wrong PIN")
+    assert arb.request(1, "4711")[0]
+    mon = Arbiter(Access.for_host("127.0.0.1", "4711", True), T)
+    mon.connect(1)
+    assert not mon.request(1, "4711")[0]
+
+
+def test_enable_needs_holding_and_times_out_without_heartbeat():
+    arb = Arbiter(Access(), T)
+    arb.connect(1)
+    arb.connect(2)
+    arb.request(1)
+    assert not arb.update(0.0, True).enabled
+    held(arb, 2, 0.0, 1.0)  # a watcher's holds count for nothing
+    assert not arb.update(1.0, True).enabled
+    held(arb, 1, 1.0, 2.0)
+    assert arb.update(2.0, True).enabled
+    assert arb.update(2.0 + T - 0.01, False).enabled  # deflected sticks keep running while held
+    st = arb.update(2.0 + T + 0.01, False)  # no hold event for > 0.5 s
+    assert not st.enabled and "heartbeat" in st.reason
+    arb.enable_hold(1, 3.0)  # the stream resumes with the sticks deflected: no restart
+    assert arb.update(3.0, False).reason == "centre the sticks to engage"
+    assert arb.update(3.05, True).enabled
+
+
+def test_releasing_enable_stops_at_once():
+    arb = Arbiter(Access(), T)
+    arb.connect(1)
+    arb.request(1)
+    held(arb, 1, 0.0, 0.3)
+    assert arb.update(0.3, True).enabled
+    arb.enable_release(1, 0.31)
+    assert arb.update(0.32, True).reason == "enable released"
+
+
+def test_trigger_drag_is_an_enable_and_a_heartbeat():
+    arb = Arbiter(Access(), T)
+    arb.connect(1)
+    arb.request(1)
+    arb.stick_event(1, 0.0, trigger=True)
+    assert arb.update(0.1, True).enabled
+    arb.stick_event(1, 0.4, trigger=True)
+    assert arb.update(0.8, False).enabled
+    assert not arb.update(0.95, False).enabled
+
+
+def test_estop_latches_until_the_holder_resets():
+    arb = Arbiter(Access(), T)
+    arb.connect(1)
+    arb.connect(2)
+    arb.request(1)
+    held(arb, 1, 0.0, 0.2)
+    arb.estop(2)  # any browser may stop the machine
+    held(arb, 1, 0.3, 1.0)
+    assert "e-stop latched" in arb.update(1.0, True).reason
+    assert not arb.reset(2)[0]
+    assert arb.reset(1)[0]
+    held(arb, 1, 1.1, 1.2)
+    assert arb.update(1.2, True).enabled
+
+
+def test_stick_spring_return_and_clamp():
+    s = Stick("left")
+    s.drag("start", 7, (0.5, 0.5), 0.0)
+    s.drag("update", 7, (0.5 + 0.04, 0.5 - 0.5), 0.1)  # far up: clamped to the unit disc
+    x, y = s.value
+    assert math.hypot(x, y) == pytest.approx(1.0) and y > 0.99
+    s.drag("update", 8, (0.1, 0.1), 0.2)  # another client's update is ignored
+    assert s.value == (x, y)
+    s.drag("end", 7, (0.0, 0.0), 0.3)
+    assert s.value == (0.0, 0.0) and not s.active
+    with pytest.raises(InputError, match="finite"):
+        deflection((0.5, 0.5), (float("nan"), 0.5))
+
+
+def test_stick_mapping_both_modes():
+    # left stick right and up; right stick up
+    assert stick_axes((1.0, 0.5), (0.0, 1.0), "open_loop") == (-1.0, 0.5, 1.0, -0.0)
+    assert stick_axes((1.0, 0.5), (0.0, 1.0), "cartesian") == (0.5, -1.0, 1.0, -0.0)
+    vx = stick_axes((0.0, 0.55), (0.0, 0.0), "cartesian", deadband=0.1)[0]
+    assert vx == pytest.approx(0.5)
+    with pytest.raises(InputError, match="mode"):
+        stick_axes((0, 0), (0, 0), "joint")
+
+
+@pytest.fixture(scope="module")
+def machine():
+    return load_machine("awp24")
+
+
+def test_drawn_boom_and_cylinder_match_the_kinematics(machine):
+    kin = Kinematics(machine)
+    lm = machine.geometry.lift_mount
+    for t1, t2, l3 in ((0.3, -1.2, 12.0), (-2.0, -0.4, 22.0), (1.0, -1.75, 8.75)):
+        j = Joints(t1, t2, l3, 0.0)
+        p = kin.fk(j)
+        assert np.allclose(geo.boom_pose(machine.geometry.L_O0O1_m, t1, t2, l3).tip, (p.x, p.y, p.z), atol=1e-9)
+        a, b = geo.lift_pins(machine.geometry.L_O0O1_m, t1, t2, lm.L_AO1_m, lm.L_BO1_m,
+                             math.radians(lm.angle_O0O1A_deg), math.radians(lm.angle_BO1O3_deg))
+        assert np.linalg.norm(b - a) == pytest.approx(kin.l_ab(t2), abs=1e-9)
+
+
+def test_sections_nest_and_bend_to_the_given_tip_deflection(machine):
+    lengths = tuple(s.length_m for s in machine.plant.boom.sections)
+    l3_min = machine.geometry.l3_retracted_m
+    for l3 in (l3_min, 15.0, machine.limits.joints.l3_m.max):
+        spans = geo.section_spans(lengths, l3_min, l3)
+        assert spans[-1][1] == pytest.approx(l3)
+        for (a0, b0), (a1, b1) in zip(spans, spans[1:]):
+            assert a1 < b0 < b1  # the inner section slides inside the outer with overlap
+    pose = geo.boom_pose(0.5, 0.0, -math.pi / 2, 20.0)
+    d = np.array([0.0, 0.0, -0.5])
+    pos, q, sc, col = geo.boom_instances(pose, lengths, l3_min, d)
+    assert pos.shape == (18, 3) and sc.shape == (18, 3) and np.allclose(np.linalg.norm(q, axis=1), 1)
+    assert pos[-1][2] < -0.4  # last segment near the tip sags by almost the full deflection
+    assert abs(pos[0][2]) < 0.01  # root barely moves
+
+
+def test_spectrum_finds_the_mode_and_marker_marks_it():
+    rate = 200.0
+    t = np.arange(2000) / rate
+    x = 0.3 * np.sin(9.2 * t)
+    omega, amp = spectrum(x, rate)
+    i = int(np.argmax(amp[:, 0]))
+    assert omega[i] == pytest.approx(9.2, abs=2 * np.pi * rate / 2000)
+    assert amp[i, 0] == pytest.approx(0.3, rel=0.2)
+    m = marker(omega, 9.2, 1.0)
+    assert m.max() == 1.0 and np.count_nonzero(m) == 1
+
+
+def test_ring_window_keeps_the_last_seconds_and_decimates():
+    r = Ring(300, 1)
+    for k in range(1000):
+        r.append(k * 0.01, (float(k),))
+    t, v = r.window(9.99, window_s=2.0, points=50)
+    assert t[0] >= -2.0 and t[-1] <= 0 and len(t) <= 50
+    assert v[-1, 0] >= 990
+
+
+def test_edge_follow_scores_max_rms_time_and_residual():
+    b = load_building()
+    ef = EdgeFollow(b)
+    path = b.edge_path
+    t = 0.0
+    ef.update(t, path[0], 0.0)
+    assert ef.state == "running"
+    for k in range(1, 101):  # move along the first edge 0.05 m off it
+        t += 0.1
+        p = path[0] + (path[1] - path[0]) * k / 100 + np.array([0.0, 0.05, 0.0])
+        ef.update(t, p, 0.0)
+    ef.update(t, path[-1], 0.0)
+    assert ef.state == "settling"
+    while ef.state != "done":
+        t += 0.01
+        ef.update(t, path[-1], 0.2)
+    s = ef.score
+    assert s.max_error_m == pytest.approx(0.05, abs=1e-9) and s.time_s == pytest.approx(10.0)
+    assert s.residual_rms_mps2 == pytest.approx(0.2)
+
+
+def test_vibration_test_script_moves_then_stops_and_records():
+    vt = VibrationTest("zv", move_s=1.0, settle_s=2.0)
+    t, done = 0.0, False
+    while not done:
+        sticks = vt.sticks(t)
+        assert sticks[1] == (1.0 if t < 1.0 else 0.0)
+        done = vt.update(t, 0.1)
+        t += 0.01
+    assert vt.result["rms_mps2"] == pytest.approx(0.1)
