@@ -307,6 +307,21 @@ def test_set_kind_is_bumpless_and_keeps_history():
     assert s.delay_s == pytest.approx(zv(*FIXED)[1][-1])
 
 
+def test_switch_at_rest_takes_effect_at_once():
+    """While the history is one constant (at rest since creation or an e-stop) nothing can jump,
+    so a switch needs no transition: the controller's none -> tvzv at start-up is live at once."""
+    s = AxisShaper("none", RATE, table=CAL.lift, fixed=FIXED)
+    s.set_kind("tvzv")
+    assert s.step(0.0, 15.07) == 0.0
+    assert s.kind == "tvzv" and s.delay_s == zv(*design_for_l3(CAL.lift, 15.07))[1][-1]
+    s.step(1e-4, 15.07)  # moving: the next switch goes through the bumpless transition
+    s.set_kind("zvd")
+    s.step(1e-4, 15.07)
+    assert s.kind == "tvzv" and s.delay_s < zv(*design_for_l3(CAL.lift, 15.07))[1][-1]
+    s.bypass(0.0)  # e-stop: history constant again, the pending switch completes
+    assert s.kind == "zvd" and s.delay_s == zvd(*FIXED)[1][-1]
+
+
 def test_history_sized_once_for_the_longest_delay():
     s = tv()
     longest = max(max_zv_delay(CAL.lift), zvd(*FIXED)[1][-1])

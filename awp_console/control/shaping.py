@@ -203,7 +203,8 @@ class AxisShaper:
       real telescoping speed dT2 changes by ~1e-4 tick per tick, so the limit never bites there;
       it bites on a jump of l3 (a sensor step) and on :meth:`set_kind`.
     - :meth:`set_kind` is bumpless: the old shaper's delays shrink to zero at one tick per tick,
-      then the new one's grow from zero (a constant history makes the growth invisible).
+      then the new one's grow from zero. While the whole history is one constant (since creation
+      or the last :meth:`bypass`) the delay snaps to its design value: nothing can jump.
     - A stop (u -> 0 and stays) is exactly zero at every tick t >= t_stop + delay_s.
     - :meth:`bypass` (e-stop) outputs u unshaped and refills the history with u.
     """
@@ -228,6 +229,7 @@ class AxisShaper:
         self._l3 = _NAN
         self._apply(self._shape(kind))
         self._d = self._D  # history is constant: start at the design delay
+        self._flat: float | None = float(initial)  # the whole history equals this (None: not)
 
     # -- set-up (never in the tick) -------------------------------------------------------------
     def _check_fixed(self, fixed) -> tuple[float, float]:
@@ -310,6 +312,13 @@ class AxisShaper:
         k = self._k + 1
         self._k = k
         buf[k % n] = u
+        flat = self._flat
+        if flat is not None:
+            if u != flat:
+                self._flat = flat = None
+            elif self._pending is not None:  # constant history: switch at once
+                shape, self._pending = self._pending, None
+                self._apply(shape)
         if self._scheduled:
             l3 = float(l3)
             if l3 == l3:  # a NaN l3 holds the previous design
@@ -319,6 +328,8 @@ class AxisShaper:
                 raise InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
         target = 0.0 if self._pending is not None else self._D
         d, dt = self._d, self._dt
+        if flat is not None:  # constant history: any delay reads the same value, snap to it
+            d = target
         d = d + dt if target > d + dt else d - dt if target < d - dt else target
         self._d = d
         if d == 0.0:
@@ -355,6 +366,7 @@ class AxisShaper:
             shape, self._pending = self._pending, None
             self._apply(shape)
         self._d = self._D
+        self._flat = u
         return u
 
     # -- what the console shows -----------------------------------------------------------------
