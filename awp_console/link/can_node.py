@@ -33,7 +33,7 @@ STAT_KEYS = ("rx", "tx", "tx_dropped", "unknown", "malformed", "out_of_range", "
 class CanEndpoint:
     """Bus + codec + receive bookkeeping for one node. ``clock()`` gives the node's time, s."""
 
-    def __init__(self, cfg: dict[str, Any], clock: Callable[[], float], *, codec: CanCodec | None = None,
+    def __init__(self, cfg: dict[str, Any] | None, clock: Callable[[], float], *, codec: CanCodec | None = None,
                  threaded: bool = False, read_only: bool = False,
                  on_message: Callable[[str, dict[str, float], float], None] | None = None,
                  raw_listeners: tuple[Callable[[can.Message], None], ...] = (), name: str = "node"):
@@ -50,11 +50,11 @@ class CanEndpoint:
         self._alive_tx: dict[str, int] = {}
         self._wall0 = time.time()
         self._lock = threading.Lock()
-        self.keeper = BusKeeper(cfg, self.report)
+        self.keeper = BusKeeper(cfg, self.report) if cfg is not None else None  # None: no bus (replay)
         self.threaded = threaded
         self._notifier: can.Notifier | None = None
-        self._generation = self.keeper.generation
-        if threaded:
+        self._generation = 0
+        if threaded and self.keeper is not None:
             self._start_notifier()
 
     # -- reporting ------------------------------------------------------------------------------
@@ -79,7 +79,7 @@ class CanEndpoint:
         """Send one frame; False (counted, reported) if the bus is down or refused it."""
         if self.read_only:
             raise LinkError(f"{self.name} is listen-only: refusing to transmit")
-        bus = self.keeper.bus
+        bus = self.keeper.bus if self.keeper else None
         if bus is None:
             self.stats["tx_dropped"] += 1
             return False
@@ -130,7 +130,7 @@ class CanEndpoint:
         if self.threaded:
             self.check()
             return 0
-        bus = self.keeper.bus
+        bus = self.keeper.bus if self.keeper else None
         if bus is None:
             return 0
         n = 0
@@ -147,7 +147,12 @@ class CanEndpoint:
     # -- faults and the watchdog ----------------------------------------------------------------
     def _bus_failed(self, exc: BaseException) -> None:
         self.stats["bus_errors"] += 1
-        self.keeper.fail(exc)
+        if self.keeper is not None:
+            self.keeper.fail(exc)
+        self.reset_alive()
+
+    def reset_alive(self) -> None:
+        """Forget the receive alive counters (after a reconnect, or a replay restarting)."""
         with self._lock:
             self._alive_rx.clear()
 
@@ -191,10 +196,11 @@ class CanEndpoint:
     @property
     def counts(self) -> dict[str, int]:
         s = dict(self.stats)
-        s["bus_errors"] = max(s["bus_errors"], self.keeper.errors)
-        s["reconnects"] = self.keeper.reconnects
+        if self.keeper is not None:
+            s["reconnects"] = self.keeper.reconnects
         return s
 
     def close(self) -> None:
         self._stop_notifier()
-        self.keeper.close()
+        if self.keeper is not None:
+            self.keeper.close()
