@@ -366,6 +366,16 @@ def test_bad_shaper_setup_is_a_clear_error(kwargs, match):
         AxisShaper(kwargs.pop("kind"), kwargs.pop("rate_hz"), **kwargs)
 
 
+def test_refused_switch_changes_nothing():
+    s = AxisShaper("zv", RATE, fixed=FIXED)
+    with pytest.raises(InputError, match="zeta 0.6"):
+        s.set_kind("ei", fixed=(9.2, 0.6))  # beyond the EI fit
+    assert s.kind == "zv" and s.omega_n == FIXED[0]
+    s.set_kind("zvd")
+    s.step(0.0, 15.0)
+    assert s.amplitudes == pytest.approx(zvd(*FIXED)[0])
+
+
 def test_non_finite_command_is_refused():
     s = tv()
     with pytest.raises(InputError, match="not finite"):

@@ -291,10 +291,15 @@ class AxisShaper:
 
     def set_kind(self, kind: str, *, fixed: tuple[float, float] | None = None) -> None:
         """Switch shaper without a bump; the history is kept. ``fixed`` replaces (omega, zeta)."""
+        old_fixed = self._fixed
         if fixed is not None:
             self._fixed = self._check_fixed(fixed)
-            self._ensure_capacity(self._longest_delay())
-        shape = self._shape(kind)
+        try:
+            shape = self._shape(kind)
+        except InputError:
+            self._fixed = old_fixed  # a refused switch changes nothing
+            raise
+        self._ensure_capacity(self._longest_delay())
         if self._d == 0.0:
             self._pending = None
             self._apply(shape)
