@@ -134,7 +134,7 @@ def test_closed_form_inverse_whole_half_plane(t2, l3, t1):
     """The atan2/hypot form (no limits) inverts the forward map for every forward boom angle."""
     j = Joints(t1, t2, l3, 0.0)
     assume(K.L - l3 * math.sin(t2) > 1e-6)  # tip not on the slew axis
-    got = K._solve(*dataclasses.astuple(K.fk(j)), theta1_near=t1)
+    got = K._solve(*tuple(K.fk(j)), theta1_near=t1)
     close_joints(got, j, tol=1e-9)
 
 
@@ -249,7 +249,7 @@ def test_rates_match_finite_difference_of_ik(q, v):
     h = 1e-5
     p = K.fk(j)
     step = lambda s: Pose(p.x + s * v[0], p.y + s * v[1], p.z + s * v[2], p.phi + s * v[3])  # noqa: E731
-    jp, jm = K._solve(*dataclasses.astuple(step(h)), j.theta1), K._solve(*dataclasses.astuple(step(-h)), j.theta1)
+    jp, jm = K._solve(*tuple(step(h)), j.theta1), K._solve(*tuple(step(-h)), j.theta1)
     rate = Pose(*v)
     got = K.joint_rates(j, rate)
     for f in ("theta1", "theta2", "l3", "theta5"):

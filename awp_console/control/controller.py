@@ -78,9 +78,12 @@ class OperatorCommand:
 NEUTRAL_COMMAND = OperatorCommand()
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(slots=True)
 class ControllerStatus:
-    """What the console and experiments may show about the ECU's state after a tick."""
+    """What the console and experiments may show about the ECU's state after a tick.
+
+    A new instance every tick; treat it as read-only (not frozen: a frozen dataclass of this size
+    costs ~10 us to build, a fifth of the tick budget)."""
 
     t_s: float
     mode: str

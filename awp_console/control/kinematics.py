@@ -19,13 +19,15 @@ Seed typos, and what this module does instead (tested in tests/test_kinematics.p
   the top); a machine whose theta2 limits reach past the vertical is rejected for that reason.
 
 The hot path (``fk``, ``ik``, ``to_actuators``, ``actuator_rates``) uses plain floats and ``math``;
-numpy only builds the 4x4 frames (``fk_dh``, ``fk_frames``).
+numpy only builds the 4x4 frames (``fk_dh``, ``fk_frames``). ``Joints``, ``Actuators`` and ``Pose`` are
+named tuples (immutable, named fields, built about 3x faster than frozen dataclasses: the
+controller tick builds a dozen of them).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -38,8 +40,7 @@ _TOL = 1e-9  # m or rad: limit checks accept values this far outside (round-off 
 _RHO_MIN_M = 0.05
 
 
-@dataclass(frozen=True, slots=True)
-class Joints:
+class Joints(NamedTuple):
     """Joint space of Table I: rad, rad, m, rad."""
 
     theta1: float
@@ -48,8 +49,7 @@ class Joints:
     theta5: float
 
 
-@dataclass(frozen=True, slots=True)
-class Actuators:
+class Actuators(NamedTuple):
     """Actuator space of Table I / eq. 12: slew angle, lift-cylinder length L_AB, l3, yaw angle."""
 
     theta1: float
@@ -58,8 +58,7 @@ class Actuators:
     theta5: float
 
 
-@dataclass(frozen=True, slots=True)
-class Pose:
+class Pose(NamedTuple):
     """Tip (origin of O5) in frame O0 and the basket yaw phi (angle of x5 from x0): m, rad."""
 
     x: float
