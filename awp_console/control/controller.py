@@ -210,11 +210,14 @@ class Controller:
     def step(self, t_s: float, frame: SensorFrame, cmd: OperatorCommand) -> ValveDemands:
         y_a, j_a = self.measured(frame)
         alarms: list[str] = []
-        stale = [name for name, r in frame.readings().items() if t_s - r.t_s > self._stale_after[name]]
-        for name in stale:
-            fault = f"stale sensor {name}"
-            if fault not in self._faults:
-                self._faults.append(fault)
+        sa = self._stale_after
+        if (t_s - frame.theta1_rad.t_s > sa["theta1_rad"] or t_s - frame.l_ab_m.t_s > sa["l_ab_m"]
+                or t_s - frame.tele_stroke_m.t_s > sa["tele_stroke_m"]
+                or t_s - frame.theta5_rad.t_s > sa["theta5_rad"]):
+            for name, r in frame.readings().items():
+                fault = f"stale sensor {name}"
+                if t_s - r.t_s > sa[name] and fault not in self._faults:
+                    self._faults.append(fault)
         load = getattr(frame, "load_kg", None)
         if load is not None and load.value > self.machine.rated_payload_kg:
             alarms.append(f"overload {load.value:.0f} kg > rated {self.machine.rated_payload_kg:.0f} kg")
@@ -287,7 +290,8 @@ class Controller:
             vm = self._v_max
             s = cmd.sticks
             rate = Pose(s[0] * vm[0] * k, s[1] * vm[1] * k, s[2] * vm[2] * k, s[3] * vm[3] * k)
-            rate = self._limit_rate(self._j_d or kin.ik_clamped(x, j_a.theta1)[0], rate)
+            if s[0] or s[1] or s[2] or s[3]:
+                rate = self._limit_rate(self._j_d or kin.ik_clamped(x, j_a.theta1)[0], rate)
             x_new = Pose(x.x + rate.x * dt, x.y + rate.y * dt, x.z + rate.z * dt, x.phi + rate.phi * dt)
         j_d, clamped = kin.ik_clamped(x_new, j_a.theta1)  # Theta_d (eq. 8)
         if clamped:  # hold X_d at the reachable pose: stop at the envelope, never jump
