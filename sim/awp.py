@@ -275,9 +275,9 @@ class AwpPlant:
                 gp, gn = gains[i]
                 x = pos[i] + stroke_increment(y0, y1, dt, gp * cp, gn * cn)
                 lo, hi = stops[i]
-                if x > hi:
+                if x >= hi and y1 > 0.0:
                     x, at_stop[i] = hi, True
-                elif x < lo:
+                elif x <= lo and y1 < 0.0:
                     x, at_stop[i] = lo, True
                 else:
                     at_stop[i] = False

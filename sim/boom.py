@@ -81,6 +81,7 @@ class BeamMatrices:
     x: np.ndarray  # node positions, m
     K: np.ndarray  # free DOFs: (w, slope) per node; the root w is fixed, the root slope free
     M: np.ndarray
+    f_trans: np.ndarray  # inertial load of a unit uniform transverse acceleration (root included)
 
 
 def assemble(layout: Layout, l3: float, k_root: float, tip_mass: float,
@@ -110,23 +111,28 @@ def assemble(layout: Layout, l3: float, k_root: float, tip_mass: float,
         i = 2 * e
         K[i:i + 4, i:i + 4] += ke
         M[i:i + 4, i:i + 4] += me
-    K[1, 1] += k_root
     M[-2, -2] += tip_mass
-    keep = np.arange(1, ndof)  # drop the root displacement (pinned)
-    return BeamMatrices(x, K[np.ix_(keep, keep)], M[np.ix_(keep, keep)])
+    if math.isinf(k_root):
+        keep = np.arange(2, ndof)  # clamped: root displacement and slope fixed
+    else:
+        K[1, 1] += k_root
+        keep = np.arange(1, ndof)  # drop the root displacement (pinned on its spring)
+    t = np.zeros(ndof)
+    t[0::2] = 1.0  # the support moves too: its consistent load couples into the free DOFs
+    return BeamMatrices(x, K[np.ix_(keep, keep)], M[np.ix_(keep, keep)], (M @ t)[keep])
 
 
-def _translation(bm: BeamMatrices) -> np.ndarray:
-    t = np.zeros(bm.K.shape[0])
-    t[1::2] = 1.0  # w DOFs of nodes 1..n (index 0 is the root slope)
-    return t
+def _offset(bm: BeamMatrices) -> int:
+    """1 if the root slope is a DOF (index 0), 0 when clamped."""
+    return bm.K.shape[0] - 2 * (len(bm.x) - 1)
 
 
 def _rotation(bm: BeamMatrices) -> np.ndarray:
+    o = _offset(bm)
     r = np.zeros(bm.K.shape[0])
-    r[0] = 1.0
-    r[1::2] = bm.x[1:]
-    r[2::2] = 1.0
+    r[0] = 1.0  # root slope (or node 1's w when clamped, overwritten below)
+    r[o::2] = bm.x[1:]
+    r[o + 1::2] = 1.0
     return r
 
 
@@ -145,13 +151,14 @@ def first_mode(layout: Layout, l3: float, k_root: float, tip_mass: float, elemen
     w, v = scipy.linalg.eigh(bm.K, bm.M, subset_by_index=[0, 0])
     phi = v[:, 0] / v[-2, 0]
     mstar = phi @ bm.M @ phi
+    root = float(phi[0]) if _offset(bm) else 0.0
     return Mode(float(math.sqrt(w[0])), float(phi @ bm.M @ _rotation(bm) / mstar),
-                float(phi @ bm.M @ _translation(bm) / mstar), float(phi[0]))
+                float(phi @ bm.f_trans / mstar), root)
 
 
 def static_tip(layout: Layout, l3: float, k_root: float, tip_mass: float, accel: float = 1.0,
                elements: int = 24) -> tuple[float, float]:
     """(tip displacement, root rotation) under a uniform transverse acceleration ``accel``."""
     bm = assemble(layout, l3, k_root, tip_mass, elements)
-    u = np.linalg.solve(bm.K, bm.M @ _translation(bm) * accel)
-    return float(u[-2]), float(u[0])
+    u = np.linalg.solve(bm.K, bm.f_trans * accel)
+    return float(u[-2]), float(u[0]) if _offset(bm) else 0.0

@@ -12,6 +12,7 @@ import json
 import sys
 
 BENCHES = [
+    "bench.twin",
     "bench.controller_tick",
     "bench.console",
     "bench.can",

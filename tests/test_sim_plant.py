@@ -1,0 +1,103 @@
+"""Plant physics: valves (bandwidth, saturation, deadband), end stops, sensors, determinism."""
+
+import math
+
+import pytest
+
+from awp_console.config import load_machine
+from awp_console.link.signals import ValveDemands
+from sim.awp import AwpPlant
+from sim.hydraulics import SpoolZoh, stroke_increment
+
+
+@pytest.fixture(scope="module")
+def machine():
+    return load_machine("awp24")
+
+
+def test_spool_gain_at_bandwidth_is_minus_3_db(machine):
+    v = machine.plant.valves
+    dt = 1e-4
+    z = SpoolZoh.build(v.bandwidth_hz, v.damping, dt)
+    w = 2 * math.pi * v.bandwidth_hz
+    y = yv = peak = 0.0
+    for k in range(int(3.0 / dt)):
+        u = math.sin(w * k * dt)
+        y, yv = z.a11 * y + z.a12 * yv + z.b1 * u, z.a21 * y + z.a22 * yv + z.b2 * u
+        if k * dt > 2.0:
+            peak = max(peak, abs(y))
+    assert peak == pytest.approx(1 / math.sqrt(2), rel=0.01)
+
+
+def test_stroke_increment_with_reversal_matches_fine_integration():
+    gp, gn, dt = 2.0, 3.0, 1e-3
+    exact = stroke_increment(0.4, -0.6, dt, gp, gn)
+    n = 100000
+    fine = sum((lambda y: (gp if y > 0 else gn) * y)(0.4 + (-1.0) * (i + 0.5) / n) * dt / n for i in range(n))
+    assert exact == pytest.approx(fine, rel=1e-6)
+
+
+def _run(plant, d, seconds):
+    plant.set_demands(d)
+    plant.step(seconds)
+
+
+def test_saturation_and_deadband(machine):
+    v = machine.hardware.valves
+    p = AwpPlant(machine)
+    th0 = p.joints().theta1
+    _run(p, ValveDemands(slew_m3s=3 * v.slew.max_flow_m3s), 2.0)
+    assert p.truth().valve_flows_m3s[0] == pytest.approx(v.slew.max_flow_m3s, rel=1e-6)
+    p2 = AwpPlant(machine)
+    _run(p2, ValveDemands(slew_m3s=0.5 * machine.plant.valves.deadband_frac * v.slew.max_flow_m3s), 2.0)
+    assert p2.joints().theta1 == th0
+
+
+def test_end_stop_tele_no_blow_up(machine):
+    v = machine.hardware.valves
+    p = AwpPlant(machine)
+    _run(p, ValveDemands(tele_m3s=v.tele.max_flow_m3s), 60.0)
+    t = p.truth()
+    assert t.joints.l3 == pytest.approx(machine.limits.joints.l3_m.max)
+    assert t.at_stop[2] and t.valve_flows_m3s[2] == 0.0
+    assert t.pressures_Pa[2][0] == machine.plant.valves.supply_pressure_Pa
+    assert all(math.isfinite(c) for c in t.tip)
+
+
+def test_sensor_rates_quantization_latency(machine):
+    p = AwpPlant(machine)
+    p.set_demands(ValveDemands(lift_m3s=machine.hardware.valves.lift.max_flow_m3s))
+    p.sensor_frame()
+    p.step(1.0)
+    f = p.sensor_frame()
+    s = machine.sensors
+    assert len(f.accel) == pytest.approx(s.tip_accelerometer.rate_hz, abs=2)
+    q = s.lift_laser.quantization
+    assert abs(f.l_ab_m.value / q - round(f.l_ab_m.value / q)) < 1e-6
+    qa = s.tip_accelerometer.quantization
+    assert all(abs(a.az_mps2 / qa - round(a.az_mps2 / qa)) < 1e-6 for a in f.accel)
+    assert f.t_s - f.l_ab_m.t_s >= s.lift_laser.latency_s - 1e-9
+    assert f.t_s - f.l_ab_m.t_s < s.lift_laser.latency_s + 1 / s.lift_laser.rate_hz + 1e-9
+
+
+def test_deterministic_for_a_seed(machine):
+    def frames(seed):
+        p = AwpPlant(machine, seed=seed)
+        out = []
+        p.set_demands(ValveDemands(0.5e-4, 3e-4, 2e-4, 1e-5))
+        for _ in range(50):
+            p.step(0.01)
+            out.append(p.sensor_frame())
+        return out
+
+    assert frames(3) == frames(3)
+    assert frames(3) != frames(4)
+
+
+def test_static_sag_grows_with_length_and_payload(machine):
+    from sim.awp import PlantJoints
+
+    h = math.radians(-90)
+    sag = lambda l3, kg: AwpPlant(machine, initial=PlantJoints(0, h, l3, 0), payload_kg=kg).truth().static_deflection_lift_m
+    assert sag(22.65, 227) < sag(15.7, 227) < sag(8.75, 227) < 0
+    assert sag(22.65, 272) < sag(22.65, 0)
