@@ -9,7 +9,7 @@ Every :class:`AwpError` (and argument error) ends as one clear line on stderr an
 from __future__ import annotations
 
 import argparse
-import importlib
+from awp_console.registry import import_if_present
 import sys
 
 from awp_console.errors import AwpError
@@ -35,13 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="awp-console", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     for name in COMMANDS:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as e:
-            if e.name == name:  # not written yet
-                continue
-            raise
-        module.add_parser(sub)
+        module = import_if_present(name)
+        if module is not None:
+            module.add_parser(sub)
     return parser
 
 

@@ -7,7 +7,7 @@ Each module in :data:`BENCHES` exposes ``run() -> dict[str, float]``; the comman
 from __future__ import annotations
 
 import argparse
-import importlib
+from awp_console.registry import import_if_present
 import json
 import sys
 
@@ -34,12 +34,9 @@ def run(args: argparse.Namespace) -> int:
         short = name.split(".", 1)[1]
         if args.only and short not in args.only:
             continue
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as e:
-            if e.name == name:
-                continue
-            raise
+        module = import_if_present(name)
+        if module is None:
+            continue
         if not args.json:
             print(f"# {short} ...", file=sys.stderr, flush=True)
         results.update(module.run())

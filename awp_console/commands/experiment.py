@@ -7,7 +7,7 @@ readable table, or JSON with ``--json``. Registered here by name, imported lazil
 from __future__ import annotations
 
 import argparse
-import importlib
+from awp_console.registry import import_if_present
 
 # experiment name -> module (add new experiments here)
 EXPERIMENTS = {
@@ -26,12 +26,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("experiment", help="run a reproduction of the seeds' experiments")
     exp_sub = p.add_subparsers(dest="experiment", required=True, parser_class=type(p))
     for name, module_name in EXPERIMENTS.items():
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as e:
-            if e.name == module_name:
-                continue
-            raise
+        module = import_if_present(module_name)
+        if module is None:
+            continue
         ep = exp_sub.add_parser(name, help=(module.__doc__ or "").strip().splitlines()[0] if module.__doc__ else None)
         module.add_arguments(ep, name) if _takes_name(module.add_arguments) else module.add_arguments(ep)
         ep.set_defaults(func=lambda args, m=module, n=name: m.run(args, n) if _takes_name(m.run) else m.run(args))
