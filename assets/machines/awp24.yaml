@@ -101,13 +101,13 @@ controller:
     root_stiffness_Nm_rad: 3.0e7
   payload_kg: 227.0
   shaper:                          # eq. 14 calibration; `experiment calibrate` rewrites it
-    lift:
+    lift:                        # modeling estimate: the twin's modes, boom horizontal, 227 kg
       l3_m:        [8.75,   15.07,  22.65]
-      omega_rad_s: [15.5,   9.4,    5.4]
+      omega_rad_s: [16.15, 9.67, 5.52]
       zeta:        [0.0369, 0.0266, 0.0209]
-    slew:
+    slew:                        # modeling estimate: the twin's modes, boom horizontal, 227 kg
       l3_m:        [8.75,   15.07,  22.65]
-      omega_rad_s: [12.0,   7.3,    4.2]
+      omega_rad_s: [16.14, 9.67, 5.52]
       zeta:        [0.0369, 0.0266, 0.0209]
   fixed_zv: {omega_rad_s: 9.2, zeta: 0.026}   # the paper's conventional ZV (half extension)
   safety: {deadman_timeout_s: 0.5, stop_ramp_s: 0.5, stale_cycles: 3}
