@@ -68,24 +68,28 @@ controller:
     # section 2.3; notches at the first two clamped modes of that length (experiment fbtb-modes);
     # the pole/zero ratio (code aux3) is not given: ours, chosen for the thesis's rise times.
     4m: {length_m: 4.0, Kp_V_rad: 268.0, Kd_V_s_rad: 3.0, aux_V_m2_N: 2.6e-8,
-         notch_hz: [0.195, 2.94], pole_ratio: 1.0}
+         notch_hz: [0.195, 2.94], pole_ratio: 0.85}
     2m: {length_m: 2.0, Kp_V_rad: 780.0, Kd_V_s_rad: 2.2, aux_V_m2_N: 4.0e-8,
-         notch_hz: [0.654, 9.35], pole_ratio: 1.0}
-  # ours: gains and pole ratio interpolated with length between the two tunings (the code's
-  # commented-out lines), notches from this mode table, inertia from the rigid-body table
+         notch_hz: [0.654, 9.35], pole_ratio: 0.075}
+  # ours: Kp, Kd, aux interpolated with length between the two tunings (the code's commented-out
+  # lines); notches, low-pass pole and inertia from these tables. The inertia is the code's
+  # Mbeam L^2/3 at the actual length: the rigid-body J (1231..5249 kg m^2) makes the delayed
+  # acceleration feedback of eq. 7 unstable at 4 m (virtual inertia 6.5 kg m^2 > base section's).
   scheduled:
     length_m: [2.0, 2.5, 3.0, 3.5, 4.0]
     notch1_hz: [0.654, 0.467, 0.347, 0.263, 0.195]     # fbtb-modes, servo "scheduled"
     notch2_hz: [9.21, 5.90, 4.33, 3.48, 2.92]
-    inertia_kg_m2: [1231.0, 1964.0, 2871.0, 3957.0, 5249.0]   # fbtb-modes, rigid J
+    inertia_kg_m2: [569.9, 890.5, 1282.4, 1745.5, 2279.8]   # 427.459 kg * L^2 / 3
+    pole_hz: [0.166, 0.166, 0.166, 0.166, 0.166]
 
 experiment:
   start_deg: 20.0                       # section 4.1: from 20 deg to 0 deg
   target_deg: 0.0
   duration_s: 30.0
-  # TeleGRIP's planner is not described: we plan a quintic (zero velocity and acceleration at
-  # both ends) joint move of this duration, then the notch filter shapes it.
-  profile: quintic
+  # TeleGRIP's planner is not described: the user commands a step (section 2.2), so we take the
+  # planned trajectory as that step (quintic or cubic of move_time_s are options); the notch
+  # cascade's low-pass poles then set how fast the move goes.
+  profile: step
   move_time_s: 1.0
   translation_time_s: 7.0               # Table 1; Table 2 varies it
   table2_translation_times_s: [7.0, 5.0, 1.0, 0.5, 0.1]

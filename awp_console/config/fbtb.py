@@ -102,12 +102,13 @@ class Scheduled:
     notch1_hz: tuple[float, ...] = bounded(gt=0, unit="Hz")
     notch2_hz: tuple[float, ...] = bounded(gt=0, unit="Hz")
     inertia_kg_m2: tuple[float, ...] = bounded(gt=0)
+    pole_hz: tuple[float, ...] = bounded(gt=0, unit="Hz")  # low-pass pair of the first notch
 
     def _check(self) -> None:
         n = len(self.length_m)
         if n < 2:
             raise CheckError("length_m", f"expected at least 2 points, got {n}")
-        for key in ("notch1_hz", "notch2_hz", "inertia_kg_m2"):
+        for key in ("notch1_hz", "notch2_hz", "inertia_kg_m2", "pole_hz"):
             if len(getattr(self, key)) != n:
                 raise CheckError(key, f"expected {n} items (one per length_m), got {len(getattr(self, key))}")
 

@@ -10,9 +10,9 @@
 Tunings: ``"2m"`` and ``"4m"`` (thesis section 2.3): fixed gains and notches; ``J`` as the code,
 ``Mbeam l_beam^2 / 3`` with ``l_beam`` updated to the nearest of 2, 3, 4 m as the length changes
 (it omits most of the platform's inertia: about 43 % of the rigid value at 4 m).
-``"scheduled"`` (ours): Kp, Kd, aux and the pole ratio interpolated linearly with length between
-the two tunings (the code's commented-out lines), notch frequencies and the rigid-body inertia
-from the machine file's tables. The controller is told the beam's length (it is commanded).
+``"scheduled"`` (ours): Kp, Kd and aux interpolated linearly with length between the two tunings
+(the code's commented-out lines); notch frequencies, the first notch's low-pass pole and the
+inertia (the code's formula at the actual length) from the machine file's tables. The controller is told the beam's length (it is commanded).
 """
 
 from __future__ import annotations
@@ -109,8 +109,9 @@ class FbtbControl:
 
         s = p.scheduled
         notch = (_interp(length_m, s.length_m, s.notch1_hz), _interp(length_m, s.length_m, s.notch2_hz))
+        ratio = _interp(length_m, s.length_m, s.pole_hz) / notch[0]
         return Gains(mix(t2.Kp_V_rad, t4.Kp_V_rad), mix(t2.Kd_V_s_rad, t4.Kd_V_s_rad),
-                     mix(t2.aux_V_m2_N, t4.aux_V_m2_N), notch, mix(t2.pole_ratio, t4.pole_ratio),
+                     mix(t2.aux_V_m2_N, t4.aux_V_m2_N), notch, ratio,
                      _interp(length_m, s.length_m, s.inertia_kg_m2))
 
     def step(self, plan: tuple[float, float, float], measured: tuple[float, float, float],

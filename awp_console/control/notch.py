@@ -30,16 +30,22 @@ def notch_coefficients(f_hz: float, pole_ratio: float, dt: float) -> tuple[float
     b1 = g * 2.0 * (wz * wz - k * k) / a0
     a1 = 2.0 * (k + wp) * (wp - k) / a0
     a2 = (wp - k) ** 2 / a0
-    return b0, b1, b0, a1, a2
+    dc = (1.0 + a1 + a2) / (2.0 * b0 + b1)  # = 1 up to rounding; makes the DC gain exactly 1
+    return b0 * dc, b1 * dc, b0 * dc, a1, a2
 
 
 class NotchCascade:
-    """Cascade of robust notches, one state per section (transposed direct form II), floats only."""
+    """Cascade of robust notches in direct form I (past inputs and outputs as state), floats only.
+
+    Direct form I, because the gain-scheduled controller retunes the filter while it runs: its
+    state is the signal itself, so new coefficients keep a steady signal steady (unit DC gain),
+    where the states of a transposed form would jump.
+    """
 
     def __init__(self, freqs_hz: tuple[float, ...], pole_ratio: float, dt: float, x0: float = 0.0):
         self.dt = dt
         self._coef = [notch_coefficients(f, pole_ratio, dt) for f in freqs_hz]
-        self._s = [[0.0, 0.0] for _ in freqs_hz]
+        self._s = [[0.0, 0.0, 0.0, 0.0] for _ in freqs_hz]  # x[n-1], x[n-2], y[n-1], y[n-2]
         self.reset(x0)
 
     def retune(self, freqs_hz: tuple[float, ...], pole_ratio: float) -> None:
@@ -50,15 +56,16 @@ class NotchCascade:
 
     def reset(self, x0: float) -> None:
         """Steady state at a constant input x0 (output x0)."""
-        for (b0, b1, b2, a1, a2), s in zip(self._coef, self._s):
-            s[1] = (b2 - a2) * x0
-            s[0] = (b1 - a1) * x0 + s[1]
+        for s in self._s:
+            s[:] = [x0, x0, x0, x0]
 
     def step(self, x: float) -> float:
         for (b0, b1, b2, a1, a2), s in zip(self._coef, self._s):
-            y = b0 * x + s[0]
-            s[0] = b1 * x - a1 * y + s[1]
-            s[1] = b2 * x - a2 * y
+            y = b0 * x + b1 * s[0] + b2 * s[1] - a1 * s[2] - a2 * s[3]
+            s[1] = s[0]
+            s[0] = x
+            s[3] = s[2]
+            s[2] = y
             x = y
         return x
 

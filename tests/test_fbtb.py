@@ -1,0 +1,145 @@
+"""The Flexible Beam Test Bed twin: hydraulics (eqs. 9-22), mass shifting, beam modes, plant, CLI."""
+
+import dataclasses as dc
+import json
+import math
+
+import pytest
+
+from awp_console.cli import main
+from awp_console.config import load_machine
+from awp_console.errors import ConfigError, InputError
+from sim import fbtb_beam
+from sim.fbtb import FbtbPlant
+from sim.fbtb_hydraulics import Actuator, fast_cycle, load_flow, output_torque, rk4_cycle
+
+M = load_machine("fbtb")
+H = M.plant.hydraulics
+B = M.plant.beam
+
+
+def test_si_conversion_of_the_thesis_constants():
+    assert H.displacement_m3_rad == pytest.approx(54.43 * 0.0254 ** 3, rel=1e-5)  # 54.43 in^3/rad
+    assert H.Cv_m3_s_V_Pa05 == pytest.approx(0.0608 * 0.0254 ** 3 / math.sqrt(6894.757), rel=1e-4)
+    # 5 gpm (3.1545e-4 m^3/s) at 10 V and 1000 psi, the ST10-5 rating (thesis section 3.1)
+    assert load_flow(H, 10.0, H.supply_pressure_Pa - 6.894757e6) == pytest.approx(3.1545e-4, rel=2e-3)
+    assert H.motor_inertia_kg_m2 == pytest.approx(2.432 * 0.1129848, rel=1e-5)  # lbf in s^2
+    assert H.supply_pressure_Pa == pytest.approx(3000 * 6894.757, rel=1e-6)
+
+
+def test_hand_computed_cycle_from_rest():
+    # xv = 1 V at rest, PL[0] = 0: dP/dt ~ c (Cv sqrt(Ps) - Dm (h/2) a) with a = -Dm Cf Ps / Jm
+    # nearly constant over 1 ms (P stays < 0.2 % of Ps), so P(1 ms) ~ 1e-3 * dP/dt(0).
+    c = 4 * H.bulk_modulus_Pa / H.total_volume_m3
+    a = -H.displacement_m3_rad * H.coulomb_coefficient * H.supply_pressure_Pa / H.motor_inertia_kg_m2
+    rate0 = c * (H.Cv_m3_s_V_Pa05 * math.sqrt(H.supply_pressure_Pa) - H.displacement_m3_rad * 0.5 * H.rk4_step_s * a)
+    p = rk4_cycle(H, 0.0, 0.0, 1.0, 1e-3)
+    assert p == pytest.approx(1e-3 * rate0, rel=2e-2)
+    assert output_torque(H, p) == pytest.approx(65.8, abs=0.5)  # N m
+
+
+@pytest.mark.parametrize("xv,w,p0", [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (10.0, 0.05, 0.0), (-5.0, -0.1, 0.0),
+                                     (50.0, 0.2, 0.0), (0.3, 0.01, 3e5), (-0.2, 0.0, -2e5), (3.0, -0.15, 1e6)])
+def test_fast_integrator_matches_the_thesis_rk4_within_1_percent(xv, w, p0):
+    ref = rk4_cycle(H, p0, w, xv, 1e-3)
+    fast = fast_cycle(H, p0, w, xv, 1e-3)
+    assert abs(fast - ref) <= 0.01 * abs(ref)
+    assert abs(fast - ref) <= 1e-3 * abs(ref)  # in fact much closer
+
+
+def test_linearized_flow_option_eq10():
+    lin = dc.replace(H, flow_model="linear")
+    assert load_flow(lin, 2.0, 1e6) == pytest.approx(H.Kq_m3_s_V * 2.0 - H.Kc_m3_s_Pa * 1e6)
+    assert load_flow(H, 1.0, 2 * H.supply_pressure_Pa) == 0.0  # orifice: no flow once PL >= Ps
+    assert rk4_cycle(lin, 0.0, 0.0, 1.0, 1e-3) < rk4_cycle(H, 0.0, 0.0, 1.0, 1e-3)  # Kq < Cv sqrt(Ps)
+
+
+def test_saturation_and_deadband():
+    dm = H.displacement_m3_rad
+    assert output_torque(H, 7.9 / dm) == 0.0
+    assert output_torque(H, -7.9 / dm) == 0.0
+    assert output_torque(H, 8.5 / dm) == pytest.approx(8.5)
+    assert output_torque(H, 5000 / dm) == 1000.0
+    assert output_torque(H, -5000 / dm) == -1000.0
+    act = Actuator(H, 1e-3)
+    assert act.cycle(200.0, 0.0) == 1000.0
+    assert act.cycle(-200.0, 0.0) == -1000.0
+    # at rest the code's stage velocities alone give ~23 N m (see sim/fbtb_hydraulics.py); a
+    # valve command that leaves ~4 N m falls in the deadband
+    assert act.cycle(0.0, 0.0) == pytest.approx(23.2, abs=0.3)
+    assert act.cycle(-0.45, 0.0) == 0.0
+
+
+def test_pressure_memory_option_carries_the_pressure():
+    act = Actuator(dc.replace(H, pressure_memory=True), 1e-3)
+    first = act.cycle(1.0, 0.0)
+    second = act.cycle(1.0, 0.0)
+    assert second > 1.9 * first
+    reset = Actuator(H, 1e-3)
+    assert reset.cycle(1.0, 0.0) == pytest.approx(reset.cycle(1.0, 0.0))
+
+
+def test_mass_shifting_conserves_mass_and_follows_the_code_windows():
+    total = sum(B.mass_4m_kg)
+    for i in range(101):
+        assert sum(fbtb_beam.section_masses(B, i / 100)) == pytest.approx(total, abs=1e-9)
+    assert fbtb_beam.section_masses(B, 0.0) == pytest.approx(B.mass_2m_kg)
+    assert fbtb_beam.section_masses(B, 1.0) == pytest.approx(B.mass_4m_kg, abs=1e-3)
+    m = fbtb_beam.section_masses(B, 0.2)  # code: section 1 done at 1.4 s of 7 s, section 4 half full
+    assert m[0] == pytest.approx(B.mass_4m_kg[0], abs=1e-3)
+    assert m[3] == pytest.approx(0.5 * B.mass_4m_kg[3], abs=0.02)
+    assert m[1] == pytest.approx(B.mass_2m_kg[1], abs=0.02)  # section 2 starts emptying here
+    # the platform centroid as the code moves it: 2175 mm * (s/5, s/3, s) with jumps
+    assert fbtb_beam.platform_fraction("code", 0.1) == pytest.approx(0.02)
+    assert fbtb_beam.platform_fraction("code", 0.5) == pytest.approx(0.5 / 3)
+    assert fbtb_beam.platform_fraction("code", 0.8) == pytest.approx(0.8)
+    assert fbtb_beam.platform_fraction("linear", 0.5) == 0.5
+
+
+def test_modes_of_the_4m_and_2m_beams():
+    m4 = fbtb_beam.modes(B, fbtb_beam.layout(B, 1.0))
+    m2 = fbtb_beam.modes(B, fbtb_beam.layout(B, 0.0))
+    assert m4[0].freq_hz == pytest.approx(0.35, abs=0.02)  # design.md 4.2: about 0.35 Hz clamped
+    assert m2[0].freq_hz > 2.5 * m4[0].freq_hz
+    assert m4[1].freq_hz > 5 * m4[0].freq_hz
+
+
+def test_plant_explicit_steps_stay_stable_in_the_2m_layout_and_mass_shifting_keeps_stepping():
+    p = FbtbPlant(M, 2.0, 0.0)
+    for _ in range(2000):
+        p.step(5.0)
+    s = p.state
+    assert all(math.isfinite(v) for v in s.section_angles_rad)
+    assert s.theta_dot_rad_s > 0
+    p.translate(4.0, 0.5)
+    for _ in range(1000):
+        p.step(0.0)
+    s = p.state
+    assert s.length_m == pytest.approx(4.0)
+    assert s.platform_radius_m == pytest.approx(B.platform_radius_4m_m)
+    assert math.hypot(*s.tip_xy_m) == pytest.approx(B.platform_radius_4m_m, rel=1e-2)
+    with pytest.raises(InputError, match="outside the 2..4 m"):
+        p.translate(5.0, 1.0)
+
+
+def test_bad_machine_file_names_the_key(tmp_path):
+    text = (M.source and open(M.source).read()).replace("mass_2m_kg: [37.4818", "mass_2m_kg: [47.4818")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text)
+    with pytest.raises(ConfigError, match=r"plant\.beam\.mass_2m_kg: total .* conserve"):
+        load_machine(bad)
+
+
+def test_modes_experiment_json(capsys):
+    assert main(["experiment", "fbtb-modes", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["rows"]
+    by_len = {r["length_m"]: r for r in rows}
+    assert by_len[4.0]["clamped_hz"][0] == pytest.approx(0.35, abs=0.02)
+    # the tunings' notches sit at the modes of the beam held by that tuning's servo
+    assert by_len[4.0]["servo_4m_hz"][0] == pytest.approx(M.controller.tunings["4m"].notch_hz[0], rel=0.02)
+    assert by_len[2.0]["servo_2m_hz"][0] == pytest.approx(M.controller.tunings["2m"].notch_hz[0], rel=0.02)
+
+
+def test_experiment_refuses_an_awp_machine(capsys):
+    assert main(["experiment", "fbtb-modes", "--machine", "awp24"]) == 1
+    assert "not a flexible beam test bed" in capsys.readouterr().err
