@@ -76,8 +76,8 @@ plant:
     # 5.2e7, which gives 9.2 rad/s at half extension, boom horizontal, rated load (design.md 4.1).
     lift_structure_Nm_rad: 1.21e8
     # Slew: ring, pinion and turntable; with the slew motor's trapped oil (8.5e7 N m/rad at the
-    # turntable) the lateral mode lands on the same 9.2 rad/s at half extension, boom horizontal.
-    slew_structure_Nm_rad: 1.35e8
+    # turntable) the lateral mode lands at 9.0 rad/s at half extension, boom horizontal (lift: 9.2).
+    slew_structure_Nm_rad: 1.10e8
     oil_bulk_modulus_Pa: 1.4e9
     lift_line_volume_m3: 2.0e-3    # hose + valve volume on each cylinder side
     slew_motor_volume_m3: 3.0e-5   # per motor side: valve block flanged on the motor
@@ -107,7 +107,7 @@ controller:
       zeta:        [0.0369, 0.0266, 0.0209]
     slew:                        # modeling estimate: the twin's modes, boom horizontal, 227 kg
       l3_m:        [8.75,   15.07,  22.65]
-      omega_rad_s: [16.14, 9.67, 5.52]
+      omega_rad_s: [15.76, 9.49, 5.45]
       zeta:        [0.0369, 0.0266, 0.0209]
   fixed_zv: {omega_rad_s: 9.2, zeta: 0.026}   # the paper's conventional ZV (half extension)
   safety: {deadman_timeout_s: 0.5, stop_ramp_s: 0.5, stale_cycles: 3}
