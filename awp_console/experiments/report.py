@@ -1,0 +1,155 @@
+"""Output shared by the section IV experiments: a text table, --json, a markdown report with PNGs.
+
+Each experiment builds a list of case dicts (its JSON "cases"), picks the columns to show, and
+hands them with its figures to :func:`finish`, which prints the table (or the JSON with
+``--json``) and writes ``report.md`` plus the PNGs into the results folder:
+``--out DIR``, else ``results/<experiment>-<YYYYmmdd-HHMMSS>/`` (the only wall-clock read: a
+folder name). ``--no-report`` skips the folder (tests, quick looks).
+
+Plots use matplotlib's Agg backend (no display needed), imported only when a report is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from awp_console.errors import InputError
+
+
+@dataclass(frozen=True)
+class Column:
+    """One table column: the case key, its header, and a format for numbers."""
+
+    key: str
+    header: str
+    fmt: str = ".3f"
+
+    def cell(self, case: dict) -> str:
+        v = case.get(self.key)
+        if v is None:
+            return "-"
+        if isinstance(v, bool):
+            return "yes" if v else "no"
+        if isinstance(v, float):
+            return "nan" if math.isnan(v) else format(v, self.fmt)
+        return str(v)
+
+
+@dataclass
+class Figure:
+    """A plot for the report: ``draw(fig)`` fills a matplotlib figure; saved as ``name``.png."""
+
+    name: str
+    caption: str
+    draw: Callable[[Any], None]
+    size: tuple[float, float] = (9.0, 5.0)
+
+
+@dataclass
+class Report:
+    """What an experiment hands to :func:`finish`."""
+
+    experiment: str
+    title: str
+    cases: list[dict]
+    columns: Sequence[Column]
+    summary: dict = field(default_factory=dict)  # extra JSON keys (targets met, settings, fits)
+    notes: list[str] = field(default_factory=list)  # markdown paragraphs under the table
+    figures: list[Figure] = field(default_factory=list)
+    extra_tables: list[tuple[str, list[dict], Sequence[Column]]] = field(default_factory=list)
+
+
+def add_output_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--json", action="store_true", help="print the result as JSON instead of a table")
+    p.add_argument("--out", metavar="DIR", help="results folder (default results/<experiment>-<timestamp>/)")
+    p.add_argument("--no-report", action="store_true", help="do not write the markdown report and plots")
+
+
+def text_table(cases: list[dict], columns: Sequence[Column]) -> str:
+    rows = [[c.header for c in columns]] + [[c.cell(k) for c in columns] for k in cases]
+    widths = [max(len(r[i]) for r in rows) for i in range(len(columns))]
+    lines = ["  ".join(cell.rjust(w) for cell, w in zip(r, widths)) for r in rows]
+    lines.insert(1, "  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
+def markdown_table(cases: list[dict], columns: Sequence[Column]) -> str:
+    head = "| " + " | ".join(c.header for c in columns) + " |"
+    rule = "|" + "|".join("---:" for _ in columns) + "|"
+    body = ["| " + " | ".join(c.cell(k) for c in columns) + " |" for k in cases]
+    return "\n".join([head, rule, *body])
+
+
+def results_dir(out: str | None, experiment: str) -> Path:
+    path = Path(out) if out else Path("results") / f"{experiment}-{time.strftime('%Y%m%d-%H%M%S')}"
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise InputError(f"--out {path}: cannot create the results folder ({e.strerror})") from None
+    return path
+
+
+def write_report(rep: Report, folder: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    md = [f"# {rep.title}", "", markdown_table(rep.cases, rep.columns), ""]
+    for title, cases, cols in rep.extra_tables:
+        md += [f"## {title}", "", markdown_table(cases, cols), ""]
+    md += [n + "\n" for n in rep.notes]
+    for f in rep.figures:
+        fig = plt.figure(figsize=f.size)
+        try:
+            f.draw(fig)
+            fig.tight_layout()
+            fig.savefig(folder / f"{f.name}.png", dpi=90)
+        finally:
+            plt.close(fig)
+        md += [f"## {f.caption}", "", f"![{f.caption}]({f.name}.png)", ""]
+    (folder / "report.md").write_text("\n".join(md))
+    (folder / "result.json").write_text(json.dumps(_payload(rep), indent=2))
+    return folder / "report.md"
+
+
+def _payload(rep: Report) -> dict:
+    return {"experiment": rep.experiment, **rep.summary, "cases": rep.cases}
+
+
+def finish(args: argparse.Namespace, rep: Report) -> int:
+    """Print the table or JSON; write the report unless ``--no-report``. Returns the exit code."""
+    folder = None
+    if not getattr(args, "no_report", False):
+        folder = results_dir(getattr(args, "out", None), rep.experiment)
+        write_report(rep, folder)
+    if getattr(args, "json", False):
+        payload = _payload(rep)
+        if folder is not None:
+            payload["report"] = str(folder / "report.md")
+        print(json.dumps(payload, indent=2))
+    else:
+        print(rep.title)
+        print(text_table(rep.cases, rep.columns))
+        for title, cases, cols in rep.extra_tables:
+            print(f"\n{title}")
+            print(text_table(cases, cols))
+        for key, value in rep.summary.items():
+            if isinstance(value, (bool, int, float, str)):
+                print(f"{key}: {value}")
+        if folder is not None:
+            print(f"report: {folder / 'report.md'}")
+    return 0
+
+
+def positive(name: str, v: float) -> float:
+    """Argument check: a finite number > 0, else an InputError naming the option."""
+    if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+        raise InputError(f"{name} {v!r} must be a number > 0")
+    return float(v)

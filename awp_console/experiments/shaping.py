@@ -1,0 +1,415 @@
+"""Input shaping on the twin (paper section IV, Fig. 7): an abrupt full-speed move and a stop.
+
+At each boom length (default l3 = 9.5, 15, 19 m, boom about horizontal) the operator pushes one
+stick (lift or slew, open loop) fully for ``--move-s`` and lets it go; the controller's ramp
+(``safety.stop_ramp_s``) and the shaper under test stop the axis. Shapers: none, the paper's fixed
+ZV (``controller.fixed_zv``), the time-varying ZV on the controller's calibration table (tvzv),
+ZVD and EI. ``--extend`` adds the case where the telescope extends at full speed during the move
+(tvzv's delay must follow l3 without a glitch in the shaped flow).
+
+Metrics, from the twin's true tip (noise free): the vibration acceleration is the second
+derivative of the tip deflection (true tip minus the rigid boom's tip) in the lift and slew
+planes, so the rigid deceleration of the stop itself is not counted as vibration.
+- residual RMS and peak over the ``--window-s`` (5 s) after the stop, counted from the moment
+  the shaped flow demand is zero (the commanded motion has ended: residual vibration in the
+  Singer-Seering sense); ``stop_rms`` is the RMS over the 5 s from the stop command itself, which
+  also holds the boom's forced response to its own deceleration (no shaper can remove that);
+- settle: from the stop command until the envelope sqrt(a^2 + (a'/omega)^2), summed over both
+  planes, stays below 0.05 m/s^2 (simulated up to ``--max-settle-s``);
+- stop delay: stop command until the shaped flow demand U_s of the axis is zero; shaper delay:
+  from the unshaped U reaching zero to U_s reaching zero (the shaper's own share).
+Also reported: the RMS of the real accelerometer (with its noise) over the same window.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+from awp_console.errors import InputError
+from awp_console.experiments.report import Column, Figure, Report, add_output_arguments, finish, positive
+
+SHAPERS = ("none", "fixed_zv", "tvzv", "zvd", "ei")
+AXIS_INDEX = {"slew": 0, "lift": 1}
+SETTLE_MPS2 = 0.05  # issue 5: envelope threshold
+DEFAULT_L3 = (9.5, 15.0, 19.0)
+REST_S = 0.5  # at rest before the move
+
+
+@dataclass(frozen=True)
+class Move:
+    """One scripted stick move and stop (open loop, full stick on one axis)."""
+
+    axis: str  # "lift" | "slew"
+    l3_m: float
+    elevation_rad: float  # boom elevation at the start (theta2 + 90 deg)
+    move_s: float
+    payload_kg: float
+    shaper: str  # one of SHAPERS ("fixed_zv" = the controller's "zv" kind)
+    extend: bool = False  # telescope out at full speed during the move
+    after_s: float = 5.0  # recorded after the stop command at least
+    max_settle_s: float = 30.0  # keep simulating until settled, at most this long after the stop
+
+
+@dataclass
+class Record:
+    """Per-tick traces of a move (lists of floats), plus the raw accelerometer samples."""
+
+    t: list = field(default_factory=list)
+    u: list = field(default_factory=list)  # unshaped demand U of the axis, m^3/s
+    u_s: list = field(default_factory=list)  # shaped demand U_s of the axis
+    delay: list = field(default_factory=list)  # shaper's last-impulse delay, s
+    l3: list = field(default_factory=list)  # true l3
+    q_lift: list = field(default_factory=list)  # true tip deflection, lift plane, m
+    q_slew: list = field(default_factory=list)
+    w_lift: list = field(default_factory=list)  # true modal frequencies, rad/s
+    w_slew: list = field(default_factory=list)
+    z_lift: list = field(default_factory=list)
+    z_slew: list = field(default_factory=list)
+    accel: list = field(default_factory=list)  # (t, ax, ay, az) accelerometer samples (sensor)
+    t_stop: float = math.nan  # stop command (stick released)
+
+
+def twin_loop(machine, joints, payload_kg: float, controller_payload_kg: float | None = None):
+    """A fresh twin at rest at ``joints`` with ``payload_kg`` in the basket, and its control loop.
+    The controller keeps its own payload estimate unless ``controller_payload_kg`` is given."""
+    from awp_console.control.controller import Controller
+    from awp_console.link.twin import TwinLink
+    from awp_console.runtime import MachineLoop
+
+    link = TwinLink(machine, initial=joints, payload_kg=payload_kg)
+    ctrl = Controller(machine, shaper="none")
+    if controller_payload_kg is not None:
+        ctrl.set_payload(controller_payload_kg)
+    return MachineLoop(machine, link, ctrl)
+
+
+def start_joints(machine, l3: float, elevation_rad: float):
+    from awp_console.control.kinematics import Joints
+
+    lim = machine.limits.joints.l3_m
+    if not lim.min <= l3 <= lim.max:
+        raise InputError(f"--l3 {l3:g} m outside the telescope's range {lim.min:g} .. {lim.max:g} m")
+    return Joints(0.0, elevation_rad - 0.5 * math.pi, l3, 0.0)
+
+
+def run_move(machine, mv: Move) -> Record:
+    """Script the move on a fresh twin and record it."""
+    from awp_console.control.controller import OperatorCommand
+
+    if mv.axis not in AXIS_INDEX:
+        raise InputError(f"--axis {mv.axis!r} is not one of {', '.join(AXIS_INDEX)}")
+    if mv.shaper not in SHAPERS:
+        raise InputError(f"shaper {mv.shaper!r} is not one of {', '.join(SHAPERS)}")
+    loop = twin_loop(machine, start_joints(machine, mv.l3_m, mv.elevation_rad), mv.payload_kg)
+    loop.controller.set_shaper("zv" if mv.shaper == "fixed_zv" else mv.shaper)
+    ax = AXIS_INDEX[mv.axis]
+    sticks = [0.0, 0.0, 1.0 if mv.extend else 0.0, 0.0]
+    sticks[ax] = 1.0
+    go = OperatorCommand(mode="open_loop", sticks=tuple(sticks), enable=True)
+    stop = OperatorCommand(mode="open_loop", enable=True)
+    rec = Record()
+    # at rest with enable held first, as an operator would: the shaper sees a flat history
+    # (AxisShaper snaps its delay to the design value only on a tick with an unchanged command)
+    loop.run(REST_S, stop)
+    loop.add_listener(lambda s: _log(rec, s, ax, mv.axis))
+    loop.run(mv.move_s, go)
+    rec.t_stop = loop.link.time_s
+    loop.run(mv.after_s, stop)
+    while loop.link.time_s - rec.t_stop < mv.max_settle_s and not _settled_at_end(rec):
+        loop.run(2.0)
+    return rec
+
+
+def _log(rec: Record, s, ax: int, axis: str) -> None:
+    st, tr = s.status, s.truth
+    rec.t.append(s.t_s)
+    rec.u.append(st.u[ax])
+    rec.u_s.append(st.u_s[ax])
+    rec.delay.append(st.delay_s[axis])
+    rec.l3.append(tr.joints.l3)
+    rec.q_lift.append(tr.deflection_lift_m)
+    rec.q_slew.append(tr.deflection_slew_m)
+    rec.w_lift.append(tr.omega_lift)
+    rec.w_slew.append(tr.omega_slew)
+    rec.z_lift.append(tr.zeta_lift)
+    rec.z_slew.append(tr.zeta_slew)
+    for a in s.frame.accel:
+        rec.accel.append((a.t_s, a.ax_mps2, a.ay_mps2, a.az_mps2))
+
+
+def vibration(rec: Record):
+    """(t, a_lift, a_slew, envelope) of the tip vibration, numpy arrays on the tick grid."""
+    import numpy as np
+
+    t = np.asarray(rec.t)
+    dt = t[1] - t[0]
+    out = []
+    env2 = np.zeros_like(t)
+    for q, w in ((rec.q_lift, rec.w_lift), (rec.q_slew, rec.w_slew)):
+        q = np.asarray(q)
+        a = np.zeros_like(q)
+        a[1:-1] = (q[2:] - 2 * q[1:-1] + q[:-2]) / (dt * dt)  # central second difference
+        a[-1] = a[-2]
+        da = np.gradient(a, dt)
+        env2 += a * a + (da / np.asarray(w)) ** 2
+        out.append(a)
+    return t, out[0], out[1], np.sqrt(env2)
+
+
+def _settled_at_end(rec: Record, hold_s: float = 1.0) -> bool:
+    import numpy as np
+
+    if len(rec.t) < 10:
+        return False
+    t, _, _, env = vibration(rec)
+    tail = t >= t[-1] - hold_s
+    return bool(np.all(env[tail][1:-1] < SETTLE_MPS2))
+
+
+@dataclass(frozen=True)
+class MoveMetrics:
+    residual_rms_mps2: float
+    residual_peak_mps2: float
+    stop_rms_mps2: float  # the same over the window_s after the stop command (incl. the stop itself)
+    settle_s: float | None  # None: not settled within max_settle_s
+    stop_delay_s: float
+    shaper_delay_s: float
+    sensor_rms_mps2: float  # accelerometer (with noise, gravity removed) over the window
+    max_du_s_jump: float  # largest tick-to-tick change of U_s, in units of the ramp's step
+    delay_jump_s: float  # largest tick-to-tick change of the shaper delay
+    omega_true: float  # the twin's mode of the axis's plane at the stop
+    zeta_true: float
+
+
+def metrics(rec: Record, mv: Move, window_s: float, ramp_step_m3s: float) -> MoveMetrics:
+    import numpy as np
+
+    t, a_l, a_s, env = vibration(rec)
+    ts = rec.t_stop
+    u, us = np.asarray(rec.u), np.asarray(rec.u_s)
+    after = t >= ts
+    tol = 1e-9 * max(np.max(np.abs(u)), 1e-12)
+    zero_s = _first(t, after & (np.abs(us) <= tol))
+    zero_u = _first(t, after & (np.abs(u) <= tol))
+    a2 = a_l * a_l + a_s * a_s
+    win = (t >= zero_s) & (t <= zero_s + window_s)  # residual: after the commanded motion ended
+    stop_win = (t >= ts) & (t <= ts + window_s)
+    above = np.nonzero((env >= SETTLE_MPS2) & after)[0]
+    if len(above) == 0:
+        settle = 0.0
+    elif above[-1] >= len(t) - 3:
+        settle = None
+    else:
+        settle = float(t[above[-1] + 1] - ts)
+    acc = np.asarray(rec.accel)
+    sw = (acc[:, 0] >= zero_s) & (acc[:, 0] <= zero_s + window_s)
+    sensor_rms = float(np.sqrt(np.mean(np.sum(acc[sw, 1:] ** 2, axis=1)))) if sw.any() else math.nan
+    i_stop = int(np.searchsorted(t, ts))
+    plane_w, plane_z = (rec.w_lift, rec.z_lift) if mv.axis == "lift" else (rec.w_slew, rec.z_slew)
+    return MoveMetrics(
+        residual_rms_mps2=float(np.sqrt(np.mean(a2[win]))),
+        residual_peak_mps2=float(np.sqrt(np.max(a2[win]))),
+        stop_rms_mps2=float(np.sqrt(np.mean(a2[stop_win]))),
+        settle_s=settle,
+        stop_delay_s=zero_s - ts,
+        shaper_delay_s=zero_s - zero_u,
+        sensor_rms_mps2=sensor_rms,
+        max_du_s_jump=float(np.max(np.abs(np.diff(us)))) / ramp_step_m3s,
+        delay_jump_s=float(np.max(np.abs(np.diff(rec.delay)))),
+        omega_true=float(plane_w[i_stop]), zeta_true=float(plane_z[i_stop]))
+
+
+def _first(t, mask) -> float:
+    import numpy as np
+
+    idx = np.nonzero(mask)[0]
+    return float(t[idx[0]]) if len(idx) else math.nan
+
+
+# -- the experiment ----------------------------------------------------------------------------
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--machine", default="awp24", help="machine name or YAML path (default awp24)")
+    p.add_argument("--l3", type=float, nargs="+", default=list(DEFAULT_L3), metavar="M",
+                   help="boom lengths, m (default 9.5 15 19)")
+    p.add_argument("--payload-kg", type=float, nargs="+", default=None, metavar="KG",
+                   help="basket loads, kg (default: the controller's assumed payload)")
+    p.add_argument("--axis", choices=("lift", "slew", "both"), default="lift", help="stick moved (default lift)")
+    p.add_argument("--shapers", nargs="+", default=list(SHAPERS), choices=SHAPERS, metavar="KIND",
+                   help="shapers to compare (default: all of " + ", ".join(SHAPERS) + ")")
+    p.add_argument("--extend", action="store_true",
+                   help="add the cases where the telescope extends at full speed during the move")
+    p.add_argument("--move-s", type=float, default=3.0, help="full-stick time before the stop, s (default 3)")
+    p.add_argument("--window-s", type=float, default=5.0, help="residual window after the stop, s (default 5)")
+    p.add_argument("--max-settle-s", type=float, default=30.0, help="longest simulated settling, s (default 30)")
+    p.add_argument("--elevation-deg", type=float, default=None,
+                   help="boom elevation at the start, deg (default: -2.5 for lift so it passes horizontal, 0 for slew)")
+    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: CPU count)")
+    add_output_arguments(p)
+
+
+def plan(args, machine) -> list[Move]:
+    for name in ("move_s", "window_s", "max_settle_s"):
+        positive("--" + name.replace("_", "-"), getattr(args, name))
+    payloads = args.payload_kg if args.payload_kg is not None else [machine.controller.payload_kg]
+    for kg in payloads:
+        if not 0.0 <= kg <= 1.2 * machine.rated_payload_kg:
+            raise InputError(f"--payload-kg {kg:g} outside 0 .. {1.2 * machine.rated_payload_kg:g} kg")
+    axes = ("lift", "slew") if args.axis == "both" else (args.axis,)
+    moves = []
+    for axis in axes:
+        el = math.radians(args.elevation_deg if args.elevation_deg is not None else (-2.5 if axis == "lift" else 0.0))
+        for kg in payloads:
+            for extend in ((False, True) if args.extend else (False,)):
+                for l3 in args.l3:
+                    start_joints(machine, l3, el)  # check before any run
+                    for sh in args.shapers:
+                        moves.append(Move(axis, l3, el, args.move_s, kg, sh, extend,
+                                          after_s=max(args.window_s, 1.0), max_settle_s=args.max_settle_s))
+    return moves
+
+
+def _one(job):
+    machine, mv, window_s = job
+    rec = run_move(machine, mv)
+    c = machine.controller
+    ramp_step = machine.hardware.valves.lift.max_flow_m3s if mv.axis == "lift" else machine.hardware.valves.slew.max_flow_m3s
+    ramp_step *= 1.0 / (c.rate_hz * c.safety.stop_ramp_s)
+    return rec, metrics(rec, mv, window_s, ramp_step)
+
+
+def run_all(machine, moves: list[Move], window_s: float, jobs: int | None = None):
+    """(Record, MoveMetrics) per move, in order; ``jobs`` > 1 runs them in worker processes."""
+    import os
+
+    jobs = jobs or os.cpu_count() or 1
+    work = [(machine, mv, window_s) for mv in moves]
+    if jobs <= 1 or len(work) <= 1:
+        return [_one(w) for w in work]
+    import multiprocessing
+
+    from sim.modal_table import modal_table
+
+    modal_table(machine)  # built once here; forked workers inherit the cache
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("fork" if "fork" in methods else None)
+    with ProcessPoolExecutor(max_workers=min(jobs, len(work)), mp_context=ctx) as ex:
+        return list(ex.map(_one, work))
+
+
+def case_dict(mv: Move, m: MoveMetrics, rec: Record) -> dict:
+    return {"l3_m": mv.l3_m, "axis": mv.axis, "shaper": mv.shaper, "payload_kg": mv.payload_kg,
+            "extend": mv.extend, "l3_at_stop_m": rec.l3[_index(rec)],
+            "residual_rms_mps2": m.residual_rms_mps2, "residual_peak_mps2": m.residual_peak_mps2,
+            "stop_rms_mps2": m.stop_rms_mps2, "settle_s": m.settle_s, "stop_delay_s": m.stop_delay_s, "shaper_delay_s": m.shaper_delay_s,
+            "sensor_rms_mps2": m.sensor_rms_mps2, "max_du_s_jump": m.max_du_s_jump,
+            "delay_jump_s": m.delay_jump_s, "omega_true_rad_s": m.omega_true, "zeta_true": m.zeta_true}
+
+
+def _index(rec: Record) -> int:
+    import bisect
+
+    return min(bisect.bisect_left(rec.t, rec.t_stop), len(rec.t) - 1)
+
+
+def add_reductions(cases: list[dict]) -> None:
+    """``rms_cut_pct`` of each case against the unshaped case of the same condition."""
+    base = {_cond(c): c["residual_rms_mps2"] for c in cases if c["shaper"] == "none"}
+    for c in cases:
+        b = base.get(_cond(c))
+        c["rms_cut_pct"] = None if b is None or b == 0 else 100.0 * (1.0 - c["residual_rms_mps2"] / b)
+
+
+def _cond(c: dict) -> tuple:
+    return (c["axis"], c["l3_m"], c["payload_kg"], c["extend"])
+
+
+def check_targets(cases: list[dict], machine) -> dict:
+    """The issue's claims, each True/False with the numbers behind it."""
+    tv = [c for c in cases if c["shaper"] == "tvzv" and c["rms_cut_pct"] is not None]
+    out: dict = {}
+    if tv:
+        worst = min(tv, key=lambda c: c["rms_cut_pct"])
+        out["tvzv_min_rms_cut_pct"] = worst["rms_cut_pct"]
+        out["tvzv_cuts_80pct_everywhere"] = worst["rms_cut_pct"] >= 80.0
+    fz = {(_cond(c)): c for c in cases if c["shaper"] == "fixed_zv"}
+    zvd = {(_cond(c)): c for c in cases if c["shaper"] == "zvd"}
+    ratios = []
+    for key, c in fz.items():
+        if key in zvd and zvd[key]["shaper_delay_s"] > 0:
+            ratios.append(c["shaper_delay_s"] / zvd[key]["shaper_delay_s"])
+    if ratios:
+        out["fixed_zv_delay_over_zvd"] = max(ratios, key=lambda r: abs(r - 0.5))
+    f = machine.controller.fixed_zv
+    out["fixed_zv_half_period_s"] = math.pi / (f.omega_rad_s * math.sqrt(1 - f.zeta ** 2))
+    return out
+
+
+COLUMNS = [Column("axis", "axis"), Column("l3_m", "l3 m", ".2f"), Column("payload_kg", "load kg", ".0f"),
+           Column("extend", "ext"), Column("shaper", "shaper"), Column("residual_rms_mps2", "rms m/s2", ".4f"),
+           Column("residual_peak_mps2", "peak m/s2", ".4f"), Column("rms_cut_pct", "cut %", ".1f"),
+           Column("stop_rms_mps2", "rms@stop", ".4f"),
+           Column("settle_s", "settle s", ".2f"), Column("stop_delay_s", "stop s", ".3f"),
+           Column("shaper_delay_s", "shaper s", ".3f"), Column("sensor_rms_mps2", "sensor rms", ".4f"),
+           Column("max_du_s_jump", "dU_s max", ".2f")]
+
+
+def run(args: argparse.Namespace) -> int:
+    from awp_console.config import load_machine
+
+    machine = load_machine(args.machine)
+    moves = plan(args, machine)
+    results = run_all(machine, moves, args.window_s, args.jobs)
+    cases = [case_dict(mv, m, rec) for mv, (rec, m) in zip(moves, results)]
+    add_reductions(cases)
+    summary = check_targets(cases, machine)
+    rep = Report("shaping", "Input shaping on the twin (paper Fig. 7): residual vibration after a full-speed stop",
+                 cases, COLUMNS, summary=summary, notes=_notes(args),
+                 figures=[_figure(moves, results, cond) for cond in _conditions(moves)])
+    return finish(args, rep)
+
+
+def _notes(args) -> list[str]:
+    return [f"Each run: full stick for {args.move_s:g} s, then the stick released (enable held). "
+            "Vibration = second derivative of the twin's true tip deflection (lift and slew planes); "
+            f"rms/peak over the {args.window_s:g} s after the shaped flow reached zero (rms@stop: over the "
+            f"{args.window_s:g} s after the stop command, incl. the deceleration); settle = envelope below "
+            f"{SETTLE_MPS2} m/s^2 for good; stop = stop command to zero shaped flow; shaper = extra "
+            "delay after the unshaped ramp reached zero; sensor rms = the accelerometer with its noise; "
+            "dU_s max = largest tick-to-tick step of the shaped flow in units of the ramp's step."]
+
+
+def _conditions(moves: list[Move]) -> list[tuple]:
+    seen = []
+    for mv in moves:
+        key = (mv.axis, mv.l3_m, mv.payload_kg, mv.extend)
+        if key not in seen:
+            seen.append(key)
+    return seen
+
+
+def _figure(moves, results, cond) -> Figure:
+    axis, l3, kg, extend = cond
+    runs = [(mv, rec) for mv, (rec, _) in zip(moves, results) if (mv.axis, mv.l3_m, mv.payload_kg, mv.extend) == cond]
+
+    def draw(fig):
+        import numpy as np
+
+        top, bottom = fig.subplots(2, 1, sharex=True, gridspec_kw={"height_ratios": [2, 1]})
+        for mv, rec in runs:
+            t, a_l, a_s, _ = vibration(rec)
+            a = a_l if axis == "lift" else a_s
+            top.plot(t - rec.t_stop, a, lw=0.9, label=mv.shaper)
+            bottom.plot(t - rec.t_stop, np.asarray(rec.u_s) * 6e4, lw=0.9, label=mv.shaper)
+        top.axhspan(-SETTLE_MPS2, SETTLE_MPS2, color="0.85", zorder=0)
+        top.set_ylabel(f"tip vibration, {axis} plane (m/s$^2$)")
+        bottom.set_ylabel("shaped flow U$_s$ (L/min)")
+        bottom.set_xlabel("time after the stop command (s)")
+        top.set_xlim(-mv.move_s, 8.0)
+        top.legend(ncol=5, fontsize=8)
+        top.set_title(f"{axis}, l3 = {l3:g} m{' extending' if extend else ''}, load {kg:g} kg")
+
+    name = f"{axis}_l3_{l3:g}_load_{kg:g}{'_extend' if extend else ''}".replace(".", "p")
+    return Figure(name, f"Tip vibration: {axis}, l3 = {l3:g} m, {kg:g} kg{', extending' if extend else ''}", draw)
