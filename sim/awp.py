@@ -393,7 +393,7 @@ class AwpPlant:
         self.valve_latest = tuple(vl)
 
     def _extra_fields(self, now: float) -> dict:
-        return {"load_kg": self.s_load.poll(now)} if "load_kg" in SensorFrame.__dataclass_fields__ else {}
+        return {"load_kg": self.s_load.poll(now)}
 
     def joints(self) -> PlantJoints:
         return PlantJoints(self.pos[0], self.th2, self.l3_ret + self.tele_ratio * self.pos[2], self.pos[3])

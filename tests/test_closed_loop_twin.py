@@ -76,3 +76,15 @@ def test_controller_exception_leaves_valves_neutral(loop):
     for _ in range(100):  # 1 s: the valve spools close
         s = loop.step()
     assert all(abs(q) < 1e-7 for q in s.truth.valve_flows_m3s)
+
+
+def test_overload_raises_an_alarm_and_stops_motion(loop):
+    rated = MACHINE.rated_payload_kg
+    loop.link.set_payload(1.15 * rated)
+    snaps = loop.run(2.0, OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0), enable=True))
+    s = snaps[-1]
+    assert any("overload" in a for a in s.status.alarms)
+    assert s.demands.is_neutral() and not s.status.enabled
+    loop.link.set_payload(rated)
+    s = loop.run(2.0, OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0), enable=True))[-1]
+    assert not s.status.alarms and s.demands.lift_m3s > 0

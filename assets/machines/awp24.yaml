@@ -110,5 +110,5 @@ controller:
       omega_rad_s: [15.76, 9.49, 5.45]
       zeta:        [0.0369, 0.0266, 0.0209]
   fixed_zv: {omega_rad_s: 9.2, zeta: 0.026}   # the paper's conventional ZV (half extension)
-  safety: {deadman_timeout_s: 0.5, stop_ramp_s: 0.5, stale_cycles: 3}
+  safety: {deadman_timeout_s: 0.5, stop_ramp_s: 0.5, stale_cycles: 3, overload_factor: 1.1, overload_hold_s: 0.3}
   open_loop_deadband: 0.05

@@ -261,6 +261,10 @@ class Safety:
     deadman_timeout_s: float = bounded(gt=0, max=5)
     stop_ramp_s: float = bounded(gt=0, max=5)  # flow ramp to zero on release/timeout
     stale_cycles: int = bounded(min=1, max=100)  # a message older than this many cycles is stale
+    # load-sensing: alarm (motion stopped) when the basket load cell reads above this share of
+    # the rated load for `overload_hold_s` (EN 280 asks for detection before 120 %)
+    overload_factor: float = bounded(min=1.0, max=1.2, default=1.1)
+    overload_hold_s: float = bounded(min=0.0, max=5.0, default=0.3)
 
 
 @dataclass(frozen=True)

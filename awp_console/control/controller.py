@@ -144,6 +144,8 @@ class Controller:
         lim = machine.limits.cartesian
         self._v_max = (lim.v_xy_max_mps, lim.v_xy_max_mps, lim.v_z_max_mps, math.radians(lim.phi_rate_max_deg_s))
         self._brake_s = c.safety.stop_ramp_s
+        self._overload_kg = c.safety.overload_factor * machine.rated_payload_kg
+        self._overload_hold_s = c.safety.overload_hold_s
         jl = machine.limits.joints
         rad = math.radians
         self._joint_ranges = ((rad(jl.theta1_deg.min), rad(jl.theta1_deg.max)),
@@ -186,6 +188,7 @@ class Controller:
         self._mode: str = "open_loop"
         self._estop_latched = False
         self._faults: list[str] = []
+        self._overload_since: float | None = None
         self.status: ControllerStatus | None = None
 
     def reset_estop(self) -> None:
@@ -218,9 +221,16 @@ class Controller:
                 fault = f"stale sensor {name}"
                 if t_s - r.t_s > sa[name] and fault not in self._faults:
                     self._faults.append(fault)
-        load = getattr(frame, "load_kg", None)
-        if load is not None and load.value > self.machine.rated_payload_kg:
-            alarms.append(f"overload {load.value:.0f} kg > rated {self.machine.rated_payload_kg:.0f} kg")
+        load = frame.load_kg
+        if load is not None:
+            if load.value > self._overload_kg:
+                if self._overload_since is None:
+                    self._overload_since = t_s
+                if t_s - self._overload_since >= self._overload_hold_s:
+                    alarms.append(f"overload: basket load {load.value:.0f} kg > "
+                                  f"{self._overload_kg:.0f} kg ({self.machine.rated_payload_kg:.0f} kg rated)")
+            else:
+                self._overload_since = None
         if cmd.estop:
             self._estop_latched = True
         if cmd.mode != self._mode:

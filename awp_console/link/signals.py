@@ -87,6 +87,7 @@ class SensorFrame:
     theta5_rad: Reading
     accel: tuple[AccelSample, ...] = ()
     valves: tuple[ValveStatus, ...] = ()
+    load_kg: Reading | None = None  # basket load-sensing cell (EN 280 overload), if fitted
 
     def readings(self) -> dict[str, Reading]:
         return {"theta1_rad": self.theta1_rad, "l_ab_m": self.l_ab_m,
