@@ -20,8 +20,9 @@ def test_at_a_fixed_length_the_matching_tuning_has_less_overshoot_and_settles_so
     assert good.rise_s > 10.0 and bad.rise_s < 6.0  # thesis: 15.4 s and 4.6 s
 
 
-def test_faster_translation_raises_overshoot_and_peak_torque():
+def test_faster_translation_raises_overshoot_and_torque():
     slow = simulate(M, 2.0, 4.0, "2m", 7.0)
     fast = simulate(M, 2.0, 4.0, "2m", 0.5)
     assert fast.overshoot_pct > slow.overshoot_pct
-    assert fast.peak_torque_Nm >= slow.peak_torque_Nm
+    # both touch the 1000 N m limit, so the effort is compared by its RMS over the run
+    assert fast.rms_torque_Nm > slow.rms_torque_Nm

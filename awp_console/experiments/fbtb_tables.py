@@ -48,6 +48,7 @@ class RunResult:
     rise_s: float | None
     settling_s: float | None
     peak_torque_Nm: float
+    rms_torque_Nm: float  # over the whole run: the effort the thesis's Fig. 8b compares
 
 
 def simulate(machine: FbtbMachine, start_m: float, end_m: float, tuning: str,
@@ -65,7 +66,7 @@ def simulate(machine: FbtbMachine, start_m: float, end_m: float, tuning: str,
     dt = plant.dt
     ts, ys, taus = [0.0], [move.start], [0.0]
     meas = (move.start, 0.0, 0.0)
-    peak = 0.0
+    peak = sq = 0.0
     act = plant.actuator
     for k in range(n):
         xv = ctl.step(move.at(k * dt), meas, act.torque_Nm, plant.length_m)
@@ -75,10 +76,11 @@ def simulate(machine: FbtbMachine, start_m: float, end_m: float, tuning: str,
         ys.append(th)
         tau = act.torque_Nm
         taus.append(tau)
+        sq += tau * tau
         if abs(tau) > peak:
             peak = abs(tau)
     m = step_metrics(ts, ys, move.start, move.end, e.band)
-    res = RunResult(m.overshoot_pct, m.rise_s, m.settling_s, peak)
+    res = RunResult(m.overshoot_pct, m.rise_s, m.settling_s, peak, math.sqrt(sq / n))
     return (res, (ts, ys, taus)) if record else res
 
 
@@ -87,7 +89,7 @@ def _row(case: str, tuning: str, r: RunResult, thesis) -> dict:
     return {"case": case, "tuning": tuning, "overshoot_pct": round(r.overshoot_pct, 2),
             "rise_s": None if r.rise_s is None else round(r.rise_s, 2),
             "settling_s": None if r.settling_s is None else round(r.settling_s, 2),
-            "peak_torque_Nm": round(r.peak_torque_Nm, 1),
+            "peak_torque_Nm": round(r.peak_torque_Nm, 1), "rms_torque_Nm": round(r.rms_torque_Nm, 1),
             "thesis_overshoot_pct": th[0], "thesis_rise_s": th[1], "thesis_settling_s": th[2]}
 
 
@@ -158,14 +160,14 @@ def _fmt(v, w=7, p=2) -> str:
 
 
 def print_table(rows: list[dict]) -> None:
-    print(f"{'case':22s} {'tuning':9s} | {'OS %':>7s} {'rise s':>7s} {'settle':>7s} {'peak Nm':>8s} |"
+    print(f"{'case':22s} {'tuning':9s} | {'OS %':>7s} {'rise s':>7s} {'settle':>7s} {'peak Nm':>8s} {'rms Nm':>7s} |"
           f" {'thesis:':>7s} {'OS %':>6s} {'rise s':>7s} {'settle':>7s}")
     for r in rows:
         has = r["thesis_rise_s"] is not None
         thesis = (f"{'':7s} {_fmt(r['thesis_overshoot_pct'], 6)} {_fmt(r['thesis_rise_s'])} "
                   f"{_fmt(r['thesis_settling_s'])}") if has else ""
         print(f"{r['case']:22s} {r['tuning']:9s} | {_fmt(r['overshoot_pct'])} {_fmt(r['rise_s'])} "
-              f"{_fmt(r['settling_s'])} {r['peak_torque_Nm']:8.0f} | {thesis}")
+              f"{_fmt(r['settling_s'])} {r['peak_torque_Nm']:8.0f} {r['rms_torque_Nm']:7.0f} | {thesis}")
 
 
 def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
