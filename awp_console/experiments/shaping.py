@@ -36,6 +36,12 @@ AXIS_INDEX = {"slew": 0, "lift": 1}
 SETTLE_MPS2 = 0.05  # issue 5: envelope threshold
 DEFAULT_L3 = (9.5, 15.0, 19.0)
 REST_S = 0.5  # at rest before the move
+LIFT_START_ELEVATION_DEG = -2.5  # a 3 s lift move at full speed then passes the horizontal
+
+
+def default_elevation(axis: str) -> float:
+    """Start elevation, rad: the boom about horizontal (where the calibration is made)."""
+    return math.radians(LIFT_START_ELEVATION_DEG if axis == "lift" else 0.0)
 
 
 @dataclass(frozen=True)
@@ -260,7 +266,7 @@ def plan(args, machine) -> list[Move]:
     axes = ("lift", "slew") if args.axis == "both" else (args.axis,)
     moves = []
     for axis in axes:
-        el = math.radians(args.elevation_deg if args.elevation_deg is not None else (-2.5 if axis == "lift" else 0.0))
+        el = math.radians(args.elevation_deg) if args.elevation_deg is not None else default_elevation(axis)
         for kg in payloads:
             for extend in ((False, True) if args.extend else (False,)):
                 for l3 in args.l3:
