@@ -94,12 +94,24 @@ controller:
     lift: {kf: 1.0, kp_per_s: 2.0, ki_per_s2: 1.0, integral_limit: 0.05}
     tele: {kf: 1.0, kp_per_s: 2.0, ki_per_s2: 1.0, integral_limit: 0.10}
     yaw:  {kf: 1.0, kp_per_s: 2.0, ki_per_s2: 1.0, integral_limit: 0.05}
-  deflection:                      # eqs. 9-10 estimates (uniform beam) + root compliance
-    EI_Nm2: 2.3e8
-    rho_kg_m: 150.0
+  # Eqs. 9-10 estimates (uniform beam) + root compliance, from a static calibration: the boom
+  # parked at 6 lengths x 5 elevations, empty and rated basket, tip surveyed against the ECU's
+  # rigid FK of its own sensors (`awp-console experiment calibrate --deflection`), least squares
+  # with the data-sheet basket mass. Effective values, not section properties: the laser on the
+  # lift cylinder already sees the oil's share of the root rotation, and one uniform EI stands for
+  # three stepped sections (so EI comes out stiff and the root soft). Max fit residual 0.018 m
+  # (the drawing-based first guess EI 2.3e8, rho 150, root 3.0e7 left 0.22 m).
+  deflection:
+    EI_Nm2: 3.53e9
+    rho_kg_m: 77.0
     tip_mass_kg: 173.0
-    root_stiffness_Nm_rad: 3.0e7
+    root_stiffness_Nm_rad: 1.589e7
   payload_kg: 227.0
+  # eq. 14 calibration measured on the twin (`experiment calibrate --payload-kg 113.5 --write ...`,
+  # boom horizontal). It replaces the inline modeling estimate below. Made at half the rated load:
+  # the table has no payload axis and omega moves ~16 % between 0 and 227 kg, so the middle keeps
+  # the ZV error near +-8 % at both ends (tvzv cut >= 83 %; calibrated at 227 kg it fell to 74 % empty)
+  shaper_calibration_file: awp24_shaper_cal.yaml
   shaper:                          # eq. 14 calibration; `experiment calibrate` rewrites it
     lift:                        # modeling estimate: the twin's modes, boom horizontal, 227 kg
       l3_m:        [8.75,   15.07,  22.65]

@@ -288,21 +288,23 @@ def _one(job):
 
 def run_all(machine, moves: list[Move], window_s: float, jobs: int | None = None):
     """(Record, MoveMetrics) per move, in order; ``jobs`` > 1 runs them in worker processes."""
+    return pool_map(_one, [(machine, mv, window_s) for mv in moves], machine, jobs)
+
+
+def pool_map(fn, work: list, machine, jobs: int | None = None) -> list:
+    """``[fn(w) for w in work]``, in forked worker processes when there are several CPUs."""
+    import multiprocessing
     import os
 
     jobs = jobs or os.cpu_count() or 1
-    work = [(machine, mv, window_s) for mv in moves]
-    if jobs <= 1 or len(work) <= 1:
-        return [_one(w) for w in work]
-    import multiprocessing
-
+    if jobs <= 1 or len(work) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+        return [fn(w) for w in work]
     from sim.modal_table import modal_table
 
     modal_table(machine)  # built once here; forked workers inherit the cache
-    methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("fork" if "fork" in methods else None)
+    ctx = multiprocessing.get_context("fork")
     with ProcessPoolExecutor(max_workers=min(jobs, len(work)), mp_context=ctx) as ex:
-        return list(ex.map(_one, work))
+        return list(ex.map(fn, work))
 
 
 def case_dict(mv: Move, m: MoveMetrics, rec: Record) -> dict:
