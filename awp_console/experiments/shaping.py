@@ -7,15 +7,14 @@ ZV (``controller.fixed_zv``), the time-varying ZV on the controller's calibratio
 ZVD and EI. ``--extend`` adds the case where the telescope extends at full speed during the move
 (tvzv's delay must follow l3 without a glitch in the shaped flow).
 
-Metrics, from the twin's true tip (noise free): the vibration acceleration is the second
-derivative of the tip deflection (true tip minus the rigid boom's tip) in the lift and slew
-planes, so the rigid deceleration of the stop itself is not counted as vibration.
-- residual RMS and peak over the ``--window-s`` (5 s) after the stop, counted from the moment
-  the shaped flow demand is zero (the commanded motion has ended: residual vibration in the
+Metrics, from the twin's true tip (noise free, its total acceleration = second difference of
+its position):
+- residual RMS and peak over the ``--window-s`` (5 s) after the stop, counted from the moment the
+  axis's valve delivers no more flow (the motion has ended: residual vibration in the
   Singer-Seering sense); ``stop_rms`` is the RMS over the 5 s from the stop command itself, which
-  also holds the boom's forced response to its own deceleration (no shaper can remove that);
-- settle: from the stop command until the envelope sqrt(a^2 + (a'/omega)^2), summed over both
-  planes, stays below 0.05 m/s^2 (simulated up to ``--max-settle-s``);
+  also holds the deceleration and the boom's forced response to it (no shaper removes that);
+- settle: from the stop command until the envelope sqrt(|a|^2 + |a'|^2/omega^2) stays below
+  0.05 m/s^2 (simulated up to ``--max-settle-s``; None if not settled by then);
 - stop delay: stop command until the shaped flow demand U_s of the axis is zero; shaper delay:
   from the unshaped U reaching zero to U_s reaching zero (the shaper's own share).
 Also reported: the RMS of the real accelerometer (with its noise) over the same window.
@@ -74,6 +73,8 @@ class Record:
     w_slew: list = field(default_factory=list)
     z_lift: list = field(default_factory=list)
     z_slew: list = field(default_factory=list)
+    tip: list = field(default_factory=list)  # true tip (x, y, z), m
+    flow: list = field(default_factory=list)  # delivered flow of the axis, m^3/s
     accel: list = field(default_factory=list)  # (t, ax, ay, az) accelerometer samples (sensor)
     t_stop: float = math.nan  # stop command (stick released)
 
@@ -142,27 +143,46 @@ def _log(rec: Record, s, ax: int, axis: str) -> None:
     rec.w_slew.append(tr.omega_slew)
     rec.z_lift.append(tr.zeta_lift)
     rec.z_slew.append(tr.zeta_slew)
+    rec.tip.append(tr.tip)
+    rec.flow.append(tr.valve_flows_m3s[ax])
     for a in s.frame.accel:
         rec.accel.append((a.t_s, a.ax_mps2, a.ay_mps2, a.az_mps2))
 
 
 def vibration(rec: Record):
-    """(t, a_lift, a_slew, envelope) of the tip vibration, numpy arrays on the tick grid."""
+    """(t, a_lift, a_slew, envelope) on the tick grid: a_lift, a_slew are the second derivatives
+    of the tip deflection per plane (for the plots); the envelope is that of the true tip's total
+    acceleration, sqrt(|a|^2 + |a'|^2 / omega^2) with the lower of the two modal frequencies."""
     import numpy as np
 
     t = np.asarray(rec.t)
     dt = t[1] - t[0]
     out = []
-    env2 = np.zeros_like(t)
-    for q, w in ((rec.q_lift, rec.w_lift), (rec.q_slew, rec.w_slew)):
-        q = np.asarray(q)
-        a = np.zeros_like(q)
-        a[1:-1] = (q[2:] - 2 * q[1:-1] + q[:-2]) / (dt * dt)  # central second difference
-        a[-1] = a[-2]
-        da = np.gradient(a, dt)
-        env2 += a * a + (da / np.asarray(w)) ** 2
-        out.append(a)
-    return t, out[0], out[1], np.sqrt(env2)
+    for q in (rec.q_lift, rec.q_slew):
+        out.append(_second_difference(np.asarray(q), dt))
+    a = total_accel(rec)
+    da = np.gradient(a, dt, axis=0)
+    w = np.minimum(np.asarray(rec.w_lift), np.asarray(rec.w_slew))
+    env = np.sqrt(np.sum(a * a, axis=1) + np.sum(da * da, axis=1) / (w * w))
+    return t, out[0], out[1], env
+
+
+def total_accel(rec: Record):
+    """The true tip's acceleration (n, 3), m/s^2: second difference of its position."""
+    import numpy as np
+
+    t = np.asarray(rec.t)
+    return _second_difference(np.asarray(rec.tip), t[1] - t[0])
+
+
+def _second_difference(x, dt):
+    import numpy as np
+
+    a = np.zeros_like(x)
+    a[1:-1] = (x[2:] - 2 * x[1:-1] + x[:-2]) / (dt * dt)
+    a[-1] = a[-2]
+    a[0] = a[1]
+    return a
 
 
 def _settled_at_end(rec: Record, hold_s: float = 1.0) -> bool:
@@ -200,8 +220,10 @@ def metrics(rec: Record, mv: Move, window_s: float, ramp_step_m3s: float) -> Mov
     tol = 1e-9 * max(np.max(np.abs(u)), 1e-12)
     zero_s = _first(t, after & (np.abs(us) <= tol))
     zero_u = _first(t, after & (np.abs(u) <= tol))
-    a2 = a_l * a_l + a_s * a_s
-    win = (t >= zero_s) & (t <= zero_s + window_s)  # residual: after the commanded motion ended
+    a = total_accel(rec)
+    a2 = np.sum(a * a, axis=1)
+    still = _first(t, (t >= zero_s) & (np.abs(np.asarray(rec.flow)) <= tol))  # valve closed: no rigid motion
+    win = (t >= still) & (t <= still + window_s)  # residual: after the motion ended
     stop_win = (t >= ts) & (t <= ts + window_s)
     above = np.nonzero((env >= SETTLE_MPS2) & after)[0]
     if len(above) == 0:
@@ -211,7 +233,7 @@ def metrics(rec: Record, mv: Move, window_s: float, ramp_step_m3s: float) -> Mov
     else:
         settle = float(t[above[-1] + 1] - ts)
     acc = np.asarray(rec.accel)
-    sw = (acc[:, 0] >= zero_s) & (acc[:, 0] <= zero_s + window_s)
+    sw = (acc[:, 0] >= still) & (acc[:, 0] <= still + window_s)
     sensor_rms = float(np.sqrt(np.mean(np.sum(acc[sw, 1:] ** 2, axis=1)))) if sw.any() else math.nan
     i_stop = int(np.searchsorted(t, ts))
     plane_w, plane_z = (rec.w_lift, rec.z_lift) if mv.axis == "lift" else (rec.w_slew, rec.z_slew)
