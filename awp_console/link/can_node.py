@@ -26,6 +26,9 @@ from awp_console.link.codec import ALIVE, ALIVE_MODULO, CanCodec, FrameError
 
 log = logging.getLogger(__name__)
 
+#: wall-clock origin of node time in this process: nodes in lockstep stamp frames consistently
+EPOCH_S = time.time()
+
 STAT_KEYS = ("rx", "tx", "tx_dropped", "unknown", "malformed", "out_of_range", "alive", "bus_errors",
              "reconnects", "notifier_restarts")
 
@@ -48,7 +51,6 @@ class CanEndpoint:
         self.latest: dict[str, tuple[dict[str, float], float]] = {}
         self._alive_rx: dict[str, int] = {}
         self._alive_tx: dict[str, int] = {}
-        self._wall0 = time.time()
         self._lock = threading.Lock()
         self.keeper = BusKeeper(cfg, self.report) if cfg is not None else None  # None: no bus (replay)
         self.threaded = threaded
@@ -83,7 +85,7 @@ class CanEndpoint:
         if bus is None:
             self.stats["tx_dropped"] += 1
             return False
-        msg.timestamp = self._wall0 + self.clock()
+        msg.timestamp = EPOCH_S + self.clock()
         try:
             bus.send(msg)
         except Exception as e:  # noqa: BLE001 - any driver/socket error is a bus error
