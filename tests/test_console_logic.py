@@ -210,3 +210,15 @@ def test_vibration_test_script_moves_then_stops_and_records():
         done = vt.update(t, 0.1)
         t += 0.01
     assert vt.result["rms_mps2"] == pytest.approx(0.1)
+
+
+def test_a_trigger_drag_start_engages_even_if_the_first_update_beats_the_tick():
+    arb = Arbiter(Access(), T)
+    arb.connect(1)
+    arb.request(1)
+    arb.stick_event(1, 0.0, trigger=True, sticks_neutral=True)  # drag start, knob centred
+    arb.stick_event(1, 0.02, trigger=True)  # first update, already deflected
+    assert arb.update(0.03, False).enabled
+    arb.estop(1)
+    arb.stick_event(1, 0.05, trigger=True, sticks_neutral=True)
+    assert not arb.update(0.06, True).enabled

@@ -29,7 +29,8 @@ from awp_console.runtime import MachineLoop
 
 DISPLAY_HZ = 30.0
 SPECTRUM_EVERY = 8  # display frames per spectrum update
-TEXT_EVERY = 6  # display frames per status text / path update
+TEXT_EVERY = 6  # display frames per status text update
+PATHS_EVERY = 15  # display frames per tip-path update
 
 
 @dataclass(frozen=True)
@@ -71,9 +72,11 @@ def open_machine_link(opts: ServeOptions, machine):
 
 
 class Console:
-    def __init__(self, machine, link, opts: ServeOptions, *, port: int | None = None, verbose: bool = False):
+    def __init__(self, machine, link, opts: ServeOptions, *, port: int | None = None, verbose: bool = False,
+                 display_hz: float = DISPLAY_HZ):
         import viser
 
+        self.display_hz = display_hz
         self.m, self.opts = machine, opts
         self.kin = Kinematics(machine)
         self.loop = MachineLoop(machine, link, Controller(machine))
@@ -205,7 +208,8 @@ class Console:
                 if cid != self.arbiter.holder:
                     return
                 stick.drag(event.phase, cid, event.end_screen_pos, now, trigger=trigger and event.phase != "end")
-                self.arbiter.stick_event(cid, now, any(s.trigger for s in self.sticks.values()))
+                self.arbiter.stick_event(cid, now, any(s.trigger for s in self.sticks.values()),
+                                         all(s.value == (0.0, 0.0) for s in self.sticks.values()))
                 value = stick.value
             knob.position = pn.knob_position(cp.rests[name], value, cp.travel)
 
@@ -395,7 +399,7 @@ class Console:
 
     # -- the display thread --------------------------------------------------------------
     def _display_loop(self) -> None:
-        period = 1.0 / DISPLAY_HZ
+        period = 1.0 / self.display_hz
         next_t = time.perf_counter()
         n = 0
         while not self._stop.is_set():
@@ -442,8 +446,9 @@ class Console:
             if n % TEXT_EVERY == 0:
                 ui.status.content = pn.status_markdown(snap, self.enable_state.reason, self.kin)
                 ui.scenario_text.content = self._scenario_text()
-                self.scene.update_paths(self.path_d.ordered()[1], self.path_a.ordered()[1])
                 self._refresh_roles()
+            if n % PATHS_EVERY == 0:
+                self.scene.update_paths(self.path_d.ordered()[1], self.path_a.ordered()[1])
         self.frames += 1
 
     def _push_spectrum(self, st) -> None:

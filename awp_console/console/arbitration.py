@@ -118,9 +118,12 @@ class Arbiter:
         if client_id == self.holder:
             self._hold_released = True
 
-    def stick_event(self, client_id: int, t_s: float, trigger: bool) -> None:
+    def stick_event(self, client_id: int, t_s: float, trigger: bool, sticks_neutral: bool = False) -> None:
+        """A drag event; ``sticks_neutral`` at a drag start engages at once (events outrun ticks)."""
         if client_id == self.holder:
             self._trigger_s, self._trigger = t_s, trigger
+            if trigger and sticks_neutral and not self.estop_latched and not self.access.read_only:
+                self._engaged = True
 
     # -- e-stop -------------------------------------------------------------------------
     def estop(self, client_id: int) -> None:

@@ -18,7 +18,7 @@ CHROMIUM = "/usr/bin/chromium"
 ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
         "--disable-background-networking", "--disable-component-update", "--disable-sync",
         "--enable-unsafe-swiftshader"]
-VIEWPORT = {"width": 800, "height": 500}
+VIEWPORT = {"width": 640, "height": 400}
 
 
 @contextmanager
@@ -93,3 +93,31 @@ class Watcher:
         if self.first_s is None or self.last_s is None or self.last_s <= self.first_s:
             return 0.0
         return (self.windows - 1) / (self.last_s - self.first_s)
+
+
+_FIND_BUTTON = """(text) => {
+  for (const b of document.querySelectorAll('button')) {
+    if (b.textContent.trim() === text) {
+      b.scrollIntoView({block: "center"});
+      const s = b.getBoundingClientRect();
+      if (s.width > 0) return [s.x + s.width / 2, s.y + s.height / 2]; }
+  }
+  return null;
+}"""
+
+
+def click_button(page, text: str, timeout_s: float = 20.0) -> None:
+    """Click a viser GUI button by its label with a real mouse click at its centre.
+
+    Playwright's locator actionability checks take tens of seconds while software WebGL keeps the
+    page busy; finding the button by script and clicking by coordinates takes milliseconds.
+    """
+    xy = None
+    t_end = time.monotonic() + timeout_s
+    while xy is None and time.monotonic() < t_end:
+        xy = page.evaluate(_FIND_BUTTON, text)
+        if xy is None:
+            time.sleep(0.1)
+    if xy is None:
+        raise AssertionError(f"no visible button labelled {text!r}")
+    page.mouse.click(xy[0], xy[1])

@@ -16,7 +16,7 @@ from awp_console.console import geometry as geo
 UNIT_BOX_V = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)], dtype=np.float32)
 UNIT_BOX_F = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
                        [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]], dtype=np.uint32)
-PATH_POINTS = 400
+PATH_POINTS = 300
 
 
 def _wxyz_z(angle: float) -> tuple[float, float, float, float]:
@@ -54,8 +54,11 @@ class TwinScene:
     def _build_static(self) -> None:
         s, g, z0 = self.scene, self.m.geometry, -self.m.geometry.base_height_m
         s.set_up_direction("+z")
-        s.add_grid("/ground", width=80.0, height=80.0, cell_size=1.0, section_size=5.0,
-                   position=(4.0, 0.0, z0), plane="xy")
+        # without a key light the default environment washes the model out (seen in screenshots)
+        s.add_light_directional("/light/sun", intensity=2.0, wxyz=(0.9, 0.3, -0.3, 0.0), cast_shadow=False)
+        # no shadow plane: its full-screen shader made software-rendered browsers drop drag events
+        s.add_grid("/ground", width=60.0, height=60.0, cell_size=2.0, section_size=10.0,
+                   position=(4.0, 0.0, z0), plane="xy", shadow_opacity=0.0)
         ch = g.chassis
         wheel_r = 0.55
         body_h = 0.7
@@ -104,11 +107,12 @@ class TwinScene:
             s.add_box(f"/basket/post{i}", dimensions=(0.05, 0.05, 1.05), color=(240, 200, 40),
                       position=(px + (dx / 2 - 0.03 if dx > 0.1 else 0), py + (dy / 2 - 0.03 if dy > 0.1 else 0), -0.48))
         self.payload = s.add_box("/basket/payload", dimensions=(0.4, 0.4, 0.5), color=(160, 82, 45), position=(0.55, 0.3, -0.7))
-        self.laser_beam = s.add_line_segments("/laser/beam", points=np.zeros((1, 2, 3)), colors=(255, 0, 0),
-                                              line_width=2.0, visible=False)
+        # moving parts are boxes/points assigned by pose, not line geometry rebuilt each frame
+        # (rebuilding fat lines per frame starved software-rendered browsers of input events)
+        self.laser_beam = s.add_box("/laser/beam", dimensions=(1.0, 0.03, 0.03), color=(255, 0, 0), visible=False)
         self.laser_dot = s.add_icosphere("/laser/dot", radius=0.15, color=(255, 0, 0), visible=False)
-        self.path_d = s.add_line_segments("/paths/desired", points=np.zeros((1, 2, 3)), colors=(0, 200, 0), line_width=2.0)
-        self.path_a = s.add_line_segments("/paths/actual", points=np.zeros((1, 2, 3)), colors=(230, 90, 20), line_width=2.0)
+        self.path_d = s.add_point_cloud("/paths/desired", points=np.zeros((1, 3)), colors=(0, 200, 0), point_size=0.08)
+        self.path_a = s.add_point_cloud("/paths/actual", points=np.zeros((1, 3)), colors=(230, 90, 20), point_size=0.08)
         if self.building is not None:
             self._build_building()
 
@@ -160,11 +164,13 @@ class TwinScene:
         else:
             origin, hit = laser
             self.laser_dot.position = tuple(hit)
-            self.laser_beam.points = np.array([[origin, hit]])
+            c, w, n = _segment(np.asarray(origin), np.asarray(hit))
+            self.laser_beam.position, self.laser_beam.wxyz = tuple(c), tuple(w)
+            self.laser_beam.scale = (n, 1.0, 1.0)
             self.laser_dot.visible = self.laser_beam.visible = True
 
     def update_paths(self, desired: np.ndarray, actual: np.ndarray) -> None:
         for h, pts in ((self.path_d, desired), (self.path_a, actual)):
             pts = pts[~np.isnan(pts).any(axis=1)][-PATH_POINTS:]
             if len(pts) >= 2:
-                h.points = np.stack([pts[:-1], pts[1:]], axis=1)
+                h.points = pts.astype(np.float32)
