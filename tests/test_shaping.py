@@ -340,8 +340,10 @@ def test_history_sized_once_for_the_longest_delay():
 
 def test_lift_and_slew_each_shaped_with_their_own_mode():
     lift, slew = tv(table=CAL.lift), tv(table=CAL.slew)
-    lift.step(0.0, 15.07)
-    slew.step(0.0, 15.07)
+    l3 = CAL.lift.l3_m[1]
+    assert CAL.slew.l3_m[1] == l3
+    lift.step(0.0, l3)
+    slew.step(0.0, l3)
     assert (lift.omega_n, slew.omega_n) == (CAL.lift.omega_rad_s[1], CAL.slew.omega_rad_s[1])
     assert slew.delay_s != lift.delay_s or slew.design_delay_s > lift.design_delay_s
 
@@ -420,3 +422,18 @@ def test_cli_bad_arguments_one_line(args, match):
     assert r.returncode != 0
     assert match in r.stderr and "Traceback" not in r.stderr
     assert len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("kind", ["zv", "zvd", "ei", "tvzv"])
+def test_first_move_right_after_a_switch_at_rest_is_fully_shaped(kind):
+    """A move that starts on the first tick after set_kind (or after creation) must be shaped
+    at once: the history behind it is constant, so the delay may take its design value."""
+    s = AxisShaper("none", 100.0, table=CAL.lift, fixed=(9.2, 0.026))
+    for _ in range(5):
+        s.step(0.0, 15.0)
+    s.set_kind(kind)
+    s.step(1.0, 15.0)
+    assert s.delay_s == pytest.approx(s.design_delay_s) and s.delay_s > 0.1
+    fresh = AxisShaper(kind, 100.0, table=CAL.lift, fixed=(9.2, 0.026))
+    y = fresh.step(1.0, 15.0)
+    assert fresh.delay_s == pytest.approx(fresh.design_delay_s) and y < 0.7

@@ -317,11 +317,11 @@ class AxisShaper:
         k = self._k + 1
         self._k = k
         buf[k % n] = u
-        flat = self._flat
+        flat = self._flat  # the history before this sample was constant (= flat)
         if flat is not None:
             if u != flat:
-                self._flat = flat = None
-            elif self._pending is not None:  # constant history: switch at once
+                self._flat = None
+            if self._pending is not None:  # constant history: switch at once
                 shape, self._pending = self._pending, None
                 self._apply(shape)
         if self._scheduled:
@@ -333,8 +333,8 @@ class AxisShaper:
                 raise InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
         target = 0.0 if self._pending is not None else self._D
         d, dt = self._d, self._dt
-        if flat is not None:  # constant history: any delay reads the same value, snap to it
-            d = target
+        if flat is not None:  # the history behind the newest sample is constant: every read at
+            d = target  # a delay > 0 sees the same value, so the delay may jump (first move after a switch)
         d = d + dt if target > d + dt else d - dt if target < d - dt else target
         self._d = d
         if d == 0.0:
