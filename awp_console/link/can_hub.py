@@ -89,10 +89,13 @@ class CanHub:
 
     def stop(self) -> None:
         self._stop.set()
-        try:
-            self._server.close()
+        try:  # shutdown wakes the thread blocked in accept(), so the port is free at once
+            self._server.shutdown(socket.SHUT_RDWR)
         except OSError:
             pass
+        self._server.close()
+        for t in self._threads:
+            t.join(timeout=1.0)
         with self._lock:
             clients, self._clients = self._clients, []
         for c in clients:
