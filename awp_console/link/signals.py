@@ -1,19 +1,21 @@
 """What crosses the machine link: valve flow demands one way, sensor readings the other.
 
-Plain frozen dataclasses with slots (fast to build at 100 Hz), SI units, signed flows
-(positive = extend / counter-clockwise / up). Axis order everywhere: :data:`AXES`.
+Immutable records with named fields, SI units, signed flows (positive = extend /
+counter-clockwise / up). Axis order everywhere: :data:`AXES`. The small per-sample records are
+named tuples (built ~3x faster than frozen dataclasses: the twin makes hundreds per simulated
+second and the controller tick has a 50 us budget); :class:`SensorFrame` is a frozen dataclass.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 AXES = ("slew", "lift", "tele", "yaw")
 
 
-@dataclass(frozen=True, slots=True)
-class ValveDemands:
+class ValveDemands(NamedTuple):
     """Flow demand per valve section, m^3/s, signed (positive extends the actuator)."""
 
     slew_m3s: float = 0.0
@@ -41,16 +43,14 @@ class ValveDemands:
 NEUTRAL = ValveDemands()
 
 
-@dataclass(frozen=True, slots=True)
-class Reading:
+class Reading(NamedTuple):
     """One sensor value and the time it was measured (link time, s)."""
 
     value: float
     t_s: float
 
 
-@dataclass(frozen=True, slots=True)
-class AccelSample:
+class AccelSample(NamedTuple):
     """Tip accelerometer sample, m/s^2, in the basket frame (x forward along the boom's
     horizontal projection, y left, z up), gravity removed."""
 
@@ -60,8 +60,7 @@ class AccelSample:
     az_mps2: float
 
 
-@dataclass(frozen=True, slots=True)
-class ValveStatus:
+class ValveStatus(NamedTuple):
     """Valve section feedback: measured flow, port pressures, fault code (0 = none)."""
 
     flow_m3s: float
