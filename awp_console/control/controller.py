@@ -26,7 +26,7 @@ from typing import Literal
 
 from awp_console.config.awp import AwpMachine
 from awp_console.control.axis import AxisController, AxisDrive
-from awp_console.control.deflection import compensate, delta_theta2
+from awp_console.control.deflection import delta_theta2
 from awp_console.control.kinematics import Actuators, Joints, Kinematics, Pose
 from awp_console.control.shaping import AxisShaper
 from awp_console.errors import InputError
@@ -203,15 +203,20 @@ class Controller:
                       kin.l3_from_stroke(frame.tele_stroke_m.value), frame.theta5_rad.value)
         return a, kin.to_joints(a)
 
-    def estimated_tip(self, j: Joints) -> Pose:
-        """Tip pose estimate: the rigid boom rotated by the predicted sag (eq. 10 + root)."""
+    def sag(self, j: Joints) -> float:
+        """Predicted rigid-equivalent sag angle at measured joints ``j`` (0 with SDC off)."""
         if not self.sdc:
-            return self.kin.fk(j)
-        d = delta_theta2(j.l3, j.theta2, self.machine.controller.deflection, self.payload_kg)
+            return 0.0
+        return delta_theta2(j.l3, j.theta2, self.machine.controller.deflection, self.payload_kg)
+
+    def estimated_tip(self, j: Joints, sag: float | None = None) -> Pose:
+        """Tip pose estimate: the rigid boom rotated by the predicted sag (eq. 10 + root)."""
+        d = self.sag(j) if sag is None else sag
         return self.kin.fk(Joints(j.theta1, j.theta2 + d, j.l3, j.theta5))
 
     def step(self, t_s: float, frame: SensorFrame, cmd: OperatorCommand) -> ValveDemands:
         y_a, j_a = self.measured(frame)
+        sag = self.sag(j_a)  # eq. 10 + root term at the measured l3, theta2 (used twice below)
         alarms: list[str] = []
         sa = self._stale_after
         if (t_s - frame.theta1_rad.t_s > sa["theta1_rad"] or t_s - frame.l_ab_m.t_s > sa["l_ab_m"]
@@ -250,7 +255,7 @@ class Controller:
             target = self._open_loop(cmd)
             self._x_d = None
         else:
-            target, clamped = self._cartesian(cmd, y_a, j_a)
+            target, clamped = self._cartesian(cmd, y_a, j_a, sag)
 
         # rate limit U (bumpless mode switches, ramped stops), then shape lift and slew
         u = self._u
@@ -267,7 +272,7 @@ class Controller:
             u_s = (slew_s.step(u[0], l3), lift_s.step(u[1], l3), u[2], u[3])
         self.status = ControllerStatus(
             t_s=t_s, mode=self._mode, enabled=motion, joints=j_a, actuators=y_a,
-            tip=self.estimated_tip(j_a), x_d=self._x_d, u=tuple(u), u_s=u_s,
+            tip=self.estimated_tip(j_a, sag), x_d=self._x_d, u=tuple(u), u_s=u_s,
             omega_n={"slew": slew_s.omega_n, "lift": lift_s.omega_n},
             zeta={"slew": slew_s.zeta, "lift": lift_s.zeta},
             delay_s={"slew": slew_s.delay_s, "lift": lift_s.delay_s},
@@ -285,10 +290,10 @@ class Controller:
             out.append(math.copysign(frac * cmd.speed * qmax, stick) if frac else 0.0)
         return out[0], out[1], out[2], out[3]
 
-    def _cartesian(self, cmd: OperatorCommand, y_a: Actuators, j_a: Joints):
+    def _cartesian(self, cmd: OperatorCommand, y_a: Actuators, j_a: Joints, sag: float):
         kin, dt = self.kin, self.dt_s
         if self._x_d is None:  # engage: X_d from the measured (deflected) tip, as in the paper
-            self._x_d = self.estimated_tip(j_a)
+            self._x_d = self.estimated_tip(j_a, sag)
             self._j_d = None
             for a in self.axes:
                 a.reset()
@@ -309,8 +314,8 @@ class Controller:
             rate = Pose(0.0, 0.0, 0.0, 0.0)
         self._x_d = x_new
         self._j_d = j_d
-        if self.sdc:  # Theta'_d (eq. 10 at the measured l3, theta2)
-            j_d = compensate(j_d, j_a.l3, j_a.theta2, self.machine.controller.deflection, self.payload_kg)
+        if sag:  # Theta'_d = Theta_d - delta Theta (Fig. 2), eq. 10 at the measured l3, theta2
+            j_d = Joints(j_d.theta1, j_d.theta2 - sag, j_d.l3, j_d.theta5)
         y_d = kin.to_actuators(j_d)  # Y_d (eqs. 11-12)
         ydot = kin.actuator_rates(j_d, rate)
         a = self.axes
