@@ -100,6 +100,7 @@ class Console:
         self._tick_n = 0
         self.frames = 0  # display frames pushed (for the benchmark)
         self.last_demand_change_s = -math.inf
+        self.last_stick_event_s = -math.inf  # arrival of the holder's last drag event (benchmark)
         self._last_demands = (0.0, 0.0, 0.0, 0.0)
         self._laser = None
         self._laser_err = float("nan")
@@ -208,6 +209,7 @@ class Console:
                 if cid != self.arbiter.holder:
                     return
                 stick.drag(event.phase, cid, event.end_screen_pos, now, trigger=trigger and event.phase != "end")
+                self.last_stick_event_s = now
                 self.arbiter.stick_event(cid, now, any(s.trigger for s in self.sticks.values()),
                                          all(s.value == (0.0, 0.0) for s in self.sticks.values()))
                 value = stick.value
