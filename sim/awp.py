@@ -35,7 +35,7 @@ from awp_console.link.signals import Reading, SensorFrame, ValveDemands, ValveSt
 from sim.hydraulics import SpoolZoh, compensator_factor, deadband, stroke_increment
 from sim.lift_geometry import LiftGeometry
 from sim.modal_table import modal_table
-from sim.sensors import AccelChannel, Channel
+from sim.sensors import AccelChannel, Channel, refill_normals
 
 G = 9.80665  # standard gravity, m/s^2
 
@@ -108,6 +108,8 @@ class AwpPlant:
                       (lc.closed_length_m, lc.closed_length_m + lc.stroke_m),
                       (0.0, tc.stroke_m),
                       (math.radians(jl.theta5_deg.min), math.radians(jl.theta5_deg.max)))
+        (self._area00, _), (self._area10, self._area11), (self._area20, self._area21), _ = self.area
+        self._stop_band = tuple((lo + 1e-12, hi - 1e-12) for lo, hi in self.stops)  # at a stop, for the refresh
         vd = p.valves
         self.spool = SpoolZoh.build(vd.bandwidth_hz, vd.damping, self.dt)
         self.deadband = vd.deadband_frac
@@ -178,7 +180,10 @@ class AwpPlant:
         self.s_load = Channel(self.machine.plant.load_cell, dt, seed + 6, "plant.load_cell", self.payload_kg)
         self.valve_latest: tuple[ValveStatus, ...] = tuple(ValveStatus(0.0, 0.0, 0.0) for _ in range(4))
         self.valve_pending: list = []
+        self._polled = (self.s_slew, self.s_lift, self.s_tele, self.s_yaw)
         self.acc_hist = [self._tip_world()] * 2
+        h = self.s_acc.every * self.dt
+        self._acc_lag, self._acc_k = h, 1.0 / (h * h)
         self._sample_all()
 
     def set_payload(self, kg: float, *, _reset: bool = False) -> None:
@@ -189,6 +194,7 @@ class AwpPlant:
                              f"(120 % of the rated {self.rated_kg:g} kg)")
         self.payload_kg = kg
         self.slice = self.table.at_payload(kg)
+        self._modal_l3 = self._modal_th2 = None  # the modal part of the refresh is stale
         if not _reset:
             self._refresh()
 
@@ -197,48 +203,109 @@ class AwpPlant:
         db, qm = self.deadband, self.qmax
         out = []
         for q, m in zip((d.slew_m3s, d.lift_m3s, d.tele_m3s, d.yaw_m3s), qm):
-            f = q / m
+            f = float(q) / m  # a numpy scalar demand would slow the whole step (design.md 8)
             f = 1.0 if f > 1.0 else -1.0 if f < -1.0 else f
             out.append(deadband(f, db))
         self.u = out
 
     # -- the modal refresh (every modal_refresh_s) ----------------------------------------
     def _refresh(self) -> None:
-        l3 = self.l3_ret + self.tele_ratio * self.pos[2]
+        pos = self.pos
+        l3 = self.l3_ret + self.tele_ratio * pos[2]
         th2 = self.th2
-        sl = self.slice
-        wL, zL, gL, qsg, jL, mL = sl.lookup(sl.lift, l3, th2)
-        wS, zS, gS, _, jS, mS = sl.lookup(sl.slew, l3, th2)
-        self.mode = (wL, zL, wS, zS)
-        self.gamL, self.gamS = gL / (wL * wL), gS / (wS * wS)
-        self.qsL = qsg * G * math.sin(th2)  # g . n_lift = g sin(theta2) (eq. 9's sin theta2)
-        self.jL, self.jS = jL, jS
-        self.lever = self.geom.dl_ab_dtheta2(th2)
-        self.zohL = _osc_zoh(wL, zL, self.dt)
-        self.zohS = _osc_zoh(wS, zS, self.dt)
+        if l3 != self._modal_l3 or th2 != self._modal_th2:
+            self._refresh_modal(l3, th2)
         # Port pressures. The static (gravity) loads set the compensators' margin; the dynamic
         # part from the modal root moment is reported (clipped at relief) but does not feed back
         # into the flow: the flow-driven actuator model has no rigid-body inertia to balance it.
-        ft = G * math.cos(th2) * (self.tele_mass_moment + self.tele_tip_stage * (self.basket_kg + self.payload_kg))
-        static = [(0.0, 0.0), _ports(-mL * self.qsL / self.lever, self.area[1][0], self.area[1][1]),
-                  _ports(ft, self.area[2][0], self.area[2][1]), (0.0, 0.0)]
-        dyn = [_ports(mS * self.qS / self.area[0][0], 1.0, 1.0),
-               _ports(-mL * self.qL / self.lever, self.area[1][0], self.area[1][1]), static[2], (0.0, 0.0)]
+        static = self._static
+        f = self._mS * self.qS / self._area00  # _ports(f, 1.0, 1.0)
+        d0 = (f / 1.0, 0.0) if f >= 0.0 else (0.0, -f / 1.0)
+        f = -self._mL * self.qL / self.lever
+        d1 = (f / self._area10, 0.0) if f >= 0.0 else (0.0, -f / self._area11)
         ps = self.ps
-        comp, press = [], []
-        for i in range(4):
-            lo, hi = self.stops[i]
-            x = self.pos[i]
-            pa, pb = static[i]
-            da, db = dyn[i]
-            if x >= hi - 1e-12 and self.y[i] > 0.0:
-                pa = da = ps  # pushing on the stop: relief pressure
-            if x <= lo + 1e-12 and self.y[i] < 0.0:
-                pb = db = ps
-            comp.append((compensator_factor(ps - pa, self.margin), compensator_factor(ps - pb, self.margin)))
-            press.append((min(da, ps), min(db, ps)))
+        y = self.y
+        b = self._stop_band
+        if (b[0][0] < pos[0] < b[0][1] and b[1][0] < pos[1] < b[1][1] and b[2][0] < pos[2] < b[2][1]
+                and b[3][0] < pos[3] < b[3][1]):  # no actuator at a stop (the common case)
+            self.press = [(ps if ps < d0[0] else d0[0], ps if ps < d0[1] else d0[1]),
+                          (ps if ps < d1[0] else d1[0], ps if ps < d1[1] else d1[1]),
+                          self._press2, (0.0, 0.0)]
+            self.comp = list(self._comp_free)
+            return
+        comp, press = None, []
+        for i, (da, db) in enumerate((d0, d1, static[2], (0.0, 0.0))):
+            x = pos[i]
+            lo, hi = self._stop_band[i]
+            hit_hi = x >= hi and y[i] > 0.0
+            hit_lo = x <= lo and y[i] < 0.0
+            if hit_hi or hit_lo:
+                pa, pb = static[i]
+                if hit_hi:
+                    pa = da = ps  # pushing on the stop: relief pressure
+                if hit_lo:
+                    pb = db = ps
+                if comp is None:
+                    comp = list(self._comp_free)
+                comp[i] = (compensator_factor(ps - pa, self.margin), compensator_factor(ps - pb, self.margin))
+            press.append((ps if ps < da else da, ps if ps < db else db))  # min(d, ps)
         self.press = press
-        self.comp = comp
+        self.comp = list(self._comp_free) if comp is None else comp
+
+    def _refresh_modal(self, l3: float, th2: float) -> None:
+        """The part of the refresh that depends only on (l3, theta2) and the payload: the
+        modal-table lookup (PayloadSlice.lookup, fields inline), the oscillators' ZOH (_osc_zoh), the lever
+        arm (LiftGeometry.dl_ab_dtheta2) and the static loads, inlined with the same arithmetic."""
+        sl = self.slice
+        i, j, w00, w01, w10, w11 = sl.cell(l3, th2)
+        r0, r1 = sl.lift[i], sl.lift[i + 1]
+        a, b, c, d = r0[j], r0[j + 1], r1[j], r1[j + 1]
+        wL = w00 * a[0] + w01 * b[0] + w10 * c[0] + w11 * d[0]
+        zL = w00 * a[1] + w01 * b[1] + w10 * c[1] + w11 * d[1]
+        gL = w00 * a[2] + w01 * b[2] + w10 * c[2] + w11 * d[2]
+        qsg = w00 * a[3] + w01 * b[3] + w10 * c[3] + w11 * d[3]
+        jL = w00 * a[4] + w01 * b[4] + w10 * c[4] + w11 * d[4]
+        mL = w00 * a[5] + w01 * b[5] + w10 * c[5] + w11 * d[5]
+        r0, r1 = sl.slew[i], sl.slew[i + 1]
+        a, b, c, d = r0[j], r0[j + 1], r1[j], r1[j + 1]
+        wS = w00 * a[0] + w01 * b[0] + w10 * c[0] + w11 * d[0]
+        zS = w00 * a[1] + w01 * b[1] + w10 * c[1] + w11 * d[1]
+        gS = w00 * a[2] + w01 * b[2] + w10 * c[2] + w11 * d[2]
+        jS = w00 * a[4] + w01 * b[4] + w10 * c[4] + w11 * d[4]
+        mS = w00 * a[5] + w01 * b[5] + w10 * c[5] + w11 * d[5]
+        self.mode = (wL, zL, wS, zS)
+        self.gamL, self.gamS = gL / (wL * wL), gS / (wS * wS)
+        sin, cos, sqrt, exp = math.sin, math.cos, math.sqrt, math.exp
+        self.qsL = qsL = qsg * G * sin(th2)  # g . n_lift = g sin(theta2) (eq. 9's sin theta2)
+        self.jL, self.jS = jL, jS
+        self._mL, self._mS = mL, mS
+        g = self.geom
+        a, b, ang = g.L_AO1, g.L_BO1, g.offset - th2
+        self.lever = lever = -a * b * sin(ang) / sqrt(a * a + b * b - 2.0 * a * b * cos(ang))
+        dt = self.dt
+        for plane, w, z in ((0, wL, zL), (1, wS, zS)):  # _osc_zoh(w, z, dt)
+            s = z * w
+            wd = w * sqrt(1.0 - z * z)
+            e = exp(-s * dt)
+            c, sn = cos(wd * dt), sin(wd * dt)
+            zoh = (e * (c + s / wd * sn), e * sn / wd, -e * w * w / wd * sn, e * (c - s / wd * sn))
+            if plane == 0:
+                self.zohL = zoh
+            else:
+                self.zohS = zoh
+        ft = G * cos(th2) * (self.tele_mass_moment + self.tele_tip_stage * (self.basket_kg + self.payload_kg))
+        f = -mL * qsL / lever
+        s1 = (f / self._area10, 0.0) if f >= 0.0 else (0.0, -f / self._area11)  # _ports
+        s2 = (ft / self._area20, 0.0) if ft >= 0.0 else (0.0, -ft / self._area21)
+        self._static = ((0.0, 0.0), s1, s2, (0.0, 0.0))
+        ps, m = self.ps, self.margin
+        self._press2 = (ps if ps < s2[0] else s2[0], ps if ps < s2[1] else s2[1])  # min(p, ps)
+        cf = []
+        for dp in (ps - 0.0, ps - s1[0], ps - s1[1], ps - s2[0], ps - s2[1]):  # compensator_factor
+            cf.append(1.0 if dp >= m else 0.0 if dp <= 0.0 else sqrt(dp / m))
+        free = cf[0]
+        self._comp_free = ((free, free), (cf[1], cf[2]), (cf[3], cf[4]), (free, free))
+        self._modal_l3, self._modal_th2 = l3, th2
 
     # -- stepping -------------------------------------------------------------------------
     def step(self, dt_s: float | None = None) -> None:
@@ -249,70 +316,193 @@ class AwpPlant:
         self.run_steps(n)
 
     def run_steps(self, n: int) -> None:
-        """``n`` plant steps; the hot loop, plain floats only (design.md section 8)."""
+        """``n`` plant steps; the hot loop, plain floats only (design.md section 8).
+
+        The state lives in locals (the four axes unrolled); it is written back to the
+        attributes before each event (modal refresh, accelerometer and position sampling,
+        which read it) and at the end. Between events the loop does no attribute access.
+        """
+        if n <= 0:
+            return
         dt = self.dt
+        hdt = 0.5 * dt
+        inv_dt2 = 1.0 / (dt * dt)
         sp = self.spool
         a11, a12, a21, a22, b1, b2 = sp.a11, sp.a12, sp.a21, sp.a22, sp.b1, sp.b2
-        u, y, yv, pos = self.u, self.y, self.yv, self.pos
-        gains, stops = self.gains, self.stops
-        geom_theta2 = self.geom.theta2
-        inv_dt2 = 1.0 / (dt * dt)
-        acc_every, pos_every = self.s_acc.every, self.s_lift.every
-        refresh_every = self.refresh_every
-        for _ in range(n):
-            comp = self.comp
-            at_stop = self.at_stop
-            for i in range(4):
-                y0, v0, ui = y[i], yv[i], u[i]
-                y1 = a11 * y0 + a12 * v0 + b1 * ui
-                yv[i] = a21 * y0 + a22 * v0 + b2 * ui
-                if ui == 0.0 and -1e-12 < y1 < 1e-12 and -1e-9 < yv[i] < 1e-9:
-                    y1 = yv[i] = 0.0  # spool back at neutral
-                y[i] = y1
-                if y0 == 0.0 and y1 == 0.0:
-                    continue
-                cp, cn = comp[i]
-                gp, gn = gains[i]
-                x = pos[i] + stroke_increment(y0, y1, dt, gp * cp, gn * cn)
-                lo, hi = stops[i]
-                if x >= hi and y1 > 0.0:
-                    x, at_stop[i] = hi, True
-                elif x <= lo and y1 < 0.0:
-                    x, at_stop[i] = lo, True
-                else:
-                    at_stop[i] = False
-                pos[i] = x
-            # rigid angular accelerations (second differences), then the two modes (exact ZOH)
-            th2 = geom_theta2(pos[1])
-            p1, p2 = self.th2_hist
-            aL = (th2 - 2.0 * p1 + p2) * inv_dt2
-            self.th2_hist = (th2, p1)
-            th1 = pos[0]
-            p1, p2 = self.th1_hist
-            aS = (th1 - 2.0 * p1 + p2) * inv_dt2
-            self.th1_hist = (th1, p1)
-            self.th2 = th2
-            c11, c12, c21, c22 = self.zohL
-            e = self.qsL - self.gamL * aL
-            x0 = self.qL - e
-            v0 = self.vL
-            self.qL = e + c11 * x0 + c12 * v0
-            self.vL = c21 * x0 + c22 * v0
-            c11, c12, c21, c22 = self.zohS
-            e = -self.gamS * aS
-            x0 = self.qS - e
-            v0 = self.vS
-            self.qS = e + c11 * x0 + c12 * v0
-            self.vS = c21 * x0 + c22 * v0
-            self.n += 1
-            k = self.n
-            self.t_s = k * dt
-            if k % refresh_every == 0:
-                self._refresh()
-            if k % acc_every == 0:
-                self._sample_accel()
-            if k % pos_every == 0:
-                self._sample_all()
+        u0, u1, u2, u3 = self.u
+        y, yv, pos, at_stop = self.y, self.yv, self.pos, self.at_stop
+        y0, y1, y2, y3 = y
+        w0, w1, w2, w3 = yv
+        x0, x1, x2, x3 = pos
+        s0, s1, s2, s3 = at_stop
+        (lo0, hi0), (lo1, hi1), (lo2, hi2), (lo3, hi3) = self.stops
+        gains = self.gains
+        # theta2 from the lift-cylinder length (LiftGeometry.theta2, same arithmetic), recomputed
+        # only when the cylinder moves
+        geom = self.geom
+        ka, kb = geom.L_AO1, geom.L_BO1
+        kab2, k2ab, koff, two_pi = ka * ka + kb * kb, 2.0 * ka * kb, geom.offset, 2.0 * math.pi
+        acos = math.acos
+        c = (kab2 - x1 * x1) / k2ab
+        c = 1.0 if c > 1.0 else -1.0 if c < -1.0 else c
+        th2 = koff - (two_pi - acos(c))
+        h2a, h2b = self.th2_hist
+        h1a, h1b = self.th1_hist
+        qL, vL, qS, vS = self.qL, self.vL, self.qS, self.vS
+        l3_ret, tele_ratio, L01 = self.l3_ret, self.tele_ratio, self.L01
+        sin, cos = math.sin, math.cos
+        s_acc, acc_k, acc_lag = self.s_acc, self._acc_k, self._acc_lag
+        reload = True
+        k = self.n
+        end = k + n
+        R, A, P = self.refresh_every, self.s_acc.every, self.s_lift.every
+        while k < end:
+            if reload:  # what the modal refresh sets
+                reload = False
+                cm = self.comp
+                gp0, gn0 = gains[0][0] * cm[0][0], gains[0][1] * cm[0][1]
+                gp1, gn1 = gains[1][0] * cm[1][0], gains[1][1] * cm[1][1]
+                gp2, gn2 = gains[2][0] * cm[2][0], gains[2][1] * cm[2][1]
+                gp3, gn3 = gains[3][0] * cm[3][0], gains[3][1] * cm[3][1]
+                qsL, gamL, ngamS = self.qsL, self.gamL, -self.gamS
+                L11, L12, L21, L22 = self.zohL
+                S11, S12, S21, S22 = self.zohS
+            nxt = min(end, k - k % R + R, k - k % A + A, k - k % P + P)
+            for _ in range(nxt - k):
+                # valves: spool ZOH; an idle valve at neutral (u = y = y' = 0) stays there
+                if u0 != 0.0 or y0 != 0.0 or w0 != 0.0:
+                    yn = a11 * y0 + a12 * w0 + b1 * u0
+                    w0 = a21 * y0 + a22 * w0 + b2 * u0
+                    if u0 == 0.0 and -1e-12 < yn < 1e-12 and -1e-9 < w0 < 1e-9:
+                        yn = w0 = 0.0  # spool back at neutral
+                    if y0 != 0.0 or yn != 0.0:
+                        if y0 >= 0.0 and yn >= 0.0:
+                            x = x0 + hdt * (y0 + yn) * gp0
+                        elif y0 <= 0.0 and yn <= 0.0:
+                            x = x0 + hdt * (y0 + yn) * gn0
+                        else:
+                            x = x0 + stroke_increment(y0, yn, dt, gp0, gn0)
+                        if lo0 < x < hi0:  # in travel (the common case)
+                            x0, s0 = x, False
+                        elif x >= hi0 and yn > 0.0:
+                            x0, s0 = hi0, True
+                        elif x <= lo0 and yn < 0.0:
+                            x0, s0 = lo0, True
+                        else:
+                            x0, s0 = x, False
+                    y0 = yn
+                if u1 != 0.0 or y1 != 0.0 or w1 != 0.0:
+                    yn = a11 * y1 + a12 * w1 + b1 * u1
+                    w1 = a21 * y1 + a22 * w1 + b2 * u1
+                    if u1 == 0.0 and -1e-12 < yn < 1e-12 and -1e-9 < w1 < 1e-9:
+                        yn = w1 = 0.0
+                    if y1 != 0.0 or yn != 0.0:
+                        if y1 >= 0.0 and yn >= 0.0:
+                            x = x1 + hdt * (y1 + yn) * gp1
+                        elif y1 <= 0.0 and yn <= 0.0:
+                            x = x1 + hdt * (y1 + yn) * gn1
+                        else:
+                            x = x1 + stroke_increment(y1, yn, dt, gp1, gn1)
+                        if lo1 < x < hi1:  # in travel (the common case)
+                            x1, s1 = x, False
+                        elif x >= hi1 and yn > 0.0:
+                            x1, s1 = hi1, True
+                        elif x <= lo1 and yn < 0.0:
+                            x1, s1 = lo1, True
+                        else:
+                            x1, s1 = x, False
+                        c = (kab2 - x1 * x1) / k2ab
+                        c = 1.0 if c > 1.0 else -1.0 if c < -1.0 else c
+                        th2 = koff - (two_pi - acos(c))
+                    y1 = yn
+                if u2 != 0.0 or y2 != 0.0 or w2 != 0.0:
+                    yn = a11 * y2 + a12 * w2 + b1 * u2
+                    w2 = a21 * y2 + a22 * w2 + b2 * u2
+                    if u2 == 0.0 and -1e-12 < yn < 1e-12 and -1e-9 < w2 < 1e-9:
+                        yn = w2 = 0.0
+                    if y2 != 0.0 or yn != 0.0:
+                        if y2 >= 0.0 and yn >= 0.0:
+                            x = x2 + hdt * (y2 + yn) * gp2
+                        elif y2 <= 0.0 and yn <= 0.0:
+                            x = x2 + hdt * (y2 + yn) * gn2
+                        else:
+                            x = x2 + stroke_increment(y2, yn, dt, gp2, gn2)
+                        if lo2 < x < hi2:  # in travel (the common case)
+                            x2, s2 = x, False
+                        elif x >= hi2 and yn > 0.0:
+                            x2, s2 = hi2, True
+                        elif x <= lo2 and yn < 0.0:
+                            x2, s2 = lo2, True
+                        else:
+                            x2, s2 = x, False
+                    y2 = yn
+                if u3 != 0.0 or y3 != 0.0 or w3 != 0.0:
+                    yn = a11 * y3 + a12 * w3 + b1 * u3
+                    w3 = a21 * y3 + a22 * w3 + b2 * u3
+                    if u3 == 0.0 and -1e-12 < yn < 1e-12 and -1e-9 < w3 < 1e-9:
+                        yn = w3 = 0.0
+                    if y3 != 0.0 or yn != 0.0:
+                        if y3 >= 0.0 and yn >= 0.0:
+                            x = x3 + hdt * (y3 + yn) * gp3
+                        elif y3 <= 0.0 and yn <= 0.0:
+                            x = x3 + hdt * (y3 + yn) * gn3
+                        else:
+                            x = x3 + stroke_increment(y3, yn, dt, gp3, gn3)
+                        if lo3 < x < hi3:  # in travel (the common case)
+                            x3, s3 = x, False
+                        elif x >= hi3 and yn > 0.0:
+                            x3, s3 = hi3, True
+                        elif x <= lo3 and yn < 0.0:
+                            x3, s3 = lo3, True
+                        else:
+                            x3, s3 = x, False
+                    y3 = yn
+                # rigid angular accelerations (second differences), then the two modes (exact ZOH)
+                aL = (th2 - 2.0 * h2a + h2b) * inv_dt2
+                h2b, h2a = h2a, th2
+                aS = (x0 - 2.0 * h1a + h1b) * inv_dt2
+                h1b, h1a = h1a, x0
+                e = qsL - gamL * aL
+                d = qL - e
+                qL, vL = e + L11 * d + L12 * vL, L21 * d + L22 * vL
+                e = ngamS * aS
+                d = qS - e
+                qS, vS = e + S11 * d + S12 * vS, S21 * d + S22 * vS
+            k = nxt
+            ev_r, ev_a, ev_p = k % R == 0, k % A == 0, k % P == 0
+            if ev_r or ev_a or ev_p or k == end:
+                y[0], y[1], y[2], y[3] = y0, y1, y2, y3
+                yv[0], yv[1], yv[2], yv[3] = w0, w1, w2, w3
+                pos[0], pos[1], pos[2], pos[3] = x0, x1, x2, x3
+                at_stop[0], at_stop[1], at_stop[2], at_stop[3] = s0, s1, s2, s3
+                self.th2 = th2
+                self.th2_hist = (h2a, h2b)
+                self.th1_hist = (h1a, h1b)
+                self.qL, self.vL, self.qS, self.vS = qL, vL, qS, vS
+                self.n = k
+                self.t_s = k * dt
+                if ev_r:
+                    self._refresh()
+                    reload = True
+                if ev_a:  # the accelerometer: second difference of the tip (as _tip_world)
+                    l3 = l3_ret + tele_ratio * x2
+                    sn2, cs2 = sin(th2), cos(th2)
+                    r = L01 - l3 * sn2 - cs2 * qL
+                    tz = l3 * cs2 - sn2 * qL
+                    sn1, cs1 = sin(x0), cos(x0)
+                    tx, ty = r * cs1 - sn1 * qS, r * sn1 + cs1 * qS
+                    hist = self.acc_hist
+                    (hx2, hy2, hz2), (hx1, hy1, hz1) = hist
+                    ax = (tx - 2 * hx1 + hx2) * acc_k
+                    ay = (ty - 2 * hy1 + hy2) * acc_k
+                    az = (tz - 2 * hz1 + hz2) * acc_k
+                    a = (cs1 * ax + sn1 * ay, -sn1 * ax + cs1 * ay, az)
+                    self.acc_hist = [hist[1], (tx, ty, tz)]
+                    # the second difference is centred one sample period back
+                    s_acc.sample(k * dt - acc_lag, *a)
+                    self._last_accel = a
+                if ev_p:
+                    self._sample_all()
 
     # -- kinematics of the true tip -------------------------------------------------------
     def _tip_world(self) -> tuple[float, float, float]:
@@ -323,22 +513,6 @@ class AwpPlant:
         z = l3 * c2 - s2 * self.qL
         s1, c1 = math.sin(th1), math.cos(th1)
         return (r * c1 - s1 * self.qS, r * s1 + c1 * self.qS, z)
-
-    def _tip_accel_basket(self) -> tuple[float, float, float]:
-        h = self.s_acc.every * self.dt
-        (x2, y2, z2), (x1, y1, z1) = self.acc_hist
-        x0, y0, z0 = self._tip_world()
-        k = 1.0 / (h * h)
-        ax, ay, az = (x0 - 2 * x1 + x2) * k, (y0 - 2 * y1 + y2) * k, (z0 - 2 * z1 + z2) * k
-        s1, c1 = math.sin(self.pos[0]), math.cos(self.pos[0])
-        return (c1 * ax + s1 * ay, -s1 * ax + c1 * ay, az)
-
-    def _sample_accel(self) -> None:
-        a = self._tip_accel_basket()
-        self.acc_hist = [self.acc_hist[1], self._tip_world()]
-        # the second difference is centred one sample period back
-        self.s_acc.sample(self.t_s - self.s_acc.every * self.dt, *a)
-        self._last_accel = a
 
     def _l_ab_true(self) -> float:
         return self.pos[1] + self.lever * self.jL * self.qL if hasattr(self, "lever") else self.pos[1]
@@ -353,40 +527,72 @@ class AwpPlant:
 
     def _sample_all(self) -> None:
         t = self.t_s
+        pos = self.pos
         self.s_lift.sample(t, self._l_ab_true())
-        self.s_tele.sample(t, self.pos[2])
-        self.s_slew.sample(t, self.pos[0] + self.jS * self.qS)
-        self.s_yaw.sample(t, self.pos[3])
+        self.s_tele.sample(t, pos[2])
+        self.s_slew.sample(t, pos[0] + self.jS * self.qS)
+        self.s_yaw.sample(t, pos[3])
         if self.n % self.s_load.every == 0:
             self.s_load.sample(t, self.payload_kg)
-        flows = self._flows()
-        self._poll_valves(t)
-        g, n, q = self.s_valve[0].rng.gauss, self.p_noise, self.p_lsb
-        for i, ch in enumerate(self.s_valve):
-            ch.sample(t, flows[i])
-            pa, pb = self.press[i]
+        if self.valve_pending:
+            self._poll_valves(t)
+        n, q = self.p_noise, self.p_lsb
+        press, pending, valves = self.press, self.valve_pending, self.s_valve
+        y, comp, at_stop, stops, qmax = self.y, self.comp, self.at_stop, self.stops, self.qmax
+        z0 = valves[0].z  # the pressure noise comes from valve 0's stream, after its flow noise
+        for i in range(4):
+            yi = y[i]  # the delivered flow, as _flows()
+            if at_stop[i] and (yi > 0.0) == (pos[i] >= stops[i][1]):
+                f = 0.0
+            else:
+                f = yi * (comp[i][0] if yi > 0.0 else comp[i][1]) * qmax[i]
+            # the flow reading as Channel.sample() makes it; it travels with the pressures in
+            # valve_pending (same latency), so the channel's own queue is not used
+            ch = valves[i]
+            if ch.noise > 0.0:
+                z = ch.z
+                if not z:
+                    refill_normals(ch.rng, z)
+                f += 0.0 + z.pop() * ch.noise
+            lsb = ch.lsb
+            if lsb > 0.0:
+                f = round(f / lsb) * lsb
+            pa, pb = press[i]
             if n > 0.0:
-                pa, pb = pa + g(0.0, n), pb + g(0.0, n)
-            self.valve_pending.append((t + ch.latency, i, round(pa / q) * q if q else pa,
-                                       round(pb / q) * q if q else pb))
+                if len(z0) < 2:
+                    refill_normals(valves[0].rng, z0)
+                pa += 0.0 + z0.pop() * n  # rng.gauss(0.0, n)
+                pb += 0.0 + z0.pop() * n
+            pending.append((t + ch.latency, i, f, t, round(pa / q) * q if q else pa,
+                            round(pb / q) * q if q else pb))
 
     # -- outputs --------------------------------------------------------------------------
     def sensor_frame(self) -> SensorFrame:
         """What the ECU sees now: latest visible readings, accel samples since the last call."""
         now = self.t_s
-        self._poll_valves(now)
-        return SensorFrame(now, self.s_slew.poll(now), self.s_lift.poll(now), self.s_tele.poll(now),
-                           self.s_yaw.poll(now), self.s_acc.poll(now), self.valve_latest,
+        if self.valve_pending:
+            self._poll_valves(now)
+        lim = now + 1e-9
+        for ch in self._polled:  # Channel.poll(now), inlined
+            p = ch.pending
+            while p and p[0][0] <= lim:
+                _, v, t = p.popleft()
+                ch.latest = Reading(v, t)
+        return SensorFrame(now, self.s_slew.latest, self.s_lift.latest, self.s_tele.latest,
+                           self.s_yaw.latest, self.s_acc.poll(now), self.valve_latest,
                            **self._extra_fields(now))
 
     def _poll_valves(self, now: float) -> None:
+        pending = self.valve_pending
+        lim = now + 1e-9
+        if not pending or pending[0][0] > lim:  # sampled in time order: nothing due yet
+            return
         vl = list(self.valve_latest)
         keep = []
-        for item in self.valve_pending:
-            t_av, i, pa, pb = item
-            if t_av <= now + 1e-9:
-                r = self.s_valve[i].poll(now)
-                vl[i] = ValveStatus(r.value, pa, pb, 0, r.t_s)
+        for item in pending:
+            if item[0] <= lim:
+                _, i, f, ts, pa, pb = item
+                vl[i] = ValveStatus(f, pa, pb, 0, ts)
             else:
                 keep.append(item)
         self.valve_pending = keep

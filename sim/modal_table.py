@@ -129,6 +129,14 @@ class PayloadSlice:
 
     def lookup(self, plane_table: list, l3: float, theta2: float) -> list[float]:
         """Bilinear interpolation (clamped to the grid) of every field."""
+        i, j, w00, w01, w10, w11 = self.cell(l3, theta2)
+        a, b = plane_table[i][j], plane_table[i][j + 1]
+        c, d = plane_table[i + 1][j], plane_table[i + 1][j + 1]
+        return [w00 * a[k] + w01 * b[k] + w10 * c[k] + w11 * d[k] for k in range(len(a))]
+
+    def cell(self, l3: float, theta2: float) -> tuple[int, int, float, float, float, float]:
+        """(i, j, w00, w01, w10, w11): the grid cell (clamped) and bilinear weights of corners
+        [i][j], [i][j+1], [i+1][j], [i+1][j+1] (the plant interpolates its fields inline)."""
         u = (l3 - self.l3_0) / self.dl3
         i = int(u)
         i = 0 if i < 0 else self.n_l3 - 2 if i > self.n_l3 - 2 else i
@@ -139,10 +147,7 @@ class PayloadSlice:
         j = 0 if j < 0 else self.n_th - 2 if j > self.n_th - 2 else j
         fw = w - j
         fw = 0.0 if fw < 0.0 else 1.0 if fw > 1.0 else fw
-        a, b = plane_table[i][j], plane_table[i][j + 1]
-        c, d = plane_table[i + 1][j], plane_table[i + 1][j + 1]
-        w00, w01, w10, w11 = (1 - fu) * (1 - fw), (1 - fu) * fw, fu * (1 - fw), fu * fw
-        return [w00 * a[k] + w01 * b[k] + w10 * c[k] + w11 * d[k] for k in range(len(a))]
+        return i, j, (1 - fu) * (1 - fw), (1 - fu) * fw, fu * (1 - fw), fu * fw
 
 
 def _key(machine):

@@ -2,13 +2,16 @@
 
 A channel is sampled every ``every`` plant steps (its rate must divide the plant rate); a
 sample measured at t becomes visible at t + latency, stamped with t (the ECU knows its age).
-Noise comes from a per-channel ``random.Random`` so channels do not disturb each other's streams.
+Noise comes from a per-channel ``random.Random`` so channels do not disturb each other's streams;
+its Gaussian deviates are drawn in blocks (:func:`refill_normals`, the same stream as
+``rng.gauss``) into the channel's ``z`` list, the only place they may be taken from.
 """
 
 from __future__ import annotations
 
 import random
 from collections import deque
+from math import cos, log, sin, sqrt
 
 from awp_console.errors import ConfigError
 from awp_console.link.signals import AccelSample, Reading
@@ -26,10 +29,34 @@ def quantize(v: float, lsb: float) -> float:
     return round(v / lsb) * lsb if lsb > 0.0 else v
 
 
+TWOPI = 2.0 * 3.141592653589793  # random.TWOPI
+GAUSS_BLOCK = 64  # unit deviates drawn per refill
+
+
+def refill_normals(rng: random.Random, z: list, k: int = GAUSS_BLOCK) -> None:
+    """Put the next ``k`` (even) unit normal deviates of ``rng`` in front of ``z``, the next one
+    last, so that ``z.pop()`` yields them in order: the stream of successive
+    ``rng.gauss(0.0, 1.0)`` calls, by the same arithmetic (``gauss(mu, sigma)`` is
+    ``mu + z * sigma``). One call per block instead of a Python call per deviate."""
+    random_ = rng.random
+    out = []
+    nxt = rng.gauss_next
+    if nxt is not None:  # a deviate left over by an earlier rng.gauss() call comes first
+        rng.gauss_next = None
+        out.append(nxt)
+    for _ in range(k // 2):
+        x2pi = random_() * TWOPI
+        g2rad = sqrt(-2.0 * log(1.0 - random_()))
+        out.append(cos(x2pi) * g2rad)
+        out.append(sin(x2pi) * g2rad)
+    out.reverse()
+    z[0:0] = out
+
+
 class Channel:
     """One scalar sensor."""
 
-    __slots__ = ("every", "noise", "lsb", "latency", "rng", "pending", "latest")
+    __slots__ = ("every", "noise", "lsb", "latency", "rng", "pending", "latest", "z")
 
     def __init__(self, spec, step_s: float, seed: int, where: str, initial: float = 0.0):
         self.every = steps_per_sample(spec.rate_hz, step_s, where)
@@ -39,18 +66,30 @@ class Channel:
         self.rng = random.Random(seed)
         self.pending: deque = deque()
         self.latest = Reading(quantize(initial, self.lsb), 0.0)
+        self.z: list = []  # unit deviates of rng, next last (refill_normals); draw only from here
 
     def sample(self, t: float, value: float) -> None:
-        self.poll(t)  # keeps the queue short when nobody reads
+        p = self.pending
+        if p:  # poll(t), inlined: keeps the queue short when nobody reads
+            lim = t + 1e-9
+            while p and p[0][0] <= lim:
+                _, v, ts = p.popleft()
+                self.latest = Reading(v, ts)
         if self.noise > 0.0:
-            value += self.rng.gauss(0.0, self.noise)
-        self.pending.append((t + self.latency, quantize(value, self.lsb), t))
+            z = self.z
+            if not z:
+                refill_normals(self.rng, z)
+            value += 0.0 + z.pop() * self.noise  # rng.gauss(0.0, noise)
+        lsb = self.lsb
+        p.append((t + self.latency, round(value / lsb) * lsb if lsb > 0.0 else value, t))
 
     def poll(self, now: float) -> Reading:
         p = self.pending
-        while p and p[0][0] <= now + 1e-9:
-            _, v, t = p.popleft()
-            self.latest = Reading(v, t)
+        if p:
+            lim = now + 1e-9
+            while p and p[0][0] <= lim:
+                _, v, t = p.popleft()
+                self.latest = Reading(v, t)
         return self.latest
 
 
@@ -60,7 +99,7 @@ class AccelChannel:
 
     MAX_BACKLOG = 4096
 
-    __slots__ = ("every", "noise", "lsb", "latency", "rng", "pending")
+    __slots__ = ("every", "noise", "lsb", "latency", "rng", "pending", "z")
 
     def __init__(self, spec, step_s: float, seed: int, where: str):
         self.every = steps_per_sample(spec.rate_hz, step_s, where)
@@ -69,18 +108,27 @@ class AccelChannel:
         self.latency = spec.latency_s
         self.rng = random.Random(seed)
         self.pending: deque = deque(maxlen=self.MAX_BACKLOG)
+        self.z: list = []  # unit deviates of rng, next last (refill_normals)
 
     def sample(self, t: float, ax: float, ay: float, az: float) -> None:
-        g, n, q = self.rng.gauss, self.noise, self.lsb
+        n, q = self.noise, self.lsb
         if n > 0.0:
-            ax += g(0.0, n)
-            ay += g(0.0, n)
-            az += g(0.0, n)
-        self.pending.append((t + self.latency, AccelSample(t, quantize(ax, q), quantize(ay, q), quantize(az, q))))
+            z = self.z
+            if len(z) < 3:
+                refill_normals(self.rng, z)
+            ax += 0.0 + z.pop() * n
+            ay += 0.0 + z.pop() * n
+            az += 0.0 + z.pop() * n
+        if q > 0.0:
+            ax, ay, az = round(ax / q) * q, round(ay / q) * q, round(az / q) * q
+        self.pending.append((t + self.latency, AccelSample(t, ax, ay, az)))
 
     def poll(self, now: float) -> tuple[AccelSample, ...]:
         p = self.pending
+        if not p:
+            return ()
+        lim = now + 1e-9
         out = []
-        while p and p[0][0] <= now + 1e-9:
+        while p and p[0][0] <= lim:
             out.append(p.popleft()[1])
         return tuple(out)
