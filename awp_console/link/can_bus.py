@@ -46,6 +46,9 @@ def bus_config(interface: str, channel: str, bitrate: int | None, options: dict[
 
 
 def open_bus(cfg: dict[str, Any]) -> can.BusABC:
+    if cfg.get("interface") == "socketcand":
+        # its client logs a WARNING for every frame split across two TCP reads: normal, not news
+        logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
     try:
         return can.Bus(**cfg)
     except (can.CanError, OSError, TimeoutError, ValueError, ImportError) as e:
