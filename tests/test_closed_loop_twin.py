@@ -88,3 +88,10 @@ def test_overload_raises_an_alarm_and_stops_motion(loop):
     loop.link.set_payload(rated)
     s = loop.run(2.0, OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0), enable=True))[-1]
     assert not s.status.alarms and s.demands.lift_m3s > 0
+
+
+def test_sdc_payload_follows_the_load_cell(loop):
+    loop.controller.set_payload(0.0)  # a wrong manual setting: the load cell takes over
+    loop.link.set_payload(150.0)
+    s = loop.run(6.0, OperatorCommand("cartesian", enable=True))[-1]
+    assert s.status.payload_kg == pytest.approx(150.0, abs=5.0)

@@ -106,7 +106,9 @@ controller:
     rho_kg_m: 77.0
     tip_mass_kg: 173.0
     root_stiffness_Nm_rad: 1.589e7
-  payload_kg: 227.0
+  payload_kg: 227.0                # assumed basket load when no load-cell reading is fresh
+  payload_from_load_cell: true     # SDC uses the basket load cell, low-passed over load_filter_s
+  load_filter_s: 1.0
   # eq. 14 calibration measured on the twin (`experiment calibrate --payload-kg 113.5 --write ...`,
   # boom horizontal). It replaces the inline modeling estimate below. Made at half the rated load:
   # the table has no payload axis and omega moves ~16 % between 0 and 227 kg, so the middle keeps

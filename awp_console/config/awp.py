@@ -278,6 +278,10 @@ class ControllerParams:
     safety: Safety
     shaper_calibration_file: str | None = None  # YAML written by `experiment calibrate`
     open_loop_deadband: float = bounded(min=0, lt=0.5, default=0.05)  # stick fraction
+    # SDC payload from the basket load cell (low-passed) when the frame has a fresh reading;
+    # `payload_kg` is then only the fallback
+    payload_from_load_cell: bool = True
+    load_filter_s: float = bounded(gt=0, max=30, default=1.0)  # time constant of that low-pass
 
 
 @dataclass(frozen=True)

@@ -145,6 +145,10 @@ class Controller:
         self._v_max = (lim.v_xy_max_mps, lim.v_xy_max_mps, lim.v_z_max_mps, math.radians(lim.phi_rate_max_deg_s))
         self._brake_s = c.safety.stop_ramp_s
         self._overload_kg = c.safety.overload_factor * machine.rated_payload_kg
+        self._use_load_cell = c.payload_from_load_cell
+        self._load_alpha = min(1.0, self.dt_s / c.load_filter_s)
+        self._load_stale_s = 1.0  # a load reading older than this falls back to payload_kg
+        self._load_filt: float | None = None
         self._overload_hold_s = c.safety.overload_hold_s
         jl = machine.limits.joints
         rad = math.radians
@@ -174,6 +178,7 @@ class Controller:
         if not math.isfinite(payload_kg) or payload_kg < 0:
             raise InputError(f"payload {payload_kg!r} kg must be a number >= 0")
         self.payload_kg = float(payload_kg)
+        self._load_filt = None  # a fresh load-cell reading, if any, takes over again
         self._x_d = None
 
     def reset(self) -> None:
@@ -227,6 +232,12 @@ class Controller:
                 if t_s - r.t_s > sa[name] and fault not in self._faults:
                     self._faults.append(fault)
         load = frame.load_kg
+        if load is not None and self._use_load_cell and t_s - load.t_s <= self._load_stale_s:
+            if self._load_filt is None:
+                self._load_filt = max(load.value, 0.0)
+            else:
+                self._load_filt += (max(load.value, 0.0) - self._load_filt) * self._load_alpha
+            self.payload_kg = self._load_filt
         if load is not None:
             if load.value > self._overload_kg:
                 if self._overload_since is None:
