@@ -8,11 +8,19 @@ Every :class:`AwpError` (and argument error) ends as one clear line on stderr an
 
 from __future__ import annotations
 
-import argparse
-from awp_console.registry import import_if_present
-import sys
+import os
 
-from awp_console.errors import AwpError
+# One BLAS thread: the math here is small (eigen-solves at start-up, short vectors), and
+# OpenBLAS's spinning worker threads steal a core on a 2-core machine for seconds after each call.
+# Set before numpy is first imported; the user's own setting wins.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+
+from awp_console.errors import AwpError  # noqa: E402
+from awp_console.registry import import_if_present  # noqa: E402
 
 # sub-command modules, in help order
 COMMANDS = [
@@ -51,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except KeyboardInterrupt:
         return 130
+    except BrokenPipeError:  # output piped into `head` and closed: not an error
+        sys.stderr.close()
+        return 0
 
 
 if __name__ == "__main__":
