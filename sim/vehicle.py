@@ -95,7 +95,8 @@ class VehicleNode:
         if BOOM_SENSORS in due and BOOM_SENSORS not in muted:
             send(BOOM_SENSORS, lambda al: c.encode_boom(f.theta1_rad.value, f.l_ab_m.value, f.tele_stroke_m.value, al))
         if BASKET_SENSORS in due and BASKET_SENSORS not in muted:
-            send(BASKET_SENSORS, lambda al: c.encode_basket(f.theta5_rad.value, al))
+            load = f.load_kg.value if getattr(f, "load_kg", None) is not None else None
+            send(BASKET_SENSORS, lambda al: c.encode_basket(f.theta5_rad.value, al, load_kg=load))
         fault = VALVE_FAULT_STALE if self.command_stale else VALVE_FAULT_NONE
         state = STATE_FAILSAFE if self.command_stale else STATE_NEUTRAL if self.demands.is_neutral() else STATE_FLOW
         for axis, v in zip(AXES, f.valves):

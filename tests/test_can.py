@@ -128,6 +128,9 @@ def test_closed_loop_over_virtual_bus_follows_twin_link_trajectory(rig):
     assert err < 1e-3, err
     assert loop.loop_faults == []
     assert link.stats["alive"] == link.stats["malformed"] == link.stats["out_of_range"] == 0
+    f, g = link.read_sensors(), twin.read_sensors()
+    if g.load_kg is not None:  # the basket load cell crosses the bus too
+        assert f.load_kg is not None and f.load_kg.value == max(g.load_kg.value, 0.0)
     assert node.stats["rx"] > 0 and link.stats["rx"] > 8 * 290
 
 

@@ -85,6 +85,8 @@ class SensorAssembler:
         for axis in AXES:
             v = latest.get(VALVE_STATUS[axis])
             valves.append(CanCodec.valve_status(v[0], v[1] - self._valve_lat) if v else ValveStatus(0.0, 0.0, 0.0, 0, -1.0))
+        # the load cell's latency is plant knowledge, not in the ECU's sensor list: arrival time
+        load = Reading(k["BasketLoad"], tk) if k["LoadValid"] == 1 else None
         return SensorFrame(
             now_s,
             Reading(b["Theta1"], tb - lat["theta1_rad"]),
@@ -93,6 +95,7 @@ class SensorAssembler:
             Reading(k["Theta5"], tk - lat["theta5_rad"]),
             self._accel(),
             tuple(valves),
+            load,
         )
 
 

@@ -157,8 +157,11 @@ class CanCodec:
         return self.encode(BOOM_SENSORS, {"Theta1": theta1, "LiftCylinderLength": l_ab, "TeleStroke": stroke,
                                           "SensorFault": fault}, alive)
 
-    def encode_basket(self, theta5: float, alive: int, fault: int = 0) -> can.Message:
-        return self.encode(BASKET_SENSORS, {"Theta5": theta5, "SensorFault": fault}, alive)
+    def encode_basket(self, theta5: float, alive: int, fault: int = 0, load_kg: float | None = None) -> can.Message:
+        """Basket node: yaw encoder and (if fitted) the load cell, clamped at 0 kg (noise)."""
+        return self.encode(BASKET_SENSORS, {"Theta5": theta5, "SensorFault": fault,
+                                            "BasketLoad": max(load_kg, 0.0) if load_kg is not None else 0.0,
+                                            "LoadValid": int(load_kg is not None)}, alive)
 
     def encode_accel(self, a: AccelSample, alive: int, fault: int = 0) -> can.Message:
         return self.encode(TIP_ACCEL, {"AccelX": a.ax_mps2, "AccelY": a.ay_mps2, "AccelZ": a.az_mps2,
