@@ -201,7 +201,8 @@ def case_dict(sdc: bool, tr: Track) -> dict:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--machine", default="awp24", help="machine name or YAML path (default awp24)")
     p.add_argument("--speed-mps", type=float, default=0.4, help="path speed, m/s (default 0.4)")
-    p.add_argument("--accel-mps2", type=float, default=0.2, help="path acceleration at the corners, m/s^2 (default 0.2)")
+    p.add_argument("--accel-mps2", type=float, default=0.1,
+                   help="path acceleration at the corners, m/s^2 (default 0.1: gentle for people in the basket; 0.2 gave 0.053 m max error, 0.1 gives 0.036 m)")
     p.add_argument("--shaper", default="tvzv", choices=("none", "zv", "tvzv", "zvd", "ei"),
                    help="controller shaper during tracking (default tvzv)")
     p.add_argument("--sdc", choices=("both", "on", "off"), default="both", help="cases to run (default both)")
