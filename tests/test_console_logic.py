@@ -222,3 +222,101 @@ def test_a_trigger_drag_start_engages_even_if_the_first_update_beats_the_tick():
     arb.estop(1)
     arb.stick_event(1, 0.05, trigger=True, sticks_neutral=True)
     assert not arb.update(0.06, True).enabled
+
+
+# -- the ground-control jog panel (hold-to-run buttons) -------------------------------------
+from awp_console.console.joystick import Jog, combine, jog_label  # noqa: E402
+
+
+def jog_stream(jog: Jog, arb: Arbiter, cid: int, axis: int, sign: int, t0: float, t1: float, dt: float = 0.1):
+    """Hold events as the app forwards them: lost presses are no heartbeat."""
+    t = t0
+    while t <= t1 + 1e-9:
+        res = jog.hold(cid, axis, sign, t)
+        if res != "lost":
+            arb.jog_hold(cid, t, fresh=res == "fresh", others_neutral=jog.running(t) == [(axis, sign)])
+        t += dt
+
+
+def jog_setup():
+    arb = Arbiter(Access(), T)
+    arb.connect(1)
+    arb.connect(2)
+    arb.request(1)
+    return Jog(T, level=0.6), arb
+
+
+def test_jog_is_hold_to_run_and_release_stops():
+    jog, arb = jog_setup()
+    jog_stream(jog, arb, 1, 1, +1, 0.0, 0.0)  # the first hold event (pointer down)
+    assert arb.update(0.01, False).enabled  # a fresh press engages at once
+    assert jog.sticks(0.01) == (0.0, 0.6, 0.0, 0.0)  # lift up at the jog level
+    jog_stream(jog, arb, 1, 1, +1, 0.1, 2.0)
+    assert arb.update(2.05, False).enabled and jog.sticks(2.05)[1] == 0.6
+    jog.release(1, 1, +1)
+    arb.jog_release(1, 2.1, any_left=jog.pressed())
+    st = arb.update(2.11, True)
+    assert not st.enabled and st.reason == "enable released" and jog.sticks(2.11) == (0.0,) * 4
+
+
+def test_jog_heartbeat_lost_after_the_timeout_and_a_resumed_stream_never_restarts():
+    jog, arb = jog_setup()
+    jog_stream(jog, arb, 1, 0, -1, 0.0, 1.0)
+    assert arb.update(1.0, False).enabled and jog.sticks(1.0) == (-0.6, 0.0, 0.0, 0.0)
+    assert arb.update(1.0 + T - 0.01, False).enabled  # within the deadman
+    st = arb.update(1.0 + T + 0.01, False)  # no hold event for > 0.5 s (frozen renderer)
+    assert not st.enabled and "heartbeat" in st.reason and jog.sticks(1.0 + T + 0.01) == (0.0,) * 4
+    jog_stream(jog, arb, 1, 0, -1, 2.0, 3.0)  # the stream resumes, the button still down
+    assert jog.lost() and jog.sticks(3.0) == (0.0,) * 4
+    assert "heartbeat" in arb.update(3.0, True).reason  # still stopped, says why
+    jog.release(1, 0, -1)
+    arb.jog_release(1, 3.1, any_left=jog.pressed())
+    assert arb.update(3.15, True).reason == "enable released"
+    jog_stream(jog, arb, 1, 0, -1, 3.2, 3.5)  # release and press again: runs
+    assert arb.update(3.5, False).enabled
+
+
+def test_a_watchers_jog_does_nothing():
+    jog, arb = jog_setup()
+    arb.jog_hold(2, 0.0, fresh=True, others_neutral=True)  # the app also drops it; the arbiter too
+    assert not arb.update(0.05, True).enabled
+    st = arb.update(0.05, True)
+    assert st.reason == "enable released"
+
+
+def test_jog_estop_latches_and_a_held_button_needs_a_new_press_after_reset():
+    jog, arb = jog_setup()
+    jog_stream(jog, arb, 1, 2, +1, 0.0, 0.5)
+    arb.estop(2)  # any browser may stop
+    jog_stream(jog, arb, 1, 2, +1, 0.6, 1.5)
+    assert "e-stop" in arb.update(1.5, False).reason
+    assert not arb.reset(2)[0] and arb.reset(1)[0]
+    jog_stream(jog, arb, 1, 2, +1, 1.6, 2.0)  # still held through the reset
+    assert arb.update(2.0, False).reason == "centre the sticks to engage"
+    jog.release(1, 2, +1)
+    arb.jog_release(1, 2.05)
+    jog_stream(jog, arb, 1, 2, +1, 2.1, 2.3)
+    assert arb.update(2.3, False).enabled
+
+
+def test_jog_second_button_keeps_running_and_mode_switch_invalidates():
+    jog, arb = jog_setup()
+    jog_stream(jog, arb, 1, 1, +1, 0.0, 0.3)
+    jog_stream(jog, arb, 1, 2, +1, 0.3, 0.6)  # a second finger: not a fresh engage, but runs
+    jog.hold(1, 1, +1, 0.6)
+    assert jog.sticks(0.6) == (0.0, 0.6, 0.6, 0.0)
+    jog.release(1, 1, +1)
+    arb.jog_release(1, 0.65, any_left=jog.pressed())
+    assert arb.update(0.65, False).enabled  # the other button still runs
+    jog.invalidate()  # mode switch: the buttons change meaning
+    assert jog.sticks(0.7) == (0.0,) * 4 and jog.hold(1, 2, +1, 0.7) == "lost"
+
+
+def test_jog_labels_by_mode_and_combine_clamps():
+    assert jog_label("open_loop", 1, +1) == "lift up" and jog_label("open_loop", 3, -1) == "basket yaw right"
+    assert jog_label("cartesian", 0, +1) == "+x forward" and jog_label("cartesian", 2, -1) == "-z down"
+    with pytest.raises(InputError, match="mode"):
+        jog_label("joint", 0, 1)
+    with pytest.raises(InputError, match="axis"):
+        Jog(T).hold(1, 4, 1, 0.0)
+    assert combine((0.8, 0.0, -0.5, 0.0), (0.6, 0.0, -0.6, 0.0)) == (1.0, 0.0, -1.0, 0.0)

@@ -20,7 +20,7 @@ from awp_console.console import geometry as geo
 from awp_console.console import panels as pn
 from awp_console.console import plots
 from awp_console.console.arbitration import Access, Arbiter
-from awp_console.console.joystick import SPEED_RANGES, Stick, read
+from awp_console.console.joystick import SPEED_RANGES, Jog, Stick, combine, read
 from awp_console.console.scenarios import EdgeFollow, VibrationTest, load_building, results_table
 from awp_console.control.controller import Controller, OperatorCommand
 from awp_console.control.kinematics import Joints, Kinematics
@@ -84,6 +84,7 @@ class Console:
         self.arbiter = Arbiter(Access.for_host(opts.host, opts.operator_pin, opts.monitor or link.read_only),
                                machine.controller.safety.deadman_timeout_s)
         self.sticks = {"left": Stick("left"), "right": Stick("right")}
+        self.jog = Jog(machine.controller.safety.deadman_timeout_s)
         self.lock = threading.Lock()  # arbiter, sticks and scenario state
         self.enable_state = self.arbiter.update(0.0, True)
         self.scenario: EdgeFollow | VibrationTest | None = None
@@ -100,7 +101,9 @@ class Console:
         self._tick_n = 0
         self.frames = 0  # display frames pushed (for the benchmark)
         self.last_demand_change_s = -math.inf
-        self.last_stick_event_s = -math.inf  # arrival of the holder's last drag event (benchmark)
+        self.last_stick_event_s = -math.inf  # arrival of the holder's last drag/jog event (benchmark)
+        self.last_jog_fresh_s = -math.inf  # arrival of the holder's last fresh jog press (benchmark)
+        self._alarm_key = None
         self._last_demands = (0.0, 0.0, 0.0, 0.0)
         self._laser = None
         self._laser_err = float("nan")
@@ -113,6 +116,7 @@ class Console:
         self.ui = pn.build_shared(self.server.gui, machine, self.loop.controller, self.arbiter.access.describe())
         pn_scene.set_track(self.ui.track.value)
         pn_scene.exaggeration = self.ui.exaggeration.value
+        self.jog.level = self.ui.jog_level.value
         self.clients: dict[int, pn.ClientPanels] = {}
         self._wire_shared()
         self.server.on_client_connect(self._on_connect)
@@ -156,10 +160,13 @@ class Console:
     async def _on_disconnect(self, client) -> None:
         cid = client.client_id
         with self.lock:
+            was_holder = self.arbiter.holder == cid
             self.arbiter.disconnect(cid)
             for s in self.sticks.values():
                 if s.owner == cid:
                     s.centre()
+            if was_holder:
+                self.jog.clear()
         self.clients.pop(cid, None)
         self._refresh_roles()
 
@@ -179,6 +186,8 @@ class Console:
         async def _(event) -> None:
             with self.lock:
                 ok, msg = self.arbiter.request(cid, cp.pin.value if cp.pin is not None else None)
+                if ok:
+                    self.jog.clear()
             if not ok:
                 client.add_notification("control refused", msg, color="red", auto_close_seconds=4.0)
             self._refresh_roles()
@@ -189,6 +198,7 @@ class Console:
                 self.arbiter.release(cid)
                 for s in self.sticks.values():
                     s.centre()
+                self.jog.clear()
             self._refresh_roles()
 
         @client.camera.on_update
@@ -222,8 +232,44 @@ class Console:
     def _holder_only(self, event) -> bool:
         return event.client_id == self.arbiter.holder
 
+    def _wire_jog(self, btn, axis: int, sign: int) -> None:
+        """A hold-to-run button: its hold stream runs the function and is the heartbeat."""
+
+        @btn.on_hold(callback_hz=20.0)
+        async def _(event) -> None:
+            now = time.monotonic()
+            cid = event.client_id
+            with self.lock:
+                if cid != self.arbiter.holder or self.arbiter.access.read_only:
+                    return
+                res = self.jog.hold(cid, axis, sign, now)
+                if res == "lost":
+                    return  # a stream that resumes after a stall never restarts the boom
+                others = (all(s.value == (0.0, 0.0) for s in self.sticks.values())
+                          and self.jog.running(now) == [(axis, sign)])
+                self.arbiter.jog_hold(cid, now, fresh=res == "fresh", others_neutral=others)
+                self.last_stick_event_s = now
+                if res == "fresh":
+                    self.last_jog_fresh_s = now
+
+        @btn.on_click
+        async def _(event) -> None:
+            cid = event.client_id
+            with self.lock:
+                if cid != self.arbiter.holder:
+                    mine = False
+                else:
+                    mine = True
+                    self.jog.release(cid, axis, sign)
+                    self.arbiter.jog_release(cid, time.monotonic(), any_left=self.jog.pressed())
+            if not mine and event.client is not None:
+                event.client.add_notification("read-only", "take control to drive", color="yellow",
+                                              auto_close_seconds=3.0)
+
     def _wire_shared(self) -> None:
         ui, ctl = self.ui, self.loop.controller
+        for (axis, sign), btn in ui.jog.items():
+            self._wire_jog(btn, axis, sign)
 
         @ui.enable.on_hold(callback_hz=20.0)
         async def _(event) -> None:
@@ -240,16 +286,17 @@ class Console:
             with self.lock:
                 self.arbiter.estop(event.client_id)
                 self.scenario = None if isinstance(self.scenario, VibrationTest) else self.scenario
-            self.loop.set_command(OperatorCommand(estop=True))
+                self.loop.set_command(OperatorCommand(estop=True))
 
         @ui.reset.on_click
         async def _(event) -> None:
-            with self.lock:
+            # between ticks (loop lock), and no command computed before the reset may follow it
+            with self.loop.locked(), self.lock:
                 ok, msg = self.arbiter.reset(event.client_id)
-            if ok:
-                with self.loop.locked():
+                if ok:
                     ctl.reset_estop()
-            elif event.client is not None:
+                    self.loop.set_command(OperatorCommand(estop=False))
+            if not ok and event.client is not None:
                 event.client.add_notification("reset refused", msg, color="red", auto_close_seconds=4.0)
 
         def setting(handle, apply):
@@ -260,7 +307,8 @@ class Console:
                 if state["reverting"]:
                     state["reverting"] = False
                     return
-                if self.arbiter.access.read_only or not self._holder_only(event):
+                server_side = event.client_id is None  # set by the console itself (scenario, tests)
+                if not server_side and (self.arbiter.access.read_only or not self._holder_only(event)):
                     state["reverting"] = True
                     handle.value = state["value"]
                     if event.client is not None:
@@ -274,7 +322,8 @@ class Console:
         setting(ui.shaper, ctl.set_shaper)
         setting(ui.sdc, ctl.set_sdc)
         setting(ui.payload, self._set_payload)
-        setting(ui.mode, lambda v: None)
+        setting(ui.mode, self._set_mode)
+        setting(ui.jog_level, self._set_jog_level)
         setting(ui.speed, lambda v: None)
 
         @ui.track.on_update
@@ -290,6 +339,15 @@ class Console:
             if not self._holder_only(event):
                 return
             self.start_scenario(ui.scenario.value)
+
+    def _set_mode(self, mode: str) -> None:
+        with self.lock:
+            self.jog.invalidate()  # a held button changes meaning: release and press again
+        pn.relabel_jog(self.ui.jog, mode)
+
+    def _set_jog_level(self, level: float) -> None:
+        with self.lock:
+            self.jog.level = float(level)
 
     def _set_payload(self, kg: float) -> None:
         self.loop.controller.set_payload(kg)
@@ -352,8 +410,8 @@ class Console:
             u, us = (st.u, st.u_s) if st is not None else ((0.0,) * 4, (0.0,) * 4)
             k = plots.M3S_TO_LPM
             self.ticks.append(snap.t_s, (err, laser_err, u[1] * k, us[1] * k, u[0] * k, us[0] * k))
-            cmd = self._command(now, snap.t_s)
-        self.loop.set_command(cmd)
+            # set under the lock: a reset/e-stop handler then never races a stale command
+            self.loop.set_command(self._command(now, snap.t_s))
         d = snap.demands.as_tuple()
         if d != self._last_demands:
             self._last_demands = d
@@ -362,10 +420,10 @@ class Console:
     def _command(self, now: float, t_s: float) -> OperatorCommand:
         mode = self.ui.mode.value
         reading = read(self.sticks["left"], self.sticks["right"], mode)
-        neutral = all(v == 0.0 for v in reading.sticks)
+        sticks = combine(reading.sticks, self.jog.sticks(now))
+        neutral = all(v == 0.0 for v in sticks)
         sc = self.scenario
         self.enable_state = self.arbiter.update(now, neutral or isinstance(sc, VibrationTest))
-        sticks = reading.sticks
         if isinstance(sc, VibrationTest):
             if self.enable_state.enabled:
                 sticks = sc.sticks(t_s)
@@ -445,6 +503,7 @@ class Console:
             ui.plot_flows.data = plots.as_data(t, v[:, 2:6])
             if n % SPECTRUM_EVERY == 0:
                 self._push_spectrum(st)
+            self._push_alarm(snap)
             if n % TEXT_EVERY == 0:
                 ui.status.content = pn.status_markdown(snap, self.enable_state.reason, self.kin)
                 ui.scenario_text.content = self._scenario_text()
@@ -452,6 +511,23 @@ class Console:
             if n % PATHS_EVERY == 0:
                 self.scene.update_paths(self.path_d.ordered()[1], self.path_a.ordered()[1])
         self.frames += 1
+
+    def _push_alarm(self, snap) -> None:
+        """The red banner (only sent when it changes) and a notification when an alarm starts."""
+        st = snap.status
+        faults = tuple(st.faults) + tuple(snap.faults)
+        key = (st.alarms, faults, st.estop_latched, round(st.payload_kg))
+        if key == self._alarm_key:
+            return
+        new = [a for a in st.alarms if self._alarm_key is None or a.split(":")[0] not in
+               " ".join(self._alarm_key[0])]
+        self._alarm_key = key
+        html = pn.alarm_html(st.alarms, faults, st.estop_latched, st.payload_kg, self.m.rated_payload_kg)
+        self.ui.alarm.content = html
+        self.ui.alarm.visible = bool(html)
+        for a in new:
+            for client in list(self.server.get_clients().values()):
+                client.add_notification("ALARM", a + ": motion stopped", color="red", auto_close_seconds=8.0)
 
     def _push_spectrum(self, st) -> None:
         _, v = self.accel.ordered()

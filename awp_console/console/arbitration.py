@@ -3,8 +3,9 @@
 - Exactly one client holds control; every other one watches and sees who holds it.
 - Access: on a loopback host anyone may take control; on any other host control needs
   ``--operator-pin`` (without a PIN the console is read-only); monitor mode never controls.
-- Enable (deadman) is engaged by holding the ENABLE button (its hold stream, ~20 Hz) or by
-  dragging a stick with the trigger modifier. Every hold/drag event from the holder is a
+- Enable (deadman) is engaged by holding the ENABLE button (its hold stream, ~20 Hz), by
+  dragging a stick with the trigger modifier, or by holding a ground-control jog button
+  (hold-to-run: the button is its own deadman). Every hold/drag event from the holder is a
   heartbeat; none for ``timeout_s`` (0.5 s, machine file ``controller.safety``) disengages.
   Engaging needs the sticks centred, so a resumed stream never starts the boom with a jump.
 - E-stop may be pressed by any client, latches, and only the holder resets it.
@@ -65,6 +66,8 @@ class Arbiter:
         self._hold_released = True
         self._trigger_s = -math.inf  # last trigger-drag event from the holder
         self._trigger = False
+        self._jog_s = -math.inf  # last jog-button hold event from the holder
+        self._jog = False
         self._engaged = False
 
     # -- clients ------------------------------------------------------------------------
@@ -107,6 +110,7 @@ class Arbiter:
     def _reset_enable(self) -> None:
         self._hold_s, self._hold_released = -math.inf, True
         self._trigger_s, self._trigger = -math.inf, False
+        self._jog_s, self._jog = -math.inf, False
         self._engaged = False
 
     # -- heartbeat events (only the holder's count) --------------------------------------
@@ -124,6 +128,18 @@ class Arbiter:
             self._trigger_s, self._trigger = t_s, trigger
             if trigger and sticks_neutral and not self.estop_latched and not self.access.read_only:
                 self._engaged = True
+
+    def jog_hold(self, client_id: int, t_s: float, fresh: bool = False, others_neutral: bool = False) -> None:
+        """A jog button's hold event. A fresh press with every other input neutral engages at once."""
+        if client_id == self.holder:
+            self._jog_s, self._jog = t_s, True
+            if fresh and others_neutral and not self.estop_latched and not self.access.read_only:
+                self._engaged = True
+
+    def jog_release(self, client_id: int, t_s: float, any_left: bool = False) -> None:
+        """A jog button released; ``any_left``: another jog button is still held."""
+        if client_id == self.holder and not any_left:
+            self._jog = False
 
     # -- e-stop -------------------------------------------------------------------------
     def estop(self, client_id: int) -> None:
@@ -153,10 +169,10 @@ class Arbiter:
             return EnableState(False, f"e-stop latched ({self.estop_by}): reset to continue")
         held = not self._hold_released and t_s - self._hold_s <= self.timeout_s
         triggered = self._trigger and t_s - self._trigger_s <= self.timeout_s
-        if not (held or triggered):
-            was = self._engaged
+        jogging = self._jog and t_s - self._jog_s <= self.timeout_s
+        if not (held or triggered or jogging):
             self._engaged = False
-            if was and (not self._hold_released or self._trigger):
+            if not self._hold_released or self._trigger or self._jog:  # a stream stopped unreleased
                 return EnableState(False, "joystick heartbeat lost: flows ramp to zero")
             return EnableState(False, "enable released")
         if not self._engaged:

@@ -8,7 +8,9 @@ wire format and only counts what arrives: cheap stand-ins for many watching brow
 from __future__ import annotations
 
 import asyncio
+import os
 import shutil
+import signal
 import tempfile
 import threading
 import time
@@ -35,6 +37,74 @@ def chromium():
         finally:
             ctx.close()
             shutil.rmtree(user_dir, ignore_errors=True)
+
+
+@contextmanager
+def chromium_browser():
+    """Yield ``(pw, browser)``: one Chromium; ``new_context(viewport=VIEWPORT)`` gives each
+    simulated operator its own browser context (cookies, storage, renderer process)."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, headless=True, args=ARGS)
+        try:
+            yield pw, browser
+        finally:
+            browser.close()
+
+
+def _ppid(pid: int) -> int | None:
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            return int(f.read().rsplit(b")", 1)[1].split()[1])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def renderer_pids(root: int | None = None) -> list[int]:
+    """Chromium renderer processes descended from ``root`` (default: this process), via /proc."""
+    root = os.getpid() if root is None else root
+    out = []
+    for name in os.listdir("/proc"):
+        if not name.isdigit():
+            continue
+        pid = int(name)
+        try:
+            with open(f"/proc/{pid}/cmdline", "rb") as f:
+                cmd = f.read()
+        except OSError:
+            continue
+        if b"--type=renderer" not in cmd:
+            continue
+        p, depth = pid, 0
+        while p and p != 1 and depth < 8:
+            p, depth = _ppid(p), depth + 1
+            if p == root:
+                out.append(pid)
+                break
+    return out
+
+
+@contextmanager
+def frozen(pids: list[int]):
+    """SIGSTOP the given processes (a renderer hung by a stalled GPU driver, a frozen tab), then
+    SIGCONT: the websocket stays open (the network service is in another process) while the
+    page's timers and input stop."""
+    stopped = []
+    try:
+        for pid in pids:
+            try:
+                os.kill(pid, signal.SIGSTOP)
+                stopped.append(pid)
+            except ProcessLookupError:
+                pass
+        yield stopped
+    finally:
+        for pid in stopped:
+            try:
+                os.kill(pid, signal.SIGCONT)
+            except ProcessLookupError:
+                pass
 
 
 def wait_for(pred, timeout_s: float = 20.0, poll_s: float = 0.05) -> bool:
@@ -106,12 +176,8 @@ _FIND_BUTTON = """(text) => {
 }"""
 
 
-def click_button(page, text: str, timeout_s: float = 20.0) -> None:
-    """Click a viser GUI button by its label with a real mouse click at its centre.
-
-    Playwright's locator actionability checks take tens of seconds while software WebGL keeps the
-    page busy; finding the button by script and clicking by coordinates takes milliseconds.
-    """
+def button_xy(page, text: str, timeout_s: float = 20.0) -> tuple[float, float]:
+    """Centre of the viser GUI button labelled ``text`` (scrolled into view), page pixels."""
     xy = None
     t_end = time.monotonic() + timeout_s
     while xy is None and time.monotonic() < t_end:
@@ -120,4 +186,22 @@ def click_button(page, text: str, timeout_s: float = 20.0) -> None:
             time.sleep(0.1)
     if xy is None:
         raise AssertionError(f"no visible button labelled {text!r}")
-    page.mouse.click(xy[0], xy[1])
+    return xy[0], xy[1]
+
+
+def press_button(page, text: str, timeout_s: float = 20.0) -> None:
+    """Press and keep holding the button labelled ``text`` (its hold stream runs); release
+    with ``page.mouse.up()``."""
+    x, y = button_xy(page, text, timeout_s)
+    page.mouse.move(x, y)
+    page.mouse.down()
+
+
+def click_button(page, text: str, timeout_s: float = 20.0) -> None:
+    """Click a viser GUI button by its label with a real mouse click at its centre.
+
+    Playwright's locator actionability checks take tens of seconds while software WebGL keeps the
+    page busy; finding the button by script and clicking by coordinates takes milliseconds.
+    """
+    x, y = button_xy(page, text, timeout_s)
+    page.mouse.click(x, y)

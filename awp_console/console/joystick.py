@@ -117,3 +117,94 @@ def read(left: Stick, right: Stick, mode: str, deadband: float = 0.0) -> Joystic
     return JoystickReading(stick_axes(left.value, right.value, mode, deadband),
                            left.trigger or right.trigger,
                            max(left.last_event_s, right.last_event_s))
+
+
+# -- the ground-control jog panel -------------------------------------------------------------
+#: jog buttons per mode, in the controller's axis order: (label for -1, label for +1) per axis
+JOG_LABELS = {
+    "open_loop": (("slew right", "slew left"), ("lift down", "lift up"), ("tele in", "tele out"),
+                  ("basket yaw right", "basket yaw left")),
+    "cartesian": (("-x back", "+x forward"), ("-y right", "+y left"), ("-z down", "+z up"),
+                  ("-phi turn right", "+phi turn left")),
+}
+
+
+def jog_label(mode: str, axis: int, sign: int) -> str:
+    if mode not in JOG_LABELS:
+        raise InputError(f"jog: unknown mode {mode!r}, expected one of {', '.join(MODES)}")
+    return JOG_LABELS[mode][axis][1 if sign > 0 else 0]
+
+
+class Jog:
+    """Hold-to-run jog buttons (a ground-control box) as pure logic with explicit time.
+
+    Each button is (axis, sign) in the controller's axis order. A button runs while its hold
+    stream (viser ``on_hold``, ~10-20 Hz) keeps coming; its release (``on_click``) stops it. A
+    gap longer than ``timeout_s`` between hold events marks the press *lost*: it stays at zero
+    even if the stream resumes (a frozen browser that wakes up never restarts the boom) until
+    the button is released and pressed again.
+
+    :meth:`hold` returns ``"fresh"`` (a new press), ``"held"`` (the stream goes on) or
+    ``"lost"``; only fresh and held events are heartbeats for the arbiter.
+    """
+
+    def __init__(self, timeout_s: float, level: float = 1.0):
+        if not timeout_s > 0:
+            raise ValueError(f"jog timeout must be > 0 s, got {timeout_s}")
+        self.timeout_s = timeout_s
+        self.level = level
+        self._press: dict[tuple[int, int], list] = {}  # (axis, sign) -> [client, last_s, lost]
+
+    @staticmethod
+    def _key(axis: int, sign: int) -> tuple[int, int]:
+        if axis not in (0, 1, 2, 3) or sign not in (-1, 1):
+            raise InputError(f"jog: button (axis {axis!r}, sign {sign!r}) outside axes 0..3, sign +-1")
+        return axis, sign
+
+    def hold(self, client_id: int, axis: int, sign: int, t_s: float) -> str:
+        key = self._key(axis, sign)
+        p = self._press.get(key)
+        if p is None or p[0] != client_id:
+            self._press[key] = [client_id, t_s, False]
+            return "fresh"
+        if p[2] or t_s - p[1] > self.timeout_s:
+            p[1], p[2] = t_s, True
+            return "lost"
+        p[1] = t_s
+        return "held"
+
+    def release(self, client_id: int, axis: int, sign: int) -> None:
+        key = self._key(axis, sign)
+        p = self._press.get(key)
+        if p is not None and p[0] == client_id:
+            del self._press[key]
+
+    def clear(self) -> None:
+        self._press.clear()
+
+    def invalidate(self) -> None:
+        """Stop every press until it is released (the buttons changed meaning: mode switch)."""
+        for p in self._press.values():
+            p[2] = True
+
+    def running(self, t_s: float) -> list[tuple[int, int]]:
+        """Buttons that run at ``t_s``: pressed, not lost, last hold within the timeout."""
+        return [k for k, (_, last, lost) in self._press.items() if not lost and t_s - last <= self.timeout_s]
+
+    def pressed(self) -> bool:
+        """Any button down (running or lost)."""
+        return bool(self._press)
+
+    def lost(self) -> bool:
+        return any(p[2] for p in self._press.values())
+
+    def sticks(self, t_s: float) -> tuple[float, float, float, float]:
+        out = [0.0, 0.0, 0.0, 0.0]
+        for axis, sign in self.running(t_s):
+            out[axis] += sign * self.level
+        return tuple(max(-1.0, min(1.0, v)) for v in out)
+
+
+def combine(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """Knob sticks plus jog buttons, clamped to [-1, 1] per axis."""
+    return tuple(max(-1.0, min(1.0, x + y)) for x, y in zip(a, b))

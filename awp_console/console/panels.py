@@ -1,7 +1,8 @@
 """GUI panels and the on-screen joystick, built once; the app wires their callbacks.
 
-Shared (``server.gui``, one message for all browsers): drive buttons, machine settings, scenario,
-status and plots. Per browser (``client.gui`` / ``client.scene``): the access panel (role, take
+Shared (``server.gui``, one message for all browsers): the alarm banner, drive buttons, the
+ground-control jog panel (hold-to-run buttons, the robust input path on any browser), machine
+settings, scenario, status and plots. Per browser (``client.gui`` / ``client.scene``): the access panel (role, take
 or release control, PIN) and the two joystick knobs, which float in front of that browser's
 camera (a HUD frame that follows ``client.camera``).
 """
@@ -12,7 +13,7 @@ import math
 from dataclasses import dataclass
 
 from awp_console.console import plots
-from awp_console.console.joystick import MODES, SPEED_RANGES
+from awp_console.console.joystick import JOG_LABELS, MODES, SPEED_RANGES
 from awp_console.console.scenarios import SCENARIOS
 from awp_console.control.controller import SHAPER_KINDS
 
@@ -23,8 +24,15 @@ KNOB_RADIUS = 0.06
 KNOB_SPOTS = {"left": (-0.62, 0.55), "right": (0.02, 0.55)}  # (x of half-width, y of half-height)
 
 
+#: payload slider range: up to 120 % of rated, so overload can be trained (issue 3/4)
+OVERLOAD_TRAINING_FACTOR = 1.2
+
+
 @dataclass
 class SharedPanels:
+    alarm: object
+    jog: dict  # (axis, sign) -> button
+    jog_level: object
     mode: object
     speed: object
     enable: object
@@ -49,18 +57,29 @@ class SharedPanels:
 def build_shared(gui, machine, controller, access_text: str) -> SharedPanels:
     gui.configure_theme(control_width="medium", dark_mode=False)
     holder_text = gui.add_markdown(f"**control**: nobody  \n{access_text}")
+    alarm = gui.add_html("", visible=False)
     with gui.add_folder("Drive"):
+        estop = gui.add_button("E-STOP", color="red", icon="alert-octagon")
         mode = gui.add_dropdown("mode", options=MODES, initial_value="open_loop")
         speed = gui.add_dropdown("speed range", options=tuple(SPEED_RANGES), initial_value="normal")
-        enable = gui.add_button("ENABLE (hold)", color="green", icon="hand-stop")
-        estop = gui.add_button("E-STOP", color="red", icon="alert-octagon")
         reset = gui.add_button("reset e-stop / faults", color="gray")
+    with gui.add_folder("Ground control (hold to run)"):
+        gui.add_markdown("Hold a button to run that function; release stops it (hold-to-run is the "
+                         "deadman). Works in any browser, touch included.")
+        jog_level = gui.add_slider("jog level", min=0.1, max=1.0, step=0.05, initial_value=0.6)
+        jog = {}
+        for axis, labels in enumerate(JOG_LABELS["open_loop"]):
+            for sign in (1, -1):
+                jog[(axis, sign)] = gui.add_button(labels[1 if sign > 0 else 0], color="blue" if sign > 0 else "cyan")
+    with gui.add_folder("Analog sticks (Shift+drag)"):
+        enable = gui.add_button("ENABLE (hold)", color="green", icon="hand-stop")
         gui.add_markdown("Drag a knob with **Shift** held (the trigger on the handle), or hold ENABLE "
                          "with a second finger and drag. Left: slew/lift (x/y), right: yaw/tele (phi/z).")
     with gui.add_folder("Machine"):
         shaper = gui.add_dropdown("shaper", options=SHAPER_KINDS, initial_value=controller.shaper_kind)
         sdc = gui.add_checkbox("deflection compensation", initial_value=controller.sdc)
-        payload = gui.add_slider("payload (kg)", min=0.0, max=float(machine.rated_payload_kg), step=1.0,
+        payload = gui.add_slider(f"payload (kg, rated {machine.rated_payload_kg:.0f})", min=0.0,
+                                 max=round(OVERLOAD_TRAINING_FACTOR * machine.rated_payload_kg, 1), step=1.0,
                                  initial_value=float(controller.payload_kg))
         rt = machine.geometry.chassis.rear_track_m
         track = gui.add_slider("rear axle track (m)", min=rt.min, max=rt.max, step=0.01, initial_value=rt.max)
@@ -76,7 +95,7 @@ def build_shared(gui, machine, controller, access_text: str) -> SharedPanels:
         plot_spectrum = plots.add_uplot(gui, plots.SPECTRUM)
         plot_tracking = plots.add_uplot(gui, plots.TRACKING)
         plot_flows = plots.add_uplot(gui, plots.FLOWS)
-    return SharedPanels(mode, speed, enable, estop, reset, shaper, sdc, payload, track, exaggeration,
+    return SharedPanels(alarm, jog, jog_level, mode, speed, enable, estop, reset, shaper, sdc, payload, track, exaggeration,
                         scenario, start_scenario, scenario_text, holder_text, status,
                         plot_accel, plot_spectrum, plot_tracking, plot_flows)
 
@@ -137,6 +156,38 @@ def knob_position(rest: tuple[float, float, float], value: tuple[float, float], 
                   ) -> tuple[float, float, float]:
     """Knob position in the HUD (OpenCV camera frame: x right, y down) for a deflection."""
     return (rest[0] + value[0] * travel, rest[1] - value[1] * travel, rest[2])
+
+
+def relabel_jog(jog: dict, mode: str) -> None:
+    """Jog buttons say what they do in the current mode."""
+    for (axis, sign), btn in jog.items():
+        label = JOG_LABELS[mode][axis][1 if sign > 0 else 0]
+        if btn.label != label:
+            btn.label = label
+
+
+def alarm_html(alarms: tuple[str, ...], faults: tuple[str, ...], estop: bool, payload_kg: float,
+               rated_kg: float) -> str:
+    """The red banner at the top of the panel; empty when all is well."""
+    rows = []
+    if estop:
+        rows.append("E-STOP LATCHED: the holder resets it")
+    rows += [f"ALARM: {a}" for a in alarms]
+    rows += [f"FAULT: {f}" for f in faults]
+    warn = payload_kg > rated_kg + 1e-9 and not any("overload" in a for a in alarms)
+    if not rows and not warn:
+        return ""
+    out = "".join(f'<div style="background:#c92a2a;color:white;font-weight:700;padding:6px 8px;'
+                  f'margin:2px 8px;border-radius:4px">{_esc(r)}</div>' for r in rows)
+    if warn:
+        out += (f'<div style="background:#f08c00;color:black;font-weight:700;padding:6px 8px;margin:2px 8px;'
+                f'border-radius:4px">payload {payload_kg:.0f} kg = {100 * payload_kg / rated_kg:.0f} % of rated '
+                f'{rated_kg:.0f} kg</div>')
+    return out
+
+
+def _esc(text: str) -> str:
+    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
 def status_markdown(snap, arbiter_reason: str, kin) -> str:
