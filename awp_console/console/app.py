@@ -550,12 +550,19 @@ def run_console(opts: ServeOptions, *, ready=None) -> int:
     from awp_console.config import load_machine
 
     machine = load_machine(opts.machine)
-    if getattr(machine, "kind", None) != "awp":
-        raise AwpError(f"--machine {opts.machine}: the console draws the 24 m AWP only so far; "
-                       f"the test bed (fbtb) view is not available yet")
+    kind = getattr(machine, "kind", None)
+    if kind not in ("awp", "fbtb"):
+        raise AwpError(f"--machine {opts.machine}: no console view for machine kind {kind!r}")
     port = check_port(opts.host, opts.port)
-    link = open_machine_link(opts, machine)
-    console = Console(machine, link, opts, port=port)
+    if kind == "fbtb":
+        if opts.link != "twin" or opts.monitor:
+            raise InputError("--machine fbtb: the test bed runs on its twin only (--link twin, no --monitor)")
+        from awp_console.console.fbtb_app import FbtbConsole
+
+        console = FbtbConsole(machine, opts, port=port)
+    else:
+        link = open_machine_link(opts, machine)
+        console = Console(machine, link, opts, port=port)
     if console.port != port:  # viser moved to another port: someone took ours meanwhile
         console.stop()
         raise InputError(f"port {port} on {opts.host} was taken while starting (viser chose {console.port})")

@@ -113,22 +113,25 @@ class ClientPanels:
     travel: float = 0.1
 
 
-def build_client(client, needs_pin: bool) -> ClientPanels:
+def build_client(client, needs_pin: bool, knobs: bool = True) -> ClientPanels:
+    """The per-browser access panel and (``knobs``) the HUD joystick knobs."""
     gui = client.gui
     with gui.add_folder("Access", order=-100):
         role = gui.add_markdown("you are watching (read-only)")
         pin = gui.add_text("operator PIN", initial_value="") if needs_pin else None
         take = gui.add_button("take control", color="blue")
         release = gui.add_button("release control", color="gray")
+    if not knobs:
+        return ClientPanels(role, pin, take, release, None, {}, {}, {})
     hud = client.scene.add_frame("/hud", show_axes=False)
-    knobs, bases, rests = {}, {}, {}
+    knob_h, bases, rests = {}, {}, {}
     for name in KNOB_SPOTS:
         # the disc's axis along the camera's view direction (HUD z)
         bases[name] = client.scene.add_cylinder(f"/hud/{name}_base", radius=1.0, height=0.01,
                                                 color=(90, 90, 90), opacity=0.5)
-        knobs[name] = client.scene.add_icosphere(f"/hud/{name}_knob", radius=1.0, color=(30, 110, 220))
+        knob_h[name] = client.scene.add_icosphere(f"/hud/{name}_knob", radius=1.0, color=(30, 110, 220))
         rests[name] = (0.0, 0.0, HUD_DISTANCE_M)
-    cp = ClientPanels(role, pin, take, release, hud, knobs, bases, rests)
+    cp = ClientPanels(role, pin, take, release, hud, knob_h, bases, rests)
     place_hud(client, cp)
     return cp
 
