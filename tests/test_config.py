@@ -112,3 +112,68 @@ def test_bad_calibration_file_names_its_own_path(tmp_path):
         "slew": {"l3_m": [9.0, 22.0], "omega_rad_s": [12.0, 4.0], "zeta": [0.03, 0.02]}}}))
     with pytest.raises(ConfigError, match=r"cal\.yaml: shaper\.lift\.l3_m: table is not monotonic"):
         load_machine(_write(tmp_path, raw))
+
+
+# -- the shaper table's optional payload axis (eq. 14 extended to f(l3, m_payload)) -------------
+
+def _cal_with(tmp_path: Path, lift: dict) -> Path:
+    raw = _raw()
+    raw["controller"]["shaper_calibration_file"] = "cal.yaml"
+    (tmp_path / "cal.yaml").write_text(yaml.safe_dump({"shaper": {
+        "lift": lift,
+        "slew": {"l3_m": [9.0, 22.0], "omega_rad_s": [12.0, 4.0], "zeta": [0.03, 0.02]}}}))
+    return _write(tmp_path, raw)
+
+
+LIFT_2D = {"l3_m": [9.0, 15.0, 22.0], "payload_kg": [0.0, 227.0],
+           "omega_rad_s": [[17.0, 11.0, 6.5], [16.0, 9.8, 5.5]],
+           "zeta": [[0.037, 0.027, 0.021], [0.036, 0.026, 0.020]]}
+
+
+def test_calibration_with_payload_axis_loads_beside_a_table_without(tmp_path):
+    m = load_machine(_cal_with(tmp_path, LIFT_2D))
+    lift, slew = m.controller.shaper.lift, m.controller.shaper.slew
+    assert lift.payload_kg == (0.0, 227.0) and lift.payload_axis == (0.0, 227.0)
+    assert lift.omega_rad_s == ((17.0, 11.0, 6.5), (16.0, 9.8, 5.5)) == lift.omega_rows
+    assert lift.zeta_rows[1] == (0.036, 0.026, 0.020)
+    assert slew.payload_kg is None and slew.payload_axis == (0.0,)  # 1-D: one row at every load
+    assert slew.omega_rows == ((12.0, 4.0),) and slew.omega_rad_s == (12.0, 4.0)
+
+
+def test_the_committed_calibration_has_a_payload_axis():
+    m = load_machine("awp24")
+    for t in (m.controller.shaper.lift, m.controller.shaper.slew):
+        assert t.payload_kg is not None and t.payload_kg[0] == 0.0 and t.payload_kg[-1] >= m.rated_payload_kg
+        assert len(t.omega_rows) == len(t.payload_kg) and all(len(r) == len(t.l3_m) for r in t.omega_rows)
+
+
+def _with(key: str, value) -> dict:
+    lift = {k: v for k, v in LIFT_2D.items() if k != key}
+    if value is not KeyError:
+        lift[key] = value
+    return lift
+
+
+@pytest.mark.parametrize("lift, key_path, words", [
+    (_with("omega_rad_s", [[17.0, 11.0, 6.5]]), "shaper.lift.omega_rad_s",
+     "expected 2 rows (one per payload_kg) of 3 numbers (one per l3_m), got 1 rows"),
+    (_with("zeta", [[0.037, 0.027], [0.036, 0.026, 0.020]]), "shaper.lift.zeta[0]",
+     "expected 3 items (one per l3_m), got 2"),
+    (_with("omega_rad_s", [17.0, 11.0, 6.5]), "shaper.lift.omega_rad_s", "with payload_kg, expected 2 rows"),
+    (_with("payload_kg", KeyError), "shaper.lift.omega_rad_s", "a list of rows (a table of rows, one per payload, needs payload_kg"),
+    (_with("payload_kg", [227.0, 0.0]), "shaper.lift.payload_kg", "not monotonic"),
+    (_with("payload_kg", [-5.0, 227.0]), "shaper.lift.payload_kg", "expected >= 0"),
+    (_with("omega_rad_s", [[17.0, 11.0, 6.5], [16.0, -9.8, 5.5]]), "shaper.lift.omega_rad_s[1]",
+     "value -9.8 (item 1) out of range: expected > 0"),
+    (_with("zeta", [[0.037, 0.027, 0.021], [0.036, 1.2, 0.020]]), "shaper.lift.zeta[1]", "expected in [0, 1)"),
+    (_with("omega_rad_s", [[17.0, 11.0, 6.5], 16.0]), "shaper.lift.omega_rad_s",
+     "expected a list of numbers or a list of lists of numbers"),
+])
+def test_payload_table_errors_name_file_key_and_shape(tmp_path, lift, key_path, words):
+    p = _cal_with(tmp_path, lift)
+    with pytest.raises(ConfigError) as e:
+        load_machine(p)
+    msg = str(e.value)
+    assert msg.startswith(str(tmp_path / "cal.yaml")), msg
+    assert f": {key_path}:" in msg, msg
+    assert words in msg, msg

@@ -58,3 +58,35 @@ def test_machine_uses_the_committed_calibration(machine):
     assert machine.controller.shaper_calibration_file
     assert len(machine.controller.shaper.lift.l3_m) >= 8
     assert isinstance(LengthFit((0.0,), (0.0,)).omega(10.0), float)
+
+
+def test_calibrate_at_two_payloads_writes_a_2d_table_that_loads(tmp_path, capsys):
+    """Reduced: 2 lengths, short records; identification and the written table's payload axis."""
+    import json
+
+    from awp_console.cli import main
+    from awp_console.config import MACHINES_DIR, read_yaml
+    from awp_console.control.shaping import design_for_l3
+
+    out = tmp_path / "cal.yaml"
+    rc = main(["experiment", "calibrate", "--l3", "11", "19", "--payload-kg", "227", "0", "--record-s", "4",
+               "--table-points", "8", "--write", str(out), "--json", "--no-report", "--jobs", "2"])
+    assert rc == 0
+    res = json.loads(capsys.readouterr().out)
+    for key in ("payload_kg", "max_omega_err_pct", "max_zeta_err_pct", "omega_within_3pct",
+                "zeta_within_20pct", "fits", "written", "cases"):
+        assert key in res, key
+    assert res["payload_kg"] == [0.0, 227.0] and res["omega_within_3pct"]
+    assert set(res["by_payload"]) == {"0", "227"} and res["omega_payload_shift_pct"]["lift"] > 8.0
+    assert len(res["fits"]["slew"]["log_omega_coef"]) == 2
+    assert {c["payload_kg"] for c in res["cases"]} == {0.0, 227.0} and len(res["cases"]) == 8
+    raw = read_yaml(MACHINES_DIR / "awp24.yaml")
+    raw["controller"]["shaper_calibration_file"] = str(out)
+    (tmp_path / "m.yaml").write_text(yaml.safe_dump(raw))
+    m = load_machine(tmp_path / "m.yaml")
+    lift = m.controller.shaper.lift
+    assert lift.payload_kg == (0.0, 227.0) and len(lift.l3_m) == 8 and len(lift.omega_rows[1]) == 8
+    for c in res["cases"]:  # the table reproduces the identified modes at the ring-down points
+        if c["axis"] == "lift":
+            w, _ = design_for_l3(lift, c["l3_m"], c["payload_kg"])
+            assert w == pytest.approx(c["omega_true_rad_s"], rel=0.02)

@@ -58,3 +58,18 @@ def test_bad_length_is_one_line_error(capsys):
     assert main(["experiment", "shaping", "--l3", "30", "--no-report"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--l3 30" in err[0] and "telescope" in err[0]
+
+
+def test_payload_scheduled_tvzv_beats_fixed_zv_empty_and_rated(machine):
+    """Reduced: lift at 15 m, an empty and a rated basket; the 2-D table follows the load cell."""
+    from awp_console.experiments.shaping import check_targets
+
+    moves = [Move("lift", 15.0, default_elevation("lift"), 2.0, kg, sh, after_s=3.0, max_settle_s=0.0)
+             for kg in (0.0, 227.0) for sh in ("none", "fixed_zv", "tvzv")]
+    res = run_all(machine, moves, 3.0)
+    out = [case_dict(mv, m, rec) for mv, (rec, m) in zip(moves, res)]
+    add_reductions(out)
+    s = check_targets(out, machine)
+    assert s["tvzv_cuts_80pct_everywhere"] and s["tvzv_min_rms_cut_pct"] >= 90.0
+    assert set(s["tvzv_min_rms_cut_pct_by_payload"]) == {"0", "227"}
+    assert s["tvzv_beats_fixed_zv_everywhere"] and s["tvzv_loses_to_fixed_zv"] == []

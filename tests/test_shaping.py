@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from awp_console.config import load_machine
-from awp_console.config.awp import ShaperTable
+from awp_console.config.awp import ShaperCalibration, ShaperTable
 from awp_console.control.shaping import (SHAPERS, AxisShaper, design_for_l3, ei, max_zv_delay,
                                          residual_vibration, zv, zvd)
 from awp_console.errors import InputError
@@ -23,6 +23,8 @@ CAL = MACHINE.controller.shaper
 RATE = MACHINE.controller.rate_hz
 DT = 1.0 / RATE
 FIXED = (MACHINE.controller.fixed_zv.omega_rad_s, MACHINE.controller.fixed_zv.zeta)
+# the paper's eq. 14 table over l3 alone (no payload axis): the rated-load row of the calibration
+CAL1D = ShaperCalibration(*(ShaperTable(t.l3_m, t.omega_rows[-1], t.zeta_rows[-1]) for t in (CAL.lift, CAL.slew)))
 
 modes = st.tuples(st.floats(0.5, 60.0), st.floats(0.0, 0.3))
 
@@ -150,7 +152,7 @@ def test_ei_rejects_out_of_fit_damping_and_vtol():
 
 
 def test_design_for_l3_interpolates_and_clamps():
-    t = CAL.lift
+    t = CAL1D.lift
     assert design_for_l3(t, t.l3_m[0]) == (t.omega_rad_s[0], t.zeta[0])
     assert design_for_l3(t, 1.0) == (t.omega_rad_s[0], t.zeta[0])
     assert design_for_l3(t, 99.0) == (t.omega_rad_s[-1], t.zeta[-1])
@@ -323,9 +325,9 @@ def test_switch_at_rest_takes_effect_at_once():
 
 
 def test_history_sized_once_for_the_longest_delay():
-    s = tv()
-    longest = max(max_zv_delay(CAL.lift), zvd(*FIXED)[1][-1])
-    assert longest == pytest.approx(zv(CAL.lift.omega_rad_s[-1], CAL.lift.zeta[-1])[1], rel=1e-2) \
+    s = tv(table=CAL1D.lift)
+    longest = max(max_zv_delay(CAL1D.lift), zvd(*FIXED)[1][-1])
+    assert longest == pytest.approx(zv(CAL1D.lift.omega_rad_s[-1], CAL1D.lift.zeta[-1])[1], rel=1e-2) \
         or longest == pytest.approx(zvd(*FIXED)[1][-1])
     assert longest * RATE + 1 < s.history_len <= longest * RATE * 1.01 + 4
     buf = s._buf
@@ -339,12 +341,12 @@ def test_history_sized_once_for_the_longest_delay():
 
 
 def test_lift_and_slew_each_shaped_with_their_own_mode():
-    lift, slew = tv(table=CAL.lift), tv(table=CAL.slew)
-    l3 = CAL.lift.l3_m[1]
-    assert CAL.slew.l3_m[1] == l3
+    lift, slew = tv(table=CAL1D.lift), tv(table=CAL1D.slew)
+    l3 = CAL1D.lift.l3_m[1]
+    assert CAL1D.slew.l3_m[1] == l3
     lift.step(0.0, l3)
     slew.step(0.0, l3)
-    assert (lift.omega_n, slew.omega_n) == (CAL.lift.omega_rad_s[1], CAL.slew.omega_rad_s[1])
+    assert (lift.omega_n, slew.omega_n) == (CAL1D.lift.omega_rad_s[1], CAL1D.slew.omega_rad_s[1])
     assert slew.delay_s != lift.delay_s or slew.design_delay_s > lift.design_delay_s
 
 
@@ -401,9 +403,16 @@ def test_cli_fixed_and_calibrated_json():
     r = cli("--kind", "tvzv", "--l3", "19", "--axis", "slew", "--json")
     assert r.returncode == 0, r.stderr
     out = json.loads(r.stdout)
-    omega, zeta = design_for_l3(CAL.slew, 19.0)
+    kg = MACHINE.controller.payload_kg  # default load: the controller's assumed payload
+    omega, zeta = design_for_l3(CAL.slew, 19.0, kg)
     assert (out["omega_rad_s"], out["zeta"]) == pytest.approx((omega, zeta))
     assert out["times_s"] == pytest.approx(zv(omega, zeta)[1]) and out["l3_m"] == 19.0
+    assert out["payload_kg"] == kg and out["axis"] == "slew" and "band_v10pct_rad_s" in out
+    r = cli("--kind", "tvzv", "--l3", "19", "--axis", "slew", "--payload-kg", "0", "--json")
+    empty = json.loads(r.stdout)
+    assert empty["payload_kg"] == 0.0
+    assert empty["omega_rad_s"] == pytest.approx(design_for_l3(CAL.slew, 19.0, 0.0)[0])
+    assert empty["omega_rad_s"] > 1.1 * out["omega_rad_s"]  # an empty basket: a stiffer mode
     r = cli("--kind", "ei", "--omega", "5", "--zeta", "0.02")
     assert r.returncode == 0 and "residual vibration" in r.stdout
 
@@ -415,6 +424,8 @@ def test_cli_fixed_and_calibrated_json():
     (("--kind", "zvd", "--omega", "9.2"), "--zeta"),
     (("--kind", "zv", "--l3", "12", "--omega", "9.2"), "not both"),
     (("--kind", "tvzv", "--l3", "12", "--machine", "no_such_machine"), "no_such_machine"),
+    (("--kind", "zv", "--omega", "9.2", "--zeta", "0.02", "--payload-kg", "50"), "--payload-kg needs --l3"),
+    (("--kind", "tvzv", "--l3", "12", "--payload-kg", "-5"), "--payload-kg -5"),
     (("--kind", "bogus",), "invalid choice"),
 ])
 def test_cli_bad_arguments_one_line(args, match):
@@ -437,3 +448,112 @@ def test_first_move_right_after_a_switch_at_rest_is_fully_shaped(kind):
     fresh = AxisShaper(kind, 100.0, table=CAL.lift, fixed=(9.2, 0.026))
     y = fresh.step(1.0, 15.0)
     assert fresh.delay_s == pytest.approx(fresh.design_delay_s) and y < 0.7
+
+
+# -- eq. 14 extended: f(l3, m_payload) ---------------------------------------------------------
+
+GRID = ShaperTable(l3_m=(10.0, 15.0, 20.0), payload_kg=(0.0, 200.0),
+                   omega_rad_s=((16.0, 11.0, 8.0), (14.0, 9.0, 6.0)),
+                   zeta=((0.04, 0.03, 0.02), (0.036, 0.026, 0.018)))
+
+
+def test_bilinear_at_known_points_and_clamped():
+    for i, l3 in enumerate(GRID.l3_m):
+        for j, kg in enumerate(GRID.payload_kg):
+            assert design_for_l3(GRID, l3, kg) == (GRID.omega_rad_s[j][i], GRID.zeta[j][i])  # exact
+    w, z = design_for_l3(GRID, 12.5, 100.0)  # the middle of a cell: the mean of its 4 corners
+    assert w == pytest.approx((16.0 + 11.0 + 14.0 + 9.0) / 4) and z == pytest.approx((0.04 + 0.03 + 0.036 + 0.026) / 4)
+    assert design_for_l3(GRID, 15.0, 50.0) == pytest.approx((11.0 - 0.25 * 2.0, 0.03 - 0.25 * 0.004))
+    assert design_for_l3(GRID, 17.5, 200.0) == pytest.approx((7.5, 0.022))
+    assert design_for_l3(GRID, 5.0, -10.0) == (16.0, 0.04)  # clamped at every edge
+    assert design_for_l3(GRID, 30.0, 1e4) == (6.0, 0.018)
+    assert design_for_l3(GRID, 30.0, 100.0) == pytest.approx((7.0, 0.019))
+    assert design_for_l3(GRID, 15.0) == (11.0, 0.03)  # no payload: the first row
+    with pytest.raises(InputError, match="payload"):
+        design_for_l3(GRID, 15.0, math.nan)
+
+
+def test_table_without_payload_axis_is_the_same_at_every_load():
+    t1 = CAL1D.lift
+    rows = ShaperTable(t1.l3_m, (t1.omega_rad_s, t1.omega_rad_s), (t1.zeta, t1.zeta), payload_kg=(0.0, 227.0))
+    for l3 in (8.0, 9.3, 15.07, 22.65, 30.0):
+        for kg in (0.0, 100.0, 300.0):
+            assert design_for_l3(t1, l3, kg) == design_for_l3(t1, l3) == pytest.approx(design_for_l3(rows, l3, kg))
+    assert max_zv_delay(t1) == pytest.approx(max_zv_delay(rows))
+
+
+def test_longest_delay_over_the_whole_2d_table():
+    longest = max_zv_delay(GRID)
+    assert longest == pytest.approx(zv(6.0, 0.018)[1][-1], rel=1e-12)  # the longest, heaviest corner
+    s = AxisShaper("tvzv", RATE, table=GRID)
+    assert longest * RATE + 1 < s.history_len <= longest * RATE * 1.01 + 4
+    buf = s._buf
+    for kg in (0.0, 200.0, 500.0):
+        for l3 in (10.0, 20.0, 25.0):
+            s.step(1e-4, l3, kg)
+    assert s._buf is buf  # never reallocated in the tick
+    assert s.design_delay_s == pytest.approx(longest)
+
+
+@pytest.mark.parametrize("l3,kg", [(8.75, 0.0), (11.0, 50.0), (15.07, 113.5), (19.0, 227.0), (22.65, 272.0)])
+def test_tvzv_with_payload_residual_at_its_own_mode(l3, kg):
+    """The applied impulses leave < 0.5 % at the table's mode for this (l3, payload), and they
+    sum to 1."""
+    omega, zeta = design_for_l3(CAL.lift, l3, kg)
+    s = tv()
+    run(s, [0.0] * 200, [l3] * 200)
+    ys = [0.0] + [s.step(1.0, l3, kg) for _ in range(300)]
+    amps = [b - a for a, b in zip(ys, ys[1:])]
+    assert sum(s.amplitudes) == 1.0 and sum(amps) == pytest.approx(1.0, abs=1e-12)
+    assert (s.omega_n, s.zeta, s.payload_kg) == (omega, zeta, kg)
+    assert residual_vibration(amps, [k * DT for k in range(300)], omega, zeta) < 0.005
+
+
+def test_payload_none_keeps_the_previous_one():
+    s = tv()
+    assert s.payload_kg == CAL.lift.payload_axis[0]  # before any reading: the first row
+    s.step(0.0, 15.0)
+    assert s.omega_n == design_for_l3(CAL.lift, 15.0)[0]
+    s.step(0.0, 15.0, 227.0)
+    heavy = s.omega_n
+    assert heavy == design_for_l3(CAL.lift, 15.0, 227.0)[0] < 0.9 * design_for_l3(CAL.lift, 15.0, 0.0)[0]
+    s.step(0.0, 15.0)
+    s.step(0.0, 15.0, math.nan)
+    assert s.payload_kg == 227.0 and s.omega_n == heavy
+    s.step(0.0, math.nan, 0.0)  # no l3 this tick: the previous length, the new load
+    assert s.omega_n == design_for_l3(CAL.lift, 15.0, 0.0)[0]
+    assert AxisShaper("tvzv", RATE, table=CAL.lift, payload_kg=100.0).payload_kg == 100.0
+    with pytest.raises(InputError, match="payload"):
+        AxisShaper("tvzv", RATE, table=CAL.lift, payload_kg=math.inf)
+
+
+def test_payload_step_budget():
+    """The 2-D design stays a few microseconds per tick (controller budget 50 us)."""
+    import time
+
+    s = tv()
+    l3s = np.linspace(9.0, 22.0, 4000).tolist()
+    kgs = np.linspace(0.0, 230.0, 4000).tolist()
+    per_tick = math.inf
+    for _ in range(7):  # the best of several: other processes share the CPU
+        t0 = time.perf_counter()
+        for l3, kg in zip(l3s, kgs):
+            s.step(1e-4, l3, kg)
+        per_tick = min(per_tick, (time.perf_counter() - t0) / len(l3s))
+    assert per_tick < 20e-6, per_tick  # about 3 us on the development machine
+
+
+def test_controller_passes_its_payload_to_both_shapers():
+    from awp_console.experiments.shaping import start_joints, twin_loop
+
+    for kg in (0.0, 227.0):
+        loop = twin_loop(MACHINE, start_joints(MACHINE, 15.0, 0.0), kg)
+        loop.controller.set_shaper("tvzv")
+        loop.run(2.0)  # the load cell's low-pass (1 s) settles near the basket load
+        ctrl = loop.controller
+        assert ctrl.payload_kg == pytest.approx(kg, abs=5.0)
+        l3 = ctrl.status.joints.l3
+        for axis in ("lift", "slew"):
+            sh = ctrl.shapers[axis]
+            assert sh.payload_kg == ctrl.payload_kg
+            assert ctrl.status.omega_n[axis] == design_for_l3(getattr(CAL, axis), l3, ctrl.payload_kg)[0]

@@ -1,11 +1,14 @@
 """``awp-console shaper``: print the impulses of an input shaper.
 
     awp-console shaper --kind zv|zvd|ei --omega RAD_S --zeta Z [--vtol V] [--json]
-    awp-console shaper --kind zv|zvd|ei|tvzv --l3 M [--machine awp24] [--axis lift|slew] [--json]
+    awp-console shaper --kind zv|zvd|ei|tvzv --l3 M [--payload-kg KG] [--machine awp24]
+                       [--axis lift|slew] [--json]
 
 With ``--l3`` omega and zeta come from the machine file's calibration table (eq. 14, the lift
-plane's mode for ``--axis lift``, the lateral mode for ``--axis slew``); "tvzv" is the ZV the
-time-varying shaper applies at that boom length, so it needs ``--l3``.
+plane's mode for ``--axis lift``, the lateral mode for ``--axis slew``), at the basket load
+``--payload-kg`` (default: the controller's assumed ``payload_kg``; a table without a payload axis
+gives the same mode at every load); "tvzv" is the ZV the time-varying shaper applies at that boom
+length and load, so it needs ``--l3``.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--omega", type=float, metavar="RAD_S", help="mode natural frequency, rad/s")
     p.add_argument("--zeta", type=float, metavar="Z", help="mode damping ratio, 0 <= Z < 1")
     p.add_argument("--l3", type=float, metavar="M", help="boom length: omega, zeta from the table")
+    p.add_argument("--payload-kg", type=float, metavar="KG",
+                   help="basket load, kg (with --l3; default: the controller's payload_kg)")
     p.add_argument("--machine", default="awp24", help="machine file name or path (with --l3)")
     p.add_argument("--axis", choices=("lift", "slew"), default="lift",
                    help="which mode's table (with --l3): lift plane or lateral (slew)")
@@ -35,6 +40,8 @@ def _design(args: argparse.Namespace) -> tuple[float, float, dict]:
     from awp_console.errors import InputError
 
     given = [n for n in ("omega", "zeta") if getattr(args, n) is not None]
+    if args.payload_kg is not None and args.l3 is None:
+        raise InputError("--payload-kg needs --l3 M (the load selects the calibration table's row)")
     if args.l3 is not None:
         if given:
             raise InputError(f"give either --l3 or --omega/--zeta, not both (got --l3 and --{given[0]})")
@@ -45,8 +52,11 @@ def _design(args: argparse.Namespace) -> tuple[float, float, dict]:
         calibration = getattr(getattr(machine, "controller", None), "shaper", None)
         if calibration is None:
             raise InputError(f"machine {machine.name!r} has no shaper calibration table")
-        omega, zeta = design_for_l3(getattr(calibration, args.axis), args.l3)
-        return omega, zeta, {"l3_m": args.l3, "machine": machine.name, "axis": args.axis}
+        kg = machine.controller.payload_kg if args.payload_kg is None else args.payload_kg
+        if not 0.0 <= kg < float("inf"):
+            raise InputError(f"--payload-kg {kg:g} must be a finite load >= 0 kg")
+        omega, zeta = design_for_l3(getattr(calibration, args.axis), args.l3, kg)
+        return omega, zeta, {"l3_m": args.l3, "machine": machine.name, "axis": args.axis, "payload_kg": kg}
     if args.kind == "tvzv":
         raise InputError("--kind tvzv is scheduled on the boom length: give --l3 M "
                          "(for fixed omega and zeta use --kind zv)")
@@ -72,7 +82,8 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
-    where = f"  (l3 = {args.l3:g} m, {extra['axis']} table of {extra['machine']})" if extra else ""
+    where = (f"  (l3 = {args.l3:g} m, {extra['payload_kg']:g} kg, {extra['axis']} table of {extra['machine']})"
+             if extra else "")
     print(f"{args.kind}: omega {omega:.4g} rad/s, zeta {zeta:.4g}{where}")
     print(f"  {'impulse':>7s} {'amplitude':>10s} {'time_s':>9s}")
     for i, (a, t) in enumerate(zip(amps, times), 1):

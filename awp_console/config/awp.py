@@ -225,25 +225,76 @@ class DeflectionEstimate:
     root_stiffness_Nm_rad: float | None = None  # None: eq. 10 only (beam bending)
 
 
+Rows = tuple[float, ...] | tuple[tuple[float, ...], ...]  # one value per l3, or rows of them
+
+
 @dataclass(frozen=True)
 class ShaperTable:
-    """Calibration f_omega(l3), f_zeta(l3) of eq. 14, linearly interpolated."""
+    """Calibration f_omega(l3, m_payload), f_zeta(l3, m_payload) of eq. 14, interpolated
+    (linearly in l3, bilinearly with a payload axis; clamped at the table's edges).
+
+    Without ``payload_kg`` (the paper's eq. 14) ``omega_rad_s`` and ``zeta`` hold one value per
+    ``l3_m``: the mode is taken as independent of the basket load. With ``payload_kg: [p0, p1,
+    ...]`` (increasing, kg) they hold one row per payload, each row one value per ``l3_m``.
+    """
 
     l3_m: tuple[float, ...] = bounded(increasing=True)
-    omega_rad_s: tuple[float, ...] = bounded(gt=0)
-    zeta: tuple[float, ...] = bounded(min=0, lt=1)
+    omega_rad_s: Rows = bounded(gt=0)
+    zeta: Rows = bounded(min=0, lt=1)
+    payload_kg: tuple[float, ...] | None = bounded(increasing=True, min=0, default=None, unit="kg")
 
     def _check(self) -> None:
         n = len(self.l3_m)
         if n < 2:
             raise CheckError("l3_m", f"expected at least 2 points, got {n}")
-        for key in ("omega_rad_s", "zeta"):
-            if len(getattr(self, key)) != n:
-                raise CheckError(key, f"expected {n} items (one per l3_m), got {len(getattr(self, key))}")
+        if self.payload_kg is None:
+            for key in ("omega_rad_s", "zeta"):
+                values = getattr(self, key)
+                if any(isinstance(v, tuple) for v in values):
+                    raise CheckError(key, f"expected {n} numbers (one per l3_m), got a list of rows "
+                                          "(a table of rows, one per payload, needs payload_kg: [...])")
+                if len(values) != n:
+                    raise CheckError(key, f"expected {n} items (one per l3_m), got {len(values)}")
+            return
+        m = len(self.payload_kg)
+        if m < 1:
+            raise CheckError("payload_kg", "expected at least 1 payload")
+        shape = f"{m} rows (one per payload_kg) of {n} numbers (one per l3_m)"
+        for key, ok, want in (("omega_rad_s", lambda v: v > 0.0, "> 0"),
+                              ("zeta", lambda v: 0.0 <= v < 1.0, "in [0, 1)")):
+            rows = getattr(self, key)
+            if not all(isinstance(r, tuple) for r in rows):
+                raise CheckError(key, f"with payload_kg, expected {shape}, got a list of numbers")
+            if len(rows) != m:
+                raise CheckError(key, f"expected {shape}, got {len(rows)} rows")
+            for i, row in enumerate(rows):
+                if len(row) != n:
+                    raise CheckError(f"{key}[{i}]", f"expected {n} items (one per l3_m), got {len(row)} "
+                                                    f"(table of {shape})")
+                for j, v in enumerate(row):
+                    if not ok(v):
+                        raise CheckError(f"{key}[{i}]", f"value {v} (item {j}) out of range: expected {want}")
+
+    @property
+    def payload_axis(self) -> tuple[float, ...]:
+        """The payloads of the rows, kg; (0.0,) for a table without a payload axis (one row,
+        used at every load)."""
+        return self.payload_kg if self.payload_kg is not None else (0.0,)
+
+    @property
+    def omega_rows(self) -> tuple[tuple[float, ...], ...]:
+        """omega_rad_s as rows, one per :attr:`payload_axis` entry."""
+        return self.omega_rad_s if self.payload_kg is not None else (self.omega_rad_s,)  # type: ignore[return-value]
+
+    @property
+    def zeta_rows(self) -> tuple[tuple[float, ...], ...]:
+        return self.zeta if self.payload_kg is not None else (self.zeta,)  # type: ignore[return-value]
 
 
 @dataclass(frozen=True)
 class ShaperCalibration:
+    """Eq. 14 tables per shaped axis (each with or without a payload axis)."""
+
     lift: ShaperTable  # lift-plane mode, shapes the lift flow
     slew: ShaperTable  # lateral (slew-plane) mode, shapes the slew flow
 

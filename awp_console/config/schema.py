@@ -6,7 +6,8 @@ or ``length``. A dataclass may define ``_check(self)`` for cross-field rules; it
 :class:`CheckError` naming the offending key relative to the dataclass.
 
 Supported field types: float, int, bool, str, Literal[...], nested dataclasses, tuple[X, ...],
-dict[str, X], and ``X | None`` (only with a default).
+dict[str, X], ``X | None`` (only with a default) and ``X | Y`` (the first alternative the value
+converts to, e.g. a list of numbers or a list of rows).
 """
 
 from __future__ import annotations
@@ -64,6 +65,18 @@ def _type_name(tp: Any) -> str:
         tp, str(tp))
 
 
+def _long_name(tp: Any) -> str:
+    """Like :func:`_type_name`, with the item type of lists ("a list of numbers")."""
+    return "a list of " + _plural(get_args(tp)[0]) if get_origin(tp) is tuple else _type_name(tp)
+
+
+def _plural(tp: Any) -> str:
+    if get_origin(tp) is tuple:
+        return "lists of " + _plural(get_args(tp)[0])
+    name = _type_name(tp)
+    return name[name.index(" ") + 1:] + "s" if name.startswith(("a ", "an ")) else name
+
+
 def _check_bounds(value: Any, meta: typing.Mapping[str, Any], fail) -> None:
     unit = f" {meta['unit']}" if "unit" in meta else ""
     values = value if isinstance(value, tuple) else (value,)
@@ -97,7 +110,15 @@ def _convert(tp: Any, raw: Any, file: str, path: str) -> Any:
         args = [a for a in get_args(tp) if a is not type(None)]
         if raw is None:
             return None
-        return _convert(args[0], raw, file, path)
+        if len(args) == 1:
+            return _convert(args[0], raw, file, path)
+        for alt in args:  # X | Y: the first alternative the value converts to
+            try:
+                return _convert(alt, raw, file, path)
+            except ConfigError:
+                pass
+        shown = repr(raw) if len(repr(raw)) <= 60 else repr(raw)[:57] + "..."
+        fail(f"wrong value {shown}: expected " + " or ".join(_long_name(a) for a in args))
     if dataclasses.is_dataclass(tp):
         return build(tp, raw, file=file, path=path)
     if origin is Literal:

@@ -280,7 +280,8 @@ class Controller:
             u[0] = u[1] = u[2] = u[3] = 0.0
             u_s = (slew_s.bypass(0.0), lift_s.bypass(0.0), 0.0, 0.0)
         else:
-            u_s = (slew_s.step(u[0], l3), lift_s.step(u[1], l3), u[2], u[3])
+            m = self.payload_kg  # eq. 14 scheduled on l3 and the payload estimate (load cell)
+            u_s = (slew_s.step(u[0], l3, m), lift_s.step(u[1], l3, m), u[2], u[3])
         self.status = ControllerStatus(
             t_s=t_s, mode=self._mode, enabled=motion, joints=j_a, actuators=y_a,
             tip=self.estimated_tip(j_a, sag), x_d=self._x_d, u=tuple(u), u_s=u_s,

@@ -11,6 +11,11 @@ the lift entry and drops the slew flow, design.md section 3). Delays are read fr
 past commands with linear interpolation between ticks, so a delay of 0.5731 s is 57.31 ticks,
 not 57.
 
+Eq. 14 extended: the paper schedules on l3 alone, "with the assumption that ... the effect from
+payload is negligibly small". On the twin omega moves about 16 % between an empty and a rated
+basket, so a :class:`ShaperTable` may carry a payload axis (f_omega(l3, m), f_zeta(l3, m),
+bilinear); the controller passes its payload estimate (the basket load cell, low-passed).
+
 Seed typo fixed here (eqs. 15-16): the paper writes K = exp(+zeta*pi/sqrt(1-zeta^2)), which with
 A1 = 1/(1+K), A2 = K/(1+K) gives A1 < A2 and leaves residual vibration (7.8 % of the unshaped
 at the paper's zeta = 0.026; the corrected ZV leaves 1e-16). Zero residual needs
@@ -20,6 +25,7 @@ response has decayed for half a damped period when it arrives. So K carries a mi
 
 from __future__ import annotations
 
+import functools
 import math
 from bisect import bisect_right
 from dataclasses import dataclass
@@ -117,7 +123,7 @@ SHAPERS: dict[str, ShaperDef] = {
     "zvd": ShaperDef("zvd", zvd, 3, "ZVD, fixed; robust, twice the ZV delay"),
     "ei": ShaperDef("ei", ei, 3, "extra-insensitive, fixed; V <= 5 % over the widest band",
                     max_zeta=EI_MAX_ZETA),
-    "tvzv": ShaperDef("tvzv", zv, 2, "time-varying ZV: omega and zeta from l3 (eqs. 14-19)",
+    "tvzv": ShaperDef("tvzv", zv, 2, "time-varying ZV: omega and zeta from l3 and the payload (eqs. 14-19)",
                       scheduled=True),
 }
 
@@ -159,33 +165,74 @@ def insensitive_band(amplitudes, times_s, omega_rad_s: float, zeta: float,
     return lo, hi
 
 
-def design_for_l3(table: ShaperTable, l3: float) -> tuple[float, float]:
-    """(f_omega(l3), f_zeta(l3)) of eq. 14: linear interpolation in the calibration table,
-    clamped at its ends."""
+class TableGrid:
+    """A :class:`ShaperTable` as plain-float lists for the per-tick lookup of eq. 14:
+    (omega, zeta) at (l3, payload), linear in l3 and in payload (bilinear on the 2-D table),
+    clamped at the table's edges; exact at the table's own points. A table without a payload
+    axis is one row, used at every payload."""
+
+    __slots__ = ("xs", "ps", "w", "z")
+
+    def __init__(self, table: ShaperTable):
+        self.xs = [float(v) for v in table.l3_m]
+        self.ps = [float(v) for v in table.payload_axis]
+        self.w = [[float(v) for v in row] for row in table.omega_rows]
+        self.z = [[float(v) for v in row] for row in table.zeta_rows]
+
+    def at(self, l3: float, payload_kg: float) -> tuple[float, float]:
+        i, f = _segment(self.xs, l3)
+        j, g = _segment(self.ps, payload_kg)
+        omega, zeta = _lerp(self.w[j], i, f), _lerp(self.z[j], i, f)
+        if g != 0.0:  # between two payload rows, same l3 weights
+            omega += g * (_lerp(self.w[j + 1], i, f) - omega)
+            zeta += g * (_lerp(self.z[j + 1], i, f) - zeta)
+        return omega, zeta
+
+
+def _segment(xs: list[float], x: float) -> tuple[int, float]:
+    """(i, f): x = xs[i] + f (xs[i+1] - xs[i]), clamped to the ends (f = 0 there: exact values)."""
+    if x <= xs[0]:
+        return 0, 0.0
+    if x >= xs[-1]:
+        return len(xs) - 1, 0.0
+    i = bisect_right(xs, x) - 1
+    return i, (x - xs[i]) / (xs[i + 1] - xs[i])
+
+
+def _lerp(row: list[float], i: int, f: float) -> float:
+    return row[i] if f == 0.0 else row[i] + f * (row[i + 1] - row[i])
+
+
+@functools.lru_cache(maxsize=64)
+def table_grid(table: ShaperTable) -> TableGrid:
+    """The (cached) :class:`TableGrid` of a table (tables are frozen, so hashable)."""
+    return TableGrid(table)
+
+
+def design_for_l3(table: ShaperTable, l3: float, payload_kg: float | None = None) -> tuple[float, float]:
+    """(f_omega(l3, m), f_zeta(l3, m)) of eq. 14, extended by the basket load m = ``payload_kg``:
+    interpolation in the calibration table, linear in l3 and payload, clamped at its edges.
+    ``payload_kg`` None: the table's first (for a table without a payload axis: only) row."""
     if not math.isfinite(l3):
         raise InputError(f"l3 {l3!r} m must be a finite number")
-    return _interp(table.l3_m, table.omega_rad_s, table.zeta, l3)
+    grid = table_grid(table)
+    if payload_kg is None:
+        payload_kg = grid.ps[0]
+    elif not math.isfinite(payload_kg):
+        raise InputError(f"payload {payload_kg!r} kg must be a finite number")
+    return grid.at(float(l3), float(payload_kg))
 
 
-def _interp(xs, ys, zs, x: float) -> tuple[float, float]:
-    if x <= xs[0]:
-        return ys[0], zs[0]
-    if x >= xs[-1]:
-        return ys[-1], zs[-1]
-    i = bisect_right(xs, x)
-    f = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
-    return ys[i - 1] + f * (ys[i] - ys[i - 1]), zs[i - 1] + f * (zs[i] - zs[i - 1])
-
-
-def max_zv_delay(table: ShaperTable, samples_per_segment: int = 64) -> float:
-    """The longest dT2 (eq. 18) the table can ask for, over the interpolated curve."""
-    best = 0.0
-    xs = table.l3_m
-    for i in range(len(xs) - 1):
-        for j in range(samples_per_segment + 1):
-            x = xs[i] + (xs[i + 1] - xs[i]) * j / samples_per_segment
-            best = max(best, _zv_raw(*_interp(xs, table.omega_rad_s, table.zeta, x))[1])
-    return best
+def max_zv_delay(table: ShaperTable, samples_per_segment: int = 64, payload_samples: int = 16) -> float:
+    """The longest dT2 (eq. 18) the table can ask for, over the interpolated curve (surface, for
+    a table with a payload axis: ``payload_samples`` steps per payload interval)."""
+    grid = table_grid(table)
+    xs, ps = grid.xs, grid.ps
+    x_samples = [xs[i] + (xs[i + 1] - xs[i]) * k / samples_per_segment
+                 for i in range(len(xs) - 1) for k in range(samples_per_segment + 1)]
+    p_samples = [ps[j] + (ps[j + 1] - ps[j]) * k / payload_samples
+                 for j in range(len(ps) - 1) for k in range(payload_samples + 1)] or ps
+    return max(_zv_raw(*grid.at(x, p))[1] for x in x_samples for p in p_samples)
 
 
 # -- the shaper on one axis, stepped at the control rate ----------------------------------------
@@ -194,8 +241,12 @@ class AxisShaper:
     """Shapes one flow demand at ``rate_hz``.
 
     - ``kind``: one of :data:`KINDS`; "zv", "zvd", "ei" use ``fixed`` = (omega_rad_s, zeta),
-      "tvzv" designs a ZV every tick from the measured ``l3`` and ``table`` (eqs. 14-18).
-    - History: a ring buffer sized once for the longest delay the table and ``fixed`` can ask for,
+      "tvzv" designs a ZV every tick from the measured ``l3``, the payload estimate and ``table``
+      (eqs. 14-18, eq. 14 extended to f(l3, m_payload) when the table has a payload axis).
+    - Payload: ``step(u, l3, payload_kg)``; None (or NaN) keeps the previous value, which starts
+      at ``payload_kg=`` of the constructor or else the table's first row.
+    - History: a ring buffer sized once for the longest delay the table (over all its lengths
+      and payloads) and ``fixed`` can ask for,
       filled with ``initial`` (never zeros), read with linear interpolation between ticks.
     - The applied last-impulse delay (:attr:`delay_s`) follows its design value at no more than
       one tick per tick: the read point t - delay never moves backwards (no replay of old
@@ -210,7 +261,8 @@ class AxisShaper:
     """
 
     def __init__(self, kind: str, rate_hz: float, *, table: ShaperTable | None = None,
-                 fixed: tuple[float, float] | None = None, initial: float = 0.0, name: str = ""):
+                 fixed: tuple[float, float] | None = None, initial: float = 0.0, name: str = "",
+                 payload_kg: float | None = None):
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise InputError(f"shaper rate {rate_hz!r} Hz must be a finite number > 0")
         if not math.isfinite(initial):
@@ -219,6 +271,11 @@ class AxisShaper:
         self.rate_hz = float(rate_hz)
         self._dt = 1.0 / self.rate_hz
         self._table = table
+        self._grid = TableGrid(table) if table is not None else None
+        if payload_kg is not None and not math.isfinite(payload_kg):
+            raise InputError(f"shaper payload {payload_kg!r} kg must be finite")
+        self._p = float(payload_kg) if payload_kg is not None else (
+            self._grid.ps[0] if self._grid is not None else _NAN)
         self._fixed: tuple[float, float] | None = None
         if fixed is not None:
             self._fixed = self._check_fixed(fixed)
@@ -283,8 +340,7 @@ class AxisShaper:
             self._design(self._l3)
 
     def _design(self, l3: float) -> None:
-        t = self._table
-        omega, zeta = _interp(t.l3_m, t.omega_rad_s, t.zeta, l3)  # eq. 14
+        omega, zeta = self._grid.at(l3, self._p)  # eq. 14, f(l3, m_payload)
         a1, dt2 = _zv_raw(omega, zeta)  # eqs. 15-18
         self._amps = (a1, 1.0 - a1)  # sum exactly 1 (1 - a1 is exact for a1 in [0.5, 1])
         self._D, self._omega, self._zeta = dt2, omega, zeta
@@ -307,8 +363,9 @@ class AxisShaper:
             self._pending = shape  # applied once the current delays have shrunk to zero
 
     # -- the tick -------------------------------------------------------------------------------
-    def step(self, u: float, l3: float) -> float:
-        """One tick: push ``u``, return the shaped command. ``l3`` (m) schedules "tvzv"."""
+    def step(self, u: float, l3: float, payload_kg: float | None = None) -> float:
+        """One tick: push ``u``, return the shaped command. ``l3`` (m) and ``payload_kg`` (kg;
+        None or NaN: the previous value) schedule "tvzv"."""
         u = float(u)
         if u - u != 0.0:  # NaN or +-inf
             raise InputError(f"{self._who()}command {u!r} is not finite")
@@ -325,10 +382,16 @@ class AxisShaper:
                 shape, self._pending = self._pending, None
                 self._apply(shape)
         if self._scheduled:
+            if payload_kg is not None:
+                p = float(payload_kg)
+                if p == p:  # a NaN payload holds the previous one
+                    self._p = p
             l3 = float(l3)
-            if l3 == l3:  # a NaN l3 holds the previous design
+            if l3 == l3:  # a NaN l3 holds the previous length
                 self._l3 = l3
                 self._design(l3)
+            elif self._l3 == self._l3:
+                self._design(self._l3)
             elif self._D == 0.0 and self._omega != self._omega:
                 raise InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
         target = 0.0 if self._pending is not None else self._D
@@ -391,6 +454,11 @@ class AxisShaper:
         return self._zeta
 
     @property
+    def payload_kg(self) -> float:
+        """The basket load the "tvzv" design uses, kg (nan without a table)."""
+        return self._p
+
+    @property
     def delay_s(self) -> float:
         """The last impulse's applied delay, s (dT2 of eq. 18 for ZV once settled)."""
         return self._d
@@ -420,4 +488,5 @@ class AxisShaper:
 
 
 __all__ = ["KINDS", "SHAPERS", "ShaperDef", "AxisShaper", "zv", "zvd", "ei", "none",
-           "residual_vibration", "insensitive_band", "design_for_l3", "max_zv_delay", "EI_MAX_ZETA"]
+           "residual_vibration", "insensitive_band", "design_for_l3", "max_zv_delay", "EI_MAX_ZETA",
+           "TableGrid", "table_grid"]

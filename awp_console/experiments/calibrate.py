@@ -1,17 +1,20 @@
 """Shaper calibration from the tip accelerometer (paper Figs. 5-6), and the static sag survey.
 
 Modal calibration (the default): at each boom length (``--l3``, default 8 lengths over the
-telescope's range) a ring-down: the shaping experiment's full-speed stick move and stop, unshaped
+telescope's range) and each basket load (``--payload-kg``, default empty and rated) a ring-down: the shaping experiment's full-speed stick move and stop, unshaped
 (:func:`awp_console.experiments.shaping.run_move`); then omega_n and zeta are identified from the
 accelerometer samples alone (:func:`awp_console.experiments.identify.fit_damped`, a damped-sinusoid
 least-squares fit, unbiased where half-power bandwidth is not), on the record's dominant
-direction. Smooth fits over l3 (eq. 14's f_omega, f_zeta):
+direction. Smooth fits over l3 (eq. 14's f_omega, f_zeta), one per payload:
 
     log omega = c0 + c1 log l3 + c2 (log l3)^2        log zeta = d0 + d1 log l3
 
 ``--write PATH`` writes them, sampled at ``--table-points`` lengths, as the controller's
 calibration file (``shaper:`` with ``lift`` and ``slew`` tables) that the machine file points to
-with ``controller.shaper_calibration_file``. The twin's modal truth is shown beside each point
+with ``controller.shaper_calibration_file``. With several payloads each table has a payload axis
+(``payload_kg: [...]``, one row of omega and zeta per payload: eq. 14 extended to
+f(l3, m_payload), interpolated bilinearly by the controller with its load-cell payload); with one
+payload it is the paper's table over l3 alone. The twin's modal truth is shown beside each point
 (the check; a real machine has none).
 
 Static survey (``--deflection``): the boom parked at a grid of lengths and elevations with an
@@ -45,6 +48,7 @@ class ModalPoint:
     omega_true: float
     zeta_true: float
     fit_residual_mps2: float
+    payload_kg: float = 0.0
 
 
 def ring_down_moves(machine, axes, l3s, payload_kg: float, record_s: float) -> list[Move]:
@@ -74,7 +78,7 @@ def identify_point(mv: Move, rec) -> ModalPoint:
     fit = fit_damped(acc[keep, 0], dominant_component(acc[keep, 1:]))
     i = min(int(np.searchsorted(t_u, t0)), len(t_u) - 1)
     w, z = (rec.w_lift[i], rec.z_lift[i]) if mv.axis == "lift" else (rec.w_slew[i], rec.z_slew[i])
-    return ModalPoint(mv.axis, mv.l3_m, fit.omega_rad_s, fit.zeta, w, z, fit.residual_rms)
+    return ModalPoint(mv.axis, mv.l3_m, fit.omega_rad_s, fit.zeta, w, z, fit.residual_rms, mv.payload_kg)
 
 
 @dataclass(frozen=True)
@@ -112,15 +116,31 @@ def table_lengths(machine, n: int) -> list[float]:
     return [lim.min + (lim.max - lim.min) * i / (n - 1) for i in range(n)]
 
 
-def calibration_yaml(fits: dict[str, LengthFit], lengths: list[float], note: str) -> str:
-    """The calibration file's text (the machine file's ``controller.shaper_calibration_file``)."""
+def calibration_yaml(fits: dict[str, "LengthFit | dict[float, LengthFit]"], lengths: list[float],
+                     note: str) -> str:
+    """The calibration file's text (the machine file's ``controller.shaper_calibration_file``).
+    ``fits[axis]``: one :class:`LengthFit` (a table over l3 alone) or ``{payload_kg: LengthFit}``
+    (a table with a payload axis, one row per payload, payloads in increasing order)."""
     lines = ["# Shaper calibration (eq. 14), written by `awp-console experiment calibrate --write`.",
              f"# {note}", "shaper:"]
+
+    def row(f: LengthFit, name: str) -> str:
+        if name == "omega":
+            return "[" + ", ".join(f"{f.omega(v):.4f}" for v in lengths) + "]"
+        return "[" + ", ".join(f"{f.zeta(v):.5f}" for v in lengths) + "]"
+
     for axis, f in fits.items():
         lines.append(f"  {axis}:")
         lines.append("    l3_m:        [" + ", ".join(f"{v:.3f}" for v in lengths) + "]")
-        lines.append("    omega_rad_s: [" + ", ".join(f"{f.omega(v):.4f}" for v in lengths) + "]")
-        lines.append("    zeta:        [" + ", ".join(f"{f.zeta(v):.5f}" for v in lengths) + "]")
+        if isinstance(f, LengthFit):
+            lines.append("    omega_rad_s: " + row(f, "omega"))
+            lines.append("    zeta:        " + row(f, "zeta"))
+            continue
+        kgs = sorted(f)
+        lines.append("    payload_kg:  [" + ", ".join(f"{kg:.1f}" for kg in kgs) + "]")
+        for key, name, width in (("omega_rad_s", "omega", 13), ("zeta", "zeta", 13)):
+            lines.append(f"    {key}:" + " " * (width - len(key) - 1) + "# one row per payload_kg")
+            lines.extend(f"      - {row(f[kg], name)}  # {kg:g} kg" for kg in kgs)
     return "\n".join(lines) + "\n"
 
 
@@ -250,7 +270,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--l3", type=float, nargs="+", default=None, metavar="M",
                    help=f"ring-down lengths, m (default {DEFAULT_POINTS} over the telescope's range)")
     p.add_argument("--axis", choices=("lift", "slew", "both"), default="both", help="planes (default both)")
-    p.add_argument("--payload-kg", type=float, default=None, help="basket load, kg (default: the controller's)")
+    p.add_argument("--payload-kg", type=float, nargs="+", default=None, metavar="KG",
+                   help="basket loads, kg (default: 0 and the rated load); several loads give the "
+                        "table a payload axis (one row per load)")
     p.add_argument("--record-s", type=float, default=12.0, help="ring-down record after the stop, s (default 12)")
     p.add_argument("--table-points", type=int, default=DEFAULT_POINTS, help="lengths in the written table (default 8)")
     p.add_argument("--write", metavar="PATH", help="write the calibration table (YAML) here")
@@ -269,19 +291,22 @@ def run(args: argparse.Namespace) -> int:
     positive("--record-s", args.record_s)
     if args.table_points < 2:
         raise InputError(f"--table-points {args.table_points} must be >= 2")
-    payload = machine.controller.payload_kg if args.payload_kg is None else args.payload_kg
-    if not 0.0 <= payload <= 1.2 * machine.rated_payload_kg:
-        raise InputError(f"--payload-kg {payload:g} outside 0 .. {1.2 * machine.rated_payload_kg:g} kg")
+    payloads = default_payloads(machine) if args.payload_kg is None else sorted(set(args.payload_kg))
+    for kg in payloads:
+        if not 0.0 <= kg <= 1.2 * machine.rated_payload_kg:
+            raise InputError(f"--payload-kg {kg:g} outside 0 .. {1.2 * machine.rated_payload_kg:g} kg")
     l3s = args.l3 or table_lengths(machine, DEFAULT_POINTS)
     axes = ("lift", "slew") if args.axis == "both" else (args.axis,)
-    moves = ring_down_moves(machine, axes, l3s, payload, args.record_s)
+    moves = [mv for kg in payloads for mv in ring_down_moves(machine, axes, l3s, kg, args.record_s)]
     results = run_all(machine, moves, 1.0, args.jobs)
     points = [identify_point(mv, rec) for mv, (rec, _) in zip(moves, results)]
-    fits = {axis: fit_lengths([p for p in points if p.axis == axis]) for axis in axes}
+    fits = {axis: {kg: fit_lengths([p for p in points if p.axis == axis and p.payload_kg == kg])
+                   for kg in payloads} for axis in axes}
     cases = []
     for p in points:
-        f = fits[p.axis]
-        cases.append({"axis": p.axis, "l3_m": p.l3_m, "omega_id_rad_s": p.omega_id, "zeta_id": p.zeta_id,
+        f = fits[p.axis][p.payload_kg]
+        cases.append({"axis": p.axis, "l3_m": p.l3_m, "payload_kg": p.payload_kg,
+                      "omega_id_rad_s": p.omega_id, "zeta_id": p.zeta_id,
                       "omega_true_rad_s": p.omega_true, "zeta_true": p.zeta_true,
                       "omega_err_pct": 100.0 * (p.omega_id / p.omega_true - 1.0),
                       "zeta_err_pct": 100.0 * (p.zeta_id / p.zeta_true - 1.0),
@@ -291,21 +316,36 @@ def run(args: argparse.Namespace) -> int:
                       "fit_residual_mps2": p.fit_residual_mps2})
     w_err = max(abs(c["omega_err_pct"]) for c in cases)
     z_err = max(abs(c["zeta_err_pct"]) for c in cases)
-    summary = {"payload_kg": payload,
+    by_payload = {}
+    for kg in payloads:
+        cs = [c for c in cases if c["payload_kg"] == kg]
+        by_payload[f"{kg:g}"] = {"max_omega_err_pct": max(abs(c["omega_err_pct"]) for c in cs),
+                                 "max_zeta_err_pct": max(abs(c["zeta_err_pct"]) for c in cs)}
+    mid = 0.5 * (l3s[0] + l3s[-1]) if len(l3s) > 1 else l3s[0]
+    shift = {a: 100.0 * (1.0 - fits[a][payloads[-1]].omega(mid) / fits[a][payloads[0]].omega(mid))
+             for a in axes} if len(payloads) > 1 else {}
+    summary = {"payload_kg": payloads,
                "max_omega_err_pct": w_err, "max_zeta_err_pct": z_err,
                "omega_within_3pct": w_err <= 3.0, "zeta_within_20pct": z_err <= 20.0,
-               "fits": {a: {"log_omega_coef": f.omega_coef, "log_zeta_coef": f.zeta_coef} for a, f in fits.items()}}
+               "fits": {a: {"payload_kg": payloads,
+                            "log_omega_coef": [fits[a][kg].omega_coef for kg in payloads],
+                            "log_zeta_coef": [fits[a][kg].zeta_coef for kg in payloads]} for a in axes},
+               "by_payload": by_payload,
+               "omega_payload_shift_pct": shift, "omega_payload_shift_at_l3_m": mid}
     lengths = table_lengths(machine, args.table_points)
     if args.write:
-        text = calibration_yaml(fits, lengths, f"machine {machine.name}, ring-downs at {len(l3s)} lengths, "
-                                               f"payload {payload:g} kg, boom about horizontal")
+        table_fits = {a: (fits[a] if len(payloads) > 1 else fits[a][payloads[0]]) for a in axes}
+        loads = ", ".join(f"{kg:g}" for kg in payloads)
+        text = calibration_yaml(table_fits, lengths, f"machine {machine.name}, ring-downs at {len(l3s)} lengths, "
+                                                     f"payload {loads} kg, boom about horizontal")
         try:
             with open(args.write, "w") as fh:
                 fh.write(text)
         except OSError as e:
             raise InputError(f"--write {args.write}: {e.strerror}") from None
         summary["written"] = args.write
-    cols = [Column("axis", "axis"), Column("l3_m", "l3 m", ".2f"), Column("omega_id_rad_s", "omega id", ".3f"),
+    cols = [Column("axis", "axis"), Column("l3_m", "l3 m", ".2f"), Column("payload_kg", "load kg", ".0f"),
+            Column("omega_id_rad_s", "omega id", ".3f"),
             Column("omega_true_rad_s", "omega twin", ".3f"), Column("omega_err_pct", "err %", "+.2f"),
             Column("zeta_id", "zeta id", ".4f"), Column("zeta_true", "zeta twin", ".4f"),
             Column("zeta_err_pct", "err %", "+.1f"), Column("fit_omega_err_pct", "fit w %", "+.2f"),
@@ -314,9 +354,14 @@ def run(args: argparse.Namespace) -> int:
                  summary=summary, figures=[_fit_figure(points, fits, machine)],
                  notes=["omega, zeta identified from the accelerometer samples alone (damped-sinusoid "
                         "least squares on the record's dominant direction); 'twin' is the plant's modal "
-                        "truth at the same pose, shown only as the check. fit: the smooth f(l3) "
-                        "written to the calibration table."])
+                        "truth at the same pose, shown only as the check. fit: the smooth f(l3) per "
+                        "payload written to the calibration table (one row per payload)."])
     return finish(args, rep)
+
+
+def default_payloads(machine) -> list[float]:
+    """The default calibration loads: an empty and a rated basket."""
+    return [0.0, float(machine.rated_payload_kg)]
 
 
 def _fit_figure(points, fits, machine) -> Figure:
@@ -326,11 +371,12 @@ def _fit_figure(points, fits, machine) -> Figure:
         ax_w, ax_z = fig.subplots(1, 2)
         lim = machine.limits.joints.l3_m
         xs = np.linspace(lim.min, lim.max, 100)
-        for axis, f in fits.items():
-            ps = [p for p in points if p.axis == axis]
-            line, = ax_w.plot([p.l3_m for p in ps], [p.omega_id for p in ps], "o", label=f"{axis}: identified")
-            ax_w.plot([p.l3_m for p in ps], [p.omega_true for p in ps], "x", color=line.get_color(), label=f"{axis}: twin")
-            ax_w.plot(xs, [f.omega(x) for x in xs], "-", color=line.get_color(), lw=1, label=f"{axis}: fit")
+        for axis, kg, f in ((a, kg, f) for a, by_kg in fits.items() for kg, f in by_kg.items()):
+            ps = [p for p in points if p.axis == axis and p.payload_kg == kg]
+            name = f"{axis} {kg:g} kg"
+            line, = ax_w.plot([p.l3_m for p in ps], [p.omega_id for p in ps], "o", label=f"{name}: identified")
+            ax_w.plot([p.l3_m for p in ps], [p.omega_true for p in ps], "x", color=line.get_color(), label=f"{name}: twin")
+            ax_w.plot(xs, [f.omega(x) for x in xs], "-", color=line.get_color(), lw=1, label=f"{name}: fit")
             ax_z.plot([p.l3_m for p in ps], [p.zeta_id for p in ps], "o", color=line.get_color())
             ax_z.plot([p.l3_m for p in ps], [p.zeta_true for p in ps], "x", color=line.get_color())
             ax_z.plot(xs, [f.zeta(x) for x in xs], "-", color=line.get_color(), lw=1)
@@ -340,4 +386,5 @@ def _fit_figure(points, fits, machine) -> Figure:
         ax_z.set_ylabel("zeta")
         ax_w.legend(fontsize=7)
 
-    return Figure("calibration", "Calibration points and the fitted f_omega(l3), f_zeta(l3)", draw, size=(10, 4.5))
+    return Figure("calibration", "Calibration points and the fitted f_omega(l3), f_zeta(l3) per payload", draw,
+                  size=(10, 4.5))

@@ -364,6 +364,17 @@ def check_targets(cases: list[dict], machine) -> dict:
         worst = min(tv, key=lambda c: c["rms_cut_pct"])
         out["tvzv_min_rms_cut_pct"] = worst["rms_cut_pct"]
         out["tvzv_cuts_80pct_everywhere"] = worst["rms_cut_pct"] >= 80.0
+        out["tvzv_min_rms_cut_pct_by_payload"] = {
+            f"{kg:g}": min(c["rms_cut_pct"] for c in tv if c["payload_kg"] == kg)
+            for kg in sorted({c["payload_kg"] for c in tv})}
+        fixed = {_cond(c): c for c in cases if c["shaper"] == "fixed_zv"}
+        versus = [(c, fixed[_cond(c)]) for c in tv if _cond(c) in fixed]
+        if versus:  # the time-varying ZV against the paper's fixed ZV, condition by condition
+            out["tvzv_beats_fixed_zv_everywhere"] = all(
+                c["residual_rms_mps2"] < f["residual_rms_mps2"] for c, f in versus)
+            out["tvzv_loses_to_fixed_zv"] = [
+                f"{c['axis']} {c['l3_m']:g} m {c['payload_kg']:g} kg{' extending' if c['extend'] else ''}"
+                for c, f in versus if not c["residual_rms_mps2"] < f["residual_rms_mps2"]]
     fz = {(_cond(c)): c for c in cases if c["shaper"] == "fixed_zv"}
     zvd = {(_cond(c)): c for c in cases if c["shaper"] == "zvd"}
     ratios = []
