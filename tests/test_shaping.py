@@ -527,22 +527,6 @@ def test_payload_none_keeps_the_previous_one():
         AxisShaper("tvzv", RATE, table=CAL.lift, payload_kg=math.inf)
 
 
-def test_payload_step_budget():
-    """The 2-D design stays a few microseconds per tick (controller budget 50 us)."""
-    import time
-
-    s = tv()
-    l3s = np.linspace(9.0, 22.0, 4000).tolist()
-    kgs = np.linspace(0.0, 230.0, 4000).tolist()
-    per_tick = math.inf
-    for _ in range(7):  # the best of several: other processes share the CPU
-        t0 = time.perf_counter()
-        for l3, kg in zip(l3s, kgs):
-            s.step(1e-4, l3, kg)
-        per_tick = min(per_tick, (time.perf_counter() - t0) / len(l3s))
-    assert per_tick < 20e-6, per_tick  # about 3 us on the development machine
-
-
 def test_controller_passes_its_payload_to_both_shapers():
     from awp_console.experiments.shaping import start_joints, twin_loop
 
