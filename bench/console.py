@@ -4,11 +4,16 @@
   (a bare client speaking viser's protocol, :class:`awp_console.console.browser.Watcher`);
 - console_server_cpu_pct: CPU of this process (the server: machine loop, display, websocket)
   over ``SECONDS`` of real time with one real headless Chromium page connected;
-- console_input_latency_ms: median time from a pointer move dispatched to that Chromium page
-  (a stick drag with the trigger) to the first changed valve demand;
-  plus console_input_latency_server_ms: from a drag event handed to the console (as viser's
-  callback does) to the demand, the part the console owns; headless software-WebGL Chromium on
-  2 cores delivers pointer events late, so the browser figure can be None if none arrives in 30 s;
+- console_input_latency_ms: median time from a ground-control jog button pressed in that
+  Chromium page (the mouse-down dispatched) to the first changed valve demand at the server: the
+  product's robust input path (hold-to-run GUI buttons);
+- console_jog_hold_interval_ms: median interval between that button's hold events (heartbeats)
+  arriving at the server, and console_jog_hold_interval_max_ms the longest (deadman: 500 ms);
+- console_input_latency_knob_ms: the same for a Shift+drag of a joystick knob (a pointer move
+  on the canvas); headless software-WebGL Chromium on 2 cores delivers pointer moves late, so
+  this can be None if none arrives in 30 s;
+- console_input_latency_server_ms: from a drag event handed to the console (as viser's
+  callback does) to the demand, the part the console owns;
 - console_update_hz_10_clients: the slowest of 10 watcher clients.
 """
 
@@ -78,12 +83,45 @@ def _server_latency(c, n: int = 5) -> float | None:
     return _median(out)
 
 
-def _browser_cpu_and_latency(c) -> tuple[float, float | None]:
+def _jog_latency(c, page, n: int = 5) -> tuple[float | None, float | None, float | None]:
+    """Press 'lift up' in the page n times: mouse-down -> first changed demand; hold intervals."""
+    from awp_console.console.browser import button_xy, wait_for
+
+    holds: list[float] = []
+    orig = c.jog.hold
+
+    def hold(*a):
+        holds.append(time.monotonic())
+        return orig(*a)
+
+    c.jog.hold = hold
+    lat, gaps = [], []
+    try:
+        for _ in range(n):
+            wait_for(lambda: c.loop.latest.demands.is_neutral() and not c.jog.pressed(), 10)
+            time.sleep(0.5)
+            x, y = button_xy(page, "lift up")
+            page.mouse.move(x, y)
+            holds.clear()
+            before = c.last_demand_change_s
+            t0 = time.monotonic()
+            page.mouse.down()
+            if wait_for(lambda: c.last_demand_change_s > max(before, t0), 10, poll_s=0.001):
+                lat.append(1000.0 * (c.last_demand_change_s - t0))
+            time.sleep(1.5)
+            page.mouse.up()
+            gaps += [1000.0 * (b - a) for a, b in zip(holds, holds[1:])]
+    finally:
+        c.jog.hold = orig
+    return _median(lat), _median(gaps), (round(max(gaps), 1) if gaps else None)
+
+
+def _browser_cpu_and_latency(c) -> dict[str, float | None]:
     from awp_console.console.browser import CHROMIUM, VIEWPORT, chromium, click_button, wait_for
     from awp_console.console.panels import KNOB_SPOTS
 
     if not os.path.exists(CHROMIUM):
-        return float("nan"), None
+        return {"console_server_cpu_pct": float("nan")}
     with chromium() as (pw, ctx):
         page = ctx.new_page()
         page.goto(c.url)
@@ -92,8 +130,11 @@ def _browser_cpu_and_latency(c) -> tuple[float, float | None]:
         t0, w0 = time.process_time(), time.monotonic()
         time.sleep(SECONDS)
         cpu = 100.0 * (time.process_time() - t0) / (time.monotonic() - w0)
-        click_button(page, "take control")
-        wait_for(lambda: c.arbiter.holder is not None, 10)
+        for _ in range(20):  # the access panel is built after connect: click until granted
+            click_button(page, "take control")
+            if wait_for(lambda: c.arbiter.holder is not None, 3):
+                break
+        jog, hold_ms, hold_max_ms = _jog_latency(c, page)
         fx, fy = KNOB_SPOTS["left"]
         x, y = (1 + fx) / 2 * VIEWPORT["width"], (1 + fy) / 2 * VIEWPORT["height"]
         lat = []
@@ -111,7 +152,9 @@ def _browser_cpu_and_latency(c) -> tuple[float, float | None]:
             page.mouse.up()
             page.keyboard.up("Shift")
             wait_for(lambda: c.loop.latest.demands.is_neutral(), 5)
-        return cpu, _median(lat)
+        return {"console_server_cpu_pct": round(cpu, 1), "console_input_latency_ms": jog,
+                "console_jog_hold_interval_ms": hold_ms, "console_jog_hold_interval_max_ms": hold_max_ms,
+                "console_input_latency_knob_ms": _median(lat)}
 
 
 def run() -> dict[str, float]:
@@ -120,11 +163,10 @@ def run() -> dict[str, float]:
         one = _watch(c, 1)[0]
         ten = min(_watch(c, 10))
         lat_server = _server_latency(c)
-        cpu, lat = _browser_cpu_and_latency(c)
+        browser = _browser_cpu_and_latency(c)
     finally:
         c.stop()
-    return {"console_update_hz": round(one, 1), "console_server_cpu_pct": round(cpu, 1),
-            "console_input_latency_ms": lat, "console_input_latency_server_ms": lat_server,
+    return {"console_update_hz": round(one, 1), **browser, "console_input_latency_server_ms": lat_server,
             "console_update_hz_10_clients": round(ten, 1)}
 
 

@@ -3,11 +3,18 @@
 Binds 127.0.0.1:8080 by default and prints the real URL; a taken port is a one-line error and
 ``--port 0`` picks a free one. On any other host the console is read-only unless
 ``--operator-pin`` is given; ``--monitor`` (CAN only) never sends to the machine.
+``--machine fbtb`` serves the Flexible Beam Test Bed page instead of the 24 m AWP.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
+
+#: numpy is not imported yet when the command runs (heavy imports live inside ``run``): one
+#: OpenBLAS/OpenMP thread, so idle BLAS spinners do not take a core from the browser and the
+#: machine loop on a 2-core box (the console's arrays are tiny)
+BLAS_THREADS = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -25,7 +32,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=run)
 
 
+def limit_blas_threads() -> None:
+    for k, v in BLAS_THREADS.items():
+        os.environ.setdefault(k, v)
+
+
 def run(args: argparse.Namespace) -> int:
+    limit_blas_threads()  # before numpy is first imported (below)
     from awp_console.console.app import ServeOptions, run_console
 
     opts = ServeOptions(machine=args.machine, link=args.link, can_interface=args.can_interface,

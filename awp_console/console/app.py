@@ -21,6 +21,7 @@ from awp_console.console import panels as pn
 from awp_console.console import plots
 from awp_console.console.arbitration import Access, Arbiter
 from awp_console.console.joystick import SPEED_RANGES, Jog, Stick, combine, read
+from awp_console.console.served import ServedConsole
 from awp_console.console.scenarios import EdgeFollow, VibrationTest, load_building, results_table
 from awp_console.control.controller import Controller, OperatorCommand
 from awp_console.control.kinematics import Joints, Kinematics
@@ -71,7 +72,7 @@ def open_machine_link(opts: ServeOptions, machine):
     return open_link("can", machine, **kw)
 
 
-class Console:
+class Console(ServedConsole):
     def __init__(self, machine, link, opts: ServeOptions, *, port: int | None = None, verbose: bool = False,
                  display_hz: float = DISPLAY_HZ):
         import viser
@@ -126,14 +127,6 @@ class Console:
         self._display = threading.Thread(target=self._display_loop, name="console-display", daemon=True)
 
     # -- lifecycle -----------------------------------------------------------------------
-    @property
-    def url(self) -> str:
-        host = self.opts.host
-        return f"http://{'[' + host + ']' if ':' in host else host}:{self.port}"
-
-    def arbitration_note(self) -> str:
-        return self.arbiter.access.describe()
-
     def start(self) -> None:
         self.loop.start()
         self._display.start()
@@ -145,6 +138,19 @@ class Console:
         self.loop.stop()
         self.server.stop()
         self.loop.link.close()
+
+    @property
+    def _holder_md(self):
+        return self.ui.holder_text
+
+    @property
+    def _status_md(self):
+        return self.ui.status
+
+    def _drop_inputs(self) -> None:
+        for s in self.sticks.values():
+            s.centre()
+        self.jog.clear()
 
     # -- clients -------------------------------------------------------------------------
     async def _on_connect(self, client) -> None:
@@ -170,36 +176,8 @@ class Console:
         self.clients.pop(cid, None)
         self._refresh_roles()
 
-    def _refresh_roles(self) -> None:
-        name = self.arbiter.holder_name()
-        self.ui.holder_text.content = (f"**control**: {name or 'nobody'} ({len(self.arbiter.clients)} connected)"
-                                       f"  \n{self.arbiter.access.describe()}")
-        for cid, cp in list(self.clients.items()):
-            mine = cid == self.arbiter.holder
-            cp.role.content = ("**you hold control**" if mine else
-                               f"watching (read-only); control: {name or 'nobody'}")
-
     def _wire_client(self, client, cp: pn.ClientPanels) -> None:
-        cid = client.client_id
-
-        @cp.take.on_click
-        async def _(event) -> None:
-            with self.lock:
-                ok, msg = self.arbiter.request(cid, cp.pin.value if cp.pin is not None else None)
-                if ok:
-                    self.jog.clear()
-            if not ok:
-                client.add_notification("control refused", msg, color="red", auto_close_seconds=4.0)
-            self._refresh_roles()
-
-        @cp.release.on_click
-        async def _(event) -> None:
-            with self.lock:
-                self.arbiter.release(cid)
-                for s in self.sticks.values():
-                    s.centre()
-                self.jog.clear()
-            self._refresh_roles()
+        self._wire_access(client, cp)
 
         @client.camera.on_update
         async def _(camera) -> None:
@@ -458,26 +436,6 @@ class Console:
         return origin, hit
 
     # -- the display thread --------------------------------------------------------------
-    def _display_loop(self) -> None:
-        period = 1.0 / self.display_hz
-        next_t = time.perf_counter()
-        n = 0
-        while not self._stop.is_set():
-            try:
-                self.push_frame(n)
-            except Exception as e:  # noqa: BLE001 - the display must not die; show why
-                try:
-                    self.ui.status.content = f"display error: {type(e).__name__}: {e}"
-                except Exception:  # noqa: BLE001
-                    pass
-            n += 1
-            next_t += period
-            delay = next_t - time.perf_counter()
-            if delay > 0:
-                self._stop.wait(delay)
-            else:
-                next_t = time.perf_counter()
-
     def push_frame(self, n: int) -> None:
         snap = self.loop.latest
         if snap is None or snap.status is None:

@@ -25,6 +25,7 @@ from awp_console.console import panels as pn
 from awp_console.console import plots
 from awp_console.console.arbitration import Access, Arbiter
 from awp_console.console.joystick import Jog
+from awp_console.console.served import ServedConsole
 
 DISPLAY_HZ = 10.0
 BATCH = 10  # plant cycles per loop wake-up (10 ms)
@@ -62,7 +63,7 @@ def _wxyz_z(angle: float) -> tuple[float, float, float, float]:
     return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
 
 
-class FbtbConsole:
+class FbtbConsole(ServedConsole):
     """The test-bed page; the same lifecycle as :class:`awp_console.console.app.Console`."""
 
     def __init__(self, machine, opts, *, port: int | None = None, verbose: bool = False,
@@ -188,7 +189,7 @@ class FbtbConsole:
         gui = self.server.gui
         e = self.m.experiment
         gui.configure_theme(control_width="medium", dark_mode=False)
-        self.holder_text = gui.add_markdown("**control**: nobody")
+        self._holder_md = gui.add_markdown("**control**: nobody")
         self.alarm = gui.add_html("", visible=False)
         with gui.add_folder("Test bed"):
             self.estop = gui.add_button("E-STOP", color="red", icon="alert-octagon")
@@ -203,7 +204,7 @@ class FbtbConsole:
             self.tuning_dd = gui.add_dropdown("controller tuning", options=TUNINGS, initial_value=self.tuning)
             self.exaggeration = gui.add_slider("bending exaggeration", min=1.0, max=50.0, step=1.0, initial_value=10.0)
         with gui.add_folder("Status"):
-            self.status = gui.add_markdown("starting ...")
+            self._status_md = self.status = gui.add_markdown("starting ...")
         with gui.add_folder("Plots"):
             self.plot_angle = plots.add_uplot(gui, ANGLE)
             self.plot_defl = plots.add_uplot(gui, DEFLECTION)
@@ -332,25 +333,7 @@ class FbtbConsole:
         client.camera.look_at = (3.6, 0.4, BEAM_Z)
         cp = pn.build_client(client, needs_pin=self.arbiter.access.pin is not None, knobs=False)
         self.clients[client.client_id] = cp
-        cid = client.client_id
-
-        @cp.take.on_click
-        async def _(event) -> None:
-            with self.lock:
-                ok, msg = self.arbiter.request(cid, cp.pin.value if cp.pin is not None else None)
-                if ok:
-                    self.jog.clear()
-            if not ok:
-                client.add_notification("control refused", msg, color="red", auto_close_seconds=4.0)
-            self._refresh_roles()
-
-        @cp.release.on_click
-        async def _(event) -> None:
-            with self.lock:
-                self.arbiter.release(cid)
-                self.jog.clear()
-            self._refresh_roles()
-
+        self._wire_access(client, cp)
         self._refresh_roles()
 
     async def _on_disconnect(self, client) -> None:
@@ -360,14 +343,6 @@ class FbtbConsole:
             self.arbiter.disconnect(client.client_id)
         self.clients.pop(client.client_id, None)
         self._refresh_roles()
-
-    def _refresh_roles(self) -> None:
-        name = self.arbiter.holder_name()
-        self.holder_text.content = (f"**control**: {name or 'nobody'} ({len(self.arbiter.clients)} connected)"
-                                    f"  \n{self.arbiter.access.describe()}")
-        for cid, cp in list(self.clients.items()):
-            cp.role.content = ("**you hold control**" if cid == self.arbiter.holder else
-                               f"watching (read-only); control: {name or 'nobody'}")
 
     # -- display -------------------------------------------------------------------------
     def _status_text(self, st) -> str:
@@ -404,35 +379,7 @@ class FbtbConsole:
                 self._refresh_roles()
         self.frames += 1
 
-    def _display_loop(self) -> None:
-        period = 1.0 / self.display_hz
-        next_t = time.perf_counter()
-        n = 0
-        while not self._stop.is_set():
-            try:
-                self.push_frame(n)
-            except Exception as e:  # noqa: BLE001 - the display must not die; show why
-                try:
-                    self.status.content = f"display error: {type(e).__name__}: {e}"
-                except Exception:  # noqa: BLE001
-                    pass
-            n += 1
-            next_t += period
-            delay = next_t - time.perf_counter()
-            if delay > 0:
-                self._stop.wait(delay)
-            else:
-                next_t = time.perf_counter()
-
     # -- lifecycle -----------------------------------------------------------------------
-    @property
-    def url(self) -> str:
-        host = self.opts.host
-        return f"http://{'[' + host + ']' if ':' in host else host}:{self.port}"
-
-    def arbitration_note(self) -> str:
-        return self.arbiter.access.describe()
-
     def start(self) -> None:
         self._loop.start()
         self._display.start()
