@@ -109,10 +109,10 @@ controller:
   payload_kg: 227.0                # assumed basket load when no load-cell reading is fresh
   payload_from_load_cell: true     # SDC uses the basket load cell, low-passed over load_filter_s
   load_filter_s: 1.0
-  # eq. 14 calibration measured on the twin (`experiment calibrate --payload-kg 113.5 --write ...`,
-  # boom horizontal). It replaces the inline modeling estimate below. Made at half the rated load:
-  # the table has no payload axis and omega moves ~16 % between 0 and 227 kg, so the middle keeps
-  # the ZV error near +-8 % at both ends (tvzv cut >= 83 %; calibrated at 227 kg it fell to 74 % empty)
+  # eq. 14 calibration measured on the twin (`experiment calibrate --write ...`, boom horizontal,
+  # at 0 and 227 kg). It replaces the inline modeling estimate below. The paper schedules on l3
+  # alone ("payload negligibly small"); on this boom omega moves ~14 % between 0 and 227 kg, so the
+  # table has a payload axis and the shaper follows the load cell (tvzv residual cut >= 95 %).
   shaper_calibration_file: awp24_shaper_cal.yaml
   shaper:                          # eq. 14 calibration; `experiment calibrate` rewrites it
     lift:                        # modeling estimate: the twin's modes, boom horizontal, 227 kg
