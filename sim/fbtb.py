@@ -1,9 +1,13 @@
 """The Flexible Beam Test Bed twin: segmented beam + hydraulic base actuator, stepped per cycle.
 
-``FbtbPlant(machine, length_m=4.0)``; ``step(xv_V)`` advances one TeleGRIP cycle (1 ms): the
-actuator turns the valve command and the base's velocity into a torque (held over the cycle, as
-the thesis returns ``Tg[99]`` to TeleGRIP), then the beam advances by its exact zero-order-hold
-discretization. ``translate(to_length_m, duration_s)`` starts mass shifting (2 <-> 4 m); masses are
+``FbtbPlant(machine, length_m=4.0)``; ``step(xv_V)`` advances one TeleGRIP cycle (1 ms). Default
+(consistent) model: the load pressure is a state integrated with the beam (the motor's rotor is the
+base shaft), by the exact zero-order hold of the linear part with the valve flow (eq. 9 at the
+cycle's start pressure) and the friction held over the cycle; three modes per cycle: coupled,
+inside the 8 N m deadband (pressure does not drive the beam), relief open at +-1000 N m (see
+:mod:`sim.fbtb_hydraulics`). With ``thesis_code_quirks`` the actuator turns the valve command
+and the base's velocity into a torque held over the cycle (the code returns ``Tg[99]`` to
+TeleGRIP), then the beam advances by its exact zero-order-hold discretization. ``translate(to_length_m, duration_s)`` starts mass shifting (2 <-> 4 m); masses are
 moved in steps every ``mass_update_s`` (0.1 s, thesis section 2.4.2); at each update the joint
 angles and rates are kept and the discretization is recomputed. ``state`` is a :class:`FbtbState`
 (time, base angle/rate/acceleration, section angles, tip position, torque, pressure, length) for
@@ -20,7 +24,7 @@ import numpy as np
 from awp_console.config.fbtb import FbtbMachine
 from awp_console.errors import InputError
 from sim import fbtb_beam
-from sim.fbtb_hydraulics import Actuator
+from sim.fbtb_hydraulics import Actuator, coupled_rk4_cycle, friction_torque, output_torque, relief_pressure
 
 
 @dataclass(frozen=True)
@@ -35,6 +39,7 @@ class FbtbState:
     pressure_Pa: float
     length_m: float  # nominal length: 2 + 2 * extension fraction
     platform_radius_m: float
+    inertia_length_m: float = 0.0  # the fixed length with this layout's rigid inertia
 
 
 class FbtbPlant:
@@ -42,7 +47,12 @@ class FbtbPlant:
         self.machine = machine
         self.beam = machine.plant.beam
         self.dt = machine.plant.step_s
-        self.actuator = Actuator(machine.plant.hydraulics, self.dt)
+        self.hyd = h = machine.plant.hydraulics
+        self.actuator = Actuator(h, self.dt)
+        self._quirks = h.thesis_code_quirks
+        self._c = 4.0 * h.bulk_modulus_Pa / h.total_volume_m3
+        self._leak = h.leakage_m3_s_Pa + (h.Kc_m3_s_Pa if h.flow_model == "linear" else 0.0)
+        self._plim = relief_pressure(h)
         self._lam = self._lam_of(length_m)
         self._move: tuple[float, float, float, float] | None = None  # (t0, T, lam0, lam1)
         self._platform_s: float | None = None
@@ -51,6 +61,8 @@ class FbtbPlant:
         self._n = n
         self.x = np.zeros(2 * n)
         self.x[0] = theta_rad
+        self._z = np.zeros(2 * n + 1)  # (q, q', P): the consistent model's state
+        self._z[0] = theta_rad
         self.t = 0.0
         self._ticks = 0
         self._update_every = max(1, round(self.beam.mass_update_s / self.dt))
@@ -73,9 +85,17 @@ class FbtbPlant:
 
     def _rebuild(self) -> None:
         self.layout = fbtb_beam.layout(self.beam, self._lam, self._platform_s, self._extending)
-        Ad, Bd = fbtb_beam.discretize(self.beam, self.layout, self.dt)
-        self._Ad, self._Bd = Ad, Bd
-        self._acc_row, self._acc_gain = fbtb_beam.accel_row(self.beam, self.layout)
+        self.inertia_length_m = fbtb_beam.inertia_length(self.beam, self.layout)
+        if self._quirks:
+            Ad, Bd = fbtb_beam.discretize(self.beam, self.layout, self.dt)
+            self._Ad, self._Bd = Ad, Bd
+            self._acc_row, self._acc_gain = fbtb_beam.accel_row(self.beam, self.layout)
+            return
+        b, lay, h, dt = self.beam, self.layout, self.hyd, self.dt
+        self._Pc, self._Gc = fbtb_beam.discretize_coupled(b, lay, h, dt, True, self._leak)
+        self._Pf, self._Gf = fbtb_beam.discretize_coupled(b, lay, h, dt, False, self._leak)
+        self._acc_row, self._acc_gain = fbtb_beam.motor_accel_row(b, lay, h)
+        self._mcK = fbtb_beam.motor_chain(b, lay, h)
 
     def _update_masses(self) -> None:
         t0, T, lam0, lam1 = self._move
@@ -86,11 +106,57 @@ class FbtbPlant:
         if s >= 1.0:
             self._move = None
 
+    def _flow(self, xv: float, p: float) -> float:
+        h = self.hyd
+        if h.flow_model == "linear":
+            return h.Kq_m3_s_V * xv  # - Kc P is in the matrices
+        d = h.supply_pressure_Pa - p
+        return h.Cv_m3_s_V_Pa05 * xv * math.sqrt(d) if d > 0.0 else 0.0
+
+    def _step_consistent(self, xv: float) -> float:
+        """One cycle of the consistent model; returns the base torque at the end of the cycle."""
+        z, n, h = self._z, self._n, self.hyd
+        if h.integrator == "rk4":
+            M, C, K = self._mcK
+            z = self._z = coupled_rk4_cycle(h, M, C, K, z, xv, self.dt)
+        else:
+            p0, w0 = float(z[2 * n]), float(z[n])
+            q = self._flow(xv, p0)
+            fr = friction_torque(h, w0)
+            dm, plim = h.displacement_m3_rad, self._plim
+            z1 = None
+            if abs(p0 * dm) <= h.torque_deadband_Nm:  # static friction holds: no torque on the beam
+                z1 = self._Pf @ z + self._Gf @ (q, fr)
+                if abs(z1[2 * n] * dm) > h.torque_deadband_Nm:  # leaves the deadband: coupled step
+                    z1 = None
+            if z1 is not None:
+                z = z1
+            elif abs(p0) >= plim * (1.0 - 1e-9) and (q - dm * w0) * p0 > 0.0:  # relief open
+                z = self._Pf @ z + self._Gf @ (q, math.copysign(h.torque_limit_Nm, p0) + fr)
+            else:
+                z1 = self._Pc @ z + self._Gc @ (q, fr)
+                if abs(z1[2 * n]) > plim:  # the relief opened within the cycle
+                    z1 = self._Pf @ z + self._Gf @ (q, math.copysign(h.torque_limit_Nm, z1[2 * n]) + fr)
+                z = z1
+            p1 = float(z[2 * n])
+            if p1 > plim or p1 < -plim:
+                z[2 * n] = math.copysign(plim, p1)
+            self._z = z
+        p = float(z[2 * n])
+        self.x = z[: 2 * n]
+        self.actuator.pressure_Pa = p
+        self.actuator.torque_Nm = output_torque(h, p)
+        return self.actuator.torque_Nm + friction_torque(h, float(z[n]))
+
     def step(self, xv_V: float) -> FbtbState:
         """One cycle with valve command ``xv_V`` (volts); returns the new state."""
-        x = self.x
-        tau = self.actuator.cycle(xv_V, float(x[self._n]))
-        self.x = x = self._Ad @ x + self._Bd * tau
+        if self._quirks:
+            x = self.x
+            tau = self.actuator.cycle(xv_V, float(x[self._n]))
+            self.x = x = self._Ad @ x + self._Bd * tau
+        else:
+            tau = self._step_consistent(xv_V)
+            x = self.x
         self.t = (self._ticks + 1) * self.dt
         self._ticks += 1
         self._accel = float(self._acc_row @ x) + self._acc_gain * tau
@@ -124,4 +190,5 @@ class FbtbPlant:
             if last:
                 break
         return FbtbState(self.t, q[0], float(self.x[self._n]), self._accel, tuple(angles), (xs, ys),
-                         self.actuator.torque_Nm, self.actuator.pressure_Pa, self.length_m, r)
+                         self.actuator.torque_Nm, self.actuator.pressure_Pa, self.length_m, r,
+                         self.inertia_length_m)

@@ -176,3 +176,66 @@ def accel_row(beam: Beam, lay: Layout) -> tuple[np.ndarray, np.ndarray]:
     K, C = stiffness_damping(beam)
     Minv0 = np.linalg.inv(M)[0]
     return np.concatenate([-Minv0 @ K, -Minv0 @ C]), float(Minv0[0])
+
+
+def motor_chain(beam: Beam, lay: Layout, hyd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(M, C, K) of the chain with the motor on the base joint: the rotor is the beam's base
+    shaft, so eq. 12's Jm adds to the base inertia and Bm + Cd Dm mu to the base damping."""
+    M = mass_matrix(beam, lay)
+    K, C = stiffness_damping(beam)
+    M[0, 0] += hyd.motor_inertia_kg_m2
+    C[0, 0] += hyd.motor_damping_Nms_rad + hyd.motor_extra_damping_Nms_rad
+    return M, C, K
+
+
+def discretize_coupled(beam: Beam, lay: Layout, hyd, dt: float, coupled: bool = True,
+                       leak_m3_s_Pa: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Exact ZOH over ``dt`` of the beam + motor chain with the load pressure as a state.
+
+    State ``z = (q, q', P_L)``; inputs ``u = (Q, tau_extra)`` held over the cycle: the valve's load
+    flow (eq. 9 at the cycle's start pressure) and a torque on the base (friction, or the relief's
+    limit torque when ``coupled`` is False). ``dP/dt = 4 beta/Vt (Q - Dm theta' - C_leak P)``
+    (eq. 11, the motor velocity being the base's), ``M q'' + C q' + K q = e0 (Dm P [coupled] +
+    tau_extra)`` (eq. 12 with the beam as the motor's load, eq. 22). ``coupled=False``: the
+    pressure does not drive the beam (inside the 8 N m deadband, or the relief open).
+    Returns (Phi 13x13, Gamma 13x2).
+    """
+    M, C, K = motor_chain(beam, lay, hyd)
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    c = 4.0 * hyd.bulk_modulus_Pa / hyd.total_volume_m3
+    dm = hyd.displacement_m3_rad
+    m = 2 * n + 1
+    aug = np.zeros((m + 2, m + 2))
+    aug[:n, n:2 * n] = np.eye(n)
+    aug[n:2 * n, :n] = -Minv @ K
+    aug[n:2 * n, n:2 * n] = -Minv @ C
+    if coupled:
+        aug[n:2 * n, 2 * n] = Minv[:, 0] * dm
+    aug[2 * n, n] = -c * dm
+    aug[2 * n, 2 * n] = -c * leak_m3_s_Pa
+    aug[2 * n, m] = c
+    aug[n:2 * n, m + 1] = Minv[:, 0]
+    E = expm(aug * dt)
+    return E[:m, :m].copy(), E[:m, m:].copy()
+
+
+def motor_accel_row(beam: Beam, lay: Layout, hyd) -> tuple[np.ndarray, float]:
+    """(row over (q, q'), gain on the base torque) giving theta'' with the motor on the base."""
+    M, C, K = motor_chain(beam, lay, hyd)
+    Minv0 = np.linalg.inv(M)[0]
+    return np.concatenate([-Minv0 @ K, -Minv0 @ C]), float(Minv0[0])
+
+
+def inertia_length(beam: Beam, lay: Layout) -> float:
+    """The length (2..4 m) whose fixed layout has the rigid inertia of ``lay``: what a length
+    schedule should use during mass shifting, when the platform lags the shifted beam mass."""
+    J = rigid_inertia(beam, lay)
+    ls = [2.0 + 0.05 * i for i in range(41)]
+    Js = [rigid_inertia(beam, layout(beam, (L - 2.0) / 2.0)) for L in ls]
+    if J <= Js[0]:
+        return 2.0
+    for i in range(1, len(ls)):
+        if J <= Js[i]:
+            return ls[i - 1] + (J - Js[i - 1]) / (Js[i] - Js[i - 1]) * (ls[i] - ls[i - 1])
+    return 4.0

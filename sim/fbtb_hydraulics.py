@@ -1,8 +1,26 @@
 """The test bed's servo valve and rotary actuator: thesis eqs. 9-22 and section 3.3, in SI.
 
-What the thesis's code does in one 1 ms TeleGRIP cycle (``hydraulic_model``), and so we do:
-- the load pressure starts from ``PL[0] = 0`` at every call (no pressure memory; the machine file
-  can switch memory on), and eqs. 11-12 are integrated by RK4 at 1e-5 s, 100 substeps;
+Two models; the machine file's ``hydraulics.thesis_code_quirks`` picks one.
+
+The default (``false``): the thesis's EQUATIONS, physically consistent. The load pressure is a
+state carried from cycle to cycle (eq. 11); the motor's rotor is the beam's base shaft, so the
+motor velocity in eq. 11 is the base's velocity as it evolves within the cycle, eq. 12's Jm and
+Bm + Cd Dm mu act on the base, and the beam is the motor's load. Friction opposes motion: the
+thesis's section 3.3 Coulomb friction of the test bed's actuator (8 N m: zero torque below it at
+rest, the deadband, and ``coulomb_friction_Nm`` against the motion when moving, regularized
+below 1e-3 rad/s). The +-1000 N m saturation is a cross-port relief: the pressure is held at
++-1000 N m / Dm. At rest with the valve closed nothing moves: dP/dt = 0, no torque. eq. 12's
+``Dm Cf Ps`` (1845 N m, 1.8 times the torque limit: on the shaft it would lock the beam) is not
+used; in the code it only ever reached the flow through the quirk below. The plant
+(:mod:`sim.fbtb`) integrates this by the exact zero-order hold of the linear part with the
+valve flow held over the cycle (:func:`sim.fbtb_beam.discretize_coupled`);
+:func:`coupled_rk4_cycle` is the thesis's RK4 at 1e-5 s of the same equations, the reference the
+tests compare it with (within 1 %).
+
+``thesis_code_quirks: true`` reproduces the thesis's CODE: what it does in one 1 ms TeleGRIP cycle
+(``hydraulic_model``):
+- the load pressure starts from ``PL[0] = 0`` at every call (no pressure memory), and eqs. 11-12
+  are integrated by RK4 at 1e-5 s, 100 substeps;
 - the motor velocity is the joint's velocity at the start of the cycle. Eq. 12's stage
   increments (``kthtdot``) enter the pressure stages (eqs. 15-20) but the velocity is never
   advanced: in effect the flow sees ``w0 + (h/2) * theta_m''`` with h the RK4 step;
@@ -10,6 +28,11 @@ What the thesis's code does in one 1 ms TeleGRIP cycle (``hydraulic_model``), an
   (eq. 12 as printed drops ``Cf Ps``);
 - torque ``Tg = PL Dm`` (eq. 22) is zero below 8 N m and clamped to +-1000 N m. The code returns
   ``Tg[99]``, after 99 of the 100 substeps; we return the pressure at the end of the cycle.
+So the actuator is an algebraic torque source, about 42.8 N m/V - 689 N m s/rad * w, plus the
+stage-velocity term: with aa = sign(w0) the Coulomb term enters the flow as a velocity
+``-(h/2) Dm Cf Ps aa / Jm`` = -0.034 rad/s * aa, i.e. +23 N m IN the direction of motion at 0 V
+(an anti-friction below ~0.034 rad/s), which drives self-sustained end oscillations. Not the
+default for that reason; kept to compare with the thesis's numbers.
 
 :func:`rk4_cycle` is that scheme, step for step. :func:`fast_cycle` integrates the same effective
 ODE (``dP/dt = 4 beta/Vt (Q - Dm (w0 + ~h/2 a(P)) - Ctm P)``) with four RK4 steps per cycle; the
@@ -99,8 +122,63 @@ def output_torque(h: Hydraulics, p: float) -> float:
     return lim if tau > lim else -lim if tau < -lim else tau
 
 
+def friction_torque(h: Hydraulics, w: float) -> float:
+    """Coulomb friction on the shaft, opposing motion (regularized below 1e-3 rad/s)."""
+    f = h.coulomb_friction_Nm
+    s = w / 1e-3
+    return -f * (1.0 if s > 1.0 else -1.0 if s < -1.0 else s)
+
+
+def relief_pressure(h: Hydraulics) -> float:
+    """The +-1000 N m saturation as a cross-port relief: |P_L| <= torque_limit / Dm."""
+    return h.torque_limit_Nm / h.displacement_m3_rad
+
+
+def base_torque(h: Hydraulics, p: float, w: float) -> float:
+    """Torque on the base shaft: eq. 22 with the deadband (static friction) and friction."""
+    return output_torque(h, p) + friction_torque(h, w)
+
+
+def coupled_rk4_cycle(h: Hydraulics, M, C, K, z, xv: float, cycle_s: float, step_s: float | None = None):
+    """Reference: the consistent model (eqs. 9, 11, 12 with the beam as the load) over one cycle by
+    RK4 at the thesis's 1e-5 s, every nonlinearity (orifice flow, deadband, friction sign, relief)
+    evaluated at every stage. ``z = (q, q', P)`` as a list/array; returns the new z (numpy)."""
+    import numpy as np
+
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    c = 4.0 * h.bulk_modulus_Pa / h.total_volume_m3
+    dm = h.displacement_m3_rad
+    plim = relief_pressure(h)
+
+    def f(z):
+        q, qd, p = z[:n], z[n:2 * n], z[2 * n]
+        tau = base_torque(h, p, qd[0])
+        qdd = Minv @ (-K @ q - C @ qd)
+        qdd = qdd + Minv[:, 0] * tau
+        dp = c * (load_flow(h, xv, p) - dm * qd[0] - h.leakage_m3_s_Pa * p)
+        if (p >= plim and dp > 0.0) or (p <= -plim and dp < 0.0):
+            dp = 0.0  # relief open
+        return np.concatenate([qd, qdd, [dp]])
+
+    dt = step_s or h.rk4_step_s
+    z = np.array(z, dtype=float)
+    for _ in range(round(cycle_s / dt)):
+        k1 = f(z)
+        k2 = f(z + 0.5 * dt * k1)
+        k3 = f(z + 0.5 * dt * k2)
+        k4 = f(z + dt * k3)
+        z = z + dt * (k1 + 2.0 * k2 + 2.0 * k3 + k4) / 6.0
+        z[2 * n] = min(plim, max(-plim, z[2 * n]))
+    return z
+
+
 class Actuator:
-    """The base actuator as the plant uses it: one call per cycle returns the held torque."""
+    """The base actuator's output as the plant and controller see it (torque, pressure).
+
+    With ``thesis_code_quirks`` its :meth:`cycle` is the code's per-call model (torque held over
+    the cycle); in the consistent model the plant integrates the pressure with the beam and
+    writes ``pressure_Pa`` / ``torque_Nm`` here."""
 
     def __init__(self, h: Hydraulics, cycle_s: float):
         self.h = h
@@ -110,7 +188,7 @@ class Actuator:
         self._integrate = rk4_cycle if h.integrator == "rk4" else fast_cycle
 
     def cycle(self, xv: float, w: float) -> float:
-        p0 = self.pressure_Pa if self.h.pressure_memory else 0.0
+        p0 = 0.0  # the code: PL[0] = 0 at every call
         self.pressure_Pa = self._integrate(self.h, p0, w, xv, self.cycle_s)
         self.torque_Nm = output_torque(self.h, self.pressure_Pa)
         return self.torque_Nm

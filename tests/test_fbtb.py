@@ -11,11 +11,17 @@ from awp_console.config import load_machine
 from awp_console.errors import ConfigError, InputError
 from sim import fbtb_beam
 from sim.fbtb import FbtbPlant
-from sim.fbtb_hydraulics import Actuator, fast_cycle, load_flow, output_torque, rk4_cycle
+from sim.fbtb_hydraulics import Actuator, coupled_rk4_cycle, fast_cycle, load_flow, output_torque, rk4_cycle
 
 M = load_machine("fbtb")
 H = M.plant.hydraulics
 B = M.plant.beam
+MQ = dc.replace(M, plant=dc.replace(M.plant, hydraulics=dc.replace(H, thesis_code_quirks=True)))
+
+
+def test_default_is_the_consistent_model_and_the_code_model_is_an_option():
+    assert H.thesis_code_quirks is False
+    assert MQ.plant.hydraulics.thesis_code_quirks is True
 
 
 def test_si_conversion_of_the_thesis_constants():
@@ -27,8 +33,8 @@ def test_si_conversion_of_the_thesis_constants():
     assert H.supply_pressure_Pa == pytest.approx(3000 * 6894.757, rel=1e-6)
 
 
-def test_hand_computed_cycle_from_rest():
-    # xv = 1 V at rest, PL[0] = 0: dP/dt ~ c (Cv sqrt(Ps) - Dm (h/2) a) with a = -Dm Cf Ps / Jm
+def test_hand_computed_cycle_from_rest_code_model():
+    # the thesis code's cycle (thesis_code_quirks): xv = 1 V at rest, PL[0] = 0: dP/dt ~ c (Cv sqrt(Ps) - Dm (h/2) a) with a = -Dm Cf Ps / Jm
     # nearly constant over 1 ms (P stays < 0.2 % of Ps), so P(1 ms) ~ 1e-3 * dP/dt(0).
     c = 4 * H.bulk_modulus_Pa / H.total_volume_m3
     a = -H.displacement_m3_rad * H.coulomb_coefficient * H.supply_pressure_Pa / H.motor_inertia_kg_m2
@@ -40,7 +46,7 @@ def test_hand_computed_cycle_from_rest():
 
 @pytest.mark.parametrize("xv,w,p0", [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (10.0, 0.05, 0.0), (-5.0, -0.1, 0.0),
                                      (50.0, 0.2, 0.0), (0.3, 0.01, 3e5), (-0.2, 0.0, -2e5), (3.0, -0.15, 1e6)])
-def test_fast_integrator_matches_the_thesis_rk4_within_1_percent(xv, w, p0):
+def test_code_model_fast_integrator_matches_the_thesis_rk4_within_1_percent(xv, w, p0):
     ref = rk4_cycle(H, p0, w, xv, 1e-3)
     fast = fast_cycle(H, p0, w, xv, 1e-3)
     assert abs(fast - ref) <= 0.01 * abs(ref)
@@ -61,22 +67,91 @@ def test_saturation_and_deadband():
     assert output_torque(H, 8.5 / dm) == pytest.approx(8.5)
     assert output_torque(H, 5000 / dm) == 1000.0
     assert output_torque(H, -5000 / dm) == -1000.0
-    act = Actuator(H, 1e-3)
+    act = Actuator(MQ.plant.hydraulics, 1e-3)
     assert act.cycle(200.0, 0.0) == 1000.0
     assert act.cycle(-200.0, 0.0) == -1000.0
-    # at rest the code's stage velocities alone give ~23 N m (see sim/fbtb_hydraulics.py); a
-    # valve command that leaves ~4 N m falls in the deadband
+    # the code's model: at rest the stage velocities alone give ~23 N m (see sim/fbtb_hydraulics.py);
+    # a valve command that leaves ~4 N m falls in the deadband; PL restarts at every call
     assert act.cycle(0.0, 0.0) == pytest.approx(23.2, abs=0.3)
     assert act.cycle(-0.45, 0.0) == 0.0
+    assert act.cycle(1.0, 0.0) == pytest.approx(act.cycle(1.0, 0.0))
 
 
-def test_pressure_memory_option_carries_the_pressure():
-    act = Actuator(dc.replace(H, pressure_memory=True), 1e-3)
-    first = act.cycle(1.0, 0.0)
-    second = act.cycle(1.0, 0.0)
-    assert second > 1.9 * first
-    reset = Actuator(H, 1e-3)
-    assert reset.cycle(1.0, 0.0) == pytest.approx(reset.cycle(1.0, 0.0))
+def test_consistent_model_at_rest_closed_valve_gives_no_torque_and_the_relief_holds_1000_Nm():
+    p = FbtbPlant(M, 4.0, 0.0)
+    for _ in range(3000):
+        p.step(0.0)
+    s = p.state
+    assert s.pressure_Pa == 0.0 and s.torque_Nm == 0.0 and abs(s.theta_rad) < 1e-15  # the code: +23 N m
+    # a small opening: the pressure is carried over (grows cycle by cycle), no torque and no
+    # motion until it passes the 8 N m deadband
+    p.step(0.01)
+    first = p.state.pressure_Pa
+    p.step(0.01)
+    assert p.state.pressure_Pa == pytest.approx(2 * first, rel=1e-3)
+    assert p.state.torque_Nm == 0.0 and abs(p.state.theta_rad) < 1e-15
+    for _ in range(100):
+        p.step(0.1)
+    assert p.state.torque_Nm > 8.0 and p.state.theta_dot_rad_s > 0.0
+    # the relief: a wide-open valve against the inertia never exceeds 1000 N m
+    for _ in range(200):
+        p.step(100.0)
+        assert p.state.torque_Nm <= 1000.0
+    assert p.state.torque_Nm == 1000.0
+    assert p.state.pressure_Pa == pytest.approx(1000.0 / H.displacement_m3_rad)
+
+
+def test_friction_opposes_motion():
+    from sim.fbtb_hydraulics import friction_torque
+
+    assert friction_torque(H, 0.1) == -H.coulomb_friction_Nm
+    assert friction_torque(H, -0.1) == H.coulomb_friction_Nm
+    assert friction_torque(H, 0.0) == 0.0
+    p = FbtbPlant(M, 2.0, 0.0)
+    p._z[6] = 0.05  # coasting with the valve closed: the pressure builds against the motion
+    for _ in range(50):
+        p.step(0.0)
+    assert p.state.pressure_Pa < 0.0 and p.state.theta_dot_rad_s < 0.05
+
+
+@pytest.mark.parametrize("length,tuning", [(4.0, "4m"), (2.5, "4m")])
+def test_consistent_plant_step_matches_the_thesis_rk4_at_1e5_s_within_1_percent(length, tuning):
+    # closed loop through the start of the 20 deg move (saturation, relief, deadband exit):
+    # the fast exact-hold step vs RK4 at 1e-5 s of the same equations with every nonlinearity
+    # at every stage; both plants driven by the same valve commands
+    from awp_console.control.fbtb_controller import FbtbControl, JointMove
+
+    th0 = math.radians(20.0)
+    fast = FbtbPlant(M, length, th0)
+    ref = FbtbPlant(M, length, th0)
+    # the thesis's 1e-5 s at 4 m; the near-massless sections of shorter layouts need 2.5e-6 s for
+    # the explicit RK4 to be stable at all (design.md 4.2)
+    h_ref = dc.replace(H, integrator="rk4", rk4_step_s=1e-5 if length == 4.0 else 2.5e-6)
+    ref.hyd = h_ref
+    ctl = FbtbControl(M.controller, tuning, 1e-3, th0, length)
+    move = JointMove.from_experiment(M.experiment)
+    meas = (th0, 0.0, 0.0)
+    dth = dp = pmax = 0.0
+    for k in range(60):
+        xv = ctl.step(move.at(k * 1e-3), meas, ref.actuator.torque_Nm, length)
+        _, th, w, a = ref.step(xv)
+        fast.step(xv)
+        meas = (th, w, a)
+        dth = max(dth, abs(fast.state.theta_rad - th))
+        dp = max(dp, abs(fast.state.pressure_Pa - ref.state.pressure_Pa))
+        pmax = max(pmax, abs(ref.state.pressure_Pa))
+    assert dp <= 0.01 * pmax
+    assert dth <= 0.01 * abs(ref.state.theta_rad - th0)
+    # and one free cycle from a moving, pressurized state
+    lay = fbtb_beam.layout(B, (length - 2.0) / 2.0)
+    Mm, C, K = fbtb_beam.motor_chain(B, lay, H)
+    p = FbtbPlant(M, length, 0.1)
+    p._z[6], p._z[7], p._z[12] = 0.08, 0.01, 4e5  # (no friction-sign change within the cycle)
+    z0 = p._z.copy()
+    zr = coupled_rk4_cycle(H, Mm, C, K, z0, 2.0, 1e-3, h_ref.rk4_step_s)
+    p.step(2.0)
+    assert abs(p._z[12] - zr[12]) <= 0.01 * abs(zr[12] - z0[12])
+    assert abs(p._z[6] - zr[6]) <= 0.01 * abs(zr[6] - z0[6])
 
 
 def test_mass_shifting_conserves_mass_and_follows_the_code_windows():

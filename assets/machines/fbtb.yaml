@@ -43,11 +43,27 @@ plant:
     motor_damping_Nms_rad: 564.924      # code Bm = 5000 lbf in s/rad ("I made this up")
     # eq. 12's Cd*Dm*mu = 0.05 * 54.43 * 0.1 = 0.272, added to Bm in the code, read as lbf in s/rad
     motor_extra_damping_Nms_rad: 0.0307488
-    coulomb_coefficient: 0.1            # code Cf: friction torque Dm*Cf*Ps (eqs. 14-20, code)
+    # code Cf: friction torque Dm*Cf*Ps = 1845 N m (eqs. 14-20, code); used by the code's model
+    # only (on the shaft it would exceed the 1000 N m limit and lock the beam)
+    coulomb_coefficient: 0.1
+    # the test bed's Coulomb friction (section 3.3: "coulomb friction at low torque", 8 N m):
+    # the consistent model's friction against the motion (at rest: the deadband below)
+    coulomb_friction_Nm: 8.0
     rk4_step_s: 1.0e-5                  # eqs. 13-21: 100 substeps per 1 ms TeleGRIP cycle
-    # The code starts every 1 ms call from PL[0] = 0 (no pressure memory); true carries PL over.
-    pressure_memory: false
-    integrator: fast                    # fast (shown to match) or rk4 (the thesis's 100 substeps)
+    # false (default): the thesis's EQUATIONS, physically consistent: the load pressure is a state
+    # carried across cycles (eq. 11), the motor rotor is the beam's base shaft (eq. 12's Jm, Bm on
+    # the base, the motor velocity advancing with the beam), friction opposes motion, the
+    # saturation is a cross-port relief at 1000 N m / Dm.
+    # true: the thesis's CODE (hydraulic_model): PL restarts from 0 at every 1 ms call and the
+    # motor velocity is never advanced inside the RK4 step, so the actuator is an algebraic torque
+    # source (~42.8 N m/V - 689 N m s/rad * w) whose Coulomb term reaches the flow with the wrong
+    # sign: +23 N m in the direction of motion at 0 V, which drives self-sustained end
+    # oscillations (about +-0.5 deg at 2 m). Not the default: it is a bug of the code, not a
+    # property of the test bed; kept to compare with the thesis's own numbers.
+    thesis_code_quirks: false
+    # fast: exact zero-order hold of the coupled linear part, flow held over the cycle (shown to
+    # match the 1e-5 s RK4 within 1 %, tests); rk4: the thesis's 100 RK4 substeps (slow)
+    integrator: fast
     torque_limit_Nm: 1000.0             # section 3.3: saturation
     torque_deadband_Nm: 8.0             # section 3.3: below 8 N m the torque returned is zero
   step_s: 0.001                         # TeleGRIP's 1000 Hz cycle; torque held over a cycle
@@ -68,17 +84,17 @@ controller:
     # section 2.3; notches at the first two clamped modes of that length (experiment fbtb-modes);
     # the pole/zero ratio (code aux3) is not given: ours, chosen for the thesis's rise times.
     4m: {length_m: 4.0, Kp_V_rad: 268.0, Kd_V_s_rad: 3.0, aux_V_m2_N: 2.6e-8,
-         notch_hz: [0.195, 2.94], pole_ratio: 0.85}
+         notch_hz: [0.351, 4.03], pole_ratio: 0.525}
     2m: {length_m: 2.0, Kp_V_rad: 780.0, Kd_V_s_rad: 2.2, aux_V_m2_N: 4.0e-8,
-         notch_hz: [0.654, 9.35], pole_ratio: 0.075}
+         notch_hz: [1.061, 12.84], pole_ratio: 0.048}
   # ours: Kp, Kd, aux interpolated with length between the two tunings (the code's commented-out
   # lines); notches, low-pass pole and inertia from these tables. The inertia is the code's
   # Mbeam L^2/3 at the actual length: the rigid-body J (1231..5249 kg m^2) makes the delayed
   # acceleration feedback of eq. 7 unstable at 4 m (virtual inertia 6.5 kg m^2 > base section's).
   scheduled:
     length_m: [2.0, 2.5, 3.0, 3.5, 4.0]
-    notch1_hz: [0.654, 0.467, 0.347, 0.263, 0.195]     # fbtb-modes, servo "scheduled"
-    notch2_hz: [9.21, 5.90, 4.33, 3.48, 2.92]
+    notch1_hz: [1.061, 0.741, 0.555, 0.434, 0.351]     # fbtb-modes, servo "scheduled"
+    notch2_hz: [12.84, 8.07, 5.85, 4.76, 4.03]
     inertia_kg_m2: [569.9, 890.5, 1282.4, 1745.5, 2279.8]   # 427.459 kg * L^2 / 3
     pole_hz: [0.166, 0.166, 0.166, 0.166, 0.166]
 

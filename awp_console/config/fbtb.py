@@ -58,12 +58,14 @@ class Hydraulics:
     motor_inertia_kg_m2: float = bounded(gt=0)
     motor_damping_Nms_rad: float = bounded(min=0)
     motor_extra_damping_Nms_rad: float = bounded(min=0)
-    coulomb_coefficient: float = bounded(min=0, max=1)
+    coulomb_coefficient: float = bounded(min=0, max=1)  # eq. 12's Cf: the code's model only
     rk4_step_s: float = bounded(gt=0, max=1e-3, unit="s")
-    pressure_memory: bool
-    integrator: Literal["fast", "rk4"]
     torque_limit_Nm: float = bounded(gt=0)
     torque_deadband_Nm: float = bounded(min=0)
+    coulomb_friction_Nm: float = bounded(min=0, default=8.0)  # consistent model: against motion
+    # false: the equations, pressure as a state, motor = base shaft; true: the code's per-call model
+    thesis_code_quirks: bool = False
+    integrator: Literal["fast", "rk4"] = "fast"
 
     def _check(self) -> None:
         if not self.torque_deadband_Nm < self.torque_limit_Nm:

@@ -115,7 +115,13 @@ class FbtbControl:
                      _interp(length_m, s.length_m, s.inertia_kg_m2))
 
     def step(self, plan: tuple[float, float, float], measured: tuple[float, float, float],
-             torque_Nm: float, length_m: float) -> float:
+             torque_Nm: float, length_m: float, schedule_length_m: float | None = None) -> float:
+        """``length_m``: the nominal length (2 + 2 * extension fraction; the code's l_beam update
+        uses it); ``schedule_length_m``: the length the scheduled variant schedules on, the
+        inertia-equivalent length of the commanded layout (``FbtbPlant.inertia_length_m``);
+        default ``length_m``."""
+        if self.tuning == "scheduled" and schedule_length_m is not None:
+            length_m = schedule_length_m
         if abs(length_m - self._length) > 1e-4:
             self._length = length_m
             self.gains = self.gains_at(length_m)

@@ -69,7 +69,7 @@ def simulate(machine: FbtbMachine, start_m: float, end_m: float, tuning: str,
     peak = sq = 0.0
     act = plant.actuator
     for k in range(n):
-        xv = ctl.step(move.at(k * dt), meas, act.torque_Nm, plant.length_m)
+        xv = ctl.step(move.at(k * dt), meas, act.torque_Nm, plant.length_m, plant.inertia_length_m)
         t, th, w, a = plant.step(xv)
         meas = (th, w, a)
         ts.append(t)
@@ -118,6 +118,7 @@ def table2(machine: FbtbMachine, tunings=("2m", "scheduled")) -> list[dict]:
 
 def servo_support(machine: FbtbMachine, tuning: str, length_m: float) -> tuple[float, float, float]:
     """The base as the tuned servo holds it, linearized: (N m/rad, N m s/rad, kg m^2 added).
+    For the code's model (``thesis_code_quirks``), where the actuator is a torque source.
 
     From the actuator model itself (torque per volt and per rad/s over one cycle, at rest) and
     eq. 8's PD gains; the pressure feedback acts as added inertia aux J Ka / Dm.
@@ -135,10 +136,43 @@ def servo_support(machine: FbtbMachine, tuning: str, length_m: float) -> tuple[f
     return ka * g.Kp, ka * g.Kd + ba, g.aux * g.inertia * ka / machine.controller.Dm_m3_rad
 
 
+def closed_loop_modes(machine: FbtbMachine, tuning: str, length_m: float, count: int = 2):
+    """Lowest oscillatory modes of the beam under the tuned servo, consistent actuator model:
+    the chain with the motor on the base, the load pressure (eq. 11, flow gain Cv sqrt(Ps) at
+    P = 0) and eq. 8's feedback (PD and the acceleration-based pressure term) linearized."""
+    import numpy as np
+
+    from sim import fbtb_beam
+
+    beam, h = machine.plant.beam, machine.plant.hydraulics
+    lay = fbtb_beam.layout(beam, (length_m - 2.0) / 2.0)
+    M, C, K = fbtb_beam.motor_chain(beam, lay, h)
+    n = M.shape[0]
+    Minv = np.linalg.inv(M)
+    c = 4.0 * h.bulk_modulus_Pa / h.total_volume_m3
+    dm = h.displacement_m3_rad
+    g = FbtbControl(machine.controller, tuning, machine.plant.step_s, 0.0, length_m).gains
+    kq = h.Cv_m3_s_V_Pa05 * math.sqrt(h.supply_pressure_Pa)
+    A = np.zeros((2 * n + 1, 2 * n + 1))
+    A[:n, n:2 * n] = np.eye(n)
+    A[n:2 * n, :n] = -Minv @ K
+    A[n:2 * n, n:2 * n] = -Minv @ C
+    A[n:2 * n, 2 * n] = Minv[:, 0] * dm
+    xv = -g.aux * g.inertia / dm * A[n]
+    xv[0] -= g.Kp
+    xv[n] -= g.Kd
+    A[2 * n] = c * kq * xv
+    A[2 * n, n] -= c * dm
+    A[2 * n, 2 * n] -= c * h.leakage_m3_s_Pa
+    ev = sorted((x for x in np.linalg.eigvals(A) if x.imag > 1e-9 and -x.real / abs(x) < 0.9), key=abs)
+    return tuple(fbtb_beam.Mode(float(abs(x)) / (2 * math.pi), float(-x.real / abs(x))) for x in ev[:count])
+
+
 def mode_rows(machine: FbtbMachine, lengths=(2.0, 2.5, 3.0, 3.5, 4.0)) -> list[dict]:
     from sim import fbtb_beam
 
     beam = machine.plant.beam
+    quirks = machine.plant.hydraulics.thesis_code_quirks
     rows = []
     for L in lengths:
         lay = fbtb_beam.layout(beam, (L - 2.0) / 2.0)
@@ -146,7 +180,10 @@ def mode_rows(machine: FbtbMachine, lengths=(2.0, 2.5, 3.0, 3.5, 4.0)) -> list[d
                "clamped_hz": [round(m.freq_hz, 4) for m in fbtb_beam.modes(beam, lay)],
                "clamped_zeta": [round(m.zeta, 4) for m in fbtb_beam.modes(beam, lay)]}
         for tuning in TUNINGS:
-            ms = fbtb_beam.modes(beam, lay, servo_support(machine, tuning, L))
+            if quirks:
+                ms = fbtb_beam.modes(beam, lay, servo_support(machine, tuning, L))
+            else:
+                ms = closed_loop_modes(machine, tuning, L)
             row[f"servo_{tuning}_hz"] = [round(m.freq_hz, 4) for m in ms]
             row[f"servo_{tuning}_zeta"] = [round(m.zeta, 4) for m in ms]
         rows.append(row)
