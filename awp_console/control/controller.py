@@ -83,27 +83,47 @@ class ControllerStatus:
     """What the console and experiments may show about the ECU's state after a tick.
 
     A new instance every tick; treat it as read-only (not frozen: a frozen dataclass of this size
-    costs ~10 us to build, a fifth of the tick budget)."""
+    costs ~10 us to build, a fifth of the tick budget). Derived views (``tip``, ``omega_n``,
+    ``zeta``, ``delay_s``) are computed when read, not every tick."""
 
     t_s: float
     mode: str
     enabled: bool  # motion allowed this tick
     joints: Joints  # measured (rigid) joint values
     actuators: Actuators  # measured actuator coordinates Y_a
-    tip: Pose  # estimated tip: FK of measured joints with the SDC sag estimate
+    sag_rad: float  # predicted rigid-equivalent sag angle (eq. 10 + root; 0 with SDC off)
     x_d: Pose | None  # desired tip (cartesian mode)
     u: tuple[float, ...]  # unshaped flow demand U (after the ramp)
     u_s: tuple[float, ...]  # shaped flow demand U_s sent to the valves
-    omega_n: dict[str, float]  # current shaper design frequency per shaped axis
-    zeta: dict[str, float]
-    delay_s: dict[str, float]  # current last-impulse delay per shaped axis
+    shaping: tuple[float, float, float, float, float, float]  # omega, zeta, delay: slew, lift
     shaper: str
     sdc: bool
     payload_kg: float
     estop_latched: bool
     clamped: bool  # X_d held at the envelope / a joint limit
-    alarms: tuple[str, ...] = ()
-    faults: tuple[str, ...] = ()
+    alarms: tuple[str, ...]
+    faults: tuple[str, ...]
+    kin: Kinematics
+
+    @property
+    def tip(self) -> Pose:
+        """Estimated tip: FK of the measured joints with the SDC sag estimate."""
+        j = self.joints
+        return self.kin.fk(Joints(j.theta1, j.theta2 + self.sag_rad, j.l3, j.theta5))
+
+    @property
+    def omega_n(self) -> dict[str, float]:
+        """Current shaper design frequency per shaped axis, rad/s."""
+        return {"slew": self.shaping[0], "lift": self.shaping[1]}
+
+    @property
+    def zeta(self) -> dict[str, float]:
+        return {"slew": self.shaping[2], "lift": self.shaping[3]}
+
+    @property
+    def delay_s(self) -> dict[str, float]:
+        """Current last-impulse delay per shaped axis, s."""
+        return {"slew": self.shaping[4], "lift": self.shaping[5]}
 
 
 class Controller:
@@ -283,14 +303,10 @@ class Controller:
             m = self.payload_kg  # eq. 14 scheduled on l3 and the payload estimate (load cell)
             u_s = (slew_s.step(u[0], l3, m), lift_s.step(u[1], l3, m), u[2], u[3])
         self.status = ControllerStatus(
-            t_s=t_s, mode=self._mode, enabled=motion, joints=j_a, actuators=y_a,
-            tip=self.estimated_tip(j_a, sag), x_d=self._x_d, u=tuple(u), u_s=u_s,
-            omega_n={"slew": slew_s.omega_n, "lift": lift_s.omega_n},
-            zeta={"slew": slew_s.zeta, "lift": lift_s.zeta},
-            delay_s={"slew": slew_s.delay_s, "lift": lift_s.delay_s},
-            shaper=self._shaper_kind, sdc=self.sdc, payload_kg=self.payload_kg,
-            estop_latched=self._estop_latched, clamped=clamped,
-            alarms=tuple(alarms), faults=tuple(self._faults))
+            t_s, self._mode, motion, j_a, y_a, sag, self._x_d, tuple(u), u_s,
+            (slew_s.omega_n, lift_s.omega_n, slew_s.zeta, lift_s.zeta, slew_s.delay_s, lift_s.delay_s),
+            self._shaper_kind, self.sdc, self.payload_kg, self._estop_latched, clamped,
+            tuple(alarms), tuple(self._faults), self.kin)
         return ValveDemands(u_s[0], u_s[1], u_s[2], u_s[3], t_s)
 
     def _open_loop(self, cmd: OperatorCommand) -> tuple[float, float, float, float]:
@@ -310,6 +326,7 @@ class Controller:
             for a in self.axes:
                 a.reset()
         x = self._x_d
+        jr = None  # joint rates of the stick rate, when _limit_rate has them
         if cmd.target is not None:
             x_new, rate = cmd.target.pose, cmd.target.rate
         else:
@@ -318,18 +335,22 @@ class Controller:
             s = cmd.sticks
             rate = Pose(s[0] * vm[0] * k, s[1] * vm[1] * k, s[2] * vm[2] * k, s[3] * vm[3] * k)
             if s[0] or s[1] or s[2] or s[3]:
-                rate = self._limit_rate(self._j_d or kin.ik_clamped(x, j_a.theta1)[0], rate)
+                rate, jr = self._limit_rate(self._j_d or kin.ik_clamped(x, j_a.theta1)[0], rate)
             x_new = Pose(x.x + rate.x * dt, x.y + rate.y * dt, x.z + rate.z * dt, x.phi + rate.phi * dt)
         j_d, clamped = kin.ik_clamped(x_new, j_a.theta1)  # Theta_d (eq. 8)
         if clamped:  # hold X_d at the reachable pose: stop at the envelope, never jump
             x_new = kin.fk(j_d)
             rate = Pose(0.0, 0.0, 0.0, 0.0)
+            jr = None
         self._x_d = x_new
         self._j_d = j_d
         if sag:  # Theta'_d = Theta_d - delta Theta (Fig. 2), eq. 10 at the measured l3, theta2
             j_d = Joints(j_d.theta1, j_d.theta2 - sag, j_d.l3, j_d.theta5)
         y_d = kin.to_actuators(j_d)  # Y_d (eqs. 11-12)
-        ydot = kin.actuator_rates(j_d, rate)
+        if jr is None:
+            ydot = kin.actuator_rates(j_d, rate)
+        else:  # the Jacobian of the previous X_d (one tick, <= 5 mm away): feedforward only
+            ydot = Actuators(jr.theta1, kin.dl_ab_dtheta2(j_d.theta2) * jr.theta2, jr.l3, jr.theta5)
         a = self.axes
         q = (a[0].step(y_d.theta1, ydot.theta1, y_a.theta1),
              a[1].step(y_d.l_ab, ydot.l_ab, y_a.l_ab),
@@ -337,13 +358,13 @@ class Controller:
              a[3].step(y_d.theta5, ydot.theta5, y_a.theta5))
         return q, clamped
 
-    def _limit_rate(self, j: Joints, rate: Pose) -> Pose:
+    def _limit_rate(self, j: Joints, rate: Pose) -> tuple[Pose, Joints]:
         """Scale the operator's Cartesian rate down (direction kept, so the path stays straight):
         - so that no actuator needs more than ``_FLOW_MARGIN`` of its valve's flow (coordinated
           motion: the slowest axis sets the pace instead of saturating and bending the path);
         - so that X_d can stop before a joint limit (linear braking zone of one ``stop_ramp_s``
           of travel) instead of hitting it at full speed.
-        ``j``: the rigid joints of the current X_d."""
+        ``j``: the rigid joints of the current X_d. Returns the rate and its joint rates."""
         kin = self.kin
         jr = kin.joint_rates(j, rate)
         v_act = (jr.theta1, kin.dl_ab_dtheta2(j.theta2) * jr.theta2, jr.l3, jr.theta5)
@@ -359,8 +380,9 @@ class Controller:
             if travel > 1e-12 and dist < travel:
                 scale *= max(dist, 0.0) / travel
         if scale >= 1.0:
-            return rate
-        return Pose(rate.x * scale, rate.y * scale, rate.z * scale, rate.phi * scale)
+            return rate, jr
+        return (Pose(rate.x * scale, rate.y * scale, rate.z * scale, rate.phi * scale),
+                Joints(jr.theta1 * scale, jr.theta2 * scale, jr.l3 * scale, jr.theta5 * scale))
 
 
 __all__ = ["AXES", "CartesianTarget", "Controller", "ControllerStatus", "MODES", "NEUTRAL_COMMAND",
