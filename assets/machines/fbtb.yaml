@@ -81,8 +81,11 @@ controller:
   inertia_mass_kg: 427.459
   inertia_lengths_m: [2.0, 3.0, 4.0]
   tunings:
-    # section 2.3; notches at the first two clamped modes of that length (experiment fbtb-modes);
-    # the pole/zero ratio (code aux3) is not given: ours, chosen for the thesis's rise times.
+    # section 2.3 (gains exactly the thesis's); notches at the first two modes of the beam held by
+    # that tuning's servo at that length (experiment fbtb-modes, consistent actuator); the
+    # pole/zero ratio (code aux3) is not given: ours, fitted so the tuned fixed-length moves rise
+    # in the thesis's 4.5 s and 15.4 s (with thesis_code_quirks the code's softer servo had
+    # notches 0.195/2.94 and 0.654/9.35 Hz, ratios 0.85 and 0.075)
     4m: {length_m: 4.0, Kp_V_rad: 268.0, Kd_V_s_rad: 3.0, aux_V_m2_N: 2.6e-8,
          notch_hz: [0.351, 4.03], pole_ratio: 0.525}
     2m: {length_m: 2.0, Kp_V_rad: 780.0, Kd_V_s_rad: 2.2, aux_V_m2_N: 4.0e-8,
@@ -96,7 +99,12 @@ controller:
     notch1_hz: [1.061, 0.741, 0.555, 0.434, 0.351]     # fbtb-modes, servo "scheduled"
     notch2_hz: [12.84, 8.07, 5.85, 4.76, 4.03]
     inertia_kg_m2: [569.9, 890.5, 1282.4, 1745.5, 2279.8]   # 427.459 kg * L^2 / 3
-    pole_hz: [0.166, 0.166, 0.166, 0.166, 0.166]
+    # planned-trajectory pole (both notches' low-pass pairs at pole_hz / notch1_hz times their
+    # notch): 0.2 Hz at 4 m (a little faster than the 4m tuning's 0.184 Hz; the move already
+    # touches the 1000 N m limit there), 0.35 Hz at 2 m where the rigid inertia is 4.3 times
+    # smaller (the filtered step's first millisecond touches the limit briefly; 1/sqrt(J)
+    # scaling, 0.41 Hz, saturates longer and overshoots 1.8 % on 2 -> 4 m), linear between
+    pole_hz: [0.35, 0.3125, 0.275, 0.2375, 0.2]
 
 experiment:
   start_deg: 20.0                       # section 4.1: from 20 deg to 0 deg

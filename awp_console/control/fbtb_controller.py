@@ -11,8 +11,12 @@ Tunings: ``"2m"`` and ``"4m"`` (thesis section 2.3): fixed gains and notches; ``
 ``Mbeam l_beam^2 / 3`` with ``l_beam`` updated to the nearest of 2, 3, 4 m as the length changes
 (it omits most of the platform's inertia: about 43 % of the rigid value at 4 m).
 ``"scheduled"`` (ours): Kp, Kd and aux interpolated linearly with length between the two tunings
-(the code's commented-out lines); notch frequencies, the first notch's low-pass pole and the
-inertia (the code's formula at the actual length) from the machine file's tables. The controller is told the beam's length (it is commanded).
+(the code's commented-out lines); notch frequencies, the planned-trajectory pole and the inertia
+(the code's formula) from the machine file's tables. It schedules on the inertia-equivalent
+length of the commanded layout (``schedule_length_m``: the fixed length whose rigid inertia
+equals the present layout's; during mass shifting the 240 kg platform lags the shifted beam
+mass, e.g. 2.56 m when the nominal length is 3.14 m, 4 s into a 7 s 2 -> 4 m translation). The
+layout is commanded, so the controller may know it.
 """
 
 from __future__ import annotations

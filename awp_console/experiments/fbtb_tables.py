@@ -5,13 +5,18 @@ Each run: the base moves from 20 deg to 0 deg (planned move through the robust n
 :mod:`awp_console.experiments.metrics` on the actuator angle.
 
 What the thesis leaves open, and our reading:
-- TeleGRIP's trajectory planner: not described. We plan a quintic move (machine file
-  ``experiment.profile``, ``move_time_s``) and the notch cascade shapes it;
+- TeleGRIP's trajectory planner: not described. We plan a step (machine file
+  ``experiment.profile``; quintic, cubic are options) and the notch cascade shapes it;
 - the notch filter's poles (``filter_for_2m_beam.c`` is not listed): low-pass pairs at
-  ``pole_ratio`` times each notch frequency, ratios chosen so the tuned fixed-length cases rise
-  about as fast as the thesis's (4.5 s and 15.4 s);
+  ``pole_ratio`` times each notch frequency, ratios fitted so the tuned fixed-length cases rise
+  as fast as the thesis's (4.5 s and 15.4 s): 0.525 (4m) and 0.048 (2m), refit for the
+  consistent actuator (the code's model had 0.85 / 0.075 on its softer servo's modes);
 - the notch frequencies: the first two modes of the beam held by that tuning's servo (the
-  "resonant frequencies of the system"; clamped ones are reported too);
+  "resonant frequencies of the system"), the linearized closed loop with the consistent
+  actuator (:func:`closed_loop_modes`), which holds the base almost clamped: 0.351 / 4.03 Hz at
+  4 m, 1.061 / 12.84 Hz at 2 m (clamped: 0.351 / 4.10, 1.062 / 13.33);
+- ``tail_amplitude_deg``: a run can be "settled" by the 5 % band (1 deg) and still oscillate
+  inside it; the rows say by how much over the last 5 s;
 - the 2 m mass layout: from the code's start values (2m, 2M, 2M, 0.01, 0.01, 0.01 kg);
 - units of Jm, Bm, Cd*Dm*mu, Cv: see assets/machines/fbtb.yaml.
 """
@@ -49,6 +54,9 @@ class RunResult:
     settling_s: float | None
     peak_torque_Nm: float
     rms_torque_Nm: float  # over the whole run: the effort the thesis's Fig. 8b compares
+    # half the peak-to-peak base angle over the last 5 s: a run "settled" by the 5 % band can
+    # still oscillate inside it (1 deg); this says how much
+    tail_amplitude_deg: float = 0.0
 
 
 def simulate(machine: FbtbMachine, start_m: float, end_m: float, tuning: str,
@@ -80,7 +88,9 @@ def simulate(machine: FbtbMachine, start_m: float, end_m: float, tuning: str,
         if abs(tau) > peak:
             peak = abs(tau)
     m = step_metrics(ts, ys, move.start, move.end, e.band)
-    res = RunResult(m.overshoot_pct, m.rise_s, m.settling_s, peak, math.sqrt(sq / n))
+    tail = ys[-round(min(5.0, e.duration_s) / dt):]
+    res = RunResult(m.overshoot_pct, m.rise_s, m.settling_s, peak, math.sqrt(sq / n),
+                    math.degrees(0.5 * (max(tail) - min(tail))))
     return (res, (ts, ys, taus)) if record else res
 
 
@@ -90,6 +100,7 @@ def _row(case: str, tuning: str, r: RunResult, thesis) -> dict:
             "rise_s": None if r.rise_s is None else round(r.rise_s, 2),
             "settling_s": None if r.settling_s is None else round(r.settling_s, 2),
             "peak_torque_Nm": round(r.peak_torque_Nm, 1), "rms_torque_Nm": round(r.rms_torque_Nm, 1),
+            "tail_amplitude_deg": round(r.tail_amplitude_deg, 4),
             "thesis_overshoot_pct": th[0], "thesis_rise_s": th[1], "thesis_settling_s": th[2]}
 
 
@@ -197,14 +208,15 @@ def _fmt(v, w=7, p=2) -> str:
 
 
 def print_table(rows: list[dict]) -> None:
-    print(f"{'case':22s} {'tuning':9s} | {'OS %':>7s} {'rise s':>7s} {'settle':>7s} {'peak Nm':>8s} {'rms Nm':>7s} |"
+    print(f"{'case':22s} {'tuning':9s} | {'OS %':>7s} {'rise s':>7s} {'settle':>7s} {'peak Nm':>8s} {'rms Nm':>7s} {'tail deg':>8s} |"
           f" {'thesis:':>7s} {'OS %':>6s} {'rise s':>7s} {'settle':>7s}")
     for r in rows:
         has = r["thesis_rise_s"] is not None
         thesis = (f"{'':7s} {_fmt(r['thesis_overshoot_pct'], 6)} {_fmt(r['thesis_rise_s'])} "
                   f"{_fmt(r['thesis_settling_s'])}") if has else ""
         print(f"{r['case']:22s} {r['tuning']:9s} | {_fmt(r['overshoot_pct'])} {_fmt(r['rise_s'])} "
-              f"{_fmt(r['settling_s'])} {r['peak_torque_Nm']:8.0f} {r['rms_torque_Nm']:7.0f} | {thesis}")
+              f"{_fmt(r['settling_s'])} {r['peak_torque_Nm']:8.0f} {r['rms_torque_Nm']:7.0f} "
+              f"{r['tail_amplitude_deg']:8.4f} | {thesis}")
 
 
 def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
