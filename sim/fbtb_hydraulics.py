@@ -32,7 +32,9 @@ So the actuator is an algebraic torque source, about 42.8 N m/V - 689 N m s/rad 
 stage-velocity term: with aa = sign(w0) the Coulomb term enters the flow as a velocity
 ``-(h/2) Dm Cf Ps aa / Jm`` = -0.034 rad/s * aa, i.e. +23 N m IN the direction of motion at 0 V
 (an anti-friction below ~0.034 rad/s), which drives self-sustained end oscillations. Not the
-default for that reason; kept to compare with the thesis's numbers.
+twin's default for that reason, but the model the thesis's Tables 1-2 came from: the
+fbtb-table experiments reproduce them with it (``--model thesis-code``, their default, with the
+controller fit ``controller.fits.thesis_code``).
 
 :func:`rk4_cycle` is that scheme, step for step. :func:`fast_cycle` integrates the same effective
 ODE (``dP/dt = 4 beta/Vt (Q - Dm (w0 + ~h/2 a(P)) - Ctm P)``) with four RK4 steps per cycle; the

@@ -205,14 +205,38 @@ def test_bad_machine_file_names_the_key(tmp_path):
         load_machine(bad)
 
 
-def test_modes_experiment_json(capsys):
-    assert main(["experiment", "fbtb-modes", "--json"]) == 0
-    rows = json.loads(capsys.readouterr().out)["rows"]
-    by_len = {r["length_m"]: r for r in rows}
+@pytest.mark.parametrize("model", ["thesis-code", "consistent"])
+def test_modes_experiment_json(capsys, model):
+    assert main(["experiment", "fbtb-modes", "--json", "--model", model]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["model"] == model
+    by_len = {r["length_m"]: r for r in out["rows"]}
     assert by_len[4.0]["clamped_hz"][0] == pytest.approx(0.35, abs=0.02)
-    # the tunings' notches sit at the modes of the beam held by that tuning's servo
-    assert by_len[4.0]["servo_4m_hz"][0] == pytest.approx(M.controller.tunings["4m"].notch_hz[0], rel=0.02)
-    assert by_len[2.0]["servo_2m_hz"][0] == pytest.approx(M.controller.tunings["2m"].notch_hz[0], rel=0.02)
+    # each model's notches sit at the modes of the beam held by that tuning's servo, by its
+    # notch rule (the code's torque source: servo-held; consistent: the closed loop)
+    fit = M.controller.fit(model.replace("-", "_"))
+    for L, t in ((4.0, "4m"), (2.0, "2m")):
+        for k in range(2):
+            assert by_len[L][f"servo_{t}_hz"][k] == pytest.approx(fit.tunings[t].notch_hz[k], rel=0.02)
+    sched = {L: by_len[L]["servo_scheduled_hz"] for L in fit.scheduled.length_m}
+    assert [v[0] for v in sched.values()] == pytest.approx(fit.scheduled.notch1_hz, rel=0.02)
+    assert [v[1] for v in sched.values()] == pytest.approx(fit.scheduled.notch2_hz, rel=0.02)
+
+
+def test_a_fit_per_actuator_model_is_required_and_checked(tmp_path):
+    text = open(M.source).read()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace("    consistent:\n      notch_rule:", "    consistant:\n      notch_rule:"))
+    with pytest.raises(ConfigError, match=r"controller\.fits: needs a fit named 'consistent'"):
+        load_machine(bad)
+    bad.write_text(text.replace("notch_hz: [0.195, 2.94]", "notch_hz: [0.195]"))
+    with pytest.raises(ConfigError, match=r"controller\.fits\.thesis_code\.tunings\.4m\.notch_hz: expected 2 items"):
+        load_machine(bad)
+    bad.write_text(text.replace("notch_rule: servo_held", "notch_rule: clamped"))
+    with pytest.raises(ConfigError, match=r"fits\.thesis_code\.notch_rule: wrong value 'clamped'"):
+        load_machine(bad)
+    with pytest.raises(InputError, match="unknown actuator model"):
+        M.with_model("thesis")
 
 
 def test_experiment_refuses_an_awp_machine(capsys):

@@ -58,8 +58,10 @@ plant:
     # motor velocity is never advanced inside the RK4 step, so the actuator is an algebraic torque
     # source (~42.8 N m/V - 689 N m s/rad * w) whose Coulomb term reaches the flow with the wrong
     # sign: +23 N m in the direction of motion at 0 V, which drives self-sustained end
-    # oscillations (about +-0.5 deg at 2 m). Not the default: it is a bug of the code, not a
-    # property of the test bed; kept to compare with the thesis's own numbers.
+    # oscillations (about +-0.5 deg at 2 m). A bug of the code, not a property of the test bed,
+    # but the model the thesis's Tables 1-2 were produced with: the fbtb-table experiments run it
+    # by default (--model thesis-code) to reproduce them, and the consistent model beside it
+    # (--model consistent | both). This key is the twin's model elsewhere (the console).
     thesis_code_quirks: false
     # fast: exact zero-order hold of the coupled linear part, flow held over the cycle (shown to
     # match the 1e-5 s RK4 within 1 %, tests); rk4: the thesis's 100 RK4 substeps (slow)
@@ -81,30 +83,58 @@ controller:
   inertia_mass_kg: 427.459
   inertia_lengths_m: [2.0, 3.0, 4.0]
   tunings:
-    # section 2.3 (gains exactly the thesis's); notches at the first two modes of the beam held by
-    # that tuning's servo at that length (experiment fbtb-modes, consistent actuator); the
-    # pole/zero ratio (code aux3) is not given: ours, fitted so the tuned fixed-length moves rise
-    # in the thesis's 4.5 s and 15.4 s (with thesis_code_quirks the code's softer servo had
-    # notches 0.195/2.94 and 0.654/9.35 Hz, ratios 0.85 and 0.075)
-    4m: {length_m: 4.0, Kp_V_rad: 268.0, Kd_V_s_rad: 3.0, aux_V_m2_N: 2.6e-8,
-         notch_hz: [0.351, 4.03], pole_ratio: 0.525}
-    2m: {length_m: 2.0, Kp_V_rad: 780.0, Kd_V_s_rad: 2.2, aux_V_m2_N: 4.0e-8,
-         notch_hz: [1.061, 12.84], pole_ratio: 0.048}
-  # ours: Kp, Kd, aux interpolated with length between the two tunings (the code's commented-out
-  # lines); notches, low-pass pole and inertia from these tables. The inertia is the code's
-  # Mbeam L^2/3 at the actual length: the rigid-body J (1231..5249 kg m^2) makes the delayed
+    # section 2.3: the thesis's two gain sets, exactly; the same for both actuator models
+    4m: {length_m: 4.0, Kp_V_rad: 268.0, Kd_V_s_rad: 3.0, aux_V_m2_N: 2.6e-8}
+    2m: {length_m: 2.0, Kp_V_rad: 780.0, Kd_V_s_rad: 2.2, aux_V_m2_N: 4.0e-8}
+  # What the thesis does not give is fitted per actuator model (plant.hydraulics
+  # thesis_code_quirks; the experiments' --model thesis-code | consistent): the notch frequencies
+  # (the "resonant frequencies of the system": the first two modes of the beam as that tuning's
+  # servo holds it, experiment fbtb-modes) and the pole/zero ratio of the robust notches (code
+  # aux3; filter_for_2m_beam.c is not listed), fitted so the tuned fixed-length moves rise in the
+  # thesis's 4.5 s (4m) and 15.4 s (2m). The scheduled variant (ours) interpolates Kp, Kd, aux
+  # between the two gain sets (the code's commented-out lines) and takes notches, the low-pass
+  # pole and the inertia from its table. Its inertia is the code's Mbeam L^2/3 at the actual
+  # length (427.459 kg * L^2 / 3): the rigid-body J (1231..5249 kg m^2) makes the delayed
   # acceleration feedback of eq. 7 unstable at 4 m (virtual inertia 6.5 kg m^2 > base section's).
-  scheduled:
-    length_m: [2.0, 2.5, 3.0, 3.5, 4.0]
-    notch1_hz: [1.061, 0.741, 0.555, 0.434, 0.351]     # fbtb-modes, servo "scheduled"
-    notch2_hz: [12.84, 8.07, 5.85, 4.76, 4.03]
-    inertia_kg_m2: [569.9, 890.5, 1282.4, 1745.5, 2279.8]   # 427.459 kg * L^2 / 3
-    # planned-trajectory pole (both notches' low-pass pairs at pole_hz / notch1_hz times their
-    # notch): 0.2 Hz at 4 m (a little faster than the 4m tuning's 0.184 Hz; the move already
-    # touches the 1000 N m limit there), 0.35 Hz at 2 m where the rigid inertia is 4.3 times
-    # smaller (the filtered step's first millisecond touches the limit briefly; 1/sqrt(J)
-    # scaling, 0.41 Hz, saturates longer and overshoots 1.8 % on 2 -> 4 m), linear between
-    pole_hz: [0.35, 0.3125, 0.275, 0.2375, 0.2]
+  fits:
+    # The code as run (thesis_code_quirks: true), the model the thesis's tables came from: its
+    # actuator is a torque source (~42.8 N m/V - 689 N m s/rad * w), so its servo holds the base
+    # softly and the held modes sit well below the clamped ones. Notches at those servo-held
+    # modes, ratios 0.85 / 0.075; the scheduled variant on the nominal length, one low-pass pole
+    # (0.166 Hz) at every length.
+    thesis_code:
+      notch_rule: servo_held
+      schedule_on: nominal
+      tunings:
+        4m: {notch_hz: [0.195, 2.94], pole_ratio: 0.85}
+        2m: {notch_hz: [0.654, 9.35], pole_ratio: 0.075}
+      scheduled:
+        length_m: [2.0, 2.5, 3.0, 3.5, 4.0]
+        notch1_hz: [0.654, 0.467, 0.347, 0.263, 0.195]     # fbtb-modes, servo "scheduled"
+        notch2_hz: [9.21, 5.90, 4.33, 3.48, 2.92]
+        inertia_kg_m2: [569.9, 890.5, 1282.4, 1745.5, 2279.8]   # 427.459 kg * L^2 / 3
+        pole_hz: [0.166, 0.166, 0.166, 0.166, 0.166]
+    # The thesis's equations, physically consistent (thesis_code_quirks: false): the pressure
+    # state and the stiff servo hold the base almost clamped; notches at the closed-loop modes,
+    # ratios 0.525 / 0.048; the scheduled variant on the inertia-equivalent length of the
+    # commanded layout, with a length-scheduled pole.
+    consistent:
+      notch_rule: closed_loop
+      schedule_on: inertia_equivalent
+      tunings:
+        4m: {notch_hz: [0.351, 4.03], pole_ratio: 0.525}
+        2m: {notch_hz: [1.061, 12.84], pole_ratio: 0.048}
+      scheduled:
+        length_m: [2.0, 2.5, 3.0, 3.5, 4.0]
+        notch1_hz: [1.061, 0.741, 0.555, 0.434, 0.351]     # fbtb-modes, servo "scheduled"
+        notch2_hz: [12.84, 8.07, 5.85, 4.76, 4.03]
+        inertia_kg_m2: [569.9, 890.5, 1282.4, 1745.5, 2279.8]   # 427.459 kg * L^2 / 3
+        # planned-trajectory pole (both notches' low-pass pairs at pole_hz / notch1_hz times
+        # their notch): 0.2 Hz at 4 m (a little faster than the 4m tuning's 0.184 Hz; the move
+        # already touches the 1000 N m limit there), 0.35 Hz at 2 m where the rigid inertia is
+        # 4.3 times smaller (the filtered step's first millisecond touches the limit briefly;
+        # 1/sqrt(J) scaling, 0.41 Hz, saturates longer and overshoots 1.8 % on 2 -> 4 m)
+        pole_hz: [0.35, 0.3125, 0.275, 0.2375, 0.2]
 
 experiment:
   start_deg: 20.0                       # section 4.1: from 20 deg to 0 deg

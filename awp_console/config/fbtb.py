@@ -6,10 +6,12 @@ the controller's own estimates; ``experiment`` the set-up of the thesis's Tables
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Literal
 
 from awp_console.config.schema import CheckError, bounded
+from awp_console.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -84,15 +86,25 @@ class FbtbPlant:
             raise CheckError("hydraulics.rk4_step_s", f"must divide step_s ({self.step_s} s) evenly")
 
 
+# The actuator models (``plant.hydraulics.thesis_code_quirks``), as the experiments' --model names them
+MODELS = ("thesis_code", "consistent")
+
+
 @dataclass(frozen=True)
 class Tuning:
-    """One gain set of eq. 8 and its robust notch filter."""
+    """One gain set of eq. 8 (thesis section 2.3): the same for both actuator models."""
 
     length_m: float = bounded(gt=0, unit="m")
     Kp_V_rad: float = bounded(min=0)
     Kd_V_s_rad: float = bounded(min=0)
     aux_V_m2_N: float = bounded(min=0)
-    notch_hz: tuple[float, ...] = bounded(gt=0, increasing=True, unit="Hz")
+
+
+@dataclass(frozen=True)
+class NotchFit:
+    """A tuning's robust notch filter, fitted to one actuator model."""
+
+    notch_hz: tuple[float, ...] = bounded(gt=0, increasing=True, length=2, unit="Hz")
     pole_ratio: float = bounded(gt=0, max=20)  # low-pass poles at pole_ratio * notch frequency
 
 
@@ -116,6 +128,23 @@ class Scheduled:
 
 
 @dataclass(frozen=True)
+class ModelFit:
+    """The controller and experiment parameters fitted to one actuator model.
+
+    ``notch_rule`` says where the notches were placed (``servo_held``: the modes of the beam on the
+    code's torque-source servo, linearized as a spring/damper/inertia at the base;
+    ``closed_loop``: the modes of the linearized closed loop with the pressure state);
+    ``schedule_on`` the length the scheduled variant interpolates on (``nominal``: 2 + 2 * the
+    extension fraction; ``inertia_equivalent``: the fixed length with the present layout's rigid
+    inertia)."""
+
+    notch_rule: Literal["servo_held", "closed_loop"]
+    schedule_on: Literal["nominal", "inertia_equivalent"]
+    tunings: dict[str, NotchFit]
+    scheduled: Scheduled
+
+
+@dataclass(frozen=True)
 class FbtbController:
     Dm_m3_rad: float = bounded(gt=0)
     supply_pressure_Pa: float = bounded(gt=0)
@@ -124,15 +153,29 @@ class FbtbController:
     inertia_mass_kg: float = bounded(gt=0)
     inertia_lengths_m: tuple[float, ...] = bounded(gt=0, increasing=True)
     tunings: dict[str, Tuning]
-    scheduled: Scheduled
+    fits: dict[str, ModelFit]  # one per actuator model (MODELS)
 
     def _check(self) -> None:
         for need in ("2m", "4m"):
             if need not in self.tunings:
                 raise CheckError("tunings", f"needs a tuning named {need!r}, has {sorted(self.tunings)}")
-        for name, t in self.tunings.items():
-            if len(t.notch_hz) != 2:
-                raise CheckError(f"tunings.{name}.notch_hz", f"expected 2 notches, got {len(t.notch_hz)}")
+        for model in MODELS:
+            if model not in self.fits:
+                raise CheckError("fits", f"needs a fit named {model!r} (one per actuator model), has {sorted(self.fits)}")
+        for model, fit in self.fits.items():
+            if model not in MODELS:
+                raise CheckError(f"fits.{model}", f"unknown actuator model: expected one of {', '.join(MODELS)}")
+            if sorted(fit.tunings) != sorted(self.tunings):
+                raise CheckError(f"fits.{model}.tunings",
+                                 f"expected one notch fit per tuning ({', '.join(sorted(self.tunings))}), "
+                                 f"has {', '.join(sorted(fit.tunings))}")
+
+    def fit(self, model: str) -> ModelFit:
+        """The parameters fitted to actuator model ``model`` (``thesis_code`` or ``consistent``)."""
+        try:
+            return self.fits[model]
+        except KeyError:
+            raise InputError(f"fbtb: unknown actuator model {model!r}: expected one of {', '.join(MODELS)}") from None
 
 
 @dataclass(frozen=True)
@@ -160,3 +203,15 @@ class FbtbMachine:
     controller: FbtbController
     experiment: Experiment
     source: str = ""  # path of the file it came from (set by the loader)
+
+    @property
+    def model(self) -> str:
+        """The twin's actuator model: ``thesis_code`` (the code as run) or ``consistent``."""
+        return "thesis_code" if self.plant.hydraulics.thesis_code_quirks else "consistent"
+
+    def with_model(self, model: str) -> "FbtbMachine":
+        """This machine with the twin's actuator model set to ``model`` (the controller then
+        uses that model's fit: ``FbtbControl(..., model=machine.model)``)."""
+        self.controller.fit(model)  # validates the name
+        h = dataclasses.replace(self.plant.hydraulics, thesis_code_quirks=model == "thesis_code")
+        return dataclasses.replace(self, plant=dataclasses.replace(self.plant, hydraulics=h))

@@ -10,13 +10,17 @@
 Tunings: ``"2m"`` and ``"4m"`` (thesis section 2.3): fixed gains and notches; ``J`` as the code,
 ``Mbeam l_beam^2 / 3`` with ``l_beam`` updated to the nearest of 2, 3, 4 m as the length changes
 (it omits most of the platform's inertia: about 43 % of the rigid value at 4 m).
+The notches and pole ratios are fitted per actuator model (machine file ``controller.fits``:
+``thesis_code``, the code as run; ``consistent``, the thesis's equations); the gains are the
+thesis's in both.
 ``"scheduled"`` (ours): Kp, Kd and aux interpolated linearly with length between the two tunings
 (the code's commented-out lines); notch frequencies, the planned-trajectory pole and the inertia
-(the code's formula) from the machine file's tables. It schedules on the inertia-equivalent
-length of the commanded layout (``schedule_length_m``: the fixed length whose rigid inertia
-equals the present layout's; during mass shifting the 240 kg platform lags the shifted beam
-mass, e.g. 2.56 m when the nominal length is 3.14 m, 4 s into a 7 s 2 -> 4 m translation). The
-layout is commanded, so the controller may know it.
+(the code's formula) from the model's table. It schedules on the nominal length
+(``schedule_on: nominal``, the thesis-code fit) or on the inertia-equivalent length of the
+commanded layout (``inertia_equivalent``, the consistent fit; ``schedule_length_m``: the fixed
+length whose rigid inertia equals the present layout's; during mass shifting the 240 kg
+platform lags the shifted beam mass, e.g. 2.56 m when the nominal length is 3.14 m, 4 s into a
+7 s 2 -> 4 m translation). The layout is commanded, so the controller may know it.
 """
 
 from __future__ import annotations
@@ -84,12 +88,19 @@ class Gains:
 
 
 class FbtbControl:
-    """One controller instance per run: ``step(plan, measured, torque, length_m) -> x_v`` (volts)."""
+    """One controller instance per run: ``step(plan, measured, torque, length_m) -> x_v`` (volts).
 
-    def __init__(self, params: ControllerParams, tuning: str, dt: float, theta0: float, length_m: float):
+    ``model``: the actuator model whose fitted notches, pole ratios and schedule the controller
+    uses (``FbtbMachine.model``, the twin's; ``"consistent"``, the machine file's default twin,
+    when not given). The gain sets are the thesis's in both."""
+
+    def __init__(self, params: ControllerParams, tuning: str, dt: float, theta0: float, length_m: float,
+                 model: str = "consistent"):
         if tuning not in TUNINGS:
             raise InputError(f"fbtb controller: unknown tuning {tuning!r}: expected one of {', '.join(TUNINGS)}")
         self.p = params
+        self.model = model
+        self.fit = params.fit(model)
         self.tuning = tuning
         self.dt = dt
         self._length = length_m
@@ -101,17 +112,17 @@ class FbtbControl:
     def gains_at(self, length_m: float) -> Gains:
         p = self.p
         if self.tuning != "scheduled":
-            t = p.tunings[self.tuning]
+            t, nf = p.tunings[self.tuning], self.fit.tunings[self.tuning]
             l_beam = min(p.inertia_lengths_m, key=lambda v: abs(v - length_m))
             J = p.inertia_mass_kg * l_beam * l_beam / 3.0  # the code's Jbeam
-            return Gains(t.Kp_V_rad, t.Kd_V_s_rad, t.aux_V_m2_N, t.notch_hz, t.pole_ratio, J)
+            return Gains(t.Kp_V_rad, t.Kd_V_s_rad, t.aux_V_m2_N, nf.notch_hz, nf.pole_ratio, J)
         t2, t4 = p.tunings["2m"], p.tunings["4m"]
         f = min(1.0, max(0.0, (length_m - t2.length_m) / (t4.length_m - t2.length_m)))
 
         def mix(a: float, b: float) -> float:
             return a + f * (b - a)
 
-        s = p.scheduled
+        s = self.fit.scheduled
         notch = (_interp(length_m, s.length_m, s.notch1_hz), _interp(length_m, s.length_m, s.notch2_hz))
         ratio = _interp(length_m, s.length_m, s.pole_hz) / notch[0]
         return Gains(mix(t2.Kp_V_rad, t4.Kp_V_rad), mix(t2.Kd_V_s_rad, t4.Kd_V_s_rad),
@@ -121,10 +132,12 @@ class FbtbControl:
     def step(self, plan: tuple[float, float, float], measured: tuple[float, float, float],
              torque_Nm: float, length_m: float, schedule_length_m: float | None = None) -> float:
         """``length_m``: the nominal length (2 + 2 * extension fraction; the code's l_beam update
-        uses it); ``schedule_length_m``: the length the scheduled variant schedules on, the
-        inertia-equivalent length of the commanded layout (``FbtbPlant.inertia_length_m``);
-        default ``length_m``."""
-        if self.tuning == "scheduled" and schedule_length_m is not None:
+        uses it); ``schedule_length_m``: the inertia-equivalent length of the commanded layout
+        (``FbtbPlant.inertia_length_m``), which the scheduled variant schedules on when its
+        model's fit says ``schedule_on: inertia_equivalent``; otherwise (and when not given) it
+        schedules on ``length_m``."""
+        if (self.tuning == "scheduled" and schedule_length_m is not None
+                and self.fit.schedule_on == "inertia_equivalent"):
             length_m = schedule_length_m
         if abs(length_m - self._length) > 1e-4:
             self._length = length_m

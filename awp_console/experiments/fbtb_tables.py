@@ -4,17 +4,28 @@ Each run: the base moves from 20 deg to 0 deg (planned move through the robust n
 30 s, beam fixed at 4 or 2 m or mass-shifted 2 -> 4 / 4 -> 2 m from t = 0; figures by
 :mod:`awp_console.experiments.metrics` on the actuator angle.
 
+Two actuator models, both first-class (``--model``): ``thesis-code`` (default), the thesis's C
+code as run (``hydraulic_model``: pressure restarted at every 1 ms call, torque-source actuator,
+the Coulomb term pushing with the motion); the thesis's Tables 1-2 were produced by that code, so
+reproducing them uses it. ``consistent``: the thesis's equations, physically consistent (pressure
+a state, motor rotor = base shaft, friction against motion, relief at 1000 N m); what the test
+bed's physics gives. ``both`` runs the two. The gain sets are the thesis's in both; the notches,
+pole ratios and the scheduled variant's table are fitted per model (machine file
+``controller.fits``).
+
 What the thesis leaves open, and our reading:
 - TeleGRIP's trajectory planner: not described. We plan a step (machine file
   ``experiment.profile``; quintic, cubic are options) and the notch cascade shapes it;
 - the notch filter's poles (``filter_for_2m_beam.c`` is not listed): low-pass pairs at
   ``pole_ratio`` times each notch frequency, ratios fitted so the tuned fixed-length cases rise
-  as fast as the thesis's (4.5 s and 15.4 s): 0.525 (4m) and 0.048 (2m), refit for the
-  consistent actuator (the code's model had 0.85 / 0.075 on its softer servo's modes);
+  as fast as the thesis's (4.5 s and 15.4 s): 0.85 (4m) and 0.075 (2m) with the code's model,
+  0.525 and 0.048 with the consistent one;
 - the notch frequencies: the first two modes of the beam held by that tuning's servo (the
-  "resonant frequencies of the system"), the linearized closed loop with the consistent
-  actuator (:func:`closed_loop_modes`), which holds the base almost clamped: 0.351 / 4.03 Hz at
-  4 m, 1.061 / 12.84 Hz at 2 m (clamped: 0.351 / 4.10, 1.062 / 13.33);
+  "resonant frequencies of the system"). The code's torque-source actuator holds the base
+  softly (:func:`servo_support`, a spring/damper/inertia at the base): 0.195 / 2.94 Hz at 4 m,
+  0.654 / 9.35 Hz at 2 m; the consistent actuator's linearized closed loop
+  (:func:`closed_loop_modes`) holds it almost clamped: 0.351 / 4.03 Hz at 4 m, 1.061 / 12.84 Hz
+  at 2 m (clamped: 0.351 / 4.10, 1.062 / 13.33);
 - ``tail_amplitude_deg``: a run can be "settled" by the 5 % band (1 deg) and still oscillate
   inside it; the rows say by how much over the last 5 s;
 - the 2 m mass layout: from the code's start values (2m, 2M, 2M, 0.01, 0.01, 0.01 kg);
@@ -67,7 +78,7 @@ def simulate(machine: FbtbMachine, start_m: float, end_m: float, tuning: str,
     e = machine.experiment
     move = JointMove.from_experiment(e)
     plant = FbtbPlant(machine, start_m, move.start)
-    ctl = FbtbControl(machine.controller, tuning, plant.dt, move.start, start_m)
+    ctl = FbtbControl(machine.controller, tuning, plant.dt, move.start, start_m, machine.model)
     if end_m != start_m:
         plant.translate(end_m, translation_s or e.translation_time_s)
     n = round(e.duration_s / plant.dt)
@@ -104,7 +115,20 @@ def _row(case: str, tuning: str, r: RunResult, thesis) -> dict:
             "thesis_overshoot_pct": th[0], "thesis_rise_s": th[1], "thesis_settling_s": th[2]}
 
 
-def table1(machine: FbtbMachine, tunings=TUNINGS) -> list[dict]:
+def model_name(model: str) -> str:
+    """The command line's spelling of an actuator model (``thesis_code`` -> ``thesis-code``)."""
+    return model.replace("_", "-")
+
+
+def _for_model(machine: FbtbMachine, model: str | None) -> FbtbMachine:
+    """``machine`` with actuator model ``model`` (``thesis-code`` / ``thesis_code`` /
+    ``consistent``); None: the machine file's own twin model."""
+    return machine if model is None else machine.with_model(model.replace("-", "_"))
+
+
+def table1(machine: FbtbMachine, tunings=TUNINGS, model: str | None = "thesis_code") -> list[dict]:
+    """Table 1 with actuator model ``model`` (default the code's, as the thesis ran it)."""
+    machine = _for_model(machine, model)
     rows = []
     for case, (a, b) in CASES.items():
         for tuning in tunings:
@@ -112,7 +136,9 @@ def table1(machine: FbtbMachine, tunings=TUNINGS) -> list[dict]:
     return rows
 
 
-def table2(machine: FbtbMachine, tunings=("2m", "scheduled")) -> list[dict]:
+def table2(machine: FbtbMachine, tunings=("2m", "scheduled"), model: str | None = "thesis_code") -> list[dict]:
+    """Table 2 with actuator model ``model`` (default the code's, as the thesis ran it)."""
+    machine = _for_model(machine, model)
     rows = []
     for tuning in tunings:
         rows.append(_row("fixed 2m", tuning, simulate(machine, 2.0, 2.0, tuning),
@@ -142,7 +168,7 @@ def servo_support(machine: FbtbMachine, tuning: str, length_m: float) -> tuple[f
     t0 = act.cycle(0.0, w0)
     ka = act.cycle(1.0, w0) - t0
     ba = -(act.cycle(0.0, 10 * w0) - t0) / (9 * w0)
-    ctl = FbtbControl(machine.controller, tuning, machine.plant.step_s, 0.0, length_m)
+    ctl = FbtbControl(machine.controller, tuning, machine.plant.step_s, 0.0, length_m, "thesis_code")
     g = ctl.gains
     return ka * g.Kp, ka * g.Kd + ba, g.aux * g.inertia * ka / machine.controller.Dm_m3_rad
 
@@ -162,7 +188,7 @@ def closed_loop_modes(machine: FbtbMachine, tuning: str, length_m: float, count:
     Minv = np.linalg.inv(M)
     c = 4.0 * h.bulk_modulus_Pa / h.total_volume_m3
     dm = h.displacement_m3_rad
-    g = FbtbControl(machine.controller, tuning, machine.plant.step_s, 0.0, length_m).gains
+    g = FbtbControl(machine.controller, tuning, machine.plant.step_s, 0.0, length_m, "consistent").gains
     kq = h.Cv_m3_s_V_Pa05 * math.sqrt(h.supply_pressure_Pa)
     A = np.zeros((2 * n + 1, 2 * n + 1))
     A[:n, n:2 * n] = np.eye(n)
@@ -179,11 +205,13 @@ def closed_loop_modes(machine: FbtbMachine, tuning: str, length_m: float, count:
     return tuple(fbtb_beam.Mode(float(abs(x)) / (2 * math.pi), float(-x.real / abs(x))) for x in ev[:count])
 
 
-def mode_rows(machine: FbtbMachine, lengths=(2.0, 2.5, 3.0, 3.5, 4.0)) -> list[dict]:
+def mode_rows(machine: FbtbMachine, lengths=(2.0, 2.5, 3.0, 3.5, 4.0), model: str | None = "thesis_code") -> list[dict]:
+    """Clamped modes and the modes under each tuning's servo, by the model's notch rule."""
     from sim import fbtb_beam
 
+    machine = _for_model(machine, model)
     beam = machine.plant.beam
-    quirks = machine.plant.hydraulics.thesis_code_quirks
+    rule = machine.controller.fit(machine.model).notch_rule
     rows = []
     for L in lengths:
         lay = fbtb_beam.layout(beam, (L - 2.0) / 2.0)
@@ -191,7 +219,7 @@ def mode_rows(machine: FbtbMachine, lengths=(2.0, 2.5, 3.0, 3.5, 4.0)) -> list[d
                "clamped_hz": [round(m.freq_hz, 4) for m in fbtb_beam.modes(beam, lay)],
                "clamped_zeta": [round(m.zeta, 4) for m in fbtb_beam.modes(beam, lay)]}
         for tuning in TUNINGS:
-            if quirks:
+            if rule == "servo_held":
                 ms = fbtb_beam.modes(beam, lay, servo_support(machine, tuning, L))
             else:
                 ms = closed_loop_modes(machine, tuning, L)
@@ -219,36 +247,78 @@ def print_table(rows: list[dict]) -> None:
               f"{r['tail_amplitude_deg']:8.4f} | {thesis}")
 
 
+MODEL_CHOICES = ("thesis-code", "consistent", "both")
+MODEL_HELP = {
+    "thesis-code": "the thesis's C code as run (hydraulic_model: pressure restarted every 1 ms call, "
+                   "torque-source actuator, Coulomb term pushing with the motion); the thesis's tables "
+                   "were produced by it, so this reproduces them",
+    "consistent": "the thesis's equations, physically consistent (pressure a state, motor rotor = "
+                  "base shaft, friction against motion, relief at 1000 N m)",
+}
+
+
 def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
+    what = {"fbtb-table1": "The thesis's Table 1 (20 -> 0 deg, 30 s; fixed 4 m, fixed 2 m, 2 -> 4 m, "
+                           "4 -> 2 m; tunings 2m, 4m and our scheduled variant)",
+            "fbtb-table2": "The thesis's Table 2 (2 -> 4 m at translation times 7 to 0.1 s; tuning 2m "
+                           "and our scheduled variant)",
+            "fbtb-modes": "The test bed's natural frequencies: clamped and as each tuning's servo "
+                          "holds the base"}[name]
+    parser.description = (what + ". By default with the thesis's C code as run (--model thesis-code): "
+                          "the thesis's tables were produced by that code, so reproducing them uses "
+                          "it; --model consistent gives what the thesis's equations, physically "
+                          "consistent, give; --model both runs the two.")
     parser.add_argument("--machine", default="fbtb", help="machine name or YAML path (kind: fbtb)")
     parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.add_argument("--model", choices=MODEL_CHOICES, default="thesis-code",
+                        help="actuator model (default thesis-code: " + MODEL_HELP["thesis-code"] +
+                             "; consistent: " + MODEL_HELP["consistent"] + "; both: the two, rows "
+                             "carry \"model\"). Gains are the thesis's in both; notches and pole "
+                             "ratios are fitted per model")
     if name != "fbtb-modes":
         parser.add_argument("--tuning", nargs="+", choices=TUNINGS, default=None,
                             help="controller tunings to run (default: all of this table)")
+
+
+def _models(choice: str) -> tuple[str, ...]:
+    return ("thesis-code", "consistent") if choice == "both" else (choice,)
+
+
+def _header(model: str) -> str:
+    return f"actuator model: {model}: {MODEL_HELP[model]}"
 
 
 def run(args: argparse.Namespace, name: str) -> int:
     machine = load_machine(args.machine)
     if not isinstance(machine, FbtbMachine):
         raise InputError(f"{name}: machine {args.machine!r} is not a flexible beam test bed (kind: fbtb)")
-    if name == "fbtb-modes":
-        rows = mode_rows(machine)
-        if args.json:
-            print(json.dumps({"rows": rows}, indent=2))
+    models = _models(getattr(args, "model", "thesis-code"))
+    both = len(models) > 1
+    per_model = {}
+    for model in models:
+        if name == "fbtb-modes":
+            rows = mode_rows(machine, model=model)
+        elif name == "fbtb-table1":
+            rows = table1(machine, tuple(args.tuning or TUNINGS), model=model)
         else:
+            rows = table2(machine, tuple(args.tuning or ("2m", "scheduled")), model=model)
+        per_model[model] = rows
+    if args.json:
+        rows = [{"model": m, **r} for m, rs in per_model.items() for r in rs] if both else per_model[models[0]]
+        print(json.dumps({"model": "both" if both else models[0], "rows": rows}, indent=2))
+        return 0
+    for k, (model, rows) in enumerate(per_model.items()):
+        if k:
+            print()
+        print(_header(model))
+        if name == "fbtb-modes":
             print("length  rigid J  | clamped modes Hz (zeta) | with servo 2m / 4m / scheduled, Hz")
             for r in rows:
                 cl = ", ".join(f"{f:.3f} ({z:.4f})" for f, z in zip(r["clamped_hz"], r["clamped_zeta"]))
                 sv = " | ".join(", ".join(f"{f:.3f}" for f in r[f"servo_{t}_hz"]) for t in TUNINGS)
                 print(f"{r['length_m']:5.1f} m {r['rigid_inertia_kg_m2']:8.0f} | {cl} | {sv}")
-            print("thesis: first resonance at 4 m measured 0.3 Hz, Laura's formula 0.35 Hz")
-        return 0
-    if name == "fbtb-table1":
-        rows = table1(machine, tuple(args.tuning or TUNINGS))
-    else:
-        rows = table2(machine, tuple(args.tuning or ("2m", "scheduled")))
-    if args.json:
-        print(json.dumps({"rows": rows}, indent=2))
-    else:
-        print_table(rows)
+        else:
+            print_table(rows)
+    if name == "fbtb-modes":
+        print("thesis: first resonance at 4 m measured 0.3 Hz, Laura's formula 0.35 Hz")
     return 0
