@@ -104,7 +104,7 @@ class FbtbConsole(ServedConsole):
         from awp_console.control.fbtb_controller import FbtbControl
 
         self.plant = self._Plant(self.m, length_m, theta)
-        self.ctl = FbtbControl(self.m.controller, self.tuning, self.plant.dt, theta, length_m)
+        self.ctl = FbtbControl(self.m.controller, self.tuning, self.plant.dt, theta, length_m, self.m.model)
         self.ref = theta
         self._meas = (theta, 0.0, 0.0)
         self._t_origin = self.t_s - self.plant.t  # console time = plant time + origin
@@ -115,7 +115,7 @@ class FbtbConsole(ServedConsole):
         from awp_console.control.fbtb_controller import FbtbControl
 
         th = self._meas[0]
-        self.ctl = FbtbControl(self.m.controller, self.tuning, self.plant.dt, th, self.plant.length_m)
+        self.ctl = FbtbControl(self.m.controller, self.tuning, self.plant.dt, th, self.plant.length_m, self.m.model)
         self.ref = th
 
     def _cycles(self, n: int, now: float) -> None:
