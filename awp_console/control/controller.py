@@ -150,6 +150,8 @@ class Controller:
         self.axes = tuple(AxisController(gains, drive, self.dt_s)
                           for gains, drive in zip((g.slew, g.lift, g.tele, g.yaw), self.drives))
         self._max_flow = tuple(d.max_flow_m3s for d in self.drives)
+        self._flow_caps = tuple((d.flow_per_unit_pos, d.flow_per_unit_neg, _FLOW_MARGIN * d.max_flow_m3s)
+                                for d in self.drives)
         self._ramp_step = tuple(q * self.dt_s / c.safety.stop_ramp_s for q in self._max_flow)
         self._stale_after = stale_horizons_s(machine)
         self._shaper_kind = "none"
@@ -369,16 +371,21 @@ class Controller:
         jr = kin.joint_rates(j, rate)
         v_act = (jr.theta1, kin.dl_ab_dtheta2(j.theta2) * jr.theta2, jr.l3, jr.theta5)
         scale = 1.0
-        for v, drive in zip(v_act, self.drives):
-            q = abs(drive.flow(v))
-            if q * scale > _FLOW_MARGIN * drive.max_flow_m3s:
-                scale = _FLOW_MARGIN * drive.max_flow_m3s / q
-        for value, v, (lo, hi) in zip((j.theta1, j.theta2, j.l3, j.theta5),
-                                      (jr.theta1, jr.theta2, jr.l3, jr.theta5), self._joint_ranges):
-            dist = (hi - value) if v > 0 else (value - lo)
-            travel = abs(v) * scale * self._brake_s
+        # flow needed / flow allowed per axis, with the area of the direction of motion
+        for v, (a_pos, a_neg, q_ok) in zip(v_act, self._flow_caps):
+            r = (v * a_pos if v >= 0.0 else -v * a_neg) / q_ok
+            if r * scale > 1.0:
+                scale = 1.0 / r
+        brake = scale * self._brake_s
+        for value, v, (lo, hi) in zip(j, jr, self._joint_ranges):
+            if v > 0.0:
+                travel, dist = v * brake, hi - value
+            else:
+                travel, dist = -v * brake, value - lo
             if travel > 1e-12 and dist < travel:
-                scale *= max(dist, 0.0) / travel
+                f = max(dist, 0.0) / travel
+                scale *= f
+                brake *= f
         if scale >= 1.0:
             return rate, jr
         return (Pose(rate.x * scale, rate.y * scale, rate.z * scale, rate.phi * scale),
