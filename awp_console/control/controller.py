@@ -154,12 +154,14 @@ class Controller:
                                 for d in self.drives)
         self._ramp_step = tuple(q * self.dt_s / c.safety.stop_ramp_s for q in self._max_flow)
         self._stale_after = stale_horizons_s(machine)
+        self._stale_t = tuple(self._stale_after[k] for k in ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad"))
         self._shaper_kind = "none"
         fixed = (c.fixed_zv.omega_rad_s, c.fixed_zv.zeta)
         self.shapers = {
             "slew": AxisShaper("none", c.rate_hz, table=c.shaper.slew, fixed=fixed),
             "lift": AxisShaper("none", c.rate_hz, table=c.shaper.lift, fixed=fixed),
         }
+        self._slew_shaper, self._lift_shaper = self.shapers["slew"], self.shapers["lift"]
         self.set_shaper(shaper)
         self.sdc = sdc
         self.payload_kg = c.payload_kg
@@ -245,10 +247,10 @@ class Controller:
         y_a, j_a = self.measured(frame)
         sag = self.sag(j_a)  # eq. 10 + root term at the measured l3, theta2 (used twice below)
         alarms: list[str] = []
-        sa = self._stale_after
-        if (t_s - frame.theta1_rad.t_s > sa["theta1_rad"] or t_s - frame.l_ab_m.t_s > sa["l_ab_m"]
-                or t_s - frame.tele_stroke_m.t_s > sa["tele_stroke_m"]
-                or t_s - frame.theta5_rad.t_s > sa["theta5_rad"]):
+        h1, h2, h3, h4 = self._stale_t
+        if (t_s - frame.theta1_rad.t_s > h1 or t_s - frame.l_ab_m.t_s > h2
+                or t_s - frame.tele_stroke_m.t_s > h3 or t_s - frame.theta5_rad.t_s > h4):
+            sa = self._stale_after
             for name, r in frame.readings().items():
                 fault = f"stale sensor {name}"
                 if t_s - r.t_s > sa[name] and fault not in self._faults:
@@ -292,12 +294,11 @@ class Controller:
 
         # rate limit U (bumpless mode switches, ramped stops), then shape lift and slew
         u = self._u
-        for i in range(4):
-            step = self._ramp_step[i]
+        for i, step in enumerate(self._ramp_step):
             du = target[i] - u[i]
             u[i] += step if du > step else -step if du < -step else du
         l3 = j_a.l3
-        slew_s, lift_s = self.shapers["slew"], self.shapers["lift"]
+        slew_s, lift_s = self._slew_shaper, self._lift_shaper
         if self._estop_latched:  # e-stop bypasses the shaper and the ramp
             u[0] = u[1] = u[2] = u[3] = 0.0
             u_s = (slew_s.bypass(0.0), lift_s.bypass(0.0), 0.0, 0.0)
