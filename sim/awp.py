@@ -219,7 +219,7 @@ class AwpPlant:
         # part from the modal root moment is reported (clipped at relief) but does not feed back
         # into the flow: the flow-driven actuator model has no rigid-body inertia to balance it.
         static = self._static
-        f = self._mS * self.qS / self._area00  # _ports(f, 1.0, 1.0)
+        f = self._mS * self.qS / self._area00  # port pressures (p_a, p_b) holding force f
         d0 = (f / 1.0, 0.0) if f >= 0.0 else (0.0, -f / 1.0)
         f = -self._mL * self.qL / self.lever
         d1 = (f / self._area10, 0.0) if f >= 0.0 else (0.0, -f / self._area11)
@@ -254,7 +254,7 @@ class AwpPlant:
 
     def _refresh_modal(self, l3: float, th2: float) -> None:
         """The part of the refresh that depends only on (l3, theta2) and the payload: the
-        modal-table lookup (PayloadSlice.lookup, fields inline), the oscillators' ZOH (_osc_zoh), the lever
+        modal-table lookup (PayloadSlice.lookup, fields inline), the oscillators' exact ZOH transition, the lever
         arm (LiftGeometry.dl_ab_dtheta2) and the static loads, inlined with the same arithmetic."""
         sl = self.slice
         i, j, w00, w01, w10, w11 = sl.cell(l3, th2)
@@ -283,7 +283,7 @@ class AwpPlant:
         a, b, ang = g.L_AO1, g.L_BO1, g.offset - th2
         self.lever = lever = -a * b * sin(ang) / sqrt(a * a + b * b - 2.0 * a * b * cos(ang))
         dt = self.dt
-        for plane, w, z in ((0, wL, zL), (1, wS, zS)):  # _osc_zoh(w, z, dt)
+        for plane, w, z in ((0, wL, zL), (1, wS, zS)):  # exact transition of x'' + 2 z w x' + w^2 x = 0 over dt
             s = z * w
             wd = w * sqrt(1.0 - z * z)
             e = exp(-s * dt)
@@ -295,7 +295,7 @@ class AwpPlant:
                 self.zohS = zoh
         ft = G * cos(th2) * (self.tele_mass_moment + self.tele_tip_stage * (self.basket_kg + self.payload_kg))
         f = -mL * qsL / lever
-        s1 = (f / self._area10, 0.0) if f >= 0.0 else (0.0, -f / self._area11)  # _ports
+        s1 = (f / self._area10, 0.0) if f >= 0.0 else (0.0, -f / self._area11)  # (p_a, p_b) holding force f
         s2 = (ft / self._area20, 0.0) if ft >= 0.0 else (0.0, -ft / self._area21)
         self._static = ((0.0, 0.0), s1, s2, (0.0, 0.0))
         ps, m = self.ps, self.margin
@@ -614,17 +614,3 @@ class AwpPlant:
                      self.qsL, wL, zL, wS, zS, self.payload_kg, self.payload_kg > self.rated_kg + 1e-9,
                      self._flows(), tuple(self.press), self._l_ab_true(), self.pos[2],
                      getattr(self, "_last_accel", (0.0, 0.0, 0.0)), tuple(self.at_stop))
-
-
-def _ports(force: float, a_pos: float, a_neg: float) -> tuple[float, float]:
-    """Port pressures (p_a, p_b) holding ``force`` (positive pushes the extend side)."""
-    return (force / a_pos, 0.0) if force >= 0.0 else (0.0, -force / a_neg)
-
-
-def _osc_zoh(w: float, z: float, dt: float) -> tuple[float, float, float, float]:
-    """Exact transition of x'' + 2 z w x' + w^2 x = 0 over dt: (x, v) <- (c11 x + c12 v, c21 x + c22 v)."""
-    s = z * w
-    wd = w * math.sqrt(1.0 - z * z)
-    e = math.exp(-s * dt)
-    c, sn = math.cos(wd * dt), math.sin(wd * dt)
-    return (e * (c + s / wd * sn), e * sn / wd, -e * w * w / wd * sn, e * (c - s / wd * sn))
