@@ -6,7 +6,7 @@ Timed with the CPU time of the calling thread (``time.thread_time``): other load
 does not count, and neither do numpy's OpenBLAS worker threads, which spin for a few seconds
 after the modal table's eigen-solves at start-up (with ``time.process_time`` they inflated the
 measured time by up to 2x on a 2-core machine). Afterwards the plant's loop state is checked for
-values that are not plain ``float`` (design.md section 8: one ``np.float64`` leaking into the
+values that are not plain ``float`` (docs/design.md section 8: one ``np.float64`` leaking into the
 step halves its speed)."""
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ def _check_floats(plant) -> None:
                 walk(f"{name}[{i}]", e)
         elif type(v) is not float:
             raise TypeError(f"bench.twin: plant.{name} is {type(v).__name__}, not float "
-                            "(design.md section 8: no numpy scalars in the step)")
+                            "(docs/design.md section 8: no numpy scalars in the step)")
 
     for name, v in state.items():
         walk(name, v)

@@ -203,7 +203,7 @@ class AwpPlant:
         db, qm = self.deadband, self.qmax
         out = []
         for q, m in zip((d.slew_m3s, d.lift_m3s, d.tele_m3s, d.yaw_m3s), qm):
-            f = float(q) / m  # a numpy scalar demand would slow the whole step (design.md 8)
+            f = float(q) / m  # a numpy scalar demand would slow the whole step (docs/design.md 8)
             f = 1.0 if f > 1.0 else -1.0 if f < -1.0 else f
             out.append(deadband(f, db))
         self.u = out
@@ -316,7 +316,7 @@ class AwpPlant:
         self.run_steps(n)
 
     def run_steps(self, n: int) -> None:
-        """``n`` plant steps; the hot loop, plain floats only (design.md section 8).
+        """``n`` plant steps; the hot loop, plain floats only (docs/design.md section 8).
 
         The state lives in locals (the four axes unrolled); it is written back to the
         attributes before each event (modal refresh, accelerometer and position sampling,

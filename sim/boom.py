@@ -4,7 +4,7 @@ One plane at a time (lift plane or slew plane): transverse displacement w(x) and
 boom axis x in [0, l3], a rotational spring k_root at the pivot (oil column in series with the
 structure, see :mod:`sim.hydraulics`), a lumped tip mass (basket + payload). Where sections
 overlap the bending stiffness is the outer section's EI and the masses per length add
-(design.md section 4.1). numpy/scipy only here: this is start-up precomputation, never the step.
+(docs/design.md section 4.1). numpy/scipy only here: this is start-up precomputation, never the step.
 """
 
 from __future__ import annotations

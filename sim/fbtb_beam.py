@@ -155,7 +155,7 @@ def discretize(beam: Beam, lay: Layout, dt: float) -> tuple[np.ndarray, np.ndarr
     """Exact zero-order-hold discretization over ``dt`` (torque held): x+ = Ad x + Bd tau.
 
     Exact for the linear chain, so it stays stable with the 0.01 kg sections of the 2 m layout,
-    whose explicit-RK4 limit is about 4 us (design.md section 4.2).
+    whose explicit-RK4 limit is about 4 us (docs/design.md section 4.2).
     """
     M = mass_matrix(beam, lay)
     K, C = stiffness_damping(beam)

@@ -3,7 +3,7 @@
 l_AB(theta2) = sqrt(L_BO1^2 + L_AO1^2 - 2 L_AO1 L_BO1 cos(angle BO1A)),
 angle BO1A = 90 deg + angle O0O1A - theta2 - angle BO1O3 (eq. 11).
 The controller has its own copy in awp_console.control.kinematics; the plant keeps this one so
-that sim/ never depends on controller code (design.md section 1).
+that sim/ never depends on controller code (docs/design.md section 1).
 """
 
 from __future__ import annotations

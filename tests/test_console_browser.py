@@ -1,4 +1,4 @@
-"""The console in real headless Chromium (design.md sections 6 and 7): every safety behaviour of
+"""The console in real headless Chromium (docs/design.md sections 6 and 7): every safety behaviour of
 issue 4 item 6, driven through the browser, none of them xfail.
 
 Input goes through the ground-control jog panel (hold-to-run GUI buttons: viser's ``on_hold``

@@ -93,7 +93,7 @@ def test_full_extension_horizontal_figures():
     """Numbers behind the report: sag of the estimate at full reach, rated load, boom horizontal."""
     l3, t2 = LIM.l3_m.max, D(-90)
     sag = np.linalg.norm(bent_tip(l3, t2, EST, M.controller.payload_kg) - rigid_tip(l3, t2))
-    assert 0.4 <= sag <= 0.8  # design.md 4.1: about 0.6 m uncompensated at full extension
+    assert 0.4 <= sag <= 0.8  # docs/design.md 4.1: about 0.6 m uncompensated at full extension
     assert -delta_theta2(l3, t2, EST, M.controller.payload_kg) * l3 == pytest.approx(sag, rel=0.02)
 
 

@@ -125,7 +125,7 @@ def test_consistent_plant_step_matches_the_thesis_rk4_at_1e5_s_within_1_percent(
     fast = FbtbPlant(M, length, th0)
     ref = FbtbPlant(M, length, th0)
     # the thesis's 1e-5 s at 4 m; the near-massless sections of shorter layouts need 2.5e-6 s for
-    # the explicit RK4 to be stable at all (design.md 4.2)
+    # the explicit RK4 to be stable at all (docs/design.md 4.2)
     h_ref = dc.replace(H, integrator="rk4", rk4_step_s=1e-5 if length == 4.0 else 2.5e-6)
     ref.hyd = h_ref
     ctl = FbtbControl(M.controller, tuning, 1e-3, th0, length)
@@ -174,7 +174,7 @@ def test_mass_shifting_conserves_mass_and_follows_the_code_windows():
 def test_modes_of_the_4m_and_2m_beams():
     m4 = fbtb_beam.modes(B, fbtb_beam.layout(B, 1.0))
     m2 = fbtb_beam.modes(B, fbtb_beam.layout(B, 0.0))
-    assert m4[0].freq_hz == pytest.approx(0.35, abs=0.02)  # design.md 4.2: about 0.35 Hz clamped
+    assert m4[0].freq_hz == pytest.approx(0.35, abs=0.02)  # docs/design.md 4.2: about 0.35 Hz clamped
     assert m2[0].freq_hz > 2.5 * m4[0].freq_hz
     assert m4[1].freq_hz > 5 * m4[0].freq_hz
 

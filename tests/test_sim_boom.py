@@ -64,7 +64,7 @@ def test_first_mode_converged_against_fine_mesh(machine):
 
 
 def test_root_compliance_lifts_the_frequency_ratio(machine):
-    """design.md 4.1: a clamped telescoped cantilever falls too fast (ratio < 0.32)."""
+    """docs/design.md 4.1: a clamped telescoped cantilever falls too fast (ratio < 0.32)."""
     from sim.boom import layout_from_machine
 
     lay = layout_from_machine(machine, "lift")

@@ -1,6 +1,6 @@
 # The 24 m articulated boom lift of the paper ("Motion Control of an Aerial Work Platform").
 # SI units everywhere. Geometry and data-sheet facts are shared; `plant` is the twin's truth;
-# `controller` holds the ECU's own estimates and tuning (design.md section 1).
+# `controller` holds the ECU's own estimates and tuning (docs/design.md section 1).
 kind: awp
 name: awp24
 description: 24 m telescopic boom lift, slew + lift + 3-piece telescope + basket yaw, 227 kg rated
@@ -18,7 +18,7 @@ geometry:
     - {joint: theta4, type: revolute,  a_m: 0.0,  alpha_deg: -90.0, coupled_to: theta2, coupling_gain: -1.0}
     - {joint: theta5, type: revolute,  a_m: 0.0,  alpha_deg:   0.0}
   # Eq. 11: angle BO1A = 90 deg + angle O0O1A - theta2 - angle BO1O3.
-  # design.md proposed angle O0O1A = 75 deg; with this theta2 convention that puts the cylinder's
+  # docs/design.md proposed angle O0O1A = 75 deg; with this theta2 convention that puts the cylinder's
   # stroke at boom elevations -64..+36 deg. 124 deg (A 56 deg below the pivot, forward) maps the
   # 1.719..3.100 m cylinder onto elevations -15..+85 deg, which a 24 m platform height needs.
   lift_mount: {L_AO1_m: 1.00, L_BO1_m: 2.20, angle_O0O1A_deg: 124.0, angle_BO1O3_deg: 8.0}
@@ -73,7 +73,7 @@ plant:
   root:
     # In series with the oil columns. Lift: the cylinder's oil (lever arm and stroke from eq. 11)
     # is 9.2e7 N m/rad with the boom horizontal; 1.21e8 of structure puts the series root at
-    # 5.2e7, which gives 9.2 rad/s at half extension, boom horizontal, rated load (design.md 4.1).
+    # 5.2e7, which gives 9.2 rad/s at half extension, boom horizontal, rated load (docs/design.md 4.1).
     lift_structure_Nm_rad: 1.21e8
     # Slew: ring, pinion and turntable; with the slew motor's trapped oil (8.5e7 N m/rad at the
     # turntable) the lateral mode lands at 9.0 rad/s at half extension, boom horizontal (lift: 9.2).

@@ -75,7 +75,7 @@ controller:
   supply_pressure_Pa: 2.0684271e7       # code PS
   # Eq. 5 needs the valve coefficient. The text's 262.58 lacks the rated flow and the code's
   # CV = 6.936e-11 is 173x (= sqrt(30000)) below the plant's Cv; we use the plant's value, so
-  # the feedforward asks for the flow the planned velocity needs (design.md section 3).
+  # the feedforward asks for the flow the planned velocity needs (docs/design.md section 3).
   Cv_m3_s_V_Pa05: 1.1999e-8
   feedforward_gain: 1.0                 # code aux1 = 1
   # eqs. 6-7: code Jbeam = Mbeam l_beam^2 / 3, Mbeam = beam + platform + arm parts (427.459 kg),

@@ -1,6 +1,6 @@
 """The 24 m AWP machine file (``kind: awp``) as typed, frozen dataclasses.
 
-Sections, following design.md section 1:
+Sections, following docs/design.md section 1:
 - ``geometry``, ``hardware``, ``limits``, ``sensors``: facts from drawings and data sheets that
   both the plant and the controller may use;
 - ``plant``: the twin's "true" physics (see :mod:`awp_console.config.awp_plant`); the controller

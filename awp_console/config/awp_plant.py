@@ -1,6 +1,6 @@
 """The ``plant:`` section of an AWP machine file: the twin's "true" physics.
 
-Only ``sim/`` reads these values; the controller has its own estimates (design.md section 1).
+Only ``sim/`` reads these values; the controller has its own estimates (docs/design.md section 1).
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ class Boom:
 
 @dataclass(frozen=True)
 class RootCompliance:
-    """Compliance at the boom root, in series with the beam (design.md section 4.1)."""
+    """Compliance at the boom root, in series with the beam (docs/design.md section 4.1)."""
 
     lift_structure_Nm_rad: float = bounded(gt=0)  # turntable/chassis, lift plane
     slew_structure_Nm_rad: float = bounded(gt=0)  # turntable, slew ring and gear, slew plane

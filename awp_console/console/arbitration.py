@@ -1,4 +1,4 @@
-"""Control arbitration and the deadman as pure logic with explicit time (design.md section 7).
+"""Control arbitration and the deadman as pure logic with explicit time (docs/design.md section 7).
 
 - Exactly one client holds control; every other one watches and sees who holds it.
 - Access: on a loopback host anyone may take control; on any other host control needs

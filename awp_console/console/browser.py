@@ -1,4 +1,4 @@
-"""Headless Chromium for tests and benchmarks (design.md section 6), and a tiny watcher client.
+"""Headless Chromium for tests and benchmarks (docs/design.md section 6), and a tiny watcher client.
 
 Debian ``/usr/bin/chromium`` driven by the playwright PyPI package (never ``playwright install``);
 a fresh user-data dir per launch. :class:`Watcher` is a bare websocket client that speaks viser's

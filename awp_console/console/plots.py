@@ -2,7 +2,7 @@
 
 Data arrive per control tick (100 Hz) and per accelerometer sample (200 Hz); plots are rebuilt
 from the buffers at the display rate by assigning ``handle.data`` (full arrays each time, viser's
-fast path, design.md section 6). Time axes show seconds relative to now (-10..0).
+fast path, docs/design.md section 6). Time axes show seconds relative to now (-10..0).
 """
 
 from __future__ import annotations

@@ -11,7 +11,7 @@ Modes (paper section IV):
 - ``cartesian``: the sticks set the tip velocity; X_d is integrated from it, starting from the
   measured (deflected) tip pose when the mode is engaged.
 
-Safety (design.md section 7): motion needs ``enable`` held; releasing it, a stale sensor, an
+Safety (docs/design.md section 7): motion needs ``enable`` held; releasing it, a stale sensor, an
 overload or a fault ramps every flow to zero over ``safety.stop_ramp_s`` (through the shaper, so
 the boom stops without ringing); e-stop sets zero flow at once, bypasses the shaper and latches
 until :meth:`Controller.reset_estop`. The unshaped command U is rate-limited to full flow per

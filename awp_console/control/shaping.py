@@ -7,7 +7,7 @@ Singer-Seering measure every shaper is checked against.
 
 :class:`AxisShaper` runs one of them at the control rate on one flow demand (the controller makes
 one for the lift flow, lift-plane mode, and one for the slew flow, lateral mode: eq. 19 lists only
-the lift entry and drops the slew flow, design.md section 3). Delays are read from a ring buffer of
+the lift entry and drops the slew flow, docs/design.md section 3). Delays are read from a ring buffer of
 past commands with linear interpolation between ticks, so a delay of 0.5731 s is 57.31 ticks,
 not 57.
 
@@ -489,7 +489,7 @@ class AxisShaper:
 
     @property
     def mean_delay_s(self) -> float:
-        """sum(A_i t_i): extra travel after a stop = this times the flow (design.md section 7)."""
+        """sum(A_i t_i): extra travel after a stop = this times the flow (docs/design.md section 7)."""
         return sum(a * c * self._d for a, c in zip(self._amps, self._c))
 
     @property

@@ -2,7 +2,7 @@
 plane, omega_n and zeta identified from the tip accelerometer, next to the twin's own values.
 
 Reference condition: boom horizontal at the start of the maneuver (theta2 = -90 deg), rated
-payload (227 kg), both as in design.md section 4.1's parameter set. Targets (design.md 4.1):
+payload (227 kg), both as in docs/design.md section 4.1's parameter set. Targets (docs/design.md 4.1):
 9.2 rad/s +-5 % and zeta 0.026 +-20 % at half extension (interpolated between the two nearest
 lengths), full/retracted frequency ratio 0.35 +-0.05, damping falling with length.
 """

@@ -18,7 +18,7 @@ from awp_console.link.signals import SensorFrame, ValveDemands
 
 def stale_horizons_s(machine: Any) -> dict[str, float]:
     """Age (s) beyond which each actuator-space reading is stale: ``stale_cycles`` cycles of its
-    sensor's rate plus its latency (design.md section 5)."""
+    sensor's rate plus its latency (docs/design.md section 5)."""
     n = machine.controller.safety.stale_cycles
     s = machine.sensors
     return {

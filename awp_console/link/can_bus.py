@@ -1,7 +1,7 @@
 """Opening python-can buses, and a guard that detects a dead bus and reopens it.
 
 :class:`GuardedBus` wraps any python-can bus. It turns the socketcand client's silent failure (its
-``recv`` returns None at once, forever, when the server has gone: design.md section 5) into a
+``recv`` returns None at once, forever, when the server has gone: docs/design.md section 5) into a
 :class:`BusDead` exception, so a Notifier thread or a polling loop sees a real error.
 :class:`BusKeeper` owns the guarded bus, counts errors and reopens it: at once for ``virtual``, in a
 background thread otherwise (the socketcand client retries its connect for 10 s, which must not

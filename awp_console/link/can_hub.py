@@ -1,6 +1,6 @@
 """A small socketcand-protocol server: a CAN bus between processes on one machine, over TCP.
 
-No vcan and no multicast here (design.md section 5), so the console and the vehicle node both use
+No vcan and no multicast here (docs/design.md section 5), so the console and the vehicle node both use
 python-can's own ``socketcand`` client against this hub on 127.0.0.1; the same client reaches a
 real socketcand daemon in front of ``can0``. Protocol (socketcand's rawmode, as that client
 speaks it): server ``< hi >``; client ``< open CHANNEL >`` -> ``< ok >``; client ``< rawmode >`` ->

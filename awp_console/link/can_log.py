@@ -2,7 +2,7 @@
 
 - :class:`Recorder`: a listener writing every frame through ``can.Logger`` (the file suffix picks
   the writer). ``stop()`` is idempotent: ``Notifier.stop()`` stops its listeners, and a second
-  ``Logger.stop()`` crashes the BLF writer (design.md section 5).
+  ``Logger.stop()`` crashes the BLF writer (docs/design.md section 5).
 - :func:`record`: the closed loop on the twin over a virtual bus through :data:`MANEUVER`, a tap
   on the same channel logging every frame of both nodes (time stamps are link time).
 - :class:`ReplayLink`: a read-only :class:`MachineLink` playing a log at link time (``advance``),

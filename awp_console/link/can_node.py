@@ -3,7 +3,7 @@
 Shared by the ECU side (:class:`awp_console.link.can_link.CanLink`) and the vehicle node
 (:mod:`sim.vehicle`). Receiving is either polled (``poll()``, deterministic: used when nodes run in
 lockstep on a ``virtual`` bus) or a python-can :class:`can.Notifier` thread, whose silent death
-(design.md section 5) the :meth:`CanEndpoint.check` watchdog detects, reports and repairs.
+(docs/design.md section 5) the :meth:`CanEndpoint.check` watchdog detects, reports and repairs.
 
 A frame that fails a check (unknown id, malformed, out of range, wrong alive counter) is counted
 in :attr:`CanEndpoint.stats`, reported through ``on_event`` (and :attr:`events`), and ignored.

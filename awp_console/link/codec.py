@@ -5,7 +5,7 @@ the DBC (known id, data length, every signal inside its [min, max]) and raises :
 whose ``kind`` ("unknown", "malformed", "out_of_range") is what the receivers count.
 
 Lookups go through ``get_message_by_frame_id`` (``db.decode_message`` ignores ``frame_id_mask``,
-design.md section 5). Signal resolutions in the DBC equal the sensor quantization in the machine
+docs/design.md section 5). Signal resolutions in the DBC equal the sensor quantization in the machine
 file, so a quantized reading crosses the bus unchanged.
 """
 

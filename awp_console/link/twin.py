@@ -1,4 +1,4 @@
-"""The twin link: the :mod:`sim.awp` plant in process, no encoding (design.md section 1).
+"""The twin link: the :mod:`sim.awp` plant in process, no encoding (docs/design.md section 1).
 
 ``advance(dt)`` steps the plant in ``plant.step_s`` substeps (a fractional remainder is carried
 to the next call, so time never drifts); ``read_sensors()`` returns what the ECU would see.
