@@ -368,3 +368,16 @@ class AwpMachine:
         table = build(ShaperCalibration, raw["shaper"], file=str(cal_path), path="shaper")
         controller = dataclasses.replace(self.controller, shaper=table)
         return dataclasses.replace(self, controller=controller)
+
+
+def stale_horizons_s(machine: "AwpMachine") -> dict[str, float]:
+    """Age (s) beyond which each actuator-space reading is stale: ``stale_cycles`` cycles of its
+    sensor's rate plus its latency (docs/design.md section 5)."""
+    n = machine.controller.safety.stale_cycles
+    s = machine.sensors
+    return {
+        "theta1_rad": n / s.slew_encoder.rate_hz + s.slew_encoder.latency_s,
+        "l_ab_m": n / s.lift_laser.rate_hz + s.lift_laser.latency_s,
+        "tele_stroke_m": n / s.tele_laser.rate_hz + s.tele_laser.latency_s,
+        "theta5_rad": n / s.yaw_encoder.rate_hz + s.yaw_encoder.latency_s,
+    }

@@ -24,13 +24,12 @@ import math
 from dataclasses import dataclass, field
 from typing import Literal
 
-from awp_console.config.awp import AwpMachine
+from awp_console.config.awp import AwpMachine, stale_horizons_s
 from awp_console.control.axis import AxisController, AxisDrive
 from awp_console.control.deflection import delta_theta2
 from awp_console.control.kinematics import Actuators, Joints, Kinematics, Pose
 from awp_console.control.shaping import AxisShaper
 from awp_console.errors import InputError
-from awp_console.link.base import stale_horizons_s
 from awp_console.link.signals import AXES, SensorFrame, ValveDemands
 
 Mode = Literal["open_loop", "cartesian"]

@@ -12,21 +12,11 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from typing import Any
 
+from awp_console.config.awp import stale_horizons_s
 from awp_console.errors import LinkError, LinkTimeout
-from awp_console.link.signals import SensorFrame, ValveDemands
+from awp_console.link.signals import Fault, SensorFrame, ValveDemands
 
-
-def stale_horizons_s(machine: Any) -> dict[str, float]:
-    """Age (s) beyond which each actuator-space reading is stale: ``stale_cycles`` cycles of its
-    sensor's rate plus its latency (docs/design.md section 5)."""
-    n = machine.controller.safety.stale_cycles
-    s = machine.sensors
-    return {
-        "theta1_rad": n / s.slew_encoder.rate_hz + s.slew_encoder.latency_s,
-        "l_ab_m": n / s.lift_laser.rate_hz + s.lift_laser.latency_s,
-        "tele_stroke_m": n / s.tele_laser.rate_hz + s.tele_laser.latency_s,
-        "theta5_rad": n / s.yaw_encoder.rate_hz + s.yaw_encoder.latency_s,
-    }
+__all__ = ["MachineLink", "stale_horizons_s"]
 
 
 class MachineLink(ABC):
@@ -66,6 +56,11 @@ class MachineLink(ABC):
         now = self.time_s if now_s is None else now_s
         return [name for name, r in frame.readings().items() if now - r.t_s > self._stale_after_s[name]]
 
+    def report_faults(self, faults: tuple[Fault, ...]) -> None:
+        """The controller's active faults after a tick (a CAN link broadcasts them as DM1)."""
+        if not self.read_only and not self._closed:
+            self._report_faults(faults)
+
     def advance(self, dt_s: float) -> None:
         """Move link time on by ``dt_s`` (the twin steps its plant)."""
         if dt_s < 0:
@@ -96,6 +91,9 @@ class MachineLink(ABC):
     def _receive(self, timeout_s: float | None) -> SensorFrame | None: ...
 
     def _advance(self, dt_s: float) -> None:
+        pass
+
+    def _report_faults(self, faults: tuple[Fault, ...]) -> None:
         pass
 
     def _close(self) -> None:

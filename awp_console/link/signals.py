@@ -70,6 +70,14 @@ class ValveStatus(NamedTuple):
     t_s: float = 0.0
 
 
+class Fault(NamedTuple):
+    """An active fault as the ECU reports it: a J1939-73 DTC (SPN, FMI) and the operator's text."""
+
+    spn: int
+    fmi: int
+    text: str
+
+
 @dataclass(frozen=True, slots=True)
 class SensorFrame:
     """Everything the ECU knows about the machine at time ``t_s``.
