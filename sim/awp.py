@@ -32,10 +32,10 @@ from dataclasses import dataclass
 
 from awp_console.errors import InputError
 from awp_console.link.signals import Reading, SensorFrame, ValveDemands, ValveStatus
-from sim.hydraulics import SpoolZoh, compensator_factor, deadband, stroke_increment
-from sim.lift_geometry import LiftGeometry
-from sim.modal_table import modal_table
-from sim.sensors import AccelChannel, Channel, refill_normals
+from awp_console.sim.hydraulics import SpoolZoh, compensator_factor, deadband, stroke_increment
+from awp_console.sim.lift_geometry import LiftGeometry
+from awp_console.sim.modal_table import modal_table
+from awp_console.sim.sensors import AccelChannel, Channel, refill_normals
 
 G = 9.80665  # standard gravity, m/s^2
 

@@ -23,8 +23,8 @@ import numpy as np
 
 from awp_console.config.fbtb import FbtbMachine
 from awp_console.errors import InputError
-from sim import fbtb_beam
-from sim.fbtb_hydraulics import Actuator, coupled_rk4_cycle, friction_torque, output_torque, relief_pressure
+from awp_console.sim import fbtb_beam
+from awp_console.sim.fbtb_hydraulics import Actuator, coupled_rk4_cycle, friction_torque, output_torque, relief_pressure
 
 
 @dataclass(frozen=True)

@@ -26,9 +26,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sim.boom import first_mode, layout_from_machine, static_tip
-from sim.hydraulics import cylinder_stiffness, motor_stiffness, series
-from sim.lift_geometry import LiftGeometry
+from awp_console.sim.boom import first_mode, layout_from_machine, static_tip
+from awp_console.sim.hydraulics import cylinder_stiffness, motor_stiffness, series
+from awp_console.sim.lift_geometry import LiftGeometry
 
 FIELDS = ("omega", "zeta", "gamma", "q_static_per_g", "joint_per_tip", "moment_per_tip")
 N_L3, N_TH, N_PAY = 12, 9, 4

@@ -17,7 +17,7 @@ from awp_console.link.codec import (ALIVE, BOOM_SENSORS, DM1, FMI_ABNORMAL_UPDAT
                                     VALVE_FAULT_STALE, CanCodec, FrameError)
 from awp_console.link.signals import AXES, ValveDemands
 from awp_console.runtime import MachineLoop
-from sim.vehicle import virtual_rig
+from awp_console.sim.vehicle import virtual_rig
 
 M = load_machine("awp24")
 CODEC = CanCodec()
@@ -270,7 +270,7 @@ def test_monitor_mode_never_transmits_and_decodes_the_ecu(rig):
 
 
 def test_threaded_link_keeps_up_with_a_paced_vehicle():
-    from sim.vehicle import VehicleNode
+    from awp_console.sim.vehicle import VehicleNode
 
     link = open_link("can", M, channel="t-paced")  # default: Notifier thread
     node = VehicleNode(M, channel="t-paced")

@@ -9,9 +9,9 @@ import pytest
 from awp_console.cli import main
 from awp_console.config import load_machine
 from awp_console.errors import ConfigError, InputError
-from sim import fbtb_beam
-from sim.fbtb import FbtbPlant
-from sim.fbtb_hydraulics import Actuator, coupled_rk4_cycle, fast_cycle, load_flow, output_torque, rk4_cycle
+from awp_console.sim import fbtb_beam
+from awp_console.sim.fbtb import FbtbPlant
+from awp_console.sim.fbtb_hydraulics import Actuator, coupled_rk4_cycle, fast_cycle, load_flow, output_torque, rk4_cycle
 
 M = load_machine("fbtb")
 H = M.plant.hydraulics
@@ -102,7 +102,7 @@ def test_consistent_model_at_rest_closed_valve_gives_no_torque_and_the_relief_ho
 
 
 def test_friction_opposes_motion():
-    from sim.fbtb_hydraulics import friction_torque
+    from awp_console.sim.fbtb_hydraulics import friction_torque
 
     assert friction_torque(H, 0.1) == -H.coulomb_friction_Nm
     assert friction_torque(H, -0.1) == H.coulomb_friction_Nm

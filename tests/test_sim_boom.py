@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from sim.boom import Layout, Section, first_mode, static_tip
+from awp_console.sim.boom import Layout, Section, first_mode, static_tip
 
 EI, RHO, L = 8.0e7, 150.0, 12.0
 UNIFORM = Layout((Section(L, EI, RHO),), L)
@@ -54,7 +54,7 @@ def test_first_mode_uniform_cantilever_closed_form(tip_mass):
 
 
 def test_first_mode_converged_against_fine_mesh(machine):
-    from sim.boom import layout_from_machine
+    from awp_console.sim.boom import layout_from_machine
 
     lay = layout_from_machine(machine, "lift")
     for l3 in (8.75, 15.7, 22.65):
@@ -65,7 +65,7 @@ def test_first_mode_converged_against_fine_mesh(machine):
 
 def test_root_compliance_lifts_the_frequency_ratio(machine):
     """docs/design.md 4.1: a clamped telescoped cantilever falls too fast (ratio < 0.32)."""
-    from sim.boom import layout_from_machine
+    from awp_console.sim.boom import layout_from_machine
 
     lay = layout_from_machine(machine, "lift")
     clamped = first_mode(lay, 22.65, RIGID, 400).omega / first_mode(lay, 8.75, RIGID, 400).omega
@@ -77,7 +77,7 @@ def test_overlap_check_names_the_section(machine):
     from dataclasses import replace
 
     from awp_console.errors import ConfigError
-    from sim.boom import layout_from_machine
+    from awp_console.sim.boom import layout_from_machine
 
     boom = machine.plant.boom
     short = replace(boom, sections=boom.sections[:2] + (replace(boom.sections[2], length_m=6.0),))
@@ -88,7 +88,7 @@ def test_overlap_check_names_the_section(machine):
 
 
 def test_modal_table_depends_on_length_angle_payload(machine):
-    from sim.modal_table import point
+    from awp_console.sim.modal_table import point
 
     h = math.radians(-90)
     w = lambda l3, th, p: point(machine, "lift", l3, th, p)[0]

@@ -6,8 +6,8 @@ import pytest
 
 from awp_console.config import load_machine
 from awp_console.link.signals import ValveDemands
-from sim.awp import AwpPlant
-from sim.hydraulics import SpoolZoh, stroke_increment
+from awp_console.sim.awp import AwpPlant
+from awp_console.sim.hydraulics import SpoolZoh, stroke_increment
 
 
 @pytest.fixture(scope="module")
@@ -95,7 +95,7 @@ def test_deterministic_for_a_seed(machine):
 
 
 def test_static_sag_grows_with_length_and_payload(machine):
-    from sim.awp import PlantJoints
+    from awp_console.sim.awp import PlantJoints
 
     h = math.radians(-90)
     sag = lambda l3, kg: AwpPlant(machine, initial=PlantJoints(0, h, l3, 0), payload_kg=kg).truth().static_deflection_lift_m

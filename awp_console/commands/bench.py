@@ -12,11 +12,11 @@ import json
 import sys
 
 BENCHES = [
-    "bench.twin",
-    "bench.controller_tick",
-    "bench.console",
-    "bench.can",
-    "bench.fbtb",
+    "awp_console.bench.twin",
+    "awp_console.bench.controller_tick",
+    "awp_console.bench.console",
+    "awp_console.bench.can",
+    "awp_console.bench.fbtb",
 ]
 
 

@@ -69,7 +69,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run_vehicle(args: argparse.Namespace) -> int:
     from awp_console.config import load_machine
     from awp_console.errors import InputError
-    from sim.vehicle import VehicleNode
+    from awp_console.sim.vehicle import VehicleNode
 
     if not 0 < args.step <= 0.1:
         raise InputError(f"--step {args.step}: expected a value in (0, 0.1] s")

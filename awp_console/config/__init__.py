@@ -16,8 +16,7 @@ import yaml
 from awp_console.errors import ConfigError
 from awp_console.config.schema import build
 
-ASSETS_DIR = Path(__file__).resolve().parents[2] / "assets"
-MACHINES_DIR = ASSETS_DIR / "machines"
+from awp_console.resources import ASSETS_DIR, MACHINES_DIR  # noqa: F401  (re-exported)
 
 # kind -> (module, class); imported lazily so one kind never imports another's code
 _KINDS = {
@@ -26,15 +25,79 @@ _KINDS = {
 }
 
 
+def machine_names() -> list[str]:
+    """The machine files shipped with the package (``awp24``, ``fbtb``; not calibration files)."""
+    return sorted(p.stem for p in MACHINES_DIR.glob("*.yaml") if not p.stem.endswith("_cal"))
+
+
 def machine_path(name_or_path: str | Path) -> Path:
+    """A shipped machine's file for a bare name (``awp24``), else the path as given."""
     p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or p.exists():
+    if p.suffix in (".yaml", ".yml") or len(p.parts) != 1 or p.is_file():
         return p
-    return MACHINES_DIR / f"{name_or_path}.yaml"
+    shipped = MACHINES_DIR / f"{name_or_path}.yaml"
+    if not shipped.is_file():
+        raise ConfigError(str(name_or_path), "", "no such machine file or shipped machine: expected a "
+                                                 f"YAML path or one of {', '.join(machine_names())}")
+    return shipped
+
+
+#: Limits on a machine file (the shipped ones are ~10 kB, nest 6 deep, use no aliases): a file
+#: beyond them is refused before (or while) it is parsed, never expanded
+MAX_FILE_BYTES = 1 << 20
+MAX_DEPTH = 40
+MAX_ALIASES = 100
+MAX_NODES = 200_000  # after alias expansion
 
 
 class _Loader(yaml.SafeLoader):
-    """SafeLoader that also reads ``1e8`` and ``1.55e8`` as floats (YAML 1.1 needs ``1.55e+8``)."""
+    """SafeLoader for machine files: ``1e8`` is a float (YAML 1.1 needs ``1.55e+8``), duplicate keys
+    are refused, and nesting depth, alias count and the expanded size are bounded ("billion
+    laughs" stops at the limit, without building or printing the expansion)."""
+
+    def __init__(self, stream: str):
+        super().__init__(stream)
+        self._depth = 0
+        self._aliases = 0
+        self._sizes: dict[int, int] = {}  # id(node) -> node count once aliases are expanded
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if self.check_event(yaml.AliasEvent):
+            self._aliases += 1
+            if self._aliases > MAX_ALIASES:
+                raise _Refused(self.peek_event().start_mark, f"more than {MAX_ALIASES} aliases (*name)")
+            return super().compose_node(parent, index)
+        self._depth += 1
+        if self._depth > MAX_DEPTH:
+            raise _Refused(self.peek_event().start_mark, f"nested deeper than {MAX_DEPTH} levels")
+        try:
+            node = super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+        size = 1
+        if isinstance(node, yaml.SequenceNode):
+            size += sum(self._sizes.get(id(v), 1) for v in node.value)
+        elif isinstance(node, yaml.MappingNode):
+            size += sum(self._sizes.get(id(k), 1) + self._sizes.get(id(v), 1) for k, v in node.value)
+        if size > MAX_NODES:
+            raise _Refused(node.start_mark, f"expands to more than {MAX_NODES} values (aliases of aliases?)")
+        self._sizes[id(node)] = size
+        return node
+
+    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
+        if isinstance(node, yaml.MappingNode):
+            seen: dict[Any, Any] = {}
+            for key_node, _value in node.value:
+                key = self.construct_object(key_node, deep=deep)
+                try:
+                    first = seen.get(key)
+                except TypeError:
+                    continue  # unhashable key: the base class reports it
+                if first is not None:
+                    raise _Refused(key_node.start_mark,
+                                   f"duplicate key {_short(key)} (first at line {first.line + 1})")
+                seen[key] = key_node.start_mark
+        return super().construct_mapping(node, deep=deep)
 
 
 _Loader.add_implicit_resolver(
@@ -44,18 +107,51 @@ _Loader.add_implicit_resolver(
 )
 
 
-def read_yaml(path: Path) -> Any:
-    """Parse a YAML file; any error becomes a ConfigError naming the file (and line)."""
+class _Refused(yaml.YAMLError):
+    def __init__(self, mark: Any, problem: str):
+        super().__init__(problem)
+        self.problem_mark = mark
+        self.problem = problem
+
+
+def _short(value: Any, n: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= n else text[: n - 3] + "..."
+
+
+def read_text(path: Path) -> str:
+    """A config file's text: size-limited, UTF-8; every failure a ConfigError naming the file."""
     try:
-        text = path.read_text()
+        with open(path, "rb") as f:
+            data = f.read(MAX_FILE_BYTES + 1)
+    except IsADirectoryError:
+        raise ConfigError(str(path), "", "cannot read file: is a folder") from None
     except OSError as e:
         raise ConfigError(str(path), "", f"cannot read file: {e.strerror}") from None
+    if len(data) > MAX_FILE_BYTES:
+        raise ConfigError(str(path), "", f"file larger than {MAX_FILE_BYTES // 1024} KiB: not a machine file")
+    nul = data.find(b"\0")
+    if nul >= 0:
+        raise ConfigError(str(path), "", f"binary file (NUL byte at offset {nul}): expected YAML text")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data[: e.start].count(b"\n") + 1
+        raise ConfigError(str(path), "", f"not UTF-8 text: byte 0x{data[e.start]:02x} at line {line} "
+                                         f"(offset {e.start})") from None
+
+
+def read_yaml(path: Path) -> Any:
+    """Parse a YAML file; any error becomes a ConfigError naming the file (and line)."""
+    text = read_text(path)
     try:
         return yaml.load(text, Loader=_Loader)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
         raise ConfigError(str(path), "", f"invalid YAML: {where}{getattr(e, 'problem', e)}") from None
+    except RecursionError:  # below MAX_DEPTH only if the interpreter's stack is tiny
+        raise ConfigError(str(path), "", "invalid YAML: nested too deeply") from None
 
 
 def load_machine(name_or_path: str | Path = "awp24") -> Any:

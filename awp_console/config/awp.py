@@ -55,8 +55,8 @@ class DHRow:
 class LiftMount:
     """Lift-cylinder mount of eq. 11: A on the turntable, B on the boom, O1 the boom pivot."""
 
-    L_AO1_m: float = bounded(gt=0, unit="m")
-    L_BO1_m: float = bounded(gt=0, unit="m")
+    L_AO1_m: float = bounded(gt=0, max=50, unit="m")
+    L_BO1_m: float = bounded(gt=0, max=50, unit="m")
     angle_O0O1A_deg: float = bounded(min=0, max=360, unit="deg")
     angle_BO1O3_deg: float = bounded(min=-90, max=90, unit="deg")
 
@@ -65,19 +65,19 @@ class LiftMount:
 class Chassis:
     """Drawn dimensions of the carrier (scene and stability only)."""
 
-    length_m: float = bounded(gt=0)
-    width_m: float = bounded(gt=0)
+    length_m: float = bounded(gt=0, max=100, unit="m")
+    width_m: float = bounded(gt=0, max=20, unit="m")
     rear_track_m: Range  # extendable rear axle
-    turntable_radius_m: float = bounded(gt=0)
+    turntable_radius_m: float = bounded(gt=0, max=20, unit="m")
 
 
 @dataclass(frozen=True)
 class Geometry:
-    base_height_m: float = bounded(min=0, unit="m")  # O0 above ground
+    base_height_m: float = bounded(min=0, max=50, unit="m")  # O0 above ground
     dh: tuple[DHRow, ...]
     lift_mount: LiftMount
-    l3_retracted_m: float = bounded(gt=0, unit="m")  # l3 at zero telescope-cylinder stroke
-    tele_ratio: float = bounded(gt=0)  # l3 travel per telescope-cylinder travel (linkage)
+    l3_retracted_m: float = bounded(gt=0, max=200, unit="m")  # l3 at zero telescope-cylinder stroke
+    tele_ratio: float = bounded(gt=0, max=10)  # l3 travel per telescope-cylinder travel (linkage)
     chassis: Chassis
 
     def _check(self) -> None:
@@ -97,10 +97,10 @@ class Geometry:
 
 @dataclass(frozen=True)
 class Cylinder:
-    bore_m: float = bounded(gt=0, unit="m")
-    rod_m: float = bounded(gt=0, unit="m")
-    closed_length_m: float = bounded(min=0, unit="m")  # pin-to-pin (lift) or 0 (tele)
-    stroke_m: float = bounded(gt=0, unit="m")
+    bore_m: float = bounded(gt=0, max=2, unit="m")
+    rod_m: float = bounded(gt=0, max=2, unit="m")
+    closed_length_m: float = bounded(min=0, max=50, unit="m")  # pin-to-pin (lift) or 0 (tele)
+    stroke_m: float = bounded(gt=0, max=50, unit="m")
 
     def _check(self) -> None:
         if not self.rod_m < self.bore_m:
@@ -119,8 +119,8 @@ class Cylinder:
 class RotaryDrive:
     """Hydraulic motor and gear: flow per joint radian = displacement * gear ratio."""
 
-    displacement_m3_rev: float = bounded(gt=0, unit="m^3/rev")
-    gear_ratio: float = bounded(gt=0)
+    displacement_m3_rev: float = bounded(gt=0, max=0.01, unit="m^3/rev")  # 10 L/rev
+    gear_ratio: float = bounded(gt=0, max=10000)
 
     @property
     def flow_per_rad_m3(self) -> float:
@@ -129,7 +129,7 @@ class RotaryDrive:
 
 @dataclass(frozen=True)
 class ValveSection:
-    max_flow_m3s: float = bounded(gt=0, unit="m^3/s")
+    max_flow_m3s: float = bounded(gt=0, max=0.05, unit="m^3/s")  # 3000 L/min
 
 
 @dataclass(frozen=True)
@@ -161,11 +161,11 @@ class JointLimits:
 class CartesianLimits:
     """Operator rates in closed-loop mode and the work envelope in frame O0."""
 
-    v_xy_max_mps: float = bounded(gt=0)
-    v_z_max_mps: float = bounded(gt=0)
-    phi_rate_max_deg_s: float = bounded(gt=0)
-    reach_max_m: float = bounded(gt=0)  # radial distance of the tip from the slew axis
-    z_min_m: float = 0.0  # tip height in O0 (O0 is base_height_m above ground)
+    v_xy_max_mps: float = bounded(gt=0, max=5, unit="m/s")
+    v_z_max_mps: float = bounded(gt=0, max=5, unit="m/s")
+    phi_rate_max_deg_s: float = bounded(gt=0, max=180, unit="deg/s")
+    reach_max_m: float = bounded(gt=0, max=200, unit="m")  # radial distance of the tip from the slew axis
+    z_min_m: float = bounded(min=-200, max=200, default=0.0, unit="m")  # tip height in O0 (O0 is base_height_m above ground)
 
 
 @dataclass(frozen=True)
@@ -176,9 +176,9 @@ class Limits:
 
 @dataclass(frozen=True)
 class Sensor:
-    rate_hz: float = bounded(gt=0, max=10000)
-    noise_std: float = bounded(min=0)  # in the sensor's unit (m, rad, m/s^2)
-    quantization: float = bounded(min=0)  # LSB in the sensor's unit; 0 = none
+    rate_hz: float = bounded(min=1, max=10000, unit="Hz")
+    noise_std: float = bounded(min=0, max=100)  # in the sensor's unit (m, rad, m/s^2)
+    quantization: float = bounded(min=0, max=10)  # LSB in the sensor's unit; 0 = none
     latency_s: float = bounded(min=0, max=1)
 
 
@@ -201,10 +201,10 @@ class AxisGains:
     directions and the flow gains differ by the area ratio, as the paper notes.
     """
 
-    kf: float = bounded(min=0)
-    kp_per_s: float = bounded(min=0, unit="1/s")
-    ki_per_s2: float = bounded(min=0, unit="1/s^2")
-    integral_limit: float = bounded(min=0)  # anti-windup clamp on int(e), actuator units * s
+    kf: float = bounded(min=0, max=10)
+    kp_per_s: float = bounded(min=0, max=1000, unit="1/s")
+    ki_per_s2: float = bounded(min=0, max=1e5, unit="1/s^2")
+    integral_limit: float = bounded(min=0, max=100)  # anti-windup clamp on int(e), actuator units * s
 
 
 @dataclass(frozen=True)
@@ -219,10 +219,10 @@ class AxisSet:
 class DeflectionEstimate:
     """Controller estimates for eqs. 9-10 (uniform beam), plus the root compliance it omits."""
 
-    EI_Nm2: float = bounded(gt=0)
-    rho_kg_m: float = bounded(min=0)
-    tip_mass_kg: float = bounded(min=0)  # basket, rotator and leveller, without payload
-    root_stiffness_Nm_rad: float | None = None  # None: eq. 10 only (beam bending)
+    EI_Nm2: float = bounded(gt=0, max=1e12, unit="N m^2")
+    rho_kg_m: float = bounded(min=0, max=1e4, unit="kg/m")
+    tip_mass_kg: float = bounded(min=0, max=1e4, unit="kg")  # basket, rotator and leveller, without payload
+    root_stiffness_Nm_rad: float | None = bounded(gt=0, max=1e13, default=None, unit="N m/rad")  # None: eq. 10 only
 
 
 Rows = tuple[float, ...] | tuple[tuple[float, ...], ...]  # one value per l3, or rows of them
@@ -238,10 +238,10 @@ class ShaperTable:
     ...]`` (increasing, kg) they hold one row per payload, each row one value per ``l3_m``.
     """
 
-    l3_m: tuple[float, ...] = bounded(increasing=True)
-    omega_rad_s: Rows = bounded(gt=0)
+    l3_m: tuple[float, ...] = bounded(increasing=True, gt=0, max=200, unit="m")
+    omega_rad_s: Rows = bounded(gt=0, max=1000, unit="rad/s")
     zeta: Rows = bounded(min=0, lt=1)
-    payload_kg: tuple[float, ...] | None = bounded(increasing=True, min=0, default=None, unit="kg")
+    payload_kg: tuple[float, ...] | None = bounded(increasing=True, min=0, max=1e4, default=None, unit="kg")
 
     def _check(self) -> None:
         n = len(self.l3_m)
@@ -303,7 +303,7 @@ class ShaperCalibration:
 class FixedShaper:
     """The paper's conventional ZV: constant design frequency and damping."""
 
-    omega_rad_s: float = bounded(gt=0)
+    omega_rad_s: float = bounded(gt=0, max=1000, unit="rad/s")
     zeta: float = bounded(min=0, lt=1)
 
 
@@ -320,10 +320,10 @@ class Safety:
 
 @dataclass(frozen=True)
 class ControllerParams:
-    rate_hz: float = bounded(gt=0, max=2000)
+    rate_hz: float = bounded(min=10, max=2000, unit="Hz")
     axis: AxisSet
     deflection: DeflectionEstimate
-    payload_kg: float = bounded(min=0)  # assumed load in the basket
+    payload_kg: float = bounded(min=0, max=1e4, unit="kg")  # assumed load in the basket
     shaper: ShaperCalibration
     fixed_zv: FixedShaper
     safety: Safety
@@ -346,7 +346,7 @@ class AwpMachine:
     sensors: Sensors
     plant: PlantParams
     controller: ControllerParams
-    rated_payload_kg: float = bounded(gt=0)
+    rated_payload_kg: float = bounded(gt=0, max=1e4, unit="kg")
     source: str = ""  # path of the file it came from (set by the loader)
 
     def _resolve(self, path: Path) -> "AwpMachine":

@@ -70,7 +70,7 @@ class FbtbConsole(ServedConsole):
                  display_hz: float = DISPLAY_HZ, tuning: str = TUNING_DEFAULT):
         import viser
 
-        from sim.fbtb import FbtbPlant
+        from awp_console.sim.fbtb import FbtbPlant
 
         self.m, self.opts = machine, opts
         self.display_hz = display_hz

@@ -73,7 +73,7 @@ class RunResult:
 def simulate(machine: FbtbMachine, start_m: float, end_m: float, tuning: str,
              translation_s: float | None = None, record: bool = False):
     """One 30 s move; returns RunResult (and the (t, theta, torque) record if asked)."""
-    from sim.fbtb import FbtbPlant
+    from awp_console.sim.fbtb import FbtbPlant
 
     e = machine.experiment
     move = JointMove.from_experiment(e)
@@ -160,7 +160,7 @@ def servo_support(machine: FbtbMachine, tuning: str, length_m: float) -> tuple[f
     From the actuator model itself (torque per volt and per rad/s over one cycle, at rest) and
     eq. 8's PD gains; the pressure feedback acts as added inertia aux J Ka / Dm.
     """
-    from sim.fbtb_hydraulics import Actuator
+    from awp_console.sim.fbtb_hydraulics import Actuator
 
     h = machine.plant.hydraulics
     act = Actuator(h, machine.plant.step_s)
@@ -179,7 +179,7 @@ def closed_loop_modes(machine: FbtbMachine, tuning: str, length_m: float, count:
     P = 0) and eq. 8's feedback (PD and the acceleration-based pressure term) linearized."""
     import numpy as np
 
-    from sim import fbtb_beam
+    from awp_console.sim import fbtb_beam
 
     beam, h = machine.plant.beam, machine.plant.hydraulics
     lay = fbtb_beam.layout(beam, (length_m - 2.0) / 2.0)
@@ -207,7 +207,7 @@ def closed_loop_modes(machine: FbtbMachine, tuning: str, length_m: float, count:
 
 def mode_rows(machine: FbtbMachine, lengths=(2.0, 2.5, 3.0, 3.5, 4.0), model: str | None = "thesis_code") -> list[dict]:
     """Clamped modes and the modes under each tuning's servo, by the model's notch rule."""
-    from sim import fbtb_beam
+    from awp_console.sim import fbtb_beam
 
     machine = _for_model(machine, model)
     beam = machine.plant.beam

@@ -44,7 +44,7 @@ def ringdown(machine, *, l3: float, theta2: float, payload_kg: float | None = No
     from awp_console.experiments.identify import dominant_component, fit_damped
     from awp_console.link.signals import ValveDemands
     from awp_console.link.twin import TwinLink
-    from sim.awp import PlantJoints
+    from awp_console.sim.awp import PlantJoints
 
     if plane not in ("lift", "slew"):
         raise InputError(f"plane must be 'lift' or 'slew', got {plane!r}")

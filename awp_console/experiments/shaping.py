@@ -321,7 +321,7 @@ def pool_map(fn, work: list, machine, jobs: int | None = None) -> list:
     jobs = jobs or os.cpu_count() or 1
     if jobs <= 1 or len(work) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         return [fn(w) for w in work]
-    from sim.modal_table import modal_table
+    from awp_console.sim.modal_table import modal_table
 
     modal_table(machine)  # built once here; forked workers inherit the cache
     ctx = multiprocessing.get_context("fork")

@@ -22,8 +22,9 @@ from pathlib import Path
 
 from awp_console.errors import InputError
 from awp_console.experiments.report import Column, Figure, Report, add_output_arguments, finish, positive
+from awp_console.resources import asset_path
 
-SCENE = Path(__file__).resolve().parents[2] / "assets" / "scenes" / "building.yaml"
+SCENE = asset_path("scenes", "building.yaml")
 HOLD_START_S = 3.0  # at the first corner before the clock starts (the boom settles)
 HOLD_END_S = 2.0
 FULL_EXTENSION_MARGIN_M = 0.05

@@ -21,7 +21,7 @@ import cantools
 from awp_console.errors import LinkError
 from awp_console.link.signals import AXES, AccelSample, ValveDemands, ValveStatus
 
-DBC_PATH = Path(__file__).resolve().parents[2] / "assets" / "can" / "awp.dbc"
+from awp_console.resources import DBC_PATH  # noqa: F401  (re-exported)
 
 VALVE_COMMAND = "ValveCommand"
 VALVE_STATUS = {axis: f"ValveStatus{axis.capitalize()}" for axis in AXES}  # in AXES order

@@ -19,7 +19,7 @@ class TwinLink(MachineLink):
     def __init__(self, machine: Any, *, initial: Any = None, payload_kg: float | None = None,
                  seed: int | None = None, read_only: bool = False):
         super().__init__(machine, read_only=read_only)
-        from sim.awp import AwpPlant  # the plant is imported only when a twin link is opened
+        from awp_console.sim.awp import AwpPlant  # the plant is imported only when a twin link is opened
 
         self.plant = AwpPlant(machine, initial=initial, payload_kg=payload_kg, seed=seed)
         self._pending_s = 0.0
