@@ -349,6 +349,41 @@ class AwpMachine:
     rated_payload_kg: float = bounded(gt=0, max=1e4, unit="kg")
     source: str = ""  # path of the file it came from (set by the loader)
 
+    def _check(self) -> None:
+        """Cross-section rules: what the twin and the controller assume of each other."""
+        j, g = self.limits.joints, self.geometry
+        sp = self.plant.start_pose
+        for key, value, lim in (("theta1_deg", sp.theta1_deg, j.theta1_deg), ("theta2_deg", sp.theta2_deg, j.theta2_deg),
+                                ("l3_m", sp.l3_m, j.l3_m), ("theta5_deg", sp.theta5_deg, j.theta5_deg)):
+            if not lim.contains(value, 1e-9):
+                raise CheckError(f"plant.start_pose.{key}", f"value {value} outside limits.joints.{key} "
+                                                            f"[{lim.min}, {lim.max}]")
+        l3_full = g.l3_retracted_m + g.tele_ratio * self.hardware.tele_cylinder.stroke_m
+        if j.l3_m.min < g.l3_retracted_m - 1e-9 or j.l3_m.max > l3_full + 1e-9:
+            raise CheckError("limits.joints.l3_m", f"[{j.l3_m.min}, {j.l3_m.max}] m outside the boom's travel "
+                                                   f"[{g.l3_retracted_m}, {l3_full:g}] m (geometry.l3_retracted_m "
+                                                   "+ tele_ratio * tele_cylinder.stroke_m)")
+        boom = self.plant.boom
+        n = len(boom.sections)
+        if n > 1:  # the twin spreads the extension evenly over the joints between sections
+            pitch = (j.l3_m.max - boom.sections[-1].length_m) / (n - 1)
+            for i, sec in enumerate(boom.sections[:-1]):
+                if sec.length_m - pitch < boom.min_overlap_m - 1e-9:
+                    raise CheckError(f"plant.boom.sections[{i + 1}]",
+                                     f"overlap {sec.length_m - pitch:.3f} m at full extension "
+                                     f"(l3 = {j.l3_m.max} m) is below min_overlap_m {boom.min_overlap_m} m: "
+                                     "sections too short for limits.joints.l3_m")
+        step = self.plant.step_s
+        rates = [(f"sensors.{name}.rate_hz", getattr(self.sensors, name).rate_hz)
+                 for name in ("lift_laser", "tele_laser", "slew_encoder", "yaw_encoder", "tip_accelerometer",
+                              "valve_status")]
+        rates += [("plant.load_cell.rate_hz", self.plant.load_cell.rate_hz), ("controller.rate_hz", self.controller.rate_hz)]
+        for key, rate in rates:
+            k = round(1.0 / (rate * step))
+            if k < 1 or abs(k * rate * step - 1.0) > 1e-6:
+                raise CheckError(key, f"rate {rate:g} Hz is not a whole fraction of the plant rate "
+                                      f"{1.0 / step:g} Hz (1 / plant.step_s)")
+
     def _resolve(self, path: Path) -> "AwpMachine":
         """Apply ``controller.shaper_calibration_file`` (relative to the machine file): its
         ``shaper:`` section (written by ``awp-console experiment calibrate``) replaces the

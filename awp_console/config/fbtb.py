@@ -18,14 +18,14 @@ from awp_console.errors import InputError
 class Beam:
     """Six rigid sections joined by five torsional springs/dampers (thesis section 2.1)."""
 
-    section_length_m: tuple[float, ...] = bounded(gt=0, unit="m")
-    mass_4m_kg: tuple[float, ...] = bounded(gt=0, unit="kg")
-    mass_2m_kg: tuple[float, ...] = bounded(gt=0, unit="kg")
-    joint_stiffness_Nm_rad: float = bounded(gt=0)
-    joint_damping_Nms_rad: float = bounded(min=0)
-    platform_mass_kg: float = bounded(min=0, unit="kg")
-    platform_radius_4m_m: float = bounded(gt=0, unit="m")
-    platform_radius_2m_m: float = bounded(gt=0, unit="m")
+    section_length_m: tuple[float, ...] = bounded(gt=0, max=10, unit="m")
+    mass_4m_kg: tuple[float, ...] = bounded(gt=0, max=1e3, unit="kg")
+    mass_2m_kg: tuple[float, ...] = bounded(gt=0, max=1e3, unit="kg")
+    joint_stiffness_Nm_rad: float = bounded(gt=0, max=1e9, unit="N m/rad")
+    joint_damping_Nms_rad: float = bounded(min=0, max=1e7, unit="N m s/rad")
+    platform_mass_kg: float = bounded(min=0, max=1e4, unit="kg")
+    platform_radius_4m_m: float = bounded(gt=0, max=20, unit="m")
+    platform_radius_2m_m: float = bounded(gt=0, max=20, unit="m")
     platform_profile: Literal["code", "linear"] = "code"
     mass_update_s: float = bounded(gt=0, max=1.0, default=0.1, unit="s")
 
@@ -49,22 +49,22 @@ class Hydraulics:
     """Servo valve + rotary actuator, thesis eqs. 9-22 (constants converted from the code)."""
 
     flow_model: Literal["orifice", "linear"]
-    Cv_m3_s_V_Pa05: float = bounded(gt=0)
-    Kq_m3_s_V: float = bounded(gt=0)
-    Kc_m3_s_Pa: float = bounded(min=0)
-    supply_pressure_Pa: float = bounded(gt=0)
-    bulk_modulus_Pa: float = bounded(gt=0)
-    total_volume_m3: float = bounded(gt=0)
-    displacement_m3_rad: float = bounded(gt=0)
-    leakage_m3_s_Pa: float = bounded(min=0)
-    motor_inertia_kg_m2: float = bounded(gt=0)
-    motor_damping_Nms_rad: float = bounded(min=0)
-    motor_extra_damping_Nms_rad: float = bounded(min=0)
+    Cv_m3_s_V_Pa05: float = bounded(gt=0, max=1e-3)
+    Kq_m3_s_V: float = bounded(gt=0, max=1.0)
+    Kc_m3_s_Pa: float = bounded(min=0, max=1e-6)
+    supply_pressure_Pa: float = bounded(min=1e5, max=1e8, unit="Pa")
+    bulk_modulus_Pa: float = bounded(min=1e7, max=1e10, unit="Pa")
+    total_volume_m3: float = bounded(gt=0, max=1, unit="m^3")
+    displacement_m3_rad: float = bounded(gt=0, max=0.01, unit="m^3/rad")
+    leakage_m3_s_Pa: float = bounded(min=0, max=1e-6)
+    motor_inertia_kg_m2: float = bounded(gt=0, max=1e3, unit="kg m^2")
+    motor_damping_Nms_rad: float = bounded(min=0, max=1e6, unit="N m s/rad")
+    motor_extra_damping_Nms_rad: float = bounded(min=0, max=1e6, unit="N m s/rad")
     coulomb_coefficient: float = bounded(min=0, max=1)  # eq. 12's Cf: the code's model only
-    rk4_step_s: float = bounded(gt=0, max=1e-3, unit="s")
-    torque_limit_Nm: float = bounded(gt=0)
-    torque_deadband_Nm: float = bounded(min=0)
-    coulomb_friction_Nm: float = bounded(min=0, default=8.0)  # consistent model: against motion
+    rk4_step_s: float = bounded(min=1e-7, max=1e-3, unit="s")
+    torque_limit_Nm: float = bounded(gt=0, max=1e7, unit="N m")
+    torque_deadband_Nm: float = bounded(min=0, max=1e6, unit="N m")
+    coulomb_friction_Nm: float = bounded(min=0, max=1e6, default=8.0, unit="N m")  # consistent model: against motion
     # false: the equations, pressure as a state, motor = base shaft; true: the code's per-call model
     thesis_code_quirks: bool = False
     integrator: Literal["fast", "rk4"] = "fast"
@@ -78,7 +78,7 @@ class Hydraulics:
 class FbtbPlant:
     beam: Beam
     hydraulics: Hydraulics
-    step_s: float = bounded(gt=0, max=0.01, unit="s")
+    step_s: float = bounded(min=1e-5, max=0.01, unit="s")
 
     def _check(self) -> None:
         n = self.step_s / self.hydraulics.rk4_step_s
@@ -94,17 +94,17 @@ MODELS = ("thesis_code", "consistent")
 class Tuning:
     """One gain set of eq. 8 (thesis section 2.3): the same for both actuator models."""
 
-    length_m: float = bounded(gt=0, unit="m")
-    Kp_V_rad: float = bounded(min=0)
-    Kd_V_s_rad: float = bounded(min=0)
-    aux_V_m2_N: float = bounded(min=0)
+    length_m: float = bounded(gt=0, max=20, unit="m")
+    Kp_V_rad: float = bounded(min=0, max=1e4)
+    Kd_V_s_rad: float = bounded(min=0, max=1e4)
+    aux_V_m2_N: float = bounded(min=0, max=1e4)
 
 
 @dataclass(frozen=True)
 class NotchFit:
     """A tuning's robust notch filter, fitted to one actuator model."""
 
-    notch_hz: tuple[float, ...] = bounded(gt=0, increasing=True, length=2, unit="Hz")
+    notch_hz: tuple[float, ...] = bounded(gt=0, max=1000, increasing=True, length=2, unit="Hz")
     pole_ratio: float = bounded(gt=0, max=20)  # low-pass poles at pole_ratio * notch frequency
 
 
@@ -112,11 +112,11 @@ class NotchFit:
 class Scheduled:
     """Our gain-scheduled variant: notch frequencies and inertia tabulated against length."""
 
-    length_m: tuple[float, ...] = bounded(gt=0, increasing=True, unit="m")
-    notch1_hz: tuple[float, ...] = bounded(gt=0, unit="Hz")
-    notch2_hz: tuple[float, ...] = bounded(gt=0, unit="Hz")
-    inertia_kg_m2: tuple[float, ...] = bounded(gt=0)
-    pole_hz: tuple[float, ...] = bounded(gt=0, unit="Hz")  # low-pass pair of the first notch
+    length_m: tuple[float, ...] = bounded(gt=0, max=20, increasing=True, unit="m")
+    notch1_hz: tuple[float, ...] = bounded(gt=0, max=1000, unit="Hz")
+    notch2_hz: tuple[float, ...] = bounded(gt=0, max=1000, unit="Hz")
+    inertia_kg_m2: tuple[float, ...] = bounded(gt=0, max=1e5, unit="kg m^2")
+    pole_hz: tuple[float, ...] = bounded(gt=0, max=1e4, unit="Hz")  # low-pass pair of the first notch
 
     def _check(self) -> None:
         n = len(self.length_m)
@@ -146,12 +146,12 @@ class ModelFit:
 
 @dataclass(frozen=True)
 class FbtbController:
-    Dm_m3_rad: float = bounded(gt=0)
-    supply_pressure_Pa: float = bounded(gt=0)
-    Cv_m3_s_V_Pa05: float = bounded(gt=0)
-    feedforward_gain: float = bounded(min=0)
-    inertia_mass_kg: float = bounded(gt=0)
-    inertia_lengths_m: tuple[float, ...] = bounded(gt=0, increasing=True)
+    Dm_m3_rad: float = bounded(gt=0, max=0.01, unit="m^3/rad")
+    supply_pressure_Pa: float = bounded(min=1e5, max=1e8, unit="Pa")
+    Cv_m3_s_V_Pa05: float = bounded(gt=0, max=1e-3)
+    feedforward_gain: float = bounded(min=0, max=100)
+    inertia_mass_kg: float = bounded(gt=0, max=1e4, unit="kg")
+    inertia_lengths_m: tuple[float, ...] = bounded(gt=0, max=20, increasing=True, unit="m")
     tunings: dict[str, Tuning]
     fits: dict[str, ModelFit]  # one per actuator model (MODELS)
 
@@ -180,13 +180,13 @@ class FbtbController:
 
 @dataclass(frozen=True)
 class Experiment:
-    start_deg: float
-    target_deg: float
+    start_deg: float = bounded(min=-360, max=360, unit="deg")
+    target_deg: float = bounded(min=-360, max=360, unit="deg")
     duration_s: float = bounded(gt=0, max=600, unit="s")
     profile: Literal["quintic", "cubic", "step"]
-    move_time_s: float = bounded(min=0, unit="s")
-    translation_time_s: float = bounded(gt=0, unit="s")
-    table2_translation_times_s: tuple[float, ...] = bounded(gt=0, unit="s")
+    move_time_s: float = bounded(min=0, max=600, unit="s")
+    translation_time_s: float = bounded(gt=0, max=600, unit="s")
+    table2_translation_times_s: tuple[float, ...] = bounded(gt=0, max=600, unit="s")
     band: float = bounded(gt=0, lt=1, default=0.05)
 
     def _check(self) -> None:

@@ -85,13 +85,13 @@ def _check_bounds(value: Any, meta: typing.Mapping[str, Any], fail) -> None:
             continue
         where = f" (item {i})" if isinstance(value, tuple) else ""
         if "min" in meta and v < meta["min"]:
-            fail(f"value {v}{where} out of range: expected >= {meta['min']}{unit}")
+            fail(f"value {v}{where} out of range: expected >= {meta['min']:g}{unit}")
         if "max" in meta and v > meta["max"]:
-            fail(f"value {v}{where} out of range: expected <= {meta['max']}{unit}")
+            fail(f"value {v}{where} out of range: expected <= {meta['max']:g}{unit}")
         if "gt" in meta and not v > meta["gt"]:
-            fail(f"value {v}{where} out of range: expected > {meta['gt']}{unit}")
+            fail(f"value {v}{where} out of range: expected > {meta['gt']:g}{unit}")
         if "lt" in meta and not v < meta["lt"]:
-            fail(f"value {v}{where} out of range: expected < {meta['lt']}{unit}")
+            fail(f"value {v}{where} out of range: expected < {meta['lt']:g}{unit}")
     if meta.get("length") is not None and len(values) != meta["length"]:
         fail(f"expected {meta['length']} items, got {len(values)}")
     if meta.get("increasing"):
