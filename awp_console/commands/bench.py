@@ -1,15 +1,20 @@
-"""``awp-console bench [--json] [--only KEY ...]``: run the benchmarks in ``bench/``.
+"""``awp-console bench [--json] [--only MODULE ...]``: run the benchmarks in ``bench/``.
 
 Each module in :data:`BENCHES` exposes ``run() -> dict[str, float]``; the command merges the dicts
 (one JSON object) and prints them. Figures, not pass/fail: targets are in the issues and README.
+While the benchmarks run, anything they (or viser's server thread) print goes to stderr, so with
+``--json`` stdout holds the one JSON object only.
 """
 
 from __future__ import annotations
 
 import argparse
-from awp_console.registry import import_if_present
+import contextlib
 import json
 import sys
+from typing import Any
+
+from awp_console.registry import import_if_present
 
 BENCHES = [
     "awp_console.bench.twin",
@@ -20,29 +25,46 @@ BENCHES = [
 ]
 
 
+def short_name(module: str) -> str:
+    return module.rsplit(".", 1)[1]
+
+
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("bench", help="run the benchmarks and print their figures")
+    names = ", ".join(short_name(b) for b in BENCHES)
+    p = sub.add_parser("bench", help="run the benchmarks and print their figures",
+                       description="Run the benchmarks (controller tick, twin real-time factor, console "
+                                   "update rate and input latency in headless Chromium, CAN latency, the "
+                                   f"thesis's Table 1) and print their figures. Modules: {names}.")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--only", nargs="+", metavar="MODULE", default=None,
-                   help="run only these bench modules (e.g. controller_tick console)")
+                   help=f"run only these bench modules (of {names})")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    results: dict[str, float] = {}
-    for name in BENCHES:
-        short = name.split(".", 1)[1]
-        if args.only and short not in args.only:
-            continue
-        module = import_if_present(name)
-        if module is None:
-            continue
-        if not args.json:
-            print(f"# {short} ...", file=sys.stderr, flush=True)
-        results.update(module.run())
+    from awp_console.errors import InputError
+
+    known = [short_name(b) for b in BENCHES]
+    unknown = [m for m in args.only or () if m not in known]
+    if unknown:
+        raise InputError(f"--only {' '.join(unknown)}: unknown bench module; expected one or more of "
+                         f"{', '.join(known)}")
+    results: dict[str, Any] = {}
+    out = sys.stdout
+    with contextlib.redirect_stdout(sys.stderr):  # banners, "(viser) Server stopped", prints
+        for name in BENCHES:
+            short = short_name(name)
+            if args.only and short not in args.only:
+                continue
+            module = import_if_present(name)
+            if module is None:
+                continue
+            if not args.json:
+                print(f"# {short} ...", flush=True)
+            results.update(module.run())
     if args.json:
-        print(json.dumps(results, indent=2))
+        print(json.dumps(results, indent=2), file=out)
     else:
         for k, v in results.items():
-            print(f"{k:40s} {v:12.3f}" if isinstance(v, float) else f"{k:40s} {v}")
+            print(f"{k:40s} {v:12.3f}" if isinstance(v, float) else f"{k:40s} {v}", file=out)
     return 0

@@ -12,7 +12,11 @@ import math
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("kinematics", help="inverse/forward kinematics and actuator coordinates")
+    p = sub.add_parser("kinematics", help="inverse or forward kinematics of the boom, with actuator coordinates",
+                       description="Inverse (--ik: tip pose -> joints) or forward (--fk: joints -> tip pose) "
+                                   "kinematics of the AWP's boom (paper eqs. 1-8), with the actuator "
+                                   "coordinates of eq. 12 (lift-cylinder length, telescope stroke). The tip "
+                                   "pose is in frame O0: the slew axis at boom-pivot height, x forward, z up.")
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--ik", nargs=4, type=float, metavar=("X_M", "Y_M", "Z_M", "PHI_DEG"),
                    help="tip target in frame O0 (m, m, m, deg) -> joints")
@@ -47,7 +51,11 @@ def run(args: argparse.Namespace) -> int:
     values = args.ik if args.ik is not None else args.fk
     if not all(math.isfinite(v) for v in values + [args.theta1_near_deg]):
         raise InputError(f"expected finite numbers, got {' '.join(map(str, values))}")
-    kin = Kinematics(load_machine(args.machine))
+    machine = load_machine(args.machine)
+    if getattr(machine, "kind", None) != "awp":
+        raise InputError(f"--machine {args.machine}: kind {getattr(machine, 'kind', '?')!r} has no boom kinematics "
+                         "(expected a machine file of kind 'awp', e.g. awp24)")
+    kin = Kinematics(machine)
     r = math.radians
     if args.ik is not None:
         x, y, z, phi = args.ik

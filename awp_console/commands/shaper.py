@@ -17,10 +17,15 @@ import argparse
 import json
 
 KINDS = ("zv", "zvd", "ei", "tvzv")
+OMEGA_RANGE = (1e-3, 1e4)  # rad/s: a mode period from 0.6 ms to 100 min
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("shaper", help="print an input shaper's impulses (amplitudes, times)")
+    p = sub.add_parser("shaper", help="print an input shaper's impulses (amplitudes, times) for a boom mode",
+                       description="Print the impulses (amplitudes and times) of a ZV, ZVD, EI or time-varying "
+                                   "ZV input shaper, its delay, residual vibration and insensitivity band, for "
+                                   "a mode given by --omega/--zeta or taken from the machine's calibration "
+                                   "table at boom length --l3 (paper eqs. 14-19).")
     p.add_argument("--kind", required=True, choices=KINDS, help="shaper type")
     p.add_argument("--omega", type=float, metavar="RAD_S", help="mode natural frequency, rad/s")
     p.add_argument("--zeta", type=float, metavar="Z", help="mode damping ratio, 0 <= Z < 1")
@@ -52,9 +57,13 @@ def _design(args: argparse.Namespace) -> tuple[float, float, dict]:
         calibration = getattr(getattr(machine, "controller", None), "shaper", None)
         if calibration is None:
             raise InputError(f"machine {machine.name!r} has no shaper calibration table")
+        lim = machine.limits.joints.l3_m
+        if not lim.contains(args.l3, 1e-9):  # also NaN
+            raise InputError(f"--l3 {args.l3:g} m outside the boom's range {lim.min:g} .. {lim.max:g} m")
         kg = machine.controller.payload_kg if args.payload_kg is None else args.payload_kg
-        if not 0.0 <= kg < float("inf"):
-            raise InputError(f"--payload-kg {kg:g} must be a finite load >= 0 kg")
+        if not 0.0 <= kg <= machine.rated_payload_kg:
+            raise InputError(f"--payload-kg {kg:g} outside 0 .. {machine.rated_payload_kg:g} kg "
+                             "(the machine's rated payload)")
         omega, zeta = design_for_l3(getattr(calibration, args.axis), args.l3, kg)
         return omega, zeta, {"l3_m": args.l3, "machine": machine.name, "axis": args.axis, "payload_kg": kg}
     if args.kind == "tvzv":
@@ -63,6 +72,8 @@ def _design(args: argparse.Namespace) -> tuple[float, float, dict]:
     if len(given) < 2:
         missing = " and ".join(f"--{n}" for n in ("omega", "zeta") if n not in given)
         raise InputError(f"--kind {args.kind} needs {missing} (or --l3 M for the machine's table)")
+    if not OMEGA_RANGE[0] <= args.omega <= OMEGA_RANGE[1]:  # also NaN
+        raise InputError(f"--omega {args.omega:g} rad/s outside {OMEGA_RANGE[0]:g} .. {OMEGA_RANGE[1]:g} rad/s")
     return args.omega, args.zeta, {}
 
 

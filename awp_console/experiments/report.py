@@ -6,7 +6,11 @@ hands them with its figures to :func:`finish`, which prints the table (or the JS
 ``--out DIR``, else ``results/<experiment>-<YYYYmmdd-HHMMSS>/`` (the only wall-clock read: a
 folder name). ``--no-report`` skips the folder (tests, quick looks).
 
-Plots use matplotlib's Agg backend (no display needed), imported only when a report is written.
+Plots use matplotlib's Agg backend (no display needed), imported only when a report is written;
+matplotlib is the ``report`` extra (``pip install 'awp-console[report]'``).
+
+Long runs show a progress bar (:func:`track`, rich) on stderr, only when stderr is a terminal and
+the output is not ``--json`` (:func:`set_progress`): stdout keeps the table or the one JSON document.
 """
 
 from __future__ import annotations
@@ -14,10 +18,12 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, TypeVar
 
 from awp_console.errors import InputError
 
@@ -65,6 +71,84 @@ class Report:
     extra_tables: list[tuple[str, list[dict], Sequence[Column]]] = field(default_factory=list)
 
 
+T = TypeVar("T")
+_progress = {"enabled": True}
+
+
+def set_progress(enabled: bool) -> None:
+    """Allow (True) or silence (False, e.g. with ``--json``) the progress bars of :func:`track`."""
+    _progress["enabled"] = enabled
+
+
+def progress_shown() -> bool:
+    return _progress["enabled"] and sys.stderr.isatty()
+
+
+def track(items: Iterable[T], description: str, total: int | None = None) -> Iterator[T]:
+    """Yield ``items``; meanwhile a progress bar with elapsed and remaining time on stderr (only
+    when :func:`progress_shown`; otherwise nothing is printed)."""
+    if not progress_shown():
+        yield from items
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, \
+        TimeRemainingColumn
+
+    if total is None and hasattr(items, "__len__"):
+        total = len(items)  # type: ignore[arg-type]
+    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+               TextColumn("left"), TimeRemainingColumn())
+    with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
+        task = bar.add_task(description, total=total)
+        for item in items:
+            yield item
+            bar.advance(task)
+
+
+def require_matplotlib() -> Any:
+    """``matplotlib.pyplot`` on the Agg backend, or one clear line naming the extra to install."""
+    try:
+        import matplotlib
+    except ModuleNotFoundError as e:
+        if e.name != "matplotlib":
+            raise
+        raise InputError("the markdown report's plots need matplotlib: pip install 'awp-console[report]' "
+                         "(or pass --no-report)") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def check_output_file(option: str, path: str) -> None:
+    """Before a long run: ``path`` can be written (its folder exists and is writable)."""
+    import os
+
+    target = Path(path)
+    folder = target.parent if str(target.parent) else Path(".")
+    if target.is_dir():
+        raise InputError(f"{option} {path}: is a folder, expected a file name")
+    if not folder.is_dir():
+        raise InputError(f"{option} {path}: folder {folder} does not exist")
+    if not os.access(folder, os.W_OK) or (target.exists() and not os.access(target, os.W_OK)):
+        raise InputError(f"{option} {path}: not writable")
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Refuse, before the run, what :func:`finish` (or a ``--csv``) could only refuse after it."""
+    import os
+
+    if getattr(args, "csv", None):
+        check_output_file("--csv", args.csv)
+    if hasattr(args, "no_report") and not args.no_report:
+        require_matplotlib()
+        if getattr(args, "out", None):
+            results_dir(args.out, "")
+        elif not os.access(".", os.W_OK):
+            raise InputError("the results folder ./results cannot be created here (not writable): "
+                             "pass --out DIR or --no-report")
+
+
 def add_output_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON instead of a table")
     p.add_argument("--out", metavar="DIR", help="results folder (default results/<experiment>-<timestamp>/)")
@@ -96,10 +180,7 @@ def results_dir(out: str | None, experiment: str) -> Path:
 
 
 def write_report(rep: Report, folder: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = require_matplotlib()
 
     md = [f"# {rep.title}", "", markdown_table(rep.cases, rep.columns), ""]
     for title, cases, cols in rep.extra_tables:

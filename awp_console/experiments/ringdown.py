@@ -105,6 +105,9 @@ def run(args: argparse.Namespace) -> int:
     lim = machine.limits.joints.l3_m
     if not lim.contains(args.l3, 1e-9):
         raise InputError(f"--l3 {args.l3} m outside {lim.min} .. {lim.max} m")
+    th2 = machine.limits.joints.theta2_deg
+    if not th2.contains(args.theta2_deg, 1e-9):
+        raise InputError(f"--theta2-deg {args.theta2_deg} deg outside the machine's range {th2.min} .. {th2.max} deg")
     r = ringdown(machine, l3=args.l3, theta2=math.radians(args.theta2_deg), payload_kg=args.payload_kg,
                  plane=args.plane, seconds=args.seconds, seed=args.seed)
     write_csv(args.csv, r)
