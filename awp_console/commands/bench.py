@@ -12,6 +12,7 @@ import argparse
 import contextlib
 import json
 import sys
+from collections.abc import Iterator
 from typing import Any
 
 from awp_console.registry import import_if_present
@@ -23,6 +24,14 @@ BENCHES = [
     "awp_console.bench.can",
     "awp_console.bench.fbtb",
 ]
+
+
+@contextlib.contextmanager
+def output_to_stderr() -> Iterator[None]:
+    """Send what is printed to stdout meanwhile (viser's banner and its server thread's "Server
+    stopped", a benchmark's notes) to stderr: stdout stays the command's own output."""
+    with contextlib.redirect_stdout(sys.stderr):
+        yield
 
 
 def short_name(module: str) -> str:
@@ -51,7 +60,7 @@ def run(args: argparse.Namespace) -> int:
                          f"{', '.join(known)}")
     results: dict[str, Any] = {}
     out = sys.stdout
-    with contextlib.redirect_stdout(sys.stderr):  # banners, "(viser) Server stopped", prints
+    with output_to_stderr():
         for name in BENCHES:
             short = short_name(name)
             if args.only and short not in args.only:

@@ -26,7 +26,7 @@ EXPERIMENTS: dict[str, tuple[str, str]] = {
                  "compensation (paper section IV)."),
     "calibrate": ("awp_console.experiments.calibrate",
                   "Shaper calibration: ring-downs over boom length (and payload) fitted into the eq. 14 "
-                  "tables, written as the machine's calibration file."),
+                  "tables (--write saves them as the machine's calibration file)."),
     "shaping": ("awp_console.experiments.shaping",
                 "Residual vibration after stops with each input shaper (none, ZV, time-varying ZV, ZVD, "
                 "EI) over boom lengths, payloads and extending moves."),

@@ -138,8 +138,9 @@ def check_outputs(args: argparse.Namespace) -> None:
     """Refuse, before the run, what :func:`finish` (or a ``--csv``) could only refuse after it."""
     import os
 
-    if getattr(args, "csv", None):
-        check_output_file("--csv", args.csv)
+    for option in ("csv", "write"):
+        if getattr(args, option, None):
+            check_output_file(f"--{option}", getattr(args, option))
     if hasattr(args, "no_report") and not args.no_report:
         require_matplotlib()
         if getattr(args, "out", None):
