@@ -74,10 +74,13 @@ def test_oversized_file_is_refused_before_parsing(tmp_path):
     assert "larger than" in str(_refused(p))
 
 
-@pytest.mark.parametrize("data, words", [
-    (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR", "binary file"),
-    ("kind: awp\nname: caf\xe9\n".encode("latin-1"), "not UTF-8 text: byte 0xe9 at line 2"),
-])
+@pytest.mark.parametrize(
+    "data, words",
+    [
+        (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR", "binary file"),
+        ("kind: awp\nname: caf\xe9\n".encode("latin-1"), "not UTF-8 text: byte 0xe9 at line 2"),
+    ],
+)
 def test_binary_and_non_utf8_files(tmp_path, data, words):
     p = tmp_path / "bad.yaml"
     p.write_bytes(data)
@@ -113,23 +116,31 @@ def _mutate(raw: dict, path: str, value) -> None:
     d[int(keys[-1]) if isinstance(d, list) else keys[-1]] = value
 
 
-@pytest.mark.parametrize("path, value, key, words", [
-    ("plant.boom.sections.0.EI_lift_Nm2", 1e308, "plant.boom.sections[0].EI_lift_Nm2", "expected <= 1e+12 N m^2"),
-    ("plant.boom.sections.1.mass_per_length_kg_m", 1e300, "plant.boom.sections[1].mass_per_length_kg_m", "<= 10000"),
-    ("plant.boom.basket_mass_kg", 1e300, "plant.boom.basket_mass_kg", "<= 10000 kg"),
-    ("rated_payload_kg", 1e308, "rated_payload_kg", "<= 10000 kg"),
-    ("controller.deflection.EI_Nm2", 1e308, "controller.deflection.EI_Nm2", "<= 1e+12"),
-    ("controller.rate_hz", 0.001, "controller.rate_hz", ">= 10 Hz"),
-    ("sensors.lift_laser.rate_hz", 1e-6, "sensors.lift_laser.rate_hz", ">= 1 Hz"),
-    ("sensors.tip_accelerometer.rate_hz", 7.0, "sensors.tip_accelerometer.rate_hz", "not a whole fraction"),
-    ("plant.step_s", 1e-300, "plant.step_s", ">= 1e-05 s"),
-    ("plant.start_pose.theta2_deg", 10.0, "plant.start_pose.theta2_deg", "outside limits.joints.theta2_deg"),
-    ("plant.start_pose.l3_m", 30.0, "plant.start_pose.l3_m", "outside limits.joints.l3_m"),
-    ("hardware.valves.lift.max_flow_m3s", 1e3, "hardware.valves.lift.max_flow_m3s", "<= 0.05 m^3/s"),
-    ("plant.boom.sections.1.length_m", 0.5, "plant.boom.sections[1].length_m", "too short"),
-    ("plant.boom.sections.2.length_m", 3.0, "plant.boom.sections[1]", "sections too short"),
-    ("limits.joints.l3_m.max", 40.0, "limits.joints.l3_m", "outside the boom's travel"),
-])
+@pytest.mark.parametrize(
+    "path, value, key, words",
+    [
+        ("plant.boom.sections.0.EI_lift_Nm2", 1e308, "plant.boom.sections[0].EI_lift_Nm2", "expected <= 1e+12 N m^2"),
+        (
+            "plant.boom.sections.1.mass_per_length_kg_m",
+            1e300,
+            "plant.boom.sections[1].mass_per_length_kg_m",
+            "<= 10000",
+        ),
+        ("plant.boom.basket_mass_kg", 1e300, "plant.boom.basket_mass_kg", "<= 10000 kg"),
+        ("rated_payload_kg", 1e308, "rated_payload_kg", "<= 10000 kg"),
+        ("controller.deflection.EI_Nm2", 1e308, "controller.deflection.EI_Nm2", "<= 1e+12"),
+        ("controller.rate_hz", 0.001, "controller.rate_hz", ">= 10 Hz"),
+        ("sensors.lift_laser.rate_hz", 1e-6, "sensors.lift_laser.rate_hz", ">= 1 Hz"),
+        ("sensors.tip_accelerometer.rate_hz", 7.0, "sensors.tip_accelerometer.rate_hz", "not a whole fraction"),
+        ("plant.step_s", 1e-300, "plant.step_s", ">= 1e-05 s"),
+        ("plant.start_pose.theta2_deg", 10.0, "plant.start_pose.theta2_deg", "outside limits.joints.theta2_deg"),
+        ("plant.start_pose.l3_m", 30.0, "plant.start_pose.l3_m", "outside limits.joints.l3_m"),
+        ("hardware.valves.lift.max_flow_m3s", 1e3, "hardware.valves.lift.max_flow_m3s", "<= 0.05 m^3/s"),
+        ("plant.boom.sections.1.length_m", 0.5, "plant.boom.sections[1].length_m", "too short"),
+        ("plant.boom.sections.2.length_m", 3.0, "plant.boom.sections[1]", "sections too short"),
+        ("limits.joints.l3_m.max", 40.0, "limits.joints.l3_m", "outside the boom's travel"),
+    ],
+)
 def test_physically_absurd_values_are_refused_with_their_bounds(tmp_path, path, value, key, words):
     raw = _awp_raw()
     _mutate(raw, path, value)
@@ -137,11 +148,14 @@ def test_physically_absurd_values_are_refused_with_their_bounds(tmp_path, path, 
     assert e.key_path == key and words in e.message, str(e)
 
 
-@pytest.mark.parametrize("path, value, words", [
-    ("plant.step_s", 1e-300, ">= 1e-05 s"),
-    ("plant.beam.mass_4m_kg", [1e300] * 6, "<= 1000 kg"),
-    ("plant.hydraulics.supply_pressure_Pa", 1e308, "<= 1e+08 Pa"),
-])
+@pytest.mark.parametrize(
+    "path, value, words",
+    [
+        ("plant.step_s", 1e-300, ">= 1e-05 s"),
+        ("plant.beam.mass_4m_kg", [1e300] * 6, "<= 1000 kg"),
+        ("plant.hydraulics.supply_pressure_Pa", 1e308, "<= 1e+08 Pa"),
+    ],
+)
 def test_fbtb_absurd_values(tmp_path, path, value, words):
     raw = copy.deepcopy(read_yaml(MACHINES_DIR / "fbtb.yaml"))
     _mutate(raw, path, value)
@@ -153,8 +167,12 @@ def test_cli_prints_one_line_for_a_bad_machine_file(tmp_path):
     raw = _awp_raw()
     raw["plant"]["boom"]["sections"][0]["EI_lift_Nm2"] = 1e308
     p = _write(tmp_path, raw)
-    r = subprocess.run([sys.executable, "-m", "awp_console", "kinematics", "--machine", str(p),
-                        "--fk", "0", "-45", "10", "0"], capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "awp_console", "kinematics", "--machine", str(p), "--fk", "0", "-45", "10", "0"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 1 and r.stdout == ""
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and str(p) in lines[0] and "EI_lift_Nm2" in lines[0], r.stderr

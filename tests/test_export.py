@@ -17,8 +17,14 @@ from awp_console.control.kinematics import Joints, Kinematics
 
 
 def _cli(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "awp_console", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=300, stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        [sys.executable, "-m", "awp_console", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        stdin=subprocess.DEVNULL,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -58,7 +64,7 @@ def test_mcap_from_a_recorded_can_log(recorded_log, tmp_path):
     decoded = [codec.decode(m) for m in frames]
     assert sum(len(v) for v in topics.values()) == len(decoded) == summary["messages"]
     assert {f"/can/{n}" for n, _ in decoded} == set(topics)
-    for topic, msgs in topics.items():  # time order per channel, stamps from the frames
+    for msgs in topics.values():  # time order per channel, stamps from the frames
         times = [t for t, _ in msgs]
         assert times == sorted(times)
     first_boom = next(s for n, s in decoded if n == "BoomSensors")
@@ -76,11 +82,14 @@ def test_mcap_from_a_twin_run(tmp_path):
     assert len(topics["/can/TipAccel"]) >= 100
 
 
-@pytest.mark.parametrize("content, name, words", [
-    (b"garbage\n", "bad.log", "cannot read"),
-    (b"", "empty.blf", "cannot read"),
-    (bytes(range(256)) * 4, "noise.blf", "cannot read"),
-])
+@pytest.mark.parametrize(
+    "content, name, words",
+    [
+        (b"garbage\n", "bad.log", "cannot read"),
+        (b"", "empty.blf", "cannot read"),
+        (bytes(range(256)) * 4, "noise.blf", "cannot read"),
+    ],
+)
 def test_mcap_refuses_unreadable_logs_in_one_line(tmp_path, content, name, words):
     (tmp_path / name).write_bytes(content)
     r = _cli(["export", "mcap", name, "-o", "x.mcap"], tmp_path)
@@ -117,9 +126,15 @@ def test_urdf_parses_with_theta4_a_mimic_of_theta2(urdf_file):
     assert l3.type == "prismatic" and l3.limit.lower == m.limits.joints.l3_m.min
 
 
-@pytest.mark.parametrize("deg1, deg2, l3, deg5", [
-    (0.0, -90.0, 8.75, 0.0), (35.0, -45.0, 15.0, 20.0), (-170.0, -20.0, 22.65, -80.0), (300.0, -104.0, 12.3, 45.0),
-])
+@pytest.mark.parametrize(
+    "deg1, deg2, l3, deg5",
+    [
+        (0.0, -90.0, 8.75, 0.0),
+        (35.0, -45.0, 15.0, 20.0),
+        (-170.0, -20.0, 22.65, -80.0),
+        (300.0, -104.0, 12.3, 45.0),
+    ],
+)
 def test_urdf_forward_kinematics_matches_control_kinematics(urdf_file, deg1, deg2, l3, deg5):
     import yourdfpy
 

@@ -18,10 +18,45 @@ CASES = {
     "ringdown": ["experiment", "ringdown", "--l3", "12", "--seconds", "3", "--csv", "ring.csv", "--json"],
     "modes": ["experiment", "modes", "--seconds", "3", "--json"],
     "tracking": ["experiment", "tracking", "--legs", "1", "--sdc", "on", "--no-report", "--json"],
-    "calibrate": ["experiment", "calibrate", "--l3", "10", "20", "--axis", "lift", "--payload-kg", "0",
-                  "--record-s", "4", "--table-points", "2", "--jobs", "1", "--no-report", "--json"],
-    "shaping-with-report": ["experiment", "shaping", "--l3", "15", "--shapers", "none", "tvzv", "--move-s", "1",
-                            "--window-s", "2", "--max-settle-s", "5", "--jobs", "1", "--out", "rep", "--json"],
+    "calibrate": [
+        "experiment",
+        "calibrate",
+        "--l3",
+        "10",
+        "20",
+        "--axis",
+        "lift",
+        "--payload-kg",
+        "0",
+        "--record-s",
+        "4",
+        "--table-points",
+        "2",
+        "--jobs",
+        "1",
+        "--no-report",
+        "--json",
+    ],
+    "shaping-with-report": [
+        "experiment",
+        "shaping",
+        "--l3",
+        "15",
+        "--shapers",
+        "none",
+        "tvzv",
+        "--move-s",
+        "1",
+        "--window-s",
+        "2",
+        "--max-settle-s",
+        "5",
+        "--jobs",
+        "1",
+        "--out",
+        "rep",
+        "--json",
+    ],
     "fbtb-table1": ["experiment", "fbtb-table1", "--tuning", "2m", "--json"],
     "fbtb-modes": ["experiment", "fbtb-modes", "--json"],
     "bench": ["bench", "--only", "controller_tick", "--json"],
@@ -29,8 +64,14 @@ CASES = {
 
 
 def _run(args: list[str], cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "awp_console", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=timeout, stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        [sys.executable, "-m", "awp_console", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        stdin=subprocess.DEVNULL,
+    )
 
 
 @pytest.mark.parametrize("name", list(CASES))
@@ -71,8 +112,14 @@ print(json.dumps({"port": server.get_port()}))
 def test_viser_banner_and_stop_line_go_to_stderr_under_bench(tmp_path):
     """What `bench --only console --json` does around its viser server (that bench itself runs
     headless Chromium for minutes; `make bench` runs it)."""
-    r = subprocess.run([sys.executable, "-c", VISER_UNDER_BENCH], cwd=tmp_path, capture_output=True, text=True,
-                       timeout=120, stdin=subprocess.DEVNULL)
+    r = subprocess.run(
+        [sys.executable, "-c", VISER_UNDER_BENCH],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        stdin=subprocess.DEVNULL,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     assert json.loads(r.stdout)["port"] > 0
     assert "Server stopped" in r.stderr

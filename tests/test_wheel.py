@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import site
 import subprocess
 import sys
 import sysconfig
@@ -26,8 +25,9 @@ SOURCES = ("pyproject.toml", "README.md", "LICENSE", "awp_console", "sim", "benc
 
 
 def _run(cmd: list[str], cwd: Path, env: dict[str, str], timeout: float = 300) -> subprocess.CompletedProcess:
-    return subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout,
-                          stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout, stdin=subprocess.DEVNULL
+    )
 
 
 @pytest.fixture(scope="module")
@@ -44,8 +44,9 @@ def installed(tmp_path_factory) -> dict:
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV")}
     env["PIP_NO_CACHE_DIR"] = "1"
     env["PIP_DISABLE_PIP_VERSION_CHECK"] = "1"
-    r = _run([sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", str(tmp / "dist"), str(src)],
-             tmp, env)
+    r = _run(
+        [sys.executable, "-m", "build", "--wheel", "--no-isolation", "--outdir", str(tmp / "dist"), str(src)], tmp, env
+    )
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     assert "BuildBackendWarning" not in r.stderr and "deprecated" not in r.stderr.lower(), r.stderr[-3000:]
     (wheel,) = (tmp / "dist").glob("awp_console-*.whl")
@@ -67,7 +68,9 @@ def test_wheel_holds_one_top_level_package_and_every_source_and_asset(installed)
     names = zipfile.ZipFile(installed["wheel"]).namelist()
     tops = {n.split("/", 1)[0] for n in names}
     assert tops == {"awp_console", installed["wheel"].name.split("-py3")[0] + ".dist-info"}, tops
-    want = {f"awp_console/_assets/{p.relative_to(REPO / 'assets')}" for p in (REPO / "assets").rglob("*") if p.is_file()}
+    want = {
+        f"awp_console/_assets/{p.relative_to(REPO / 'assets')}" for p in (REPO / "assets").rglob("*") if p.is_file()
+    }
     for pkg, prefix in (("awp_console", "awp_console"), ("sim", "awp_console/sim"), ("bench", "awp_console/bench")):
         want |= {f"{prefix}/{p.relative_to(REPO / pkg)}" for p in (REPO / pkg).rglob("*.py")}
     assert not want - set(names), sorted(want - set(names))
@@ -78,9 +81,11 @@ def test_wheel_holds_one_top_level_package_and_every_source_and_asset(installed)
 
 
 def test_installed_package_is_the_wheel_and_its_dependencies_are_met(installed):
-    code = ("import awp_console, awp_console.sim.awp, awp_console.bench.twin, json; "
-            "from awp_console.resources import ASSETS_DIR; "
-            "print(json.dumps([awp_console.__file__, awp_console.sim.awp.__file__, str(ASSETS_DIR)]))")
+    code = (
+        "import awp_console, awp_console.sim.awp, awp_console.bench.twin, json; "
+        "from awp_console.resources import ASSETS_DIR; "
+        "print(json.dumps([awp_console.__file__, awp_console.sim.awp.__file__, str(ASSETS_DIR)]))"
+    )
     r = _run([str(installed["py"]), "-c", code], installed["cwd"], installed["env"])
     assert r.returncode == 0, r.stderr
     for path in json.loads(r.stdout):

@@ -1,8 +1,8 @@
 """``awp-console export mcap|urdf``: a run for Foxglove / PlotJuggler, the machine for ROS tools.
 
-    awp-console export mcap RUN_LOG -o out.mcap              # a CAN log python-can reads
-    awp-console export mcap --twin-seconds S -o out.mcap     # a fresh closed-loop twin run
-    awp-console export urdf [--machine awp24] -o awp24.urdf
+awp-console export mcap RUN_LOG -o out.mcap              # a CAN log python-can reads
+awp-console export mcap --twin-seconds S -o out.mcap     # a fresh closed-loop twin run
+awp-console export urdf [--machine awp24] -o awp24.urdf
 """
 
 from __future__ import annotations
@@ -13,23 +13,36 @@ import math
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("export", help="export a recorded run as MCAP or the machine as URDF",
-                       description="Export a recorded run as MCAP (one JSON channel per CAN message, for "
-                                   "Foxglove Studio and PlotJuggler) or the machine's kinematic chain as "
-                                   "URDF (theta4 = -theta2 as a mimic joint).")
+    p = sub.add_parser(
+        "export",
+        help="export a recorded run as MCAP or the machine as URDF",
+        description="Export a recorded run as MCAP (one JSON channel per CAN message, for "
+        "Foxglove Studio and PlotJuggler) or the machine's kinematic chain as "
+        "URDF (theta4 = -theta2 as a mimic joint).",
+    )
     what = p.add_subparsers(dest="format", required=True, parser_class=type(p), metavar="FORMAT")
-    m = what.add_parser("mcap", help="a CAN log or a twin run as MCAP", description=(
-        "Decode a CAN log (.blf, .asc, .log, .csv, .trc) with the project's DBC, or record a fresh "
-        "closed-loop twin run (--twin-seconds), into an MCAP file with one JSON channel per message."))
+    m = what.add_parser(
+        "mcap",
+        help="a CAN log or a twin run as MCAP",
+        description=(
+            "Decode a CAN log (.blf, .asc, .log, .csv, .trc) with the project's DBC, or record a fresh "
+            "closed-loop twin run (--twin-seconds), into an MCAP file with one JSON channel per message."
+        ),
+    )
     m.add_argument("log", nargs="?", metavar="RUN_LOG", help="CAN log file to export")
     m.add_argument("--twin-seconds", type=float, metavar="S", help="instead: run the twin's maneuver for S s")
     m.add_argument("--machine", default="awp24", help="machine file name or path (with --twin-seconds)")
     m.add_argument("-o", "--output", required=True, metavar="OUT.mcap", help="MCAP file to write")
     m.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     m.set_defaults(func=run_mcap)
-    u = what.add_parser("urdf", help="the machine's kinematic chain as URDF", description=(
-        "Write the AWP's DH chain (geometry.dh) as URDF with the joint limits of the machine file; "
-        "the basket leveller theta4 = -theta2 is a mimic joint."))
+    u = what.add_parser(
+        "urdf",
+        help="the machine's kinematic chain as URDF",
+        description=(
+            "Write the AWP's DH chain (geometry.dh) as URDF with the joint limits of the machine file; "
+            "the basket leveller theta4 = -theta2 is a mimic joint."
+        ),
+    )
     u.add_argument("--machine", default="awp24", help="machine file name or path (kind awp)")
     u.add_argument("-o", "--output", required=True, metavar="OUT.urdf", help="URDF file to write")
     u.set_defaults(func=run_urdf)
@@ -66,8 +79,10 @@ def run_mcap(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
     else:
-        print(f"{out['path']}: {out['messages']} messages on {len(out['topics'])} topics, "
-              f"{out['duration_s']:.2f} s ({out['skipped_frames']} frames skipped)")
+        print(
+            f"{out['path']}: {out['messages']} messages on {len(out['topics'])} topics, "
+            f"{out['duration_s']:.2f} s ({out['skipped_frames']} frames skipped)"
+        )
     return 0
 
 

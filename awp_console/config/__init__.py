@@ -13,9 +13,8 @@ from typing import Any
 
 import yaml
 
-from awp_console.errors import ConfigError
 from awp_console.config.schema import build
-
+from awp_console.errors import ConfigError
 from awp_console.resources import ASSETS_DIR, MACHINES_DIR  # noqa: F401  (re-exported)
 
 # kind -> (module, class); imported lazily so one kind never imports another's code
@@ -65,15 +64,17 @@ class _Loader(yaml.SafeLoader):
         if self.check_event(yaml.AliasEvent):
             self._aliases += 1
             if self._aliases > MAX_ALIASES:
-                raise _Refused(self.peek_event().start_mark, f"more than {MAX_ALIASES} aliases (*name)")
+                raise _Refused(self.peek_event().start_mark, f"more than {MAX_ALIASES} aliases (*name)")  # type: ignore[no-untyped-call]
             return super().compose_node(parent, index)
         self._depth += 1
         if self._depth > MAX_DEPTH:
-            raise _Refused(self.peek_event().start_mark, f"nested deeper than {MAX_DEPTH} levels")
+            raise _Refused(self.peek_event().start_mark, f"nested deeper than {MAX_DEPTH} levels")  # type: ignore[no-untyped-call]
         try:
             node = super().compose_node(parent, index)
         finally:
             self._depth -= 1
+        if node is None:
+            return node
         size = 1
         if isinstance(node, yaml.SequenceNode):
             size += sum(self._sizes.get(id(v), 1) for v in node.value)

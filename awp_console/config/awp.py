@@ -11,12 +11,12 @@ Sections, following docs/design.md section 1:
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
 
 from awp_console.config.awp_plant import PlantParams
-from awp_console.config.schema import CheckError, bounded
+from awp_console.config.schema import CheckError, bounded, dataclass
 
 
 @dataclass(frozen=True)
@@ -260,8 +260,9 @@ class ShaperTable:
         if m < 1:
             raise CheckError("payload_kg", "expected at least 1 payload")
         shape = f"{m} rows (one per payload_kg) of {n} numbers (one per l3_m)"
-        for key, ok, want in (("omega_rad_s", lambda v: v > 0.0, "> 0"),
-                              ("zeta", lambda v: 0.0 <= v < 1.0, "in [0, 1)")):
+        checks: tuple[tuple[str, Callable[[float], bool], str], ...] = (
+            ("omega_rad_s", lambda v: v > 0.0, "> 0"), ("zeta", lambda v: 0.0 <= v < 1.0, "in [0, 1)"))
+        for key, ok, want in checks:
             rows = getattr(self, key)
             if not all(isinstance(r, tuple) for r in rows):
                 raise CheckError(key, f"with payload_kg, expected {shape}, got a list of numbers")
@@ -384,7 +385,7 @@ class AwpMachine:
                 raise CheckError(key, f"rate {rate:g} Hz is not a whole fraction of the plant rate "
                                       f"{1.0 / step:g} Hz (1 / plant.step_s)")
 
-    def _resolve(self, path: Path) -> "AwpMachine":
+    def _resolve(self, path: Path) -> AwpMachine:
         """Apply ``controller.shaper_calibration_file`` (relative to the machine file): its
         ``shaper:`` section (written by ``awp-console experiment calibrate``) replaces the
         inline table."""
@@ -405,7 +406,7 @@ class AwpMachine:
         return dataclasses.replace(self, controller=controller)
 
 
-def stale_horizons_s(machine: "AwpMachine") -> dict[str, float]:
+def stale_horizons_s(machine: AwpMachine) -> dict[str, float]:
     """Age (s) beyond which each actuator-space reading is stale: ``stale_cycles`` cycles of its
     sensor's rate plus its latency (docs/design.md section 5)."""
     n = machine.controller.safety.stale_cycles

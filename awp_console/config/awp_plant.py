@@ -5,9 +5,7 @@ Only ``sim/`` reads these values; the controller has its own estimates (docs/des
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-from awp_console.config.schema import CheckError, bounded
+from awp_console.config.schema import CheckError, bounded, dataclass
 
 
 @dataclass(frozen=True)

@@ -7,10 +7,9 @@ the controller's own estimates; ``experiment`` the set-up of the thesis's Tables
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 from typing import Literal
 
-from awp_console.config.schema import CheckError, bounded
+from awp_console.config.schema import CheckError, bounded, dataclass
 from awp_console.errors import InputError
 
 
@@ -209,7 +208,7 @@ class FbtbMachine:
         """The twin's actuator model: ``thesis_code`` (the code as run) or ``consistent``."""
         return "thesis_code" if self.plant.hydraulics.thesis_code_quirks else "consistent"
 
-    def with_model(self, model: str) -> "FbtbMachine":
+    def with_model(self, model: str) -> FbtbMachine:
         """This machine with the twin's actuator model set to ``model`` (the controller then
         uses that model's fit: ``FbtbControl(..., model=machine.model)``)."""
         self.controller.fit(model)  # validates the name

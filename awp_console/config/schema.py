@@ -16,7 +16,8 @@ import dataclasses
 import math
 import types
 import typing
-from typing import Any, Literal, get_args, get_origin, get_type_hints
+from collections.abc import Callable
+from typing import Any, Literal, NoReturn, TypeVar, dataclass_transform, get_args, get_origin, get_type_hints
 
 from awp_console.errors import ConfigError
 
@@ -43,6 +44,16 @@ def bounded(*, min: float | None = None, max: float | None = None, gt: float | N
     if isinstance(default, (list, dict)):
         return dataclasses.field(default_factory=lambda: default, metadata=meta)
     return dataclasses.field(default=default, metadata=meta)
+
+
+_T = TypeVar("_T")
+
+
+@dataclass_transform(field_specifiers=(bounded, dataclasses.field))
+def dataclass(*, frozen: bool = False) -> Callable[[type[_T]], type[_T]]:
+    """``dataclasses.dataclass`` that type checkers know takes :func:`bounded` fields (with or
+    without ``default=``) like ``dataclasses.field``."""
+    return dataclasses.dataclass(frozen=frozen)
 
 
 def _join(path: str, key: str | int) -> str:
@@ -77,7 +88,7 @@ def _plural(tp: Any) -> str:
     return name[name.index(" ") + 1:] + "s" if name.startswith(("a ", "an ")) else name
 
 
-def _check_bounds(value: Any, meta: typing.Mapping[str, Any], fail) -> None:
+def _check_bounds(value: Any, meta: typing.Mapping[str, Any], fail: Callable[[str], NoReturn]) -> None:
     unit = f" {meta['unit']}" if "unit" in meta else ""
     values = value if isinstance(value, tuple) else (value,)
     for i, v in enumerate(values):
@@ -119,7 +130,7 @@ def _convert(tp: Any, raw: Any, file: str, path: str) -> Any:
                 pass
         shown = repr(raw) if len(repr(raw)) <= 60 else repr(raw)[:57] + "..."
         fail(f"wrong value {shown}: expected " + " or ".join(_long_name(a) for a in args))
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return build(tp, raw, file=file, path=path)
     if origin is Literal:
         if raw not in get_args(tp):
@@ -175,7 +186,7 @@ def build(cls: type, raw: Any, *, file: str, path: str = "") -> Any:
             continue
         value = _convert(hints[name], raw[name], file, key_path)
 
-        def fail(msg: str, key_path=key_path) -> typing.NoReturn:
+        def fail(msg: str, key_path: str = key_path) -> typing.NoReturn:
             raise ConfigError(file, key_path, msg)
 
         if value is not None:

@@ -47,21 +47,30 @@ def write_mcap(frames: Iterable[Any], out: str | Path) -> dict[str, Any]:
                 skipped += 1
                 continue
             if name not in channels:
-                schema_id = writer.register_schema(name=name, encoding="jsonschema",
-                                                   data=_schema(codec.message(name)))
-                channels[name] = writer.register_channel(topic=f"/can/{name}", message_encoding="json",
-                                                         schema_id=schema_id)
+                schema_id = writer.register_schema(name=name, encoding="jsonschema", data=_schema(codec.message(name)))
+                channels[name] = writer.register_channel(
+                    topic=f"/can/{name}", message_encoding="json", schema_id=schema_id
+                )
             t_ns = max(0, int(round(msg.timestamp * 1e9)))
             payload = {"t_s": msg.timestamp, **{k: (v if math.isfinite(v) else None) for k, v in signals.items()}}
-            writer.add_message(channels[name], log_time=t_ns, publish_time=t_ns, data=json.dumps(payload).encode(),
-                               sequence=counts.get(name, 0))
+            writer.add_message(
+                channels[name],
+                log_time=t_ns,
+                publish_time=t_ns,
+                data=json.dumps(payload).encode(),
+                sequence=counts.get(name, 0),
+            )
             counts[name] = counts.get(name, 0) + 1
             t_first = msg.timestamp if t_first is None else t_first
             t_last = msg.timestamp
-        writer.finish()
-    return {"path": str(out), "messages": sum(counts.values()), "skipped_frames": skipped,
-            "topics": {f"/can/{k}": v for k, v in sorted(counts.items())},
-            "duration_s": 0.0 if t_first is None else t_last - t_first}
+        writer.finish()  # type: ignore[no-untyped-call]
+    return {
+        "path": str(out),
+        "messages": sum(counts.values()),
+        "skipped_frames": skipped,
+        "topics": {f"/can/{k}": v for k, v in sorted(counts.items())},
+        "duration_s": 0.0 if t_first is None else t_last - t_first,
+    }
 
 
 def _frames(log: str | Path) -> Iterator[Any]:

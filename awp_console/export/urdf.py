@@ -21,10 +21,14 @@ def _constant(row: Any) -> np.ndarray:
     """Rz(theta0) Tz(d0) Tx(a) Rx(alpha) of one DH row."""
     th, al = math.radians(row.theta_deg), math.radians(row.alpha_deg)
     ct, st, ca, sa = math.cos(th), math.sin(th), math.cos(al), math.sin(al)
-    return np.array([[ct, -st * ca, st * sa, row.a_m * ct],
-                     [st, ct * ca, -ct * sa, row.a_m * st],
-                     [0.0, sa, ca, row.d_m],
-                     [0.0, 0.0, 0.0, 1.0]])
+    return np.array(
+        [
+            [ct, -st * ca, st * sa, row.a_m * ct],
+            [st, ct * ca, -ct * sa, row.a_m * st],
+            [0.0, sa, ca, row.d_m],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    )
 
 
 def _rpy(r: np.ndarray) -> tuple[float, float, float]:
@@ -52,10 +56,12 @@ def _limits(machine: Any) -> dict[str, tuple[float, float, float]]:
     # lift: piston speed over the shortest lever arm of the mount (the slowest boom rate)
     lift_rate = v.lift.max_flow_m3s / hw.lift_cylinder.area_piston_m2 / machine.geometry.lift_mount.L_AO1_m
     r = math.radians
-    return {"theta1": (r(j.theta1_deg.min), r(j.theta1_deg.max), slew_rate),
-            "theta2": (r(j.theta2_deg.min), r(j.theta2_deg.max), lift_rate),
-            "l3": (j.l3_m.min, j.l3_m.max, tele_rate),
-            "theta5": (r(j.theta5_deg.min), r(j.theta5_deg.max), yaw_rate)}
+    return {
+        "theta1": (r(j.theta1_deg.min), r(j.theta1_deg.max), slew_rate),
+        "theta2": (r(j.theta2_deg.min), r(j.theta2_deg.max), lift_rate),
+        "l3": (j.l3_m.min, j.l3_m.max, tele_rate),
+        "theta5": (r(j.theta5_deg.min), r(j.theta5_deg.max), yaw_rate),
+    }
 
 
 def machine_urdf(machine: Any) -> str:
@@ -70,8 +76,9 @@ def machine_urdf(machine: Any) -> str:
     _origin(base, np.array([[1, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, machine.geometry.base_height_m], [0, 0, 0, 1.0]]))
     parent, origin = "O0", np.eye(4)
     for row in machine.geometry.dh:
-        joint = ET.SubElement(robot, "joint", name=row.joint,
-                              type="prismatic" if row.type == "prismatic" else "revolute")
+        joint = ET.SubElement(
+            robot, "joint", name=row.joint, type="prismatic" if row.type == "prismatic" else "revolute"
+        )
         ET.SubElement(joint, "parent", link=parent)
         ET.SubElement(joint, "child", link=f"{row.joint}_link")
         _origin(joint, origin)
