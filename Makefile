@@ -3,17 +3,35 @@ PY ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
+LOCK := requirements-lock.txt
 CHROMIUM := /usr/bin/chromium
+# LINT=1: `make test` runs `make lint` (ruff check, ruff format --check, mypy) before pytest.
+# Off until the whole tree passes (`make lint` lists what is left).
+LINT ?= 0
 
-.PHONY: run test bench venv clean
+.PHONY: run test lint bench venv lock clean
 
-$(STAMP): pyproject.toml
+# the test environment: the exact versions of the lock, then the package itself (editable)
+$(STAMP): pyproject.toml $(LOCK)
 	test -d $(VENV) || $(PY) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
-	$(BIN)/pip install -q -e '.[test]'
+	$(BIN)/pip install -q -r $(LOCK)
+	$(BIN)/pip install -q --no-deps -e '.[test,lint]'
+	$(BIN)/pip check
 	touch $(STAMP)
 
 venv: $(STAMP)
+
+# re-resolve pyproject.toml's ranges in a scratch venv and write the exact versions
+lock:
+	rm -rf .venv-lock
+	$(PY) -m venv .venv-lock
+	.venv-lock/bin/pip install -q --upgrade pip
+	.venv-lock/bin/pip install -q '.[test,lint]'
+	( echo "# The tested environment, exact versions (make lock regenerates it from pyproject.toml)."; \
+	  echo "# make venv installs these, then the package itself (editable, --no-deps)."; \
+	  .venv-lock/bin/pip freeze --all --exclude-editable | grep -v -i -E '^(pip|awp[-_]console)(==| @)' ) > $(LOCK)
+	rm -rf .venv-lock build
 
 $(CHROMIUM):
 	@echo "installing Debian chromium for the browser tests"
@@ -23,7 +41,12 @@ $(CHROMIUM):
 run: $(STAMP)
 	$(BIN)/awp-console serve
 
-test: $(STAMP) $(CHROMIUM)
+lint: $(STAMP)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+
+test: $(STAMP) $(CHROMIUM) $(if $(filter 1,$(LINT)),lint)
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
