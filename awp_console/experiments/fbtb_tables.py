@@ -129,8 +129,10 @@ def _for_model(machine: FbtbMachine, model: str | None) -> FbtbMachine:
 def table1(machine: FbtbMachine, tunings=TUNINGS, model: str | None = "thesis_code") -> list[dict]:
     """Table 1 with actuator model ``model`` (default the code's, as the thesis ran it)."""
     machine = _for_model(machine, model)
+    from awp_console.experiments.report import track
+
     rows = []
-    for case, (a, b) in CASES.items():
+    for case, (a, b) in track(list(CASES.items()), "Table 1 cases"):
         for tuning in tunings:
             rows.append(_row(case, tuning, simulate(machine, a, b, tuning), THESIS_TABLE1.get((case, tuning))))
     return rows
@@ -139,8 +141,10 @@ def table1(machine: FbtbMachine, tunings=TUNINGS, model: str | None = "thesis_co
 def table2(machine: FbtbMachine, tunings=("2m", "scheduled"), model: str | None = "thesis_code") -> list[dict]:
     """Table 2 with actuator model ``model`` (default the code's, as the thesis ran it)."""
     machine = _for_model(machine, model)
+    from awp_console.experiments.report import track
+
     rows = []
-    for tuning in tunings:
+    for tuning in track(list(tunings), "Table 2 tunings"):
         rows.append(_row("fixed 2m", tuning, simulate(machine, 2.0, 2.0, tuning),
                          THESIS_TABLE1[("fixed 2m", "2m")] if tuning == "2m" else None))
         for T in machine.experiment.table2_translation_times_s:
@@ -213,7 +217,9 @@ def mode_rows(machine: FbtbMachine, lengths=(2.0, 2.5, 3.0, 3.5, 4.0), model: st
     beam = machine.plant.beam
     rule = machine.controller.fit(machine.model).notch_rule
     rows = []
-    for L in lengths:
+    from awp_console.experiments.report import track
+
+    for L in track(list(lengths), "lengths"):
         lay = fbtb_beam.layout(beam, (L - 2.0) / 2.0)
         row = {"length_m": L, "rigid_inertia_kg_m2": round(fbtb_beam.rigid_inertia(beam, lay), 1),
                "clamped_hz": [round(m.freq_hz, 4) for m in fbtb_beam.modes(beam, lay)],

@@ -55,13 +55,14 @@ def run(args: argparse.Namespace) -> int:
     lim = machine.limits.joints.l3_m
     lengths = np.linspace(lim.min, lim.max, N_LENGTHS)
     th2 = math.radians(args.theta2_deg)
+    from awp_console.experiments.report import track
+
     points = []
-    for plane in ("lift", "slew"):
-        for l3 in lengths:
-            r = ringdown(machine, l3=float(l3), theta2=th2, payload_kg=args.payload_kg, plane=plane,
-                         seconds=args.seconds)
-            points.append({"plane": plane, "l3_m": round(float(l3), 4), "omega_rad_s": r.omega_rad_s,
-                           "zeta": r.zeta, "model_omega_rad_s": r.model_omega_rad_s, "model_zeta": r.model_zeta})
+    for plane, l3 in track([(p, l3) for p in ("lift", "slew") for l3 in lengths], "ring-downs"):
+        r = ringdown(machine, l3=float(l3), theta2=th2, payload_kg=args.payload_kg, plane=plane,
+                     seconds=args.seconds)
+        points.append({"plane": plane, "l3_m": round(float(l3), 4), "omega_rad_s": r.omega_rad_s,
+                       "zeta": r.zeta, "model_omega_rad_s": r.model_omega_rad_s, "model_zeta": r.model_zeta})
     payload = machine.rated_payload_kg if args.payload_kg is None else args.payload_kg
     l3_half = 0.5 * (lim.min + lim.max)
     summary = summarize(points, l3_half)

@@ -318,15 +318,17 @@ def pool_map(fn, work: list, machine, jobs: int | None = None) -> list:
     import multiprocessing
     import os
 
+    from awp_console.experiments.report import track
+
     jobs = jobs or os.cpu_count() or 1
     if jobs <= 1 or len(work) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
-        return [fn(w) for w in work]
+        return [fn(w) for w in track(work, "runs")]
     from awp_console.sim.modal_table import modal_table
 
     modal_table(machine)  # built once here; forked workers inherit the cache
     ctx = multiprocessing.get_context("fork")
     with ProcessPoolExecutor(max_workers=min(jobs, len(work)), mp_context=ctx) as ex:
-        return list(ex.map(fn, work))
+        return list(track(ex.map(fn, work), "runs", total=len(work)))
 
 
 def case_dict(mv: Move, m: MoveMetrics, rec: Record) -> dict:
