@@ -118,3 +118,32 @@ def test_commands_work_from_another_folder(installed):
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)["controller_tick_us_median"] > 0
     assert sorted(p.name for p in cwd.iterdir()) == ["awp24.urdf", "run.log"]  # nothing else written here
+
+
+def test_code_imports_sim_and_bench_under_the_package_name():
+    """sim/ and bench/ install as awp_console.sim / awp_console.bench (pyproject's package-dir): a
+    top-level ``import sim`` works in a checkout but not in the wheel, and would load a second copy."""
+    import re
+
+    pattern = re.compile(r"^\s*(from|import)\s+(sim|bench)(\.|\s|$)", re.M)
+    offenders = [
+        f"{p.relative_to(REPO)}:{text[: m.start()].count(chr(10)) + 1}"
+        for d in ("awp_console", "sim", "bench", "tests")
+        for p in (REPO / d).rglob("*.py")
+        for text in [p.read_text()]
+        for m in pattern.finditer(text)
+    ]
+    assert not offenders, "import awp_console.sim / awp_console.bench instead: " + ", ".join(offenders)
+
+
+def test_assets_are_found_only_through_the_resolver():
+    import re
+
+    pattern = re.compile(r"""parents\[\d\]\s*/\s*["']assets["']|["']assets["']\s*/""")
+    offenders = [
+        str(p.relative_to(REPO))
+        for d in ("awp_console", "sim", "bench")
+        for p in (REPO / d).rglob("*.py")
+        if p.name != "resources.py" and pattern.search(p.read_text())
+    ]
+    assert not offenders, "use awp_console.resources.asset_path: " + ", ".join(offenders)
