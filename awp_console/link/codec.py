@@ -20,7 +20,6 @@ import cantools
 
 from awp_console.errors import LinkError
 from awp_console.link.signals import AXES, AccelSample, ValveDemands, ValveStatus
-
 from awp_console.resources import DBC_PATH  # noqa: F401  (re-exported)
 
 VALVE_COMMAND = "ValveCommand"
