@@ -15,16 +15,18 @@ import math
 
 import numpy as np
 
+from awp_console.errors import InputError
+
 N_LENGTHS = 10
 TARGETS = {"omega_half_rad_s": (9.2, 0.05), "zeta_half": (0.026, 0.20), "ratio_full_retracted": (0.35, 0.05)}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--theta2-deg", type=float, default=-90.0, metavar="A", help="reference boom angle")
-    p.add_argument("--payload-kg", type=float, default=None, metavar="KG", help="default: rated")
-    p.add_argument("--seconds", type=float, default=20.0, help="record per ring-down, s")
-    p.add_argument("--machine", default="awp24")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--theta2-deg", type=float, default=-90.0, metavar="A", help="boom angle at the start of each ring-down, theta2 from the vertical, deg (default -90: horizontal)")
+    p.add_argument("--payload-kg", type=float, default=None, metavar="KG", help="basket load, kg (default: the rated payload)")
+    p.add_argument("--seconds", type=float, default=20.0, help="record after each stop, s (default 20, at least 3)")
+    p.add_argument("--machine", default="awp24", help="machine name or YAML path (default awp24)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
 def summarize(points: list[dict], l3_half: float) -> dict:
@@ -54,6 +56,9 @@ def run(args: argparse.Namespace) -> int:
     machine = load_machine(args.machine)
     lim = machine.limits.joints.l3_m
     lengths = np.linspace(lim.min, lim.max, N_LENGTHS)
+    th2_lim = machine.limits.joints.theta2_deg
+    if not th2_lim.contains(args.theta2_deg, 1e-9):
+        raise InputError(f"--theta2-deg {args.theta2_deg} deg outside the machine's range {th2_lim.min} .. {th2_lim.max} deg")
     th2 = math.radians(args.theta2_deg)
     from awp_console.experiments.report import track
 

@@ -90,12 +90,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--theta2-deg", type=float, default=-90.0, metavar="A",
                    help="theta2 from the vertical, deg (default -90: boom horizontal)")
     p.add_argument("--payload-kg", type=float, default=None, metavar="KG", help="basket load (default rated)")
-    p.add_argument("--plane", choices=("lift", "slew"), default="lift")
+    p.add_argument("--plane", choices=("lift", "slew"), default="lift",
+                   help="the move and the mode identified: lift (boom up) or slew (lateral); default lift")
     p.add_argument("--seconds", type=float, default=20.0, metavar="S", help="record after the stop, s")
-    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--seed", type=int, default=None, help="sensor-noise seed (default: the machine file's plant.seed)")
     p.add_argument("--csv", required=True, metavar="FILE", help="write t_s, ax_mps2, ay_mps2, az_mps2")
-    p.add_argument("--machine", default="awp24")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--machine", default="awp24", help="machine name or YAML path (default awp24)")
+    p.add_argument("--json", action="store_true", help="print the result as one JSON object")
 
 
 def run(args: argparse.Namespace) -> int:
