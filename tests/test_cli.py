@@ -114,6 +114,7 @@ def test_log_level_and_verbose_set_the_root_logger_on_stderr(capsys):
             "--write /nonexistent/cal.yaml",
         ),
         (["experiment", "shaping", "--out", "/proc/nope"], "--out /proc/nope: cannot create"),
+        (["experiment", "modes", "--theta2-deg", "1000"], "--theta2-deg 1000.0 deg outside the machine's range"),
     ],
 )
 def test_bad_arguments_are_one_line_before_any_run(tmp_path, args, words):
