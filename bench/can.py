@@ -20,7 +20,7 @@ def _realtime_factor(seconds: float = 5.0) -> float:
     from awp_console.config import load_machine
     from awp_console.link.can_log import maneuver_commands
     from awp_console.runtime import MachineLoop
-    from sim.vehicle import virtual_rig
+    from awp_console.link.vehicle_node import virtual_rig
 
     m = load_machine("awp24")
     link, node = virtual_rig(m, "bench-can")

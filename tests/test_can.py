@@ -15,9 +15,10 @@ from awp_console.link import open_link
 from awp_console.link.can_bus import bus_config
 from awp_console.link.codec import (ALIVE, BOOM_SENSORS, DM1, FMI_ABNORMAL_UPDATE_RATE, SPN, VALVE_COMMAND,
                                     VALVE_FAULT_STALE, CanCodec, FrameError)
+from awp_console.link.e2e import data_id, frame_crc
 from awp_console.link.signals import AXES, ValveDemands
 from awp_console.runtime import MachineLoop
-from sim.vehicle import virtual_rig
+from awp_console.link.vehicle_node import virtual_rig
 
 M = load_machine("awp24")
 CODEC = CanCodec()
@@ -30,6 +31,13 @@ def rig(request):
     yield link, node
     link.close()
     node.close()
+
+
+def sealed(frame_id: int, data: bytes) -> can.Message:
+    """A frame under ``frame_id`` with ``data`` and a correct E2E CRC (as a node that knows it)."""
+    d = bytearray(data)
+    d[7] = frame_crc(data_id(frame_id), d)
+    return can.Message(arbitration_id=frame_id, data=d, is_extended_id=True)
 
 
 def rogue(channel: str) -> can.BusABC:
@@ -91,7 +99,8 @@ def test_demands_saturate_at_the_dbc_range_and_neutral_is_explicit():
     (can.Message(arbitration_id=0x18FF2090, data=b"\x00\x01\x02", is_extended_id=True), "malformed"),
     (can.Message(arbitration_id=0x18FF9990, data=bytes(8), is_extended_id=True), "unknown"),
     (can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False), "unknown"),
-    (can.Message(arbitration_id=0x18FF2090, data=bytes(8), is_extended_id=True), "out_of_range"),  # l_AB = 0 m
+    (sealed(0x18FF2090, bytes(8)), "out_of_range"),  # l_AB = 0 m, CRC right
+    (can.Message(arbitration_id=0x18FF2090, data=bytes(8), is_extended_id=True), "checksum"),
     (can.Message(arbitration_id=0x18FF2090, is_extended_id=True, is_error_frame=True), "malformed"),
 ])
 def test_decode_names_what_is_wrong(msg, kind):
@@ -167,8 +176,13 @@ def test_stale_sensor_controlled_stop_and_dm1(rig):
     dm1 = []
     while (m := tap.recv(0)) is not None:
         if m.arbitration_id == CODEC.message(DM1).frame_id:
-            dm1.append(CODEC.dtc(CODEC.decode(m)[1]))
-    assert dm1 and dm1[-1].spn == SPN["theta1_rad"] and dm1[-1].fmi == FMI_ABNORMAL_UPDATE_RATE
+            v = CODEC.decode(m)[1]
+            dm1.append((int(v["DtcIndex"]), int(v["DtcCount"]), CODEC.dtc(v)))
+    # the boom node carries three readings: three DTCs, one DM1 frame each, indexed
+    boom_spns = [SPN["theta1_rad"], SPN["l_ab_m"], SPN["tele_stroke_m"]]
+    last = dm1[-3:]
+    assert [(i, n) for i, n, _ in last] == [(0, 3), (1, 3), (2, 3)]
+    assert [d.spn for _, _, d in last] == boom_spns and all(d.fmi == FMI_ABNORMAL_UPDATE_RATE for _, _, d in last)
     assert any("stale" in text for _, text in link.events)
     node.muted.clear()
     loop.run(0.2, MOVE)
@@ -176,18 +190,22 @@ def test_stale_sensor_controlled_stop_and_dm1(rig):
     tap.shutdown()
 
 
-@pytest.mark.parametrize("kind", ["alive", "out_of_range", "malformed", "unknown"])
+@pytest.mark.parametrize("kind", ["alive", "checksum", "out_of_range", "malformed", "unknown"])
 def test_bad_frames_are_counted_reported_ignored(rig, kind):
     link, node = rig
     bad = rogue(link.node.keeper.cfg["channel"])
     link.advance(0.01)
     before = link.read_sensors().l_ab_m.value
-    alive = link.node._alive_rx[BOOM_SENSORS]
+    alive = link.node.last_counter(BOOM_SENSORS)
     if kind == "alive":
-        msg = CODEC.encode_boom(0.5, 2.9, 1.0, alive + 5)  # valid values, wrong counter
+        msg = CODEC.encode_boom(0.5, 2.9, 1.0, alive + 5)  # valid values and CRC, counter out of sequence
+    elif kind == "checksum":
+        msg = CODEC.encode_boom(0.5, 2.9, 1.0, alive + 1)  # right counter, one bit flipped in transit
+        msg.data[3] ^= 0x10
     elif kind == "out_of_range":
         msg = CODEC.encode_boom(0.5, 2.9, 1.0, alive + 1)
-        msg.data[2:5] = b"\xff\xff\xff"  # l_AB raw 0xFFFF = 6.55 m > 3.3 m
+        msg.data[2:5] = b"\xfe\xff\xff"  # l_AB raw 0xFFFF = 6.55 m > 3.3 m, CRC made right again
+        msg = sealed(msg.arbitration_id, bytes(msg.data))
     elif kind == "malformed":
         msg = can.Message(arbitration_id=CODEC.message(BOOM_SENSORS).frame_id, data=b"\x01\x02", is_extended_id=True)
     else:
@@ -196,10 +214,12 @@ def test_bad_frames_are_counted_reported_ignored(rig, kind):
     f = link.read_sensors()
     assert link.stats[kind] == 1
     assert f.l_ab_m.value == before  # ignored
+    assert link.node.last_counter(BOOM_SENSORS) == alive  # a bad frame never moves the counter reference
     assert any(kind in text for _, text in link.events)
     loop = MachineLoop(M, link)
-    loop.run(0.1, MOVE)  # the loop goes on, the next good frames are taken
-    assert loop.loop_faults == [] and link.stats[kind] == 1 + (kind == "alive")
+    loop.run(0.1, MOVE)  # the loop goes on, the next good frames are taken (no re-sync to the bad one)
+    assert loop.loop_faults == [] and link.stats[kind] == 1
+    assert link.stats["rx"] > 50 and not loop.latest.faults
     bad.shutdown()
 
 
@@ -270,7 +290,7 @@ def test_monitor_mode_never_transmits_and_decodes_the_ecu(rig):
 
 
 def test_threaded_link_keeps_up_with_a_paced_vehicle():
-    from sim.vehicle import VehicleNode
+    from awp_console.link.vehicle_node import VehicleNode
 
     link = open_link("can", M, channel="t-paced")  # default: Notifier thread
     node = VehicleNode(M, channel="t-paced")

@@ -69,13 +69,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 def run_vehicle(args: argparse.Namespace) -> int:
     from awp_console.config import load_machine
     from awp_console.errors import InputError
-    from sim.vehicle import VehicleNode
+    from awp_console.link.vehicle_node import VehicleNode
 
     if not 0 < args.step <= 0.1:
         raise InputError(f"--step {args.step}: expected a value in (0, 0.1] s")
     machine = load_machine(args.machine)
+    # its own process: command staleness on this process's monotonic clock
     node = VehicleNode(machine, interface=args.interface, channel=args.channel, bitrate=args.bitrate,
-                       **_bus_options(args))
+                       clock="monotonic", **_bus_options(args))
     print(f"awp-console vehicle: {machine.name} on {args.interface}:{args.channel}", flush=True)
     try:
         node.run(args.seconds, dt_s=args.step)

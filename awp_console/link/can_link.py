@@ -4,35 +4,50 @@
 sends :class:`ValveDemands` as ``ValveCommand`` and builds :class:`SensorFrame` from ``BoomSensors``,
 ``BasketSensors``, ``TipAccel`` and ``ValveStatus*`` (``assets/can/awp.dbc``).
 
-Time: link time is the sum of ``advance(dt)`` calls (the control loop paces it on a real bus).
-A reading's time is its arrival time minus the sensor's nominal latency from the machine file,
+Time (``clock``): "monotonic" (the default on a real bus) makes ``time_s`` the process's
+``time.monotonic()`` (since the link opened) and stamps every frame on reception with it, so
+staleness is the age of the last valid frame on the receiver's own clock, however the loop is
+paced; on a socketcand bus on this host the hub's wall-clock stamp also tells how long a frame sat
+in a queue (after the ECU process was stopped, a backlog is old, not fresh). "link" (lockstep
+rigs) makes ``time_s`` the sum of ``advance(dt)`` calls, the simulated time of the nodes it steps.
+A reading's time is its reception time minus the sensor's nominal latency from the machine file,
 the best an ECU can do without a time stamp in the frame; accelerometer samples that arrive
-together are spread back at the accelerometer's rate.
+together are spread back at the accelerometer's rate. A signal made invalid by bad frames (E2E:
+CRC, sequence counter, :mod:`awp_console.link.e2e`) has no valid time: its readings carry
+``t_s = -inf`` and so are stale.
 
 Faults: stale readings (older than ``stale_cycles`` cycles, base class) make the controller stop
-(its own ramp) and this link raise a DM1 with the reading's SPN, FMI 9 (abnormal update rate),
-repeated at the DM1 cycle, plus the ``stale`` bit in ``EcuStatus``. Bad frames are counted in
-:attr:`stats` and ignored. ``read_only=True`` is monitor mode: listen, decode everything (also the
-demands another ECU sends, the joystick and DM1), never transmit.
+(its own ramp) and this link raise a DTC with the reading's SPN, FMI 9 (abnormal update rate),
+plus the ``stale`` bit in ``EcuStatus``; the controller's own active faults arrive through
+:meth:`report_faults`. DM1 carries every active DTC, one frame each (see the DBC comment of DM1),
+at once when the set changes and then every DM1 cycle. Bad frames are counted in :attr:`stats` and
+ignored. ``read_only=True`` is monitor mode: listen, decode everything (also the demands another
+ECU sends, the joystick and DM1), never transmit.
 
-``lockstep=(node, ...)``: in-process nodes on a ``virtual`` bus (:class:`sim.vehicle.VehicleNode`)
-stepped by ``advance`` right after link time moves; receiving is then polled, deterministically.
+``lockstep=(node, ...)``: in-process nodes on a ``virtual`` bus
+(:class:`awp_console.link.vehicle_node.VehicleNode`) stepped by ``advance`` right after link time
+moves; receiving is then polled, deterministically.
 """
 
 from __future__ import annotations
 
+import math
+import time
 from typing import Any
 
 from awp_console.link.base import MachineLink
 from awp_console.link.can_bus import bus_config
 from awp_console.link.can_node import CanEndpoint
 from awp_console.link.codec import (ALARM_BITS, BASKET_SENSORS, BOOM_SENSORS, DM1, ECU_STATUS, FMI_ABNORMAL_UPDATE_RATE,
-                                    JOYSTICK, MODE_FLOW, MODE_STOP, SPN, TIP_ACCEL, VALVE_COMMAND, VALVE_STATUS,
-                                    CanCodec, Dtc, Joystick)
-from awp_console.link.signals import AXES, AccelSample, Reading, SensorFrame, ValveDemands, ValveStatus
+                                    DM1_MAX_DTCS, JOYSTICK, MODE_FLOW, MODE_STOP, SPN, TIP_ACCEL, VALVE_COMMAND,
+                                    VALVE_STATUS, CanCodec, Dtc, Joystick)
+from awp_console.link.signals import AXES, AccelSample, Fault, Reading, SensorFrame, ValveDemands, ValveStatus
 
 ECU_MODE_OPEN_LOOP, ECU_MODE_STOP = 1, 3
-_KIND_ALARMS = {"alive": "alive", "out_of_range": "out_of_range", "malformed": "malformed",
+CLOCKS = ("auto", "link", "monotonic")
+NEVER = -math.inf  # the time of a reading that has no valid frame (none yet, or E2E invalid)
+_LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+_KIND_ALARMS = {"alive": "alive", "checksum": "checksum", "out_of_range": "out_of_range", "malformed": "malformed",
                 "unknown": "malformed", "bus_errors": "bus_error", "reconnects": "recovered"}
 
 
@@ -50,7 +65,8 @@ class SensorAssembler:
         self._accel_raw: list[tuple[dict[str, float], float]] = []
         self.demands_seen: ValveDemands | None = None
         self.joystick: Joystick | None = None
-        self.dtc: Dtc | None = None
+        self.dtcs: tuple[Dtc, ...] = ()  # the last complete DM1 set seen
+        self._dm1_parts: dict[int, Dtc] = {}
         self.ecu_status: dict[str, float] | None = None
 
     def on_message(self, name: str, values: dict[str, float], t_s: float) -> None:
@@ -61,9 +77,24 @@ class SensorAssembler:
         elif name == JOYSTICK:
             self.joystick = CanCodec.joystick(values)
         elif name == DM1:
-            self.dtc = CanCodec.dtc(values)
+            self._on_dm1(values)
         elif name == ECU_STATUS:
             self.ecu_status = values
+
+    @property
+    def dtc(self) -> Dtc | None:
+        return self.dtcs[0] if self.dtcs else None
+
+    def _on_dm1(self, values: dict[str, float]) -> None:
+        dtc, count, index = CanCodec.dtc(values), int(values["DtcCount"]), int(values["DtcIndex"])
+        if dtc is None or count == 0:
+            self.dtcs, self._dm1_parts = (), {}
+            return
+        if index == 0:
+            self._dm1_parts = {}
+        self._dm1_parts[index] = dtc
+        if len(self._dm1_parts) >= count and all(i in self._dm1_parts for i in range(count)):
+            self.dtcs = tuple(self._dm1_parts[i] for i in range(count))
 
     def _accel(self) -> tuple[AccelSample, ...]:
         raw, self._accel_raw = self._accel_raw, []
@@ -75,16 +106,27 @@ class SensorAssembler:
             out.append(CanCodec.accel(v, t - self._accel_lat - same_after * self._accel_dt))
         return tuple(out) if n else ()
 
-    def frame(self, latest: dict[str, tuple[dict[str, float], float]], now_s: float) -> SensorFrame | None:
+    def frame(self, latest: dict[str, tuple[dict[str, float], float]], now_s: float,
+              valid: Any = None) -> SensorFrame | None:
+        """The frame from the latest accepted messages; ``valid(name)`` False (E2E invalid)
+        gives that message's readings no valid time (``t_s = -inf``)."""
         boom, basket = latest.get(BOOM_SENSORS), latest.get(BASKET_SENSORS)
         if boom is None or basket is None:
             return None
         (b, tb), (k, tk) = boom, basket
+        if valid is not None:
+            tb = tb if valid(BOOM_SENSORS) else NEVER
+            tk = tk if valid(BASKET_SENSORS) else NEVER
         lat = self._lat
         valves = []
         for axis in AXES:
-            v = latest.get(VALVE_STATUS[axis])
-            valves.append(CanCodec.valve_status(v[0], v[1] - self._valve_lat) if v else ValveStatus(0.0, 0.0, 0.0, 0, -1.0))
+            name = VALVE_STATUS[axis]
+            v = latest.get(name)
+            if v is None:
+                valves.append(ValveStatus(0.0, 0.0, 0.0, 0, NEVER))
+            else:
+                t = v[1] - self._valve_lat if valid is None or valid(name) else NEVER
+                valves.append(CanCodec.valve_status(v[0], t))
         # the load cell's latency is plant knowledge, not in the ECU's sensor list: arrival time
         load = Reading(k["BasketLoad"], tk) if k["LoadValid"] == 1 else None
         return SensorFrame(
@@ -102,30 +144,46 @@ class SensorAssembler:
 class CanLink(MachineLink):
     def __init__(self, machine: Any, *, interface: str = "virtual", channel: str = "awp",
                  bitrate: int | None = None, read_only: bool = False, lockstep: tuple[Any, ...] = (),
-                 rx: str = "auto", dbc: str | None = None, raw_listeners: tuple = (), **bus_options: Any):
+                 rx: str = "auto", dbc: str | None = None, raw_listeners: tuple = (), clock: str = "auto",
+                 **bus_options: Any):
         super().__init__(machine, read_only=read_only)
         if rx not in ("auto", "poll", "thread"):
             raise ValueError(f"CanLink: rx must be 'auto', 'poll' or 'thread', got {rx!r}")
+        if clock not in CLOCKS:
+            raise ValueError(f"CanLink: clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
         self._t = 0.0
         self.lockstep = tuple(lockstep)
+        self.clock = ("link" if self.lockstep else "monotonic") if clock == "auto" else clock
+        self._t0 = time.monotonic()
         threaded = rx == "thread" or (rx == "auto" and not self.lockstep)
         codec = CanCodec(dbc) if dbc else CanCodec()
         self.sensors = SensorAssembler(machine, codec)
-        self.node = CanEndpoint(bus_config(interface, channel, bitrate, bus_options), lambda: self._t,
-                                codec=codec, threaded=threaded, read_only=self.read_only,
+        cfg = bus_config(interface, channel, bitrate, bus_options)
+        wall = (self.clock == "monotonic" and interface == "socketcand" and cfg.get("host") in _LOCAL_HOSTS)
+        now = (lambda: self._t) if self.clock == "link" else (lambda: time.monotonic() - self._t0)
+        self._now = now
+        self.node = CanEndpoint(cfg, now, codec=codec, threaded=threaded, read_only=self.read_only,
                                 on_message=self.sensors.on_message, raw_listeners=tuple(raw_listeners),
-                                name="ecu")
+                                name="ecu", wall_stamps=wall)
         self.codec = codec
         self._status_every = codec.cycle_s(ECU_STATUS)
         self._dm1_every = codec.cycle_s(DM1)
         self._next_status = 0.0
         self._next_dm1 = 0.0
-        self.active_dtc: Dtc | None = None
-        self._dtc_count: dict[int, int] = {}
+        self.stale_dtcs: tuple[Dtc, ...] = ()  # this link's own: stale readings
+        self.controller_faults: tuple[Fault, ...] = ()  # the latest report_faults
+        self.dm1_set: tuple[Dtc, ...] = ()  # what DM1 broadcasts
+        self._dtc_count: dict[tuple[int, int], int] = {}
+        self._valid = self.node.signal_valid
 
     @property
     def time_s(self) -> float:
-        return self._t
+        return self._t if self.clock == "link" else time.monotonic() - self._t0
+
+    @property
+    def active_dtc(self) -> Dtc | None:
+        """The first active DTC of this link's own (a stale reading), or None."""
+        return self.stale_dtcs[0] if self.stale_dtcs else None
 
     @property
     def stats(self) -> dict[str, int]:
@@ -150,34 +208,69 @@ class CanLink(MachineLink):
     def dtc_seen(self) -> Dtc | None:
         return self.sensors.dtc
 
+    @property
+    def dtcs_seen(self) -> tuple[Dtc, ...]:
+        """The last complete DM1 set seen on the bus (another ECU's, in monitor mode)."""
+        return self.sensors.dtcs
+
     # -- hooks ------------------------------------------------------------------------------------
     def _receive(self, timeout_s: float | None) -> SensorFrame | None:
         self.node.poll(timeout_s or 0.0)
-        return self.sensors.frame(self.node.latest, self._t)
+        now = self.time_s
+        return self.sensors.frame(self.node.latest, now, lambda name: self._valid(name, now))
 
     def _send(self, demands: ValveDemands) -> None:
         frame = self._last_frame
-        stale = self.stale_signals(frame, self._t) if frame is not None else []
-        self._update_dtc(stale)
-        mode = MODE_STOP if self.active_dtc else MODE_FLOW
+        now = self.time_s
+        stale = self.stale_signals(frame, now) if frame is not None else []
+        self._update_stale(stale, now)
+        mode = MODE_STOP if any(d.red_stop for d in self.dm1_set) else MODE_FLOW
         self.node.send(VALVE_COMMAND, lambda a: self.codec.encode_demands(demands, a, mode))
-        self._housekeeping(stale)
+        self._housekeeping(stale, now)
 
-    def _update_dtc(self, stale: list[str]) -> None:
-        if stale:
-            spn = SPN[stale[0]]
-            if self.active_dtc is None or self.active_dtc.spn != spn:
-                self._dtc_count[spn] = self._dtc_count.get(spn, 0) + 1
-                self.active_dtc = Dtc(spn, FMI_ABNORMAL_UPDATE_RATE, self._dtc_count[spn])
-                self.node.report(f"stale sensor {', '.join(stale)}: controlled stop, DM1 SPN {spn} FMI 9")
-                self._next_dm1 = self._t  # send at once
-        elif self.active_dtc is not None:
-            self.node.report(f"sensors fresh again: DM1 SPN {self.active_dtc.spn} cleared")
-            self.active_dtc = None
-            self._next_dm1 = self._t
+    def _report_faults(self, faults: tuple[Fault, ...]) -> None:
+        self.controller_faults = tuple(faults)
+        self._update_dm1_set(self.time_s)
 
-    def _housekeeping(self, stale: list[str]) -> None:
-        t = self._t
+    def _update_stale(self, stale: list[str], now: float) -> None:
+        before = self.stale_dtcs
+        spns = [SPN[name] for name in stale]
+        if [d.spn for d in before] == spns:
+            return
+        self.stale_dtcs = tuple(self._dtc(spn, FMI_ABNORMAL_UPDATE_RATE) if spn not in [d.spn for d in before]
+                                else next(d for d in before if d.spn == spn) for spn in spns)
+        if stale and not before:
+            self.node.report(f"stale sensor {', '.join(stale)}: controlled stop, DM1 SPN "
+                             f"{', '.join(str(s) for s in spns)} FMI 9")
+        elif stale:
+            self.node.report(f"stale sensors now {', '.join(stale)}: DM1 SPN {', '.join(str(s) for s in spns)}")
+        else:
+            self.node.report(f"sensors fresh again: DM1 SPN {', '.join(str(d.spn) for d in before)} cleared")
+        self._update_dm1_set(now)
+
+    def _dtc(self, spn: int, fmi: int, red: bool = True) -> Dtc:
+        key = (spn, fmi)
+        self._dtc_count[key] = self._dtc_count.get(key, 0) + 1
+        return Dtc(spn, fmi, self._dtc_count[key], red)
+
+    def _update_dm1_set(self, now: float) -> None:
+        """The DM1 set: this link's DTCs, then the controller's (one per SPN/FMI, at most 15)."""
+        out = list(self.stale_dtcs)
+        keys = {(d.spn, d.fmi) for d in out}
+        old = {(d.spn, d.fmi): d for d in self.dm1_set}
+        for f in self.controller_faults:
+            key = (int(f.spn), int(f.fmi))
+            if key in keys:
+                continue
+            keys.add(key)
+            out.append(old[key] if key in old else self._dtc(*key))
+        out = out[:DM1_MAX_DTCS]
+        if [(d.spn, d.fmi) for d in out] != [(d.spn, d.fmi) for d in self.dm1_set]:
+            self.dm1_set = tuple(out)
+            self._next_dm1 = now  # a change goes out at once
+
+    def _housekeeping(self, stale: list[str], now: float) -> None:
+        t = now
         if t + 1e-9 >= self._next_status:
             self._next_status = t + self._status_every
             c = self.node.counts
@@ -185,16 +278,22 @@ class CanLink(MachineLink):
             for key, alarm in _KIND_ALARMS.items():
                 if c[key]:
                     bits |= ALARM_BITS[alarm]
-            errors = c["unknown"] + c["malformed"] + c["out_of_range"] + c["alive"]
-            mode = ECU_MODE_STOP if self.active_dtc else ECU_MODE_OPEN_LOOP
+            errors = c["unknown"] + c["malformed"] + c["checksum"] + c["out_of_range"] + c["alive"]
+            mode = ECU_MODE_STOP if self.dm1_set else ECU_MODE_OPEN_LOOP
             self.node.send(ECU_STATUS, lambda a: self.codec.encode_ecu_status(mode, bits, errors, a))
         if t + 1e-9 >= self._next_dm1:
             self._next_dm1 = t + self._dm1_every
-            dtc = self.active_dtc
-            self.node.send(DM1, lambda a: self.codec.encode_dm1(dtc, a))
+            dtcs = self.dm1_set
+            if not dtcs:
+                self.node.send(DM1, lambda a: self.codec.encode_dm1(None, a))
+                return
+            red, amber = any(d.red_stop for d in dtcs), any(not d.red_stop for d in dtcs)
+            for i, d in enumerate(dtcs):
+                self.node.send(DM1, lambda a, d=d, i=i: self.codec.encode_dm1(d, a, i, len(dtcs), red, amber))
 
     def _advance(self, dt_s: float) -> None:
-        self._t += dt_s
+        if self.clock == "link":
+            self._t += dt_s
         for node in self.lockstep:
             node.step(dt_s)
         self.node.check()

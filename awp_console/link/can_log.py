@@ -103,7 +103,7 @@ def record(machine: Any, seconds: float, path: str | Path, channel: str = "awp-r
     """Run the closed loop (controller <-> vehicle node over a virtual bus) and log every frame."""
     from awp_console.runtime import MachineLoop
     from awp_console.link.can_bus import bus_config
-    from sim.vehicle import virtual_rig
+    from awp_console.link.vehicle_node import virtual_rig
 
     if not seconds > 0 or not math.isfinite(seconds):
         raise InputError(f"--seconds {seconds}: expected a positive number")

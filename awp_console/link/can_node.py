@@ -1,12 +1,14 @@
 """One node on the bus: transmit with alive counters, receive, decode, check, count, report.
 
 Shared by the ECU side (:class:`awp_console.link.can_link.CanLink`) and the vehicle node
-(:mod:`sim.vehicle`). Receiving is either polled (``poll()``, deterministic: used when nodes run in
+(:mod:`awp_console.link.vehicle_node`). Receiving is either polled (``poll()``, deterministic: used when nodes run in
 lockstep on a ``virtual`` bus) or a python-can :class:`can.Notifier` thread, whose silent death
 (docs/design.md section 5) the :meth:`CanEndpoint.check` watchdog detects, reports and repairs.
 
-A frame that fails a check (unknown id, malformed, out of range, wrong alive counter) is counted
-in :attr:`CanEndpoint.stats`, reported through ``on_event`` (and :attr:`events`), and ignored.
+A frame that fails a check (unknown id, malformed, CRC, out of range, sequence counter: see
+:mod:`awp_console.link.e2e`) is counted in :attr:`CanEndpoint.stats`, reported through
+``on_event`` (and :attr:`events`), and ignored; it never moves the counter reference. Too many bad
+frames of one message make that signal invalid (:meth:`CanEndpoint.signal_valid`).
 Raw listeners (a recorder, a console feed) see every frame before the checks.
 """
 
@@ -23,14 +25,15 @@ import can
 from awp_console.errors import LinkError
 from awp_console.link.can_bus import BusKeeper
 from awp_console.link.codec import ALIVE, ALIVE_MODULO, CanCodec, FrameError
+from awp_console.link.e2e import WINDOW_CYCLES, E2eReceiver
 
 log = logging.getLogger(__name__)
 
 #: wall-clock origin of node time in this process: nodes in lockstep stamp frames consistently
 EPOCH_S = time.time()
 
-STAT_KEYS = ("rx", "tx", "tx_dropped", "unknown", "malformed", "out_of_range", "alive", "bus_errors",
-             "reconnects", "notifier_restarts")
+STAT_KEYS = ("rx", "tx", "tx_dropped", "unknown", "malformed", "checksum", "out_of_range", "alive",
+             "bus_errors", "reconnects", "notifier_restarts")
 
 
 class CanEndpoint:
@@ -39,8 +42,12 @@ class CanEndpoint:
     def __init__(self, cfg: dict[str, Any] | None, clock: Callable[[], float], *, codec: CanCodec | None = None,
                  threaded: bool = False, read_only: bool = False,
                  on_message: Callable[[str, dict[str, float], float], None] | None = None,
-                 raw_listeners: tuple[Callable[[can.Message], None], ...] = (), name: str = "node"):
+                 raw_listeners: tuple[Callable[[can.Message], None], ...] = (), name: str = "node",
+                 wall_stamps: bool = False):
         self.name = name
+        #: the bus stamps frames with this host's wall clock (socketcand on this host): a frame's
+        #: time is its reception time minus the time it spent queued (a backlog is not fresh)
+        self.wall_stamps = wall_stamps
         self.codec = codec or CanCodec()
         self.clock = clock
         self.read_only = read_only
@@ -49,7 +56,7 @@ class CanEndpoint:
         self.stats = dict.fromkeys(STAT_KEYS, 0)
         self.events: deque[tuple[float, str]] = deque(maxlen=200)
         self.latest: dict[str, tuple[dict[str, float], float]] = {}
-        self._alive_rx: dict[str, int] = {}
+        self.e2e = {m.name: E2eReceiver(WINDOW_CYCLES * self.codec.cycle_s(m.name)) for m in self.codec.db.messages}
         self._alive_tx: dict[str, int] = {}
         self._lock = threading.Lock()
         self.keeper = BusKeeper(cfg, self.report) if cfg is not None else None  # None: no bus (replay)
@@ -102,26 +109,30 @@ class CanEndpoint:
     # -- receive --------------------------------------------------------------------------------
     def handle(self, msg: can.Message, t_s: float | None = None) -> str | None:
         """Check and store one received frame; returns its message name or None if rejected."""
-        t = self.clock() if t_s is None else t_s
+        if t_s is not None:
+            t = t_s
+        elif self.wall_stamps and msg.timestamp:
+            t = self.clock() - max(0.0, time.time() - msg.timestamp)
+        else:
+            t = self.clock()
         for fn in self.raw_listeners:
             fn(msg)
         try:
             name, values = self.codec.decode(msg)
         except FrameError as e:
+            known = self.codec.name_of(msg)
+            if known is not None:  # a bad frame under one of our ids counts against that signal
+                with self._lock:
+                    self.e2e[known].bad(t)
             self._count(e.kind, str(e))
             return None
-        alive = int(values[ALIVE])
         with self._lock:
-            prev = self._alive_rx.get(name)
-            self._alive_rx[name] = alive  # resync: one bad counter costs one frame, not all
-            if prev is not None and alive != (prev + 1) % ALIVE_MODULO:
-                bad = True
-            else:
-                bad = False
+            wrong = self.e2e[name].accept(int(values[ALIVE]), t)
+            if wrong is None:
                 self.latest[name] = (values, t)
                 self.stats["rx"] += 1
-        if bad:
-            self._count("alive", f"{name}: alive counter {alive}, expected {(prev + 1) % ALIVE_MODULO}")
+        if wrong is not None:
+            self._count("alive", f"{name}: {wrong}")
             return None
         if self.on_message is not None:
             self.on_message(name, values, t)
@@ -154,9 +165,19 @@ class CanEndpoint:
         self.reset_alive()
 
     def reset_alive(self) -> None:
-        """Forget the receive alive counters (after a reconnect, or a replay restarting)."""
+        """Forget the receive counters (after a reconnect, or a replay restarting)."""
         with self._lock:
-            self._alive_rx.clear()
+            for r in self.e2e.values():
+                r.reset()
+
+    def signal_valid(self, name: str, t_s: float | None = None) -> bool:
+        """False while message ``name`` had too many bad frames in its window (E2E)."""
+        with self._lock:
+            return self.e2e[name].valid(self.clock() if t_s is None else t_s)
+
+    def last_counter(self, name: str) -> int | None:
+        """The counter of the last accepted frame of ``name`` (None: none since start/reset)."""
+        return self.e2e[name].last_counter
 
     def _start_notifier(self) -> None:
         bus = self.keeper.bus

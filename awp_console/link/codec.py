@@ -1,8 +1,10 @@
 """DBC codec: ``assets/can/awp.dbc`` <-> the link's dataclasses, with cantools (never by hand).
 
-Pure translation and validation; no bus, no clock. :meth:`CanCodec.decode` checks a frame against
-the DBC (known id, data length, every signal inside its [min, max]) and raises :class:`FrameError`
-whose ``kind`` ("unknown", "malformed", "out_of_range") is what the receivers count.
+Pure translation and validation; no bus, no clock. :meth:`CanCodec.encode` fills the E2E CRC of
+the messages that carry one (:mod:`awp_console.link.e2e`). :meth:`CanCodec.decode` checks a frame
+against the DBC (known id, data length, CRC, every signal inside its [min, max]) and raises
+:class:`FrameError` whose ``kind`` ("unknown", "malformed", "checksum", "out_of_range") is what the
+receivers count. The sequence counter is checked by the receiver (it needs history).
 
 Lookups go through ``get_message_by_frame_id`` (``db.decode_message`` ignores ``frame_id_mask``,
 docs/design.md section 5). Signal resolutions in the DBC equal the sensor quantization in the machine
@@ -19,6 +21,7 @@ import can
 import cantools
 
 from awp_console.errors import LinkError
+from awp_console.link.e2e import CRC_BYTE, CRC_SIGNAL, crc_ok, data_id, frame_crc
 from awp_console.link.signals import AXES, AccelSample, ValveDemands, ValveStatus
 
 DBC_PATH = Path(__file__).resolve().parents[2] / "assets" / "can" / "awp.dbc"
@@ -36,17 +39,21 @@ ALIVE_MODULO = 16
 
 # ValveCommand.ValveMode
 MODE_NEUTRAL, MODE_FLOW, MODE_STOP = 0, 1, 2
-# ValveStatus*.Fault
+# ValveStatus*.Fault (bits)
 VALVE_FAULT_NONE, VALVE_FAULT_STALE, VALVE_FAULT_INVALID = 0, 1, 2
+# ValveStatus*.ValveState
+STATE_NEUTRAL, STATE_FLOW, STATE_FAILSAFE = 0, 1, 2
 # EcuStatus.AlarmBits
-ALARM_BITS = {"stale": 1, "alive": 2, "out_of_range": 4, "malformed": 8, "bus_error": 16, "recovered": 32}
+ALARM_BITS = {"stale": 1, "alive": 2, "checksum": 2, "out_of_range": 4, "malformed": 8, "bus_error": 16, "recovered": 32}
 
 # J1939-73 DM1: manufacturer-specific SPNs (520192 + n) and failure mode identifiers
 SPN_BASE = 520192
 SPN = {"theta1_rad": SPN_BASE + 1, "l_ab_m": SPN_BASE + 2, "tele_stroke_m": SPN_BASE + 3,
        "theta5_rad": SPN_BASE + 4, "valves": SPN_BASE + 5, "accel": SPN_BASE + 6}
+FMI_DATA_ERRATIC = 2
 FMI_ABNORMAL_UPDATE_RATE = 9
 FMI_NETWORK_DATA_ERROR = 19
+DM1_MAX_DTCS = 15  # DtcIndex is 4 bits
 
 _DEMAND_SIGNALS = ("SlewFlowDemand", "LiftFlowDemand", "TeleFlowDemand", "YawFlowDemand")
 _FLASH_OFF = 0xFF  # J1939 lamp flash: 11 = do not flash, four lamps
@@ -88,6 +95,14 @@ class CanCodec:
         except (OSError, cantools.database.UnsupportedDatabaseFormatError) as e:
             raise LinkError(f"cannot load DBC {dbc_path}: {e}") from e
         self._by_id = {m.frame_id: m for m in self.db.messages}
+        # E2E-protected messages: name -> Data ID (the CRC must sit in the last byte)
+        self.e2e = {m.name: data_id(m.frame_id) for m in self.db.messages
+                    if CRC_SIGNAL in [s.name for s in m.signals]}
+        for name in self.e2e:
+            sig = self.db.get_message_by_name(name).get_signal_by_name(CRC_SIGNAL)
+            if (sig.start, sig.length) != (8 * CRC_BYTE, 8):
+                raise LinkError(f"DBC {dbc_path}: {name}.{CRC_SIGNAL} must be bits 56..63, is "
+                                f"{sig.start}..{sig.start + sig.length - 1}")
         self._limits = {m.name: [(s.name, s.minimum, s.maximum) for s in m.signals] for m in self.db.messages}
         lim = {s: (s, lo, hi) for s, lo, hi in self._limits[VALVE_COMMAND]}
         self._demand_limits = [lim[s] for s in _DEMAND_SIGNALS]
@@ -95,6 +110,11 @@ class CanCodec:
     # -- generic ------------------------------------------------------------------------------
     def message(self, name: str) -> Any:
         return self.db.get_message_by_name(name)
+
+    def name_of(self, msg: can.Message) -> str | None:
+        """The DBC name of a frame's id, or None (a standard id, or not ours)."""
+        m = self._by_id.get(msg.arbitration_id) if msg.is_extended_id else None
+        return m.name if m is not None else None
 
     def cycle_s(self, name: str) -> float:
         """GenMsgCycleTime of message ``name``, s."""
@@ -105,10 +125,15 @@ class CanCodec:
         m = self.message(name)
         values = dict(signals)
         values[ALIVE] = alive % ALIVE_MODULO
+        did = self.e2e.get(name)
+        if did is not None:
+            values[CRC_SIGNAL] = 0
         try:
-            data = m.encode(values, strict=True, padding=False)
+            data = bytearray(m.encode(values, strict=True, padding=False))
         except (cantools.database.EncodeError, KeyError, ValueError) as e:
             raise FrameError("out_of_range", f"cannot encode {name}: {e}") from e
+        if did is not None:
+            data[CRC_BYTE] = frame_crc(did, data)
         return can.Message(arbitration_id=m.frame_id, is_extended_id=m.is_extended_frame, data=data)
 
     def decode(self, msg: can.Message) -> tuple[str, dict[str, float]]:
@@ -121,6 +146,10 @@ class CanCodec:
             raise FrameError("unknown", f"frame id 0x{msg.arbitration_id:X} is not in the DBC")
         if len(msg.data) != m.length:
             raise FrameError("malformed", f"{m.name}: {len(msg.data)} data bytes, DBC says {m.length}")
+        did = self.e2e.get(m.name)
+        if did is not None and not crc_ok(did, msg.data):
+            raise FrameError("checksum", f"{m.name}: CRC 0x{msg.data[CRC_BYTE]:02X}, expected "
+                                         f"0x{frame_crc(did, msg.data):02X}")
         try:
             values = m.decode(bytes(msg.data), decode_choices=False, scaling=True)
         except cantools.database.DecodeError as e:
@@ -185,13 +214,20 @@ class CanCodec:
         return self.encode(ECU_STATUS, {"EcuMode": mode, "AlarmBits": alarm_bits & 0xFFFF,
                                         "RxErrorCount": min(rx_errors, 0xFFFF)}, alive)
 
-    def encode_dm1(self, dtc: Dtc | None, alive: int) -> can.Message:
-        """DM1 with one active DTC (or none: SPN 0, FMI 0, lamps off, as J1939-73 prescribes)."""
-        spn, fmi, oc, red = (dtc.spn, dtc.fmi, min(dtc.occurrences, 126), dtc.red_stop) if dtc else (0, 0, 0, False)
-        return self.encode(DM1, {"ProtectLamp": 0, "AmberWarningLamp": int(dtc is not None and not red),
+    def encode_dm1(self, dtc: Dtc | None, alive: int, index: int = 0, count: int | None = None,
+                   red: bool | None = None, amber: bool | None = None) -> can.Message:
+        """One DM1 frame: DTC ``index`` of ``count`` active ones (None: no DTC, SPN 0, FMI 0, lamps
+        off, as J1939-73 prescribes). The lamps are the whole set's (``red``/``amber``; default:
+        this DTC's). Several DTCs: one frame each, see the DBC comment of DM1."""
+        spn, fmi, oc = (dtc.spn, dtc.fmi, min(dtc.occurrences, 126)) if dtc else (0, 0, 0)
+        red = (dtc is not None and dtc.red_stop) if red is None else red
+        amber = (dtc is not None and not dtc.red_stop) if amber is None else amber
+        n = (1 if dtc else 0) if count is None else count
+        return self.encode(DM1, {"ProtectLamp": 0, "AmberWarningLamp": int(amber),
                                  "RedStopLamp": int(red), "MalfunctionLamp": 0, "LampFlash": _FLASH_OFF,
                                  "SpnLow": spn & 0xFFFF, "Fmi": fmi, "SpnHigh": spn >> 16,
-                                 "OccurrenceCount": oc, "SpnConversion": 0}, alive)
+                                 "OccurrenceCount": oc, "SpnConversion": 0, "DtcIndex": index,
+                                 "DtcCount": n}, alive)
 
     @staticmethod
     def dtc(values: dict[str, float]) -> Dtc | None:
