@@ -25,7 +25,7 @@ import can
 from awp_console.errors import LinkError
 from awp_console.link.can_bus import BusKeeper
 from awp_console.link.codec import ALIVE, ALIVE_MODULO, CanCodec, FrameError
-from awp_console.link.e2e import WINDOW_CYCLES, E2eReceiver
+from awp_console.link.e2e import E2eReceiver
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +56,7 @@ class CanEndpoint:
         self.stats = dict.fromkeys(STAT_KEYS, 0)
         self.events: deque[tuple[float, str]] = deque(maxlen=200)
         self.latest: dict[str, tuple[dict[str, float], float]] = {}
-        self.e2e = {m.name: E2eReceiver(WINDOW_CYCLES * self.codec.cycle_s(m.name)) for m in self.codec.db.messages}
+        self.e2e = {m.name: E2eReceiver(self.codec.cycle_s(m.name)) for m in self.codec.db.messages}
         self._alive_tx: dict[str, int] = {}
         self._lock = threading.Lock()
         self.keeper = BusKeeper(cfg, self.report) if cfg is not None else None  # None: no bus (replay)
@@ -127,10 +127,12 @@ class CanEndpoint:
             self._count(e.kind, str(e))
             return None
         with self._lock:
-            wrong = self.e2e[name].accept(int(values[ALIVE]), t)
+            rx = self.e2e[name]
+            wrong = rx.accept(int(values[ALIVE]), t)
             if wrong is None:
-                self.latest[name] = (values, t)
                 self.stats["rx"] += 1
+                if rx.valid(t):  # while the signal is invalid no frame counts as data
+                    self.latest[name] = (values, t)
         if wrong is not None:
             self._count("alive", f"{name}: {wrong}")
             return None

@@ -12,9 +12,11 @@ Receiver rules (:class:`E2eReceiver`, pure bookkeeping, time passed in):
 - a frame counts only if its CRC matches and its counter advanced by 1..:data:`MAX_DELTA` from the
   last *accepted* frame. A bad frame never moves that reference: the receiver does not re-sync to
   whatever counter an injector sent last.
-- a real sender restart (its counter jumps) is re-synchronised only by :data:`SYNC_FRAMES`
-  consecutive frames with a good CRC and counters that advance by exactly 1 among themselves;
-  frames of another sender interleaved (an injector) break such a chain.
+- a real sender restart (its counter jumps) is re-synchronised only when no frame has counted for
+  :data:`MAX_DELTA` cycles (the old sequence is gone) and then only by :data:`SYNC_FRAMES`
+  consecutive frames with a good CRC and counters that advance by exactly 1 among themselves.
+  While the real sender goes on, its frames keep counting and nothing re-syncs; frames of another
+  sender interleaved break a chain.
 - :data:`BAD_LIMIT` bad frames (CRC, counter) within :data:`WINDOW_CYCLES` cycles of the message
   make the signal invalid; it stays invalid until a whole window passes without enough bad
   frames. An invalid signal is treated as stale by its consumer (the valve node goes neutral,
@@ -30,6 +32,7 @@ stop within a few frames.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 
@@ -86,8 +89,9 @@ def crc_ok(did: int, data: bytes | bytearray) -> bool:
 class E2eReceiver:
     """Counter and validity bookkeeping of one received message (times in s, receiver clock)."""
 
-    window_s: float
+    cycle_s: float
     last_counter: int | None = None
+    last_ok_s: float = -math.inf  # when the last frame counted
     _chain: int | None = None  # last counter of a candidate re-sync chain
     _chain_len: int = 0
     _bad_t: deque = field(default_factory=deque)
@@ -96,19 +100,19 @@ class E2eReceiver:
         """Check a frame whose CRC matched; None if it counts, else what was wrong."""
         prev = self.last_counter
         if prev is None:  # the first frame since start or a reset: nothing to compare with
-            self._take(counter)
+            self._take(counter, t_s)
             return None
         delta = (counter - prev) % COUNTER_MODULO
         if 1 <= delta <= MAX_DELTA:
-            self._take(counter)
+            self._take(counter, t_s)
             return None
         # out of sequence: maybe a restarted sender; re-sync only on a clean chain of its own
         if self._chain is not None and counter == (self._chain + 1) % COUNTER_MODULO:
             self._chain, self._chain_len = counter, self._chain_len + 1
         else:
             self._chain, self._chain_len = counter, 1
-        if self._chain_len >= SYNC_FRAMES:
-            self._take(counter)
+        if self._chain_len >= SYNC_FRAMES and t_s - self.last_ok_s > MAX_DELTA * self.cycle_s:
+            self._take(counter, t_s)
             self.bad(t_s)
             return f"counter re-synchronised to {counter} after {SYNC_FRAMES} frames in sequence"
         self.bad(t_s)
@@ -116,8 +120,13 @@ class E2eReceiver:
                 f"counter {counter} after {prev}: expected {(prev + 1) % COUNTER_MODULO}"
                 f"..{(prev + MAX_DELTA) % COUNTER_MODULO}")
 
-    def _take(self, counter: int) -> None:
+    @property
+    def window_s(self) -> float:
+        return WINDOW_CYCLES * self.cycle_s
+
+    def _take(self, counter: int, t_s: float) -> None:
         self.last_counter = counter
+        self.last_ok_s = t_s
         self._chain, self._chain_len = None, 0
 
     def bad(self, t_s: float) -> None:
@@ -127,7 +136,7 @@ class E2eReceiver:
 
     def _expire(self, t_s: float) -> None:
         b = self._bad_t
-        while b and b[0] < t_s - self.window_s:
+        while b and b[0] < t_s - WINDOW_CYCLES * self.cycle_s:
             b.popleft()
 
     def valid(self, t_s: float) -> bool:
