@@ -157,8 +157,13 @@ def test_stale_demand_puts_valves_to_neutral(rig):
     assert node.command_stale and node.demands.is_neutral()
     f = link.read_sensors()
     assert all(v.fault == VALVE_FAULT_STALE for v in f.valves)
-    loop.run(0.05, MOVE)  # commands again: valves follow again
-    assert not node.command_stale and not node.demands.is_neutral()
+    loop.run(0.05, MOVE)  # commands again: the valve node stays fail-safe until a neutral command
+    assert not node.command_stale and node.failsafe and node.demands.is_neutral()
+    assert all(v.fault == 0 and v.t_s > link.time_s - 0.05 for v in link.read_sensors().valves)
+    loop.run(0.6, OperatorCommand("open_loop", (0.0, 0.0, 0.0, 0.0), enable=True))  # the ECU ramps to neutral
+    assert not node.failsafe
+    loop.run(0.1, MOVE)  # re-armed: valves follow again
+    assert not node.demands.is_neutral()
 
 
 def test_stale_sensor_controlled_stop_and_dm1(rig):

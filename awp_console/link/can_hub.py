@@ -5,8 +5,26 @@ python-can's own ``socketcand`` client against this hub on 127.0.0.1; the same c
 real socketcand daemon in front of ``can0``. Protocol (socketcand's rawmode, as that client
 speaks it): server ``< hi >``; client ``< open CHANNEL >`` -> ``< ok >``; client ``< rawmode >`` ->
 ``< ok >``; then the client sends ``< send ID DLC B0 B1 ... >`` and receives
-``< frame ID SECONDS.USECS HEXDATA >``. A frame goes to every other client on the same channel
-(like a CAN controller, a client does not hear its own frames).
+``< frame ID SECONDS.USECS HEXDATA >`` (the time the frame entered the hub, this host's wall
+clock). A frame goes to every other client on the same channel (like a CAN controller, a client
+does not hear its own frames).
+
+Like a real bus, the hub has a capacity and an arbitration order, and no client can hold up the
+others:
+
+- each client has its own writer thread and a bounded send queue (:data:`QUEUE_FRAMES`) ordered
+  like CAN arbitration: the lowest identifier first (J1939: priority, then PGN), first in first
+  out within one identifier. When it is full, the oldest frame of the highest identifier is dropped
+  and counted, so a flood of a low-priority id never delays the valve command or the sensors.
+- what the hub sends each client is paced to :data:`BUS_FPS` frames/s, about what a 500 kbit/s
+  J1939 bus carries (29-bit ids, 8 data bytes); the kernel's socket buffers stay nearly empty,
+  so the order above is the order the client sees. A sender is read no faster than that either
+  (TCP back-pressure: a babbling node cannot take the hub's CPU).
+- a client whose socket takes no data for ``stuck_s`` (it stopped reading) is disconnected, and
+  that is logged; the others never wait for it.
+
+:meth:`CanHub.client_stats` gives per-client counters (sent, dropped, queued); :attr:`dropped`
+and :attr:`disconnected` the totals.
 """
 
 from __future__ import annotations
@@ -15,19 +33,64 @@ import logging
 import socket
 import threading
 import time
+from collections import deque
 
 log = logging.getLogger(__name__)
 
 JOIN_DELAY_S = 0.02  # the client reads "< ok >" with one recv(): keep frames off it for a moment
+QUEUE_FRAMES = 1024  # per client
+BUS_FPS = 4000.0  # frames/s per client and direction (a 500 kbit/s bus, extended 8-byte frames)
+SLICE_S = 0.002  # the writer's pacing slice
+BURST_S = 0.01  # frames saved up while idle, as seconds of BUS_FPS
+STUCK_S = 2.0  # no data taken for this long: the client is disconnected
+IO_TIMEOUT_S = 0.25
+SNDBUF_BYTES = 16384  # small kernel buffer: queued frames wait in priority order, not FIFO
+
+
+class _Outbox:
+    """Bounded send queue in CAN arbitration order (lowest id first, FIFO per id)."""
+
+    def __init__(self, limit: int):
+        self.limit = limit
+        self._by_id: dict[int, deque[str]] = {}
+        self.size = 0
+        self.dropped = 0
+
+    def put(self, can_id: int, text: str) -> None:
+        q = self._by_id.get(can_id)
+        if q is None:
+            q = self._by_id[can_id] = deque()
+        q.append(text)
+        self.size += 1
+        if self.size > self.limit:  # drop the oldest frame of the lowest priority
+            worst = max(i for i, d in self._by_id.items() if d)
+            self._by_id[worst].popleft()
+            self.size -= 1
+            self.dropped += 1
+
+    def take(self, n: int) -> list[str]:
+        out: list[str] = []
+        for can_id in sorted(self._by_id):
+            q = self._by_id[can_id]
+            while q and len(out) < n:
+                out.append(q.popleft())
+            if len(out) >= n:
+                break
+        self.size -= len(out)
+        return out
 
 
 class _Client:
-    def __init__(self, sock: socket.socket, addr: tuple):
+    def __init__(self, sock: socket.socket, addr: tuple, queue_frames: int):
         self.sock = sock
         self.addr = addr
         self.channel: str | None = None
         self.live_after = float("inf")  # monotonic time from which frames are forwarded
-        self.lock = threading.Lock()
+        self.lock = threading.Lock()  # one writer on the socket at a time
+        self.cond = threading.Condition()  # guards the outbox
+        self.outbox = _Outbox(queue_frames)
+        self.sent = 0
+        self.closed = False
 
     def write(self, text: str) -> bool:
         try:
@@ -37,9 +100,19 @@ class _Client:
         except OSError:
             return False
 
+    def enqueue(self, can_id: int, text: str) -> None:
+        with self.cond:
+            self.outbox.put(can_id, text)
+            self.cond.notify()
 
-def _frame_text(command: str) -> str | None:
-    """``send ID DLC B0 ...`` (one command, without brackets) -> ``< frame ... >``, or None."""
+    def stats(self) -> dict:
+        with self.cond:
+            return {"addr": f"{self.addr[0]}:{self.addr[1]}", "channel": self.channel, "sent": self.sent,
+                    "dropped": self.outbox.dropped, "queued": self.outbox.size}
+
+
+def _parse_send(command: str) -> tuple[int, str] | None:
+    """``send ID DLC B0 ...`` (one command, without brackets) -> (id, ``< frame ... >``), or None."""
     parts = command.split()
     if len(parts) < 3 or parts[0] != "send":
         return None
@@ -53,14 +126,23 @@ def _frame_text(command: str) -> str | None:
         return None
     ident = f"{can_id:08X}" if len(parts[1]) > 3 else f"{can_id:03X}"
     now = time.time()
-    return f"< frame {ident} {int(now)}.{int((now % 1) * 1e6):06d} {data.hex().upper()} >"
+    return can_id, f"< frame {ident} {int(now)}.{int((now % 1) * 1e6):06d} {data.hex().upper()} >"
+
+
+def _frame_text(command: str) -> str | None:
+    parsed = _parse_send(command)
+    return parsed[1] if parsed else None
 
 
 class CanHub:
     """``CanHub(host, port).start()``; ``port=0`` picks a free port (see :attr:`port`)."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 29536):
+    def __init__(self, host: str = "127.0.0.1", port: int = 29536, *, bus_fps: float = BUS_FPS,
+                 queue_frames: int = QUEUE_FRAMES, stuck_s: float = STUCK_S):
         self.host = host
+        self.bus_fps = bus_fps
+        self.queue_frames = queue_frames
+        self.stuck_s = stuck_s
         self._server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
         self._server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         self._server.bind((host, port))
@@ -72,6 +154,8 @@ class CanHub:
         self._threads: list[threading.Thread] = []
         self.frames = 0  # frames forwarded (counted once per sent frame)
         self.rejected = 0  # commands it could not parse
+        self.disconnected = 0  # clients dropped for not reading
+        self._dropped_gone = 0  # drops of clients that have left
 
     def start(self) -> "CanHub":
         t = threading.Thread(target=self._accept_loop, name="can-hub-accept", daemon=True)
@@ -99,17 +183,25 @@ class CanHub:
         with self._lock:
             clients, self._clients = self._clients, []
         for c in clients:
-            try:
-                c.sock.shutdown(socket.SHUT_RDWR)
-            except OSError:
-                pass
-            c.sock.close()
+            self._close_client(c)
 
     @property
     def clients(self) -> int:
         with self._lock:
             return len(self._clients)
 
+    @property
+    def dropped(self) -> int:
+        """Frames dropped from full send queues (all clients, also those gone)."""
+        with self._lock:
+            return self._dropped_gone + sum(c.outbox.dropped for c in self._clients)
+
+    def client_stats(self) -> list[dict]:
+        with self._lock:
+            clients = list(self._clients)
+        return [c.stats() for c in clients]
+
+    # -- threads ------------------------------------------------------------------------------------
     def _accept_loop(self) -> None:
         while not self._stop.is_set():
             try:
@@ -117,19 +209,39 @@ class CanHub:
             except OSError:
                 return
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            c = _Client(sock, addr)
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SNDBUF_BYTES)
+            sock.settimeout(IO_TIMEOUT_S)  # both threads wake up now and then (stop, stuck checks)
+            c = _Client(sock, addr, self.queue_frames)
             with self._lock:
                 self._clients.append(c)
-            t = threading.Thread(target=self._serve, args=(c,), name=f"can-hub-{addr[1]}", daemon=True)
-            t.start()
+            for target, kind in ((self._serve, "rx"), (self._writer, "tx")):
+                threading.Thread(target=target, args=(c,), name=f"can-hub-{kind}-{addr[1]}", daemon=True).start()
+
+    def _close_client(self, c: _Client) -> None:
+        with self._lock:
+            if c in self._clients:
+                self._clients.remove(c)
+                self._dropped_gone += c.outbox.dropped
+        with c.cond:
+            c.closed = True
+            c.cond.notify_all()
+        try:
+            c.sock.shutdown(socket.SHUT_RDWR)
+        except OSError:
+            pass
+        c.sock.close()
 
     def _serve(self, c: _Client) -> None:
+        """Read one client's commands, no faster than the bus carries (back-pressure)."""
         c.write("< hi >")
         buf = ""
+        tokens, last = self.bus_fps * BURST_S, time.monotonic()
         try:
-            while not self._stop.is_set():
+            while not self._stop.is_set() and not c.closed:
                 try:
-                    chunk = c.sock.recv(65536)
+                    chunk = c.sock.recv(4096)
+                except socket.timeout:
+                    continue
                 except OSError:
                     break
                 if not chunk:
@@ -144,15 +256,69 @@ class CanHub:
                     if end < start:  # junk before a command
                         buf = buf[start:]
                         continue
-                    self._command(c, buf[start + 1:end].strip())
+                    if self._command(c, buf[start + 1:end].strip()):
+                        tokens -= 1.0
                     buf = buf[end + 1:]
+                now = time.monotonic()
+                tokens = min(tokens + (now - last) * self.bus_fps, self.bus_fps * BURST_S)
+                last = now
+                if tokens < 0:
+                    time.sleep(-tokens / self.bus_fps)
         finally:
-            with self._lock:
-                if c in self._clients:
-                    self._clients.remove(c)
-            c.sock.close()
+            self._close_client(c)
 
-    def _command(self, c: _Client, cmd: str) -> None:
+    def _writer(self, c: _Client) -> None:
+        """Send one client its queue in arbitration order, paced to the bus rate."""
+        tokens, last = self.bus_fps * BURST_S, time.monotonic()
+        while not self._stop.is_set():
+            with c.cond:
+                while not c.outbox.size and not c.closed and not self._stop.is_set():
+                    c.cond.wait(0.5)
+                if c.closed or self._stop.is_set():
+                    return
+                now = time.monotonic()
+                tokens = min(tokens + (now - last) * self.bus_fps, self.bus_fps * BURST_S)
+                last = now
+                batch = c.outbox.take(int(tokens)) if tokens >= 1.0 else []
+            if not batch:
+                time.sleep(SLICE_S)
+                continue
+            tokens -= len(batch)
+            if not self._send_or_drop(c, "".join(batch)):
+                return
+            c.sent += len(batch)
+
+    def _send_or_drop(self, c: _Client, text: str) -> bool:
+        """Write ``text``; a client that takes nothing for ``stuck_s`` is disconnected (logged)."""
+        data = text.encode("ascii")
+        deadline = time.monotonic() + self.stuck_s
+        view = memoryview(data)
+        with c.lock:
+            while view and not self._stop.is_set():
+                try:
+                    n = c.sock.send(view)
+                    view = view[n:]
+                    deadline = time.monotonic() + self.stuck_s  # progress: the client reads
+                except (socket.timeout, BlockingIOError):
+                    if time.monotonic() >= deadline:
+                        break
+                except OSError:
+                    view = None
+                    break
+        if view is None or self._stop.is_set():
+            self._close_client(c)
+            return False
+        if view:
+            self.disconnected += 1
+            log.warning("can-hub: client %s:%s on channel %s took no data for %.1f s: disconnected "
+                        "(%d frames dropped from its queue)", c.addr[0], c.addr[1], c.channel, self.stuck_s,
+                        c.outbox.dropped)
+            self._close_client(c)
+            return False
+        return True
+
+    def _command(self, c: _Client, cmd: str) -> bool:
+        """Handle one command; True if it was a frame (it counts against the sender's rate)."""
         if cmd.startswith("open "):
             c.channel = cmd[5:].strip()
             c.write("< ok >")
@@ -160,15 +326,18 @@ class CanHub:
             c.write("< ok >")
             c.live_after = time.monotonic() + JOIN_DELAY_S
         elif cmd.startswith("send "):
-            text = _frame_text(cmd)
-            if text is None:
+            parsed = _parse_send(cmd)
+            if parsed is None:
                 self.rejected += 1
-                return
+                return False
             self.frames += 1
+            can_id, text = parsed
             now = time.monotonic()
             with self._lock:
                 peers = [p for p in self._clients if p is not c and p.channel == c.channel and now >= p.live_after]
             for p in peers:
-                p.write(text)
+                p.enqueue(can_id, text)
+            return True
         else:
             self.rejected += 1  # (an "< error >" reply would read as an error frame at the client)
+        return False

@@ -9,9 +9,11 @@ twin on a bus and the twin in process are the same machine. ``sim/`` knows nothi
 Valve-node safety, judged on the node's own clock (``clock``: "sim", the plant's time, when a CAN
 link steps the node in lockstep; "monotonic", time.monotonic(), when it runs as its own process):
 a command older than ``stale_cycles`` cycles, a command signal made invalid by bad frames (E2E:
-CRC, sequence counter), or ``ValveMode`` neutral puts every section to neutral. The valve status
-reports the section's measured flow (what it delivers, not the demand) with fault bits 1 (stale) /
-2 (invalid) and state 2 (fail-safe).
+CRC, sequence counter), or ``ValveMode`` neutral puts every section to neutral. After a stale or
+invalid command the node stays in fail-safe until a valid command with every demand zero arrives
+(re-arm): an ECU that comes back from a pause cannot restart motion with what it commanded before.
+The valve status reports the section's measured flow (what it delivers, not the demand) with fault
+bits 1 (stale) / 2 (invalid) and state 2 (fail-safe).
 
 In process: ``VehicleNode(machine, interface="virtual", channel="awp")`` stepped in lockstep
 (:func:`virtual_rig`). As its own process: ``awp-console vehicle`` runs :meth:`VehicleNode.run`
@@ -57,6 +59,7 @@ class VehicleNode:
         self.demands: ValveDemands = NEUTRAL
         self.command_stale = False
         self.command_invalid = False
+        self.failsafe = False  # latched by a stale/invalid command, cleared by a neutral one
         self.applied_steps = 0  # steps that applied a non-neutral demand
         self._ever_commanded = False
         self.frame: SensorFrame | None = None
@@ -87,8 +90,14 @@ class VehicleNode:
         self._ever_commanded = True
         self.command_stale = now - t_rx > self.cmd_stale_s + 1e-9
         if self.command_stale or self.command_invalid:
+            self.failsafe = True
             return ValveDemands(t_s=t)
-        return CanCodec.demands(values, t)
+        d = CanCodec.demands(values, t)
+        if self.failsafe:
+            if not d.is_neutral():
+                return ValveDemands(t_s=t)  # re-arm only on a neutral command
+            self.failsafe = False
+        return d
 
     def step(self, dt_s: float) -> None:
         """Take in commands, step the plant ``dt_s``, publish what fell due."""
@@ -121,7 +130,8 @@ class VehicleNode:
             send(BASKET_SENSORS, lambda al: c.encode_basket(f.theta5_rad.value, al, load_kg=load))
         bits = (VALVE_FAULT_STALE if self.command_stale else VALVE_FAULT_NONE) | (
             VALVE_FAULT_INVALID if self.command_invalid else VALVE_FAULT_NONE)
-        state = STATE_FAILSAFE if bits else STATE_NEUTRAL if self.demands.is_neutral() else STATE_FLOW
+        state = (STATE_FAILSAFE if bits or self.failsafe else STATE_NEUTRAL if self.demands.is_neutral()
+                 else STATE_FLOW)
         for axis, v in zip(AXES, f.valves):
             name = VALVE_STATUS[axis]
             if name in due and name not in muted:
