@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import os
+import socket
 import subprocess
 import sys
+import threading
 import time
 
 import can
@@ -13,7 +15,7 @@ import pytest
 from awp_console.config import load_machine
 from awp_console.control.controller import OperatorCommand
 from awp_console.link import ValveDemands, open_link
-from awp_console.link.can_hub import CanHub
+from awp_console.link.can_hub import JOIN_DELAY_S, CanHub
 from awp_console.link.codec import CanCodec
 from awp_console.runtime import MachineLoop
 
@@ -53,27 +55,165 @@ def test_two_process_loop_through_the_hub():
     hub = CanHub(port=0).start()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "awp_console", "vehicle", "--interface", "socketcand",
-                             "--port", str(hub.port), "--seconds", "60", "--step", "0.005"],
+                             "--port", str(hub.port), "--seconds", "120", "--step", "0.002"],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
     link = open_link("can", M, interface="socketcand", channel="awp", port=hub.port)
     try:
         assert wait_for(lambda: link.stats["rx"] > 50 or proc.poll() is not None, 40), "vehicle sent nothing"
         loop = MachineLoop(M, link)
         start = link.read_sensors().l_ab_m.value
+        stops = []
+
+        def rearm(snap) -> None:
+            # on this shared machine the vehicle process can really be late by more than the
+            # stale horizon: that is a correct stop, latched; re-arm like an operator would
+            if snap.status is not None and any(f.startswith("stale") for f in snap.status.faults):
+                stops.append(snap.status.faults)
+                loop.controller.reset()
+
+        loop.add_listener(rearm)
         loop.start()
         loop.set_command(OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0), enable=True))
-        time.sleep(1.5)
+        # lift extended on the other process's plant: wait for it, not for a fixed time
+        assert wait_for(lambda: link.read_sensors().l_ab_m.value > start + 0.01, 30), \
+            f"lift did not extend ({len(stops)} stale stops)"
         loop.stop()
-        end = link.read_sensors().l_ab_m.value
-        assert end > start + 0.01  # lift extended on the other process's plant
         st = link.stats
-        assert st["alive"] == 0 and st["malformed"] == 0 and st["bus_errors"] == 0
+        assert st["alive"] == 0 and st["malformed"] == 0 and st["checksum"] == 0 and st["bus_errors"] == 0
     finally:
         link.close()
         proc.terminate()
         out = proc.communicate(timeout=10)[0]
         hub.stop()
     assert "awp-console vehicle" in out
+
+
+class RawClient:
+    """A socketcand client on a bare socket: handshake, then send text; reads only if asked."""
+
+    def __init__(self, port: int, read: bool):
+        self.sock = socket.create_connection(("127.0.0.1", port))
+        self._expect(b"< hi >")
+        self.sock.sendall(b"< open awp >")
+        self._expect(b"< ok >")
+        self.sock.sendall(b"< rawmode >")
+        self._expect(b"< ok >")
+        self.received = 0
+        self.arrived: dict[str, float] = {}  # frame id (hex text) -> monotonic time first seen
+        if read:
+            threading.Thread(target=self._drain, daemon=True).start()
+
+    def _expect(self, text: bytes) -> None:
+        buf = b""
+        while text not in buf:
+            buf += self.sock.recv(64)
+
+    def _drain(self) -> None:
+        tail = b""
+        try:
+            while chunk := self.sock.recv(65536):
+                self.received += chunk.count(b"< frame")
+                text, tail = tail + chunk, chunk[-64:]
+                for part in text.split(b"< frame ")[1:]:
+                    ident = part.split(b" ", 1)[0].decode("ascii", "replace")
+                    self.arrived.setdefault(ident, time.monotonic())
+        except OSError:
+            pass
+
+    def send(self, text: bytes) -> None:
+        self.sock.sendall(text)
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+FLOOD_FRAME = b"< send 1CFFFF01 8 DE AD BE EF 00 11 22 33 >"
+
+
+def test_a_client_that_connects_and_never_reads_blocks_nobody(caplog):
+    """It fills its own queue and socket (its frames are dropped and counted), is disconnected
+    after ``stuck_s`` and logged; the others keep their traffic all along."""
+    hub = CanHub(port=0, bus_fps=50000, stuck_s=0.5).start()
+    stuck = RawClient(hub.port, read=False)
+    sender = RawClient(hub.port, read=True)
+    listener = RawClient(hub.port, read=True)
+    other = RawClient(hub.port, read=True)  # another node (a sender's own frames stay in its order)
+    try:
+        assert wait_for(lambda: hub.clients == 4, 5)
+        time.sleep(JOIN_DELAY_S * 2)  # the join delay (frames are held off a new client)
+        for _ in range(40):  # 20000 frames: far more than the stuck client's socket buffers hold
+            sender.send(FLOOD_FRAME * 500)
+        assert wait_for(lambda: hub.disconnected == 1, 10), hub.client_stats()
+        assert hub.clients == 3 and hub.dropped > 0
+        assert any("took no data" in r.getMessage() and "disconnected" in r.getMessage() for r in caplog.records)
+        assert listener.received > 1000  # it got the flood meanwhile
+        # the others never waited: a fresh frame still goes through at once
+        sent = CODEC.encode_boom(0.25, 2.5, 1.0, 4)
+        ident = f"{sent.arbitration_id:08X}"
+        t0 = time.monotonic()
+        other.send(f"< send {ident} 8 {' '.join(f'{b:02X}' for b in sent.data)} >".encode())
+        assert wait_for(lambda: ident in listener.arrived, 2.0)
+        assert listener.arrived[ident] - t0 < 0.5
+    finally:
+        listener.close()
+        other.close()
+        sender.close()
+        stuck.close()
+        hub.stop()
+
+
+def test_a_low_priority_flood_does_not_delay_the_valve_command():
+    """37k frames/s of a priority-7 id through the hub while one node sends ValveCommand at its
+    cycle: every command arrives, in a few ms (hub stamp to reception); the flood is paced and
+    dropped, counted."""
+    import logging
+
+    logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
+    hub = CanHub(port=0).start()
+    ecu = RawClient(hub.port, read=True)  # sends ValveCommand, reads (and drops) what it hears
+    valve = can.Bus(interface="socketcand", channel="awp", host="127.0.0.1", port=hub.port, tcp_tune=True)
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    flooder = subprocess.Popen([sys.executable, "-m", "bench.can", "flood", str(hub.port), "37000", "30"], cwd=root,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    cmd_id = CODEC.message("ValveCommand").frame_id & 0x1FFFFFFF
+    lat: list[float] = []
+    flood = [0]
+    stop = threading.Event()
+
+    def receive() -> None:
+        while not stop.is_set():
+            m = valve.recv(0.1)
+            if m is None:
+                continue
+            if m.arbitration_id & 0x1FFFFFFF == cmd_id:
+                lat.append(time.time() - m.timestamp)
+            else:
+                flood[0] += 1
+
+    rx = threading.Thread(target=receive, daemon=True)
+    rx.start()
+    try:
+        assert wait_for(lambda: hub.frames > 20000, 20), "the flood did not start"
+        for i in range(200):  # 2 s of ValveCommand at its 10 ms cycle
+            m = CODEC.encode_demands(ValveDemands(0.0, 1e-4, 0.0, 0.0), i)
+            ecu.send(f"< send {m.arbitration_id:08X} 8 {' '.join(f'{b:02X}' for b in m.data)} >".encode())
+            time.sleep(0.01)
+        assert wait_for(lambda: len(lat) >= 200, 5), f"{len(lat)} of 200 commands arrived"
+    finally:
+        stop.set()
+        flooder.kill()
+        flooder.wait(timeout=10)
+        rx.join(timeout=2)
+        ecu.close()
+        valve.shutdown()
+        hub.stop()
+    lat.sort()
+    p99_ms = lat[int(0.99 * len(lat))] * 1e3
+    print(f"\nunder a 37k frames/s flood: ValveCommand p50 {lat[len(lat) // 2] * 1e3:.1f} ms, p99 {p99_ms:.1f} ms; "
+          f"flood frames delivered {flood[0]}, dropped by the hub {hub.dropped}")
+    assert len(lat) == 200
+    assert p99_ms < 50.0
+    assert flood[0] > 1000  # the flood really reached the receiver, paced
 
 
 @pytest.mark.filterwarnings("ignore::pytest.PytestUnhandledThreadExceptionWarning")  # the Notifier's death

@@ -16,7 +16,7 @@ others:
   like CAN arbitration: the lowest identifier first (J1939: priority, then PGN), first in first
   out within one identifier. When it is full, the oldest frame of the highest identifier is dropped
   and counted, so a flood of a low-priority id never delays the valve command or the sensors.
-- what the hub sends each client is paced to :data:`BUS_FPS` frames/s, about what a 500 kbit/s
+- what the hub sends each client is paced to :data:`BUS_FPS` frames/s, about what a 250 kbit/s
   J1939 bus carries (29-bit ids, 8 data bytes); the kernel's socket buffers stay nearly empty,
   so the order above is the order the client sees. A sender is read no faster than that either
   (TCP back-pressure: a babbling node cannot take the hub's CPU).
@@ -39,7 +39,7 @@ log = logging.getLogger(__name__)
 
 JOIN_DELAY_S = 0.02  # the client reads "< ok >" with one recv(): keep frames off it for a moment
 QUEUE_FRAMES = 1024  # per client
-BUS_FPS = 4000.0  # frames/s per client and direction (a 500 kbit/s bus, extended 8-byte frames)
+BUS_FPS = 2000.0  # frames/s per client and direction (a 250 kbit/s J1939 bus, extended 8-byte frames)
 SLICE_S = 0.002  # the writer's pacing slice
 BURST_S = 0.01  # frames saved up while idle, as seconds of BUS_FPS
 STUCK_S = 2.0  # no data taken for this long: the client is disconnected
@@ -335,8 +335,9 @@ class CanHub:
             now = time.monotonic()
             with self._lock:
                 peers = [p for p in self._clients if p is not c and p.channel == c.channel and now >= p.live_after]
+            prio = can_id & 0x1FFFFFFF  # arbitration on the 29 id bits (a DBC's bit 31 flags "extended")
             for p in peers:
-                p.enqueue(can_id, text)
+                p.enqueue(prio, text)
             return True
         else:
             self.rejected += 1  # (an "< error >" reply would read as an error frame at the client)
