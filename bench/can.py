@@ -4,8 +4,10 @@
   bus in lockstep, the record maneuver, simulated seconds per wall second.
 - ``can_latency_ms_p99``: ECU and vehicle node in two processes through the socketcand-protocol
   hub; wall time from sending a ValveCommand that toggles neutral/flow to the first
-  ValveStatusLift frame whose ValveState reflects it. It includes up to one status cycle (10 ms)
-  of waiting for the node's next scheduled frame and the node's step (2 ms).
+  ValveStatusLift frame whose ValveState reflects it (the command repeated at its 10 ms cycle
+  meanwhile, as an ECU does: a valve node left without commands goes fail-safe). It includes up
+  to one status cycle (10 ms) of waiting for the node's next scheduled frame and the node's step
+  (2 ms).
 - ``can_flood_stale_fraction``: the same two processes through the hub, the ECU loop paced and
   commanding lift, while a third process floods the bus with a low-priority id (J1939 priority 7)
   at :data:`FLOOD_FPS` frames/s: the fraction of ECU ticks that found a stale sensor (a stop).
@@ -72,11 +74,16 @@ def _latency_ms_p99(samples: int = 200) -> float:
             t0 = time.perf_counter()
             bus.send(codec.encode_demands(d, alive))
             alive += 1
+            next_send = t0 + 0.01
             ok = False
             while time.perf_counter() - t0 < 0.2:  # a command not reflected in 0.2 s counts as lost
-                msg = bus.recv(0.2)
+                if time.perf_counter() >= next_send:  # repeated at its cycle, as an ECU does
+                    bus.send(codec.encode_demands(d, alive))
+                    alive += 1
+                    next_send += 0.01
+                msg = bus.recv(0.005)
                 if msg is None:
-                    raise RuntimeError("vehicle node stopped answering")
+                    continue
                 if msg.arbitration_id == status_id and (codec.decode(msg)[1]["ValveState"] == 1) == flow:
                     ok = True
                     break

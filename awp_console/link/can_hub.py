@@ -30,6 +30,7 @@ and :attr:`disconnected` the totals.
 from __future__ import annotations
 
 import logging
+import select
 import socket
 import threading
 import time
@@ -81,7 +82,7 @@ class _Outbox:
 
 
 class _Client:
-    def __init__(self, sock: socket.socket, addr: tuple, queue_frames: int):
+    def __init__(self, sock: socket.socket, addr: tuple, queue_frames: int, bus_fps: float):
         self.sock = sock
         self.addr = addr
         self.channel: str | None = None
@@ -91,6 +92,17 @@ class _Client:
         self.outbox = _Outbox(queue_frames)
         self.sent = 0
         self.closed = False
+        self.partial = b""  # the unsent tail of a direct send (written before anything else)
+        self.bus_fps = bus_fps
+        self._tokens = bus_fps * BURST_S  # frames this client's link may carry now (pacing)
+        self._t_tokens = time.monotonic()
+
+    def tokens(self) -> float:
+        """Refill and return the pacing budget (call with ``cond`` held)."""
+        now = time.monotonic()
+        self._tokens = min(self._tokens + (now - self._t_tokens) * self.bus_fps, self.bus_fps * BURST_S)
+        self._t_tokens = now
+        return self._tokens
 
     def write(self, text: str) -> bool:
         try:
@@ -104,6 +116,35 @@ class _Client:
         with self.cond:
             self.outbox.put(can_id, text)
             self.cond.notify()
+
+    def try_direct(self, text: str) -> bool:
+        """Send ``text`` now if nothing is queued and the socket takes all of it without waiting."""
+        if self.outbox.size or not self.lock.acquire(blocking=False):
+            return False
+        try:
+            with self.cond:
+                if self.outbox.size or self.partial or self.tokens() < 1.0:
+                    return False
+                self._tokens -= 1.0
+            data = text.encode("ascii")
+            try:
+                # a socket with a timeout waits for room before sending: only send if there is room
+                if not select.select((), (self.sock,), (), 0)[1]:
+                    self._tokens += 1.0
+                    return False
+                n = self.sock.send(data, socket.MSG_DONTWAIT)
+            except (BlockingIOError, InterruptedError, socket.timeout):
+                return False
+            except OSError:
+                return True  # the writer or reader notices the dead socket and closes the client
+            if n < len(data):  # the kernel took part: the rest goes first, ahead of the queue
+                self.partial = data[n:]
+                with self.cond:
+                    self.cond.notify()
+            self.sent += 1
+            return True
+        finally:
+            self.lock.release()
 
     def stats(self) -> dict:
         with self.cond:
@@ -211,7 +252,7 @@ class CanHub:
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             sock.setsockopt(socket.SOL_SOCKET, socket.SO_SNDBUF, SNDBUF_BYTES)
             sock.settimeout(IO_TIMEOUT_S)  # both threads wake up now and then (stop, stuck checks)
-            c = _Client(sock, addr, self.queue_frames)
+            c = _Client(sock, addr, self.queue_frames, self.bus_fps)
             with self._lock:
                 self._clients.append(c)
             for target, kind in ((self._serve, "rx"), (self._writer, "tx")):
@@ -221,7 +262,7 @@ class CanHub:
         with self._lock:
             if c in self._clients:
                 self._clients.remove(c)
-                self._dropped_gone += c.outbox.dropped
+                self._dropped_gone += c.outbox.dropped + c.outbox.size  # what it never got
         with c.cond:
             c.closed = True
             c.cond.notify_all()
@@ -269,28 +310,26 @@ class CanHub:
 
     def _writer(self, c: _Client) -> None:
         """Send one client its queue in arbitration order, paced to the bus rate."""
-        tokens, last = self.bus_fps * BURST_S, time.monotonic()
         while not self._stop.is_set():
             with c.cond:
-                while not c.outbox.size and not c.closed and not self._stop.is_set():
+                while not c.outbox.size and not c.partial and not c.closed and not self._stop.is_set():
                     c.cond.wait(0.5)
                 if c.closed or self._stop.is_set():
                     return
-                now = time.monotonic()
-                tokens = min(tokens + (now - last) * self.bus_fps, self.bus_fps * BURST_S)
-                last = now
-                batch = c.outbox.take(int(tokens)) if tokens >= 1.0 else []
-            if not batch:
+                n = int(c.tokens())
+                batch = c.outbox.take(n) if n >= 1 else []
+                c._tokens -= len(batch)
+            with c.lock:
+                partial, c.partial = c.partial, b""
+            if not batch and not partial:
                 time.sleep(SLICE_S)
                 continue
-            tokens -= len(batch)
-            if not self._send_or_drop(c, "".join(batch)):
+            if not self._send_or_drop(c, partial + "".join(batch).encode("ascii")):
                 return
             c.sent += len(batch)
 
-    def _send_or_drop(self, c: _Client, text: str) -> bool:
-        """Write ``text``; a client that takes nothing for ``stuck_s`` is disconnected (logged)."""
-        data = text.encode("ascii")
+    def _send_or_drop(self, c: _Client, data: bytes) -> bool:
+        """Write ``data``; a client that takes nothing for ``stuck_s`` is disconnected (logged)."""
         deadline = time.monotonic() + self.stuck_s
         view = memoryview(data)
         with c.lock:
@@ -311,8 +350,8 @@ class CanHub:
         if view:
             self.disconnected += 1
             log.warning("can-hub: client %s:%s on channel %s took no data for %.1f s: disconnected "
-                        "(%d frames dropped from its queue)", c.addr[0], c.addr[1], c.channel, self.stuck_s,
-                        c.outbox.dropped)
+                        "(%d frames dropped, %d still queued)", c.addr[0], c.addr[1], c.channel, self.stuck_s,
+                        c.outbox.dropped, c.outbox.size)
             self._close_client(c)
             return False
         return True
@@ -337,7 +376,8 @@ class CanHub:
                 peers = [p for p in self._clients if p is not c and p.channel == c.channel and now >= p.live_after]
             prio = can_id & 0x1FFFFFFF  # arbitration on the 29 id bits (a DBC's bit 31 flags "extended")
             for p in peers:
-                p.enqueue(prio, text)
+                if not p.try_direct(text):
+                    p.enqueue(prio, text)
             return True
         else:
             self.rejected += 1  # (an "< error >" reply would read as an error frame at the client)

@@ -108,7 +108,8 @@ class CanEndpoint:
 
     # -- receive --------------------------------------------------------------------------------
     def handle(self, msg: can.Message, t_s: float | None = None) -> str | None:
-        """Check and store one received frame; returns its message name or None if rejected."""
+        """Check and store one received frame; its message name, or None if rejected (or its signal
+        is invalid: E2E, too many bad frames in the window)."""
         if t_s is not None:
             t = t_s
         elif self.wall_stamps and msg.timestamp:
@@ -129,12 +130,15 @@ class CanEndpoint:
         with self._lock:
             rx = self.e2e[name]
             wrong = rx.accept(int(values[ALIVE]), t)
+            stored = wrong is None and rx.valid(t)  # while the signal is invalid no frame counts as data
             if wrong is None:
                 self.stats["rx"] += 1
-                if rx.valid(t):  # while the signal is invalid no frame counts as data
-                    self.latest[name] = (values, t)
+            if stored:
+                self.latest[name] = (values, t)
         if wrong is not None:
             self._count("alive", f"{name}: {wrong}")
+            return None
+        if not stored:
             return None
         if self.on_message is not None:
             self.on_message(name, values, t)

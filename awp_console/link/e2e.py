@@ -78,7 +78,11 @@ def data_id(frame_id: int) -> int:
 
 def frame_crc(did: int, data: bytes | bytearray) -> int:
     """The CRC byte of a frame with Data ID ``did`` and payload ``data`` (bytes 0..6 used)."""
-    return crc8_sae_j1850(bytes((did & 0xFF, did >> 8)) + bytes(data[:CRC_BYTE]))
+    t = _TABLE
+    c = t[t[0xFF ^ (did & 0xFF)] ^ (did >> 8)]
+    for i in range(CRC_BYTE):
+        c = t[c ^ data[i]]
+    return c ^ 0xFF
 
 
 def crc_ok(did: int, data: bytes | bytearray) -> bool:
@@ -141,6 +145,8 @@ class E2eReceiver:
 
     def valid(self, t_s: float) -> bool:
         """False while BAD_LIMIT or more bad frames fell within the last window."""
+        if not self._bad_t:
+            return True
         self._expire(t_s)
         return len(self._bad_t) < BAD_LIMIT
 
