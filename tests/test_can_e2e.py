@@ -114,9 +114,12 @@ def test_random_counter_injection_at_ten_times_the_rate_moves_nothing(rig):
     assert invalid_steps >= 195  # the command signal is invalid: the valve node holds neutral
     f = link.read_sensors()  # the valve node says why
     assert all(v.fault & VALVE_FAULT_INVALID for v in f.valves)
-    # the attack stops: the ECU's own frames are taken again, the signal turns valid
-    loop.run(WINDOW_CYCLES * 0.01 + 0.1, OperatorCommand("open_loop", (0.0, 0.6, 0.0, 0.0), enable=True))
-    assert not node.command_invalid and node.demands.lift_m3s > 0
+    # the attack stops: the ECU's own frames are taken again, the signal turns valid, its neutral
+    # re-arms the valve node (fail-safe is latched until a neutral command), then it follows
+    loop.run(WINDOW_CYCLES * 0.01 + 0.1, NEUTRAL_COMMAND)
+    assert not node.command_invalid and not node.failsafe
+    loop.run(0.3, OperatorCommand("open_loop", (0.0, 0.6, 0.0, 0.0), enable=True))
+    assert node.demands.lift_m3s > 0
 
 
 def test_a_node_that_does_not_know_the_checksum_moves_nothing(rig):
