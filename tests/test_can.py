@@ -312,3 +312,22 @@ def test_threaded_link_keeps_up_with_a_paced_vehicle():
         stop.set()
         link.close()
         node.close()
+
+
+def test_sim_imports_no_link_backend_or_can_module():
+    """Layering: sim/ is the plant; the CAN vehicle node lives in link/ and drives it."""
+    import ast
+    from pathlib import Path
+
+    forbidden = ("can", "cantools", "awp_console.link.twin", "awp_console.link.can_", "awp_console.link.codec",
+                 "awp_console.link.e2e", "awp_console.link.vehicle_node", "awp_console.link.base")
+    sim = Path(__file__).resolve().parents[1] / "sim"
+    bad = []
+    for py in sim.glob("*.py"):
+        for node in ast.walk(ast.parse(py.read_text())):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
+            bad += [f"{py.name}: {n}" for n in names if any(n == f or n.startswith(f + ".") or
+                                                            (f.endswith("_") and n.startswith(f)) for f in forbidden)]
+    assert bad == []
+    assert not (sim / "vehicle.py").exists()
