@@ -225,55 +225,45 @@ class DeflectionEstimate:
     root_stiffness_Nm_rad: float | None = None  # None: eq. 10 only (beam bending)
 
 
-Rows = tuple[float, ...] | tuple[tuple[float, ...], ...]  # one value per l3, or rows of them
+Rows = (tuple[float, ...] | tuple[tuple[float, ...], ...]
+        | tuple[tuple[tuple[float, ...], ...], ...])  # per l3; rows of them; blocks of rows
 
 
 @dataclass(frozen=True)
 class ShaperTable:
-    """Calibration f_omega(l3, m_payload), f_zeta(l3, m_payload) of eq. 14, interpolated
-    (linearly in l3, bilinearly with a payload axis; clamped at the table's edges).
+    """Calibration f_omega(l3, elevation, m_payload), f_zeta(...) of eq. 14, interpolated
+    linearly along each axis it has (trilinear with all three; clamped at the table's edges).
 
-    Without ``payload_kg`` (the paper's eq. 14) ``omega_rad_s`` and ``zeta`` hold one value per
-    ``l3_m``: the mode is taken as independent of the basket load. With ``payload_kg: [p0, p1,
-    ...]`` (increasing, kg) they hold one row per payload, each row one value per ``l3_m``.
+    ``omega_rad_s`` and ``zeta`` nest outer to inner as payload, elevation, l3, each level only
+    where the table has that axis: without ``payload_kg`` and ``elevation_deg`` (the paper's
+    eq. 14) one value per ``l3_m``; with ``payload_kg: [p0, ...]`` (increasing, kg) one row per
+    payload; with ``elevation_deg: [e0, ...]`` (increasing, deg, elevation = theta2 + 90 deg)
+    one row per elevation; with both, one block of rows (one per elevation) per payload. A
+    missing axis means the mode is taken as independent of it.
     """
 
     l3_m: tuple[float, ...] = bounded(increasing=True)
     omega_rad_s: Rows = bounded(gt=0)
     zeta: Rows = bounded(min=0, lt=1)
     payload_kg: tuple[float, ...] | None = bounded(increasing=True, min=0, default=None, unit="kg")
+    elevation_deg: tuple[float, ...] | None = bounded(increasing=True, min=-90, max=90, default=None,
+                                                      unit="deg")
 
     def _check(self) -> None:
         n = len(self.l3_m)
         if n < 2:
             raise CheckError("l3_m", f"expected at least 2 points, got {n}")
-        if self.payload_kg is None:
-            for key in ("omega_rad_s", "zeta"):
-                values = getattr(self, key)
-                if any(isinstance(v, tuple) for v in values):
-                    raise CheckError(key, f"expected {n} numbers (one per l3_m), got a list of rows "
-                                          "(a table of rows, one per payload, needs payload_kg: [...])")
-                if len(values) != n:
-                    raise CheckError(key, f"expected {n} items (one per l3_m), got {len(values)}")
-            return
-        m = len(self.payload_kg)
-        if m < 1:
-            raise CheckError("payload_kg", "expected at least 1 payload")
-        shape = f"{m} rows (one per payload_kg) of {n} numbers (one per l3_m)"
+        for key in ("payload_kg", "elevation_deg"):
+            axis = getattr(self, key)
+            if axis is not None and len(axis) < 1:
+                raise CheckError(key, "expected at least 1 value")
+        levels = [(k, getattr(self, k)) for k in ("payload_kg", "elevation_deg") if getattr(self, k) is not None]
+        shape = " of ".join([f"{len(a)} {'blocks' if i == 0 and len(levels) == 2 else 'rows'} (one per {k})"
+                             for i, (k, a) in enumerate(levels)] + [f"{n} numbers (one per l3_m)"])
         for key, ok, want in (("omega_rad_s", lambda v: v > 0.0, "> 0"),
                               ("zeta", lambda v: 0.0 <= v < 1.0, "in [0, 1)")):
-            rows = getattr(self, key)
-            if not all(isinstance(r, tuple) for r in rows):
-                raise CheckError(key, f"with payload_kg, expected {shape}, got a list of numbers")
-            if len(rows) != m:
-                raise CheckError(key, f"expected {shape}, got {len(rows)} rows")
-            for i, row in enumerate(rows):
-                if len(row) != n:
-                    raise CheckError(f"{key}[{i}]", f"expected {n} items (one per l3_m), got {len(row)} "
-                                                    f"(table of {shape})")
-                for j, v in enumerate(row):
-                    if not ok(v):
-                        raise CheckError(f"{key}[{i}]", f"value {v} (item {j}) out of range: expected {want}")
+            _check_nested(key, getattr(self, key), [len(a) for _, a in levels] + [n], ok, want, shape,
+                          " and ".join(k for k, _ in levels))
 
     @property
     def payload_axis(self) -> tuple[float, ...]:
@@ -282,13 +272,57 @@ class ShaperTable:
         return self.payload_kg if self.payload_kg is not None else (0.0,)
 
     @property
+    def elevation_axis_deg(self) -> tuple[float, ...]:
+        """The elevations of the rows, deg; (0.0,) for a table without an elevation axis (used
+        at every elevation)."""
+        return self.elevation_deg if self.elevation_deg is not None else (0.0,)
+
+    def grid(self, key: str) -> tuple[tuple[tuple[float, ...], ...], ...]:
+        """``omega_rad_s`` or ``zeta`` as [payload][elevation][l3] (missing axes of length 1)."""
+        v = getattr(self, key)
+        if self.elevation_deg is None:
+            v = tuple((r,) for r in v) if self.payload_kg is not None else ((v,),)
+        elif self.payload_kg is None:
+            v = (v,)
+        return v  # type: ignore[return-value]
+
+    def _horizontal(self, key: str) -> tuple[tuple[float, ...], ...]:
+        e = self.elevation_axis_deg
+        k = min(range(len(e)), key=lambda i: abs(e[i]))
+        return tuple(block[k] for block in self.grid(key))
+
+    @property
     def omega_rows(self) -> tuple[tuple[float, ...], ...]:
-        """omega_rad_s as rows, one per :attr:`payload_axis` entry."""
-        return self.omega_rad_s if self.payload_kg is not None else (self.omega_rad_s,)  # type: ignore[return-value]
+        """omega_rad_s as rows, one per :attr:`payload_axis` entry (with an elevation axis: the
+        slice nearest the horizontal)."""
+        return self._horizontal("omega_rad_s")
 
     @property
     def zeta_rows(self) -> tuple[tuple[float, ...], ...]:
-        return self.zeta if self.payload_kg is not None else (self.zeta,)  # type: ignore[return-value]
+        return self._horizontal("zeta")
+
+
+def _check_nested(key: str, v, sizes: list[int], ok, want: str, shape: str, axes: str,
+                  where: str = "") -> None:
+    """``v`` nested as ``sizes`` (outer first), every number passing ``ok``."""
+    name = key + where
+    if len(sizes) == 1:
+        if any(isinstance(x, tuple) for x in v):
+            raise CheckError(name, f"expected {sizes[0]} numbers (one per l3_m), got a list of rows "
+                                   "(a table of rows, one per payload, needs payload_kg: [...]; "
+                                   "one per elevation, elevation_deg: [...])")
+        if len(v) != sizes[0]:
+            raise CheckError(name, f"expected {sizes[0]} items (one per l3_m), got {len(v)} (table of {shape})")
+        for j, x in enumerate(v):
+            if not ok(x):
+                raise CheckError(name, f"value {x} (item {j}) out of range: expected {want}")
+        return
+    if not all(isinstance(x, tuple) for x in v):
+        raise CheckError(name, f"with {axes}, expected {shape}, got a list of numbers")
+    if len(v) != sizes[0]:
+        raise CheckError(name, f"expected {shape}, got {len(v)} {'blocks' if len(sizes) == 3 else 'rows'}")
+    for i, x in enumerate(v):
+        _check_nested(key, x, sizes[1:], ok, want, shape, axes, f"{where}[{i}]")
 
 
 @dataclass(frozen=True)

@@ -34,7 +34,7 @@ from awp_console.link.signals import AXES, SensorFrame, ValveDemands
 
 Mode = Literal["open_loop", "cartesian"]
 MODES = ("open_loop", "cartesian")
-SHAPER_KINDS = ("none", "zv", "tvzv", "zvd", "ei")
+from awp_console.control.shapers import SHAPER_KINDS  # noqa: E402  (one list, from the shaper table)
 _FLOW_MARGIN = 0.85  # share of a valve's flow the Cartesian feedforward may use (rest: PI)
 
 
@@ -303,7 +303,7 @@ class Controller:
             u_s = (slew_s.bypass(0.0), lift_s.bypass(0.0), 0.0, 0.0)
         else:
             m = self.payload_kg  # eq. 14 scheduled on l3 and the payload estimate (load cell)
-            u_s = (slew_s.step(u[0], l3, m), lift_s.step(u[1], l3, m), u[2], u[3])
+            u_s = (slew_s.step(u[0], l3, m, j_a.theta2), lift_s.step(u[1], l3, m, j_a.theta2), u[2], u[3])
         self.status = ControllerStatus(
             t_s, self._mode, motion, j_a, y_a, sag, self._x_d, tuple(u), u_s,
             (slew_s.omega_n, lift_s.omega_n, slew_s.zeta, lift_s.zeta, slew_s.delay_s, lift_s.delay_s),

@@ -1,0 +1,113 @@
+"""Eq. 14 extended: the calibration table f_omega, f_zeta looked up at the measured boom length,
+elevation and basket load.
+
+The paper schedules on l3 alone, "with the assumption that ... the effect from payload is
+negligibly small". On the twin omega moves about 16 % between an empty and a rated basket and
+about 28 % between -10 and 70 deg of elevation (the oil column's lever and the gravity
+stiffening change with the boom angle), so a :class:`ShaperTable` may carry a payload axis and
+an elevation axis: f(l3, elevation, m), linear along each axis (trilinear with both), clamped at
+the edges, exact at the table's own points. The controller passes its measured l3 and theta2
+(elevation = theta2 + 90 deg) and its payload estimate (the basket load cell, low-passed).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from bisect import bisect_right
+
+from awp_console.config.awp import ShaperTable
+from awp_console.control.shapers import zv_raw
+from awp_console.errors import InputError
+
+HALF_PI = 0.5 * math.pi
+
+
+class TableGrid:
+    """A :class:`ShaperTable` as plain-float lists for the per-tick lookup of eq. 14:
+    (omega, zeta) at (l3, payload, elevation). Axes a table lacks have one point (used at every
+    value). ``es`` holds the elevations in radians."""
+
+    __slots__ = ("xs", "ps", "es", "w", "z")
+
+    def __init__(self, table: ShaperTable):
+        self.xs = [float(v) for v in table.l3_m]
+        self.ps = [float(v) for v in table.payload_axis]
+        self.es = [math.radians(float(v)) for v in table.elevation_axis_deg]
+        self.w = [[[float(v) for v in row] for row in block] for block in table.grid("omega_rad_s")]
+        self.z = [[[float(v) for v in row] for row in block] for block in table.grid("zeta")]
+
+    def at(self, l3: float, payload_kg: float, elevation_rad: float = 0.0) -> tuple[float, float]:
+        i, f = segment(self.xs, l3)
+        j, g = segment(self.ps, payload_kg)
+        k, h = segment(self.es, elevation_rad)
+        w, z = self.w, self.z
+        omega, zeta = _bilerp(w[j], k, h, i, f), _bilerp(z[j], k, h, i, f)
+        if g != 0.0:  # between two payload blocks, same (elevation, l3) weights
+            omega += g * (_bilerp(w[j + 1], k, h, i, f) - omega)
+            zeta += g * (_bilerp(z[j + 1], k, h, i, f) - zeta)
+        return omega, zeta
+
+
+def segment(xs: list[float], x: float) -> tuple[int, float]:
+    """(i, f): x = xs[i] + f (xs[i+1] - xs[i]), clamped to the ends (f = 0 there: exact values)."""
+    if x <= xs[0]:
+        return 0, 0.0
+    if x >= xs[-1]:
+        return len(xs) - 1, 0.0
+    i = bisect_right(xs, x) - 1
+    return i, (x - xs[i]) / (xs[i + 1] - xs[i])
+
+
+def _lerp(row: list[float], i: int, f: float) -> float:
+    return row[i] if f == 0.0 else row[i] + f * (row[i + 1] - row[i])
+
+
+def _bilerp(block: list[list[float]], k: int, h: float, i: int, f: float) -> float:
+    v = _lerp(block[k], i, f)
+    return v if h == 0.0 else v + h * (_lerp(block[k + 1], i, f) - v)
+
+
+@functools.lru_cache(maxsize=64)
+def table_grid(table: ShaperTable) -> TableGrid:
+    """The (cached) :class:`TableGrid` of a table (tables are frozen, so hashable)."""
+    return TableGrid(table)
+
+
+def design_for_l3(table: ShaperTable, l3: float, payload_kg: float | None = None,
+                  elevation_rad: float | None = None) -> tuple[float, float]:
+    """(f_omega, f_zeta) of eq. 14 at boom length ``l3`` (m), extended by the basket load
+    ``payload_kg`` (None: the table's first payload) and the boom elevation ``elevation_rad``
+    (theta2 + 90 deg; None: horizontal), interpolated in the table and clamped at its edges."""
+    if not math.isfinite(l3):
+        raise InputError(f"l3 {l3!r} m must be a finite number")
+    grid = table_grid(table)
+    if payload_kg is None:
+        payload_kg = grid.ps[0]
+    elif not math.isfinite(payload_kg):
+        raise InputError(f"payload {payload_kg!r} kg must be a finite number")
+    if elevation_rad is None:
+        elevation_rad = 0.0
+    elif not math.isfinite(elevation_rad):
+        raise InputError(f"elevation {elevation_rad!r} rad must be a finite number")
+    return grid.at(float(l3), float(payload_kg), float(elevation_rad))
+
+
+def _samples(axis: list[float], per_interval: int) -> list[float]:
+    return [axis[i] + (axis[i + 1] - axis[i]) * k / per_interval
+            for i in range(len(axis) - 1) for k in range(per_interval + 1)] or axis
+
+
+def max_zv_delay(table: ShaperTable, samples_per_segment: int = 64, payload_samples: int = 16,
+                 elevation_samples: int = 4) -> float:
+    """The longest dT2 (eq. 18) the table can ask for, over the interpolated surface
+    (``samples_per_segment`` steps per l3 interval, ``payload_samples`` per payload interval,
+    ``elevation_samples`` per elevation interval)."""
+    grid = table_grid(table)
+    xs = _samples(grid.xs, samples_per_segment)
+    ps = _samples(grid.ps, payload_samples)
+    es = _samples(grid.es, elevation_samples)
+    return max(zv_raw(*grid.at(x, p, e))[1] for x in xs for p in ps for e in es)
+
+
+__all__ = ["HALF_PI", "TableGrid", "design_for_l3", "max_zv_delay", "segment", "table_grid"]
