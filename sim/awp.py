@@ -173,7 +173,7 @@ class AwpPlant:
         self.s_tele = Channel(s.tele_laser, dt, seed + 2, "sensors.tele_laser", self.pos[2])
         self.s_slew = Channel(s.slew_encoder, dt, seed + 3, "sensors.slew_encoder", self.pos[0])
         self.s_yaw = Channel(s.yaw_encoder, dt, seed + 4, "sensors.yaw_encoder", self.pos[3])
-        self.s_acc = AccelChannel(s.tip_accelerometer, dt, seed + 5, "sensors.tip_accelerometer")
+        self.s_acc = AccelChannel(s.tip_accelerometer, dt, seed + 5, "sensors.tip_accelerometer", pose=self.pos)
         self.s_valve = [Channel(s.valve_status, dt, seed + 10 + i, "sensors.valve_status") for i in range(4)]
         ps = self.machine.plant.pressure_sensor
         self.p_noise, self.p_lsb = ps.noise_std, ps.quantization

@@ -13,6 +13,8 @@ import random
 from collections import deque
 from math import cos, log, sin, sqrt
 
+G_MPS2 = 9.80665  # standard gravity (the plant's G)
+
 from awp_console.errors import ConfigError
 from awp_console.link.signals import AccelSample, Reading
 
@@ -94,14 +96,29 @@ class Channel:
 
 
 class AccelChannel:
-    """3-axis accelerometer: every sample that became visible since the last poll (at most the
-    last ``MAX_BACKLOG`` samples are kept for a reader that never polls)."""
+    """The tip accelerometer as fitted: a 3-axis MEMS unit on the basket, at ``mount_offset_m``
+    (basket frame) from the tip point, reporting specific force (gravity included: about
+    (0, 0, +9.81) m/s^2 at rest) in the basket frame (x along the basket's heading
+    theta1 + theta5, y to its left, z up; the twin's leveller keeps the basket level, so there
+    is no tilt to add).
+
+    :meth:`sample` takes the tip point's acceleration in the turntable frame (x along the boom,
+    as the plant computes it, gravity not in); the channel turns it by theta5 into the basket
+    frame, adds the offset's share of the basket's yaw motion (angular acceleration and
+    centripetal, from second differences of the yaw at the sample rate) and gravity, then noise
+    and quantization. ``pose`` is the plant's joint-position list (index 0 theta1, index 3
+    theta5), read at each sample; None: theta5 taken as 0.
+
+    Every sample that became visible since the last poll is returned (at most the last
+    ``MAX_BACKLOG`` samples are kept for a reader that never polls).
+    """
 
     MAX_BACKLOG = 4096
 
-    __slots__ = ("every", "noise", "lsb", "latency", "rng", "pending", "z")
+    __slots__ = ("every", "noise", "lsb", "latency", "rng", "pending", "z", "pose", "offset", "h",
+                 "yaw_hist")
 
-    def __init__(self, spec, step_s: float, seed: int, where: str):
+    def __init__(self, spec, step_s: float, seed: int, where: str, pose: list | None = None):
         self.every = steps_per_sample(spec.rate_hz, step_s, where)
         self.noise = spec.noise_std
         self.lsb = spec.quantization
@@ -109,8 +126,33 @@ class AccelChannel:
         self.rng = random.Random(seed)
         self.pending: deque = deque(maxlen=self.MAX_BACKLOG)
         self.z: list = []  # unit deviates of rng, next last (refill_normals)
+        self.pose = pose
+        off = tuple(float(v) for v in getattr(spec, "mount_offset_m", (0.0, 0.0, 0.0)))
+        self.offset = off if any(off) else None
+        self.h = self.every * step_s
+        yaw = self._yaw()
+        self.yaw_hist = (yaw, yaw)  # basket heading theta1 + theta5 two and one samples back
+
+    def _yaw(self) -> float:
+        p = self.pose
+        return 0.0 if p is None else p[0] + p[3]
 
     def sample(self, t: float, ax: float, ay: float, az: float) -> None:
+        p = self.pose
+        if p is not None:  # turntable frame -> basket frame: turn by -theta5
+            c, s = cos(p[3]), sin(p[3])
+            ax, ay = c * ax + s * ay, -s * ax + c * ay
+        if self.offset is not None:  # the mount's share of the basket's yaw motion
+            y2, y1 = self.yaw_hist
+            y0 = self._yaw()
+            self.yaw_hist = (y1, y0)
+            h = self.h
+            alpha = (y0 - 2.0 * y1 + y2) / (h * h)  # centred one sample back, as the tip's
+            rate = (y0 - y2) / (2.0 * h)
+            rx, ry, _ = self.offset
+            ax += -alpha * ry - rate * rate * rx
+            ay += alpha * rx - rate * rate * ry
+        az += G_MPS2  # specific force: the sensor feels the support holding it up
         n, q = self.noise, self.lsb
         if n > 0.0:
             z = self.z

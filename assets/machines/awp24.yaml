@@ -55,7 +55,10 @@ sensors:
   tele_laser:        {rate_hz: 100.0, noise_std: 5.0e-4, quantization: 1.0e-4, latency_s: 0.010}
   slew_encoder:      {rate_hz: 100.0, noise_std: 0.0,    quantization: 9.587e-5, latency_s: 0.005}  # 16 bit
   yaw_encoder:       {rate_hz: 100.0, noise_std: 0.0,    quantization: 3.835e-4, latency_s: 0.005}  # 14 bit
-  tip_accelerometer: {rate_hz: 200.0, noise_std: 0.01,   quantization: 1.2e-3,  latency_s: 0.005}   # +-4 g, 16 bit
+  # MEMS unit on the basket's front rail: specific force (about +9.81 m/s^2 up at rest) in the
+  # basket frame (x along the basket's heading theta1 + theta5, y left, z up); offset from O5
+  tip_accelerometer: {rate_hz: 200.0, noise_std: 0.01,   quantization: 1.2e-3,  latency_s: 0.005,   # +-4 g, 16 bit
+                      mount_offset_m: [0.6, 0.0, 1.1]}
   valve_status:      {rate_hz: 100.0, noise_std: 1.0e-6, quantization: 1.0e-7,  latency_s: 0.010}
 
 plant:

@@ -17,6 +17,7 @@ BENCHES = [
     "bench.console",
     "bench.can",
     "bench.fbtb",
+    "bench.experiments",
 ]
 
 

@@ -183,12 +183,20 @@ class Sensor:
 
 
 @dataclass(frozen=True)
+class Accelerometer(Sensor):
+    """The tip accelerometer: where it sits on the basket (basket frame: x along the basket's
+    heading, y to its left, z up; from the tip point O5), m."""
+
+    mount_offset_m: tuple[float, ...] = bounded(length=3, min=-3.0, max=3.0, default=(0.0, 0.0, 0.0), unit="m")
+
+
+@dataclass(frozen=True)
 class Sensors:
     lift_laser: Sensor  # lift-cylinder pin-to-pin length l_AB, m
     tele_laser: Sensor  # telescope-cylinder stroke, m
     slew_encoder: Sensor  # theta1, rad
     yaw_encoder: Sensor  # theta5, rad
-    tip_accelerometer: Sensor  # 3 axes, m/s^2
+    tip_accelerometer: Accelerometer  # 3 axes, m/s^2: specific force in the basket frame
     valve_status: Sensor  # actual flow and port pressures of each valve section
 
 

@@ -98,11 +98,13 @@ def _samples(axis: list[float], per_interval: int) -> list[float]:
             for i in range(len(axis) - 1) for k in range(per_interval + 1)] or axis
 
 
+@functools.lru_cache(maxsize=64)
 def max_zv_delay(table: ShaperTable, samples_per_segment: int = 64, payload_samples: int = 16,
                  elevation_samples: int = 4) -> float:
     """The longest dT2 (eq. 18) the table can ask for, over the interpolated surface
     (``samples_per_segment`` steps per l3 interval, ``payload_samples`` per payload interval,
-    ``elevation_samples`` per elevation interval)."""
+    ``elevation_samples`` per elevation interval). Cached: every shaper on a table sizes its
+    history with it."""
     grid = table_grid(table)
     xs = _samples(grid.xs, samples_per_segment)
     ps = _samples(grid.ps, payload_samples)

@@ -1,21 +1,28 @@
 """Shaper calibration from the tip accelerometer (paper Figs. 5-6), and the static sag survey.
 
-Modal calibration (the default): at each boom length (``--l3``, default 8 lengths over the
-telescope's range) and each basket load (``--payload-kg``, default empty and rated) a ring-down: the shaping experiment's full-speed stick move and stop, unshaped
-(:func:`awp_console.experiments.shaping.run_move`); then omega_n and zeta are identified from the
+Modal calibration (the default): a ring-down at every point of a grid of boom length
+(``--l3``, default 8 lengths over the telescope's range), boom elevation (``--elevation-deg``,
+default -10 .. 75 deg in 15 deg steps) and basket load (``--payload-kg``, default empty and
+rated), per plane: full valve flow on the axis for ``--move-s`` and the controller's stop ramp
+(open loop, straight to the valves: a lift ring-down is placed so the boom stops at the grid's
+elevation), then ``--record-s`` of free decay. omega_n and zeta are identified from the
 accelerometer samples alone (:func:`awp_console.experiments.identify.fit_damped`, a damped-sinusoid
 least-squares fit, unbiased where half-power bandwidth is not), on the record's dominant
-direction. Smooth fits over l3 (eq. 14's f_omega, f_zeta), one per payload:
+direction, after :func:`awp_console.control.accel.tip_accel_world_array` has turned the
+sensor's specific force (basket frame, gravity in) into the tip's motion with the measured
+basket yaw. Smooth fits over l3 (eq. 14's f_omega, f_zeta), one per payload and elevation:
 
     log omega = c0 + c1 log l3 + c2 (log l3)^2        log zeta = d0 + d1 log l3
 
 ``--write PATH`` writes them, sampled at ``--table-points`` lengths, as the controller's
 calibration file (``shaper:`` with ``lift`` and ``slew`` tables) that the machine file points to
-with ``controller.shaper_calibration_file``. With several payloads each table has a payload axis
-(``payload_kg: [...]``, one row of omega and zeta per payload: eq. 14 extended to
-f(l3, m_payload), interpolated bilinearly by the controller with its load-cell payload); with one
-payload it is the paper's table over l3 alone. The twin's modal truth is shown beside each point
-(the check; a real machine has none).
+with ``controller.shaper_calibration_file``: with several payloads and elevations each table
+has a payload axis and an elevation axis (``payload_kg: [...]``, ``elevation_deg: [...]``; one
+block of rows per payload, one row per elevation), interpolated trilinearly by the controller
+with its measured l3 and theta2 and its load-cell payload. The twin's modal truth is shown
+beside each point (the check; a real machine has none).
+
+Ring-downs are independent: they run in worker processes, one per CPU.
 
 Static survey (``--deflection``): the boom parked at a grid of lengths and elevations with an
 empty and a rated basket; the tip surveyed (the twin's true tip standing in for a total station)
@@ -33,10 +40,37 @@ from dataclasses import dataclass
 
 from awp_console.errors import InputError
 from awp_console.experiments.report import Column, Figure, Report, add_output_arguments, finish, positive
-from awp_console.experiments.shaping import Move, default_elevation, run_all, start_joints
+from awp_console.experiments.shaping import lift_sweep_rad, pool_map, start_joints
 
-DEFAULT_POINTS = 8
-SETTLE_BEFORE_FIT_S = 0.3  # after the shaped flow is zero: valve spool closed
+DEFAULT_POINTS = 8  # ring-down lengths
+DEFAULT_TABLE_POINTS = 12  # lengths in the written table (linear interpolation between them)
+DEFAULT_ELEVATIONS_DEG = (-10.0, 0.0, 15.0, 30.0, 45.0, 60.0, 75.0)
+SETTLE_BEFORE_FIT_S = 0.3  # after the valve demand is zero: spool closed
+REST_S = 0.2  # at rest before the move
+READ_S = 0.01  # the ECU's read period
+
+
+@dataclass(frozen=True)
+class RingDown:
+    """One ring-down: full flow on ``axis`` for ``move_s``, the stop ramp, ``record_s`` of decay."""
+
+    axis: str  # "lift" | "slew"
+    l3_m: float
+    elevation_deg: float  # where the boom stops (a lift ring-down starts below it)
+    payload_kg: float
+    move_s: float = 1.0
+    record_s: float = 6.0
+
+
+@dataclass
+class RingDownRecord:
+    t: object  # accelerometer sample times, s (numpy)
+    accel: object  # (n, 3) what the sensor reports: specific force, basket frame, m/s^2
+    theta5: object  # the measured basket yaw at each sample, rad
+    t_zero: float  # valve demand zero from here
+    elevation_stop_deg: float  # measured (lift laser) at the start of the fit
+    omega_true: float  # the twin's mode of the plane at the start of the fit (the check)
+    zeta_true: float
 
 
 @dataclass(frozen=True)
@@ -49,36 +83,89 @@ class ModalPoint:
     zeta_true: float
     fit_residual_mps2: float
     payload_kg: float = 0.0
+    elevation_deg: float = 0.0
+    elevation_stop_deg: float = 0.0
 
 
-def ring_down_moves(machine, axes, l3s, payload_kg: float, record_s: float) -> list[Move]:
-    moves = []
-    for axis in axes:
-        el = default_elevation(axis)  # as in the shaping experiment
-        for l3 in l3s:
-            start_joints(machine, l3, el)
-            moves.append(Move(axis, l3, el, 3.0, payload_kg, "none", after_s=record_s, max_settle_s=0.0))
-    return moves
+def ring_down_start(machine, rd: RingDown):
+    """Start joints: the lift ring-down begins its sweep below ``rd.elevation_deg``."""
+    el = math.radians(rd.elevation_deg)
+    if rd.axis == "lift":
+        ramp = machine.controller.safety.stop_ramp_s
+        t = rd.move_s + 0.5 * ramp
+        sweep = lift_sweep_rad(machine, el - lift_sweep_rad(machine, el, t), t)
+        el -= sweep
+    return start_joints(machine, rd.l3_m, el)
 
 
-def identify_point(mv: Move, rec) -> ModalPoint:
+def run_ring_down(job) -> RingDownRecord:
+    """One ring-down on a fresh twin, open loop through the valve demands (a worker's job)."""
+    import numpy as np
+
+    from awp_console.control.kinematics import Kinematics
+    from awp_console.link.signals import ValveDemands
+    from awp_console.link.twin import TwinLink
+
+    machine, rd = job
+    kin = Kinematics(machine)
+    link = TwinLink(machine, initial=ring_down_start(machine, rd), payload_kg=rd.payload_kg)
+    hw = machine.hardware.valves
+    q = hw.lift.max_flow_m3s if rd.axis == "lift" else hw.slew.max_flow_m3s
+    c = machine.controller
+    n_ramp = max(1, round(c.safety.stop_ramp_s / READ_S))
+    n_rest, n_move = round(REST_S / READ_S), round(rd.move_s / READ_S)
+    n_all = n_rest + n_move + n_ramp + round(rd.record_s / READ_S)
+    t, acc, th5 = [], [], []
+    t_zero = math.nan
+    fit_from = math.inf
+    el_stop = w_true = z_true = math.nan
+    for k in range(n_all):
+        if k < n_rest:
+            f = 0.0
+        elif k < n_rest + n_move:
+            f = 1.0
+        else:
+            f = max(0.0, 1.0 - (k - n_rest - n_move + 1) / n_ramp)  # the controller's stop ramp
+        if f == 0.0 and k >= n_rest and t_zero != t_zero:
+            t_zero = link.time_s
+            fit_from = t_zero + SETTLE_BEFORE_FIT_S
+        d = ValveDemands(lift_m3s=q * f) if rd.axis == "lift" else ValveDemands(slew_m3s=q * f)
+        link.send_demands(d)
+        link.advance(READ_S)
+        frame = link.read_sensors()
+        if frame.accel:
+            y5 = frame.theta5_rad.value
+            for a in frame.accel:
+                t.append(a.t_s)
+                acc.append((a.ax_mps2, a.ay_mps2, a.az_mps2))
+                th5.append(y5)
+        if el_stop != el_stop and link.time_s >= fit_from:
+            tr = link.truth()
+            el_stop = math.degrees(kin.theta2_from_l_ab(frame.l_ab_m.value, clip=True)) + 90.0
+            w_true, z_true = ((tr.omega_lift, tr.zeta_lift) if rd.axis == "lift" else (tr.omega_slew, tr.zeta_slew))
+    return RingDownRecord(np.asarray(t), np.asarray(acc), np.asarray(th5), t_zero, el_stop, w_true, z_true)
+
+
+def identify_point(rd: RingDown, rec: RingDownRecord) -> ModalPoint:
     """omega, zeta from the accelerometer record of one ring-down (sensor data only)."""
     import numpy as np
 
+    from awp_console.control.accel import tip_accel_world_array
     from awp_console.experiments.identify import dominant_component, fit_damped
 
-    t_u = np.asarray(rec.t)
-    us = np.abs(np.asarray(rec.u_s))
-    after = np.nonzero((t_u >= rec.t_stop) & (us == 0.0))[0]
-    if len(after) == 0:
+    if rec.t_zero != rec.t_zero:
         raise InputError("calibrate: the ring-down's flow never reached zero")
-    t0 = t_u[after[0]] + SETTLE_BEFORE_FIT_S
-    acc = np.asarray(rec.accel)
-    keep = acc[:, 0] >= t0
-    fit = fit_damped(acc[keep, 0], dominant_component(acc[keep, 1:]))
-    i = min(int(np.searchsorted(t_u, t0)), len(t_u) - 1)
-    w, z = (rec.w_lift[i], rec.z_lift[i]) if mv.axis == "lift" else (rec.w_slew[i], rec.z_slew[i])
-    return ModalPoint(mv.axis, mv.l3_m, fit.omega_rad_s, fit.zeta, w, z, fit.residual_rms, mv.payload_kg)
+    keep = rec.t >= rec.t_zero + SETTLE_BEFORE_FIT_S
+    motion = tip_accel_world_array(rec.accel[keep], 0.0, rec.theta5[keep])  # turntable frame
+    sig = dominant_component(motion[:, [0, 2]]) if rd.axis == "lift" else motion[:, 1] - motion[:, 1].mean()
+    fit = fit_damped(rec.t[keep], sig)
+    return ModalPoint(rd.axis, rd.l3_m, fit.omega_rad_s, fit.zeta, rec.omega_true, rec.zeta_true,
+                      fit.residual_rms, rd.payload_kg, rd.elevation_deg, rec.elevation_stop_deg)
+
+
+def run_ring_downs(machine, cases: list[RingDown], jobs: int | None = None) -> list[RingDownRecord]:
+    """Every ring-down, in order, in worker processes (identical to a serial run)."""
+    return pool_map(run_ring_down, [(machine, rd) for rd in cases], machine, jobs)
 
 
 @dataclass(frozen=True)
@@ -116,11 +203,15 @@ def table_lengths(machine, n: int) -> list[float]:
     return [lim.min + (lim.max - lim.min) * i / (n - 1) for i in range(n)]
 
 
-def calibration_yaml(fits: dict[str, "LengthFit | dict[float, LengthFit]"], lengths: list[float],
-                     note: str) -> str:
+Fits = "LengthFit | dict[float, LengthFit] | dict[float, dict[float, LengthFit]]"
+
+
+def calibration_yaml(fits: dict[str, Fits], lengths: list[float], note: str) -> str:
     """The calibration file's text (the machine file's ``controller.shaper_calibration_file``).
-    ``fits[axis]``: one :class:`LengthFit` (a table over l3 alone) or ``{payload_kg: LengthFit}``
-    (a table with a payload axis, one row per payload, payloads in increasing order)."""
+    ``fits[axis]``: one :class:`LengthFit` (a table over l3 alone), ``{payload_kg: LengthFit}``
+    (a payload axis, one row per payload) or ``{payload_kg: {elevation_deg: LengthFit}}`` (a
+    payload and an elevation axis: one block of rows per payload, one row per elevation; every
+    payload with the same elevations). Axes in increasing order."""
     lines = ["# Shaper calibration (eq. 14), written by `awp-console experiment calibrate --write`.",
              f"# {note}", "shaper:"]
 
@@ -131,16 +222,29 @@ def calibration_yaml(fits: dict[str, "LengthFit | dict[float, LengthFit]"], leng
 
     for axis, f in fits.items():
         lines.append(f"  {axis}:")
-        lines.append("    l3_m:        [" + ", ".join(f"{v:.3f}" for v in lengths) + "]")
+        lines.append("    l3_m:          [" + ", ".join(f"{v:.3f}" for v in lengths) + "]")
         if isinstance(f, LengthFit):
-            lines.append("    omega_rad_s: " + row(f, "omega"))
-            lines.append("    zeta:        " + row(f, "zeta"))
+            lines.append("    omega_rad_s:   " + row(f, "omega"))
+            lines.append("    zeta:          " + row(f, "zeta"))
             continue
         kgs = sorted(f)
-        lines.append("    payload_kg:  [" + ", ".join(f"{kg:.1f}" for kg in kgs) + "]")
-        for key, name, width in (("omega_rad_s", "omega", 13), ("zeta", "zeta", 13)):
-            lines.append(f"    {key}:" + " " * (width - len(key) - 1) + "# one row per payload_kg")
-            lines.extend(f"      - {row(f[kg], name)}  # {kg:g} kg" for kg in kgs)
+        lines.append("    payload_kg:    [" + ", ".join(f"{kg:.1f}" for kg in kgs) + "]")
+        first = f[kgs[0]]
+        if isinstance(first, LengthFit):
+            for key, name in (("omega_rad_s", "omega"), ("zeta", "zeta")):
+                lines.append(f"    {key}:" + " " * (14 - len(key)) + "# one row per payload_kg")
+                lines.extend(f"      - {row(f[kg], name)}  # {kg:g} kg" for kg in kgs)
+            continue
+        els = sorted(first)
+        for kg in kgs:
+            if sorted(f[kg]) != els:
+                raise InputError(f"calibrate: payload {kg:g} kg has other elevations than {kgs[0]:g} kg")
+        lines.append("    elevation_deg: [" + ", ".join(f"{e:.1f}" for e in els) + "]")
+        for key, name in (("omega_rad_s", "omega"), ("zeta", "zeta")):
+            lines.append(f"    {key}:" + " " * (14 - len(key)) + "# per payload_kg, one row per elevation_deg")
+            for kg in kgs:
+                lines.append(f"      - # {kg:g} kg")
+                lines.extend(f"        - {row(f[kg][e], name)}  # {e:g} deg" for e in els)
     return "\n".join(lines) + "\n"
 
 
@@ -269,17 +373,59 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--machine", default="awp24", help="machine name or YAML path (default awp24)")
     p.add_argument("--l3", type=float, nargs="+", default=None, metavar="M",
                    help=f"ring-down lengths, m (default {DEFAULT_POINTS} over the telescope's range)")
+    p.add_argument("--elevation-deg", type=float, nargs="+", default=None, metavar="A",
+                   help="elevations where the boom stops, deg (default "
+                        + " ".join(f"{e:g}" for e in DEFAULT_ELEVATIONS_DEG)
+                        + "); two or more give the table an elevation axis")
     p.add_argument("--axis", choices=("lift", "slew", "both"), default="both", help="planes (default both)")
     p.add_argument("--payload-kg", type=float, nargs="+", default=None, metavar="KG",
                    help="basket loads, kg (default: 0 and the rated load); several loads give the "
-                        "table a payload axis (one row per load)")
-    p.add_argument("--record-s", type=float, default=12.0, help="ring-down record after the stop, s (default 12)")
-    p.add_argument("--table-points", type=int, default=DEFAULT_POINTS, help="lengths in the written table (default 8)")
+                        "table a payload axis (one block of rows per load)")
+    p.add_argument("--move-s", type=float, default=1.0, help="full flow before the stop ramp, s (default 1)")
+    p.add_argument("--record-s", type=float, default=6.0, help="ring-down record after the stop, s (default 6)")
+    p.add_argument("--table-points", type=int, default=DEFAULT_TABLE_POINTS,
+                   help=f"lengths in the written table (default {DEFAULT_TABLE_POINTS})")
     p.add_argument("--write", metavar="PATH", help="write the calibration table (YAML) here")
     p.add_argument("--deflection", action="store_true",
                    help="instead: the static sag survey and the fit of controller.deflection")
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: CPU count)")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="worker processes (default: the CPU count; 1: serial, same results)")
     add_output_arguments(p)
+
+
+def plan(args, machine) -> list[RingDown]:
+    """The ring-downs of the grid, every argument checked before any run."""
+    positive("--record-s", args.record_s)
+    positive("--move-s", args.move_s)
+    if args.record_s < 2.0:
+        raise InputError(f"--record-s {args.record_s:g} must be >= 2 s (the fit needs a few periods)")
+    if args.table_points < 2:
+        raise InputError(f"--table-points {args.table_points} must be >= 2")
+    if args.jobs is not None and args.jobs < 1:
+        raise InputError(f"--jobs {args.jobs} must be >= 1")
+    payloads = default_payloads(machine) if args.payload_kg is None else sorted(set(args.payload_kg))
+    for kg in payloads:
+        if not 0.0 <= kg <= 1.2 * machine.rated_payload_kg:
+            raise InputError(f"--payload-kg {kg:g} outside 0 .. {1.2 * machine.rated_payload_kg:g} kg")
+    elevations = list(DEFAULT_ELEVATIONS_DEG) if args.elevation_deg is None else sorted(set(args.elevation_deg))
+    lim = machine.limits.joints.theta2_deg
+    for e in elevations:
+        if not (math.isfinite(e) and lim.min + 90.0 <= e <= lim.max + 90.0):
+            raise InputError(f"--elevation-deg {e:g} outside the boom's elevation range "
+                             f"{lim.min + 90.0:g} .. {lim.max + 90.0:g} deg")
+    l3s = sorted(set(args.l3)) if args.l3 else table_lengths(machine, DEFAULT_POINTS)
+    if len(l3s) < 2:
+        raise InputError(f"--l3: need ring-downs at >= 2 lengths, got {len(l3s)}")
+    axes = ("lift", "slew") if args.axis == "both" else (args.axis,)
+    cases = [RingDown(axis, l3, e, kg, args.move_s, args.record_s)
+             for axis in axes for kg in payloads for e in elevations for l3 in l3s]
+    for rd in cases:
+        try:
+            ring_down_start(machine, rd)
+        except InputError as err:
+            raise InputError(f"calibrate: {rd.axis} ring-down at --elevation-deg {rd.elevation_deg:g}: "
+                             f"the boom would start outside its range ({err})") from None
+    return cases
 
 
 def run(args: argparse.Namespace) -> int:
@@ -288,24 +434,19 @@ def run(args: argparse.Namespace) -> int:
     machine = load_machine(args.machine)
     if args.deflection:
         return run_deflection(args, machine)
-    positive("--record-s", args.record_s)
-    if args.table_points < 2:
-        raise InputError(f"--table-points {args.table_points} must be >= 2")
-    payloads = default_payloads(machine) if args.payload_kg is None else sorted(set(args.payload_kg))
-    for kg in payloads:
-        if not 0.0 <= kg <= 1.2 * machine.rated_payload_kg:
-            raise InputError(f"--payload-kg {kg:g} outside 0 .. {1.2 * machine.rated_payload_kg:g} kg")
-    l3s = args.l3 or table_lengths(machine, DEFAULT_POINTS)
-    axes = ("lift", "slew") if args.axis == "both" else (args.axis,)
-    moves = [mv for kg in payloads for mv in ring_down_moves(machine, axes, l3s, kg, args.record_s)]
-    results = run_all(machine, moves, 1.0, args.jobs)
-    points = [identify_point(mv, rec) for mv, (rec, _) in zip(moves, results)]
-    fits = {axis: {kg: fit_lengths([p for p in points if p.axis == axis and p.payload_kg == kg])
-                   for kg in payloads} for axis in axes}
+    grid = plan(args, machine)
+    records = run_ring_downs(machine, grid, args.jobs)
+    points = [identify_point(rd, rec) for rd, rec in zip(grid, records)]
+    axes = sorted({p.axis for p in points}, key=("lift", "slew").index)
+    payloads = sorted({p.payload_kg for p in points})
+    elevations = sorted({p.elevation_deg for p in points})
+    fits = {a: {kg: {e: fit_lengths([p for p in points if (p.axis, p.payload_kg, p.elevation_deg) == (a, kg, e)])
+                     for e in elevations} for kg in payloads} for a in axes}
     cases = []
     for p in points:
-        f = fits[p.axis][p.payload_kg]
-        cases.append({"axis": p.axis, "l3_m": p.l3_m, "payload_kg": p.payload_kg,
+        f = fits[p.axis][p.payload_kg][p.elevation_deg]
+        cases.append({"axis": p.axis, "l3_m": p.l3_m, "elevation_deg": p.elevation_deg,
+                      "elevation_stop_deg": p.elevation_stop_deg, "payload_kg": p.payload_kg,
                       "omega_id_rad_s": p.omega_id, "zeta_id": p.zeta_id,
                       "omega_true_rad_s": p.omega_true, "zeta_true": p.zeta_true,
                       "omega_err_pct": 100.0 * (p.omega_id / p.omega_true - 1.0),
@@ -321,30 +462,41 @@ def run(args: argparse.Namespace) -> int:
         cs = [c for c in cases if c["payload_kg"] == kg]
         by_payload[f"{kg:g}"] = {"max_omega_err_pct": max(abs(c["omega_err_pct"]) for c in cs),
                                  "max_zeta_err_pct": max(abs(c["zeta_err_pct"]) for c in cs)}
-    mid = 0.5 * (l3s[0] + l3s[-1]) if len(l3s) > 1 else l3s[0]
-    shift = {a: 100.0 * (1.0 - fits[a][payloads[-1]].omega(mid) / fits[a][payloads[0]].omega(mid))
+    by_elevation = {}
+    for e in elevations:
+        cs = [c for c in cases if c["elevation_deg"] == e]
+        by_elevation[f"{e:g}"] = {"max_omega_err_pct": max(abs(c["omega_err_pct"]) for c in cs),
+                                  "max_fit_omega_err_pct": max(abs(c["fit_omega_err_pct"]) for c in cs)}
+    l3s = sorted({p.l3_m for p in points})
+    mid = 0.5 * (l3s[0] + l3s[-1])
+    e0 = min(elevations, key=abs)
+    shift = {a: 100.0 * (1.0 - fits[a][payloads[-1]][e0].omega(mid) / fits[a][payloads[0]][e0].omega(mid))
              for a in axes} if len(payloads) > 1 else {}
-    summary = {"payload_kg": payloads,
+    el_shift = {a: 100.0 * (1.0 - fits[a][payloads[-1]][elevations[-1]].omega(mid)
+                            / fits[a][payloads[-1]][elevations[0]].omega(mid)) for a in axes}
+    summary = {"payload_kg": payloads, "elevation_deg": elevations, "ring_downs": len(points),
                "max_omega_err_pct": w_err, "max_zeta_err_pct": z_err,
+               "max_fit_omega_err_pct": max(abs(c["fit_omega_err_pct"]) for c in cases),
                "omega_within_3pct": w_err <= 3.0, "zeta_within_20pct": z_err <= 20.0,
-               "fits": {a: {"payload_kg": payloads,
-                            "log_omega_coef": [fits[a][kg].omega_coef for kg in payloads],
-                            "log_zeta_coef": [fits[a][kg].zeta_coef for kg in payloads]} for a in axes},
-               "by_payload": by_payload,
-               "omega_payload_shift_pct": shift, "omega_payload_shift_at_l3_m": mid}
+               "by_payload": by_payload, "by_elevation": by_elevation,
+               "omega_payload_shift_pct": shift, "omega_payload_shift_at_l3_m": mid,
+               "omega_elevation_shift_pct": el_shift,
+               "omega_elevation_shift_between_deg": [elevations[0], elevations[-1]]}
     lengths = table_lengths(machine, args.table_points)
     if args.write:
-        table_fits = {a: (fits[a] if len(payloads) > 1 else fits[a][payloads[0]]) for a in axes}
+        table_fits = {a: _table_fits(fits[a], payloads, elevations) for a in axes}
         loads = ", ".join(f"{kg:g}" for kg in payloads)
+        els = ", ".join(f"{e:g}" for e in elevations)
         text = calibration_yaml(table_fits, lengths, f"machine {machine.name}, ring-downs at {len(l3s)} lengths, "
-                                                     f"payload {loads} kg, boom about horizontal")
+                                                     f"elevations {els} deg, payload {loads} kg")
         try:
             with open(args.write, "w") as fh:
                 fh.write(text)
         except OSError as e:
             raise InputError(f"--write {args.write}: {e.strerror}") from None
         summary["written"] = args.write
-    cols = [Column("axis", "axis"), Column("l3_m", "l3 m", ".2f"), Column("payload_kg", "load kg", ".0f"),
+    cols = [Column("axis", "axis"), Column("l3_m", "l3 m", ".2f"), Column("elevation_deg", "elev", ".0f"),
+            Column("payload_kg", "load kg", ".0f"),
             Column("omega_id_rad_s", "omega id", ".3f"),
             Column("omega_true_rad_s", "omega twin", ".3f"), Column("omega_err_pct", "err %", "+.2f"),
             Column("zeta_id", "zeta id", ".4f"), Column("zeta_true", "zeta twin", ".4f"),
@@ -352,11 +504,23 @@ def run(args: argparse.Namespace) -> int:
             Column("fit_zeta_err_pct", "fit z %", "+.1f")]
     rep = Report("calibrate", "Shaper calibration from the tip accelerometer (paper Figs. 5-6)", cases, cols,
                  summary=summary, figures=[_fit_figure(points, fits, machine)],
-                 notes=["omega, zeta identified from the accelerometer samples alone (damped-sinusoid "
+                 notes=["omega, zeta identified from the accelerometer samples alone (specific force in the "
+                        "basket frame, gravity removed and turned by the measured basket yaw; damped-sinusoid "
                         "least squares on the record's dominant direction); 'twin' is the plant's modal "
                         "truth at the same pose, shown only as the check. fit: the smooth f(l3) per "
-                        "payload written to the calibration table (one row per payload)."])
+                        "payload and elevation written to the calibration table."])
     return finish(args, rep)
+
+
+def _table_fits(fits_axis, payloads, elevations):
+    """The shape calibration_yaml wants: axes of one point are dropped."""
+    if len(elevations) == 1:
+        by_kg = {kg: fits_axis[kg][elevations[0]] for kg in payloads}
+        return by_kg[payloads[0]] if len(payloads) == 1 else by_kg
+    if len(payloads) == 1:
+        raise InputError("calibrate --write: a table with an elevation axis needs a payload axis too "
+                         "(give --payload-kg two loads or more, or one --elevation-deg)")
+    return {kg: fits_axis[kg] for kg in payloads}
 
 
 def default_payloads(machine) -> list[float]:
@@ -365,26 +529,29 @@ def default_payloads(machine) -> list[float]:
 
 
 def _fit_figure(points, fits, machine) -> Figure:
+    """omega and zeta over l3 per plane (panels) for each payload and elevation (lines)."""
     def draw(fig):
         import numpy as np
 
-        ax_w, ax_z = fig.subplots(1, 2)
+        axes = fig.subplots(2, 2, squeeze=False)
         lim = machine.limits.joints.l3_m
         xs = np.linspace(lim.min, lim.max, 100)
-        for axis, kg, f in ((a, kg, f) for a, by_kg in fits.items() for kg, f in by_kg.items()):
-            ps = [p for p in points if p.axis == axis and p.payload_kg == kg]
-            name = f"{axis} {kg:g} kg"
-            line, = ax_w.plot([p.l3_m for p in ps], [p.omega_id for p in ps], "o", label=f"{name}: identified")
-            ax_w.plot([p.l3_m for p in ps], [p.omega_true for p in ps], "x", color=line.get_color(), label=f"{name}: twin")
-            ax_w.plot(xs, [f.omega(x) for x in xs], "-", color=line.get_color(), lw=1, label=f"{name}: fit")
-            ax_z.plot([p.l3_m for p in ps], [p.zeta_id for p in ps], "o", color=line.get_color())
-            ax_z.plot([p.l3_m for p in ps], [p.zeta_true for p in ps], "x", color=line.get_color())
-            ax_z.plot(xs, [f.zeta(x) for x in xs], "-", color=line.get_color(), lw=1)
-        ax_w.set_xlabel("l3 (m)")
-        ax_w.set_ylabel("omega_n (rad/s)")
-        ax_z.set_xlabel("l3 (m)")
-        ax_z.set_ylabel("zeta")
-        ax_w.legend(fontsize=7)
+        for col, (axis, by_kg) in enumerate(fits.items()):
+            ax_w, ax_z = axes[0][col % 2], axes[1][col % 2]
+            for kg, by_el in by_kg.items():
+                for el, f in by_el.items():
+                    ps = [p for p in points if (p.axis, p.payload_kg, p.elevation_deg) == (axis, kg, el)]
+                    line, = ax_w.plot([p.l3_m for p in ps], [p.omega_id for p in ps], "o", ms=3,
+                                      label=f"{kg:g} kg, {el:g} deg")
+                    ax_w.plot([p.l3_m for p in ps], [p.omega_true for p in ps], "x", ms=3, color=line.get_color())
+                    ax_w.plot(xs, [f.omega(x) for x in xs], "-", color=line.get_color(), lw=0.8)
+                    ax_z.plot([p.l3_m for p in ps], [p.zeta_id for p in ps], "o", ms=3, color=line.get_color())
+                    ax_z.plot(xs, [f.zeta(x) for x in xs], "-", color=line.get_color(), lw=0.8)
+            ax_w.set_title(f"{axis} plane: o identified, x twin, - fit")
+            ax_w.set_ylabel("omega_n (rad/s)")
+            ax_z.set_xlabel("l3 (m)")
+            ax_z.set_ylabel("zeta")
+            ax_w.legend(fontsize=6, ncol=2)
 
-    return Figure("calibration", "Calibration points and the fitted f_omega(l3), f_zeta(l3) per payload", draw,
-                  size=(10, 4.5))
+    return Figure("calibration", "Calibration points and the fitted f_omega(l3), f_zeta(l3) per payload and "
+                                 "elevation", draw, size=(12, 8))

@@ -29,7 +29,7 @@ class RingdownResult:
     theta2_rad: float
     payload_kg: float
     t_s: np.ndarray
-    accel: np.ndarray  # (n, 3) basket frame, m/s^2, noise included
+    accel: np.ndarray  # (n, 3) what the sensor reports: specific force, basket frame, m/s^2, noise included
     stop_s: float
     omega_rad_s: float
     zeta: float
@@ -41,6 +41,7 @@ def ringdown(machine, *, l3: float, theta2: float, payload_kg: float | None = No
              plane: str = "lift", seconds: float = 20.0, move_s: float = 1.0,
              seed: int | None = None) -> RingdownResult:
     """Run the maneuver on a fresh twin and identify the dominant mode of ``plane``."""
+    from awp_console.control.accel import tip_accel_world_array
     from awp_console.experiments.identify import dominant_component, fit_damped
     from awp_console.link.signals import ValveDemands
     from awp_console.link.twin import TwinLink
@@ -57,7 +58,7 @@ def ringdown(machine, *, l3: float, theta2: float, payload_kg: float | None = No
     if plane == "lift" and link.plant.pos[1] > link.plant.stops[1][1] - 0.1:
         q = -q
     move = ValveDemands(slew_m3s=q) if plane == "slew" else ValveDemands(lift_m3s=q)
-    samples = []
+    samples, theta5 = [], []
     n_move = round(move_s / READ_S)
     n_all = round((move_s + seconds) / READ_S)
     link.send_demands(move)
@@ -65,12 +66,16 @@ def ringdown(machine, *, l3: float, theta2: float, payload_kg: float | None = No
         if k == n_move:
             link.send_demands(ValveDemands())
         link.advance(READ_S)
-        samples.extend(link.read_sensors().accel)
+        frame = link.read_sensors()
+        samples.extend(frame.accel)
+        theta5.extend([frame.theta5_rad.value] * len(frame.accel))
     truth = link.truth()
     t = np.array([s.t_s for s in samples])
     acc = np.array([(s.ax_mps2, s.ay_mps2, s.az_mps2) for s in samples])
     w = t >= move_s + SETTLE_S
-    sig = dominant_component(acc[w][:, [0, 2]]) if plane == "lift" else acc[w][:, 1] - acc[w][:, 1].mean()
+    # the tip's motion in the turntable frame (x along the boom, y lateral), gravity removed
+    motion = tip_accel_world_array(acc[w], 0.0, np.asarray(theta5)[w])
+    sig = dominant_component(motion[:, [0, 2]]) if plane == "lift" else motion[:, 1] - motion[:, 1].mean()
     fit = fit_damped(t[w], sig)
     mw, mz = (truth.omega_lift, truth.zeta_lift) if plane == "lift" else (truth.omega_slew, truth.zeta_slew)
     return RingdownResult(plane, truth.joints.l3, truth.joints.theta2, link.plant.payload_kg, t, acc,
@@ -105,6 +110,10 @@ def run(args: argparse.Namespace) -> int:
     lim = machine.limits.joints.l3_m
     if not lim.contains(args.l3, 1e-9):
         raise InputError(f"--l3 {args.l3} m outside {lim.min} .. {lim.max} m")
+    th = machine.limits.joints.theta2_deg
+    if not (math.isfinite(args.theta2_deg) and th.min <= args.theta2_deg <= th.max):
+        raise InputError(f"--theta2-deg {args.theta2_deg:g} outside the boom's range {th.min:g} .. {th.max:g} deg "
+                         f"(elevation {th.min + 90:g} .. {th.max + 90:g} deg)")
     r = ringdown(machine, l3=args.l3, theta2=math.radians(args.theta2_deg), payload_kg=args.payload_kg,
                  plane=args.plane, seconds=args.seconds, seed=args.seed)
     write_csv(args.csv, r)

@@ -1,11 +1,16 @@
 """Input shaping on the twin (paper section IV, Fig. 7): an abrupt full-speed move and a stop.
 
-At each boom length (default l3 = 9.5, 15, 19 m, boom about horizontal) the operator pushes one
-stick (lift or slew, open loop) fully for ``--move-s`` and lets it go; the controller's ramp
+At each boom length (default l3 = 9.5, 15, 19 m), boom elevation (``--elevation-deg``, default
+about horizontal) and basket load the operator pushes one stick (lift or slew, open loop) fully
+for ``--move-s`` and lets it go; the controller's ramp
 (``safety.stop_ramp_s``) and the shaper under test stop the axis. Shapers: none, the paper's fixed
 ZV (``controller.fixed_zv``), the time-varying ZV on the controller's calibration table (tvzv),
 ZVD and EI. ``--extend`` adds the case where the telescope extends at full speed during the move
-(tvzv's delay must follow l3 without a glitch in the shaped flow).
+(tvzv's delay must follow l3 without a glitch in the shaped flow). The elevation is the boom's
+during the move: a lift move starts half its sweep below it, a slew move at it.
+
+Cases are independent (a fresh twin each, seeded): they run in worker processes, one per CPU
+(:func:`pool_map`), with results identical to a serial run.
 
 Metrics, from the twin's true tip (noise free, its total acceleration = second difference of
 its position):
@@ -43,6 +48,40 @@ def default_elevation(axis: str) -> float:
     return math.radians(LIFT_START_ELEVATION_DEG if axis == "lift" else 0.0)
 
 
+def lift_sweep_rad(machine, elevation_rad: float, move_s: float) -> float:
+    """How far a full-stick lift move of ``move_s`` raises the boom from ``elevation_rad``, rad
+    (the piston side at full valve flow through the lift geometry of eq. 11; a step of 0.05 s)."""
+    from awp_console.control.kinematics import Kinematics
+
+    kin = Kinematics(machine)
+    rate_m_s = machine.hardware.valves.lift.max_flow_m3s / machine.hardware.lift_cylinder.area_piston_m2
+    th2, n = elevation_rad - 0.5 * math.pi, max(1, round(move_s / 0.05))
+    for _ in range(n):
+        th2 += rate_m_s * (move_s / n) / kin.dl_ab_dtheta2(th2)
+    return th2 + 0.5 * math.pi - elevation_rad
+
+
+def start_elevation(machine, axis: str, elevation_deg: float | None, move_s: float) -> float:
+    """The start elevation, rad, of a move ``axis`` made at ``elevation_deg`` (None: the default,
+    about horizontal): a lift move is centred on it; one clear error if the move leaves the
+    boom's range."""
+    if elevation_deg is None:
+        return default_elevation(axis)
+    lim = machine.limits.joints.theta2_deg
+    lo, hi = lim.min + 90.0, lim.max + 90.0
+    if not math.isfinite(elevation_deg) or not lo <= elevation_deg <= hi:
+        raise InputError(f"--elevation-deg {elevation_deg:g} outside the boom's elevation range "
+                         f"{lo:g} .. {hi:g} deg")
+    if axis != "lift":
+        return math.radians(elevation_deg)
+    half = 0.5 * math.degrees(lift_sweep_rad(machine, math.radians(elevation_deg), move_s))
+    if not lo + half <= elevation_deg <= hi - half:
+        raise InputError(f"--elevation-deg {elevation_deg:g}: a {move_s:g} s lift move sweeps {2 * half:.1f} deg "
+                         f"around it, so it must be within {lo + half:.1f} .. {hi - half:.1f} deg "
+                         f"(the boom's range {lo:g} .. {hi:g} deg)")
+    return math.radians(elevation_deg - half)
+
+
 @dataclass(frozen=True)
 class Move:
     """One scripted stick move and stop (open loop, full stick on one axis)."""
@@ -56,6 +95,7 @@ class Move:
     extend: bool = False  # telescope out at full speed during the move
     after_s: float = 5.0  # recorded after the stop command at least
     max_settle_s: float = 30.0  # keep simulating until settled, at most this long after the stop
+    elevation_deg: float | None = None  # the elevation asked for (None: the default, about horizontal)
 
 
 @dataclass
@@ -75,8 +115,18 @@ class Record:
     z_slew: list = field(default_factory=list)
     tip: list = field(default_factory=list)  # true tip (x, y, z), m
     flow: list = field(default_factory=list)  # delivered flow of the axis, m^3/s
-    accel: list = field(default_factory=list)  # (t, ax, ay, az) accelerometer samples (sensor)
+    accel: list = field(default_factory=list)  # (t, ax, ay, az) accelerometer samples (sensor, basket frame)
+    theta15: list = field(default_factory=list)  # measured (theta1, theta5) per tick, rad
     t_stop: float = math.nan  # stop command (stick released)
+
+    def compact(self) -> "Record":
+        """The traces as numpy arrays (a worker process sends them back many times faster)."""
+        import numpy as np
+
+        for f in ("t", "u", "u_s", "delay", "l3", "q_lift", "q_slew", "w_lift", "w_slew", "z_lift",
+                  "z_slew", "tip", "flow", "accel", "theta15"):
+            setattr(self, f, np.asarray(getattr(self, f), dtype=float))
+        return self
 
 
 def twin_loop(machine, joints, payload_kg: float, controller_payload_kg: float | None = None):
@@ -145,6 +195,8 @@ def _log(rec: Record, s, ax: int, axis: str) -> None:
     rec.z_slew.append(tr.zeta_slew)
     rec.tip.append(tr.tip)
     rec.flow.append(tr.valve_flows_m3s[ax])
+    j = st.joints
+    rec.theta15.append((j.theta1, j.theta5))
     for a in s.frame.accel:
         rec.accel.append((a.t_s, a.ax_mps2, a.ay_mps2, a.az_mps2))
 
@@ -190,9 +242,13 @@ def _settled_at_end(rec: Record, hold_s: float = 1.0) -> bool:
 
     if len(rec.t) < 10:
         return False
-    t, _, _, env = vibration(rec)
-    tail = t >= t[-1] - hold_s
-    return bool(np.all(env[tail][1:-1] < SETTLE_MPS2))
+    dt = rec.t[1] - rec.t[0]
+    n = min(len(rec.t), int(round(hold_s / dt)) + 4)  # the tail only (the envelope is local)
+    tail = Record(t=rec.t[-n:], tip=rec.tip[-n:], w_lift=rec.w_lift[-n:], w_slew=rec.w_slew[-n:],
+                  q_lift=rec.q_lift[-n:], q_slew=rec.q_slew[-n:])
+    t, _, _, env = vibration(tail)
+    keep = t >= t[-1] - hold_s
+    return bool(np.all(env[keep][1:-1] < SETTLE_MPS2))
 
 
 @dataclass(frozen=True)
@@ -203,7 +259,7 @@ class MoveMetrics:
     settle_s: float | None  # None: not settled within max_settle_s
     stop_delay_s: float
     shaper_delay_s: float
-    sensor_rms_mps2: float  # accelerometer (with noise, gravity removed) over the window
+    sensor_rms_mps2: float  # accelerometer (with noise; gravity removed by control.accel) over the window
     max_du_s_jump: float  # largest tick-to-tick change of U_s, in units of the ramp's step
     delay_jump_s: float  # largest tick-to-tick change of the shaper delay
     omega_true: float  # the twin's mode of the axis's plane at the stop
@@ -234,7 +290,13 @@ def metrics(rec: Record, mv: Move, window_s: float, ramp_step_m3s: float) -> Mov
         settle = float(t[above[-1] + 1] - ts)
     acc = np.asarray(rec.accel)
     sw = (acc[:, 0] >= still) & (acc[:, 0] <= still + window_s)
-    sensor_rms = float(np.sqrt(np.mean(np.sum(acc[sw, 1:] ** 2, axis=1)))) if sw.any() else math.nan
+    sensor_rms = math.nan
+    if sw.any():
+        from awp_console.control.accel import tip_accel_world_array
+
+        th = np.asarray(rec.theta15)[np.minimum(np.searchsorted(t, acc[sw, 0]), len(t) - 1)]
+        a_w = tip_accel_world_array(acc[sw, 1:], th[:, 0], th[:, 1])
+        sensor_rms = float(np.sqrt(np.mean(np.sum(a_w ** 2, axis=1))))
     i_stop = int(np.searchsorted(t, ts))
     plane_w, plane_z = (rec.w_lift, rec.z_lift) if mv.axis == "lift" else (rec.w_slew, rec.z_slew)
     return MoveMetrics(
@@ -272,9 +334,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--move-s", type=float, default=3.0, help="full-stick time before the stop, s (default 3)")
     p.add_argument("--window-s", type=float, default=5.0, help="residual window after the stop, s (default 5)")
     p.add_argument("--max-settle-s", type=float, default=30.0, help="longest simulated settling, s (default 30)")
-    p.add_argument("--elevation-deg", type=float, default=None,
-                   help="boom elevation at the start, deg (default: -2.5 for lift so it passes horizontal, 0 for slew)")
-    p.add_argument("--jobs", type=int, default=None, help="worker processes (default: CPU count)")
+    p.add_argument("--elevation-deg", type=float, nargs="+", default=None, metavar="A",
+                   help="the boom's elevation during the move, deg (theta2 + 90; a lift move is centred "
+                        "on it); several give one case each (default: about horizontal, a lift move "
+                        "starting at -2.5 deg)")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="worker processes (default: the CPU count; 1: serial, same results)")
     add_output_arguments(p)
 
 
@@ -285,17 +350,22 @@ def plan(args, machine) -> list[Move]:
     for kg in payloads:
         if not 0.0 <= kg <= 1.2 * machine.rated_payload_kg:
             raise InputError(f"--payload-kg {kg:g} outside 0 .. {1.2 * machine.rated_payload_kg:g} kg")
+    if args.jobs is not None and args.jobs < 1:
+        raise InputError(f"--jobs {args.jobs} must be >= 1")
     axes = ("lift", "slew") if args.axis == "both" else (args.axis,)
+    elevations = args.elevation_deg if args.elevation_deg is not None else [None]
     moves = []
     for axis in axes:
-        el = math.radians(args.elevation_deg) if args.elevation_deg is not None else default_elevation(axis)
-        for kg in payloads:
-            for extend in ((False, True) if args.extend else (False,)):
-                for l3 in args.l3:
-                    start_joints(machine, l3, el)  # check before any run
-                    for sh in args.shapers:
-                        moves.append(Move(axis, l3, el, args.move_s, kg, sh, extend,
-                                          after_s=max(args.window_s, 1.0), max_settle_s=args.max_settle_s))
+        for el_deg in elevations:
+            el = start_elevation(machine, axis, el_deg, args.move_s)  # check before any run
+            for kg in payloads:
+                for extend in ((False, True) if args.extend else (False,)):
+                    for l3 in args.l3:
+                        start_joints(machine, l3, el)
+                        for sh in args.shapers:
+                            moves.append(Move(axis, l3, el, args.move_s, kg, sh, extend,
+                                              after_s=max(args.window_s, 1.0), max_settle_s=args.max_settle_s,
+                                              elevation_deg=el_deg))
     return moves
 
 
@@ -305,7 +375,7 @@ def _one(job):
     c = machine.controller
     ramp_step = machine.hardware.valves.lift.max_flow_m3s if mv.axis == "lift" else machine.hardware.valves.slew.max_flow_m3s
     ramp_step *= 1.0 / (c.rate_hz * c.safety.stop_ramp_s)
-    return rec, metrics(rec, mv, window_s, ramp_step)
+    return rec.compact(), metrics(rec, mv, window_s, ramp_step)
 
 
 def run_all(machine, moves: list[Move], window_s: float, jobs: int | None = None):
@@ -314,24 +384,36 @@ def run_all(machine, moves: list[Move], window_s: float, jobs: int | None = None
 
 
 def pool_map(fn, work: list, machine, jobs: int | None = None) -> list:
-    """``[fn(w) for w in work]``, in forked worker processes when there are several CPUs."""
+    """``[fn(w) for w in work]``, in ``jobs`` (default ``os.cpu_count()``) worker processes when
+    there are several: each case is independent and seeded, so the results, returned in order,
+    are identical to a serial run. The modal table and the shapers' history sizing are computed
+    once here and inherited by the forked workers (elsewhere they are spawned, and rebuild them)."""
     import multiprocessing
     import os
 
     jobs = jobs or os.cpu_count() or 1
-    if jobs <= 1 or len(work) <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+    if jobs <= 1 or len(work) <= 1:
         return [fn(w) for w in work]
+    from awp_console.control.shaper_table import max_zv_delay
     from sim.modal_table import modal_table
 
     modal_table(machine)  # built once here; forked workers inherit the cache
-    ctx = multiprocessing.get_context("fork")
-    with ProcessPoolExecutor(max_workers=min(jobs, len(work)), mp_context=ctx) as ex:
-        return list(ex.map(fn, work))
+    for table in (machine.controller.shaper.lift, machine.controller.shaper.slew):
+        max_zv_delay(table)
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    workers = min(jobs, len(work))
+    chunk = max(1, len(work) // (workers * 8))  # fewer round trips, still balanced
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+        return list(ex.map(fn, work, chunksize=chunk))
 
 
 def case_dict(mv: Move, m: MoveMetrics, rec: Record) -> dict:
+    el = mv.elevation_deg
     return {"l3_m": mv.l3_m, "axis": mv.axis, "shaper": mv.shaper, "payload_kg": mv.payload_kg,
-            "extend": mv.extend, "l3_at_stop_m": rec.l3[_index(rec)],
+            "extend": mv.extend, "l3_at_stop_m": float(rec.l3[_index(rec)]),
+            "elevation_deg": el if el is not None else round(math.degrees(mv.elevation_rad), 6),
+            "elevation_start_deg": math.degrees(mv.elevation_rad),
             "residual_rms_mps2": m.residual_rms_mps2, "residual_peak_mps2": m.residual_peak_mps2,
             "stop_rms_mps2": m.stop_rms_mps2, "settle_s": m.settle_s, "stop_delay_s": m.stop_delay_s, "shaper_delay_s": m.shaper_delay_s,
             "sensor_rms_mps2": m.sensor_rms_mps2, "max_du_s_jump": m.max_du_s_jump,
@@ -353,7 +435,7 @@ def add_reductions(cases: list[dict]) -> None:
 
 
 def _cond(c: dict) -> tuple:
-    return (c["axis"], c["l3_m"], c["payload_kg"], c["extend"])
+    return (c["axis"], c["l3_m"], c["elevation_deg"], c["payload_kg"], c["extend"])
 
 
 def check_targets(cases: list[dict], machine) -> dict:
@@ -364,6 +446,10 @@ def check_targets(cases: list[dict], machine) -> dict:
         worst = min(tv, key=lambda c: c["rms_cut_pct"])
         out["tvzv_min_rms_cut_pct"] = worst["rms_cut_pct"]
         out["tvzv_cuts_80pct_everywhere"] = worst["rms_cut_pct"] >= 80.0
+        out["tvzv_cuts_90pct_everywhere"] = worst["rms_cut_pct"] >= 90.0
+        out["tvzv_worst_case"] = _label(worst)
+        out["tvzv_rms_cut_pct_by_plane"] = cut_table(tv, "axis")
+        out["tvzv_rms_cut_pct_by_elevation"] = cut_table(tv, "elevation_deg")
         out["tvzv_min_rms_cut_pct_by_payload"] = {
             f"{kg:g}": min(c["rms_cut_pct"] for c in tv if c["payload_kg"] == kg)
             for kg in sorted({c["payload_kg"] for c in tv})}
@@ -373,8 +459,7 @@ def check_targets(cases: list[dict], machine) -> dict:
             out["tvzv_beats_fixed_zv_everywhere"] = all(
                 c["residual_rms_mps2"] < f["residual_rms_mps2"] for c, f in versus)
             out["tvzv_loses_to_fixed_zv"] = [
-                f"{c['axis']} {c['l3_m']:g} m {c['payload_kg']:g} kg{' extending' if c['extend'] else ''}"
-                for c, f in versus if not c["residual_rms_mps2"] < f["residual_rms_mps2"]]
+                _label(c) for c, f in versus if not c["residual_rms_mps2"] < f["residual_rms_mps2"]]
     fz = {(_cond(c)): c for c in cases if c["shaper"] == "fixed_zv"}
     zvd = {(_cond(c)): c for c in cases if c["shaper"] == "zvd"}
     ratios = []
@@ -388,7 +473,25 @@ def check_targets(cases: list[dict], machine) -> dict:
     return out
 
 
-COLUMNS = [Column("axis", "axis"), Column("l3_m", "l3 m", ".2f"), Column("payload_kg", "load kg", ".0f"),
+def _label(c: dict) -> str:
+    return (f"{c['axis']} {c['l3_m']:g} m {c['elevation_deg']:g} deg {c['payload_kg']:g} kg"
+            f"{' extending' if c['extend'] else ''}")
+
+
+def cut_table(cases: list[dict], key: str) -> dict:
+    """{value of ``key``: {"min", "median", "n"}} of ``rms_cut_pct`` over ``cases``."""
+    import statistics
+
+    out = {}
+    for v in sorted({c[key] for c in cases}):
+        cuts = [c["rms_cut_pct"] for c in cases if c[key] == v]
+        out[f"{v:g}" if isinstance(v, float) else str(v)] = {
+            "min": min(cuts), "median": statistics.median(cuts), "n": len(cuts)}
+    return out
+
+
+COLUMNS = [Column("axis", "axis"), Column("l3_m", "l3 m", ".2f"), Column("elevation_deg", "elev deg", ".0f"),
+           Column("payload_kg", "load kg", ".0f"),
            Column("extend", "ext"), Column("shaper", "shaper"), Column("residual_rms_mps2", "rms m/s2", ".4f"),
            Column("residual_peak_mps2", "peak m/s2", ".4f"), Column("rms_cut_pct", "cut %", ".1f"),
            Column("stop_rms_mps2", "rms@stop", ".4f"),
@@ -425,15 +528,20 @@ def _notes(args) -> list[str]:
 def _conditions(moves: list[Move]) -> list[tuple]:
     seen = []
     for mv in moves:
-        key = (mv.axis, mv.l3_m, mv.payload_kg, mv.extend)
+        key = _move_cond(mv)
         if key not in seen:
             seen.append(key)
     return seen
 
 
+def _move_cond(mv: Move) -> tuple:
+    el = mv.elevation_deg if mv.elevation_deg is not None else round(math.degrees(mv.elevation_rad), 6)
+    return mv.axis, mv.l3_m, el, mv.payload_kg, mv.extend
+
+
 def _figure(moves, results, cond) -> Figure:
-    axis, l3, kg, extend = cond
-    runs = [(mv, rec) for mv, (rec, _) in zip(moves, results) if (mv.axis, mv.l3_m, mv.payload_kg, mv.extend) == cond]
+    axis, l3, el, kg, extend = cond
+    runs = [(mv, rec) for mv, (rec, _) in zip(moves, results) if _move_cond(mv) == cond]
 
     def draw(fig):
         import numpy as np
@@ -450,7 +558,8 @@ def _figure(moves, results, cond) -> Figure:
         bottom.set_xlabel("time after the stop command (s)")
         top.set_xlim(-mv.move_s, 8.0)
         top.legend(ncol=5, fontsize=8)
-        top.set_title(f"{axis}, l3 = {l3:g} m{' extending' if extend else ''}, load {kg:g} kg")
+        top.set_title(f"{axis}, l3 = {l3:g} m, elevation {el:g} deg{' extending' if extend else ''}, load {kg:g} kg")
 
-    name = f"{axis}_l3_{l3:g}_load_{kg:g}{'_extend' if extend else ''}".replace(".", "p")
-    return Figure(name, f"Tip vibration: {axis}, l3 = {l3:g} m, {kg:g} kg{', extending' if extend else ''}", draw)
+    name = f"{axis}_l3_{l3:g}_el_{el:g}_load_{kg:g}{'_extend' if extend else ''}".replace(".", "p").replace("-", "m")
+    return Figure(name, f"Tip vibration: {axis}, l3 = {l3:g} m, {el:g} deg, {kg:g} kg"
+                        f"{', extending' if extend else ''}", draw)

@@ -1,0 +1,79 @@
+"""The tip accelerometer's samples as motion: gravity removed, rotated out of the basket frame.
+
+The sensor as fitted (a MEMS unit on the basket) reports specific force f = a - g in its own
+frame: x forward along the basket's heading, y to its left, z up; at rest it reads about
+(0, 0, +9.81) m/s^2. The basket is kept level (theta4 = -theta2) and heads at theta1 + theta5,
+so its frame is the world's turned by that yaw. Everything that wants the tip's vibration
+(identification, calibration, plots, the console's scores) goes through
+:func:`tip_accel_world` (or :func:`tip_accel_turntable`) with the joints measured at the same
+time, never subtracting gravity on its own.
+"""
+
+from __future__ import annotations
+
+import math
+
+G_MPS2 = 9.80665  # standard gravity, as the twin's
+
+
+def _rotate(x: float, y: float, yaw: float) -> tuple[float, float]:
+    c, s = math.cos(yaw), math.sin(yaw)
+    return c * x - s * y, s * x + c * y
+
+
+def basket_to_turntable(sample, theta5_rad: float) -> tuple[float, float, float]:
+    """Specific force of ``sample`` (an ``AccelSample`` or (ax, ay, az)) in the turntable frame
+    (x along the boom's horizontal direction), gravity still in."""
+    ax, ay, az = _xyz(sample)
+    x, y = _rotate(ax, ay, theta5_rad)
+    return x, y, az
+
+
+def tip_accel_turntable(sample, theta5_rad: float) -> tuple[float, float, float]:
+    """The tip's acceleration, m/s^2, in the turntable frame (x along the boom, y lateral: the
+    slew plane, z up: with x the lift plane), gravity removed."""
+    x, y, z = basket_to_turntable(sample, theta5_rad)
+    return x, y, z - G_MPS2
+
+
+def tip_accel_world(sample, joints) -> tuple[float, float, float]:
+    """The tip's acceleration, m/s^2, in the world frame O0 (z up), gravity removed.
+    ``joints``: anything with ``theta1`` and ``theta5`` in rad (the measured ``Joints``)."""
+    ax, ay, az = _xyz(sample)
+    x, y = _rotate(ax, ay, joints.theta1 + joints.theta5)
+    return x, y, az - G_MPS2
+
+
+def vibration_magnitude(sample) -> float:
+    """|a| of the tip, m/s^2, gravity removed (the basket is level: gravity is on its z axis;
+    the magnitude does not depend on the yaw)."""
+    ax, ay, az = _xyz(sample)
+    return math.sqrt(ax * ax + ay * ay + (az - G_MPS2) ** 2)
+
+
+def _xyz(sample) -> tuple[float, float, float]:
+    if hasattr(sample, "ax_mps2"):
+        return sample.ax_mps2, sample.ay_mps2, sample.az_mps2
+    ax, ay, az = sample
+    return float(ax), float(ay), float(az)
+
+
+
+
+def tip_accel_world_array(acc, theta1_rad, theta5_rad):
+    """:func:`tip_accel_world` on arrays: ``acc`` (n, 3) samples in the basket frame,
+    ``theta1_rad``, ``theta5_rad`` scalars or (n,) arrays -> (n, 3) world frame, gravity removed."""
+    import numpy as np
+
+    a = np.asarray(acc, dtype=float)
+    yaw = np.asarray(theta1_rad, dtype=float) + np.asarray(theta5_rad, dtype=float)
+    c, s = np.cos(yaw), np.sin(yaw)
+    out = np.empty_like(a)
+    out[:, 0] = c * a[:, 0] - s * a[:, 1]
+    out[:, 1] = s * a[:, 0] + c * a[:, 1]
+    out[:, 2] = a[:, 2] - G_MPS2
+    return out
+
+
+__all__ = ["G_MPS2", "basket_to_turntable", "tip_accel_turntable", "tip_accel_world", "tip_accel_world_array",
+           "vibration_magnitude"]
