@@ -73,3 +73,73 @@ def test_payload_scheduled_tvzv_beats_fixed_zv_empty_and_rated(machine):
     assert s["tvzv_cuts_80pct_everywhere"] and s["tvzv_min_rms_cut_pct"] >= 90.0
     assert set(s["tvzv_min_rms_cut_pct_by_payload"]) == {"0", "227"}
     assert s["tvzv_beats_fixed_zv_everywhere"] and s["tvzv_loses_to_fixed_zv"] == []
+
+
+def test_moves_in_worker_processes_equal_the_serial_ones(machine):
+    """Independent cases in separate processes: the same numbers, bit for bit, in the same order."""
+    from dataclasses import astuple
+
+    import numpy as np
+
+    moves = [Move("lift", 12.0, math.radians(40.0), 1.0, 0.0, "tvzv", after_s=1.0, max_settle_s=0.0),
+             Move("slew", 18.0, math.radians(60.0), 1.0, 227.0, "none", after_s=1.0, max_settle_s=0.0),
+             Move("slew", 10.0, 0.0, 1.0, 100.0, "zvd", extend=True, after_s=1.0, max_settle_s=0.0)]
+    serial = run_all(machine, moves, 1.0, jobs=1)
+    pooled = run_all(machine, moves, 1.0, jobs=2)
+    for (ra, ma), (rb, mb) in zip(serial, pooled):
+        assert np.array_equal(np.array(astuple(ma), dtype=float), np.array(astuple(mb), dtype=float), equal_nan=True)
+        assert np.array_equal(ra.tip, rb.tip) and np.array_equal(ra.accel, rb.accel)
+
+
+@pytest.mark.parametrize("axis", ["lift", "slew"])
+def test_tvzv_holds_at_60_deg_elevation_with_a_zv_delay(machine, axis):
+    """Reduced: 15 m, rated load, the boom at 60 deg where the mode is 15-25 % off its
+    horizontal value: the elevation-scheduled ZV still cuts >= 90 %, with half a damped period."""
+    from awp_console.experiments.shaping import start_elevation
+
+    el = start_elevation(machine, axis, 60.0, 2.0)
+    moves = [Move(axis, 15.0, el, 2.0, 227.0, sh, after_s=3.0, max_settle_s=0.0, elevation_deg=60.0)
+             for sh in ("none", "tvzv")]
+    res = run_all(machine, moves, 3.0)
+    out = [case_dict(mv, m, rec) for mv, (rec, m) in zip(moves, res)]
+    add_reductions(out)
+    tv = out[1]
+    assert tv["elevation_deg"] == 60.0 and tv["rms_cut_pct"] >= 90.0
+    half = math.pi / (tv["omega_true_rad_s"] * math.sqrt(1 - tv["zeta_true"] ** 2))
+    assert tv["shaper_delay_s"] == pytest.approx(half, rel=0.03, abs=0.011)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--elevation-deg", "80"], "--elevation-deg 80 outside the boom's elevation range -14 .. 76 deg"),
+    (["--elevation-deg", "75"], "--elevation-deg 75: a 3 s lift move sweeps"),
+    (["--axis", "slew", "--elevation-deg", "-30"], "--elevation-deg -30 outside"),
+    (["--jobs", "0"], "--jobs 0 must be >= 1"),
+])
+def test_bad_elevation_is_one_line_error(capsys, argv, words):
+    assert main(["experiment", "shaping", "--no-report"] + argv) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+
+
+def test_elevation_set_gives_one_case_each_and_the_cut_table(machine):
+    import argparse
+
+    from awp_console.experiments.shaping import add_arguments, check_targets, plan
+
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    args = p.parse_args(["--axis", "both", "--elevation-deg", "0", "35", "70", "--payload-kg", "0", "227",
+                         "--extend", "--no-report"])
+    moves = plan(args, machine)
+    assert len(moves) == 2 * 3 * 2 * 2 * 3 * 5
+    assert {mv.elevation_deg for mv in moves} == {0.0, 35.0, 70.0}
+    lift = [mv for mv in moves if mv.axis == "lift" and mv.elevation_deg == 35.0]
+    assert all(math.degrees(mv.elevation_rad) < 34.0 for mv in lift)  # centred on 35: starts below
+    fake = [{"axis": a, "l3_m": 15.0, "elevation_deg": e, "payload_kg": 0.0, "extend": False, "shaper": sh,
+             "residual_rms_mps2": r, "shaper_delay_s": 0.3}
+            for a in ("lift", "slew") for e in (0.0, 70.0) for sh, r in (("none", 1.0), ("tvzv", 0.05 if e else 0.02))]
+    add_reductions(fake)
+    s = check_targets(fake, machine)
+    assert s["tvzv_rms_cut_pct_by_plane"]["lift"] == {"min": 95.0, "median": 96.5, "n": 2}
+    assert s["tvzv_rms_cut_pct_by_elevation"]["70"]["min"] == pytest.approx(95.0)
+    assert s["tvzv_cuts_90pct_everywhere"] and "70 deg" in s["tvzv_worst_case"]

@@ -540,4 +540,7 @@ def test_controller_passes_its_payload_to_both_shapers():
         for axis in ("lift", "slew"):
             sh = ctrl.shapers[axis]
             assert sh.payload_kg == ctrl.payload_kg
-            assert ctrl.status.omega_n[axis] == design_for_l3(getattr(CAL, axis), l3, ctrl.payload_kg)[0]
+            el = ctrl.status.joints.theta2 + math.pi / 2  # and its measured elevation
+            assert sh.elevation_rad == pytest.approx(el, abs=5e-4)
+            assert ctrl.status.omega_n[axis] == pytest.approx(
+                design_for_l3(getattr(CAL, axis), l3, ctrl.payload_kg, el)[0], rel=1e-4)

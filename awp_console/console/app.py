@@ -361,10 +361,9 @@ class Console(ServedConsole):
         frame, st = snap.frame, snap.status
         if frame is not None:
             for a in frame.accel:
-                self.accel.append(a.t_s, (a.ax_mps2, a.ay_mps2, a.az_mps2))
+                self.accel.append(a.t_s, plots.accel_motion(a, frame.theta5_rad.value))
             if frame.accel:
-                a = frame.accel[-1]
-                self._accel_mag = math.sqrt(a.ax_mps2 ** 2 + a.ay_mps2 ** 2 + a.az_mps2 ** 2)
+                self._accel_mag = math.sqrt(sum(v * v for v in plots.accel_motion(frame.accel[-1], 0.0)))
         tip = self._actual_tip(snap)
         err = float("nan")
         if st is not None:

@@ -54,6 +54,15 @@ class Ring:
         return t[::step] - now_s, v[::step]
 
 
+def accel_motion(sample, theta5_rad: float) -> tuple[float, float, float]:
+    """An accelerometer sample (specific force, basket frame) as the tip's motion in the
+    turntable frame, gravity removed: x along the boom, y the slew plane, z up (with x the lift
+    plane); what the acceleration plot and the spectrum show."""
+    from awp_console.control.accel import tip_accel_turntable
+
+    return tip_accel_turntable(sample, theta5_rad)
+
+
 def spectrum(samples: np.ndarray, rate_hz: float) -> tuple[np.ndarray, np.ndarray]:
     """One-sided amplitude spectrum (Hann window, mean removed): (omega rad/s, amplitude).
 

@@ -2,8 +2,8 @@
 
 Modal calibration (the default): a ring-down at every point of a grid of boom length
 (``--l3``, default 8 lengths over the telescope's range), boom elevation (``--elevation-deg``,
-default -10 .. 75 deg in 15 deg steps) and basket load (``--payload-kg``, default empty and
-rated), per plane: full valve flow on the axis for ``--move-s`` and the controller's stop ramp
+default -10 .. 75 deg in 15 deg steps) and basket load (``--payload-kg``, default empty,
+half and rated), per plane: full valve flow on the axis for ``--move-s`` and the controller's stop ramp
 (open loop, straight to the valves: a lift ring-down is placed so the boom stops at the grid's
 elevation), then ``--record-s`` of free decay. omega_n and zeta are identified from the
 accelerometer samples alone (:func:`awp_console.experiments.identify.fit_damped`, a damped-sinusoid
@@ -58,8 +58,9 @@ class RingDown:
     l3_m: float
     elevation_deg: float  # where the boom stops (a lift ring-down starts below it)
     payload_kg: float
-    move_s: float = 1.0
-    record_s: float = 6.0
+    move_s: float = 0.5
+    record_s: float = 4.0
+    theta5_deg: float = 0.0  # the basket's yaw on the boom (the sensor turns with it)
 
 
 @dataclass
@@ -95,7 +96,7 @@ def ring_down_start(machine, rd: RingDown):
         t = rd.move_s + 0.5 * ramp
         sweep = lift_sweep_rad(machine, el - lift_sweep_rad(machine, el, t), t)
         el -= sweep
-    return start_joints(machine, rd.l3_m, el)
+    return start_joints(machine, rd.l3_m, el)._replace(theta5=math.radians(rd.theta5_deg))
 
 
 def run_ring_down(job) -> RingDownRecord:
@@ -379,10 +380,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         + "); two or more give the table an elevation axis")
     p.add_argument("--axis", choices=("lift", "slew", "both"), default="both", help="planes (default both)")
     p.add_argument("--payload-kg", type=float, nargs="+", default=None, metavar="KG",
-                   help="basket loads, kg (default: 0 and the rated load); several loads give the "
+                   help="basket loads, kg (default: 0, half and the rated load); several loads give the "
                         "table a payload axis (one block of rows per load)")
-    p.add_argument("--move-s", type=float, default=1.0, help="full flow before the stop ramp, s (default 1)")
-    p.add_argument("--record-s", type=float, default=6.0, help="ring-down record after the stop, s (default 6)")
+    p.add_argument("--move-s", type=float, default=0.5, help="full flow before the stop ramp, s (default 0.5)")
+    p.add_argument("--record-s", type=float, default=4.0, help="ring-down record after the stop, s (default 4)")
     p.add_argument("--table-points", type=int, default=DEFAULT_TABLE_POINTS,
                    help=f"lengths in the written table (default {DEFAULT_TABLE_POINTS})")
     p.add_argument("--write", metavar="PATH", help="write the calibration table (YAML) here")
@@ -478,6 +479,13 @@ def run(args: argparse.Namespace) -> int:
                "max_omega_err_pct": w_err, "max_zeta_err_pct": z_err,
                "max_fit_omega_err_pct": max(abs(c["fit_omega_err_pct"]) for c in cases),
                "omega_within_3pct": w_err <= 3.0, "zeta_within_20pct": z_err <= 20.0,
+               "fits": {a: {"payload_kg": payloads, "elevation_deg": e0,  # the slice nearest horizontal
+                            "log_omega_coef": [fits[a][kg][e0].omega_coef for kg in payloads],
+                            "log_zeta_coef": [fits[a][kg][e0].zeta_coef for kg in payloads],
+                            "log_omega_coef_by_elevation": [[fits[a][kg][e].omega_coef for e in elevations]
+                                                            for kg in payloads],
+                            "log_zeta_coef_by_elevation": [[fits[a][kg][e].zeta_coef for e in elevations]
+                                                           for kg in payloads]} for a in axes},
                "by_payload": by_payload, "by_elevation": by_elevation,
                "omega_payload_shift_pct": shift, "omega_payload_shift_at_l3_m": mid,
                "omega_elevation_shift_pct": el_shift,
@@ -524,8 +532,11 @@ def _table_fits(fits_axis, payloads, elevations):
 
 
 def default_payloads(machine) -> list[float]:
-    """The default calibration loads: an empty and a rated basket."""
-    return [0.0, float(machine.rated_payload_kg)]
+    """The default calibration loads: an empty, a half-rated and a rated basket (omega is
+    curved in the load, about 1/sqrt(m0 + m): with only the two ends, linear interpolation is
+    1.3-1.6 % off at half load)."""
+    rated = float(machine.rated_payload_kg)
+    return [0.0, 0.5 * rated, rated]
 
 
 def _fit_figure(points, fits, machine) -> Figure:
