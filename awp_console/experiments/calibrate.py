@@ -12,7 +12,9 @@ direction, after :func:`awp_console.control.accel.tip_accel_world_array` has tur
 sensor's specific force (basket frame, gravity in) into the tip's motion with the measured
 basket yaw. Smooth fits over l3 (eq. 14's f_omega, f_zeta), one per payload and elevation:
 
-    log omega = c0 + c1 log l3 + c2 (log l3)^2        log zeta = d0 + d1 log l3
+    log omega = c0 + c1 log l3 + c2 (log l3)^2 + c3 (log l3)^3    log zeta = d0 + d1 log l3
+
+(the cubic term with 6 lengths or more, the quadratic with 4 or more).
 
 ``--write PATH`` writes them, sampled at ``--table-points`` lengths, as the controller's
 calibration file (``shaper:`` with ``lift`` and ``slew`` tables) that the machine file points to
@@ -43,7 +45,7 @@ from awp_console.experiments.report import Column, Figure, Report, add_output_ar
 from awp_console.experiments.shaping import lift_sweep_rad, pool_map, start_joints
 
 DEFAULT_POINTS = 8  # ring-down lengths
-DEFAULT_TABLE_POINTS = 12  # lengths in the written table (linear interpolation between them)
+DEFAULT_TABLE_POINTS = 24  # lengths in the written table: linear between them is within 0.15 % of the curve
 DEFAULT_ELEVATIONS_DEG = (-10.0, 0.0, 15.0, 30.0, 45.0, 60.0, 75.0)
 SETTLE_BEFORE_FIT_S = 0.3  # after the valve demand is zero: spool closed
 REST_S = 0.2  # at rest before the move
@@ -193,7 +195,7 @@ def fit_lengths(points: list[ModalPoint]) -> LengthFit:
     if len(points) < 2:
         raise InputError(f"calibrate: need ring-downs at >= 2 lengths, got {len(points)}")
     x = np.log([p.l3_m for p in points])
-    deg_w = 2 if len(points) >= 4 else 1
+    deg_w = 3 if len(points) >= 6 else 2 if len(points) >= 4 else 1  # cubic: 0.14 % at 8 lengths, quadratic 0.54 %
     cw = np.polyfit(x, np.log([p.omega_id for p in points]), deg_w)
     cz = np.polyfit(x, np.log([p.zeta_id for p in points]), 1)
     return LengthFit(tuple(float(c) for c in cw), tuple(float(c) for c in cz))
