@@ -81,9 +81,9 @@ def test_moves_in_worker_processes_equal_the_serial_ones(machine):
 
     import numpy as np
 
-    moves = [Move("lift", 12.0, math.radians(40.0), 1.0, 0.0, "tvzv", after_s=1.0, max_settle_s=0.0),
-             Move("slew", 18.0, math.radians(60.0), 1.0, 227.0, "none", after_s=1.0, max_settle_s=0.0),
-             Move("slew", 10.0, 0.0, 1.0, 100.0, "zvd", extend=True, after_s=1.0, max_settle_s=0.0)]
+    moves = [Move("lift", 12.0, math.radians(40.0), 1.0, 0.0, "tvzv", after_s=2.0, max_settle_s=0.0),
+             Move("slew", 18.0, math.radians(60.0), 1.0, 227.0, "none", after_s=2.0, max_settle_s=0.0),
+             Move("slew", 10.0, 0.0, 1.0, 100.0, "zvd", extend=True, after_s=2.5, max_settle_s=0.0)]
     serial = run_all(machine, moves, 1.0, jobs=1)
     pooled = run_all(machine, moves, 1.0, jobs=2)
     for (ra, ma), (rb, mb) in zip(serial, pooled):

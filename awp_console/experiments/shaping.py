@@ -280,6 +280,9 @@ def metrics(rec: Record, mv: Move, window_s: float, ramp_step_m3s: float) -> Mov
     a2 = np.sum(a * a, axis=1)
     still = _first(t, (t >= zero_s) & (np.abs(np.asarray(rec.flow)) <= tol))  # valve closed: no rigid motion
     win = (t >= still) & (t <= still + window_s)  # residual: after the motion ended
+    if not win.any():
+        raise InputError(f"shaping: the {mv.axis} move's record ends before its motion does "
+                         f"({mv.shaper}, l3 {mv.l3_m:g} m): record longer after the stop (--window-s)")
     stop_win = (t >= ts) & (t <= ts + window_s)
     above = np.nonzero((env >= SETTLE_MPS2) & after)[0]
     if len(above) == 0:
