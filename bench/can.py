@@ -207,7 +207,7 @@ def flood_stale_fraction(seconds: float = 4.0, fps: float = FLOOD_FPS, hub_cmd: 
         loop.set_command(OperatorCommand("open_loop", (0.0, 0.3, 0.0, 0.0), enable=True))
         loop.start()
         here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        flooder = subprocess.Popen([sys.executable, "-m", "bench.can", "flood", str(port), str(fps), str(seconds)],
+        flooder = subprocess.Popen([sys.executable, "-m", "awp_console.bench.can", "flood", str(port), str(fps), str(seconds)],
                                    cwd=here, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         time.sleep(0.5)  # the flood is under way
         loop.add_listener(count)

@@ -173,7 +173,7 @@ def test_a_low_priority_flood_does_not_delay_the_valve_command():
     ecu = RawClient(hub.port, read=True)  # sends ValveCommand, reads (and drops) what it hears
     valve = can.Bus(interface="socketcand", channel="awp", host="127.0.0.1", port=hub.port, tcp_tune=True)
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    flooder = subprocess.Popen([sys.executable, "-m", "bench.can", "flood", str(hub.port), "37000", "30"], cwd=root,
+    flooder = subprocess.Popen([sys.executable, "-m", "awp_console.bench.can", "flood", str(hub.port), "37000", "30"], cwd=root,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     cmd_id = CODEC.message("ValveCommand").frame_id & 0x1FFFFFFF
     lat: list[float] = []

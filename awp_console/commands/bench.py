@@ -23,6 +23,7 @@ BENCHES = [
     "awp_console.bench.console",
     "awp_console.bench.can",
     "awp_console.bench.fbtb",
+    "awp_console.bench.experiments",
 ]
 
 
