@@ -26,6 +26,8 @@ from awp_console.errors import InputError
 from sim import fbtb_beam
 from sim.fbtb_hydraulics import Actuator, coupled_rk4_cycle, friction_torque, output_torque, relief_pressure
 
+RELIEF_SUBSTEPS = 10  # substeps of a cycle in which the relief acts
+
 
 @dataclass(frozen=True)
 class FbtbState:
@@ -94,6 +96,7 @@ class FbtbPlant:
         b, lay, h, dt = self.beam, self.layout, self.hyd, self.dt
         self._Pc, self._Gc = fbtb_beam.discretize_coupled(b, lay, h, dt, True, self._leak)
         self._Pf, self._Gf = fbtb_beam.discretize_coupled(b, lay, h, dt, False, self._leak)
+        self._fine = None  # the same at dt / RELIEF_SUBSTEPS, made when the relief first acts
         self._acc_row, self._acc_gain = fbtb_beam.motor_accel_row(b, lay, h)
         self._mcK = fbtb_beam.motor_chain(b, lay, h)
 
@@ -113,6 +116,42 @@ class FbtbPlant:
         d = h.supply_pressure_Pa - p
         return h.Cv_m3_s_V_Pa05 * xv * math.sqrt(d) if d > 0.0 else 0.0
 
+    def _zoh_cycle(self, z, q: float):
+        """One exact-hold cycle from ``z`` with the valve flow ``q`` held: coupled, inside the
+        deadband, or with the relief open. A cycle in which the relief acts is taken in
+        ``RELIEF_SUBSTEPS`` substeps, so the relief closes (or opens) within a tenth of a cycle."""
+        mats = (self._Pc, self._Gc, self._Pf, self._Gf)
+        z1, relief = self._zoh_step(z, q, mats)
+        if not relief:
+            return z1
+        if self._fine is None:
+            b, lay, h, dt = self.beam, self.layout, self.hyd, self.dt / RELIEF_SUBSTEPS
+            self._fine = (*fbtb_beam.discretize_coupled(b, lay, h, dt, True, self._leak),
+                          *fbtb_beam.discretize_coupled(b, lay, h, dt, False, self._leak))
+        plim = self._plim
+        for _ in range(RELIEF_SUBSTEPS):
+            z, _ = self._zoh_step(z, q, self._fine)
+            p = z[2 * self._n]
+            if p > plim or p < -plim:
+                z[2 * self._n] = math.copysign(plim, p)
+        return z
+
+    def _zoh_step(self, z, q: float, mats):
+        """(new z, whether the relief acted) over one step of the matrices ``mats``."""
+        Pc, Gc, Pf, Gf = mats
+        n, h = self._n, self.hyd
+        p0, w0 = float(z[2 * n]), float(z[n])
+        fr = friction_torque(h, w0)
+        dm, plim = h.displacement_m3_rad, self._plim
+        if abs(p0 * dm) <= h.torque_deadband_Nm:  # static friction holds: no torque on the beam
+            z1 = Pf @ z + Gf @ (q, fr)
+            if abs(z1[2 * n] * dm) <= h.torque_deadband_Nm:  # else it leaves the deadband: coupled
+                return z1, False
+        z1 = Pc @ z + Gc @ (q, fr)
+        if abs(z1[2 * n]) > plim:  # the relief is open (or opened within the step)
+            return Pf @ z + Gf @ (q, math.copysign(h.torque_limit_Nm, z1[2 * n]) + fr), True
+        return z1, False
+
     def _step_consistent(self, xv: float) -> float:
         """One cycle of the consistent model; returns the base torque at the end of the cycle."""
         z, n, h = self._z, self._n, self.hyd
@@ -120,25 +159,11 @@ class FbtbPlant:
             M, C, K = self._mcK
             z = self._z = coupled_rk4_cycle(h, M, C, K, z, xv, self.dt)
         else:
-            p0, w0 = float(z[2 * n]), float(z[n])
-            q = self._flow(xv, p0)
-            fr = friction_torque(h, w0)
-            dm, plim = h.displacement_m3_rad, self._plim
-            z1 = None
-            if abs(p0 * dm) <= h.torque_deadband_Nm:  # static friction holds: no torque on the beam
-                z1 = self._Pf @ z + self._Gf @ (q, fr)
-                if abs(z1[2 * n] * dm) > h.torque_deadband_Nm:  # leaves the deadband: coupled step
-                    z1 = None
-            if z1 is not None:
-                z = z1
-            elif abs(p0) >= plim * (1.0 - 1e-9) and (q - dm * w0) * p0 > 0.0:  # relief open
-                z = self._Pf @ z + self._Gf @ (q, math.copysign(h.torque_limit_Nm, p0) + fr)
-            else:
-                z1 = self._Pc @ z + self._Gc @ (q, fr)
-                if abs(z1[2 * n]) > plim:  # the relief opened within the cycle
-                    z1 = self._Pf @ z + self._Gf @ (q, math.copysign(h.torque_limit_Nm, z1[2 * n]) + fr)
-                z = z1
-            p1 = float(z[2 * n])
+            p0 = float(z[2 * n])
+            z1 = self._zoh_cycle(z, self._flow(xv, p0))
+            # the flow at the cycle's mean pressure (a pressure loop may move P far within a cycle)
+            z = self._zoh_cycle(z, self._flow(xv, 0.5 * (p0 + float(z1[2 * n]))))
+            p1, plim = float(z[2 * n]), self._plim
             if p1 > plim or p1 < -plim:
                 z[2 * n] = math.copysign(plim, p1)
             self._z = z

@@ -13,6 +13,17 @@ from awp_console.console.browser import CHROMIUM, VIEWPORT, chromium_browser, cl
 from awp_console.console.fbtb_app import section_poses, tip_deflection_m
 
 ART = Path(__file__).parent / "artifacts"
+# centre of the (leaf) element whose text is exactly the argument, scrolled into view
+_FIND_TEXT = """(t) => {
+  for (const el of document.querySelectorAll('body *')) {
+    if (el.children.length === 0 && el.textContent.trim() === t) {
+      el.scrollIntoView({block: 'center'});
+      const r = el.getBoundingClientRect();
+      if (r.width > 0) return [r.x + r.width / 2, r.y + r.height / 2];
+    }
+  }
+  return null;
+}"""
 chromium_only = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium not installed")
 
 
@@ -65,11 +76,24 @@ def test_fbtb_page_renders_and_the_thesis_moves_run(fbtb):
             click_button(page, "take control")
             wait_for(lambda: c.arbiter.holder == cid, 3)
         assert c.arbiter.holder == cid
+        text = lambda: page.evaluate("() => document.body.innerText")  # noqa: E731
+        assert wait_for(lambda: "PNL Flexible Beam Test Bed" in text(), 20)
+        assert "mass shifting" not in text().split("About the test bed", 1)[1][:200]  # folded
+        x, y = page.evaluate(_FIND_TEXT, "About the test bed")
+        page.mouse.click(x, y)  # unfold it: what the test bed is and what the plots show
+        assert wait_for(lambda: "Its length is varied by mass shifting" in text()
+                        and "the tip's deflection from the straight line" in text(), 10)
         n = c.moves
         click_button(page, "step 20 deg -> 0 deg")
         assert wait_for(lambda: c.moves > n, 10)
         assert wait_for(lambda: math.degrees(c.state.theta_rad) < 15.0, 20)  # the base swings toward 0
         assert wait_for(lambda: len(c.plot_angle.data[0]) > 50 and max(abs(v) for v in c.plot_torque.data[1]) > 10, 10)
+        # the move's figures, as experiment fbtb-table1 measures them, appear once it has risen
+        assert wait_for(lambda: c.move_log[-1].figures().get("rise_s") is not None, 30)
+        with c.lock:
+            f = c.move_log[-1].figures()
+        assert wait_for(lambda: f"{f['rise_s']:.2f} s" in text() and f"{f['overshoot_pct']:.2f} %" in text(), 10)
+        assert "overshoot" in text() and "settling (5 %)" in text()
         click_button(page, "translate 4 m -> 2 m")
         assert wait_for(lambda: c.state.length_m < 3.9, 10)  # mass shifting: the platform moves in
         assert wait_for(lambda: "translate 4.0 m -> 2 m" in page.evaluate("() => document.body.innerText"), 20)
@@ -93,3 +117,42 @@ def test_fbtb_page_renders_and_the_thesis_moves_run(fbtb):
         assert c.start_move("to4").startswith("e-stop")
         click_button(page, "reset e-stop")
         assert wait_for(lambda: not c.estop_latched, 5)
+
+
+def test_the_console_step_settles_the_tip_and_its_figures_are_the_experiments():
+    # the console's own default reading and cycle (machine file's twin, the default tuning),
+    # stepped without pacing: after "step 20 deg -> 0 deg" the tip's swing decays below 5 mm
+    # within 30 s (it was +-64 mm with +-390 N m for minutes with eq. 7's rigid estimate), the
+    # torque stays within its 1000 N m relief, and the page's figures are fbtb-table1's
+    from awp_console.config import load_machine
+    from awp_console.console.app import ServeOptions
+    from awp_console.console.fbtb_app import TUNING_DEFAULT, FbtbConsole, moves_markdown
+    from awp_console.experiments.fbtb_tables import simulate
+
+    m = load_machine("fbtb")
+    c = FbtbConsole(m, ServeOptions(machine="fbtb", port=0), port=0)
+    try:
+        assert c.tuning == TUNING_DEFAULT and c.m.model == "consistent"
+        assert c.start_move("step").startswith("step 20 deg -> 0 deg at 4.0 m")
+        t0, tip_after_30, torque_max = c.t_s, 0.0, 0.0
+        with c.lock:
+            while c.t_s - t0 < 40.0:
+                c._cycles(10, time.monotonic())
+                d_mm = 1000 * tip_deflection_m(c.state.theta_rad, c.state.tip_xy_m)
+                torque_max = max(torque_max, abs(c.state.torque_Nm))
+                if c.t_s - t0 >= 30.0:
+                    tip_after_30 = max(tip_after_30, abs(d_mm))
+        assert tip_after_30 < 5.0
+        assert torque_max <= m.plant.hydraulics.torque_limit_Nm + 1e-6
+        rec = c.move_log[-1]
+        assert not rec.recording  # frozen after the experiment's 30 s
+        f = rec.figures()
+        ref = simulate(m, 4.0, 4.0, TUNING_DEFAULT)  # the same run, as the experiment runs it
+        assert f["overshoot_pct"] == pytest.approx(ref.overshoot_pct, abs=0.05)
+        assert f["rise_s"] == pytest.approx(ref.rise_s, abs=0.02)  # the page samples every 10 ms
+        assert f["settling_s"] == pytest.approx(ref.settling_s, abs=0.02)
+        assert f["tip_settling_s"] is not None and f["tip_settling_s"] < 30.0
+        md = moves_markdown(c.move_log)
+        assert f"{f['rise_s']:.2f} s" in md and f"{f['overshoot_pct']:.2f} %" in md
+    finally:
+        c.stop()

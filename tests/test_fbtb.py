@@ -133,7 +133,7 @@ def test_consistent_plant_step_matches_the_thesis_rk4_at_1e5_s_within_1_percent(
     meas = (th0, 0.0, 0.0)
     dth = dp = pmax = 0.0
     for k in range(60):
-        xv = ctl.step(move.at(k * 1e-3), meas, ref.actuator.torque_Nm, length)
+        xv = ctl.step(move.at(k * 1e-3), meas, ref.actuator.torque_Nm, length, pressure_Pa=ref.actuator.pressure_Pa)
         _, th, w, a = ref.step(xv)
         fast.step(xv)
         meas = (th, w, a)

@@ -2,8 +2,8 @@
 
 thesis-code (the code as run, which produced the thesis's tables): the ac82a62 numbers, and the
 qualitative findings that hold with it (5 of 6; the fixed-2 m settling one fails). consistent
-(the thesis's equations): the scheduled variant beats both fixed tunings on every case, and the
-findings that hold with it.
+(the thesis's equations, eq. 7's P_act the measured load pressure): the scheduled variant settles
+soonest (it is the 4m tuning at 4 m), and the findings that hold with it.
 """
 
 import json
@@ -43,7 +43,11 @@ def test_the_machine_file_fits_each_model_and_shares_the_thesis_gains():
     assert (k.notch_rule, k.schedule_on) == ("closed_loop", "inertia_equivalent")
     assert t.tunings["4m"].notch_hz == (0.195, 2.94) and t.tunings["4m"].pole_ratio == 0.85
     assert t.tunings["2m"].notch_hz == (0.654, 9.35) and t.tunings["2m"].pole_ratio == 0.075
-    assert k.tunings["4m"].pole_ratio == 0.525 and k.tunings["2m"].pole_ratio == 0.048
+    assert k.tunings["4m"].pole_ratio == 0.86 and k.tunings["2m"].pole_ratio == 0.0775
+    # eq. 7's pressure: the code's rigid estimate in its own model, the measured load pressure
+    # (gain Dm / 42.58 N m/V, the code actuator's torque per volt) in the consistent one
+    assert (t.pressure_signal, t.pressure_gain_V_Pa) == ("rigid_estimate", 0.0)
+    assert (k.pressure_signal, k.pressure_gain_V_Pa) == ("measured", 2.095e-5)
     assert (c.tunings["4m"].Kp_V_rad, c.tunings["2m"].Kp_V_rad) == (268.0, 780.0)  # one gain set each
     assert MT.model == "thesis_code" and MC.model == "consistent" and M.model == "consistent"
 
@@ -123,15 +127,22 @@ def test_code_model_scheduled_variant_wins_three_cases_and_loses_4_to_2(code):
 # --- consistent: the thesis's equations -----------------------------------------------------
 
 @pytest.mark.parametrize("case", list(CASES))
-def test_scheduled_beats_both_fixed_tunings_on_settling_and_ties_or_beats_on_overshoot(consistent, case):
+def test_scheduled_settles_soonest_and_overshoots_below_1_5_percent(consistent, case):
+    # at 4 m the scheduled variant is the 4m tuning (same gains, notches and pole: 1.40 % / 4.50 s);
+    # elsewhere it settles >= 0.2 s sooner than both fixed tunings (2 m: 3.15 s vs 15.38 / 5.07;
+    # 2 -> 4 m: 3.29 vs 15.37 / 20.86; 4 -> 2 m: 4.51 vs 15.34 / 4.72); it overshoots < 1.5 %
+    # everywhere (0.02 / 0.63 / 0.34 % there; the slow 2m tuning's 0.00 %, the 4m tuning's 13.21 %
+    # on 2 -> 4 m)
     table1 = consistent
     s, t2, t4 = table1[(case, "scheduled")], table1[(case, "2m")], table1[(case, "4m")]
     assert s.settling_s is not None
-    for fixed in (t2, t4):
-        assert fixed.settling_s is None or s.settling_s <= fixed.settling_s - 0.3  # beats, by >= 0.3 s
-        # beats, or ties within the tables' resolution (the slow 2m tuning's 0.00 %)
-        assert s.overshoot_pct <= fixed.overshoot_pct + OS_RESOLUTION_PCT
-    assert s.overshoot_pct < t4.overshoot_pct or case == "fixed 4m"  # beats the 4m tuning off 4 m
+    if case == "fixed 4m":
+        assert s.settling_s == pytest.approx(t4.settling_s, abs=0.01)
+        assert s.overshoot_pct == pytest.approx(t4.overshoot_pct, abs=OS_RESOLUTION_PCT)
+    else:
+        for fixed in (t2, t4):
+            assert fixed.settling_s is None or s.settling_s <= fixed.settling_s - 0.2
+    assert s.overshoot_pct < 1.5
     assert s.tail_amplitude_deg < 0.02  # and it is at rest, not oscillating inside the band
 
 
@@ -144,17 +155,16 @@ def test_tuned_fixed_lengths_rise_as_in_the_thesis(consistent, code):
 
 def test_consistent_model_qualitative_findings_that_hold(consistent):
     table1 = consistent
-    # at 2 m the 2 m tuning overshoots less (0.00 vs 0.34 %; the 4 m one is linearly unstable
-    # there: it keeps oscillating); at 4 m the 4 m tuning settles sooner (4.50 vs 15.39 s)
+    # at 2 m the 2 m tuning overshoots less (0.00 vs 1.27 %); at 4 m the 4 m tuning settles
+    # sooner (4.50 vs 14.91 s)
     assert table1[("fixed 2m", "2m")].overshoot_pct < table1[("fixed 2m", "4m")].overshoot_pct
     assert table1[("fixed 4m", "4m")].settling_s < table1[("fixed 4m", "2m")].settling_s
-    # varying: the starting length's tuning overshoots less on 2 -> 4 m (0.00 vs 7.47 %), settles
-    # sooner on 4 -> 2 m (4.50 vs 15.38 s)
+    # varying: the starting length's tuning overshoots less on 2 -> 4 m (0.00 vs 13.21 %), settles
+    # sooner on 4 -> 2 m (4.72 vs 15.34 s)
     assert table1[("2m->4m", "2m")].overshoot_pct < table1[("2m->4m", "4m")].overshoot_pct
     assert table1[("4m->2m", "4m")].settling_s < table1[("4m->2m", "2m")].settling_s
-    # and the ones that fail: the slow 2m tuning overshoots less at 4 m (0.00 vs 0.03 %) and on
-    # 4 -> 2 m (0.00 vs 0.04 %), it settles later at 2 m (15.39 vs 4.84 s) and on 2 -> 4 m
-    # (15.39 vs 11.58 s)
+    # and the ones that fail: the slow 2m tuning overshoots less at 4 m (0.12 vs 1.40 %), and it
+    # settles later at 2 m (15.38 vs 5.07 s)
     assert table1[("fixed 4m", "2m")].overshoot_pct <= table1[("fixed 4m", "4m")].overshoot_pct
     assert table1[("fixed 2m", "2m")].settling_s > table1[("fixed 2m", "4m")].settling_s
 

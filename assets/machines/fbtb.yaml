@@ -114,27 +114,37 @@ controller:
         notch2_hz: [9.21, 5.90, 4.33, 3.48, 2.92]
         inertia_kg_m2: [569.9, 890.5, 1282.4, 1745.5, 2279.8]   # 427.459 kg * L^2 / 3
         pole_hz: [0.166, 0.166, 0.166, 0.166, 0.166]
-    # The thesis's equations, physically consistent (thesis_code_quirks: false): the pressure
-    # state and the stiff servo hold the base almost clamped; notches at the closed-loop modes,
-    # ratios 0.525 / 0.048; the scheduled variant on the inertia-equivalent length of the
-    # commanded layout, with a length-scheduled pole.
+    # The thesis's equations, physically consistent (thesis_code_quirks: false). Here the valve
+    # drives a flow, so the actuator is a velocity source: with eq. 7's P_act read as the code
+    # computes it (J th''/Dm, the rigid beam's pressure) and the thesis's aux (2.6e-8 V/Pa), the
+    # PD loop (Kp Kq / Dm = 16 rad/s at 4 m) clamps the base, the beam rings on its joint dampers
+    # alone (first mode 0.351 Hz, zeta 0.0002 in the loop) and a 20 -> 0 deg step left the tip
+    # swinging +-64 mm with +-390 N m for minutes. Acceleration feedback cannot damp that: a
+    # clamped base hardly accelerates. What can is the load pressure itself (a pressure
+    # transducer across the ports): it carries the beam's elastic torque at the base, and feeding
+    # it back lets the base give way to it. With pressure_gain_V_Pa = Dm / Ka, Ka = 42.58 N m/V the
+    # code's actuator's torque per volt, the consistent actuator under eq. 8 holds the base as the
+    # code's torque source does (first modes 0.196 / 0.655 Hz at 4 / 2 m, the thesis-code fit's
+    # 0.195 / 0.654; zeta 0.052), so the thesis's Kp and Kd mean what they meant in the thesis. The
+    # step's tip swing then decays below 1 mm by 30 s (README, "The test bed"). Notches at those
+    # closed-loop modes (experiment fbtb-modes --model consistent), pole ratios 0.86 / 0.0775
+    # fitted to the thesis's rise times; the scheduled variant on the inertia-equivalent length,
+    # its pole 0.25 Hz at 2 m (below the torque limit) down to the 4m tuning's 0.1686 Hz at 4 m
+    # (there it is the 4m tuning).
     consistent:
       notch_rule: closed_loop
       schedule_on: inertia_equivalent
+      pressure_signal: measured
+      pressure_gain_V_Pa: 2.095e-5
       tunings:
-        4m: {notch_hz: [0.351, 4.03], pole_ratio: 0.525}
-        2m: {notch_hz: [1.061, 12.84], pole_ratio: 0.048}
+        4m: {notch_hz: [0.196, 3.088], pole_ratio: 0.86}
+        2m: {notch_hz: [0.655, 10.24], pole_ratio: 0.0775}
       scheduled:
         length_m: [2.0, 2.5, 3.0, 3.5, 4.0]
-        notch1_hz: [1.061, 0.741, 0.555, 0.434, 0.351]     # fbtb-modes, servo "scheduled"
-        notch2_hz: [12.84, 8.07, 5.85, 4.76, 4.03]
+        notch1_hz: [0.655, 0.467, 0.348, 0.263, 0.196]     # fbtb-modes, servo "scheduled"
+        notch2_hz: [10.24, 6.291, 4.558, 3.66, 3.088]
         inertia_kg_m2: [569.9, 890.5, 1282.4, 1745.5, 2279.8]   # 427.459 kg * L^2 / 3
-        # planned-trajectory pole (both notches' low-pass pairs at pole_hz / notch1_hz times
-        # their notch): 0.2 Hz at 4 m (a little faster than the 4m tuning's 0.184 Hz; the move
-        # already touches the 1000 N m limit there), 0.35 Hz at 2 m where the rigid inertia is
-        # 4.3 times smaller (the filtered step's first millisecond touches the limit briefly;
-        # 1/sqrt(J) scaling, 0.41 Hz, saturates longer and overshoots 1.8 % on 2 -> 4 m)
-        pole_hz: [0.35, 0.3125, 0.275, 0.2375, 0.2]
+        pole_hz: [0.25, 0.2297, 0.2093, 0.189, 0.1686]
 
 experiment:
   start_deg: 20.0                       # section 4.1: from 20 deg to 0 deg

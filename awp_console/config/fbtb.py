@@ -136,12 +136,17 @@ class ModelFit:
     ``closed_loop``: the modes of the linearized closed loop with the pressure state);
     ``schedule_on`` the length the scheduled variant interpolates on (``nominal``: 2 + 2 * the
     extension fraction; ``inertia_equivalent``: the fixed length with the present layout's rigid
-    inertia)."""
+    inertia). ``pressure_signal`` is eq. 7's P_act: ``rigid_estimate`` (the code: J th''/Dm, the
+    rigid beam's pressure) or ``measured`` (the load pressure across the actuator's ports, which
+    carries the beam's elastic torque at the base); ``pressure_gain_V_Pa`` replaces the tunings'
+    aux when > 0 (0: the thesis's aux of each tuning)."""
 
     notch_rule: Literal["servo_held", "closed_loop"]
     schedule_on: Literal["nominal", "inertia_equivalent"]
     tunings: dict[str, NotchFit]
     scheduled: Scheduled
+    pressure_signal: Literal["rigid_estimate", "measured"] = "rigid_estimate"
+    pressure_gain_V_Pa: float = bounded(min=0, default=0.0)
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,10 @@ run in a paced thread, 10 cycles per 10 ms batch. The page shows the six beam se
 the horizontal plane (seen from above, bending exaggerated), the platform at its present radius
 (it moves with the mass shifting), a base-angle jog (hold-to-run buttons, the same deadman and
 heartbeat as the AWP console), the thesis's moves (20 deg -> 0 deg step; translate 4 m <-> 2 m)
-and live plots of base angle, tip deflection and actuator torque.
+and live plots of base angle, tip deflection and actuator torque. Each move is measured as the
+experiment measures it (:func:`awp_console.experiments.fbtb_tables.step_figures`: overshoot, 5 %
+rise and settling of the base angle over the experiment's 30 s) and the tip's settling below 5 mm;
+the page lists the last moves with their figures.
 
 Access is the AWP console's: one browser holds control (moves, jog, tuning, reset), every other
 one watches read-only; any browser may press E-STOP, which closes the valve (x_v = 0) and latches
@@ -34,6 +37,22 @@ DEADMAN_S = 0.5  # the AWP machine file's controller.safety.deadman_timeout_s
 BEAM_Z = 1.0  # beam height above the ground, m (drawing only)
 WINDOW_S = 30.0  # the thesis's runs are 30 s
 TUNING_DEFAULT = "scheduled"
+MOVES_SHOWN = 5  # moves listed on the page, newest first
+
+SUMMARY_MD = ("**PNL Flexible Beam Test Bed**: a flexible, hydraulically driven link of variable length "
+              "(2-4 m by mass shifting), seen from above. *About the test bed* says more.")
+ABOUT_MD = """**The PNL Flexible Beam Test Bed** (Pacific Northwest National Laboratory, the thesis's test bed):
+a 4.17 m flexible link swinging in the horizontal plane, driven at its base by a hydraulic rotary
+actuator through a servo valve. Its length is varied by **mass shifting**: the beam's mass and the
+240 kg tip platform move in toward 2 m (or out to 4 m), which changes its inertia and its first
+bending mode (0.35 Hz at 4 m, 1.06 Hz at 2 m, base clamped). Drawn from above, bending
+exaggerated: six rigid sections joined by five torsional springs, the platform in orange.
+
+*Plots*: base angle (reference, the notch-filtered plan, the measured angle, the tip's angle),
+the tip's deflection from the straight line at the base angle, the actuator's torque (limit
++-1000 N m). *Moves*: the thesis's 20 -> 0 deg step (Table 1) and the translations; each is
+measured as `experiment fbtb-table1` does (overshoot, 5 % rise and settling of the base angle)
+plus when the tip stays within 5 mm."""
 
 ANGLE = plots.PlotSpec("base angle (deg)", ("reference", "planned (notch-filtered)", "measured", "tip"),
                        ("#7f7f7f", "#ff7f0e", "#1f77b4", "#2ca02c"))
@@ -63,6 +82,73 @@ def _wxyz_z(angle: float) -> tuple[float, float, float, float]:
     return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
 
 
+class MoveRecord:
+    """One move as the page measures it: the base angle, tip deflection and torque from its start,
+    for the experiment's duration (30 s), then frozen. ``target_rad`` None: a translation (the
+    base holds its angle; only the tip and torque are measured)."""
+
+    def __init__(self, label: str, t0_s: float, theta0_rad: float, target_rad: float | None,
+                 duration_s: float, band: float, defl0_mm: float, torque0_Nm: float):
+        self.label, self.t0_s, self.theta0, self.target = label, t0_s, theta0_rad, target_rad
+        self.duration_s, self.band = duration_s, band
+        self.t, self.theta, self.defl_mm, self.torque = [0.0], [theta0_rad], [defl0_mm], [torque0_Nm]
+        self.recording = True
+        self.note = ""
+
+    def add(self, t_s: float, theta_rad: float, defl_mm: float, torque_Nm: float) -> None:
+        dt = t_s - self.t0_s
+        if dt <= self.t[-1]:
+            return
+        self.t.append(dt)
+        self.theta.append(theta_rad)
+        self.defl_mm.append(defl_mm)
+        self.torque.append(torque_Nm)
+        if dt >= self.duration_s:
+            self.recording = False
+
+    def stop(self, note: str) -> None:
+        self.recording, self.note = False, note
+
+    def figures(self) -> dict:
+        """Overshoot %, rise s, settling s (None: not settled (yet)) of the base angle by the
+        experiment's own function; the tip's settling below TIP_BAND_MM; peak torque."""
+        from awp_console.experiments.fbtb_tables import TIP_BAND_MM, step_figures, tip_settling_s
+
+        out = {"elapsed_s": self.t[-1], "peak_torque_Nm": max(abs(v) for v in self.torque),
+               "tip_settling_s": tip_settling_s(self.t, self.defl_mm, TIP_BAND_MM),
+               "tip_now_mm": self.defl_mm[-1]}
+        if self.target is not None and len(self.t) >= 2:
+            m = step_figures(self.t, self.theta, self.theta0, self.target, self.band)
+            out.update(overshoot_pct=m.overshoot_pct, rise_s=m.rise_s, settling_s=m.settling_s)
+        return out
+
+
+def _s(v: float | None, final: bool) -> str:
+    return f"{v:.2f} s" if v is not None else ("> 30 s" if final else "not yet")
+
+
+def moves_markdown(log: list[MoveRecord]) -> str:
+    """The page's move list, newest first: figures as experiment fbtb-table1 reports them."""
+    if not log:
+        return "no move yet: run the step or a translation"
+    from awp_console.experiments.fbtb_tables import TIP_BAND_MM
+
+    rows = [f"| move | overshoot | rise (5 %) | settling (5 %) | tip < {TIP_BAND_MM:g} mm | peak torque |",
+            "|---|---|---|---|---|---|"]
+    for r in reversed(log):
+        f = r.figures()
+        final = not r.recording
+        state = "" if final else f" (running, {f['elapsed_s']:.0f} s)"
+        if r.note:
+            state = f" ({r.note})"
+        if "rise_s" in f:
+            figs = f"{f['overshoot_pct']:.2f} % | {_s(f['rise_s'], final)} | {_s(f['settling_s'], final)}"
+        else:
+            figs = "- | - | -"
+        rows.append(f"| {r.label}{state} | {figs} | {_s(f['tip_settling_s'], final)} | {f['peak_torque_Nm']:.0f} N m |")
+    return "\n".join(rows)
+
+
 class FbtbConsole(ServedConsole):
     """The test-bed page; the same lifecycle as :class:`awp_console.console.app.Console`."""
 
@@ -88,6 +174,7 @@ class FbtbConsole(ServedConsole):
         self.frames = 0
         self.moves = 0  # moves started (tests)
         self.last_move = ""
+        self.move_log: list[MoveRecord] = []  # newest last; the first MOVES_SHOWN are listed
         self.server = viser.ViserServer(host=opts.host, port=opts.port if port is None else port, verbose=verbose)
         self.port = self.server.get_port()
         self._build_gui()
@@ -134,7 +221,8 @@ class FbtbConsole(ServedConsole):
             if self.estop_latched:
                 xv = 0.0
             else:
-                xv = ctl.step((self.ref, rate, 0.0), meas, act.torque_Nm, plant.length_m)
+                xv = ctl.step((self.ref, rate, 0.0), meas, act.torque_Nm, plant.length_m,
+                              plant.inertia_length_m, act.pressure_Pa)
             t, th, w, a = plant.step(xv)
             meas = (th, w, a)
         self._meas = meas
@@ -142,9 +230,11 @@ class FbtbConsole(ServedConsole):
         st = plant.state
         tip = math.atan2(st.tip_xy_m[1], st.tip_xy_m[0])
         self.state = st
+        defl_mm = 1000.0 * tip_deflection_m(st.theta_rad, st.tip_xy_m)
         self.ring.append(self.t_s, (math.degrees(self.ref), math.degrees(ctl.filtered[0]), math.degrees(st.theta_rad),
-                                    math.degrees(tip), 1000.0 * tip_deflection_m(st.theta_rad, st.tip_xy_m),
-                                    st.torque_Nm))
+                                    math.degrees(tip), defl_mm, st.torque_Nm))
+        if self.move_log and self.move_log[-1].recording:
+            self.move_log[-1].add(self.t_s, st.theta_rad, defl_mm, st.torque_Nm)
 
     def _run_loop(self) -> None:
         period = BATCH * self.plant.dt
@@ -172,16 +262,24 @@ class FbtbConsole(ServedConsole):
                 self._reset_plant(min(4.0, max(2.0, length)), math.radians(e.start_deg))
                 self.ref = math.radians(e.target_deg)
                 msg = f"step {e.start_deg:g} deg -> {e.target_deg:g} deg at {self.plant.length_m:.1f} m"
+                target = self.ref
             elif kind in ("to2", "to4"):
                 to = 2.0 if kind == "to2" else 4.0
                 if abs(self.plant.length_m - to) < 1e-6:
                     return f"already at {to:g} m"
                 self.plant.translate(to, e.translation_time_s)
                 msg = f"translate {self.plant.length_m:.1f} m -> {to:g} m over {e.translation_time_s:g} s"
+                target = None  # the base holds its angle: no step to measure
             else:
                 raise ValueError(f"unknown move {kind!r}")
             self.moves += 1
             self.last_move = msg
+            if self.move_log and self.move_log[-1].recording:
+                self.move_log[-1].stop("interrupted by the next move")
+            st = self.plant.state
+            self.move_log.append(MoveRecord(msg, self.t_s, st.theta_rad, target, e.duration_s, e.band,
+                                            1000.0 * tip_deflection_m(st.theta_rad, st.tip_xy_m), st.torque_Nm))
+            del self.move_log[:-MOVES_SHOWN]
         return msg
 
     # -- GUI -----------------------------------------------------------------------------
@@ -191,6 +289,9 @@ class FbtbConsole(ServedConsole):
         gui.configure_theme(control_width="medium", dark_mode=False)
         self._holder_md = gui.add_markdown("**control**: nobody")
         self.alarm = gui.add_html("", visible=False)
+        self.summary = gui.add_markdown(SUMMARY_MD)
+        with gui.add_folder("About the test bed", expand_by_default=False):
+            self.about = gui.add_markdown(ABOUT_MD)
         with gui.add_folder("Test bed"):
             self.estop = gui.add_button("E-STOP", color="red", icon="alert-octagon")
             self.reset = gui.add_button("reset e-stop", color="gray")
@@ -205,6 +306,8 @@ class FbtbConsole(ServedConsole):
             self.exaggeration = gui.add_slider("bending exaggeration", min=1.0, max=50.0, step=1.0, initial_value=10.0)
         with gui.add_folder("Status"):
             self._status_md = self.status = gui.add_markdown("starting ...")
+        with gui.add_folder("Moves (as experiment fbtb-table1 measures them)"):
+            self.moves_md = gui.add_markdown(moves_markdown([]))
         with gui.add_folder("Plots"):
             self.plot_angle = plots.add_uplot(gui, ANGLE)
             self.plot_defl = plots.add_uplot(gui, DEFLECTION)
@@ -373,6 +476,10 @@ class FbtbConsole(ServedConsole):
             self.plot_torque.data = plots.as_data(t, v[:, 5:6])
             if n % 3 == 0:
                 self.status.content = self._status_text(st)
+                with self.lock:
+                    md = moves_markdown(self.move_log)
+                if md != self.moves_md.content:
+                    self.moves_md.content = md
                 html = pn.alarm_html((), (), self.estop_latched, 0.0, 1.0)  # e-stop: valve closed
                 self.alarm.content = html
                 self.alarm.visible = bool(html)

@@ -3,7 +3,13 @@
 ``x_v = Kp (th_fd - th) + Kd (th_fd' - th') + x_vd + aux (P_d - P_act)`` (eq. 8) with
 - the velocity feedforward ``x_vd = Dm th_fd' / (Cv sqrt(Ps - tau/Dm))`` (eq. 5, scaled by the
   code's ``aux1`` = 1; ``tau`` is the previous cycle's actuator torque, as in the code);
-- the pressure feedback ``P_d = J th_fd''/Dm``, ``P_act = J th''/Dm`` (eqs. 6-7);
+- the pressure feedback ``P_d = J th_fd''/Dm`` (eq. 6) and ``P_act`` (eq. 7) as the actuator
+  model's fit reads it: ``J th''/Dm`` as the code computes it (``pressure_signal:
+  rigid_estimate``), or the measured load pressure (``measured``, with the fit's own gain
+  ``pressure_gain_V_Pa`` in place of aux). The rigid estimate cannot see the beam's elastic torque
+  at the base, so on the consistent actuator (a velocity source, the base held clamped) it adds no
+  damping; the measured pressure carries that torque, and feeding it back lets the base yield to
+  the beam's swing (README, "The test bed");
 - ``th_fd`` etc. the planned trajectory through a cascade of two robust notches (one cascade per
   channel: position, velocity, acceleration, as the code's ``digital_filters``).
 
@@ -101,6 +107,7 @@ class FbtbControl:
         self.p = params
         self.model = model
         self.fit = params.fit(model)
+        self._measured_p = self.fit.pressure_signal == "measured"
         self.tuning = tuning
         self.dt = dt
         self._length = length_m
@@ -115,7 +122,7 @@ class FbtbControl:
             t, nf = p.tunings[self.tuning], self.fit.tunings[self.tuning]
             l_beam = min(p.inertia_lengths_m, key=lambda v: abs(v - length_m))
             J = p.inertia_mass_kg * l_beam * l_beam / 3.0  # the code's Jbeam
-            return Gains(t.Kp_V_rad, t.Kd_V_s_rad, t.aux_V_m2_N, nf.notch_hz, nf.pole_ratio, J)
+            return Gains(t.Kp_V_rad, t.Kd_V_s_rad, self._aux(t.aux_V_m2_N), nf.notch_hz, nf.pole_ratio, J)
         t2, t4 = p.tunings["2m"], p.tunings["4m"]
         f = min(1.0, max(0.0, (length_m - t2.length_m) / (t4.length_m - t2.length_m)))
 
@@ -126,16 +133,27 @@ class FbtbControl:
         notch = (_interp(length_m, s.length_m, s.notch1_hz), _interp(length_m, s.length_m, s.notch2_hz))
         ratio = _interp(length_m, s.length_m, s.pole_hz) / notch[0]
         return Gains(mix(t2.Kp_V_rad, t4.Kp_V_rad), mix(t2.Kd_V_s_rad, t4.Kd_V_s_rad),
-                     mix(t2.aux_V_m2_N, t4.aux_V_m2_N), notch, ratio,
+                     self._aux(mix(t2.aux_V_m2_N, t4.aux_V_m2_N)), notch, ratio,
                      _interp(length_m, s.length_m, s.inertia_kg_m2))
 
+    def _aux(self, thesis_aux: float) -> float:
+        """The pressure-feedback gain: the fit's when it gives one, else the tuning's (thesis)."""
+        return self.fit.pressure_gain_V_Pa or thesis_aux
+
+    @property
+    def needs_pressure(self) -> bool:
+        """True when eq. 7's P_act is the measured load pressure (``step(..., pressure_Pa=)``)."""
+        return self._measured_p
+
     def step(self, plan: tuple[float, float, float], measured: tuple[float, float, float],
-             torque_Nm: float, length_m: float, schedule_length_m: float | None = None) -> float:
+             torque_Nm: float, length_m: float, schedule_length_m: float | None = None,
+             pressure_Pa: float | None = None) -> float:
         """``length_m``: the nominal length (2 + 2 * extension fraction; the code's l_beam update
         uses it); ``schedule_length_m``: the inertia-equivalent length of the commanded layout
         (``FbtbPlant.inertia_length_m``), which the scheduled variant schedules on when its
         model's fit says ``schedule_on: inertia_equivalent``; otherwise (and when not given) it
-        schedules on ``length_m``."""
+        schedules on ``length_m``. ``pressure_Pa``: the measured load pressure, eq. 7's P_act
+        when the fit says ``pressure_signal: measured`` (required then)."""
         if (self.tuning == "scheduled" and schedule_length_m is not None
                 and self.fit.schedule_on == "inertia_equivalent"):
             length_m = schedule_length_m
@@ -152,5 +170,11 @@ class FbtbControl:
         dm = p.Dm_m3_rad
         head = p.supply_pressure_Pa - torque_Nm / dm
         xvd = p.feedforward_gain * dm * fv / (p.Cv_m3_s_V_Pa05 * math.sqrt(head if head > 0.0 else 0.0) + 1e-30)  # eq. 5
-        dp = g.inertia * (fa - thdd) / dm  # eqs. 6-7: P_d - P_act
+        if self._measured_p:
+            if pressure_Pa is None:
+                raise InputError("fbtb controller: the fit's pressure_signal is 'measured' but no load "
+                                 "pressure was given (step(..., pressure_Pa=...))")
+            dp = g.inertia * fa / dm - pressure_Pa  # eqs. 6-7: P_d - P_act, P_act measured
+        else:
+            dp = g.inertia * (fa - thdd) / dm  # eqs. 6-7: P_d - P_act, P_act = J th''/Dm
         return g.Kp * (fx - th) + g.Kd * (fv - thd) + xvd + g.aux * dp  # eq. 8

@@ -19,13 +19,16 @@ What the thesis leaves open, and our reading:
 - the notch filter's poles (``filter_for_2m_beam.c`` is not listed): low-pass pairs at
   ``pole_ratio`` times each notch frequency, ratios fitted so the tuned fixed-length cases rise
   as fast as the thesis's (4.5 s and 15.4 s): 0.85 (4m) and 0.075 (2m) with the code's model,
-  0.525 and 0.048 with the consistent one;
+  0.86 and 0.0775 with the consistent one;
 - the notch frequencies: the first two modes of the beam held by that tuning's servo (the
   "resonant frequencies of the system"). The code's torque-source actuator holds the base
   softly (:func:`servo_support`, a spring/damper/inertia at the base): 0.195 / 2.94 Hz at 4 m,
   0.654 / 9.35 Hz at 2 m; the consistent actuator's linearized closed loop
-  (:func:`closed_loop_modes`) holds it almost clamped: 0.351 / 4.03 Hz at 4 m, 1.061 / 12.84 Hz
-  at 2 m (clamped: 0.351 / 4.10, 1.062 / 13.33);
+  (:func:`closed_loop_modes`): 0.196 / 3.09 Hz at 4 m, 0.655 / 10.24 Hz at 2 m (clamped:
+  0.351 / 4.10, 1.062 / 13.33). With eq. 7's P_act the rigid estimate J th''/Dm (the code) this
+  loop held the base almost clamped (0.351 / 4.03, 1.061 / 12.84 Hz) and the beam rang on its
+  joint dampers alone; the consistent fit feeds back the measured load pressure instead
+  (machine file ``controller.fits.consistent``), which holds the base as the code's actuator does;
 - ``tail_amplitude_deg``: a run can be "settled" by the 5 % band (1 deg) and still oscillate
   inside it; the rows say by how much over the last 5 s;
 - the 2 m mass layout: from the code's start values (2m, 2M, 2M, 0.01, 0.01, 0.01 kg);
@@ -56,6 +59,25 @@ THESIS_TABLE1 = {
 THESIS_TABLE2 = {7.0: (0.5, 15.4, 15.4), 5.0: (0.75, 15.3, 15.3), 1.0: (2.6, 15.1, 16.7),
                  0.5: (2.6, 15.1, 16.7), 0.1: (2.6, 15.1, 16.7)}
 CASES = {"fixed 4m": (4.0, 4.0), "fixed 2m": (2.0, 2.0), "2m->4m": (2.0, 4.0), "4m->2m": (4.0, 2.0)}
+TIP_BAND_MM = 5.0  # the tip's settling band (the console's moves; the test bed's "settled")
+
+
+def step_figures(t, theta, start: float, target: float, band: float):
+    """A move's overshoot, rise and settling as the tables report them (the thesis's section 4.1
+    definitions, :func:`awp_console.experiments.metrics.step_metrics`): the one place the console
+    and the experiments take them from."""
+    return step_metrics(t, theta, start, target, band)
+
+
+def tip_settling_s(t, deflection_mm, band_mm: float = TIP_BAND_MM) -> float | None:
+    """Time after which the tip's deflection stays within +-band_mm to the end of the record;
+    None if it is outside at the end (like the settling time of the base angle)."""
+    if abs(deflection_mm[-1]) > band_mm:
+        return None
+    for i in range(len(deflection_mm) - 1, -1, -1):
+        if abs(deflection_mm[i]) > band_mm:
+            return t[i + 1] - t[0]
+    return 0.0
 
 
 @dataclass(frozen=True)
@@ -88,7 +110,8 @@ def simulate(machine: FbtbMachine, start_m: float, end_m: float, tuning: str,
     peak = sq = 0.0
     act = plant.actuator
     for k in range(n):
-        xv = ctl.step(move.at(k * dt), meas, act.torque_Nm, plant.length_m, plant.inertia_length_m)
+        xv = ctl.step(move.at(k * dt), meas, act.torque_Nm, plant.length_m, plant.inertia_length_m,
+                      act.pressure_Pa)
         t, th, w, a = plant.step(xv)
         meas = (th, w, a)
         ts.append(t)
@@ -98,7 +121,7 @@ def simulate(machine: FbtbMachine, start_m: float, end_m: float, tuning: str,
         sq += tau * tau
         if abs(tau) > peak:
             peak = abs(tau)
-    m = step_metrics(ts, ys, move.start, move.end, e.band)
+    m = step_figures(ts, ys, move.start, move.end, e.band)
     tail = ys[-round(min(5.0, e.duration_s) / dt):]
     res = RunResult(m.overshoot_pct, m.rise_s, m.settling_s, peak, math.sqrt(sq / n),
                     math.degrees(0.5 * (max(tail) - min(tail))))
@@ -176,7 +199,8 @@ def servo_support(machine: FbtbMachine, tuning: str, length_m: float) -> tuple[f
 def closed_loop_modes(machine: FbtbMachine, tuning: str, length_m: float, count: int = 2):
     """Lowest oscillatory modes of the beam under the tuned servo, consistent actuator model:
     the chain with the motor on the base, the load pressure (eq. 11, flow gain Cv sqrt(Ps) at
-    P = 0) and eq. 8's feedback (PD and the acceleration-based pressure term) linearized."""
+    P = 0) and eq. 8's feedback (PD and the pressure term, eq. 7's P_act as the model's fit
+    reads it: the measured load pressure or the rigid estimate J th''/Dm) linearized."""
     import numpy as np
 
     from sim import fbtb_beam
@@ -188,14 +212,19 @@ def closed_loop_modes(machine: FbtbMachine, tuning: str, length_m: float, count:
     Minv = np.linalg.inv(M)
     c = 4.0 * h.bulk_modulus_Pa / h.total_volume_m3
     dm = h.displacement_m3_rad
-    g = FbtbControl(machine.controller, tuning, machine.plant.step_s, 0.0, length_m, "consistent").gains
+    ctl = FbtbControl(machine.controller, tuning, machine.plant.step_s, 0.0, length_m, "consistent")
+    g = ctl.gains
     kq = h.Cv_m3_s_V_Pa05 * math.sqrt(h.supply_pressure_Pa)
     A = np.zeros((2 * n + 1, 2 * n + 1))
     A[:n, n:2 * n] = np.eye(n)
     A[n:2 * n, :n] = -Minv @ K
     A[n:2 * n, n:2 * n] = -Minv @ C
     A[n:2 * n, 2 * n] = Minv[:, 0] * dm
-    xv = -g.aux * g.inertia / dm * A[n]
+    if ctl.needs_pressure:
+        xv = np.zeros(2 * n + 1)
+        xv[2 * n] = -g.aux
+    else:
+        xv = -g.aux * g.inertia / dm * A[n]
     xv[0] -= g.Kp
     xv[n] -= g.Kd
     A[2 * n] = c * kq * xv
