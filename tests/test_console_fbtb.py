@@ -13,14 +13,14 @@ from awp_console.console.browser import CHROMIUM, VIEWPORT, chromium_browser, cl
 from awp_console.console.fbtb_app import section_poses, tip_deflection_m
 
 ART = Path(__file__).parent / "artifacts"
-# centre of the (leaf) element whose text is exactly the argument, scrolled into view
+# centre of the innermost element whose text is exactly the argument, scrolled into view
 _FIND_TEXT = """(t) => {
-  for (const el of document.querySelectorAll('body *')) {
-    if (el.children.length === 0 && el.textContent.trim() === t) {
-      el.scrollIntoView({block: 'center'});
-      const r = el.getBoundingClientRect();
-      if (r.width > 0) return [r.x + r.width / 2, r.y + r.height / 2];
-    }
+  const all = [...document.querySelectorAll('body *')].filter(el => el.textContent.trim() === t);
+  const inner = all.filter(el => !all.some(o => o !== el && el.contains(o)));
+  for (const el of inner) {
+    el.scrollIntoView({block: 'center'});
+    const r = el.getBoundingClientRect();
+    if (r.width > 0) return [r.x + r.width / 2, r.y + r.height / 2];
   }
   return null;
 }"""
@@ -79,10 +79,14 @@ def test_fbtb_page_renders_and_the_thesis_moves_run(fbtb):
         text = lambda: page.evaluate("() => document.body.innerText")  # noqa: E731
         assert wait_for(lambda: "PNL Flexible Beam Test Bed" in text(), 20)
         assert "mass shifting" not in text().split("About the test bed", 1)[1][:200]  # folded
-        x, y = page.evaluate(_FIND_TEXT, "About the test bed")
-        page.mouse.click(x, y)  # unfold it: what the test bed is and what the plots show
-        assert wait_for(lambda: "Its length is varied by mass shifting" in text()
-                        and "the tip's deflection from the straight line" in text(), 10)
+        about = lambda: ("Its length is varied by mass shifting" in text()  # noqa: E731
+                         and "the tip's deflection from the straight line" in text())
+        for _ in range(5):  # unfold it (a real click; retried while the panel is still laying out)
+            x, y = page.evaluate(_FIND_TEXT, "About the test bed")
+            page.mouse.click(x, y)
+            if wait_for(about, 3):
+                break
+        assert about(), "the About folder did not unfold"
         n = c.moves
         click_button(page, "step 20 deg -> 0 deg")
         assert wait_for(lambda: c.moves > n, 10)

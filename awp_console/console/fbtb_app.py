@@ -40,7 +40,7 @@ TUNING_DEFAULT = "scheduled"
 MOVES_SHOWN = 5  # moves listed on the page, newest first
 
 SUMMARY_MD = ("**PNL Flexible Beam Test Bed**: a flexible, hydraulically driven link of variable length "
-              "(2-4 m by mass shifting), seen from above. *About the test bed* says more.")
+              "(2-4 m by mass shifting), seen from above; the folder below tells more.")
 ABOUT_MD = """**The PNL Flexible Beam Test Bed** (Pacific Northwest National Laboratory, the thesis's test bed):
 a 4.17 m flexible link swinging in the horizontal plane, driven at its base by a hydraulic rotary
 actuator through a servo valve. Its length is varied by **mass shifting**: the beam's mass and the
