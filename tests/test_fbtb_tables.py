@@ -170,14 +170,14 @@ def test_consistent_model_qualitative_findings_that_hold(consistent):
 
 
 def test_consistent_model_faster_translation_raises_torque(consistent):
-    # Table 2 (2 m tuning): peak and RMS torque rise with the translation speed; the overshoot
-    # does not (0.00 % at every time: the 2 m tuning's 15 s move arrives long after the mass
-    # has shifted), unlike the thesis's 0.5 -> 2.6 %
+    # Table 2 (2 m tuning): peak and RMS torque rise with the translation speed, and so does the
+    # overshoot, a little (0.00 % in 7 s, 0.12 % in 0.5 s; the thesis's 0.5 -> 2.6 %): the 2 m
+    # tuning's 15 s move arrives long after the mass has shifted
     slow = consistent[("2m->4m", "2m")]
     fast = simulate(MC, 2.0, 4.0, "2m", 0.5)
     assert fast.peak_torque_Nm > 2.0 * slow.peak_torque_Nm
     assert fast.rms_torque_Nm > 2.0 * slow.rms_torque_Nm
-    assert fast.overshoot_pct < 0.01 and slow.overshoot_pct < 0.01
+    assert slow.overshoot_pct < 0.01 and fast.overshoot_pct > slow.overshoot_pct + OS_RESOLUTION_PCT
 
 
 def test_table_json_keeps_the_issue_keys_and_names_the_model(capsys, tmp_path):
