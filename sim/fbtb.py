@@ -5,7 +5,10 @@
 base shaft), by the exact zero-order hold of the linear part with the valve flow (eq. 9 at the
 cycle's start pressure) and the friction held over the cycle; three modes per cycle: coupled,
 inside the 8 N m deadband (pressure does not drive the beam), relief open at +-1000 N m (see
-:mod:`sim.fbtb_hydraulics`). With ``thesis_code_quirks`` the actuator turns the valve command
+:mod:`sim.fbtb_hydraulics`); the flow is taken at the cycle's mean pressure (a predictor step),
+and a cycle in which the relief acts is taken in ``RELIEF_SUBSTEPS`` substeps, so a controller
+that feeds back the load pressure (it moves P far within one cycle) stays close to the thesis's
+RK4 (0.05 % of the peak pressure over the tests' closed-loop move). With ``thesis_code_quirks`` the actuator turns the valve command
 and the base's velocity into a torque held over the cycle (the code returns ``Tg[99]`` to
 TeleGRIP), then the beam advances by its exact zero-order-hold discretization. ``translate(to_length_m, duration_s)`` starts mass shifting (2 <-> 4 m); masses are
 moved in steps every ``mass_update_s`` (0.1 s, thesis section 2.4.2); at each update the joint

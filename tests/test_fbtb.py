@@ -242,3 +242,28 @@ def test_a_fit_per_actuator_model_is_required_and_checked(tmp_path):
 def test_experiment_refuses_an_awp_machine(capsys):
     assert main(["experiment", "fbtb-modes", "--machine", "awp24"]) == 1
     assert "not a flexible beam test bed" in capsys.readouterr().err
+
+
+def test_pressure_feedback_reading_is_checked_and_a_missing_pressure_is_refused(tmp_path):
+    from awp_console.control.fbtb_controller import FbtbControl
+
+    text = open(M.source).read()
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(text.replace("pressure_signal: measured", "pressure_signal: guessed"))
+    with pytest.raises(ConfigError, match=r"fits\.consistent\.pressure_signal: wrong value 'guessed'"):
+        load_machine(bad)
+    bad.write_text(text.replace("pressure_gain_V_Pa: 2.095e-5", "pressure_gain_V_Pa: -1.0"))
+    with pytest.raises(ConfigError, match=r"fits\.consistent\.pressure_gain_V_Pa"):
+        load_machine(bad)
+    # the consistent fit feeds back the measured load pressure: a caller that gives none is told
+    ctl = FbtbControl(M.controller, "4m", 1e-3, 0.0, 4.0, "consistent")
+    assert ctl.needs_pressure and ctl.gains.aux == 2.095e-5
+    with pytest.raises(InputError, match="no load pressure was given"):
+        ctl.step((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 4.0)
+    # and the pressure term acts on it: more load pressure, less valve opening (negative feedback)
+    a = ctl.step((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 4.0, pressure_Pa=0.0)
+    b = ctl.step((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, 4.0, pressure_Pa=1e5)
+    assert b - a == pytest.approx(-2.095e-5 * 1e5)
+    # the code's fit keeps eq. 7 as the code computes it (J th''/Dm) and the thesis's aux
+    code = FbtbControl(M.controller, "4m", 1e-3, 0.0, 4.0, "thesis_code")
+    assert not code.needs_pressure and code.gains.aux == 2.6e-8

@@ -460,7 +460,9 @@ class FbtbConsole(ServedConsole):
             f"torque {st.torque_Nm:7.1f} N m" + (" (at its limit)" if abs(st.torque_Nm) >= self._torque_limit else "")
             + f", load pressure {st.pressure_Pa / 1e5:6.1f} bar",
             f"tuning {self.tuning}: Kp {g.Kp:.0f} V/rad, Kd {g.Kd:.2f} V s/rad, notches "
-            + ", ".join(f"{f:.3f}" for f in g.notch_hz) + " Hz",
+            + ", ".join(f"{f:.3f}" for f in g.notch_hz) + " Hz, pressure feedback "
+            + ("on the measured load pressure" if self.ctl.needs_pressure else "on J th''/Dm")
+            + f" x {g.aux:.3g} V/Pa",
             f"last move: {self.last_move or '-'}",
         ])
 
