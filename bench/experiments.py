@@ -40,7 +40,7 @@ def _wall(module, argv: list[str]) -> tuple[float, int]:
 
 
 def _forget_modal_tables() -> None:
-    import sim.modal_table as mt
+    import awp_console.sim.modal_table as mt
 
     clear = getattr(getattr(mt, "_build", None), "cache_clear", None)
     if clear is not None:
