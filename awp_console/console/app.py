@@ -44,6 +44,7 @@ class ServeOptions:
     host: str = "127.0.0.1"
     port: int = 8080
     operator_pin: str | None = None
+    allow_origins: tuple[str, ...] = ()
 
 
 def check_port(host: str, port: int) -> int:
@@ -120,9 +121,10 @@ class Console(ServedConsole):
         self.jog.level = self.ui.jog_level.value
         self.clients: dict[int, pn.ClientPanels] = {}
         self._wire_shared()
+        self.attach_web()  # Origin gate, input checks, callback guard, /awp/state (served.py)
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
-        self.loop.add_listener(self._on_tick)
+        self.loop.add_listener(self.guard_listener(self._on_tick))
         self._stop = threading.Event()
         self._display = threading.Thread(target=self._display_loop, name="console-display", daemon=True)
 
@@ -136,6 +138,7 @@ class Console(ServedConsole):
         if self._display.is_alive():
             self._display.join(timeout=2.0)
         self.loop.stop()
+        self.close_web()
         self.server.stop()
         self.loop.link.close()
 
@@ -274,6 +277,7 @@ class Console(ServedConsole):
                 if ok:
                     ctl.reset_estop()
                     self.loop.set_command(OperatorCommand(estop=False))
+                    self.clear_input_faults()
             if not ok and event.client is not None:
                 event.client.add_notification("reset refused", msg, color="red", auto_close_seconds=4.0)
 

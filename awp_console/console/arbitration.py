@@ -2,7 +2,7 @@
 
 - Exactly one client holds control; every other one watches and sees who holds it.
 - Access: on a loopback host anyone may take control; on any other host control needs
-  ``--operator-pin`` (without a PIN the console is read-only); monitor mode never controls.
+  an operator PIN (``--operator-pin-file`` or ``AWP_OPERATOR_PIN``; without a PIN the console is read-only); monitor mode never controls.
 - Enable (deadman) is engaged by holding the ENABLE button (its hold stream, ~20 Hz), by
   dragging a stick with the trigger modifier, or by holding a ground-control jog button
   (hold-to-run: the button is its own deadman). Every hold/drag event from the holder is a
@@ -69,6 +69,7 @@ class Arbiter:
         self._jog_s = -math.inf  # last jog-button hold event from the holder
         self._jog = False
         self._engaged = False
+        self._need_release = False  # after an input fault: ENABLE must be released first
 
     # -- clients ------------------------------------------------------------------------
     def connect(self, client_id: int, name: str | None = None) -> None:
@@ -93,7 +94,7 @@ class Arbiter:
             return True, "you hold control"
         if self.holder is not None:
             return False, f"{self.holder_name()} holds control"
-        if self.access.pin is not None and not hmac.compare_digest(str(pin or ""), self.access.pin):
+        if self.access.pin is not None and not _pin_matches(pin, self.access.pin):
             return False, "wrong PIN"
         self.holder = client_id
         self._reset_enable()
@@ -108,19 +109,29 @@ class Arbiter:
         self._reset_enable()
 
     def _reset_enable(self) -> None:
+        self._need_release = False
         self._hold_s, self._hold_released = -math.inf, True
         self._trigger_s, self._trigger = -math.inf, False
         self._jog_s, self._jog = -math.inf, False
         self._engaged = False
 
+    def fault_stop(self) -> None:
+        """An input fault: disengage now; ENABLE counts again only after a release."""
+        self._engaged = False
+        self._hold_released = True
+        self._trigger = False
+        self._jog = False
+        self._need_release = True
+
     # -- heartbeat events (only the holder's count) --------------------------------------
     def enable_hold(self, client_id: int, t_s: float) -> None:
-        if client_id == self.holder:
+        if client_id == self.holder and not self._need_release:
             self._hold_s, self._hold_released = t_s, False
 
     def enable_release(self, client_id: int, t_s: float) -> None:
         if client_id == self.holder:
             self._hold_released = True
+            self._need_release = False
 
     def stick_event(self, client_id: int, t_s: float, trigger: bool, sticks_neutral: bool = False) -> None:
         """A drag event; ``sticks_neutral`` at a drag start engages at once (events outrun ticks)."""
@@ -180,3 +191,10 @@ class Arbiter:
                 return EnableState(False, "centre the sticks to engage")
             self._engaged = True
         return EnableState(True, "enabled")
+
+
+def _pin_matches(pin: object, expected: str) -> bool:
+    """Constant-time comparison on UTF-8 bytes; any input (non-text, non-ASCII, huge) is safe."""
+    if not isinstance(pin, str):
+        return False
+    return hmac.compare_digest(pin.encode("utf-8", "surrogatepass")[:4096], expected.encode("utf-8"))

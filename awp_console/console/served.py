@@ -1,14 +1,41 @@
-"""What the AWP console and the test-bed page share: URL, access panel wiring, roles text, and
-the display thread. Subclasses set ``opts``, ``port``, ``arbiter``, ``clients``, ``lock``,
-``jog``, ``display_hz``, ``_stop`` and define ``push_frame(n)``, ``_holder_md`` and
-``_status_md`` (markdown handles) and ``_drop_inputs()`` (centre everything the holder moves)."""
+"""What the AWP console and the test-bed page share: URL, access panel wiring, roles text, the
+display thread, and the input guard. Subclasses set ``opts``, ``port``, ``arbiter``, ``clients``,
+``lock``, ``jog``, ``display_hz``, ``_stop`` and define ``push_frame(n)``, ``_holder_md`` and
+``_status_md`` (markdown handles) and ``_drop_inputs()`` (centre everything the holder moves).
+
+Input guard (:meth:`attach_web` once the viser server exists): every browser message is checked
+before use (:mod:`.guard`, via :mod:`.web`); a refusal is logged with the client id and element
+name and shown as one line to that client. An exception in any GUI/drag callback or in the tick
+listener (:meth:`guard_listener`) stops motion at once (:meth:`input_fault`): the command goes
+neutral, every stick centres, every held jog button needs a new press, the enable disengages; the
+traceback is logged and an alarm line shows in every browser until the holder resets.
+"""
 
 from __future__ import annotations
 
+import html
+import logging
 import time
+
+log = logging.getLogger("awp_console.console")
+
+#: distinct tracebacks logged per fault text (a listener failing every tick logs once)
+_FAULT_LINES_MAX = 8
 
 
 class ServedConsole:
+    web = None  # the :class:`awp_console.console.web.Site` (attach_web)
+    pin_gate = None  # :class:`awp_console.console.access.PinGate` when a PIN is set
+    input_faults: tuple[str, ...] = ()
+    _fault_line = None
+
+    def __new__(cls, *args, **kwargs):
+        # the gate must be in place before the subclass creates its viser server (web.install)
+        from awp_console.console import web
+
+        web.install()
+        return super().__new__(cls)
+
     @property
     def url(self) -> str:
         host = self.opts.host
@@ -19,6 +46,96 @@ class ServedConsole:
 
     def _drop_inputs(self) -> None:
         self.jog.clear()
+
+    # -- the input guard -------------------------------------------------------------------
+    def attach_web(self) -> None:
+        """Origin gate, message checks, callback guard and the state endpoints for this server."""
+        from awp_console.console.access import OriginPolicy, PinGate
+        from awp_console.console.web import Site
+
+        policy = OriginPolicy.for_console(self.opts.host, self.port, tuple(getattr(self.opts, "allow_origins", ())))
+        pin = self.arbiter.access.pin
+        self.pin_gate = PinGate(pin) if pin else None
+        self.input_faults = ()
+        self._fault_seen: dict[str, int] = {}
+        self._fault_line = self.server.gui.add_html("", visible=False, order=-1000.0)
+        if self.pin_gate is not None:
+            # the PIN field is typed masked (viser 1.1.1's text input has no password type)
+            self.server.gui.add_html(PIN_MASK_CSS, order=-1001.0)
+        self.web = Site(self.server, policy, self.state, self._on_refused, self._on_fault)
+
+    def close_web(self) -> None:
+        if self.web is not None:
+            self.web.close()
+
+    def state(self) -> dict:
+        """The read-only state (``GET /awp/state``); the AWP console has a machine loop."""
+        from awp_console.console import state_api
+
+        loop = getattr(self, "loop", None)
+        reason = getattr(getattr(self, "enable_state", None), "reason", "")
+        return state_api.state_dict(None if loop is None else loop.latest, self.arbiter.holder_name(), reason,
+                                    self.input_faults)
+
+    def _on_refused(self, client_id: int | None, element: str, reason: str) -> None:
+        log.warning("client %s: input to %r refused: %s", client_id, element, reason)
+        client = self.server.get_clients().get(client_id) if client_id is not None else None
+        if client is not None:
+            client.add_notification("input refused", f"{element}: {reason}", color="yellow",
+                                    auto_close_seconds=5.0)
+        if client_id is not None and client_id == self.arbiter.holder:
+            # the driving browser sends garbage: its other inputs cannot be trusted either
+            self.input_fault(f"input from the holder refused ({element}: {reason})")
+
+    def _on_fault(self, client_id: int | None, where: str, tb: str) -> None:
+        last = tb.strip().splitlines()[-1] if tb.strip() else "exception"
+        self.input_fault(f"exception in {where} (browser {client_id}): {last}", tb)
+
+    def guard_listener(self, fn):
+        """Wrap a tick listener: an exception in it stops motion (never leaves the last command)."""
+        import traceback
+
+        def run(snap) -> None:
+            try:
+                fn(snap)
+            except Exception as e:  # noqa: BLE001
+                self.input_fault(f"exception in the tick listener: {type(e).__name__}: {e}", traceback.format_exc())
+        return run
+
+    def input_fault(self, text: str, tb: str = "") -> None:
+        """Stop motion now, log ``tb``, show ``text`` in every browser (until the holder resets)."""
+        from awp_console.control.controller import OperatorCommand
+
+        with self.lock:
+            for s in getattr(self, "sticks", {}).values():
+                s.centre()
+            self.jog.invalidate()
+            self.arbiter.fault_stop()
+            loop = getattr(self, "loop", None)
+            if loop is not None:
+                loop.set_command(OperatorCommand(mode=loop.command.mode, estop=self.arbiter.estop_latched))
+            fresh = text not in self.input_faults
+            if fresh:
+                self.input_faults = (self.input_faults + (text,))[-4:]
+        seen = self._fault_seen.get(text, 0) if hasattr(self, "_fault_seen") else 0
+        if seen < 1 and len(getattr(self, "_fault_seen", {})) < _FAULT_LINES_MAX * 8:
+            log.error("INPUT FAULT, motion stopped: %s\n%s", text, tb)
+        if hasattr(self, "_fault_seen"):
+            self._fault_seen[text] = seen + 1
+        if not fresh:
+            return
+        if self._fault_line is not None:
+            self._fault_line.content = fault_html(self.input_faults)
+            self._fault_line.visible = True
+        for client in list(self.server.get_clients().values()):
+            client.add_notification("INPUT FAULT", text + ": motion stopped", color="red", auto_close_seconds=10.0)
+
+    def clear_input_faults(self) -> None:
+        """The holder's reset: the alarm line goes (the stop already happened)."""
+        self.input_faults = ()
+        if self._fault_line is not None:
+            self._fault_line.visible = False
+            self._fault_line.content = ""
 
     def _refresh_roles(self) -> None:
         name = self.arbiter.holder_name()
@@ -34,8 +151,15 @@ class ServedConsole:
 
         @cp.take.on_click
         async def _(event) -> None:
+            pin = cp.pin.value if cp.pin is not None else None
+            if self.pin_gate is not None and self.arbiter.holder != cid and not self.arbiter.access.read_only:
+                address = self.web.address(cid) if self.web is not None else f"browser {cid}"
+                ok, msg = self.pin_gate.attempt(address, pin, time.monotonic())
+                if not ok:
+                    client.add_notification("control refused", msg, color="red", auto_close_seconds=4.0)
+                    return
             with self.lock:
-                ok, msg = self.arbiter.request(cid, cp.pin.value if cp.pin is not None else None)
+                ok, msg = self.arbiter.request(cid, pin)
                 if ok:
                     self.jog.clear()
             if not ok:
@@ -68,3 +192,16 @@ class ServedConsole:
                 self._stop.wait(delay)
             else:
                 next_t = time.perf_counter()
+
+
+#: CSS that draws the operator PIN field as dots (Chromium, Safari and Firefox >= 124 support
+#: ``-webkit-text-security``); viser 1.1.1 renders a text input's label as a <label for=id>.
+PIN_MASK_CSS = ("<style>input[aria-label='operator PIN'], .awp-pin input, "
+                "div:has(> label:where([for])) input[type=text]:is([data-awp-pin]) "
+                "{-webkit-text-security: disc !important;}</style>")
+
+
+def fault_html(lines: tuple[str, ...]) -> str:
+    return "".join(f'<div style="background:#c92a2a;color:white;font-weight:700;padding:6px 8px;margin:2px 8px;'
+                   f'border-radius:4px">INPUT FAULT: {html.escape(t)}: motion stopped; release every control '
+                   f'(the holder resets)</div>' for t in lines)
