@@ -30,6 +30,7 @@ COMMANDS = [
     "awp_console.commands.experiment",
     "awp_console.commands.bench",
     "awp_console.commands.can",
+    "awp_console.commands.watch",
 ]
 
 

@@ -2,7 +2,10 @@
 
 Binds 127.0.0.1:8080 by default and prints the real URL; a taken port is a one-line error and
 ``--port 0`` picks a free one. On any other host the console is read-only unless
-``--operator-pin`` is given; ``--monitor`` (CAN only) never sends to the machine.
+an operator PIN is set (``--operator-pin-file PATH`` or the ``AWP_OPERATOR_PIN`` environment
+variable; ``--operator-pin`` on the command line still works but warns: it shows in the process
+list). A browser page from another origin may not open the console's websocket (HTTP 403) unless
+named with ``--allow-origin``. ``--monitor`` (CAN only) never sends to the machine.
 ``--machine fbtb`` serves the Flexible Beam Test Bed page instead of the 24 m AWP.
 """
 
@@ -28,7 +31,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--host", default="127.0.0.1",
                    help="address to bind (default 127.0.0.1; elsewhere read-only unless --operator-pin)")
     p.add_argument("--port", type=int, default=8080, help="TCP port (0 picks a free one)")
-    p.add_argument("--operator-pin", default=None, help="PIN a browser must enter to take control")
+    p.add_argument("--operator-pin-file", default=None, metavar="PATH",
+                   help="file holding the PIN a browser must enter to take control (or set AWP_OPERATOR_PIN)")
+    p.add_argument("--operator-pin", default=None,
+                   help="deprecated: the PIN on the command line shows in the process list; use --operator-pin-file")
+    p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                   help="another page origin (http://host:port) allowed to open the console (repeatable)")
     p.set_defaults(func=run)
 
 
@@ -39,9 +47,16 @@ def limit_blas_threads() -> None:
 
 def run(args: argparse.Namespace) -> int:
     limit_blas_threads()  # before numpy is first imported (below)
+    import sys
+
+    from awp_console.console.access import OriginPolicy, load_pin
     from awp_console.console.app import ServeOptions, run_console
 
+    pin, warnings = load_pin(args.operator_pin_file, args.operator_pin)
+    for w in warnings:
+        print(w, file=sys.stderr, flush=True)
+    OriginPolicy.for_console(args.host, 0, tuple(args.allow_origin))  # a bad --allow-origin: one line, now
     opts = ServeOptions(machine=args.machine, link=args.link, can_interface=args.can_interface,
                         can_channel=args.can_channel, monitor=args.monitor, host=args.host,
-                        port=args.port, operator_pin=args.operator_pin)
+                        port=args.port, operator_pin=pin, allow_origins=tuple(args.allow_origin))
     return run_console(opts)

@@ -12,8 +12,10 @@ loopback bind or the PIN. The choice is documented in docs/design.md section 7.
 
 PIN: compared in constant time on UTF-8 bytes; only printable ASCII up to :data:`PIN_MAX_CHARS`
 is ever compared (anything else is a clear refusal that still counts as a failure). Per client
-address: after each failure the next attempt waits ``backoff_s * 2**(failures-1)`` (capped), and
-after ``max_failures`` the address is locked out for ``lockout_s``. Every failure is logged.
+address: after each failure the next attempt waits ``backoff_s * 2**(failures-1)`` (capped); a try
+inside that wait is not compared and counts as a failure; after ``max_failures`` the address is
+locked out for ``lockout_s`` (one address: a shared NAT shares the lockout). Every failure is
+logged with the address.
 """
 
 from __future__ import annotations
@@ -187,17 +189,16 @@ class PinGate:
             log.warning("PIN attempt from %s refused: %s", address, msg)
             return False, msg
         if t_s < rec.next_ok_s:
-            msg = f"too many wrong PINs: wait {rec.next_ok_s - t_s:.1f} s"
-            log.warning("PIN attempt from %s refused: %s", address, msg)
-            return False, msg
-        problem = _pin_problem(text)
-        if problem is None:
-            self.compares += 1
-            if hmac.compare_digest(text.encode("ascii"), self._pin_bytes):
-                self._records.pop(address, None)
-                return True, "PIN accepted"
-            problem = "wrong PIN"
-        rec.failures += 1
+            problem = f"a try inside the back-off ({rec.next_ok_s - t_s:.1f} s left) is not compared"
+        else:
+            problem = _pin_problem(text)
+            if problem is None:
+                self.compares += 1
+                if hmac.compare_digest(text.encode("ascii"), self._pin_bytes):
+                    self._records.pop(address, None)
+                    return True, "PIN accepted"
+                problem = "wrong PIN"
+        rec.failures += 1  # a try inside the back-off counts too: hammering ends in the lockout
         if rec.failures >= self.max_failures:
             rec.locked_until_s = t_s + self.lockout_s
             msg = f"{problem}; locked out for {self.lockout_s:.0f} s after {rec.failures} failures"

@@ -91,6 +91,7 @@ class FbtbConsole(ServedConsole):
         self.server = viser.ViserServer(host=opts.host, port=opts.port if port is None else port, verbose=verbose)
         self.port = self.server.get_port()
         self._build_gui()
+        self.attach_web()  # Origin gate, input checks, callback guard (served.py)
         self._build_scene()
         self.clients: dict[int, pn.ClientPanels] = {}
         self.server.on_client_connect(self._on_connect)
@@ -389,4 +390,5 @@ class FbtbConsole(ServedConsole):
         for th in (self._display, self._loop):
             if th.is_alive():
                 th.join(timeout=2.0)
+        self.close_web()
         self.server.stop()

@@ -59,9 +59,6 @@ class ServedConsole:
         self.input_faults = ()
         self._fault_seen: dict[str, int] = {}
         self._fault_line = self.server.gui.add_html("", visible=False, order=-1000.0)
-        if self.pin_gate is not None:
-            # the PIN field is typed masked (viser 1.1.1's text input has no password type)
-            self.server.gui.add_html(PIN_MASK_CSS, order=-1001.0)
         self.web = Site(self.server, policy, self.state, self._on_refused, self._on_fault)
 
     def close_web(self) -> None:
@@ -148,6 +145,8 @@ class ServedConsole:
     def _wire_access(self, client, cp) -> None:
         """Take / release control buttons of one browser."""
         cid = client.client_id
+        if cp.pin is not None:
+            client.gui.add_html(PIN_MASK_CSS.format(uuid=cp.pin._impl.uuid), order=-101.0)
 
         @cp.take.on_click
         async def _(event) -> None:
@@ -194,11 +193,10 @@ class ServedConsole:
                 next_t = time.perf_counter()
 
 
-#: CSS that draws the operator PIN field as dots (Chromium, Safari and Firefox >= 124 support
-#: ``-webkit-text-security``); viser 1.1.1 renders a text input's label as a <label for=id>.
-PIN_MASK_CSS = ("<style>input[aria-label='operator PIN'], .awp-pin input, "
-                "div:has(> label:where([for])) input[type=text]:is([data-awp-pin]) "
-                "{-webkit-text-security: disc !important;}</style>")
+#: the PIN field is drawn as dots: viser 1.1.1's text input has no password type, and it renders
+#: the input with its handle's uuid as the element id; ``-webkit-text-security`` works in
+#: Chromium, Safari and Firefox (>= 124). A style element in GUI HTML applies; no script runs.
+PIN_MASK_CSS = "<style>input[id='{uuid}'] {{-webkit-text-security: disc !important;}}</style>"
 
 
 def fault_html(lines: tuple[str, ...]) -> str:
