@@ -84,6 +84,9 @@ async def _watch(shown: str, url: str, seconds: float | None, as_json: bool) -> 
         status = e.response.status_code
         why = "not an awp console" if status == 404 else f"HTTP {status}"
         raise InputError(f"{shown}: {why} (no state stream at {STATE_WS_PATH})") from None
+    except websockets.exceptions.InvalidHandshake as e:
+        raise InputError(f"{shown}: not an awp console (no websocket state stream at {STATE_WS_PATH}: "
+                         f"{type(e).__name__})") from None
     except (OSError, asyncio.TimeoutError, websockets.exceptions.WebSocketException) as e:
         reason = getattr(e, "strerror", None) or type(e).__name__
         raise InputError(f"{shown}: cannot connect ({reason}); is the console running?") from None

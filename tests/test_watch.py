@@ -1,0 +1,105 @@
+"""``awp-console watch``: a read-only client of a running console, run as a real subprocess against a
+Console on the twin while a (raw websocket) holder jogs the lift (issue 10 item 9)."""
+
+import http.server
+import json
+import socket
+import subprocess
+import sys
+import threading
+
+import pytest
+
+from awp_console.config import load_machine
+from awp_console.console.browser import wait_for
+from awp_console.link import open_link
+from viser_raw import Holder, RawClient
+
+KEYS = {"t_s", "holder", "mode", "enabled", "reason", "joints", "tip", "demands", "alarms", "faults"}
+
+
+def watch(*args, timeout=30):
+    return subprocess.run([sys.executable, "-m", "awp_console", "watch", *args], capture_output=True, text=True,
+                          timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def console():
+    from awp_console.console.app import Console, ServeOptions
+
+    m = load_machine("awp24")
+    c = Console(m, open_link("twin", m), ServeOptions(port=0), port=0, display_hz=2.0)
+    c.start()
+    try:
+        yield c
+    finally:
+        c.stop()
+
+
+def test_watch_prints_json_lines_at_10_hz_and_sees_the_holder_move_the_boom(console):
+    c = console
+    cl = RawClient(c.url, origin=c.url).connect()
+    assert wait_for(lambda: c.clients, 10)
+    cid = max(c.clients)
+    cl.click(c.clients[cid].take._impl.uuid)
+    assert wait_for(lambda: c.arbiter.holder == cid, 5)
+    h = Holder(cl, c.ui.jog[(1, 1)]._impl.uuid).start()
+    try:
+        assert wait_for(lambda: not c.loop.latest.demands.is_neutral(), 10)
+        r = watch(c.url, "--seconds", "2", "--json")
+    finally:
+        h.stop()
+        cl.close()
+    assert r.returncode == 0, r.stderr
+    rows = [json.loads(line) for line in r.stdout.splitlines()]  # every line is one JSON object
+    assert len(rows) >= 20, len(rows)  # >= 10 Hz over 2 s
+    span = rows[-1]["t_s"] - rows[0]["t_s"]
+    assert (len(rows) - 1) / span >= 10.0
+    for row in rows:
+        assert set(row) == KEYS
+        assert set(row["joints"]) == {"theta1_deg", "theta2_deg", "l3_m", "theta5_deg"}
+        assert set(row["tip"]) == {"x_m", "y_m", "z_m"}
+        assert set(row["demands"]) == {"slew_m3s", "lift_m3s", "tele_m3s", "yaw_m3s"}
+        assert isinstance(row["alarms"], list) and isinstance(row["faults"], list)
+    assert all(row["holder"] == f"browser {cid}" for row in rows)
+    assert sum(row["enabled"] for row in rows) > len(rows) // 2
+    assert max(row["demands"]["lift_m3s"] for row in rows) > 0  # lifting
+    th2 = [row["joints"]["theta2_deg"] for row in rows]
+    assert abs(th2[-1] - th2[0]) > 0.05  # the boom moved (deg)
+    # watching never takes control
+    assert c.arbiter.holder is None
+
+
+def test_watch_live_line_without_json(console):
+    r = watch(console.url, "--seconds", "1")
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.splitlines()
+    assert len(lines) >= 10 and all("holder" in x and "th1" in x for x in lines)
+
+
+def free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_watch_errors_are_one_clear_line():
+    r = watch(f"http://127.0.0.1:{free_port()}", "--seconds", "1")
+    assert r.returncode != 0 and r.stderr.count("\n") == 1 and "cannot connect" in r.stderr
+    r = watch("not a url")
+    assert r.returncode != 0 and r.stderr.count("\n") == 1 and "expected http://host:port" in r.stderr
+    r = watch("http://127.0.0.1:notaport")
+    assert r.returncode != 0 and r.stderr.count("\n") == 1
+    r = watch("http://127.0.0.1:80", "--seconds", "-1")
+    assert r.returncode != 0 and "--seconds" in r.stderr
+
+
+def test_watch_refuses_a_server_that_is_not_an_awp_console():
+    srv = http.server.ThreadingHTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    th = threading.Thread(target=srv.serve_forever, daemon=True)
+    th.start()
+    try:
+        r = watch(f"http://127.0.0.1:{srv.server_address[1]}", "--seconds", "1")
+    finally:
+        srv.shutdown()
+    assert r.returncode != 0 and r.stderr.count("\n") == 1 and "not an awp console" in r.stderr, r.stderr
