@@ -193,10 +193,12 @@ class ServedConsole:
                 next_t = time.perf_counter()
 
 
-#: the PIN field is drawn as dots: viser 1.1.1's text input has no password type, and it renders
-#: the input with its handle's uuid as the element id; ``-webkit-text-security`` works in
-#: Chromium, Safari and Firefox (>= 124). A style element in GUI HTML applies; no script runs.
-PIN_MASK_CSS = "<style>input[id='{uuid}'] {{-webkit-text-security: disc !important;}}</style>"
+#: the PIN field is drawn as dots: viser 1.1.1's text input has no password type; it renders the
+#: label as ``<label for=UUID>`` (the handle's uuid) in the same flex row as the input, so the
+#: row is found with ``:has()``; ``-webkit-text-security`` works in Chromium, Safari and Firefox
+#: (>= 124). A style element in GUI HTML applies; no script runs.
+PIN_MASK_CSS = ("<style>.mantine-Flex-root:has(label[for='{uuid}']) input "
+                "{{-webkit-text-security: disc !important;}}</style>")
 
 
 def fault_html(lines: tuple[str, ...]) -> str:
