@@ -343,3 +343,55 @@ def test_state_endpoint_answers_a_tool_without_origin(console):
     state = json.loads(urllib.request.urlopen(console.url + "/awp/state", timeout=5).read())
     assert state["kind"] == "awp-console-state" and set(state["joints"]) == {
         "theta1_deg", "theta2_deg", "l3_m", "theta5_deg"}
+
+
+def drag(cl, cid, phase, screen, modifier="shift"):
+    cl.send({"type": "SceneNodeDragMessage", "phase": phase, "name": "/hud/left_knob", "instance_index": None,
+             "start_position": [0.0, 0.0, 3.0], "start_screen_pos": [0.3, 0.8], "end_position": [0.0, 0.0, 3.0],
+             "end_screen_pos": list(screen), "button": "left", "modifier": modifier, "owner": str(cid)})
+
+
+def test_a_knob_drag_drives_the_stick_and_a_nan_drag_is_refused_and_stops(console):
+    c = console
+    cl, cid = join(c)
+    take(c, cl, cid)
+    try:
+        drag(cl, cid, "start", (0.3, 0.8))
+        drag(cl, cid, "update", (0.3, 0.76))  # half deflection up: lift
+        assert wait_for(lambda: c.sticks["left"].value[1] > 0.4, 5)  # the crafted drag is well formed
+        drag(cl, cid, "update", (math.nan, 0.7))
+        assert wait_for(lambda: c.input_faults, 5)
+        assert "left_knob" in c.input_faults[-1] and "not finite" in c.input_faults[-1]
+        assert c.sticks["left"].value == (0.0, 0.0) and not c.loop.loop_faults
+        drag(cl, cid, "update", (0.3, 0.7))  # the drag in progress stays dead: a new start is needed
+        time.sleep(0.3)
+        assert c.sticks["left"].value == (0.0, 0.0)
+    finally:
+        cl.close()
+
+
+def test_an_exception_in_a_drag_callback_stops_motion(console, caplog):
+    c = console
+    caplog.set_level(logging.ERROR, logger="awp_console.console")
+    cl, cid = join(c)
+    take(c, cl, cid)
+
+    async def broken(event):  # an injected bug in a drag callback
+        raise ValueError("injected drag fault")
+
+    c.clients[cid].knobs["right"].on_drag("left", modifier="shift")(broken)
+    try:
+        drag(cl, cid, "start", (0.3, 0.8))
+        drag(cl, cid, "update", (0.3, 0.76))
+        assert wait_for(lambda: c.sticks["left"].value[1] > 0.4, 5)
+        right = {"type": "SceneNodeDragMessage", "phase": "start", "name": "/hud/right_knob", "instance_index": None,
+                 "start_position": [0.0, 0.0, 3.0], "start_screen_pos": [0.6, 0.8], "end_position": [0.0, 0.0, 3.0],
+                 "end_screen_pos": [0.6, 0.8], "button": "left", "modifier": "shift", "owner": str(cid)}
+        cl.send(right)
+        assert wait_for(lambda: c.input_faults, 5)
+        assert c.sticks["left"].value == (0.0, 0.0)  # every input dropped, not only the broken one
+        assert wait_for(lambda: not c.loop.command.enable, 2)
+    finally:
+        cl.close()
+    assert "injected drag fault" in c.input_faults[-1] and "broken()" in c.input_faults[-1]
+    assert any("Traceback" in r.getMessage() for r in caplog.records)

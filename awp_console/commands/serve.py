@@ -52,6 +52,10 @@ def run(args: argparse.Namespace) -> int:
     from awp_console.console.access import OriginPolicy, load_pin
     from awp_console.console.app import ServeOptions, run_console
 
+    import logging
+
+    # refused input, PIN failures and input faults (with their tracebacks) go to stderr
+    logging.basicConfig(level=logging.WARNING, format="awp-console serve: %(levelname)s %(name)s: %(message)s")
     pin, warnings = load_pin(args.operator_pin_file, args.operator_pin)
     for w in warnings:
         print(w, file=sys.stderr, flush=True)

@@ -7,8 +7,9 @@ loopback names 127.0.0.1, localhost and [::1] are one host; for a wildcard bind 
 machine's own names and addresses) or one named with ``--allow-origin``. ``Origin: null``
 (sandboxed frames, file:// pages) is refused. A handshake *without* an Origin comes from a
 non-browser tool (browsers always send one on a websocket handshake); such a tool could forge any
-Origin, so refusing it would protect nothing: it is accepted, and control still needs the
-loopback bind or the PIN. The choice is documented in docs/design.md section 7.
+Origin, so refusing it would protect nothing: it is accepted (on the state endpoints and on
+viser's socket alike: the bench's bare watcher clients rely on it), and control still needs the
+loopback bind or the PIN.
 
 PIN: compared in constant time on UTF-8 bytes; only printable ASCII up to :data:`PIN_MAX_CHARS`
 is ever compared (anything else is a clear refusal that still counts as a failure). Per client

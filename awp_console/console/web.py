@@ -2,7 +2,7 @@
 
 viser 1.1.1 starts ``websockets.asyncio.server.serve`` in ``viser/infra/_infra.py`` with no
 ``origins=``, decodes every incoming message in ``_infra._message_consumer`` and applies a GUI
-update to its handle *before* any callback runs (and broadcasts it to the other browsers). Three
+update to its handle *before* any callback runs (and broadcasts it to the other browsers). Four
 version-pinned patch points, installed once per process (:func:`install`) and refused on any
 other viser version:
 
@@ -15,8 +15,11 @@ other viser version:
 2. ``_infra._message_consumer``: each decoded message is checked by :mod:`.guard` first; a refused
    one (or one that does not decode) never reaches viser.
 3. Each server's and each client's ``_handle_incoming_message`` is wrapped: an exception in any
-   GUI or scene (drag) callback is reported to the console (which stops motion) with its
-   traceback instead of dying in a forgotten asyncio task.
+   GUI callback is reported to the console (which stops motion) with its traceback instead of
+   dying in a forgotten asyncio task.
+4. viser's own error printers for scene (drag/click) callbacks, tasks and thread-pool callbacks
+   (``print_awaited_callback_error``, ``print_task_error``, ``print_threadpool_errors`` as imported
+   by its modules) also report to the console.
 
 Sites are found by the local port of the connection; a connection to a port with no site yet
 (the instant between viser binding and the console registering) is refused (503).
@@ -57,7 +60,7 @@ class _View:
 
 
 def install() -> None:
-    """Install the three patch points (idempotent). Raises AwpError on another viser version."""
+    """Install the patch points (idempotent). Raises AwpError on another viser version."""
     global _installed
     import viser
     from viser.infra import _infra
@@ -75,7 +78,53 @@ def install() -> None:
         server_mod = _View(websockets.asyncio.server, serve=_serve)
         _infra.websockets = _View(websockets, asyncio=_View(websockets.asyncio, server=server_mod))
         _infra._message_consumer = _consumer
+        _hook_callback_errors()
         _installed = True
+
+
+def _hook_callback_errors() -> None:
+    """Patch point 4: viser isolates an exception in a scene (drag/click) callback, a task or a
+    thread-pool callback and only prints it; report each to the console as well."""
+    from viser import _gui_api, _gui_handles, _scene_api
+    from viser import _viser as viser_main
+
+    def exc_of(x):
+        if isinstance(x, BaseException):
+            return x
+        try:
+            return None if x.cancelled() else x.exception()
+        except Exception:  # noqa: BLE001
+            return None
+
+    def wrap(original):
+        def report(x) -> None:
+            original(x)
+            exc = exc_of(x)
+            if isinstance(exc, Exception):
+                _callback_failed(exc)
+        return report
+
+    for mod in (_scene_api, viser_main, _gui_api, _gui_handles):
+        for name in ("print_awaited_callback_error", "print_task_error", "print_threadpool_errors"):
+            if hasattr(mod, name):
+                setattr(mod, name, wrap(getattr(mod, name)))
+
+
+def _callback_failed(exc: Exception) -> None:
+    """A callback failed somewhere in viser: the console of the running event loop (else every
+    console in this process) stops motion."""
+    tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
+    frames = traceback.extract_tb(exc.__traceback__)
+    where = f"callback {frames[-1].name}() ({frames[-1].filename.rsplit('/', 1)[-1]}:{frames[-1].lineno})" \
+        if frames else "a callback"
+    try:
+        loop = asyncio.get_running_loop()
+    except RuntimeError:
+        loop = None
+    sites = list(_sites.values())
+    mine = [s for s in sites if loop is not None and s._ws._background_event_loop is loop]
+    for site in mine or sites:
+        site.on_fault(None, where, tb)
 
 
 def _site_of(connection) -> "Site | None":
