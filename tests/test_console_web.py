@@ -395,3 +395,60 @@ def test_an_exception_in_a_drag_callback_stops_motion(console, caplog):
         cl.close()
     assert "injected drag fault" in c.input_faults[-1] and "broken()" in c.input_faults[-1]
     assert any("Traceback" in r.getMessage() for r in caplog.records)
+
+
+def test_origin_policy_pure():
+    from awp_console.console.access import OriginPolicy, normalise_origin
+    from awp_console.errors import InputError
+
+    p = OriginPolicy.for_console("127.0.0.1", 8080)
+    assert p.check("http://localhost:8080")[0] and p.check("http://[::1]:8080")[0]
+    assert p.check("HTTP://127.0.0.1:8080")[0] and p.check(None)[0]
+    for bad in ("http://localhost:8081", "http://evil.example:8080", "null", "file://", "http://u:p@localhost:8080",
+                "http://localhost:8080/path", "ws://localhost:8080", "x" * 1000):
+        assert not p.check(bad)[0], bad
+    assert normalise_origin("https://a.example") == "https://a.example:443"
+    wide = OriginPolicy.for_console("0.0.0.0", 8080)
+    assert wide.check("http://127.0.0.1:8080")[0] and not wide.check("http://evil.example:8080")[0]
+    lan = OriginPolicy.for_console("192.168.7.3", 8080)
+    assert lan.check("http://192.168.7.3:8080")[0] and not lan.check("http://localhost:8080")[0]
+    with pytest.raises(InputError, match="--allow-origin"):
+        OriginPolicy.for_console("127.0.0.1", 8080, ("not an origin",))
+
+
+def test_after_an_input_fault_enable_needs_a_release():
+    from awp_console.console.arbitration import Access, Arbiter
+
+    arb = Arbiter(Access(), 0.5)
+    arb.connect(1)
+    arb.request(1)
+    arb.enable_hold(1, 0.0)
+    assert arb.update(0.1, True).enabled
+    arb.fault_stop()
+    for t in (0.15, 0.2, 0.3):
+        arb.enable_hold(1, t)  # the hold stream goes on
+        assert not arb.update(t, True).enabled
+    arb.enable_release(1, 0.35)
+    arb.enable_hold(1, 0.4)
+    assert arb.update(0.45, True).enabled
+
+
+def test_serve_pin_and_origin_options_fail_in_one_line():
+    import subprocess
+    import sys
+
+    def serve(*args, env=None):
+        import os
+
+        e = dict(os.environ, **(env or {}))
+        e.pop("AWP_OPERATOR_PIN", None) if env is None else None
+        return subprocess.run([sys.executable, "-m", "awp_console", "serve", "--port", "0", *args],
+                              capture_output=True, text=True, timeout=60, env=e)
+
+    r = serve("--allow-origin", "evil")
+    assert r.returncode == 1 and r.stderr.count("\n") == 1 and "--allow-origin 'evil'" in r.stderr
+    r = serve("--operator-pin", "12")  # deprecated (warns: the process list) and too short
+    lines = r.stderr.splitlines()
+    assert r.returncode == 1 and len(lines) == 2 and "process list" in lines[0] and "4..64" in lines[1]
+    r = serve(env={"AWP_OPERATOR_PIN": "12é"})
+    assert r.returncode == 1 and r.stderr.count("\n") == 1 and "AWP_OPERATOR_PIN" in r.stderr

@@ -49,16 +49,16 @@ def run(args: argparse.Namespace) -> int:
     limit_blas_threads()  # before numpy is first imported (below)
     import sys
 
-    from awp_console.console.access import OriginPolicy, load_pin
+    from awp_console.console.access import ARGV_PIN_WARNING, OriginPolicy, load_pin
     from awp_console.console.app import ServeOptions, run_console
 
     import logging
 
     # refused input, PIN failures and input faults (with their tracebacks) go to stderr
     logging.basicConfig(level=logging.WARNING, format="awp-console serve: %(levelname)s %(name)s: %(message)s")
-    pin, warnings = load_pin(args.operator_pin_file, args.operator_pin)
-    for w in warnings:
-        print(w, file=sys.stderr, flush=True)
+    if args.operator_pin:
+        print(ARGV_PIN_WARNING, file=sys.stderr, flush=True)  # before any error about the PIN itself
+    pin, _ = load_pin(args.operator_pin_file, args.operator_pin)
     OriginPolicy.for_console(args.host, 0, tuple(args.allow_origin))  # a bad --allow-origin: one line, now
     opts = ServeOptions(machine=args.machine, link=args.link, can_interface=args.can_interface,
                         can_channel=args.can_channel, monitor=args.monitor, host=args.host,

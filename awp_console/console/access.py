@@ -39,6 +39,9 @@ WILDCARD_HOSTS = ("0.0.0.0", "::", "")
 PIN_MIN_CHARS = 4
 PIN_MAX_CHARS = 64
 PIN_ENV = "AWP_OPERATOR_PIN"
+ARGV_PIN_WARNING = ("awp-console serve: WARNING: --operator-pin on the command line is deprecated and insecure: "
+                    "every user of this computer sees it in the process list (ps). Use --operator-pin-file PATH "
+                    f"or the {PIN_ENV} environment variable.")
 
 
 # -- Origin -----------------------------------------------------------------------------------
@@ -152,9 +155,7 @@ def load_pin(pin_file: str | None, argv_pin: str | None, environ=os.environ) -> 
     if environ.get(PIN_ENV):
         return check_pin_text(environ[PIN_ENV], PIN_ENV), warnings
     if argv_pin:
-        warnings.append("awp-console serve: WARNING: --operator-pin on the command line is deprecated and "
-                        "insecure: every user of this computer sees it in the process list (ps). Use "
-                        f"--operator-pin-file PATH or the {PIN_ENV} environment variable.")
+        warnings.append(ARGV_PIN_WARNING)
         return check_pin_text(argv_pin, "--operator-pin"), warnings
     return None, warnings
 
