@@ -102,10 +102,11 @@ def test_allow_origin_admits_exactly_the_named_origin(machine):
 def test_a_hostile_page_cannot_jog_the_lift(console):
     """The issue's attack: Origin http://evil.example took control and jogged 61 mm."""
     c = console
-    l0 = l_ab(c)
     assert forbidden(c.url, "http://evil.example") == 403
-    time.sleep(0.3)
-    assert c.arbiter.holder is None and abs(l_ab(c) - l0) < 1e-4
+    t_end = time.monotonic() + 0.5
+    while time.monotonic() < t_end:  # nobody took control, no valve moved
+        assert c.arbiter.holder is None and c.loop.latest.demands.is_neutral() and not c.clients
+        time.sleep(0.02)
 
 
 # -- 10.1: values checked before use ---------------------------------------------------------

@@ -1,9 +1,10 @@
 """The console's read-only state as one JSON object (``GET /awp/state``, ``/awp/state/ws``).
 
 :func:`state_dict` is pure: a runtime snapshot plus who holds control, the enable reason and the
-console's own alarm lines in, a dict of plain numbers and strings out (keys fixed:
-docs/interfaces.md). ``reason`` is the controller's own (``ControllerStatus.reason``) when it has
-one, else the console's enable reason.
+console's own alarm lines in, a dict of plain numbers and strings out (fixed keys: ``kind``,
+``t_s``, ``holder``, ``mode``, ``enabled``, ``reason``, ``joints``, ``tip``, ``demands``, ``alarms``,
+``faults``; ``awp-console watch`` prints all but ``kind``). ``reason`` is the controller's own
+(``ControllerStatus.reason``) when it has one, else the console's enable reason.
 """
 
 from __future__ import annotations
@@ -30,7 +31,7 @@ def _fault_text(f) -> str:
 
 
 def state_dict(snap, holder: str | None, enable_reason: str, console_alarms: tuple[str, ...] = ()) -> dict:
-    """The state of one tick; ``snap`` None before the first tick."""
+    """The state of one tick; ``snap`` None before the first tick. Missing numbers are null."""
     out = {"kind": KIND, "t_s": None, "holder": holder, "mode": None, "enabled": False,
            "reason": enable_reason, "joints": None, "tip": None,
            "demands": {"slew_m3s": 0.0, "lift_m3s": 0.0, "tele_m3s": 0.0, "yaw_m3s": 0.0},

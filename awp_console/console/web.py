@@ -308,7 +308,13 @@ class Site:
 
 
 async def _drain(connection) -> None:
-    async for _ in connection:
+    """Read (and drop) whatever a state client sends; returns when the connection closes."""
+    import websockets
+
+    try:
+        async for _ in connection:
+            pass
+    except websockets.exceptions.ConnectionClosed:
         pass
 
 
