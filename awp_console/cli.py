@@ -54,6 +54,7 @@ COMMANDS = [
     "awp_console.commands.bench",
     "awp_console.commands.can",
     "awp_console.commands.export",
+    "awp_console.commands.watch",
 ]
 
 LOG_LEVELS = ("debug", "info", "warning", "error")
