@@ -29,6 +29,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="address to bind (default 127.0.0.1; elsewhere read-only unless --operator-pin)")
     p.add_argument("--port", type=int, default=8080, help="TCP port (0 picks a free one)")
     p.add_argument("--operator-pin", default=None, help="PIN a browser must enter to take control")
+    p.add_argument("--display-hz", type=float, default=30.0,
+                   help="top rate of scene/plot updates to the browsers (1..60 Hz, default 30); the console "
+                        "lowers it while the operator's page cannot keep up")
     p.set_defaults(func=run)
 
 
@@ -43,5 +46,6 @@ def run(args: argparse.Namespace) -> int:
 
     opts = ServeOptions(machine=args.machine, link=args.link, can_interface=args.can_interface,
                         can_channel=args.can_channel, monitor=args.monitor, host=args.host,
-                        port=args.port, operator_pin=args.operator_pin)
+                        port=args.port, operator_pin=args.operator_pin,
+                        display_hz=args.display_hz)
     return run_console(opts)

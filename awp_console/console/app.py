@@ -1,125 +1,102 @@
-"""The console: a viser server wired to a :class:`MachineLoop` (twin or CAN link).
+"""The AWP console: a viser server wired to a :class:`MachineLoop` (twin or CAN link).
+
+This module composes the pieces and owns the operator's command; each job lives in its own
+module: options (:mod:`options`), GUI callbacks (:mod:`input_wiring`), the page input script and
+its channel (:mod:`input_channel`, :mod:`page_input`, :mod:`page_driver`), the loop-thread
+buffers (:mod:`telemetry`), the display frame (:mod:`display`) and the scenarios
+(:mod:`scenario_run`).
 
 Threads: the machine loop (100 Hz, paced, owns the link) calls :meth:`Console._on_tick` after
-each tick, which buffers plot data and sets the next tick's command from the arbiter and the
-joystick; viser's event loop runs the (async, ordered) GUI and drag callbacks; a display thread
-assigns scene and plot handles at ``display_hz`` inside ``server.atomic()``.
+each tick; viser's event loop runs the GUI, drag and page-channel callbacks, each of which
+recomputes the command at once (:meth:`Console.current_command`); a display thread pushes
+frames at ``display_hz`` inside ``server.atomic()``.
 """
 
 from __future__ import annotations
 
+import logging
 import math
-import socket
 import threading
 import time
-from dataclasses import dataclass
 
-import numpy as np
-
-from awp_console.console import geometry as geo
+from awp_console.console import input_wiring
 from awp_console.console import panels as pn
-from awp_console.console import plots
 from awp_console.console.arbitration import Access, Arbiter
-from awp_console.console.joystick import SPEED_RANGES, Jog, Stick, combine, read
+from awp_console.console.display import AdaptiveRate, Display
+from awp_console.console.joystick import JOG_LABELS, SPEED_RANGES, Jog, Stick, combine, read
+from awp_console.console.options import (DISPLAY_HZ, ServeOptions, check_display_hz, check_port,
+                                         open_machine_link)
+from awp_console.console.page_driver import PageDriver
+from awp_console.console.page_input import KEYS, MAX_MESSAGE_BYTES, SEND_PERIOD_S, InputQuality, parse
+from awp_console.console.scenario_run import ScenarioRun
+from awp_console.console.scenarios import load_building
 from awp_console.console.served import ServedConsole
-from awp_console.console.scenarios import EdgeFollow, VibrationTest, load_building, results_table
+from awp_console.console.telemetry import Telemetry
 from awp_console.control.controller import Controller, OperatorCommand
-from awp_console.control.kinematics import Joints, Kinematics
+from awp_console.control.kinematics import Kinematics
 from awp_console.errors import AwpError, InputError
 from awp_console.runtime import MachineLoop
 
-DISPLAY_HZ = 30.0
-SPECTRUM_EVERY = 8  # display frames per spectrum update
-TEXT_EVERY = 6  # display frames per status text update
-PATHS_EVERY = 15  # display frames per tip-path update
-
-
-@dataclass(frozen=True)
-class ServeOptions:
-    machine: str = "awp24"
-    link: str = "twin"
-    can_interface: str = "socketcand"
-    can_channel: str | None = None
-    monitor: bool = False
-    host: str = "127.0.0.1"
-    port: int = 8080
-    operator_pin: str | None = None
-
-
-def check_port(host: str, port: int) -> int:
-    """Bind-test (host, port); 0 picks a free port. Returns the port or raises InputError."""
-    if not 0 <= port <= 65535:
-        raise InputError(f"--port {port}: expected 0..65535")
-    with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as s:
-        try:
-            s.bind((host, port))
-        except OSError as e:
-            raise InputError(f"cannot listen on {host}:{port}: {e.strerror} (is another console running? "
-                             f"try --port 0 for a free port)") from None
-        return s.getsockname()[1]
-
-
-def open_machine_link(opts: ServeOptions, machine):
-    from awp_console.link import open_link
-
-    if opts.monitor and opts.link != "can":
-        raise InputError("--monitor watches a real machine: it needs --link can")
-    if opts.link == "twin":
-        return open_link("twin", machine)
-    kw = {"interface": opts.can_interface, "read_only": opts.monitor}
-    if opts.can_channel is not None:
-        kw["channel"] = opts.can_channel
-    return open_link("can", machine, **kw)
+__all__ = ["Console", "ServeOptions", "DISPLAY_HZ", "check_port", "open_machine_link", "run_console"]
+ENABLE_LABEL = "ENABLE (hold)"
+#: the page script grabs a knob within this radius (fraction of the view's half-height)
+KNOB_GRAB = pn.KNOB_TRAVEL + 2 * pn.KNOB_RADIUS
+log = logging.getLogger(__name__)
 
 
 class Console(ServedConsole):
     def __init__(self, machine, link, opts: ServeOptions, *, port: int | None = None, verbose: bool = False,
-                 display_hz: float = DISPLAY_HZ):
+                 display_hz: float | None = None):
         import viser
 
-        self.display_hz = display_hz
+        from awp_console.console.input_channel import InputChannel
+        from awp_console.console.scene import TwinScene
+
+        self.display_hz = check_display_hz(opts.display_hz if display_hz is None else display_hz)
         self.m, self.opts = machine, opts
         self.kin = Kinematics(machine)
         self.loop = MachineLoop(machine, link, Controller(machine))
         self.has_truth = callable(getattr(link, "truth", None))
+        timeout_s = machine.controller.safety.deadman_timeout_s
         self.arbiter = Arbiter(Access.for_host(opts.host, opts.operator_pin, opts.monitor or link.read_only),
-                               machine.controller.safety.deadman_timeout_s)
+                               timeout_s)
         self.sticks = {"left": Stick("left"), "right": Stick("right")}
-        self.jog = Jog(machine.controller.safety.deadman_timeout_s)
-        self.lock = threading.Lock()  # arbiter, sticks and scenario state
+        self.jog = Jog(timeout_s)
+        self.page = PageDriver(self.arbiter, self.jog, self.sticks, timeout_s)
+        self.quality = InputQuality()
+        self.lock = threading.Lock()  # arbiter, sticks, jog, page driver and scenario state
         self.enable_state = self.arbiter.update(0.0, True)
-        self.scenario: EdgeFollow | VibrationTest | None = None
-        self.vib_results: list[tuple[str, dict[str, float]]] = []
         self.building = load_building()
-        # buffers (written by the loop thread)
-        acc_rate = machine.sensors.tip_accelerometer.rate_hz
-        self.acc_rate = acc_rate
-        self.accel = plots.Ring(int(plots.WINDOW_S * acc_rate) + 16, 3)
-        self.ticks = plots.Ring(int(plots.WINDOW_S * 100) + 16, 6)  # err, laser err, U/U_s lift, slew
-        self.path_d = plots.Ring(2000, 3)
-        self.path_a = plots.Ring(2000, 3)
-        self._accel_mag = 0.0
-        self._tick_n = 0
+        self.scenarios = ScenarioRun(self.building)
+        self.telemetry = Telemetry(machine, self.building)
         self.frames = 0  # display frames pushed (for the benchmark)
         self.last_demand_change_s = -math.inf
-        self.last_stick_event_s = -math.inf  # arrival of the holder's last drag/jog event (benchmark)
+        self.last_stick_event_s = -math.inf  # arrival of the holder's last input event (benchmark)
         self.last_jog_fresh_s = -math.inf  # arrival of the holder's last fresh jog press (benchmark)
-        self._alarm_key = None
         self._last_demands = (0.0, 0.0, 0.0, 0.0)
-        self._laser = None
-        self._laser_err = float("nan")
+        self._loop_t_s = 0.0
+        self._input_fault: str | None = None
+        self._knobs_shown: dict[int, tuple] = {}
 
         self.server = viser.ViserServer(host=opts.host, port=opts.port if port is None else port, verbose=verbose)
         self.port = self.server.get_port()
-        from awp_console.console.scene import TwinScene
-
-        self.scene = pn_scene = TwinScene(self.server.scene, machine, self.building)
+        self.scene = TwinScene(self.server.scene, machine, self.building)
         self.ui = pn.build_shared(self.server.gui, machine, self.loop.controller, self.arbiter.access.describe())
-        pn_scene.set_track(self.ui.track.value)
-        pn_scene.exaggeration = self.ui.exaggeration.value
+        with self.server.gui.add_folder("Input quality"):
+            self.ui_input_quality = self.server.gui.add_markdown(self.quality.describe(0.0))
+        self.scene.set_track(self.ui.track.value)
+        self.scene.exaggeration = self.ui.exaggeration.value
         self.jog.level = self.ui.jog_level.value
         self.clients: dict[int, pn.ClientPanels] = {}
-        self._wire_shared()
+        labels = sorted({lb for mode in JOG_LABELS.values() for pair in mode for lb in pair} | {ENABLE_LABEL})
+        self._labels = frozenset(labels)
+        self.channel = InputChannel(
+            self.server, {"period_ms": 1000 * SEND_PERIOD_S, "labels": labels, "enable_label": ENABLE_LABEL,
+                          "keys": sorted(KEYS), "knob_spots": pn.KNOB_SPOTS, "knob_grab": KNOB_GRAB},
+            self._on_page_message, self._on_page_close, self._on_page_error, MAX_MESSAGE_BYTES)
+        self.display = Display(self)
+        self.rate = AdaptiveRate(self.display_hz)
+        input_wiring.wire_shared(self)
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
         self.loop.add_listener(self._on_tick)
@@ -160,174 +137,80 @@ class Console(ServedConsole):
         client.camera.look_at = (7.0, 0.0, 3.0)
         cp = pn.build_client(client, needs_pin=self.arbiter.access.pin is not None)
         self.clients[client.client_id] = cp
-        self._wire_client(client, cp)
+        input_wiring.wire_client(self, client, cp)
+        self.channel.attach(client)
         self._refresh_roles()
 
     async def _on_disconnect(self, client) -> None:
         cid = client.client_id
+        self.channel.detach(cid)
         with self.lock:
             was_holder = self.arbiter.holder == cid
             self.arbiter.disconnect(cid)
+            self.page.drop(cid, time.monotonic())
             for s in self.sticks.values():
                 if s.owner == cid:
                     s.centre()
             if was_holder:
                 self.jog.clear()
+            self.refresh_command()
         self.clients.pop(cid, None)
+        self._knobs_shown.pop(cid, None)
         self._refresh_roles()
 
-    def _wire_client(self, client, cp: pn.ClientPanels) -> None:
-        self._wire_access(client, cp)
-
-        @client.camera.on_update
-        async def _(camera) -> None:
-            pn.place_hud(client, cp)
-
-        for name, knob in cp.knobs.items():
-            self._wire_knob(client, cp, name, knob)
-
-    def _wire_knob(self, client, cp: pn.ClientPanels, name: str, knob) -> None:
-        cid = client.client_id
-        stick = self.sticks[name]
-
-        async def on_drag(event) -> None:
-            now = time.monotonic()
-            trigger = event.modifier == "shift"
-            with self.lock:
-                if cid != self.arbiter.holder:
-                    return
-                stick.drag(event.phase, cid, event.end_screen_pos, now, trigger=trigger and event.phase != "end")
-                self.last_stick_event_s = now
-                self.arbiter.stick_event(cid, now, any(s.trigger for s in self.sticks.values()),
-                                         all(s.value == (0.0, 0.0) for s in self.sticks.values()))
-                value = stick.value
-            knob.position = pn.knob_position(cp.rests[name], value, cp.travel)
-
-        knob.on_drag("left")(on_drag)
-        knob.on_drag("left", modifier="shift")(on_drag)
-
-    # -- shared GUI ----------------------------------------------------------------------
-    def _holder_only(self, event) -> bool:
-        return event.client_id == self.arbiter.holder
-
-    def _wire_jog(self, btn, axis: int, sign: int) -> None:
-        """A hold-to-run button: its hold stream runs the function and is the heartbeat."""
-
-        @btn.on_hold(callback_hz=20.0)
-        async def _(event) -> None:
-            now = time.monotonic()
-            cid = event.client_id
-            with self.lock:
-                if cid != self.arbiter.holder or self.arbiter.access.read_only:
-                    return
-                res = self.jog.hold(cid, axis, sign, now)
-                if res == "lost":
-                    return  # a stream that resumes after a stall never restarts the boom
-                others = (all(s.value == (0.0, 0.0) for s in self.sticks.values())
-                          and self.jog.running(now) == [(axis, sign)])
-                self.arbiter.jog_hold(cid, now, fresh=res == "fresh", others_neutral=others)
-                self.last_stick_event_s = now
-                if res == "fresh":
-                    self.last_jog_fresh_s = now
-
-        @btn.on_click
-        async def _(event) -> None:
-            cid = event.client_id
-            with self.lock:
-                if cid != self.arbiter.holder:
-                    mine = False
-                else:
-                    mine = True
-                    self.jog.release(cid, axis, sign)
-                    self.arbiter.jog_release(cid, time.monotonic(), any_left=self.jog.pressed())
-            if not mine and event.client is not None:
-                event.client.add_notification("read-only", "take control to drive", color="yellow",
-                                              auto_close_seconds=3.0)
-
-    def _wire_shared(self) -> None:
-        ui, ctl = self.ui, self.loop.controller
-        for (axis, sign), btn in ui.jog.items():
-            self._wire_jog(btn, axis, sign)
-
-        @ui.enable.on_hold(callback_hz=20.0)
-        async def _(event) -> None:
-            with self.lock:
-                self.arbiter.enable_hold(event.client_id, time.monotonic())
-
-        @ui.enable.on_click
-        async def _(event) -> None:
-            with self.lock:
-                self.arbiter.enable_release(event.client_id, time.monotonic())
-
-        @ui.estop.on_click
-        async def _(event) -> None:
-            with self.lock:
-                self.arbiter.estop(event.client_id)
-                self.scenario = None if isinstance(self.scenario, VibrationTest) else self.scenario
-                self.loop.set_command(OperatorCommand(estop=True))
-
-        @ui.reset.on_click
-        async def _(event) -> None:
-            # between ticks (loop lock), and no command computed before the reset may follow it
-            with self.loop.locked(), self.lock:
-                ok, msg = self.arbiter.reset(event.client_id)
-                if ok:
-                    ctl.reset_estop()
-                    self.loop.set_command(OperatorCommand(estop=False))
-            if not ok and event.client is not None:
-                event.client.add_notification("reset refused", msg, color="red", auto_close_seconds=4.0)
-
-        def setting(handle, apply):
-            state = {"value": handle.value, "reverting": False}
-
-            @handle.on_update
-            async def _(event) -> None:
-                if state["reverting"]:
-                    state["reverting"] = False
-                    return
-                server_side = event.client_id is None  # set by the console itself (scenario, tests)
-                if not server_side and (self.arbiter.access.read_only or not self._holder_only(event)):
-                    state["reverting"] = True
-                    handle.value = state["value"]
-                    if event.client is not None:
-                        event.client.add_notification("read-only", "take control to change settings",
-                                                      color="yellow", auto_close_seconds=3.0)
-                    return
-                state["value"] = handle.value
-                with self.loop.locked():
-                    apply(handle.value)
-
-        setting(ui.shaper, ctl.set_shaper)
-        setting(ui.sdc, ctl.set_sdc)
-        setting(ui.payload, self._set_payload)
-        setting(ui.mode, self._set_mode)
-        setting(ui.jog_level, self._set_jog_level)
-        setting(ui.speed, lambda v: None)
-
-        @ui.track.on_update
-        async def _(event) -> None:
-            self.scene.set_track(ui.track.value)
-
-        @ui.exaggeration.on_update
-        async def _(event) -> None:
-            self.scene.exaggeration = ui.exaggeration.value
-
-        @ui.start_scenario.on_click
-        async def _(event) -> None:
-            if not self._holder_only(event):
+    # -- the page input channel (viser's event loop) -------------------------------------
+    def _on_page_message(self, cid: int, obj, now: float) -> None:
+        inp = parse(obj, self._labels)  # InputError: refused by the channel
+        with self.lock:
+            if cid != self.arbiter.holder or self.arbiter.access.read_only:
                 return
-            self.start_scenario(ui.scenario.value)
+            self.quality.add(now, inp.stall_s)
+            self.page.apply(cid, inp, self.ui.mode.value, now)
+            self.note_input(cid, now)
+            self.refresh_command()
 
-    def _set_mode(self, mode: str) -> None:
+    def _on_page_close(self, cid: int, now: float) -> None:
+        with self.lock:
+            self.page.drop(cid, now)
+            self.refresh_command()
+
+    def _on_page_error(self, cid: int | None, text: str) -> None:
+        """A refused snapshot: that browser's holds are released (press again), the fault shown."""
+        now = time.monotonic()
+        with self.lock:
+            self._input_fault = f"page input refused: {text[:120]}"
+            if cid is not None:
+                self.page.drop(cid, now)
+                self.refresh_command()
+
+    def note_input(self, cid: int, now: float, fresh: bool = False) -> None:
+        """An input event of the holder arrived (benchmark time stamps)."""
+        self.last_stick_event_s = now
+        if fresh:
+            self.last_jog_fresh_s = now
+
+    def input_faults(self) -> tuple[str, ...]:
+        return () if self._input_fault is None else (self._input_fault,)
+
+    def input_quality_text(self) -> str:
+        now = time.monotonic()
+        with self.lock:
+            text = self.quality.describe(now) + f"  \ndisplay {self.rate.hz:.0f} Hz (of {self.display_hz:.0f})"
+            if self.arbiter.holder is not None and self.page.pad_lost(self.arbiter.holder):
+                text += "  \n**gamepad lost**: release the deadman and press it again"
+        return text
+
+    # -- settings ------------------------------------------------------------------------
+    def set_mode(self, mode: str) -> None:
         with self.lock:
             self.jog.invalidate()  # a held button changes meaning: release and press again
         pn.relabel_jog(self.ui.jog, mode)
 
-    def _set_jog_level(self, level: float) -> None:
+    def set_jog_level(self, level: float) -> None:
         with self.lock:
             self.jog.level = float(level)
 
-    def _set_payload(self, kg: float) -> None:
+    def set_payload(self, kg: float) -> None:
         self.loop.controller.set_payload(kg)
         set_plant = getattr(self.loop.link, "set_payload", None)
         if set_plant is not None:
@@ -335,178 +218,77 @@ class Console(ServedConsole):
 
     def start_scenario(self, kind: str) -> None:
         with self.lock:
-            self.path_d.clear()
-            self.path_a.clear()
-            if kind == "edge":
-                self.scenario = EdgeFollow(self.building)
-                self.ui.mode.value = "cartesian"
-            elif kind == "vibration":
-                self.scenario = VibrationTest(self.loop.controller.shaper_kind)
-                self.ui.mode.value = "open_loop"
-            else:
-                self.scenario = None
-        self.ui.scenario_text.content = self._scenario_text()
+            self.telemetry.clear_paths()
+            mode = self.scenarios.start(kind, self.loop.controller.shaper_kind)
+        if mode is not None:
+            self.ui.mode.value = mode
+        self.ui.scenario_text.content = self.scenarios.text()
 
-    def _scenario_text(self) -> str:
-        sc = self.scenario
-        if isinstance(sc, EdgeFollow):
-            return sc.describe()
-        if isinstance(sc, VibrationTest):
-            return f"vibration test ({sc.shaper}): hold ENABLE; full lift for {sc.move_s:.0f} s, then stop"
-        return "free operation  \n" + (results_table(self.vib_results) if self.vib_results else "")
+    # -- the command ---------------------------------------------------------------------
+    def current_command(self, now: float) -> OperatorCommand:
+        """The operator's command at monotonic time ``now`` from the arbiter, sticks, jog and
+        scenario (call under ``self.lock``). The one place a command is made."""
+        mode = self.ui.mode.value
+        reading = read(self.sticks["left"], self.sticks["right"], mode)
+        sticks = combine(reading.sticks, self.jog.sticks(now))
+        neutral = all(v == 0.0 for v in sticks)
+        self.enable_state = self.arbiter.update(now, neutral or self.scenarios.scripted)
+        sticks = self.scenarios.sticks(self._loop_t_s, self.enable_state.enabled, sticks)
+        return OperatorCommand(mode=mode, sticks=sticks, enable=self.enable_state.enabled,
+                               estop=self.arbiter.estop_latched, speed=SPEED_RANGES[self.ui.speed.value])
+
+    def refresh_command(self) -> None:
+        """An input changed: the next tick uses it (call under ``self.lock``)."""
+        self.loop.set_command(self.current_command(time.monotonic()))
 
     # -- the loop thread -----------------------------------------------------------------
     def _on_tick(self, snap) -> None:
         """After each 100 Hz tick: buffer data, set the next command. Keep it cheap."""
-        frame, st = snap.frame, snap.status
-        if frame is not None:
-            for a in frame.accel:
-                self.accel.append(a.t_s, (a.ax_mps2, a.ay_mps2, a.az_mps2))
-            if frame.accel:
-                a = frame.accel[-1]
-                self._accel_mag = math.sqrt(a.ax_mps2 ** 2 + a.ay_mps2 ** 2 + a.az_mps2 ** 2)
-        tip = self._actual_tip(snap)
-        err = float("nan")
-        if st is not None:
-            if st.x_d is not None and tip is not None:
-                err = math.sqrt((st.x_d.x - tip[0]) ** 2 + (st.x_d.y - tip[1]) ** 2 + (st.x_d.z - tip[2]) ** 2)
-            self._tick_n += 1
-            if self._tick_n % 5 == 0:  # paths at 20 Hz
-                if st.x_d is not None:
-                    self.path_d.append(snap.t_s, (st.x_d.x, st.x_d.y, st.x_d.z))
-                if tip is not None:
-                    self.path_a.append(snap.t_s, tuple(tip))
-            self._laser = self._laser_ray(st.joints, tip)
+        tel = self.telemetry
+        tel.record(snap)
         now = time.monotonic()
         with self.lock:
-            sc = self.scenario
-            laser_err = float("nan")
-            if isinstance(sc, EdgeFollow):
-                e = sc.update(snap.t_s, None if self._laser is None else self._laser[1], self._accel_mag)
-                laser_err = float("nan") if e is None else e
-            self._laser_err = laser_err
-            u, us = (st.u, st.u_s) if st is not None else ((0.0,) * 4, (0.0,) * 4)
-            k = plots.M3S_TO_LPM
-            self.ticks.append(snap.t_s, (err, laser_err, u[1] * k, us[1] * k, u[0] * k, us[0] * k))
+            self._loop_t_s = snap.t_s
+            tel.record_flows(snap, self.scenarios.edge_error(snap.t_s, tel.laser, tel.accel_mag))
             # set under the lock: a reset/e-stop handler then never races a stale command
-            self.loop.set_command(self._command(now, snap.t_s))
+            self.loop.set_command(self.current_command(now))
+            self.scenarios.tick(snap.t_s, self.enable_state.enabled, tel.accel_mag)
         d = snap.demands.as_tuple()
         if d != self._last_demands:
             self._last_demands = d
             self.last_demand_change_s = now
 
-    def _command(self, now: float, t_s: float) -> OperatorCommand:
-        mode = self.ui.mode.value
-        reading = read(self.sticks["left"], self.sticks["right"], mode)
-        sticks = combine(reading.sticks, self.jog.sticks(now))
-        neutral = all(v == 0.0 for v in sticks)
-        sc = self.scenario
-        self.enable_state = self.arbiter.update(now, neutral or isinstance(sc, VibrationTest))
-        if isinstance(sc, VibrationTest):
-            if self.enable_state.enabled:
-                sticks = sc.sticks(t_s)
-                if sc.update(t_s, self._accel_mag):
-                    self.vib_results.append((sc.shaper, sc.result))
-                    self.scenario = None
-            else:
-                sticks = (0.0, 0.0, 0.0, 0.0)
-        return OperatorCommand(mode=mode, sticks=sticks, enable=self.enable_state.enabled,
-                               estop=self.arbiter.estop_latched, speed=SPEED_RANGES[self.ui.speed.value])
-
-    def _actual_tip(self, snap) -> np.ndarray | None:
-        """True tip (twin) or the controller's estimate (real machine), O0, m."""
-        tr = snap.truth
-        if tr is not None:
-            tip = getattr(tr, "tip", None)
-            if tip is not None:
-                return np.array([tip.x, tip.y, tip.z]) if hasattr(tip, "x") else np.asarray(tip[:3], dtype=float)
-        st = snap.status
-        return None if st is None else np.array([st.tip.x, st.tip.y, st.tip.z])
-
-    def _laser_ray(self, j: Joints, tip: np.ndarray | None):
-        if tip is None:
-            return None
-        phi = j.theta1 + j.theta5
-        d = np.array([math.cos(phi), math.sin(phi), 0.0])
-        origin = tip + 0.9 * d + np.array([0.0, 0.0, -0.3])
-        hit = geo.laser_hit(origin, d, self.building.face_point, self.building.face_normal)
-        if hit is None or not (self.building.y_min <= hit[1] <= self.building.y_max) or \
-                not (-self.m.geometry.base_height_m <= hit[2] <= self.building.height_m - self.m.geometry.base_height_m):
-            return None
-        return origin, hit
-
     # -- the display thread --------------------------------------------------------------
     def push_frame(self, n: int) -> None:
-        snap = self.loop.latest
-        if snap is None or snap.status is None:
+        now = time.monotonic()
+        with self.lock:
+            stall = self.quality.recent_stall(now) if self.arbiter.holder is not None else None
+        self.rate.update(stall, now)
+        if not self.rate.due(now):
             return
-        st = snap.status
-        tip = self._actual_tip(snap)
-        tr = snap.truth
-        if tr is not None and getattr(tr, "tip_rigid", None) is not None:
-            defl = tip - np.asarray(tr.tip_rigid, dtype=float)
-        else:  # real machine: the controller's sag estimate
-            rigid = self.kin.fk(st.joints)
-            defl = np.zeros(3) if tip is None else tip - np.array([rigid.x, rigid.y, rigid.z])
-        pose = geo.boom_pose(self.m.geometry.L_O0O1_m, st.joints.theta1, st.joints.theta2, st.joints.l3)
-        defl = defl - (defl @ pose.axis) * pose.axis  # bending only, no axial part
-        now = snap.t_s
-        ui = self.ui
-        with self.server.atomic():
-            self.scene.update(st.joints, defl, st.payload_kg, self._laser)
-            t, v = self.accel.window(now)
-            ui.plot_accel.data = plots.as_data(t, v)
-            t, v = self.ticks.window(now)
-            ui.plot_tracking.data = plots.as_data(t, np.nan_to_num(v[:, 0:2]))
-            ui.plot_flows.data = plots.as_data(t, v[:, 2:6])
-            if n % SPECTRUM_EVERY == 0:
-                self._push_spectrum(st)
-            self._push_alarm(snap)
-            if n % TEXT_EVERY == 0:
-                ui.status.content = pn.status_markdown(snap, self.enable_state.reason, self.kin)
-                ui.scenario_text.content = self._scenario_text()
-                self._refresh_roles()
-            if n % PATHS_EVERY == 0:
-                self.scene.update_paths(self.path_d.ordered()[1], self.path_a.ordered()[1])
-        self.frames += 1
+        if self.display.push_frame(self.frames):
+            self._show_knobs()
+            self.frames += 1
 
-    def _push_alarm(self, snap) -> None:
-        """The red banner (only sent when it changes) and a notification when an alarm starts."""
-        st = snap.status
-        faults = tuple(st.faults) + tuple(snap.faults)
-        key = (st.alarms, faults, st.estop_latched, round(st.payload_kg))
-        if key == self._alarm_key:
+    def _show_knobs(self) -> None:
+        """The holder's knobs follow the sticks (per-browser scene, sent only on change)."""
+        cid = self.arbiter.holder
+        cp = self.clients.get(cid) if cid is not None else None
+        if cp is None or not cp.knobs:
             return
-        new = [a for a in st.alarms if self._alarm_key is None or a.split(":")[0] not in
-               " ".join(self._alarm_key[0])]
-        self._alarm_key = key
-        html = pn.alarm_html(st.alarms, faults, st.estop_latched, st.payload_kg, self.m.rated_payload_kg)
-        self.ui.alarm.content = html
-        self.ui.alarm.visible = bool(html)
-        for a in new:
-            for client in list(self.server.get_clients().values()):
-                client.add_notification("ALARM", a + ": motion stopped", color="red", auto_close_seconds=8.0)
-
-    def _push_spectrum(self, st) -> None:
-        _, v = self.accel.ordered()
-        v = v[~np.isnan(v).any(axis=1)] if len(v) else v
-        omega, amp = plots.spectrum(v[:, 1:3] if len(v) else np.zeros((0, 2)), self.acc_rate)
-        keep = omega <= 40.0
-        omega, amp = omega[keep], amp[keep]
-        if len(omega) < 2:
+        values = tuple(self.sticks[n].value for n in cp.knobs)
+        if self._knobs_shown.get(cid) == values:
             return
-        top = float(amp.max()) if amp.size else 1.0
-        top = top if top > 0 else 1.0
-        on = st.shaper != "none"
-        cols = np.column_stack([amp, plots.marker(omega, st.omega_n.get("slew") if on else None, top),
-                                plots.marker(omega, st.omega_n.get("lift") if on else None, top)])
-        self.ui.plot_spectrum.data = plots.as_data(omega, cols)
+        self._knobs_shown[cid] = values
+        for name, knob in cp.knobs.items():
+            knob.position = pn.knob_position(cp.rests[name], self.sticks[name].value, cp.travel)
 
 
 def run_console(opts: ServeOptions, *, ready=None) -> int:
     """Serve until Ctrl-C. ``ready(console)`` is called once the server listens."""
     from awp_console.config import load_machine
 
+    check_display_hz(opts.display_hz)
     machine = load_machine(opts.machine)
     kind = getattr(machine, "kind", None)
     if kind not in ("awp", "fbtb"):

@@ -78,6 +78,13 @@ class Stick:
             raise InputError(f"joystick: unknown drag phase {phase!r} (start, update, end)")
         self.last_event_s = t_s
 
+    def hold(self, client_id: int, value: tuple[float, float], t_s: float, trigger: bool = True) -> None:
+        """Set the deflection directly (the page's input channel: mouse, gamepad)."""
+        if len(value) != 2 or not all(math.isfinite(v) for v in value) or math.hypot(*value) > 1.0 + 1e-9:
+            raise InputError(f"joystick: deflection must be two finite numbers in the unit disc, got {value!r}")
+        self.owner, self._start, self.value = client_id, None, (float(value[0]), float(value[1]))
+        self.trigger, self.last_event_s = trigger, t_s
+
     def centre(self) -> None:
         """Spring return."""
         self.value, self.owner, self._start, self.trigger = (0.0, 0.0), None, None, False

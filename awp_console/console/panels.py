@@ -71,10 +71,11 @@ def build_shared(gui, machine, controller, access_text: str) -> SharedPanels:
         for axis, labels in enumerate(JOG_LABELS["open_loop"]):
             for sign in (1, -1):
                 jog[(axis, sign)] = gui.add_button(labels[1 if sign > 0 else 0], color="blue" if sign > 0 else "cyan")
-    with gui.add_folder("Analog sticks (Shift+drag)"):
+    with gui.add_folder("Analog sticks (drag a knob)"):
         enable = gui.add_button("ENABLE (hold)", color="green", icon="hand-stop")
-        gui.add_markdown("Drag a knob with **Shift** held (the trigger on the handle), or hold ENABLE "
-                         "with a second finger and drag. Left: slew/lift (x/y), right: yaw/tele (phi/z).")
+        gui.add_markdown("Drag a knob with the mouse: the drag is the deadman, letting go stops. "
+                         "Left: slew/lift (x/y), right: yaw/tele (phi/z). Keyboard: WASD / arrows (held key "
+                         "= deadman). Gamepad: sticks, hold the right trigger or a shoulder button.")
     with gui.add_folder("Machine"):
         shaper = gui.add_dropdown("shaper", options=SHAPER_KINDS, initial_value=controller.shaper_kind)
         sdc = gui.add_checkbox("deflection compensation", initial_value=controller.sdc)

@@ -1,0 +1,133 @@
+"""The display frame: scene, plots, alarm banner and status text pushed to every browser.
+
+Called by the display thread (:meth:`ServedConsole._display_loop`) at the display rate; the
+scene moves every frame, plots and texts at lower rates (what a person reads) so a slow
+renderer has less to do.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from awp_console.console import geometry as geo
+from awp_console.console import panels as pn
+from awp_console.console import plots
+from awp_console.console.telemetry import actual_tip
+
+PLOTS_EVERY = 3  # display frames per time-plot update (10 Hz at 30 Hz)
+SPECTRUM_EVERY = 8  # display frames per spectrum update
+TEXT_EVERY = 6  # display frames per status text update
+PATHS_EVERY = 15  # display frames per tip-path update
+
+
+class AdaptiveRate:
+    """The display rate the holder's page keeps up with: halved while its main thread stalls
+    (each frame makes a software renderer draw for a while), raised back step by step once it
+    keeps up. Scene updates go to every browser, so the holder's page sets the pace."""
+
+    STALL_HIGH_S = 0.25
+    STALL_LOW_S = 0.10
+    DOWN_AFTER_S = 0.5
+    UP_AFTER_S = 2.0
+
+    def __init__(self, max_hz: float, min_hz: float = 2.0):
+        self.max_hz, self.min_hz = max_hz, min(min_hz, max_hz)
+        self.hz = max_hz
+        self._changed_s = -float("inf")
+        self._next_s = -float("inf")
+
+    def update(self, stall_s: float | None, now_s: float) -> float:
+        """Feed the holder's recent main-thread stall (None: no page reports)."""
+        if stall_s is None:
+            self.hz = self.max_hz
+        elif stall_s > self.STALL_HIGH_S and now_s - self._changed_s > self.DOWN_AFTER_S and self.hz > self.min_hz:
+            self.hz, self._changed_s = max(self.min_hz, self.hz / 2), now_s
+        elif stall_s < self.STALL_LOW_S and now_s - self._changed_s > self.UP_AFTER_S and self.hz < self.max_hz:
+            self.hz, self._changed_s = min(self.max_hz, self.hz * 2), now_s
+        return self.hz
+
+    def due(self, now_s: float) -> bool:
+        """A frame is due at ``now_s`` (the display thread calls at the top rate)."""
+        if now_s + 1e-3 < self._next_s:
+            return False
+        period = 1.0 / self.hz
+        self._next_s = max(self._next_s + period, now_s - period / 2)
+        return True
+
+
+class Display:
+    def __init__(self, console):
+        self.c = console
+        self._alarm_key = None
+
+    def push_frame(self, n: int) -> bool:
+        """One frame; False if the machine has no status yet."""
+        c = self.c
+        snap = c.loop.latest
+        if snap is None or snap.status is None:
+            return False
+        st, tel, ui = snap.status, c.telemetry, c.ui
+        tip = actual_tip(snap)
+        tr = snap.truth
+        if tr is not None and getattr(tr, "tip_rigid", None) is not None:
+            defl = tip - np.asarray(tr.tip_rigid, dtype=float)
+        else:  # real machine: the controller's sag estimate
+            rigid = c.kin.fk(st.joints)
+            defl = np.zeros(3) if tip is None else tip - np.array([rigid.x, rigid.y, rigid.z])
+        pose = geo.boom_pose(c.m.geometry.L_O0O1_m, st.joints.theta1, st.joints.theta2, st.joints.l3)
+        defl = defl - (defl @ pose.axis) * pose.axis  # bending only, no axial part
+        now = snap.t_s
+        with c.server.atomic():
+            c.scene.update(st.joints, defl, st.payload_kg, tel.laser)
+            if n % PLOTS_EVERY == 0:
+                t, v = tel.accel.window(now)
+                ui.plot_accel.data = plots.as_data(t, v)
+                t, v = tel.ticks.window(now)
+                ui.plot_tracking.data = plots.as_data(t, np.nan_to_num(v[:, 0:2]))
+                ui.plot_flows.data = plots.as_data(t, v[:, 2:6])
+            if n % SPECTRUM_EVERY == 0:
+                self._push_spectrum(st)
+            self._push_alarm(snap)
+            if n % TEXT_EVERY == 0:
+                ui.status.content = pn.status_markdown(snap, c.enable_state.reason, c.kin)
+                ui.scenario_text.content = c.scenarios.text()
+                text = c.input_quality_text()
+                if c.ui_input_quality.content != text:
+                    c.ui_input_quality.content = text
+                c._refresh_roles()
+            if n % PATHS_EVERY == 0:
+                c.scene.update_paths(tel.path_d.ordered()[1], tel.path_a.ordered()[1])
+        return True
+
+    def _push_alarm(self, snap) -> None:
+        """The red banner (only sent when it changes) and a notification when an alarm starts."""
+        c, st = self.c, snap.status
+        faults = tuple(st.faults) + tuple(snap.faults) + tuple(c.input_faults())
+        key = (st.alarms, faults, st.estop_latched, round(st.payload_kg))
+        if key == self._alarm_key:
+            return
+        new = [a for a in st.alarms if self._alarm_key is None or a.split(":")[0] not in
+               " ".join(self._alarm_key[0])]
+        self._alarm_key = key
+        html = pn.alarm_html(st.alarms, faults, st.estop_latched, st.payload_kg, c.m.rated_payload_kg)
+        c.ui.alarm.content = html
+        c.ui.alarm.visible = bool(html)
+        for a in new:
+            for client in list(c.server.get_clients().values()):
+                client.add_notification("ALARM", a + ": motion stopped", color="red", auto_close_seconds=8.0)
+
+    def _push_spectrum(self, st) -> None:
+        tel = self.c.telemetry
+        _, v = tel.accel.ordered()
+        v = v[~np.isnan(v).any(axis=1)] if len(v) else v
+        omega, amp = plots.spectrum(v[:, 1:3] if len(v) else np.zeros((0, 2)), tel.acc_rate)
+        keep = omega <= 40.0
+        omega, amp = omega[keep], amp[keep]
+        if len(omega) < 2:
+            return
+        top = float(amp.max()) if amp.size else 1.0
+        top = top if top > 0 else 1.0
+        on = st.shaper != "none"
+        cols = np.column_stack([amp, plots.marker(omega, st.omega_n.get("slew") if on else None, top),
+                                plots.marker(omega, st.omega_n.get("lift") if on else None, top)])
+        self.c.ui.plot_spectrum.data = plots.as_data(omega, cols)

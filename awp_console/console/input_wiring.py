@@ -1,0 +1,157 @@
+"""viser GUI callbacks of the AWP page: drive buttons, settings, scenario start, the knobs'
+drag fallback and the per-browser panels. Each handler takes the console lock, updates the pure
+input logic (arbiter, jog, sticks) and has the console recompute its command at once.
+
+When a browser's page input channel is live (:mod:`input_channel`), that channel carries its
+holds and drags; viser's hold and drag events of that browser are then ignored (releases still
+count), so one slow stream can never mark a press lost that the other keeps alive.
+"""
+
+from __future__ import annotations
+
+import time
+
+from awp_console.console import panels as pn
+from awp_console.control.controller import OperatorCommand
+
+
+def wire_shared(c) -> None:
+    ui, ctl = c.ui, c.loop.controller
+    for (axis, sign), btn in ui.jog.items():
+        _wire_jog(c, btn, axis, sign)
+
+    @ui.enable.on_hold(callback_hz=20.0)
+    async def _(event) -> None:
+        now = time.monotonic()
+        with c.lock:
+            if not c.page.live(event.client_id, now):
+                c.arbiter.enable_hold(event.client_id, now)
+
+    @ui.enable.on_click
+    async def _(event) -> None:
+        with c.lock:
+            c.arbiter.enable_release(event.client_id, time.monotonic())
+            c.refresh_command()
+
+    @ui.estop.on_click
+    async def _(event) -> None:
+        with c.lock:
+            c.arbiter.estop(event.client_id)
+            c.scenarios.estop()
+            c.loop.set_command(OperatorCommand(estop=True))
+
+    @ui.reset.on_click
+    async def _(event) -> None:
+        # between ticks (loop lock), and no command computed before the reset may follow it
+        with c.loop.locked(), c.lock:
+            ok, msg = c.arbiter.reset(event.client_id)
+            if ok:
+                ctl.reset_estop()
+                c.loop.set_command(OperatorCommand(estop=False))
+        if not ok and event.client is not None:
+            event.client.add_notification("reset refused", msg, color="red", auto_close_seconds=4.0)
+
+    def setting(handle, apply):
+        state = {"value": handle.value, "reverting": False}
+
+        @handle.on_update
+        async def _(event) -> None:
+            if state["reverting"]:
+                state["reverting"] = False
+                return
+            server_side = event.client_id is None  # set by the console itself (scenario, tests)
+            if not server_side and (c.arbiter.access.read_only or event.client_id != c.arbiter.holder):
+                state["reverting"] = True
+                handle.value = state["value"]
+                if event.client is not None:
+                    event.client.add_notification("read-only", "take control to change settings",
+                                                  color="yellow", auto_close_seconds=3.0)
+                return
+            state["value"] = handle.value
+            with c.loop.locked():
+                apply(handle.value)
+
+    setting(ui.shaper, ctl.set_shaper)
+    setting(ui.sdc, ctl.set_sdc)
+    setting(ui.payload, c.set_payload)
+    setting(ui.mode, c.set_mode)
+    setting(ui.jog_level, c.set_jog_level)
+    setting(ui.speed, lambda v: None)
+
+    @ui.track.on_update
+    async def _(event) -> None:
+        c.scene.set_track(ui.track.value)
+
+    @ui.exaggeration.on_update
+    async def _(event) -> None:
+        c.scene.exaggeration = ui.exaggeration.value
+
+    @ui.start_scenario.on_click
+    async def _(event) -> None:
+        if event.client_id == c.arbiter.holder:
+            c.start_scenario(ui.scenario.value)
+
+
+def _wire_jog(c, btn, axis: int, sign: int) -> None:
+    """A hold-to-run button: its hold stream runs the function and is the heartbeat (the page
+    channel's snapshots replace that stream where the script runs)."""
+
+    @btn.on_hold(callback_hz=20.0)
+    async def _(event) -> None:
+        now = time.monotonic()
+        cid = event.client_id
+        with c.lock:
+            if cid != c.arbiter.holder or c.arbiter.access.read_only or c.page.live(cid, now):
+                return
+            res = c.jog.hold(cid, axis, sign, now)
+            if res == "lost":
+                return  # a stream that resumes after a stall never restarts the boom
+            others = (all(s.value == (0.0, 0.0) for s in c.sticks.values())
+                      and c.jog.running(now) == [(axis, sign)])
+            c.arbiter.jog_hold(cid, now, fresh=res == "fresh", others_neutral=others)
+            c.note_input(cid, now, fresh=res == "fresh")
+            c.refresh_command()
+
+    @btn.on_click
+    async def _(event) -> None:
+        cid = event.client_id
+        with c.lock:
+            mine = cid == c.arbiter.holder
+            if mine:
+                c.jog.release(cid, axis, sign)
+                c.arbiter.jog_release(cid, time.monotonic(), any_left=c.jog.pressed())
+                c.refresh_command()
+        if not mine and event.client is not None:
+            event.client.add_notification("read-only", "take control to drive", color="yellow",
+                                          auto_close_seconds=3.0)
+
+
+def wire_client(c, client, cp: pn.ClientPanels) -> None:
+    c._wire_access(client, cp)
+
+    @client.camera.on_update
+    async def _(camera) -> None:
+        pn.place_hud(client, cp)
+
+    for name, knob in cp.knobs.items():
+        _wire_knob(c, client, cp, name, knob)
+
+
+def _wire_knob(c, client, cp: pn.ClientPanels, name: str, knob) -> None:
+    """viser's drag on a knob (browsers without the page script): a plain drag is the deadman."""
+    cid = client.client_id
+    stick = c.sticks[name]
+
+    async def on_drag(event) -> None:
+        now = time.monotonic()
+        with c.lock:
+            if cid != c.arbiter.holder or c.page.live(cid, now):
+                return
+            stick.drag(event.phase, cid, event.end_screen_pos, now, trigger=event.phase != "end")
+            c.arbiter.stick_event(cid, now, any(s.trigger for s in c.sticks.values()),
+                                  all(s.value == (0.0, 0.0) for s in c.sticks.values()))
+            c.note_input(cid, now)
+            c.refresh_command()
+
+    knob.on_drag("left")(on_drag)
+    knob.on_drag("left", modifier="shift")(on_drag)

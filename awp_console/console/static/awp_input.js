@@ -1,0 +1,161 @@
+// The console's page input script (served by awp_console/console/input_channel.py).
+//
+// The main thread watches the operator's hands (held GUI buttons, mouse drags on the two
+// knobs, held keys, the first gamepad) and posts the state to a Web Worker on every change
+// and every poll. The worker owns its own WebSocket (path /awp-input) and sends one full
+// snapshot every period from its own timer: a slow renderer holds up the main thread, not the
+// worker, so the heartbeat stays steady. Each snapshot says how long ago the main thread last
+// confirmed it (stall_ms); the server refuses stale ones. A frozen renderer process stops
+// both, and the server's deadman stops the boom.
+(function () {
+  "use strict";
+  const CFG = __AWP_CONFIG__;
+
+  function workerMain() {
+    let cfg = null, ws = null, state = null, lastMain = 0, seq = 0, timer = null, stopped = false;
+    function connect() {
+      if (stopped) return;
+      ws = new WebSocket(cfg.url);
+      ws.onopen = () => ws.send(JSON.stringify({ hello: cfg.token }));
+      ws.onclose = () => { ws = null; if (!stopped) setTimeout(connect, 500); };
+      ws.onerror = () => {};
+    }
+    function send() {
+      if (ws === null || ws.readyState !== 1 || state === null) return;
+      seq += 1;
+      const msg = Object.assign({}, state, { seq: seq, stall_ms: Math.max(0, performance.now() - lastMain) });
+      ws.send(JSON.stringify(msg));
+    }
+    onmessage = (e) => {
+      const d = e.data;
+      if (d.type === "start") {
+        cfg = d.cfg; lastMain = performance.now(); connect();
+        timer = setInterval(send, cfg.period_ms);
+      } else if (d.type === "state") {
+        state = d.state; lastMain = performance.now();
+        if (d.urgent) send();
+      } else if (d.type === "alive") {
+        lastMain = performance.now();
+      } else if (d.type === "stop") {
+        stopped = true; clearInterval(timer); if (ws !== null) ws.close(); close();
+      }
+    };
+  }
+
+  if (window.__awpInput) window.__awpInput.stop();
+  const blob = new Blob(["(" + workerMain.toString() + ")()"], { type: "text/javascript" });
+  const worker = new Worker(URL.createObjectURL(blob));
+  const url = (location.protocol === "https:" ? "wss://" : "ws://") + location.host + CFG.path;
+  worker.postMessage({ type: "start", cfg: { url: url, token: CFG.token, period_ms: CFG.period_ms } });
+
+  const labels = new Set(CFG.labels);
+  const keyCodes = new Set(CFG.keys);
+  const buttons = new Map(); // pointerId -> label
+  const drags = new Map(); // pointerId -> {name, start, now}
+  const keys = new Set();
+  let pad = null;
+
+  function snapshot() {
+    const jog = [], mouse = {};
+    let enable = false;
+    for (const label of buttons.values()) {
+      if (label === CFG.enable_label) enable = true; else jog.push(label);
+    }
+    for (const d of drags.values()) mouse[d.name] = [d.start, d.now];
+    return { jog: jog, enable: enable, mouse: mouse, keys: Array.from(keys), pad: pad };
+  }
+  function push(urgent) { worker.postMessage({ type: "state", state: snapshot(), urgent: urgent }); }
+
+  function canvasAt(e) {
+    const c = e.target;
+    if (!(c instanceof HTMLCanvasElement)) return null;
+    const r = c.getBoundingClientRect();
+    if (r.width <= 0 || r.height <= 0) return null;
+    return r;
+  }
+  function fractions(e, r) { return [(e.clientX - r.left) / r.width, (e.clientY - r.top) / r.height]; }
+  function knobUnder(e, r) {
+    for (const name of Object.keys(CFG.knob_spots)) {
+      const s = CFG.knob_spots[name];
+      const cx = r.left + (1 + s[0]) / 2 * r.width, cy = r.top + (1 + s[1]) / 2 * r.height;
+      if (Math.hypot(e.clientX - cx, e.clientY - cy) <= CFG.knob_grab * r.height / 2) return name;
+    }
+    return null;
+  }
+  function busyDrag(name) { for (const d of drags.values()) if (d.name === name) return true; return false; }
+
+  function onDown(e) {
+    const b = e.target instanceof Element ? e.target.closest("button") : null;
+    if (b !== null) {
+      const label = b.textContent.trim();
+      if (labels.has(label)) { buttons.set(e.pointerId, label); push(true); }
+      return;
+    }
+    const r = canvasAt(e);
+    if (r === null) return;
+    const name = knobUnder(e, r);
+    if (name === null || busyDrag(name)) return;
+    // a knob grab: not a camera orbit nor a scene click
+    e.stopImmediatePropagation(); e.preventDefault();
+    const p = fractions(e, r);
+    drags.set(e.pointerId, { name: name, start: p, now: p, rect: r });
+    try { e.target.setPointerCapture(e.pointerId); } catch (err) { /* capture is a nicety */ }
+    push(true);
+  }
+  function onMove(e) {
+    const d = drags.get(e.pointerId);
+    if (d === undefined) return;
+    e.stopImmediatePropagation(); e.preventDefault();
+    d.now = fractions(e, d.rect);
+    push(true);
+  }
+  function onUp(e) {
+    let changed = buttons.delete(e.pointerId);
+    if (drags.delete(e.pointerId)) { changed = true; e.stopImmediatePropagation(); }
+    if (changed) push(true);
+  }
+  function releaseAll() { buttons.clear(); drags.clear(); keys.clear(); push(true); }
+  function typing(e) {
+    const t = e.target;
+    return t instanceof HTMLElement && (t.isContentEditable || ["INPUT", "TEXTAREA", "SELECT"].includes(t.tagName));
+  }
+  function onKeyDown(e) {
+    if (!keyCodes.has(e.code) || typing(e)) return;
+    e.preventDefault();
+    if (!keys.has(e.code)) { keys.add(e.code); push(true); }
+  }
+  function onKeyUp(e) { if (keys.delete(e.code)) push(true); }
+
+  function pollPad() {
+    let next = null;
+    const pads = navigator.getGamepads ? navigator.getGamepads() : [];
+    for (const g of pads) {
+      if (g && g.connected && g.axes.length >= 4 && g.buttons.length >= 8) {
+        next = { axes: Array.from(g.axes).slice(0, 4), b4: !!g.buttons[4].pressed, b5: !!g.buttons[5].pressed,
+                 b7: Number(g.buttons[7].value) || 0, ts: Number(g.timestamp) || 0 };
+        break;
+      }
+    }
+    const changed = JSON.stringify(next) !== JSON.stringify(pad);
+    pad = next;
+    if (changed) push(true); else worker.postMessage({ type: "alive" });
+  }
+  function onPadGone() { pad = null; push(true); }
+
+  const listeners = [["pointerdown", onDown], ["pointermove", onMove], ["pointerup", onUp],
+                     ["pointercancel", onUp], ["keydown", onKeyDown], ["keyup", onKeyUp],
+                     ["blur", releaseAll], ["gamepaddisconnected", onPadGone]];
+  for (const [name, fn] of listeners) window.addEventListener(name, fn, true);
+  const poll = setInterval(pollPad, CFG.period_ms);
+  push(true);
+
+  window.__awpInput = {
+    stop() {
+      clearInterval(poll);
+      for (const [name, fn] of listeners) window.removeEventListener(name, fn, true);
+      worker.postMessage({ type: "stop" });
+      window.__awpInput = undefined;
+    },
+    snapshot: snapshot,
+  };
+})();

@@ -1,0 +1,85 @@
+"""What the machine loop thread buffers for the display after each tick: accelerometer and
+tracking rings, tip paths, the laser ray. Written by the loop thread, read by the display."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from awp_console.console import geometry as geo
+from awp_console.console import plots
+from awp_console.control.kinematics import Joints
+
+PATH_EVERY = 5  # ticks per tip-path sample (20 Hz)
+
+
+def actual_tip(snap) -> np.ndarray | None:
+    """True tip (twin) or the controller's estimate (real machine), O0, m."""
+    tr = snap.truth
+    if tr is not None:
+        tip = getattr(tr, "tip", None)
+        if tip is not None:
+            return np.array([tip.x, tip.y, tip.z]) if hasattr(tip, "x") else np.asarray(tip[:3], dtype=float)
+    st = snap.status
+    return None if st is None else np.array([st.tip.x, st.tip.y, st.tip.z])
+
+
+class Telemetry:
+    def __init__(self, machine, building):
+        self.m, self.building = machine, building
+        self.acc_rate = machine.sensors.tip_accelerometer.rate_hz
+        self.accel = plots.Ring(int(plots.WINDOW_S * self.acc_rate) + 16, 3)
+        self.ticks = plots.Ring(int(plots.WINDOW_S * 100) + 16, 6)  # err, laser err, U/U_s lift, slew
+        self.path_d = plots.Ring(2000, 3)
+        self.path_a = plots.Ring(2000, 3)
+        self.accel_mag = 0.0
+        self.laser = None
+        self.err = float("nan")
+        self._tick_n = 0
+
+    def clear_paths(self) -> None:
+        self.path_d.clear()
+        self.path_a.clear()
+
+    def record(self, snap) -> None:
+        """Accelerometer samples, tracking error, paths and the laser ray of one tick."""
+        frame, st = snap.frame, snap.status
+        if frame is not None:
+            for a in frame.accel:
+                self.accel.append(a.t_s, (a.ax_mps2, a.ay_mps2, a.az_mps2))
+            if frame.accel:
+                a = frame.accel[-1]
+                self.accel_mag = math.sqrt(a.ax_mps2 ** 2 + a.ay_mps2 ** 2 + a.az_mps2 ** 2)
+        tip = actual_tip(snap)
+        self.err = float("nan")
+        if st is None:
+            return
+        if st.x_d is not None and tip is not None:
+            self.err = math.sqrt((st.x_d.x - tip[0]) ** 2 + (st.x_d.y - tip[1]) ** 2 + (st.x_d.z - tip[2]) ** 2)
+        self._tick_n += 1
+        if self._tick_n % PATH_EVERY == 0:
+            if st.x_d is not None:
+                self.path_d.append(snap.t_s, (st.x_d.x, st.x_d.y, st.x_d.z))
+            if tip is not None:
+                self.path_a.append(snap.t_s, tuple(tip))
+        self.laser = self.laser_ray(st.joints, tip)
+
+    def record_flows(self, snap, laser_err: float) -> None:
+        st = snap.status
+        u, us = (st.u, st.u_s) if st is not None else ((0.0,) * 4, (0.0,) * 4)
+        k = plots.M3S_TO_LPM
+        self.ticks.append(snap.t_s, (self.err, laser_err, u[1] * k, us[1] * k, u[0] * k, us[0] * k))
+
+    def laser_ray(self, j: Joints, tip: np.ndarray | None):
+        if tip is None:
+            return None
+        b = self.building
+        phi = j.theta1 + j.theta5
+        d = np.array([math.cos(phi), math.sin(phi), 0.0])
+        origin = tip + 0.9 * d + np.array([0.0, 0.0, -0.3])
+        hit = geo.laser_hit(origin, d, b.face_point, b.face_normal)
+        if hit is None or not (b.y_min <= hit[1] <= b.y_max) or \
+                not (-self.m.geometry.base_height_m <= hit[2] <= b.height_m - self.m.geometry.base_height_m):
+            return None
+        return origin, hit
