@@ -133,12 +133,12 @@ class Console(ServedConsole):
     async def _on_connect(self, client) -> None:
         with self.lock:
             self.arbiter.connect(client.client_id)
+        self.channel.attach(client)  # first: the rest waits for the browser's camera
         client.camera.position = (-9.0, -17.0, 9.0)
         client.camera.look_at = (7.0, 0.0, 3.0)
         cp = pn.build_client(client, needs_pin=self.arbiter.access.pin is not None)
         self.clients[client.client_id] = cp
         input_wiring.wire_client(self, client, cp)
-        self.channel.attach(client)
         self._refresh_roles()
 
     async def _on_disconnect(self, client) -> None:

@@ -51,7 +51,7 @@ class AdaptiveRate:
         if now_s + 1e-3 < self._next_s:
             return False
         period = 1.0 / self.hz
-        self._next_s = max(self._next_s + period, now_s - period / 2)
+        self._next_s = max(self._next_s + period, now_s)
         return True
 
 

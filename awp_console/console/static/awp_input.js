@@ -147,11 +147,16 @@
                      ["blur", releaseAll], ["gamepaddisconnected", onPadGone]];
   for (const [name, fn] of listeners) window.addEventListener(name, fn, true);
   const poll = setInterval(pollPad, CFG.period_ms);
+  // frames keep their priority on a starved main thread when timers do not: say alive there too
+  let raf = 0;
+  const onFrame = () => { worker.postMessage({ type: "alive" }); raf = requestAnimationFrame(onFrame); };
+  raf = requestAnimationFrame(onFrame);
   push(true);
 
   window.__awpInput = {
     stop() {
       clearInterval(poll);
+      cancelAnimationFrame(raf);
       for (const [name, fn] of listeners) window.removeEventListener(name, fn, true);
       worker.postMessage({ type: "stop" });
       window.__awpInput = undefined;
