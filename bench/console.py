@@ -1,29 +1,33 @@
-"""Console benchmarks: update rate reaching clients, server CPU, input latency.
+"""Console benchmarks: update rate reaching clients, server CPU, input latency, hold-event spacing.
 
 - console_update_hz: websocket message windows per second reaching one watcher client
   (a bare client speaking viser's protocol, :class:`awp_console.console.browser.Watcher`);
+  console_update_hz_10_clients: the slowest of 10 watcher clients;
 - console_server_cpu_pct: CPU of this process (the server: machine loop, display, websocket)
-  over ``SECONDS`` of real time with one real headless Chromium page connected;
+  over ``SECONDS`` of real time with one real headless Chromium page connected (30 Hz display);
 - console_input_latency_ms: median time from a ground-control jog button pressed in that
-  Chromium page (the mouse-down dispatched) to the first changed valve demand at the server: the
-  product's robust input path (hold-to-run GUI buttons);
-- console_jog_hold_interval_ms: median interval between that button's hold events (heartbeats)
-  arriving at the server, and console_jog_hold_interval_max_ms the longest (deadman: 500 ms);
-- console_input_latency_knob_ms: the same for a Shift+drag of a joystick knob (a pointer move
-  on the canvas); headless software-WebGL Chromium on 2 cores delivers pointer moves late, so
-  this can be None if none arrives in 30 s;
-- console_input_latency_server_ms: from a drag event handed to the console (as viser's
-  callback does) to the demand, the part the console owns;
-- console_update_hz_10_clients: the slowest of 10 watcher clients.
+  Chromium page (the mouse-down dispatched) to the first changed valve demand at the server;
+- console_jog_hold_interval_ms / _max_ms / console_jog_hold_late: median and longest interval
+  between that button's hold heartbeats arriving at the server (the page script's worker beats
+  every 50 ms), and how many were later than 150 ms (deadman: 500 ms);
+- console_input_latency_knob_ms: the same for a plain mouse drag of a joystick knob (a pointer
+  move on the canvas after the grab); None if none arrives in 30 s;
+- console_input_latency_server_ms: from a page snapshot handed to the console (as the channel
+  does) to the demand, the part the console owns;
+- the keys suffixed ``_busy``: the Chromium figures again with one core busy elsewhere (a
+  busy-loop subprocess), as on an ordinary loaded PC.
 """
 
 from __future__ import annotations
 
 import os
 import statistics
+import subprocess
+import sys
 import time
 
 SECONDS = 6.0
+LATE_S = 0.15
 
 
 def _console():
@@ -41,7 +45,7 @@ def _watch(c, n: int) -> list[float]:
     from awp_console.console.browser import Watcher, wait_for
 
     ws = [Watcher(c.url).start() for _ in range(n)]
-    wait_for(lambda: len(c.clients) >= n, 20)
+    wait_for(lambda: all(w.windows > 0 for w in ws), 20)
     time.sleep(1.5)  # the initial scene backlog
     for w in ws:
         w.reset_counts()
@@ -56,34 +60,39 @@ def _median(v: list[float]) -> float | None:
     return round(statistics.median(v), 1) if v else None
 
 
+def _snapshot(seq: int, mouse: dict | None = None) -> dict:
+    return {"seq": seq, "jog": [], "enable": False, "mouse": mouse or {}, "keys": [], "pad": None, "stall_ms": 1.0}
+
+
 def _server_latency(c, n: int = 5) -> float | None:
-    """A drag event handed to the console as viser hands it -> the first changed valve demand."""
+    """A page snapshot (knob pushed) handed to the console as the channel does -> first changed demand."""
     from awp_console.console.browser import wait_for
 
     cid = -1
-    c.arbiter.connect(cid, "bench")
-    c.arbiter.request(cid)
-    s, out = c.sticks["left"], []
+    with c.lock:
+        c.arbiter.connect(cid, "bench")
+        c.arbiter.request(cid)
+    out, seq = [], 0
     for _ in range(n):
-        with c.lock:
-            s.drag("start", cid, (0.5, 0.5), time.monotonic(), trigger=True)
-            c.arbiter.stick_event(cid, time.monotonic(), True, True)
+        seq += 1
+        c._on_page_message(cid, _snapshot(seq, {"left": [[0.2, 0.8], [0.2, 0.8]]}), time.monotonic())
         time.sleep(0.2)
+        seq += 1
         t0 = time.monotonic()
-        with c.lock:
-            s.drag("update", cid, (0.5, 0.42), t0, trigger=True)
-            c.arbiter.stick_event(cid, t0, True)
+        c._on_page_message(cid, _snapshot(seq, {"left": [[0.2, 0.8], [0.2, 0.72]]}), t0)
         if wait_for(lambda: c.last_demand_change_s > t0, 2.0, poll_s=0.001):
             out.append(1000.0 * (c.last_demand_change_s - t0))
-        with c.lock:
-            s.drag("end", cid, (0.5, 0.42), time.monotonic())
-            c.arbiter.stick_event(cid, time.monotonic(), False)
+        seq += 1
+        c._on_page_message(cid, _snapshot(seq), time.monotonic())
         wait_for(lambda: c.loop.latest.demands.is_neutral(), 5)
-    c.arbiter.disconnect(cid)
+    with c.lock:
+        c.page.drop(cid, time.monotonic())
+        c.arbiter.disconnect(cid)
+    c.quality.clear()
     return _median(out)
 
 
-def _jog_latency(c, page, n: int = 5) -> tuple[float | None, float | None, float | None]:
+def _jog_latency(c, page, n: int = 5) -> dict[str, float | None]:
     """Press 'lift up' in the page n times: mouse-down -> first changed demand; hold intervals."""
     from awp_console.console.browser import button_xy, wait_for
 
@@ -100,7 +109,7 @@ def _jog_latency(c, page, n: int = 5) -> tuple[float | None, float | None, float
         for _ in range(n):
             wait_for(lambda: c.loop.latest.demands.is_neutral() and not c.jog.pressed(), 10)
             time.sleep(0.5)
-            x, y = button_xy(page, "lift up")
+            x, y = button_xy(page, "lift up", 60)
             page.mouse.move(x, y)
             holds.clear()
             before = c.last_demand_change_s
@@ -113,48 +122,64 @@ def _jog_latency(c, page, n: int = 5) -> tuple[float | None, float | None, float
             gaps += [1000.0 * (b - a) for a, b in zip(holds, holds[1:])]
     finally:
         c.jog.hold = orig
-    return _median(lat), _median(gaps), (round(max(gaps), 1) if gaps else None)
+    return {"console_input_latency_ms": _median(lat), "console_jog_hold_interval_ms": _median(gaps),
+            "console_jog_hold_interval_max_ms": round(max(gaps), 1) if gaps else None,
+            "console_jog_hold_late": sum(g > 1000 * LATE_S for g in gaps) if gaps else None}
 
 
-def _browser_cpu_and_latency(c) -> dict[str, float | None]:
-    from awp_console.console.browser import CHROMIUM, VIEWPORT, chromium, click_button, wait_for
+def _knob_latency(c, page, n: int = 3) -> float | None:
+    """Grab the left knob with a plain mouse drag, then move: pointer move -> changed demand."""
+    from awp_console.console.browser import wait_for
     from awp_console.console.panels import KNOB_SPOTS
 
+    r = page.evaluate("""() => { let best = null;
+        for (const c of document.querySelectorAll('canvas')) { const r = c.getBoundingClientRect();
+          if (best === null || r.width * r.height > best.width * best.height) best = r; }
+        return [best.left, best.top, best.width, best.height]; }""")
+    fx, fy = KNOB_SPOTS["left"]
+    x, y = r[0] + (1 + fx) / 2 * r[2], r[1] + (1 + fy) / 2 * r[3]
+    lat = []
+    for _ in range(n):
+        page.mouse.move(x, y)
+        page.mouse.down()  # the grab: centred, engages
+        wait_for(lambda: c.sticks["left"].active, 10)
+        before = c.last_demand_change_s
+        t_move = time.monotonic()
+        page.mouse.move(x, y - 30)
+        if wait_for(lambda: c.last_demand_change_s > max(before, t_move), 30, poll_s=0.002):
+            lat.append(1000.0 * (c.last_demand_change_s - t_move))
+        page.mouse.up()
+        wait_for(lambda: c.loop.latest.demands.is_neutral(), 5)
+    return _median(lat)
+
+
+def _browser(c, suffix: str = "") -> dict[str, float | None]:
+    from awp_console.console.browser import CHROMIUM, chromium, click_button, wait_for
+
     if not os.path.exists(CHROMIUM):
-        return {"console_server_cpu_pct": float("nan")}
+        return {"console_server_cpu_pct" + suffix: float("nan")}
     with chromium() as (pw, ctx):
         page = ctx.new_page()
+        n0 = len(c.clients)
         page.goto(c.url)
-        wait_for(lambda: len(c.clients) >= 1, 40)
+        wait_for(lambda: len(c.clients) > n0, 60)
+        cid = max(c.clients)
         time.sleep(2.0)
         t0, w0 = time.process_time(), time.monotonic()
         time.sleep(SECONDS)
         cpu = 100.0 * (time.process_time() - t0) / (time.monotonic() - w0)
         for _ in range(20):  # the access panel is built after connect: click until granted
-            click_button(page, "take control")
-            if wait_for(lambda: c.arbiter.holder is not None, 3):
+            click_button(page, "take control", 60)
+            if wait_for(lambda: c.arbiter.holder == cid, 3):
                 break
-        jog, hold_ms, hold_max_ms = _jog_latency(c, page)
-        fx, fy = KNOB_SPOTS["left"]
-        x, y = (1 + fx) / 2 * VIEWPORT["width"], (1 + fy) / 2 * VIEWPORT["height"]
-        lat = []
-        for _ in range(3):
-            page.keyboard.down("Shift")
-            page.mouse.move(x, y)
-            page.mouse.down()
-            page.mouse.move(x, y - 4)  # start the drag (engages the trigger at centre)
-            wait_for(lambda: c.sticks["left"].active, 10)
-            before = c.last_demand_change_s
-            t_move = time.monotonic()
-            page.mouse.move(x, y - 30)
-            if wait_for(lambda: c.last_demand_change_s > max(before, t_move), 30, poll_s=0.002):
-                lat.append(1000.0 * (c.last_demand_change_s - t_move))
-            page.mouse.up()
-            page.keyboard.up("Shift")
-            wait_for(lambda: c.loop.latest.demands.is_neutral(), 5)
-        return {"console_server_cpu_pct": round(cpu, 1), "console_input_latency_ms": jog,
-                "console_jog_hold_interval_ms": hold_ms, "console_jog_hold_interval_max_ms": hold_max_ms,
-                "console_input_latency_knob_ms": _median(lat)}
+        wait_for(lambda: c.page.live(cid, time.monotonic()), 30)
+        out = {"console_server_cpu_pct": round(cpu, 1), **_jog_latency(c, page),
+               "console_input_latency_knob_ms": _knob_latency(c, page)}
+        with c.lock:
+            c.arbiter.release(cid)
+        page.close()
+        wait_for(lambda: cid not in c.clients, 20)
+    return {k + suffix: v for k, v in out.items()}
 
 
 def run() -> dict[str, float]:
@@ -163,11 +188,19 @@ def run() -> dict[str, float]:
         one = _watch(c, 1)[0]
         ten = min(_watch(c, 10))
         lat_server = _server_latency(c)
-        browser = _browser_cpu_and_latency(c)
+        browser = _browser(c)
+        busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        try:
+            one_busy = _watch(c, 1)[0]
+            browser_busy = _browser(c, "_busy")
+        finally:
+            busy.kill()
+            busy.wait()
     finally:
         c.stop()
     return {"console_update_hz": round(one, 1), **browser, "console_input_latency_server_ms": lat_server,
-            "console_update_hz_10_clients": round(ten, 1)}
+            "console_update_hz_10_clients": round(ten, 1), "console_update_hz_busy": round(one_busy, 1),
+            **browser_busy}
 
 
 if __name__ == "__main__":

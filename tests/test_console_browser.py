@@ -211,7 +211,7 @@ def test_six_second_hold_of_lift_up_moves_the_boom_for_the_whole_hold(env):
     assert wait_for(lambda: c.enable_state.enabled, 20), c.enable_state.reason
     t_on = time.monotonic()
     assert not wait_for(lambda: not c.enable_state.enabled, 6.0, poll_s=0.01), \
-        (c.enable_state.reason, c.quality.describe(time.monotonic()))
+        (c.enable_state.reason, c.quality.describe(time.monotonic()), list(c.page.released), c.input_faults())
     env.op.mouse.up()
     assert wait_for(env.neutral, 5)
     rows = env.rec.stop()

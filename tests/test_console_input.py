@@ -252,3 +252,21 @@ def test_adaptive_display_rate_backs_off_for_a_stalled_page_and_recovers():
     assert abs(frames - 30) <= 1
     r.update(0.8, t + 100)
     assert r.hz == 15.0 and not math.isnan(r.hz)
+
+
+def test_display_hz_out_of_range_is_one_clear_error():
+    from awp_console.console.app import ServeOptions, run_console
+
+    for bad in (0.0, -5.0, 1e9, float("nan")):
+        with pytest.raises(InputError, match="--display-hz"):
+            run_console(ServeOptions(display_hz=bad))
+
+
+def test_a_stick_refuses_a_deflection_outside_the_unit_disc():
+    s = Stick("left")
+    with pytest.raises(InputError, match="unit disc"):
+        s.hold(1, (1.0, 1.0), 0.0)
+    with pytest.raises(InputError, match="finite"):
+        s.hold(1, (float("nan"), 0.0), 0.0)
+    s.hold(1, (0.6, 0.8), 0.0)
+    assert s.value == (0.6, 0.8) and s.owner == 1 and s.trigger

@@ -41,6 +41,8 @@ __all__ = ["Console", "ServeOptions", "DISPLAY_HZ", "check_port", "open_machine_
 ENABLE_LABEL = "ENABLE (hold)"
 #: the page script grabs a knob within this radius (fraction of the view's half-height)
 KNOB_GRAB = pn.KNOB_TRAVEL + 2 * pn.KNOB_RADIUS
+#: the stall assumed for a browser whose page has not reported for a second
+PENDING_STALL_S = 1.0
 log = logging.getLogger(__name__)
 
 
@@ -63,7 +65,8 @@ class Console(ServedConsole):
         self.sticks = {"left": Stick("left"), "right": Stick("right")}
         self.jog = Jog(timeout_s)
         self.page = PageDriver(self.arbiter, self.jog, self.sticks, timeout_s)
-        self.quality = InputQuality()
+        self.quality = InputQuality()  # the holder's page
+        self._page_stall: dict[int, tuple[float, float]] = {}  # client -> (arrival, stall) of its last snapshot
         self.lock = threading.Lock()  # arbiter, sticks, jog, page driver and scenario state
         self.enable_state = self.arbiter.update(0.0, True)
         self.building = load_building()
@@ -162,6 +165,7 @@ class Console(ServedConsole):
     def _on_page_message(self, cid: int, obj, now: float) -> None:
         inp = parse(obj, self._labels)  # InputError: refused by the channel
         with self.lock:
+            self._page_stall[cid] = (now, inp.stall_s)
             if cid != self.arbiter.holder or self.arbiter.access.read_only:
                 return
             self.quality.add(now, inp.stall_s)
@@ -171,6 +175,7 @@ class Console(ServedConsole):
 
     def _on_page_close(self, cid: int, now: float) -> None:
         with self.lock:
+            self._page_stall.pop(cid, None)
             self.page.drop(cid, now)
             self.refresh_command()
 
@@ -262,13 +267,24 @@ class Console(ServedConsole):
     def push_frame(self, n: int) -> None:
         now = time.monotonic()
         with self.lock:
-            stall = self.quality.recent_stall(now) if self.arbiter.holder is not None else None
+            stall = self._pace_stall(now)
         self.rate.update(stall, now)
         if not self.rate.due(now):
             return
         if self.display.push_frame(self.frames):
             self._show_knobs()
             self.frames += 1
+
+    def _pace_stall(self, now: float) -> float | None:
+        """The main-thread stall that sets the display pace: the holder's page, or the slowest page
+        while nobody drives; a browser that has not reported lately (loading, no script) counts
+        as stalled, so a page still loading is not flooded at the full rate."""
+        cids = [self.arbiter.holder] if self.arbiter.holder is not None else list(self.clients)
+        stalls = []
+        for cid in cids:
+            t, s = self._page_stall.get(cid, (-math.inf, 0.0))
+            stalls.append(s if t >= now - 1.0 else PENDING_STALL_S)
+        return max(stalls) if stalls else None
 
     def _show_knobs(self) -> None:
         """The holder's knobs follow the sticks (per-browser scene, sent only on change)."""

@@ -118,6 +118,7 @@ def _wire_jog(c, btn, axis: int, sign: int) -> None:
         with c.lock:
             mine = cid == c.arbiter.holder
             if mine:
+                c.page.released.append((time.monotonic(), cid, f"GUI click: {(axis, sign)} released"))
                 c.jog.release(cid, axis, sign)
                 c.arbiter.jog_release(cid, time.monotonic(), any_left=c.jog.pressed())
                 c.refresh_command()

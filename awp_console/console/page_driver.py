@@ -11,6 +11,7 @@ press engages like a jog button); mouse drags and the gamepad deadman act as the
 from __future__ import annotations
 
 import math
+from collections import deque
 
 from awp_console.console.joystick import JOG_LABELS, MODES, deflection, stick_axes
 from awp_console.console.page_input import KEYS, STICKS, PadWatch, PageInput, pad_sticks
@@ -55,6 +56,7 @@ class PageDriver:
     def __init__(self, arbiter, jog, sticks: dict, timeout_s: float):
         self.arbiter, self.jog, self.sticks, self.timeout_s = arbiter, jog, sticks, timeout_s
         self._clients: dict[int, _ClientState] = {}
+        self.released: deque = deque(maxlen=32)  # (t_s, client, why): recent releases, for diagnosis
 
     def live(self, client_id: int, t_s: float) -> bool:
         """The client's page channel delivers: its GUI hold/drag events are then ignored."""
@@ -102,6 +104,7 @@ class PageDriver:
         held = {k for k in (label_key(mode, lb) for lb in inp.jog) if k is not None}
         held |= {key_press(mode, code) for code in inp.keys}
         for key in c.jog - held:
+            self.released.append((t_s, cid, f"page: {key} no longer held"))
             self.jog.release(cid, *key)
             arb.jog_release(cid, t_s, any_left=self.jog.pressed())
         for key in sorted(held):
@@ -123,6 +126,7 @@ class PageDriver:
         c = self._clients.pop(client_id, None)
         if c is None:
             return
+        self.released.append((t_s, client_id, "page channel dropped"))
         for key in c.jog:
             self.jog.release(client_id, *key)
         if c.jog:
