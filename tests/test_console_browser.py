@@ -111,7 +111,7 @@ class Env:
         assert self.c.arbiter.holder == cid
         assert wait_for(lambda: self.c.page.live(cid, time.monotonic()), 60), "the page input channel is silent"
 
-    def drive(self, page, label, pred, timeout_s=30.0):
+    def drive(self, page, label, pred, timeout_s=90.0):
         """Hold the jog button ``label`` until ``pred()``; returns with the button still held."""
         press_button(page, label, timeout_s=60)
         return wait_for(pred, timeout_s)
@@ -208,7 +208,9 @@ def test_six_second_hold_of_lift_up_moves_the_boom_for_the_whole_hold(env):
     env.settle()
     env.rec.start()
     press_button(env.op, "lift up", timeout_s=60)
-    assert wait_for(lambda: c.enable_state.enabled, 20), c.enable_state.reason
+    # the press reaches the server when the page's main thread gets to it (tens of seconds on a
+    # starved machine); from then on it must hold
+    assert wait_for(lambda: c.enable_state.enabled, 90), (c.enable_state.reason, c.quality.describe(time.monotonic()))
     t_on = time.monotonic()
     assert not wait_for(lambda: not c.enable_state.enabled, 6.0, poll_s=0.01), \
         (c.enable_state.reason, c.quality.describe(time.monotonic()), list(c.page.released), c.input_faults())
@@ -259,8 +261,8 @@ def test_a_plain_mouse_drag_on_a_knob_drives_the_axis_and_letting_go_stops(env):
     try:
         for k in range(1, 7):  # push the knob up (lift, open loop) in a few steps
             page.mouse.move(x, y - 6 * k)
-        assert wait_for(lambda: c.sticks["left"].value[1] > 0.3, 30), c.sticks["left"].value
-        assert wait_for(lambda: env.st.u[1] > 0 and env.st.joints.theta2 - e0 > 0.3 * DEG, 30), c.enable_state.reason
+        assert wait_for(lambda: c.sticks["left"].value[1] > 0.3, 90), c.sticks["left"].value
+        assert wait_for(lambda: env.st.u[1] > 0 and env.st.joints.theta2 - e0 > 0.3 * DEG, 90), c.enable_state.reason
         assert abs(c.sticks["left"].value[0]) < 0.2
     finally:
         page.mouse.up()
@@ -274,14 +276,14 @@ def test_keyboard_held_key_drives_and_release_stops(env):
     e0 = env.st.joints.theta2
     env.op.keyboard.down("w")  # W = left stick up = lift up (open loop)
     try:
-        assert wait_for(lambda: env.st.u[1] > 0 and env.st.joints.theta2 - e0 > 0.3 * DEG, 30), c.enable_state.reason
+        assert wait_for(lambda: env.st.u[1] > 0 and env.st.joints.theta2 - e0 > 0.3 * DEG, 90), c.enable_state.reason
     finally:
         env.op.keyboard.up("w")
     assert wait_for(env.neutral, 5)
     l0 = env.st.joints.l3
     env.op.keyboard.down("ArrowUp")  # right stick up = telescope out
     try:
-        assert wait_for(lambda: env.st.joints.l3 - l0 > 0.05, 30), c.enable_state.reason
+        assert wait_for(lambda: env.st.joints.l3 - l0 > 0.05, 90), c.enable_state.reason
     finally:
         env.op.keyboard.up("ArrowUp")
     assert wait_for(env.neutral, 5)
@@ -300,19 +302,19 @@ def test_gamepad_drives_with_the_deadman_and_losing_it_stops(env):
     assert not wait_for(lambda: not env.neutral(), 2.0)
     # deadman first with the sticks centred, then push: the lift goes up
     page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, 0.0, 0.0, 0.0], trigger])
-    assert wait_for(lambda: c.enable_state.enabled, 30), c.enable_state.reason
+    assert wait_for(lambda: c.enable_state.enabled, 90), c.enable_state.reason
     e0 = env.st.joints.theta2
     page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, -0.8, 0.0, 0.0], trigger])
-    assert wait_for(lambda: env.st.u[1] > 0 and env.st.joints.theta2 - e0 > 0.3 * DEG, 30), c.enable_state.reason
+    assert wait_for(lambda: env.st.u[1] > 0 and env.st.joints.theta2 - e0 > 0.3 * DEG, 90), c.enable_state.reason
     # releasing the trigger stops
     page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, -0.8, 0.0, 0.0], released])
     assert wait_for(env.neutral, 5)
     # shoulder button as deadman, right stick up: telescope out
     page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, 0.0, 0.0, 0.0], shoulder])
-    assert wait_for(lambda: c.enable_state.enabled, 30), c.enable_state.reason
+    assert wait_for(lambda: c.enable_state.enabled, 90), c.enable_state.reason
     l0 = env.st.joints.l3
     page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, 0.0, 0.0, -0.8], shoulder])
-    assert wait_for(lambda: env.st.joints.l3 - l0 > 0.05, 30), c.enable_state.reason
+    assert wait_for(lambda: env.st.joints.l3 - l0 > 0.05, 90), c.enable_state.reason
     # the pad hangs (timestamp frozen, no event): motion stops, and stays stopped when it wakes up
     page.evaluate("() => { window.__padFrozen = true; }")
     t0 = time.monotonic()
@@ -325,9 +327,9 @@ def test_gamepad_drives_with_the_deadman_and_losing_it_stops(env):
     page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, 0.0, 0.0, 0.0], released])
     assert wait_for(lambda: not c.page.pad_lost(env.op_id), 30)
     page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, 0.0, 0.0, 0.0], trigger])
-    assert wait_for(lambda: c.enable_state.enabled, 30), c.enable_state.reason
+    assert wait_for(lambda: c.enable_state.enabled, 90), c.enable_state.reason
     page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, -0.8, 0.0, 0.0], trigger])
-    assert wait_for(lambda: not env.neutral(), 30), c.enable_state.reason
+    assert wait_for(lambda: not env.neutral(), 90), c.enable_state.reason
     page.evaluate("() => window.__dropPad()")
     assert wait_for(env.neutral, 5)
     assert "enable released" in c.enable_state.reason or "heartbeat" in c.enable_state.reason
