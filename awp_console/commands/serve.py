@@ -37,6 +37,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="deprecated: the PIN on the command line shows in the process list; use --operator-pin-file")
     p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
                    help="another page origin (http://host:port) allowed to open the console (repeatable)")
+    p.add_argument("--display-hz", type=float, default=30.0,
+                   help="top rate of scene/plot updates to the browsers (1..60 Hz, default 30); the console "
+                        "lowers it while the operator's page cannot keep up")
     p.set_defaults(func=run)
 
 
@@ -62,5 +65,6 @@ def run(args: argparse.Namespace) -> int:
     OriginPolicy.for_console(args.host, 0, tuple(args.allow_origin))  # a bad --allow-origin: one line, now
     opts = ServeOptions(machine=args.machine, link=args.link, can_interface=args.can_interface,
                         can_channel=args.can_channel, monitor=args.monitor, host=args.host,
-                        port=args.port, operator_pin=pin, allow_origins=tuple(args.allow_origin))
+                        port=args.port, operator_pin=pin, allow_origins=tuple(args.allow_origin),
+                        display_hz=args.display_hz)
     return run_console(opts)
