@@ -1,24 +1,69 @@
 """The control loop: link + controller at the controller's rate, batch or paced to real time.
 
-Only :meth:`MachineLoop.start` (the pacer thread) reads the wall clock; :meth:`step` and
-:meth:`run` use link time, so scripts and tests run as fast as the CPU allows.
+Each tick: pull the operator command from the command source, read the sensors, run the
+controller, send its demands, report the active faults (``link.report_faults``, DM1 on CAN),
+advance the link, call the listeners.
+
+The command path (docs/interfaces.md, "Control loop"):
+
+- ``MachineLoop(machine, link, controller=None, *, source=None, clock=time.monotonic)``.
+- The loop **pulls** the command every tick from its source, a callable returning a
+  :class:`StampedCommand` (or a bare :class:`OperatorCommand`, which counts as made just now, or
+  None: no operator, neutral). ``set_source(fn)`` replaces it; ``set_source(None)`` goes back to
+  the default source, the ``set_command`` slot.
+- ``set_command(cmd)`` (scripts, tests) stores ``stamp(cmd)``; ``stamp(cmd)`` stamps a command
+  with both the loop's clock (``clock()``, monotonic) and link time, at arrival.
+- A command's age counts on the loop's clock while paced (:meth:`start`) and in link time in
+  batch (:meth:`step`, :meth:`run`), so batch runs stay independent of the CPU's speed.
+  ``run(seconds, command)`` holds ``command`` for those seconds (re-stamped every tick);
+  ``run(seconds)`` lets the current command age. The controller treats a command older than
+  ``safety.deadman_timeout_s`` as neutral (reason "command stale").
+- An exception in the source (or in checking its result) makes this tick's command neutral at
+  once, is logged with its traceback (logger ``awp_console.runtime``, once per onset) and stops
+  motion until a neutral command re-arms it; the snapshot's ``faults`` show it.
+
+Only the pacer (and a paced command's age) reads the clock; :meth:`step` and :meth:`run` use
+link time, so scripts and tests run as fast as the CPU allows. In the paced loop a tick that
+starts later than ``safety.loop_overrun_s`` is an overrun: it is counted (``overruns``), motion
+stops (reason "loop overrun X s", the stop ramp runs on for the time lost: after a gap of a whole
+``stop_ramp_s`` the first tick sends zero flow), the pacer resyncs instead of running catch-up
+ticks, and motion resumes only after a neutral command.
 
 Faults never leave a valve commanding flow: an exception in the controller or the link is
-recorded in the snapshot's ``faults`` and the loop sends neutral demands (if it may send).
+recorded in the snapshot's ``faults``, logged with its traceback, and the loop sends neutral
+demands (if it may send).
 """
 
 from __future__ import annotations
 
+import logging
 import threading
 import time
 import traceback
 from dataclasses import dataclass
-from typing import Any, Callable
+from typing import Any, Callable, NamedTuple, Union
 
-from awp_console.control.controller import NEUTRAL_COMMAND, Controller, ControllerStatus, OperatorCommand
+from awp_console.control.controller import (FMI_STALE, NEUTRAL_COMMAND, SPN_COMMAND, SPN_LOOP, Controller,
+                                            ControllerStatus, OperatorCommand)
 from awp_console.errors import AwpError
 from awp_console.link.base import MachineLink
-from awp_console.link.signals import NEUTRAL, SensorFrame, ValveDemands
+from awp_console.link.signals import NEUTRAL, Fault, SensorFrame, ValveDemands
+
+log = logging.getLogger("awp_console.runtime")
+
+FMI_ERRATIC = 2  # the command source failed
+FMI_SOFTWARE = 12  # an exception in the controller, the link or a listener
+
+
+class StampedCommand(NamedTuple):
+    """An operator command and its arrival time on both clocks."""
+
+    command: OperatorCommand
+    mono_s: float  # the loop's clock (time.monotonic unless injected)
+    link_s: float  # link time
+
+
+CommandSource = Callable[[], Union[StampedCommand, OperatorCommand, None]]
 
 
 @dataclass(frozen=True, slots=True)
@@ -31,31 +76,62 @@ class Snapshot:
     demands: ValveDemands
     command: OperatorCommand
     truth: Any = None  # the twin's ground truth, or None on a real machine
-    faults: tuple[str, ...] = ()
+    faults: tuple[str, ...] = ()  # the loop's faults this tick (exceptions, failed source, held stop)
+    fault_codes: tuple[Fault, ...] = ()  # every active fault as SPN/FMI (what report_faults got)
+    command_age_s: float = 0.0  # age of the command used, on the loop's clock
+    overruns: int = 0  # paced ticks that started too late, since the loop was made
+    late_s: float = 0.0  # how late this tick started (paced; 0 in batch)
 
 
 class MachineLoop:
-    def __init__(self, machine: Any, link: MachineLink, controller: Controller | None = None):
+    def __init__(self, machine: Any, link: MachineLink, controller: Controller | None = None, *,
+                 source: CommandSource | None = None, clock: Callable[[], float] = time.monotonic):
         self.machine = machine
         self.link = link
         self.controller = controller or Controller(machine)
+        mon = getattr(self.controller, "plausibility", None)
+        if mon is not None:  # a monitor's demands reach no valve: check measured flows only
+            mon.demands_applied = not link.read_only
         self.dt_s = self.controller.dt_s
-        self._command = NEUTRAL_COMMAND
+        self.clock = clock
+        self.overrun_limit_s = machine.controller.safety.loop_overrun_s
+        self._slot = StampedCommand(NEUTRAL_COMMAND, clock(), link.time_s)
+        self._source: CommandSource = source or self._slot_source
+        self._command = NEUTRAL_COMMAND  # the command of the latest tick
         self._listeners: list[Callable[[Snapshot], None]] = []
         self._lock = threading.Lock()  # serializes ticks with settings changes from the console
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
+        self._paced_now = False  # command ages on the clock (paced) or in link time (batch)
+        self._late_s = 0.0  # lateness of the tick about to run (set by the pacer on an overrun)
+        self._logged: set[str] = set()  # fault texts logged and still active
+        self._listener_faults: list[str] = []  # listener exceptions, shown with the next tick
+        self._ctl_faults: tuple[str, ...] = ()  # the controller's latched faults, last tick
         self.latest: Snapshot | None = None
         self.loop_faults: list[str] = []
         self.overruns = 0
+        self.max_late_s = 0.0  # the latest start of a paced tick seen, s
         self._has_truth = callable(getattr(link, "truth", None))
 
     # -- inputs -----------------------------------------------------------------------------
+    def stamp(self, cmd: OperatorCommand) -> StampedCommand:
+        """``cmd`` stamped as arriving now (loop clock and link time)."""
+        return StampedCommand(cmd, self.clock(), self.link.time_s)
+
     def set_command(self, cmd: OperatorCommand) -> None:
-        self._command = cmd  # atomic reference swap
+        """Store ``cmd`` (stamped now) in the slot the default source returns."""
+        self._slot = self.stamp(cmd)  # atomic reference swap
+
+    def set_source(self, source: CommandSource | None) -> None:
+        """Pull the command from ``source()`` every tick (None: the ``set_command`` slot)."""
+        self._source = source or self._slot_source
+
+    def _slot_source(self) -> StampedCommand:
+        return self._slot
 
     @property
     def command(self) -> OperatorCommand:
+        """The command the latest tick used."""
         return self._command
 
     def add_listener(self, fn: Callable[[Snapshot], None]) -> None:
@@ -74,41 +150,103 @@ class MachineLoop:
         for fn in self._listeners:
             try:
                 fn(snap)
-            except Exception:  # a listener (plot, recorder) must never stop the loop
-                self._record_fault("listener: " + traceback.format_exc(limit=1).strip().splitlines()[-1])
+            except Exception as e:  # a listener (plot, recorder) must never stop the loop
+                text = "listener: " + self._describe(e)
+                self._log_once(text, "listener failed")
+                self._listener_faults.append(text)
         return snap
 
+    def _pull(self, t: float) -> tuple[OperatorCommand, float]:
+        sc = self._source()
+        if sc is None:
+            return NEUTRAL_COMMAND, 0.0
+        if isinstance(sc, OperatorCommand):
+            return sc, 0.0
+        cmd = sc.command
+        if not isinstance(cmd, OperatorCommand):
+            raise TypeError(f"command source returned {type(cmd).__name__}, not an OperatorCommand")
+        age = (self.clock() - sc.mono_s) if self._paced_now else (t - sc.link_s)
+        return cmd, age
+
     def _tick(self) -> Snapshot:
-        link, cmd = self.link, self._command
-        faults: list[str] = []
+        link, ctl = self.link, self.controller
+        faults: list[str] = self._listener_faults
+        self._listener_faults = []
+        codes: list[Fault] = [Fault(SPN_LOOP, FMI_SOFTWARE, f)] if faults else []
         frame = None
         demands = NEUTRAL
         status = None
+        stop = None
         t = link.time_s
         try:
+            cmd, age = self._pull(t)
+        except Exception as e:  # noqa: BLE001 - a failed input: neutral at once, shown, logged
+            text = "command source failed: " + self._describe(e)
+            self._log_once(text, "command source failed")
+            cmd, age = NEUTRAL_COMMAND, 0.0
+            stop = Fault(SPN_COMMAND, FMI_ERRATIC, text)
+        late = self._late_s
+        if late:
+            stop = Fault(SPN_LOOP, FMI_STALE, f"loop overrun {late:.2f} s")
+            ctl.brake(late)  # the stop ramp ran on while the loop was away
+        self._command = cmd
+        try:
             frame = link.read_sensors(timeout_s=0.0)
-            demands = self.controller.step(t, frame, cmd)
-            status = self.controller.status
+            demands = ctl.step(t, frame, cmd, age, stop)
+            status = ctl.status
         except Exception as e:  # noqa: BLE001 - any failure: neutral valves, report, carry on
-            faults.append(self._describe(e))
+            text = self._describe(e)
+            self._log_once(text, "control tick failed")
+            faults.append(text)
+            codes.append(Fault(SPN_LOOP, FMI_SOFTWARE, text))
             demands = ValveDemands(t_s=t)
         if not link.read_only:
             try:
                 link.send_demands(demands)
             except Exception as e:  # noqa: BLE001
-                faults.append(self._describe(e))
+                text = self._describe(e)
+                self._log_once(text, "sending the demands failed")
+                faults.append(text)
+                codes.append(Fault(SPN_LOOP, FMI_SOFTWARE, text))
+        if status is not None and status.faults != self._ctl_faults:
+            for f in status.faults:
+                if f not in self._ctl_faults:
+                    log.warning("controller fault at t=%.3f s: %s (reason: %s)", t, f, status.reason)
+            self._ctl_faults = status.faults
+        hold = ctl.hold if status is not None else stop
+        if hold is not None:
+            faults.append(hold.text)
+        active = tuple(codes) + status.faults_active if status is not None else tuple(codes) + (
+            (stop,) if stop is not None else ())
+        try:
+            link.report_faults(active)
+        except Exception as e:  # noqa: BLE001
+            text = self._describe(e)
+            self._log_once(text, "reporting the faults failed")
+            faults.append(text)
         try:
             link.advance(self.dt_s)
         except Exception as e:  # noqa: BLE001
-            faults.append(self._describe(e))
+            text = self._describe(e)
+            self._log_once(text, "advancing the link failed")
+            faults.append(text)
         for f in faults:
             self._record_fault(f)
+        if not faults and self._logged:
+            self._logged.clear()  # all clear: a fault that comes back is logged again
         truth = link.truth() if self._has_truth else None
-        return Snapshot(t, frame, status, demands, cmd, truth, tuple(faults))
+        return Snapshot(t, frame, status, demands, cmd, truth, tuple(faults), active, age,
+                        self.overruns, late)
 
     @staticmethod
     def _describe(e: BaseException) -> str:
         return str(e) if isinstance(e, AwpError) else f"{type(e).__name__}: {e}"
+
+    def _log_once(self, text: str, what: str) -> None:
+        """Log the exception being handled with its full traceback, once while it persists."""
+        if text not in self._logged:
+            self._logged.add(text)
+            log.error("%s: %s\n%s", what, text, traceback.format_exc().rstrip())
 
     def _record_fault(self, text: str) -> None:
         if not self.loop_faults or self.loop_faults[-1] != text:
@@ -116,11 +254,16 @@ class MachineLoop:
             del self.loop_faults[:-50]
 
     def run(self, seconds: float, command: OperatorCommand | None = None) -> list[Snapshot]:
-        """Batch: ``seconds`` of link time as fast as possible; returns every snapshot."""
-        if command is not None:
-            self.set_command(command)
+        """Batch: ``seconds`` of link time as fast as possible; returns every snapshot.
+        With ``command``: hold it for those seconds (set again, freshly stamped, every tick)."""
         n = int(round(seconds / self.dt_s))
-        return [self.step() for _ in range(n)]
+        if command is None:
+            return [self.step() for _ in range(n)]
+        out = []
+        for _ in range(n):
+            self.set_command(command)
+            out.append(self.step())
+        return out
 
     # -- real-time pacing -------------------------------------------------------------------
     def start(self) -> None:
@@ -128,6 +271,7 @@ class MachineLoop:
         if self._thread is not None:
             return
         self._stop.clear()
+        self._paced_now = True
         self._thread = threading.Thread(target=self._paced, name="machine-loop", daemon=True)
         self._thread.start()
 
@@ -136,6 +280,7 @@ class MachineLoop:
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
+        self._paced_now = False
         # leave the valves neutral
         if not self.link.read_only:
             try:
@@ -148,13 +293,24 @@ class MachineLoop:
         return self._thread is not None
 
     def _paced(self) -> None:
-        next_t = time.perf_counter()
+        clock, dt, limit = self.clock, self.dt_s, self.overrun_limit_s
+        next_t = clock()
         while not self._stop.is_set():
-            self.step()
-            next_t += self.dt_s
-            delay = next_t - time.perf_counter()
+            now = clock()
+            late = now - next_t
+            if late > self.max_late_s:
+                self.max_late_s = late
+            if late > limit:  # a stall, an overload, a stopped process: stop motion, resync
+                self.overruns += 1
+                self._late_s = late
+                next_t = now
+            try:
+                self.step()
+            except Exception as e:  # noqa: BLE001 - the loop thread must not die
+                self._log_once(self._describe(e), "loop tick failed")
+                self._record_fault(self._describe(e))
+            self._late_s = 0.0
+            next_t += dt
+            delay = next_t - clock()
             if delay > 0:
                 self._stop.wait(delay)
-            elif delay < -0.25:  # fell far behind (debugger, overload): resync, count it
-                self.overruns += 1
-                next_t = time.perf_counter()

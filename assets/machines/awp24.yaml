@@ -124,5 +124,19 @@ controller:
       omega_rad_s: [15.76, 9.49, 5.45]
       zeta:        [0.0369, 0.0266, 0.0209]
   fixed_zv: {omega_rad_s: 9.2, zeta: 0.026}   # the paper's conventional ZV (half extension)
-  safety: {deadman_timeout_s: 0.5, stop_ramp_s: 0.5, stale_cycles: 3, overload_factor: 1.1, overload_hold_s: 0.3}
+  safety:
+    deadman_timeout_s: 0.5         # an operator command older than this counts as neutral
+    stop_ramp_s: 0.5
+    stale_cycles: 3
+    overload_factor: 1.1
+    overload_hold_s: 0.3
+    loop_overrun_s: 0.1            # a paced tick starting this late stops motion
+    plausibility:                  # sensor checks (docs/interfaces.md, "Faults")
+      speed_margin: 1.5            # a reading may move 1.5x its actuator's top speed
+      noise_sigmas: 8.0            # plus 8 sigma of its noise between two samples
+      motion_window_s: 0.5         # reading vs valve flow, over 0.5 s ...
+      motion_tol_s: 0.1            # ... within 0.1 s of travel at top speed
+      valve_lag_s: 0.05            # valve spool response, 6 Hz class (data sheet)
+      flow_tol_frac: 0.2           # measured flow vs demand: 20 % of max flow ...
+      flow_window_s: 0.3           # ... for 0.3 s
   open_loop_deadband: 0.05

@@ -308,14 +308,37 @@ class FixedShaper:
 
 
 @dataclass(frozen=True)
+class Plausibility:
+    """The ECU's sensor plausibility checks (awp_console/control/plausibility.py).
+
+    Each actuator reading is checked against its actuator's top speed (valve max flow over the
+    smallest area, or over displacement * gear), against the motion the valves' measured flow
+    (or the demand) says, and each valve's measured flow against the demand through the valve's
+    response. Tolerances of motion are given as travel at top speed (seconds), so one value
+    serves metres and radians.
+    """
+
+    speed_margin: float = bounded(min=1.0, max=5.0, default=1.5)  # x top speed before a jump is a fault
+    noise_sigmas: float = bounded(min=3.0, max=30.0, default=8.0)  # sensor noise allowance of a jump
+    motion_window_s: float = bounded(gt=0.0, max=5.0, default=0.5, unit="s")  # motion vs flow window
+    motion_tol_s: float = bounded(gt=0.0, max=2.0, default=0.1, unit="s")  # its tolerance, travel at top speed
+    valve_lag_s: float = bounded(min=0.0, max=1.0, default=0.05, unit="s")  # valve response (data sheet)
+    flow_tol_frac: float = bounded(gt=0.0, max=1.0, default=0.2)  # flow mismatch, share of max flow
+    flow_window_s: float = bounded(gt=0.0, max=5.0, default=0.3, unit="s")  # mismatch held this long
+
+
+@dataclass(frozen=True)
 class Safety:
-    deadman_timeout_s: float = bounded(gt=0, max=5)
+    deadman_timeout_s: float = bounded(gt=0, max=5)  # an operator command older than this is neutral
     stop_ramp_s: float = bounded(gt=0, max=5)  # flow ramp to zero on release/timeout
     stale_cycles: int = bounded(min=1, max=100)  # a message older than this many cycles is stale
     # load-sensing: alarm (motion stopped) when the basket load cell reads above this share of
     # the rated load for `overload_hold_s` (EN 280 asks for detection before 120 %)
     overload_factor: float = bounded(min=1.0, max=1.2, default=1.1)
     overload_hold_s: float = bounded(min=0.0, max=5.0, default=0.3)
+    # the paced loop: a tick starting later than this stops motion (re-armed by a neutral command)
+    loop_overrun_s: float = bounded(gt=0.0, max=1.0, default=0.1, unit="s")
+    plausibility: Plausibility = dataclasses.field(default_factory=Plausibility)
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,17 @@ overload or a fault ramps every flow to zero over ``safety.stop_ramp_s`` (throug
 the boom stops without ringing); e-stop sets zero flow at once, bypasses the shaper and latches
 until :meth:`Controller.reset_estop`. The unshaped command U is rate-limited to full flow per
 ``stop_ramp_s``, so no mode switch or enable press can make a valve command jump.
+
+Faults (docs/interfaces.md, "Faults"): every tick's :class:`ControllerStatus` carries ``reason``
+(why motion is not allowed, "" when it is) and ``faults_active`` (J1939 SPN/FMI codes, for DM1).
+- Latched until :meth:`reset_estop`: a stale sensor and the sensor plausibility checks
+  (:mod:`awp_console.control.plausibility`: jumps, motion not as the valve flow says, valve
+  status).
+- Held until a neutral command (enable released or sticks centred) re-arms motion: a command
+  older than ``safety.deadman_timeout_s`` (``command_age_s`` of :meth:`Controller.step`; a stale
+  command that is not enabled is simply neutral), and a ``stop`` the loop passes (loop overrun,
+  a failed command source). :meth:`Controller.brake` lets the stop ramp run on for time the loop
+  lost.
 """
 
 from __future__ import annotations
@@ -28,14 +39,20 @@ from awp_console.config.awp import AwpMachine, stale_horizons_s
 from awp_console.control.axis import AxisController, AxisDrive
 from awp_console.control.deflection import delta_theta2
 from awp_console.control.kinematics import Actuators, Joints, Kinematics, Pose
+from awp_console.control.plausibility import SPN_READING, PlausibilityMonitor, params_from_machine
 from awp_console.control.shaping import AxisShaper
 from awp_console.errors import InputError
-from awp_console.link.signals import AXES, SensorFrame, ValveDemands
+from awp_console.link.signals import AXES, Fault, SensorFrame, ValveDemands
 
 Mode = Literal["open_loop", "cartesian"]
 MODES = ("open_loop", "cartesian")
 SHAPER_KINDS = ("none", "zv", "tvzv", "zvd", "ei")
 _FLOW_MARGIN = 0.85  # share of a valve's flow the Cartesian feedforward may use (rest: PI)
+#: proprietary J1939 SPNs of the ECU's own faults (the sensors' and valves' are in plausibility)
+SPN_COMMAND = 520200  # the operator command: FMI 9 stale, FMI 2 its source failed
+SPN_LOOP = 520201  # the control loop: FMI 9 overrun, FMI 12 an exception in a tick
+SPN_LOAD = 520202  # basket load: FMI 0 overload
+FMI_STALE = 9  # abnormal update rate
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,8 +118,10 @@ class ControllerStatus:
     estop_latched: bool
     clamped: bool  # X_d held at the envelope / a joint limit
     alarms: tuple[str, ...]
-    faults: tuple[str, ...]
+    faults: tuple[str, ...]  # latched faults (cleared by the e-stop reset)
     kin: Kinematics
+    reason: str = ""  # why motion is not allowed this tick ("" when it is)
+    faults_active: tuple[Fault, ...] = ()  # every active fault as SPN/FMI (latched, held, alarms)
 
     @property
     def tip(self) -> Pose:
@@ -173,6 +192,8 @@ class Controller:
         self._load_stale_s = 1.0  # a load reading older than this falls back to payload_kg
         self._load_filt: float | None = None
         self._overload_hold_s = c.safety.overload_hold_s
+        self._deadman_s = c.safety.deadman_timeout_s
+        self.plausibility = PlausibilityMonitor(params_from_machine(machine, self.kin), self.dt_s)
         jl = machine.limits.joints
         rad = math.radians
         self._joint_ranges = ((rad(jl.theta1_deg.min), rad(jl.theta1_deg.max)),
@@ -216,13 +237,48 @@ class Controller:
         self._mode: str = "open_loop"
         self._estop_latched = False
         self._faults: list[str] = []
+        self._fault_codes: tuple[Fault, ...] = ()  # the latched faults as codes
+        self._hold: Fault | None = None  # stale command / loop stop: until a neutral command
         self._overload_since: float | None = None
+        self._sent = (0.0, 0.0, 0.0, 0.0)
+        self.plausibility.reset()
         self.status: ControllerStatus | None = None
 
     def reset_estop(self) -> None:
         """Clear a latched e-stop and the latched faults (the operator's reset)."""
         self._estop_latched = False
         self._faults = []
+        self._fault_codes = ()
+        self.plausibility.reset()
+
+    def _latch(self, fault: Fault) -> None:
+        """Latch ``fault`` (once per SPN/FMI) until the e-stop reset."""
+        for f in self._fault_codes:
+            if f.spn == fault.spn and f.fmi == fault.fmi:
+                return
+        self._fault_codes += (fault,)
+        self._faults.append(fault.text)
+
+    @property
+    def hold(self) -> Fault | None:
+        """The stop waiting for a neutral command (stale command, loop overrun, failed source)."""
+        return self._hold
+
+    def brake(self, elapsed_s: float) -> None:
+        """Run the stop ramp on for ``elapsed_s`` the loop lost (an overrun): U moves that far
+        toward zero; a loss of a whole ``stop_ramp_s`` or more zeroes U and the shapers at once."""
+        if not elapsed_s > 0.0:
+            return
+        if elapsed_s >= self._brake_s:
+            self._u = [0.0, 0.0, 0.0, 0.0]
+            for s in self.shapers.values():
+                s.bypass(0.0)
+            return
+        k = elapsed_s / self.dt_s
+        u = self._u
+        for i, step in enumerate(self._ramp_step):
+            d = step * k
+            u[i] = u[i] - d if u[i] > d else u[i] + d if u[i] < -d else 0.0
 
     # -- the tick ---------------------------------------------------------------------------
     def measured(self, frame: SensorFrame) -> tuple[Actuators, Joints]:
@@ -242,7 +298,10 @@ class Controller:
         d = self.sag(j) if sag is None else sag
         return self.kin.fk(Joints(j.theta1, j.theta2 + d, j.l3, j.theta5))
 
-    def step(self, t_s: float, frame: SensorFrame, cmd: OperatorCommand) -> ValveDemands:
+    def step(self, t_s: float, frame: SensorFrame, cmd: OperatorCommand, command_age_s: float = 0.0,
+             stop: Fault | None = None) -> ValveDemands:
+        """One tick at time ``t_s``. ``command_age_s``: the command's age on the loop's clock;
+        ``stop``: a fault of the loop that stops motion this tick (held until re-armed)."""
         y_a, j_a = self.measured(frame)
         sag = self.sag(j_a)  # eq. 10 + root term at the measured l3, theta2 (used twice below)
         alarms: list[str] = []
@@ -251,9 +310,12 @@ class Controller:
                 or t_s - frame.tele_stroke_m.t_s > h3 or t_s - frame.theta5_rad.t_s > h4):
             sa = self._stale_after
             for name, r in frame.readings().items():
-                fault = f"stale sensor {name}"
-                if t_s - r.t_s > sa[name] and fault not in self._faults:
-                    self._faults.append(fault)
+                if t_s - r.t_s > sa[name]:
+                    self._latch(Fault(SPN_READING[name], FMI_STALE, f"stale sensor {name}"))
+        new = self.plausibility.check(t_s, frame, self._sent)
+        if new:
+            for f in new:
+                self._latch(f)
         load = frame.load_kg
         if load is not None and self._use_load_cell and t_s - load.t_s <= self._load_stale_s:
             if self._load_filt is None:
@@ -275,7 +337,20 @@ class Controller:
         if cmd.mode != self._mode:
             self._mode = cmd.mode
             self._x_d = None  # re-engage from the measured pose
-        motion = cmd.enable and not self._estop_latched and not self._faults and not alarms
+        enable = cmd.enable
+        if stop is not None:
+            self._hold = stop
+            enable = False
+        elif enable and command_age_s > self._deadman_s:
+            self._hold = Fault(SPN_COMMAND, FMI_STALE, "command stale")
+            enable = False
+        elif self._hold is not None:
+            s = cmd.sticks
+            if not enable or (cmd.target is None and not (s[0] or s[1] or s[2] or s[3])):
+                self._hold = None  # a neutral command re-arms motion
+            else:
+                enable = False
+        motion = enable and not self._estop_latched and not self._faults and not alarms
 
         clamped = False
         if self._estop_latched:
@@ -304,11 +379,25 @@ class Controller:
         else:
             m = self.payload_kg  # eq. 14 scheduled on l3 and the payload estimate (load cell)
             u_s = (slew_s.step(u[0], l3, m), lift_s.step(u[1], l3, m), u[2], u[3])
+        self._sent = u_s
+        if motion:
+            reason = ""
+            active = self._fault_codes
+        else:
+            active = self._fault_codes
+            hold = self._hold
+            if hold is not None:
+                active = active + (hold,)
+            if alarms:
+                active = active + (Fault(SPN_LOAD, 0, alarms[0]),)
+            reason = ("e-stop" if self._estop_latched else self._faults[0] if self._faults
+                      else alarms[0] if alarms else hold.text if hold is not None
+                      else "enable released" if not cmd.enable else "stopped")
         self.status = ControllerStatus(
             t_s, self._mode, motion, j_a, y_a, sag, self._x_d, tuple(u), u_s,
             (slew_s.omega_n, lift_s.omega_n, slew_s.zeta, lift_s.zeta, slew_s.delay_s, lift_s.delay_s),
             self._shaper_kind, self.sdc, self.payload_kg, self._estop_latched, clamped,
-            tuple(alarms), tuple(self._faults), self.kin)
+            tuple(alarms), tuple(self._faults), self.kin, reason, active)
         return ValveDemands(u_s[0], u_s[1], u_s[2], u_s[3], t_s)
 
     def _open_loop(self, cmd: OperatorCommand) -> tuple[float, float, float, float]:
@@ -392,5 +481,5 @@ class Controller:
                 Joints(jr.theta1 * scale, jr.theta2 * scale, jr.l3 * scale, jr.theta5 * scale))
 
 
-__all__ = ["AXES", "CartesianTarget", "Controller", "ControllerStatus", "MODES", "NEUTRAL_COMMAND",
-           "OperatorCommand", "SHAPER_KINDS"]
+__all__ = ["AXES", "CartesianTarget", "Controller", "ControllerStatus", "FMI_STALE", "MODES",
+           "NEUTRAL_COMMAND", "OperatorCommand", "SHAPER_KINDS", "SPN_COMMAND", "SPN_LOAD", "SPN_LOOP"]
