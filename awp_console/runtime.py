@@ -172,7 +172,7 @@ class MachineLoop:
         link, ctl = self.link, self.controller
         faults: list[str] = self._listener_faults
         self._listener_faults = []
-        codes: list[Fault] = [Fault(SPN_LOOP, FMI_SOFTWARE, f)] if faults else []
+        codes: list[Fault] = [Fault(SPN_LOOP, FMI_SOFTWARE, f) for f in faults]
         frame = None
         demands = NEUTRAL
         status = None

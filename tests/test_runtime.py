@@ -1,0 +1,263 @@
+"""The control loop's command path and clock: commands expire, a failing source stops motion at
+once, overruns stop motion, faults reach the link every tick. Each fault injected for real: a
+source that raises or stalls, a SIGSTOP of the whole process, a listener that raises.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import subprocess
+import threading
+import time
+
+import pytest
+
+from awp_console.config import load_machine
+from awp_console.control.controller import FMI_STALE, SPN_COMMAND, SPN_LOOP, Controller, OperatorCommand
+from awp_console.link.twin import TwinLink
+from awp_console.runtime import MachineLoop, StampedCommand
+
+MACHINE = load_machine("awp24")
+SAFETY = MACHINE.controller.safety
+QMAX_LIFT = MACHINE.hardware.valves.lift.max_flow_m3s
+LIFT = OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0), enable=True)
+NEUTRAL_ENABLED = OperatorCommand("open_loop", enable=True)
+
+
+class RecordingTwin(TwinLink):
+    """The twin, recording what the loop reports for DM1."""
+
+    def __init__(self, machine, **kw):
+        super().__init__(machine, **kw)
+        self.reported: list[tuple] = []
+
+    def _report_faults(self, faults):
+        self.reported.append(faults)
+
+
+@pytest.fixture()
+def loop():
+    link = RecordingTwin(MACHINE)
+    lp = MachineLoop(MACHINE, link, Controller(MACHINE, shaper="none"))
+    lp.run(0.3)
+    yield lp
+    lp.stop()
+    link.close()
+
+
+def codes(snap):
+    return [(f.spn, f.fmi) for f in snap.fault_codes]
+
+
+def wait_for(cond, timeout_s: float) -> bool:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        if cond():
+            return True
+        time.sleep(0.005)
+    return cond()
+
+
+def test_a_command_set_once_expires_in_batch_link_time(loop):
+    loop.set_command(LIFT)
+    snaps = loop.run(2.0)
+    t0 = snaps[0].t_s
+    moving = [s for s in snaps if s.status.enabled]
+    assert moving and max(s.t_s for s in moving) - t0 == pytest.approx(SAFETY.deadman_timeout_s, abs=0.015)
+    stale = [s for s in snaps if s.command_age_s > SAFETY.deadman_timeout_s]
+    assert stale and all(not s.status.enabled and s.status.reason == "command stale" for s in stale)
+    assert all((SPN_COMMAND, FMI_STALE) in codes(s) and "command stale" in s.faults for s in stale)
+    assert snaps[-1].demands.is_neutral()
+    t_zero = next(s.t_s for s in stale if s.demands.is_neutral()) - (stale[0].t_s - 0.01)
+    assert t_zero <= SAFETY.stop_ramp_s + 0.02  # ramped to zero from full lift
+    # a fresh moving command does not restart motion: a neutral command re-arms first
+    assert not loop.run(0.2, LIFT)[-1].status.enabled
+    assert loop.run(0.05, NEUTRAL_ENABLED)[-1].status.reason == ""
+    assert loop.run(0.2, LIFT)[-1].status.enabled
+
+
+def test_run_with_a_command_holds_it_for_the_whole_run(loop):
+    snaps = loop.run(3.0, LIFT)
+    assert all(s.status.enabled for s in snaps) and all(s.command_age_s == 0.0 for s in snaps)
+    assert snaps[-1].demands.lift_m3s == pytest.approx(QMAX_LIFT)
+
+
+def test_a_stale_command_that_is_not_enabled_is_plain_neutral(loop):
+    loop.set_command(OperatorCommand("open_loop"))
+    s = loop.run(1.0)[-1]
+    assert s.status.reason == "enable released" and s.fault_codes == () and s.faults == ()
+
+
+def test_the_source_is_pulled_every_tick_and_stamped_commands_age(loop):
+    calls = []
+
+    def source():
+        calls.append(loop.link.time_s)
+        return StampedCommand(LIFT, 0.0, loop.link.time_s - 0.6)  # arrived 0.6 s ago
+
+    loop.set_source(source)
+    snaps = loop.run(0.1)
+    assert len(calls) == 10 and all(s.status.reason == "command stale" for s in snaps)
+    assert snaps[0].command_age_s == pytest.approx(0.6)
+    loop.set_source(None)  # back to the set_command slot
+    loop.set_command(OperatorCommand("open_loop"))  # a neutral command re-arms
+    loop.run(0.05)
+    loop.set_source(lambda: LIFT)  # a bare command counts as made just now
+    assert loop.run(0.2)[-1].status.enabled
+
+
+def test_a_failing_source_makes_the_command_neutral_at_once_and_is_logged(loop, caplog):
+    """The issue's deadman bypass: a bad GUI value makes the input code raise KeyError while the
+    holder lifts. Before, the last command stayed in force for 12 s and more."""
+    state = {"bad": False}
+
+    def source():  # the console's command builder, say
+        speeds = {"creep": 0.25, "normal": 1.0}
+        return OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0), enable=True,
+                               speed=speeds["bogus" if state["bad"] else "normal"])
+
+    loop.set_source(source)
+    before = loop.run(1.5)[-1]
+    assert before.status.enabled and before.demands.lift_m3s == pytest.approx(QMAX_LIFT)
+    state["bad"] = True
+    with caplog.at_level(logging.ERROR, logger="awp_console.runtime"):
+        snaps = loop.run(1.0)
+    first = snaps[0]
+    assert not first.status.enabled and first.command.enable is False  # neutral at once
+    assert first.status.reason == "command source failed: KeyError: 'bogus'"
+    assert "command source failed: KeyError: 'bogus'" in first.faults
+    assert (SPN_COMMAND, 2) in codes(first) and loop.link.reported[-len(snaps)] == first.fault_codes
+    assert first.demands.lift_m3s < before.demands.lift_m3s  # the ramp down has begun
+    t_zero = next(s.t_s for s in snaps if s.demands.is_neutral()) - before.t_s
+    assert t_zero <= SAFETY.stop_ramp_s + 0.02
+    recs = [r for r in caplog.records if r.name == "awp_console.runtime"]
+    assert len(recs) == 1  # once per onset, not 100 times a second
+    text = recs[0].getMessage()
+    assert "Traceback (most recent call last)" in text and "in source" in text and "KeyError: 'bogus'" in text
+    state["bad"] = False  # recovered: still stopped until a neutral command
+    assert not loop.run(0.2)[-1].status.enabled
+    loop.set_source(lambda: NEUTRAL_ENABLED)
+    loop.run(0.05)
+    loop.set_source(source)
+    assert loop.run(0.2)[-1].status.enabled
+
+
+def test_a_source_returning_garbage_is_a_source_failure(loop):
+    loop.set_source(lambda: StampedCommand("lift!", 0.0, 0.0))
+    s = loop.run(0.05)[-1]
+    assert s.status.reason.startswith("command source failed: TypeError") and s.demands.is_neutral()
+
+
+def test_faults_are_reported_to_the_link_every_tick(loop):
+    loop.link.reported.clear()
+    snaps = loop.run(0.5, LIFT) + loop.run(0.5, OperatorCommand("open_loop", estop=True))
+    assert len(loop.link.reported) == len(snaps)
+    assert all(r == s.fault_codes for r, s in zip(loop.link.reported, snaps))
+    assert snaps[-1].status.reason == "e-stop"
+
+
+def test_a_listener_exception_is_logged_with_its_traceback_and_shown(loop, caplog):
+    def bad(snap):
+        raise RuntimeError("plot broke")
+
+    loop.add_listener(bad)
+    with caplog.at_level(logging.ERROR, logger="awp_console.runtime"):
+        loop.step()
+        s = loop.step()
+    assert "listener: RuntimeError: plot broke" in s.faults and (SPN_LOOP, 12) in codes(s)
+    assert any("Traceback" in r.getMessage() and "plot broke" in r.getMessage() for r in caplog.records)
+
+
+# -- paced: the monotonic clock ----------------------------------------------------------------
+class Recorder:
+    def __init__(self):
+        self.snaps = []
+        self.wall = []  # monotonic time of each tick's end
+        self.lock = threading.Lock()
+
+    def __call__(self, snap):
+        with self.lock:
+            self.snaps.append(snap)
+            self.wall.append(time.monotonic())
+
+    def all(self):
+        with self.lock:
+            return list(self.snaps)
+
+
+def test_paced_a_command_set_once_expires_on_the_monotonic_clock(loop):
+    rec = Recorder()
+    loop.add_listener(rec)
+    loop.start()
+    t_set = time.monotonic()
+    loop.set_command(LIFT)
+    assert wait_for(lambda: loop.latest.status.reason == "command stale", 10.0)
+    elapsed = time.monotonic() - t_set
+    assert SAFETY.deadman_timeout_s <= elapsed < SAFETY.deadman_timeout_s + 1.0
+    assert wait_for(lambda: loop.latest.demands.is_neutral(), 5.0)
+    loop.stop()
+    stale = [s for s in rec.all() if s.command_age_s > SAFETY.deadman_timeout_s]
+    assert stale and all(not s.status.enabled for s in stale)
+
+
+def test_paced_a_stalled_tick_is_an_overrun_that_stops_motion(loop):
+    """A source that stalls 0.3 s once (a GC pause, a blocked call): the next tick starts late,
+    motion stops (the ramp runs on for the lost time), no catch-up burst, shown and counted."""
+    state = {"stall": False}
+
+    def source():
+        if state["stall"]:
+            state["stall"] = False
+            time.sleep(0.3)
+        return LIFT
+
+    rec = Recorder()
+    loop.add_listener(rec)
+    loop.set_source(source)
+    loop.start()
+    assert wait_for(lambda: loop.latest.status.enabled and loop.latest.status.u[1] == pytest.approx(QMAX_LIFT), 10.0)
+    n_before = loop.overruns
+    state["stall"] = True
+    assert wait_for(lambda: loop.overruns > n_before, 10.0)
+    assert wait_for(lambda: loop.latest.demands.is_neutral(), 5.0)
+    snaps = rec.all()
+    i = next(k for k, s in enumerate(snaps) if s.late_s >= 0.25)
+    late = snaps[i]
+    assert not late.status.enabled and late.status.reason.startswith("loop overrun 0.")
+    assert (SPN_LOOP, FMI_STALE) in codes(late) and late.status.reason in late.faults
+    assert late.overruns == n_before + 1
+    # the stop ramp ran on for the lost time: at most what is left of a ramp begun at the stall
+    assert late.status.u[1] <= QMAX_LIFT * max(0.0, 1.0 - late.late_s / SAFETY.stop_ramp_s) + 1e-12
+    after = snaps[i:]
+    assert all(not s.status.enabled for s in after)  # held: the source still says "lift"
+    assert all(s.status.u[1] <= a.status.u[1] + 1e-12 for a, s in zip(after, after[1:]))  # only down
+    # no burst of catch-up ticks: in the 0.2 s after the late tick the loop keeps its pace
+    t_late = rec.wall[i]
+    burst = [w for w in rec.wall[i + 1:] if w - t_late <= 0.2]
+    assert len(burst) <= 0.2 / loop.dt_s + 2
+    loop.set_source(lambda: NEUTRAL_ENABLED)
+    assert wait_for(lambda: loop.latest.status.reason == "", 5.0)
+    loop.set_source(lambda: LIFT)
+    assert wait_for(lambda: loop.latest.status.enabled, 5.0)
+
+
+def test_paced_a_sigstop_of_the_process_sends_zero_flow_on_the_first_tick_after_it(loop):
+    """The whole process stopped for 1 s (SIGSTOP, then SIGCONT from a child process). Before,
+    the first tick ran enabled on 1 s old data and the valve node applied full lift."""
+    rec = Recorder()
+    loop.add_listener(rec)
+    loop.set_source(lambda: LIFT)
+    loop.start()
+    assert wait_for(lambda: loop.latest.status.enabled and loop.latest.status.u[1] == pytest.approx(QMAX_LIFT), 10.0)
+    waker = subprocess.Popen(["sh", "-c", f"sleep 1; kill -CONT {os.getpid()}"])
+    os.kill(os.getpid(), signal.SIGSTOP)
+    waker.wait(timeout=10)
+    assert wait_for(lambda: any(s.late_s >= 0.9 for s in rec.all()), 5.0)
+    snaps = rec.all()
+    i = next(k for k, s in enumerate(snaps) if s.late_s >= 0.9)
+    first = snaps[i]
+    assert first.demands.is_neutral() and not first.status.enabled  # zero flow at once
+    assert first.status.reason.startswith("loop overrun 1.") and first.overruns >= 1
+    assert all(s.demands.is_neutral() for s in snaps[i:])
