@@ -15,7 +15,7 @@ from awp_console.config import load_machine
 from awp_console.control.controller import CartesianTarget, Controller, OperatorCommand
 from awp_console.control.kinematics import Joints, Pose
 from awp_console.errors import InputError
-from awp_console.link.signals import Reading, SensorFrame
+from awp_console.link.signals import Fault, Reading, SensorFrame
 
 MACHINE = load_machine("awp24")
 
@@ -37,8 +37,8 @@ class RigidMachine:
                            tele_stroke_m=Reading(kin.stroke_from_l3(self.y[2]), -1.0 if stale == "tele_stroke_m" else t),
                            theta5_rad=r["theta5_rad"])
 
-    def step(self, cmd: OperatorCommand, stale: str | None = None):
-        d = self.ctl.step(self.t, self.frame(stale), cmd)
+    def step(self, cmd: OperatorCommand, stale: str | None = None, age_s: float = 0.0, stop=None):
+        d = self.ctl.step(self.t, self.frame(stale), cmd, age_s, stop)
         for i, q in enumerate(d.as_tuple()):
             self.y[i] += self.ctl.drives[i].velocity(q) * self.ctl.dt_s
         self.t += self.ctl.dt_s
@@ -185,3 +185,84 @@ def test_bad_mode_and_speed_are_rejected():
         OperatorCommand("warp")  # type: ignore[arg-type]
     with pytest.raises(InputError, match="speed"):
         OperatorCommand(speed=0.0)
+
+
+# -- reasons, fault codes, expiry, re-arm -------------------------------------------------------
+LIFT = OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0), enable=True)
+
+
+def codes(ctl):
+    return [(f.spn, f.fmi) for f in ctl.status.faults_active]
+
+
+def test_status_reason_says_why_motion_is_not_allowed():
+    ctl = Controller(MACHINE, shaper="none")
+    m = RigidMachine(ctl, J0)
+    run(m, OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0)), 0.1)
+    assert ctl.status.reason == "enable released" and ctl.status.faults_active == ()
+    run(m, LIFT, 0.1)
+    assert ctl.status.reason == "" and ctl.status.enabled and ctl.status.faults_active == ()
+    m.step(OperatorCommand("open_loop", estop=True))
+    assert ctl.status.reason == "e-stop"
+    ctl.reset_estop()
+    run(m, LIFT, 0.2, stale="l_ab_m")
+    assert ctl.status.reason == "stale sensor l_ab_m" and (520193, 9) in codes(ctl)
+
+
+def test_a_command_older_than_the_deadman_timeout_is_neutral_until_re_armed():
+    ctl = Controller(MACHINE, shaper="none")
+    m = RigidMachine(ctl, J0)
+    run(m, LIFT, 1.0)
+    timeout = MACHINE.controller.safety.deadman_timeout_s
+    d = m.step(LIFT, age_s=timeout)  # at the limit: still fresh
+    assert ctl.status.enabled and d.lift_m3s > 0
+    ds = [m.step(LIFT, age_s=timeout + 0.01 * (k + 1)) for k in range(80)]
+    assert ctl.status.reason == "command stale" and (520200, 9) in codes(ctl)
+    n_zero = next(i for i, d in enumerate(ds) if d.is_neutral())
+    assert n_zero * ctl.dt_s == pytest.approx(MACHINE.controller.safety.stop_ramp_s, abs=0.011)  # ramped
+    assert max_jump(ds, ctl) <= ctl.dt_s / MACHINE.controller.safety.stop_ramp_s * 1.0001
+    run(m, LIFT, 0.3)  # fresh again, but still moving: held
+    assert not ctl.status.enabled and ctl.status.reason == "command stale"
+    run(m, OperatorCommand("open_loop", enable=True), 0.02)  # sticks centred: re-armed
+    assert ctl.status.reason == "" and ctl.status.faults_active == ()
+    assert run(m, LIFT, 0.3)[-1].lift_m3s > 0
+
+
+def test_a_stop_from_the_loop_is_held_and_shown_until_a_neutral_command():
+    ctl = Controller(MACHINE, shaper="none")
+    m = RigidMachine(ctl, J0)
+    run(m, LIFT, 1.0)
+    stop = Fault(520201, 9, "loop overrun 0.35 s")
+    m.step(LIFT, stop=stop)
+    assert not ctl.status.enabled and ctl.status.reason == "loop overrun 0.35 s" and ctl.hold == stop
+    assert stop in ctl.status.faults_active
+    run(m, LIFT, 0.2)
+    assert ctl.status.reason == "loop overrun 0.35 s"
+    run(m, OperatorCommand("open_loop"), 0.02)  # enable released
+    assert ctl.hold is None
+    assert run(m, LIFT, 0.2)[-1].lift_m3s > 0
+
+
+def test_brake_runs_the_stop_ramp_on_for_lost_time():
+    ctl = Controller(MACHINE, shaper="tvzv")
+    m = RigidMachine(ctl, J0)
+    run(m, LIFT, 2.0)
+    q = MACHINE.hardware.valves.lift.max_flow_m3s
+    ramp_s = MACHINE.controller.safety.stop_ramp_s
+    ctl.brake(0.3 * ramp_s)
+    assert ctl._u[1] == pytest.approx(0.7 * q)
+    ctl.brake(ramp_s)  # a whole ramp lost: zero at once, shaper emptied
+    d = m.step(LIFT, stop=Fault(520201, 9, "loop overrun 0.50 s"))
+    assert d.is_neutral()
+
+
+def test_overload_is_an_active_fault_code():
+    ctl = Controller(MACHINE, shaper="none")
+    m = RigidMachine(ctl, J0)
+    over = 1.2 * MACHINE.rated_payload_kg
+    for _ in range(50):
+        f = m.frame()
+        f = SensorFrame(f.t_s, f.theta1_rad, f.l_ab_m, f.tele_stroke_m, f.theta5_rad, load_kg=Reading(over, f.t_s))
+        ctl.step(m.t, f, OperatorCommand("open_loop"))  # the rig stands still: no demand
+        m.t += ctl.dt_s
+    assert ctl.status.reason.startswith("overload") and (520202, 0) in codes(ctl)

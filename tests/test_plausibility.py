@@ -39,7 +39,7 @@ Y0 = (0.2, 2.4, 3.0, 0.1)  # theta1, l_ab, stroke, theta5: mid-travel
 def run_checks(mon, n, y_of_k, flows_of_k=None, sent=(0.0, 0.0, 0.0, 0.0), fault: int = 0):
     out = []
     for k in range(n):
-        out += mon.check(k * DT, frame(k * DT, y_of_k(k), None if flows_of_k is None else flows_of_k(k), fault), sent)
+        out += mon.check(k * DT, frame(k * DT, y_of_k(k), None if flows_of_k is None else flows_of_k(k), fault), sent) or []
     return out
 
 
@@ -73,8 +73,8 @@ def test_a_jump_within_top_speed_and_noise_is_no_fault():
     mon = PlausibilityMonitor(PARAMS, DT)
     ch = PARAMS.channels[2]
     step = 0.9 * (ch.v_max * PARAMS.speed_margin * DT + ch.jump_noise)  # just inside the limit, one tick
-    faults = mon.check(0.0, frame(0.0, Y0, (0.0,) * 4), (0.0,) * 4)
-    faults += mon.check(DT, frame(DT, (Y0[0], Y0[1], Y0[2] + step, Y0[3]), (0.0,) * 4), (0.0,) * 4)
+    faults = mon.check(0.0, frame(0.0, Y0, (0.0,) * 4), (0.0,) * 4) or []
+    faults += mon.check(DT, frame(DT, (Y0[0], Y0[1], Y0[2] + step, Y0[3]), (0.0,) * 4), (0.0,) * 4) or []
     assert not [f for f in faults if f.fmi == FMI_ERRATIC]
 
 

@@ -9,9 +9,9 @@ tele_stroke_m, theta5_rad):
    ``speed_margin`` x its actuator's top speed (valve max flow over the smallest area, or over
    displacement * gear) x the time between the samples, plus ``noise_sigmas`` sigma of the
    sensor's noise (of a difference of two samples) and two quantization steps.
-2. **motion not as commanded** (FMI 7): over ``motion_window_s`` the reading's travel must match
-   the travel that the valve's measured flow gives (the demand sent, when the valve status is not
-   fresh) within ``motion_tol_s`` of travel at top speed. Motion nobody commanded, motion opposite
+2. **motion not as commanded** (FMI 7): within each ``motion_window_s`` (windows back to back)
+   the reading's travel must match the travel that the valve's measured flow gives (the demand
+   sent, when the valve status is not fresh) within ``motion_tol_s`` of travel at top speed. Motion nobody commanded, motion opposite
    to the demand and a drifting sensor all show here.
 3. **valve status** (FMI 7): a valve section reporting a fault code != 0, or its measured flow
    differing from the demand (delayed by the valve status latency plus one tick and lagged by
@@ -20,7 +20,7 @@ tele_stroke_m, theta5_rad):
    (``demands_applied`` False: someone else drives the valves) only checks 1 and 2 on measured
    flow run.
 
-:meth:`PlausibilityMonitor.check` returns the new faults of a tick (usually none); the controller
+:meth:`PlausibilityMonitor.check` returns the new faults of a tick (usually None); the controller
 latches them (controlled stop until the e-stop reset). SPNs: docs/interfaces.md, "Faults".
 """
 
@@ -29,7 +29,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from awp_console.link.signals import Fault, SensorFrame
+from awp_console.link.signals import Fault, Reading, SensorFrame
 
 #: proprietary J1939 SPNs (520192+), docs/interfaces.md
 SPN_READING = {"theta1_rad": 520192, "l_ab_m": 520193, "tele_stroke_m": 520194, "theta5_rad": 520195}
@@ -39,7 +39,6 @@ FMI_NOT_AS_COMMANDED = 7  # mechanical system not responding or out of adjustmen
 READINGS = ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad")
 VALVES = ("slew", "lift", "tele", "yaw")
 UNITS = ("rad", "m", "m", "rad")
-_COMPARE_EVERY = 5  # ticks between two motion-vs-flow comparisons (the window holds these points)
 
 
 @dataclass(frozen=True, slots=True)
@@ -100,7 +99,17 @@ def params_from_machine(machine, kin) -> PlausibilityParams:
 
 
 class PlausibilityMonitor:
-    """The checks' state for one controller. Call :meth:`check` once per tick."""
+    """The checks' state for one controller. Call :meth:`check` once per tick.
+
+    Cost (the controller tick has a 50 us budget): the jump check runs for every reading every
+    tick (a step within one tick's allowance needs no more); the valve model, the motion and the
+    valve comparisons take one axis per tick in turn (each axis every 4 ticks), so every tick
+    costs about the same."""
+
+    __slots__ = ("p", "dt_s", "demands_applied", "_jump_rate", "_jump_noise", "_tol", "_end_band",
+                 "_rate_pos", "_rate_neg", "_n_window", "_delay_ticks", "_lag_alpha4", "_tick_allowance",
+                 "_flow_tol", "_valve_stale_s", "_last", "_travel", "_rate_pos4", "_rate_neg4", "_ref", "_left",
+                 "_tick", "_sent", "_q_exp", "_mismatch_since", "_t_prev")
 
     def __init__(self, params: PlausibilityParams, dt_s: float):
         self.p = params
@@ -109,133 +118,160 @@ class PlausibilityMonitor:
         self._jump_rate = tuple(c.v_max * params.speed_margin for c in ch)
         self._jump_noise = tuple(c.jump_noise for c in ch)
         self._tol = tuple(c.v_max * params.motion_tol_s for c in ch)
-        self._n_window = max(1, round(params.motion_window_s / (_COMPARE_EVERY * dt_s)))
+        self._end_band = self._tol
+        self._rate_pos = tuple(c.rate_per_flow_pos for c in ch)
+        self._rate_neg = tuple(c.rate_per_flow_neg for c in ch)
+        self._n_window = max(1, round(params.motion_window_s / (4 * dt_s)))  # updates of one axis
+        # travel per m^3/s over the 4 ticks between two updates of one axis
+        self._rate_pos4 = tuple(4 * dt_s * x for x in self._rate_pos)
+        self._rate_neg4 = tuple(4 * dt_s * x for x in self._rate_neg)
         self._delay_ticks = 1 + max(0, round(params.valve_delay_s / dt_s))
-        self._lag_alpha = dt_s / (params.valve_lag_s + dt_s)
+        # the lag over the 4 ticks between two updates of one axis (the demand held meanwhile)
+        self._lag_alpha4 = 1.0 - (params.valve_lag_s / (params.valve_lag_s + dt_s)) ** 4
+        # one tick's allowed step: top speed x margin x dt, plus the noise allowance
+        self._tick_allowance = tuple(x for v, n in zip(self._jump_rate, self._jump_noise)
+                                     for x in (v * dt_s + n, -(v * dt_s + n)))  # (+, -) per reading
         self._flow_tol = tuple(params.flow_tol_frac * c.max_flow_m3s for c in ch)
-        self._end_band = tuple(t for t in self._tol)
+        self._valve_stale_s = params.valve_stale_s
         self.demands_applied = True
         self.reset()
 
     def reset(self) -> None:
         """Forget the history (after an e-stop reset or a restart of the machine's time)."""
-        self._last: list[tuple[float, float] | None] = [None, None, None, None]  # (value, t) per reading
+        self._last: list[Reading] | None = None  # the latest sample of each reading (first tick: set)
         self._travel = [0.0, 0.0, 0.0, 0.0]  # integral of the flow-derived rate, per axis
-        self._hist: list[tuple] = []  # (readings, travel) every _COMPARE_EVERY ticks, oldest first
+        self._ref: list[tuple[float, float]] = [(0.0, 0.0)] * 4  # (reading, travel) at the window's start
+        self._left = [0, 0, 0, 0]  # updates of the axis left in its window
         self._tick = 0
-        self._sent: list[tuple[float, ...]] = [(0.0, 0.0, 0.0, 0.0)] * self._delay_ticks
+        self._sent = [(0.0, 0.0, 0.0, 0.0)] * self._delay_ticks  # the demands of the last ticks, a ring
         self._q_exp = [0.0, 0.0, 0.0, 0.0]
         self._mismatch_since: list[float | None] = [None, None, None, None]
-        self._t_prev: float | None = None
+        self._t_prev = -math.inf
 
-    def check(self, t_s: float, frame: SensorFrame, sent: tuple[float, ...]) -> list[Fault]:
-        """New faults at time ``t_s``; ``sent``: the flows demanded last tick (m^3/s, AXES order)."""
-        if self._t_prev is not None and t_s < self._t_prev:
+    def check(self, t_s: float, frame: SensorFrame, sent: tuple[float, ...]) -> list[Fault] | None:
+        """New faults at time ``t_s`` (None: none); ``sent``: the flows demanded last tick
+        (m^3/s, AXES order)."""
+        if t_s < self._t_prev:
             self.reset()  # the machine's clock restarted (twin reset): no history to compare with
         self._t_prev = t_s
-        faults: list[Fault] = []
-        readings = (frame.theta1_rad, frame.l_ab_m, frame.tele_stroke_m, frame.theta5_rad)
+        if self._last is None:
+            self._last = [frame.theta1_rad, frame.l_ab_m, frame.tele_stroke_m, frame.theta5_rad]
+        faults = None
+        # 1. jumps: against the reading of the previous tick, within one tick's allowance; only a
+        # larger step (or a first sample after a gap) is judged on the samples' own times
         last = self._last
-        for i in range(4):  # 1. jumps, on each new sample
-            r = readings[i]
-            prev = last[i]
-            if prev is None or r.t_s != prev[1]:
-                if prev is not None and r.t_s > prev[1]:
-                    jump = abs(r.value - prev[0])
-                    allowed = self._jump_rate[i] * (r.t_s - prev[1]) + self._jump_noise[i]
-                    if jump > allowed:
-                        faults.append(Fault(SPN_READING[READINGS[i]], FMI_ERRATIC,
-                                            f"implausible {READINGS[i]}: data erratic (FMI 2), jump "
-                                            f"{jump:.3g} {UNITS[i]} in {r.t_s - prev[1]:.3g} s "
-                                            f"(at most {allowed:.3g})"))
-                last[i] = (r.value, r.t_s)
-
-        # the flow each actuator gets: measured (fresh valve status) or the demand sent
-        valves = frame.valves
-        fresh = len(valves) == 4
-        if fresh:
-            horizon = t_s - self.p.valve_stale_s
-            for vs in valves:
-                if vs.t_s < horizon:
-                    fresh = False
-                    break
-        if fresh:
-            flows = (valves[0].flow_m3s, valves[1].flow_m3s, valves[2].flow_m3s, valves[3].flow_m3s)
-        elif self.demands_applied:
-            flows = sent
+        hi0, lo0, hi1, lo1, hi2, lo2, hi3, lo3 = self._tick_allowance
+        r = frame.theta1_rad
+        d = r[0] - last[0][0]
+        if d > hi0 or d < lo0:
+            faults = self._jump(0, r, faults)
+        last[0] = r
+        r = frame.l_ab_m
+        d = r[0] - last[1][0]
+        if d > hi1 or d < lo1:
+            faults = self._jump(1, r, faults)
+        last[1] = r
+        r = frame.tele_stroke_m
+        d = r[0] - last[2][0]
+        if d > hi2 or d < lo2:
+            faults = self._jump(2, r, faults)
+        last[2] = r
+        r = frame.theta5_rad
+        d = r[0] - last[3][0]
+        if d > hi3 or d < lo3:
+            faults = self._jump(3, r, faults)
+        last[3] = r
+        # 2., 3.: one axis per tick
+        tick = self._tick
+        self._tick = tick + 1
+        i = tick & 3
+        value = last[i][0]
+        vs = frame.valves
+        if len(vs) == 4:
+            vs = vs[i]
+            fresh = vs[4] >= t_s - self._valve_stale_s
         else:
-            flows = None  # monitor mode without valve status: nothing to compare the motion with
-        ch = self.p.channels
-        dt = self.dt_s
-        travel = self._travel
-        if flows is not None:
-            for i in range(4):
-                q = flows[i]
-                c = ch[i]
-                travel[i] += q * (c.rate_per_flow_pos if q >= 0.0 else c.rate_per_flow_neg) * dt
-        self._tick += 1
-        if self._tick % _COMPARE_EVERY == 0:  # 2. motion vs flow, over the window
-            self._compare_motion(faults, readings, flows is not None, fresh)
-
-        if self.demands_applied:  # 3. valve status vs demand
-            sent_hist = self._sent
-            sent_hist.append(sent)
-            due = sent_hist.pop(0)
-            q_exp = self._q_exp
-            a = self._lag_alpha
-            for i in range(4):
-                q_exp[i] += (due[i] - q_exp[i]) * a
+            fresh = False
+        if self.demands_applied:  # the valve model: the demand, delayed, through the valve's lag
+            ring = self._sent
+            k = tick % self._delay_ticks
+            e = self._q_exp
+            e[i] += (ring[k][i] - e[i]) * self._lag_alpha4
+            ring[k] = sent
+            q = vs[0] if fresh else sent[i]
             if fresh:
-                self._check_valves(faults, t_s, valves, readings)
+                tol = self._flow_tol[i]
+                if vs[3] or self._mismatch_since[i] is not None or not -tol <= q - e[i] <= tol:
+                    new = self._valve(i, t_s, vs, value)
+                    if new is not None:
+                        faults = new if faults is None else faults + new
+        elif fresh:
+            q = vs[0]
+        else:  # monitor mode without valve status: nothing to compare the motion with
+            self._left[i] = 0
+            return faults
+        # motion vs flow: the flow-derived travel against the reading's travel since the start of
+        # the current window (windows of motion_window_s, back to back)
+        travel = self._travel
+        tr = travel[i] + q * (self._rate_pos4[i] if q >= 0.0 else self._rate_neg4[i])
+        travel[i] = tr
+        left = self._left[i]
+        if left <= 0:  # a new window begins
+            self._ref[i] = (value, tr)
+            left = self._n_window
+        else:
+            h = self._ref[i]
+            tol = self._tol[i]
+            err = (value - h[0]) - (tr - h[1])
+            if err > tol or err < -tol:
+                new = self._motion_fault(i, value, h, tr, fresh)
+                if new is not None:
+                    faults = new if faults is None else faults + new
+        self._left[i] = left - 1
         return faults
 
-    def _compare_motion(self, faults: list[Fault], readings, have_flow: bool, measured: bool) -> None:
-        hist = self._hist
-        point = ((readings[0].value, readings[1].value, readings[2].value, readings[3].value),
-                 tuple(self._travel)) if have_flow else None
-        if point is None:
-            hist.clear()
-            return
-        hist.append(point)
-        if len(hist) <= self._n_window:
-            return
-        (r0, c0) = hist.pop(0)
-        (r1, c1) = point
-        ch = self.p.channels
-        for i in range(4):
-            moved = r1[i] - r0[i]
-            err = moved - (c1[i] - c0[i])
-            if abs(err) > self._tol[i]:
-                c = ch[i]
-                if not measured and min(r1[i] - c.lo, c.hi - r1[i]) < self._end_band[i]:
-                    continue  # the demand, not the flow: an end stop may hold the actuator
-                window = self._n_window * _COMPARE_EVERY * self.dt_s
-                faults.append(Fault(SPN_READING[READINGS[i]], FMI_NOT_AS_COMMANDED,
-                                    f"implausible {READINGS[i]}: moved {moved:+.3g} {UNITS[i]} in "
-                                    f"{window:.2g} s, the valve flow says {c1[i] - c0[i]:+.3g} (FMI 7)"))
+    def _jump(self, i: int, r: Reading, faults: list[Fault] | None) -> list[Fault] | None:
+        """A step beyond one tick's allowance: judge it on the samples' own times."""
+        p = self._last[i]
+        if r[1] > p[1]:
+            allowed = self._jump_rate[i] * (r[1] - p[1]) + self._jump_noise[i]
+            if abs(r[0] - p[0]) > allowed:
+                return (faults or []) + [self._jump_fault(i, r, p)]
+        return faults  # an older sample (reordered): not judged
 
-    def _check_valves(self, faults: list[Fault], t_s: float, valves, readings) -> None:
-        ch = self.p.channels
-        q_exp = self._q_exp
+    def _jump_fault(self, i: int, r: Reading, p: Reading) -> Fault:
+        jump, dt = abs(r[0] - p[0]), r[1] - p[1]
+        allowed = self._jump_rate[i] * dt + self._jump_noise[i]
+        return Fault(SPN_READING[READINGS[i]], FMI_ERRATIC,
+                     f"implausible {READINGS[i]}: data erratic (FMI 2), jump {jump:.3g} {UNITS[i]} in "
+                     f"{dt:.3g} s (at most {allowed:.3g})")
+
+    def _motion_fault(self, i: int, value: float, h: tuple[float, float], travel: float,
+                      measured: bool) -> list[Fault] | None:
+        c = self.p.channels[i]
+        if not measured and min(value - c.lo, c.hi - value) < self._end_band[i]:
+            return None  # the demand, not the flow: an end stop may hold the actuator
+        moved, flowed = value - h[0], travel - h[1]
+        return [Fault(SPN_READING[READINGS[i]], FMI_NOT_AS_COMMANDED,
+                      f"implausible {READINGS[i]}: moved {moved:+.3g} {UNITS[i]} in "
+                      f"{self.p.motion_window_s:.2g} s, the valve flow says {flowed:+.3g} (FMI 7)")]
+
+    def _valve(self, i: int, t_s: float, vs, value: float) -> list[Fault] | None:
+        c = self.p.channels[i]
+        if vs[3]:
+            return [Fault(SPN_VALVE[c.valve], FMI_NOT_AS_COMMANDED, f"valve {c.valve}: fault code {vs[3]} (FMI 7)")]
+        q, e = vs[0], self._q_exp[i]
+        bad = abs(q - e) > self._flow_tol[i]
+        if bad and abs(q) < abs(e) and q * e >= 0.0:  # a shortfall: fine at an end stop
+            if min(value - c.lo, c.hi - value) < self._end_band[i]:
+                bad = False
         since = self._mismatch_since
-        for i in range(4):
-            vs = valves[i]
-            c = ch[i]
-            if vs.fault:
-                faults.append(Fault(SPN_VALVE[c.valve], FMI_NOT_AS_COMMANDED,
-                                    f"valve {c.valve}: fault code {vs.fault} (FMI 7)"))
-                continue
-            q, e = vs.flow_m3s, q_exp[i]
-            bad = abs(q - e) > self._flow_tol[i]
-            if bad and abs(q) < abs(e) and q * e >= 0.0:  # a shortfall: fine at an end stop
-                r = readings[i].value
-                if min(r - c.lo, c.hi - r) < self._end_band[i]:
-                    bad = False
-            if not bad:
-                since[i] = None
-            elif since[i] is None:
-                since[i] = t_s
-            elif t_s - since[i] >= self.p.flow_window_s:
-                faults.append(Fault(SPN_VALVE[c.valve], FMI_NOT_AS_COMMANDED,
-                                    f"valve {c.valve}: flow mismatch, measured {q * 6e4:+.1f} L/min, "
-                                    f"demand {e * 6e4:+.1f} L/min (FMI 7)"))
+        if not bad:
+            since[i] = None
+        elif since[i] is None:
+            since[i] = t_s
+        elif t_s - since[i] >= self.p.flow_window_s:
+            return [Fault(SPN_VALVE[c.valve], FMI_NOT_AS_COMMANDED,
+                          f"valve {c.valve}: flow mismatch, measured {q * 6e4:+.1f} L/min, "
+                          f"demand {e * 6e4:+.1f} L/min (FMI 7)")]
+        return None
