@@ -278,3 +278,27 @@ def test_no_false_trip_in_a_random_stick_run_with_payload_changes():
     assert faults == set()
     assert ValveDemands  # the module's records are the link's
     assert Joints
+
+
+def test_a_valve_in_fail_safe_holds_motion_without_latching():
+    """Code 1 (the valve node went neutral: its command was stale, e.g. before the ECU's first
+    frame or after a stall of the ECU) holds motion while reported; it is not a valve defect."""
+    mon = PlausibilityMonitor(PARAMS, DT)
+    faults = run_checks(mon, 8, lambda k: Y0, lambda k: (0.0,) * 4, fault=1)
+    assert faults == [] and mon.fail_safe is not None
+    assert mon.fail_safe.text == "valve lift: fail-safe, command stale at the valve (code 1)"
+    run_checks(mon, 8, lambda k: Y0, lambda k: (0.0,) * 4, fault=0)
+    assert mon.fail_safe is None
+
+
+def test_a_valve_in_fail_safe_on_the_twin_stops_until_it_clears_and_a_neutral_command(twin):
+    lift = OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0), enable=True)
+    twin.run(1.0, lift)
+    snaps, t0 = inject(twin, lift, valve_fault=1)
+    first = next(s for s in snaps if not s.status.enabled)
+    assert first.t_s - t0 <= 0.05 and first.status.reason.startswith("valve lift: fail-safe")
+    assert snaps[-1].status.faults == () and snaps[-1].demands.is_neutral()  # held, not latched
+    twin.link.valve_fault = 0
+    assert not twin.run(0.2, lift)[-1].status.enabled  # cleared, but the stick is still deflected
+    twin.run(0.05, OperatorCommand("open_loop", enable=True))
+    assert twin.run(0.3, lift)[-1].status.enabled

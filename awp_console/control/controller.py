@@ -312,10 +312,13 @@ class Controller:
             for name, r in frame.readings().items():
                 if t_s - r.t_s > sa[name]:
                     self._latch(Fault(SPN_READING[name], FMI_STALE, f"stale sensor {name}"))
-        new = self.plausibility.check(t_s, frame, self._sent)
+        mon = self.plausibility
+        new = mon.check(t_s, frame, self._sent)
         if new:
             for f in new:
                 self._latch(f)
+        if stop is None and mon.fail_safe is not None:
+            stop = mon.fail_safe  # a valve went neutral on its own: hold until it and a neutral command agree
         load = frame.load_kg
         if load is not None and self._use_load_cell and t_s - load.t_s <= self._load_stale_s:
             if self._load_filt is None:

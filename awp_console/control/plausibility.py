@@ -18,7 +18,9 @@ tele_stroke_m, theta5_rad):
    ``valve_lag_s``) by more than ``flow_tol_frac`` of its max flow for ``flow_window_s``. A
    shortfall near the end of an actuator's travel (an end stop) is not a fault. In monitor mode
    (``demands_applied`` False: someone else drives the valves) only checks 1 and 2 on measured
-   flow run.
+   flow run. The codes of :data:`VALVE_FAIL_SAFE` (the valve node went neutral because the
+   ECU's command was stale or invalid, e.g. at start-up or after a stall of the ECU) are not a
+   latched fault: :attr:`PlausibilityMonitor.fail_safe` holds motion while a valve reports one.
 
 :meth:`PlausibilityMonitor.check` returns the new faults of a tick (usually None); the controller
 latches them (controlled stop until the e-stop reset). SPNs: docs/interfaces.md, "Faults".
@@ -36,6 +38,10 @@ SPN_READING = {"theta1_rad": 520192, "l_ab_m": 520193, "tele_stroke_m": 520194, 
 SPN_VALVE = {"slew": 520196, "lift": 520197, "tele": 520198, "yaw": 520199}
 FMI_ERRATIC = 2  # data erratic, intermittent or incorrect
 FMI_NOT_AS_COMMANDED = 7  # mechanical system not responding or out of adjustment
+#: valve node fault codes that mean "I went neutral because of your command" (stale, invalid:
+#: assets/can/awp.dbc, ValveStatus Fault): a stop until the codes clear and a neutral command
+#: re-arms, not a latched valve fault
+VALVE_FAIL_SAFE = (1, 2)
 READINGS = ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad")
 VALVES = ("slew", "lift", "tele", "yaw")
 UNITS = ("rad", "m", "m", "rad")
@@ -109,7 +115,7 @@ class PlausibilityMonitor:
     __slots__ = ("p", "dt_s", "demands_applied", "_jump_rate", "_jump_noise", "_tol", "_end_band",
                  "_rate_pos", "_rate_neg", "_n_window", "_delay_ticks", "_lag_alpha4", "_tick_allowance",
                  "_flow_tol", "_valve_stale_s", "_last", "_travel", "_rate_pos4", "_rate_neg4", "_ref", "_left",
-                 "_tick", "_sent", "_q_exp", "_mismatch_since", "_t_prev")
+                 "_tick", "_sent", "_q_exp", "_mismatch_since", "_t_prev", "_fail_safe", "fail_safe")
 
     def __init__(self, params: PlausibilityParams, dt_s: float):
         self.p = params
@@ -146,6 +152,8 @@ class PlausibilityMonitor:
         self._sent = [(0.0, 0.0, 0.0, 0.0)] * self._delay_ticks  # the demands of the last ticks, a ring
         self._q_exp = [0.0, 0.0, 0.0, 0.0]
         self._mismatch_since: list[float | None] = [None, None, None, None]
+        self._fail_safe: list[Fault | None] = [None, None, None, None]
+        self.fail_safe: Fault | None = None  # a valve in fail-safe (neutral): motion held
         self._t_prev = -math.inf
 
     def check(self, t_s: float, frame: SensorFrame, sent: tuple[float, ...]) -> list[Fault] | None:
@@ -201,7 +209,8 @@ class PlausibilityMonitor:
             q = vs[0] if fresh else sent[i]
             if fresh:
                 tol = self._flow_tol[i]
-                if vs[3] or self._mismatch_since[i] is not None or not -tol <= q - e[i] <= tol:
+                if (vs[3] or self._mismatch_since[i] is not None or self._fail_safe[i] is not None
+                        or not -tol <= q - e[i] <= tol):
                     new = self._valve(i, t_s, vs, value)
                     if new is not None:
                         faults = new if faults is None else faults + new
@@ -258,8 +267,21 @@ class PlausibilityMonitor:
 
     def _valve(self, i: int, t_s: float, vs, value: float) -> list[Fault] | None:
         c = self.p.channels[i]
-        if vs[3]:
-            return [Fault(SPN_VALVE[c.valve], FMI_NOT_AS_COMMANDED, f"valve {c.valve}: fault code {vs[3]} (FMI 7)")]
+        code = vs[3]
+        if code in VALVE_FAIL_SAFE:
+            fs = self._fail_safe
+            if fs[i] is None:
+                what = "command stale" if code == 1 else "command invalid"
+                fs[i] = Fault(SPN_VALVE[c.valve], FMI_NOT_AS_COMMANDED,
+                              f"valve {c.valve}: fail-safe, {what} at the valve (code {code})")
+                self.fail_safe = fs[i]
+            return None
+        if self._fail_safe[i] is not None:  # recovered
+            fs = self._fail_safe
+            fs[i] = None
+            self.fail_safe = next((f for f in fs if f is not None), None)
+        if code:
+            return [Fault(SPN_VALVE[c.valve], FMI_NOT_AS_COMMANDED, f"valve {c.valve}: fault code {code} (FMI 7)")]
         q, e = vs[0], self._q_exp[i]
         bad = abs(q - e) > self._flow_tol[i]
         if bad and abs(q) < abs(e) and q * e >= 0.0:  # a shortfall: fine at an end stop
