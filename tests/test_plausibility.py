@@ -302,3 +302,32 @@ def test_a_valve_in_fail_safe_on_the_twin_stops_until_it_clears_and_a_neutral_co
     assert not twin.run(0.2, lift)[-1].status.enabled  # cleared, but the stick is still deflected
     twin.run(0.05, OperatorCommand("open_loop", enable=True))
     assert twin.run(0.3, lift)[-1].status.enabled
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("loop_overrun_s", 0.0, "expected > 0"),
+    ("loop_overrun_s", 5.0, "expected <= 1"),
+    ("plausibility.speed_margin", 0.5, "expected >= 1"),
+    ("plausibility.flow_tol_frac", 2.0, "expected <= 1"),
+    ("plausibility.motion_window_s", "long", "wrong type"),
+    ("plausibility.bogus", 1.0, "unknown key"),
+])
+def test_the_safety_keys_are_checked_against_their_bounds(tmp_path, key, value, words):
+    import yaml
+
+    from awp_console.config import read_yaml
+    from awp_console.errors import ConfigError
+
+    from pathlib import Path
+
+    raw = read_yaml(Path(MACHINE.source))
+    raw["controller"].pop("shaper_calibration_file", None)
+    d = raw["controller"]["safety"]
+    *parents, last = key.split(".")
+    for k in parents:
+        d = d[k]
+    d[last] = value
+    p = tmp_path / "machine.yaml"
+    p.write_text(yaml.safe_dump(raw))
+    with pytest.raises(ConfigError, match=f"controller.safety.{key}: .*{words}"):
+        load_machine(p)
