@@ -102,12 +102,14 @@ def snap(seq, **kw):
 
 
 def test_a_foreign_origin_is_refused(console):
+    """The console's Origin gate answers the handshake with 403: no snapshot ever reaches the channel."""
+    import websockets
+
     c = console
-    n = c.channel.refused
-    code = asyncio.run(_session(_url(c), "http://evil.example", {"hello": _token(c)},
-                                [snap(1, jog=["lift up"])]))
-    assert code == 1008
-    assert c.channel.refused > n and not c.jog.pressed()
+    with pytest.raises(websockets.exceptions.InvalidStatus) as e:
+        asyncio.run(_session(_url(c), "http://evil.example", {"hello": _token(c)}, [snap(1, jog=["lift up"])]))
+    assert e.value.response.status_code == 403
+    assert not c.jog.pressed()
 
 
 def test_a_wrong_token_is_refused(console):

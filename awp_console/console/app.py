@@ -58,6 +58,7 @@ class Console(ServedConsole):
         self.m, self.opts = machine, opts
         self.kin = Kinematics(machine)
         self.loop = MachineLoop(machine, link, Controller(machine))
+        self.loop.set_source(self._command_source)  # the loop pulls the command each tick
         self.has_truth = callable(getattr(link, "truth", None))
         timeout_s = machine.controller.safety.deadman_timeout_s
         self.arbiter = Arbiter(Access.for_host(opts.host, opts.operator_pin, opts.monitor or link.read_only),
@@ -244,6 +245,12 @@ class Console(ServedConsole):
         return OperatorCommand(mode=mode, sticks=sticks, enable=self.enable_state.enabled,
                                estop=self.arbiter.estop_latched, speed=SPEED_RANGES[self.ui.speed.value])
 
+    def _command_source(self) -> OperatorCommand:
+        """Pulled by the machine loop at the start of every tick (loop thread): the command made
+        now. Lock order everywhere: the loop's lock, then ``self.lock``."""
+        with self.lock:
+            return self.current_command(time.monotonic())
+
     def refresh_command(self) -> None:
         """An input changed: the next tick uses it (call under ``self.lock``)."""
         self.loop.set_command(self.current_command(time.monotonic()))
@@ -257,8 +264,6 @@ class Console(ServedConsole):
         with self.lock:
             self._loop_t_s = snap.t_s
             tel.record_flows(snap, self.scenarios.edge_error(snap.t_s, tel.laser, tel.accel_mag))
-            # set under the lock: a reset/e-stop handler then never races a stale command
-            self.loop.set_command(self.current_command(now))
             self.scenarios.tick(snap.t_s, self.enable_state.enabled, tel.accel_mag)
         d = snap.demands.as_tuple()
         if d != self._last_demands:
