@@ -11,8 +11,9 @@ from __future__ import annotations
 
 import math
 
-from sim.awp import G, AwpPlant
-from sim.hydraulics import compensator_factor, stroke_increment
+from sim.hydraulics import SpoolZoh, compensator_factor, stroke_increment
+from sim.plant_base import PlantBase
+from sim.plant_layout import G
 
 LIFT, SLEW = 0, 1  # the two planes of the boom's modal model
 SLEW_AXIS, LIFT_AXIS, TELE_AXIS, YAW_AXIS = 0, 1, 2, 3
@@ -63,8 +64,30 @@ def holding_pressures(force: float, area_a: float, area_b: float) -> tuple[float
     return (force / area_a, 0.0) if force >= 0.0 else (0.0, -force / area_b)
 
 
-class ReferencePlant(AwpPlant):
-    """The production plant with its step and refresh replaced by the plain versions."""
+class ReferencePlant(PlantBase):
+    """The twin with the plain step and refresh, state in plain attributes."""
+
+    def __init__(self, machine, *, initial=None, payload_kg: float | None = None, seed: int | None = None):
+        super().__init__(machine, initial=initial, payload_kg=payload_kg, seed=seed)
+        v = machine.plant.valves
+        self.spool = SpoolZoh.build(v.bandwidth_hz, v.damping, self.dt)
+        self.ps, self.margin = v.supply_pressure_Pa, v.compensator_margin_Pa
+        self._stop_band = tuple((lo + 1e-12, hi - 1e-12) for lo, hi in self.stops)  # at a stop
+        (self._area00, _), (self._area10, self._area11), (self._area20, self._area21), _ = self.area
+        prm = self.params
+        self.tele_mass_moment, self.tele_tip_stage, self.basket_kg = prm.tele_mass_moment, prm.tele_tip_stage, prm.basket_kg
+        self.refresh_every, self.accel_every, self.sample_every = prm.every
+        self._acc_lag = prm.acc_h
+        self._acc_k = 1.0 / (prm.acc_h * prm.acc_h)
+        self.last_accel = (0.0, 0.0, 0.0)
+        self.reset(initial, self._payload0)
+
+    def _make_sensors(self) -> None:
+        super()._make_sensors()
+        self.sensors.take_true([], self._sample_record(), self.payload_kg)
+
+    def _invalidate_modal(self) -> None:
+        self._modal_l3 = self._modal_th2 = None
 
     # -- the modal refresh ----------------------------------------------------------------
     def _refresh(self) -> None:
@@ -142,7 +165,6 @@ class ReferencePlant(AwpPlant):
         self.qL, self.vL = oscillator_step(self.zohL, self.qL, self.vL, self.qsL - self.gamL * acc_lift)
         self.qS, self.vS = oscillator_step(self.zohS, self.qS, self.vS, -self.gamS * acc_slew)
         self.n += 1
-        self.t_s = self.n * dt
 
     def _sample_accel(self) -> None:
         tip = self._tip_world()
@@ -152,8 +174,9 @@ class ReferencePlant(AwpPlant):
         s1, c1 = math.sin(self.pos[SLEW_AXIS]), math.cos(self.pos[SLEW_AXIS])
         a = (c1 * ax + s1 * ay, -s1 * ax + c1 * ay, az)  # into the basket frame
         self.acc_hist = [self.acc_hist[1], tip]
-        self.s_acc.sample(self.t_s - self._acc_lag, *a)  # the difference is centred one period back
-        self._last_accel = a
+        # the difference is centred one period back
+        self.sensors.take_true([self.t_s - self._acc_lag, *a], [], self.payload_kg)
+        self.last_accel = a
 
     def run_steps(self, n: int) -> None:
         for _ in range(max(0, n)):
@@ -161,7 +184,7 @@ class ReferencePlant(AwpPlant):
             k = self.n
             if k % self.refresh_every == 0:
                 self._refresh()
-            if k % self.s_acc.every == 0:
+            if k % self.accel_every == 0:
                 self._sample_accel()
-            if k % self.s_lift.every == 0:
-                self._sample_all()
+            if k % self.sample_every == 0:
+                self.sensors.take_true([], self._sample_record(), self.payload_kg)

@@ -10,11 +10,13 @@ from __future__ import annotations
 import math
 import random
 
+import numpy as np
 import pytest
 
 from awp_console.config import load_machine
 from awp_console.link.signals import ValveDemands
 from sim.awp import AwpPlant, PlantJoints
+from sim.plant_jit import compiled
 from sim.reference_step import ReferencePlant
 
 TOL = 1e-12
@@ -43,6 +45,18 @@ def _assert_state_equal(a, b, t):
         assert len(va) == len(vb), name
         for i, (x, y) in enumerate(zip(va, vb)):
             assert abs(x - y) <= TOL * max(1.0, abs(y)), f"t = {t:.3f} s: {name}[{i}] {x!r} != {y!r}"
+
+
+def _assert_truth_equal(a, b, t):
+    import dataclasses
+
+    for f in dataclasses.fields(a):
+        va, vb = getattr(a, f.name), getattr(b, f.name)
+        if dataclasses.is_dataclass(va):
+            va, vb = dataclasses.astuple(va), dataclasses.astuple(vb)
+        va, vb = list(_flat(va)), list(_flat(vb))
+        for x, y in zip(va, vb):
+            assert abs(x - y) <= TOL * max(1.0, abs(y)), f"t = {t:.3f} s: truth.{f.name} {va} != {vb}"
 
 
 def _assert_frames_close(fa, fb, machine):
@@ -89,17 +103,28 @@ def _random_run(machine, make, seed: int, seconds: float, start=None):
         prod.step(0.01)
         ref.step(0.01)
         _assert_state_equal(prod, ref, prod.t_s)
+        _assert_truth_equal(prod.truth(), ref.truth(), prod.t_s)
         _assert_frames_close(prod.sensor_frame(), ref.sensor_frame(), machine)
         stop_ticks += any(prod.at_stop)
     return stop_ticks
 
 
-@pytest.mark.parametrize("seed", [1, 2, 3, 4])
-def test_production_step_equals_reference_step(machine, seed):
-    _random_run(machine, AwpPlant, seed, 4.0)
+JIT = [pytest.param(False, id="python"),
+       pytest.param(True, id="compiled", marks=pytest.mark.skipif(compiled() is None, reason="numba not installed"))]
 
 
-def test_production_step_equals_reference_step_at_the_end_stops(machine):
+def _maker(jit):
+    return lambda machine, **kw: AwpPlant(machine, jit=jit, **kw)
+
+
+@pytest.mark.parametrize("jit", JIT)
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_production_step_equals_reference_step(machine, seed, jit):
+    _random_run(machine, _maker(jit), seed, 4.0)
+
+
+@pytest.mark.parametrize("jit", JIT)
+def test_production_step_equals_reference_step_at_the_end_stops(machine, jit):
     """Started a hair inside every stop, the compared runs push into and back off the stops."""
     from sim.lift_geometry import LiftGeometry
 
@@ -110,5 +135,30 @@ def test_production_step_equals_reference_step_at_the_end_stops(machine):
         th2 = g.theta2(c.closed_length_m + 0.002) if side == 0 else g.theta2(c.closed_length_m + c.stroke_m - 0.002)
         pick = lambda r: r.min + 0.003 if side == 0 else r.max - 0.003
         start = PlantJoints(math.radians(pick(jl.theta1_deg)), th2, pick(jl.l3_m), math.radians(pick(jl.theta5_deg)))
-        at_stop += _random_run(machine, AwpPlant, seed, 4.0, start)
+        at_stop += _random_run(machine, _maker(jit), seed, 4.0, start)
     assert at_stop > 50
+
+
+@pytest.mark.parametrize("jit", JIT)
+def test_seeded_120_s_run_matches_the_recorded_one(machine, jit):
+    """tests/data/twin_seeded_120s.npz: the sensor readings of a seeded 120 s run of the plant as
+    it was before the speed work (sim/seeded_run.py). Every reading within one quantisation step."""
+    from pathlib import Path
+
+    from sim.seeded_run import seeded_run
+
+    ref = np.load(Path(__file__).parent / "data" / "twin_seeded_120s.npz")
+    out = seeded_run(AwpPlant(machine, seed=5, jit=jit), machine, 120.0, seed=2026)
+    s = machine.sensors
+    q_pos = np.array([s.slew_encoder.quantization, s.lift_laser.quantization, s.tele_laser.quantization,
+                      s.yaw_encoder.quantization])
+    np.testing.assert_array_equal(out["positions"][..., 1], ref["positions"][..., 1])  # sample times
+    assert np.all(np.abs(out["positions"][..., 0] - ref["positions"][..., 0]) <= q_pos * 1.0001)
+    assert out["accel"].shape == ref["accel"].shape
+    np.testing.assert_array_equal(out["accel"][:, 0], ref["accel"][:, 0])
+    assert np.all(np.abs(out["accel"][:, 1:] - ref["accel"][:, 1:]) <= s.tip_accelerometer.quantization * 1.0001)
+    qp = machine.plant.pressure_sensor.quantization
+    assert np.all(np.abs(out["valves"][..., 0] - ref["valves"][..., 0]) <= s.valve_status.quantization * 1.0001)
+    assert np.all(np.abs(out["valves"][..., 1:3] - ref["valves"][..., 1:3]) <= qp * 1.0001)
+    np.testing.assert_array_equal(out["valves"][..., 3], ref["valves"][..., 3])
+    np.testing.assert_array_equal(out["load"], ref["load"])

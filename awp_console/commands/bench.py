@@ -13,6 +13,8 @@ import sys
 
 BENCHES = [
     "bench.twin",
+    "bench.closed_loop",
+    "bench.classroom",
     "bench.controller_tick",
     "bench.console",
     "bench.can",

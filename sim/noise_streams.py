@@ -1,0 +1,106 @@
+"""Gaussian noise for the sensor channels the step samples: per channel, the deviates that
+successive ``rng.gauss(0.0, 1.0)`` calls (and :func:`sim.sensors.refill_normals`) would give,
+drawn ahead into a buffer the step reads with a cursor.
+
+Compiled, the uniform numbers come in bulk from ``rng.getrandbits`` (the same Mersenne Twister
+words ``rng.random()`` uses, in the same order) and the Box-Muller pairs are made by
+:func:`box_muller`; as Python, from ``rng.random()``. Either way the stream is ``rng.gauss``'s.
+"""
+
+from __future__ import annotations
+
+import random
+from math import cos, log, pi, sin, sqrt
+
+import numpy as np
+
+TWOPI = 2.0 * pi
+BLOCK = 1024  # deviates drawn per refill (at least)
+
+
+def box_muller(words, out, o: int) -> None:
+    """Deviates from 32-bit words (4 per pair, as random.random() takes two words per
+    number): out[o], out[o + 1], ... = the rng.gauss stream (random.gauss's arithmetic)."""
+    for i in range(len(words) // 4):
+        w = 4 * i
+        r1 = ((words[w] >> 5) * 67108864.0 + (words[w + 1] >> 6)) * (1.0 / 9007199254740992.0)
+        r2 = ((words[w + 2] >> 5) * 67108864.0 + (words[w + 3] >> 6)) * (1.0 / 9007199254740992.0)
+        x2pi = r1 * TWOPI
+        g2rad = sqrt(-2.0 * log(1.0 - r2))
+        out[o + 2 * i] = cos(x2pi) * g2rad
+        out[o + 2 * i + 1] = sin(x2pi) * g2rad
+
+
+class NoiseStreams:
+    """Deviate buffers ``Z[c]`` with cursors ``H[c]`` for the channels' generators (None: no
+    noise). ``ensure(samples)`` makes room for that many more sample events; the step takes
+    ``per_sample[c]`` deviates at most per sample event from channel c."""
+
+    def __init__(self, rngs: list[random.Random | None], per_sample: list[int], compiled_bm=None):
+        for r in rngs:
+            if r is not None and r.gauss_next is not None:
+                raise ValueError("noise stream: the generator holds a pending gauss() deviate")
+        self.rngs, self.per_sample = rngs, per_sample
+        self.bm = compiled_bm  # the compiled box_muller, or None: Python lists
+        n = len(rngs)
+        self.fill = [0] * n  # deviates in each buffer
+        if self.bm is None:
+            self.Z: list | np.ndarray = [[] for _ in range(n)]
+            self.H: list | np.ndarray = [0] * n
+        else:
+            self.Z = np.zeros((n, 4 * BLOCK))
+            self.H = np.zeros(n, dtype=np.int64)
+        self.budget = 0  # sample events covered
+
+    def ensure(self, samples: int) -> None:
+        if samples <= self.budget:
+            return
+        want = max(samples, BLOCK // 4)
+        for c, rng in enumerate(self.rngs):
+            need = want * self.per_sample[c]
+            if rng is None or need == 0:
+                continue
+            h = int(self.H[c])
+            left = self.fill[c] - h
+            k = need - left + BLOCK  # draw a block more than needed, in pairs
+            k += k % 2
+            if self.bm is None:
+                z = self.Z[c][h:self.fill[c]]
+                random_ = rng.random
+                for _ in range(k // 2):
+                    x2pi = random_() * TWOPI
+                    g2rad = sqrt(-2.0 * log(1.0 - random_()))
+                    z.append(cos(x2pi) * g2rad)
+                    z.append(sin(x2pi) * g2rad)
+                self.Z[c] = z
+            else:
+                Z = self.Z
+                if left + k > Z.shape[1]:
+                    Z = np.zeros((Z.shape[0], 2 * (left + k)))
+                    Z[:, :self.Z.shape[1]] = self.Z
+                    self.Z = Z
+                Z[c, :left] = Z[c, h:self.fill[c]].copy()
+                words = np.frombuffer(rng.getrandbits(64 * k).to_bytes(8 * k, "little"), dtype="<u4")
+                self.bm(words, Z[c], left)
+            self.H[c] = 0
+            self.fill[c] = left + k
+        self.budget = want
+
+    def used(self, samples: int) -> None:
+        self.budget -= samples
+
+
+def top_up(channel, need: int, bm) -> None:
+    """Give a :mod:`sim.sensors` channel at least ``need`` deviates in its ``z`` list (next
+    last, the order refill_normals keeps), made by the compiled ``bm`` from its generator."""
+    z = channel.z
+    if len(z) >= need or channel.noise <= 0.0:
+        return
+    rng = channel.rng
+    if rng.gauss_next is not None:
+        return  # leave the pending deviate to refill_normals
+    k = need + BLOCK
+    k += k % 2
+    out = np.empty(k)
+    bm(np.frombuffer(rng.getrandbits(64 * k).to_bytes(8 * k, "little"), dtype="<u4"), out, 0)
+    z[0:0] = out[::-1].tolist()

@@ -1,0 +1,69 @@
+"""The twin's step compiled with numba when it is installed (and ``AWP_TWIN_JIT`` is not "0"),
+else the same functions run as Python on lists (the fallback).
+
+The step's functions call each other through their modules' globals; compiling rebinds those
+names to the compiled versions. Compiled code is cached on disk (numba ``cache=True``), so a
+process pays the compile time (a few seconds) only the first time after a change.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import types
+from typing import Callable, NamedTuple
+
+from sim import boom_modes, hydraulics, noise_streams, plant_step, port_pressures
+
+
+class Kernels(NamedTuple):
+    advance: Callable
+    refresh: Callable
+    sample: Callable
+    box_muller: Callable | None  # None: the noise streams are drawn as Python
+    compiled: bool
+
+
+PYTHON = Kernels(plant_step.advance, plant_step.refresh, plant_step.sample, None, False)
+
+
+def jit_wanted() -> bool:
+    return os.environ.get("AWP_TWIN_JIT", "1") != "0"
+
+
+@functools.lru_cache(maxsize=1)
+def compiled() -> Kernels | None:
+    """The compiled kernels, or None without numba."""
+    try:
+        import numba
+    except ImportError:
+        return None
+
+    def jit(fn, **names):
+        g = dict(fn.__globals__)
+        g.update(names)
+        f = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
+        f.__qualname__, f.__module__ = fn.__qualname__, fn.__module__
+        return numba.njit(cache=True, nogil=True, error_model="python")(f)
+
+    stroke = jit(hydraulics.stroke_increment)
+    modal = jit(boom_modes.refresh_modal)
+    ports = jit(port_pressures.refresh_ports)
+    refresh = jit(plant_step.refresh, refresh_modal=modal, refresh_ports=ports)
+    reading = jit(plant_step._reading)
+    sample = jit(plant_step.sample, _reading=reading)
+    advance = jit(plant_step.advance, refresh=refresh, stroke_increment=stroke, sample=sample)
+    return Kernels(advance, refresh, sample, jit(noise_streams.box_muller), True)
+
+
+def kernels(jit: bool | None = None) -> Kernels:
+    """The step to use: compiled if asked (None: if available and wanted), else Python."""
+    explicit = jit is not None
+    if not (jit if explicit else jit_wanted()):
+        return PYTHON
+    k = compiled()
+    if k is None:
+        if explicit:
+            raise RuntimeError("the compiled twin step needs numba (pip install numba)")
+        return PYTHON
+    return k
