@@ -1,5 +1,10 @@
 """The boom's two modes at the current pose: modal-table lookup, exact oscillator transitions,
-the lift cylinder's lever arm and the static (gravity) port pressures.
+the lift cylinder's lever arm and the static (gravity) port pressures. The lift cylinder's
+static force is the statics of the whole boom: the weight moment about the pivot of the
+telescoped sections (each at its centre), the basket and the payload at the tip, over the
+cylinder's lever arm d l_AB / d theta2 (the first mode's root moment times the static tip
+deflection, used before, missed 3-19 % of it: one mode does not carry the root moment of the
+distributed self-weight).
 
 ``refresh_modal(S, P, TL, TS, l3, th2)`` writes the modal part of the state vector (layout:
 :mod:`sim.plant_layout`); ``TL``/``TS`` are the lift/slew tables of the current payload slice
@@ -11,7 +16,7 @@ from __future__ import annotations
 
 from math import cos, exp, sin, sqrt
 
-from sim.plant_layout import (AREA, BASKET_KG, COMP_FREE, DT, GEOM, GRAVITY, GRID, GAML, GAMS, JL, JS,
+from sim.plant_layout import (AREA, BASKET_KG, BOOM_M0, BOOM_M1, F_STATIC_LIFT, COMP_FREE, DT, GEOM, GRAVITY, GRID, GAML, GAMS, JL, JS,
                               LEVER, MARGIN, ML, MODAL_L3, MODAL_TH2, MODE, MS, PAYLOAD, PRESS2, PS, QSL,
                               STATIC, TELE_MASS_MOMENT, TELE_TIP_STAGE, ZOHL, ZOHS)
 
@@ -65,7 +70,9 @@ def refresh_modal(S, P, TL, TS, l3: float, th2: float) -> None:
         S[o], S[o + 1] = e * (cc + s / wd * sn), e * sn / wd
         S[o + 2], S[o + 3] = -e * w_ * w_ / wd * sn, e * (cc - s / wd * sn)
     ft = P[GRAVITY] * cos(th2) * (P[TELE_MASS_MOMENT] + P[TELE_TIP_STAGE] * (P[BASKET_KG] + S[PAYLOAD]))
-    f = -mL * qsL / lever
+    mom = P[BOOM_M0] + P[BOOM_M1] * l3 + (P[BASKET_KG] + S[PAYLOAD]) * l3
+    f = P[GRAVITY] * -sin(th2) * mom / lever  # horizontal reach of the boom: -l3 sin(theta2)
+    S[F_STATIC_LIFT] = f
     if f >= 0.0:  # (p_a, p_b) holding force f
         s1a, s1b = f / P[AREA + 2], 0.0
     else:

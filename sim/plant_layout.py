@@ -39,7 +39,8 @@ MODAL_L3, MODAL_TH2 = 84, 85  # where the modal part was last computed (NaN: sta
 ACC_HIST = 86  # tip (x, y, z) two and one accelerometer periods back
 PAYLOAD = 92  # basket load, kg
 LAST_ACCEL = 93  # last noise-free accelerometer sample (basket frame)
-STATE_LEN = 96
+F_STATIC_LIFT = 96  # lift-cylinder force holding the boom's weight (statics), N
+STATE_LEN = 97
 
 # -- parameter vector P -------------------------------------------------------------------------
 DT = 0
@@ -60,7 +61,8 @@ GRAVITY = 65
 NOISE = 66  # per noisy channel (CHANNELS order): noise std, quantisation step
 P_NOISE, P_LSB = 84, 85  # valve port pressure sensors, Pa
 EVERY_LOAD = 86
-PARAM_LEN = 87
+BOOM_M0, BOOM_M1 = 87, 88  # the sections' first mass moment about the pivot: M0 + M1 l3, kg m
+PARAM_LEN = 89
 
 # -- sensor channels whose noise and quantisation the step applies -------------------------------
 CHANNELS = ("lift_laser", "tele_laser", "slew_encoder", "yaw_encoder", "valve0", "valve1", "valve2",
@@ -99,6 +101,20 @@ class PlantParams:
     noise: tuple[tuple[float, float], ...]  # (std, quantisation) per CHANNELS entry
     pressure_noise: tuple[float, float]
     every_load: int
+    boom_moment: tuple[float, float]  # (M0, M1): sum over sections of mass x centre = M0 + M1 l3
+
+    @staticmethod
+    def boom_mass_moment(sections, l3_ret: float) -> tuple[float, float]:
+        """(M0, M1) with sum_k m_k (start_k(l3) + L_k / 2) = M0 + M1 l3 for the layout of
+        sim.boom.Layout.starts (stage k starts at k (tip0 + l3 - l3_ret) / (n - 1))."""
+        n = len(sections)
+        m = [s.length_m * s.mass_per_length_kg_m for s in sections]
+        half = sum(mk * s.length_m / 2 for mk, s in zip(m, sections))
+        if n == 1:
+            return half, 0.0
+        tip0 = l3_ret - sections[-1].length_m
+        m1 = sum(k * mk for k, mk in enumerate(m)) / (n - 1)
+        return half + m1 * (tip0 - l3_ret), m1
 
     @classmethod
     def from_machine(cls, machine, every_accel: int, every_sample: int) -> "PlantParams":
@@ -128,7 +144,8 @@ class PlantParams:
                    p.boom.basket_mass_kg, (max(1, round(p.modal_refresh_s / p.step_s)), every_accel, every_sample),
                    every_accel * p.step_s, qmax, _noise(machine), (p.pressure_sensor.noise_std,
                                                                   p.pressure_sensor.quantization),
-                   steps_per_sample(p.load_cell.rate_hz, p.step_s, "plant.load_cell"))
+                   steps_per_sample(p.load_cell.rate_hz, p.step_s, "plant.load_cell"),
+                   cls.boom_mass_moment(secs, machine.geometry.l3_retracted_m))
 
     def vector(self, grid: tuple[float, ...]) -> list[float]:
         """The parameter vector P (plain floats), with the modal table's grid."""
@@ -151,6 +168,7 @@ class PlantParams:
         P[NOISE:NOISE + 18] = [v for pair in self.noise for v in pair]
         P[P_NOISE], P[P_LSB] = self.pressure_noise
         P[EVERY_LOAD] = self.every_load
+        P[BOOM_M0], P[BOOM_M1] = self.boom_moment
         return [float(v) for v in P]
 
 

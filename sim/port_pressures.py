@@ -1,7 +1,7 @@
 """Port pressures and compensator factors at the refresh (every modal_refresh_s).
 
 The static (gravity) loads set the compensators' margin; the dynamic part from the modal root
-moment is reported (clipped at relief) but does not feed back into the flow: the flow-driven
+moment (about the static deflection) is reported (clipped at relief) but does not feed back into the flow: the flow-driven
 actuator model has no rigid-body inertia to balance it. An actuator pushing on its end stop
 sees relief pressure on that side and its compensator loses the margin there.
 ``refresh_ports(S, P)`` works on the vectors of :mod:`sim.plant_layout` (Python or compiled).
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from math import sqrt
 
-from sim.plant_layout import AREA, COMP, COMP_FREE, LEVER, MARGIN, ML, MS, PRESS, PRESS2, PS, QL, QS, STATIC, STOP_BAND, POS, Y
+from sim.plant_layout import F_STATIC_LIFT, QSL, AREA, COMP, COMP_FREE, LEVER, MARGIN, ML, MS, PRESS, PRESS2, PS, QL, QS, STATIC, STOP_BAND, POS, Y
 
 
 def refresh_ports(S, P) -> None:
@@ -21,7 +21,7 @@ def refresh_ports(S, P) -> None:
         d0a, d0b = f / 1.0, 0.0
     else:
         d0a, d0b = 0.0, -f / 1.0
-    f = -S[ML] * S[QL] / S[LEVER]
+    f = S[F_STATIC_LIFT] - S[ML] * (S[QL] - S[QSL]) / S[LEVER]  # statics + the mode's dynamic part
     if f >= 0.0:
         d1a, d1b = f / P[AREA + 2], 0.0
     else:

@@ -97,7 +97,8 @@ class ReferencePlant(PlantBase):
             self._refresh_modal(l3, th2)
         ps = self.ps
         dynamic = [holding_pressures(self._mS * self.qS / self._area00, 1.0, 1.0),
-                   holding_pressures(-self._mL * self.qL / self.lever, self._area10, self._area11),
+                   holding_pressures(self.f_static_lift - self._mL * (self.qL - self.qsL) / self.lever,
+                                     self._area10, self._area11),
                    self._static[2], (0.0, 0.0)]
         comp = list(self._comp_free)
         press = []
@@ -130,7 +131,12 @@ class ReferencePlant(PlantBase):
         self.zohL = oscillator_zoh(wL, zL, self.dt)
         self.zohS = oscillator_zoh(wS, zS, self.dt)
         ft = G * math.cos(th2) * (self.tele_mass_moment + self.tele_tip_stage * (self.basket_kg + self.payload_kg))
-        s1 = holding_pressures(-mL * self.qsL / self.lever, self._area10, self._area11)
+        # statics: the weight moment about the pivot over the cylinder's lever arm
+        m0, m1 = self.params.boom_moment
+        reach_per_l = -math.sin(th2)  # horizontal distance per metre along the boom
+        weight_moment = G * reach_per_l * (m0 + m1 * l3 + (self.basket_kg + self.payload_kg) * l3)
+        self.f_static_lift = weight_moment / self.lever
+        s1 = holding_pressures(self.f_static_lift, self._area10, self._area11)
         s2 = holding_pressures(ft, self._area20, self._area21)
         self._static = ((0.0, 0.0), s1, s2, (0.0, 0.0))
         ps, m = self.ps, self.margin
