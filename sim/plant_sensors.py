@@ -18,6 +18,9 @@ from sim.plant_layout import ACC_REC, SAMPLE_REC, TRUE_REC
 from sim.sensors import AccelChannel, Channel, refill_normals
 
 
+TRIM = 16  # queued samples per channel before take() polls the queues itself
+
+
 class PlantSensors:
     """The channels of one plant, seeded from the plant's seed."""
 
@@ -56,25 +59,26 @@ class PlantSensors:
         if not samples:
             return
         vp, vl = self.valve_pending, self._valve_lat
+        lift, tele, slew, yaw = self._queued
         for o in range(0, len(samples), SAMPLE_REC):
             t = samples[o]
-            lim = t + 1e-9
-            for ch, v in zip(self._queued, samples[o + 1:o + 5]):
-                p = ch.pending  # Channel.sample's queue; the value is already the reading
-                while p and p[0][0] <= lim:
-                    _, pv, ts = p.popleft()
-                    ch.latest = Reading(pv, ts)
-                p.append((t + ch.latency, v, t))
+            # Channel.sample's queues, the values already readings; frame() polls them (the
+            # latest due entry wins either way), here only a queue nobody reads is trimmed
+            lift.pending.append((t + lift.latency, samples[o + 1], t))
+            tele.pending.append((t + tele.latency, samples[o + 2], t))
+            slew.pending.append((t + slew.latency, samples[o + 3], t))
+            yaw.pending.append((t + yaw.latency, samples[o + 4], t))
             if samples[o + 5]:
-                ch = self.s_load
-                p = ch.pending
-                while p and p[0][0] <= lim:
-                    _, pv, ts = p.popleft()
-                    ch.latest = Reading(pv, ts)
-                p.append((t + ch.latency, samples[o + 6], t))
-            if vp and vp[0][0] <= lim:
-                self._poll_valves(t)
+                load = self.s_load
+                load.pending.append((t + load.latency, samples[o + 6], t))
             vp.append((t + vl, t, samples[o + 7:o + 19]))
+            if len(vp) > TRIM:
+                self._trim(t)
+
+    def _trim(self, t: float) -> None:
+        self._poll_valves(t)
+        for ch in self._queued + (self.s_load,):
+            ch.poll(t)
 
     def take_true(self, acc: list, samples: list, payload_kg: float) -> None:
         """As :meth:`take` for noise-free records (ACC_REC / TRUE_REC per record): the

@@ -107,6 +107,8 @@ def advance(S, P, TL, TS, n, EA, ES, Z, H):
     l3_ret, tele_ratio, L01 = P[L3_RET], P[TELE_RATIO], P[L_O0O1]
     acc_k, acc_lag = P[ACC_K], P[ACC_LAG]
     R, A, Q = int(P[EVERY_REFRESH]), int(P[EVERY_ACCEL]), int(P[EVERY_SAMPLE])
+    if len(EA) < (n // A + 1) * ACC_REC or len(ES) < (n // Q + 1) * SAMPLE_REC:
+        raise ValueError("advance: event buffers too short for n steps")
     na = ns = 0
     reload = True
     k = int(S[N])
