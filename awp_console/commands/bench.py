@@ -19,6 +19,8 @@ from awp_console.registry import import_if_present
 
 BENCHES = [
     "awp_console.bench.twin",
+    "awp_console.bench.closed_loop",
+    "awp_console.bench.classroom",
     "awp_console.bench.controller_tick",
     "awp_console.bench.console",
     "awp_console.bench.can",
