@@ -70,7 +70,7 @@ CHANNELS = ("lift_laser", "tele_laser", "slew_encoder", "yaw_encoder", "valve0",
 C_LIFT, C_TELE, C_SLEW, C_YAW, C_VALVE, C_LOAD = 0, 1, 2, 3, 4, 8
 
 # -- event records written by the step -----------------------------------------------------------
-ACC_REC = 4  # t, ax, ay, az (basket frame, noise-free)
+ACC_REC = 6  # t, ax, ay, az (turntable frame, noise-free), theta1, theta5 at the sample
 SAMPLE_REC = 19  # t, lift, tele, slew, yaw readings, load sampled (0/1), load, 4 flows, 4 x (p_a, p_b)
 TRUE_REC = 18  # noise-free: t, l_AB, tele, slew, yaw, 4 flows, 4 x (p_a, p_b), n (the reference step)
 

@@ -31,7 +31,7 @@ class PlantSensors:
         self.s_tele = Channel(s.tele_laser, dt, seed + 2, "sensors.tele_laser", tele)
         self.s_slew = Channel(s.slew_encoder, dt, seed + 3, "sensors.slew_encoder", slew)
         self.s_yaw = Channel(s.yaw_encoder, dt, seed + 4, "sensors.yaw_encoder", yaw)
-        self.s_acc = AccelChannel(s.tip_accelerometer, dt, seed + 5, "sensors.tip_accelerometer")
+        self.s_acc = AccelChannel(s.tip_accelerometer, dt, seed + 5, "sensors.tip_accelerometer", slew + yaw)
         self.s_valve = [Channel(s.valve_status, dt, seed + 10 + i, "sensors.valve_status") for i in range(4)]
         ps = machine.plant.pressure_sensor
         self.p_noise, self.p_lsb = ps.noise_std, ps.quantization
@@ -55,7 +55,7 @@ class PlantSensors:
         """Hand the step's records on (flat lists of floats, ACC_REC / SAMPLE_REC per record)."""
         s_acc = self.s_acc
         for o in range(0, len(acc), ACC_REC):
-            s_acc.sample(acc[o], acc[o + 1], acc[o + 2], acc[o + 3])
+            s_acc.sample(acc[o], acc[o + 1], acc[o + 2], acc[o + 3], acc[o + 4], acc[o + 5])
         if not samples:
             return
         vp, vl = self.valve_pending, self._valve_lat
@@ -85,7 +85,7 @@ class PlantSensors:
         channels add their noise and quantisation."""
         s_acc = self.s_acc
         for o in range(0, len(acc), ACC_REC):
-            s_acc.sample(acc[o], acc[o + 1], acc[o + 2], acc[o + 3])
+            s_acc.sample(acc[o], acc[o + 1], acc[o + 2], acc[o + 3], acc[o + 4], acc[o + 5])
         for o in range(0, len(samples), TRUE_REC):
             self._sample(samples[o:o + TRUE_REC], payload_kg)
 

@@ -257,6 +257,7 @@ def advance(S, P, TL, TS, n, EA, ES, Z, H):
                 EA[o + 1] = S[LAST_ACCEL] = cs1 * ax + sn1 * ay
                 EA[o + 2] = S[LAST_ACCEL + 1] = -sn1 * ax + cs1 * ay
                 EA[o + 3] = S[LAST_ACCEL + 2] = az
+                EA[o + 4], EA[o + 5] = x0, x3  # the basket's pose: its channel turns into its frame
                 na += 1
             if ev_p:  # the lasers, encoders, load cell and valve status
                 sample(S, P, Z, H, ES, ns * SAMPLE_REC, k)

@@ -178,10 +178,11 @@ class ReferencePlant(PlantBase):
         k = self._acc_k
         ax, ay, az = (tip[0] - 2 * x1 + x2) * k, (tip[1] - 2 * y1 + y2) * k, (tip[2] - 2 * z1 + z2) * k
         s1, c1 = math.sin(self.pos[SLEW_AXIS]), math.cos(self.pos[SLEW_AXIS])
-        a = (c1 * ax + s1 * ay, -s1 * ax + c1 * ay, az)  # into the basket frame
+        a = (c1 * ax + s1 * ay, -s1 * ax + c1 * ay, az)  # into the turntable frame
         self.acc_hist = [self.acc_hist[1], tip]
         # the difference is centred one period back
-        self.sensors.take_true([self.t_s - self._acc_lag, *a], [], self.payload_kg)
+        pose = (self.pos[SLEW_AXIS], self.pos[3])  # theta1, theta5: the channel turns into the basket frame
+        self.sensors.take_true([self.t_s - self._acc_lag, *a, *pose], [], self.payload_kg)
         self.last_accel = a
 
     def run_steps(self, n: int) -> None:

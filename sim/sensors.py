@@ -106,8 +106,8 @@ class AccelChannel:
     as the plant computes it, gravity not in); the channel turns it by theta5 into the basket
     frame, adds the offset's share of the basket's yaw motion (angular acceleration and
     centripetal, from second differences of the yaw at the sample rate) and gravity, then noise
-    and quantization. ``pose`` is the plant's joint-position list (index 0 theta1, index 3
-    theta5), read at each sample; None: theta5 taken as 0.
+    and quantization. Each sample comes with the basket's pose at its time (theta1, theta5);
+    ``yaw0_rad`` is the basket heading theta1 + theta5 at the start.
 
     Every sample that became visible since the last poll is returned (at most the last
     ``MAX_BACKLOG`` samples are kept for a reader that never polls).
@@ -115,10 +115,9 @@ class AccelChannel:
 
     MAX_BACKLOG = 4096
 
-    __slots__ = ("every", "noise", "lsb", "latency", "rng", "pending", "z", "pose", "offset", "h",
-                 "yaw_hist")
+    __slots__ = ("every", "noise", "lsb", "latency", "rng", "pending", "z", "offset", "h", "yaw_hist")
 
-    def __init__(self, spec, step_s: float, seed: int, where: str, pose: list | None = None):
+    def __init__(self, spec, step_s: float, seed: int, where: str, yaw0_rad: float = 0.0):
         self.every = steps_per_sample(spec.rate_hz, step_s, where)
         self.noise = spec.noise_std
         self.lsb = spec.quantization
@@ -126,25 +125,20 @@ class AccelChannel:
         self.rng = random.Random(seed)
         self.pending: deque = deque(maxlen=self.MAX_BACKLOG)
         self.z: list = []  # unit deviates of rng, next last (refill_normals)
-        self.pose = pose
         off = tuple(float(v) for v in getattr(spec, "mount_offset_m", (0.0, 0.0, 0.0)))
         self.offset = off if any(off) else None
         self.h = self.every * step_s
-        yaw = self._yaw()
-        self.yaw_hist = (yaw, yaw)  # basket heading theta1 + theta5 two and one samples back
+        self.yaw_hist = (yaw0_rad, yaw0_rad)  # basket heading theta1 + theta5 two and one samples back
 
-    def _yaw(self) -> float:
-        p = self.pose
-        return 0.0 if p is None else p[0] + p[3]
-
-    def sample(self, t: float, ax: float, ay: float, az: float) -> None:
-        p = self.pose
-        if p is not None:  # turntable frame -> basket frame: turn by -theta5
-            c, s = cos(p[3]), sin(p[3])
+    def sample(self, t: float, ax: float, ay: float, az: float, theta1: float = 0.0, theta5: float = 0.0) -> None:
+        """One sample of the tip's acceleration (turntable frame, gravity not in) at the basket
+        pose (theta1, theta5) of its time."""
+        if theta5:  # turntable frame -> basket frame: turn by -theta5
+            c, s = cos(theta5), sin(theta5)
             ax, ay = c * ax + s * ay, -s * ax + c * ay
         if self.offset is not None:  # the mount's share of the basket's yaw motion
             y2, y1 = self.yaw_hist
-            y0 = self._yaw()
+            y0 = theta1 + theta5
             self.yaw_hist = (y1, y0)
             h = self.h
             alpha = (y0 - 2.0 * y1 + y2) / (h * h)  # centred one sample back, as the tip's

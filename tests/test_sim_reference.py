@@ -142,7 +142,8 @@ def test_production_step_equals_reference_step_at_the_end_stops(machine, jit):
 @pytest.mark.parametrize("jit", JIT)
 def test_seeded_120_s_run_matches_the_recorded_one(machine, jit):
     """tests/data/twin_seeded_120s.npz: the sensor readings of a seeded 120 s run of the plant as
-    it was before the speed work (sim/seeded_run.py). Every reading within one quantisation step."""
+    it was before the speed work (sim/seeded_run.py; pressure columns regenerated for the statics
+    fix, the accelerometer for the sensor as fitted). Every reading within one quantisation step."""
     from pathlib import Path
 
     from awp_console.sim.seeded_run import seeded_run
