@@ -6,10 +6,10 @@ from __future__ import annotations
 import pytest
 
 from awp_console.config import load_machine
-from awp_console.control.controller import OperatorCommand
+from awp_console.control.controller import NEUTRAL_COMMAND, OperatorCommand
 from awp_console.link import open_link
 from awp_console.link.codec import BOOM_SENSORS, DM1, FMI_ABNORMAL_UPDATE_RATE, FMI_DATA_ERRATIC, SPN, CanCodec
-from awp_console.link.signals import Fault
+from awp_console.link.signals import SPN_VALVE, Fault
 from awp_console.link.vehicle_node import virtual_rig
 from awp_console.runtime import MachineLoop
 
@@ -17,7 +17,7 @@ M = load_machine("awp24")
 CODEC = CanCodec()
 LIFT = OperatorCommand("open_loop", (0.0, 0.6, 0.0, 0.0), enable=True)
 ERRATIC = Fault(SPN["l_ab_m"], FMI_DATA_ERRATIC, "lift laser jumps")
-FLOW = Fault(SPN["valves"], 7, "lift section flow does not follow the demand")
+FLOW = Fault(SPN_VALVE["lift"], 7, "lift section flow does not follow the demand")
 
 
 @pytest.fixture
@@ -37,30 +37,39 @@ def _dm1_frames(monitor) -> list[dict]:
     return frames
 
 
+def _inject(link) -> list:
+    """Faults added to what the loop reports every tick (as if the controller had them)."""
+    injected: list = []
+    report = link.report_faults
+    link.report_faults = lambda faults: report(tuple(injected) + tuple(faults))
+    return injected
+
+
 def test_reported_faults_go_out_as_dm1_at_once_and_every_cycle(rig):
     link, node, monitor = rig
     frames = _dm1_frames(monitor)
+    injected = _inject(link)
     loop = MachineLoop(M, link)
     loop.run(0.1, LIFT)
     monitor.read_sensors()
     assert monitor.dtcs_seen == ()
-    link.report_faults((ERRATIC, FLOW))
-    loop.step()
+    injected[:] = [ERRATIC, FLOW]
+    loop.run(0.02)  # reported at the end of one tick, on the bus with the next
     monitor.read_sensors()
     seen = monitor.dtcs_seen
     assert [(d.spn, d.fmi) for d in seen] == [(ERRATIC.spn, ERRATIC.fmi), (FLOW.spn, FLOW.fmi)]
     assert all(d.red_stop and d.occurrences == 1 for d in seen)
     assert [(int(f["DtcIndex"]), int(f["DtcCount"])) for f in frames[-2:]] == [(0, 2), (1, 2)]
     n = len(frames)
-    loop.run(2.05)  # the set repeats every DM1 cycle (1 s): two more pairs
+    loop.run(2.05, NEUTRAL_COMMAND)  # the set repeats every DM1 cycle (1 s): two more pairs
     monitor.read_sensors()
     assert len(frames) - n == 4 and monitor.dtcs_seen == seen
-    link.report_faults(())  # cleared: one frame, no DTC, at once
-    loop.step()
+    injected[:] = []  # cleared: one frame, no DTC, at once
+    loop.run(0.02)
     monitor.read_sensors()
     assert monitor.dtcs_seen == () and int(frames[-1]["DtcCount"]) == 0
-    link.report_faults((ERRATIC,))  # it comes back: occurrence count 2
-    loop.step()
+    injected[:] = [ERRATIC]  # it comes back: occurrence count 2
+    loop.run(0.02)
     monitor.read_sensors()
     assert monitor.dtcs_seen[0].occurrences == 2
 

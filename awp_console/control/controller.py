@@ -43,15 +43,14 @@ from awp_console.control.plausibility import SPN_READING, PlausibilityMonitor, p
 from awp_console.control.shapers import SHAPER_KINDS  # one list, derived from the shaper table
 from awp_console.control.shaping import AxisShaper
 from awp_console.errors import InputError
-from awp_console.link.signals import AXES, Fault, SensorFrame, ValveDemands
+from awp_console.link.signals import AXES, SPN_COMMAND, SPN_LOAD, SPN_LOOP, Fault, SensorFrame, ValveDemands
 
 Mode = Literal["open_loop", "cartesian"]
 MODES = ("open_loop", "cartesian")
 _FLOW_MARGIN = 0.85  # share of a valve's flow the Cartesian feedforward may use (rest: PI)
 #: proprietary J1939 SPNs of the ECU's own faults (the sensors' and valves' are in plausibility)
-SPN_COMMAND = 520200  # the operator command: FMI 9 stale, FMI 2 its source failed
-SPN_LOOP = 520201  # the control loop: FMI 9 overrun, FMI 12 an exception in a tick
-SPN_LOAD = 520202  # basket load: FMI 0 overload
+# the ECU's own SPNs (link/signals.py): SPN_COMMAND FMI 9 stale, FMI 2 its source failed;
+# SPN_LOOP FMI 9 overrun, FMI 12 an exception in a tick; SPN_LOAD FMI 0 overload
 FMI_STALE = 9  # abnormal update rate
 
 
@@ -306,17 +305,20 @@ class Controller:
         sag = self.sag(j_a)  # eq. 10 + root term at the measured l3, theta2 (used twice below)
         alarms: list[str] = []
         h1, h2, h3, h4 = self._stale_t
+        stale_spns: tuple[int, ...] = ()
         if (t_s - frame.theta1_rad.t_s > h1 or t_s - frame.l_ab_m.t_s > h2
                 or t_s - frame.tele_stroke_m.t_s > h3 or t_s - frame.theta5_rad.t_s > h4):
             sa = self._stale_after
             for name, r in frame.readings().items():
                 if t_s - r.t_s > sa[name]:
                     self._latch(Fault(SPN_READING[name], FMI_STALE, f"stale sensor {name}"))
+                    stale_spns += (SPN_READING[name],)
         mon = self.plausibility
         new = mon.check(t_s, frame, self._sent)
         if new:
             for f in new:
-                self._latch(f)
+                if f.spn not in stale_spns:  # a held (stale) value's "motion" is its staleness, reported above
+                    self._latch(f)
         if stop is None and mon.fail_safe is not None:
             stop = mon.fail_safe  # a valve went neutral on its own: hold until it and a neutral command agree
         load = frame.load_kg

@@ -31,11 +31,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from awp_console.link.signals import Fault, Reading, SensorFrame
+from awp_console.link.signals import SPN_READING, SPN_VALVE, Fault, Reading, SensorFrame
 
 #: proprietary J1939 SPNs (520192+), docs/interfaces.md
-SPN_READING = {"theta1_rad": 520192, "l_ab_m": 520193, "tele_stroke_m": 520194, "theta5_rad": 520195}
-SPN_VALVE = {"slew": 520196, "lift": 520197, "tele": 520198, "yaw": 520199}
 FMI_ERRATIC = 2  # data erratic, intermittent or incorrect
 FMI_NOT_AS_COMMANDED = 7  # mechanical system not responding or out of adjustment
 #: valve node fault codes that mean "I went neutral because of your command" (stale, invalid:

@@ -22,7 +22,7 @@ import cantools
 
 from awp_console.errors import LinkError
 from awp_console.link.e2e import CRC_BYTE, CRC_SIGNAL, crc_ok, data_id, frame_crc
-from awp_console.link.signals import AXES, AccelSample, ValveDemands, ValveStatus
+from awp_console.link.signals import AXES, SPN_ACCEL, SPN_READING, AccelSample, ValveDemands, ValveStatus
 from awp_console.resources import DBC_PATH  # noqa: F401  (re-exported)
 
 VALVE_COMMAND = "ValveCommand"
@@ -46,9 +46,7 @@ STATE_NEUTRAL, STATE_FLOW, STATE_FAILSAFE = 0, 1, 2
 ALARM_BITS = {"stale": 1, "alive": 2, "checksum": 2, "out_of_range": 4, "malformed": 8, "bus_error": 16, "recovered": 32}
 
 # J1939-73 DM1: manufacturer-specific SPNs (520192 + n) and failure mode identifiers
-SPN_BASE = 520192
-SPN = {"theta1_rad": SPN_BASE + 1, "l_ab_m": SPN_BASE + 2, "tele_stroke_m": SPN_BASE + 3,
-       "theta5_rad": SPN_BASE + 4, "valves": SPN_BASE + 5, "accel": SPN_BASE + 6}
+SPN = {**SPN_READING, "accel": SPN_ACCEL}  # the readings' SPNs, one table (link/signals.py)
 FMI_DATA_ERRATIC = 2
 FMI_ABNORMAL_UPDATE_RATE = 9
 FMI_NETWORK_DATA_ERROR = 19

@@ -70,6 +70,16 @@ class ValveStatus(NamedTuple):
     t_s: float = 0.0
 
 
+#: proprietary J1939 SPNs (520192-524287 are for manufacturer use), the one table: the sensors'
+#: readings, the valve sections, the ECU's own (docs/interfaces.md, "Faults")
+SPN_READING = {"theta1_rad": 520192, "l_ab_m": 520193, "tele_stroke_m": 520194, "theta5_rad": 520195}
+SPN_VALVE = {"slew": 520196, "lift": 520197, "tele": 520198, "yaw": 520199}
+SPN_COMMAND = 520200  # the operator command
+SPN_LOOP = 520201  # the control loop
+SPN_LOAD = 520202  # basket load
+SPN_ACCEL = 520203  # tip accelerometer
+
+
 class Fault(NamedTuple):
     """An active fault as the ECU reports it: a J1939-73 DTC (SPN, FMI) and the operator's text."""
 
