@@ -5,8 +5,8 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 LOCK := requirements-lock.txt
 CHROMIUM := /usr/bin/chromium
-# LINT=1: `make test` runs `make lint` (ruff check, ruff format --check, mypy) before pytest.
-# Off until the whole tree passes (`make lint` lists what is left).
+# `make test` always runs ruff (lint and format check); LINT=1 adds `make lint` (mypy too), off
+# until mypy passes on the whole tree (`make lint` lists what is left).
 LINT ?= 0
 
 .PHONY: run test lint bench venv lock clean
@@ -47,6 +47,8 @@ lint: $(STAMP)
 	$(BIN)/mypy
 
 test: $(STAMP) $(CHROMIUM) $(if $(filter 1,$(LINT)),lint)
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)

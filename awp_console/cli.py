@@ -67,13 +67,16 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="awp-console", description=DESCRIPTION, epilog=EPILOG,
-                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = _Parser(
+        prog="awp-console", description=DESCRIPTION, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--version", action="version", version=f"awp-console {__version__}")
-    parser.add_argument("-v", "--verbose", action="count", default=0,
-                        help="more log output on stderr (-v: info, -vv: debug)")
-    parser.add_argument("--log-level", choices=LOG_LEVELS, default=None,
-                        help="log level on stderr (default warning; overrides -v)")
+    parser.add_argument(
+        "-v", "--verbose", action="count", default=0, help="more log output on stderr (-v: info, -vv: debug)"
+    )
+    parser.add_argument(
+        "--log-level", choices=LOG_LEVELS, default=None, help="log level on stderr (default warning; overrides -v)"
+    )
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser, metavar="COMMAND")
     for name in COMMANDS:
         module = import_if_present(name)

@@ -40,11 +40,19 @@ import logging
 import threading
 import time
 import traceback
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any, Callable, NamedTuple, Union
+from typing import Any, NamedTuple
 
-from awp_console.control.controller import (FMI_STALE, NEUTRAL_COMMAND, SPN_COMMAND, SPN_LOOP, Controller,
-                                            ControllerStatus, OperatorCommand)
+from awp_console.control.controller import (
+    FMI_STALE,
+    NEUTRAL_COMMAND,
+    SPN_COMMAND,
+    SPN_LOOP,
+    Controller,
+    ControllerStatus,
+    OperatorCommand,
+)
 from awp_console.errors import AwpError
 from awp_console.link.base import MachineLink
 from awp_console.link.signals import NEUTRAL, Fault, SensorFrame, ValveDemands
@@ -63,7 +71,7 @@ class StampedCommand(NamedTuple):
     link_s: float  # link time
 
 
-CommandSource = Callable[[], Union[StampedCommand, OperatorCommand, None]]
+CommandSource = Callable[[], StampedCommand | OperatorCommand | None]
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,8 +92,15 @@ class Snapshot:
 
 
 class MachineLoop:
-    def __init__(self, machine: Any, link: MachineLink, controller: Controller | None = None, *,
-                 source: CommandSource | None = None, clock: Callable[[], float] = time.monotonic):
+    def __init__(
+        self,
+        machine: Any,
+        link: MachineLink,
+        controller: Controller | None = None,
+        *,
+        source: CommandSource | None = None,
+        clock: Callable[[], float] = time.monotonic,
+    ):
         self.machine = machine
         self.link = link
         self.controller = controller or Controller(machine)
@@ -216,8 +231,11 @@ class MachineLoop:
         hold = ctl.hold if status is not None else stop
         if hold is not None:
             faults.append(hold.text)
-        active = tuple(codes) + status.faults_active if status is not None else tuple(codes) + (
-            (stop,) if stop is not None else ())
+        active = (
+            tuple(codes) + status.faults_active
+            if status is not None
+            else tuple(codes) + ((stop,) if stop is not None else ())
+        )
         try:
             link.report_faults(active)
         except Exception as e:  # noqa: BLE001
@@ -235,8 +253,7 @@ class MachineLoop:
         if not faults and self._logged:
             self._logged.clear()  # all clear: a fault that comes back is logged again
         truth = link.truth() if self._has_truth else None
-        return Snapshot(t, frame, status, demands, cmd, truth, tuple(faults), active, age,
-                        self.overruns, late)
+        return Snapshot(t, frame, status, demands, cmd, truth, tuple(faults), active, age, self.overruns, late)
 
     @staticmethod
     def _describe(e: BaseException) -> str:

@@ -28,8 +28,8 @@ import time
 def _realtime_factor(seconds: float = 5.0) -> float:
     from awp_console.config import load_machine
     from awp_console.link.can_log import maneuver_commands
-    from awp_console.runtime import MachineLoop
     from awp_console.link.vehicle_node import virtual_rig
+    from awp_console.runtime import MachineLoop
 
     m = load_machine("awp24")
     link, node = virtual_rig(m, "bench-can")
@@ -45,20 +45,34 @@ def _realtime_factor(seconds: float = 5.0) -> float:
 
 
 def _latency_ms_p99(samples: int = 200) -> float:
+    import logging
+
     import can
 
     from awp_console.link.can_hub import CanHub
     from awp_console.link.codec import VALVE_STATUS, CanCodec
     from awp_console.link.signals import ValveDemands
 
-    import logging
-
     logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)  # split TCP reads
     codec = CanCodec()
     hub = CanHub(port=0).start()
-    proc = subprocess.Popen([sys.executable, "-m", "awp_console", "vehicle", "--interface", "socketcand",
-                             "--port", str(hub.port), "--step", "0.002"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=dict(os.environ))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "awp_console",
+            "vehicle",
+            "--interface",
+            "socketcand",
+            "--port",
+            str(hub.port),
+            "--step",
+            "0.002",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=dict(os.environ),
+    )
     bus = can.Bus(interface="socketcand", channel="awp", host="127.0.0.1", port=hub.port, tcp_tune=True)
     status_id = codec.message(VALVE_STATUS["lift"]).frame_id
     alive = 0
@@ -171,7 +185,9 @@ def start_hub_process(cmd: list[str] | None = None) -> tuple[subprocess.Popen, i
         raise RuntimeError(f"can-hub did not start: {line!r}") from None
 
 
-def flood_stale_fraction(seconds: float = 4.0, fps: float = FLOOD_FPS, hub_cmd: list[str] | None = None) -> dict[str, float]:
+def flood_stale_fraction(
+    seconds: float = 4.0, fps: float = FLOOD_FPS, hub_cmd: list[str] | None = None
+) -> dict[str, float]:
     """ECU loop (paced, lift commanded) and vehicle process through a hub process, flooded: the
     fraction of ticks with a stale sensor."""
     import logging
@@ -184,9 +200,23 @@ def flood_stale_fraction(seconds: float = 4.0, fps: float = FLOOD_FPS, hub_cmd: 
     logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
     m = load_machine("awp24")
     hub_proc, port = start_hub_process(hub_cmd)
-    proc = subprocess.Popen([sys.executable, "-m", "awp_console", "vehicle", "--interface", "socketcand",
-                             "--port", str(port), "--step", "0.002"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=dict(os.environ))
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "awp_console",
+            "vehicle",
+            "--interface",
+            "socketcand",
+            "--port",
+            str(port),
+            "--step",
+            "0.002",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=dict(os.environ),
+    )
     link = open_link("can", m, interface="socketcand", channel="awp", port=port)
     flooder = None
     flood_rx = [0]
@@ -207,16 +237,23 @@ def flood_stale_fraction(seconds: float = 4.0, fps: float = FLOOD_FPS, hub_cmd: 
         loop.set_command(OperatorCommand("open_loop", (0.0, 0.3, 0.0, 0.0), enable=True))
         loop.start()
         here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        flooder = subprocess.Popen([sys.executable, "-m", "awp_console.bench.can", "flood", str(port), str(fps), str(seconds)],
-                                   cwd=here, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        flooder = subprocess.Popen(
+            [sys.executable, "-m", "awp_console.bench.can", "flood", str(port), str(fps), str(seconds)],
+            cwd=here,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         time.sleep(0.5)  # the flood is under way
         loop.add_listener(count)
         rx0, t0 = flood_rx[0], time.monotonic()
         time.sleep(seconds - 1.0)
         rx1, t1 = flood_rx[0], time.monotonic()
         loop.stop()
-        return {"can_flood_stale_fraction": ticks[1] / max(ticks[0], 1),
-                "can_flood_delivered_fps": (rx1 - rx0) / (t1 - t0), "ticks": ticks[0]}
+        return {
+            "can_flood_stale_fraction": ticks[1] / max(ticks[0], 1),
+            "can_flood_delivered_fps": (rx1 - rx0) / (t1 - t0),
+            "ticks": ticks[0],
+        }
     finally:
         link.close()
         if flooder is not None:
@@ -229,8 +266,7 @@ def flood_stale_fraction(seconds: float = 4.0, fps: float = FLOOD_FPS, hub_cmd: 
 
 
 def run() -> dict[str, float]:
-    out = {"can_closed_loop_realtime_factor": _realtime_factor(),
-           "can_latency_ms_p99": _latency_ms_p99()}
+    out = {"can_closed_loop_realtime_factor": _realtime_factor(), "can_latency_ms_p99": _latency_ms_p99()}
     f = flood_stale_fraction()
     out["can_flood_stale_fraction"] = f["can_flood_stale_fraction"]
     out["can_flood_delivered_fps"] = f["can_flood_delivered_fps"]

@@ -50,7 +50,7 @@ def run() -> dict[str, float]:
     probe = make_loop(machine)
     probe.step()
     t0 = time.perf_counter()
-    for k in range(300):
+    for _ in range(300):
         probe.step()
     per_tick = (time.perf_counter() - t0) / 300
     n = max(1, int(0.85 * probe.dt_s / per_tick))

@@ -122,9 +122,12 @@ def _jog_latency(c, page, n: int = 5) -> dict[str, float | None]:
             gaps += [1000.0 * (b - a) for a, b in zip(holds, holds[1:])]
     finally:
         c.jog.hold = orig
-    return {"console_input_latency_ms": _median(lat), "console_jog_hold_interval_ms": _median(gaps),
-            "console_jog_hold_interval_max_ms": round(max(gaps), 1) if gaps else None,
-            "console_jog_hold_late": sum(g > 1000 * LATE_S for g in gaps) if gaps else None}
+    return {
+        "console_input_latency_ms": _median(lat),
+        "console_jog_hold_interval_ms": _median(gaps),
+        "console_jog_hold_interval_max_ms": round(max(gaps), 1) if gaps else None,
+        "console_jog_hold_late": sum(g > 1000 * LATE_S for g in gaps) if gaps else None,
+    }
 
 
 def _knob_latency(c, page, n: int = 3) -> float | None:
@@ -173,8 +176,11 @@ def _browser(c, suffix: str = "") -> dict[str, float | None]:
             if wait_for(lambda: c.arbiter.holder == cid, 3):
                 break
         wait_for(lambda: c.page.live(cid, time.monotonic()), 30)
-        out = {"console_server_cpu_pct": round(cpu, 1), **_jog_latency(c, page),
-               "console_input_latency_knob_ms": _knob_latency(c, page)}
+        out = {
+            "console_server_cpu_pct": round(cpu, 1),
+            **_jog_latency(c, page),
+            "console_input_latency_knob_ms": _knob_latency(c, page),
+        }
         with c.lock:
             c.arbiter.release(cid)
         page.close()
@@ -198,9 +204,14 @@ def run() -> dict[str, float]:
             busy.wait()
     finally:
         c.stop()
-    return {"console_update_hz": round(one, 1), **browser, "console_input_latency_server_ms": lat_server,
-            "console_update_hz_10_clients": round(ten, 1), "console_update_hz_busy": round(one_busy, 1),
-            **browser_busy}
+    return {
+        "console_update_hz": round(one, 1),
+        **browser,
+        "console_input_latency_server_ms": lat_server,
+        "console_update_hz_10_clients": round(ten, 1),
+        "console_update_hz_busy": round(one_busy, 1),
+        **browser_busy,
+    }
 
 
 if __name__ == "__main__":

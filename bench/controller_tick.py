@@ -37,11 +37,15 @@ class _Rig:
     def frame(self, t: float, dt: float) -> SensorFrame:
         y, q = self.y, self.q
         return SensorFrame(
-            t_s=t, theta1_rad=Reading(y[0], t), l_ab_m=Reading(y[1], t),
-            tele_stroke_m=Reading(self.kin.stroke_from_l3(y[2]), t), theta5_rad=Reading(y[3], t),
+            t_s=t,
+            theta1_rad=Reading(y[0], t),
+            l_ab_m=Reading(y[1], t),
+            tele_stroke_m=Reading(self.kin.stroke_from_l3(y[2]), t),
+            theta5_rad=Reading(y[3], t),
             accel=(AccelSample(t, 0.01, 0.0, -0.02), AccelSample(t + dt / 2, 0.02, 0.0, -0.01)),
             valves=tuple(ValveStatus(x, 1.0e7, 1.0e6, 0, t) for x in q),
-            load_kg=Reading(227.0 + 0.5 * math.sin(t), t))
+            load_kg=Reading(227.0 + 0.5 * math.sin(t), t),
+        )
 
     def apply(self, d, dt: float) -> None:
         self.q = d.as_tuple()

@@ -54,6 +54,10 @@ def run() -> dict[str, float]:
     shaping_s, shaping_n = _wall(shaping, list(SHAPING_FULL))
     _forget_modal_tables()  # each figure pays for its own modal table, as a fresh command does
     cal_s, cal_n = _wall(calibrate, [])
-    return {"shaping_full_wall_s": round(shaping_s, 2), "shaping_full_cases": float(shaping_n),
-            "calibrate_wall_s": round(cal_s, 2), "calibrate_cases": float(cal_n),
-            "experiments_cpus": float(os.cpu_count() or 1)}
+    return {
+        "shaping_full_wall_s": round(shaping_s, 2),
+        "shaping_full_cases": float(shaping_n),
+        "calibrate_wall_s": round(cal_s, 2),
+        "calibrate_cases": float(cal_n),
+        "experiments_cpus": float(os.cpu_count() or 1),
+    }

@@ -25,7 +25,10 @@ def run() -> dict[str, float]:
     machine = load_machine("fbtb")
     wall, cpu, n = _time_table1(machine, "thesis_code")
     wall_c, _cpu_c, _ = _time_table1(machine, "consistent")
-    return {"fbtb_table1_wall_s": round(wall, 3), "fbtb_table1_cpu_s": round(cpu, 3),
-            "fbtb_table1_runs": float(n),
-            "fbtb_realtime_factor": round(n * machine.experiment.duration_s / wall, 1),
-            "fbtb_table1_consistent_wall_s": round(wall_c, 3)}
+    return {
+        "fbtb_table1_wall_s": round(wall, 3),
+        "fbtb_table1_cpu_s": round(cpu, 3),
+        "fbtb_table1_runs": float(n),
+        "fbtb_realtime_factor": round(n * machine.experiment.duration_s / wall, 1),
+        "fbtb_table1_consistent_wall_s": round(wall_c, 3),
+    }

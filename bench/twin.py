@@ -46,9 +46,11 @@ def _factor(jit: bool | None) -> tuple[float, object]:
         from awp_console.sim.awp import AwpPlant
 
         link.plant = AwpPlant(machine, seed=1, jit=jit)
-    moves = [ValveDemands(0.5 * v.slew.max_flow_m3s, 0.5 * v.lift.max_flow_m3s, 0.3 * v.tele.max_flow_m3s, 0.0),
-             ValveDemands(-0.5 * v.slew.max_flow_m3s, -0.3 * v.lift.max_flow_m3s, 0.0, 0.5 * v.yaw.max_flow_m3s),
-             ValveDemands()]
+    moves = [
+        ValveDemands(0.5 * v.slew.max_flow_m3s, 0.5 * v.lift.max_flow_m3s, 0.3 * v.tele.max_flow_m3s, 0.0),
+        ValveDemands(-0.5 * v.slew.max_flow_m3s, -0.3 * v.lift.max_flow_m3s, 0.0, 0.5 * v.yaw.max_flow_m3s),
+        ValveDemands(),
+    ]
     sim_s = 20.0
     ticks = round(sim_s / 0.01)
     t0 = time.thread_time()

@@ -52,8 +52,15 @@ class AwpPlant(StateView, PlantBase):
     ``jit``: True = the compiled step (needs numba), False = the same step as Python, None = the
     compiled one when numba is there (environment AWP_TWIN_JIT=0 says no)."""
 
-    def __init__(self, machine, *, initial=None, payload_kg: float | None = None, seed: int | None = None,
-                 jit: bool | None = None):
+    def __init__(
+        self,
+        machine,
+        *,
+        initial=None,
+        payload_kg: float | None = None,
+        seed: int | None = None,
+        jit: bool | None = None,
+    ):
         PlantBase.__init__(self, machine, initial=initial, payload_kg=payload_kg, seed=seed)
         self._k = kernels(jit)
         self.compiled = self._k.compiled
@@ -89,18 +96,18 @@ class AwpPlant(StateView, PlantBase):
 
     @property
     def acc_hist(self) -> list[tuple[float, float, float]]:
-        h = [float(v) for v in self.S[L.ACC_HIST:L.ACC_HIST + 6]]
+        h = [float(v) for v in self.S[L.ACC_HIST : L.ACC_HIST + 6]]
         return [tuple(h[0:3]), tuple(h[3:6])]
 
     @acc_hist.setter
     def acc_hist(self, v) -> None:
-        self.S[L.ACC_HIST:L.ACC_HIST + 6] = [float(e) for tip in v for e in tip]
+        self.S[L.ACC_HIST : L.ACC_HIST + 6] = [float(e) for tip in v for e in tip]
 
     # -- outputs --------------------------------------------------------------------------
     def truth(self) -> Truth:
         """PlantBase.truth from one copy of the state vector (the same arithmetic)."""
         s = self.S.tolist() if self.compiled else self.S
-        x0, x1, x2, x3 = s[L.POS:L.POS + 4]
+        x0, x1, x2, x3 = s[L.POS : L.POS + 4]
         th2, qL, qS = s[L.TH2], s[L.QL], s[L.QS]
         l3 = self.l3_ret + self.tele_ratio * x2
         j = PlantJoints(x0, th2, l3, x3)
@@ -115,12 +122,27 @@ class AwpPlant(StateView, PlantBase):
             yi, ci = s[L.Y + i], L.COMP + 2 * i
             stop = s[L.AT_STOP + i] != 0.0 and (yi > 0.0) == (s[L.POS + i] >= self.stops[i][1])
             flows.append(0.0 if stop else yi * (s[ci] if yi > 0.0 else s[ci + 1]) * self.qmax[i])
-        pr = s[L.PRESS:L.PRESS + 8]
+        pr = s[L.PRESS : L.PRESS + 8]
         pay = s[L.PAYLOAD]
-        return Truth(self.n * self.dt, j, tip, rigid, x0 + x3, qL, qS, s[L.QSL], *s[L.MODE:L.MODE + 4], pay,
-                     pay > self.rated_kg + 1e-9, tuple(flows), ((pr[0], pr[1]), (pr[2], pr[3]), (pr[4], pr[5]), (pr[6], pr[7])),
-                     x1 + s[L.LEVER] * s[L.JL] * qL, x2, tuple(s[L.LAST_ACCEL:L.LAST_ACCEL + 3]),
-                     tuple(v != 0.0 for v in s[L.AT_STOP:L.AT_STOP + 4]))
+        return Truth(
+            self.n * self.dt,
+            j,
+            tip,
+            rigid,
+            x0 + x3,
+            qL,
+            qS,
+            s[L.QSL],
+            *s[L.MODE : L.MODE + 4],
+            pay,
+            pay > self.rated_kg + 1e-9,
+            tuple(flows),
+            ((pr[0], pr[1]), (pr[2], pr[3]), (pr[4], pr[5]), (pr[6], pr[7])),
+            x1 + s[L.LEVER] * s[L.JL] * qL,
+            x2,
+            tuple(s[L.LAST_ACCEL : L.LAST_ACCEL + 3]),
+            tuple(v != 0.0 for v in s[L.AT_STOP : L.AT_STOP + 4]),
+        )
 
     def _make_sensors(self) -> None:
         super()._make_sensors()
@@ -130,13 +152,16 @@ class AwpPlant(StateView, PlantBase):
         per_sample[L.C_VALVE] += 8 if prm.pressure_noise[0] > 0.0 else 0
         if prm.every_load % prm.every[2]:
             raise ValueError("plant.load_cell: its rate must divide the lasers' rate")
-        self.noise = NoiseStreams([ch.rng if ch.noise > 0.0 or i == L.C_VALVE else None for i, ch in enumerate(chans)],
-                                  per_sample, self._k.box_muller)
+        self.noise = NoiseStreams(
+            [ch.rng if ch.noise > 0.0 or i == L.C_VALVE else None for i, ch in enumerate(chans)],
+            per_sample,
+            self._k.box_muller,
+        )
         self.noise.ensure(1)
         self._buffers(1)
         self._k.sample(self.S, self.P, self.noise.Z, self.noise.H, self._ES, 0, self.n)
         self.noise.used(1)
-        self.sensors.take([], self._ES[:L.SAMPLE_REC] if not self.compiled else self._ES[:L.SAMPLE_REC].tolist())
+        self.sensors.take([], self._ES[: L.SAMPLE_REC] if not self.compiled else self._ES[: L.SAMPLE_REC].tolist())
 
     def _buffers(self, n: int) -> None:
         """Record buffers for the events of n steps."""
@@ -162,6 +187,6 @@ class AwpPlant(StateView, PlantBase):
         noise.used(ns)
         if self.compiled:
             top_up(self.s_acc, 3 * (na + 1), self._k.box_muller)
-            self.sensors.take(EA[:na * L.ACC_REC].tolist(), ES[:ns * L.SAMPLE_REC].tolist())
+            self.sensors.take(EA[: na * L.ACC_REC].tolist(), ES[: ns * L.SAMPLE_REC].tolist())
         else:
-            self.sensors.take(EA[:na * L.ACC_REC], ES[:ns * L.SAMPLE_REC])
+            self.sensors.take(EA[: na * L.ACC_REC], ES[: ns * L.SAMPLE_REC])

@@ -70,9 +70,11 @@ def layout_from_machine(machine, plane: str) -> Layout:
     l3_max = machine.limits.joints.l3_m.max
     for i, ov in enumerate(lay.overlaps(l3_max)):
         if ov < boom.min_overlap_m - 1e-9:
-            raise ConfigError(machine.source, f"plant.boom.sections[{i + 1}]",
-                              f"overlap {ov:.3f} m at l3 = {l3_max} m is below min_overlap_m "
-                              f"{boom.min_overlap_m} m")
+            raise ConfigError(
+                machine.source,
+                f"plant.boom.sections[{i + 1}]",
+                f"overlap {ov:.3f} m at l3 = {l3_max} m is below min_overlap_m {boom.min_overlap_m} m",
+            )
     return lay
 
 
@@ -84,8 +86,7 @@ class BeamMatrices:
     f_trans: np.ndarray  # inertial load of a unit uniform transverse acceleration (root included)
 
 
-def assemble(layout: Layout, l3: float, k_root: float, tip_mass: float,
-             elements: int = 24) -> BeamMatrices:
+def assemble(layout: Layout, l3: float, k_root: float, tip_mass: float, elements: int = 24) -> BeamMatrices:
     """Stiffness and consistent mass matrices; nodes also at every section end and start."""
     cuts = {0.0, l3}
     for s0, sec in zip(layout.starts(l3), layout.sections):
@@ -104,13 +105,34 @@ def assemble(layout: Layout, l3: float, k_root: float, tip_mass: float,
     for e in range(len(x) - 1):
         h = x[e + 1] - x[e]
         ei, rho = layout.properties_at(0.5 * (x[e] + x[e + 1]), l3)
-        ke = ei / h**3 * np.array([[12, 6 * h, -12, 6 * h], [6 * h, 4 * h * h, -6 * h, 2 * h * h],
-                                   [-12, -6 * h, 12, -6 * h], [6 * h, 2 * h * h, -6 * h, 4 * h * h]])
-        me = rho * h / 420 * np.array([[156, 22 * h, 54, -13 * h], [22 * h, 4 * h * h, 13 * h, -3 * h * h],
-                                       [54, 13 * h, 156, -22 * h], [-13 * h, -3 * h * h, -22 * h, 4 * h * h]])
+        ke = (
+            ei
+            / h**3
+            * np.array(
+                [
+                    [12, 6 * h, -12, 6 * h],
+                    [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+                    [-12, -6 * h, 12, -6 * h],
+                    [6 * h, 2 * h * h, -6 * h, 4 * h * h],
+                ]
+            )
+        )
+        me = (
+            rho
+            * h
+            / 420
+            * np.array(
+                [
+                    [156, 22 * h, 54, -13 * h],
+                    [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+                    [54, 13 * h, 156, -22 * h],
+                    [-13 * h, -3 * h * h, -22 * h, 4 * h * h],
+                ]
+            )
+        )
         i = 2 * e
-        K[i:i + 4, i:i + 4] += ke
-        M[i:i + 4, i:i + 4] += me
+        K[i : i + 4, i : i + 4] += ke
+        M[i : i + 4, i : i + 4] += me
     M[-2, -2] += tip_mass
     if math.isinf(k_root):
         keep = np.arange(2, ndof)  # clamped: root displacement and slope fixed
@@ -132,7 +154,7 @@ def _rotation(bm: BeamMatrices) -> np.ndarray:
     r = np.zeros(bm.K.shape[0])
     r[0] = 1.0  # root slope (or node 1's w when clamped, overwritten below)
     r[o::2] = bm.x[1:]
-    r[o + 1::2] = 1.0
+    r[o + 1 :: 2] = 1.0
     return r
 
 
@@ -152,12 +174,14 @@ def first_mode(layout: Layout, l3: float, k_root: float, tip_mass: float, elemen
     phi = v[:, 0] / v[-2, 0]
     mstar = phi @ bm.M @ phi
     root = float(phi[0]) if _offset(bm) else 0.0
-    return Mode(float(math.sqrt(w[0])), float(phi @ bm.M @ _rotation(bm) / mstar),
-                float(phi @ bm.f_trans / mstar), root)
+    return Mode(
+        float(math.sqrt(w[0])), float(phi @ bm.M @ _rotation(bm) / mstar), float(phi @ bm.f_trans / mstar), root
+    )
 
 
-def static_tip(layout: Layout, l3: float, k_root: float, tip_mass: float, accel: float = 1.0,
-               elements: int = 24) -> tuple[float, float]:
+def static_tip(
+    layout: Layout, l3: float, k_root: float, tip_mass: float, accel: float = 1.0, elements: int = 24
+) -> tuple[float, float]:
     """(tip displacement, root rotation) under a uniform transverse acceleration ``accel``."""
     bm = assemble(layout, l3, k_root, tip_mass, elements)
     u = np.linalg.solve(bm.K, bm.f_trans * accel)

@@ -16,9 +16,38 @@ from __future__ import annotations
 
 from math import cos, exp, sin, sqrt
 
-from awp_console.sim.plant_layout import (AREA, BASKET_KG, BOOM_M0, BOOM_M1, F_STATIC_LIFT, COMP_FREE, DT, GEOM, GRAVITY, GRID, GAML, GAMS, JL, JS,
-                              LEVER, MARGIN, ML, MODAL_L3, MODAL_TH2, MODE, MS, PAYLOAD, PRESS2, PS, QSL,
-                              STATIC, TELE_MASS_MOMENT, TELE_TIP_STAGE, ZOHL, ZOHS)
+from awp_console.sim.plant_layout import (
+    AREA,
+    BASKET_KG,
+    BOOM_M0,
+    BOOM_M1,
+    COMP_FREE,
+    DT,
+    F_STATIC_LIFT,
+    GAML,
+    GAMS,
+    GEOM,
+    GRAVITY,
+    GRID,
+    JL,
+    JS,
+    LEVER,
+    MARGIN,
+    ML,
+    MODAL_L3,
+    MODAL_TH2,
+    MODE,
+    MS,
+    PAYLOAD,
+    PRESS2,
+    PS,
+    QSL,
+    STATIC,
+    TELE_MASS_MOMENT,
+    TELE_TIP_STAGE,
+    ZOHL,
+    ZOHS,
+)
 
 
 def refresh_modal(S, P, TL, TS, l3: float, th2: float) -> None:

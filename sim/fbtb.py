@@ -129,8 +129,10 @@ class FbtbPlant:
             return z1
         if self._fine is None:
             b, lay, h, dt = self.beam, self.layout, self.hyd, self.dt / RELIEF_SUBSTEPS
-            self._fine = (*fbtb_beam.discretize_coupled(b, lay, h, dt, True, self._leak),
-                          *fbtb_beam.discretize_coupled(b, lay, h, dt, False, self._leak))
+            self._fine = (
+                *fbtb_beam.discretize_coupled(b, lay, h, dt, True, self._leak),
+                *fbtb_beam.discretize_coupled(b, lay, h, dt, False, self._leak),
+            )
         plim = self._plim
         for _ in range(RELIEF_SUBSTEPS):
             z, _ = self._zoh_step(z, q, self._fine)
@@ -217,6 +219,16 @@ class FbtbPlant:
             ys += seg * math.sin(ang)
             if last:
                 break
-        return FbtbState(self.t, q[0], float(self.x[self._n]), self._accel, tuple(angles), (xs, ys),
-                         self.actuator.torque_Nm, self.actuator.pressure_Pa, self.length_m, r,
-                         self.inertia_length_m)
+        return FbtbState(
+            self.t,
+            q[0],
+            float(self.x[self._n]),
+            self._accel,
+            tuple(angles),
+            (xs, ys),
+            self.actuator.torque_Nm,
+            self.actuator.pressure_Pa,
+            self.length_m,
+            r,
+            self.inertia_length_m,
+        )

@@ -131,8 +131,7 @@ class Mode:
     zeta: float
 
 
-def modes(beam: Beam, lay: Layout, base: tuple[float, float, float] | None = None,
-          count: int = 2) -> tuple[Mode, ...]:
+def modes(beam: Beam, lay: Layout, base: tuple[float, float, float] | None = None, count: int = 2) -> tuple[Mode, ...]:
     """Lowest oscillatory modes. ``base=None``: base clamped (actuator locked); otherwise the base
     is held by a servo acting as (stiffness N m/rad, damping N m s/rad, added inertia kg m^2)."""
     M = mass_matrix(beam, lay)
@@ -162,12 +161,12 @@ def discretize(beam: Beam, lay: Layout, dt: float) -> tuple[np.ndarray, np.ndarr
     n = M.shape[0]
     Minv = np.linalg.inv(M)
     aug = np.zeros((2 * n + 1, 2 * n + 1))
-    aug[:n, n:2 * n] = np.eye(n)
-    aug[n:2 * n, :n] = -Minv @ K
-    aug[n:2 * n, n:2 * n] = -Minv @ C
-    aug[n:2 * n, 2 * n] = Minv[:, 0]
+    aug[:n, n : 2 * n] = np.eye(n)
+    aug[n : 2 * n, :n] = -Minv @ K
+    aug[n : 2 * n, n : 2 * n] = -Minv @ C
+    aug[n : 2 * n, 2 * n] = Minv[:, 0]
     E = expm(aug * dt)
-    return E[:2 * n, :2 * n].copy(), E[:2 * n, 2 * n].copy()
+    return E[: 2 * n, : 2 * n].copy(), E[: 2 * n, 2 * n].copy()
 
 
 def accel_row(beam: Beam, lay: Layout) -> tuple[np.ndarray, np.ndarray]:
@@ -188,8 +187,9 @@ def motor_chain(beam: Beam, lay: Layout, hyd) -> tuple[np.ndarray, np.ndarray, n
     return M, C, K
 
 
-def discretize_coupled(beam: Beam, lay: Layout, hyd, dt: float, coupled: bool = True,
-                       leak_m3_s_Pa: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def discretize_coupled(
+    beam: Beam, lay: Layout, hyd, dt: float, coupled: bool = True, leak_m3_s_Pa: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """Exact ZOH over ``dt`` of the beam + motor chain with the load pressure as a state.
 
     State ``z = (q, q', P_L)``; inputs ``u = (Q, tau_extra)`` held over the cycle: the valve's load
@@ -207,15 +207,15 @@ def discretize_coupled(beam: Beam, lay: Layout, hyd, dt: float, coupled: bool = 
     dm = hyd.displacement_m3_rad
     m = 2 * n + 1
     aug = np.zeros((m + 2, m + 2))
-    aug[:n, n:2 * n] = np.eye(n)
-    aug[n:2 * n, :n] = -Minv @ K
-    aug[n:2 * n, n:2 * n] = -Minv @ C
+    aug[:n, n : 2 * n] = np.eye(n)
+    aug[n : 2 * n, :n] = -Minv @ K
+    aug[n : 2 * n, n : 2 * n] = -Minv @ C
     if coupled:
-        aug[n:2 * n, 2 * n] = Minv[:, 0] * dm
+        aug[n : 2 * n, 2 * n] = Minv[:, 0] * dm
     aug[2 * n, n] = -c * dm
     aug[2 * n, 2 * n] = -c * leak_m3_s_Pa
     aug[2 * n, m] = c
-    aug[n:2 * n, m + 1] = Minv[:, 0]
+    aug[n : 2 * n, m + 1] = Minv[:, 0]
     E = expm(aug * dt)
     return E[:m, :m].copy(), E[:m, m:].copy()
 

@@ -60,8 +60,9 @@ def load_flow(h: Hydraulics, xv: float, p: float) -> float:
 def motor_accel(h: Hydraulics, p: float, w: float, aa: float) -> float:
     """theta_m'' of eqs. 12/14: (Dm (P - aa Cf Ps) - (Bm + Cd Dm mu) w) / Jm."""
     b = h.motor_damping_Nms_rad + h.motor_extra_damping_Nms_rad
-    return (h.displacement_m3_rad * (p - aa * h.coulomb_coefficient * h.supply_pressure_Pa)
-            - b * w) / h.motor_inertia_kg_m2
+    return (
+        h.displacement_m3_rad * (p - aa * h.coulomb_coefficient * h.supply_pressure_Pa) - b * w
+    ) / h.motor_inertia_kg_m2
 
 
 def pressure_rate(h: Hydraulics, xv: float, p: float, w: float) -> float:
@@ -154,7 +155,7 @@ def coupled_rk4_cycle(h: Hydraulics, M, C, K, z, xv: float, cycle_s: float, step
     plim = relief_pressure(h)
 
     def f(z):
-        q, qd, p = z[:n], z[n:2 * n], z[2 * n]
+        q, qd, p = z[:n], z[n : 2 * n], z[2 * n]
         tau = base_torque(h, p, qd[0])
         qdd = Minv @ (-K @ q - C @ qd)
         qdd = qdd + Minv[:, 0] * tau

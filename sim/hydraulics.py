@@ -32,15 +32,14 @@ class SpoolZoh:
     b2: float
 
     @classmethod
-    def build(cls, bandwidth_hz: float, zeta: float, dt: float) -> "SpoolZoh":
+    def build(cls, bandwidth_hz: float, zeta: float, dt: float) -> SpoolZoh:
         import numpy as np
         import scipy.linalg
 
         wn = spool_natural_frequency(bandwidth_hz, zeta)
         A = np.array([[0.0, 1.0, 0.0], [-wn * wn, -2 * zeta * wn, wn * wn], [0.0, 0.0, 0.0]])
         E = scipy.linalg.expm(A * dt)
-        return cls(float(E[0, 0]), float(E[0, 1]), float(E[1, 0]), float(E[1, 1]),
-                   float(E[0, 2]), float(E[1, 2]))
+        return cls(float(E[0, 0]), float(E[0, 1]), float(E[1, 0]), float(E[1, 1]), float(E[0, 2]), float(E[1, 2]))
 
 
 def deadband(u: float, band: float) -> float:
@@ -71,8 +70,9 @@ def stroke_increment(y0: float, y1: float, dt: float, gain_pos: float, gain_neg:
     return 0.5 * dt * (tz * y0 * g0 + (1.0 - tz) * y1 * g1)
 
 
-def cylinder_stiffness(bulk_modulus: float, area_piston: float, area_annulus: float,
-                       stroke_pos: float, stroke: float, line_volume: float) -> float:
+def cylinder_stiffness(
+    bulk_modulus: float, area_piston: float, area_annulus: float, stroke_pos: float, stroke: float, line_volume: float
+) -> float:
     """Axial stiffness of the two trapped oil columns, N/m: beta (A_p^2/V_p + A_a^2/V_a)."""
     vp = area_piston * stroke_pos + line_volume
     va = area_annulus * (stroke - stroke_pos) + line_volume

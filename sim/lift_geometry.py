@@ -19,10 +19,9 @@ class LiftGeometry:
     offset: float  # 90 deg + angle O0O1A - angle BO1O3, rad: angle BO1A = offset - theta2
 
     @classmethod
-    def from_machine(cls, machine) -> "LiftGeometry":
+    def from_machine(cls, machine) -> LiftGeometry:
         m = machine.geometry.lift_mount
-        return cls(m.L_AO1_m, m.L_BO1_m,
-                   math.radians(90.0 + m.angle_O0O1A_deg - m.angle_BO1O3_deg))
+        return cls(m.L_AO1_m, m.L_BO1_m, math.radians(90.0 + m.angle_O0O1A_deg - m.angle_BO1O3_deg))
 
     def l_ab(self, theta2: float) -> float:
         """Cylinder pin-to-pin length, m (eq. 11)."""

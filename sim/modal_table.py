@@ -41,16 +41,19 @@ def lift_root_stiffness(machine, theta2: float) -> tuple[float, float]:
     c = machine.hardware.lift_cylinder
     r = machine.plant.root
     x = min(max(g.l_ab(theta2) - c.closed_length_m, 0.0), c.stroke_m)
-    k_oil = cylinder_stiffness(r.oil_bulk_modulus_Pa, c.area_piston_m2, c.area_annulus_m2, x,
-                               c.stroke_m, r.lift_line_volume_m3) * g.dl_ab_dtheta2(theta2) ** 2
+    k_oil = (
+        cylinder_stiffness(
+            r.oil_bulk_modulus_Pa, c.area_piston_m2, c.area_annulus_m2, x, c.stroke_m, r.lift_line_volume_m3
+        )
+        * g.dl_ab_dtheta2(theta2) ** 2
+    )
     return series(k_oil, r.lift_structure_Nm_rad), k_oil
 
 
 def slew_root_stiffness(machine) -> tuple[float, float]:
     """(series root stiffness, oil stiffness) of the slew drive at the turntable, N m/rad."""
     r = machine.plant.root
-    k_oil = motor_stiffness(r.oil_bulk_modulus_Pa, machine.hardware.slew_drive.flow_per_rad_m3,
-                            r.slew_motor_volume_m3)
+    k_oil = motor_stiffness(r.oil_bulk_modulus_Pa, machine.hardware.slew_drive.flow_per_rad_m3, r.slew_motor_volume_m3)
     return series(k_oil, r.slew_structure_Nm_rad), k_oil
 
 
@@ -90,8 +93,7 @@ def grid(machine) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     th_lo = g.theta2(c.closed_length_m)
     th_hi = g.theta2(c.closed_length_m + c.stroke_m)
     pay_max = 1.2 * machine.rated_payload_kg
-    return (np.linspace(lim.min, lim.max, N_L3), np.linspace(th_lo, th_hi, N_TH),
-            np.linspace(0.0, pay_max, N_PAY))
+    return (np.linspace(lim.min, lim.max, N_L3), np.linspace(th_lo, th_hi, N_TH), np.linspace(0.0, pay_max, N_PAY))
 
 
 @dataclass(frozen=True)
@@ -102,16 +104,23 @@ class ModalTable:
     lift: np.ndarray  # (N_L3, N_TH, N_PAY, len(FIELDS))
     slew: np.ndarray
 
-    def at_payload(self, payload: float) -> "PayloadSlice":
+    def at_payload(self, payload: float) -> PayloadSlice:
         """Interpolate in payload once (set_payload), leaving a 2-D table for the step."""
         p = min(max(payload, self.payload[0]), self.payload[-1])
         i = min(int(np.searchsorted(self.payload, p, side="right")) - 1, len(self.payload) - 2)
         f = (p - self.payload[i]) / (self.payload[i + 1] - self.payload[i])
         lift = (1 - f) * self.lift[:, :, i] + f * self.lift[:, :, i + 1]
         slew = (1 - f) * self.slew[:, :, i] + f * self.slew[:, :, i + 1]
-        return PayloadSlice(float(self.l3[0]), float(self.l3[1] - self.l3[0]), len(self.l3),
-                            float(self.theta2[0]), float(self.theta2[1] - self.theta2[0]),
-                            len(self.theta2), lift.tolist(), slew.tolist())
+        return PayloadSlice(
+            float(self.l3[0]),
+            float(self.l3[1] - self.l3[0]),
+            len(self.l3),
+            float(self.theta2[0]),
+            float(self.theta2[1] - self.theta2[0]),
+            len(self.theta2),
+            lift.tolist(),
+            slew.tolist(),
+        )
 
 
 @dataclass(frozen=True)

@@ -65,7 +65,7 @@ class NoiseStreams:
             k = need - left + BLOCK  # draw a block more than needed, in pairs
             k += k % 2
             if self.bm is None:
-                z = self.Z[c][h:self.fill[c]]
+                z = self.Z[c][h : self.fill[c]]
                 random_ = rng.random
                 for _ in range(k // 2):
                     x2pi = random_() * TWOPI
@@ -77,9 +77,9 @@ class NoiseStreams:
                 Z = self.Z
                 if left + k > Z.shape[1]:
                     Z = np.zeros((Z.shape[0], 2 * (left + k)))
-                    Z[:, :self.Z.shape[1]] = self.Z
+                    Z[:, : self.Z.shape[1]] = self.Z
                     self.Z = Z
-                Z[c, :left] = Z[c, h:self.fill[c]].copy()
+                Z[c, :left] = Z[c, h : self.fill[c]].copy()
                 words = np.frombuffer(rng.getrandbits(64 * k).to_bytes(8 * k, "little"), dtype="<u4")
                 self.bm(words, Z[c], left)
             self.H[c] = 0

@@ -68,8 +68,10 @@ class PlantBase:
         self.table = modal_table(machine)
         s = machine.sensors
         self.params = prm = PlantParams.from_machine(
-            machine, steps_per_sample(s.tip_accelerometer.rate_hz, self.dt, "sensors.tip_accelerometer"),
-            steps_per_sample(s.lift_laser.rate_hz, self.dt, "sensors.lift_laser"))
+            machine,
+            steps_per_sample(s.tip_accelerometer.rate_hz, self.dt, "sensors.tip_accelerometer"),
+            steps_per_sample(s.lift_laser.rate_hz, self.dt, "sensors.lift_laser"),
+        )
         self.rated_kg = machine.rated_payload_kg
         self.max_payload_kg = 1.2 * machine.rated_payload_kg
         self.l3_ret, self.tele_ratio, self.L01 = prm.l3_ret, prm.tele_ratio, prm.L01
@@ -81,15 +83,20 @@ class PlantBase:
     def _start_joints(self, joints) -> PlantJoints:
         if joints is None:
             sp = self.machine.plant.start_pose
-            return PlantJoints(math.radians(sp.theta1_deg), math.radians(sp.theta2_deg), sp.l3_m,
-                               math.radians(sp.theta5_deg))
+            return PlantJoints(
+                math.radians(sp.theta1_deg), math.radians(sp.theta2_deg), sp.l3_m, math.radians(sp.theta5_deg)
+            )
         try:
             j = PlantJoints(float(joints.theta1), float(joints.theta2), float(joints.l3), float(joints.theta5))
         except AttributeError:
             raise InputError("initial joints need theta1, theta2, l3, theta5 attributes") from None
         s = self.stops
-        checks = (("theta1", j.theta1, s[0]), ("l_AB", self.geom.l_ab(j.theta2), s[1]),
-                  ("tele stroke", (j.l3 - self.l3_ret) / self.tele_ratio, s[2]), ("theta5", j.theta5, s[3]))
+        checks = (
+            ("theta1", j.theta1, s[0]),
+            ("l_AB", self.geom.l_ab(j.theta2), s[1]),
+            ("tele stroke", (j.l3 - self.l3_ret) / self.tele_ratio, s[2]),
+            ("theta5", j.theta5, s[3]),
+        )
         for name, val, (lo, hi) in checks:
             if not lo - 1e-9 <= val <= hi + 1e-9:
                 raise InputError(f"initial {name} = {val:.4g} outside the machine's travel [{lo:.4g}, {hi:.4g}]")
@@ -120,25 +127,39 @@ class PlantBase:
 
     def _make_sensors(self) -> None:
         pos = self.pos
-        self.sensors = s = PlantSensors(self.machine, self.dt, self.seed, self._l_ab_true(), pos[2], pos[0],
-                                        pos[3], self.payload_kg)
+        self.sensors = s = PlantSensors(
+            self.machine, self.dt, self.seed, self._l_ab_true(), pos[2], pos[0], pos[3], self.payload_kg
+        )
         self.s_acc, self.s_lift = s.s_acc, s.s_lift
         self.acc_hist = [self._tip_world()] * 2  # subclasses then take the first sample (t = 0)
 
     def _sample_record(self) -> list[float]:
         """The true values the position/valve sampling reads now (as the step records them)."""
         pos, y, comp = self.pos, self.y, self.comp
-        flows = [0.0 if self.at_stop[i] and (y[i] > 0.0) == (pos[i] >= self.stops[i][1])
-                 else y[i] * (comp[i][0] if y[i] > 0.0 else comp[i][1]) * self.qmax[i] for i in range(4)]
-        return [self.t_s, self._l_ab_true(), pos[2], pos[0] + self.jS * self.qS, pos[3], *flows,
-                *(p for pair in self.press for p in pair), float(self.n)]
+        flows = [
+            0.0
+            if self.at_stop[i] and (y[i] > 0.0) == (pos[i] >= self.stops[i][1])
+            else y[i] * (comp[i][0] if y[i] > 0.0 else comp[i][1]) * self.qmax[i]
+            for i in range(4)
+        ]
+        return [
+            self.t_s,
+            self._l_ab_true(),
+            pos[2],
+            pos[0] + self.jS * self.qS,
+            pos[3],
+            *flows,
+            *(p for pair in self.press for p in pair),
+            float(self.n),
+        ]
 
     def set_payload(self, kg: float, *, _reset: bool = False) -> None:
         """Basket load, kg: 0 .. 120 % of the rated load (beyond rated, the overload alarm)."""
         kg = float(kg)
         if not (0.0 <= kg <= self.max_payload_kg + 1e-9):
-            raise InputError(f"payload {kg:g} kg outside 0 .. {self.max_payload_kg:g} kg "
-                             f"(120 % of the rated {self.rated_kg:g} kg)")
+            raise InputError(
+                f"payload {kg:g} kg outside 0 .. {self.max_payload_kg:g} kg (120 % of the rated {self.rated_kg:g} kg)"
+            )
         self.payload_kg = kg
         self.slice = self.table.at_payload(kg)
         self._invalidate_modal()  # the modal part of the refresh is stale
@@ -198,7 +219,25 @@ class PlantBase:
         rigid = (r * math.cos(j.theta1), r * math.sin(j.theta1), j.l3 * c2)
         wL, zL, wS, zS = self.mode
         qL, qS = self.qL, self.qS
-        return Truth(self.t_s, j, self._tip_world(), rigid, j.theta1 + j.theta5, qL, qS,
-                     self.qsL, wL, zL, wS, zS, self.payload_kg, self.payload_kg > self.rated_kg + 1e-9,
-                     self._flows(), tuple(self.press), self._l_ab_true(), self.pos[2],
-                     tuple(self.last_accel), tuple(self.at_stop))
+        return Truth(
+            self.t_s,
+            j,
+            self._tip_world(),
+            rigid,
+            j.theta1 + j.theta5,
+            qL,
+            qS,
+            self.qsL,
+            wL,
+            zL,
+            wS,
+            zS,
+            self.payload_kg,
+            self.payload_kg > self.rated_kg + 1e-9,
+            self._flows(),
+            tuple(self.press),
+            self._l_ab_true(),
+            self.pos[2],
+            tuple(self.last_accel),
+            tuple(self.at_stop),
+        )

@@ -11,7 +11,8 @@ from __future__ import annotations
 import functools
 import os
 import types
-from typing import Callable, NamedTuple
+from collections.abc import Callable
+from typing import NamedTuple
 
 from awp_console.sim import boom_modes, hydraulics, noise_streams, plant_step, port_pressures
 

@@ -65,8 +65,17 @@ BOOM_M0, BOOM_M1 = 87, 88  # the sections' first mass moment about the pivot: M0
 PARAM_LEN = 89
 
 # -- sensor channels whose noise and quantisation the step applies -------------------------------
-CHANNELS = ("lift_laser", "tele_laser", "slew_encoder", "yaw_encoder", "valve0", "valve1", "valve2",
-            "valve3", "load_cell")  # valve0's stream also carries the pressure noise
+CHANNELS = (
+    "lift_laser",
+    "tele_laser",
+    "slew_encoder",
+    "yaw_encoder",
+    "valve0",
+    "valve1",
+    "valve2",
+    "valve3",
+    "load_cell",
+)  # valve0's stream also carries the pressure noise
 C_LIFT, C_TELE, C_SLEW, C_YAW, C_VALVE, C_LOAD = 0, 1, 2, 3, 4, 8
 
 # -- event records written by the step -----------------------------------------------------------
@@ -117,7 +126,7 @@ class PlantParams:
         return half + m1 * (tip0 - l3_ret), m1
 
     @classmethod
-    def from_machine(cls, machine, every_accel: int, every_sample: int) -> "PlantParams":
+    def from_machine(cls, machine, every_accel: int, every_sample: int) -> PlantParams:
         from awp_console.sim.hydraulics import SpoolZoh
         from awp_console.sim.lift_geometry import LiftGeometry
         from awp_console.sim.sensors import steps_per_sample
@@ -129,43 +138,63 @@ class PlantParams:
         fs, fy = hw.slew_drive.flow_per_rad_m3, hw.yaw_drive.flow_per_rad_m3
         area = ((fs, fs), (lc.area_piston_m2, lc.area_annulus_m2), (tc.area_piston_m2, tc.area_annulus_m2), (fy, fy))
         jl = machine.limits.joints
-        stops = ((math.radians(jl.theta1_deg.min), math.radians(jl.theta1_deg.max)),
-                 (lc.closed_length_m, lc.closed_length_m + lc.stroke_m), (0.0, tc.stroke_m),
-                 (math.radians(jl.theta5_deg.min), math.radians(jl.theta5_deg.max)))
+        stops = (
+            (math.radians(jl.theta1_deg.min), math.radians(jl.theta1_deg.max)),
+            (lc.closed_length_m, lc.closed_length_m + lc.stroke_m),
+            (0.0, tc.stroke_m),
+            (math.radians(jl.theta5_deg.min), math.radians(jl.theta5_deg.max)),
+        )
         sp = SpoolZoh.build(p.valves.bandwidth_hz, p.valves.damping, p.step_s)
         g = LiftGeometry.from_machine(machine)
         secs = p.boom.sections
         # masses for the telescope load: stage k moves k times the cylinder (tele_ratio = n-1)
-        return cls(p.step_s, (sp.a11, sp.a12, sp.a21, sp.a22, sp.b1, sp.b2),
-                   tuple((q / a, q / b) for q, (a, b) in zip(qmax, area)), stops, (g.L_AO1, g.L_BO1, g.offset),
-                   machine.geometry.l3_retracted_m, machine.geometry.tele_ratio, machine.geometry.L_O0O1_m,
-                   p.valves.supply_pressure_Pa, p.valves.compensator_margin_Pa, area,
-                   sum(k * s.length_m * s.mass_per_length_kg_m for k, s in enumerate(secs)), len(secs) - 1,
-                   p.boom.basket_mass_kg, (max(1, round(p.modal_refresh_s / p.step_s)), every_accel, every_sample),
-                   every_accel * p.step_s, qmax, _noise(machine), (p.pressure_sensor.noise_std,
-                                                                  p.pressure_sensor.quantization),
-                   steps_per_sample(p.load_cell.rate_hz, p.step_s, "plant.load_cell"),
-                   cls.boom_mass_moment(secs, machine.geometry.l3_retracted_m))
+        return cls(
+            p.step_s,
+            (sp.a11, sp.a12, sp.a21, sp.a22, sp.b1, sp.b2),
+            tuple((q / a, q / b) for q, (a, b) in zip(qmax, area)),
+            stops,
+            (g.L_AO1, g.L_BO1, g.offset),
+            machine.geometry.l3_retracted_m,
+            machine.geometry.tele_ratio,
+            machine.geometry.L_O0O1_m,
+            p.valves.supply_pressure_Pa,
+            p.valves.compensator_margin_Pa,
+            area,
+            sum(k * s.length_m * s.mass_per_length_kg_m for k, s in enumerate(secs)),
+            len(secs) - 1,
+            p.boom.basket_mass_kg,
+            (max(1, round(p.modal_refresh_s / p.step_s)), every_accel, every_sample),
+            every_accel * p.step_s,
+            qmax,
+            _noise(machine),
+            (p.pressure_sensor.noise_std, p.pressure_sensor.quantization),
+            steps_per_sample(p.load_cell.rate_hz, p.step_s, "plant.load_cell"),
+            cls.boom_mass_moment(secs, machine.geometry.l3_retracted_m),
+        )
 
     def vector(self, grid: tuple[float, ...]) -> list[float]:
         """The parameter vector P (plain floats), with the modal table's grid."""
         P = [0.0] * PARAM_LEN
         P[DT] = self.dt
-        P[SPOOL:SPOOL + 6] = self.spool
-        P[GAINS:GAINS + 8] = [g for pair in self.gains for g in pair]
-        P[STOPS:STOPS + 8] = [s for pair in self.stops for s in pair]
-        P[STOP_BAND:STOP_BAND + 8] = [v for lo, hi in self.stops for v in (lo + 1e-12, hi - 1e-12)]
-        P[GEOM:GEOM + 3] = self.geom
+        P[SPOOL : SPOOL + 6] = self.spool
+        P[GAINS : GAINS + 8] = [g for pair in self.gains for g in pair]
+        P[STOPS : STOPS + 8] = [s for pair in self.stops for s in pair]
+        P[STOP_BAND : STOP_BAND + 8] = [v for lo, hi in self.stops for v in (lo + 1e-12, hi - 1e-12)]
+        P[GEOM : GEOM + 3] = self.geom
         P[L3_RET], P[TELE_RATIO], P[L_O0O1] = self.l3_ret, self.tele_ratio, self.L01
         P[PS], P[MARGIN] = self.ps, self.margin
-        P[AREA:AREA + 8] = [a for pair in self.area for a in pair]
-        P[TELE_MASS_MOMENT], P[TELE_TIP_STAGE], P[BASKET_KG] = self.tele_mass_moment, self.tele_tip_stage, self.basket_kg
+        P[AREA : AREA + 8] = [a for pair in self.area for a in pair]
+        P[TELE_MASS_MOMENT], P[TELE_TIP_STAGE], P[BASKET_KG] = (
+            self.tele_mass_moment,
+            self.tele_tip_stage,
+            self.basket_kg,
+        )
         P[EVERY_REFRESH], P[EVERY_ACCEL], P[EVERY_SAMPLE] = self.every
         P[ACC_K], P[ACC_LAG] = 1.0 / (self.acc_h * self.acc_h), self.acc_h
-        P[GRID:GRID + 6] = grid
-        P[QMAX:QMAX + 4] = self.qmax
+        P[GRID : GRID + 6] = grid
+        P[QMAX : QMAX + 4] = self.qmax
         P[GRAVITY] = G
-        P[NOISE:NOISE + 18] = [v for pair in self.noise for v in pair]
+        P[NOISE : NOISE + 18] = [v for pair in self.noise for v in pair]
         P[P_NOISE], P[P_LSB] = self.pressure_noise
         P[EVERY_LOAD] = self.every_load
         P[BOOM_M0], P[BOOM_M1] = self.boom_moment
@@ -174,7 +203,9 @@ class PlantParams:
 
 def _noise(machine) -> tuple[tuple[float, float], ...]:
     s = machine.sensors
-    specs = (s.lift_laser, s.tele_laser, s.slew_encoder, s.yaw_encoder) + (s.valve_status,) * 4 + (machine.plant.load_cell,)
+    specs = (
+        (s.lift_laser, s.tele_laser, s.slew_encoder, s.yaw_encoder) + (s.valve_status,) * 4 + (machine.plant.load_cell,)
+    )
     return tuple((float(c.noise_std), float(c.quantization)) for c in specs)
 
 
@@ -196,11 +227,11 @@ class _Vector:
     def __get__(self, obj, cls=None):
         if obj is None:
             return self
-        out = [self.kind(v) for v in obj.S[self.i:self.i + self.n]]
+        out = [self.kind(v) for v in obj.S[self.i : self.i + self.n]]
         return tuple(out) if self.tuple_out else out
 
     def __set__(self, obj, v) -> None:
-        obj.S[self.i:self.i + self.n] = [float(e) for e in v]
+        obj.S[self.i : self.i + self.n] = [float(e) for e in v]
 
 
 class _Pairs:
@@ -210,11 +241,11 @@ class _Pairs:
     def __get__(self, obj, cls=None):
         if obj is None:
             return self
-        s = [float(v) for v in obj.S[self.i:self.i + 2 * self.n]]
+        s = [float(v) for v in obj.S[self.i : self.i + 2 * self.n]]
         return [(s[2 * k], s[2 * k + 1]) for k in range(self.n)]
 
     def __set__(self, obj, v) -> None:
-        obj.S[self.i:self.i + 2 * self.n] = [float(e) for pair in v for e in pair]
+        obj.S[self.i : self.i + 2 * self.n] = [float(e) for pair in v for e in pair]
 
 
 class StateView:
@@ -247,5 +278,5 @@ class StateView:
 
     @property
     def acc_hist(self) -> list[tuple[float, float, float]]:
-        h = [float(v) for v in self.S[ACC_HIST:ACC_HIST + 6]]
+        h = [float(v) for v in self.S[ACC_HIST : ACC_HIST + 6]]
         return [tuple(h[0:3]), tuple(h[3:6])]

@@ -17,15 +17,15 @@ from awp_console.link.signals import Reading, SensorFrame, ValveStatus
 from awp_console.sim.plant_layout import ACC_REC, SAMPLE_REC, TRUE_REC
 from awp_console.sim.sensors import AccelChannel, Channel, refill_normals
 
-
 TRIM = 16  # queued samples per channel before take() polls the queues itself
 
 
 class PlantSensors:
     """The channels of one plant, seeded from the plant's seed."""
 
-    def __init__(self, machine, dt: float, seed: int, l_ab: float, tele: float, slew: float, yaw: float,
-                 payload_kg: float):
+    def __init__(
+        self, machine, dt: float, seed: int, l_ab: float, tele: float, slew: float, yaw: float, payload_kg: float
+    ):
         s, seed = machine.sensors, seed * 1000
         self.s_lift = Channel(s.lift_laser, dt, seed + 1, "sensors.lift_laser", l_ab)
         self.s_tele = Channel(s.tele_laser, dt, seed + 2, "sensors.tele_laser", tele)
@@ -44,8 +44,10 @@ class PlantSensors:
         self.every_sample = self.s_lift.every
         for ch in (self.s_tele, self.s_slew, self.s_yaw) + tuple(self.s_valve):
             if ch.every != self.every_sample or ch.latency != self._valve_lat and ch in self.s_valve:
-                raise ValueError("the twin samples lasers, encoders and valve status at one rate "
-                                 f"(sensors.lift_laser: every {self.every_sample} steps)")
+                raise ValueError(
+                    "the twin samples lasers, encoders and valve status at one rate "
+                    f"(sensors.lift_laser: every {self.every_sample} steps)"
+                )
 
     def noisy_channels(self) -> list:
         """The channels whose noise the step applies, in sim.plant_layout.CHANNELS order."""
@@ -71,7 +73,7 @@ class PlantSensors:
             if samples[o + 5]:
                 load = self.s_load
                 load.pending.append((t + load.latency, samples[o + 6], t))
-            vp.append((t + vl, t, samples[o + 7:o + 19]))
+            vp.append((t + vl, t, samples[o + 7 : o + 19]))
             if len(vp) > TRIM:
                 self._trim(t)
 
@@ -87,7 +89,7 @@ class PlantSensors:
         for o in range(0, len(acc), ACC_REC):
             s_acc.sample(acc[o], acc[o + 1], acc[o + 2], acc[o + 3], acc[o + 4], acc[o + 5])
         for o in range(0, len(samples), TRUE_REC):
-            self._sample(samples[o:o + TRUE_REC], payload_kg)
+            self._sample(samples[o : o + TRUE_REC], payload_kg)
 
     def _sample(self, r: list, payload_kg: float) -> None:
         t = r[0]
@@ -135,9 +137,16 @@ class PlantSensors:
             while p and p[0][0] <= lim:
                 _, v, t = p.popleft()
                 ch.latest = Reading(v, t)
-        return SensorFrame(now, self.s_slew.latest, self.s_lift.latest, self.s_tele.latest,
-                           self.s_yaw.latest, self.s_acc.poll(now), self.valve_latest,
-                           load_kg=self.s_load.poll(now))
+        return SensorFrame(
+            now,
+            self.s_slew.latest,
+            self.s_lift.latest,
+            self.s_tele.latest,
+            self.s_yaw.latest,
+            self.s_acc.poll(now),
+            self.valve_latest,
+            load_kg=self.s_load.poll(now),
+        )
 
     def _poll_valves(self, now: float) -> None:
         """The valve-status sample due by ``now`` (one queue entry per sample event, in time order)."""
@@ -148,5 +157,9 @@ class PlantSensors:
             last = p.popleft()
         if last is not None:
             _, ts, r = last
-            self.valve_latest = (ValveStatus(r[0], r[4], r[5], 0, ts), ValveStatus(r[1], r[6], r[7], 0, ts),
-                                 ValveStatus(r[2], r[8], r[9], 0, ts), ValveStatus(r[3], r[10], r[11], 0, ts))
+            self.valve_latest = (
+                ValveStatus(r[0], r[4], r[5], 0, ts),
+                ValveStatus(r[1], r[6], r[7], 0, ts),
+                ValveStatus(r[2], r[8], r[9], 0, ts),
+                ValveStatus(r[3], r[10], r[11], 0, ts),
+            )

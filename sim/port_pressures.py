@@ -11,7 +11,26 @@ from __future__ import annotations
 
 from math import sqrt
 
-from awp_console.sim.plant_layout import F_STATIC_LIFT, QSL, AREA, COMP, COMP_FREE, LEVER, MARGIN, ML, MS, PRESS, PRESS2, PS, QL, QS, STATIC, STOP_BAND, POS, Y
+from awp_console.sim.plant_layout import (
+    AREA,
+    COMP,
+    COMP_FREE,
+    F_STATIC_LIFT,
+    LEVER,
+    MARGIN,
+    ML,
+    MS,
+    POS,
+    PRESS,
+    PRESS2,
+    PS,
+    QL,
+    QS,
+    QSL,
+    STATIC,
+    STOP_BAND,
+    Y,
+)
 
 
 def refresh_ports(S, P) -> None:
@@ -29,8 +48,12 @@ def refresh_ports(S, P) -> None:
     for k in range(8):
         S[COMP + k] = S[COMP_FREE + k]
     b = STOP_BAND
-    if (P[b] < S[POS] < P[b + 1] and P[b + 2] < S[POS + 1] < P[b + 3] and P[b + 4] < S[POS + 2] < P[b + 5]
-            and P[b + 6] < S[POS + 3] < P[b + 7]):  # no actuator at a stop (the common case)
+    if (
+        P[b] < S[POS] < P[b + 1]
+        and P[b + 2] < S[POS + 1] < P[b + 3]
+        and P[b + 4] < S[POS + 2] < P[b + 5]
+        and P[b + 6] < S[POS + 3] < P[b + 7]
+    ):  # no actuator at a stop (the common case)
         S[PRESS], S[PRESS + 1] = (ps if ps < d0a else d0a), (ps if ps < d0b else d0b)
         S[PRESS + 2], S[PRESS + 3] = (ps if ps < d1a else d1a), (ps if ps < d1b else d1b)
         S[PRESS + 4], S[PRESS + 5] = S[PRESS2], S[PRESS2 + 1]

@@ -28,8 +28,9 @@ def spool_step(sp, y: float, v: float, u: float) -> tuple[float, float]:
     return yn, vn
 
 
-def stroke_step(x: float, y0: float, y1: float, dt: float, gains: tuple[float, float],
-                stops: tuple[float, float]) -> tuple[float, bool]:
+def stroke_step(
+    x: float, y0: float, y1: float, dt: float, gains: tuple[float, float], stops: tuple[float, float]
+) -> tuple[float, bool]:
     """(new position, at a stop) of an actuator whose flow fraction went from y0 to y1."""
     lo, hi = stops
     xn = x + stroke_increment(y0, y1, dt, gains[0], gains[1])
@@ -42,8 +43,9 @@ def stroke_step(x: float, y0: float, y1: float, dt: float, gains: tuple[float, f
     return xn, False
 
 
-def oscillator_step(zoh: tuple[float, float, float, float], q: float, v: float,
-                    equilibrium: float) -> tuple[float, float]:
+def oscillator_step(
+    zoh: tuple[float, float, float, float], q: float, v: float, equilibrium: float
+) -> tuple[float, float]:
     """One exact step of x'' + 2 zeta w x' + w^2 (x - equilibrium) = 0."""
     z11, z12, z21, z22 = zoh
     d = q - equilibrium
@@ -75,7 +77,11 @@ class ReferencePlant(PlantBase):
         self._stop_band = tuple((lo + 1e-12, hi - 1e-12) for lo, hi in self.stops)  # at a stop
         (self._area00, _), (self._area10, self._area11), (self._area20, self._area21), _ = self.area
         prm = self.params
-        self.tele_mass_moment, self.tele_tip_stage, self.basket_kg = prm.tele_mass_moment, prm.tele_tip_stage, prm.basket_kg
+        self.tele_mass_moment, self.tele_tip_stage, self.basket_kg = (
+            prm.tele_mass_moment,
+            prm.tele_tip_stage,
+            prm.basket_kg,
+        )
         self.refresh_every, self.accel_every, self.sample_every = prm.every
         self._acc_lag = prm.acc_h
         self._acc_k = 1.0 / (prm.acc_h * prm.acc_h)
@@ -96,10 +102,14 @@ class ReferencePlant(PlantBase):
         if l3 != self._modal_l3 or th2 != self._modal_th2:
             self._refresh_modal(l3, th2)
         ps = self.ps
-        dynamic = [holding_pressures(self._mS * self.qS / self._area00, 1.0, 1.0),
-                   holding_pressures(self.f_static_lift - self._mL * (self.qL - self.qsL) / self.lever,
-                                     self._area10, self._area11),
-                   self._static[2], (0.0, 0.0)]
+        dynamic = [
+            holding_pressures(self._mS * self.qS / self._area00, 1.0, 1.0),
+            holding_pressures(
+                self.f_static_lift - self._mL * (self.qL - self.qsL) / self.lever, self._area10, self._area11
+            ),
+            self._static[2],
+            (0.0, 0.0),
+        ]
         comp = list(self._comp_free)
         press = []
         for i in range(4):
@@ -142,10 +152,12 @@ class ReferencePlant(PlantBase):
         ps, m = self.ps, self.margin
         self._press2 = (min(s2[0], ps), min(s2[1], ps))
         free = compensator_factor(ps, m)
-        self._comp_free = ((free, free),
-                           (compensator_factor(ps - s1[0], m), compensator_factor(ps - s1[1], m)),
-                           (compensator_factor(ps - s2[0], m), compensator_factor(ps - s2[1], m)),
-                           (free, free))
+        self._comp_free = (
+            (free, free),
+            (compensator_factor(ps - s1[0], m), compensator_factor(ps - s1[1], m)),
+            (compensator_factor(ps - s2[0], m), compensator_factor(ps - s2[1], m)),
+            (free, free),
+        )
         self._modal_l3, self._modal_th2 = l3, th2
 
     # -- the step -------------------------------------------------------------------------

@@ -59,5 +59,9 @@ def seeded_run(plant, machine, seconds: float, seed: int) -> dict[str, np.ndarra
             valves[k, i] = s.flow_m3s, s.p_a_Pa, s.p_b_Pa, s.t_s
         load[k] = (f.load_kg.value, f.load_kg.t_s) if f.load_kg is not None else (np.nan, np.nan)
         accel.extend(f.accel)
-    return {"positions": pos, "valves": valves, "load": load,
-            "accel": np.array([tuple(a) for a in accel]).reshape(-1, 4)}
+    return {
+        "positions": pos,
+        "valves": valves,
+        "load": load,
+        "accel": np.array([tuple(a) for a in accel]).reshape(-1, 4),
+    }

@@ -13,17 +13,16 @@ import random
 from collections import deque
 from math import cos, log, sin, sqrt
 
-G_MPS2 = 9.80665  # standard gravity (the plant's G)
-
 from awp_console.errors import ConfigError
 from awp_console.link.signals import AccelSample, Reading
+
+G_MPS2 = 9.80665  # standard gravity (the plant's G)
 
 
 def steps_per_sample(rate_hz: float, step_s: float, where: str) -> int:
     n = round(1.0 / (rate_hz * step_s))
     if n < 1 or abs(n * rate_hz * step_s - 1.0) > 1e-6:
-        raise ConfigError("", where, f"rate {rate_hz} Hz is not a whole fraction of the plant "
-                          f"rate {1.0 / step_s:g} Hz")
+        raise ConfigError("", where, f"rate {rate_hz} Hz is not a whole fraction of the plant rate {1.0 / step_s:g} Hz")
     return n
 
 

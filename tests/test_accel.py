@@ -9,8 +9,13 @@ import pytest
 
 from awp_console.cli import main
 from awp_console.config import load_machine
-from awp_console.control.accel import (G_MPS2, tip_accel_turntable, tip_accel_world, tip_accel_world_array,
-                                       vibration_magnitude)
+from awp_console.control.accel import (
+    G_MPS2,
+    tip_accel_turntable,
+    tip_accel_world,
+    tip_accel_world_array,
+    vibration_magnitude,
+)
 from awp_console.control.kinematics import Joints
 from awp_console.link.signals import AccelSample, ValveDemands
 from awp_console.link.twin import TwinLink
@@ -105,10 +110,19 @@ def test_offset_sensor_feels_the_basket_turning(machine):
     acceleration alpha * r (on its y axis) while a sensor on the axis feels nothing of it."""
     from dataclasses import replace
 
-    still = replace(machine, sensors=replace(machine.sensors, tip_accelerometer=replace(
-        machine.sensors.tip_accelerometer, noise_std=0.0, quantization=0.0)))
-    on_axis = replace(still, sensors=replace(still.sensors, tip_accelerometer=replace(
-        still.sensors.tip_accelerometer, mount_offset_m=(0.0, 0.0, 0.0))))
+    still = replace(
+        machine,
+        sensors=replace(
+            machine.sensors,
+            tip_accelerometer=replace(machine.sensors.tip_accelerometer, noise_std=0.0, quantization=0.0),
+        ),
+    )
+    on_axis = replace(
+        still,
+        sensors=replace(
+            still.sensors, tip_accelerometer=replace(still.sensors.tip_accelerometer, mount_offset_m=(0.0, 0.0, 0.0))
+        ),
+    )
     q = machine.hardware.valves.yaw.max_flow_m3s
     peaks = []
     for m in (still, on_axis):
@@ -132,7 +146,6 @@ def test_ringdown_csv_keeps_its_columns_and_carries_the_sensor(machine, tmp_path
 
 
 def test_ringdown_refuses_an_angle_outside_the_boom_range(capsys, tmp_path):
-    assert main(["experiment", "ringdown", "--l3", "12", "--theta2-deg", "1000", "--csv",
-                 str(tmp_path / "x.csv")]) == 1
+    assert main(["experiment", "ringdown", "--l3", "12", "--theta2-deg", "1000", "--csv", str(tmp_path / "x.csv")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--theta2-deg 1000" in err[0] and "-104" in err[0]

@@ -13,12 +13,21 @@ from awp_console.config import load_machine
 from awp_console.control.controller import OperatorCommand
 from awp_console.link import open_link
 from awp_console.link.can_bus import bus_config
-from awp_console.link.codec import (ALIVE, BOOM_SENSORS, DM1, FMI_ABNORMAL_UPDATE_RATE, SPN, VALVE_COMMAND,
-                                    VALVE_FAULT_STALE, CanCodec, FrameError)
+from awp_console.link.codec import (
+    ALIVE,
+    BOOM_SENSORS,
+    DM1,
+    FMI_ABNORMAL_UPDATE_RATE,
+    SPN,
+    VALVE_COMMAND,
+    VALVE_FAULT_STALE,
+    CanCodec,
+    FrameError,
+)
 from awp_console.link.e2e import data_id, frame_crc
 from awp_console.link.signals import AXES, ValveDemands
-from awp_console.runtime import MachineLoop
 from awp_console.link.vehicle_node import virtual_rig
+from awp_console.runtime import MachineLoop
 
 M = load_machine("awp24")
 CODEC = CanCodec()
@@ -71,8 +80,9 @@ def test_dbc_resolution_matches_sensor_quantization():
     assert CODEC.message("BasketSensors").get_signal_by_name("Theta5").scale == s.yaw_encoder.quantization
     assert CODEC.message("TipAccel").get_signal_by_name("AccelX").scale == s.tip_accelerometer.quantization
     for axis in AXES:  # the DBC covers every valve's rated flow
-        lo, hi = [(sg.minimum, sg.maximum) for sg in CODEC.message(VALVE_COMMAND).signals
-                  if sg.name.lower().startswith(axis)][0]
+        lo, hi = [
+            (sg.minimum, sg.maximum) for sg in CODEC.message(VALVE_COMMAND).signals if sg.name.lower().startswith(axis)
+        ][0]
         assert hi >= getattr(M.hardware.valves, axis).max_flow_m3s and lo <= -hi + 1e-12
 
 
@@ -95,14 +105,17 @@ def test_demands_saturate_at_the_dbc_range_and_neutral_is_explicit():
     assert v["ValveMode"] == 0 and CODEC.demands(v, 0.0).is_neutral()
 
 
-@pytest.mark.parametrize("msg, kind", [
-    (can.Message(arbitration_id=0x18FF2090, data=b"\x00\x01\x02", is_extended_id=True), "malformed"),
-    (can.Message(arbitration_id=0x18FF9990, data=bytes(8), is_extended_id=True), "unknown"),
-    (can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False), "unknown"),
-    (sealed(0x18FF2090, bytes(8)), "out_of_range"),  # l_AB = 0 m, CRC right
-    (can.Message(arbitration_id=0x18FF2090, data=bytes(8), is_extended_id=True), "checksum"),
-    (can.Message(arbitration_id=0x18FF2090, is_extended_id=True, is_error_frame=True), "malformed"),
-])
+@pytest.mark.parametrize(
+    "msg, kind",
+    [
+        (can.Message(arbitration_id=0x18FF2090, data=b"\x00\x01\x02", is_extended_id=True), "malformed"),
+        (can.Message(arbitration_id=0x18FF9990, data=bytes(8), is_extended_id=True), "unknown"),
+        (can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False), "unknown"),
+        (sealed(0x18FF2090, bytes(8)), "out_of_range"),  # l_AB = 0 m, CRC right
+        (can.Message(arbitration_id=0x18FF2090, data=bytes(8), is_extended_id=True), "checksum"),
+        (can.Message(arbitration_id=0x18FF2090, is_extended_id=True, is_error_frame=True), "malformed"),
+    ],
+)
 def test_decode_names_what_is_wrong(msg, kind):
     with pytest.raises(FrameError) as e:
         CODEC.decode(msg)
@@ -110,9 +123,11 @@ def test_decode_names_what_is_wrong(msg, kind):
 
 
 # -- closed loop --------------------------------------------------------------------------------
-SCRIPT = [(1.5, OperatorCommand("cartesian", (0.5, 0.3, 0.4, 0.0), enable=True)),
-          (0.5, OperatorCommand("cartesian", (0.0, 0.0, 0.0, 0.0), enable=True)),
-          (1.0, OperatorCommand("open_loop", (0.5, -0.5, 0.5, 0.5), enable=True))]
+SCRIPT = [
+    (1.5, OperatorCommand("cartesian", (0.5, 0.3, 0.4, 0.0), enable=True)),
+    (0.5, OperatorCommand("cartesian", (0.0, 0.0, 0.0, 0.0), enable=True)),
+    (1.0, OperatorCommand("open_loop", (0.5, -0.5, 0.5, 0.5), enable=True)),
+]
 
 
 def _tips(link, truth):
@@ -176,7 +191,7 @@ def test_stale_sensor_controlled_stop_and_dm1(rig):
     snaps = loop.run(1.2, MOVE)
     assert snaps[-1].demands.is_neutral()  # controlled stop (the controller's ramp)
     lift = [abs(s.demands.lift_m3s) for s in snaps]
-    assert 0 < sum(1 for q in lift if 0 < q < max(lift)) # ramped, not cut
+    assert 0 < sum(1 for q in lift if 0 < q < max(lift))  # ramped, not cut
     assert link.active_dtc is not None and link.active_dtc.spn == SPN["theta1_rad"]
     dm1 = []
     while (m := tap.recv(0)) is not None:
@@ -319,15 +334,31 @@ def test_sim_imports_no_link_backend_or_can_module():
     import ast
     from pathlib import Path
 
-    forbidden = ("can", "cantools", "awp_console.link.twin", "awp_console.link.can_", "awp_console.link.codec",
-                 "awp_console.link.e2e", "awp_console.link.vehicle_node", "awp_console.link.base")
+    forbidden = (
+        "can",
+        "cantools",
+        "awp_console.link.twin",
+        "awp_console.link.can_",
+        "awp_console.link.codec",
+        "awp_console.link.e2e",
+        "awp_console.link.vehicle_node",
+        "awp_console.link.base",
+    )
     sim = Path(__file__).resolve().parents[1] / "sim"
     bad = []
     for py in sim.glob("*.py"):
         for node in ast.walk(ast.parse(py.read_text())):
-            names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
-                     [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
-            bad += [f"{py.name}: {n}" for n in names if any(n == f or n.startswith(f + ".") or
-                                                            (f.endswith("_") and n.startswith(f)) for f in forbidden)]
+            names = (
+                [a.name for a in node.names]
+                if isinstance(node, ast.Import)
+                else [node.module or ""]
+                if isinstance(node, ast.ImportFrom)
+                else []
+            )
+            bad += [
+                f"{py.name}: {n}"
+                for n in names
+                if any(n == f or n.startswith(f + ".") or (f.endswith("_") and n.startswith(f)) for f in forbidden)
+            ]
     assert bad == []
     assert not (sim / "vehicle.py").exists()

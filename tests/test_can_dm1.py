@@ -33,7 +33,8 @@ def rig(request):
 def _dm1_frames(monitor) -> list[dict]:
     frames = []
     monitor.node.raw_listeners.append(
-        lambda m: frames.append(CODEC.decode(m)[1]) if m.arbitration_id == CODEC.message(DM1).frame_id else None)
+        lambda m: frames.append(CODEC.decode(m)[1]) if m.arbitration_id == CODEC.message(DM1).frame_id else None
+    )
     return frames
 
 

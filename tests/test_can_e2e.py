@@ -11,9 +11,16 @@ import pytest
 from awp_console.config import load_machine
 from awp_console.control.controller import NEUTRAL_COMMAND, OperatorCommand
 from awp_console.link.can_bus import bus_config
-from awp_console.link.codec import (ALIVE, BOOM_SENSORS, VALVE_COMMAND, VALVE_FAULT_INVALID, CanCodec)
-from awp_console.link.e2e import (BAD_LIMIT, MAX_DELTA, SYNC_FRAMES, WINDOW_CYCLES, E2eReceiver, crc8_sae_j1850,
-                                  crc_ok, data_id)
+from awp_console.link.codec import ALIVE, BOOM_SENSORS, VALVE_COMMAND, VALVE_FAULT_INVALID, CanCodec
+from awp_console.link.e2e import (
+    MAX_DELTA,
+    SYNC_FRAMES,
+    WINDOW_CYCLES,
+    E2eReceiver,
+    crc8_sae_j1850,
+    crc_ok,
+    data_id,
+)
 from awp_console.link.signals import ValveDemands
 from awp_console.link.vehicle_node import virtual_rig
 from awp_console.runtime import MachineLoop
@@ -72,7 +79,9 @@ def test_receiver_never_follows_interleaved_random_counters_but_resyncs_a_restar
     assert r.last_counter == (start + SYNC_FRAMES - 1) % 16
     t += 0.01
     assert r.accept((start + SYNC_FRAMES) % 16, t) is None
-    assert not r.valid(t) and r.valid(t + WINDOW_CYCLES * 0.01 + 1e-6)  # valid again once the window holds no bad frames
+    assert not r.valid(t) and r.valid(
+        t + WINDOW_CYCLES * 0.01 + 1e-6
+    )  # valid again once the window holds no bad frames
 
 
 # -- the attack of the issue ----------------------------------------------------------------------
@@ -104,9 +113,12 @@ def test_random_counter_injection_at_ten_times_the_rate_moves_nothing(rig):
     E2E) and random counters, 10 per ECU cycle while the ECU commands neutral."""
     link, node = rig
     sent, applied, moved_m, invalid_steps, loop = _attack(
-        rig, lambda rng: CODEC.encode_demands(FULL_LIFT, rng.randrange(16)))
-    print(f"\ninjected {sent} ValveCommand frames (CRC right, random counters): applied in {applied} "
-          f"node steps, tip moved {moved_m * 1e3:.3f} mm, command invalid in {invalid_steps} of 200 ticks")
+        rig, lambda rng: CODEC.encode_demands(FULL_LIFT, rng.randrange(16))
+    )
+    print(
+        f"\ninjected {sent} ValveCommand frames (CRC right, random counters): applied in {applied} "
+        f"node steps, tip moved {moved_m * 1e3:.3f} mm, command invalid in {invalid_steps} of 200 ticks"
+    )
     assert sent == 2000
     assert applied == 0
     assert moved_m < 1e-4
@@ -127,11 +139,18 @@ def test_a_node_that_does_not_know_the_checksum_moves_nothing(rig):
     older DBC, a bus tool): every one rejected, the counter reference never moves."""
     link, node = rig
     m = CODEC.message(VALVE_COMMAND)
-    seq = iter(range(10 ** 6))
+    seq = iter(range(10**6))
 
     def no_crc(rng):
-        values = {"SlewFlowDemand": 0.0, "LiftFlowDemand": 8e-4, "TeleFlowDemand": 0.0, "YawFlowDemand": 0.0,
-                  "ValveMode": 1, ALIVE: next(seq) % 16, "Crc": 0}
+        values = {
+            "SlewFlowDemand": 0.0,
+            "LiftFlowDemand": 8e-4,
+            "TeleFlowDemand": 0.0,
+            "YawFlowDemand": 0.0,
+            "ValveMode": 1,
+            ALIVE: next(seq) % 16,
+            "Crc": 0,
+        }
         return can.Message(arbitration_id=m.frame_id, is_extended_id=True, data=m.encode(values))
 
     sent, applied, moved_m, invalid_steps, _ = _attack(rig, no_crc)
@@ -162,7 +181,10 @@ def test_random_sensor_frames_make_the_ecu_stop_and_report(rig):
     assert link.active_dtc is not None
     # an injected value (2.9 m, far from where the lift is) never reached the controller as valid data
     h = link._stale_after_s["l_ab_m"]
-    used = [s for s in snaps if s.frame is not None and abs(s.frame.l_ab_m.value - 2.9) < 0.05
-            and s.t_s - s.frame.l_ab_m.t_s <= h]
+    used = [
+        s
+        for s in snaps
+        if s.frame is not None and abs(s.frame.l_ab_m.value - 2.9) < 0.05 and s.t_s - s.frame.l_ab_m.t_s <= h
+    ]
     assert used == []
     assert link.stats["alive"] > 500

@@ -54,9 +54,26 @@ def test_hub_forwards_to_every_other_client_not_back():
 def test_two_process_loop_through_the_hub():
     hub = CanHub(port=0).start()
     env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", "awp_console", "vehicle", "--interface", "socketcand",
-                             "--port", str(hub.port), "--seconds", "120", "--step", "0.002"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "awp_console",
+            "vehicle",
+            "--interface",
+            "socketcand",
+            "--port",
+            str(hub.port),
+            "--seconds",
+            "120",
+            "--step",
+            "0.002",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        env=env,
+    )
     link = open_link("can", M, interface="socketcand", channel="awp", port=hub.port)
     try:
         assert wait_for(lambda: link.stats["rx"] > 50 or proc.poll() is not None, 40), "vehicle sent nothing"
@@ -75,8 +92,9 @@ def test_two_process_loop_through_the_hub():
         loop.start()
         loop.set_command(OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0), enable=True))
         # lift extended on the other process's plant: wait for it, not for a fixed time
-        assert wait_for(lambda: link.read_sensors().l_ab_m.value > start + 0.01, 30), \
+        assert wait_for(lambda: link.read_sensors().l_ab_m.value > start + 0.01, 30), (
             f"lift did not extend ({len(stops)} stale stops)"
+        )
         loop.stop()
         st = link.stats
         assert st["alive"] == 0 and st["malformed"] == 0 and st["checksum"] == 0 and st["bus_errors"] == 0
@@ -173,8 +191,12 @@ def test_a_low_priority_flood_does_not_delay_the_valve_command():
     ecu = RawClient(hub.port, read=True)  # sends ValveCommand, reads (and drops) what it hears
     valve = can.Bus(interface="socketcand", channel="awp", host="127.0.0.1", port=hub.port, tcp_tune=True)
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-    flooder = subprocess.Popen([sys.executable, "-m", "awp_console.bench.can", "flood", str(hub.port), "37000", "30"], cwd=root,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    flooder = subprocess.Popen(
+        [sys.executable, "-m", "awp_console.bench.can", "flood", str(hub.port), "37000", "30"],
+        cwd=root,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     cmd_id = CODEC.message("ValveCommand").frame_id & 0x1FFFFFFF
     lat: list[float] = []
     flood = [0]
@@ -209,8 +231,10 @@ def test_a_low_priority_flood_does_not_delay_the_valve_command():
         hub.stop()
     lat.sort()
     p99_ms = lat[int(0.99 * len(lat))] * 1e3
-    print(f"\nunder a 37k frames/s flood: ValveCommand p50 {lat[len(lat) // 2] * 1e3:.1f} ms, p99 {p99_ms:.1f} ms; "
-          f"flood frames delivered {flood[0]}, dropped by the hub {hub.dropped}")
+    print(
+        f"\nunder a 37k frames/s flood: ValveCommand p50 {lat[len(lat) // 2] * 1e3:.1f} ms, p99 {p99_ms:.1f} ms; "
+        f"flood frames delivered {flood[0]}, dropped by the hub {hub.dropped}"
+    )
     assert len(lat) == 200
     assert p99_ms < 50.0
     assert flood[0] > 1000  # the flood really reached the receiver, paced

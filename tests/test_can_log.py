@@ -43,8 +43,13 @@ def test_candump_log_decodes_with_cantools(tmp_path):
     path = tmp_path / "run.log"
     out = record(M, 0.3, path)
     text = path.read_text()
-    r = subprocess.run([sys.executable, "-m", "cantools", "decode", str(DBC_PATH)], input=text,
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [sys.executable, "-m", "cantools", "decode", str(DBC_PATH)],
+        input=text,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 0, r.stderr
     decoded = r.stdout.count(" :: \n") + r.stdout.count(" ::\n")
     assert decoded == out["frames"] == len(text.splitlines())

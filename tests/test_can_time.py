@@ -4,7 +4,6 @@ at the valve node. Two processes (or three) on real sockets; faults injected, co
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -39,9 +38,25 @@ def wait_for(cond, seconds: float, poll_s: float = 0.01) -> bool:
 @pytest.fixture
 def hub_and_vehicle():
     hub = CanHub(port=0).start()
-    proc = subprocess.Popen([sys.executable, "-m", "awp_console", "vehicle", "--interface", "socketcand",
-                             "--port", str(hub.port), "--seconds", "120", "--step", "0.002"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=ROOT)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "awp_console",
+            "vehicle",
+            "--interface",
+            "socketcand",
+            "--port",
+            str(hub.port),
+            "--seconds",
+            "120",
+            "--step",
+            "0.002",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        cwd=ROOT,
+    )
     yield hub, proc
     proc.terminate()
     proc.wait(timeout=10)
@@ -97,7 +112,7 @@ def test_a_60ms_ecu_stall_is_not_a_stale_stop(hub_and_vehicle):
         loop.stop()
         link.close()
     i = stall["at"]
-    after = ticks[i + 1:i + 8]  # the catch-up ticks right after the stall
+    after = ticks[i + 1 : i + 8]  # the catch-up ticks right after the stall
     assert after[0][0] - ticks[i - 1][0] >= 0.06  # the stall happened
     worst = max(over for _, over, _ in after)
     print(f"\nafter a 60 ms stall: worst reading age minus horizon {worst * 1e3:.1f} ms over {len(after)} ticks")
@@ -144,8 +159,13 @@ def test_after_a_1s_sigstop_of_the_ecu_its_first_tick_does_not_run_on_old_data(h
     stale. And the valve node, left without commands, went fail-safe and stays there."""
     hub, vehicle = hub_and_vehicle
     h_boom = min(stale_horizons_s(M)[k] for k in ("theta1_rad", "l_ab_m", "tele_stroke_m"))
-    ecu = subprocess.Popen([sys.executable, "-c", ECU_SCRIPT, str(hub.port), "30"], cwd=ROOT,
-                           stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    ecu = subprocess.Popen(
+        [sys.executable, "-c", ECU_SCRIPT, str(hub.port), "30"],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     ticks = []
     try:
         assert ecu.stdout.readline().strip() == "ready"

@@ -51,17 +51,20 @@ def _set(raw: dict, path: str, value) -> None:
         d[keys[-1]] = value
 
 
-@pytest.mark.parametrize("path, value, key_path, words", [
-    ("controller.rate_hz", "fast", "controller.rate_hz", "wrong type"),
-    ("controller.axis.lift.kp_per_s", -1.0, "controller.axis.lift.kp_per_s", "out of range"),
-    ("controller.safety", KeyError, "controller.safety", "missing key"),
-    ("limits.joints.theta2_deg.mystery", 1.0, "limits.joints.theta2_deg.mystery", "unknown key"),
-    ("controller.shaper.lift.l3_m", [8.75, 22.0, 15.0], "controller.shaper.lift.l3_m", "not monotonic"),
-    ("controller.shaper.slew.zeta", [0.03, 0.02], "controller.shaper.slew.zeta", "expected 3 items"),
-    ("limits.joints.l3_m", {"min": 22.0, "max": 8.0}, "limits.joints.l3_m.max", "max > min"),
-    ("geometry.dh.1.type", "spherical", "geometry.dh[1].type", "one of"),
-    ("kind", "crane", "kind", "expected one of"),
-])
+@pytest.mark.parametrize(
+    "path, value, key_path, words",
+    [
+        ("controller.rate_hz", "fast", "controller.rate_hz", "wrong type"),
+        ("controller.axis.lift.kp_per_s", -1.0, "controller.axis.lift.kp_per_s", "out of range"),
+        ("controller.safety", KeyError, "controller.safety", "missing key"),
+        ("limits.joints.theta2_deg.mystery", 1.0, "limits.joints.theta2_deg.mystery", "unknown key"),
+        ("controller.shaper.lift.l3_m", [8.75, 22.0, 15.0], "controller.shaper.lift.l3_m", "not monotonic"),
+        ("controller.shaper.slew.zeta", [0.03, 0.02], "controller.shaper.slew.zeta", "expected 3 items"),
+        ("limits.joints.l3_m", {"min": 22.0, "max": 8.0}, "limits.joints.l3_m.max", "max > min"),
+        ("geometry.dh.1.type", "spherical", "geometry.dh[1].type", "one of"),
+        ("kind", "crane", "kind", "expected one of"),
+    ],
+)
 def test_validation_errors_name_file_key_and_expectation(tmp_path, path, value, key_path, words):
     raw = _raw()
     _set(raw, path, value)
@@ -85,8 +88,11 @@ def test_cli_reports_config_error_as_one_line_without_traceback(tmp_path):
     raw = _raw()
     _set(raw, "controller.rate_hz", "fast")
     p = _write(tmp_path, raw)
-    r = subprocess.run([sys.executable, "-m", "awp_console", "kinematics", "--machine", str(p),
-                        "--fk", "0", "-45", "10", "0"], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "awp_console", "kinematics", "--machine", str(p), "--fk", "0", "-45", "10", "0"],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode != 0
     assert "Traceback" not in r.stderr
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
@@ -96,9 +102,16 @@ def test_cli_reports_config_error_as_one_line_without_traceback(tmp_path):
 def test_shaper_calibration_file_replaces_the_inline_table(tmp_path):
     raw = _raw()
     raw["controller"]["shaper_calibration_file"] = "cal.yaml"
-    (tmp_path / "cal.yaml").write_text(yaml.safe_dump({"shaper": {
-        "lift": {"l3_m": [9.0, 22.0], "omega_rad_s": [15.0, 5.0], "zeta": [0.03, 0.02]},
-        "slew": {"l3_m": [9.0, 22.0], "omega_rad_s": [12.0, 4.0], "zeta": [0.03, 0.02]}}}))
+    (tmp_path / "cal.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "shaper": {
+                    "lift": {"l3_m": [9.0, 22.0], "omega_rad_s": [15.0, 5.0], "zeta": [0.03, 0.02]},
+                    "slew": {"l3_m": [9.0, 22.0], "omega_rad_s": [12.0, 4.0], "zeta": [0.03, 0.02]},
+                }
+            }
+        )
+    )
     m = load_machine(_write(tmp_path, raw))
     assert m.controller.shaper.lift.l3_m == (9.0, 22.0)
     assert m.controller.shaper.slew.omega_rad_s == (12.0, 4.0)
@@ -107,27 +120,40 @@ def test_shaper_calibration_file_replaces_the_inline_table(tmp_path):
 def test_bad_calibration_file_names_its_own_path(tmp_path):
     raw = _raw()
     raw["controller"]["shaper_calibration_file"] = "cal.yaml"
-    (tmp_path / "cal.yaml").write_text(yaml.safe_dump({"shaper": {
-        "lift": {"l3_m": [22.0, 9.0], "omega_rad_s": [15.0, 5.0], "zeta": [0.03, 0.02]},
-        "slew": {"l3_m": [9.0, 22.0], "omega_rad_s": [12.0, 4.0], "zeta": [0.03, 0.02]}}}))
+    (tmp_path / "cal.yaml").write_text(
+        yaml.safe_dump(
+            {
+                "shaper": {
+                    "lift": {"l3_m": [22.0, 9.0], "omega_rad_s": [15.0, 5.0], "zeta": [0.03, 0.02]},
+                    "slew": {"l3_m": [9.0, 22.0], "omega_rad_s": [12.0, 4.0], "zeta": [0.03, 0.02]},
+                }
+            }
+        )
+    )
     with pytest.raises(ConfigError, match=r"cal\.yaml: shaper\.lift\.l3_m: table is not monotonic"):
         load_machine(_write(tmp_path, raw))
 
 
 # -- the shaper table's optional payload axis (eq. 14 extended to f(l3, m_payload)) -------------
 
+
 def _cal_with(tmp_path: Path, lift: dict) -> Path:
     raw = _raw()
     raw["controller"]["shaper_calibration_file"] = "cal.yaml"
-    (tmp_path / "cal.yaml").write_text(yaml.safe_dump({"shaper": {
-        "lift": lift,
-        "slew": {"l3_m": [9.0, 22.0], "omega_rad_s": [12.0, 4.0], "zeta": [0.03, 0.02]}}}))
+    (tmp_path / "cal.yaml").write_text(
+        yaml.safe_dump(
+            {"shaper": {"lift": lift, "slew": {"l3_m": [9.0, 22.0], "omega_rad_s": [12.0, 4.0], "zeta": [0.03, 0.02]}}}
+        )
+    )
     return _write(tmp_path, raw)
 
 
-LIFT_2D = {"l3_m": [9.0, 15.0, 22.0], "payload_kg": [0.0, 227.0],
-           "omega_rad_s": [[17.0, 11.0, 6.5], [16.0, 9.8, 5.5]],
-           "zeta": [[0.037, 0.027, 0.021], [0.036, 0.026, 0.020]]}
+LIFT_2D = {
+    "l3_m": [9.0, 15.0, 22.0],
+    "payload_kg": [0.0, 227.0],
+    "omega_rad_s": [[17.0, 11.0, 6.5], [16.0, 9.8, 5.5]],
+    "zeta": [[0.037, 0.027, 0.021], [0.036, 0.026, 0.020]],
+}
 
 
 def test_calibration_with_payload_axis_loads_beside_a_table_without(tmp_path):
@@ -154,21 +180,40 @@ def _with(key: str, value) -> dict:
     return lift
 
 
-@pytest.mark.parametrize("lift, key_path, words", [
-    (_with("omega_rad_s", [[17.0, 11.0, 6.5]]), "shaper.lift.omega_rad_s",
-     "expected 2 rows (one per payload_kg) of 3 numbers (one per l3_m), got 1 rows"),
-    (_with("zeta", [[0.037, 0.027], [0.036, 0.026, 0.020]]), "shaper.lift.zeta[0]",
-     "expected 3 items (one per l3_m), got 2"),
-    (_with("omega_rad_s", [17.0, 11.0, 6.5]), "shaper.lift.omega_rad_s", "with payload_kg, expected 2 rows"),
-    (_with("payload_kg", KeyError), "shaper.lift.omega_rad_s", "a list of rows (a table of rows, one per payload, needs payload_kg"),
-    (_with("payload_kg", [227.0, 0.0]), "shaper.lift.payload_kg", "not monotonic"),
-    (_with("payload_kg", [-5.0, 227.0]), "shaper.lift.payload_kg", "expected >= 0"),
-    (_with("omega_rad_s", [[17.0, 11.0, 6.5], [16.0, -9.8, 5.5]]), "shaper.lift.omega_rad_s[1]",
-     "value -9.8 (item 1) out of range: expected > 0"),
-    (_with("zeta", [[0.037, 0.027, 0.021], [0.036, 1.2, 0.020]]), "shaper.lift.zeta[1]", "expected in [0, 1)"),
-    (_with("omega_rad_s", [[17.0, 11.0, 6.5], 16.0]), "shaper.lift.omega_rad_s",
-     "expected a list of numbers or a list of lists of numbers"),
-])
+@pytest.mark.parametrize(
+    "lift, key_path, words",
+    [
+        (
+            _with("omega_rad_s", [[17.0, 11.0, 6.5]]),
+            "shaper.lift.omega_rad_s",
+            "expected 2 rows (one per payload_kg) of 3 numbers (one per l3_m), got 1 rows",
+        ),
+        (
+            _with("zeta", [[0.037, 0.027], [0.036, 0.026, 0.020]]),
+            "shaper.lift.zeta[0]",
+            "expected 3 items (one per l3_m), got 2",
+        ),
+        (_with("omega_rad_s", [17.0, 11.0, 6.5]), "shaper.lift.omega_rad_s", "with payload_kg, expected 2 rows"),
+        (
+            _with("payload_kg", KeyError),
+            "shaper.lift.omega_rad_s",
+            "a list of rows (a table of rows, one per payload, needs payload_kg",
+        ),
+        (_with("payload_kg", [227.0, 0.0]), "shaper.lift.payload_kg", "not monotonic"),
+        (_with("payload_kg", [-5.0, 227.0]), "shaper.lift.payload_kg", "expected >= 0"),
+        (
+            _with("omega_rad_s", [[17.0, 11.0, 6.5], [16.0, -9.8, 5.5]]),
+            "shaper.lift.omega_rad_s[1]",
+            "value -9.8 (item 1) out of range: expected > 0",
+        ),
+        (_with("zeta", [[0.037, 0.027, 0.021], [0.036, 1.2, 0.020]]), "shaper.lift.zeta[1]", "expected in [0, 1)"),
+        (
+            _with("omega_rad_s", [[17.0, 11.0, 6.5], 16.0]),
+            "shaper.lift.omega_rad_s",
+            "expected a list of numbers or a list of lists of numbers",
+        ),
+    ],
+)
 def test_payload_table_errors_name_file_key_and_shape(tmp_path, lift, key_path, words):
     p = _cal_with(tmp_path, lift)
     with pytest.raises(ConfigError) as e:

@@ -19,8 +19,16 @@ from pathlib import Path
 
 import pytest
 
-from awp_console.console.browser import (CHROMIUM, VIEWPORT, chromium_browser, click_button, frozen,
-                                         press_button, renderer_pids, wait_for)
+from awp_console.console.browser import (
+    CHROMIUM,
+    VIEWPORT,
+    chromium_browser,
+    click_button,
+    frozen,
+    press_button,
+    renderer_pids,
+    wait_for,
+)
 from awp_console.console.panels import KNOB_SPOTS
 
 pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium not installed")
@@ -61,8 +69,15 @@ class Recorder:
 
     def _tick(self, snap) -> None:
         if self.on and snap.status is not None:
-            self.rows.append((time.monotonic(), snap.command.enable, snap.demands.lift_m3s,
-                              snap.status.actuators.l_ab, self.c.enable_state.reason))
+            self.rows.append(
+                (
+                    time.monotonic(),
+                    snap.command.enable,
+                    snap.demands.lift_m3s,
+                    snap.status.actuators.l_ab,
+                    self.c.enable_state.reason,
+                )
+            )
 
     def start(self) -> None:
         self.rows, self.on = [], True
@@ -212,8 +227,12 @@ def test_six_second_hold_of_lift_up_moves_the_boom_for_the_whole_hold(env):
     # starved machine); from then on it must hold
     assert wait_for(lambda: c.enable_state.enabled, 90), (c.enable_state.reason, c.quality.describe(time.monotonic()))
     t_on = time.monotonic()
-    assert not wait_for(lambda: not c.enable_state.enabled, 6.0, poll_s=0.01), \
-        (c.enable_state.reason, c.quality.describe(time.monotonic()), list(c.page.released), c.input_faults())
+    assert not wait_for(lambda: not c.enable_state.enabled, 6.0, poll_s=0.01), (
+        c.enable_state.reason,
+        c.quality.describe(time.monotonic()),
+        list(c.page.released),
+        c.input_faults(),
+    )
     env.op.mouse.up()
     assert wait_for(env.neutral, 5)
     rows = env.rec.stop()
@@ -223,7 +242,7 @@ def test_six_second_hold_of_lift_up_moves_the_boom_for_the_whole_hold(env):
     assert not lost, f"not enabled in {len(lost)} ticks of the hold: {sorted(set(lost))}"
     assert not any("heartbeat" in r[4] for r in hold)
     cyl = c.m.hardware.lift_cylinder
-    area = math.pi / 4 * cyl.bore_m ** 2
+    area = math.pi / 4 * cyl.bore_m**2
     dt = [(b[0] - a[0]) for a, b in zip(rows, rows[1:])]
     ticks = 1.0 / c.m.controller.rate_hz
     expected = sum(r[2] for r in rows) * ticks / area  # extension from the demanded flow
@@ -297,8 +316,9 @@ def test_gamepad_drives_with_the_deadman_and_losing_it_stops(env):
     shoulder = [0.0] * 4 + [1.0] + [0.0] * 12
     # a stick pushed without the deadman moves nothing
     page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, -1.0, 0.0, 0.0], released])
-    assert wait_for(lambda: c.page._clients.get(env.op_id) is not None and
-                    c.page._clients[env.op_id].pad._ts is not None, 30)
+    assert wait_for(
+        lambda: c.page._clients.get(env.op_id) is not None and c.page._clients[env.op_id].pad._ts is not None, 30
+    )
     assert not wait_for(lambda: not env.neutral(), 2.0)
     # deadman first with the sticks centred, then push: the lift goes up
     page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, 0.0, 0.0, 0.0], trigger])

@@ -79,8 +79,10 @@ def test_fbtb_page_renders_and_the_thesis_moves_run(fbtb):
         text = lambda: page.evaluate("() => document.body.innerText")  # noqa: E731
         assert wait_for(lambda: "PNL Flexible Beam Test Bed" in text(), 20)
         assert "mass shifting" not in text().split("About the test bed", 1)[1][:200]  # folded
-        about = lambda: ("Its length is varied by mass shifting" in text()  # noqa: E731
-                         and "the tip's deflection from the straight line" in text())
+        about = lambda: (
+            "Its length is varied by mass shifting" in text()  # noqa: E731
+            and "the tip's deflection from the straight line" in text()
+        )
         for _ in range(5):  # unfold it (a real click; retried while the panel is still laying out)
             x, y = page.evaluate(_FIND_TEXT, "About the test bed")
             page.mouse.click(x, y)

@@ -9,8 +9,7 @@ from awp_console.console.arbitration import Access, Arbiter
 from awp_console.console.display import AdaptiveRate
 from awp_console.console.joystick import JOG_LABELS, Jog, Stick, combine, read
 from awp_console.console.page_driver import PageDriver, key_press, label_key
-from awp_console.console.page_input import (PAGE_STALL_LIMIT_S, InputQuality, Pad, PadWatch, pad_sticks,
-                                            parse)
+from awp_console.console.page_input import PAGE_STALL_LIMIT_S, InputQuality, Pad, PadWatch, pad_sticks, parse
 from awp_console.errors import InputError
 
 T = 0.5  # deadman timeout, s
@@ -29,27 +28,29 @@ def pad(axes=(0.0, 0.0, 0.0, 0.0), b7=0.0, b4=False, b5=False, ts=1.0):
 
 # -- parse ---------------------------------------------------------------------------------------
 def test_parse_accepts_a_full_snapshot():
-    p = parse(msg(jog=["lift up"], mouse={"left": [[0.2, 0.8], [0.2, 0.7]]}, keys=["KeyW"],
-                  pad=pad(b7=0.9)), LABELS)
+    p = parse(msg(jog=["lift up"], mouse={"left": [[0.2, 0.8], [0.2, 0.7]]}, keys=["KeyW"], pad=pad(b7=0.9)), LABELS)
     assert p.jog == ("lift up",) and p.keys == ("KeyW",) and p.pad.deadman and p.live
     assert p.mouse["left"] == ((0.2, 0.8), (0.2, 0.7))
 
 
-@pytest.mark.parametrize("bad, word", [
-    ("nope", "JSON object"),
-    (msg(jog=["launch missiles"]), "unknown name"),
-    (msg(keys=["KeyQ"]), "unknown name"),
-    (msg(enable="yes"), "enable"),
-    (msg(seq=-1), "seq"),
-    (msg(stall_ms=float("nan")), "stall_ms"),
-    (msg(mouse={"middle": [[0, 0], [0, 0]]}), "mouse"),
-    (msg(mouse={"left": [[0, 0], [1e308, 0]]}), "mouse.left now"),
-    (msg(pad=pad(axes=(0.0, 2.0, 0.0, 0.0))), "pad.axes"),
-    (msg(pad=pad(b7=float("inf"))), "pad.b7"),
-    (msg(pad={"axes": [0, 0]}), "pad.axes"),
-    (msg(extra=1), "unknown key"),
-    (msg(jog=["x" * 100000]), "unknown name"),
-])
+@pytest.mark.parametrize(
+    "bad, word",
+    [
+        ("nope", "JSON object"),
+        (msg(jog=["launch missiles"]), "unknown name"),
+        (msg(keys=["KeyQ"]), "unknown name"),
+        (msg(enable="yes"), "enable"),
+        (msg(seq=-1), "seq"),
+        (msg(stall_ms=float("nan")), "stall_ms"),
+        (msg(mouse={"middle": [[0, 0], [0, 0]]}), "mouse"),
+        (msg(mouse={"left": [[0, 0], [1e308, 0]]}), "mouse.left now"),
+        (msg(pad=pad(axes=(0.0, 2.0, 0.0, 0.0))), "pad.axes"),
+        (msg(pad=pad(b7=float("inf"))), "pad.b7"),
+        (msg(pad={"axes": [0, 0]}), "pad.axes"),
+        (msg(extra=1), "unknown key"),
+        (msg(jog=["x" * 100000]), "unknown name"),
+    ],
+)
 def test_parse_refuses_bad_values_with_one_line(bad, word):
     with pytest.raises(InputError) as e:
         parse(bad, LABELS)

@@ -27,16 +27,26 @@ class ViserClient:
         import viser
         import websockets
 
-        cam = {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [0.0, 0.0, 5.0],
-               "fov": 1.0, "near": 0.01, "far": 100.0, "image_height": 400, "image_width": 640,
-               "look_at": [0.0, 0.0, 0.0], "up_direction": [0.0, 0.0, 1.0]}
-        async with websockets.connect(self.url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None,
-                                      compression=None) as ws:
+        cam = {
+            "type": "ViewerCameraMessage",
+            "wxyz": [1.0, 0.0, 0.0, 0.0],
+            "position": [0.0, 0.0, 5.0],
+            "fov": 1.0,
+            "near": 0.01,
+            "far": 100.0,
+            "image_height": 400,
+            "image_width": 640,
+            "look_at": [0.0, 0.0, 0.0],
+            "up_direction": [0.0, 0.0, 1.0],
+        }
+        async with websockets.connect(
+            self.url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None, compression=None
+        ) as ws:
             await ws.send(msgspec.msgpack.encode(cam))
             while not self.stop_flag.is_set():
                 try:
                     await asyncio.wait_for(ws.recv(), 0.2)
-                except asyncio.TimeoutError:
+                except TimeoutError:
                     pass
 
     def start(self):
@@ -81,7 +91,7 @@ async def _session(url, origin, hello, messages, gap_s=0.05, hold_s=0.0):
         await asyncio.sleep(hold_s)
         try:
             await asyncio.wait_for(ws.recv(), 0.5)
-        except asyncio.TimeoutError:
+        except TimeoutError:
             return None
         except websockets.exceptions.ConnectionClosed as e:
             return e.rcvd.code if e.rcvd is not None else None
@@ -154,16 +164,17 @@ def test_closing_the_channel_while_holding_stops(console):
         c.arbiter.request(cid)
     seen = []
     c.loop.add_listener(lambda s: seen.append(s.command.enable))
-    asyncio.run(_session(_url(c), _origin(c), {"hello": _token(c)},
-                         [snap(k, jog=["lift down"]) for k in range(1, 10)]))
+    asyncio.run(_session(_url(c), _origin(c), {"hello": _token(c)}, [snap(k, jog=["lift down"]) for k in range(1, 10)]))
     assert any(seen)
     # the socket closed with the button held: released at once, not after the deadman
     assert wait_for(lambda: not c.jog.pressed() and not c.loop.latest.command.enable, 0.4, poll_s=0.005)
 
 
 def test_another_viser_version_is_refused_with_a_clear_error():
-    code = ("import viser; viser.__version__ = '9.9.9'\n"
-            "try:\n    import awp_console.console.input_channel\n"
-            "except ImportError as e:\n    print(e)\n")
+    code = (
+        "import viser; viser.__version__ = '9.9.9'\n"
+        "try:\n    import awp_console.console.input_channel\n"
+        "except ImportError as e:\n    print(e)\n"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120).stdout
     assert "needs viser 1.1.1" in out and "9.9.9" in out

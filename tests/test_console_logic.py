@@ -138,8 +138,15 @@ def test_drawn_boom_and_cylinder_match_the_kinematics(machine):
         j = Joints(t1, t2, l3, 0.0)
         p = kin.fk(j)
         assert np.allclose(geo.boom_pose(machine.geometry.L_O0O1_m, t1, t2, l3).tip, (p.x, p.y, p.z), atol=1e-9)
-        a, b = geo.lift_pins(machine.geometry.L_O0O1_m, t1, t2, lm.L_AO1_m, lm.L_BO1_m,
-                             math.radians(lm.angle_O0O1A_deg), math.radians(lm.angle_BO1O3_deg))
+        a, b = geo.lift_pins(
+            machine.geometry.L_O0O1_m,
+            t1,
+            t2,
+            lm.L_AO1_m,
+            lm.L_BO1_m,
+            math.radians(lm.angle_O0O1A_deg),
+            math.radians(lm.angle_BO1O3_deg),
+        )
         assert np.linalg.norm(b - a) == pytest.approx(kin.l_ab(t2), abs=1e-9)
 
 
@@ -149,7 +156,7 @@ def test_sections_nest_and_bend_to_the_given_tip_deflection(machine):
     for l3 in (l3_min, 15.0, machine.limits.joints.l3_m.max):
         spans = geo.section_spans(lengths, l3_min, l3)
         assert spans[-1][1] == pytest.approx(l3)
-        for (a0, b0), (a1, b1) in zip(spans, spans[1:]):
+        for (_, b0), (a1, b1) in zip(spans, spans[1:]):
             assert a1 < b0 < b1  # the inner section slides inside the outer with overlap
     pose = geo.boom_pose(0.5, 0.0, -math.pi / 2, 20.0)
     d = np.array([0.0, 0.0, -0.5])

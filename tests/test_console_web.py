@@ -14,13 +14,13 @@ import urllib.request
 
 import pytest
 import websockets.exceptions
+from viser_raw import Holder, RawClient
 
 from awp_console.config import load_machine
 from awp_console.console.browser import wait_for
 from awp_console.control.controller import Controller, OperatorCommand
 from awp_console.link import open_link
 from awp_console.runtime import MachineLoop
-from viser_raw import Holder, RawClient
 
 JOG_LEVEL = 0.6
 
@@ -74,8 +74,13 @@ def forbidden(url, origin):
 def test_hostile_origin_is_refused_with_403_before_any_viser_message(console, caplog):
     c = console
     caplog.set_level(logging.WARNING, logger="awp_console.console.web")
-    for origin in ("http://evil.example", "null", f"http://127.0.0.1:{c.port + 1}", f"https://127.0.0.1:{c.port}",
-                   "http://127.0.0.1.evil.example:%d" % c.port):
+    for origin in (
+        "http://evil.example",
+        "null",
+        f"http://127.0.0.1:{c.port + 1}",
+        f"https://127.0.0.1:{c.port}",
+        f"http://127.0.0.1.evil.example:{c.port}",
+    ):
         assert forbidden(c.url, origin) == 403, origin
     assert c.web.denied == 5 and not c.clients and c.arbiter.holder is None
     assert any("evil.example" in r.getMessage() for r in caplog.records)
@@ -183,8 +188,10 @@ def test_issue_reproduction_bogus_speed_range_then_disconnect_stops_the_boom(mac
         assert any("speed range" in f for f in c.input_faults)  # the holder's garbage stopped motion
         ref = stop_distance_m(machine, shaper)
         with capsys.disabled():
-            print(f"\n[{shaper}] lift cylinder after the injection {1000 * moved:.1f} mm, zero flow after "
-                  f"{t_zero:.2f} s (the twin's own controlled stop from jog {JOG_LEVEL}: {1000 * ref:.1f} mm)")
+            print(
+                f"\n[{shaper}] lift cylinder after the injection {1000 * moved:.1f} mm, zero flow after "
+                f"{t_zero:.2f} s (the twin's own controlled stop from jog {JOG_LEVEL}: {1000 * ref:.1f} mm)"
+            )
         assert moved < ref + 0.001  # no more than the machine's controlled stop, plus < 1 mm latency
         if shaper == "none":
             assert moved < 0.005
@@ -276,8 +283,10 @@ def test_pin_brute_force_is_locked_out_and_every_failure_logged(pin_console, cap
     dt = time.monotonic() - t0
     gate = c.pin_gate
     with capsys.disabled():
-        print(f"\nbrute force: 101 tries in {dt:.2f} s, {gate.compares} compared "
-              f"({gate.compares / dt:.1f} compares/s), then locked out")
+        print(
+            f"\nbrute force: 101 tries in {dt:.2f} s, {gate.compares} compared "
+            f"({gate.compares / dt:.1f} compares/s), then locked out"
+        )
     assert gate.compares <= gate.max_failures and c.arbiter.holder is None
     assert gate.locked("127.0.0.1", time.monotonic())
     msgs = [r.getMessage() for r in caplog.records]
@@ -332,10 +341,12 @@ def test_pin_from_file_or_environment_and_argv_warns(tmp_path):
     assert load_pin(None, None, {PIN_ENV: "7391"}) == ("7391", [])
     pin, warnings = load_pin(None, "7391", {})
     assert pin == "7391" and "process list" in warnings[0] and "--operator-pin-file" in warnings[0]
-    for args, env, part in [((str(tmp_path / "missing"), None), {}, "No such file"),
-                            ((str(f), "1"), {}, "given twice"),
-                            ((None, None), {PIN_ENV: "12"}, "4..64 printable ASCII"),
-                            ((None, None), {PIN_ENV: "73é91"}, "printable ASCII")]:
+    for args, env, part in [
+        ((str(tmp_path / "missing"), None), {}, "No such file"),
+        ((str(f), "1"), {}, "given twice"),
+        ((None, None), {PIN_ENV: "12"}, "4..64 printable ASCII"),
+        ((None, None), {PIN_ENV: "73é91"}, "printable ASCII"),
+    ]:
         with pytest.raises(InputError, match=part):
             load_pin(*args, env)
 
@@ -343,13 +354,29 @@ def test_pin_from_file_or_environment_and_argv_warns(tmp_path):
 def test_state_endpoint_answers_a_tool_without_origin(console):
     state = json.loads(urllib.request.urlopen(console.url + "/awp/state", timeout=5).read())
     assert state["kind"] == "awp-console-state" and set(state["joints"]) == {
-        "theta1_deg", "theta2_deg", "l3_m", "theta5_deg"}
+        "theta1_deg",
+        "theta2_deg",
+        "l3_m",
+        "theta5_deg",
+    }
 
 
 def drag(cl, cid, phase, screen, modifier="shift"):
-    cl.send({"type": "SceneNodeDragMessage", "phase": phase, "name": "/hud/left_knob", "instance_index": None,
-             "start_position": [0.0, 0.0, 3.0], "start_screen_pos": [0.3, 0.8], "end_position": [0.0, 0.0, 3.0],
-             "end_screen_pos": list(screen), "button": "left", "modifier": modifier, "owner": str(cid)})
+    cl.send(
+        {
+            "type": "SceneNodeDragMessage",
+            "phase": phase,
+            "name": "/hud/left_knob",
+            "instance_index": None,
+            "start_position": [0.0, 0.0, 3.0],
+            "start_screen_pos": [0.3, 0.8],
+            "end_position": [0.0, 0.0, 3.0],
+            "end_screen_pos": list(screen),
+            "button": "left",
+            "modifier": modifier,
+            "owner": str(cid),
+        }
+    )
 
 
 def test_a_knob_drag_drives_the_stick_and_a_nan_drag_is_refused_and_stops(console):
@@ -385,9 +412,19 @@ def test_an_exception_in_a_drag_callback_stops_motion(console, caplog):
         drag(cl, cid, "start", (0.3, 0.8))
         drag(cl, cid, "update", (0.3, 0.76))
         assert wait_for(lambda: c.sticks["left"].value[1] > 0.4, 5)
-        right = {"type": "SceneNodeDragMessage", "phase": "start", "name": "/hud/right_knob", "instance_index": None,
-                 "start_position": [0.0, 0.0, 3.0], "start_screen_pos": [0.6, 0.8], "end_position": [0.0, 0.0, 3.0],
-                 "end_screen_pos": [0.6, 0.8], "button": "left", "modifier": "shift", "owner": str(cid)}
+        right = {
+            "type": "SceneNodeDragMessage",
+            "phase": "start",
+            "name": "/hud/right_knob",
+            "instance_index": None,
+            "start_position": [0.0, 0.0, 3.0],
+            "start_screen_pos": [0.6, 0.8],
+            "end_position": [0.0, 0.0, 3.0],
+            "end_screen_pos": [0.6, 0.8],
+            "button": "left",
+            "modifier": "shift",
+            "owner": str(cid),
+        }
         cl.send(right)
         assert wait_for(lambda: c.input_faults, 5)
         assert c.sticks["left"].value == (0.0, 0.0)  # every input dropped, not only the broken one
@@ -405,8 +442,16 @@ def test_origin_policy_pure():
     p = OriginPolicy.for_console("127.0.0.1", 8080)
     assert p.check("http://localhost:8080")[0] and p.check("http://[::1]:8080")[0]
     assert p.check("HTTP://127.0.0.1:8080")[0] and p.check(None)[0]
-    for bad in ("http://localhost:8081", "http://evil.example:8080", "null", "file://", "http://u:p@localhost:8080",
-                "http://localhost:8080/path", "ws://localhost:8080", "x" * 1000):
+    for bad in (
+        "http://localhost:8081",
+        "http://evil.example:8080",
+        "null",
+        "file://",
+        "http://u:p@localhost:8080",
+        "http://localhost:8080/path",
+        "ws://localhost:8080",
+        "x" * 1000,
+    ):
         assert not p.check(bad)[0], bad
     assert normalise_origin("https://a.example") == "https://a.example:443"
     wide = OriginPolicy.for_console("0.0.0.0", 8080)
@@ -443,8 +488,13 @@ def test_serve_pin_and_origin_options_fail_in_one_line():
 
         e = dict(os.environ, **(env or {}))
         e.pop("AWP_OPERATOR_PIN", None) if env is None else None
-        return subprocess.run([sys.executable, "-m", "awp_console", "serve", "--port", "0", *args],
-                              capture_output=True, text=True, timeout=60, env=e)
+        return subprocess.run(
+            [sys.executable, "-m", "awp_console", "serve", "--port", "0", *args],
+            capture_output=True,
+            text=True,
+            timeout=60,
+            env=e,
+        )
 
     r = serve("--allow-origin", "evil")
     assert r.returncode == 1 and r.stderr.count("\n") == 1 and "--allow-origin 'evil'" in r.stderr

@@ -5,11 +5,11 @@ import os
 import time
 
 import pytest
+from viser_raw import RawClient
 
 from awp_console.config import load_machine
 from awp_console.console.browser import CHROMIUM, VIEWPORT, chromium_browser, click_button, wait_for
 from awp_console.link import open_link
-from viser_raw import RawClient
 
 pytestmark = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium not installed")
 PIN = "7391"
@@ -47,9 +47,10 @@ def test_pin_field_is_masked_and_the_typed_pin_takes_control(env):
     page, cid = open_page(c, browser)
     uuid = c.clients[cid].pin._impl.uuid
     sel = f".mantine-Flex-root:has(label[for='{uuid}']) input"
-    assert wait_for(lambda: page.evaluate(f"() => !!document.querySelector(\"{sel}\")"), 60)
-    masked = page.evaluate(f"() => getComputedStyle(document.querySelector(\"{sel}\"))"
-                           ".getPropertyValue('-webkit-text-security')")
+    assert wait_for(lambda: page.evaluate(f'() => !!document.querySelector("{sel}")'), 60)
+    masked = page.evaluate(
+        f"() => getComputedStyle(document.querySelector(\"{sel}\")).getPropertyValue('-webkit-text-security')"
+    )
     assert masked == "disc"
     # a real click at the field's centre (playwright's locator checks stall under software WebGL)
     x, y = page.evaluate(f"""() => {{ const e = document.querySelector("{sel}");

@@ -31,11 +31,17 @@ class RigidMachine:
 
     def frame(self, stale: str | None = None) -> SensorFrame:
         kin, t = self.ctl.kin, self.t
-        r = {name: Reading(v, -1.0 if name == stale else t) for name, v in
-             zip(("theta1_rad", "l_ab_m", "l3", "theta5_rad"), self.y)}
-        return SensorFrame(t_s=t, theta1_rad=r["theta1_rad"], l_ab_m=r["l_ab_m"],
-                           tele_stroke_m=Reading(kin.stroke_from_l3(self.y[2]), -1.0 if stale == "tele_stroke_m" else t),
-                           theta5_rad=r["theta5_rad"])
+        r = {
+            name: Reading(v, -1.0 if name == stale else t)
+            for name, v in zip(("theta1_rad", "l_ab_m", "l3", "theta5_rad"), self.y)
+        }
+        return SensorFrame(
+            t_s=t,
+            theta1_rad=r["theta1_rad"],
+            l_ab_m=r["l_ab_m"],
+            tele_stroke_m=Reading(kin.stroke_from_l3(self.y[2]), -1.0 if stale == "tele_stroke_m" else t),
+            theta5_rad=r["theta5_rad"],
+        )
 
     def step(self, cmd: OperatorCommand, stale: str | None = None, age_s: float = 0.0, stop=None):
         d = self.ctl.step(self.t, self.frame(stale), cmd, age_s, stop)
@@ -99,11 +105,14 @@ def test_cartesian_velocity_moves_the_tip_in_a_straight_line():
     assert abs(p1.x - p0.x) < 0.02 and abs(p1.y - p0.y) < 0.02
 
 
-@pytest.mark.parametrize("shaper, bound", [
-    ("none", 1.0001),
-    # shaped: a convex mix of ramped samples; amplitudes drift as l3 moves, adding < 5 %
-    ("tvzv", 1.05),
-])
+@pytest.mark.parametrize(
+    "shaper, bound",
+    [
+        ("none", 1.0001),
+        # shaped: a convex mix of ramped samples; amplitudes drift as l3 moves, adding < 5 %
+        ("tvzv", 1.05),
+    ],
+)
 def test_mode_switch_mid_motion_never_jumps(shaper, bound):
     ctl = Controller(MACHINE, shaper=shaper)
     m = RigidMachine(ctl, J0)

@@ -65,8 +65,9 @@ def test_sign_gravity_lowers_the_equivalent_boom(l3, t2, payload):
 
 
 @pytest.mark.parametrize("est", [EST, BEAM_ONLY], ids=["with_root", "beam_only"])
-@given(st.floats(LIM.l3_m.min, LIM.l3_m.max), st.floats(D(LIM.theta2_deg.min), D(LIM.theta2_deg.max)),
-       st.floats(0, 272))
+@given(
+    st.floats(LIM.l3_m.min, LIM.l3_m.max), st.floats(D(LIM.theta2_deg.min), D(LIM.theta2_deg.max)), st.floats(0, 272)
+)
 @example(22.65, D(-90), 227.0)
 @example(22.65, D(-104), 272.0)
 @settings(max_examples=60, deadline=None)

@@ -5,12 +5,21 @@ import math
 import pytest
 import yaml
 
+from awp_console.config import load_machine
 from awp_console.config.awp import ShaperCalibration
 from awp_console.config.schema import build
 from awp_console.control.deflection import G, delta_theta2
-from awp_console.config import load_machine
-from awp_console.experiments.calibrate import (LengthFit, ModalPoint, RingDown, SagPoint, calibration_yaml,
-                                               fit_deflection, fit_lengths, identify_point, run_ring_downs)
+from awp_console.experiments.calibrate import (
+    LengthFit,
+    ModalPoint,
+    RingDown,
+    SagPoint,
+    calibration_yaml,
+    fit_deflection,
+    fit_lengths,
+    identify_point,
+    run_ring_downs,
+)
 
 
 @pytest.fixture(scope="module")
@@ -29,15 +38,20 @@ def test_ring_down_identifies_the_twins_mode_at_its_elevation(machine, axis):
     p = identify_point(rd, rec)
     assert p.omega_id == pytest.approx(p.omega_true, rel=0.01)
     assert p.zeta_id == pytest.approx(p.zeta_true, rel=0.10)
-    horizontal = identify_point(rd, run_ring_downs(machine, [RingDown(axis, 15.0, 0.0, 227.0, record_s=4.0)], jobs=1)[0])
+    horizontal = identify_point(
+        rd, run_ring_downs(machine, [RingDown(axis, 15.0, 0.0, 227.0, record_s=4.0)], jobs=1)[0]
+    )
     assert abs(p.omega_id / horizontal.omega_id - 1.0) > 0.10  # the elevation matters
 
 
 def test_ring_downs_in_worker_processes_equal_the_serial_ones(machine):
     import numpy as np
 
-    grid = [RingDown("lift", 12.0, 30.0, 0.0, record_s=2.0), RingDown("slew", 18.0, 45.0, 227.0, record_s=2.0),
-            RingDown("slew", 10.0, 0.0, 100.0, record_s=2.0)]
+    grid = [
+        RingDown("lift", 12.0, 30.0, 0.0, record_s=2.0),
+        RingDown("slew", 18.0, 45.0, 227.0, record_s=2.0),
+        RingDown("slew", 10.0, 0.0, 100.0, record_s=2.0),
+    ]
     serial = run_ring_downs(machine, grid, jobs=1)
     pooled = run_ring_downs(machine, grid, jobs=2)
     for a, b in zip(serial, pooled):
@@ -46,10 +60,12 @@ def test_ring_downs_in_worker_processes_equal_the_serial_ones(machine):
 
 
 def test_fit_recovers_a_power_law_and_the_table_loads():
-    pts = [ModalPoint("lift", l3, 9.7 * (15 / l3) ** 1.2, 0.026 * (15.7 / l3) ** 0.6, 0, 0, 0)
-           for l3 in (8.75, 12, 15, 19, 22.65)]
+    pts = [
+        ModalPoint("lift", l3, 9.7 * (15 / l3) ** 1.2, 0.026 * (15.7 / l3) ** 0.6, 0, 0, 0)
+        for l3 in (8.75, 12, 15, 19, 22.65)
+    ]
     f = fit_lengths(pts)
-    assert f.omega(10.0) == pytest.approx(9.7 * 1.5 ** 1.2, rel=1e-9)
+    assert f.omega(10.0) == pytest.approx(9.7 * 1.5**1.2, rel=1e-9)
     assert f.zeta(20.0) == pytest.approx(0.026 * (15.7 / 20) ** 0.6, rel=1e-9)
     text = calibration_yaml({"lift": f, "slew": f}, [8.75, 15.0, 22.65], "test")
     cal = build(ShaperCalibration, yaml.safe_load(text)["shaper"], file="t", path="shaper")
@@ -87,12 +103,43 @@ def test_calibrate_writes_a_3d_table_that_loads_and_reproduces_the_modes(tmp_pat
     from awp_console.control.shaping import design_for_l3
 
     out = tmp_path / "cal.yaml"
-    rc = main(["experiment", "calibrate", "--l3", "11", "19", "--payload-kg", "227", "0", "--elevation-deg", "50", "5",
-               "--record-s", "3", "--table-points", "8", "--write", str(out), "--json", "--no-report"])
+    rc = main(
+        [
+            "experiment",
+            "calibrate",
+            "--l3",
+            "11",
+            "19",
+            "--payload-kg",
+            "227",
+            "0",
+            "--elevation-deg",
+            "50",
+            "5",
+            "--record-s",
+            "3",
+            "--table-points",
+            "8",
+            "--write",
+            str(out),
+            "--json",
+            "--no-report",
+        ]
+    )
     assert rc == 0
     res = json.loads(capsys.readouterr().out)
-    for key in ("payload_kg", "elevation_deg", "max_omega_err_pct", "max_zeta_err_pct", "omega_within_3pct",
-                "zeta_within_20pct", "fits", "written", "cases", "by_elevation"):
+    for key in (
+        "payload_kg",
+        "elevation_deg",
+        "max_omega_err_pct",
+        "max_zeta_err_pct",
+        "omega_within_3pct",
+        "zeta_within_20pct",
+        "fits",
+        "written",
+        "cases",
+        "by_elevation",
+    ):
         assert key in res, key
     assert res["payload_kg"] == [0.0, 227.0] and res["elevation_deg"] == [5.0, 50.0] and res["omega_within_3pct"]
     assert set(res["by_payload"]) == {"0", "227"} and res["omega_payload_shift_pct"]["lift"] > 8.0
@@ -112,14 +159,17 @@ def test_calibrate_writes_a_3d_table_that_loads_and_reproduces_the_modes(tmp_pat
         assert w == pytest.approx(c["omega_true_rad_s"], rel=0.02)
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["--elevation-deg", "80"], "--elevation-deg 80 outside the boom's elevation range -14 .. 76 deg"),
-    (["--elevation-deg", "-20", "10"], "--elevation-deg -20 outside"),
-    (["--record-s", "1"], "--record-s 1 must be >= 2"),
-    (["--jobs", "0"], "--jobs 0 must be >= 1"),
-    (["--l3", "12"], "need ring-downs at >= 2 lengths"),
-    (["--payload-kg", "500"], "--payload-kg 500 outside"),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["--elevation-deg", "80"], "--elevation-deg 80 outside the boom's elevation range -14 .. 76 deg"),
+        (["--elevation-deg", "-20", "10"], "--elevation-deg -20 outside"),
+        (["--record-s", "1"], "--record-s 1 must be >= 2"),
+        (["--jobs", "0"], "--jobs 0 must be >= 1"),
+        (["--l3", "12"], "need ring-downs at >= 2 lengths"),
+        (["--payload-kg", "500"], "--payload-kg 500 outside"),
+    ],
+)
 def test_calibrate_bad_arguments_are_one_line(capsys, argv, words):
     from awp_console.cli import main
 
@@ -129,8 +179,13 @@ def test_calibrate_bad_arguments_are_one_line(capsys, argv, words):
 
 
 def test_calibration_yaml_round_trips_a_3d_table():
-    f = {kg: {e: LengthFit((-1.2 - 0.001 * kg, math.log(9.7 * 15 ** 1.2) - 0.004 * e), (-0.6, math.log(0.026 * 15.7 ** 0.6)))
-              for e in (0.0, 40.0)} for kg in (0.0, 227.0)}
+    f = {
+        kg: {
+            e: LengthFit((-1.2 - 0.001 * kg, math.log(9.7 * 15**1.2) - 0.004 * e), (-0.6, math.log(0.026 * 15.7**0.6)))
+            for e in (0.0, 40.0)
+        }
+        for kg in (0.0, 227.0)
+    }
     text = calibration_yaml({"lift": f, "slew": f}, [8.75, 15.0, 22.65], "test")
     cal = build(ShaperCalibration, yaml.safe_load(text)["shaper"], file="t", path="shaper")
     assert cal.lift.elevation_deg == (0.0, 40.0) and cal.lift.payload_kg == (0.0, 227.0)

@@ -16,12 +16,16 @@ def machine():
 
 @pytest.fixture(scope="module")
 def cases(machine):
-    moves = [Move("lift", 15.0, default_elevation("lift"), 2.0, 227.0, sh, after_s=3.0, max_settle_s=3.0)
-             for sh in ("none", "fixed_zv", "tvzv", "zvd")]
-    moves.append(Move("slew", 12.0, default_elevation("slew"), 2.0, 227.0, "tvzv", extend=True,
-                      after_s=3.0, max_settle_s=3.0))
-    moves.append(Move("slew", 12.0, default_elevation("slew"), 2.0, 227.0, "none", extend=True,
-                      after_s=3.0, max_settle_s=3.0))
+    moves = [
+        Move("lift", 15.0, default_elevation("lift"), 2.0, 227.0, sh, after_s=3.0, max_settle_s=3.0)
+        for sh in ("none", "fixed_zv", "tvzv", "zvd")
+    ]
+    moves.append(
+        Move("slew", 12.0, default_elevation("slew"), 2.0, 227.0, "tvzv", extend=True, after_s=3.0, max_settle_s=3.0)
+    )
+    moves.append(
+        Move("slew", 12.0, default_elevation("slew"), 2.0, 227.0, "none", extend=True, after_s=3.0, max_settle_s=3.0)
+    )
     res = run_all(machine, moves, 3.0)
     out = [case_dict(mv, m, rec) for mv, (rec, m) in zip(moves, res)]
     add_reductions(out)
@@ -37,7 +41,7 @@ def test_tvzv_cuts_residual_by_80pct(cases):
 
 def test_stop_delays_half_period_and_zvd_twice(machine, cases):
     f = machine.controller.fixed_zv
-    half = math.pi / (f.omega_rad_s * math.sqrt(1 - f.zeta ** 2))
+    half = math.pi / (f.omega_rad_s * math.sqrt(1 - f.zeta**2))
     tick = 1.0 / machine.controller.rate_hz
     assert cases[("lift", "fixed_zv")]["shaper_delay_s"] == pytest.approx(half, abs=tick)
     assert cases[("lift", "zvd")]["shaper_delay_s"] == pytest.approx(2 * half, abs=tick)
@@ -64,8 +68,11 @@ def test_payload_scheduled_tvzv_beats_fixed_zv_empty_and_rated(machine):
     """Reduced: lift at 15 m, an empty and a rated basket; the 2-D table follows the load cell."""
     from awp_console.experiments.shaping import check_targets
 
-    moves = [Move("lift", 15.0, default_elevation("lift"), 2.0, kg, sh, after_s=3.0, max_settle_s=0.0)
-             for kg in (0.0, 227.0) for sh in ("none", "fixed_zv", "tvzv")]
+    moves = [
+        Move("lift", 15.0, default_elevation("lift"), 2.0, kg, sh, after_s=3.0, max_settle_s=0.0)
+        for kg in (0.0, 227.0)
+        for sh in ("none", "fixed_zv", "tvzv")
+    ]
     res = run_all(machine, moves, 3.0)
     out = [case_dict(mv, m, rec) for mv, (rec, m) in zip(moves, res)]
     add_reductions(out)
@@ -81,9 +88,11 @@ def test_moves_in_worker_processes_equal_the_serial_ones(machine):
 
     import numpy as np
 
-    moves = [Move("lift", 12.0, math.radians(40.0), 1.0, 0.0, "tvzv", after_s=2.0, max_settle_s=0.0),
-             Move("slew", 18.0, math.radians(60.0), 1.0, 227.0, "none", after_s=2.0, max_settle_s=0.0),
-             Move("slew", 10.0, 0.0, 1.0, 100.0, "zvd", extend=True, after_s=2.5, max_settle_s=0.0)]
+    moves = [
+        Move("lift", 12.0, math.radians(40.0), 1.0, 0.0, "tvzv", after_s=2.0, max_settle_s=0.0),
+        Move("slew", 18.0, math.radians(60.0), 1.0, 227.0, "none", after_s=2.0, max_settle_s=0.0),
+        Move("slew", 10.0, 0.0, 1.0, 100.0, "zvd", extend=True, after_s=2.5, max_settle_s=0.0),
+    ]
     serial = run_all(machine, moves, 1.0, jobs=1)
     pooled = run_all(machine, moves, 1.0, jobs=2)
     for (ra, ma), (rb, mb) in zip(serial, pooled):
@@ -98,8 +107,10 @@ def test_tvzv_holds_at_60_deg_elevation_with_a_zv_delay(machine, axis):
     from awp_console.experiments.shaping import start_elevation
 
     el = start_elevation(machine, axis, 60.0, 2.0)
-    moves = [Move(axis, 15.0, el, 2.0, 227.0, sh, after_s=3.0, max_settle_s=0.0, elevation_deg=60.0)
-             for sh in ("none", "tvzv")]
+    moves = [
+        Move(axis, 15.0, el, 2.0, 227.0, sh, after_s=3.0, max_settle_s=0.0, elevation_deg=60.0)
+        for sh in ("none", "tvzv")
+    ]
     res = run_all(machine, moves, 3.0)
     out = [case_dict(mv, m, rec) for mv, (rec, m) in zip(moves, res)]
     add_reductions(out)
@@ -109,12 +120,15 @@ def test_tvzv_holds_at_60_deg_elevation_with_a_zv_delay(machine, axis):
     assert tv["shaper_delay_s"] == pytest.approx(half, rel=0.03, abs=0.011)
 
 
-@pytest.mark.parametrize("argv, words", [
-    (["--elevation-deg", "80"], "--elevation-deg 80 outside the boom's elevation range -14 .. 76 deg"),
-    (["--elevation-deg", "75"], "--elevation-deg 75: a 3 s lift move sweeps"),
-    (["--axis", "slew", "--elevation-deg", "-30"], "--elevation-deg -30 outside"),
-    (["--jobs", "0"], "--jobs 0 must be >= 1"),
-])
+@pytest.mark.parametrize(
+    "argv, words",
+    [
+        (["--elevation-deg", "80"], "--elevation-deg 80 outside the boom's elevation range -14 .. 76 deg"),
+        (["--elevation-deg", "75"], "--elevation-deg 75: a 3 s lift move sweeps"),
+        (["--axis", "slew", "--elevation-deg", "-30"], "--elevation-deg -30 outside"),
+        (["--jobs", "0"], "--jobs 0 must be >= 1"),
+    ],
+)
 def test_bad_elevation_is_one_line_error(capsys, argv, words):
     assert main(["experiment", "shaping", "--no-report"] + argv) == 1
     err = capsys.readouterr().err.strip().splitlines()
@@ -128,16 +142,29 @@ def test_elevation_set_gives_one_case_each_and_the_cut_table(machine):
 
     p = argparse.ArgumentParser()
     add_arguments(p)
-    args = p.parse_args(["--axis", "both", "--elevation-deg", "0", "35", "70", "--payload-kg", "0", "227",
-                         "--extend", "--no-report"])
+    args = p.parse_args(
+        ["--axis", "both", "--elevation-deg", "0", "35", "70", "--payload-kg", "0", "227", "--extend", "--no-report"]
+    )
     moves = plan(args, machine)
     assert len(moves) == 2 * 3 * 2 * 2 * 3 * 5
     assert {mv.elevation_deg for mv in moves} == {0.0, 35.0, 70.0}
     lift = [mv for mv in moves if mv.axis == "lift" and mv.elevation_deg == 35.0]
     assert all(math.degrees(mv.elevation_rad) < 34.0 for mv in lift)  # centred on 35: starts below
-    fake = [{"axis": a, "l3_m": 15.0, "elevation_deg": e, "payload_kg": 0.0, "extend": False, "shaper": sh,
-             "residual_rms_mps2": r, "shaper_delay_s": 0.3}
-            for a in ("lift", "slew") for e in (0.0, 70.0) for sh, r in (("none", 1.0), ("tvzv", 0.05 if e else 0.02))]
+    fake = [
+        {
+            "axis": a,
+            "l3_m": 15.0,
+            "elevation_deg": e,
+            "payload_kg": 0.0,
+            "extend": False,
+            "shaper": sh,
+            "residual_rms_mps2": r,
+            "shaper_delay_s": 0.3,
+        }
+        for a in ("lift", "slew")
+        for e in (0.0, 70.0)
+        for sh, r in (("none", 1.0), ("tvzv", 0.05 if e else 0.02))
+    ]
     add_reductions(fake)
     s = check_targets(fake, machine)
     assert s["tvzv_rms_cut_pct_by_plane"]["lift"] == {"min": 95.0, "median": 96.5, "n": 2}

@@ -25,8 +25,8 @@ def test_default_is_the_consistent_model_and_the_code_model_is_an_option():
 
 
 def test_si_conversion_of_the_thesis_constants():
-    assert H.displacement_m3_rad == pytest.approx(54.43 * 0.0254 ** 3, rel=1e-5)  # 54.43 in^3/rad
-    assert H.Cv_m3_s_V_Pa05 == pytest.approx(0.0608 * 0.0254 ** 3 / math.sqrt(6894.757), rel=1e-4)
+    assert H.displacement_m3_rad == pytest.approx(54.43 * 0.0254**3, rel=1e-5)  # 54.43 in^3/rad
+    assert H.Cv_m3_s_V_Pa05 == pytest.approx(0.0608 * 0.0254**3 / math.sqrt(6894.757), rel=1e-4)
     # 5 gpm (3.1545e-4 m^3/s) at 10 V and 1000 psi, the ST10-5 rating (thesis section 3.1)
     assert load_flow(H, 10.0, H.supply_pressure_Pa - 6.894757e6) == pytest.approx(3.1545e-4, rel=2e-3)
     assert H.motor_inertia_kg_m2 == pytest.approx(2.432 * 0.1129848, rel=1e-5)  # lbf in s^2
@@ -44,8 +44,19 @@ def test_hand_computed_cycle_from_rest_code_model():
     assert output_torque(H, p) == pytest.approx(65.8, abs=0.5)  # N m
 
 
-@pytest.mark.parametrize("xv,w,p0", [(0.0, 0.0, 0.0), (1.0, 0.0, 0.0), (10.0, 0.05, 0.0), (-5.0, -0.1, 0.0),
-                                     (50.0, 0.2, 0.0), (0.3, 0.01, 3e5), (-0.2, 0.0, -2e5), (3.0, -0.15, 1e6)])
+@pytest.mark.parametrize(
+    "xv,w,p0",
+    [
+        (0.0, 0.0, 0.0),
+        (1.0, 0.0, 0.0),
+        (10.0, 0.05, 0.0),
+        (-5.0, -0.1, 0.0),
+        (50.0, 0.2, 0.0),
+        (0.3, 0.01, 3e5),
+        (-0.2, 0.0, -2e5),
+        (3.0, -0.15, 1e6),
+    ],
+)
 def test_code_model_fast_integrator_matches_the_thesis_rk4_within_1_percent(xv, w, p0):
     ref = rk4_cycle(H, p0, w, xv, 1e-3)
     fast = fast_cycle(H, p0, w, xv, 1e-3)

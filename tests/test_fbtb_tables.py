@@ -54,19 +54,24 @@ def test_the_machine_file_fits_each_model_and_shares_the_thesis_gains():
 
 # --- thesis-code: the thesis's model --------------------------------------------------------
 
+
 def test_code_model_reproduces_the_ac82a62_table1(code):
     # (case, tuning) -> (overshoot %, rise s, settling s): the values before the consistent model
     # became the default (commit ac82a62), thesis beside them in the comments
-    ref = {("fixed 4m", "2m"): (5.05, 15.73, None),     # thesis 8.8 / 12.9 / > 30
-           ("fixed 4m", "4m"): (1.91, 4.51, 4.51),      # 2.95 / 4.5 / 4.5
-           ("fixed 2m", "2m"): (0.15, 15.71, 15.71),    # 0.45 / 15.4 / 15.9
-           ("fixed 2m", "4m"): (11.16, 3.16, 14.72),    # 27.6 / 4.6 / 25.6
-           ("2m->4m", "2m"): (3.12, 15.94, 15.94),      # 0.5 / 15.4 / 15.4
-           ("2m->4m", "4m"): (29.05, 3.34, 29.72),      # 30.7 / 4.8 / > 30
-           ("4m->2m", "2m"): (2.31, 15.14, 17.68),      # 7.7 / 15.4 / > 30
-           ("4m->2m", "4m"): (0.65, 4.74, 4.74),        # 2.85 / 4.5 / 4.5
-           ("fixed 4m", "scheduled"): (1.92, 4.5, 4.5), ("fixed 2m", "scheduled"): (0.29, 4.69, 4.69),
-           ("2m->4m", "scheduled"): (0.7, 4.55, 4.55), ("4m->2m", "scheduled"): (2.52, 4.82, 4.82)}
+    ref = {
+        ("fixed 4m", "2m"): (5.05, 15.73, None),  # thesis 8.8 / 12.9 / > 30
+        ("fixed 4m", "4m"): (1.91, 4.51, 4.51),  # 2.95 / 4.5 / 4.5
+        ("fixed 2m", "2m"): (0.15, 15.71, 15.71),  # 0.45 / 15.4 / 15.9
+        ("fixed 2m", "4m"): (11.16, 3.16, 14.72),  # 27.6 / 4.6 / 25.6
+        ("2m->4m", "2m"): (3.12, 15.94, 15.94),  # 0.5 / 15.4 / 15.4
+        ("2m->4m", "4m"): (29.05, 3.34, 29.72),  # 30.7 / 4.8 / > 30
+        ("4m->2m", "2m"): (2.31, 15.14, 17.68),  # 7.7 / 15.4 / > 30
+        ("4m->2m", "4m"): (0.65, 4.74, 4.74),  # 2.85 / 4.5 / 4.5
+        ("fixed 4m", "scheduled"): (1.92, 4.5, 4.5),
+        ("fixed 2m", "scheduled"): (0.29, 4.69, 4.69),
+        ("2m->4m", "scheduled"): (0.7, 4.55, 4.55),
+        ("4m->2m", "scheduled"): (2.52, 4.82, 4.82),
+    }
     for key, (os_, rise, settle) in ref.items():
         r = code[key]
         assert r.overshoot_pct == pytest.approx(os_, abs=0.01), key
@@ -126,6 +131,7 @@ def test_code_model_scheduled_variant_wins_three_cases_and_loses_4_to_2(code):
 
 # --- consistent: the thesis's equations -----------------------------------------------------
 
+
 @pytest.mark.parametrize("case", list(CASES))
 def test_scheduled_settles_soonest_and_overshoots_below_1_5_percent(consistent, case):
     # at 4 m the scheduled variant is the 4m tuning (same gains, notches and pole: 1.40 % / 4.50 s);
@@ -183,8 +189,16 @@ def test_consistent_model_faster_translation_raises_torque(consistent):
 def test_table_json_keeps_the_issue_keys_and_names_the_model(capsys, tmp_path):
     short = tmp_path / "fbtb_short.yaml"  # 0.5 s runs: the command line, not the figures
     short.write_text(open(M.source).read().replace("duration_s: 30.0", "duration_s: 0.5"))
-    keys = {"case", "tuning", "overshoot_pct", "rise_s", "settling_s",
-            "thesis_overshoot_pct", "thesis_rise_s", "thesis_settling_s"}
+    keys = {
+        "case",
+        "tuning",
+        "overshoot_pct",
+        "rise_s",
+        "settling_s",
+        "thesis_overshoot_pct",
+        "thesis_rise_s",
+        "thesis_settling_s",
+    }
     base = ["experiment", "fbtb-table1", "--machine", str(short), "--json"]
     assert main(base) == 0
     out = json.loads(capsys.readouterr().out)

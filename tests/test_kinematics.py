@@ -51,8 +51,9 @@ def close_joints(a: Joints, b: Joints, tol=1e-9):
 
 # ---- forward ---------------------------------------------------------------------------------
 
+
 @given(st.tuples(st.floats(-7, 7), st.floats(-math.pi, math.pi), st.floats(0.5, 30), st.floats(-7, 7)))
-@example((0.0, 0.0, 10.0, 0.0))            # boom vertical
+@example((0.0, 0.0, 10.0, 0.0))  # boom vertical
 @example((math.pi, -math.pi / 2, 22.65, -math.pi))  # horizontal, slewed to the back
 def test_generic_dh_equals_closed_form(q):
     j = Joints(*q)
@@ -80,17 +81,21 @@ def test_paper_theta4_equals_theta2_tilts_the_basket():
 def test_generic_dh_any_table():
     """A different table (d and theta offsets, extra link) evaluates as the plain product of eq. 2."""
     dh_row = type(M.geometry.dh[0])
-    rows = (dh_row("theta1", "revolute", 0.3, 90.0, d_m=1.2, theta_deg=10.0),
-            dh_row("theta2", "revolute", 2.0, 0.0),
-            dh_row("l3", "prismatic", 0.0, -90.0, d_m=0.5),
-            dh_row("theta5", "revolute", 0.1, 0.0))
+    rows = (
+        dh_row("theta1", "revolute", 0.3, 90.0, d_m=1.2, theta_deg=10.0),
+        dh_row("theta2", "revolute", 2.0, 0.0),
+        dh_row("l3", "prismatic", 0.0, -90.0, d_m=0.5),
+        dh_row("theta5", "revolute", 0.1, 0.0),
+    )
     k = Kinematics(with_geometry(dh=rows))
     j = Joints(0.4, -0.3, 3.0, 0.2)
 
     def T(th, d, a, al):
         ct, st_, ca, sa = math.cos(th), math.sin(th), math.cos(al), math.sin(al)
-        return np.array([[ct, -st_ * ca, st_ * sa, a * ct], [st_, ct * ca, -ct * sa, a * st_],
-                         [0, sa, ca, d], [0, 0, 0, 1]])
+        return np.array(
+            [[ct, -st_ * ca, st_ * sa, a * ct], [st_, ct * ca, -ct * sa, a * st_], [0, sa, ca, d], [0, 0, 0, 1]]
+        )
+
     want = T(0.4 + D(10), 1.2, 0.3, D(90)) @ T(-0.3, 0, 2.0, 0) @ T(0, 3.5, 0, D(-90)) @ T(0.2, 0, 0.1, 0)
     assert np.allclose(k.fk_frames(j)[-1], want, atol=1e-12)
     assert not k.closed_form
@@ -98,11 +103,12 @@ def test_generic_dh_any_table():
 
 # ---- inverse -----------------------------------------------------------------------------------
 
+
 @given(joint_values(), st.floats(-math.pi + 0.01, math.pi - 0.01))
-@example((D(180), D(-14), 8.75, 0.0), 0.0)           # near vertical, slewed to the back
-@example((D(-180), D(-90), 22.0, D(80)), 0.0)        # horizontal boom (eq. 8's l3 = z0/cos singular)
+@example((D(180), D(-14), 8.75, 0.0), 0.0)  # near vertical, slewed to the back
+@example((D(-180), D(-90), 22.0, D(80)), 0.0)  # horizontal boom (eq. 8's l3 = z0/cos singular)
 @example((D(179.999), D(-89.9999), 15.0, D(-80)), 0.0)
-@example((D(349.9), D(-104), 22.65, 0.0), 0.0)       # boom below horizontal (eq. 8's arctan fails)
+@example((D(349.9), D(-104), 22.65, 0.0), 0.0)  # boom below horizontal (eq. 8's arctan fails)
 @example((D(-350), D(-30), 22.65, 0.0), 0.0)
 def test_ik_after_fk_recovers_joints(q, offset):
     j = Joints(*q)
@@ -127,9 +133,9 @@ def test_fk_after_ik_is_identity_over_envelope(q):
 
 
 @given(st.floats(-math.pi, 0.0), st.floats(1.0, 40.0), st.floats(-math.pi, math.pi))
-@example(0.0, 10.0, 0.5)             # exactly vertical
-@example(-math.pi / 2, 22.65, 0.5)   # exactly horizontal
-@example(-math.pi, 10.0, -3.0)       # straight down
+@example(0.0, 10.0, 0.5)  # exactly vertical
+@example(-math.pi / 2, 22.65, 0.5)  # exactly horizontal
+@example(-math.pi, 10.0, -3.0)  # straight down
 def test_closed_form_inverse_whole_half_plane(t2, l3, t1):
     """The atan2/hypot form (no limits) inverts the forward map for every forward boom angle."""
     j = Joints(t1, t2, l3, 0.0)
@@ -146,15 +152,18 @@ def test_theta1_branch_nearest_within_limits():
     assert K.ik(p, theta1_near=D(-400)).theta1 == pytest.approx(D(-190))
 
 
-@pytest.mark.parametrize("target, needle", [
-    (Pose(30.0, 0.0, 5.0, 0.0), "limits.cartesian.reach_max_m"),
-    (Pose(30.0, 0.0, 5.0, 0.0), "limits.joints.l3_m"),
-    (Pose(10.0, 0.0, -4.0, 0.0), "limits.cartesian.z_min_m"),
-    (Pose(2.0, 0.0, 20.0, 0.0), "limits.joints.theta2_deg"),
-    (Pose(4.0, 0.0, 3.0, 0.0), "limits.joints.l3_m"),
-    (Pose(10.0, 0.0, 5.0, D(120)), "limits.joints.theta5_deg"),
-    (Pose(-0.2, 0.0, 20.0, 0.0), "limits.joints.theta2_deg"),  # behind the pivot
-])
+@pytest.mark.parametrize(
+    "target, needle",
+    [
+        (Pose(30.0, 0.0, 5.0, 0.0), "limits.cartesian.reach_max_m"),
+        (Pose(30.0, 0.0, 5.0, 0.0), "limits.joints.l3_m"),
+        (Pose(10.0, 0.0, -4.0, 0.0), "limits.cartesian.z_min_m"),
+        (Pose(2.0, 0.0, 20.0, 0.0), "limits.joints.theta2_deg"),
+        (Pose(4.0, 0.0, 3.0, 0.0), "limits.joints.l3_m"),
+        (Pose(10.0, 0.0, 5.0, D(120)), "limits.joints.theta5_deg"),
+        (Pose(-0.2, 0.0, 20.0, 0.0), "limits.joints.theta2_deg"),  # behind the pivot
+    ],
+)
 def test_unreachable_names_the_limit(target, needle):
     with pytest.raises(UnreachableError, match=needle.replace(".", r"\.")) as e:
         K.ik(target)
@@ -195,6 +204,7 @@ def test_ik_clamped_respects_limits_and_is_nearest(x, y, z, phi, near):
 
 # ---- joint <-> actuator (eqs. 11-12) --------------------------------------------------------------
 
+
 @given(st.floats(K.t2_min, K.t2_max))
 @example(K.t2_min)
 @example(K.t2_max)
@@ -213,7 +223,7 @@ def test_l_ab_law_of_cosines_by_coordinates():
     lm = M.geometry.lift_mount
     for t2 in np.linspace(K.t2_min, K.t2_max, 7):
         elev = t2 + math.pi / 2
-        a_dir = math.pi + D(lm.angle_O0O1A_deg)       # from O1->O0 (backward) on round past down
+        a_dir = math.pi + D(lm.angle_O0O1A_deg)  # from O1->O0 (backward) on round past down
         b_dir = elev + D(lm.angle_BO1O3_deg)
         A = lm.L_AO1_m * np.array([math.cos(a_dir), math.sin(a_dir)])
         B = lm.L_BO1_m * np.array([math.cos(b_dir), math.sin(b_dir)])
@@ -239,6 +249,7 @@ def test_telescope_stroke():
 
 
 # ---- velocities ------------------------------------------------------------------------------------
+
 
 @given(joint_values(th1=(K.t1_min + 1e-3, K.t1_max - 1e-3)), st.tuples(*[st.floats(-1, 1)] * 4))
 @example((D(180), D(-14), 8.75, 0.0), (0.3, -0.5, 0.2, 0.1))
@@ -273,6 +284,7 @@ def test_joint_rates_bounded_on_the_slew_axis():
 
 # ---- configuration errors ---------------------------------------------------------------------------
 
+
 def test_theta2_limit_past_vertical_rejected():
     with pytest.raises(ConfigError, match=r"theta2_deg\.max"):
         Kinematics(with_joint_limits(theta2_deg=type(M.limits.joints.theta2_deg)(-100.0, 10.0)))
@@ -286,9 +298,11 @@ def test_lift_cylinder_dead_centre_rejected():
 
 # ---- command line ----------------------------------------------------------------------------------
 
+
 def cli(*args):
-    return subprocess.run([sys.executable, "-m", "awp_console", "kinematics", *args],
-                          capture_output=True, text=True, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "awp_console", "kinematics", *args], capture_output=True, text=True, timeout=60
+    )
 
 
 def test_cli_ik_json():
@@ -317,14 +331,17 @@ def test_cli_fk_text_and_json():
     assert r.returncode == 0 and "l_ab_m" in r.stdout
 
 
-@pytest.mark.parametrize("args, needle", [
-    (("--ik", "40", "0", "5", "0"), "reach_max_m"),
-    (("--fk", "0", "-5", "15", "0"), "theta2_deg"),
-    (("--ik", "1", "2", "x", "3"), "invalid float"),
-    (("--ik", "1", "2", "nan", "3"), "finite"),
-    (("--ik", "1", "2", "3"), "expected 4 arguments"),
-    (("--ik", "12", "3", "8", "20", "--machine", "nope"), "nope"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (("--ik", "40", "0", "5", "0"), "reach_max_m"),
+        (("--fk", "0", "-5", "15", "0"), "theta2_deg"),
+        (("--ik", "1", "2", "x", "3"), "invalid float"),
+        (("--ik", "1", "2", "nan", "3"), "finite"),
+        (("--ik", "1", "2", "3"), "expected 4 arguments"),
+        (("--ik", "12", "3", "8", "20", "--machine", "nope"), "nope"),
+    ],
+)
 def test_cli_errors_are_one_line(args, needle):
     r = cli(*args)
     assert r.returncode != 0

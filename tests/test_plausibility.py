@@ -15,8 +15,14 @@ import pytest
 from awp_console.config import load_machine
 from awp_console.control.controller import Controller, OperatorCommand
 from awp_console.control.kinematics import Joints, Kinematics
-from awp_console.control.plausibility import (FMI_ERRATIC, FMI_NOT_AS_COMMANDED, SPN_READING, SPN_VALVE,
-                                              PlausibilityMonitor, params_from_machine)
+from awp_console.control.plausibility import (
+    FMI_ERRATIC,
+    FMI_NOT_AS_COMMANDED,
+    SPN_READING,
+    SPN_VALVE,
+    PlausibilityMonitor,
+    params_from_machine,
+)
 from awp_console.link.signals import Reading, SensorFrame, ValveDemands, ValveStatus
 from awp_console.link.twin import TwinLink
 from awp_console.runtime import MachineLoop
@@ -28,8 +34,9 @@ DT = 0.01
 
 
 def frame(t: float, y: tuple[float, float, float, float], flows=None, fault: int = 0) -> SensorFrame:
-    valves = () if flows is None else tuple(ValveStatus(q, 0.0, 0.0, fault if i == 1 else 0, t)
-                                            for i, q in enumerate(flows))
+    valves = (
+        () if flows is None else tuple(ValveStatus(q, 0.0, 0.0, fault if i == 1 else 0, t) for i, q in enumerate(flows))
+    )
     return SensorFrame(t, Reading(y[0], t), Reading(y[1], t), Reading(y[2], t), Reading(y[3], t), valves=valves)
 
 
@@ -39,7 +46,10 @@ Y0 = (0.2, 2.4, 3.0, 0.1)  # theta1, l_ab, stroke, theta5: mid-travel
 def run_checks(mon, n, y_of_k, flows_of_k=None, sent=(0.0, 0.0, 0.0, 0.0), fault: int = 0):
     out = []
     for k in range(n):
-        out += mon.check(k * DT, frame(k * DT, y_of_k(k), None if flows_of_k is None else flows_of_k(k), fault), sent) or []
+        out += (
+            mon.check(k * DT, frame(k * DT, y_of_k(k), None if flows_of_k is None else flows_of_k(k), fault), sent)
+            or []
+        )
     return out
 
 
@@ -49,22 +59,30 @@ def test_the_top_speeds_come_from_valve_flow_and_areas():
     ch = PARAMS.channels[1]
     assert ch.reading == "l_ab_m" and ch.v_max == pytest.approx(q / lift.area_annulus_m2)
     slew = PARAMS.channels[0]
-    assert slew.v_max == pytest.approx(MACHINE.hardware.valves.slew.max_flow_m3s / MACHINE.hardware.slew_drive.flow_per_rad_m3)
+    assert slew.v_max == pytest.approx(
+        MACHINE.hardware.valves.slew.max_flow_m3s / MACHINE.hardware.slew_drive.flow_per_rad_m3
+    )
 
 
 def test_motion_at_top_speed_as_the_flow_says_is_no_fault():
     mon = PlausibilityMonitor(PARAMS, DT)
     v = PARAMS.channels[1].v_max
     qa = -MACHINE.hardware.valves.lift.max_flow_m3s  # retracting at full flow: the fastest l_ab
-    faults = run_checks(mon, 300, lambda k: (Y0[0], Y0[1] - v * k * DT, Y0[2], Y0[3]),
-                        lambda k: (0.0, qa, 0.0, 0.0), sent=(0.0, qa, 0.0, 0.0))
+    faults = run_checks(
+        mon,
+        300,
+        lambda k: (Y0[0], Y0[1] - v * k * DT, Y0[2], Y0[3]),
+        lambda k: (0.0, qa, 0.0, 0.0),
+        sent=(0.0, qa, 0.0, 0.0),
+    )
     assert faults == []
 
 
 def test_a_jump_faster_than_the_actuator_is_data_erratic():
     mon = PlausibilityMonitor(PARAMS, DT)
-    faults = run_checks(mon, 50, lambda k: (Y0[0], Y0[1] + (0.3 if k >= 20 else 0.0), Y0[2], Y0[3]),
-                        lambda k: (0.0, 0.0, 0.0, 0.0))
+    faults = run_checks(
+        mon, 50, lambda k: (Y0[0], Y0[1] + (0.3 if k >= 20 else 0.0), Y0[2], Y0[3]), lambda k: (0.0, 0.0, 0.0, 0.0)
+    )
     assert (faults[0].spn, faults[0].fmi) == (SPN_READING["l_ab_m"], FMI_ERRATIC)
     assert faults[0].text.startswith("implausible l_ab_m: data erratic (FMI 2)")
 
@@ -181,9 +199,12 @@ def inject(loop, cmd, **fault):
 
 def time_to_zero_flow(snaps, t0):
     """(demand, true valve flow) reach zero, s after t0."""
-    td = next(s.t_s for s in snaps if s.demands.is_neutral() and all(s2.demands.is_neutral() for s2 in snaps[snaps.index(s):]))
-    tv = next(s.t_s for s in snaps if all(abs(q) < 1e-7 for q in s.truth.valve_flows_m3s)
-              and s.t_s >= td)
+    td = next(
+        s.t_s
+        for s in snaps
+        if s.demands.is_neutral() and all(s2.demands.is_neutral() for s2 in snaps[snaps.index(s) :])
+    )
+    tv = next(s.t_s for s in snaps if all(abs(q) < 1e-7 for q in s.truth.valve_flows_m3s) and s.t_s >= td)
     return td - t0, tv - t0
 
 
@@ -199,7 +220,7 @@ def test_lift_laser_offset_while_holding_in_cartesian_stops_with_the_tip_still(t
     assert first.t_s - t0 <= 0.05  # the first tick with the new reading
     assert first.status.reason.startswith("implausible l_ab_m: data erratic (FMI 2)")
     assert (SPN_READING["l_ab_m"], FMI_ERRATIC) in [(f.spn, f.fmi) for f in first.fault_codes]
-    assert all(not s.status.enabled for s in snaps[snaps.index(first):])  # latched
+    assert all(not s.status.enabled for s in snaps[snaps.index(first) :])  # latched
     td, tv = time_to_zero_flow(snaps, t0)
     assert td < 1.0 and tv < 1.2
     # latched until the e-stop reset; after it, motion is allowed again
@@ -304,21 +325,24 @@ def test_a_valve_in_fail_safe_on_the_twin_stops_until_it_clears_and_a_neutral_co
     assert twin.run(0.3, lift)[-1].status.enabled
 
 
-@pytest.mark.parametrize("key, value, words", [
-    ("loop_overrun_s", 0.0, "expected > 0"),
-    ("loop_overrun_s", 5.0, "expected <= 1"),
-    ("plausibility.speed_margin", 0.5, "expected >= 1"),
-    ("plausibility.flow_tol_frac", 2.0, "expected <= 1"),
-    ("plausibility.motion_window_s", "long", "wrong type"),
-    ("plausibility.bogus", 1.0, "unknown key"),
-])
+@pytest.mark.parametrize(
+    "key, value, words",
+    [
+        ("loop_overrun_s", 0.0, "expected > 0"),
+        ("loop_overrun_s", 5.0, "expected <= 1"),
+        ("plausibility.speed_margin", 0.5, "expected >= 1"),
+        ("plausibility.flow_tol_frac", 2.0, "expected <= 1"),
+        ("plausibility.motion_window_s", "long", "wrong type"),
+        ("plausibility.bogus", 1.0, "unknown key"),
+    ],
+)
 def test_the_safety_keys_are_checked_against_their_bounds(tmp_path, key, value, words):
+    from pathlib import Path
+
     import yaml
 
     from awp_console.config import read_yaml
     from awp_console.errors import ConfigError
-
-    from pathlib import Path
 
     raw = read_yaml(Path(MACHINE.source))
     raw["controller"].pop("shaper_calibration_file", None)

@@ -115,8 +115,9 @@ def test_a_failing_source_makes_the_command_neutral_at_once_and_is_logged(loop, 
 
     def source():  # the console's command builder, say
         speeds = {"creep": 0.25, "normal": 1.0}
-        return OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0), enable=True,
-                               speed=speeds["bogus" if state["bad"] else "normal"])
+        return OperatorCommand(
+            "open_loop", (0.0, 1.0, 0.0, 0.0), enable=True, speed=speeds["bogus" if state["bad"] else "normal"]
+        )
 
     loop.set_source(source)
     before = loop.run(1.5)[-1]
@@ -235,7 +236,7 @@ def test_paced_a_stalled_tick_is_an_overrun_that_stops_motion(loop):
     assert all(s.status.u[1] <= a.status.u[1] + 1e-12 for a, s in zip(after, after[1:]))  # only down
     # no burst of catch-up ticks: in the 0.2 s after the late tick the loop keeps its pace
     t_late = rec.wall[i]
-    burst = [w for w in rec.wall[i + 1:] if w - t_late <= 0.2]
+    burst = [w for w in rec.wall[i + 1 :] if w - t_late <= 0.2]
     assert len(burst) <= 0.2 / loop.dt_s + 2
     loop.set_source(lambda: NEUTRAL_ENABLED)
     assert wait_for(lambda: loop.latest.status.reason == "", 5.0)

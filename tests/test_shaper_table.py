@@ -8,8 +8,15 @@ import yaml
 
 from awp_console.config.awp import ShaperCalibration, ShaperTable
 from awp_console.config.schema import build
-from awp_console.control.shaping import (SHAPER_KINDS, SHAPERS, AxisShaper, design_for_l3, max_zv_delay,
-                                         residual_vibration, zv)
+from awp_console.control.shaping import (
+    SHAPER_KINDS,
+    SHAPERS,
+    AxisShaper,
+    design_for_l3,
+    max_zv_delay,
+    residual_vibration,
+    zv,
+)
 from awp_console.errors import ConfigError, InputError
 
 RATE = 100.0
@@ -26,9 +33,13 @@ def z(l3, el, kg):
     return 0.04 - 0.001 * l3 + 1e-5 * el + 1e-5 * kg
 
 
-GRID = ShaperTable(L3, tuple(tuple(tuple(w(x, e, m) for x in L3) for e in EL) for m in KG),
-                   tuple(tuple(tuple(z(x, e, m) for x in L3) for e in EL) for m in KG),
-                   payload_kg=KG, elevation_deg=EL)
+GRID = ShaperTable(
+    L3,
+    tuple(tuple(tuple(w(x, e, m) for x in L3) for e in EL) for m in KG),
+    tuple(tuple(tuple(z(x, e, m) for x in L3) for e in EL) for m in KG),
+    payload_kg=KG,
+    elevation_deg=EL,
+)
 
 
 def test_trilinear_lookup_is_exact_on_a_multilinear_table_and_clamps():
@@ -110,9 +121,13 @@ def _cal(lift: dict) -> dict:
     return {"lift": lift, "slew": {"l3_m": [9.0, 22.0], "omega_rad_s": [12.0, 4.0], "zeta": [0.03, 0.02]}}
 
 
-LIFT_3D = {"l3_m": [9.0, 22.0], "payload_kg": [0.0, 227.0], "elevation_deg": [0.0, 60.0],
-           "omega_rad_s": [[[17.0, 6.5], [14.0, 5.5]], [[16.0, 5.5], [13.0, 4.5]]],
-           "zeta": [[[0.037, 0.021], [0.037, 0.021]], [[0.036, 0.020], [0.036, 0.020]]]}
+LIFT_3D = {
+    "l3_m": [9.0, 22.0],
+    "payload_kg": [0.0, 227.0],
+    "elevation_deg": [0.0, 60.0],
+    "omega_rad_s": [[[17.0, 6.5], [14.0, 5.5]], [[16.0, 5.5], [13.0, 4.5]]],
+    "zeta": [[[0.037, 0.021], [0.037, 0.021]], [[0.036, 0.020], [0.036, 0.020]]],
+}
 
 
 def test_a_3d_table_loads():
@@ -122,16 +137,29 @@ def test_a_3d_table_loads():
     assert cal.slew.grid("zeta") == (((0.03, 0.02),),)
 
 
-@pytest.mark.parametrize("change, key, words", [
-    ({"omega_rad_s": [[[17.0, 6.5], [14.0, 5.5]]]}, "shaper.lift.omega_rad_s",
-     "expected 2 blocks (one per payload_kg) of 2 rows (one per elevation_deg) of 2 numbers (one per l3_m), got 1 blocks"),
-    ({"zeta": [[[0.037, 0.021]], [[0.036, 0.020], [0.036, 0.020]]]}, "shaper.lift.zeta[0]", "got 1 rows"),
-    ({"omega_rad_s": [[[17.0, 6.5], [14.0, -5.5]], [[16.0, 5.5], [13.0, 4.5]]]}, "shaper.lift.omega_rad_s[0][1]",
-     "value -5.5 (item 1) out of range: expected > 0"),
-    ({"elevation_deg": [60.0, 0.0]}, "shaper.lift.elevation_deg", "not monotonic"),
-    ({"elevation_deg": [0.0, 95.0]}, "shaper.lift.elevation_deg", "expected <= 90"),
-    ({"payload_kg": None}, "shaper.lift.omega_rad_s[0]", "got a list of rows (a table of rows, one per payload, needs payload_kg"),
-])
+@pytest.mark.parametrize(
+    "change, key, words",
+    [
+        (
+            {"omega_rad_s": [[[17.0, 6.5], [14.0, 5.5]]]},
+            "shaper.lift.omega_rad_s",
+            "expected 2 blocks (one per payload_kg) of 2 rows (one per elevation_deg) of 2 numbers (one per l3_m), got 1 blocks",
+        ),
+        ({"zeta": [[[0.037, 0.021]], [[0.036, 0.020], [0.036, 0.020]]]}, "shaper.lift.zeta[0]", "got 1 rows"),
+        (
+            {"omega_rad_s": [[[17.0, 6.5], [14.0, -5.5]], [[16.0, 5.5], [13.0, 4.5]]]},
+            "shaper.lift.omega_rad_s[0][1]",
+            "value -5.5 (item 1) out of range: expected > 0",
+        ),
+        ({"elevation_deg": [60.0, 0.0]}, "shaper.lift.elevation_deg", "not monotonic"),
+        ({"elevation_deg": [0.0, 95.0]}, "shaper.lift.elevation_deg", "expected <= 90"),
+        (
+            {"payload_kg": None},
+            "shaper.lift.omega_rad_s[0]",
+            "got a list of rows (a table of rows, one per payload, needs payload_kg",
+        ),
+    ],
+)
 def test_3d_table_errors_name_the_key_and_the_shape(change, key, words):
     lift = {**LIFT_3D, **change}
     lift = {k: v for k, v in lift.items() if v is not None}

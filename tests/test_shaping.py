@@ -14,8 +14,16 @@ from hypothesis import strategies as st
 
 from awp_console.config import load_machine
 from awp_console.config.awp import ShaperCalibration, ShaperTable
-from awp_console.control.shaping import (SHAPERS, AxisShaper, design_for_l3, ei, max_zv_delay,
-                                         residual_vibration, zv, zvd)
+from awp_console.control.shaping import (
+    SHAPERS,
+    AxisShaper,
+    design_for_l3,
+    ei,
+    max_zv_delay,
+    residual_vibration,
+    zv,
+    zvd,
+)
 from awp_console.errors import InputError
 
 MACHINE = load_machine("awp24")
@@ -42,6 +50,7 @@ def step_impulses(shaper: AxisShaper, l3: float, settle: int = 200, n: int = 300
 
 # -- the pure shapers ---------------------------------------------------------------------------
 
+
 def test_zv_fixes_the_sign_typo_of_eqs_15_16():
     omega, zeta = 9.2, 0.026
     (a1, a2), (t1, t2) = zv(omega, zeta)
@@ -67,8 +76,9 @@ def test_residual_formula_against_a_simulated_oscillator():
         t = 0.0
         for a, ti in sorted(zip(imps[0], imps[1]), key=lambda p: p[1]):
             if ti > t:
-                x = solve_ivp(lambda _, y: [y[1], -2 * zeta * omega * y[1] - omega**2 * y[0]],
-                              (t, ti), x, rtol=1e-11, atol=1e-13).y[:, -1]
+                x = solve_ivp(
+                    lambda _, y: [y[1], -2 * zeta * omega * y[1] - omega**2 * y[0]], (t, ti), x, rtol=1e-11, atol=1e-13
+                ).y[:, -1]
                 t = ti
             x = x + [0.0, a]  # an impulse changes the velocity
         wd = omega * math.sqrt(1 - zeta**2)
@@ -98,8 +108,9 @@ def test_zvd_derivative_vanishes_too(mode):
     omega, zeta = mode
     amps, times = zvd(omega, zeta)
     h = 1e-4 * omega
-    slope = (residual_vibration(amps, times, omega + h, zeta)
-             - residual_vibration(amps, times, omega - h, zeta)) / (2 * h)
+    slope = (residual_vibration(amps, times, omega + h, zeta) - residual_vibration(amps, times, omega - h, zeta)) / (
+        2 * h
+    )
     assert abs(slope * omega) < 1e-6  # ZV has |dV/domega * omega| ~ pi/2 here
 
 
@@ -119,7 +130,7 @@ def test_ei_hump_at_design_zeros_either_side(omega, zeta):
     lo = int(np.argmin(v[:300]))
     hi = 300 + int(np.argmin(v[300:]))
     assert v[lo] < 1e-3 and v[hi] < 1e-3 and 0.8 < ratios[lo] < 0.9 and 1.1 < ratios[hi] < 1.2
-    assert v[lo:hi + 1].max() <= at_design * 1.01  # the hump is at the design point
+    assert v[lo : hi + 1].max() <= at_design * 1.01  # the hump is at the design point
 
 
 def test_insensitivity_grows_zv_zvd_ei():
@@ -136,8 +147,9 @@ def test_insensitivity_grows_zv_zvd_ei():
     assert b_zv == pytest.approx(0.064, abs=0.005)  # the ZV's well-known narrow notch
 
 
-@pytest.mark.parametrize("bad", [(0.0, 0.02), (-1.0, 0.02), (math.nan, 0.02), (math.inf, 0.02),
-                                 (9.2, 1.0), (9.2, -0.01), (9.2, math.nan)])
+@pytest.mark.parametrize(
+    "bad", [(0.0, 0.02), (-1.0, 0.02), (math.nan, 0.02), (math.inf, 0.02), (9.2, 1.0), (9.2, -0.01), (9.2, math.nan)]
+)
 @pytest.mark.parametrize("fn", [zv, zvd, ei])
 def test_bad_mode_is_a_clear_error(fn, bad):
     with pytest.raises(InputError, match="omega|zeta"):
@@ -165,6 +177,7 @@ def test_design_for_l3_interpolates_and_clamps():
 
 
 # -- AxisShaper: the implementation at 100 Hz ---------------------------------------------------
+
 
 def tv(initial: float = 0.0, table: ShaperTable = CAL.lift) -> AxisShaper:
     return AxisShaper("tvzv", RATE, table=table, fixed=FIXED, initial=initial)
@@ -259,8 +272,9 @@ def test_l3_jump_never_replays_old_commands():
     assert s.delay_s == pytest.approx(zv(*design_for_l3(CAL.lift, 8.75))[1][-1])
 
 
-@pytest.mark.parametrize("kind,l3_rate", [("zv", 0.0), ("zvd", 0.0), ("ei", 0.0), ("tvzv", 0.0),
-                                          ("tvzv", 0.25), ("tvzv", -0.25)])
+@pytest.mark.parametrize(
+    "kind,l3_rate", [("zv", 0.0), ("zvd", 0.0), ("ei", 0.0), ("tvzv", 0.0), ("tvzv", 0.25), ("tvzv", -0.25)]
+)
 def test_stop_reaches_exact_zero_within_the_delay(kind, l3_rate):
     us = move()
     stop = next(k for k in range(1, len(us)) if us[k] == 0.0 and us[k - 1] > 0.0)
@@ -277,8 +291,11 @@ def test_stop_reaches_exact_zero_within_the_delay(kind, l3_rate):
     assert all(ys[k] == 0.0 for k in range(stop, len(ys)) if k * DT >= t_stop + delays[k] - 1e-12)
     # ... and not long before it (the last impulse really carries the old command until then)
     assert first_zero * DT > t_stop + delays[first_zero] - DT - 1e-12
-    assert delays[first_zero] <= SHAPERS[kind].function(*(
-        FIXED if kind != "tvzv" else design_for_l3(CAL.lift, l3s[first_zero])))[1][-1] + 1e-12
+    assert (
+        delays[first_zero]
+        <= SHAPERS[kind].function(*(FIXED if kind != "tvzv" else design_for_l3(CAL.lift, l3s[first_zero])))[1][-1]
+        + 1e-12
+    )
 
 
 def test_bypass_is_immediate_and_refills_history():
@@ -327,8 +344,9 @@ def test_switch_at_rest_takes_effect_at_once():
 def test_history_sized_once_for_the_longest_delay():
     s = tv(table=CAL1D.lift)
     longest = max(max_zv_delay(CAL1D.lift), zvd(*FIXED)[1][-1])
-    assert longest == pytest.approx(zv(CAL1D.lift.omega_rad_s[-1], CAL1D.lift.zeta[-1])[1], rel=1e-2) \
-        or longest == pytest.approx(zvd(*FIXED)[1][-1])
+    assert longest == pytest.approx(
+        zv(CAL1D.lift.omega_rad_s[-1], CAL1D.lift.zeta[-1])[1], rel=1e-2
+    ) or longest == pytest.approx(zvd(*FIXED)[1][-1])
     assert longest * RATE + 1 < s.history_len <= longest * RATE * 1.01 + 4
     buf = s._buf
     for l3 in np.linspace(8.75, 22.65, 500):
@@ -356,14 +374,17 @@ def test_step_returns_plain_floats():
     assert type(y) is float and type(s.delay_s) is float and type(s.omega_n) is float
 
 
-@pytest.mark.parametrize("kwargs,match", [
-    (dict(kind="zvq"), "kind 'zvq'"),
-    (dict(kind="zv"), "needs fixed"),
-    (dict(kind="tvzv"), "needs the calibration table"),
-    (dict(kind="zv", fixed=(9.2, 1.0)), "zeta"),
-    (dict(kind="zv", fixed=(0.0, 0.02)), "omega"),
-    (dict(kind="none", rate_hz=0.0), "rate"),
-])
+@pytest.mark.parametrize(
+    "kwargs,match",
+    [
+        (dict(kind="zvq"), "kind 'zvq'"),
+        (dict(kind="zv"), "needs fixed"),
+        (dict(kind="tvzv"), "needs the calibration table"),
+        (dict(kind="zv", fixed=(9.2, 1.0)), "zeta"),
+        (dict(kind="zv", fixed=(0.0, 0.02)), "omega"),
+        (dict(kind="none", rate_hz=0.0), "rate"),
+    ],
+)
 def test_bad_shaper_setup_is_a_clear_error(kwargs, match):
     kwargs.setdefault("rate_hz", RATE)
     with pytest.raises(InputError, match=match):
@@ -388,9 +409,11 @@ def test_non_finite_command_is_refused():
 
 # -- the command line ---------------------------------------------------------------------------
 
+
 def cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "awp_console", "shaper", *args],
-                          capture_output=True, text=True, timeout=60)
+    return subprocess.run(
+        [sys.executable, "-m", "awp_console", "shaper", *args], capture_output=True, text=True, timeout=60
+    )
 
 
 def test_cli_fixed_and_calibrated_json():
@@ -417,17 +440,32 @@ def test_cli_fixed_and_calibrated_json():
     assert r.returncode == 0 and "residual vibration" in r.stdout
 
 
-@pytest.mark.parametrize("args,match", [
-    (("--kind", "zv", "--omega", "9.2", "--zeta", "1.0"), "zeta"),
-    (("--kind", "zv", "--omega", "0", "--zeta", "0.02"), "omega"),
-    (("--kind", "tvzv",), "--l3"),
-    (("--kind", "zvd", "--omega", "9.2"), "--zeta"),
-    (("--kind", "zv", "--l3", "12", "--omega", "9.2"), "not both"),
-    (("--kind", "tvzv", "--l3", "12", "--machine", "no_such_machine"), "no_such_machine"),
-    (("--kind", "zv", "--omega", "9.2", "--zeta", "0.02", "--payload-kg", "50"), "--payload-kg needs --l3"),
-    (("--kind", "tvzv", "--l3", "12", "--payload-kg", "-5"), "--payload-kg -5"),
-    (("--kind", "bogus",), "invalid choice"),
-])
+@pytest.mark.parametrize(
+    "args,match",
+    [
+        (("--kind", "zv", "--omega", "9.2", "--zeta", "1.0"), "zeta"),
+        (("--kind", "zv", "--omega", "0", "--zeta", "0.02"), "omega"),
+        (
+            (
+                "--kind",
+                "tvzv",
+            ),
+            "--l3",
+        ),
+        (("--kind", "zvd", "--omega", "9.2"), "--zeta"),
+        (("--kind", "zv", "--l3", "12", "--omega", "9.2"), "not both"),
+        (("--kind", "tvzv", "--l3", "12", "--machine", "no_such_machine"), "no_such_machine"),
+        (("--kind", "zv", "--omega", "9.2", "--zeta", "0.02", "--payload-kg", "50"), "--payload-kg needs --l3"),
+        (("--kind", "tvzv", "--l3", "12", "--payload-kg", "-5"), "--payload-kg -5"),
+        (
+            (
+                "--kind",
+                "bogus",
+            ),
+            "invalid choice",
+        ),
+    ],
+)
 def test_cli_bad_arguments_one_line(args, match):
     r = cli(*args)
     assert r.returncode != 0
@@ -452,9 +490,12 @@ def test_first_move_right_after_a_switch_at_rest_is_fully_shaped(kind):
 
 # -- eq. 14 extended: f(l3, m_payload) ---------------------------------------------------------
 
-GRID = ShaperTable(l3_m=(10.0, 15.0, 20.0), payload_kg=(0.0, 200.0),
-                   omega_rad_s=((16.0, 11.0, 8.0), (14.0, 9.0, 6.0)),
-                   zeta=((0.04, 0.03, 0.02), (0.036, 0.026, 0.018)))
+GRID = ShaperTable(
+    l3_m=(10.0, 15.0, 20.0),
+    payload_kg=(0.0, 200.0),
+    omega_rad_s=((16.0, 11.0, 8.0), (14.0, 9.0, 6.0)),
+    zeta=((0.04, 0.03, 0.02), (0.036, 0.026, 0.018)),
+)
 
 
 def test_bilinear_at_known_points_and_clamped():
@@ -543,4 +584,5 @@ def test_controller_passes_its_payload_to_both_shapers():
             el = ctrl.status.joints.theta2 + math.pi / 2  # and its measured elevation
             assert sh.elevation_rad == pytest.approx(el, abs=5e-4)
             assert ctrl.status.omega_n[axis] == pytest.approx(
-                design_for_l3(getattr(CAL, axis), l3, ctrl.payload_kg, el)[0], rel=1e-4)
+                design_for_l3(getattr(CAL, axis), l3, ctrl.payload_kg, el)[0], rel=1e-4
+            )

@@ -81,8 +81,9 @@ def test_overlap_check_names_the_section(machine):
 
     boom = machine.plant.boom
     short = replace(boom, sections=boom.sections[:2] + (replace(boom.sections[2], length_m=6.0),))
-    bad = replace(machine, plant=replace(machine.plant, boom=short),
-                  geometry=replace(machine.geometry, l3_retracted_m=8.75))
+    bad = replace(
+        machine, plant=replace(machine.plant, boom=short), geometry=replace(machine.geometry, l3_retracted_m=8.75)
+    )
     with pytest.raises(ConfigError, match="overlap"):
         layout_from_machine(bad, "lift")
 

@@ -98,6 +98,8 @@ def test_static_sag_grows_with_length_and_payload(machine):
     from awp_console.sim.awp import PlantJoints
 
     h = math.radians(-90)
-    sag = lambda l3, kg: AwpPlant(machine, initial=PlantJoints(0, h, l3, 0), payload_kg=kg).truth().static_deflection_lift_m
+    sag = lambda l3, kg: (
+        AwpPlant(machine, initial=PlantJoints(0, h, l3, 0), payload_kg=kg).truth().static_deflection_lift_m
+    )
     assert sag(22.65, 227) < sag(15.7, 227) < sag(8.75, 227) < 0
     assert sag(22.65, 272) < sag(22.65, 0)

@@ -35,8 +35,30 @@ def _flat(v):
         yield float(v)
 
 
-STATE = ("y", "yv", "pos", "at_stop", "th2", "th2_hist", "th1_hist", "qL", "vL", "qS", "vS", "press",
-         "comp", "qsL", "gamL", "gamS", "lever", "zohL", "zohS", "acc_hist", "n", "t_s")
+STATE = (
+    "y",
+    "yv",
+    "pos",
+    "at_stop",
+    "th2",
+    "th2_hist",
+    "th1_hist",
+    "qL",
+    "vL",
+    "qS",
+    "vS",
+    "press",
+    "comp",
+    "qsL",
+    "gamL",
+    "gamS",
+    "lever",
+    "zohL",
+    "zohS",
+    "acc_hist",
+    "n",
+    "t_s",
+)
 
 
 def _assert_state_equal(a, b, t):
@@ -61,10 +83,12 @@ def _assert_truth_equal(a, b, t):
 
 def _assert_frames_close(fa, fb, machine):
     s = machine.sensors
-    pairs = ((fa.theta1_rad, fb.theta1_rad, s.slew_encoder.quantization),
-             (fa.l_ab_m, fb.l_ab_m, s.lift_laser.quantization),
-             (fa.tele_stroke_m, fb.tele_stroke_m, s.tele_laser.quantization),
-             (fa.theta5_rad, fb.theta5_rad, s.yaw_encoder.quantization))
+    pairs = (
+        (fa.theta1_rad, fb.theta1_rad, s.slew_encoder.quantization),
+        (fa.l_ab_m, fb.l_ab_m, s.lift_laser.quantization),
+        (fa.tele_stroke_m, fb.tele_stroke_m, s.tele_laser.quantization),
+        (fa.theta5_rad, fb.theta5_rad, s.yaw_encoder.quantization),
+    )
     for ra, rb, q in pairs:
         assert ra.t_s == rb.t_s and abs(ra.value - rb.value) <= q * 1.0001
     assert len(fa.accel) == len(fb.accel)
@@ -82,8 +106,12 @@ def _random_run(machine, make, seed: int, seconds: float, start=None):
     """Run the production plant (``make``) and the reference side by side; return #ticks at a stop."""
     rng = random.Random(seed)
     jl = machine.limits.joints
-    start = start or PlantJoints(math.radians(rng.uniform(-340, 340)), math.radians(rng.uniform(-100, -18)),
-                        rng.uniform(jl.l3_m.min + 0.05, jl.l3_m.max - 0.05), math.radians(rng.uniform(-75, 75)))
+    start = start or PlantJoints(
+        math.radians(rng.uniform(-340, 340)),
+        math.radians(rng.uniform(-100, -18)),
+        rng.uniform(jl.l3_m.min + 0.05, jl.l3_m.max - 0.05),
+        math.radians(rng.uniform(-75, 75)),
+    )
     payload = rng.uniform(0.0, 1.2 * machine.rated_payload_kg)
     prod = make(machine, initial=start, payload_kg=payload, seed=seed)
     ref = ReferencePlant(machine, initial=start, payload_kg=payload, seed=seed)
@@ -91,7 +119,7 @@ def _random_run(machine, make, seed: int, seconds: float, start=None):
     v = machine.hardware.valves
     qmax = (v.slew.max_flow_m3s, v.lift.max_flow_m3s, v.tele.max_flow_m3s, v.yaw.max_flow_m3s)
     stop_ticks = 0
-    for k in range(round(seconds / 0.01)):
+    for _ in range(round(seconds / 0.01)):
         if rng.random() < 0.08:
             d = ValveDemands(*(q * rng.choice((0.0, 0.01, rng.uniform(-1.0, 1.0), 1.0, -1.0)) for q in qmax))
             prod.set_demands(d)
@@ -109,8 +137,10 @@ def _random_run(machine, make, seed: int, seconds: float, start=None):
     return stop_ticks
 
 
-JIT = [pytest.param(False, id="python"),
-       pytest.param(True, id="compiled", marks=pytest.mark.skipif(compiled() is None, reason="numba not installed"))]
+JIT = [
+    pytest.param(False, id="python"),
+    pytest.param(True, id="compiled", marks=pytest.mark.skipif(compiled() is None, reason="numba not installed")),
+]
 
 
 def _maker(jit):
@@ -151,8 +181,9 @@ def test_seeded_120_s_run_matches_the_recorded_one(machine, jit):
     ref = np.load(Path(__file__).parent / "data" / "twin_seeded_120s.npz")
     out = seeded_run(AwpPlant(machine, seed=5, jit=jit), machine, 120.0, seed=2026)
     s = machine.sensors
-    q_pos = np.array([s.slew_encoder.quantization, s.lift_laser.quantization, s.tele_laser.quantization,
-                      s.yaw_encoder.quantization])
+    q_pos = np.array(
+        [s.slew_encoder.quantization, s.lift_laser.quantization, s.tele_laser.quantization, s.yaw_encoder.quantization]
+    )
     np.testing.assert_array_equal(out["positions"][..., 1], ref["positions"][..., 1])  # sample times
     assert np.all(np.abs(out["positions"][..., 0] - ref["positions"][..., 0]) <= q_pos * 1.0001)
     assert out["accel"].shape == ref["accel"].shape

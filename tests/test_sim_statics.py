@@ -38,8 +38,16 @@ def hand_pressure_Pa(machine, theta2: float, l3: float, payload_kg: float) -> fl
     return weight_moment / lever / (math.pi * bore * bore / 4)
 
 
-POSES = [(-10, 8.75, 0.0), (0, 22.0, 227.0), (0, 15.7, 227.0), (20, 22.65, 272.4), (45, 12.0, 100.0),
-         (60, 22.0, 0.0), (70, 18.0, 227.0), (-5, 20.0, 272.4)]
+POSES = [
+    (-10, 8.75, 0.0),
+    (0, 22.0, 227.0),
+    (0, 15.7, 227.0),
+    (20, 22.65, 272.4),
+    (45, 12.0, 100.0),
+    (60, 22.0, 0.0),
+    (70, 18.0, 227.0),
+    (-5, 20.0, 272.4),
+]
 
 
 @pytest.mark.parametrize("elev_deg,l3,kg", POSES)

@@ -9,18 +9,19 @@ import sys
 import threading
 
 import pytest
+from viser_raw import Holder, RawClient
 
 from awp_console.config import load_machine
 from awp_console.console.browser import wait_for
 from awp_console.link import open_link
-from viser_raw import Holder, RawClient
 
 KEYS = {"t_s", "holder", "mode", "enabled", "reason", "joints", "tip", "demands", "alarms", "faults"}
 
 
 def watch(*args, timeout=30):
-    return subprocess.run([sys.executable, "-m", "awp_console", "watch", *args], capture_output=True, text=True,
-                          timeout=timeout)
+    return subprocess.run(
+        [sys.executable, "-m", "awp_console", "watch", *args], capture_output=True, text=True, timeout=timeout
+    )
 
 
 @pytest.fixture(scope="module")
@@ -122,8 +123,12 @@ def test_state_reads_the_controllers_reason_and_active_faults_when_it_has_them()
     assert s["reason"] == getattr(snap.status, "reason", None) or "enabled"
     assert "INPUT FAULT x" in s["alarms"] and json.dumps(s, allow_nan=False)
     st = snap.status
-    later = types.SimpleNamespace(**{f.name: getattr(st, f.name) for f in dataclasses.fields(st)}, tip=st.tip,
-                                  reason="command stale", faults_active=(Fault(5001, 2, "lift laser erratic"),))
+    later = types.SimpleNamespace(
+        **{f.name: getattr(st, f.name) for f in dataclasses.fields(st)},
+        tip=st.tip,
+        reason="command stale",
+        faults_active=(Fault(5001, 2, "lift laser erratic"),),
+    )
     s = state_dict(dataclasses.replace(snap, status=later), None, "enabled")
     assert s["reason"] == "command stale" and s["faults"] == ["lift laser erratic (SPN 5001 FMI 2)"]
     assert state_dict(None, None, "waiting")["joints"] is None

@@ -5,14 +5,21 @@ from __future__ import annotations
 
 import asyncio
 import threading
-import time
 
 import msgspec
 
-
-CAMERA = {"type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": [-9.0, -17.0, 9.0],
-          "fov": 0.87, "near": 0.01, "far": 1000.0, "image_height": 400, "image_width": 640,
-          "look_at": [7.0, 0.0, 3.0], "up_direction": [0.0, 0.0, 1.0]}
+CAMERA = {
+    "type": "ViewerCameraMessage",
+    "wxyz": [1.0, 0.0, 0.0, 0.0],
+    "position": [-9.0, -17.0, 9.0],
+    "fov": 0.87,
+    "near": 0.01,
+    "far": 1000.0,
+    "image_height": 400,
+    "image_width": 640,
+    "look_at": [7.0, 0.0, 3.0],
+    "up_direction": [0.0, 0.0, 1.0],
+}
 
 
 class RawClient:
@@ -32,7 +39,7 @@ class RawClient:
         self._thread = threading.Thread(target=self._loop.run_forever, daemon=True)
         self._thread.start()
 
-    def connect(self, timeout_s: float = 10.0) -> "RawClient":
+    def connect(self, timeout_s: float = 10.0) -> RawClient:
         asyncio.run_coroutine_threadsafe(self._connect(), self._loop).result(timeout_s)
         return self
 
@@ -40,8 +47,9 @@ class RawClient:
         import websockets
 
         kw = {"origin": self.origin} if self.origin is not None else {}
-        self._ws = await websockets.connect(self.url, subprotocols=[self.protocol], max_size=None,
-                                            compression=None, **kw)
+        self._ws = await websockets.connect(
+            self.url, subprotocols=[self.protocol], max_size=None, compression=None, **kw
+        )
         self._loop.create_task(self._read())
         # viser registers a client (runs the connect callbacks) on its first camera message
         await self._ws.send(msgspec.msgpack.encode(CAMERA))
@@ -87,7 +95,7 @@ class Holder:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
 
-    def start(self) -> "Holder":
+    def start(self) -> Holder:
         self._thread.start()
         return self
 

@@ -43,13 +43,17 @@ def short_name(module: str) -> str:
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     names = ", ".join(short_name(b) for b in BENCHES)
-    p = sub.add_parser("bench", help="run the benchmarks and print their figures",
-                       description="Run the benchmarks (controller tick, twin real-time factor, console "
-                                   "update rate and input latency in headless Chromium, CAN latency, the "
-                                   f"thesis's Table 1) and print their figures. Modules: {names}.")
+    p = sub.add_parser(
+        "bench",
+        help="run the benchmarks and print their figures",
+        description="Run the benchmarks (controller tick, twin real-time factor, console "
+        "update rate and input latency in headless Chromium, CAN latency, the "
+        f"thesis's Table 1) and print their figures. Modules: {names}.",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--only", nargs="+", metavar="MODULE", default=None,
-                   help=f"run only these bench modules (of {names})")
+    p.add_argument(
+        "--only", nargs="+", metavar="MODULE", default=None, help=f"run only these bench modules (of {names})"
+    )
     p.set_defaults(func=run)
 
 
@@ -59,8 +63,9 @@ def run(args: argparse.Namespace) -> int:
     known = [short_name(b) for b in BENCHES]
     unknown = [m for m in args.only or () if m not in known]
     if unknown:
-        raise InputError(f"--only {' '.join(unknown)}: unknown bench module; expected one or more of "
-                         f"{', '.join(known)}")
+        raise InputError(
+            f"--only {' '.join(unknown)}: unknown bench module; expected one or more of {', '.join(known)}"
+        )
     results: dict[str, Any] = {}
     out = sys.stdout
     with output_to_stderr():

@@ -18,7 +18,9 @@ import sys
 
 
 def _bus_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--interface", default="socketcand", help="python-can interface (socketcand, virtual, socketcan, ...)")
+    p.add_argument(
+        "--interface", default="socketcand", help="python-can interface (socketcand, virtual, socketcan, ...)"
+    )
     p.add_argument("--channel", default="awp", help="python-can channel (socketcand: the bus name)")
     p.add_argument("--host", default=None, help="socketcand server address (default 127.0.0.1)")
     p.add_argument("--port", type=int, default=None, help="socketcand server port (default 29536)")
@@ -75,8 +77,14 @@ def run_vehicle(args: argparse.Namespace) -> int:
         raise InputError(f"--step {args.step}: expected a value in (0, 0.1] s")
     machine = load_machine(args.machine)
     # its own process: command staleness on this process's monotonic clock
-    node = VehicleNode(machine, interface=args.interface, channel=args.channel, bitrate=args.bitrate,
-                       clock="monotonic", **_bus_options(args))
+    node = VehicleNode(
+        machine,
+        interface=args.interface,
+        channel=args.channel,
+        bitrate=args.bitrate,
+        clock="monotonic",
+        **_bus_options(args),
+    )
     print(f"awp-console vehicle: {machine.name} on {args.interface}:{args.channel}", flush=True)
     try:
         node.run(args.seconds, dt_s=args.step)

@@ -12,18 +12,32 @@ import math
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("kinematics", help="inverse or forward kinematics of the boom, with actuator coordinates",
-                       description="Inverse (--ik: tip pose -> joints) or forward (--fk: joints -> tip pose) "
-                                   "kinematics of the AWP's boom (paper eqs. 1-8), with the actuator "
-                                   "coordinates of eq. 12 (lift-cylinder length, telescope stroke). The tip "
-                                   "pose is in frame O0: the slew axis at boom-pivot height, x forward, z up.")
+    p = sub.add_parser(
+        "kinematics",
+        help="inverse or forward kinematics of the boom, with actuator coordinates",
+        description="Inverse (--ik: tip pose -> joints) or forward (--fk: joints -> tip pose) "
+        "kinematics of the AWP's boom (paper eqs. 1-8), with the actuator "
+        "coordinates of eq. 12 (lift-cylinder length, telescope stroke). The tip "
+        "pose is in frame O0: the slew axis at boom-pivot height, x forward, z up.",
+    )
     g = p.add_mutually_exclusive_group(required=True)
-    g.add_argument("--ik", nargs=4, type=float, metavar=("X_M", "Y_M", "Z_M", "PHI_DEG"),
-                   help="tip target in frame O0 (m, m, m, deg) -> joints")
-    g.add_argument("--fk", nargs=4, type=float, metavar=("THETA1_DEG", "THETA2_DEG", "L3_M", "THETA5_DEG"),
-                   help="joints (theta2 from the vertical, negative = forward) -> tip")
-    p.add_argument("--theta1-near-deg", type=float, default=0.0,
-                   help="--ik: pick the slew branch nearest this angle (default 0)")
+    g.add_argument(
+        "--ik",
+        nargs=4,
+        type=float,
+        metavar=("X_M", "Y_M", "Z_M", "PHI_DEG"),
+        help="tip target in frame O0 (m, m, m, deg) -> joints",
+    )
+    g.add_argument(
+        "--fk",
+        nargs=4,
+        type=float,
+        metavar=("THETA1_DEG", "THETA2_DEG", "L3_M", "THETA5_DEG"),
+        help="joints (theta2 from the vertical, negative = forward) -> tip",
+    )
+    p.add_argument(
+        "--theta1-near-deg", type=float, default=0.0, help="--ik: pick the slew branch nearest this angle (default 0)"
+    )
     p.add_argument("--machine", default="awp24", help="machine name or YAML path (default awp24)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=run)
@@ -34,12 +48,27 @@ def report(kin, j) -> dict:
     a, t = kin.to_actuators(j), kin.fk(j)
     d = math.degrees
     return {
-        "joints": {"theta1_deg": d(j.theta1), "theta2_deg": d(j.theta2), "l3_m": j.l3,
-                   "theta5_deg": d(j.theta5), "elevation_deg": d(j.theta2) + 90.0},
-        "actuators": {"theta1_deg": d(a.theta1), "l_ab_m": a.l_ab, "l3_m": a.l3,
-                      "theta5_deg": d(a.theta5), "tele_stroke_m": kin.stroke_from_l3(j.l3)},
-        "tip": {"x_m": t.x, "y_m": t.y, "z_m": t.z, "phi_deg": d(t.phi),
-                "height_above_ground_m": t.z + kin.machine.geometry.base_height_m},
+        "joints": {
+            "theta1_deg": d(j.theta1),
+            "theta2_deg": d(j.theta2),
+            "l3_m": j.l3,
+            "theta5_deg": d(j.theta5),
+            "elevation_deg": d(j.theta2) + 90.0,
+        },
+        "actuators": {
+            "theta1_deg": d(a.theta1),
+            "l_ab_m": a.l_ab,
+            "l3_m": a.l3,
+            "theta5_deg": d(a.theta5),
+            "tele_stroke_m": kin.stroke_from_l3(j.l3),
+        },
+        "tip": {
+            "x_m": t.x,
+            "y_m": t.y,
+            "z_m": t.z,
+            "phi_deg": d(t.phi),
+            "height_above_ground_m": t.z + kin.machine.geometry.base_height_m,
+        },
     }
 
 
@@ -53,8 +82,10 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"expected finite numbers, got {' '.join(map(str, values))}")
     machine = load_machine(args.machine)
     if getattr(machine, "kind", None) != "awp":
-        raise InputError(f"--machine {args.machine}: kind {getattr(machine, 'kind', '?')!r} has no boom kinematics "
-                         "(expected a machine file of kind 'awp', e.g. awp24)")
+        raise InputError(
+            f"--machine {args.machine}: kind {getattr(machine, 'kind', '?')!r} has no boom kinematics "
+            "(expected a machine file of kind 'awp', e.g. awp24)"
+        )
     kin = Kinematics(machine)
     r = math.radians
     if args.ik is not None:

@@ -24,22 +24,44 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("serve", help="serve the browser console (3D twin, joystick, live plots)")
     p.add_argument("--machine", default="awp24", help="machine file name or path (awp24, fbtb)")
     p.add_argument("--link", choices=("twin", "can"), default="twin", help="the simulated twin or a CAN bus")
-    p.add_argument("--can-interface", default="socketcand",
-                   help="python-can interface for --link can (socketcand, socketcan, pcan, virtual, ...)")
+    p.add_argument(
+        "--can-interface",
+        default="socketcand",
+        help="python-can interface for --link can (socketcand, socketcan, pcan, virtual, ...)",
+    )
     p.add_argument("--can-channel", default=None, help="python-can channel for --link can")
     p.add_argument("--monitor", action="store_true", help="watch a real machine on CAN: never send")
-    p.add_argument("--host", default="127.0.0.1",
-                   help="address to bind (default 127.0.0.1; elsewhere read-only unless --operator-pin)")
+    p.add_argument(
+        "--host",
+        default="127.0.0.1",
+        help="address to bind (default 127.0.0.1; elsewhere read-only unless --operator-pin)",
+    )
     p.add_argument("--port", type=int, default=8080, help="TCP port (0 picks a free one)")
-    p.add_argument("--operator-pin-file", default=None, metavar="PATH",
-                   help="file holding the PIN a browser must enter to take control (or set AWP_OPERATOR_PIN)")
-    p.add_argument("--operator-pin", default=None,
-                   help="deprecated: the PIN on the command line shows in the process list; use --operator-pin-file")
-    p.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
-                   help="another page origin (http://host:port) allowed to open the console (repeatable)")
-    p.add_argument("--display-hz", type=float, default=30.0,
-                   help="top rate of scene/plot updates to the browsers (1..60 Hz, default 30); the console "
-                        "lowers it while the operator's page cannot keep up")
+    p.add_argument(
+        "--operator-pin-file",
+        default=None,
+        metavar="PATH",
+        help="file holding the PIN a browser must enter to take control (or set AWP_OPERATOR_PIN)",
+    )
+    p.add_argument(
+        "--operator-pin",
+        default=None,
+        help="deprecated: the PIN on the command line shows in the process list; use --operator-pin-file",
+    )
+    p.add_argument(
+        "--allow-origin",
+        action="append",
+        default=[],
+        metavar="ORIGIN",
+        help="another page origin (http://host:port) allowed to open the console (repeatable)",
+    )
+    p.add_argument(
+        "--display-hz",
+        type=float,
+        default=30.0,
+        help="top rate of scene/plot updates to the browsers (1..60 Hz, default 30); the console "
+        "lowers it while the operator's page cannot keep up",
+    )
     p.set_defaults(func=run)
 
 
@@ -50,12 +72,11 @@ def limit_blas_threads() -> None:
 
 def run(args: argparse.Namespace) -> int:
     limit_blas_threads()  # before numpy is first imported (below)
+    import logging
     import sys
 
     from awp_console.console.access import ARGV_PIN_WARNING, OriginPolicy, load_pin
     from awp_console.console.app import ServeOptions, run_console
-
-    import logging
 
     # refused input, PIN failures and input faults (with their tracebacks) go to stderr
     logging.basicConfig(level=logging.WARNING, format="awp-console serve: %(levelname)s %(name)s: %(message)s")
@@ -63,8 +84,16 @@ def run(args: argparse.Namespace) -> int:
         print(ARGV_PIN_WARNING, file=sys.stderr, flush=True)  # before any error about the PIN itself
     pin, _ = load_pin(args.operator_pin_file, args.operator_pin)
     OriginPolicy.for_console(args.host, 0, tuple(args.allow_origin))  # a bad --allow-origin: one line, now
-    opts = ServeOptions(machine=args.machine, link=args.link, can_interface=args.can_interface,
-                        can_channel=args.can_channel, monitor=args.monitor, host=args.host,
-                        port=args.port, operator_pin=pin, allow_origins=tuple(args.allow_origin),
-                        display_hz=args.display_hz)
+    opts = ServeOptions(
+        machine=args.machine,
+        link=args.link,
+        can_interface=args.can_interface,
+        can_channel=args.can_channel,
+        monitor=args.monitor,
+        host=args.host,
+        port=args.port,
+        operator_pin=pin,
+        allow_origins=tuple(args.allow_origin),
+        display_hz=args.display_hz,
+    )
     return run_console(opts)

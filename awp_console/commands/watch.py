@@ -53,12 +53,14 @@ def line(state: dict) -> str:
     def f(v, fmt):
         return "-" if v is None else format(v, fmt)
 
-    text = (f"t {f(state.get('t_s'), '8.2f')} s  {state.get('mode') or '-':9s} "
-            f"{'ENABLED' if state.get('enabled') else 'stopped':7s}  holder {state.get('holder') or 'nobody'}  "
-            f"th1 {f(j.get('theta1_deg'), '6.1f')} th2 {f(j.get('theta2_deg'), '6.1f')} deg  "
-            f"l3 {f(j.get('l3_m'), '5.2f')} m  tip {f(tip.get('x_m'), '.2f')} {f(tip.get('y_m'), '.2f')} "
-            f"{f(tip.get('z_m'), '.2f')} m  lift {f((d.get('lift_m3s') or 0.0) * 60000, '6.1f')} l/min  "
-            f"{state.get('reason') or ''}")
+    text = (
+        f"t {f(state.get('t_s'), '8.2f')} s  {state.get('mode') or '-':9s} "
+        f"{'ENABLED' if state.get('enabled') else 'stopped':7s}  holder {state.get('holder') or 'nobody'}  "
+        f"th1 {f(j.get('theta1_deg'), '6.1f')} th2 {f(j.get('theta2_deg'), '6.1f')} deg  "
+        f"l3 {f(j.get('l3_m'), '5.2f')} m  tip {f(tip.get('x_m'), '.2f')} {f(tip.get('y_m'), '.2f')} "
+        f"{f(tip.get('z_m'), '.2f')} m  lift {f((d.get('lift_m3s') or 0.0) * 60000, '6.1f')} l/min  "
+        f"{state.get('reason') or ''}"
+    )
     extra = list(state.get("alarms") or []) + list(state.get("faults") or [])
     return text + ("  | " + "; ".join(extra) if extra else "")
 
@@ -85,9 +87,10 @@ async def _watch(shown: str, url: str, seconds: float | None, as_json: bool) -> 
         why = "not an awp console" if status == 404 else f"HTTP {status}"
         raise InputError(f"{shown}: {why} (no state stream at {STATE_WS_PATH})") from None
     except websockets.exceptions.InvalidHandshake as e:
-        raise InputError(f"{shown}: not an awp console (no websocket state stream at {STATE_WS_PATH}: "
-                         f"{type(e).__name__})") from None
-    except (OSError, asyncio.TimeoutError, websockets.exceptions.WebSocketException) as e:
+        raise InputError(
+            f"{shown}: not an awp console (no websocket state stream at {STATE_WS_PATH}: {type(e).__name__})"
+        ) from None
+    except (TimeoutError, OSError, websockets.exceptions.WebSocketException) as e:
         reason = getattr(e, "strerror", None) or type(e).__name__
         raise InputError(f"{shown}: cannot connect ({reason}); is the console running?") from None
     first = True
@@ -96,7 +99,7 @@ async def _watch(shown: str, url: str, seconds: float | None, as_json: bool) -> 
             wait = SILENCE_S if t_end is None else max(0.01, min(SILENCE_S, t_end - time.monotonic()))
             try:
                 raw = await asyncio.wait_for(ws.recv(), timeout=wait)
-            except asyncio.TimeoutError:
+            except TimeoutError:
                 if t_end is not None and time.monotonic() >= t_end:
                     break
                 raise InputError(f"{shown}: no state for {SILENCE_S:.0f} s") from None
@@ -112,8 +115,11 @@ async def _watch(shown: str, url: str, seconds: float | None, as_json: bool) -> 
             if as_json:
                 sys.stdout.write(json.dumps(state, separators=(",", ":")) + "\n")
             else:
-                sys.stdout.write(("" if first else "\r") + line(state)[:200].ljust(200) if sys.stdout.isatty()
-                                 else line(state) + "\n")
+                sys.stdout.write(
+                    ("" if first else "\r") + line(state)[:200].ljust(200)
+                    if sys.stdout.isatty()
+                    else line(state) + "\n"
+                )
             sys.stdout.flush()
             first = False
     if not as_json and sys.stdout.isatty():

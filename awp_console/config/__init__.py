@@ -36,8 +36,11 @@ def machine_path(name_or_path: str | Path) -> Path:
         return p
     shipped = MACHINES_DIR / f"{name_or_path}.yaml"
     if not shipped.is_file():
-        raise ConfigError(str(name_or_path), "", "no such machine file or shipped machine: expected a "
-                                                 f"YAML path or one of {', '.join(machine_names())}")
+        raise ConfigError(
+            str(name_or_path),
+            "",
+            f"no such machine file or shipped machine: expected a YAML path or one of {', '.join(machine_names())}",
+        )
     return shipped
 
 
@@ -95,8 +98,7 @@ class _Loader(yaml.SafeLoader):
                 except TypeError:
                     continue  # unhashable key: the base class reports it
                 if first is not None:
-                    raise _Refused(key_node.start_mark,
-                                   f"duplicate key {_short(key)} (first at line {first.line + 1})")
+                    raise _Refused(key_node.start_mark, f"duplicate key {_short(key)} (first at line {first.line + 1})")
                 seen[key] = key_node.start_mark
         return super().construct_mapping(node, deep=deep)
 
@@ -138,8 +140,9 @@ def read_text(path: Path) -> str:
         return data.decode("utf-8")
     except UnicodeDecodeError as e:
         line = data[: e.start].count(b"\n") + 1
-        raise ConfigError(str(path), "", f"not UTF-8 text: byte 0x{data[e.start]:02x} at line {line} "
-                                         f"(offset {e.start})") from None
+        raise ConfigError(
+            str(path), "", f"not UTF-8 text: byte 0x{data[e.start]:02x} at line {line} (offset {e.start})"
+        ) from None
 
 
 def read_yaml(path: Path) -> Any:

@@ -11,7 +11,6 @@ Sections, following docs/design.md section 1:
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from pathlib import Path
 from typing import Literal
 
@@ -165,7 +164,9 @@ class CartesianLimits:
     v_z_max_mps: float = bounded(gt=0, max=5, unit="m/s")
     phi_rate_max_deg_s: float = bounded(gt=0, max=180, unit="deg/s")
     reach_max_m: float = bounded(gt=0, max=200, unit="m")  # radial distance of the tip from the slew axis
-    z_min_m: float = bounded(min=-200, max=200, default=0.0, unit="m")  # tip height in O0 (O0 is base_height_m above ground)
+    z_min_m: float = bounded(
+        min=-200, max=200, default=0.0, unit="m"
+    )  # tip height in O0 (O0 is base_height_m above ground)
 
 
 @dataclass(frozen=True)
@@ -233,8 +234,9 @@ class DeflectionEstimate:
     root_stiffness_Nm_rad: float | None = bounded(gt=0, max=1e13, default=None, unit="N m/rad")  # None: eq. 10 only
 
 
-Rows = (tuple[float, ...] | tuple[tuple[float, ...], ...]
-        | tuple[tuple[tuple[float, ...], ...], ...])  # per l3; rows of them; blocks of rows
+Rows = (
+    tuple[float, ...] | tuple[tuple[float, ...], ...] | tuple[tuple[tuple[float, ...], ...], ...]
+)  # per l3; rows of them; blocks of rows
 
 
 @dataclass(frozen=True)
@@ -254,8 +256,7 @@ class ShaperTable:
     omega_rad_s: Rows = bounded(gt=0, max=1000, unit="rad/s")
     zeta: Rows = bounded(min=0, lt=1)
     payload_kg: tuple[float, ...] | None = bounded(increasing=True, min=0, max=1e4, default=None, unit="kg")
-    elevation_deg: tuple[float, ...] | None = bounded(increasing=True, min=-90, max=90, default=None,
-                                                      unit="deg")
+    elevation_deg: tuple[float, ...] | None = bounded(increasing=True, min=-90, max=90, default=None, unit="deg")
 
     def _check(self) -> None:
         n = len(self.l3_m)
@@ -266,12 +267,26 @@ class ShaperTable:
             if axis is not None and len(axis) < 1:
                 raise CheckError(key, "expected at least 1 value")
         levels = [(k, getattr(self, k)) for k in ("payload_kg", "elevation_deg") if getattr(self, k) is not None]
-        shape = " of ".join([f"{len(a)} {'blocks' if i == 0 and len(levels) == 2 else 'rows'} (one per {k})"
-                             for i, (k, a) in enumerate(levels)] + [f"{n} numbers (one per l3_m)"])
-        for key, ok, want in (("omega_rad_s", lambda v: v > 0.0, "> 0"),
-                              ("zeta", lambda v: 0.0 <= v < 1.0, "in [0, 1)")):
-            _check_nested(key, getattr(self, key), [len(a) for _, a in levels] + [n], ok, want, shape,
-                          " and ".join(k for k, _ in levels))
+        shape = " of ".join(
+            [
+                f"{len(a)} {'blocks' if i == 0 and len(levels) == 2 else 'rows'} (one per {k})"
+                for i, (k, a) in enumerate(levels)
+            ]
+            + [f"{n} numbers (one per l3_m)"]
+        )
+        for key, ok, want in (
+            ("omega_rad_s", lambda v: v > 0.0, "> 0"),
+            ("zeta", lambda v: 0.0 <= v < 1.0, "in [0, 1)"),
+        ):
+            _check_nested(
+                key,
+                getattr(self, key),
+                [len(a) for _, a in levels] + [n],
+                ok,
+                want,
+                shape,
+                " and ".join(k for k, _ in levels),
+            )
 
     @property
     def payload_axis(self) -> tuple[float, ...]:
@@ -310,15 +325,17 @@ class ShaperTable:
         return self._horizontal("zeta")
 
 
-def _check_nested(key: str, v, sizes: list[int], ok, want: str, shape: str, axes: str,
-                  where: str = "") -> None:
+def _check_nested(key: str, v, sizes: list[int], ok, want: str, shape: str, axes: str, where: str = "") -> None:
     """``v`` nested as ``sizes`` (outer first), every number passing ``ok``."""
     name = key + where
     if len(sizes) == 1:
         if any(isinstance(x, tuple) for x in v):
-            raise CheckError(name, f"expected {sizes[0]} numbers (one per l3_m), got a list of rows "
-                                   "(a table of rows, one per payload, needs payload_kg: [...]; "
-                                   "one per elevation, elevation_deg: [...])")
+            raise CheckError(
+                name,
+                f"expected {sizes[0]} numbers (one per l3_m), got a list of rows "
+                "(a table of rows, one per payload, needs payload_kg: [...]; "
+                "one per elevation, elevation_deg: [...])",
+            )
         if len(v) != sizes[0]:
             raise CheckError(name, f"expected {sizes[0]} items (one per l3_m), got {len(v)} (table of {shape})")
         for j, x in enumerate(v):
@@ -418,36 +435,52 @@ class AwpMachine:
         """Cross-section rules: what the twin and the controller assume of each other."""
         j, g = self.limits.joints, self.geometry
         sp = self.plant.start_pose
-        for key, value, lim in (("theta1_deg", sp.theta1_deg, j.theta1_deg), ("theta2_deg", sp.theta2_deg, j.theta2_deg),
-                                ("l3_m", sp.l3_m, j.l3_m), ("theta5_deg", sp.theta5_deg, j.theta5_deg)):
+        for key, value, lim in (
+            ("theta1_deg", sp.theta1_deg, j.theta1_deg),
+            ("theta2_deg", sp.theta2_deg, j.theta2_deg),
+            ("l3_m", sp.l3_m, j.l3_m),
+            ("theta5_deg", sp.theta5_deg, j.theta5_deg),
+        ):
             if not lim.contains(value, 1e-9):
-                raise CheckError(f"plant.start_pose.{key}", f"value {value} outside limits.joints.{key} "
-                                                            f"[{lim.min}, {lim.max}]")
+                raise CheckError(
+                    f"plant.start_pose.{key}", f"value {value} outside limits.joints.{key} [{lim.min}, {lim.max}]"
+                )
         l3_full = g.l3_retracted_m + g.tele_ratio * self.hardware.tele_cylinder.stroke_m
         if j.l3_m.min < g.l3_retracted_m - 1e-9 or j.l3_m.max > l3_full + 1e-9:
-            raise CheckError("limits.joints.l3_m", f"[{j.l3_m.min}, {j.l3_m.max}] m outside the boom's travel "
-                                                   f"[{g.l3_retracted_m}, {l3_full:g}] m (geometry.l3_retracted_m "
-                                                   "+ tele_ratio * tele_cylinder.stroke_m)")
+            raise CheckError(
+                "limits.joints.l3_m",
+                f"[{j.l3_m.min}, {j.l3_m.max}] m outside the boom's travel "
+                f"[{g.l3_retracted_m}, {l3_full:g}] m (geometry.l3_retracted_m "
+                "+ tele_ratio * tele_cylinder.stroke_m)",
+            )
         boom = self.plant.boom
         n = len(boom.sections)
         if n > 1:  # the twin spreads the extension evenly over the joints between sections
             pitch = (j.l3_m.max - boom.sections[-1].length_m) / (n - 1)
             for i, sec in enumerate(boom.sections[:-1]):
                 if sec.length_m - pitch < boom.min_overlap_m - 1e-9:
-                    raise CheckError(f"plant.boom.sections[{i + 1}]",
-                                     f"overlap {sec.length_m - pitch:.3f} m at full extension "
-                                     f"(l3 = {j.l3_m.max} m) is below min_overlap_m {boom.min_overlap_m} m: "
-                                     "sections too short for limits.joints.l3_m")
+                    raise CheckError(
+                        f"plant.boom.sections[{i + 1}]",
+                        f"overlap {sec.length_m - pitch:.3f} m at full extension "
+                        f"(l3 = {j.l3_m.max} m) is below min_overlap_m {boom.min_overlap_m} m: "
+                        "sections too short for limits.joints.l3_m",
+                    )
         step = self.plant.step_s
-        rates = [(f"sensors.{name}.rate_hz", getattr(self.sensors, name).rate_hz)
-                 for name in ("lift_laser", "tele_laser", "slew_encoder", "yaw_encoder", "tip_accelerometer",
-                              "valve_status")]
-        rates += [("plant.load_cell.rate_hz", self.plant.load_cell.rate_hz), ("controller.rate_hz", self.controller.rate_hz)]
+        rates = [
+            (f"sensors.{name}.rate_hz", getattr(self.sensors, name).rate_hz)
+            for name in ("lift_laser", "tele_laser", "slew_encoder", "yaw_encoder", "tip_accelerometer", "valve_status")
+        ]
+        rates += [
+            ("plant.load_cell.rate_hz", self.plant.load_cell.rate_hz),
+            ("controller.rate_hz", self.controller.rate_hz),
+        ]
         for key, rate in rates:
             k = round(1.0 / (rate * step))
             if k < 1 or abs(k * rate * step - 1.0) > 1e-6:
-                raise CheckError(key, f"rate {rate:g} Hz is not a whole fraction of the plant rate "
-                                      f"{1.0 / step:g} Hz (1 / plant.step_s)")
+                raise CheckError(
+                    key,
+                    f"rate {rate:g} Hz is not a whole fraction of the plant rate {1.0 / step:g} Hz (1 / plant.step_s)",
+                )
 
     def _resolve(self, path: Path) -> AwpMachine:
         """Apply ``controller.shaper_calibration_file`` (relative to the machine file): its

@@ -40,8 +40,11 @@ class Boom:
             raise CheckError("sections", "expected at least one section")
         for i, s in enumerate(self.sections[1:], 1):  # an inner section must overlap the outer one
             if not s.length_m > self.min_overlap_m:
-                raise CheckError(f"sections[{i}].length_m", f"{s.length_m} m too short: an inner section must "
-                                                            f"be longer than min_overlap_m ({self.min_overlap_m} m)")
+                raise CheckError(
+                    f"sections[{i}].length_m",
+                    f"{s.length_m} m too short: an inner section must "
+                    f"be longer than min_overlap_m ({self.min_overlap_m} m)",
+                )
 
     @property
     def retracted_m(self) -> float:
@@ -77,8 +80,10 @@ class ValveDynamics:
 
     def _check(self) -> None:
         if not self.compensator_margin_Pa < self.supply_pressure_Pa:
-            raise CheckError("compensator_margin_Pa", f"{self.compensator_margin_Pa} Pa must be below "
-                                                      f"supply_pressure_Pa ({self.supply_pressure_Pa} Pa)")
+            raise CheckError(
+                "compensator_margin_Pa",
+                f"{self.compensator_margin_Pa} Pa must be below supply_pressure_Pa ({self.supply_pressure_Pa} Pa)",
+            )
 
 
 @dataclass(frozen=True)

@@ -37,8 +37,11 @@ class Beam:
                 raise CheckError(key, f"expected {n} items (one per section), got {len(getattr(self, key))}")
         m4, m2 = sum(self.mass_4m_kg), sum(self.mass_2m_kg)
         if abs(m4 - m2) > 1e-3 * m4:
-            raise CheckError("mass_2m_kg", f"total {m2:.4f} kg differs from mass_4m_kg total {m4:.4f} kg: "
-                                           "mass shifting must conserve the beam's mass")
+            raise CheckError(
+                "mass_2m_kg",
+                f"total {m2:.4f} kg differs from mass_4m_kg total {m4:.4f} kg: "
+                "mass shifting must conserve the beam's mass",
+            )
         if not self.platform_radius_2m_m < self.platform_radius_4m_m:
             raise CheckError("platform_radius_2m_m", "must be smaller than platform_radius_4m_m")
 
@@ -165,14 +168,18 @@ class FbtbController:
                 raise CheckError("tunings", f"needs a tuning named {need!r}, has {sorted(self.tunings)}")
         for model in MODELS:
             if model not in self.fits:
-                raise CheckError("fits", f"needs a fit named {model!r} (one per actuator model), has {sorted(self.fits)}")
+                raise CheckError(
+                    "fits", f"needs a fit named {model!r} (one per actuator model), has {sorted(self.fits)}"
+                )
         for model, fit in self.fits.items():
             if model not in MODELS:
                 raise CheckError(f"fits.{model}", f"unknown actuator model: expected one of {', '.join(MODELS)}")
             if sorted(fit.tunings) != sorted(self.tunings):
-                raise CheckError(f"fits.{model}.tunings",
-                                 f"expected one notch fit per tuning ({', '.join(sorted(self.tunings))}), "
-                                 f"has {', '.join(sorted(fit.tunings))}")
+                raise CheckError(
+                    f"fits.{model}.tunings",
+                    f"expected one notch fit per tuning ({', '.join(sorted(self.tunings))}), "
+                    f"has {', '.join(sorted(fit.tunings))}",
+                )
 
     def fit(self, model: str) -> ModelFit:
         """The parameters fitted to actuator model ``model`` (``thesis_code`` or ``consistent``)."""

@@ -31,12 +31,21 @@ class CheckError(ValueError):
         super().__init__(message)
 
 
-def bounded(*, min: float | None = None, max: float | None = None, gt: float | None = None,
-            lt: float | None = None, increasing: bool = False, length: int | None = None,
-            default: Any = dataclasses.MISSING, unit: str | None = None) -> Any:
+def bounded(
+    *,
+    min: float | None = None,
+    max: float | None = None,
+    gt: float | None = None,
+    lt: float | None = None,
+    increasing: bool = False,
+    length: int | None = None,
+    default: Any = dataclasses.MISSING,
+    unit: str | None = None,
+) -> Any:
     """A dataclass field with bounds checked at load time."""
-    meta: dict[str, Any] = {k: v for k, v in dict(min=min, max=max, gt=gt, lt=lt, length=length,
-                                                  unit=unit).items() if v is not None}
+    meta: dict[str, Any] = {
+        k: v for k, v in dict(min=min, max=max, gt=gt, lt=lt, length=length, unit=unit).items() if v is not None
+    }
     if increasing:
         meta["increasing"] = True
     if default is dataclasses.MISSING:
@@ -72,8 +81,7 @@ def _type_name(tp: Any) -> str:
         return "a list"
     if origin is dict:
         return "a mapping"
-    return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}.get(
-        tp, str(tp))
+    return {float: "a number", int: "an integer", bool: "true or false", str: "a string"}.get(tp, str(tp))
 
 
 def _long_name(tp: Any) -> str:
@@ -85,7 +93,7 @@ def _plural(tp: Any) -> str:
     if get_origin(tp) is tuple:
         return "lists of " + _plural(get_args(tp)[0])
     name = _type_name(tp)
-    return name[name.index(" ") + 1:] + "s" if name.startswith(("a ", "an ")) else name
+    return name[name.index(" ") + 1 :] + "s" if name.startswith(("a ", "an ")) else name
 
 
 def _check_bounds(value: Any, meta: typing.Mapping[str, Any], fail: Callable[[str], NoReturn]) -> None:
@@ -108,8 +116,10 @@ def _check_bounds(value: Any, meta: typing.Mapping[str, Any], fail: Callable[[st
     if meta.get("increasing"):
         for i in range(1, len(values)):
             if not values[i] > values[i - 1]:
-                fail(f"table is not monotonic: item {i} ({values[i]}) must be greater than "
-                     f"item {i - 1} ({values[i - 1]})")
+                fail(
+                    f"table is not monotonic: item {i} ({values[i]}) must be greater than "
+                    f"item {i - 1} ({values[i - 1]})"
+                )
 
 
 def _convert(tp: Any, raw: Any, file: str, path: str) -> Any:
@@ -175,8 +185,7 @@ def build(cls: type, raw: Any, *, file: str, path: str = "") -> Any:
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = [k for k in raw if k not in fields]
     if unknown:
-        raise ConfigError(file, _join(path, str(unknown[0])),
-                          f"unknown key; expected one of: {', '.join(fields)}")
+        raise ConfigError(file, _join(path, str(unknown[0])), f"unknown key; expected one of: {', '.join(fields)}")
     kwargs: dict[str, Any] = {}
     for name, f in fields.items():
         key_path = _join(path, name)

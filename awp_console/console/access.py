@@ -39,9 +39,11 @@ WILDCARD_HOSTS = ("0.0.0.0", "::", "")
 PIN_MIN_CHARS = 4
 PIN_MAX_CHARS = 64
 PIN_ENV = "AWP_OPERATOR_PIN"
-ARGV_PIN_WARNING = ("awp-console serve: WARNING: --operator-pin on the command line is deprecated and insecure: "
-                    "every user of this computer sees it in the process list (ps). Use --operator-pin-file PATH "
-                    f"or the {PIN_ENV} environment variable.")
+ARGV_PIN_WARNING = (
+    "awp-console serve: WARNING: --operator-pin on the command line is deprecated and insecure: "
+    "every user of this computer sees it in the process list (ps). Use --operator-pin-file PATH "
+    f"or the {PIN_ENV} environment variable."
+)
 
 
 # -- Origin -----------------------------------------------------------------------------------
@@ -100,7 +102,7 @@ class OriginPolicy:
     allowed: frozenset[str]
 
     @classmethod
-    def for_console(cls, host: str, port: int, extra: tuple[str, ...] = ()) -> "OriginPolicy":
+    def for_console(cls, host: str, port: int, extra: tuple[str, ...] = ()) -> OriginPolicy:
         allowed = {_origin("http", h, port) for h in own_hosts(host)}
         for text in extra:
             o = normalise_origin(text)
@@ -128,8 +130,9 @@ def check_pin_text(pin: object, where: str) -> str:
         raise InputError(f"{where}: the PIN must be text")
     pin = pin.strip()
     if not (PIN_MIN_CHARS <= len(pin) <= PIN_MAX_CHARS) or not all(33 <= ord(ch) < 127 for ch in pin):
-        raise InputError(f"{where}: the PIN must be {PIN_MIN_CHARS}..{PIN_MAX_CHARS} printable ASCII characters "
-                         f"without blanks")
+        raise InputError(
+            f"{where}: the PIN must be {PIN_MIN_CHARS}..{PIN_MAX_CHARS} printable ASCII characters without blanks"
+        )
     return pin
 
 
@@ -137,8 +140,11 @@ def load_pin(pin_file: str | None, argv_pin: str | None, environ=os.environ) -> 
     """The operator PIN from ``--operator-pin-file``, else ``AWP_OPERATOR_PIN``, else the
     deprecated ``--operator-pin``. Returns (pin or None, warnings to print)."""
     warnings = []
-    sources = [s for s, v in (("--operator-pin-file", pin_file), (PIN_ENV, environ.get(PIN_ENV)),
-                              ("--operator-pin", argv_pin)) if v]
+    sources = [
+        s
+        for s, v in (("--operator-pin-file", pin_file), (PIN_ENV, environ.get(PIN_ENV)), ("--operator-pin", argv_pin))
+        if v
+    ]
     if len(sources) > 1:
         raise InputError(f"the operator PIN is given twice ({' and '.join(sources)}): give it once")
     if pin_file:
@@ -186,8 +192,7 @@ class PinGate:
         """(accepted, one line for the client). Logs every refusal with the address."""
         rec = self._records.setdefault(address, _Record())
         if t_s < rec.locked_until_s:
-            msg = (f"locked out after {rec.failures} wrong PINs: try again in "
-                   f"{math.ceil(rec.locked_until_s - t_s)} s")
+            msg = f"locked out after {rec.failures} wrong PINs: try again in {math.ceil(rec.locked_until_s - t_s)} s"
             log.warning("PIN attempt from %s refused: %s", address, msg)
             return False, msg
         if t_s < rec.next_ok_s:

@@ -24,8 +24,7 @@ from awp_console.console import panels as pn
 from awp_console.console.arbitration import Access, Arbiter
 from awp_console.console.display import AdaptiveRate, Display
 from awp_console.console.joystick import JOG_LABELS, SPEED_RANGES, Jog, Stick, combine, read
-from awp_console.console.options import (DISPLAY_HZ, ServeOptions, check_display_hz, check_port,
-                                         open_machine_link)
+from awp_console.console.options import DISPLAY_HZ, ServeOptions, check_display_hz, check_port, open_machine_link
 from awp_console.console.page_driver import PageDriver
 from awp_console.console.page_input import KEYS, MAX_MESSAGE_BYTES, SEND_PERIOD_S, InputQuality, parse
 from awp_console.console.scenario_run import ScenarioRun
@@ -47,8 +46,16 @@ log = logging.getLogger(__name__)
 
 
 class Console(ServedConsole):
-    def __init__(self, machine, link, opts: ServeOptions, *, port: int | None = None, verbose: bool = False,
-                 display_hz: float | None = None):
+    def __init__(
+        self,
+        machine,
+        link,
+        opts: ServeOptions,
+        *,
+        port: int | None = None,
+        verbose: bool = False,
+        display_hz: float | None = None,
+    ):
         import viser
 
         from awp_console.console.input_channel import InputChannel
@@ -61,8 +68,7 @@ class Console(ServedConsole):
         self.loop.set_source(self._command_source)  # the loop pulls the command each tick
         self.has_truth = callable(getattr(link, "truth", None))
         timeout_s = machine.controller.safety.deadman_timeout_s
-        self.arbiter = Arbiter(Access.for_host(opts.host, opts.operator_pin, opts.monitor or link.read_only),
-                               timeout_s)
+        self.arbiter = Arbiter(Access.for_host(opts.host, opts.operator_pin, opts.monitor or link.read_only), timeout_s)
         self.sticks = {"left": Stick("left"), "right": Stick("right")}
         self.jog = Jog(timeout_s)
         self.page = PageDriver(self.arbiter, self.jog, self.sticks, timeout_s)
@@ -95,9 +101,20 @@ class Console(ServedConsole):
         labels = sorted({lb for mode in JOG_LABELS.values() for pair in mode for lb in pair} | {ENABLE_LABEL})
         self._labels = frozenset(labels)
         self.channel = InputChannel(
-            self.server, {"period_ms": 1000 * SEND_PERIOD_S, "labels": labels, "enable_label": ENABLE_LABEL,
-                          "keys": sorted(KEYS), "knob_spots": pn.KNOB_SPOTS, "knob_grab": KNOB_GRAB},
-            self._on_page_message, self._on_page_close, self._on_page_error, MAX_MESSAGE_BYTES)
+            self.server,
+            {
+                "period_ms": 1000 * SEND_PERIOD_S,
+                "labels": labels,
+                "enable_label": ENABLE_LABEL,
+                "keys": sorted(KEYS),
+                "knob_spots": pn.KNOB_SPOTS,
+                "knob_grab": KNOB_GRAB,
+            },
+            self._on_page_message,
+            self._on_page_close,
+            self._on_page_error,
+            MAX_MESSAGE_BYTES,
+        )
         self.display = Display(self)
         self.rate = AdaptiveRate(self.display_hz)
         input_wiring.wire_shared(self)
@@ -242,8 +259,13 @@ class Console(ServedConsole):
         neutral = all(v == 0.0 for v in sticks)
         self.enable_state = self.arbiter.update(now, neutral or self.scenarios.scripted)
         sticks = self.scenarios.sticks(self._loop_t_s, self.enable_state.enabled, sticks)
-        return OperatorCommand(mode=mode, sticks=sticks, enable=self.enable_state.enabled,
-                               estop=self.arbiter.estop_latched, speed=SPEED_RANGES[self.ui.speed.value])
+        return OperatorCommand(
+            mode=mode,
+            sticks=sticks,
+            enable=self.enable_state.enabled,
+            estop=self.arbiter.estop_latched,
+            speed=SPEED_RANGES[self.ui.speed.value],
+        )
 
     def _command_source(self) -> OperatorCommand:
         """Pulled by the machine loop at the start of every tick (loop thread): the command made

@@ -29,7 +29,7 @@ class Access:
     monitor: bool = False
 
     @classmethod
-    def for_host(cls, host: str, pin: str | None, monitor: bool) -> "Access":
+    def for_host(cls, host: str, pin: str | None, monitor: bool) -> Access:
         return cls(remote=host not in LOOPBACK_HOSTS, pin=pin or None, monitor=monitor)
 
     @property

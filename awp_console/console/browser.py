@@ -17,9 +17,16 @@ import time
 from contextlib import contextmanager
 
 CHROMIUM = "/usr/bin/chromium"
-ARGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-        "--disable-background-networking", "--disable-component-update", "--disable-sync",
-        "--enable-unsafe-swiftshader"]
+ARGS = [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--enable-unsafe-swiftshader",
+]
 VIEWPORT = {"width": 640, "height": 400}
 
 
@@ -30,8 +37,9 @@ def chromium():
 
     user_dir = tempfile.mkdtemp(prefix="awp-chromium-")
     with sync_playwright() as pw:
-        ctx = pw.chromium.launch_persistent_context(user_dir, executable_path=CHROMIUM, headless=True,
-                                                    args=ARGS, viewport=VIEWPORT)
+        ctx = pw.chromium.launch_persistent_context(
+            user_dir, executable_path=CHROMIUM, headless=True, args=ARGS, viewport=VIEWPORT
+        )
         try:
             yield pw, ctx
         finally:
@@ -131,7 +139,7 @@ class Watcher:
         self._stop = threading.Event()
         self._thread = threading.Thread(target=lambda: asyncio.run(self._run()), daemon=True)
 
-    def start(self) -> "Watcher":
+    def start(self) -> Watcher:
         self._thread.start()
         return self
 
@@ -146,12 +154,11 @@ class Watcher:
     async def _run(self) -> None:
         import websockets
 
-        async with websockets.connect(self.url, subprotocols=[self.protocol], max_size=None,
-                                      compression=None) as ws:
+        async with websockets.connect(self.url, subprotocols=[self.protocol], max_size=None, compression=None) as ws:
             while not self._stop.is_set():
                 try:
-                    raw = await asyncio.wait_for(ws.recv(), timeout=0.2)
-                except asyncio.TimeoutError:
+                    await asyncio.wait_for(ws.recv(), timeout=0.2)
+                except TimeoutError:
                     continue
                 now = time.monotonic()
                 self.windows += 1

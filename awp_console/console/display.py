@@ -106,8 +106,7 @@ class Display:
         key = (st.alarms, faults, st.estop_latched, round(st.payload_kg))
         if key == self._alarm_key:
             return
-        new = [a for a in st.alarms if self._alarm_key is None or a.split(":")[0] not in
-               " ".join(self._alarm_key[0])]
+        new = [a for a in st.alarms if self._alarm_key is None or a.split(":")[0] not in " ".join(self._alarm_key[0])]
         self._alarm_key = key
         html = pn.alarm_html(st.alarms, faults, st.estop_latched, st.payload_kg, c.m.rated_payload_kg)
         c.ui.alarm.content = html
@@ -128,6 +127,11 @@ class Display:
         top = float(amp.max()) if amp.size else 1.0
         top = top if top > 0 else 1.0
         on = st.shaper != "none"
-        cols = np.column_stack([amp, plots.marker(omega, st.omega_n.get("slew") if on else None, top),
-                                plots.marker(omega, st.omega_n.get("lift") if on else None, top)])
+        cols = np.column_stack(
+            [
+                amp,
+                plots.marker(omega, st.omega_n.get("slew") if on else None, top),
+                plots.marker(omega, st.omega_n.get("lift") if on else None, top),
+            ]
+        )
         self.c.ui.plot_spectrum.data = plots.as_data(omega, cols)

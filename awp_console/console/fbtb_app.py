@@ -39,8 +39,10 @@ WINDOW_S = 30.0  # the thesis's runs are 30 s
 TUNING_DEFAULT = "scheduled"
 MOVES_SHOWN = 5  # moves listed on the page, newest first
 
-SUMMARY_MD = ("**PNL Flexible Beam Test Bed**: a flexible, hydraulically driven link of variable length "
-              "(2-4 m by mass shifting), seen from above; the folder below tells more.")
+SUMMARY_MD = (
+    "**PNL Flexible Beam Test Bed**: a flexible, hydraulically driven link of variable length "
+    "(2-4 m by mass shifting), seen from above; the folder below tells more."
+)
 ABOUT_MD = """**The PNL Flexible Beam Test Bed** (Pacific Northwest National Laboratory, the thesis's test bed):
 a 4.17 m flexible link swinging in the horizontal plane, driven at its base by a hydraulic rotary
 actuator through a servo valve. Its length is varied by **mass shifting**: the beam's mass and the
@@ -54,8 +56,11 @@ the tip's deflection from the straight line at the base angle, the actuator's to
 measured as `experiment fbtb-table1` does (overshoot, 5 % rise and settling of the base angle)
 plus when the tip stays within 5 mm."""
 
-ANGLE = plots.PlotSpec("base angle (deg)", ("reference", "planned (notch-filtered)", "measured", "tip"),
-                       ("#7f7f7f", "#ff7f0e", "#1f77b4", "#2ca02c"))
+ANGLE = plots.PlotSpec(
+    "base angle (deg)",
+    ("reference", "planned (notch-filtered)", "measured", "tip"),
+    ("#7f7f7f", "#ff7f0e", "#1f77b4", "#2ca02c"),
+)
 DEFLECTION = plots.PlotSpec("tip deflection from the base line (mm)", ("deflection",), ("#d62728",))
 TORQUE = plots.PlotSpec("actuator torque (N m)", ("torque",), ("#9467bd",))
 
@@ -66,8 +71,9 @@ def tip_deflection_m(theta: float, tip_xy: tuple[float, float]) -> float:
     return -x * math.sin(theta) + y * math.cos(theta)
 
 
-def section_poses(radii_lengths: tuple[float, ...], angles: tuple[float, ...], theta: float,
-                  exaggeration: float) -> list[tuple[tuple[float, float], float]]:
+def section_poses(
+    radii_lengths: tuple[float, ...], angles: tuple[float, ...], theta: float, exaggeration: float
+) -> list[tuple[tuple[float, float], float]]:
     """(centre xy, heading) per section, with the bending (angle minus base angle) exaggerated."""
     out, p = [], np.zeros(2)
     for L, a in zip(radii_lengths, angles):
@@ -87,8 +93,17 @@ class MoveRecord:
     for the experiment's duration (30 s), then frozen. ``target_rad`` None: a translation (the
     base holds its angle; only the tip and torque are measured)."""
 
-    def __init__(self, label: str, t0_s: float, theta0_rad: float, target_rad: float | None,
-                 duration_s: float, band: float, defl0_mm: float, torque0_Nm: float):
+    def __init__(
+        self,
+        label: str,
+        t0_s: float,
+        theta0_rad: float,
+        target_rad: float | None,
+        duration_s: float,
+        band: float,
+        defl0_mm: float,
+        torque0_Nm: float,
+    ):
         self.label, self.t0_s, self.theta0, self.target = label, t0_s, theta0_rad, target_rad
         self.duration_s, self.band = duration_s, band
         self.t, self.theta, self.defl_mm, self.torque = [0.0], [theta0_rad], [defl0_mm], [torque0_Nm]
@@ -114,9 +129,12 @@ class MoveRecord:
         experiment's own function; the tip's settling below TIP_BAND_MM; peak torque."""
         from awp_console.experiments.fbtb_tables import TIP_BAND_MM, step_figures, tip_settling_s
 
-        out = {"elapsed_s": self.t[-1], "peak_torque_Nm": max(abs(v) for v in self.torque),
-               "tip_settling_s": tip_settling_s(self.t, self.defl_mm, TIP_BAND_MM),
-               "tip_now_mm": self.defl_mm[-1]}
+        out = {
+            "elapsed_s": self.t[-1],
+            "peak_torque_Nm": max(abs(v) for v in self.torque),
+            "tip_settling_s": tip_settling_s(self.t, self.defl_mm, TIP_BAND_MM),
+            "tip_now_mm": self.defl_mm[-1],
+        }
         if self.target is not None and len(self.t) >= 2:
             m = step_figures(self.t, self.theta, self.theta0, self.target, self.band)
             out.update(overshoot_pct=m.overshoot_pct, rise_s=m.rise_s, settling_s=m.settling_s)
@@ -133,8 +151,10 @@ def moves_markdown(log: list[MoveRecord]) -> str:
         return "no move yet: run the step or a translation"
     from awp_console.experiments.fbtb_tables import TIP_BAND_MM
 
-    rows = [f"| move | overshoot | rise (5 %) | settling (5 %) | tip < {TIP_BAND_MM:g} mm | peak torque |",
-            "|---|---|---|---|---|---|"]
+    rows = [
+        f"| move | overshoot | rise (5 %) | settling (5 %) | tip < {TIP_BAND_MM:g} mm | peak torque |",
+        "|---|---|---|---|---|---|",
+    ]
     for r in reversed(log):
         f = r.figures()
         final = not r.recording
@@ -152,8 +172,16 @@ def moves_markdown(log: list[MoveRecord]) -> str:
 class FbtbConsole(ServedConsole):
     """The test-bed page; the same lifecycle as :class:`awp_console.console.app.Console`."""
 
-    def __init__(self, machine, opts, *, port: int | None = None, verbose: bool = False,
-                 display_hz: float = DISPLAY_HZ, tuning: str = TUNING_DEFAULT):
+    def __init__(
+        self,
+        machine,
+        opts,
+        *,
+        port: int | None = None,
+        verbose: bool = False,
+        display_hz: float = DISPLAY_HZ,
+        tuning: str = TUNING_DEFAULT,
+    ):
         import viser
 
         from awp_console.sim.fbtb import FbtbPlant
@@ -222,8 +250,9 @@ class FbtbConsole(ServedConsole):
             if self.estop_latched:
                 xv = 0.0
             else:
-                xv = ctl.step((self.ref, rate, 0.0), meas, act.torque_Nm, plant.length_m,
-                              plant.inertia_length_m, act.pressure_Pa)
+                xv = ctl.step(
+                    (self.ref, rate, 0.0), meas, act.torque_Nm, plant.length_m, plant.inertia_length_m, act.pressure_Pa
+                )
             t, th, w, a = plant.step(xv)
             meas = (th, w, a)
         self._meas = meas
@@ -232,8 +261,17 @@ class FbtbConsole(ServedConsole):
         tip = math.atan2(st.tip_xy_m[1], st.tip_xy_m[0])
         self.state = st
         defl_mm = 1000.0 * tip_deflection_m(st.theta_rad, st.tip_xy_m)
-        self.ring.append(self.t_s, (math.degrees(self.ref), math.degrees(ctl.filtered[0]), math.degrees(st.theta_rad),
-                                    math.degrees(tip), defl_mm, st.torque_Nm))
+        self.ring.append(
+            self.t_s,
+            (
+                math.degrees(self.ref),
+                math.degrees(ctl.filtered[0]),
+                math.degrees(st.theta_rad),
+                math.degrees(tip),
+                defl_mm,
+                st.torque_Nm,
+            ),
+        )
         if self.move_log and self.move_log[-1].recording:
             self.move_log[-1].add(self.t_s, st.theta_rad, defl_mm, st.torque_Nm)
 
@@ -278,8 +316,18 @@ class FbtbConsole(ServedConsole):
             if self.move_log and self.move_log[-1].recording:
                 self.move_log[-1].stop("interrupted by the next move")
             st = self.plant.state
-            self.move_log.append(MoveRecord(msg, self.t_s, st.theta_rad, target, e.duration_s, e.band,
-                                            1000.0 * tip_deflection_m(st.theta_rad, st.tip_xy_m), st.torque_Nm))
+            self.move_log.append(
+                MoveRecord(
+                    msg,
+                    self.t_s,
+                    st.theta_rad,
+                    target,
+                    e.duration_s,
+                    e.band,
+                    1000.0 * tip_deflection_m(st.theta_rad, st.tip_xy_m),
+                    st.torque_Nm,
+                )
+            )
             del self.move_log[:-MOVES_SHOWN]
         return msg
 
@@ -343,8 +391,9 @@ class FbtbConsole(ServedConsole):
 
         @self.tuning_dd.on_update
         async def _(event) -> None:
-            if event.client_id is not None and (event.client_id != self.arbiter.holder or
-                                                self.arbiter.access.read_only):
+            if event.client_id is not None and (
+                event.client_id != self.arbiter.holder or self.arbiter.access.read_only
+            ):
                 if self.tuning_dd.value != state["value"]:
                     self.tuning_dd.value = state["value"]
                 return
@@ -358,8 +407,9 @@ class FbtbConsole(ServedConsole):
         async def _(event) -> None:
             if event.client_id != self.arbiter.holder or self.arbiter.access.read_only:
                 if event.client is not None:
-                    event.client.add_notification("read-only", "take control to run a move", color="yellow",
-                                                  auto_close_seconds=3.0)
+                    event.client.add_notification(
+                        "read-only", "take control to run a move", color="yellow", auto_close_seconds=3.0
+                    )
                 return
             msg = self.start_move(kind)
             if event.client is not None:
@@ -374,8 +424,9 @@ class FbtbConsole(ServedConsole):
                     return
                 res = self.jog.hold(cid, 0, sign, now)
                 if res != "lost":
-                    self.arbiter.jog_hold(cid, now, fresh=res == "fresh",
-                                          others_neutral=self.jog.running(now) == [(0, sign)])
+                    self.arbiter.jog_hold(
+                        cid, now, fresh=res == "fresh", others_neutral=self.jog.running(now) == [(0, sign)]
+                    )
 
         @btn.on_click
         async def _(event) -> None:
@@ -389,32 +440,53 @@ class FbtbConsole(ServedConsole):
         s = self.server.scene
         s.set_up_direction("+z")
         s.add_light_directional("/light/sun", intensity=2.0, wxyz=(0.9, 0.3, -0.3, 0.0), cast_shadow=False)
-        s.add_grid("/ground", width=12.0, height=12.0, cell_size=0.5, section_size=1.0, position=(2.0, 0.0, 0.0),
-                   plane="xy", shadow_opacity=0.0)
-        s.add_cylinder("/base/pedestal", radius=0.25, height=BEAM_Z, color=(90, 90, 90), position=(0.0, 0.0, BEAM_Z / 2))
+        s.add_grid(
+            "/ground",
+            width=12.0,
+            height=12.0,
+            cell_size=0.5,
+            section_size=1.0,
+            position=(2.0, 0.0, 0.0),
+            plane="xy",
+            shadow_opacity=0.0,
+        )
+        s.add_cylinder(
+            "/base/pedestal", radius=0.25, height=BEAM_Z, color=(90, 90, 90), position=(0.0, 0.0, BEAM_Z / 2)
+        )
         s.add_cylinder("/base/actuator", radius=0.35, height=0.25, color=(240, 200, 40), position=(0.0, 0.0, BEAM_Z))
         b = self.m.plant.beam
         self.lengths = tuple(b.section_length_m)
-        self.sections = [s.add_box(f"/beam/section{k}", dimensions=(L - 0.02, 0.12, 0.2),
-                                   color=(200, 200, 210) if k % 2 == 0 else (150, 160, 180),
-                                   position=(sum(self.lengths[:k]) + L / 2, 0.0, BEAM_Z))
-                         for k, L in enumerate(self.lengths)]
-        self.platform = s.add_box("/platform", dimensions=(0.5, 0.6, 0.35), color=(220, 80, 40),
-                                  position=(b.platform_radius_4m_m, 0.0, BEAM_Z + 0.28))
+        self.sections = [
+            s.add_box(
+                f"/beam/section{k}",
+                dimensions=(L - 0.02, 0.12, 0.2),
+                color=(200, 200, 210) if k % 2 == 0 else (150, 160, 180),
+                position=(sum(self.lengths[:k]) + L / 2, 0.0, BEAM_Z),
+            )
+            for k, L in enumerate(self.lengths)
+        ]
+        self.platform = s.add_box(
+            "/platform",
+            dimensions=(0.5, 0.6, 0.35),
+            color=(220, 80, 40),
+            position=(b.platform_radius_4m_m, 0.0, BEAM_Z + 0.28),
+        )
         total = sum(self.lengths)
-        self.ref_line = s.add_box("/reference", dimensions=(total, 0.02, 0.02), color=(40, 160, 40),
-                                  position=(total / 2, 0.0, BEAM_Z + 0.15))
+        self.ref_line = s.add_box(
+            "/reference", dimensions=(total, 0.02, 0.02), color=(40, 160, 40), position=(total / 2, 0.0, BEAM_Z + 0.15)
+        )
         for r in (2.0, 4.0):
             s.add_icosphere(f"/marks/{r:g}m", radius=0.05, color=(40, 40, 40), position=(r, 0.0, 0.02))
 
     def _update_scene(self, st, ref: float) -> None:
         ex = self.exaggeration.value
-        for h, ((x, y), head) in zip(self.sections, section_poses(self.lengths, st.section_angles_rad,
-                                                                   st.theta_rad, ex)):
+        for h, ((x, y), head) in zip(
+            self.sections, section_poses(self.lengths, st.section_angles_rad, st.theta_rad, ex)
+        ):
             h.position = (x, y, BEAM_Z)
             h.wxyz = _wxyz_z(head)
         # the platform rides on the beam at its radius (bending exaggerated like the sections)
-        r, pts, p = st.platform_radius_m, [], np.zeros(2)
+        r, p = st.platform_radius_m, np.zeros(2)
         a_k = 0.0
         for L, a in zip(self.lengths, st.section_angles_rad):
             h = st.theta_rad + ex * (a - st.theta_rad)
@@ -451,21 +523,25 @@ class FbtbConsole(ServedConsole):
     # -- display -------------------------------------------------------------------------
     def _status_text(self, st) -> str:
         g = self.ctl.gains
-        return "  \n".join([
-            f"**{'E-STOP LATCHED' if self.estop_latched else ('JOG ENABLED' if self.enable_state.enabled else 'servo holding')}**"
-            f": {self.enable_state.reason}",
-            f"base {math.degrees(st.theta_rad):6.2f} deg (reference {math.degrees(self.ref):6.2f}), "
-            f"rate {math.degrees(st.theta_dot_rad_s):6.2f} deg/s",
-            f"length {st.length_m:.2f} m, platform at {st.platform_radius_m:.2f} m, tip x {st.tip_xy_m[0]:.3f} "
-            f"y {st.tip_xy_m[1]:.3f} m, deflection {1000 * tip_deflection_m(st.theta_rad, st.tip_xy_m):.1f} mm",
-            f"torque {st.torque_Nm:7.1f} N m" + (" (at its limit)" if abs(st.torque_Nm) >= self._torque_limit else "")
-            + f", load pressure {st.pressure_Pa / 1e5:6.1f} bar",
-            f"tuning {self.tuning}: Kp {g.Kp:.0f} V/rad, Kd {g.Kd:.2f} V s/rad, notches "
-            + ", ".join(f"{f:.3f}" for f in g.notch_hz) + " Hz, pressure feedback "
-            + ("on the measured load pressure" if self.ctl.needs_pressure else "on J th''/Dm")
-            + f" x {g.aux:.3g} V/Pa",
-            f"last move: {self.last_move or '-'}",
-        ])
+        return "  \n".join(
+            [
+                f"**{'E-STOP LATCHED' if self.estop_latched else ('JOG ENABLED' if self.enable_state.enabled else 'servo holding')}**"
+                f": {self.enable_state.reason}",
+                f"base {math.degrees(st.theta_rad):6.2f} deg (reference {math.degrees(self.ref):6.2f}), "
+                f"rate {math.degrees(st.theta_dot_rad_s):6.2f} deg/s",
+                f"length {st.length_m:.2f} m, platform at {st.platform_radius_m:.2f} m, tip x {st.tip_xy_m[0]:.3f} "
+                f"y {st.tip_xy_m[1]:.3f} m, deflection {1000 * tip_deflection_m(st.theta_rad, st.tip_xy_m):.1f} mm",
+                f"torque {st.torque_Nm:7.1f} N m"
+                + (" (at its limit)" if abs(st.torque_Nm) >= self._torque_limit else "")
+                + f", load pressure {st.pressure_Pa / 1e5:6.1f} bar",
+                f"tuning {self.tuning}: Kp {g.Kp:.0f} V/rad, Kd {g.Kd:.2f} V s/rad, notches "
+                + ", ".join(f"{f:.3f}" for f in g.notch_hz)
+                + " Hz, pressure feedback "
+                + ("on the measured load pressure" if self.ctl.needs_pressure else "on J th''/Dm")
+                + f" x {g.aux:.3g} V/Pa",
+                f"last move: {self.last_move or '-'}",
+            ]
+        )
 
     def push_frame(self, n: int) -> None:
         with self.lock:

@@ -80,8 +80,13 @@ def _quat_from_frames(x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray
     return np.stack([w, qx, qy, qz], axis=-1)
 
 
-def boom_instances(pose: BoomPose, lengths: tuple[float, ...], l3_min: float,
-                   tip_deflection: np.ndarray, segments: int = SEGMENTS_PER_SECTION):
+def boom_instances(
+    pose: BoomPose,
+    lengths: tuple[float, ...],
+    l3_min: float,
+    tip_deflection: np.ndarray,
+    segments: int = SEGMENTS_PER_SECTION,
+):
     """Unit-box instances (positions, wxyzs, scales (n, 3), colors) for the bent sections."""
     pos, xs, scl, col = [], [], [], []
     for k, (a, b) in enumerate(section_spans(lengths, l3_min, pose.l3)):
@@ -101,8 +106,9 @@ def boom_instances(pose: BoomPose, lengths: tuple[float, ...], l3_min: float,
     return np.concatenate(pos), _quat_from_frames(x, y, z), np.concatenate(scl), np.array(col, dtype=np.uint8)
 
 
-def lift_pins(L_O0O1: float, theta1: float, theta2: float, L_AO1: float, L_BO1: float,
-              angle_O0O1A: float, angle_BO1O3: float) -> tuple[np.ndarray, np.ndarray]:
+def lift_pins(
+    L_O0O1: float, theta1: float, theta2: float, L_AO1: float, L_BO1: float, angle_O0O1A: float, angle_BO1O3: float
+) -> tuple[np.ndarray, np.ndarray]:
     """Pins A (turntable) and B (boom) in O0 (eq. 11 geometry, radians).
 
     In the boom's vertical plane (r forward, z up) A lies at angle 180 deg + O0O1A from the
@@ -117,12 +123,20 @@ def lift_pins(L_O0O1: float, theta1: float, theta2: float, L_AO1: float, L_BO1: 
 
     alpha = math.pi + angle_O0O1A
     beta = e + angle_BO1O3
-    return (to_o0(L_AO1 * math.cos(alpha), L_AO1 * math.sin(alpha)),
-            to_o0(L_BO1 * math.cos(beta), L_BO1 * math.sin(beta)))
+    return (
+        to_o0(L_AO1 * math.cos(alpha), L_AO1 * math.sin(alpha)),
+        to_o0(L_BO1 * math.cos(beta), L_BO1 * math.sin(beta)),
+    )
 
 
-def envelope_outline(L_O0O1: float, theta2_range: tuple[float, float], l3_range: tuple[float, float],
-                     z_min: float, reach_max: float, n: int = 40) -> np.ndarray:
+def envelope_outline(
+    L_O0O1: float,
+    theta2_range: tuple[float, float],
+    l3_range: tuple[float, float],
+    z_min: float,
+    reach_max: float,
+    n: int = 40,
+) -> np.ndarray:
     """Reachable tip envelope in the turntable's vertical plane: (m, 3) points, x = reach, y = 0.
 
     The boundary of {pivot + l3 (cos e, sin e)} over the joint box, clipped by the Cartesian
@@ -139,8 +153,9 @@ def envelope_outline(L_O0O1: float, theta2_range: tuple[float, float], l3_range:
     return np.column_stack([loop[:, 0], np.zeros(len(loop)), loop[:, 1]])
 
 
-def laser_hit(origin: np.ndarray, direction: np.ndarray, plane_point: np.ndarray,
-              plane_normal: np.ndarray) -> np.ndarray | None:
+def laser_hit(
+    origin: np.ndarray, direction: np.ndarray, plane_point: np.ndarray, plane_normal: np.ndarray
+) -> np.ndarray | None:
     """Where a ray from the basket meets the building face (None if it points away)."""
     denom = float(direction @ plane_normal)
     if abs(denom) < 1e-9:

@@ -19,8 +19,8 @@ import logging
 import secrets
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 from urllib.parse import urlsplit
 
 import viser
@@ -30,8 +30,10 @@ from awp_console.errors import InputError
 
 VISER_VERSION = "1.1.1"
 if viser.__version__ != VISER_VERSION:
-    raise ImportError(f"awp_console.console.input_channel needs viser {VISER_VERSION} (it injects the page "
-                      f"input script through viser internals); installed: viser {viser.__version__}")
+    raise ImportError(
+        f"awp_console.console.input_channel needs viser {VISER_VERSION} (it injects the page "
+        f"input script through viser internals); installed: viser {viser.__version__}"
+    )
 
 PATH = "/awp-input"
 SCRIPT = Path(__file__).with_name("static") / "awp_input.js"
@@ -56,8 +58,9 @@ class InputChannel:
     ``on_close(client_id, t_s)`` when a client's channel closes; ``on_error(client_id, text)``
     when a message is refused."""
 
-    def __init__(self, server, config: dict, on_message: Callable, on_close: Callable, on_error: Callable,
-                 max_bytes: int):
+    def __init__(
+        self, server, config: dict, on_message: Callable, on_close: Callable, on_error: Callable, max_bytes: int
+    ):
         self.server, self.config = server, dict(config, path=PATH)
         self.on_message, self.on_close, self.on_error = on_message, on_close, on_error
         self.max_bytes = max_bytes
@@ -109,7 +112,7 @@ class InputChannel:
         try:
             hello = json.loads(await asyncio.wait_for(connection.recv(), HELLO_TIMEOUT_S))
             token = hello.get("hello") if isinstance(hello, dict) else None
-        except (asyncio.TimeoutError, ValueError, TypeError):
+        except (TimeoutError, ValueError, TypeError):
             token = None
         except Exception:  # noqa: BLE001 - closed before saying hello
             return

@@ -65,8 +65,9 @@ def wire_shared(c) -> None:
                 state["reverting"] = True
                 handle.value = state["value"]
                 if event.client is not None:
-                    event.client.add_notification("read-only", "take control to change settings",
-                                                  color="yellow", auto_close_seconds=3.0)
+                    event.client.add_notification(
+                        "read-only", "take control to change settings", color="yellow", auto_close_seconds=3.0
+                    )
                 return
             state["value"] = handle.value
             with c.loop.locked():
@@ -107,8 +108,7 @@ def _wire_jog(c, btn, axis: int, sign: int) -> None:
             res = c.jog.hold(cid, axis, sign, now)
             if res == "lost":
                 return  # a stream that resumes after a stall never restarts the boom
-            others = (all(s.value == (0.0, 0.0) for s in c.sticks.values())
-                      and c.jog.running(now) == [(axis, sign)])
+            others = all(s.value == (0.0, 0.0) for s in c.sticks.values()) and c.jog.running(now) == [(axis, sign)]
             c.arbiter.jog_hold(cid, now, fresh=res == "fresh", others_neutral=others)
             c.note_input(cid, now, fresh=res == "fresh")
             c.refresh_command()
@@ -124,8 +124,7 @@ def _wire_jog(c, btn, axis: int, sign: int) -> None:
                 c.arbiter.jog_release(cid, time.monotonic(), any_left=c.jog.pressed())
                 c.refresh_command()
         if not mine and event.client is not None:
-            event.client.add_notification("read-only", "take control to drive", color="yellow",
-                                          auto_close_seconds=3.0)
+            event.client.add_notification("read-only", "take control to drive", color="yellow", auto_close_seconds=3.0)
 
 
 def wire_client(c, client, cp: pn.ClientPanels) -> None:
@@ -150,8 +149,12 @@ def _wire_knob(c, client, cp: pn.ClientPanels, name: str, knob) -> None:
             if cid != c.arbiter.holder or c.page.live(cid, now):
                 return
             stick.drag(event.phase, cid, event.end_screen_pos, now, trigger=event.phase != "end")
-            c.arbiter.stick_event(cid, now, any(s.trigger for s in c.sticks.values()),
-                                  all(s.value == (0.0, 0.0) for s in c.sticks.values()))
+            c.arbiter.stick_event(
+                cid,
+                now,
+                any(s.trigger for s in c.sticks.values()),
+                all(s.value == (0.0, 0.0) for s in c.sticks.values()),
+            )
             c.note_input(cid, now)
             c.refresh_command()
 

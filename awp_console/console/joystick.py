@@ -33,8 +33,9 @@ SPEED_RANGES = {"creep": 0.25, "normal": 1.0}
 MODES = ("open_loop", "cartesian")
 
 
-def deflection(start: tuple[float, float], now: tuple[float, float],
-               full_scale: float = FULL_SCALE_SCREEN) -> tuple[float, float]:
+def deflection(
+    start: tuple[float, float], now: tuple[float, float], full_scale: float = FULL_SCALE_SCREEN
+) -> tuple[float, float]:
     """Stick deflection (x right, y up) in the unit disc from screen positions (y down)."""
     for name, p in (("start", start), ("now", now)):
         if len(p) != 2 or not all(math.isfinite(v) for v in p):
@@ -60,8 +61,9 @@ class Stick:
         self.last_event_s = -math.inf
         self.trigger = False  # drag made with the enable modifier held (trigger on the handle)
 
-    def drag(self, phase: str, client_id: int, screen_pos: tuple[float, float], t_s: float,
-             trigger: bool = False) -> None:
+    def drag(
+        self, phase: str, client_id: int, screen_pos: tuple[float, float], t_s: float, trigger: bool = False
+    ) -> None:
         if phase == "start":
             self.owner, self._start, self.value = client_id, tuple(screen_pos), (0.0, 0.0)
             self.trigger = trigger
@@ -94,8 +96,9 @@ class Stick:
         return self.owner is not None
 
 
-def stick_axes(left: tuple[float, float], right: tuple[float, float], mode: str,
-               deadband: float = 0.0) -> tuple[float, float, float, float]:
+def stick_axes(
+    left: tuple[float, float], right: tuple[float, float], mode: str, deadband: float = 0.0
+) -> tuple[float, float, float, float]:
     """The controller's 4-tuple from two deflections (table in the module docstring)."""
     if mode not in MODES:
         raise InputError(f"joystick: unknown mode {mode!r}, expected one of {', '.join(MODES)}")
@@ -121,18 +124,28 @@ class JoystickReading:
 
 
 def read(left: Stick, right: Stick, mode: str, deadband: float = 0.0) -> JoystickReading:
-    return JoystickReading(stick_axes(left.value, right.value, mode, deadband),
-                           left.trigger or right.trigger,
-                           max(left.last_event_s, right.last_event_s))
+    return JoystickReading(
+        stick_axes(left.value, right.value, mode, deadband),
+        left.trigger or right.trigger,
+        max(left.last_event_s, right.last_event_s),
+    )
 
 
 # -- the ground-control jog panel -------------------------------------------------------------
 #: jog buttons per mode, in the controller's axis order: (label for -1, label for +1) per axis
 JOG_LABELS = {
-    "open_loop": (("slew right", "slew left"), ("lift down", "lift up"), ("tele in", "tele out"),
-                  ("basket yaw right", "basket yaw left")),
-    "cartesian": (("-x back", "+x forward"), ("-y right", "+y left"), ("-z down", "+z up"),
-                  ("-phi turn right", "+phi turn left")),
+    "open_loop": (
+        ("slew right", "slew left"),
+        ("lift down", "lift up"),
+        ("tele in", "tele out"),
+        ("basket yaw right", "basket yaw left"),
+    ),
+    "cartesian": (
+        ("-x back", "+x forward"),
+        ("-y right", "+y left"),
+        ("-z down", "+z up"),
+        ("-phi turn right", "+phi turn left"),
+    ),
 }
 
 

@@ -41,8 +41,10 @@ def check_port(host: str, port: int) -> int:
         try:
             s.bind((host, port))
         except OSError as e:
-            raise InputError(f"cannot listen on {host}:{port}: {e.strerror} (is another console running? "
-                             f"try --port 0 for a free port)") from None
+            raise InputError(
+                f"cannot listen on {host}:{port}: {e.strerror} (is another console running? "
+                f"try --port 0 for a free port)"
+            ) from None
         return s.getsockname()[1]
 
 

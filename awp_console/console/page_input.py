@@ -36,10 +36,16 @@ PAD_TRIGGER_THRESHOLD = 0.5
 MAX_MESSAGE_BYTES = 4096
 STICKS = ("left", "right")
 #: key code -> (stick, (x, y)) of a unit deflection
-KEYS = {"KeyW": ("left", (0.0, 1.0)), "KeyS": ("left", (0.0, -1.0)),
-        "KeyA": ("left", (-1.0, 0.0)), "KeyD": ("left", (1.0, 0.0)),
-        "ArrowUp": ("right", (0.0, 1.0)), "ArrowDown": ("right", (0.0, -1.0)),
-        "ArrowLeft": ("right", (-1.0, 0.0)), "ArrowRight": ("right", (1.0, 0.0))}
+KEYS = {
+    "KeyW": ("left", (0.0, 1.0)),
+    "KeyS": ("left", (0.0, -1.0)),
+    "KeyA": ("left", (-1.0, 0.0)),
+    "KeyD": ("left", (1.0, 0.0)),
+    "ArrowUp": ("right", (0.0, 1.0)),
+    "ArrowDown": ("right", (0.0, -1.0)),
+    "ArrowLeft": ("right", (-1.0, 0.0)),
+    "ArrowRight": ("right", (1.0, 0.0)),
+}
 
 
 @dataclass(frozen=True)
@@ -121,9 +127,15 @@ def parse(msg, labels) -> PageInput:
             raise InputError("page input: pad.b4/b5 must be true or false")
         b7 = _num(pad.get("b7", 0.0), "pad.b7", 0.0, 1.0)
         pad = Pad(ax, b4 or b5 or b7 > PAD_TRIGGER_THRESHOLD, _num(pad.get("ts", 0.0), "pad.ts", 0.0))
-    return PageInput(seq, _strings(msg.get("jog", []), "jog", labels), enable, mouse,
-                     _strings(msg.get("keys", []), "keys", KEYS), pad,
-                     _num(msg.get("stall_ms", 0.0), "stall_ms", 0.0) / 1000.0)
+    return PageInput(
+        seq,
+        _strings(msg.get("jog", []), "jog", labels),
+        enable,
+        mouse,
+        _strings(msg.get("keys", []), "keys", KEYS),
+        pad,
+        _num(msg.get("stall_ms", 0.0), "stall_ms", 0.0) / 1000.0,
+    )
 
 
 def _deadband(v: float, band: float) -> float:
@@ -193,8 +205,13 @@ class InputQuality:
         t = list(self._t) + [now_s]
         gaps = [b - a for a, b in zip(t, t[1:])]
         real = gaps[:-1] or gaps
-        return {"mean_s": sum(real) / len(real), "max_s": max(gaps), "late": sum(g > self.late_s for g in gaps),
-                "stall_max_s": max(s for _, s in self._stall), "n": len(self._t)}
+        return {
+            "mean_s": sum(real) / len(real),
+            "max_s": max(gaps),
+            "late": sum(g > self.late_s for g in gaps),
+            "stall_max_s": max(s for _, s in self._stall),
+            "n": len(self._t),
+        }
 
     def recent_stall(self, now_s: float, window_s: float = 1.0) -> float | None:
         """Longest main-thread stall the page reported in the last ``window_s``; None if silent."""
@@ -205,6 +222,8 @@ class InputQuality:
         s = self.stats(now_s)
         if s is None:
             return "input: no page input channel (GUI events only)"
-        return (f"input channel: {s['n']} snapshots in {self.window_s:.0f} s, spacing mean "
-                f"{1000 * s['mean_s']:.0f} ms, max {1000 * s['max_s']:.0f} ms, late (>{1000 * self.late_s:.0f} ms) "
-                f"{s['late']}; page main thread stall max {1000 * s['stall_max_s']:.0f} ms")
+        return (
+            f"input channel: {s['n']} snapshots in {self.window_s:.0f} s, spacing mean "
+            f"{1000 * s['mean_s']:.0f} ms, max {1000 * s['max_s']:.0f} ms, late (>{1000 * self.late_s:.0f} ms) "
+            f"{s['late']}; page main thread stall max {1000 * s['stall_max_s']:.0f} ms"
+        )

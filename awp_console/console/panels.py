@@ -64,8 +64,10 @@ def build_shared(gui, machine, controller, access_text: str) -> SharedPanels:
         speed = gui.add_dropdown("speed range", options=tuple(SPEED_RANGES), initial_value="normal")
         reset = gui.add_button("reset e-stop / faults", color="gray")
     with gui.add_folder("Ground control (hold to run)"):
-        gui.add_markdown("Hold a button to run that function; release stops it (hold-to-run is the "
-                         "deadman). Works in any browser, touch included.")
+        gui.add_markdown(
+            "Hold a button to run that function; release stops it (hold-to-run is the "
+            "deadman). Works in any browser, touch included."
+        )
         jog_level = gui.add_slider("jog level", min=0.1, max=1.0, step=0.05, initial_value=0.6)
         jog = {}
         for axis, labels in enumerate(JOG_LABELS["open_loop"]):
@@ -73,15 +75,21 @@ def build_shared(gui, machine, controller, access_text: str) -> SharedPanels:
                 jog[(axis, sign)] = gui.add_button(labels[1 if sign > 0 else 0], color="blue" if sign > 0 else "cyan")
     with gui.add_folder("Analog sticks (drag a knob)"):
         enable = gui.add_button("ENABLE (hold)", color="green", icon="hand-stop")
-        gui.add_markdown("Drag a knob with the mouse: the drag is the deadman, letting go stops. "
-                         "Left: slew/lift (x/y), right: yaw/tele (phi/z). Keyboard: WASD / arrows (held key "
-                         "= deadman). Gamepad: sticks, hold the right trigger or a shoulder button.")
+        gui.add_markdown(
+            "Drag a knob with the mouse: the drag is the deadman, letting go stops. "
+            "Left: slew/lift (x/y), right: yaw/tele (phi/z). Keyboard: WASD / arrows (held key "
+            "= deadman). Gamepad: sticks, hold the right trigger or a shoulder button."
+        )
     with gui.add_folder("Machine"):
         shaper = gui.add_dropdown("shaper", options=SHAPER_KINDS, initial_value=controller.shaper_kind)
         sdc = gui.add_checkbox("deflection compensation", initial_value=controller.sdc)
-        payload = gui.add_slider(f"payload (kg, rated {machine.rated_payload_kg:.0f})", min=0.0,
-                                 max=round(OVERLOAD_TRAINING_FACTOR * machine.rated_payload_kg, 1), step=1.0,
-                                 initial_value=float(controller.payload_kg))
+        payload = gui.add_slider(
+            f"payload (kg, rated {machine.rated_payload_kg:.0f})",
+            min=0.0,
+            max=round(OVERLOAD_TRAINING_FACTOR * machine.rated_payload_kg, 1),
+            step=1.0,
+            initial_value=float(controller.payload_kg),
+        )
         rt = machine.geometry.chassis.rear_track_m
         track = gui.add_slider("rear axle track (m)", min=rt.min, max=rt.max, step=0.01, initial_value=rt.max)
         exaggeration = gui.add_slider("bending exaggeration", min=1.0, max=20.0, step=1.0, initial_value=5.0)
@@ -96,9 +104,30 @@ def build_shared(gui, machine, controller, access_text: str) -> SharedPanels:
         plot_spectrum = plots.add_uplot(gui, plots.SPECTRUM)
         plot_tracking = plots.add_uplot(gui, plots.TRACKING)
         plot_flows = plots.add_uplot(gui, plots.FLOWS)
-    return SharedPanels(alarm, jog, jog_level, mode, speed, enable, estop, reset, shaper, sdc, payload, track, exaggeration,
-                        scenario, start_scenario, scenario_text, holder_text, status,
-                        plot_accel, plot_spectrum, plot_tracking, plot_flows)
+    return SharedPanels(
+        alarm,
+        jog,
+        jog_level,
+        mode,
+        speed,
+        enable,
+        estop,
+        reset,
+        shaper,
+        sdc,
+        payload,
+        track,
+        exaggeration,
+        scenario,
+        start_scenario,
+        scenario_text,
+        holder_text,
+        status,
+        plot_accel,
+        plot_spectrum,
+        plot_tracking,
+        plot_flows,
+    )
 
 
 @dataclass
@@ -128,8 +157,9 @@ def build_client(client, needs_pin: bool, knobs: bool = True) -> ClientPanels:
     knob_h, bases, rests = {}, {}, {}
     for name in KNOB_SPOTS:
         # the disc's axis along the camera's view direction (HUD z)
-        bases[name] = client.scene.add_cylinder(f"/hud/{name}_base", radius=1.0, height=0.01,
-                                                color=(90, 90, 90), opacity=0.5)
+        bases[name] = client.scene.add_cylinder(
+            f"/hud/{name}_base", radius=1.0, height=0.01, color=(90, 90, 90), opacity=0.5
+        )
         knob_h[name] = client.scene.add_icosphere(f"/hud/{name}_knob", radius=1.0, color=(30, 110, 220))
         rests[name] = (0.0, 0.0, HUD_DISTANCE_M)
     cp = ClientPanels(role, pin, take, release, hud, knob_h, bases, rests)
@@ -156,8 +186,9 @@ def place_hud(client, cp: ClientPanels) -> None:
         cp.bases[name].scale = (cp.travel + KNOB_RADIUS * half_h, cp.travel + KNOB_RADIUS * half_h, 1.0)
 
 
-def knob_position(rest: tuple[float, float, float], value: tuple[float, float], travel: float
-                  ) -> tuple[float, float, float]:
+def knob_position(
+    rest: tuple[float, float, float], value: tuple[float, float], travel: float
+) -> tuple[float, float, float]:
     """Knob position in the HUD (OpenCV camera frame: x right, y down) for a deflection."""
     return (rest[0] + value[0] * travel, rest[1] - value[1] * travel, rest[2])
 
@@ -170,8 +201,9 @@ def relabel_jog(jog: dict, mode: str) -> None:
             btn.label = label
 
 
-def alarm_html(alarms: tuple[str, ...], faults: tuple[str, ...], estop: bool, payload_kg: float,
-               rated_kg: float) -> str:
+def alarm_html(
+    alarms: tuple[str, ...], faults: tuple[str, ...], estop: bool, payload_kg: float, rated_kg: float
+) -> str:
     """The red banner at the top of the panel; empty when all is well."""
     rows = []
     if estop:
@@ -181,12 +213,17 @@ def alarm_html(alarms: tuple[str, ...], faults: tuple[str, ...], estop: bool, pa
     warn = payload_kg > rated_kg + 1e-9 and not any("overload" in a for a in alarms)
     if not rows and not warn:
         return ""
-    out = "".join(f'<div style="background:#c92a2a;color:white;font-weight:700;padding:6px 8px;'
-                  f'margin:2px 8px;border-radius:4px">{_esc(r)}</div>' for r in rows)
+    out = "".join(
+        f'<div style="background:#c92a2a;color:white;font-weight:700;padding:6px 8px;'
+        f'margin:2px 8px;border-radius:4px">{_esc(r)}</div>'
+        for r in rows
+    )
     if warn:
-        out += (f'<div style="background:#f08c00;color:black;font-weight:700;padding:6px 8px;margin:2px 8px;'
-                f'border-radius:4px">payload {payload_kg:.0f} kg = {100 * payload_kg / rated_kg:.0f} % of rated '
-                f'{rated_kg:.0f} kg</div>')
+        out += (
+            f'<div style="background:#f08c00;color:black;font-weight:700;padding:6px 8px;margin:2px 8px;'
+            f'border-radius:4px">payload {payload_kg:.0f} kg = {100 * payload_kg / rated_kg:.0f} % of rated '
+            f"{rated_kg:.0f} kg</div>"
+        )
     return out
 
 
@@ -205,8 +242,10 @@ def status_markdown(snap, arbiter_reason: str, kin) -> str:
         f"theta1 {math.degrees(j.theta1):7.1f} deg, elevation {math.degrees(j.theta2) + 90:6.1f} deg, "
         f"l3 {j.l3:6.2f} m, theta5 {math.degrees(j.theta5):6.1f} deg",
         f"l_AB {a.l_ab:.3f} m, tip x {st.tip.x:.2f} y {st.tip.y:.2f} z {st.tip.z:.2f} m",
-        "omega_n " + ", ".join(f"{k} {v:.2f} rad/s" for k, v in st.omega_n.items())
-        + "; zeta " + ", ".join(f"{k} {v:.3f}" for k, v in st.zeta.items()),
+        "omega_n "
+        + ", ".join(f"{k} {v:.2f} rad/s" for k, v in st.omega_n.items())
+        + "; zeta "
+        + ", ".join(f"{k} {v:.3f}" for k, v in st.zeta.items()),
         f"shaper {st.shaper}, SDC {'on' if st.sdc else 'off'}, payload {st.payload_kg:.0f} kg"
         + (", X_d clamped at the envelope" if st.clamped else ""),
     ]

@@ -44,8 +44,9 @@ class Ring:
         i = self.n % self.capacity
         return np.concatenate((self.t[i:], self.t[:i])), np.concatenate((self.v[i:], self.v[:i]))
 
-    def window(self, now_s: float, window_s: float = WINDOW_S, points: int = DISPLAY_POINTS
-               ) -> tuple[np.ndarray, np.ndarray]:
+    def window(
+        self, now_s: float, window_s: float = WINDOW_S, points: int = DISPLAY_POINTS
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Samples of the last ``window_s``, decimated to at most ``points``; t relative to now."""
         t, v = self.ordered()
         keep = t >= now_s - window_s
@@ -101,12 +102,16 @@ class PlotSpec:
 
 
 ACCEL = PlotSpec("tip acceleration (m/s^2)", ("ax", "ay", "az"), ("#d62728", "#2ca02c", "#1f77b4"))
-SPECTRUM = PlotSpec("spectrum of tip acceleration", ("|ay| slew plane", "|az| lift plane",
-                                                     "slew shaper w", "lift shaper w"),
-                    ("#2ca02c", "#1f77b4", "#9467bd", "#ff7f0e"), x_label="omega (rad/s)")
+SPECTRUM = PlotSpec(
+    "spectrum of tip acceleration",
+    ("|ay| slew plane", "|az| lift plane", "slew shaper w", "lift shaper w"),
+    ("#2ca02c", "#1f77b4", "#9467bd", "#ff7f0e"),
+    x_label="omega (rad/s)",
+)
 TRACKING = PlotSpec("tracking error (m)", ("|X_d - tip|", "laser to edge"), ("#d62728", "#8c564b"))
-FLOWS = PlotSpec("flow demand (L/min)", ("lift U", "lift U_s", "slew U", "slew U_s"),
-                 ("#aec7e8", "#1f77b4", "#98df8a", "#2ca02c"))
+FLOWS = PlotSpec(
+    "flow demand (L/min)", ("lift U", "lift U_s", "slew U", "slew U_s"), ("#aec7e8", "#1f77b4", "#98df8a", "#2ca02c")
+)
 
 
 def add_uplot(gui, spec: PlotSpec, height: int = 170):
@@ -114,10 +119,11 @@ def add_uplot(gui, spec: PlotSpec, height: int = 170):
     n = len(spec.labels)
     data = tuple(np.zeros(2) for _ in range(n + 1))
     series = ({"label": spec.x_label},) + tuple(
-        {"label": lab, "stroke": col, "width": 1.5, "spanGaps": False}
-        for lab, col in zip(spec.labels, spec.colors))
-    return gui.add_uplot(data=data, series=series, title=spec.title, height=height,
-                         scales={"x": {"time": False}}, legend={"show": True})
+        {"label": lab, "stroke": col, "width": 1.5, "spanGaps": False} for lab, col in zip(spec.labels, spec.colors)
+    )
+    return gui.add_uplot(
+        data=data, series=series, title=spec.title, height=height, scales={"x": {"time": False}}, legend={"show": True}
+    )
 
 
 def as_data(t: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -125,4 +131,5 @@ def as_data(t: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, ...]:
     if len(t) < 2:
         return tuple(np.zeros(2) for _ in range(cols.shape[1] + 1))
     return (np.ascontiguousarray(t, dtype=float),) + tuple(
-        np.ascontiguousarray(cols[:, j], dtype=float) for j in range(cols.shape[1]))
+        np.ascontiguousarray(cols[:, j], dtype=float) for j in range(cols.shape[1])
+    )

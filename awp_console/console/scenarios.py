@@ -50,8 +50,16 @@ def load_building(path: str | Path = SCENES_DIR / "building.yaml") -> Building:
     try:
         box = d["box"]
         pts = np.array(d["edge_path"], dtype=float)
-        b = Building(float(box["x_min"]), float(box["x_max"]), float(box["y_min"]), float(box["y_max"]),
-                     float(box["height_m"]), pts, float(d["arrive_tolerance_m"]), float(d["residual_window_s"]))
+        b = Building(
+            float(box["x_min"]),
+            float(box["x_max"]),
+            float(box["y_min"]),
+            float(box["y_max"]),
+            float(box["height_m"]),
+            pts,
+            float(d["arrive_tolerance_m"]),
+            float(d["residual_window_s"]),
+        )
     except (KeyError, TypeError, ValueError) as e:
         raise ConfigError(str(path), "", f"building scene: missing or bad entry ({e})") from None
     if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
@@ -96,19 +104,27 @@ class EdgeFollow:
             if t_s - self.t_end >= b.residual_window_s:
                 e = np.array(self.errors) if self.errors else np.zeros(1)
                 r = np.array(self.residual)
-                self.score = EdgeScore(float(e.max()), float(np.sqrt(np.mean(e**2))),
-                                       float(self.t_end - self.t_start), float(np.sqrt(np.mean(r**2))))
+                self.score = EdgeScore(
+                    float(e.max()),
+                    float(np.sqrt(np.mean(e**2))),
+                    float(self.t_end - self.t_start),
+                    float(np.sqrt(np.mean(r**2))),
+                )
                 self.state = "done"
         return err
 
     def describe(self) -> str:
         if self.score is not None:
             s = self.score
-            return (f"**edge score**: max {s.max_error_m:.3f} m, RMS {s.rms_error_m:.3f} m, "
-                    f"time {s.time_s:.1f} s, residual vibration {s.residual_rms_mps2:.3f} m/s^2 RMS")
-        return {"to start": "drive the laser dot to the green start point (closed-loop mode)",
-                "running": f"follow the edge to the red end point ({len(self.errors)} samples)",
-                "settling": "at the end: hold still, measuring residual vibration"}[self.state]
+            return (
+                f"**edge score**: max {s.max_error_m:.3f} m, RMS {s.rms_error_m:.3f} m, "
+                f"time {s.time_s:.1f} s, residual vibration {s.residual_rms_mps2:.3f} m/s^2 RMS"
+            )
+        return {
+            "to start": "drive the laser dot to the green start point (closed-loop mode)",
+            "running": f"follow the edge to the red end point ({len(self.errors)} samples)",
+            "settling": "at the end: hold still, measuring residual vibration",
+        }[self.state]
 
 
 @dataclass

@@ -14,8 +14,23 @@ import numpy as np
 from awp_console.console import geometry as geo
 
 UNIT_BOX_V = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)], dtype=np.float32)
-UNIT_BOX_F = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                       [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]], dtype=np.uint32)
+UNIT_BOX_F = np.array(
+    [
+        [0, 1, 3],
+        [0, 3, 2],
+        [4, 6, 7],
+        [4, 7, 5],
+        [0, 4, 5],
+        [0, 5, 1],
+        [2, 3, 7],
+        [2, 7, 6],
+        [0, 2, 6],
+        [0, 6, 4],
+        [1, 5, 7],
+        [1, 7, 3],
+    ],
+    dtype=np.uint32,
+)
 PATH_POINTS = 300
 
 
@@ -57,56 +72,115 @@ class TwinScene:
         # without a key light the default environment washes the model out (seen in screenshots)
         s.add_light_directional("/light/sun", intensity=2.0, wxyz=(0.9, 0.3, -0.3, 0.0), cast_shadow=False)
         # no shadow plane: its full-screen shader made software-rendered browsers drop drag events
-        s.add_grid("/ground", width=60.0, height=60.0, cell_size=2.0, section_size=10.0,
-                   position=(4.0, 0.0, z0), plane="xy", shadow_opacity=0.0)
+        s.add_grid(
+            "/ground",
+            width=60.0,
+            height=60.0,
+            cell_size=2.0,
+            section_size=10.0,
+            position=(4.0, 0.0, z0),
+            plane="xy",
+            shadow_opacity=0.0,
+        )
         ch = g.chassis
         wheel_r = 0.55
         body_h = 0.7
         body_z = z0 + wheel_r + 0.45
-        s.add_box("/chassis/body", dimensions=(ch.length_m, ch.width_m, body_h), color=(200, 200, 200),
-                  position=(-0.4, 0.0, body_z))
+        s.add_box(
+            "/chassis/body",
+            dimensions=(ch.length_m, ch.width_m, body_h),
+            color=(200, 200, 200),
+            position=(-0.4, 0.0, body_z),
+        )
         front_x, rear_x = -0.4 + ch.length_m * 0.32, -0.4 - ch.length_m * 0.32
         for side in (-1, 1):
-            s.add_cylinder(f"/chassis/front_wheel_{side}", radius=wheel_r, height=0.45, color=(30, 30, 30),
-                           position=(front_x, side * (ch.width_m / 2 - 0.1), z0 + wheel_r), wxyz=(0.7071, 0.7071, 0, 0))
-        self.axle = s.add_box("/chassis/rear_axle", dimensions=(0.25, ch.rear_track_m.min, 0.25),
-                              color=(80, 80, 80), position=(rear_x, 0.0, z0 + wheel_r))
-        self.rear_wheels = [s.add_cylinder(f"/chassis/rear_wheel_{side}", radius=wheel_r, height=0.45,
-                                           color=(30, 30, 30), wxyz=(0.7071, 0.7071, 0, 0),
-                                           position=(rear_x, side * ch.rear_track_m.min / 2, z0 + wheel_r))
-                            for side in (-1, 1)]
+            s.add_cylinder(
+                f"/chassis/front_wheel_{side}",
+                radius=wheel_r,
+                height=0.45,
+                color=(30, 30, 30),
+                position=(front_x, side * (ch.width_m / 2 - 0.1), z0 + wheel_r),
+                wxyz=(0.7071, 0.7071, 0, 0),
+            )
+        self.axle = s.add_box(
+            "/chassis/rear_axle",
+            dimensions=(0.25, ch.rear_track_m.min, 0.25),
+            color=(80, 80, 80),
+            position=(rear_x, 0.0, z0 + wheel_r),
+        )
+        self.rear_wheels = [
+            s.add_cylinder(
+                f"/chassis/rear_wheel_{side}",
+                radius=wheel_r,
+                height=0.45,
+                color=(30, 30, 30),
+                wxyz=(0.7071, 0.7071, 0, 0),
+                position=(rear_x, side * ch.rear_track_m.min / 2, z0 + wheel_r),
+            )
+            for side in (-1, 1)
+        ]
         self._rear_x, self._wheel_z = rear_x, z0 + wheel_r
         self.set_track(ch.rear_track_m.min)
         # turntable frame rotates with theta1; children in its own coordinates
         self.turntable = s.add_frame("/turntable", show_axes=False)
         tt_z = body_z + body_h / 2
-        s.add_cylinder("/turntable/disc", radius=ch.turntable_radius_m, height=0.35, color=(240, 200, 40),
-                       position=(0.0, 0.0, tt_z + 0.175))
-        s.add_box("/turntable/tower", dimensions=(1.2, 0.9, -tt_z - 0.35), color=(240, 200, 40),
-                  position=(self.L01 * 0.5, 0.0, (tt_z + 0.35) / 2))
-        s.add_box("/turntable/counterweight", dimensions=(1.0, 2.0, 0.9), color=(90, 90, 90),
-                  position=(-1.4, 0.0, tt_z + 0.8))
+        s.add_cylinder(
+            "/turntable/disc",
+            radius=ch.turntable_radius_m,
+            height=0.35,
+            color=(240, 200, 40),
+            position=(0.0, 0.0, tt_z + 0.175),
+        )
+        s.add_box(
+            "/turntable/tower",
+            dimensions=(1.2, 0.9, -tt_z - 0.35),
+            color=(240, 200, 40),
+            position=(self.L01 * 0.5, 0.0, (tt_z + 0.35) / 2),
+        )
+        s.add_box(
+            "/turntable/counterweight", dimensions=(1.0, 2.0, 0.9), color=(90, 90, 90), position=(-1.4, 0.0, tt_z + 0.8)
+        )
         lim = self.m.limits
-        env = geo.envelope_outline(self.L01, (math.radians(lim.joints.theta2_deg.min), math.radians(lim.joints.theta2_deg.max)),
-                                   (lim.joints.l3_m.min, lim.joints.l3_m.max), lim.cartesian.z_min_m,
-                                   lim.cartesian.reach_max_m)
-        s.add_line_segments("/turntable/envelope", points=np.stack([env[:-1], env[1:]], axis=1),
-                            colors=(120, 170, 255), line_width=1.5)
+        env = geo.envelope_outline(
+            self.L01,
+            (math.radians(lim.joints.theta2_deg.min), math.radians(lim.joints.theta2_deg.max)),
+            (lim.joints.l3_m.min, lim.joints.l3_m.max),
+            lim.cartesian.z_min_m,
+            lim.cartesian.reach_max_m,
+        )
+        s.add_line_segments(
+            "/turntable/envelope", points=np.stack([env[:-1], env[1:]], axis=1), colors=(120, 170, 255), line_width=1.5
+        )
         pose = geo.boom_pose(self.L01, 0.0, -math.pi / 2, self.l3_min)
         p, q, sc, col = geo.boom_instances(pose, self.lengths, self.l3_min, np.zeros(3))
-        self.boom = s.add_batched_meshes_simple("/boom", vertices=UNIT_BOX_V, faces=UNIT_BOX_F, batched_wxyzs=q,
-                                                batched_positions=p, batched_scales=sc, batched_colors=col,
-                                                lod="off", flat_shading=True)
+        self.boom = s.add_batched_meshes_simple(
+            "/boom",
+            vertices=UNIT_BOX_V,
+            faces=UNIT_BOX_F,
+            batched_wxyzs=q,
+            batched_positions=p,
+            batched_scales=sc,
+            batched_colors=col,
+            lod="off",
+            flat_shading=True,
+        )
         self.barrel = s.add_box("/lift/barrel", dimensions=(1.0, 0.2, 0.2), color=(60, 60, 60))
         self.rod = s.add_box("/lift/rod", dimensions=(1.0, 0.11, 0.11), color=(210, 210, 220))
         self.basket = s.add_frame("/basket", show_axes=False)
         s.add_box("/basket/floor", dimensions=(0.9, 1.8, 0.1), color=(240, 200, 40), position=(0.55, 0, -1.0))
-        for i, (px, py, dx, dy) in enumerate(((0.55, 0.9, 0.9, 0.05), (0.55, -0.9, 0.9, 0.05),
-                                              (1.0, 0.0, 0.05, 1.8), (0.1, 0.0, 0.05, 1.8))):
+        for i, (px, py, dx, dy) in enumerate(
+            ((0.55, 0.9, 0.9, 0.05), (0.55, -0.9, 0.9, 0.05), (1.0, 0.0, 0.05, 1.8), (0.1, 0.0, 0.05, 1.8))
+        ):
             s.add_box(f"/basket/rail{i}", dimensions=(dx, dy, 0.06), color=(240, 200, 40), position=(px, py, 0.05))
-            s.add_box(f"/basket/post{i}", dimensions=(0.05, 0.05, 1.05), color=(240, 200, 40),
-                      position=(px + (dx / 2 - 0.03 if dx > 0.1 else 0), py + (dy / 2 - 0.03 if dy > 0.1 else 0), -0.48))
-        self.payload = s.add_box("/basket/payload", dimensions=(0.4, 0.4, 0.5), color=(160, 82, 45), position=(0.55, 0.3, -0.7))
+            s.add_box(
+                f"/basket/post{i}",
+                dimensions=(0.05, 0.05, 1.05),
+                color=(240, 200, 40),
+                position=(px + (dx / 2 - 0.03 if dx > 0.1 else 0), py + (dy / 2 - 0.03 if dy > 0.1 else 0), -0.48),
+            )
+        self.payload = s.add_box(
+            "/basket/payload", dimensions=(0.4, 0.4, 0.5), color=(160, 82, 45), position=(0.55, 0.3, -0.7)
+        )
         # moving parts are boxes/points assigned by pose, not line geometry rebuilt each frame
         # (rebuilding fat lines per frame starved software-rendered browsers of input events)
         self.laser_beam = s.add_box("/laser/beam", dimensions=(1.0, 0.03, 0.03), color=(255, 0, 0), visible=False)
@@ -118,11 +192,17 @@ class TwinScene:
 
     def _build_building(self) -> None:
         b, s, z0 = self.building, self.scene, -self.base
-        s.add_box("/building/box", dimensions=(b.x_max - b.x_min, b.y_max - b.y_min, b.height_m),
-                  color=(190, 170, 150), opacity=0.85,
-                  position=((b.x_min + b.x_max) / 2, (b.y_min + b.y_max) / 2, z0 + b.height_m / 2))
+        s.add_box(
+            "/building/box",
+            dimensions=(b.x_max - b.x_min, b.y_max - b.y_min, b.height_m),
+            color=(190, 170, 150),
+            opacity=0.85,
+            position=((b.x_min + b.x_max) / 2, (b.y_min + b.y_max) / 2, z0 + b.height_m / 2),
+        )
         pts = b.edge_path - np.array([0.02, 0, 0])
-        s.add_line_segments("/building/edge", points=np.stack([pts[:-1], pts[1:]], axis=1), colors=(20, 20, 20), line_width=4.0)
+        s.add_line_segments(
+            "/building/edge", points=np.stack([pts[:-1], pts[1:]], axis=1), colors=(20, 20, 20), line_width=4.0
+        )
         s.add_icosphere("/building/start", radius=0.25, color=(0, 200, 0), position=tuple(pts[0]))
         s.add_icosphere("/building/end", radius=0.25, color=(220, 0, 0), position=tuple(pts[-1]))
 

@@ -71,15 +71,15 @@ class ServedConsole:
 
         loop = getattr(self, "loop", None)
         reason = getattr(getattr(self, "enable_state", None), "reason", "")
-        return state_api.state_dict(None if loop is None else loop.latest, self.arbiter.holder_name(), reason,
-                                    self.input_faults)
+        return state_api.state_dict(
+            None if loop is None else loop.latest, self.arbiter.holder_name(), reason, self.input_faults
+        )
 
     def _on_refused(self, client_id: int | None, element: str, reason: str) -> None:
         log.warning("client %s: input to %r refused: %s", client_id, element, reason)
         client = self.server.get_clients().get(client_id) if client_id is not None else None
         if client is not None:
-            client.add_notification("input refused", f"{element}: {reason}", color="yellow",
-                                    auto_close_seconds=5.0)
+            client.add_notification("input refused", f"{element}: {reason}", color="yellow", auto_close_seconds=5.0)
         if client_id is not None and client_id == self.arbiter.holder:
             # the driving browser sends garbage: its other inputs cannot be trusted either
             self.input_fault(f"input from the holder refused ({element}: {reason})")
@@ -97,6 +97,7 @@ class ServedConsole:
                 fn(snap)
             except Exception as e:  # noqa: BLE001
                 self.input_fault(f"exception in the tick listener: {type(e).__name__}: {e}", traceback.format_exc())
+
         return run
 
     def input_fault(self, text: str, tb: str = "") -> None:
@@ -136,11 +137,16 @@ class ServedConsole:
 
     def _refresh_roles(self) -> None:
         name = self.arbiter.holder_name()
-        self._holder_md.content = (f"**control**: {name or 'nobody'} ({len(self.arbiter.clients)} connected)"
-                                   f"  \n{self.arbiter.access.describe()}")
+        self._holder_md.content = (
+            f"**control**: {name or 'nobody'} ({len(self.arbiter.clients)} connected)"
+            f"  \n{self.arbiter.access.describe()}"
+        )
         for cid, cp in list(self.clients.items()):
-            cp.role.content = ("**you hold control**" if cid == self.arbiter.holder else
-                               f"watching (read-only); control: {name or 'nobody'}")
+            cp.role.content = (
+                "**you hold control**"
+                if cid == self.arbiter.holder
+                else f"watching (read-only); control: {name or 'nobody'}"
+            )
 
     def _wire_access(self, client, cp) -> None:
         """Take / release control buttons of one browser."""
@@ -197,11 +203,15 @@ class ServedConsole:
 #: label as ``<label for=UUID>`` (the handle's uuid) in the same flex row as the input, so the
 #: row is found with ``:has()``; ``-webkit-text-security`` works in Chromium, Safari and Firefox
 #: (>= 124). A style element in GUI HTML applies; no script runs.
-PIN_MASK_CSS = ("<style>.mantine-Flex-root:has(label[for='{uuid}']) input "
-                "{{-webkit-text-security: disc !important;}}</style>")
+PIN_MASK_CSS = (
+    "<style>.mantine-Flex-root:has(label[for='{uuid}']) input {{-webkit-text-security: disc !important;}}</style>"
+)
 
 
 def fault_html(lines: tuple[str, ...]) -> str:
-    return "".join(f'<div style="background:#c92a2a;color:white;font-weight:700;padding:6px 8px;margin:2px 8px;'
-                   f'border-radius:4px">INPUT FAULT: {html.escape(t)}: motion stopped; release every control '
-                   f'(the holder resets)</div>' for t in lines)
+    return "".join(
+        f'<div style="background:#c92a2a;color:white;font-weight:700;padding:6px 8px;margin:2px 8px;'
+        f'border-radius:4px">INPUT FAULT: {html.escape(t)}: motion stopped; release every control '
+        f"(the holder resets)</div>"
+        for t in lines
+    )

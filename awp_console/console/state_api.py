@@ -32,16 +32,29 @@ def _fault_text(f) -> str:
 
 def state_dict(snap, holder: str | None, enable_reason: str, console_alarms: tuple[str, ...] = ()) -> dict:
     """The state of one tick; ``snap`` None before the first tick. Missing numbers are null."""
-    out = {"kind": KIND, "t_s": None, "holder": holder, "mode": None, "enabled": False,
-           "reason": enable_reason, "joints": None, "tip": None,
-           "demands": {"slew_m3s": 0.0, "lift_m3s": 0.0, "tele_m3s": 0.0, "yaw_m3s": 0.0},
-           "alarms": list(console_alarms), "faults": []}
+    out = {
+        "kind": KIND,
+        "t_s": None,
+        "holder": holder,
+        "mode": None,
+        "enabled": False,
+        "reason": enable_reason,
+        "joints": None,
+        "tip": None,
+        "demands": {"slew_m3s": 0.0, "lift_m3s": 0.0, "tele_m3s": 0.0, "yaw_m3s": 0.0},
+        "alarms": list(console_alarms),
+        "faults": [],
+    }
     if snap is None:
         return out
     out["t_s"] = _num(snap.t_s)
     d = snap.demands
-    out["demands"] = {"slew_m3s": _num(d.slew_m3s, 9), "lift_m3s": _num(d.lift_m3s, 9),
-                      "tele_m3s": _num(d.tele_m3s, 9), "yaw_m3s": _num(d.yaw_m3s, 9)}
+    out["demands"] = {
+        "slew_m3s": _num(d.slew_m3s, 9),
+        "lift_m3s": _num(d.lift_m3s, 9),
+        "tele_m3s": _num(d.tele_m3s, 9),
+        "yaw_m3s": _num(d.yaw_m3s, 9),
+    }
     faults = [str(f) for f in snap.faults]
     st = snap.status
     if st is not None:
@@ -50,8 +63,12 @@ def state_dict(snap, holder: str | None, enable_reason: str, console_alarms: tup
         out["mode"] = st.mode
         out["enabled"] = bool(st.enabled)
         out["reason"] = getattr(st, "reason", None) or enable_reason
-        out["joints"] = {"theta1_deg": _num(math.degrees(j.theta1)), "theta2_deg": _num(math.degrees(j.theta2)),
-                         "l3_m": _num(j.l3), "theta5_deg": _num(math.degrees(j.theta5))}
+        out["joints"] = {
+            "theta1_deg": _num(math.degrees(j.theta1)),
+            "theta2_deg": _num(math.degrees(j.theta2)),
+            "l3_m": _num(j.l3),
+            "theta5_deg": _num(math.degrees(j.theta5)),
+        }
         out["tip"] = {"x_m": _num(tip.x), "y_m": _num(tip.y), "z_m": _num(tip.z)}
         out["alarms"] = list(st.alarms) + list(console_alarms)
         if st.estop_latched:

@@ -79,7 +79,10 @@ class Telemetry:
         d = np.array([math.cos(phi), math.sin(phi), 0.0])
         origin = tip + 0.9 * d + np.array([0.0, 0.0, -0.3])
         hit = geo.laser_hit(origin, d, b.face_point, b.face_normal)
-        if hit is None or not (b.y_min <= hit[1] <= b.y_max) or \
-                not (-self.m.geometry.base_height_m <= hit[2] <= b.height_m - self.m.geometry.base_height_m):
+        if (
+            hit is None
+            or not (b.y_min <= hit[1] <= b.y_max)
+            or not (-self.m.geometry.base_height_m <= hit[2] <= b.height_m - self.m.geometry.base_height_m)
+        ):
             return None
         return origin, hit

@@ -32,7 +32,7 @@ import http
 import logging
 import threading
 import traceback
-from typing import Callable
+from collections.abc import Callable
 
 from awp_console.console import guard, state_api
 from awp_console.console.access import OriginPolicy
@@ -43,7 +43,7 @@ log = logging.getLogger("awp_console.console.web")
 VISER_VERSION = "1.1.1"
 MAX_MESSAGE_BYTES = 1 << 20
 
-_sites: dict[int, "Site"] = {}
+_sites: dict[int, Site] = {}
 _install_lock = threading.Lock()
 _installed = False
 
@@ -68,10 +68,15 @@ def install() -> None:
     with _install_lock:
         if _installed:
             return
-        if viser.__version__ != VISER_VERSION or not hasattr(_infra, "_message_consumer") \
-                or not hasattr(_infra.WebsockMessageHandler, "_handle_incoming_message"):
-            raise AwpError(f"the console's web guard is written for viser {VISER_VERSION}, found viser "
-                           f"{viser.__version__}: install viser=={VISER_VERSION}")
+        if (
+            viser.__version__ != VISER_VERSION
+            or not hasattr(_infra, "_message_consumer")
+            or not hasattr(_infra.WebsockMessageHandler, "_handle_incoming_message")
+        ):
+            raise AwpError(
+                f"the console's web guard is written for viser {VISER_VERSION}, found viser "
+                f"{viser.__version__}: install viser=={VISER_VERSION}"
+            )
         import websockets
         import websockets.asyncio.server
 
@@ -102,6 +107,7 @@ def _hook_callback_errors() -> None:
             exc = exc_of(x)
             if isinstance(exc, Exception):
                 _callback_failed(exc)
+
         return report
 
     for mod in (_scene_api, viser_main, _gui_api, _gui_handles):
@@ -115,8 +121,11 @@ def _callback_failed(exc: Exception) -> None:
     console in this process) stops motion."""
     tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__))
     frames = traceback.extract_tb(exc.__traceback__)
-    where = f"callback {frames[-1].name}() ({frames[-1].filename.rsplit('/', 1)[-1]}:{frames[-1].lineno})" \
-        if frames else "a callback"
+    where = (
+        f"callback {frames[-1].name}() ({frames[-1].filename.rsplit('/', 1)[-1]}:{frames[-1].lineno})"
+        if frames
+        else "a callback"
+    )
     try:
         loop = asyncio.get_running_loop()
     except RuntimeError:
@@ -127,7 +136,7 @@ def _callback_failed(exc: Exception) -> None:
         site.on_fault(None, where, tb)
 
 
-def _site_of(connection) -> "Site | None":
+def _site_of(connection) -> Site | None:
     try:
         return _sites.get(connection.local_address[1])
     except (TypeError, IndexError, OSError):
@@ -188,9 +197,14 @@ class Site:
     ``state()`` -> dict (read-only state), ``on_refused(client_id, element, reason)`` and
     ``on_fault(client_id, where, traceback_text)`` are the console's hooks."""
 
-    def __init__(self, server, policy: OriginPolicy, state: Callable[[], dict],
-                 on_refused: Callable[[int | None, str, str], None],
-                 on_fault: Callable[[int | None, str, str], None]):
+    def __init__(
+        self,
+        server,
+        policy: OriginPolicy,
+        state: Callable[[], dict],
+        on_refused: Callable[[int | None, str, str], None],
+        on_fault: Callable[[int | None, str, str], None],
+    ):
         install()
         self.server, self.policy, self.state = server, policy, state
         self.on_refused, self.on_fault = on_refused, on_fault
@@ -220,8 +234,7 @@ class Site:
         ok, why = self.policy.check(origin)
         if not ok:
             self.denied += 1
-            log.warning("refused %s %s from %s: %s", "websocket" if upgrade else "GET", path,
-                        _peer(connection), why)
+            log.warning("refused %s %s from %s: %s", "websocket" if upgrade else "GET", path, _peer(connection), why)
             return connection.respond(http.HTTPStatus.FORBIDDEN, f"awp-console: {why}\n")
         if upgrade:
             return None
@@ -229,9 +242,14 @@ class Site:
         from websockets.http11 import Response
 
         body = state_api.encode(self.state())
-        return Response(http.HTTPStatus.OK, "OK", Headers({"Content-Type": "application/json",
-                                                           "Content-Length": str(len(body)),
-                                                           "Cache-Control": "no-store"}), body)
+        return Response(
+            http.HTTPStatus.OK,
+            "OK",
+            Headers(
+                {"Content-Type": "application/json", "Content-Length": str(len(body)), "Cache-Control": "no-store"}
+            ),
+            body,
+        )
 
     def ws_route(self, path: str):
         return self._stream if path.partition("?")[0] == state_api.STATE_WS_PATH else None
@@ -296,6 +314,7 @@ class Site:
                 await dispatch(client_id, message)
             except Exception:  # noqa: BLE001 - any callback failure: the console stops motion
                 self.on_fault(client_id, self._describe(client_id, message), traceback.format_exc())
+
         return run
 
     def _describe(self, client_id, message) -> str:

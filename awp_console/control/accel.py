@@ -58,8 +58,6 @@ def _xyz(sample) -> tuple[float, float, float]:
     return float(ax), float(ay), float(az)
 
 
-
-
 def tip_accel_world_array(acc, theta1_rad, theta5_rad):
     """:func:`tip_accel_world` on arrays: ``acc`` (n, 3) samples in the basket frame,
     ``theta1_rad``, ``theta5_rad`` scalars or (n,) arrays -> (n, 3) world frame, gravity removed."""
@@ -75,5 +73,11 @@ def tip_accel_world_array(acc, theta1_rad, theta5_rad):
     return out
 
 
-__all__ = ["G_MPS2", "basket_to_turntable", "tip_accel_turntable", "tip_accel_world", "tip_accel_world_array",
-           "vibration_magnitude"]
+__all__ = [
+    "G_MPS2",
+    "basket_to_turntable",
+    "tip_accel_turntable",
+    "tip_accel_world",
+    "tip_accel_world_array",
+    "vibration_magnitude",
+]

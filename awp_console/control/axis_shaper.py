@@ -49,9 +49,18 @@ class AxisShaper:
     - :meth:`bypass` (e-stop) outputs u unshaped and refills the history with u.
     """
 
-    def __init__(self, kind: str, rate_hz: float, *, table: ShaperTable | None = None,
-                 fixed: tuple[float, float] | None = None, initial: float = 0.0, name: str = "",
-                 payload_kg: float | None = None, elevation_rad: float = 0.0):
+    def __init__(
+        self,
+        kind: str,
+        rate_hz: float,
+        *,
+        table: ShaperTable | None = None,
+        fixed: tuple[float, float] | None = None,
+        initial: float = 0.0,
+        name: str = "",
+        payload_kg: float | None = None,
+        elevation_rad: float = 0.0,
+    ):
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise InputError(f"shaper rate {rate_hz!r} Hz must be a finite number > 0")
         if not math.isfinite(initial):
@@ -63,8 +72,9 @@ class AxisShaper:
         self._grid = TableGrid(table) if table is not None else None
         if payload_kg is not None and not math.isfinite(payload_kg):
             raise InputError(f"shaper payload {payload_kg!r} kg must be finite")
-        self._p = float(payload_kg) if payload_kg is not None else (
-            self._grid.ps[0] if self._grid is not None else _NAN)
+        self._p = (
+            float(payload_kg) if payload_kg is not None else (self._grid.ps[0] if self._grid is not None else _NAN)
+        )
         if not math.isfinite(elevation_rad):
             raise InputError(f"shaper elevation {elevation_rad!r} rad must be finite")
         self._e = float(elevation_rad)
@@ -157,8 +167,7 @@ class AxisShaper:
             self._pending = shape  # applied once the current delays have shrunk to zero
 
     # -- the tick -------------------------------------------------------------------------------
-    def step(self, u: float, l3: float, payload_kg: float | None = None,
-             theta2_rad: float | None = None) -> float:
+    def step(self, u: float, l3: float, payload_kg: float | None = None, theta2_rad: float | None = None) -> float:
         """One tick: push ``u``, return the shaped command. ``l3`` (m), ``payload_kg`` (kg) and
         ``theta2_rad`` (the measured boom angle; None or NaN: the previous value) schedule "tvzv"."""
         u = float(u)
@@ -191,9 +200,11 @@ class AxisShaper:
             if self._l3 == self._l3:
                 # re-design only when l3, the payload or the elevation moved by more than the resolution
                 # (0.5 mm changes omega by < 0.01 %; it halves the tick's shaper cost in motion)
-                if (abs(self._l3 - self._design_l3) >= DESIGN_RESOLUTION_L3_M
-                        or abs(self._p - self._design_p) >= DESIGN_RESOLUTION_KG
-                        or abs(self._e - self._design_e) >= DESIGN_RESOLUTION_RAD):
+                if (
+                    abs(self._l3 - self._design_l3) >= DESIGN_RESOLUTION_L3_M
+                    or abs(self._p - self._design_p) >= DESIGN_RESOLUTION_KG
+                    or abs(self._e - self._design_e) >= DESIGN_RESOLUTION_RAD
+                ):
                     self._design(self._l3)
             elif self._D == 0.0 and self._omega != self._omega:
                 raise InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
@@ -293,7 +304,6 @@ class AxisShaper:
     @property
     def history_len(self) -> int:
         return len(self._buf)
-
 
 
 __all__ = ["AxisShaper", "DESIGN_RESOLUTION_KG", "DESIGN_RESOLUTION_L3_M", "DESIGN_RESOLUTION_RAD"]

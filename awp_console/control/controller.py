@@ -32,7 +32,7 @@ Faults (docs/interfaces.md, "Faults"): every tick's :class:`ControllerStatus` ca
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 from awp_console.config.awp import AwpMachine, stale_horizons_s
@@ -164,11 +164,14 @@ class Controller:
             AxisDrive(hw.yaw_drive.flow_per_rad_m3, hw.yaw_drive.flow_per_rad_m3, v.yaw.max_flow_m3s),
         )
         g = c.axis
-        self.axes = tuple(AxisController(gains, drive, self.dt_s)
-                          for gains, drive in zip((g.slew, g.lift, g.tele, g.yaw), self.drives))
+        self.axes = tuple(
+            AxisController(gains, drive, self.dt_s)
+            for gains, drive in zip((g.slew, g.lift, g.tele, g.yaw), self.drives)
+        )
         self._max_flow = tuple(d.max_flow_m3s for d in self.drives)
-        self._flow_caps = tuple((d.flow_per_unit_pos, d.flow_per_unit_neg, _FLOW_MARGIN * d.max_flow_m3s)
-                                for d in self.drives)
+        self._flow_caps = tuple(
+            (d.flow_per_unit_pos, d.flow_per_unit_neg, _FLOW_MARGIN * d.max_flow_m3s) for d in self.drives
+        )
         self._ramp_step = tuple(q * self.dt_s / c.safety.stop_ramp_s for q in self._max_flow)
         self._stale_after = stale_horizons_s(machine)
         self._stale_t = tuple(self._stale_after[k] for k in ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad"))
@@ -195,10 +198,12 @@ class Controller:
         self.plausibility = PlausibilityMonitor(params_from_machine(machine, self.kin), self.dt_s)
         jl = machine.limits.joints
         rad = math.radians
-        self._joint_ranges = ((rad(jl.theta1_deg.min), rad(jl.theta1_deg.max)),
-                              (rad(jl.theta2_deg.min), rad(jl.theta2_deg.max)),
-                              (jl.l3_m.min, jl.l3_m.max),
-                              (rad(jl.theta5_deg.min), rad(jl.theta5_deg.max)))
+        self._joint_ranges = (
+            (rad(jl.theta1_deg.min), rad(jl.theta1_deg.max)),
+            (rad(jl.theta2_deg.min), rad(jl.theta2_deg.max)),
+            (jl.l3_m.min, jl.l3_m.max),
+            (rad(jl.theta5_deg.min), rad(jl.theta5_deg.max)),
+        )
         self.reset()
 
     # -- settings ---------------------------------------------------------------------------
@@ -282,8 +287,12 @@ class Controller:
     # -- the tick ---------------------------------------------------------------------------
     def measured(self, frame: SensorFrame) -> tuple[Actuators, Joints]:
         kin = self.kin
-        a = Actuators(frame.theta1_rad.value, frame.l_ab_m.value,
-                      kin.l3_from_stroke(frame.tele_stroke_m.value), frame.theta5_rad.value)
+        a = Actuators(
+            frame.theta1_rad.value,
+            frame.l_ab_m.value,
+            kin.l3_from_stroke(frame.tele_stroke_m.value),
+            frame.theta5_rad.value,
+        )
         return a, kin.to_joints(a)
 
     def sag(self, j: Joints) -> float:
@@ -297,8 +306,14 @@ class Controller:
         d = self.sag(j) if sag is None else sag
         return self.kin.fk(Joints(j.theta1, j.theta2 + d, j.l3, j.theta5))
 
-    def step(self, t_s: float, frame: SensorFrame, cmd: OperatorCommand, command_age_s: float = 0.0,
-             stop: Fault | None = None) -> ValveDemands:
+    def step(
+        self,
+        t_s: float,
+        frame: SensorFrame,
+        cmd: OperatorCommand,
+        command_age_s: float = 0.0,
+        stop: Fault | None = None,
+    ) -> ValveDemands:
         """One tick at time ``t_s``. ``command_age_s``: the command's age on the loop's clock;
         ``stop``: a fault of the loop that stops motion this tick (held until re-armed)."""
         y_a, j_a = self.measured(frame)
@@ -306,8 +321,12 @@ class Controller:
         alarms: list[str] = []
         h1, h2, h3, h4 = self._stale_t
         stale_spns: tuple[int, ...] = ()
-        if (t_s - frame.theta1_rad.t_s > h1 or t_s - frame.l_ab_m.t_s > h2
-                or t_s - frame.tele_stroke_m.t_s > h3 or t_s - frame.theta5_rad.t_s > h4):
+        if (
+            t_s - frame.theta1_rad.t_s > h1
+            or t_s - frame.l_ab_m.t_s > h2
+            or t_s - frame.tele_stroke_m.t_s > h3
+            or t_s - frame.theta5_rad.t_s > h4
+        ):
             sa = self._stale_after
             for name, r in frame.readings().items():
                 if t_s - r.t_s > sa[name]:
@@ -333,8 +352,10 @@ class Controller:
                 if self._overload_since is None:
                     self._overload_since = t_s
                 if t_s - self._overload_since >= self._overload_hold_s:
-                    alarms.append(f"overload: basket load {load.value:.0f} kg > "
-                                  f"{self._overload_kg:.0f} kg ({self.machine.rated_payload_kg:.0f} kg rated)")
+                    alarms.append(
+                        f"overload: basket load {load.value:.0f} kg > "
+                        f"{self._overload_kg:.0f} kg ({self.machine.rated_payload_kg:.0f} kg rated)"
+                    )
             else:
                 self._overload_since = None
         if cmd.estop:
@@ -395,14 +416,41 @@ class Controller:
                 active = active + (hold,)
             if alarms:
                 active = active + (Fault(SPN_LOAD, 0, alarms[0]),)
-            reason = ("e-stop" if self._estop_latched else self._faults[0] if self._faults
-                      else alarms[0] if alarms else hold.text if hold is not None
-                      else "enable released" if not cmd.enable else "stopped")
+            reason = (
+                "e-stop"
+                if self._estop_latched
+                else self._faults[0]
+                if self._faults
+                else alarms[0]
+                if alarms
+                else hold.text
+                if hold is not None
+                else "enable released"
+                if not cmd.enable
+                else "stopped"
+            )
         self.status = ControllerStatus(
-            t_s, self._mode, motion, j_a, y_a, sag, self._x_d, tuple(u), u_s,
+            t_s,
+            self._mode,
+            motion,
+            j_a,
+            y_a,
+            sag,
+            self._x_d,
+            tuple(u),
+            u_s,
             (slew_s.omega_n, lift_s.omega_n, slew_s.zeta, lift_s.zeta, slew_s.delay_s, lift_s.delay_s),
-            self._shaper_kind, self.sdc, self.payload_kg, self._estop_latched, clamped,
-            tuple(alarms), tuple(self._faults), self.kin, reason, active)
+            self._shaper_kind,
+            self.sdc,
+            self.payload_kg,
+            self._estop_latched,
+            clamped,
+            tuple(alarms),
+            tuple(self._faults),
+            self.kin,
+            reason,
+            active,
+        )
         return ValveDemands(u_s[0], u_s[1], u_s[2], u_s[3], t_s)
 
     def _open_loop(self, cmd: OperatorCommand) -> tuple[float, float, float, float]:
@@ -448,10 +496,12 @@ class Controller:
         else:  # the Jacobian of the previous X_d (one tick, <= 5 mm away): feedforward only
             ydot = Actuators(jr.theta1, kin.dl_ab_dtheta2(j_d.theta2) * jr.theta2, jr.l3, jr.theta5)
         a = self.axes
-        q = (a[0].step(y_d.theta1, ydot.theta1, y_a.theta1),
-             a[1].step(y_d.l_ab, ydot.l_ab, y_a.l_ab),
-             a[2].step(y_d.l3, ydot.l3, y_a.l3),
-             a[3].step(y_d.theta5, ydot.theta5, y_a.theta5))
+        q = (
+            a[0].step(y_d.theta1, ydot.theta1, y_a.theta1),
+            a[1].step(y_d.l_ab, ydot.l_ab, y_a.l_ab),
+            a[2].step(y_d.l3, ydot.l3, y_a.l3),
+            a[3].step(y_d.theta5, ydot.theta5, y_a.theta5),
+        )
         return q, clamped
 
     def _limit_rate(self, j: Joints, rate: Pose) -> tuple[Pose, Joints]:
@@ -482,9 +532,23 @@ class Controller:
                 brake *= f
         if scale >= 1.0:
             return rate, jr
-        return (Pose(rate.x * scale, rate.y * scale, rate.z * scale, rate.phi * scale),
-                Joints(jr.theta1 * scale, jr.theta2 * scale, jr.l3 * scale, jr.theta5 * scale))
+        return (
+            Pose(rate.x * scale, rate.y * scale, rate.z * scale, rate.phi * scale),
+            Joints(jr.theta1 * scale, jr.theta2 * scale, jr.l3 * scale, jr.theta5 * scale),
+        )
 
 
-__all__ = ["AXES", "CartesianTarget", "Controller", "ControllerStatus", "FMI_STALE", "MODES",
-           "NEUTRAL_COMMAND", "OperatorCommand", "SHAPER_KINDS", "SPN_COMMAND", "SPN_LOAD", "SPN_LOOP"]
+__all__ = [
+    "AXES",
+    "CartesianTarget",
+    "Controller",
+    "ControllerStatus",
+    "FMI_STALE",
+    "MODES",
+    "NEUTRAL_COMMAND",
+    "OperatorCommand",
+    "SHAPER_KINDS",
+    "SPN_COMMAND",
+    "SPN_LOAD",
+    "SPN_LOOP",
+]

@@ -31,15 +31,20 @@ def delta_theta2(l3: float, theta2: float, est: DeflectionEstimate, payload_kg: 
         raise InputError(f"payload {payload_kg!r} kg: expected a mass >= 0")
     m = est.tip_mass_kg + payload_kg
     s = G * math.sin(theta2)
-    bend = (m * l3 * l3 / (3.0 * est.EI_Nm2) + est.rho_kg_m * l3 ** 3 / (8.0 * est.EI_Nm2)) * s  # eq. 10
+    bend = (m * l3 * l3 / (3.0 * est.EI_Nm2) + est.rho_kg_m * l3**3 / (8.0 * est.EI_Nm2)) * s  # eq. 10
     k = est.root_stiffness_Nm_rad
     if k is None:
         return bend
     return bend + (m * l3 + 0.5 * est.rho_kg_m * l3 * l3) * s / k
 
 
-def compensate(joints_d: Joints, l3_meas: float, theta2_meas: float, est: DeflectionEstimate,
-               payload_kg: float) -> Joints:
+def compensate(
+    joints_d: Joints, l3_meas: float, theta2_meas: float, est: DeflectionEstimate, payload_kg: float
+) -> Joints:
     """Theta'_d = Theta_d - delta Theta (Fig. 2): only theta2 changes."""
-    return Joints(joints_d.theta1, joints_d.theta2 - delta_theta2(l3_meas, theta2_meas, est, payload_kg),
-                  joints_d.l3, joints_d.theta5)
+    return Joints(
+        joints_d.theta1,
+        joints_d.theta2 - delta_theta2(l3_meas, theta2_meas, est, payload_kg),
+        joints_d.l3,
+        joints_d.theta5,
+    )

@@ -34,8 +34,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from awp_console.config.fbtb import FbtbController as ControllerParams
 from awp_console.config.fbtb import Experiment
+from awp_console.config.fbtb import FbtbController as ControllerParams
 from awp_console.control.notch import NotchCascade
 from awp_console.errors import InputError
 
@@ -62,7 +62,7 @@ class JointMove:
     profile: str = "quintic"
 
     @classmethod
-    def from_experiment(cls, e: Experiment) -> "JointMove":
+    def from_experiment(cls, e: Experiment) -> JointMove:
         return cls(math.radians(e.start_deg), math.radians(e.target_deg), e.move_time_s, e.profile)
 
     def at(self, t: float) -> tuple[float, float, float]:
@@ -76,11 +76,12 @@ class JointMove:
             return self.end, 0.0, 0.0
         s = t / T
         if self.profile == "cubic":
-            return (self.start + d * (3 * s * s - 2 * s ** 3), d * (6 * s - 6 * s * s) / T,
-                    d * (6 - 12 * s) / (T * T))
-        return (self.start + d * (10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5),
-                d * (30 * s * s - 60 * s ** 3 + 30 * s ** 4) / T,
-                d * (60 * s - 180 * s * s + 120 * s ** 3) / (T * T))
+            return (self.start + d * (3 * s * s - 2 * s**3), d * (6 * s - 6 * s * s) / T, d * (6 - 12 * s) / (T * T))
+        return (
+            self.start + d * (10 * s**3 - 15 * s**4 + 6 * s**5),
+            d * (30 * s * s - 60 * s**3 + 30 * s**4) / T,
+            d * (60 * s - 180 * s * s + 120 * s**3) / (T * T),
+        )
 
 
 @dataclass(frozen=True)
@@ -100,8 +101,15 @@ class FbtbControl:
     uses (``FbtbMachine.model``, the twin's; ``"consistent"``, the machine file's default twin,
     when not given). The gain sets are the thesis's in both."""
 
-    def __init__(self, params: ControllerParams, tuning: str, dt: float, theta0: float, length_m: float,
-                 model: str = "consistent"):
+    def __init__(
+        self,
+        params: ControllerParams,
+        tuning: str,
+        dt: float,
+        theta0: float,
+        length_m: float,
+        model: str = "consistent",
+    ):
         if tuning not in TUNINGS:
             raise InputError(f"fbtb controller: unknown tuning {tuning!r}: expected one of {', '.join(TUNINGS)}")
         self.p = params
@@ -132,9 +140,14 @@ class FbtbControl:
         s = self.fit.scheduled
         notch = (_interp(length_m, s.length_m, s.notch1_hz), _interp(length_m, s.length_m, s.notch2_hz))
         ratio = _interp(length_m, s.length_m, s.pole_hz) / notch[0]
-        return Gains(mix(t2.Kp_V_rad, t4.Kp_V_rad), mix(t2.Kd_V_s_rad, t4.Kd_V_s_rad),
-                     self._aux(mix(t2.aux_V_m2_N, t4.aux_V_m2_N)), notch, ratio,
-                     _interp(length_m, s.length_m, s.inertia_kg_m2))
+        return Gains(
+            mix(t2.Kp_V_rad, t4.Kp_V_rad),
+            mix(t2.Kd_V_s_rad, t4.Kd_V_s_rad),
+            self._aux(mix(t2.aux_V_m2_N, t4.aux_V_m2_N)),
+            notch,
+            ratio,
+            _interp(length_m, s.length_m, s.inertia_kg_m2),
+        )
 
     def _aux(self, thesis_aux: float) -> float:
         """The pressure-feedback gain: the fit's when it gives one, else the tuning's (thesis)."""
@@ -145,17 +158,26 @@ class FbtbControl:
         """True when eq. 7's P_act is the measured load pressure (``step(..., pressure_Pa=)``)."""
         return self._measured_p
 
-    def step(self, plan: tuple[float, float, float], measured: tuple[float, float, float],
-             torque_Nm: float, length_m: float, schedule_length_m: float | None = None,
-             pressure_Pa: float | None = None) -> float:
+    def step(
+        self,
+        plan: tuple[float, float, float],
+        measured: tuple[float, float, float],
+        torque_Nm: float,
+        length_m: float,
+        schedule_length_m: float | None = None,
+        pressure_Pa: float | None = None,
+    ) -> float:
         """``length_m``: the nominal length (2 + 2 * extension fraction; the code's l_beam update
         uses it); ``schedule_length_m``: the inertia-equivalent length of the commanded layout
         (``FbtbPlant.inertia_length_m``), which the scheduled variant schedules on when its
         model's fit says ``schedule_on: inertia_equivalent``; otherwise (and when not given) it
         schedules on ``length_m``. ``pressure_Pa``: the measured load pressure, eq. 7's P_act
         when the fit says ``pressure_signal: measured`` (required then)."""
-        if (self.tuning == "scheduled" and schedule_length_m is not None
-                and self.fit.schedule_on == "inertia_equivalent"):
+        if (
+            self.tuning == "scheduled"
+            and schedule_length_m is not None
+            and self.fit.schedule_on == "inertia_equivalent"
+        ):
             length_m = schedule_length_m
         if abs(length_m - self._length) > 1e-4:
             self._length = length_m
@@ -169,11 +191,15 @@ class FbtbControl:
         th, thd, thdd = measured
         dm = p.Dm_m3_rad
         head = p.supply_pressure_Pa - torque_Nm / dm
-        xvd = p.feedforward_gain * dm * fv / (p.Cv_m3_s_V_Pa05 * math.sqrt(head if head > 0.0 else 0.0) + 1e-30)  # eq. 5
+        xvd = (
+            p.feedforward_gain * dm * fv / (p.Cv_m3_s_V_Pa05 * math.sqrt(head if head > 0.0 else 0.0) + 1e-30)
+        )  # eq. 5
         if self._measured_p:
             if pressure_Pa is None:
-                raise InputError("fbtb controller: the fit's pressure_signal is 'measured' but no load "
-                                 "pressure was given (step(..., pressure_Pa=...))")
+                raise InputError(
+                    "fbtb controller: the fit's pressure_signal is 'measured' but no load "
+                    "pressure was given (step(..., pressure_Pa=...))"
+                )
             dp = g.inertia * fa / dm - pressure_Pa  # eqs. 6-7: P_d - P_act, P_act measured
         else:
             dp = g.inertia * (fa - thdd) / dm  # eqs. 6-7: P_d - P_act, P_act = J th''/Dm

@@ -75,10 +75,9 @@ def wrap_pi(a: float) -> float:
 def dh_matrix(theta: float, d: float, a: float, alpha: float) -> np.ndarray:
     """Eq. 2: homogeneous transform of frame i in frame i-1."""
     ct, st, ca, sa = math.cos(theta), math.sin(theta), math.cos(alpha), math.sin(alpha)
-    return np.array([[ct, -st * ca, st * sa, a * ct],
-                     [st, ct * ca, -ct * sa, a * st],
-                     [0.0, sa, ca, d],
-                     [0.0, 0.0, 0.0, 1.0]])
+    return np.array(
+        [[ct, -st * ca, st * sa, a * ct], [st, ct * ca, -ct * sa, a * st], [0.0, sa, ca, d], [0.0, 0.0, 0.0, 1.0]]
+    )
 
 
 def _deg(v: float) -> float:
@@ -104,9 +103,12 @@ class Kinematics:
         self.z_min = lim.cartesian.z_min_m
         self.reach_max = lim.cartesian.reach_max_m
         if self.t2_max > _TOL:
-            raise ConfigError(self._file, "limits.joints.theta2_deg.max",
-                              f"{jl.theta2_deg.max} deg is past the vertical: the closed-form inverse "
-                              "(eq. 8) keeps the forward branch only, so theta2 must stay <= 0")
+            raise ConfigError(
+                self._file,
+                "limits.joints.theta2_deg.max",
+                f"{jl.theta2_deg.max} deg is past the vertical: the closed-form inverse "
+                "(eq. 8) keeps the forward branch only, so theta2 must stay <= 0",
+            )
         # eq. 11: l_AB^2 = L_BO1^2 + L_AO1^2 - 2 L_AO1 L_BO1 cos(gamma), gamma = gamma0 - theta2
         m = g.lift_mount
         self._la, self._lb = m.L_AO1_m, m.L_BO1_m
@@ -117,8 +119,9 @@ class Kinematics:
         self.l_ab_min, self.l_ab_max = cyl.closed_length_m, cyl.closed_length_m + cyl.stroke_m
         self._check_lift_branch()
         # theta2 range the cylinder stroke allows, intersected with the joint limits
-        self._t2_stroke = tuple(sorted((self.theta2_from_l_ab(self.l_ab_min, clip=True),
-                                        self.theta2_from_l_ab(self.l_ab_max, clip=True))))
+        self._t2_stroke = tuple(
+            sorted((self.theta2_from_l_ab(self.l_ab_min, clip=True), self.theta2_from_l_ab(self.l_ab_max, clip=True)))
+        )
         self._t2_lo = max(self.t2_min, self._t2_stroke[0])
         self._t2_hi = min(self.t2_max, self._t2_stroke[1])
         # telescope linkage: l3 = l3_retracted + tele_ratio * stroke
@@ -133,10 +136,14 @@ class Kinematics:
             src = r.coupled_to if r.coupled_to is not None else r.joint
             gain = r.coupling_gain if r.coupled_to is not None else 1.0
             if src not in indep:
-                raise ConfigError(self._file, f"geometry.dh[{i}]",
-                                  f"joint {r.joint!r} is neither one of {sorted(indep)} nor coupled to one")
-            rows.append((r.type == "prismatic", src, gain, r.a_m, math.radians(r.alpha_deg),
-                         r.d_m, math.radians(r.theta_deg)))
+                raise ConfigError(
+                    self._file,
+                    f"geometry.dh[{i}]",
+                    f"joint {r.joint!r} is neither one of {sorted(indep)} nor coupled to one",
+                )
+            rows.append(
+                (r.type == "prismatic", src, gain, r.a_m, math.radians(r.alpha_deg), r.d_m, math.radians(r.theta_deg))
+            )
         return tuple(rows)
 
     def fk_frames(self, j: Joints) -> list[np.ndarray]:
@@ -160,23 +167,29 @@ class Kinematics:
             j = Joints(t1, t2, l3, t5)
             t = self.fk_frames(j)[-1]
             a, b = self._fk_closed(j), self.fk_dh(j)
-            if abs(t[2, 2] - 1.0) > 1e-9 or max(abs(a.x - b.x), abs(a.y - b.y), abs(a.z - b.z),
-                                                 abs(wrap_pi(a.phi - b.phi))) > 1e-9:
+            if (
+                abs(t[2, 2] - 1.0) > 1e-9
+                or max(abs(a.x - b.x), abs(a.y - b.y), abs(a.z - b.z), abs(wrap_pi(a.phi - b.phi))) > 1e-9
+            ):
                 return False
         return True
 
     def _need_closed_form(self) -> None:
         if not self.closed_form:
-            raise ConfigError(self._file, "geometry.dh",
-                              "the closed-form inverse (eq. 8) needs Table II's structure (a1 = L_O0O1, "
-                              "pivot, prismatic l3, level basket with theta4 = -theta2); this table differs")
+            raise ConfigError(
+                self._file,
+                "geometry.dh",
+                "the closed-form inverse (eq. 8) needs Table II's structure (a1 = L_O0O1, "
+                "pivot, prismatic l3, level basket with theta4 = -theta2); this table differs",
+            )
 
     # ---- forward, closed form (hot path) -----------------------------------------------------
     def _fk_closed(self, j: Joints) -> Pose:
         # eqs. 6-7: rho = L_O0O1 - l3 sin(theta2) from the slew axis, z0 = l3 cos(theta2)
         rho = self.L - j.l3 * math.sin(j.theta2)
-        return Pose(rho * math.cos(j.theta1), rho * math.sin(j.theta1), j.l3 * math.cos(j.theta2),
-                    wrap_pi(j.theta1 + j.theta5))
+        return Pose(
+            rho * math.cos(j.theta1), rho * math.sin(j.theta1), j.l3 * math.cos(j.theta2), wrap_pi(j.theta1 + j.theta5)
+        )
 
     def fk(self, j: Joints) -> Pose:
         """Tip pose; closed form when the table has Table II's structure, else the DH product."""
@@ -204,39 +217,45 @@ class Kinematics:
     def violations(self, j: Joints) -> list[str]:
         """Every joint, actuator-stroke and Cartesian-envelope limit ``j`` breaks (empty: none)."""
         out = []
-        for name, v, lo, hi, unit in (("theta1", j.theta1, self.t1_min, self.t1_max, "deg"),
-                                      ("theta2", j.theta2, self.t2_min, self.t2_max, "deg"),
-                                      ("l3", j.l3, self.l3_min, self.l3_max, "m"),
-                                      ("theta5", j.theta5, self.t5_min, self.t5_max, "deg")):
+        for name, v, lo, hi, unit in (
+            ("theta1", j.theta1, self.t1_min, self.t1_max, "deg"),
+            ("theta2", j.theta2, self.t2_min, self.t2_max, "deg"),
+            ("l3", j.l3, self.l3_min, self.l3_max, "m"),
+            ("theta5", j.theta5, self.t5_min, self.t5_max, "deg"),
+        ):
             if not lo - _TOL <= v <= hi + _TOL:
                 f = _deg if unit == "deg" else float
                 key = f"{name}_deg" if unit == "deg" else f"{name}_m"
-                out.append(f"{name} = {f(v):.3f} {unit} outside limits.joints.{key} "
-                           f"[{f(lo):g}, {f(hi):g}]")
+                out.append(f"{name} = {f(v):.3f} {unit} outside limits.joints.{key} [{f(lo):g}, {f(hi):g}]")
         # the stroke as the theta2 range it allows (same test as within_limits)
         t2_stroke_lo, t2_stroke_hi = self._t2_stroke
         if not t2_stroke_lo - _TOL <= j.theta2 <= t2_stroke_hi + _TOL:
             l_ab = self.l_ab(j.theta2)
-            out.append(f"lift cylinder L_AB = {l_ab:.4f} m outside its stroke "
-                       f"[{self.l_ab_min:g}, {self.l_ab_max:g}] m (hardware.lift_cylinder)")
+            out.append(
+                f"lift cylinder L_AB = {l_ab:.4f} m outside its stroke "
+                f"[{self.l_ab_min:g}, {self.l_ab_max:g}] m (hardware.lift_cylinder)"
+            )
         rho = self.L - j.l3 * math.sin(j.theta2)
         z = j.l3 * math.cos(j.theta2)
         if z < self.z_min - _TOL:
             out.append(f"tip height z = {z:.3f} m below limits.cartesian.z_min_m = {self.z_min:g} m")
         if abs(rho) > self.reach_max + _TOL:
-            out.append(f"reach {abs(rho):.3f} m from the slew axis beyond "
-                       f"limits.cartesian.reach_max_m = {self.reach_max:g} m")
+            out.append(
+                f"reach {abs(rho):.3f} m from the slew axis beyond limits.cartesian.reach_max_m = {self.reach_max:g} m"
+            )
         return out
 
     def within_limits(self, j: Joints) -> bool:
         """Joint limits, lift-cylinder stroke and the Cartesian envelope all respected."""
         t2, l3 = j.theta2, j.l3
-        if not (self.t1_min - _TOL <= j.theta1 <= self.t1_max + _TOL
-                and self._t2_lo - _TOL <= t2 <= self._t2_hi + _TOL  # joint limits and lift stroke
-                and self.l3_min - _TOL <= l3 <= self.l3_max + _TOL
-                and self.t5_min - _TOL <= j.theta5 <= self.t5_max + _TOL
-                and l3 * math.cos(t2) >= self.z_min - _TOL
-                and abs(self.L - l3 * math.sin(t2)) <= self.reach_max + _TOL):
+        if not (
+            self.t1_min - _TOL <= j.theta1 <= self.t1_max + _TOL
+            and self._t2_lo - _TOL <= t2 <= self._t2_hi + _TOL  # joint limits and lift stroke
+            and self.l3_min - _TOL <= l3 <= self.l3_max + _TOL
+            and self.t5_min - _TOL <= j.theta5 <= self.t5_max + _TOL
+            and l3 * math.cos(t2) >= self.z_min - _TOL
+            and abs(self.L - l3 * math.sin(t2)) <= self.reach_max + _TOL
+        ):
             return False
         return True
 
@@ -249,8 +268,10 @@ class Kinematics:
         j = self._solve(p.x, p.y, p.z, p.phi, theta1_near)
         if not self.within_limits(j):
             bad = self.violations(j)
-            raise UnreachableError(f"target x={p.x:.3f} m y={p.y:.3f} m z={p.z:.3f} m "
-                                   f"phi={_deg(p.phi):.2f} deg is unreachable: " + "; ".join(bad))
+            raise UnreachableError(
+                f"target x={p.x:.3f} m y={p.y:.3f} m z={p.z:.3f} m "
+                f"phi={_deg(p.phi):.2f} deg is unreachable: " + "; ".join(bad)
+            )
         return j
 
     def ik_clamped(self, p: Pose, theta1_near: float = 0.0) -> tuple[Joints, bool]:
@@ -278,8 +299,11 @@ class Kinematics:
         if l3 < self.l3_min - tol or l3 > self.l3_max + tol:
             return False
         t2 = math.atan2(-r, z)
-        return (self._t2_lo - tol <= t2 <= self._t2_hi + tol and z >= self.z_min - tol
-                and self.L + r <= self.reach_max + tol)
+        return (
+            self._t2_lo - tol <= t2 <= self._t2_hi + tol
+            and z >= self.z_min - tol
+            and self.L + r <= self.reach_max + tol
+        )
 
     def _project_rz(self, r: float, z: float) -> tuple[float, float]:
         """Nearest point of the reachable (r, z) region: the point itself if inside, else a
@@ -320,12 +344,14 @@ class Kinematics:
     # ---- joint <-> actuator (eqs. 11-12) ---------------------------------------------------------
     def _check_lift_branch(self) -> None:
         """Eq. 11 must be monotonic over the theta2 limits (gamma stays on one side of 0/pi)."""
-        sides = {math.sin(self._gamma0 - t) > 0.0 for t in
-                 np.linspace(self.t2_min, self.t2_max, 33)}
+        sides = {math.sin(self._gamma0 - t) > 0.0 for t in np.linspace(self.t2_min, self.t2_max, 33)}
         if len(sides) != 1:
-            raise ConfigError(self._file, "geometry.lift_mount",
-                              "the lift cylinder passes dead centre (angle BO1A = 0 or 180 deg) inside "
-                              "limits.joints.theta2_deg: L_AB(theta2) of eq. 11 is not invertible there")
+            raise ConfigError(
+                self._file,
+                "geometry.lift_mount",
+                "the lift cylinder passes dead centre (angle BO1A = 0 or 180 deg) inside "
+                "limits.joints.theta2_deg: L_AB(theta2) of eq. 11 is not invertible there",
+            )
         self._gamma_upper = sides.pop() is False  # gamma in (pi, 2 pi) mod 2 pi
 
     def l_ab(self, theta2: float) -> float:
@@ -348,7 +374,8 @@ class Kinematics:
                 raise UnreachableError(
                     f"lift cylinder L_AB = {l_ab:.4f} m is impossible for the mount geometry "
                     f"(|L_AO1 - L_BO1| .. L_AO1 + L_BO1 = {abs(self._la - self._lb):g} .. "
-                    f"{self._la + self._lb:g} m); its stroke is [{self.l_ab_min:g}, {self.l_ab_max:g}] m")
+                    f"{self._la + self._lb:g} m); its stroke is [{self.l_ab_min:g}, {self.l_ab_max:g}] m"
+                )
             c = min(max(c, -1.0), 1.0)
         g = math.acos(c)
         if self._gamma_upper:

@@ -92,14 +92,31 @@ def params_from_machine(machine, kin) -> PlausibilityParams:
     chans = []
     for (s, valve, a_pos, a_neg, (lo, hi)), reading, name in zip(spec, READINGS, VALVES):
         q = valve.max_flow_m3s
-        chans.append(Channel(reading, name, q / min(a_pos, a_neg),
-                             p.noise_sigmas * math.sqrt(2.0) * s.noise_std + 2.0 * s.quantization,
-                             1.0 / a_pos, 1.0 / a_neg, q, lo, hi))
+        chans.append(
+            Channel(
+                reading,
+                name,
+                q / min(a_pos, a_neg),
+                p.noise_sigmas * math.sqrt(2.0) * s.noise_std + 2.0 * s.quantization,
+                1.0 / a_pos,
+                1.0 / a_neg,
+                q,
+                lo,
+                hi,
+            )
+        )
     vs = sen.valve_status
     return PlausibilityParams(
-        tuple(chans), p.speed_margin, p.motion_window_s, p.motion_tol_s, p.valve_lag_s,
-        vs.latency_s, machine.controller.safety.stale_cycles / vs.rate_hz + vs.latency_s,
-        p.flow_tol_frac, p.flow_window_s)
+        tuple(chans),
+        p.speed_margin,
+        p.motion_window_s,
+        p.motion_tol_s,
+        p.valve_lag_s,
+        vs.latency_s,
+        machine.controller.safety.stale_cycles / vs.rate_hz + vs.latency_s,
+        p.flow_tol_frac,
+        p.flow_window_s,
+    )
 
 
 class PlausibilityMonitor:
@@ -110,10 +127,36 @@ class PlausibilityMonitor:
     valve comparisons take one axis per tick in turn (each axis every 4 ticks), so every tick
     costs about the same."""
 
-    __slots__ = ("p", "dt_s", "demands_applied", "_jump_rate", "_jump_noise", "_tol", "_end_band",
-                 "_rate_pos", "_rate_neg", "_n_window", "_delay_ticks", "_lag_alpha4", "_tick_allowance",
-                 "_flow_tol", "_valve_stale_s", "_last", "_travel", "_rate_pos4", "_rate_neg4", "_ref", "_left",
-                 "_tick", "_sent", "_q_exp", "_mismatch_since", "_t_prev", "_fail_safe", "fail_safe")
+    __slots__ = (
+        "p",
+        "dt_s",
+        "demands_applied",
+        "_jump_rate",
+        "_jump_noise",
+        "_tol",
+        "_end_band",
+        "_rate_pos",
+        "_rate_neg",
+        "_n_window",
+        "_delay_ticks",
+        "_lag_alpha4",
+        "_tick_allowance",
+        "_flow_tol",
+        "_valve_stale_s",
+        "_last",
+        "_travel",
+        "_rate_pos4",
+        "_rate_neg4",
+        "_ref",
+        "_left",
+        "_tick",
+        "_sent",
+        "_q_exp",
+        "_mismatch_since",
+        "_t_prev",
+        "_fail_safe",
+        "fail_safe",
+    )
 
     def __init__(self, params: PlausibilityParams, dt_s: float):
         self.p = params
@@ -133,8 +176,9 @@ class PlausibilityMonitor:
         # the lag over the 4 ticks between two updates of one axis (the demand held meanwhile)
         self._lag_alpha4 = 1.0 - (params.valve_lag_s / (params.valve_lag_s + dt_s)) ** 4
         # one tick's allowed step: top speed x margin x dt, plus the noise allowance
-        self._tick_allowance = tuple(x for v, n in zip(self._jump_rate, self._jump_noise)
-                                     for x in (v * dt_s + n, -(v * dt_s + n)))  # (+, -) per reading
+        self._tick_allowance = tuple(
+            x for v, n in zip(self._jump_rate, self._jump_noise) for x in (v * dt_s + n, -(v * dt_s + n))
+        )  # (+, -) per reading
         self._flow_tol = tuple(params.flow_tol_frac * c.max_flow_m3s for c in ch)
         self._valve_stale_s = params.valve_stale_s
         self.demands_applied = True
@@ -207,8 +251,12 @@ class PlausibilityMonitor:
             q = vs[0] if fresh else sent[i]
             if fresh:
                 tol = self._flow_tol[i]
-                if (vs[3] or self._mismatch_since[i] is not None or self._fail_safe[i] is not None
-                        or not -tol <= q - e[i] <= tol):
+                if (
+                    vs[3]
+                    or self._mismatch_since[i] is not None
+                    or self._fail_safe[i] is not None
+                    or not -tol <= q - e[i] <= tol
+                ):
                     new = self._valve(i, t_s, vs, value)
                     if new is not None:
                         faults = new if faults is None else faults + new
@@ -249,19 +297,28 @@ class PlausibilityMonitor:
     def _jump_fault(self, i: int, r: Reading, p: Reading) -> Fault:
         jump, dt = abs(r[0] - p[0]), r[1] - p[1]
         allowed = self._jump_rate[i] * dt + self._jump_noise[i]
-        return Fault(SPN_READING[READINGS[i]], FMI_ERRATIC,
-                     f"implausible {READINGS[i]}: data erratic (FMI 2), jump {jump:.3g} {UNITS[i]} in "
-                     f"{dt:.3g} s (at most {allowed:.3g})")
+        return Fault(
+            SPN_READING[READINGS[i]],
+            FMI_ERRATIC,
+            f"implausible {READINGS[i]}: data erratic (FMI 2), jump {jump:.3g} {UNITS[i]} in "
+            f"{dt:.3g} s (at most {allowed:.3g})",
+        )
 
-    def _motion_fault(self, i: int, value: float, h: tuple[float, float], travel: float,
-                      measured: bool) -> list[Fault] | None:
+    def _motion_fault(
+        self, i: int, value: float, h: tuple[float, float], travel: float, measured: bool
+    ) -> list[Fault] | None:
         c = self.p.channels[i]
         if not measured and min(value - c.lo, c.hi - value) < self._end_band[i]:
             return None  # the demand, not the flow: an end stop may hold the actuator
         moved, flowed = value - h[0], travel - h[1]
-        return [Fault(SPN_READING[READINGS[i]], FMI_NOT_AS_COMMANDED,
-                      f"implausible {READINGS[i]}: moved {moved:+.3g} {UNITS[i]} in "
-                      f"{self.p.motion_window_s:.2g} s, the valve flow says {flowed:+.3g} (FMI 7)")]
+        return [
+            Fault(
+                SPN_READING[READINGS[i]],
+                FMI_NOT_AS_COMMANDED,
+                f"implausible {READINGS[i]}: moved {moved:+.3g} {UNITS[i]} in "
+                f"{self.p.motion_window_s:.2g} s, the valve flow says {flowed:+.3g} (FMI 7)",
+            )
+        ]
 
     def _valve(self, i: int, t_s: float, vs, value: float) -> list[Fault] | None:
         c = self.p.channels[i]
@@ -270,8 +327,11 @@ class PlausibilityMonitor:
             fs = self._fail_safe
             if fs[i] is None:
                 what = "command stale" if code == 1 else "command invalid"
-                fs[i] = Fault(SPN_VALVE[c.valve], FMI_NOT_AS_COMMANDED,
-                              f"valve {c.valve}: fail-safe, {what} at the valve (code {code})")
+                fs[i] = Fault(
+                    SPN_VALVE[c.valve],
+                    FMI_NOT_AS_COMMANDED,
+                    f"valve {c.valve}: fail-safe, {what} at the valve (code {code})",
+                )
                 self.fail_safe = fs[i]
             return None
         if self._fail_safe[i] is not None:  # recovered
@@ -291,7 +351,12 @@ class PlausibilityMonitor:
         elif since[i] is None:
             since[i] = t_s
         elif t_s - since[i] >= self.p.flow_window_s:
-            return [Fault(SPN_VALVE[c.valve], FMI_NOT_AS_COMMANDED,
-                          f"valve {c.valve}: flow mismatch, measured {q * 6e4:+.1f} L/min, "
-                          f"demand {e * 6e4:+.1f} L/min (FMI 7)")]
+            return [
+                Fault(
+                    SPN_VALVE[c.valve],
+                    FMI_NOT_AS_COMMANDED,
+                    f"valve {c.valve}: flow mismatch, measured {q * 6e4:+.1f} L/min, "
+                    f"demand {e * 6e4:+.1f} L/min (FMI 7)",
+                )
+            ]
         return None

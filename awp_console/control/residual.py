@@ -28,11 +28,11 @@ def residual_vibration(amplitudes, times_s, omega_rad_s: float, zeta: float) -> 
     return math.hypot(c, s) / abs(total)
 
 
-def insensitive_band(amplitudes, times_s, omega_rad_s: float, zeta: float,
-                     vmax: float = 0.05) -> tuple[float, float]:
+def insensitive_band(amplitudes, times_s, omega_rad_s: float, zeta: float, vmax: float = 0.05) -> tuple[float, float]:
     """The frequency band (lo, hi) around omega_rad_s, in rad/s, in which V <= vmax: how far the
     real mode may be from the design before the shaper lets more than vmax through.
     (A scan in 0.1 % steps from 0.3 to 3 times omega; (nan, nan) if V > vmax at the design.)"""
+
     def ok(w: float) -> bool:
         return residual_vibration(amplitudes, times_s, w, zeta) <= vmax
 

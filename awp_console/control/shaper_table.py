@@ -74,8 +74,9 @@ def table_grid(table: ShaperTable) -> TableGrid:
     return TableGrid(table)
 
 
-def design_for_l3(table: ShaperTable, l3: float, payload_kg: float | None = None,
-                  elevation_rad: float | None = None) -> tuple[float, float]:
+def design_for_l3(
+    table: ShaperTable, l3: float, payload_kg: float | None = None, elevation_rad: float | None = None
+) -> tuple[float, float]:
     """(f_omega, f_zeta) of eq. 14 at boom length ``l3`` (m), extended by the basket load
     ``payload_kg`` (None: the table's first payload) and the boom elevation ``elevation_rad``
     (theta2 + 90 deg; None: horizontal), interpolated in the table and clamped at its edges."""
@@ -94,13 +95,17 @@ def design_for_l3(table: ShaperTable, l3: float, payload_kg: float | None = None
 
 
 def _samples(axis: list[float], per_interval: int) -> list[float]:
-    return [axis[i] + (axis[i + 1] - axis[i]) * k / per_interval
-            for i in range(len(axis) - 1) for k in range(per_interval + 1)] or axis
+    return [
+        axis[i] + (axis[i + 1] - axis[i]) * k / per_interval
+        for i in range(len(axis) - 1)
+        for k in range(per_interval + 1)
+    ] or axis
 
 
 @functools.lru_cache(maxsize=64)
-def max_zv_delay(table: ShaperTable, samples_per_segment: int = 64, payload_samples: int = 16,
-                 elevation_samples: int = 4) -> float:
+def max_zv_delay(
+    table: ShaperTable, samples_per_segment: int = 64, payload_samples: int = 16, elevation_samples: int = 4
+) -> float:
     """The longest dT2 (eq. 18) the table can ask for, over the interpolated surface
     (``samples_per_segment`` steps per l3 interval, ``payload_samples`` per payload interval,
     ``elevation_samples`` per elevation interval). Cached: every shaper on a table sizes its

@@ -15,8 +15,8 @@ response has decayed for half a damped period when it arrives. So K carries a mi
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from awp_console.errors import InputError
 
@@ -82,8 +82,9 @@ def ei(omega_rad_s: float, zeta: float, vtol: float = 0.05) -> Impulses:
     period = 2.0 * math.pi / (omega_rad_s * math.sqrt(1.0 - z * z))
     a1 = (0.24968 + 0.24961 * v) + ((0.80008 + 1.23328 * v) + (0.49599 + 3.17316 * v) * z) * z
     a3 = (0.25149 + 0.21474 * v) + ((-0.83249 + 1.41498 * v) + (0.85181 - 4.90094 * v) * z) * z
-    t2 = 0.4999 + ((0.46159 + 8.57843 * v) * v
-                   + ((4.26169 - 108.644 * v) * v + (1.75601 + 336.989 * v) * v * z) * z) * z
+    t2 = (
+        0.4999 + ((0.46159 + 8.57843 * v) * v + ((4.26169 - 108.644 * v) * v + (1.75601 + 336.989 * v) * v * z) * z) * z
+    )
     return (a1, 1.0 - a1 - a3, a3), (0.0, t2 * period, period)
 
 
@@ -103,15 +104,31 @@ class ShaperDef:
 SHAPERS: dict[str, ShaperDef] = {
     "none": ShaperDef("none", none, 1, "no shaping"),
     "zv": ShaperDef("zv", zv, 2, "ZV, fixed omega and zeta (the paper's conventional shaper)"),
-    "tvzv": ShaperDef("tvzv", zv, 2, "time-varying ZV: omega and zeta from l3, the elevation and the "
-                                     "payload (eqs. 14-19)", scheduled=True),
+    "tvzv": ShaperDef(
+        "tvzv",
+        zv,
+        2,
+        "time-varying ZV: omega and zeta from l3, the elevation and the payload (eqs. 14-19)",
+        scheduled=True,
+    ),
     "zvd": ShaperDef("zvd", zvd, 3, "ZVD, fixed; robust, twice the ZV delay"),
-    "ei": ShaperDef("ei", ei, 3, "extra-insensitive, fixed; V <= 5 % over the widest band",
-                    max_zeta=EI_MAX_ZETA),
+    "ei": ShaperDef("ei", ei, 3, "extra-insensitive, fixed; V <= 5 % over the widest band", max_zeta=EI_MAX_ZETA),
 }
 
 SHAPER_KINDS: tuple[str, ...] = tuple(SHAPERS)  # the one kind list: console, controller, AxisShaper
 KINDS = SHAPER_KINDS
 
-__all__ = ["EI_MAX_ZETA", "Impulses", "KINDS", "SHAPERS", "SHAPER_KINDS", "ShaperDef", "check_mode",
-           "ei", "none", "zv", "zv_raw", "zvd"]
+__all__ = [
+    "EI_MAX_ZETA",
+    "Impulses",
+    "KINDS",
+    "SHAPERS",
+    "SHAPER_KINDS",
+    "ShaperDef",
+    "check_mode",
+    "ei",
+    "none",
+    "zv",
+    "zv_raw",
+    "zvd",
+]

@@ -145,13 +145,12 @@ def run_ring_down(job) -> RingDownRecord:
         if el_stop != el_stop and link.time_s >= fit_from:
             tr = link.truth()
             el_stop = math.degrees(kin.theta2_from_l_ab(frame.l_ab_m.value, clip=True)) + 90.0
-            w_true, z_true = ((tr.omega_lift, tr.zeta_lift) if rd.axis == "lift" else (tr.omega_slew, tr.zeta_slew))
+            w_true, z_true = (tr.omega_lift, tr.zeta_lift) if rd.axis == "lift" else (tr.omega_slew, tr.zeta_slew)
     return RingDownRecord(np.asarray(t), np.asarray(acc), np.asarray(th5), t_zero, el_stop, w_true, z_true)
 
 
 def identify_point(rd: RingDown, rec: RingDownRecord) -> ModalPoint:
     """omega, zeta from the accelerometer record of one ring-down (sensor data only)."""
-    import numpy as np
 
     from awp_console.control.accel import tip_accel_world_array
     from awp_console.experiments.identify import dominant_component, fit_damped
@@ -162,8 +161,18 @@ def identify_point(rd: RingDown, rec: RingDownRecord) -> ModalPoint:
     motion = tip_accel_world_array(rec.accel[keep], 0.0, rec.theta5[keep])  # turntable frame
     sig = dominant_component(motion[:, [0, 2]]) if rd.axis == "lift" else motion[:, 1] - motion[:, 1].mean()
     fit = fit_damped(rec.t[keep], sig)
-    return ModalPoint(rd.axis, rd.l3_m, fit.omega_rad_s, fit.zeta, rec.omega_true, rec.zeta_true,
-                      fit.residual_rms, rd.payload_kg, rd.elevation_deg, rec.elevation_stop_deg)
+    return ModalPoint(
+        rd.axis,
+        rd.l3_m,
+        fit.omega_rad_s,
+        fit.zeta,
+        rec.omega_true,
+        rec.zeta_true,
+        fit.residual_rms,
+        rd.payload_kg,
+        rd.elevation_deg,
+        rec.elevation_stop_deg,
+    )
 
 
 def run_ring_downs(machine, cases: list[RingDown], jobs: int | None = None) -> list[RingDownRecord]:
@@ -215,8 +224,11 @@ def calibration_yaml(fits: dict[str, Fits], lengths: list[float], note: str) -> 
     (a payload axis, one row per payload) or ``{payload_kg: {elevation_deg: LengthFit}}`` (a
     payload and an elevation axis: one block of rows per payload, one row per elevation; every
     payload with the same elevations). Axes in increasing order."""
-    lines = ["# Shaper calibration (eq. 14), written by `awp-console experiment calibrate --write`.",
-             f"# {note}", "shaper:"]
+    lines = [
+        "# Shaper calibration (eq. 14), written by `awp-console experiment calibrate --write`.",
+        f"# {note}",
+        "shaper:",
+    ]
 
     def row(f: LengthFit, name: str) -> str:
         if name == "omega":
@@ -300,7 +312,7 @@ def fit_deflection(points: list[SagPoint], tip_mass_kg: float, g: float):
     for p in points:
         s = g * math.sin(math.radians(p.elevation_deg) - 0.5 * math.pi)
         m, l3 = tip_mass_kg + p.payload_kg, p.l3_m
-        rows.append((m * l3 * l3 / 3.0 * s, l3 ** 3 / 8.0 * s, m * l3 * s, 0.5 * l3 * l3 * s))
+        rows.append((m * l3 * l3 / 3.0 * s, l3**3 / 8.0 * s, m * l3 * s, 0.5 * l3 * l3 * s))
         y.append(p.delta_theta2)
     A, y = np.asarray(rows), np.asarray(y)
     best = None
@@ -326,8 +338,9 @@ def run_deflection(args, machine) -> int:
     lim = machine.limits.joints.l3_m
     l3s = [lim.min + (lim.max - lim.min) * i / 5 for i in range(6)]
     elevations = [math.radians(e) for e in (-10.0, 0.0, 20.0, 40.0, 60.0)]
-    pts = [survey_point(machine, l3, el, kg) for kg in (0.0, machine.rated_payload_kg)
-           for l3 in l3s for el in elevations]
+    pts = [
+        survey_point(machine, l3, el, kg) for kg in (0.0, machine.rated_payload_kg) for l3 in l3s for el in elevations
+    ]
     est0 = machine.controller.deflection
     ei, rho, k = fit_deflection(pts, est0.tip_mass_kg, G)
     est = replace(est0, EI_Nm2=ei, rho_kg_m=rho, root_stiffness_Nm_rad=k)
@@ -336,21 +349,42 @@ def run_deflection(args, machine) -> int:
         th2 = math.radians(p.elevation_deg) - 0.5 * math.pi
         model = delta_theta2(p.l3_m, th2, est, p.payload_kg)
         old = delta_theta2(p.l3_m, th2, est0, p.payload_kg)
-        cases.append({"l3_m": p.l3_m, "elevation_deg": p.elevation_deg, "payload_kg": p.payload_kg,
-                      "sag_m": -p.delta_theta2 * p.l3_m, "tip_error_m": p.tip_error_m,
-                      "fit_residual_m": (model - p.delta_theta2) * p.l3_m,
-                      "old_estimate_residual_m": (old - p.delta_theta2) * p.l3_m})
-    summary = {"fit": {"EI_Nm2": ei, "rho_kg_m": rho, "tip_mass_kg": est0.tip_mass_kg, "root_stiffness_Nm_rad": k},
-               "max_fit_residual_m": max(abs(c["fit_residual_m"]) for c in cases),
-               "max_old_estimate_residual_m": max(abs(c["old_estimate_residual_m"]) for c in cases)}
-    cols = [Column("l3_m", "l3 m", ".2f"), Column("elevation_deg", "elev deg", ".0f"),
-            Column("payload_kg", "load kg", ".0f"), Column("sag_m", "sag m", ".4f"),
-            Column("fit_residual_m", "fit res m", ".4f"), Column("old_estimate_residual_m", "old res m", ".4f")]
-    rep = Report("calibrate-deflection", "Static sag survey: tip vs the controller's rigid FK, fit of eqs. 9-10 + root",
-                 cases, cols, summary=summary,
-                 notes=[f"Fitted controller.deflection: EI_Nm2 {ei:.4g}, rho_kg_m {rho:.4g}, "
-                        f"tip_mass_kg {est0.tip_mass_kg:g} (data sheet), root_stiffness_Nm_rad {k:.4g}."],
-                 figures=[_sag_figure(cases)])
+        cases.append(
+            {
+                "l3_m": p.l3_m,
+                "elevation_deg": p.elevation_deg,
+                "payload_kg": p.payload_kg,
+                "sag_m": -p.delta_theta2 * p.l3_m,
+                "tip_error_m": p.tip_error_m,
+                "fit_residual_m": (model - p.delta_theta2) * p.l3_m,
+                "old_estimate_residual_m": (old - p.delta_theta2) * p.l3_m,
+            }
+        )
+    summary = {
+        "fit": {"EI_Nm2": ei, "rho_kg_m": rho, "tip_mass_kg": est0.tip_mass_kg, "root_stiffness_Nm_rad": k},
+        "max_fit_residual_m": max(abs(c["fit_residual_m"]) for c in cases),
+        "max_old_estimate_residual_m": max(abs(c["old_estimate_residual_m"]) for c in cases),
+    }
+    cols = [
+        Column("l3_m", "l3 m", ".2f"),
+        Column("elevation_deg", "elev deg", ".0f"),
+        Column("payload_kg", "load kg", ".0f"),
+        Column("sag_m", "sag m", ".4f"),
+        Column("fit_residual_m", "fit res m", ".4f"),
+        Column("old_estimate_residual_m", "old res m", ".4f"),
+    ]
+    rep = Report(
+        "calibrate-deflection",
+        "Static sag survey: tip vs the controller's rigid FK, fit of eqs. 9-10 + root",
+        cases,
+        cols,
+        summary=summary,
+        notes=[
+            f"Fitted controller.deflection: EI_Nm2 {ei:.4g}, rho_kg_m {rho:.4g}, "
+            f"tip_mass_kg {est0.tip_mass_kg:g} (data sheet), root_stiffness_Nm_rad {k:.4g}."
+        ],
+        figures=[_sag_figure(cases)],
+    )
     return finish(args, rep)
 
 
@@ -360,10 +394,16 @@ def _sag_figure(cases) -> Figure:
         for kg in sorted({c["payload_kg"] for c in cases}):
             for el in sorted({c["elevation_deg"] for c in cases}):
                 cs = [c for c in cases if c["payload_kg"] == kg and c["elevation_deg"] == el]
-                line, = ax.plot([c["l3_m"] for c in cs], [c["sag_m"] for c in cs], "o", ms=4,
-                                label=f"{kg:g} kg, {el:g} deg")
-                ax.plot([c["l3_m"] for c in cs], [c["sag_m"] + c["fit_residual_m"] for c in cs], "-",
-                        color=line.get_color(), lw=0.8)
+                (line,) = ax.plot(
+                    [c["l3_m"] for c in cs], [c["sag_m"] for c in cs], "o", ms=4, label=f"{kg:g} kg, {el:g} deg"
+                )
+                ax.plot(
+                    [c["l3_m"] for c in cs],
+                    [c["sag_m"] + c["fit_residual_m"] for c in cs],
+                    "-",
+                    color=line.get_color(),
+                    lw=0.8,
+                )
         ax.set_xlabel("l3 (m)")
         ax.set_ylabel("surveyed sag (m): points; fitted model: lines")
         ax.legend(fontsize=7, ncol=2)
@@ -374,25 +414,49 @@ def _sag_figure(cases) -> Figure:
 # -- the experiment ----------------------------------------------------------------------------
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--machine", default="awp24", help="machine name or YAML path (default awp24)")
-    p.add_argument("--l3", type=float, nargs="+", default=None, metavar="M",
-                   help=f"ring-down lengths, m (default {DEFAULT_POINTS} over the telescope's range)")
-    p.add_argument("--elevation-deg", type=float, nargs="+", default=None, metavar="A",
-                   help="elevations where the boom stops, deg (default "
-                        + " ".join(f"{e:g}" for e in DEFAULT_ELEVATIONS_DEG)
-                        + "); two or more give the table an elevation axis")
+    p.add_argument(
+        "--l3",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="M",
+        help=f"ring-down lengths, m (default {DEFAULT_POINTS} over the telescope's range)",
+    )
+    p.add_argument(
+        "--elevation-deg",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="A",
+        help="elevations where the boom stops, deg (default "
+        + " ".join(f"{e:g}" for e in DEFAULT_ELEVATIONS_DEG)
+        + "); two or more give the table an elevation axis",
+    )
     p.add_argument("--axis", choices=("lift", "slew", "both"), default="both", help="planes (default both)")
-    p.add_argument("--payload-kg", type=float, nargs="+", default=None, metavar="KG",
-                   help="basket loads, kg (default: 0, half and the rated load); several loads give the "
-                        "table a payload axis (one block of rows per load)")
+    p.add_argument(
+        "--payload-kg",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="KG",
+        help="basket loads, kg (default: 0, half and the rated load); several loads give the "
+        "table a payload axis (one block of rows per load)",
+    )
     p.add_argument("--move-s", type=float, default=0.5, help="full flow before the stop ramp, s (default 0.5)")
     p.add_argument("--record-s", type=float, default=4.0, help="ring-down record after the stop, s (default 4)")
-    p.add_argument("--table-points", type=int, default=DEFAULT_TABLE_POINTS,
-                   help=f"lengths in the written table (default {DEFAULT_TABLE_POINTS})")
+    p.add_argument(
+        "--table-points",
+        type=int,
+        default=DEFAULT_TABLE_POINTS,
+        help=f"lengths in the written table (default {DEFAULT_TABLE_POINTS})",
+    )
     p.add_argument("--write", metavar="PATH", help="write the calibration table (YAML) here")
-    p.add_argument("--deflection", action="store_true",
-                   help="instead: the static sag survey and the fit of controller.deflection")
-    p.add_argument("--jobs", type=int, default=None,
-                   help="worker processes (default: the CPU count; 1: serial, same results)")
+    p.add_argument(
+        "--deflection", action="store_true", help="instead: the static sag survey and the fit of controller.deflection"
+    )
+    p.add_argument(
+        "--jobs", type=int, default=None, help="worker processes (default: the CPU count; 1: serial, same results)"
+    )
     add_output_arguments(p)
 
 
@@ -414,20 +478,28 @@ def plan(args, machine) -> list[RingDown]:
     lim = machine.limits.joints.theta2_deg
     for e in elevations:
         if not (math.isfinite(e) and lim.min + 90.0 <= e <= lim.max + 90.0):
-            raise InputError(f"--elevation-deg {e:g} outside the boom's elevation range "
-                             f"{lim.min + 90.0:g} .. {lim.max + 90.0:g} deg")
+            raise InputError(
+                f"--elevation-deg {e:g} outside the boom's elevation range {lim.min + 90.0:g} .. {lim.max + 90.0:g} deg"
+            )
     l3s = sorted(set(args.l3)) if args.l3 else table_lengths(machine, DEFAULT_POINTS)
     if len(l3s) < 2:
         raise InputError(f"--l3: need ring-downs at >= 2 lengths, got {len(l3s)}")
     axes = ("lift", "slew") if args.axis == "both" else (args.axis,)
-    cases = [RingDown(axis, l3, e, kg, args.move_s, args.record_s)
-             for axis in axes for kg in payloads for e in elevations for l3 in l3s]
+    cases = [
+        RingDown(axis, l3, e, kg, args.move_s, args.record_s)
+        for axis in axes
+        for kg in payloads
+        for e in elevations
+        for l3 in l3s
+    ]
     for rd in cases:
         try:
             ring_down_start(machine, rd)
         except InputError as err:
-            raise InputError(f"calibrate: {rd.axis} ring-down at --elevation-deg {rd.elevation_deg:g}: "
-                             f"the boom would start outside its range ({err})") from None
+            raise InputError(
+                f"calibrate: {rd.axis} ring-down at --elevation-deg {rd.elevation_deg:g}: "
+                f"the boom would start outside its range ({err})"
+            ) from None
     return cases
 
 
@@ -443,82 +515,140 @@ def run(args: argparse.Namespace) -> int:
     axes = sorted({p.axis for p in points}, key=("lift", "slew").index)
     payloads = sorted({p.payload_kg for p in points})
     elevations = sorted({p.elevation_deg for p in points})
-    fits = {a: {kg: {e: fit_lengths([p for p in points if (p.axis, p.payload_kg, p.elevation_deg) == (a, kg, e)])
-                     for e in elevations} for kg in payloads} for a in axes}
+    fits = {
+        a: {
+            kg: {
+                e: fit_lengths([p for p in points if (p.axis, p.payload_kg, p.elevation_deg) == (a, kg, e)])
+                for e in elevations
+            }
+            for kg in payloads
+        }
+        for a in axes
+    }
     cases = []
     for p in points:
         f = fits[p.axis][p.payload_kg][p.elevation_deg]
-        cases.append({"axis": p.axis, "l3_m": p.l3_m, "elevation_deg": p.elevation_deg,
-                      "elevation_stop_deg": p.elevation_stop_deg, "payload_kg": p.payload_kg,
-                      "omega_id_rad_s": p.omega_id, "zeta_id": p.zeta_id,
-                      "omega_true_rad_s": p.omega_true, "zeta_true": p.zeta_true,
-                      "omega_err_pct": 100.0 * (p.omega_id / p.omega_true - 1.0),
-                      "zeta_err_pct": 100.0 * (p.zeta_id / p.zeta_true - 1.0),
-                      "omega_fit_rad_s": f.omega(p.l3_m), "zeta_fit": f.zeta(p.l3_m),
-                      "fit_omega_err_pct": 100.0 * (f.omega(p.l3_m) / p.omega_true - 1.0),
-                      "fit_zeta_err_pct": 100.0 * (f.zeta(p.l3_m) / p.zeta_true - 1.0),
-                      "fit_residual_mps2": p.fit_residual_mps2})
+        cases.append(
+            {
+                "axis": p.axis,
+                "l3_m": p.l3_m,
+                "elevation_deg": p.elevation_deg,
+                "elevation_stop_deg": p.elevation_stop_deg,
+                "payload_kg": p.payload_kg,
+                "omega_id_rad_s": p.omega_id,
+                "zeta_id": p.zeta_id,
+                "omega_true_rad_s": p.omega_true,
+                "zeta_true": p.zeta_true,
+                "omega_err_pct": 100.0 * (p.omega_id / p.omega_true - 1.0),
+                "zeta_err_pct": 100.0 * (p.zeta_id / p.zeta_true - 1.0),
+                "omega_fit_rad_s": f.omega(p.l3_m),
+                "zeta_fit": f.zeta(p.l3_m),
+                "fit_omega_err_pct": 100.0 * (f.omega(p.l3_m) / p.omega_true - 1.0),
+                "fit_zeta_err_pct": 100.0 * (f.zeta(p.l3_m) / p.zeta_true - 1.0),
+                "fit_residual_mps2": p.fit_residual_mps2,
+            }
+        )
     w_err = max(abs(c["omega_err_pct"]) for c in cases)
     z_err = max(abs(c["zeta_err_pct"]) for c in cases)
     by_payload = {}
     for kg in payloads:
         cs = [c for c in cases if c["payload_kg"] == kg]
-        by_payload[f"{kg:g}"] = {"max_omega_err_pct": max(abs(c["omega_err_pct"]) for c in cs),
-                                 "max_zeta_err_pct": max(abs(c["zeta_err_pct"]) for c in cs)}
+        by_payload[f"{kg:g}"] = {
+            "max_omega_err_pct": max(abs(c["omega_err_pct"]) for c in cs),
+            "max_zeta_err_pct": max(abs(c["zeta_err_pct"]) for c in cs),
+        }
     by_elevation = {}
     for e in elevations:
         cs = [c for c in cases if c["elevation_deg"] == e]
-        by_elevation[f"{e:g}"] = {"max_omega_err_pct": max(abs(c["omega_err_pct"]) for c in cs),
-                                  "max_fit_omega_err_pct": max(abs(c["fit_omega_err_pct"]) for c in cs)}
+        by_elevation[f"{e:g}"] = {
+            "max_omega_err_pct": max(abs(c["omega_err_pct"]) for c in cs),
+            "max_fit_omega_err_pct": max(abs(c["fit_omega_err_pct"]) for c in cs),
+        }
     l3s = sorted({p.l3_m for p in points})
     mid = 0.5 * (l3s[0] + l3s[-1])
     e0 = min(elevations, key=abs)
-    shift = {a: 100.0 * (1.0 - fits[a][payloads[-1]][e0].omega(mid) / fits[a][payloads[0]][e0].omega(mid))
-             for a in axes} if len(payloads) > 1 else {}
-    el_shift = {a: 100.0 * (1.0 - fits[a][payloads[-1]][elevations[-1]].omega(mid)
-                            / fits[a][payloads[-1]][elevations[0]].omega(mid)) for a in axes}
-    summary = {"payload_kg": payloads, "elevation_deg": elevations, "ring_downs": len(points),
-               "max_omega_err_pct": w_err, "max_zeta_err_pct": z_err,
-               "max_fit_omega_err_pct": max(abs(c["fit_omega_err_pct"]) for c in cases),
-               "omega_within_3pct": w_err <= 3.0, "zeta_within_20pct": z_err <= 20.0,
-               "fits": {a: {"payload_kg": payloads, "elevation_deg": e0,  # the slice nearest horizontal
-                            "log_omega_coef": [fits[a][kg][e0].omega_coef for kg in payloads],
-                            "log_zeta_coef": [fits[a][kg][e0].zeta_coef for kg in payloads],
-                            "log_omega_coef_by_elevation": [[fits[a][kg][e].omega_coef for e in elevations]
-                                                            for kg in payloads],
-                            "log_zeta_coef_by_elevation": [[fits[a][kg][e].zeta_coef for e in elevations]
-                                                           for kg in payloads]} for a in axes},
-               "by_payload": by_payload, "by_elevation": by_elevation,
-               "omega_payload_shift_pct": shift, "omega_payload_shift_at_l3_m": mid,
-               "omega_elevation_shift_pct": el_shift,
-               "omega_elevation_shift_between_deg": [elevations[0], elevations[-1]]}
+    shift = (
+        {a: 100.0 * (1.0 - fits[a][payloads[-1]][e0].omega(mid) / fits[a][payloads[0]][e0].omega(mid)) for a in axes}
+        if len(payloads) > 1
+        else {}
+    )
+    el_shift = {
+        a: 100.0
+        * (1.0 - fits[a][payloads[-1]][elevations[-1]].omega(mid) / fits[a][payloads[-1]][elevations[0]].omega(mid))
+        for a in axes
+    }
+    summary = {
+        "payload_kg": payloads,
+        "elevation_deg": elevations,
+        "ring_downs": len(points),
+        "max_omega_err_pct": w_err,
+        "max_zeta_err_pct": z_err,
+        "max_fit_omega_err_pct": max(abs(c["fit_omega_err_pct"]) for c in cases),
+        "omega_within_3pct": w_err <= 3.0,
+        "zeta_within_20pct": z_err <= 20.0,
+        "fits": {
+            a: {
+                "payload_kg": payloads,
+                "elevation_deg": e0,  # the slice nearest horizontal
+                "log_omega_coef": [fits[a][kg][e0].omega_coef for kg in payloads],
+                "log_zeta_coef": [fits[a][kg][e0].zeta_coef for kg in payloads],
+                "log_omega_coef_by_elevation": [[fits[a][kg][e].omega_coef for e in elevations] for kg in payloads],
+                "log_zeta_coef_by_elevation": [[fits[a][kg][e].zeta_coef for e in elevations] for kg in payloads],
+            }
+            for a in axes
+        },
+        "by_payload": by_payload,
+        "by_elevation": by_elevation,
+        "omega_payload_shift_pct": shift,
+        "omega_payload_shift_at_l3_m": mid,
+        "omega_elevation_shift_pct": el_shift,
+        "omega_elevation_shift_between_deg": [elevations[0], elevations[-1]],
+    }
     lengths = table_lengths(machine, args.table_points)
     if args.write:
         table_fits = {a: _table_fits(fits[a], payloads, elevations) for a in axes}
         loads = ", ".join(f"{kg:g}" for kg in payloads)
         els = ", ".join(f"{e:g}" for e in elevations)
-        text = calibration_yaml(table_fits, lengths, f"machine {machine.name}, ring-downs at {len(l3s)} lengths, "
-                                                     f"elevations {els} deg, payload {loads} kg")
+        text = calibration_yaml(
+            table_fits,
+            lengths,
+            f"machine {machine.name}, ring-downs at {len(l3s)} lengths, elevations {els} deg, payload {loads} kg",
+        )
         try:
             with open(args.write, "w") as fh:
                 fh.write(text)
         except OSError as e:
             raise InputError(f"--write {args.write}: {e.strerror}") from None
         summary["written"] = args.write
-    cols = [Column("axis", "axis"), Column("l3_m", "l3 m", ".2f"), Column("elevation_deg", "elev", ".0f"),
-            Column("payload_kg", "load kg", ".0f"),
-            Column("omega_id_rad_s", "omega id", ".3f"),
-            Column("omega_true_rad_s", "omega twin", ".3f"), Column("omega_err_pct", "err %", "+.2f"),
-            Column("zeta_id", "zeta id", ".4f"), Column("zeta_true", "zeta twin", ".4f"),
-            Column("zeta_err_pct", "err %", "+.1f"), Column("fit_omega_err_pct", "fit w %", "+.2f"),
-            Column("fit_zeta_err_pct", "fit z %", "+.1f")]
-    rep = Report("calibrate", "Shaper calibration from the tip accelerometer (paper Figs. 5-6)", cases, cols,
-                 summary=summary, figures=[_fit_figure(points, fits, machine)],
-                 notes=["omega, zeta identified from the accelerometer samples alone (specific force in the "
-                        "basket frame, gravity removed and turned by the measured basket yaw; damped-sinusoid "
-                        "least squares on the record's dominant direction); 'twin' is the plant's modal "
-                        "truth at the same pose, shown only as the check. fit: the smooth f(l3) per "
-                        "payload and elevation written to the calibration table."])
+    cols = [
+        Column("axis", "axis"),
+        Column("l3_m", "l3 m", ".2f"),
+        Column("elevation_deg", "elev", ".0f"),
+        Column("payload_kg", "load kg", ".0f"),
+        Column("omega_id_rad_s", "omega id", ".3f"),
+        Column("omega_true_rad_s", "omega twin", ".3f"),
+        Column("omega_err_pct", "err %", "+.2f"),
+        Column("zeta_id", "zeta id", ".4f"),
+        Column("zeta_true", "zeta twin", ".4f"),
+        Column("zeta_err_pct", "err %", "+.1f"),
+        Column("fit_omega_err_pct", "fit w %", "+.2f"),
+        Column("fit_zeta_err_pct", "fit z %", "+.1f"),
+    ]
+    rep = Report(
+        "calibrate",
+        "Shaper calibration from the tip accelerometer (paper Figs. 5-6)",
+        cases,
+        cols,
+        summary=summary,
+        figures=[_fit_figure(points, fits, machine)],
+        notes=[
+            "omega, zeta identified from the accelerometer samples alone (specific force in the "
+            "basket frame, gravity removed and turned by the measured basket yaw; damped-sinusoid "
+            "least squares on the record's dominant direction); 'twin' is the plant's modal "
+            "truth at the same pose, shown only as the check. fit: the smooth f(l3) per "
+            "payload and elevation written to the calibration table."
+        ],
+    )
     return finish(args, rep)
 
 
@@ -528,8 +658,10 @@ def _table_fits(fits_axis, payloads, elevations):
         by_kg = {kg: fits_axis[kg][elevations[0]] for kg in payloads}
         return by_kg[payloads[0]] if len(payloads) == 1 else by_kg
     if len(payloads) == 1:
-        raise InputError("calibrate --write: a table with an elevation axis needs a payload axis too "
-                         "(give --payload-kg two loads or more, or one --elevation-deg)")
+        raise InputError(
+            "calibrate --write: a table with an elevation axis needs a payload axis too "
+            "(give --payload-kg two loads or more, or one --elevation-deg)"
+        )
     return {kg: fits_axis[kg] for kg in payloads}
 
 
@@ -543,6 +675,7 @@ def default_payloads(machine) -> list[float]:
 
 def _fit_figure(points, fits, machine) -> Figure:
     """omega and zeta over l3 per plane (panels) for each payload and elevation (lines)."""
+
     def draw(fig):
         import numpy as np
 
@@ -554,8 +687,9 @@ def _fit_figure(points, fits, machine) -> Figure:
             for kg, by_el in by_kg.items():
                 for el, f in by_el.items():
                     ps = [p for p in points if (p.axis, p.payload_kg, p.elevation_deg) == (axis, kg, el)]
-                    line, = ax_w.plot([p.l3_m for p in ps], [p.omega_id for p in ps], "o", ms=3,
-                                      label=f"{kg:g} kg, {el:g} deg")
+                    (line,) = ax_w.plot(
+                        [p.l3_m for p in ps], [p.omega_id for p in ps], "o", ms=3, label=f"{kg:g} kg, {el:g} deg"
+                    )
                     ax_w.plot([p.l3_m for p in ps], [p.omega_true for p in ps], "x", ms=3, color=line.get_color())
                     ax_w.plot(xs, [f.omega(x) for x in xs], "-", color=line.get_color(), lw=0.8)
                     ax_z.plot([p.l3_m for p in ps], [p.zeta_id for p in ps], "o", ms=3, color=line.get_color())
@@ -566,5 +700,9 @@ def _fit_figure(points, fits, machine) -> Figure:
             ax_z.set_ylabel("zeta")
             ax_w.legend(fontsize=6, ncol=2)
 
-    return Figure("calibration", "Calibration points and the fitted f_omega(l3), f_zeta(l3) per payload and "
-                                 "elevation", draw, size=(12, 8))
+    return Figure(
+        "calibration",
+        "Calibration points and the fitted f_omega(l3), f_zeta(l3) per payload and elevation",
+        draw,
+        size=(12, 8),
+    )

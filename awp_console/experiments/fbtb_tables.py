@@ -50,14 +50,23 @@ from awp_console.experiments.metrics import step_metrics
 
 # Thesis Table 1: (case, tuning) -> (overshoot %, rise s, settling s or None for "> 30")
 THESIS_TABLE1 = {
-    ("fixed 4m", "2m"): (8.8, 12.9, None), ("fixed 4m", "4m"): (2.95, 4.5, 4.5),
-    ("fixed 2m", "2m"): (0.45, 15.4, 15.9), ("fixed 2m", "4m"): (27.6, 4.6, 25.6),
-    ("2m->4m", "2m"): (0.5, 15.4, 15.4), ("2m->4m", "4m"): (30.7, 4.8, None),
-    ("4m->2m", "2m"): (7.7, 15.4, None), ("4m->2m", "4m"): (2.85, 4.5, 4.5),
+    ("fixed 4m", "2m"): (8.8, 12.9, None),
+    ("fixed 4m", "4m"): (2.95, 4.5, 4.5),
+    ("fixed 2m", "2m"): (0.45, 15.4, 15.9),
+    ("fixed 2m", "4m"): (27.6, 4.6, 25.6),
+    ("2m->4m", "2m"): (0.5, 15.4, 15.4),
+    ("2m->4m", "4m"): (30.7, 4.8, None),
+    ("4m->2m", "2m"): (7.7, 15.4, None),
+    ("4m->2m", "4m"): (2.85, 4.5, 4.5),
 }
 # Thesis Table 2 (tuned for 2 m, 2 -> 4 m): translation time -> figures
-THESIS_TABLE2 = {7.0: (0.5, 15.4, 15.4), 5.0: (0.75, 15.3, 15.3), 1.0: (2.6, 15.1, 16.7),
-                 0.5: (2.6, 15.1, 16.7), 0.1: (2.6, 15.1, 16.7)}
+THESIS_TABLE2 = {
+    7.0: (0.5, 15.4, 15.4),
+    5.0: (0.75, 15.3, 15.3),
+    1.0: (2.6, 15.1, 16.7),
+    0.5: (2.6, 15.1, 16.7),
+    0.1: (2.6, 15.1, 16.7),
+}
 CASES = {"fixed 4m": (4.0, 4.0), "fixed 2m": (2.0, 2.0), "2m->4m": (2.0, 4.0), "4m->2m": (4.0, 2.0)}
 TIP_BAND_MM = 5.0  # the tip's settling band (the console's moves; the test bed's "settled")
 
@@ -92,8 +101,14 @@ class RunResult:
     tail_amplitude_deg: float = 0.0
 
 
-def simulate(machine: FbtbMachine, start_m: float, end_m: float, tuning: str,
-             translation_s: float | None = None, record: bool = False):
+def simulate(
+    machine: FbtbMachine,
+    start_m: float,
+    end_m: float,
+    tuning: str,
+    translation_s: float | None = None,
+    record: bool = False,
+):
     """One 30 s move; returns RunResult (and the (t, theta, torque) record if asked)."""
     from awp_console.sim.fbtb import FbtbPlant
 
@@ -110,8 +125,7 @@ def simulate(machine: FbtbMachine, start_m: float, end_m: float, tuning: str,
     peak = sq = 0.0
     act = plant.actuator
     for k in range(n):
-        xv = ctl.step(move.at(k * dt), meas, act.torque_Nm, plant.length_m, plant.inertia_length_m,
-                      act.pressure_Pa)
+        xv = ctl.step(move.at(k * dt), meas, act.torque_Nm, plant.length_m, plant.inertia_length_m, act.pressure_Pa)
         t, th, w, a = plant.step(xv)
         meas = (th, w, a)
         ts.append(t)
@@ -122,20 +136,28 @@ def simulate(machine: FbtbMachine, start_m: float, end_m: float, tuning: str,
         if abs(tau) > peak:
             peak = abs(tau)
     m = step_figures(ts, ys, move.start, move.end, e.band)
-    tail = ys[-round(min(5.0, e.duration_s) / dt):]
-    res = RunResult(m.overshoot_pct, m.rise_s, m.settling_s, peak, math.sqrt(sq / n),
-                    math.degrees(0.5 * (max(tail) - min(tail))))
+    tail = ys[-round(min(5.0, e.duration_s) / dt) :]
+    res = RunResult(
+        m.overshoot_pct, m.rise_s, m.settling_s, peak, math.sqrt(sq / n), math.degrees(0.5 * (max(tail) - min(tail)))
+    )
     return (res, (ts, ys, taus)) if record else res
 
 
 def _row(case: str, tuning: str, r: RunResult, thesis) -> dict:
     th = thesis or (None, None, None)
-    return {"case": case, "tuning": tuning, "overshoot_pct": round(r.overshoot_pct, 2),
-            "rise_s": None if r.rise_s is None else round(r.rise_s, 2),
-            "settling_s": None if r.settling_s is None else round(r.settling_s, 2),
-            "peak_torque_Nm": round(r.peak_torque_Nm, 1), "rms_torque_Nm": round(r.rms_torque_Nm, 1),
-            "tail_amplitude_deg": round(r.tail_amplitude_deg, 4),
-            "thesis_overshoot_pct": th[0], "thesis_rise_s": th[1], "thesis_settling_s": th[2]}
+    return {
+        "case": case,
+        "tuning": tuning,
+        "overshoot_pct": round(r.overshoot_pct, 2),
+        "rise_s": None if r.rise_s is None else round(r.rise_s, 2),
+        "settling_s": None if r.settling_s is None else round(r.settling_s, 2),
+        "peak_torque_Nm": round(r.peak_torque_Nm, 1),
+        "rms_torque_Nm": round(r.rms_torque_Nm, 1),
+        "tail_amplitude_deg": round(r.tail_amplitude_deg, 4),
+        "thesis_overshoot_pct": th[0],
+        "thesis_rise_s": th[1],
+        "thesis_settling_s": th[2],
+    }
 
 
 def model_name(model: str) -> str:
@@ -168,15 +190,27 @@ def table2(machine: FbtbMachine, tunings=("2m", "scheduled"), model: str | None 
 
     rows = []
     for tuning in track(list(tunings), "Table 2 tunings"):
-        rows.append(_row("fixed 2m", tuning, simulate(machine, 2.0, 2.0, tuning),
-                         THESIS_TABLE1[("fixed 2m", "2m")] if tuning == "2m" else None))
+        rows.append(
+            _row(
+                "fixed 2m",
+                tuning,
+                simulate(machine, 2.0, 2.0, tuning),
+                THESIS_TABLE1[("fixed 2m", "2m")] if tuning == "2m" else None,
+            )
+        )
         for T in machine.experiment.table2_translation_times_s:
             r = simulate(machine, 2.0, 4.0, tuning, T)
             row = _row(f"2m->4m in {T:g} s", tuning, r, THESIS_TABLE2.get(T) if tuning == "2m" else None)
             row["translation_s"] = T
             rows.append(row)
-        rows.append(_row("fixed 4m", tuning, simulate(machine, 4.0, 4.0, tuning),
-                         THESIS_TABLE1[("fixed 4m", "2m")] if tuning == "2m" else None))
+        rows.append(
+            _row(
+                "fixed 4m",
+                tuning,
+                simulate(machine, 4.0, 4.0, tuning),
+                THESIS_TABLE1[("fixed 4m", "2m")] if tuning == "2m" else None,
+            )
+        )
     return rows
 
 
@@ -220,10 +254,10 @@ def closed_loop_modes(machine: FbtbMachine, tuning: str, length_m: float, count:
     g = ctl.gains
     kq = h.Cv_m3_s_V_Pa05 * math.sqrt(h.supply_pressure_Pa)
     A = np.zeros((2 * n + 1, 2 * n + 1))
-    A[:n, n:2 * n] = np.eye(n)
-    A[n:2 * n, :n] = -Minv @ K
-    A[n:2 * n, n:2 * n] = -Minv @ C
-    A[n:2 * n, 2 * n] = Minv[:, 0] * dm
+    A[:n, n : 2 * n] = np.eye(n)
+    A[n : 2 * n, :n] = -Minv @ K
+    A[n : 2 * n, n : 2 * n] = -Minv @ C
+    A[n : 2 * n, 2 * n] = Minv[:, 0] * dm
     if ctl.needs_pressure:
         xv = np.zeros(2 * n + 1)
         xv[2 * n] = -g.aux
@@ -250,9 +284,12 @@ def mode_rows(machine: FbtbMachine, lengths=(2.0, 2.5, 3.0, 3.5, 4.0), model: st
 
     for L in track(list(lengths), "lengths"):
         lay = fbtb_beam.layout(beam, (L - 2.0) / 2.0)
-        row = {"length_m": L, "rigid_inertia_kg_m2": round(fbtb_beam.rigid_inertia(beam, lay), 1),
-               "clamped_hz": [round(m.freq_hz, 4) for m in fbtb_beam.modes(beam, lay)],
-               "clamped_zeta": [round(m.zeta, 4) for m in fbtb_beam.modes(beam, lay)]}
+        row = {
+            "length_m": L,
+            "rigid_inertia_kg_m2": round(fbtb_beam.rigid_inertia(beam, lay), 1),
+            "clamped_hz": [round(m.freq_hz, 4) for m in fbtb_beam.modes(beam, lay)],
+            "clamped_zeta": [round(m.zeta, 4) for m in fbtb_beam.modes(beam, lay)],
+        }
         for tuning in TUNINGS:
             if rule == "servo_held":
                 ms = fbtb_beam.modes(beam, lay, servo_support(machine, tuning, L))
@@ -271,48 +308,70 @@ def _fmt(v, w=7, p=2) -> str:
 
 
 def print_table(rows: list[dict]) -> None:
-    print(f"{'case':22s} {'tuning':9s} | {'OS %':>7s} {'rise s':>7s} {'settle':>7s} {'peak Nm':>8s} {'rms Nm':>7s} {'tail deg':>8s} |"
-          f" {'thesis:':>7s} {'OS %':>6s} {'rise s':>7s} {'settle':>7s}")
+    print(
+        f"{'case':22s} {'tuning':9s} | {'OS %':>7s} {'rise s':>7s} {'settle':>7s} {'peak Nm':>8s} {'rms Nm':>7s} {'tail deg':>8s} |"
+        f" {'thesis:':>7s} {'OS %':>6s} {'rise s':>7s} {'settle':>7s}"
+    )
     for r in rows:
         has = r["thesis_rise_s"] is not None
-        thesis = (f"{'':7s} {_fmt(r['thesis_overshoot_pct'], 6)} {_fmt(r['thesis_rise_s'])} "
-                  f"{_fmt(r['thesis_settling_s'])}") if has else ""
-        print(f"{r['case']:22s} {r['tuning']:9s} | {_fmt(r['overshoot_pct'])} {_fmt(r['rise_s'])} "
-              f"{_fmt(r['settling_s'])} {r['peak_torque_Nm']:8.0f} {r['rms_torque_Nm']:7.0f} "
-              f"{r['tail_amplitude_deg']:8.4f} | {thesis}")
+        thesis = (
+            (f"{'':7s} {_fmt(r['thesis_overshoot_pct'], 6)} {_fmt(r['thesis_rise_s'])} {_fmt(r['thesis_settling_s'])}")
+            if has
+            else ""
+        )
+        print(
+            f"{r['case']:22s} {r['tuning']:9s} | {_fmt(r['overshoot_pct'])} {_fmt(r['rise_s'])} "
+            f"{_fmt(r['settling_s'])} {r['peak_torque_Nm']:8.0f} {r['rms_torque_Nm']:7.0f} "
+            f"{r['tail_amplitude_deg']:8.4f} | {thesis}"
+        )
 
 
 MODEL_CHOICES = ("thesis-code", "consistent", "both")
 MODEL_HELP = {
     "thesis-code": "the thesis's C code as run (hydraulic_model: pressure restarted every 1 ms call, "
-                   "torque-source actuator, Coulomb term pushing with the motion); the thesis's tables "
-                   "were produced by it, so this reproduces them",
+    "torque-source actuator, Coulomb term pushing with the motion); the thesis's tables "
+    "were produced by it, so this reproduces them",
     "consistent": "the thesis's equations, physically consistent (pressure a state, motor rotor = "
-                  "base shaft, friction against motion, relief at 1000 N m)",
+    "base shaft, friction against motion, relief at 1000 N m)",
 }
 
 
 def add_arguments(parser: argparse.ArgumentParser, name: str) -> None:
-    what = {"fbtb-table1": "The thesis's Table 1 (20 -> 0 deg, 30 s; fixed 4 m, fixed 2 m, 2 -> 4 m, "
-                           "4 -> 2 m; tunings 2m, 4m and our scheduled variant)",
-            "fbtb-table2": "The thesis's Table 2 (2 -> 4 m at translation times 7 to 0.1 s; tuning 2m "
-                           "and our scheduled variant)",
-            "fbtb-modes": "The test bed's natural frequencies: clamped and as each tuning's servo "
-                          "holds the base"}[name]
-    parser.description = (what + ". By default with the thesis's C code as run (--model thesis-code): "
-                          "the thesis's tables were produced by that code, so reproducing them uses "
-                          "it; --model consistent gives what the thesis's equations, physically "
-                          "consistent, give; --model both runs the two.")
+    what = {
+        "fbtb-table1": "The thesis's Table 1 (20 -> 0 deg, 30 s; fixed 4 m, fixed 2 m, 2 -> 4 m, "
+        "4 -> 2 m; tunings 2m, 4m and our scheduled variant)",
+        "fbtb-table2": "The thesis's Table 2 (2 -> 4 m at translation times 7 to 0.1 s; tuning 2m "
+        "and our scheduled variant)",
+        "fbtb-modes": "The test bed's natural frequencies: clamped and as each tuning's servo holds the base",
+    }[name]
+    parser.description = (
+        what + ". By default with the thesis's C code as run (--model thesis-code): "
+        "the thesis's tables were produced by that code, so reproducing them uses "
+        "it; --model consistent gives what the thesis's equations, physically "
+        "consistent, give; --model both runs the two."
+    )
     parser.add_argument("--machine", default="fbtb", help="machine name or YAML path (kind: fbtb)")
     parser.add_argument("--json", action="store_true", help="print JSON")
-    parser.add_argument("--model", choices=MODEL_CHOICES, default="thesis-code",
-                        help="actuator model (default thesis-code: " + MODEL_HELP["thesis-code"] +
-                             "; consistent: " + MODEL_HELP["consistent"] + "; both: the two, rows "
-                             "carry \"model\"). Gains are the thesis's in both; notches and pole "
-                             "ratios are fitted per model")
+    parser.add_argument(
+        "--model",
+        choices=MODEL_CHOICES,
+        default="thesis-code",
+        help="actuator model (default thesis-code: "
+        + MODEL_HELP["thesis-code"]
+        + "; consistent: "
+        + MODEL_HELP["consistent"]
+        + "; both: the two, rows "
+        'carry "model"). Gains are the thesis\'s in both; notches and pole '
+        "ratios are fitted per model",
+    )
     if name != "fbtb-modes":
-        parser.add_argument("--tuning", nargs="+", choices=TUNINGS, default=None,
-                            help="controller tunings to run (default: all of this table)")
+        parser.add_argument(
+            "--tuning",
+            nargs="+",
+            choices=TUNINGS,
+            default=None,
+            help="controller tunings to run (default: all of this table)",
+        )
 
 
 def _models(choice: str) -> tuple[str, ...]:

@@ -41,7 +41,7 @@ def spectrum_peak(t: np.ndarray, a: np.ndarray, f_min_hz: float = 0.2) -> float:
     spec[f < f_min_hz] = 0.0
     k = int(np.argmax(spec))
     if 0 < k < len(spec) - 1:  # parabolic interpolation of the log peak
-        y0, y1, y2 = np.log(spec[k - 1:k + 2] + 1e-300)
+        y0, y1, y2 = np.log(spec[k - 1 : k + 2] + 1e-300)
         k = k + 0.5 * (y0 - y2) / (y0 - 2 * y1 + y2)
     return 2 * math.pi * k / (n * dt)
 
@@ -68,8 +68,9 @@ def fit_damped(t, a, omega0: float | None = None) -> ModalFit:
     t = np.asarray(t, dtype=float)
     a = np.asarray(a, dtype=float)
     if t.ndim != 1 or t.shape != a.shape or len(t) < 50:
-        raise InputError(f"identify: need matching 1-D time and signal arrays of >= 50 samples, "
-                         f"got {t.shape} and {a.shape}")
+        raise InputError(
+            f"identify: need matching 1-D time and signal arrays of >= 50 samples, got {t.shape} and {a.shape}"
+        )
     if not (np.all(np.isfinite(a)) and np.all(np.diff(t) > 0)):
         raise InputError("identify: signal must be finite and time strictly increasing")
     t = t - t[0]
@@ -87,8 +88,9 @@ def fit_damped(t, a, omega0: float | None = None) -> ModalFit:
         coef, *_ = np.linalg.lstsq(X, a, rcond=None)
         return X @ coef - a
 
-    sol = scipy.optimize.least_squares(residual, [w0, z0], bounds=([0.5 * w0, 1e-4], [2.0 * w0, 0.9]),
-                                       x_scale=[w0, z0], xtol=1e-12, ftol=1e-12)
+    sol = scipy.optimize.least_squares(
+        residual, [w0, z0], bounds=([0.5 * w0, 1e-4], [2.0 * w0, 0.9]), x_scale=[w0, z0], xtol=1e-12, ftol=1e-12
+    )
     w, z = float(sol.x[0]), float(sol.x[1])
     X = basis(w, z)
     coef, *_ = np.linalg.lstsq(X, a, rcond=None)

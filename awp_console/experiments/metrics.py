@@ -9,8 +9,8 @@ Times are relative to ``t[0]``.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 from awp_console.errors import InputError
 
@@ -22,8 +22,7 @@ class StepMetrics:
     settling_s: float | None
 
 
-def step_metrics(t: Sequence[float], y: Sequence[float], y0: float, y_target: float,
-                 band: float = 0.05) -> StepMetrics:
+def step_metrics(t: Sequence[float], y: Sequence[float], y0: float, y_target: float, band: float = 0.05) -> StepMetrics:
     if len(t) != len(y) or len(t) < 2:
         raise InputError(f"step_metrics: need equal-length t and y with >= 2 samples, got {len(t)}, {len(y)}")
     move = y_target - y0

@@ -102,8 +102,14 @@ def track(items: Iterable[T], description: str, total: int | None = None) -> Ite
 
     if total is None and hasattr(items, "__len__"):
         total = len(items)  # type: ignore[arg-type]
-    columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-               TextColumn("left"), TimeRemainingColumn())
+    columns = (
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("left"),
+        TimeRemainingColumn(),
+    )
     with Progress(*columns, console=Console(stderr=True), transient=True) as bar:
         task = bar.add_task(description, total=total)
         for item in items:
@@ -118,8 +124,9 @@ def require_matplotlib() -> Any:
     except ModuleNotFoundError as e:
         if e.name != "matplotlib":
             raise
-        raise InputError("the markdown report's plots need matplotlib: pip install 'awp-console[report]' "
-                         "(or pass --no-report)") from None
+        raise InputError(
+            "the markdown report's plots need matplotlib: pip install 'awp-console[report]' (or pass --no-report)"
+        ) from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -152,8 +159,9 @@ def check_outputs(args: argparse.Namespace) -> None:
         if getattr(args, "out", None):
             results_dir(args.out, "")
         elif not os.access(".", os.W_OK):
-            raise InputError("the results folder ./results cannot be created here (not writable): "
-                             "pass --out DIR or --no-report")
+            raise InputError(
+                "the results folder ./results cannot be created here (not writable): pass --out DIR or --no-report"
+            )
 
 
 def add_output_arguments(p: argparse.ArgumentParser) -> None:

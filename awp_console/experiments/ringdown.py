@@ -37,9 +37,17 @@ class RingdownResult:
     model_zeta: float
 
 
-def ringdown(machine, *, l3: float, theta2: float, payload_kg: float | None = None,
-             plane: str = "lift", seconds: float = 20.0, move_s: float = 1.0,
-             seed: int | None = None) -> RingdownResult:
+def ringdown(
+    machine,
+    *,
+    l3: float,
+    theta2: float,
+    payload_kg: float | None = None,
+    plane: str = "lift",
+    seconds: float = 20.0,
+    move_s: float = 1.0,
+    seed: int | None = None,
+) -> RingdownResult:
     """Run the maneuver on a fresh twin and identify the dominant mode of ``plane``."""
     from awp_console.control.accel import tip_accel_world_array
     from awp_console.experiments.identify import dominant_component, fit_damped
@@ -78,8 +86,19 @@ def ringdown(machine, *, l3: float, theta2: float, payload_kg: float | None = No
     sig = dominant_component(motion[:, [0, 2]]) if plane == "lift" else motion[:, 1] - motion[:, 1].mean()
     fit = fit_damped(t[w], sig)
     mw, mz = (truth.omega_lift, truth.zeta_lift) if plane == "lift" else (truth.omega_slew, truth.zeta_slew)
-    return RingdownResult(plane, truth.joints.l3, truth.joints.theta2, link.plant.payload_kg, t, acc,
-                          move_s, fit.omega_rad_s, fit.zeta, mw, mz)
+    return RingdownResult(
+        plane,
+        truth.joints.l3,
+        truth.joints.theta2,
+        link.plant.payload_kg,
+        t,
+        acc,
+        move_s,
+        fit.omega_rad_s,
+        fit.zeta,
+        mw,
+        mz,
+    )
 
 
 def write_csv(path: str, r: RingdownResult) -> None:
@@ -92,11 +111,20 @@ def write_csv(path: str, r: RingdownResult) -> None:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--l3", type=float, required=True, metavar="M", help="boom length l3, m")
-    p.add_argument("--theta2-deg", type=float, default=-90.0, metavar="A",
-                   help="theta2 from the vertical, deg (default -90: boom horizontal)")
+    p.add_argument(
+        "--theta2-deg",
+        type=float,
+        default=-90.0,
+        metavar="A",
+        help="theta2 from the vertical, deg (default -90: boom horizontal)",
+    )
     p.add_argument("--payload-kg", type=float, default=None, metavar="KG", help="basket load (default rated)")
-    p.add_argument("--plane", choices=("lift", "slew"), default="lift",
-                   help="the move and the mode identified: lift (boom up) or slew (lateral); default lift")
+    p.add_argument(
+        "--plane",
+        choices=("lift", "slew"),
+        default="lift",
+        help="the move and the mode identified: lift (boom up) or slew (lateral); default lift",
+    )
     p.add_argument("--seconds", type=float, default=20.0, metavar="S", help="record after the stop, s")
     p.add_argument("--seed", type=int, default=None, help="sensor-noise seed (default: the machine file's plant.seed)")
     p.add_argument("--csv", required=True, metavar="FILE", help="write t_s, ax_mps2, ay_mps2, az_mps2")
@@ -113,20 +141,39 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--l3 {args.l3} m outside {lim.min} .. {lim.max} m")
     th = machine.limits.joints.theta2_deg
     if not (math.isfinite(args.theta2_deg) and th.min <= args.theta2_deg <= th.max):
-        raise InputError(f"--theta2-deg {args.theta2_deg:g} outside the boom's range {th.min:g} .. {th.max:g} deg "
-                         f"(elevation {th.min + 90:g} .. {th.max + 90:g} deg)")
-    r = ringdown(machine, l3=args.l3, theta2=math.radians(args.theta2_deg), payload_kg=args.payload_kg,
-                 plane=args.plane, seconds=args.seconds, seed=args.seed)
+        raise InputError(
+            f"--theta2-deg {args.theta2_deg:g} outside the boom's range {th.min:g} .. {th.max:g} deg "
+            f"(elevation {th.min + 90:g} .. {th.max + 90:g} deg)"
+        )
+    r = ringdown(
+        machine,
+        l3=args.l3,
+        theta2=math.radians(args.theta2_deg),
+        payload_kg=args.payload_kg,
+        plane=args.plane,
+        seconds=args.seconds,
+        seed=args.seed,
+    )
     write_csv(args.csv, r)
-    out = {"plane": r.plane, "l3_m": r.l3_m, "theta2_deg": math.degrees(r.theta2_rad),
-           "payload_kg": r.payload_kg, "samples": len(r.t_s), "csv": args.csv,
-           "omega_rad_s": r.omega_rad_s, "zeta": r.zeta,
-           "model_omega_rad_s": r.model_omega_rad_s, "model_zeta": r.model_zeta}
+    out = {
+        "plane": r.plane,
+        "l3_m": r.l3_m,
+        "theta2_deg": math.degrees(r.theta2_rad),
+        "payload_kg": r.payload_kg,
+        "samples": len(r.t_s),
+        "csv": args.csv,
+        "omega_rad_s": r.omega_rad_s,
+        "zeta": r.zeta,
+        "model_omega_rad_s": r.model_omega_rad_s,
+        "model_zeta": r.model_zeta,
+    }
     if args.json:
         print(json.dumps(out, indent=2))
     else:
-        print(f"ring-down, {r.plane} plane, l3 = {r.l3_m:.2f} m, theta2 = {out['theta2_deg']:.1f} deg, "
-              f"payload {r.payload_kg:.0f} kg: {len(r.t_s)} samples -> {args.csv}")
+        print(
+            f"ring-down, {r.plane} plane, l3 = {r.l3_m:.2f} m, theta2 = {out['theta2_deg']:.1f} deg, "
+            f"payload {r.payload_kg:.0f} kg: {len(r.t_s)} samples -> {args.csv}"
+        )
         print(f"{'':12s} {'omega rad/s':>12s} {'zeta':>8s}")
         print(f"{'identified':12s} {r.omega_rad_s:12.3f} {r.zeta:8.4f}")
         print(f"{'twin model':12s} {r.model_omega_rad_s:12.3f} {r.model_zeta:8.4f}")

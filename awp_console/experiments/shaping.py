@@ -70,15 +70,16 @@ def start_elevation(machine, axis: str, elevation_deg: float | None, move_s: flo
     lim = machine.limits.joints.theta2_deg
     lo, hi = lim.min + 90.0, lim.max + 90.0
     if not math.isfinite(elevation_deg) or not lo <= elevation_deg <= hi:
-        raise InputError(f"--elevation-deg {elevation_deg:g} outside the boom's elevation range "
-                         f"{lo:g} .. {hi:g} deg")
+        raise InputError(f"--elevation-deg {elevation_deg:g} outside the boom's elevation range {lo:g} .. {hi:g} deg")
     if axis != "lift":
         return math.radians(elevation_deg)
     half = 0.5 * math.degrees(lift_sweep_rad(machine, math.radians(elevation_deg), move_s))
     if not lo + half <= elevation_deg <= hi - half:
-        raise InputError(f"--elevation-deg {elevation_deg:g}: a {move_s:g} s lift move sweeps {2 * half:.1f} deg "
-                         f"around it, so it must be within {lo + half:.1f} .. {hi - half:.1f} deg "
-                         f"(the boom's range {lo:g} .. {hi:g} deg)")
+        raise InputError(
+            f"--elevation-deg {elevation_deg:g}: a {move_s:g} s lift move sweeps {2 * half:.1f} deg "
+            f"around it, so it must be within {lo + half:.1f} .. {hi - half:.1f} deg "
+            f"(the boom's range {lo:g} .. {hi:g} deg)"
+        )
     return math.radians(elevation_deg - half)
 
 
@@ -119,12 +120,27 @@ class Record:
     theta15: list = field(default_factory=list)  # measured (theta1, theta5) per tick, rad
     t_stop: float = math.nan  # stop command (stick released)
 
-    def compact(self) -> "Record":
+    def compact(self) -> Record:
         """The traces as numpy arrays (a worker process sends them back many times faster)."""
         import numpy as np
 
-        for f in ("t", "u", "u_s", "delay", "l3", "q_lift", "q_slew", "w_lift", "w_slew", "z_lift",
-                  "z_slew", "tip", "flow", "accel", "theta15"):
+        for f in (
+            "t",
+            "u",
+            "u_s",
+            "delay",
+            "l3",
+            "q_lift",
+            "q_slew",
+            "w_lift",
+            "w_slew",
+            "z_lift",
+            "z_slew",
+            "tip",
+            "flow",
+            "accel",
+            "theta15",
+        ):
             setattr(self, f, np.asarray(getattr(self, f), dtype=float))
         return self
 
@@ -244,8 +260,14 @@ def _settled_at_end(rec: Record, hold_s: float = 1.0) -> bool:
         return False
     dt = rec.t[1] - rec.t[0]
     n = min(len(rec.t), int(round(hold_s / dt)) + 4)  # the tail only (the envelope is local)
-    tail = Record(t=rec.t[-n:], tip=rec.tip[-n:], w_lift=rec.w_lift[-n:], w_slew=rec.w_slew[-n:],
-                  q_lift=rec.q_lift[-n:], q_slew=rec.q_slew[-n:])
+    tail = Record(
+        t=rec.t[-n:],
+        tip=rec.tip[-n:],
+        w_lift=rec.w_lift[-n:],
+        w_slew=rec.w_slew[-n:],
+        q_lift=rec.q_lift[-n:],
+        q_slew=rec.q_slew[-n:],
+    )
     t, _, _, env = vibration(tail)
     keep = t >= t[-1] - hold_s
     return bool(np.all(env[keep][1:-1] < SETTLE_MPS2))
@@ -281,8 +303,10 @@ def metrics(rec: Record, mv: Move, window_s: float, ramp_step_m3s: float) -> Mov
     still = _first(t, (t >= zero_s) & (np.abs(np.asarray(rec.flow)) <= tol))  # valve closed: no rigid motion
     win = (t >= still) & (t <= still + window_s)  # residual: after the motion ended
     if not win.any():
-        raise InputError(f"shaping: the {mv.axis} move's record ends before its motion does "
-                         f"({mv.shaper}, l3 {mv.l3_m:g} m): record longer after the stop (--window-s)")
+        raise InputError(
+            f"shaping: the {mv.axis} move's record ends before its motion does "
+            f"({mv.shaper}, l3 {mv.l3_m:g} m): record longer after the stop (--window-s)"
+        )
     stop_win = (t >= ts) & (t <= ts + window_s)
     above = np.nonzero((env >= SETTLE_MPS2) & after)[0]
     if len(above) == 0:
@@ -299,7 +323,7 @@ def metrics(rec: Record, mv: Move, window_s: float, ramp_step_m3s: float) -> Mov
 
         th = np.asarray(rec.theta15)[np.minimum(np.searchsorted(t, acc[sw, 0]), len(t) - 1)]
         a_w = tip_accel_world_array(acc[sw, 1:], th[:, 0], th[:, 1])
-        sensor_rms = float(np.sqrt(np.mean(np.sum(a_w ** 2, axis=1))))
+        sensor_rms = float(np.sqrt(np.mean(np.sum(a_w**2, axis=1))))
     i_stop = int(np.searchsorted(t, ts))
     plane_w, plane_z = (rec.w_lift, rec.z_lift) if mv.axis == "lift" else (rec.w_slew, rec.z_slew)
     return MoveMetrics(
@@ -312,7 +336,9 @@ def metrics(rec: Record, mv: Move, window_s: float, ramp_step_m3s: float) -> Mov
         sensor_rms_mps2=sensor_rms,
         max_du_s_jump=float(np.max(np.abs(np.diff(us)))) / ramp_step_m3s,
         delay_jump_s=float(np.max(np.abs(np.diff(rec.delay)))),
-        omega_true=float(plane_w[i_stop]), zeta_true=float(plane_z[i_stop]))
+        omega_true=float(plane_w[i_stop]),
+        zeta_true=float(plane_z[i_stop]),
+    )
 
 
 def _first(t, mask) -> float:
@@ -325,24 +351,45 @@ def _first(t, mask) -> float:
 # -- the experiment ----------------------------------------------------------------------------
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--machine", default="awp24", help="machine name or YAML path (default awp24)")
-    p.add_argument("--l3", type=float, nargs="+", default=list(DEFAULT_L3), metavar="M",
-                   help="boom lengths, m (default 9.5 15 19)")
-    p.add_argument("--payload-kg", type=float, nargs="+", default=None, metavar="KG",
-                   help="basket loads, kg (default: the controller's assumed payload)")
+    p.add_argument(
+        "--l3", type=float, nargs="+", default=list(DEFAULT_L3), metavar="M", help="boom lengths, m (default 9.5 15 19)"
+    )
+    p.add_argument(
+        "--payload-kg",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="KG",
+        help="basket loads, kg (default: the controller's assumed payload)",
+    )
     p.add_argument("--axis", choices=("lift", "slew", "both"), default="lift", help="stick moved (default lift)")
-    p.add_argument("--shapers", nargs="+", default=list(SHAPERS), choices=SHAPERS, metavar="KIND",
-                   help="shapers to compare (default: all of " + ", ".join(SHAPERS) + ")")
-    p.add_argument("--extend", action="store_true",
-                   help="add the cases where the telescope extends at full speed during the move")
+    p.add_argument(
+        "--shapers",
+        nargs="+",
+        default=list(SHAPERS),
+        choices=SHAPERS,
+        metavar="KIND",
+        help="shapers to compare (default: all of " + ", ".join(SHAPERS) + ")",
+    )
+    p.add_argument(
+        "--extend", action="store_true", help="add the cases where the telescope extends at full speed during the move"
+    )
     p.add_argument("--move-s", type=float, default=3.0, help="full-stick time before the stop, s (default 3)")
     p.add_argument("--window-s", type=float, default=5.0, help="residual window after the stop, s (default 5)")
     p.add_argument("--max-settle-s", type=float, default=30.0, help="longest simulated settling, s (default 30)")
-    p.add_argument("--elevation-deg", type=float, nargs="+", default=None, metavar="A",
-                   help="the boom's elevation during the move, deg (theta2 + 90; a lift move is centred "
-                        "on it); several give one case each (default: about horizontal, a lift move "
-                        "starting at -2.5 deg)")
-    p.add_argument("--jobs", type=int, default=None,
-                   help="worker processes (default: the CPU count; 1: serial, same results)")
+    p.add_argument(
+        "--elevation-deg",
+        type=float,
+        nargs="+",
+        default=None,
+        metavar="A",
+        help="the boom's elevation during the move, deg (theta2 + 90; a lift move is centred "
+        "on it); several give one case each (default: about horizontal, a lift move "
+        "starting at -2.5 deg)",
+    )
+    p.add_argument(
+        "--jobs", type=int, default=None, help="worker processes (default: the CPU count; 1: serial, same results)"
+    )
     add_output_arguments(p)
 
 
@@ -362,13 +409,24 @@ def plan(args, machine) -> list[Move]:
         for el_deg in elevations:
             el = start_elevation(machine, axis, el_deg, args.move_s)  # check before any run
             for kg in payloads:
-                for extend in ((False, True) if args.extend else (False,)):
+                for extend in (False, True) if args.extend else (False,):
                     for l3 in args.l3:
                         start_joints(machine, l3, el)
                         for sh in args.shapers:
-                            moves.append(Move(axis, l3, el, args.move_s, kg, sh, extend,
-                                              after_s=max(args.window_s, 1.0), max_settle_s=args.max_settle_s,
-                                              elevation_deg=el_deg))
+                            moves.append(
+                                Move(
+                                    axis,
+                                    l3,
+                                    el,
+                                    args.move_s,
+                                    kg,
+                                    sh,
+                                    extend,
+                                    after_s=max(args.window_s, 1.0),
+                                    max_settle_s=args.max_settle_s,
+                                    elevation_deg=el_deg,
+                                )
+                            )
     return moves
 
 
@@ -376,7 +434,9 @@ def _one(job):
     machine, mv, window_s = job
     rec = run_move(machine, mv)
     c = machine.controller
-    ramp_step = machine.hardware.valves.lift.max_flow_m3s if mv.axis == "lift" else machine.hardware.valves.slew.max_flow_m3s
+    ramp_step = (
+        machine.hardware.valves.lift.max_flow_m3s if mv.axis == "lift" else machine.hardware.valves.slew.max_flow_m3s
+    )
     ramp_step *= 1.0 / (c.rate_hz * c.safety.stop_ramp_s)
     return rec.compact(), metrics(rec, mv, window_s, ramp_step)
 
@@ -415,14 +475,27 @@ def pool_map(fn, work: list, machine, jobs: int | None = None) -> list:
 
 def case_dict(mv: Move, m: MoveMetrics, rec: Record) -> dict:
     el = mv.elevation_deg
-    return {"l3_m": mv.l3_m, "axis": mv.axis, "shaper": mv.shaper, "payload_kg": mv.payload_kg,
-            "extend": mv.extend, "l3_at_stop_m": float(rec.l3[_index(rec)]),
-            "elevation_deg": el if el is not None else round(math.degrees(mv.elevation_rad), 6),
-            "elevation_start_deg": math.degrees(mv.elevation_rad),
-            "residual_rms_mps2": m.residual_rms_mps2, "residual_peak_mps2": m.residual_peak_mps2,
-            "stop_rms_mps2": m.stop_rms_mps2, "settle_s": m.settle_s, "stop_delay_s": m.stop_delay_s, "shaper_delay_s": m.shaper_delay_s,
-            "sensor_rms_mps2": m.sensor_rms_mps2, "max_du_s_jump": m.max_du_s_jump,
-            "delay_jump_s": m.delay_jump_s, "omega_true_rad_s": m.omega_true, "zeta_true": m.zeta_true}
+    return {
+        "l3_m": mv.l3_m,
+        "axis": mv.axis,
+        "shaper": mv.shaper,
+        "payload_kg": mv.payload_kg,
+        "extend": mv.extend,
+        "l3_at_stop_m": float(rec.l3[_index(rec)]),
+        "elevation_deg": el if el is not None else round(math.degrees(mv.elevation_rad), 6),
+        "elevation_start_deg": math.degrees(mv.elevation_rad),
+        "residual_rms_mps2": m.residual_rms_mps2,
+        "residual_peak_mps2": m.residual_peak_mps2,
+        "stop_rms_mps2": m.stop_rms_mps2,
+        "settle_s": m.settle_s,
+        "stop_delay_s": m.stop_delay_s,
+        "shaper_delay_s": m.shaper_delay_s,
+        "sensor_rms_mps2": m.sensor_rms_mps2,
+        "max_du_s_jump": m.max_du_s_jump,
+        "delay_jump_s": m.delay_jump_s,
+        "omega_true_rad_s": m.omega_true,
+        "zeta_true": m.zeta_true,
+    }
 
 
 def _index(rec: Record) -> int:
@@ -457,14 +530,17 @@ def check_targets(cases: list[dict], machine) -> dict:
         out["tvzv_rms_cut_pct_by_elevation"] = cut_table(tv, "elevation_deg")
         out["tvzv_min_rms_cut_pct_by_payload"] = {
             f"{kg:g}": min(c["rms_cut_pct"] for c in tv if c["payload_kg"] == kg)
-            for kg in sorted({c["payload_kg"] for c in tv})}
+            for kg in sorted({c["payload_kg"] for c in tv})
+        }
         fixed = {_cond(c): c for c in cases if c["shaper"] == "fixed_zv"}
         versus = [(c, fixed[_cond(c)]) for c in tv if _cond(c) in fixed]
         if versus:  # the time-varying ZV against the paper's fixed ZV, condition by condition
             out["tvzv_beats_fixed_zv_everywhere"] = all(
-                c["residual_rms_mps2"] < f["residual_rms_mps2"] for c, f in versus)
+                c["residual_rms_mps2"] < f["residual_rms_mps2"] for c, f in versus
+            )
             out["tvzv_loses_to_fixed_zv"] = [
-                _label(c) for c, f in versus if not c["residual_rms_mps2"] < f["residual_rms_mps2"]]
+                _label(c) for c, f in versus if not c["residual_rms_mps2"] < f["residual_rms_mps2"]
+            ]
     fz = {(_cond(c)): c for c in cases if c["shaper"] == "fixed_zv"}
     zvd = {(_cond(c)): c for c in cases if c["shaper"] == "zvd"}
     ratios = []
@@ -474,13 +550,15 @@ def check_targets(cases: list[dict], machine) -> dict:
     if ratios:
         out["fixed_zv_delay_over_zvd"] = max(ratios, key=lambda r: abs(r - 0.5))
     f = machine.controller.fixed_zv
-    out["fixed_zv_half_period_s"] = math.pi / (f.omega_rad_s * math.sqrt(1 - f.zeta ** 2))
+    out["fixed_zv_half_period_s"] = math.pi / (f.omega_rad_s * math.sqrt(1 - f.zeta**2))
     return out
 
 
 def _label(c: dict) -> str:
-    return (f"{c['axis']} {c['l3_m']:g} m {c['elevation_deg']:g} deg {c['payload_kg']:g} kg"
-            f"{' extending' if c['extend'] else ''}")
+    return (
+        f"{c['axis']} {c['l3_m']:g} m {c['elevation_deg']:g} deg {c['payload_kg']:g} kg"
+        f"{' extending' if c['extend'] else ''}"
+    )
 
 
 def cut_table(cases: list[dict], key: str) -> dict:
@@ -491,18 +569,30 @@ def cut_table(cases: list[dict], key: str) -> dict:
     for v in sorted({c[key] for c in cases}):
         cuts = [c["rms_cut_pct"] for c in cases if c[key] == v]
         out[f"{v:g}" if isinstance(v, float) else str(v)] = {
-            "min": min(cuts), "median": statistics.median(cuts), "n": len(cuts)}
+            "min": min(cuts),
+            "median": statistics.median(cuts),
+            "n": len(cuts),
+        }
     return out
 
 
-COLUMNS = [Column("axis", "axis"), Column("l3_m", "l3 m", ".2f"), Column("elevation_deg", "elev deg", ".0f"),
-           Column("payload_kg", "load kg", ".0f"),
-           Column("extend", "ext"), Column("shaper", "shaper"), Column("residual_rms_mps2", "rms m/s2", ".4f"),
-           Column("residual_peak_mps2", "peak m/s2", ".4f"), Column("rms_cut_pct", "cut %", ".1f"),
-           Column("stop_rms_mps2", "rms@stop", ".4f"),
-           Column("settle_s", "settle s", ".2f"), Column("stop_delay_s", "stop s", ".3f"),
-           Column("shaper_delay_s", "shaper s", ".3f"), Column("sensor_rms_mps2", "sensor rms", ".4f"),
-           Column("max_du_s_jump", "dU_s max", ".2f")]
+COLUMNS = [
+    Column("axis", "axis"),
+    Column("l3_m", "l3 m", ".2f"),
+    Column("elevation_deg", "elev deg", ".0f"),
+    Column("payload_kg", "load kg", ".0f"),
+    Column("extend", "ext"),
+    Column("shaper", "shaper"),
+    Column("residual_rms_mps2", "rms m/s2", ".4f"),
+    Column("residual_peak_mps2", "peak m/s2", ".4f"),
+    Column("rms_cut_pct", "cut %", ".1f"),
+    Column("stop_rms_mps2", "rms@stop", ".4f"),
+    Column("settle_s", "settle s", ".2f"),
+    Column("stop_delay_s", "stop s", ".3f"),
+    Column("shaper_delay_s", "shaper s", ".3f"),
+    Column("sensor_rms_mps2", "sensor rms", ".4f"),
+    Column("max_du_s_jump", "dU_s max", ".2f"),
+]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -514,20 +604,28 @@ def run(args: argparse.Namespace) -> int:
     cases = [case_dict(mv, m, rec) for mv, (rec, m) in zip(moves, results)]
     add_reductions(cases)
     summary = check_targets(cases, machine)
-    rep = Report("shaping", "Input shaping on the twin (paper Fig. 7): residual vibration after a full-speed stop",
-                 cases, COLUMNS, summary=summary, notes=_notes(args),
-                 figures=[_figure(moves, results, cond) for cond in _conditions(moves)])
+    rep = Report(
+        "shaping",
+        "Input shaping on the twin (paper Fig. 7): residual vibration after a full-speed stop",
+        cases,
+        COLUMNS,
+        summary=summary,
+        notes=_notes(args),
+        figures=[_figure(moves, results, cond) for cond in _conditions(moves)],
+    )
     return finish(args, rep)
 
 
 def _notes(args) -> list[str]:
-    return [f"Each run: full stick for {args.move_s:g} s, then the stick released (enable held). "
-            "Vibration = second derivative of the twin's true tip deflection (lift and slew planes); "
-            f"rms/peak over the {args.window_s:g} s after the shaped flow reached zero (rms@stop: over the "
-            f"{args.window_s:g} s after the stop command, incl. the deceleration); settle = envelope below "
-            f"{SETTLE_MPS2} m/s^2 for good; stop = stop command to zero shaped flow; shaper = extra "
-            "delay after the unshaped ramp reached zero; sensor rms = the accelerometer with its noise; "
-            "dU_s max = largest tick-to-tick step of the shaped flow in units of the ramp's step."]
+    return [
+        f"Each run: full stick for {args.move_s:g} s, then the stick released (enable held). "
+        "Vibration = second derivative of the twin's true tip deflection (lift and slew planes); "
+        f"rms/peak over the {args.window_s:g} s after the shaped flow reached zero (rms@stop: over the "
+        f"{args.window_s:g} s after the stop command, incl. the deceleration); settle = envelope below "
+        f"{SETTLE_MPS2} m/s^2 for good; stop = stop command to zero shaped flow; shaper = extra "
+        "delay after the unshaped ramp reached zero; sensor rms = the accelerometer with its noise; "
+        "dU_s max = largest tick-to-tick step of the shaped flow in units of the ramp's step."
+    ]
 
 
 def _conditions(moves: list[Move]) -> list[tuple]:
@@ -566,5 +664,6 @@ def _figure(moves, results, cond) -> Figure:
         top.set_title(f"{axis}, l3 = {l3:g} m, elevation {el:g} deg{' extending' if extend else ''}, load {kg:g} kg")
 
     name = f"{axis}_l3_{l3:g}_el_{el:g}_load_{kg:g}{'_extend' if extend else ''}".replace(".", "p").replace("-", "m")
-    return Figure(name, f"Tip vibration: {axis}, l3 = {l3:g} m, {el:g} deg, {kg:g} kg"
-                        f"{', extending' if extend else ''}", draw)
+    return Figure(
+        name, f"Tip vibration: {axis}, l3 = {l3:g} m, {el:g} deg, {kg:g} kg{', extending' if extend else ''}", draw
+    )

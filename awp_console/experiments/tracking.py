@@ -117,9 +117,11 @@ def leg_speeds(machine, pts, speed_mps: float, share: float = ACTUATOR_SHARE) ->
     kin = Kinematics(machine)
     hw, r = machine.hardware, machine.geometry.tele_ratio
     v = hw.valves
-    top = (v.slew.max_flow_m3s / hw.slew_drive.flow_per_rad_m3,
-           v.lift.max_flow_m3s / hw.lift_cylinder.area_piston_m2,
-           r * v.tele.max_flow_m3s / hw.tele_cylinder.area_piston_m2)
+    top = (
+        v.slew.max_flow_m3s / hw.slew_drive.flow_per_rad_m3,
+        v.lift.max_flow_m3s / hw.lift_cylinder.area_piston_m2,
+        r * v.tele.max_flow_m3s / hw.tele_cylinder.area_piston_m2,
+    )
     out = []
     for p, q in zip(pts, pts[1:]):
         d = [qi - pi for pi, qi in zip(p, q)]
@@ -164,11 +166,12 @@ def run_case(machine, path: Path3, sdc: bool, shaper: str, payload_kg: float | N
     loop.run(HOLD_START_S, hold)
     t0 = loop.link.time_s
     n = int(round((path.duration_s + HOLD_END_S) / dt))
-    for i in range(n):
+    for _ in range(n):
         t = loop.link.time_s - t0
         p, v = path.at(t)
-        loop.set_command(OperatorCommand(mode="cartesian", enable=True,
-                                         target=CartesianTarget(Pose(*p, 0.0), Pose(*v, 0.0))))
+        loop.set_command(
+            OperatorCommand(mode="cartesian", enable=True, target=CartesianTarget(Pose(*p, 0.0), Pose(*v, 0.0)))
+        )
         s = loop.step()
         if s.status is None or s.truth is None:
             raise InputError(f"tracking: the control loop failed: {'; '.join(s.faults) or 'no status'}")
@@ -194,18 +197,32 @@ def case_dict(sdc: bool, tr: Track) -> dict:
 
     e = errors(tr)
     i = int(np.argmax(tr.l3))
-    return {"sdc": sdc, "max_error_m": float(e.max()), "rms_error_m": float(np.sqrt(np.mean(e * e))),
-            "max_l3_m": float(max(tr.l3)), "error_at_max_l3_m": float(e[i]),
-            "clamped_ticks": tr.clamped, "faults": list(tr.faults)}
+    return {
+        "sdc": sdc,
+        "max_error_m": float(e.max()),
+        "rms_error_m": float(np.sqrt(np.mean(e * e))),
+        "max_l3_m": float(max(tr.l3)),
+        "error_at_max_l3_m": float(e[i]),
+        "clamped_ticks": tr.clamped,
+        "faults": list(tr.faults),
+    }
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--machine", default="awp24", help="machine name or YAML path (default awp24)")
     p.add_argument("--speed-mps", type=float, default=0.4, help="path speed, m/s (default 0.4)")
-    p.add_argument("--accel-mps2", type=float, default=0.1,
-                   help="path acceleration at the corners, m/s^2 (default 0.1: gentle for people in the basket; 0.2 gave 0.053 m max error, 0.1 gives 0.036 m)")
-    p.add_argument("--shaper", default="tvzv", choices=("none", "zv", "tvzv", "zvd", "ei"),
-                   help="controller shaper during tracking (default tvzv)")
+    p.add_argument(
+        "--accel-mps2",
+        type=float,
+        default=0.1,
+        help="path acceleration at the corners, m/s^2 (default 0.1: gentle for people in the basket; 0.2 gave 0.053 m max error, 0.1 gives 0.036 m)",
+    )
+    p.add_argument(
+        "--shaper",
+        default="tvzv",
+        choices=("none", "zv", "tvzv", "zvd", "ei"),
+        help="controller shaper during tracking (default tvzv)",
+    )
     p.add_argument("--sdc", choices=("both", "on", "off"), default="both", help="cases to run (default both)")
     p.add_argument("--scene", default=str(SCENE), help="building scene YAML (default assets/scenes/building.yaml)")
     p.add_argument("--legs", type=int, default=None, help="follow only the first N legs (quick runs)")
@@ -226,18 +243,23 @@ def run(args: argparse.Namespace) -> int:
     positive("--speed-mps", args.speed_mps)
     positive("--accel-mps2", args.accel_mps2)
     if args.speed_mps > min(lim.v_xy_max_mps, lim.v_z_max_mps):
-        raise InputError(f"--speed-mps {args.speed_mps:g} above the Cartesian limit "
-                         f"{min(lim.v_xy_max_mps, lim.v_z_max_mps):g} m/s")
+        raise InputError(
+            f"--speed-mps {args.speed_mps:g} above the Cartesian limit {min(lim.v_xy_max_mps, lim.v_z_max_mps):g} m/s"
+        )
     path = build_path(machine, load_scene(Path(args.scene)), args.speed_mps, args.accel_mps2)
     if args.legs is not None:
         if args.legs < 1:
             raise InputError(f"--legs {args.legs} must be >= 1")
-        path = Path3(path.points[:args.legs + 1], path.speed_mps, path.accel_mps2, path.leg_speeds[:args.legs])
+        path = Path3(path.points[: args.legs + 1], path.speed_mps, path.accel_mps2, path.leg_speeds[: args.legs])
     sdcs = {"both": (False, True), "on": (True,), "off": (False,)}[args.sdc]
     tracks = pool_map(_one, [(machine, path, s, args.shaper) for s in sdcs], machine)
     cases = [case_dict(s, tr) for s, tr in zip(sdcs, tracks)]
-    summary = {"shaper": args.shaper, "speed_mps": args.speed_mps, "leg_speeds_mps": list(path.leg_speeds),
-               "path_points": [list(p) for p in path.points]}
+    summary = {
+        "shaper": args.shaper,
+        "speed_mps": args.speed_mps,
+        "leg_speeds_mps": list(path.leg_speeds),
+        "path_points": [list(p) for p in path.points],
+    }
     on = [c for c in cases if c["sdc"]]
     off = [c for c in cases if not c["sdc"]]
     if off:
@@ -245,13 +267,26 @@ def run(args: argparse.Namespace) -> int:
     if on:
         summary["with_sdc_below_0p1"] = on[0]["max_error_m"] < 0.1
         summary["with_sdc_below_0p05"] = on[0]["max_error_m"] < 0.05
-    cols = [Column("sdc", "SDC"), Column("max_error_m", "max err m", ".4f"), Column("rms_error_m", "rms err m", ".4f"),
-            Column("max_l3_m", "max l3 m", ".2f"), Column("error_at_max_l3_m", "err@max l3", ".4f"),
-            Column("clamped_ticks", "clamped")]
-    rep = Report("tracking", "Cartesian tracking of the building's edges, with and without deflection compensation",
-                 cases, cols, summary=summary, figures=_figures(sdcs, tracks),
-                 notes=[f"Path: the building's edges then a leg to full extension, {args.speed_mps:g} m/s, "
-                        f"stopping at each corner; shaper {args.shaper}. Error = |true tip - X_d(t)| each tick."])
+    cols = [
+        Column("sdc", "SDC"),
+        Column("max_error_m", "max err m", ".4f"),
+        Column("rms_error_m", "rms err m", ".4f"),
+        Column("max_l3_m", "max l3 m", ".2f"),
+        Column("error_at_max_l3_m", "err@max l3", ".4f"),
+        Column("clamped_ticks", "clamped"),
+    ]
+    rep = Report(
+        "tracking",
+        "Cartesian tracking of the building's edges, with and without deflection compensation",
+        cases,
+        cols,
+        summary=summary,
+        figures=_figures(sdcs, tracks),
+        notes=[
+            f"Path: the building's edges then a leg to full extension, {args.speed_mps:g} m/s, "
+            f"stopping at each corner; shaper {args.shaper}. Error = |true tip - X_d(t)| each tick."
+        ],
+    )
     return finish(args, rep)
 
 
@@ -261,8 +296,12 @@ def _figures(sdcs, tracks) -> list[Figure]:
         d = tracks[0].desired
         ax.plot([p[1] for p in d], [p[2] for p in d], "k-", lw=2, label="desired path")
         for sdc, tr in zip(sdcs, tracks):
-            ax.plot([p[1] for p in tr.true_tip], [p[2] for p in tr.true_tip], lw=1,
-                    label=f"true tip, SDC {'on' if sdc else 'off'}")
+            ax.plot(
+                [p[1] for p in tr.true_tip],
+                [p[2] for p in tr.true_tip],
+                lw=1,
+                label=f"true tip, SDC {'on' if sdc else 'off'}",
+            )
         ax.set_xlabel("y (m)")
         ax.set_ylabel("z above the boom pivot (m)")
         ax.invert_xaxis()  # seen from the machine
@@ -280,5 +319,7 @@ def _figures(sdcs, tracks) -> list[Figure]:
         ax2.set_ylabel("l3 (m)")
         ax2.set_xlabel("time (s)")
 
-    return [Figure("path", "The path on the building face (y-z), desired and true tip", face, size=(9, 5.5)),
-            Figure("error", "Tracking error and boom length against time", err)]
+    return [
+        Figure("path", "The path on the building face (y-z), desired and true tip", face, size=(9, 5.5)),
+        Figure("error", "Tracking error and boom length against time", err),
+    ]

@@ -29,5 +29,14 @@ def open_link(kind: str, machine: Any, **options: Any) -> MachineLink:
     return getattr(importlib.import_module(module), cls)(machine, **options)
 
 
-__all__ = ["AXES", "AccelSample", "MachineLink", "Reading", "SensorFrame", "ValveDemands",
-           "ValveStatus", "open_link", "BACKENDS"]
+__all__ = [
+    "AXES",
+    "AccelSample",
+    "MachineLink",
+    "Reading",
+    "SensorFrame",
+    "ValveDemands",
+    "ValveStatus",
+    "open_link",
+    "BACKENDS",
+]

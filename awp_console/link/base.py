@@ -77,7 +77,7 @@ class MachineLink(ABC):
             self._closed = True
             self._close()
 
-    def __enter__(self) -> "MachineLink":
+    def __enter__(self) -> MachineLink:
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -14,7 +14,8 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import can
 
@@ -78,8 +79,10 @@ class GuardedBus(can.BusABC):
         if timeout is not None and timeout >= 0.005 and time.perf_counter() - t0 < 0.1 * timeout:
             self._spins += 1
             if self._spins >= SPIN_LIMIT:
-                raise BusDead(f"{self.inner.channel_info}: receive returns at once with nothing "
-                              f"({self._spins} times): server gone")
+                raise BusDead(
+                    f"{self.inner.channel_info}: receive returns at once with nothing "
+                    f"({self._spins} times): server gone"
+                )
         return None, True
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:

@@ -133,7 +133,7 @@ class _Client:
                     self._tokens += 1.0
                     return False
                 n = self.sock.send(data, socket.MSG_DONTWAIT)
-            except (BlockingIOError, InterruptedError, socket.timeout):
+            except (TimeoutError, BlockingIOError, InterruptedError):
                 return False
             except OSError:
                 return True  # the writer or reader notices the dead socket and closes the client
@@ -148,8 +148,13 @@ class _Client:
 
     def stats(self) -> dict:
         with self.cond:
-            return {"addr": f"{self.addr[0]}:{self.addr[1]}", "channel": self.channel, "sent": self.sent,
-                    "dropped": self.outbox.dropped, "queued": self.outbox.size}
+            return {
+                "addr": f"{self.addr[0]}:{self.addr[1]}",
+                "channel": self.channel,
+                "sent": self.sent,
+                "dropped": self.outbox.dropped,
+                "queued": self.outbox.size,
+            }
 
 
 def _parse_send(command: str) -> tuple[int, str] | None:
@@ -160,7 +165,7 @@ def _parse_send(command: str) -> tuple[int, str] | None:
     try:
         can_id = int(parts[1], 16)
         dlc = int(parts[2], 16)
-        data = bytes(int(b, 16) for b in parts[3:3 + dlc])
+        data = bytes(int(b, 16) for b in parts[3 : 3 + dlc])
     except ValueError:
         return None
     if len(data) != dlc or dlc > 8:
@@ -178,8 +183,15 @@ def _frame_text(command: str) -> str | None:
 class CanHub:
     """``CanHub(host, port).start()``; ``port=0`` picks a free port (see :attr:`port`)."""
 
-    def __init__(self, host: str = "127.0.0.1", port: int = 29536, *, bus_fps: float = BUS_FPS,
-                 queue_frames: int = QUEUE_FRAMES, stuck_s: float = STUCK_S):
+    def __init__(
+        self,
+        host: str = "127.0.0.1",
+        port: int = 29536,
+        *,
+        bus_fps: float = BUS_FPS,
+        queue_frames: int = QUEUE_FRAMES,
+        stuck_s: float = STUCK_S,
+    ):
         self.host = host
         self.bus_fps = bus_fps
         self.queue_frames = queue_frames
@@ -198,7 +210,7 @@ class CanHub:
         self.disconnected = 0  # clients dropped for not reading
         self._dropped_gone = 0  # drops of clients that have left
 
-    def start(self) -> "CanHub":
+    def start(self) -> CanHub:
         t = threading.Thread(target=self._accept_loop, name="can-hub-accept", daemon=True)
         t.start()
         self._threads.append(t)
@@ -281,7 +293,7 @@ class CanHub:
             while not self._stop.is_set() and not c.closed:
                 try:
                     chunk = c.sock.recv(4096)
-                except socket.timeout:
+                except TimeoutError:
                     continue
                 except OSError:
                     break
@@ -297,9 +309,9 @@ class CanHub:
                     if end < start:  # junk before a command
                         buf = buf[start:]
                         continue
-                    if self._command(c, buf[start + 1:end].strip()):
+                    if self._command(c, buf[start + 1 : end].strip()):
                         tokens -= 1.0
-                    buf = buf[end + 1:]
+                    buf = buf[end + 1 :]
                 now = time.monotonic()
                 tokens = min(tokens + (now - last) * self.bus_fps, self.bus_fps * BURST_S)
                 last = now
@@ -338,7 +350,7 @@ class CanHub:
                     n = c.sock.send(view)
                     view = view[n:]
                     deadline = time.monotonic() + self.stuck_s  # progress: the client reads
-                except (socket.timeout, BlockingIOError):
+                except (TimeoutError, BlockingIOError):
                     if time.monotonic() >= deadline:
                         break
                 except OSError:
@@ -349,9 +361,16 @@ class CanHub:
             return False
         if view:
             self.disconnected += 1
-            log.warning("can-hub: client %s:%s on channel %s took no data for %.1f s: disconnected "
-                        "(%d frames dropped, %d still queued)", c.addr[0], c.addr[1], c.channel, self.stuck_s,
-                        c.outbox.dropped, c.outbox.size)
+            log.warning(
+                "can-hub: client %s:%s on channel %s took no data for %.1f s: disconnected "
+                "(%d frames dropped, %d still queued)",
+                c.addr[0],
+                c.addr[1],
+                c.channel,
+                self.stuck_s,
+                c.outbox.dropped,
+                c.outbox.size,
+            )
             self._close_client(c)
             return False
         return True

@@ -38,17 +38,40 @@ from typing import Any
 from awp_console.link.base import MachineLink
 from awp_console.link.can_bus import bus_config
 from awp_console.link.can_node import CanEndpoint
-from awp_console.link.codec import (ALARM_BITS, BASKET_SENSORS, BOOM_SENSORS, DM1, ECU_STATUS, FMI_ABNORMAL_UPDATE_RATE,
-                                    DM1_MAX_DTCS, JOYSTICK, MODE_FLOW, MODE_STOP, SPN, TIP_ACCEL, VALVE_COMMAND,
-                                    VALVE_STATUS, CanCodec, Dtc, Joystick)
+from awp_console.link.codec import (
+    ALARM_BITS,
+    BASKET_SENSORS,
+    BOOM_SENSORS,
+    DM1,
+    DM1_MAX_DTCS,
+    ECU_STATUS,
+    FMI_ABNORMAL_UPDATE_RATE,
+    JOYSTICK,
+    MODE_FLOW,
+    MODE_STOP,
+    SPN,
+    TIP_ACCEL,
+    VALVE_COMMAND,
+    VALVE_STATUS,
+    CanCodec,
+    Dtc,
+    Joystick,
+)
 from awp_console.link.signals import AXES, AccelSample, Fault, Reading, SensorFrame, ValveDemands, ValveStatus
 
 ECU_MODE_OPEN_LOOP, ECU_MODE_STOP = 1, 3
 CLOCKS = ("auto", "link", "monotonic")
 NEVER = -math.inf  # the time of a reading that has no valid frame (none yet, or E2E invalid)
 _LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
-_KIND_ALARMS = {"alive": "alive", "checksum": "checksum", "out_of_range": "out_of_range", "malformed": "malformed",
-                "unknown": "malformed", "bus_errors": "bus_error", "reconnects": "recovered"}
+_KIND_ALARMS = {
+    "alive": "alive",
+    "checksum": "checksum",
+    "out_of_range": "out_of_range",
+    "malformed": "malformed",
+    "unknown": "malformed",
+    "bus_errors": "bus_error",
+    "reconnects": "recovered",
+}
 
 
 class SensorAssembler:
@@ -57,8 +80,12 @@ class SensorAssembler:
     def __init__(self, machine: Any, codec: CanCodec):
         s = machine.sensors
         self.codec = codec
-        self._lat = {"theta1_rad": s.slew_encoder.latency_s, "l_ab_m": s.lift_laser.latency_s,
-                     "tele_stroke_m": s.tele_laser.latency_s, "theta5_rad": s.yaw_encoder.latency_s}
+        self._lat = {
+            "theta1_rad": s.slew_encoder.latency_s,
+            "l_ab_m": s.lift_laser.latency_s,
+            "tele_stroke_m": s.tele_laser.latency_s,
+            "theta5_rad": s.yaw_encoder.latency_s,
+        }
         self._accel_lat = s.tip_accelerometer.latency_s
         self._accel_dt = 1.0 / s.tip_accelerometer.rate_hz
         self._valve_lat = s.valve_status.latency_s
@@ -102,12 +129,13 @@ class SensorAssembler:
         n = len(raw)
         for i, (v, t) in enumerate(raw):
             # samples drained in one batch share an arrival time; spread them back at the rate
-            same_after = sum(1 for _, t2 in raw[i + 1:] if t2 == t)
+            same_after = sum(1 for _, t2 in raw[i + 1 :] if t2 == t)
             out.append(CanCodec.accel(v, t - self._accel_lat - same_after * self._accel_dt))
         return tuple(out) if n else ()
 
-    def frame(self, latest: dict[str, tuple[dict[str, float], float]], now_s: float,
-              valid: Any = None) -> SensorFrame | None:
+    def frame(
+        self, latest: dict[str, tuple[dict[str, float], float]], now_s: float, valid: Any = None
+    ) -> SensorFrame | None:
         """The frame from the latest accepted messages; ``valid(name)`` False (E2E invalid)
         gives that message's readings no valid time (``t_s = -inf``)."""
         boom, basket = latest.get(BOOM_SENSORS), latest.get(BASKET_SENSORS)
@@ -142,10 +170,21 @@ class SensorAssembler:
 
 
 class CanLink(MachineLink):
-    def __init__(self, machine: Any, *, interface: str = "virtual", channel: str = "awp",
-                 bitrate: int | None = None, read_only: bool = False, lockstep: tuple[Any, ...] = (),
-                 rx: str = "auto", dbc: str | None = None, raw_listeners: tuple = (), clock: str = "auto",
-                 **bus_options: Any):
+    def __init__(
+        self,
+        machine: Any,
+        *,
+        interface: str = "virtual",
+        channel: str = "awp",
+        bitrate: int | None = None,
+        read_only: bool = False,
+        lockstep: tuple[Any, ...] = (),
+        rx: str = "auto",
+        dbc: str | None = None,
+        raw_listeners: tuple = (),
+        clock: str = "auto",
+        **bus_options: Any,
+    ):
         super().__init__(machine, read_only=read_only)
         if rx not in ("auto", "poll", "thread"):
             raise ValueError(f"CanLink: rx must be 'auto', 'poll' or 'thread', got {rx!r}")
@@ -159,12 +198,20 @@ class CanLink(MachineLink):
         codec = CanCodec(dbc) if dbc else CanCodec()
         self.sensors = SensorAssembler(machine, codec)
         cfg = bus_config(interface, channel, bitrate, bus_options)
-        wall = (self.clock == "monotonic" and interface == "socketcand" and cfg.get("host") in _LOCAL_HOSTS)
+        wall = self.clock == "monotonic" and interface == "socketcand" and cfg.get("host") in _LOCAL_HOSTS
         now = (lambda: self._t) if self.clock == "link" else (lambda: time.monotonic() - self._t0)
         self._now = now
-        self.node = CanEndpoint(cfg, now, codec=codec, threaded=threaded, read_only=self.read_only,
-                                on_message=self.sensors.on_message, raw_listeners=tuple(raw_listeners),
-                                name="ecu", wall_stamps=wall)
+        self.node = CanEndpoint(
+            cfg,
+            now,
+            codec=codec,
+            threaded=threaded,
+            read_only=self.read_only,
+            on_message=self.sensors.on_message,
+            raw_listeners=tuple(raw_listeners),
+            name="ecu",
+            wall_stamps=wall,
+        )
         self.codec = codec
         self._status_every = codec.cycle_s(ECU_STATUS)
         self._dm1_every = codec.cycle_s(DM1)
@@ -237,11 +284,16 @@ class CanLink(MachineLink):
         spns = [SPN[name] for name in stale]
         if [d.spn for d in before] == spns:
             return
-        self.stale_dtcs = tuple(self._dtc(spn, FMI_ABNORMAL_UPDATE_RATE) if spn not in [d.spn for d in before]
-                                else next(d for d in before if d.spn == spn) for spn in spns)
+        self.stale_dtcs = tuple(
+            self._dtc(spn, FMI_ABNORMAL_UPDATE_RATE)
+            if spn not in [d.spn for d in before]
+            else next(d for d in before if d.spn == spn)
+            for spn in spns
+        )
         if stale and not before:
-            self.node.report(f"stale sensor {', '.join(stale)}: controlled stop, DM1 SPN "
-                             f"{', '.join(str(s) for s in spns)} FMI 9")
+            self.node.report(
+                f"stale sensor {', '.join(stale)}: controlled stop, DM1 SPN {', '.join(str(s) for s in spns)} FMI 9"
+            )
         elif stale:
             self.node.report(f"stale sensors now {', '.join(stale)}: DM1 SPN {', '.join(str(s) for s in spns)}")
         else:

@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any
 
 import can
 
@@ -101,9 +102,9 @@ def maneuver_commands(seconds: float) -> Iterator[tuple[float, Any]]:
 
 def record(machine: Any, seconds: float, path: str | Path, channel: str = "awp-record") -> dict[str, Any]:
     """Run the closed loop (controller <-> vehicle node over a virtual bus) and log every frame."""
-    from awp_console.runtime import MachineLoop
     from awp_console.link.can_bus import bus_config
     from awp_console.link.vehicle_node import virtual_rig
+    from awp_console.runtime import MachineLoop
 
     if not seconds > 0 or not math.isfinite(seconds):
         raise InputError(f"--seconds {seconds}: expected a positive number")
@@ -121,8 +122,14 @@ def record(machine: Any, seconds: float, path: str | Path, channel: str = "awp-r
         for d, cmd in maneuver_commands(seconds):
             loop.run(d, cmd)
         drain(None)
-        return {"frames": rec.frames, "seconds": link.time_s, "ecu": link.stats, "vehicle": node.stats,
-                "faults": list(loop.loop_faults), "path": str(rec.path)}
+        return {
+            "frames": rec.frames,
+            "seconds": link.time_s,
+            "ecu": link.stats,
+            "vehicle": node.stats,
+            "faults": list(loop.loop_faults),
+            "path": str(rec.path),
+        }
     finally:
         rec.stop()
         tap.shutdown()
@@ -143,8 +150,9 @@ class ReplayLink(MachineLink):
         self._t = 0.0
         codec = CanCodec()
         self.sensors = SensorAssembler(machine, codec)
-        self.node = CanEndpoint(None, lambda: self._t, codec=codec, read_only=True,
-                                on_message=self.sensors.on_message, name="replay")
+        self.node = CanEndpoint(
+            None, lambda: self._t, codec=codec, read_only=True, on_message=self.sensors.on_message, name="replay"
+        )
         self._open()
 
     def _open(self) -> None:
@@ -204,7 +212,11 @@ def log_statistics(path: str | Path, realtime: bool = False) -> dict[str, Any]:
             r = ranges.setdefault(f"{name}.{sig}", [v, v])
             r[0], r[1] = min(r[0], v), max(r[1], v)
     span = (last - first) if total else 0.0
-    return {"frames": total, "seconds": span, "messages": per,
-            "rates_hz": {k: (v - 1) / span if span > 0 else 0.0 for k, v in per.items()},
-            "rejected": {k: node.counts[k] for k in ("unknown", "malformed", "out_of_range", "alive")},
-            "ranges": ranges}
+    return {
+        "frames": total,
+        "seconds": span,
+        "messages": per,
+        "rates_hz": {k: (v - 1) / span if span > 0 else 0.0 for k, v in per.items()},
+        "rejected": {k: node.counts[k] for k in ("unknown", "malformed", "out_of_range", "alive")},
+        "ranges": ranges,
+    }

@@ -18,7 +18,8 @@ import logging
 import threading
 import time
 from collections import deque
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import can
 
@@ -32,18 +33,37 @@ log = logging.getLogger(__name__)
 #: wall-clock origin of node time in this process: nodes in lockstep stamp frames consistently
 EPOCH_S = time.time()
 
-STAT_KEYS = ("rx", "tx", "tx_dropped", "unknown", "malformed", "checksum", "out_of_range", "alive",
-             "bus_errors", "reconnects", "notifier_restarts")
+STAT_KEYS = (
+    "rx",
+    "tx",
+    "tx_dropped",
+    "unknown",
+    "malformed",
+    "checksum",
+    "out_of_range",
+    "alive",
+    "bus_errors",
+    "reconnects",
+    "notifier_restarts",
+)
 
 
 class CanEndpoint:
     """Bus + codec + receive bookkeeping for one node. ``clock()`` gives the node's time, s."""
 
-    def __init__(self, cfg: dict[str, Any] | None, clock: Callable[[], float], *, codec: CanCodec | None = None,
-                 threaded: bool = False, read_only: bool = False,
-                 on_message: Callable[[str, dict[str, float], float], None] | None = None,
-                 raw_listeners: tuple[Callable[[can.Message], None], ...] = (), name: str = "node",
-                 wall_stamps: bool = False):
+    def __init__(
+        self,
+        cfg: dict[str, Any] | None,
+        clock: Callable[[], float],
+        *,
+        codec: CanCodec | None = None,
+        threaded: bool = False,
+        read_only: bool = False,
+        on_message: Callable[[str, dict[str, float], float], None] | None = None,
+        raw_listeners: tuple[Callable[[can.Message], None], ...] = (),
+        name: str = "node",
+        wall_stamps: bool = False,
+    ):
         self.name = name
         #: the bus stamps frames with this host's wall clock (socketcand on this host): a frame's
         #: time is its reception time minus the time it spent queued (a backlog is not fresh)
@@ -197,8 +217,11 @@ class CanEndpoint:
 
     def notifier_alive(self) -> bool:
         n = self._notifier
-        return n is not None and n.exception is None and all(
-            r.is_alive() for r in n._readers if isinstance(r, threading.Thread))
+        return (
+            n is not None
+            and n.exception is None
+            and all(r.is_alive() for r in n._readers if isinstance(r, threading.Thread))
+        )
 
     def check(self) -> None:
         """Watchdog (threaded mode): restart a dead Notifier, follow a reopened bus."""

@@ -43,7 +43,15 @@ VALVE_FAULT_NONE, VALVE_FAULT_STALE, VALVE_FAULT_INVALID = 0, 1, 2
 # ValveStatus*.ValveState
 STATE_NEUTRAL, STATE_FLOW, STATE_FAILSAFE = 0, 1, 2
 # EcuStatus.AlarmBits
-ALARM_BITS = {"stale": 1, "alive": 2, "checksum": 2, "out_of_range": 4, "malformed": 8, "bus_error": 16, "recovered": 32}
+ALARM_BITS = {
+    "stale": 1,
+    "alive": 2,
+    "checksum": 2,
+    "out_of_range": 4,
+    "malformed": 8,
+    "bus_error": 16,
+    "recovered": 32,
+}
 
 # J1939-73 DM1: manufacturer-specific SPNs (520192 + n) and failure mode identifiers
 SPN = {**SPN_READING, "accel": SPN_ACCEL}  # the readings' SPNs, one table (link/signals.py)
@@ -93,13 +101,14 @@ class CanCodec:
             raise LinkError(f"cannot load DBC {dbc_path}: {e}") from e
         self._by_id = {m.frame_id: m for m in self.db.messages}
         # E2E-protected messages: name -> Data ID (the CRC must sit in the last byte)
-        self.e2e = {m.name: data_id(m.frame_id) for m in self.db.messages
-                    if CRC_SIGNAL in [s.name for s in m.signals]}
+        self.e2e = {m.name: data_id(m.frame_id) for m in self.db.messages if CRC_SIGNAL in [s.name for s in m.signals]}
         for name in self.e2e:
             sig = self.db.get_message_by_name(name).get_signal_by_name(CRC_SIGNAL)
             if (sig.start, sig.length) != (8 * CRC_BYTE, 8):
-                raise LinkError(f"DBC {dbc_path}: {name}.{CRC_SIGNAL} must be bits 56..63, is "
-                                f"{sig.start}..{sig.start + sig.length - 1}")
+                raise LinkError(
+                    f"DBC {dbc_path}: {name}.{CRC_SIGNAL} must be bits 56..63, is "
+                    f"{sig.start}..{sig.start + sig.length - 1}"
+                )
         self._limits = {m.name: [(s.name, s.minimum, s.maximum) for s in m.signals] for m in self.db.messages}
         lim = {s: (s, lo, hi) for s, lo, hi in self._limits[VALVE_COMMAND]}
         self._demand_limits = [lim[s] for s in _DEMAND_SIGNALS]
@@ -136,8 +145,9 @@ class CanCodec:
     def decode(self, msg: can.Message) -> tuple[str, dict[str, float]]:
         """(message name, signals) of a received frame; raises FrameError naming what is wrong."""
         if msg.is_error_frame or msg.is_remote_frame:
-            raise FrameError("malformed", f"{'error' if msg.is_error_frame else 'remote'} frame "
-                                          f"0x{msg.arbitration_id:08X}")
+            raise FrameError(
+                "malformed", f"{'error' if msg.is_error_frame else 'remote'} frame 0x{msg.arbitration_id:08X}"
+            )
         m = self._by_id.get(msg.arbitration_id) if msg.is_extended_id else None
         if m is None:
             raise FrameError("unknown", f"frame id 0x{msg.arbitration_id:X} is not in the DBC")
@@ -145,8 +155,9 @@ class CanCodec:
             raise FrameError("malformed", f"{m.name}: {len(msg.data)} data bytes, DBC says {m.length}")
         did = self.e2e.get(m.name)
         if did is not None and not crc_ok(did, msg.data):
-            raise FrameError("checksum", f"{m.name}: CRC 0x{msg.data[CRC_BYTE]:02X}, expected "
-                                         f"0x{frame_crc(did, msg.data):02X}")
+            raise FrameError(
+                "checksum", f"{m.name}: CRC 0x{msg.data[CRC_BYTE]:02X}, expected 0x{frame_crc(did, msg.data):02X}"
+            )
         try:
             values = m.decode(bytes(msg.data), decode_choices=False, scaling=True)
         except cantools.database.DecodeError as e:
@@ -171,27 +182,46 @@ class CanCodec:
         return ValveDemands.from_tuple([values[s] for s in _DEMAND_SIGNALS], t_s)
 
     def encode_valve_status(self, axis: str, v: ValveStatus, alive: int, state: int) -> can.Message:
-        return self.encode(VALVE_STATUS[axis], {"Flow": v.flow_m3s, "PressureA": max(v.p_a_Pa, 0.0),
-                                                "PressureB": max(v.p_b_Pa, 0.0), "Fault": v.fault,
-                                                "ValveState": state}, alive)
+        return self.encode(
+            VALVE_STATUS[axis],
+            {
+                "Flow": v.flow_m3s,
+                "PressureA": max(v.p_a_Pa, 0.0),
+                "PressureB": max(v.p_b_Pa, 0.0),
+                "Fault": v.fault,
+                "ValveState": state,
+            },
+            alive,
+        )
 
     @staticmethod
     def valve_status(values: dict[str, float], t_s: float) -> ValveStatus:
         return ValveStatus(values["Flow"], values["PressureA"], values["PressureB"], int(values["Fault"]), t_s)
 
     def encode_boom(self, theta1: float, l_ab: float, stroke: float, alive: int, fault: int = 0) -> can.Message:
-        return self.encode(BOOM_SENSORS, {"Theta1": theta1, "LiftCylinderLength": l_ab, "TeleStroke": stroke,
-                                          "SensorFault": fault}, alive)
+        return self.encode(
+            BOOM_SENSORS,
+            {"Theta1": theta1, "LiftCylinderLength": l_ab, "TeleStroke": stroke, "SensorFault": fault},
+            alive,
+        )
 
     def encode_basket(self, theta5: float, alive: int, fault: int = 0, load_kg: float | None = None) -> can.Message:
         """Basket node: yaw encoder and (if fitted) the load cell, clamped at 0 kg (noise)."""
-        return self.encode(BASKET_SENSORS, {"Theta5": theta5, "SensorFault": fault,
-                                            "BasketLoad": max(load_kg, 0.0) if load_kg is not None else 0.0,
-                                            "LoadValid": int(load_kg is not None)}, alive)
+        return self.encode(
+            BASKET_SENSORS,
+            {
+                "Theta5": theta5,
+                "SensorFault": fault,
+                "BasketLoad": max(load_kg, 0.0) if load_kg is not None else 0.0,
+                "LoadValid": int(load_kg is not None),
+            },
+            alive,
+        )
 
     def encode_accel(self, a: AccelSample, alive: int, fault: int = 0) -> can.Message:
-        return self.encode(TIP_ACCEL, {"AccelX": a.ax_mps2, "AccelY": a.ay_mps2, "AccelZ": a.az_mps2,
-                                       "SensorFault": fault}, alive)
+        return self.encode(
+            TIP_ACCEL, {"AccelX": a.ax_mps2, "AccelY": a.ay_mps2, "AccelZ": a.az_mps2, "SensorFault": fault}, alive
+        )
 
     @staticmethod
     def accel(values: dict[str, float], t_s: float) -> AccelSample:
@@ -199,8 +229,18 @@ class CanCodec:
 
     def encode_joystick(self, j: Joystick, alive: int) -> can.Message:
         s = j.sticks
-        return self.encode(JOYSTICK, {"Stick1X": s[0], "Stick1Y": s[1], "Stick2X": s[2], "Stick2Y": s[3],
-                                      "Enable": int(j.enable), "EStop": int(j.estop)}, alive)
+        return self.encode(
+            JOYSTICK,
+            {
+                "Stick1X": s[0],
+                "Stick1Y": s[1],
+                "Stick2X": s[2],
+                "Stick2Y": s[3],
+                "Enable": int(j.enable),
+                "EStop": int(j.estop),
+            },
+            alive,
+        )
 
     @staticmethod
     def joystick(values: dict[str, float]) -> Joystick:
@@ -208,11 +248,21 @@ class CanCodec:
         return Joystick(sticks, values["Enable"] == 1, values["EStop"] == 1)
 
     def encode_ecu_status(self, mode: int, alarm_bits: int, rx_errors: int, alive: int) -> can.Message:
-        return self.encode(ECU_STATUS, {"EcuMode": mode, "AlarmBits": alarm_bits & 0xFFFF,
-                                        "RxErrorCount": min(rx_errors, 0xFFFF)}, alive)
+        return self.encode(
+            ECU_STATUS,
+            {"EcuMode": mode, "AlarmBits": alarm_bits & 0xFFFF, "RxErrorCount": min(rx_errors, 0xFFFF)},
+            alive,
+        )
 
-    def encode_dm1(self, dtc: Dtc | None, alive: int, index: int = 0, count: int | None = None,
-                   red: bool | None = None, amber: bool | None = None) -> can.Message:
+    def encode_dm1(
+        self,
+        dtc: Dtc | None,
+        alive: int,
+        index: int = 0,
+        count: int | None = None,
+        red: bool | None = None,
+        amber: bool | None = None,
+    ) -> can.Message:
         """One DM1 frame: DTC ``index`` of ``count`` active ones (None: no DTC, SPN 0, FMI 0, lamps
         off, as J1939-73 prescribes). The lamps are the whole set's (``red``/``amber``; default:
         this DTC's). Several DTCs: one frame each, see the DBC comment of DM1."""
@@ -220,11 +270,24 @@ class CanCodec:
         red = (dtc is not None and dtc.red_stop) if red is None else red
         amber = (dtc is not None and not dtc.red_stop) if amber is None else amber
         n = (1 if dtc else 0) if count is None else count
-        return self.encode(DM1, {"ProtectLamp": 0, "AmberWarningLamp": int(amber),
-                                 "RedStopLamp": int(red), "MalfunctionLamp": 0, "LampFlash": _FLASH_OFF,
-                                 "SpnLow": spn & 0xFFFF, "Fmi": fmi, "SpnHigh": spn >> 16,
-                                 "OccurrenceCount": oc, "SpnConversion": 0, "DtcIndex": index,
-                                 "DtcCount": n}, alive)
+        return self.encode(
+            DM1,
+            {
+                "ProtectLamp": 0,
+                "AmberWarningLamp": int(amber),
+                "RedStopLamp": int(red),
+                "MalfunctionLamp": 0,
+                "LampFlash": _FLASH_OFF,
+                "SpnLow": spn & 0xFFFF,
+                "Fmi": fmi,
+                "SpnHigh": spn >> 16,
+                "OccurrenceCount": oc,
+                "SpnConversion": 0,
+                "DtcIndex": index,
+                "DtcCount": n,
+            },
+            alive,
+        )
 
     @staticmethod
     def dtc(values: dict[str, float]) -> Dtc | None:

@@ -120,9 +120,12 @@ class E2eReceiver:
             self.bad(t_s)
             return f"counter re-synchronised to {counter} after {SYNC_FRAMES} frames in sequence"
         self.bad(t_s)
-        return (f"counter {counter} after {prev}: repeated" if delta == 0 else
-                f"counter {counter} after {prev}: expected {(prev + 1) % COUNTER_MODULO}"
-                f"..{(prev + MAX_DELTA) % COUNTER_MODULO}")
+        return (
+            f"counter {counter} after {prev}: repeated"
+            if delta == 0
+            else f"counter {counter} after {prev}: expected {(prev + 1) % COUNTER_MODULO}"
+            f"..{(prev + MAX_DELTA) % COUNTER_MODULO}"
+        )
 
     @property
     def window_s(self) -> float:

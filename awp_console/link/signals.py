@@ -28,7 +28,7 @@ class ValveDemands(NamedTuple):
         return (self.slew_m3s, self.lift_m3s, self.tele_m3s, self.yaw_m3s)
 
     @classmethod
-    def from_tuple(cls, q: tuple[float, float, float, float] | list[float], t_s: float = 0.0) -> "ValveDemands":
+    def from_tuple(cls, q: tuple[float, float, float, float] | list[float], t_s: float = 0.0) -> ValveDemands:
         return cls(float(q[0]), float(q[1]), float(q[2]), float(q[3]), t_s)
 
     def is_neutral(self) -> bool:
@@ -107,5 +107,9 @@ class SensorFrame:
     load_kg: Reading | None = None  # basket load-sensing cell (EN 280 overload), if fitted
 
     def readings(self) -> dict[str, Reading]:
-        return {"theta1_rad": self.theta1_rad, "l_ab_m": self.l_ab_m,
-                "tele_stroke_m": self.tele_stroke_m, "theta5_rad": self.theta5_rad}
+        return {
+            "theta1_rad": self.theta1_rad,
+            "l_ab_m": self.l_ab_m,
+            "tele_stroke_m": self.tele_stroke_m,
+            "theta5_rad": self.theta5_rad,
+        }

@@ -16,8 +16,15 @@ from awp_console.link.signals import SensorFrame, ValveDemands
 class TwinLink(MachineLink):
     """MachineLink to the in-process digital twin of an AWP machine."""
 
-    def __init__(self, machine: Any, *, initial: Any = None, payload_kg: float | None = None,
-                 seed: int | None = None, read_only: bool = False):
+    def __init__(
+        self,
+        machine: Any,
+        *,
+        initial: Any = None,
+        payload_kg: float | None = None,
+        seed: int | None = None,
+        read_only: bool = False,
+    ):
         super().__init__(machine, read_only=read_only)
         from awp_console.sim.awp import AwpPlant  # the plant is imported only when a twin link is opened
 

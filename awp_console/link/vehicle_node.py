@@ -27,18 +27,40 @@ from typing import Any
 
 from awp_console.link.can_bus import bus_config
 from awp_console.link.can_node import CanEndpoint
-from awp_console.link.codec import (BASKET_SENSORS, BOOM_SENSORS, STATE_FAILSAFE, STATE_FLOW, STATE_NEUTRAL, TIP_ACCEL,
-                                    VALVE_COMMAND, VALVE_FAULT_INVALID, VALVE_FAULT_NONE, VALVE_FAULT_STALE,
-                                    VALVE_STATUS, CanCodec)
+from awp_console.link.codec import (
+    BASKET_SENSORS,
+    BOOM_SENSORS,
+    STATE_FAILSAFE,
+    STATE_FLOW,
+    STATE_NEUTRAL,
+    TIP_ACCEL,
+    VALVE_COMMAND,
+    VALVE_FAULT_INVALID,
+    VALVE_FAULT_NONE,
+    VALVE_FAULT_STALE,
+    VALVE_STATUS,
+    CanCodec,
+)
 from awp_console.link.signals import AXES, NEUTRAL, SensorFrame, ValveDemands, ValveStatus
 
 CLOCKS = ("sim", "monotonic")
 
 
 class VehicleNode:
-    def __init__(self, machine: Any, *, interface: str = "virtual", channel: str = "awp",
-                 bitrate: int | None = None, initial: Any = None, payload_kg: float | None = None,
-                 seed: int | None = None, threaded: bool = False, clock: str = "sim", **bus_options: Any):
+    def __init__(
+        self,
+        machine: Any,
+        *,
+        interface: str = "virtual",
+        channel: str = "awp",
+        bitrate: int | None = None,
+        initial: Any = None,
+        payload_kg: float | None = None,
+        seed: int | None = None,
+        threaded: bool = False,
+        clock: str = "sim",
+        **bus_options: Any,
+    ):
         from awp_console.sim.awp import AwpPlant
 
         if clock not in CLOCKS:
@@ -49,8 +71,13 @@ class VehicleNode:
         self.codec = CanCodec()
         t0 = time.monotonic()
         node_clock = (lambda: self.plant.t_s) if clock == "sim" else (lambda: time.monotonic() - t0)
-        self.node = CanEndpoint(bus_config(interface, channel, bitrate, bus_options), node_clock,
-                                codec=self.codec, threaded=threaded, name="vehicle")
+        self.node = CanEndpoint(
+            bus_config(interface, channel, bitrate, bus_options),
+            node_clock,
+            codec=self.codec,
+            threaded=threaded,
+            name="vehicle",
+        )
         c = self.codec
         self.cmd_stale_s = machine.controller.safety.stale_cycles * c.cycle_s(VALVE_COMMAND)
         self._cycles = {name: c.cycle_s(name) for name in (BOOM_SENSORS, BASKET_SENSORS, *VALVE_STATUS.values())}
@@ -129,9 +156,9 @@ class VehicleNode:
             load = f.load_kg.value if f.load_kg is not None else None
             send(BASKET_SENSORS, lambda al: c.encode_basket(f.theta5_rad.value, al, load_kg=load))
         bits = (VALVE_FAULT_STALE if self.command_stale else VALVE_FAULT_NONE) | (
-            VALVE_FAULT_INVALID if self.command_invalid else VALVE_FAULT_NONE)
-        state = (STATE_FAILSAFE if bits or self.failsafe else STATE_NEUTRAL if self.demands.is_neutral()
-                 else STATE_FLOW)
+            VALVE_FAULT_INVALID if self.command_invalid else VALVE_FAULT_NONE
+        )
+        state = STATE_FAILSAFE if bits or self.failsafe else STATE_NEUTRAL if self.demands.is_neutral() else STATE_FLOW
         for axis, v in zip(AXES, f.valves):
             name = VALVE_STATUS[axis]
             if name in due and name not in muted:
