@@ -131,7 +131,7 @@ def test_random_counter_injection_at_ten_times_the_rate_moves_nothing(rig):
     loop.run(WINDOW_CYCLES * 0.01 + 0.1, NEUTRAL_COMMAND)
     assert not node.command_invalid and not node.failsafe
     loop.run(0.3, OperatorCommand("open_loop", (0.0, 0.6, 0.0, 0.0), enable=True))
-    assert node.demands.lift_m3s > 0
+    assert node.demands.lift_m3s > 0, (loop.latest.status.reason, loop.latest.status.faults, loop.latest.faults)
 
 
 def test_a_node_that_does_not_know_the_checksum_moves_nothing(rig):

@@ -100,14 +100,17 @@ def test_log_level_and_verbose_set_the_root_logger_on_stderr(capsys):
         (["shaper", "--kind", "tvzv", "--l3", "1e9"], "--l3 1e+09 m outside the boom's range"),
         (["shaper", "--kind", "tvzv", "--l3", "15", "--payload-kg", "1e9"], "--payload-kg 1e+09 outside 0 .. 227 kg"),
         (["shaper", "--kind", "tvzv", "--l3", "15", "--payload-kg", "-1"], "--payload-kg -1 outside"),
-        (["bench", "--only", "bogus"], "unknown bench module; expected one or more of twin, controller_tick"),
+        (
+            ["bench", "--only", "bogus"],
+            "unknown bench module; expected one or more of twin, closed_loop, classroom, controller_tick",
+        ),
         (
             ["experiment", "ringdown", "--l3", "12", "--csv", "/nonexistent/dir/x"],
             "folder /nonexistent/dir does not exist",
         ),
         (
             ["experiment", "ringdown", "--l3", "12", "--theta2-deg", "1000", "--csv", "x.csv"],
-            "--theta2-deg 1000.0 deg outside the machine's range -104.0 .. -14.0 deg",
+            "--theta2-deg 1000 outside the boom's range -104 .. -14 deg (elevation -14 .. 76 deg)",
         ),
         (
             ["experiment", "calibrate", "--write", "/nonexistent/cal.yaml", "--no-report"],

@@ -115,10 +115,11 @@ def test_motion_opposite_to_the_demand_is_a_fault_without_valve_status():
 
 
 def test_valve_fault_code_is_a_fault():
+    """A valve fault bit beyond the fail-safe ones (bit 0 stale, bit 1 invalid command) latches."""
     mon = PlausibilityMonitor(PARAMS, DT)
-    faults = run_checks(mon, 3, lambda k: Y0, lambda k: (0.0,) * 4, fault=3)
+    faults = run_checks(mon, 3, lambda k: Y0, lambda k: (0.0,) * 4, fault=4)
     assert (faults[0].spn, faults[0].fmi) == (SPN_VALVE["lift"], FMI_NOT_AS_COMMANDED)
-    assert faults[0].text == "valve lift: fault code 3 (FMI 7)"
+    assert faults[0].text == "valve lift: fault code 4 (FMI 7)"
 
 
 def test_valve_flow_mismatch_held_for_the_window_is_a_fault():

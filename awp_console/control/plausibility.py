@@ -36,10 +36,11 @@ from awp_console.link.signals import SPN_READING, SPN_VALVE, Fault, Reading, Sen
 #: proprietary J1939 SPNs (520192+), docs/interfaces.md
 FMI_ERRATIC = 2  # data erratic, intermittent or incorrect
 FMI_NOT_AS_COMMANDED = 7  # mechanical system not responding or out of adjustment
-#: valve node fault codes that mean "I went neutral because of your command" (stale, invalid:
-#: assets/can/awp.dbc, ValveStatus Fault): a stop until the codes clear and a neutral command
-#: re-arms, not a latched valve fault
-VALVE_FAIL_SAFE = (1, 2)
+#: valve node fault bits that mean "I went neutral because of your command" (bit 0 stale, bit 1
+#: invalid: assets/can/awp.dbc, ValveStatus Fault, a bit field): a stop until the bits clear and a
+#: neutral command re-arms, not a latched valve fault; any other bit is a valve fault
+VALVE_FAIL_SAFE_BITS = 0b11
+VALVE_FAIL_SAFE = (1, 2, 3)  # the codes made of those bits alone
 READINGS = ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad")
 VALVES = ("slew", "lift", "tele", "yaw")
 UNITS = ("rad", "m", "m", "rad")
@@ -326,7 +327,7 @@ class PlausibilityMonitor:
         if code in VALVE_FAIL_SAFE:
             fs = self._fail_safe
             if fs[i] is None:
-                what = "command stale" if code == 1 else "command invalid"
+                what = " and ".join(w for b, w in ((1, "command stale"), (2, "command invalid")) if code & b)
                 fs[i] = Fault(
                     SPN_VALVE[c.valve],
                     FMI_NOT_AS_COMMANDED,
