@@ -231,7 +231,7 @@ def test_six_second_hold_of_lift_up_moves_the_boom_for_the_whole_hold(env):
         c.enable_state.reason,
         c.quality.describe(time.monotonic()),
         list(c.page.released),
-        c.input_faults(),
+        c.input_faults + c.page_input_faults(),
     )
     env.op.mouse.up()
     assert wait_for(env.neutral, 5)

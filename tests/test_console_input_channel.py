@@ -146,7 +146,7 @@ def test_valid_snapshots_drive_and_a_bad_one_is_refused_shown_and_stops(console)
     assert moving, c.enable_state.reason  # the valid ones drove the lift
     assert wait_for(lambda: c.loop.latest.demands.is_neutral(), 5)
     assert not c.jog.pressed()
-    assert any("page input refused" in f and "stall_ms" in f for f in c.input_faults())
+    assert any("page input refused" in f and "stall_ms" in f for f in c.page_input_faults())
     assert wait_for(lambda: "page input refused" in c.ui.alarm.content, 10)  # the banner, every browser
 
 

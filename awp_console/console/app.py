@@ -214,7 +214,13 @@ class Console(ServedConsole):
         if fresh:
             self.last_jog_fresh_s = now
 
-    def input_faults(self) -> tuple[str, ...]:
+    def clear_input_faults(self) -> None:
+        """The holder's reset: the web guard's faults and the page channel's refusal."""
+        super().clear_input_faults()
+        self._input_fault = None
+
+    def page_input_faults(self) -> tuple[str, ...]:
+        """The page input channel's refusal, if any (the web guard's are ``input_faults``)."""
         return () if self._input_fault is None else (self._input_fault,)
 
     def input_quality_text(self) -> str:

@@ -102,7 +102,7 @@ class Display:
     def _push_alarm(self, snap) -> None:
         """The red banner (only sent when it changes) and a notification when an alarm starts."""
         c, st = self.c, snap.status
-        faults = tuple(st.faults) + tuple(snap.faults) + tuple(c.input_faults())
+        faults = tuple(st.faults) + tuple(snap.faults) + tuple(c.input_faults) + c.page_input_faults()
         key = (st.alarms, faults, st.estop_latched, round(st.payload_kg))
         if key == self._alarm_key:
             return
