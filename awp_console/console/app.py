@@ -65,7 +65,6 @@ class Console(ServedConsole):
         self.m, self.opts = machine, opts
         self.kin = Kinematics(machine)
         self.loop = MachineLoop(machine, link, Controller(machine))
-        self.loop.set_source(self._command_source)  # the loop pulls the command each tick
         self.has_truth = callable(getattr(link, "truth", None))
         timeout_s = machine.controller.safety.deadman_timeout_s
         self.arbiter = Arbiter(Access.for_host(opts.host, opts.operator_pin, opts.monitor or link.read_only), timeout_s)
@@ -292,6 +291,8 @@ class Console(ServedConsole):
         with self.lock:
             self._loop_t_s = snap.t_s
             tel.record_flows(snap, self.scenarios.edge_error(snap.t_s, tel.laser, tel.accel_mag))
+            # set under the lock: a reset/e-stop handler then never races a stale command
+            self.loop.set_command(self.current_command(now))
             self.scenarios.tick(snap.t_s, self.enable_state.enabled, tel.accel_mag)
         d = snap.demands.as_tuple()
         if d != self._last_demands:
