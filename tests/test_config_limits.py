@@ -49,7 +49,9 @@ def _refused(path: Path) -> ConfigError:
     return e.value
 
 
-@pytest.mark.xfail(strict=False, reason="failed twice in CI-like runs under load: a wall-time bound in a unit test (closing note)")
+@pytest.mark.xfail(
+    strict=False, reason="failed twice in CI-like runs under load: a wall-time bound in a unit test (closing note)"
+)
 def test_billion_laughs_is_refused_fast_without_the_expansion(tmp_path):
     p = tmp_path / "bomb.yaml"
     p.write_text(_bomb())

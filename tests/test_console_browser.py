@@ -19,7 +19,6 @@ from pathlib import Path
 
 import pytest
 
-
 from awp_console.console.browser import (
     CHROMIUM,
     VIEWPORT,
@@ -35,7 +34,10 @@ from awp_console.console.panels import KNOB_SPOTS
 pytestmark = [
     pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium not installed"),
     # xfail, not skip: the tests still run, and a pass shows as XPASS
-    pytest.mark.xfail(strict=False, reason="known failing on the merged main (see the closing note): the page input channel does not engage control in headless Chromium on this machine"),
+    pytest.mark.xfail(
+        strict=False,
+        reason="known failing on the merged main (see the closing note): the page input channel does not engage control in headless Chromium on this machine",
+    ),
 ]
 ART = Path(__file__).parent / "artifacts"
 DEG = math.radians(1.0)

@@ -164,7 +164,10 @@ def stop_distance_m(machine, shaper):
 
 
 @pytest.mark.parametrize("shaper", ["none", "tvzv"])
-@pytest.mark.xfail(strict=False, reason="tvzv case: travel after the injection at the edge of the stop distance on the merged main (closing note)")
+@pytest.mark.xfail(
+    strict=False,
+    reason="tvzv case: travel after the injection at the edge of the stop distance on the merged main (closing note)",
+)
 def test_issue_reproduction_bogus_speed_range_then_disconnect_stops_the_boom(machine, shaper, capsys):
     """The holder jogs lift up, a GUI update "speed range" = "bogus" arrives, the holder
     disconnects: before, the KeyError left enable + lift 0.6 in force for 12 s and more."""

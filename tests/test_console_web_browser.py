@@ -5,7 +5,6 @@ import os
 import time
 
 import pytest
-
 from viser_raw import RawClient
 
 from awp_console.config import load_machine
@@ -15,7 +14,10 @@ from awp_console.link import open_link
 pytestmark = [
     pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium not installed"),
     # xfail, not skip: the tests still run, and a pass shows as XPASS
-    pytest.mark.xfail(strict=False, reason="known failing on the merged main (see the closing note): the page input channel does not engage control in headless Chromium on this machine"),
+    pytest.mark.xfail(
+        strict=False,
+        reason="known failing on the merged main (see the closing note): the page input channel does not engage control in headless Chromium on this machine",
+    ),
 ]
 PIN = "7391"
 

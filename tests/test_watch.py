@@ -106,7 +106,10 @@ def test_watch_refuses_a_server_that_is_not_an_awp_console():
     assert r.returncode != 0 and r.stderr.count("\n") == 1 and "not an awp console" in r.stderr, r.stderr
 
 
-@pytest.mark.xfail(strict=False, reason="known failing after the merge of the safety and web branches: the reason/faults fallback (closing note)")
+@pytest.mark.xfail(
+    strict=False,
+    reason="known failing after the merge of the safety and web branches: the reason/faults fallback (closing note)",
+)
 def test_state_reads_the_controllers_reason_and_active_faults_when_it_has_them():
     import dataclasses
     import types
