@@ -71,6 +71,9 @@ class TwinScene:
         s.set_up_direction("+z")
         # without a key light the default environment washes the model out (seen in screenshots)
         s.add_light_directional("/light/sun", intensity=2.0, wxyz=(0.9, 0.3, -0.3, 0.0), cast_shadow=False)
+        # viser's default lights cast shadows: cascaded shadow maps draw the scene again for each
+        # cascade every frame, which a software renderer pays for on the page's main thread
+        s.configure_default_lights(enabled=True, cast_shadow=False)
         # no shadow plane: its full-screen shader made software-rendered browsers drop drag events
         s.add_grid(
             "/ground",

@@ -34,7 +34,7 @@ import threading
 import traceback
 from collections.abc import Callable
 
-from awp_console.console import guard, state_api
+from awp_console.console import guard, page_boot, state_api
 from awp_console.console.access import OriginPolicy
 from awp_console.errors import AwpError
 
@@ -155,7 +155,8 @@ def _serve(handler, host, port, *, process_request=None, **kw):
         response = site.process_request(connection, request)
         if response is not None:
             return response
-        return inner(connection, request) if inner is not None else None
+        response = inner(connection, request) if inner is not None else None
+        return site.page_response(request, response) if response is not None else None
 
     async def routed(connection) -> None:
         site = _site_of(connection)
@@ -209,6 +210,7 @@ class Site:
         self.server, self.policy, self.state = server, policy, state
         self.on_refused, self.on_fault = on_refused, on_fault
         self.port = server.get_port()
+        self._boot_tag = page_boot.boot_tag()
         self.refused = 0  # messages refused (tests)
         self.denied = 0  # handshakes refused (tests)
         self._ws = server._websock_server
@@ -250,6 +252,13 @@ class Site:
             ),
             body,
         )
+
+    def page_response(self, request, response):
+        """viser's static file response; its page gets the boot script (:mod:`page_boot`)."""
+        path = request.path.partition("?")[0]
+        if path in ("/", "/index.html"):
+            return page_boot.rewrite_response(response, self._boot_tag)
+        return response
 
     def ws_route(self, path: str):
         return self._stream if path.partition("?")[0] == state_api.STATE_WS_PATH else None

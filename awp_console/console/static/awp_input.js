@@ -148,15 +148,19 @@
   for (const [name, fn] of listeners) window.addEventListener(name, fn, true);
   const poll = setInterval(pollPad, CFG.period_ms);
   // frames keep their priority on a starved main thread when timers do not: say alive there too
+  // (the browser's own frames, not the ones the boot script governs for the 3D view)
+  const raw = window.__awpRawFrames || { request: window.requestAnimationFrame.bind(window),
+                                          cancel: window.cancelAnimationFrame.bind(window) };
+  const rawRaf = raw.request, rawCaf = raw.cancel;
   let raf = 0;
-  const onFrame = () => { worker.postMessage({ type: "alive" }); raf = requestAnimationFrame(onFrame); };
-  raf = requestAnimationFrame(onFrame);
+  const onFrame = () => { worker.postMessage({ type: "alive" }); raf = rawRaf(onFrame); };
+  raf = rawRaf(onFrame);
   push(true);
 
   window.__awpInput = {
     stop() {
       clearInterval(poll);
-      cancelAnimationFrame(raf);
+      rawCaf(raf);
       for (const [name, fn] of listeners) window.removeEventListener(name, fn, true);
       worker.postMessage({ type: "stop" });
       window.__awpInput = undefined;
