@@ -36,6 +36,7 @@ hardware:
     lift: {max_flow_m3s: 6.0e-4}   # 36 L/min -> 0.030 m/s piston side
     tele: {max_flow_m3s: 1.0e-3}   # 60 L/min -> 0.25 m/s of l3
     yaw:  {max_flow_m3s: 3.0e-5}   # 1.8 L/min -> 0.16 rad/s
+    deadband_frac: 0.02            # data sheet: no flow for |demand| <= 2 % of the range
 
 limits:
   joints:

@@ -137,6 +137,9 @@ class Valves:
     lift: ValveSection
     tele: ValveSection
     yaw: ValveSection
+    # the data sheet's deadband, a share of the demand range (|demand| <= it: no flow); the
+    # shaped flow demands carry what falls inside it (control/axis_shaper.py)
+    deadband_frac: float = bounded(min=0, lt=0.5, default=0.0)
 
 
 @dataclass(frozen=True)

@@ -21,6 +21,7 @@ _NAN = float("nan")
 DESIGN_RESOLUTION_L3_M = 5e-4
 DESIGN_RESOLUTION_KG = 0.25
 DESIGN_RESOLUTION_RAD = 5e-4  # 0.03 deg: omega moves < 0.02 %
+DEADBAND_PULSE_FACTOR = 1.05  # a deadband pulse is this much of the band: safely outside it
 
 
 class AxisShaper:
@@ -47,6 +48,13 @@ class AxisShaper:
       or the last :meth:`bypass`) the delay snaps to its design value: nothing can jump.
     - A stop (u -> 0 and stays) is exactly zero at every tick t >= t_stop + delay_s.
     - :meth:`bypass` (e-stop) outputs u unshaped and refills the history with u.
+    - ``deadband_m3s`` (the valve's deadband, > 0: on): the valve delivers no flow for a demand
+      inside +-deadband, so a shaped stop's tail (the second impulse's end of the ramp) would be
+      lost and the shaper's impulse balance with it (on the twin the lost tail alone left 10 % of
+      the unshaped vibration at some poses). A demand inside the band is not sent as is: its
+      volume is carried and sent as pulses just outside the band (error feedback, the volume
+      error stays below half a pulse times a tick); outside the band the demand passes unchanged.
+      The carried volume is sent within a few ticks after the command reaches zero.
     """
 
     def __init__(
@@ -60,6 +68,7 @@ class AxisShaper:
         name: str = "",
         payload_kg: float | None = None,
         elevation_rad: float = 0.0,
+        deadband_m3s: float = 0.0,
     ):
         if not (math.isfinite(rate_hz) and rate_hz > 0.0):
             raise InputError(f"shaper rate {rate_hz!r} Hz must be a finite number > 0")
@@ -78,6 +87,11 @@ class AxisShaper:
         if not math.isfinite(elevation_rad):
             raise InputError(f"shaper elevation {elevation_rad!r} rad must be finite")
         self._e = float(elevation_rad)
+        if not (math.isfinite(deadband_m3s) and deadband_m3s >= 0.0):
+            raise InputError(f"shaper deadband {deadband_m3s!r} m^3/s must be a finite number >= 0")
+        self._db = float(deadband_m3s)
+        self._db_pulse = DEADBAND_PULSE_FACTOR * self._db  # just outside the band: delivered
+        self._db_owed = 0.0  # volume inside the band not yet sent, m^3 (flow units x s)
         self._fixed: tuple[float, float] | None = None
         if fixed is not None:
             self._fixed = self._check_fixed(fixed)
@@ -236,6 +250,21 @@ class AxisShaper:
         if self._pending is not None and d == 0.0:
             shape, self._pending = self._pending, None
             self._apply(shape)
+        if self._db > 0.0:
+            return self._through_deadband(out)
+        return out
+
+    def _through_deadband(self, want: float) -> float:
+        """The demand to send for ``want`` through the valve's deadband (see the class doc)."""
+        db = self._db
+        if want > db or want < -db:
+            return want
+        dt = self._dt
+        owed = self._db_owed + want * dt
+        pulse = self._db_pulse
+        half = 0.5 * pulse * dt
+        out = pulse if owed >= half else -pulse if owed <= -half else 0.0
+        self._db_owed = owed - out * dt
         return out
 
     def bypass(self, u: float) -> float:
@@ -244,6 +273,7 @@ class AxisShaper:
         buf = self._buf
         buf[:] = [u] * len(buf)
         self._k += 1
+        self._db_owed = 0.0
         if self._pending is not None:  # a constant history makes any switch bumpless
             shape, self._pending = self._pending, None
             self._apply(shape)
@@ -306,4 +336,10 @@ class AxisShaper:
         return len(self._buf)
 
 
-__all__ = ["AxisShaper", "DESIGN_RESOLUTION_KG", "DESIGN_RESOLUTION_L3_M", "DESIGN_RESOLUTION_RAD"]
+__all__ = [
+    "AxisShaper",
+    "DEADBAND_PULSE_FACTOR",
+    "DESIGN_RESOLUTION_KG",
+    "DESIGN_RESOLUTION_L3_M",
+    "DESIGN_RESOLUTION_RAD",
+]

@@ -177,9 +177,14 @@ class Controller:
         self._stale_t = tuple(self._stale_after[k] for k in ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad"))
         self._shaper_kind = "none"
         fixed = (c.fixed_zv.omega_rad_s, c.fixed_zv.zeta)
+        db = v.deadband_frac  # the shaped demands carry what falls inside the valve's deadband
         self.shapers = {
-            "slew": AxisShaper("none", c.rate_hz, table=c.shaper.slew, fixed=fixed),
-            "lift": AxisShaper("none", c.rate_hz, table=c.shaper.lift, fixed=fixed),
+            "slew": AxisShaper(
+                "none", c.rate_hz, table=c.shaper.slew, fixed=fixed, deadband_m3s=db * v.slew.max_flow_m3s
+            ),
+            "lift": AxisShaper(
+                "none", c.rate_hz, table=c.shaper.lift, fixed=fixed, deadband_m3s=db * v.lift.max_flow_m3s
+            ),
         }
         self._slew_shaper, self._lift_shaper = self.shapers["slew"], self.shapers["lift"]
         self.set_shaper(shaper)
