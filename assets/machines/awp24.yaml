@@ -113,6 +113,9 @@ controller:
   payload_kg: 227.0                # assumed basket load when no load-cell reading is fresh
   payload_from_load_cell: true     # SDC uses the basket load cell, low-passed over load_filter_s
   load_filter_s: 1.0
+  # pressure-based payload estimate beside the load cell (lift-cylinder statics inverted): the
+  # boom's mass moment about the pivot, M0 + M1 l3, from the section masses of the data sheet
+  payload_estimate: {boom_moment_kg_m: 7100.7, boom_moment_per_l3_kg: 872.79, basket_mass_kg: 173.0, filter_s: 1.0}
   # eq. 14 calibration measured on the twin (`experiment calibrate --write ...`, boom horizontal,
   # at 0 and 227 kg). It replaces the inline modeling estimate below. The paper schedules on l3
   # alone ("payload negligibly small"); on this boom omega moves ~14 % between 0 and 227 kg, so the

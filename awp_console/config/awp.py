@@ -404,6 +404,18 @@ class Safety:
 
 
 @dataclass(frozen=True)
+class PayloadEstimateParams:
+    """The boom's weight as the pressure-based payload estimate needs it (control/payload_estimate.py):
+    its mass moment about the lift pivot along the boom, M0 + M1 l3 (kg m), and the empty
+    basket's mass; from the section masses on the data sheet, or a tare with an empty basket."""
+
+    boom_moment_kg_m: float = bounded(min=0, max=1e7, unit="kg m")  # M0
+    boom_moment_per_l3_kg: float = bounded(min=0, max=1e6, unit="kg")  # M1
+    basket_mass_kg: float = bounded(min=0, max=1e4, unit="kg")
+    filter_s: float = bounded(gt=0, max=30, default=1.0)  # time constant of the estimate's low-pass
+
+
+@dataclass(frozen=True)
 class ControllerParams:
     rate_hz: float = bounded(min=10, max=2000, unit="Hz")
     axis: AxisSet
@@ -418,6 +430,7 @@ class ControllerParams:
     # `payload_kg` is then only the fallback
     payload_from_load_cell: bool = True
     load_filter_s: float = bounded(gt=0, max=30, default=1.0)  # time constant of that low-pass
+    payload_estimate: PayloadEstimateParams | None = None  # None: no pressure-based estimate
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ from awp_console.console import geometry as geo
 from awp_console.console import panels as pn
 from awp_console.console import plots
 from awp_console.console.telemetry import actual_tip
+from awp_console.console.tracker_panel import TrackerPanel
 
 PLOTS_EVERY = 3  # display frames per time-plot update (10 Hz at 30 Hz)
 SPECTRUM_EVERY = 8  # display frames per spectrum update
@@ -59,6 +60,7 @@ class Display:
     def __init__(self, console):
         self.c = console
         self._alarm_key = None
+        self.tracker = TrackerPanel(console)  # the mode tracker's text and "Calibrate" button
 
     def push_frame(self, n: int) -> bool:
         """One frame; False if the machine has no status yet."""
@@ -95,6 +97,7 @@ class Display:
                 if c.ui_input_quality.content != text:
                     c.ui_input_quality.content = text
                 c._refresh_roles()
+                self.tracker.update()
             if n % PATHS_EVERY == 0:
                 c.scene.update_paths(tel.path_d.ordered()[1], tel.path_a.ordered()[1])
         return True

@@ -9,7 +9,9 @@ import numpy as np
 
 from awp_console.console import geometry as geo
 from awp_console.console import plots
-from awp_console.control.kinematics import Joints
+from awp_console.control.kinematics import Joints, Kinematics
+from awp_console.control.mode_tracker import ModeTracker
+from awp_console.control.payload_estimate import PayloadEstimator
 
 PATH_EVERY = 5  # ticks per tip-path sample (20 Hz)
 
@@ -37,6 +39,13 @@ class Telemetry:
         self.laser = None
         self.err = float("nan")
         self._tick_n = 0
+        self.tracker = ModeTracker.for_machine(machine)  # fed here, fitted by the display thread
+        self.payload = (  # the lift pressures' payload estimate, shown beside the load cell
+            PayloadEstimator(machine, Kinematics(machine), 1.0 / machine.controller.rate_hz)
+            if machine.controller.payload_estimate is not None
+            else None
+        )
+        self.load_cell_kg: float | None = None
 
     def clear_paths(self) -> None:
         self.path_d.clear()
@@ -45,6 +54,10 @@ class Telemetry:
     def record(self, snap) -> None:
         """Accelerometer samples, tracking error, paths and the laser ray of one tick."""
         frame, st = snap.frame, snap.status
+        self.tracker.feed_snapshot(snap)
+        if frame is not None and st is not None and self.payload is not None:
+            self.payload.update(snap.t_s, frame, st.joints.theta2, st.joints.l3)
+            self.load_cell_kg = None if frame.load_kg is None else frame.load_kg.value
         if frame is not None:
             th5 = frame.theta5_rad.value
             for a in frame.accel:  # specific force in the basket frame -> motion, gravity removed

@@ -39,6 +39,7 @@ from awp_console.config.awp import AwpMachine, stale_horizons_s
 from awp_console.control.axis import AxisController, AxisDrive
 from awp_console.control.deflection import delta_theta2
 from awp_console.control.kinematics import Actuators, Joints, Kinematics, Pose
+from awp_console.control.path_timing import TopSpeeds, describe_overspeed, overspeed
 from awp_console.control.plausibility import SPN_READING, PlausibilityMonitor, params_from_machine
 from awp_console.control.shapers import SHAPER_KINDS  # one list, derived from the shaper table
 from awp_console.control.shaping import AxisShaper
@@ -60,6 +61,7 @@ class CartesianTarget:
 
     pose: Pose
     rate: Pose = Pose(0.0, 0.0, 0.0, 0.0)
+    note: str = ""  # what the script did to the path (control/path_timing.py: "path time-scaled ...")
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,6 +123,7 @@ class ControllerStatus:
     kin: Kinematics
     reason: str = ""  # why motion is not allowed this tick ("" when it is)
     faults_active: tuple[Fault, ...] = ()  # every active fault as SPN/FMI (latched, held, alarms)
+    notes: tuple[str, ...] = ()  # scripted path: time-scaled, or faster than an actuator (path_timing)
 
     @property
     def tip(self) -> Pose:
@@ -201,6 +204,8 @@ class Controller:
         self._overload_hold_s = c.safety.overload_hold_s
         self._deadman_s = c.safety.deadman_timeout_s
         self.plausibility = PlausibilityMonitor(params_from_machine(machine, self.kin), self.dt_s)
+        self._top = TopSpeeds.from_machine(machine)  # a scripted target beyond these is flagged
+        self._notes: tuple[str, ...] = ()
         jl = machine.limits.joints
         rad = math.radians
         self._joint_ranges = (
@@ -384,6 +389,7 @@ class Controller:
         motion = enable and not self._estop_latched and not self._faults and not alarms
 
         clamped = False
+        self._notes = ()
         if self._estop_latched:
             target = (0.0, 0.0, 0.0, 0.0)
         elif not motion:
@@ -455,6 +461,7 @@ class Controller:
             self.kin,
             reason,
             active,
+            self._notes,
         )
         return ValveDemands(u_s[0], u_s[1], u_s[2], u_s[3], t_s)
 
@@ -500,6 +507,17 @@ class Controller:
             ydot = kin.actuator_rates(j_d, rate)
         else:  # the Jacobian of the previous X_d (one tick, <= 5 mm away): feedforward only
             ydot = Actuators(jr.theta1, kin.dl_ab_dtheta2(j_d.theta2) * jr.theta2, jr.l3, jr.theta5)
+        if cmd.target is not None:  # a scripted path: say if it was slowed or asks too much
+            need, axis = overspeed(ydot, self._top)
+            note = cmd.target.note
+            if need > 1.0:
+                note = (
+                    (note + "; " if note else "")
+                    + "target faster than the actuators: "
+                    + describe_overspeed(ydot, self._top, axis)
+                )
+            if note:
+                self._notes = (note,)
         a = self.axes
         q = (
             a[0].step(y_d.theta1, ydot.theta1, y_a.theta1),

@@ -16,6 +16,7 @@ largest true l3 reached.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -146,35 +147,52 @@ class Track:
     l3: list
     clamped: int
     faults: tuple
+    time_scale: float = 1.0  # the path's clock was slowed by this (control/path_timing.py)
+    flag: str = ""  # "path time-scaled ...", or the controller's note on a target too fast
 
 
-def run_case(machine, path: Path3, sdc: bool, shaper: str, payload_kg: float | None = None) -> Track:
+def run_case(
+    machine, path: Path3, sdc: bool, shaper: str, payload_kg: float | None = None, time_scaled: bool = True
+) -> Track:
+    """Follow ``path`` on a fresh twin. ``time_scaled``: slow the path's clock where it asks an
+    actuator for more than it has (the path is kept, and flagged); False: as scripted (the
+    controller flags each tick it cannot follow)."""
     from awp_console.control.controller import CartesianTarget, OperatorCommand
     from awp_console.control.kinematics import Kinematics, Pose
+    from awp_console.control.path_timing import TopSpeeds, time_scale
     from awp_console.experiments.shaping import twin_loop
 
     kin = Kinematics(machine)
+
+    def pose_rate(t):
+        p, v = path.at(t)
+        return Pose(*p, 0.0), Pose(*v, 0.0)
+
+    timed = time_scale(pose_rate, path.duration_s, kin, TopSpeeds.from_machine(machine))
+    if not time_scaled:
+        timed = dataclasses.replace(timed, scale=1.0, duration_s=path.duration_s)
     first = path.points[0]
     j0 = kin.ik(Pose(*first, 0.0))
     loop = twin_loop(machine, j0, machine.controller.payload_kg if payload_kg is None else payload_kg)
     ctrl = loop.controller
     ctrl.set_sdc(sdc)
     ctrl.set_shaper(shaper)
-    tr = Track([], [], [], [], [], 0, ())
+    tr = Track([], [], [], [], [], 0, (), timed.scale, timed.flag)
     dt = loop.dt_s
     hold = OperatorCommand(mode="cartesian", enable=True, target=CartesianTarget(Pose(*first, 0.0)))
     loop.run(HOLD_START_S, hold)
     t0 = loop.link.time_s
-    n = int(round((path.duration_s + HOLD_END_S) / dt))
+    n = int(round((timed.duration_s + HOLD_END_S) / dt))
     for _ in range(n):
         t = loop.link.time_s - t0
-        p, v = path.at(t)
-        loop.set_command(
-            OperatorCommand(mode="cartesian", enable=True, target=CartesianTarget(Pose(*p, 0.0), Pose(*v, 0.0)))
-        )
+        pose, rate = timed.at(t)
+        p = (pose.x, pose.y, pose.z)
+        loop.set_command(OperatorCommand(mode="cartesian", enable=True, target=CartesianTarget(pose, rate, timed.flag)))
         s = loop.step()
         if s.status is None or s.truth is None:
             raise InputError(f"tracking: the control loop failed: {'; '.join(s.faults) or 'no status'}")
+        if s.status.notes and not tr.flag:
+            tr.flag = s.status.notes[0]
         tr.t.append(t)
         tr.desired.append(p)
         tr.true_tip.append(s.truth.tip)
@@ -205,6 +223,8 @@ def case_dict(sdc: bool, tr: Track) -> dict:
         "error_at_max_l3_m": float(e[i]),
         "clamped_ticks": tr.clamped,
         "faults": list(tr.faults),
+        "time_scale": tr.time_scale,
+        "path_flag": tr.flag,
     }
 
 

@@ -1,0 +1,62 @@
+"""The mode tracker on the AWP page (issue 13 item 2): a raw websocket client (tests/viser_raw.py)
+takes control, presses "Calibrate" and holds ENABLE; the console runs the ring-downs on the twin
+through its machine loop, shows the identified modes beside the table's and restores the shaper."""
+
+import pytest
+from viser_raw import Holder, RawClient
+
+from awp_console.config import load_machine
+from awp_console.console.browser import wait_for
+from awp_console.link import open_link
+
+
+@pytest.fixture()
+def console():
+    from awp_console.console.app import Console, ServeOptions
+
+    m = load_machine("awp24")
+    c = Console(m, open_link("twin", m), ServeOptions(port=0), port=0, display_hz=5.0)
+    c.start()
+    try:
+        yield c
+    finally:
+        c.stop()
+
+
+def join(c):
+    n = set(c.clients)
+    cl = RawClient(c.url, origin=c.url).connect()
+    assert wait_for(lambda: set(c.clients) - n, 10), "raw client not registered"
+    return cl, max(set(c.clients) - n)
+
+
+def test_calibrate_from_the_console_shows_both_planes_beside_the_table(console):
+    c = console
+    panel = c.display.tracker
+    watcher, _ = join(c)
+    watcher.click(panel.button._impl.uuid)  # nobody holds control: refused
+    cl, cid = join(c)
+    cl.click(c.clients[cid].take._impl.uuid)
+    assert wait_for(lambda: c.arbiter.holder == cid, 5)
+    assert c.scenarios.active is None and c.loop.controller.shaper_kind == "tvzv"
+    cl.click(panel.button._impl.uuid)
+    assert wait_for(lambda: c.scenarios.active is not None, 5)
+    assert wait_for(lambda: c.loop.controller.shaper_kind == "none", 5)  # off while calibrating
+    h = Holder(cl, c.ui.enable._impl.uuid).start()
+    try:
+        tracker = c.telemetry.tracker
+        assert wait_for(lambda: {"lift", "slew"} <= set(tracker.latest), 60), list(tracker.skipped)
+    finally:
+        h.stop()
+        cl.close()
+        watcher.close()
+    for plane in ("lift", "slew"):
+        e = tracker.latest[plane]
+        assert abs(e.drift) < 0.03, e.describe()
+    assert wait_for(lambda: "slew: omega" in panel.text.content and "lift: omega" in panel.text.content, 5)
+    assert wait_for(lambda: c.loop.controller.shaper_kind == "tvzv", 10)  # put back
+    assert tracker.notice() == ""
+    # the load from the lift pressures beside the load cell's (the twin's default basket load)
+    assert wait_for(lambda: "from lift pressure" in panel.load.content and "n/a" not in panel.load.content, 5)
+    cell = c.telemetry.load_cell_kg
+    assert abs(c.telemetry.payload.value - cell) < 5.0, panel.load.content
