@@ -21,45 +21,44 @@ def delivered(u: float) -> float:
     return deadband(u / QMAX, DB / QMAX) * QMAX
 
 
-def stop_through(shaper: AxisShaper, ticks_after: int = 200) -> tuple[list[float], list[float]]:
+def stop_through(shaper: AxisShaper, sign: float = 1.0, ticks_after: int = 200):
     """Full flow, the 0.5 s ramp to zero, then zero: (wanted, sent) per tick."""
     wanted, sent = [], []
     ref = AxisShaper("zv", RATE_HZ, fixed=(12.0, 0.03))  # the same shaper without the treatment
     for k in range(50 + 50 + ticks_after):
-        u = QMAX if k < 50 else max(0.0, QMAX * (1.0 - (k - 49) / 50))
+        u = sign * (QMAX if k < 50 else max(0.0, QMAX * (1.0 - (k - 49) / 50)))
         wanted.append(ref.step(u, 10.0))
         sent.append(shaper.step(u, 10.0))
     return wanted, sent
 
 
-def test_the_volume_inside_the_band_is_delivered_and_the_stop_still_ends():
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_the_tail_inside_the_band_is_delivered_without_steps_or_reversals(sign):
     s = AxisShaper("zv", RATE_HZ, fixed=(12.0, 0.03), deadband_m3s=DB)
-    wanted, sent = stop_through(s)
+    wanted, sent = stop_through(s, sign)
     dt = 1.0 / RATE_HZ
     v_want = sum(wanted) * dt
     v_plain = sum(delivered(u) for u in wanted) * dt  # untreated: the tail inside the band is lost
     v_sent = sum(delivered(u) for u in sent) * dt
-    lost = v_want - v_plain
-    bound = 0.5 * 1.05 * DB * dt  # half a pulse over one tick
-    assert lost > bound  # the band really costs volume here
-    assert abs(v_sent - v_want) <= bound + 1e-15
-    # outside the band the demand passes unchanged; every pulse is outside the band
+    lost = abs(v_want - v_plain)
+    assert lost > 0.5 * DB * dt  # the band really costs volume here
+    assert abs(v_sent - v_want) < 0.6 * lost  # measured 0.52: the first step to the edge over-delivers
     for w, u in zip(wanted, sent):
         if abs(w) > DB:
-            assert u == w
+            assert u == w  # outside the band: unchanged
         else:
-            assert u == 0.0 or abs(u) > DB
-    # the stop: exactly zero within a few ticks of the shaped command's end
+            assert u == 0.0 or (abs(u) > DB and u * sign > 0)  # delivered, never reversed
+    steps = [abs(b - a) for a, b in zip(sent, sent[1:])]
+    want_steps = [abs(b - a) for a, b in zip(wanted, wanted[1:])]
+    assert max(steps) <= max(max(want_steps), 1.0001 * DB)
     end = max(i for i, w in enumerate(wanted) if w != 0.0)
     assert all(u == 0.0 for u in sent[end + 4 :])
 
 
-def test_the_treatment_follows_the_sign_and_resets_on_bypass():
+def test_a_moving_command_passes_untouched_and_bypass_resets():
     s = AxisShaper("none", RATE_HZ, deadband_m3s=DB)
-    out = [s.step(-0.4 * DB, 10.0) for _ in range(10)]
-    assert all(u == 0.0 or u == pytest.approx(-1.05 * DB) for u in out)
-    assert sum(out) == pytest.approx(-4.0 * DB, abs=0.6 * DB)
-    s.step(-0.4 * DB, 10.0)
+    assert [s.step(-0.4 * DB, 10.0) for _ in range(5)] == [-0.4 * DB] * 5  # not a stop: as is
+    s.step(0.5 * QMAX, 10.0)
     assert s.bypass(0.0) == 0.0
     assert [s.step(0.0, 10.0) for _ in range(5)] == [0.0] * 5  # nothing owed after the e-stop
 

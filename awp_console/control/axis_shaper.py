@@ -21,7 +21,7 @@ _NAN = float("nan")
 DESIGN_RESOLUTION_L3_M = 5e-4
 DESIGN_RESOLUTION_KG = 0.25
 DESIGN_RESOLUTION_RAD = 5e-4  # 0.03 deg: omega moves < 0.02 %
-DEADBAND_PULSE_FACTOR = 1.05  # a deadband pulse is this much of the band: safely outside it
+DEADBAND_PULSE_FACTOR = 1.00005  # a deadband pulse is this much of the band: just outside it
 
 
 class AxisShaper:
@@ -51,10 +51,11 @@ class AxisShaper:
     - ``deadband_m3s`` (the valve's deadband, > 0: on): the valve delivers no flow for a demand
       inside +-deadband, so a shaped stop's tail (the second impulse's end of the ramp) would be
       lost and the shaper's impulse balance with it (on the twin the lost tail alone left 10 % of
-      the unshaped vibration at some poses). A demand inside the band is not sent as is: its
-      volume is carried and sent as pulses just outside the band (error feedback, the volume
-      error stays below half a pulse times a tick); outside the band the demand passes unchanged.
-      The carried volume is sent within a few ticks after the command reaches zero.
+      the unshaped vibration at some poses). In a stop's tail (the unshaped command is zero) a
+      demand inside the band is not sent as is: its volume is carried and sent as pulses at the
+      band's edge (error feedback: the first tick in the band steps to the edge, later ones send
+      a pulse once half a pulse is owed). Elsewhere the demand passes unchanged. No step is
+      larger than the band and the tail keeps its sign; it ends within a few ticks.
     """
 
     def __init__(
@@ -92,6 +93,8 @@ class AxisShaper:
         self._db = float(deadband_m3s)
         self._db_pulse = DEADBAND_PULSE_FACTOR * self._db  # just outside the band: delivered
         self._db_owed = 0.0  # volume inside the band not yet sent, m^3 (flow units x s)
+        self._db_last = 0.0  # the last demand sent
+        self._db_sign = 1.0  # the sign of the stop's tail being sent through the band
         self._fixed: tuple[float, float] | None = None
         if fixed is not None:
             self._fixed = self._check_fixed(fixed)
@@ -251,20 +254,30 @@ class AxisShaper:
             shape, self._pending = self._pending, None
             self._apply(shape)
         if self._db > 0.0:
-            return self._through_deadband(out)
+            return self._through_deadband(out, u)
         return out
 
-    def _through_deadband(self, want: float) -> float:
-        """The demand to send for ``want`` through the valve's deadband (see the class doc)."""
+    def _through_deadband(self, want: float, u: float) -> float:
+        """The demand to send for ``want`` through the valve's deadband (see the class doc):
+        only in a stop's tail (the unshaped command ``u`` is zero, the shaped one decays to zero
+        with one sign), so the treatment never adds a reversal or a step larger than the band."""
         db = self._db
-        if want > db or want < -db:
+        prev = self._db_last
+        if u != 0.0 or want > db or want < -db:
+            self._db_owed = 0.0
+            self._db_last = want
             return want
-        dt = self._dt
-        owed = self._db_owed + want * dt
-        pulse = self._db_pulse
-        half = 0.5 * pulse * dt
-        out = pulse if owed >= half else -pulse if owed <= -half else 0.0
-        self._db_owed = owed - out * dt
+        edge = self._db_pulse
+        if prev > edge or prev < -edge:  # entering the band: the tail's sign, first step to its edge
+            self._db_sign = 1.0 if prev > 0.0 else -1.0
+            self._db_owed = 0.0
+            out = self._db_sign * self._db_pulse
+        else:
+            sign = self._db_sign
+            owed = sign * (self._db_owed + want * self._dt)  # along the tail's sign
+            out = sign * self._db_pulse if owed >= 0.5 * self._db_pulse * self._dt else 0.0
+        self._db_owed += (want - out) * self._dt
+        self._db_last = out
         return out
 
     def bypass(self, u: float) -> float:
@@ -274,6 +287,7 @@ class AxisShaper:
         buf[:] = [u] * len(buf)
         self._k += 1
         self._db_owed = 0.0
+        self._db_last = u
         if self._pending is not None:  # a constant history makes any switch bumpless
             shape, self._pending = self._pending, None
             self._apply(shape)

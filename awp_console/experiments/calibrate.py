@@ -152,15 +152,12 @@ def run_ring_down(job) -> RingDownRecord:
 def identify_point(rd: RingDown, rec: RingDownRecord) -> ModalPoint:
     """omega, zeta from the accelerometer record of one ring-down (sensor data only)."""
 
-    from awp_console.control.accel import tip_accel_world_array
-    from awp_console.experiments.identify import dominant_component, fit_damped
+    from awp_console.control.mode_tracker import fit_plane  # the console's live tracker fits the same way
 
     if rec.t_zero != rec.t_zero:
         raise InputError("calibrate: the ring-down's flow never reached zero")
     keep = rec.t >= rec.t_zero + SETTLE_BEFORE_FIT_S
-    motion = tip_accel_world_array(rec.accel[keep], 0.0, rec.theta5[keep])  # turntable frame
-    sig = dominant_component(motion[:, [0, 2]]) if rd.axis == "lift" else motion[:, 1] - motion[:, 1].mean()
-    fit = fit_damped(rec.t[keep], sig)
+    fit = fit_plane(rec.t[keep], rec.accel[keep], rec.theta5[keep], rd.axis)
     return ModalPoint(
         rd.axis,
         rd.l3_m,
