@@ -157,6 +157,22 @@ class MachineLoop:
         """Hold this to change controller or plant settings between ticks."""
         return self._lock
 
+    # -- injected faults (training) -------------------------------------------------------------
+    def inject_fault(self, name: str, **params: float) -> None:
+        """Break something between ticks (the twin's plant or sensors, or the CAN link's frames:
+        sim/faults.py lists them); the machine reacts through its own checks."""
+        with self._lock:
+            self.link.inject_fault(name, **params)
+
+    def clear_faults(self, name: str | None = None) -> None:
+        """End injected fault ``name`` (None: every one)."""
+        with self._lock:
+            self.link.clear_faults(name)
+
+    @property
+    def injected_faults(self) -> tuple[str, ...]:
+        return self.link.injected_faults
+
     # -- the tick ---------------------------------------------------------------------------
     def step(self) -> Snapshot:
         with self._lock:

@@ -185,6 +185,8 @@ class AwpPlant(StateView, PlantBase):
         EA, ES = self._EA, self._ES
         na, ns = self._k.advance(self.S, self.P, self.TL, self.TS, n, EA, ES, noise.Z, noise.H)
         noise.used(ns)
+        if self.faults:
+            self.faults.after_steps(self, n * self.dt)
         if self.compiled:
             top_up(self.s_acc, 3 * (na + 1), self._k.box_muller)
             self.sensors.take(EA[: na * L.ACC_REC].tolist(), ES[: ns * L.SAMPLE_REC].tolist())

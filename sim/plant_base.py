@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 from awp_console.errors import InputError
 from awp_console.link.signals import SensorFrame, ValveDemands
+from awp_console.sim.faults import PlantFaults
 from awp_console.sim.hydraulics import deadband
 from awp_console.sim.lift_geometry import LiftGeometry
 from awp_console.sim.modal_table import modal_table
@@ -106,6 +107,7 @@ class PlantBase:
         """Back to rest at ``joints`` (None: the machine file's start pose), boom at static
         equilibrium, valves closed, time 0, noise streams restarted."""
         j = self._start_joints(joints)
+        self.faults = PlantFaults()  # what the instructor broke (sim/faults.py); none after a reset
         self.n = 0
         self.u = [0.0] * 4
         self.y = [0.0] * 4
@@ -174,7 +176,7 @@ class PlantBase:
             f = float(q) / m  # a numpy scalar demand would slow the whole step
             f = 1.0 if f > 1.0 else -1.0 if f < -1.0 else f
             out.append(deadband(f, db))
-        self.u = out
+        self.u = self.faults.valves(out) if self.faults else out
 
     # -- stepping -------------------------------------------------------------------------
     @property
@@ -205,8 +207,10 @@ class PlantBase:
         return tuple(self._sample_record()[5:9])
 
     def sensor_frame(self) -> SensorFrame:
-        """What the ECU sees now: latest visible readings, accel samples since the last call."""
-        return self.sensors.frame(self.t_s)
+        """What the ECU sees now: latest visible readings, accel samples since the last call
+        (through the injected faults, :mod:`sim.faults`)."""
+        f = self.sensors.frame(self.t_s)
+        return self.faults.frame(f) if self.faults else f
 
     def joints(self) -> PlantJoints:
         pos = self.pos

@@ -36,6 +36,7 @@ class PlantSensors:
         ps = machine.plant.pressure_sensor
         self.p_noise, self.p_lsb = ps.noise_std, ps.quantization
         self.s_load = Channel(machine.plant.load_cell, dt, seed + 6, "plant.load_cell", payload_kg)
+        self.tilt_deg = 0.0  # the chassis stands level (an injected fault tilts it, sim/faults.py)
         self.valve_latest: tuple[ValveStatus, ...] = tuple(ValveStatus(0.0, 0.0, 0.0) for _ in range(4))
         self.valve_pending: deque = deque()  # (due, t, 4 flows + 4 x (p_a, p_b)) per sample
         self._polled = (self.s_slew, self.s_lift, self.s_tele, self.s_yaw)
@@ -146,6 +147,7 @@ class PlantSensors:
             self.s_acc.poll(now),
             self.valve_latest,
             load_kg=self.s_load.poll(now),
+            tilt_deg=Reading(self.tilt_deg, now),
         )
 
     def _poll_valves(self, now: float) -> None:

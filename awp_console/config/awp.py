@@ -395,6 +395,8 @@ class Safety:
     # the rated load for `overload_hold_s` (EN 280 asks for detection before 120 %)
     overload_factor: float = bounded(min=1.0, max=1.2, default=1.1)
     overload_hold_s: float = bounded(min=0.0, max=5.0, default=0.3)
+    # chassis tilt sensor: alarm (motion stopped) beyond this inclination from level
+    tilt_limit_deg: float = bounded(gt=0.0, max=30.0, default=5.0, unit="deg")
     # the paced loop: a tick starting later than this stops motion (re-armed by a neutral command)
     loop_overrun_s: float = bounded(gt=0.0, max=1.0, default=0.1, unit="s")
     plausibility: Plausibility = dataclasses.field(default_factory=Plausibility)

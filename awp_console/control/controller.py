@@ -43,7 +43,7 @@ from awp_console.control.plausibility import SPN_READING, PlausibilityMonitor, p
 from awp_console.control.shapers import SHAPER_KINDS  # one list, derived from the shaper table
 from awp_console.control.shaping import AxisShaper
 from awp_console.errors import InputError
-from awp_console.link.signals import AXES, SPN_COMMAND, SPN_LOAD, SPN_LOOP, Fault, SensorFrame, ValveDemands
+from awp_console.link.signals import AXES, SPN_COMMAND, SPN_LOAD, SPN_LOOP, SPN_TILT, Fault, SensorFrame, ValveDemands
 
 Mode = Literal["open_loop", "cartesian"]
 MODES = ("open_loop", "cartesian")
@@ -52,6 +52,7 @@ _FLOW_MARGIN = 0.85  # share of a valve's flow the Cartesian feedforward may use
 # the ECU's own SPNs (link/signals.py): SPN_COMMAND FMI 9 stale, FMI 2 its source failed;
 # SPN_LOOP FMI 9 overrun, FMI 12 an exception in a tick; SPN_LOAD FMI 0 overload
 FMI_STALE = 9  # abnormal update rate
+FMI_ERRATIC = 2  # data erratic (a reading out of its range)
 
 
 @dataclass(frozen=True, slots=True)
@@ -194,6 +195,9 @@ class Controller:
         self._load_stale_s = 1.0  # a load reading older than this falls back to payload_kg
         self._load_filt: float | None = None
         self._overload_hold_s = c.safety.overload_hold_s
+        self._tilt_limit_deg = c.safety.tilt_limit_deg
+        # a load-cell reading outside this range is a failed cell (a broken wire reads below zero)
+        self._load_range = (-0.1 * machine.rated_payload_kg, 3.0 * machine.rated_payload_kg)
         self._deadman_s = c.safety.deadman_timeout_s
         self.plausibility = PlausibilityMonitor(params_from_machine(machine, self.kin), self.dt_s)
         jl = machine.limits.joints
@@ -341,6 +345,9 @@ class Controller:
         if stop is None and mon.fail_safe is not None:
             stop = mon.fail_safe  # a valve went neutral on its own: hold until it and a neutral command agree
         load = frame.load_kg
+        if load is not None and not self._load_range[0] <= load.value <= self._load_range[1]:
+            self._latch(Fault(SPN_LOAD, FMI_ERRATIC, f"load cell failed: reading {load.value:.0f} kg out of range"))
+            load = None
         if load is not None and self._use_load_cell and t_s - load.t_s <= self._load_stale_s:
             if self._load_filt is None:
                 self._load_filt = max(load.value, 0.0)
@@ -358,6 +365,11 @@ class Controller:
                     )
             else:
                 self._overload_since = None
+        alarm_codes = [Fault(SPN_LOAD, 0, a) for a in alarms]
+        tilt = frame.tilt_deg
+        if tilt is not None and abs(tilt.value) > self._tilt_limit_deg:
+            alarms.append(f"tilt: chassis at {abs(tilt.value):.1f} deg > {self._tilt_limit_deg:.1f} deg")
+            alarm_codes.append(Fault(SPN_TILT, 0, alarms[-1]))
         if cmd.estop:
             self._estop_latched = True
         if cmd.mode != self._mode:
@@ -415,7 +427,7 @@ class Controller:
             if hold is not None:
                 active = active + (hold,)
             if alarms:
-                active = active + (Fault(SPN_LOAD, 0, alarms[0]),)
+                active = active + tuple(alarm_codes)
             reason = (
                 "e-stop"
                 if self._estop_latched

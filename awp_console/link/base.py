@@ -13,7 +13,7 @@ from abc import ABC, abstractmethod
 from typing import Any
 
 from awp_console.config.awp import stale_horizons_s
-from awp_console.errors import LinkError, LinkTimeout
+from awp_console.errors import InputError, LinkError, LinkTimeout
 from awp_console.link.signals import Fault, SensorFrame, ValveDemands
 
 __all__ = ["MachineLink", "stale_horizons_s"]
@@ -67,6 +67,19 @@ class MachineLink(ABC):
             raise ValueError(f"advance: dt_s must be >= 0, got {dt_s}")
         self._advance(dt_s)
 
+    def inject_fault(self, name: str, **params: float) -> None:
+        """Break something on purpose (training: the instructor's faults, sim/faults.py)."""
+        self._inject(name, params)
+
+    def clear_faults(self, name: str | None = None) -> None:
+        """End injected fault ``name`` (None: all of them)."""
+        self._clear(name)
+
+    @property
+    def injected_faults(self) -> tuple[str, ...]:
+        """The injected faults now active."""
+        return self._injected()
+
     @property
     @abstractmethod
     def time_s(self) -> float:
@@ -98,3 +111,12 @@ class MachineLink(ABC):
 
     def _close(self) -> None:
         pass
+
+    def _inject(self, name: str, params: dict[str, float]) -> None:
+        raise InputError(f"fault {name}: the {type(self).__name__} cannot inject faults (use the twin or the CAN link)")
+
+    def _clear(self, name: str | None) -> None:
+        pass
+
+    def _injected(self) -> tuple[str, ...]:
+        return ()

@@ -35,6 +35,7 @@ import math
 import time
 from typing import Any
 
+from awp_console.errors import InputError
 from awp_console.link.base import MachineLink
 from awp_console.link.can_bus import bus_config
 from awp_console.link.can_node import CanEndpoint
@@ -259,6 +260,23 @@ class CanLink(MachineLink):
     def dtcs_seen(self) -> tuple[Dtc, ...]:
         """The last complete DM1 set seen on the bus (another ECU's, in monitor mode)."""
         return self.sensors.dtcs
+
+    # -- injected faults (the instructor's) ------------------------------------------------------
+    def _inject(self, name: str, params: dict[str, float]) -> None:
+        """``can_loss``: the link drops every frame both ways until cleared (the vehicle node and
+        this ECU each see the other fall silent); the plant's faults belong to the twin."""
+        if name != "can_loss":
+            raise InputError(f"fault {name}: the CAN link injects only can_loss (the others need the twin)")
+        if params:
+            raise InputError(f"fault can_loss: takes no parameters, got {', '.join(params)}")
+        self.node.cut = True
+
+    def _clear(self, name: str | None) -> None:
+        if name in (None, "can_loss"):
+            self.node.cut = False
+
+    def _injected(self) -> tuple[str, ...]:
+        return ("can_loss",) if self.node.cut else ()
 
     # -- hooks ------------------------------------------------------------------------------------
     def _receive(self, timeout_s: float | None) -> SensorFrame | None:

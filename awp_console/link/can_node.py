@@ -74,6 +74,9 @@ class CanEndpoint:
         self.on_message = on_message
         self.raw_listeners = list(raw_listeners)
         self.stats = dict.fromkeys(STAT_KEYS, 0)
+        #: the link is cut (an injected fault, sim/faults.py): every frame is dropped both ways
+        self.cut = False
+        self.cut_dropped = 0
         self.events: deque[tuple[float, str]] = deque(maxlen=200)
         self.latest: dict[str, tuple[dict[str, float], float]] = {}
         self.e2e = {m.name: E2eReceiver(self.codec.cycle_s(m.name)) for m in self.codec.db.messages}
@@ -108,6 +111,9 @@ class CanEndpoint:
         """Send one frame; False (counted, reported) if the bus is down or refused it."""
         if self.read_only:
             raise LinkError(f"{self.name} is listen-only: refusing to transmit")
+        if self.cut:
+            self.cut_dropped += 1
+            return False
         bus = self.keeper.bus if self.keeper else None
         if bus is None:
             self.stats["tx_dropped"] += 1
@@ -130,6 +136,9 @@ class CanEndpoint:
     def handle(self, msg: can.Message, t_s: float | None = None) -> str | None:
         """Check and store one received frame; its message name, or None if rejected (or its signal
         is invalid: E2E, too many bad frames in the window)."""
+        if self.cut:
+            self.cut_dropped += 1
+            return None
         if t_s is not None:
             t = t_s
         elif self.wall_stamps and msg.timestamp:

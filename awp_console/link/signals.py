@@ -78,6 +78,7 @@ SPN_COMMAND = 520200  # the operator command
 SPN_LOOP = 520201  # the control loop
 SPN_LOAD = 520202  # basket load
 SPN_ACCEL = 520203  # tip accelerometer
+SPN_TILT = 520204  # chassis tilt
 
 
 class Fault(NamedTuple):
@@ -105,6 +106,7 @@ class SensorFrame:
     accel: tuple[AccelSample, ...] = ()
     valves: tuple[ValveStatus, ...] = ()
     load_kg: Reading | None = None  # basket load-sensing cell (EN 280 overload), if fitted
+    tilt_deg: Reading | None = None  # chassis tilt sensor (inclination from level, deg), if fitted
 
     def readings(self) -> dict[str, Reading]:
         return {

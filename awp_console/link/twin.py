@@ -58,6 +58,15 @@ class TwinLink(MachineLink):
         """Change the basket load, kg (0 .. 120 % of rated)."""
         self.plant.set_payload(kg)
 
+    def _inject(self, name: str, params: dict[str, float]) -> None:
+        self.plant.faults.inject(self.plant, name, params)
+
+    def _clear(self, name: str | None) -> None:
+        self.plant.faults.clear(self.plant, name)
+
+    def _injected(self) -> tuple[str, ...]:
+        return self.plant.faults.names
+
     def reset(self, joints: Any = None, payload_kg: float | None = None) -> None:
         """Restart the twin at rest at ``joints`` (None: the start pose), time 0."""
         self.plant.reset(joints, payload_kg)
