@@ -42,6 +42,7 @@ examples:
   awp-console shaper --kind tvzv --l3 15             # the time-varying ZV at l3 = 15 m
   awp-console experiment NAME --help                 # the experiments (see `experiment --help`)
   awp-console export urdf -o awp24.urdf              # the machine for ROS tools
+  awp-console exercise list                          # the training exercises and their criteria
 
 Machine parameters come from the machine files (awp24, fbtb, or a YAML path via --machine)."""
 
@@ -55,6 +56,8 @@ COMMANDS = [
     "awp_console.commands.can",
     "awp_console.commands.export",
     "awp_console.commands.watch",
+    "awp_console.commands.exercise",
+    "awp_console.commands.records",
 ]
 
 LOG_LEVELS = ("debug", "info", "warning", "error")
