@@ -40,7 +40,7 @@ FAULTS: dict[str, dict[str, float | None]] = {
     "lift_laser_failure": {"value_m": None},
     "lift_laser_drift": {"rate_mps": 0.02},
     "valve_stuck": {"axis": 1.0, "fraction": None},
-    "valve_leak": {"axis": 1.0, "fraction": -0.2},
+    "valve_leak": {"axis": 1.0, "fraction": -0.4},
     "load_cell_failure": {"value_kg": -50.0},
     "overload": {"extra_kg": 45.0},
     "wind_gust": {"force_n": 600.0},
