@@ -65,8 +65,18 @@ criteria:
         ("targets: [{x_m: 10, y_m: 0, z_m: 3}]", "targets: []", "targets", "needs at least one target"),
         ("guidance: g\n", "", "guidance", "missing key"),
         ("task: targets", "task: targets\nshaper: magic", "shaper", "unknown shaper 'magic'"),
-        ("task: targets", "task: targets\nfaults: [{fault: meteor, at_s: 1}]", "faults[0].fault", "unknown fault 'meteor'"),
-        ("task: targets", "task: targets\nfaults: [{fault: overload, at_s: 99}]", "faults[0].at_s", "is not before time_limit_s"),
+        (
+            "task: targets",
+            "task: targets\nfaults: [{fault: meteor, at_s: 1}]",
+            "faults[0].fault",
+            "unknown fault 'meteor'",
+        ),
+        (
+            "task: targets",
+            "task: targets\nfaults: [{fault: overload, at_s: 99}]",
+            "faults[0].at_s",
+            "is not before time_limit_s",
+        ),
     ],
 )
 def test_a_bad_exercise_file_names_file_and_key(tmp_path, old, new, key, message):

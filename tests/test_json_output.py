@@ -60,6 +60,8 @@ CASES = {
     "fbtb-table1": ["experiment", "fbtb-table1", "--tuning", "2m", "--json"],
     "fbtb-modes": ["experiment", "fbtb-modes", "--json"],
     "bench": ["bench", "--only", "controller_tick", "--json"],
+    "exercise-list": ["exercise", "list", "--json"],
+    "exercise-run": ["exercise", "run", "fault", "--trainee", "T", "--autopilot", "--db", "rec.sqlite", "--json"],
 }
 
 

@@ -82,7 +82,9 @@ def run_show(args: argparse.Namespace) -> int:
             "theta5_deg": ex.start.theta5_deg,
             "payload_kg": ex.start.payload_kg,
         },
-        "faults": [{"fault": f.fault, "at_s": f.at_s, "clear_after_s": f.clear_after_s, "params": f.params} for f in ex.faults],
+        "faults": [
+            {"fault": f.fault, "at_s": f.at_s, "clear_after_s": f.clear_after_s, "params": f.params} for f in ex.faults
+        ],
     }
     if args.json:
         print(json.dumps(d, indent=2))
@@ -123,7 +125,9 @@ def run_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out, indent=2))
         return 0
-    print(f"{ex.title}: {'PASSED' if result.passed else 'FAILED'}, score {result.score:.1f} ({result.ended_by}, {result.duration_s:.1f} s)")
+    print(
+        f"{ex.title}: {'PASSED' if result.passed else 'FAILED'}, score {result.score:.1f} ({result.ended_by}, {result.duration_s:.1f} s)"
+    )
     for c in result.criteria:
         v = "-" if math.isnan(c.value) else f"{c.value:.4g}"
         print(f"  {'pass' if c.passed else 'FAIL'}  {c.metric} = {v} {c.unit} ({c.op} {c.threshold:g})")

@@ -76,7 +76,10 @@ def run_show(args: argparse.Namespace) -> int:
         v = "-" if c["value"] is None else f"{c['value']:.4g}"
         print(f"  {'pass' if c['passed'] else 'FAIL'}  {c['metric']} = {v} {c['unit']} ({c['op']} {c['threshold']:g})")
     for f in d["faults"]:
-        print(f"  fault {f['fault']} at {f['at_s']:g} s" + (f", cleared at {f['cleared_s']:g} s" if f["cleared_s"] is not None else ""))
+        print(
+            f"  fault {f['fault']} at {f['at_s']:g} s"
+            + (f", cleared at {f['cleared_s']:g} s" if f["cleared_s"] is not None else "")
+        )
     return 0
 
 

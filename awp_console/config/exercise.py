@@ -161,7 +161,9 @@ class Exercise:
                     f"unknown metric {c.metric!r} for task {self.task!r}: expected one of {', '.join(metrics)}",
                 )
             if c.unit != metrics[c.metric]:
-                raise CheckError(f"criteria[{i}].unit", f"unit {c.unit!r} is wrong: {c.metric} is in {metrics[c.metric]}")
+                raise CheckError(
+                    f"criteria[{i}].unit", f"unit {c.unit!r} is wrong: {c.metric} is in {metrics[c.metric]}"
+                )
         if self.task == "targets" and len(self.targets) < 1:
             raise CheckError("targets", "task 'targets' needs at least one target point")
         if self.task == "precision_stop" and self.obstacle is None:

@@ -124,7 +124,9 @@ class Attempt:
             _, kind, f = self._schedule.pop(0)
             if kind == 0:
                 self.loop.inject_fault(f.fault, **f.params)
-                self.fault_log.append({"fault": f.fault, "params": dict(f.params), "at_s": round(t, 3), "cleared_s": None})
+                self.fault_log.append(
+                    {"fault": f.fault, "params": dict(f.params), "at_s": round(t, 3), "cleared_s": None}
+                )
             else:
                 self.loop.clear_faults(f.fault)
                 for e in self.fault_log:
@@ -174,7 +176,7 @@ class Attempt:
             self.trainee,
             self.started_at,
             self._clock(),
-            self.time_s,
+            round(self.time_s, 3),
             m,
             results,
             passed,
@@ -190,7 +192,9 @@ class Attempt:
 Driver = Callable[[float, object, Attempt], "Action | None"]
 
 
-def run_batch(ex: Exercise, machine, driver: Driver, trainee: str, *, seed: int | None = None, loop=None) -> AttemptResult:
+def run_batch(
+    ex: Exercise, machine, driver: Driver, trainee: str, *, seed: int | None = None, loop=None
+) -> AttemptResult:
     """Run ``driver`` on a fresh twin (or ``loop``) tick by tick, as fast as possible."""
     if loop is None:
         from awp_console.link.twin import TwinLink

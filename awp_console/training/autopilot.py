@@ -153,7 +153,9 @@ class Reactive:
     ``fault``), let go (``fault``: and press E-STOP) after a human's reaction time, wait for
     the instructor, (reset) and lower slowly."""
 
-    def __init__(self, kind: str, *, react_s: float = 0.6, lift: float = 0.5, lower: float = -0.5, lower_s: float = 6.0):
+    def __init__(
+        self, kind: str, *, react_s: float = 0.6, lift: float = 0.5, lower: float = -0.5, lower_s: float = 6.0
+    ):
         self.kind, self.react_s, self.lift, self.lower, self.lower_s = kind, react_s, lift, lower, lower_s
         self.phase = "lift"
         self.t_phase = 0.0
@@ -228,7 +230,9 @@ def autopilot(ex: Exercise, machine):
     start = _tip_of_start(machine, ex)
     if ex.task == "targets":
         pts = [(p.x_m, p.y_m, p.z_m) for p in ex.targets]
-        return CartesianDriver(machine, pts, heading_rad=0.0, stops=range(len(pts)), tol_m=0.6 * ex.tolerance_m, hold_s=ex.hold_s + 0.4)
+        return CartesianDriver(
+            machine, pts, heading_rad=0.0, stops=range(len(pts)), tol_m=0.6 * ex.tolerance_m, hold_s=ex.hold_s + 0.4
+        )
     if ex.task == "cartesian":
         r = np.hypot(start[0], start[1])
         u = np.array([start[0] / r, start[1] / r, 0.0])
@@ -236,7 +240,9 @@ def autopilot(ex: Exercise, machine):
     if ex.task == "precision_stop":
         b = ex.obstacle
         stop_x = b.x_min - ex.basket_half_m - 0.3
-        return CartesianDriver(machine, [(stop_x, start[1], start[2])], heading_rad=0.0, v_max_mps=0.3, kp_per_s=0.5, end_hold_s=2.0)
+        return CartesianDriver(
+            machine, [(stop_x, start[1], start[2])], heading_rad=0.0, v_max_mps=0.3, kp_per_s=0.5, end_hold_s=2.0
+        )
     if ex.task == "edge":
         return _edge_driver(ex, machine)
     raise ValueError(f"no autopilot for task {ex.task!r}")
@@ -250,7 +256,17 @@ def _edge_driver(ex: Exercise, machine):
     b = load_building()
     x = b.x_min - 2.0
     pts = [(x, p[1], p[2] + 0.3) for p in b.edge_path]
-    return CartesianDriver(machine, pts, heading_rad=0.0, stops=(0,), tol_m=0.1, hold_s=0.5, end_hold_s=b.residual_window_s + 2.0, v_max_mps=0.3, lookahead_m=0.5)
+    return CartesianDriver(
+        machine,
+        pts,
+        heading_rad=0.0,
+        stops=(0,),
+        tol_m=0.1,
+        hold_s=0.5,
+        end_hold_s=b.residual_window_s + 2.0,
+        v_max_mps=0.3,
+        lookahead_m=0.5,
+    )
 
 
 def bad_driver(ex: Exercise, machine):

@@ -45,7 +45,12 @@ def familiarisation(ex: Exercise, tr: Trace) -> dict[str, float]:
     """Each function (slew, lift, tele, yaw) moved both ways by ``min_travel`` (rad or m) on
     its own stick, and the e-stop pressed then reset."""
     done = 0
-    for stick, joint in (("stick_1x", "theta1_rad"), ("stick_1y", "theta2_rad"), ("stick_2x", "l3_m"), ("stick_2y", "theta5_rad")):
+    for stick, joint in (
+        ("stick_1x", "theta1_rad"),
+        ("stick_1y", "theta2_rad"),
+        ("stick_2x", "l3_m"),
+        ("stick_2y", "theta5_rad"),
+    ):
         s, j = tr.col(stick), tr.col(joint)
         for sign in (1.0, -1.0):
             moved = 0.0
@@ -141,7 +146,12 @@ def precision_stop(ex: Exercise, tr: Trace) -> dict[str, float]:
     gap = box_distance(_tip(tr), ex.obstacle) - ex.basket_half_m
     final = float(gap[-1])
     least = float(np.min(gap))
-    return {"min_clearance_m": least, "final_gap_m": final, "overshoot_m": final - least, "time_s": _duration(tr.col("t_s"))}
+    return {
+        "min_clearance_m": least,
+        "final_gap_m": final,
+        "overshoot_m": final - least,
+        "time_s": _duration(tr.col("t_s")),
+    }
 
 
 def smooth(ex: Exercise, tr: Trace) -> dict[str, float]:
@@ -189,7 +199,12 @@ def overload(ex: Exercise, tr: Trace) -> dict[str, float]:
     a_end = _first(~alarm, a0)
     span = slice(r if r is not None else a0, a_end if a_end is not None else len(t))
     retries = float(len(_rising(active[span].astype(float))))
-    return {"alarm_seen": 1.0, "reaction_s": reaction, "retries_during_alarm": retries, "lowered_m": _lowered_after(tr, a_end)}
+    return {
+        "alarm_seen": 1.0,
+        "reaction_s": reaction,
+        "retries_during_alarm": retries,
+        "lowered_m": _lowered_after(tr, a_end),
+    }
 
 
 def fault(ex: Exercise, tr: Trace) -> dict[str, float]:

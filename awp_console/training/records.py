@@ -134,9 +134,7 @@ class Records:
         elif version != SCHEMA_VERSION:
             self.db.close()
             what = "no awp-console schema" if version == 0 else f"schema version {version}"
-            raise InputError(
-                f"records file {self.path}: {what}, this awp-console reads version {SCHEMA_VERSION}"
-            )
+            raise InputError(f"records file {self.path}: {what}, this awp-console reads version {SCHEMA_VERSION}")
 
     def __enter__(self) -> Records:
         return self
@@ -238,9 +236,12 @@ class Records:
             for c in self.db.execute("SELECT * FROM criteria WHERE attempt_id = ? ORDER BY position", (attempt_id,))
         ]
         d["metrics"] = {
-            r["name"]: r["value"] for r in self.db.execute("SELECT name, value FROM metrics WHERE attempt_id = ?", (attempt_id,))
+            r["name"]: r["value"]
+            for r in self.db.execute("SELECT name, value FROM metrics WHERE attempt_id = ?", (attempt_id,))
         }
-        d["faults"] = json.loads(self.db.execute("SELECT faults FROM attempts WHERE id = ?", (attempt_id,)).fetchone()[0])
+        d["faults"] = json.loads(
+            self.db.execute("SELECT faults FROM attempts WHERE id = ?", (attempt_id,)).fetchone()[0]
+        )
         t = self.db.execute("SELECT rows, rate_hz FROM traces WHERE attempt_id = ?", (attempt_id,)).fetchone()
         d["trace_rows"], d["trace_rate_hz"] = (t["rows"], t["rate_hz"]) if t is not None else (0, None)
         return d

@@ -63,7 +63,12 @@ def _plots(plt, trace) -> list[tuple[str, str]]:
     b.set_aspect("equal", adjustable="datalim")
     path = _png(plt, fig)
     fig, ax = plt.subplots(figsize=(9.0, 2.8))
-    for name, label in (("stick_1x", "stick 1 x"), ("stick_1y", "stick 1 y"), ("stick_2x", "stick 2 x"), ("stick_2y", "stick 2 y")):
+    for name, label in (
+        ("stick_1x", "stick 1 x"),
+        ("stick_1y", "stick 1 y"),
+        ("stick_2x", "stick 2 x"),
+        ("stick_2y", "stick 2 y"),
+    ):
         ax.plot(t, trace.col(name), lw=1.0, label=label)
     ax.plot(t, trace.col("estop"), "k--", lw=1.0, label="e-stop")
     ax.set_xlabel("time (s)")
@@ -94,7 +99,9 @@ def write_report(records, trainee: str, path: str | Path) -> bool:
     ]
     if plt is None:
         out.append("<p class='note'>Plots left out: they need matplotlib (pip install 'awp-console[report]').</p>")
-    out.append("<table><tr><th>#</th><th>exercise</th><th>started (UTC)</th><th>result</th><th>score</th><th>driver</th></tr>")
+    out.append(
+        "<table><tr><th>#</th><th>exercise</th><th>started (UTC)</th><th>result</th><th>score</th><th>driver</th></tr>"
+    )
     for a in attempts:
         verdict = "<span class='pass'>PASS</span>" if a["passed"] else "<span class='fail'>FAIL</span>"
         out.append(
@@ -105,10 +112,16 @@ def write_report(records, trainee: str, path: str | Path) -> bool:
     for a in attempts:
         d = records.attempt(a["id"])
         verdict = "PASS" if d["passed"] else "FAIL"
-        out.append(f"<div class='attempt'><h2>#{d['id']} {e(d['exercise_title'])}: {verdict}, score {d['score']:.1f}</h2>")
+        out.append(
+            f"<div class='attempt'><h2>#{d['id']} {e(d['exercise_title'])}: {verdict}, score {d['score']:.1f}</h2>"
+        )
         out.append(
             f"<p>{e(d['started_at'])} to {e(d['ended_at'])}, {d['duration_s']:.1f} s, ended by {e(d['ended_by'])}."
-            + (" Faults injected: " + ", ".join(e(f["fault"]) + f" at {f['at_s']:g} s" for f in d["faults"]) if d["faults"] else "")
+            + (
+                " Faults injected: " + ", ".join(e(f["fault"]) + f" at {f['at_s']:g} s" for f in d["faults"])
+                if d["faults"]
+                else ""
+            )
             + "</p>"
         )
         out.append("<table><tr><th>criterion</th><th>measured</th><th>required</th><th>result</th></tr>")
@@ -121,7 +134,9 @@ def write_report(records, trainee: str, path: str | Path) -> bool:
         out.append("</table>")
         if plt is not None:
             for caption, png in _plots(plt, records.trace(d["id"])):
-                out.append(f"<figure><img alt='{e(caption)}' src='data:image/png;base64,{png}'><figcaption>{e(caption)}</figcaption></figure>")
+                out.append(
+                    f"<figure><img alt='{e(caption)}' src='data:image/png;base64,{png}'><figcaption>{e(caption)}</figcaption></figure>"
+                )
         out.append("</div>")
     out.append("</body></html>")
     try:
