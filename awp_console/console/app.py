@@ -19,7 +19,8 @@ import math
 import threading
 import time
 
-from awp_console.console import input_wiring
+from awp_console.console import cameras, input_wiring, page_layout
+from awp_console.console import choices as ch
 from awp_console.console import panels as pn
 from awp_console.console.arbitration import Access, Arbiter
 from awp_console.console.display import AdaptiveRate, Display
@@ -30,7 +31,7 @@ from awp_console.console.page_input import KEYS, MAX_MESSAGE_BYTES, SEND_PERIOD_
 from awp_console.console.scenario_run import ScenarioRun
 from awp_console.console.scenarios import load_building
 from awp_console.console.served import ServedConsole
-from awp_console.console.telemetry import Telemetry
+from awp_console.console.telemetry import Telemetry, actual_tip
 from awp_console.control.controller import Controller, OperatorCommand
 from awp_console.control.kinematics import Kinematics
 from awp_console.errors import AwpError, InputError
@@ -86,9 +87,11 @@ class Console(ServedConsole):
         self._loop_t_s = 0.0
         self._input_fault: str | None = None
         self._knobs_shown: dict[int, tuple] = {}
+        self.eye_clients: set[int] = set()  # browsers whose camera rides in the basket
 
         self.server = viser.ViserServer(host=opts.host, port=opts.port if port is None else port, verbose=verbose)
         self.port = self.server.get_port()
+        page_layout.install_page(self.server)
         self.scene = TwinScene(self.server.scene, machine, self.building)
         self.ui = pn.build_shared(self.server.gui, machine, self.loop.controller, self.arbiter.access.describe())
         with self.server.gui.add_folder("Input quality"):
@@ -156,11 +159,13 @@ class Console(ServedConsole):
         with self.lock:
             self.arbiter.connect(client.client_id)
         self.channel.attach(client)  # first: the rest waits for the browser's camera
-        client.camera.position = (-9.0, -17.0, 9.0)
-        client.camera.look_at = (7.0, 0.0, 3.0)
+        cameras.apply(client, cameras.View(*cameras.HOME))
         cp = pn.build_client(client, needs_pin=self.arbiter.access.pin is not None)
+        wide = client.camera.image_width >= page_layout.WIDE_SCREEN_PX
+        views = page_layout.build_client_page(client, self.ui, wide)
         self.clients[client.client_id] = cp
         input_wiring.wire_client(self, client, cp)
+        input_wiring.wire_views(self, client, views)
         self._refresh_roles()
 
     async def _on_disconnect(self, client) -> None:
@@ -178,6 +183,8 @@ class Console(ServedConsole):
             self.refresh_command()
         self.clients.pop(cid, None)
         self._knobs_shown.pop(cid, None)
+        self.eye_clients.discard(cid)
+        page_layout.detach_client(self.ui, cid)
         self._refresh_roles()
 
     # -- the page input channel (viser's event loop) -------------------------------------
@@ -188,7 +195,7 @@ class Console(ServedConsole):
             if cid != self.arbiter.holder or self.arbiter.access.read_only:
                 return
             self.quality.add(now, inp.stall_s)
-            self.page.apply(cid, inp, self.ui.mode.value, now)
+            self.page.apply(cid, inp, self.mode, now)
             self.note_input(cid, now)
             self.refresh_command()
 
@@ -213,6 +220,11 @@ class Console(ServedConsole):
         if fresh:
             self.last_jog_fresh_s = now
 
+    def _make_fault_line(self):
+        """The INPUT FAULT line sits in the safety panel, under E-STOP (moves no control)."""
+        with self.ui.safety_tab:
+            return self.server.gui.add_html("", visible=False)
+
     def clear_input_faults(self) -> None:
         """The holder's reset: the web guard's faults and the page channel's refusal."""
         super().clear_input_faults()
@@ -231,7 +243,13 @@ class Console(ServedConsole):
         return text
 
     # -- settings ------------------------------------------------------------------------
+    @property
+    def mode(self) -> str:
+        """The drive mode's internal value (the dropdown shows its label)."""
+        return ch.internal(ch.MODE_LABELS, self.ui.mode.value, "mode")
+
     def set_mode(self, mode: str) -> None:
+        mode = ch.internal(ch.MODE_LABELS, mode, "mode")
         with self.lock:
             self.jog.invalidate()  # a held button changes meaning: release and press again
         pn.relabel_jog(self.ui.jog, mode)
@@ -247,18 +265,19 @@ class Console(ServedConsole):
             set_plant(kg)  # the twin carries what the operator loads
 
     def start_scenario(self, kind: str) -> None:
+        kind = ch.internal(ch.SCENARIO_LABELS, kind, "scenario")
         with self.lock:
             self.telemetry.clear_paths()
             mode = self.scenarios.start(kind, self.loop.controller.shaper_kind)
         if mode is not None:
-            self.ui.mode.value = mode
+            self.ui.mode.value = ch.label(ch.MODE_LABELS, mode)
         self.ui.scenario_text.content = self.scenarios.text()
 
     # -- the command ---------------------------------------------------------------------
     def current_command(self, now: float) -> OperatorCommand:
         """The operator's command at monotonic time ``now`` from the arbiter, sticks, jog and
         scenario (call under ``self.lock``). The one place a command is made."""
-        mode = self.ui.mode.value
+        mode = self.mode
         reading = read(self.sticks["left"], self.sticks["right"], mode)
         sticks = combine(reading.sticks, self.jog.sticks(now))
         neutral = all(v == 0.0 for v in sticks)
@@ -321,6 +340,16 @@ class Console(ServedConsole):
             t, s = self._page_stall.get(cid, (-math.inf, 0.0))
             stalls.append(s if t >= now - 1.0 else PENDING_STALL_S)
         return max(stalls) if stalls else None
+
+    def follow_basket(self, client) -> None:
+        """Put one browser's camera in the basket (the operator's view)."""
+        snap = self.loop.latest
+        if snap is None or snap.status is None:
+            return
+        j = snap.status.joints
+        tip = actual_tip(snap)
+        if tip is not None:
+            cameras.apply(client, cameras.basket_eye(tip, j.theta1 + j.theta5))
 
     def _show_knobs(self) -> None:
         """The holder's knobs follow the sticks (per-browser scene, sent only on change)."""

@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from awp_console.console import choices as ch
+from awp_console.console import distances, page_layout, plots
 from awp_console.console import geometry as geo
 from awp_console.console import panels as pn
-from awp_console.console import plots
 from awp_console.console.telemetry import actual_tip
 
 PLOTS_EVERY = 3  # display frames per time-plot update (10 Hz at 30 Hz)
@@ -59,6 +60,8 @@ class Display:
     def __init__(self, console):
         self.c = console
         self._alarm_key = None
+        self._payload_warn = False
+        self._results_seen = 0
 
     def push_frame(self, n: int) -> bool:
         """One frame; False if the machine has no status yet."""
@@ -91,10 +94,17 @@ class Display:
             if n % TEXT_EVERY == 0:
                 ui.status.content = pn.status_markdown(snap, c.enable_state.reason, c.kin)
                 ui.scenario_text.content = c.scenarios.text()
+                ui.distances.content = distances.describe(tel.laser, tip, c.building)
+                self._freeze_last_test(now)
                 text = c.input_quality_text()
                 if c.ui_input_quality.content != text:
                     c.ui_input_quality.content = text
                 c._refresh_roles()
+            if n % PLOTS_EVERY == 1:
+                for cid in list(c.eye_clients):
+                    client = c.server.get_clients().get(cid)
+                    if client is not None:
+                        c.follow_basket(client)
             if n % PATHS_EVERY == 0:
                 c.scene.update_paths(tel.path_d.ordered()[1], tel.path_a.ordered()[1])
         return True
@@ -103,17 +113,41 @@ class Display:
         """The red banner (only sent when it changes) and a notification when an alarm starts."""
         c, st = self.c, snap.status
         faults = tuple(st.faults) + tuple(snap.faults) + tuple(c.input_faults) + c.page_input_faults()
-        key = (st.alarms, faults, st.estop_latched, round(st.payload_kg))
+        self._payload_warn = pn.payload_warning(self._payload_warn, st.payload_kg, c.m.rated_payload_kg)
+        shown_kg = round(st.payload_kg / 5.0) * 5 if self._payload_warn else 0  # no redraw per kg of noise
+        key = (st.alarms, faults, st.estop_latched, self._payload_warn, shown_kg)
         if key == self._alarm_key:
             return
         new = [a for a in st.alarms if self._alarm_key is None or a.split(":")[0] not in " ".join(self._alarm_key[0])]
         self._alarm_key = key
-        html = pn.alarm_html(st.alarms, faults, st.estop_latched, st.payload_kg, c.m.rated_payload_kg)
-        c.ui.alarm.content = html
-        c.ui.alarm.visible = bool(html)
+        html = pn.alarm_html(
+            st.alarms, faults, st.estop_latched, shown_kg, c.m.rated_payload_kg, warn=self._payload_warn
+        )
+        # the bar is always shown (its own place in the safety panel): nothing else moves
+        c.ui.alarm.content = html or page_layout.ALARM_IDLE_HTML
         for a in new:
             for client in list(c.server.get_clients().values()):
                 client.add_notification("ALARM", a + ": motion stopped", color="red", auto_close_seconds=8.0)
+
+    def _freeze_last_test(self, now_s: float) -> None:
+        """A vibration test just finished: its run goes to the frozen "last test" plots."""
+        c = self.c
+        results = c.scenarios.vib_results
+        if len(results) == self._results_seen:
+            return
+        self._results_seen = len(results)
+        shaper, r = results[-1]
+        frozen = last_test(c.telemetry, c.scenarios.last_move_t0, c.scenarios.last_stop_after_s)
+        if frozen is None:
+            return
+        (t, v), (omega, amp) = frozen
+        c.ui.last_accel.data = plots.as_data(t, v)
+        if len(omega) >= 2:
+            c.ui.last_spectrum.data = plots.as_data(omega, amp)
+        c.ui.last_text.content = (
+            f"**vibration test, {ch.label(ch.SHAPER_LABELS, shaper)}**: residual peak "
+            f"{r['peak_mps2']:.3f} m/s^2, RMS {r['rms_mps2']:.3f} m/s^2 (after the stop)"
+        )
 
     def _push_spectrum(self, st) -> None:
         tel = self.c.telemetry
@@ -135,3 +169,21 @@ class Display:
             ]
         )
         self.c.ui.plot_spectrum.data = plots.as_data(omega, cols)
+
+
+def last_test(tel, move_t0: float | None, stop_after_s: float):
+    """((t, accel), (omega, amplitude)) of the test that started its move at ``move_t0``:
+    the accelerometer from the move's start (t from it, s) and the spectrum after the stop."""
+    if move_t0 is None or not np.isfinite(move_t0):
+        return None
+    t, v = tel.accel.ordered()
+    keep = t >= move_t0
+    t, v = t[keep] - move_t0, v[keep]
+    if len(t) < 8:
+        return None
+    t, v = t[t <= plots.LAST_WINDOW_S], v[t <= plots.LAST_WINDOW_S]
+    step = max(1, int(np.ceil(len(t) / plots.DISPLAY_POINTS)))
+    after = v[t >= stop_after_s]
+    omega, amp = plots.spectrum(after[:, 1:3] if len(after) else np.zeros((0, 2)), tel.acc_rate)
+    keep = omega <= 40.0
+    return (t[::step], v[::step]), (omega[keep], amp[keep])

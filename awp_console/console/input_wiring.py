@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import time
 
+from awp_console.console import cameras
+from awp_console.console import choices as ch
 from awp_console.console import panels as pn
 from awp_console.control.controller import OperatorCommand
 
@@ -73,7 +75,7 @@ def wire_shared(c) -> None:
             with c.loop.locked():
                 apply(handle.value)
 
-    setting(ui.shaper, ctl.set_shaper)
+    setting(ui.shaper, lambda v: ctl.set_shaper(ch.internal(ch.SHAPER_LABELS, v, "shaper")))
     setting(ui.sdc, ctl.set_sdc)
     setting(ui.payload, c.set_payload)
     setting(ui.mode, c.set_mode)
@@ -91,7 +93,7 @@ def wire_shared(c) -> None:
     @ui.start_scenario.on_click
     async def _(event) -> None:
         if event.client_id == c.arbiter.holder:
-            c.start_scenario(ui.scenario.value)
+            c.start_scenario(ui.scenario.value)  # its label: start_scenario maps it
 
 
 def _wire_jog(c, btn, axis: int, sign: int) -> None:
@@ -160,3 +162,20 @@ def _wire_knob(c, client, cp: pn.ClientPanels, name: str, knob) -> None:
 
     knob.on_drag("left")(on_drag)
     knob.on_drag("left", modifier="shift")(on_drag)
+
+
+def wire_views(c, client, buttons: dict) -> None:
+    """The camera buttons of one browser: a preset moves that browser's camera only; the
+    basket eye then rides with the basket (the display moves it)."""
+    cid = client.client_id
+    for name, btn in buttons.items():
+
+        def on_click(event, name=name) -> None:
+            if name == "basket":
+                c.eye_clients.add(cid)
+                c.follow_basket(client)
+                return
+            c.eye_clients.discard(cid)
+            cameras.apply(client, cameras.preset(name))
+
+        btn.on_click(on_click)

@@ -12,12 +12,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from awp_console.console import choices as ch
 from awp_console.console import plots
 from awp_console.console.joystick import JOG_LABELS, MODES, SPEED_RANGES
 from awp_console.console.scenarios import SCENARIOS
 from awp_console.control.controller import SHAPER_KINDS
 
-SHAPER_LABELS = {"none": "none", "zv": "ZV (fixed)", "tvzv": "time-varying ZV", "zvd": "ZVD", "ei": "EI"}
+SHAPER_LABELS = ch.SHAPER_LABELS
 HUD_DISTANCE_M = 3.0
 KNOB_TRAVEL = 0.09  # knob travel at full deflection, fraction of the HUD half-height
 KNOB_RADIUS = 0.06
@@ -52,17 +53,50 @@ class SharedPanels:
     plot_spectrum: object
     plot_tracking: object
     plot_flows: object
+    distances: object = None
+    safety: object = None  # the floating safety panel (E-STOP, reset, alarm bar)
+    safety_tab: object = None
+    last_accel: object = None  # the frozen "last test" plots
+    last_spectrum: object = None
+    last_text: object = None
+
+    @property
+    def live_plots(self) -> tuple:
+        return (self.plot_accel, self.plot_spectrum, self.plot_tracking, self.plot_flows)
+
+    @property
+    def last_plots(self) -> tuple:
+        return (self.last_accel, self.last_spectrum)
+
+
+GUIDE = (
+    "1. **take control** (Access), then hold a **ground control** button: it runs while held.  \n"
+    "2. **E-STOP** (top left) stops everything; the holder resets it.  \n"
+    "3. *Cartesian* mode drives the tip; the *View* buttons move your camera (basket eye = the "
+    "operator's view).  \n"
+    "4. Scenarios: *Building edge* scores the laser dot on the edge; the *Vibration test* drives "
+    "the boom itself **while you hold ENABLE** (release aborts it)."
+)
 
 
 def build_shared(gui, machine, controller, access_text: str) -> SharedPanels:
-    gui.configure_theme(control_width="medium", dark_mode=False)
-    holder_text = gui.add_markdown(f"**control**: nobody  \n{access_text}")
-    alarm = gui.add_html("", visible=False)
-    with gui.add_folder("Drive"):
+    from awp_console.console import page_layout
+
+    gui.configure_theme(control_width="medium", dark_mode=False, show_share_button=False)
+    safety, safety_tab = page_layout.add_safety_panel(gui)
+    with safety_tab:
         estop = gui.add_button("E-STOP", color="red", icon="alert-octagon")
-        mode = gui.add_dropdown("mode", options=MODES, initial_value="open_loop")
-        speed = gui.add_dropdown("speed range", options=tuple(SPEED_RANGES), initial_value="normal")
         reset = gui.add_button("reset e-stop / faults", color="gray")
+        alarm = gui.add_html(page_layout.ALARM_IDLE_HTML)  # always there: showing it moves nothing
+    holder_text = gui.add_markdown(f"**control**: nobody  \n{access_text}")
+    with gui.add_folder("First run: how to drive", expand_by_default=True):
+        gui.add_markdown(GUIDE)
+    with gui.add_folder("Drive"):
+        distances = gui.add_markdown(DISTANCES_IDLE)
+        mode = gui.add_dropdown(
+            "mode", options=ch.labels(ch.MODE_LABELS, MODES), initial_value=ch.label(ch.MODE_LABELS, "open_loop")
+        )
+        speed = gui.add_dropdown("speed range", options=tuple(SPEED_RANGES), initial_value="normal")
     with gui.add_folder("Ground control (hold to run)"):
         gui.add_markdown(
             "Hold a button to run that function; release stops it (hold-to-run is the "
@@ -81,7 +115,11 @@ def build_shared(gui, machine, controller, access_text: str) -> SharedPanels:
             "= deadman). Gamepad: sticks, hold the right trigger or a shoulder button."
         )
     with gui.add_folder("Machine"):
-        shaper = gui.add_dropdown("shaper", options=SHAPER_KINDS, initial_value=controller.shaper_kind)
+        shaper = gui.add_dropdown(
+            "shaper",
+            options=ch.labels(ch.SHAPER_LABELS, SHAPER_KINDS),
+            initial_value=ch.label(ch.SHAPER_LABELS, controller.shaper_kind),
+        )
         sdc = gui.add_checkbox("deflection compensation", initial_value=controller.sdc)
         payload = gui.add_slider(
             f"payload (kg, rated {machine.rated_payload_kg:.0f})",
@@ -94,16 +132,16 @@ def build_shared(gui, machine, controller, access_text: str) -> SharedPanels:
         track = gui.add_slider("rear axle track (m)", min=rt.min, max=rt.max, step=0.01, initial_value=rt.max)
         exaggeration = gui.add_slider("bending exaggeration", min=1.0, max=20.0, step=1.0, initial_value=5.0)
     with gui.add_folder("Scenario"):
-        scenario = gui.add_dropdown("scenario", options=SCENARIOS, initial_value="free")
+        scenario = gui.add_dropdown(
+            "scenario",
+            options=ch.labels(ch.SCENARIO_LABELS, SCENARIOS),
+            initial_value=ch.label(ch.SCENARIO_LABELS, "free"),
+        )
         start_scenario = gui.add_button("start / restart scenario")
         scenario_text = gui.add_markdown("free operation")
     with gui.add_folder("Status"):
         status = gui.add_markdown("waiting for the machine ...")
-    with gui.add_folder("Plots"):
-        plot_accel = plots.add_uplot(gui, plots.ACCEL)
-        plot_spectrum = plots.add_uplot(gui, plots.SPECTRUM)
-        plot_tracking = plots.add_uplot(gui, plots.TRACKING)
-        plot_flows = plots.add_uplot(gui, plots.FLOWS)
+    # the plots live in each browser's plot panel beside the 3D view (page_layout.PlotFan)
     return SharedPanels(
         alarm,
         jog,
@@ -123,11 +161,21 @@ def build_shared(gui, machine, controller, access_text: str) -> SharedPanels:
         scenario_text,
         holder_text,
         status,
-        plot_accel,
-        plot_spectrum,
-        plot_tracking,
-        plot_flows,
+        page_layout.PlotFan(plots.ACCEL),
+        page_layout.PlotFan(plots.SPECTRUM),
+        page_layout.PlotFan(plots.TRACKING),
+        page_layout.PlotFan(plots.FLOWS),
+        distances=distances,
+        safety=safety,
+        safety_tab=safety_tab,
+        last_accel=page_layout.PlotFan(plots.LAST_ACCEL),
+        last_spectrum=page_layout.PlotFan(plots.LAST_SPECTRUM),
+        last_text=page_layout.TextFan(LAST_TEST_IDLE),
     )
+
+
+DISTANCES_IDLE = "**laser dot**: not on the wall  \nbasket to wall: -"
+LAST_TEST_IDLE = "no test finished yet: run the *Vibration test* (hold ENABLE) and its plots freeze here"
 
 
 @dataclass
@@ -201,16 +249,37 @@ def relabel_jog(jog: dict, mode: str) -> None:
             btn.label = label
 
 
+#: the payload banner shows above this share of rated and goes below the lower one (hysteresis:
+#: the filtered load cell wanders a few kg around rated at the default payload)
+PAYLOAD_WARN_ON = 1.02
+PAYLOAD_WARN_OFF = 1.0
+
+
+def payload_warning(shown: bool, payload_kg: float, rated_kg: float) -> bool:
+    """Whether the over-rated payload banner shows, given whether it shows now."""
+    if not math.isfinite(payload_kg):
+        return shown
+    return payload_kg > rated_kg * (PAYLOAD_WARN_OFF if shown else PAYLOAD_WARN_ON)
+
+
 def alarm_html(
-    alarms: tuple[str, ...], faults: tuple[str, ...], estop: bool, payload_kg: float, rated_kg: float
+    alarms: tuple[str, ...],
+    faults: tuple[str, ...],
+    estop: bool,
+    payload_kg: float,
+    rated_kg: float,
+    warn: bool | None = None,
 ) -> str:
-    """The red banner at the top of the panel; empty when all is well."""
+    """The red banner rows; empty when all is well. ``warn``: show the payload row (None: above
+    rated)."""
     rows = []
     if estop:
         rows.append("E-STOP LATCHED: the holder resets it")
     rows += [f"ALARM: {a}" for a in alarms]
     rows += [f"FAULT: {f}" for f in faults]
-    warn = payload_kg > rated_kg + 1e-9 and not any("overload" in a for a in alarms)
+    if warn is None:
+        warn = payload_kg > rated_kg + 1e-9
+    warn = warn and not any("overload" in a for a in alarms)
     if not rows and not warn:
         return ""
     out = "".join(
@@ -225,6 +294,15 @@ def alarm_html(
             f"{rated_kg:.0f} kg</div>"
         )
     return out
+
+
+def _num(v: float, fmt: str, unit: str = "") -> str:
+    """A number for the page: "-" when there is none (never "nan")."""
+    try:
+        ok = math.isfinite(v)
+    except TypeError:
+        ok = False
+    return f"{v:{fmt}}{unit}" if ok else "-"
 
 
 def _esc(text: str) -> str:
@@ -243,10 +321,10 @@ def status_markdown(snap, arbiter_reason: str, kin) -> str:
         f"l3 {j.l3:6.2f} m, theta5 {math.degrees(j.theta5):6.1f} deg",
         f"l_AB {a.l_ab:.3f} m, tip x {st.tip.x:.2f} y {st.tip.y:.2f} z {st.tip.z:.2f} m",
         "omega_n "
-        + ", ".join(f"{k} {v:.2f} rad/s" for k, v in st.omega_n.items())
+        + ", ".join(f"{k} {_num(v, '.2f', ' rad/s')}" for k, v in st.omega_n.items())
         + "; zeta "
-        + ", ".join(f"{k} {v:.3f}" for k, v in st.zeta.items()),
-        f"shaper {st.shaper}, SDC {'on' if st.sdc else 'off'}, payload {st.payload_kg:.0f} kg"
+        + ", ".join(f"{k} {_num(v, '.3f')}" for k, v in st.zeta.items()),
+        f"shaper {ch.label(ch.SHAPER_LABELS, st.shaper)}, SDC {'on' if st.sdc else 'off'}, payload {st.payload_kg:.0f} kg"
         + (", X_d clamped at the envelope" if st.clamped else ""),
     ]
     if st.estop_latched:

@@ -99,31 +99,81 @@ class PlotSpec:
     colors: tuple[str, ...]
     x_label: str = "t (s)"
     y_label: str = ""
+    x_range: tuple[float, float] = (-WINDOW_S, 0.0)  # the axis of an empty plot too
+    y_soft: tuple[float, float] = (-1.0, 1.0)  # shown at least (no 0..100 on an empty plot)
 
 
-ACCEL = PlotSpec("tip acceleration (m/s^2)", ("ax", "ay", "az"), ("#d62728", "#2ca02c", "#1f77b4"))
+ACCEL = PlotSpec(
+    "tip acceleration", ("ax", "ay", "az"), ("#d62728", "#2ca02c", "#1f77b4"), y_label="m/s^2", y_soft=(-0.5, 0.5)
+)
 SPECTRUM = PlotSpec(
     "spectrum of tip acceleration",
     ("|ay| slew plane", "|az| lift plane", "slew shaper w", "lift shaper w"),
     ("#2ca02c", "#1f77b4", "#9467bd", "#ff7f0e"),
     x_label="omega (rad/s)",
+    y_label="amplitude (m/s^2)",
+    x_range=(0.0, 40.0),
+    y_soft=(0.0, 0.05),
 )
-TRACKING = PlotSpec("tracking error (m)", ("|X_d - tip|", "laser to edge"), ("#d62728", "#8c564b"))
+TRACKING = PlotSpec(
+    "tracking error", ("|X_d - tip|", "laser to edge"), ("#d62728", "#8c564b"), y_label="m", y_soft=(0.0, 0.1)
+)
 FLOWS = PlotSpec(
-    "flow demand (L/min)", ("lift U", "lift U_s", "slew U", "slew U_s"), ("#aec7e8", "#1f77b4", "#98df8a", "#2ca02c")
+    "flow demand",
+    ("lift U", "lift U_s", "slew U", "slew U_s"),
+    ("#aec7e8", "#1f77b4", "#98df8a", "#2ca02c"),
+    y_label="L/min",
+    y_soft=(-10.0, 10.0),
 )
+#: the last finished test, frozen: its whole run from the start of the move
+LAST_WINDOW_S = 10.0
+LAST_ACCEL = PlotSpec(
+    "last test: tip acceleration",
+    ("ax", "ay", "az"),
+    ACCEL.colors,
+    x_label="t from the start of the move (s)",
+    y_label="m/s^2",
+    x_range=(0.0, LAST_WINDOW_S),
+    y_soft=(-0.5, 0.5),
+)
+LAST_SPECTRUM = PlotSpec(
+    "last test: spectrum after the stop",
+    SPECTRUM.labels[:2],
+    SPECTRUM.colors[:2],
+    x_label="omega (rad/s)",
+    y_label="amplitude (m/s^2)",
+    x_range=(0.0, 40.0),
+    y_soft=(0.0, 0.05),
+)
+Y_AXIS_PX = 64  # room for tick labels like "-0.25" (a 40 px axis clipped the minus sign)
 
 
 def add_uplot(gui, spec: PlotSpec, height: int = 170):
-    """Create one uPlot chart with empty data; returns the handle."""
-    n = len(spec.labels)
-    data = tuple(np.zeros(2) for _ in range(n + 1))
+    """Create one uPlot chart with empty data (its axes already scaled); returns the handle."""
     series = ({"label": spec.x_label},) + tuple(
         {"label": lab, "stroke": col, "width": 1.5, "spanGaps": False} for lab, col in zip(spec.labels, spec.colors)
     )
+    lo, hi = spec.y_soft
+    scales = {
+        "x": {"time": False, "range": spec.x_range},
+        # soft limits (mode 1): the axis spans at least [lo, hi] and grows with the data
+        "y": {"range": {"min": {"soft": lo, "mode": 1, "pad": 0.1}, "max": {"soft": hi, "mode": 1, "pad": 0.1}}},
+    }
+    axes = ({"label": spec.x_label, "size": 44}, {"label": spec.y_label, "size": Y_AXIS_PX, "labelSize": 18})
     return gui.add_uplot(
-        data=data, series=series, title=spec.title, height=height, scales={"x": {"time": False}}, legend={"show": True}
+        data=empty_data(spec),
+        series=series,
+        title=spec.title,
+        height=height,
+        scales=scales,
+        axes=axes,
+        legend={"show": True},
     )
+
+
+def empty_data(spec: PlotSpec) -> tuple[np.ndarray, ...]:
+    """An empty plot's data: its x axis, zero traces."""
+    return (np.array(spec.x_range, dtype=float),) + tuple(np.zeros(2) for _ in spec.labels)
 
 
 def as_data(t: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, ...]:

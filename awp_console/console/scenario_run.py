@@ -3,6 +3,8 @@ scripted sticks. Pure glue between :mod:`scenarios` and the console (no viser he
 
 from __future__ import annotations
 
+import math
+
 from awp_console.console.scenarios import EdgeFollow, VibrationTest, results_table
 
 NEUTRAL = (0.0, 0.0, 0.0, 0.0)
@@ -13,12 +15,16 @@ class ScenarioRun:
         self.building = building
         self.active: EdgeFollow | VibrationTest | None = None
         self.vib_results: list[tuple[str, dict[str, float]]] = []
+        self.last_move_t0: float | None = None  # the last finished test's move start (twin time)
+        self.last_stop_after_s = 0.0  # its residual window starts this long after the move start
+        self.note = ""  # why the last test ended early
 
     def start(self, kind: str, shaper: str) -> str | None:
         """Start ``kind`` ("edge", "vibration", anything else: free); returns the mode it needs."""
         if kind == "edge":
             self.active = EdgeFollow(self.building)
             return "cartesian"
+        self.note = ""
         if kind == "vibration":
             self.active = VibrationTest(shaper)
             return "open_loop"
@@ -51,8 +57,16 @@ class ScenarioRun:
     def tick(self, t_s: float, enabled: bool, accel_mag: float) -> None:
         """Once per control tick, after :meth:`sticks`."""
         sc = self.active
-        if isinstance(sc, VibrationTest) and enabled and sc.update(t_s, accel_mag):
+        if not isinstance(sc, VibrationTest):
+            return
+        if not enabled:
+            if not math.isnan(sc.t0):  # the deadman let go mid-run: the run is void
+                self.note = f"vibration test aborted: ENABLE released {t_s - sc.t0:.1f} s into the run; start it again"
+                self.active = None
+            return
+        if sc.update(t_s, accel_mag):
             self.vib_results.append((sc.shaper, sc.result))
+            self.last_move_t0, self.last_stop_after_s = sc.t0, sc.move_s + 0.5
             self.active = None
 
     def text(self) -> str:
@@ -60,5 +74,9 @@ class ScenarioRun:
         if isinstance(sc, EdgeFollow):
             return sc.describe()
         if isinstance(sc, VibrationTest):
-            return f"vibration test ({sc.shaper}): hold ENABLE; full lift for {sc.move_s:.0f} s, then stop"
-        return "free operation  \n" + (results_table(self.vib_results) if self.vib_results else "")
+            return (
+                f"vibration test ({sc.shaper}): **hold ENABLE until the result shows** (about "
+                f"{sc.move_s + sc.settle_s:.0f} s): full lift for {sc.move_s:.0f} s, then stop; releasing it aborts"
+            )
+        note = f"**{self.note}**  \n" if self.note else ""
+        return note + "free operation  \n" + (results_table(self.vib_results) if self.vib_results else "")

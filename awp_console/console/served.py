@@ -58,8 +58,12 @@ class ServedConsole:
         self.pin_gate = PinGate(pin) if pin else None
         self.input_faults = ()
         self._fault_seen: dict[str, int] = {}
-        self._fault_line = self.server.gui.add_html("", visible=False, order=-1000.0)
+        self._fault_line = self._make_fault_line()
         self.web = Site(self.server, policy, self.state, self._on_refused, self._on_fault)
+
+    def _make_fault_line(self):
+        """The (hidden) INPUT FAULT line at the top of the panel."""
+        return self.server.gui.add_html("", visible=False, order=-1000.0)
 
     def close_web(self) -> None:
         if self.web is not None:

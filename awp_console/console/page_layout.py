@@ -1,0 +1,128 @@
+"""The trainee page's layout on viser 1.1.1: tab title, lighting, the floating safety panel, the
+plot panel beside the 3D view and the per-browser camera views.
+
+- The safety panel (E-STOP, reset, the alarm bar) floats at the top left of the 3D view: it is
+  not part of the scrolling control panel, so opening folders or scrolling never moves it, and
+  an alarm row appearing below E-STOP moves no other control (the alarm bar is always there,
+  empty when all is well).
+- Each browser gets its own plot panel (live plots and the frozen "last test"), docked left of
+  the 3D view on a wide screen and minimised on a narrow one (where it would leave no room for
+  the view); :class:`Fan` sends one plot's data to every browser's copy.
+- The tab title is the product's name (viser's page says "Viser"): a one-line script, kept in
+  viser's message buffer so every browser that connects later runs it too.
+- No environment map: the default one is decoded in the browser after load (seconds of a
+  washed-out, ghost-white scene with a software renderer); ambient and hemisphere lights light
+  the scene from the first frame instead.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+
+from awp_console.console import cameras, plots
+
+PRODUCT_NAME = "AWP console: 24 m boom lift trainer"
+#: a screen at least this wide docks the plot panel beside the 3D view (CSS px)
+WIDE_SCREEN_PX = 1100
+PLOT_PANEL_PX = 420
+SAFETY_PANEL_PX = 250
+ALARM_IDLE_HTML = '<div style="color:#2b8a3e;font-weight:600;padding:4px 8px;margin:2px 8px">no alarm</div>'
+
+
+def install_page(server) -> None:
+    """Title and lighting for every browser of ``server`` (once, at start)."""
+    from viser import _messages
+
+    script = f"document.title = {json.dumps(PRODUCT_NAME)};"
+    server._websock_server.queue_message(_messages.RunJavascriptMessage(source=script))
+    scene = server.scene
+    scene.configure_environment_map(hdri=None)
+    scene.add_light_ambient("/light/ambient", intensity=0.9)
+    scene.add_light_hemisphere("/light/sky", intensity=0.8)
+
+
+def add_safety_panel(gui):
+    """The floating safety panel and its tab (use the tab as a context to fill it)."""
+    panel = gui.add_panel(order=-1000.0)
+    tab = panel.add_tab("Safety", icon="alert-octagon")
+    panel.float(x=10, y=10, width=SAFETY_PANEL_PX)
+    return panel, tab
+
+
+class Fan:
+    """One GUI element shown in each browser's own panel: setting ``attr`` (``data`` of a plot,
+    ``content`` of a markdown) sends it to every copy; a browser connecting later gets the last
+    value. Copies are made by ``make(gui)``."""
+
+    def __init__(self, make, attr: str, initial):
+        self._make, self._attr = make, attr
+        self._value = initial
+        self._copies: dict[int, object] = {}
+        self._lock = threading.Lock()
+
+    def attach(self, client_id: int, gui) -> object:
+        handle = self._make(gui)
+        with self._lock:
+            setattr(handle, self._attr, self._value)
+            self._copies[client_id] = handle
+        return handle
+
+    def detach(self, client_id: int) -> None:
+        with self._lock:
+            self._copies.pop(client_id, None)
+
+    def _get(self):
+        return self._value
+
+    def _set(self, value) -> None:
+        with self._lock:
+            self._value = value
+            copies = list(self._copies.values())
+        for h in copies:
+            setattr(h, self._attr, value)
+
+
+class PlotFan(Fan):
+    def __init__(self, spec: plots.PlotSpec):
+        self.spec = spec
+        super().__init__(lambda gui: plots.add_uplot(gui, spec), "data", plots.empty_data(spec))
+
+    data = property(Fan._get, Fan._set)
+
+
+class TextFan(Fan):
+    def __init__(self, initial: str):
+        super().__init__(lambda gui: gui.add_markdown(initial), "content", initial)
+
+    content = property(Fan._get, Fan._set)
+
+
+def build_client_page(client, ui, wide: bool) -> dict:
+    """A browser's plot panel and camera buttons; returns the camera buttons by view name."""
+    gui = client.gui
+    panel = gui.add_panel()
+    with panel.add_tab("Live plots", icon="chart-line"):
+        for fan in ui.live_plots:
+            fan.attach(client.client_id, gui)
+    with panel.add_tab("Last test (frozen)", icon="snowflake"):
+        ui.last_text.attach(client.client_id, gui)
+        for fan in ui.last_plots:
+            fan.attach(client.client_id, gui)
+    if wide:
+        gui.main_panel.dock_right()
+        panel.dock_left()
+        panel.set_width(PLOT_PANEL_PX)
+    else:
+        panel.float(x=10, y=-10, width=360, height=320)
+        panel.minimize()
+    buttons = {}
+    with gui.add_folder("View (your camera)", order=-99):
+        for name in cameras.VIEWS:
+            buttons[name] = gui.add_button(cameras.VIEW_LABELS[name], color="gray")
+    return buttons
+
+
+def detach_client(ui, client_id: int) -> None:
+    for fan in ui.live_plots + ui.last_plots + (ui.last_text,):
+        fan.detach(client_id)
