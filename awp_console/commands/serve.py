@@ -62,6 +62,19 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         help="top rate of scene/plot updates to the browsers (1..60 Hz, default 30); the console "
         "lowers it while the operator's page cannot keep up",
     )
+    p.add_argument(
+        "--classroom",
+        default=None,
+        metavar="N|NAMES",
+        help="a twin per trainee: N trainees or comma-separated names, each on its own port from "
+        "--port up; the instructor page on the next port",
+    )
+    p.add_argument(
+        "--instructor-pin-file",
+        default=None,
+        metavar="PATH",
+        help="file holding the instructor page's PIN (or set AWP_INSTRUCTOR_PIN); --classroom only",
+    )
     p.set_defaults(func=run)
 
 
@@ -96,4 +109,13 @@ def run(args: argparse.Namespace) -> int:
         allow_origins=tuple(args.allow_origin),
         display_hz=args.display_hz,
     )
+    if args.classroom is not None:
+        from awp_console.console.classroom import parse_slots, run_classroom
+        from awp_console.console.instructor import load_instructor_pin
+
+        return run_classroom(opts, parse_slots(args.classroom), load_instructor_pin(args.instructor_pin_file))
+    if args.instructor_pin_file:
+        from awp_console.errors import InputError
+
+        raise InputError("--instructor-pin-file: the instructor page needs --classroom")
     return run_console(opts)

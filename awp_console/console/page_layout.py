@@ -1,7 +1,8 @@
 """The trainee page's layout on viser 1.1.1: tab title, lighting, the floating safety panel, the
 plot panel beside the 3D view and the per-browser camera views.
 
-- The safety panel (E-STOP, reset, the alarm bar) floats at the top left of the 3D view: it is
+- The control panel is docked right of the 3D view (it never covers the view).
+- The safety panel (E-STOP, reset, the alarm bar) floats at the top right of the 3D view: it is
   not part of the scrolling control panel, so opening folders or scrolling never moves it, and
   an alarm row appearing below E-STOP moves no other control (the alarm bar is always there,
   empty when all is well).
@@ -36,6 +37,7 @@ def install_page(server) -> None:
 
     script = f"document.title = {json.dumps(PRODUCT_NAME)};"
     server._websock_server.queue_message(_messages.RunJavascriptMessage(source=script))
+    server.gui.main_panel.dock_right()  # the controls beside the view, never over it
     scene = server.scene
     scene.configure_environment_map(hdri=None)
     scene.add_light_ambient("/light/ambient", intensity=0.9)
@@ -46,7 +48,8 @@ def add_safety_panel(gui):
     """The floating safety panel and its tab (use the tab as a context to fill it)."""
     panel = gui.add_panel(order=-1000.0)
     tab = panel.add_tab("Safety", icon="alert-octagon")
-    panel.float(x=10, y=10, width=SAFETY_PANEL_PX)
+    # top right of the 3D view: viser's notifications stack at its top left
+    panel.float(x=-10, y=10, width=SAFETY_PANEL_PX)
     return panel, tab
 
 
@@ -110,11 +113,10 @@ def build_client_page(client, ui, wide: bool) -> dict:
         for fan in ui.last_plots:
             fan.attach(client.client_id, gui)
     if wide:
-        gui.main_panel.dock_right()
         panel.dock_left()
         panel.set_width(PLOT_PANEL_PX)
-    else:
-        panel.float(x=10, y=-10, width=360, height=320)
+    else:  # no room beside the view: a bar at its bottom right, opened on demand
+        panel.float(x=-10, y=-10, width=360, height=320)
         panel.minimize()
     buttons = {}
     with gui.add_folder("View (your camera)", order=-99):

@@ -71,7 +71,7 @@ class SharedPanels:
 
 GUIDE = (
     "1. **take control** (Access), then hold a **ground control** button: it runs while held.  \n"
-    "2. **E-STOP** (top left) stops everything; the holder resets it.  \n"
+    "2. **E-STOP** (Safety panel, top right of the view) stops everything; the holder resets it.  \n"
     "3. *Cartesian* mode drives the tip; the *View* buttons move your camera (basket eye = the "
     "operator's view).  \n"
     "4. Scenarios: *Building edge* scores the laser dot on the edge; the *Vibration test* drives "

@@ -1,0 +1,153 @@
+"""``awp-console serve --classroom N|NAMES``: a twin per trainee, and the instructor's page.
+
+One console (viser server, MachineLoop, twin, controller, display thread) per trainee on
+consecutive ports from ``--port``; the instructor's page on the next port. Why one server per
+trainee rather than one server with per-client routing: the console's GUI and 3D scene are
+server-wide in viser (one message to every browser of that console: the alarm bar, the
+E-STOP, the twin's pose), so a per-client router would have to rebuild every handle per
+browser and could still leak one trainee's scene into another's page by one wrong scope. A
+server per trainee keeps each trainee's page exactly the single-console page (same code, same
+tests), isolates a misbehaving browser to its own station, and lets a watcher (a second browser
+of the same trainee, the instructor) open that station's page read-only.
+
+Threads per station: the paced machine loop (100 Hz), the display thread and viser's event loop.
+``bench/classroom.py`` measures how many stations this runtime keeps at real time.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, replace
+
+from awp_console.console.options import ServeOptions, check_port, open_machine_link
+from awp_console.errors import InputError
+
+log = logging.getLogger(__name__)
+
+MAX_TRAINEES = 40
+NAME_MAX_CHARS = 40
+
+
+@dataclass(frozen=True)
+class Station:
+    index: int  # 1-based
+    name: str
+    port: int
+
+
+def parse_slots(text: str) -> tuple[str, ...]:
+    """``--classroom`` value: a count ("4": trainee 1..4) or comma-separated trainee names."""
+    raw = str(text).strip()
+    if raw.isdigit():
+        n = int(raw)
+        if not 1 <= n <= MAX_TRAINEES:
+            raise InputError(f"--classroom {raw}: expected 1..{MAX_TRAINEES} trainees")
+        return tuple(f"trainee {i}" for i in range(1, n + 1))
+    names = tuple(s.strip() for s in raw.split(","))
+    if not raw or any(not s for s in names):
+        raise InputError(f"--classroom {raw[:60]!r}: expected a count or names separated by commas (no empty name)")
+    for s in names:
+        if len(s) > NAME_MAX_CHARS or not all(ch.isprintable() and ch not in "<>&" for ch in s):
+            raise InputError(
+                f"--classroom: trainee name {s[:60]!r} must be up to {NAME_MAX_CHARS} printable characters without <>&"
+            )
+    if len(set(names)) != len(names):
+        dup = next(s for s in names if names.count(s) > 1)
+        raise InputError(f"--classroom: trainee name {dup!r} is given twice")
+    if len(names) > MAX_TRAINEES:
+        raise InputError(f"--classroom: {len(names)} trainees, at most {MAX_TRAINEES}")
+    return names
+
+
+def plan_ports(host: str, base_port: int, count: int) -> tuple[int, ...]:
+    """``count`` ports: consecutive from ``base_port`` (each bind-tested), or free ones for 0."""
+    if base_port == 0:
+        return tuple(check_port(host, 0) for _ in range(count))
+    if base_port + count - 1 > 65535:
+        raise InputError(f"--port {base_port}: {count} consecutive ports do not fit below 65536")
+    return tuple(check_port(host, base_port + i) for i in range(count))
+
+
+class Classroom:
+    """The trainees' consoles and the instructor page, started and stopped together."""
+
+    def __init__(
+        self,
+        machine,
+        opts: ServeOptions,
+        names: tuple[str, ...],
+        *,
+        instructor_pin: str | None = None,
+        ports: tuple[int, ...] | None = None,
+        with_instructor: bool = True,
+    ):
+        from awp_console.console.app import Console
+
+        n = len(names)
+        ports = ports or plan_ports(opts.host, opts.port, n + (1 if with_instructor else 0))
+        self.machine, self.opts = machine, opts
+        self.stations = tuple(Station(i + 1, names[i], ports[i]) for i in range(n))
+        self.consoles: list = []
+        try:
+            for st in self.stations:
+                o = replace(opts, port=st.port)
+                c = Console(machine, open_machine_link(o, machine), o, port=st.port)
+                self.consoles.append(c)
+                if c.port != st.port:  # someone took the port between the check and viser's bind
+                    raise InputError(f"port {st.port} on {opts.host} was taken while starting (viser chose {c.port})")
+                c.station = st
+                c.server.gui.add_markdown(f"**station {st.index}: {st.name}**", order=-200.0)
+            self.instructor = None
+            if with_instructor:
+                from awp_console.console.instructor import InstructorPage
+
+                self.instructor = InstructorPage(self, opts.host, ports[n], instructor_pin)
+        except BaseException:
+            self.stop()
+            raise
+
+    def start(self) -> None:
+        for c in self.consoles:
+            c.start()
+        if self.instructor is not None:
+            self.instructor.start()
+
+    def stop(self) -> None:
+        if getattr(self, "instructor", None) is not None:
+            self.instructor.stop()
+        for c in self.consoles:
+            try:
+                c.stop()
+            except Exception:  # noqa: BLE001 - stop the others anyway
+                log.exception("stopping station %s", getattr(c, "station", "?"))
+
+    def describe(self) -> str:
+        rows = [f"  station {s.index} ({s.name}): {c.url}" for s, c in zip(self.stations, self.consoles)]
+        if self.instructor is not None:
+            rows.append(f"  instructor: {self.instructor.url}  ({self.instructor.access_note()})")
+        return "\n".join(rows)
+
+
+def run_classroom(opts: ServeOptions, names: tuple[str, ...], instructor_pin: str | None) -> int:
+    """Serve a classroom until Ctrl-C."""
+    from awp_console.config import load_machine
+    from awp_console.console.options import check_display_hz
+
+    check_display_hz(opts.display_hz)
+    if opts.link != "twin" or opts.monitor:
+        raise InputError("--classroom gives each trainee a twin: it needs --link twin (no --monitor)")
+    machine = load_machine(opts.machine)
+    if getattr(machine, "kind", None) != "awp":
+        raise InputError(f"--classroom: machine {opts.machine!r} has no trainee console (only the AWP has)")
+    room = Classroom(machine, opts, names, instructor_pin=instructor_pin)
+    room.start()
+    print(f"awp-console: classroom of {len(names)} on {machine.name}\n{room.describe()}", flush=True)
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        print("awp-console: stopping", flush=True)
+    finally:
+        room.stop()
+    return 0
