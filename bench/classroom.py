@@ -5,8 +5,15 @@ The per-station tick cost in batch gives a first guess; then N stations are step
 the wall clock (every 10 ms all N loops tick, round robin, then the pacer waits for the next
 deadline) for a few seconds; N grows while a run keeps up with time to spare and shrinks when it does not
 (kept up: at the end no more than one tick behind, never more than 50 ms behind on the way). Each station drives its own
-stick pattern (a different phase of the closed-loop bench's). Reports the largest N that kept
-up as "classroom_twins_realtime", and the wall-clock share of the tick the stations took.
+stick pattern (a different phase of the closed-loop bench's). The largest N
+that kept up there is "classroom_bare_twins_realtime" (one stepping thread, nothing else).
+
+The classroom itself (``serve --classroom``, :mod:`awp_console.console.classroom`) runs more
+per station: its own paced loop thread, a display thread pushing frames at the display rate and
+a viser server. :func:`run_consoles` starts that runtime (no browser) for N stations, for a few
+seconds each trial, and counts a station as real time when its twin's clock kept up with the
+wall clock (no overrun, never more than 50 ms late); "classroom_twins_realtime" is the largest N
+where every station did, "classroom_display_hz_min" the slowest station's display rate there.
 """
 
 from __future__ import annotations
@@ -29,8 +36,8 @@ def _trial(loops, cmds, run_s: float) -> tuple[bool, float]:
     for k in range(ticks):
         t0 = time.perf_counter()
         for i, lp in enumerate(loops):
-            if k % 200 == 0:
-                lp.set_command(cmds[i][(k // 200) % len(cmds[i])])
+            # refreshed every tick as the console does (one set every 2 s reads as a stale command)
+            lp.set_command(cmds[i][(k // 200) % len(cmds[i])])
             lp.step()
         t1 = time.perf_counter()
         busy += t1 - t0
@@ -77,7 +84,56 @@ def run() -> dict[str, float]:
     faults = [f for lp in loops for f in lp.loop_faults]
     if faults:
         raise RuntimeError(f"bench.classroom: a station's loop reported a fault: {faults[-1]}")
-    return {"classroom_twins_realtime": float(best), "classroom_busy_share": best_share}
+    consoles = run_consoles(machine, first_guess=max(1, int(0.5 * best)))
+    return {"classroom_bare_twins_realtime": float(best), "classroom_busy_share": best_share, **consoles}
+
+
+CONSOLE_RUN_S = 4.0
+CONSOLE_WARMUP_S = 1.0
+
+
+def _console_trial(machine, n: int) -> tuple[bool, float]:
+    """N classroom stations for CONSOLE_RUN_S: (all kept up, slowest display rate Hz)."""
+    from awp_console.console.classroom import Classroom
+    from awp_console.console.options import ServeOptions
+
+    room = Classroom(machine, ServeOptions(port=0), tuple(f"t{i}" for i in range(n)), with_instructor=False)
+    try:
+        room.start()  # no browser holds control: each twin and controller runs at rest
+        time.sleep(CONSOLE_WARMUP_S)
+        start = [(time.perf_counter(), c.loop.link.time_s, c.loop.overruns, c.frames) for c in room.consoles]
+        for c in room.consoles:
+            c.loop.max_late_s = 0.0
+        time.sleep(CONSOLE_RUN_S)
+        ok, hz = True, float("inf")
+        for (w0, t0, o0, f0), c in zip(start, room.consoles):
+            wall = time.perf_counter() - w0
+            lag = wall - (c.loop.link.time_s - t0)
+            ok &= c.loop.overruns == o0 and c.loop.max_late_s <= MAX_LAG_S and lag <= MAX_LAG_S
+            hz = min(hz, (c.frames - f0) / wall)
+        return ok, hz
+    finally:
+        room.stop()
+
+
+def run_consoles(machine, first_guess: int) -> dict[str, float]:
+    """The largest classroom (stations as ``serve --classroom`` runs them) kept at real time."""
+    n, best, best_hz = first_guess, 0, 0.0
+    tried: set[int] = set()
+    for _ in range(MAX_TRIALS):
+        tried.add(n)
+        ok, hz = _console_trial(machine, n)
+        if ok:
+            best, best_hz = max(best, n), hz if n >= best else best_hz
+            nxt = int(n * 1.4) + 1
+        else:
+            nxt = max(1, int(n * 0.75))
+            if nxt <= best:
+                break
+        if nxt in tried:
+            break
+        n = nxt
+    return {"classroom_twins_realtime": float(best), "classroom_display_hz_min": round(best_hz, 1)}
 
 
 if __name__ == "__main__":

@@ -57,6 +57,8 @@ class _Client:
     unlocked: bool
     live: dict = field(default_factory=dict)  # station index -> markdown handle
     shown: dict = field(default_factory=dict)  # station index -> text shown
+    pin: object = None  # the PIN field and unlock button while locked
+    unlock: object = None
 
 
 class InstructorPage:
@@ -141,6 +143,7 @@ class InstructorPage:
         with gui.add_folder("Unlock") as folder:
             pin = gui.add_text("instructor PIN", initial_value="")
             unlock = gui.add_button("unlock", color="blue")
+        st.pin, st.unlock = pin, unlock
         from awp_console.console.served import PIN_MASK_CSS
 
         gui.add_html(PIN_MASK_CSS.format(uuid=pin._impl.uuid))
