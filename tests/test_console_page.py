@@ -33,7 +33,8 @@ _RECT = """(text) => {
 _FOLDER_XY = """(text) => {
   let best = null;
   for (const e of document.querySelectorAll('*')) {
-    if (e.children.length === 0 && e.textContent.trim() === text) { const r = e.getBoundingClientRect();
+    const own = Array.from(e.childNodes).filter(n => n.nodeType === 3).map(n => n.textContent).join('').trim();
+    if (own === text) { const r = e.getBoundingClientRect();
       if (r.width > 0) best = [r.x + r.width / 2, r.y + r.height / 2]; } }
   return best; }"""
 _ALL_TEXT = """() => document.body.innerText + '\\n' +
@@ -105,9 +106,10 @@ def test_estop_stays_put_when_folders_open_the_panel_scrolls_and_alarms_come(pag
     for label, before in (("E-STOP", estop0), ("take control", take0)):
         assert same(rect(page, label), before), f"{label!r} moved when the alarm bar filled"
     c.ui.payload.value = rated
-    with c.lock:
-        c.arbiter.estop_latched = False  # server side: nobody holds control to reset
-    c.loop.controller.reset_estop()
+    with c.loop.locked(), c.lock:  # the reset handler's steps, server side (nobody holds control)
+        c.arbiter.estop_latched, c.arbiter.estop_by = False, None
+        c.loop.controller.reset_estop()
+        c.loop.set_command(OperatorCommand(estop=False))
     assert wait_for(lambda: "E-STOP LATCHED" not in page.evaluate(_ALL_TEXT), 30)
     assert same(rect(page, "E-STOP"), estop0) and same(rect(page, "take control"), take0)
 
