@@ -35,8 +35,13 @@ def room():
 
 
 def joints(c):
-    j = c.loop.latest.status.joints
+    """The twin's true joints (no sensor noise): theta1, theta2 rad, l3 m, theta5 rad."""
+    j = c.loop.latest.truth.joints
     return (j.theta1, j.theta2, j.l3, j.theta5)
+
+
+#: at rest a twin's true joints move less than this (angles rad, l3 m)
+STILL = (0.02 * DEG, 0.02 * DEG, 0.0005, 0.02 * DEG)
 
 
 def take_control_raw(c) -> RawClient:
@@ -134,16 +139,19 @@ def test_two_trainees_in_chromium_have_separate_twins(room):
         a0, b0 = joints(a), joints(b)
         held = Holder(cl, jog_uuid(a, "lift up")).start()
         try:
-            b_max = 0.0
+            b_moved = [0.0] * 4
+            b_neutral = True
             t_end = time.monotonic() + 60
             while time.monotonic() < t_end and joints(a)[1] - a0[1] < 2 * DEG:
-                b_max = max(b_max, max(abs(x - y) for x, y in zip(joints(b), b0)))
+                b_moved = [max(m, abs(x - y)) for m, x, y in zip(b_moved, joints(b), b0)]
+                b_neutral &= b.loop.latest.demands.is_neutral()
                 time.sleep(0.05)
         finally:
             held.stop()
             cl.close()
         assert joints(a)[1] - a0[1] >= 2 * DEG, "station 1 did not lift"
-        assert b_max < 0.1 * DEG, f"station 2 moved {b_max / DEG:.3f} deg while station 1 lifted"
+        assert b_neutral, "station 2 got a valve demand while station 1 lifted"
+        assert all(m < tol for m, tol in zip(b_moved, STILL)), f"station 2 moved {b_moved} while station 1 lifted"
         assert b.arbiter.holder == cid_b and a.arbiter.holder != cid_b
         assert not b.loop.latest.status.enabled
 
@@ -211,4 +219,3 @@ def test_instructor_page_needs_its_pin_over_the_websocket(room):
         assert wait_for(lambda: "control:" in st.live[1].content, 10)  # the live view runs
     finally:
         cl.close()
-
