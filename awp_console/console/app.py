@@ -47,6 +47,10 @@ log = logging.getLogger(__name__)
 
 
 class Console(ServedConsole):
+    station = None  # the classroom station (classroom.Station) this console serves, if any
+    paused = False  # the instructor froze the twin (its loop stopped)
+    exercise_id: str | None = None  # the exercise the instructor picked
+
     def __init__(
         self,
         machine,
