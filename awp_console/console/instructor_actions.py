@@ -19,33 +19,13 @@ from awp_console.errors import InputError
 
 INSTRUCTOR_ID = -1
 INSTRUCTOR_NAME = "ground control"
-#: the faults an instructor injects (the injector's names); the injector's own list wins
-FAULTS = (
-    "laser_fail",
-    "laser_drift",
-    "valve_stuck",
-    "valve_leak",
-    "load_cell_fail",
-    "overload",
-    "wind_gust",
-    "chassis_tilt",
-    "can_loss",
-)
 
 
 def fault_names() -> tuple[str, ...]:
-    """The fault injector's names if it says them, else :data:`FAULTS`."""
-    try:
-        from awp_console.sim import faults
-    except ImportError:
-        return FAULTS
-    for attr in ("FAULT_NAMES", "NAMES", "FAULTS"):
-        names = getattr(faults, attr, None)
-        if isinstance(names, dict):
-            names = tuple(names)
-        if isinstance(names, (tuple, list)) and names and all(isinstance(n, str) for n in names):
-            return tuple(names)
-    return FAULTS
+    """The faults an instructor injects: the twin's fault injector's own list."""
+    from awp_console.sim.faults import FAULTS
+
+    return tuple(FAULTS)
 
 
 def injector_missing(c) -> str | None:
