@@ -29,8 +29,7 @@ def _trial(loops, cmds, run_s: float) -> tuple[bool, float]:
     for k in range(ticks):
         t0 = time.perf_counter()
         for i, lp in enumerate(loops):
-            if k % 200 == 0:
-                lp.set_command(cmds[i][(k // 200) % len(cmds[i])])
+            lp.set_command(cmds[i][(k // 200) % len(cmds[i])])  # re-sent every tick (dead man)
             lp.step()
         t1 = time.perf_counter()
         busy += t1 - t0

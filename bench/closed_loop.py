@@ -3,7 +3,7 @@ controller's rate (100 Hz), batch, through :class:`awp_console.runtime.MachineLo
 link (sensor frame -> controller tick -> demands -> plant step -> truth), on one core.
 
 The operator drives in Cartesian mode with both time-varying shapers and SDC on, the sticks
-changing every 2 s (out, sideways, up, back), so the controller works on every tick and the
+changing every 2 s (out, sideways, up, back) and re-sent every tick, so the controller works on every tick and the
 plant's valves move. Timed with the calling thread's CPU time (see bench/twin.py).
 """
 
@@ -40,8 +40,9 @@ def run(sim_s: float = 30.0) -> dict[str, float]:
     loop.step()  # warm-up: first frame, the shapers' first design
     t0 = time.thread_time()
     for k in range(ticks):
-        if k % 200 == 0:
-            loop.set_command(cmds[(k // 200) % len(cmds)])
+        # re-stamped every tick, as the console's input does (a command held longer than the
+        # dead-man timeout counts as stale and stops the machine)
+        loop.set_command(cmds[(k // 200) % len(cmds)])
         loop.step()
     cpu = time.thread_time() - t0
     if loop.loop_faults:
