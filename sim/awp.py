@@ -34,11 +34,13 @@ the lift-plane deflection is along d(tip)/d(theta2), the slew-plane one along d(
 from __future__ import annotations
 
 import math
+from collections import deque
 
 import numpy as np
 
+from awp_console.link.signals import AccelSample, Reading, SensorFrame, ValveStatus
 from awp_console.sim import plant_layout as L
-from awp_console.sim.noise_streams import NoiseStreams, top_up
+from awp_console.sim.noise_streams import NoiseStreams
 from awp_console.sim.plant_base import PlantBase, PlantJoints, Truth
 from awp_console.sim.plant_jit import kernels
 from awp_console.sim.plant_layout import G, StateView
@@ -70,7 +72,7 @@ class AwpPlant(StateView, PlantBase):
         self._initial = initial
         self.reset(initial, self._payload0)
         if self.compiled:  # load (or compile) the step now, not in the first run_steps
-            self._k.advance(self.S, self.P, self.TL, self.TS, 0, self._EA, self._ES, self.noise.Z, self.noise.H)
+            self._k.advance(self.S, self.P, self.TL, self.TS, 0, self._EA, self.noise.Z, self.noise.H)
 
     # -- the state vector's set-up --------------------------------------------------------
     def _invalidate_modal(self) -> None:
@@ -106,7 +108,7 @@ class AwpPlant(StateView, PlantBase):
     # -- outputs --------------------------------------------------------------------------
     def truth(self) -> Truth:
         """PlantBase.truth from one copy of the state vector (the same arithmetic)."""
-        s = self.S.tolist() if self.compiled else self.S
+        s = self.S[: L.CORE_LEN].tolist() if self.compiled else self.S
         x0, x1, x2, x3 = s[L.POS : L.POS + 4]
         th2, qL, qS = s[L.TH2], s[L.QL], s[L.QS]
         l3 = self.l3_ret + self.tele_ratio * x2
@@ -146,47 +148,93 @@ class AwpPlant(StateView, PlantBase):
 
     def _make_sensors(self) -> None:
         super()._make_sensors()
-        prm = self.params
-        chans = self.sensors.noisy_channels()
-        per_sample = [1 if ch.noise > 0.0 else 0 for ch in chans]
+        prm, sen = self.params, self.sensors
+        chans = sen.noisy_channels()
+        per_sample = [1 if ch.noise > 0.0 else 0 for ch in chans] + [0]
         per_sample[L.C_VALVE] += 8 if prm.pressure_noise[0] > 0.0 else 0
         if prm.every_load % prm.every[2]:
             raise ValueError("plant.load_cell: its rate must divide the lasers' rate")
+        acc = self.s_acc
         self.noise = NoiseStreams(
-            [ch.rng if ch.noise > 0.0 or i == L.C_VALVE else None for i, ch in enumerate(chans)],
+            [ch.rng if ch.noise > 0.0 or i == L.C_VALVE else None for i, ch in enumerate(chans)]
+            + [acc.rng if acc.noise > 0.0 else None],
             per_sample,
             self._k.box_muller,
+            [0] * len(chans) + [3],
         )
+        # what the ECU sees before the first reading arrives (the channels' initial readings)
+        S = self.S
+        for i, ch in enumerate((sen.s_slew, sen.s_lift, sen.s_tele, sen.s_yaw, sen.s_load)):
+            S[L.VIS + 2 * i], S[L.VIS + 2 * i + 1] = ch.latest
+        for i in range(L.VIS_VALVE, L.VIS + L.VIS_LEN):
+            S[i] = 0.0
+        for i in range(6):
+            S[L.VIS_SEQ + i] = -1.0
+        S[L.RING_N] = 0.0
+        S[L.YAW_HIST], S[L.YAW_HIST + 1] = acc.yaw_hist
+        self._acc_pending: deque = deque(maxlen=acc.MAX_BACKLOG)  # (due, AccelSample), time order
+        self._acc_lat = acc.latency
+        self._every_accel, self._every_sample = prm.every[1], prm.every[2]
         self.noise.ensure(1)
         self._buffers(1)
-        self._k.sample(self.S, self.P, self.noise.Z, self.noise.H, self._ES, 0, self.n)
+        self._k.sample(S, self.P, self.noise.Z, self.noise.H, self.n)
         self.noise.used(1)
-        self.sensors.take([], self._ES[: L.SAMPLE_REC] if not self.compiled else self._ES[: L.SAMPLE_REC].tolist())
 
     def _buffers(self, n: int) -> None:
-        """Record buffers for the events of n steps."""
+        """The accelerometer's record buffer for the samples of n steps."""
         if n > self._buf_n:
-            p = self.params
-            na, ns = n // p.every[1] + 1, n // p.every[2] + 1
-            if self.compiled:
-                self._EA, self._ES = np.empty(na * L.ACC_REC), np.empty(ns * L.SAMPLE_REC)
-            else:
-                self._EA, self._ES = [0.0] * (na * L.ACC_REC), [0.0] * (ns * L.SAMPLE_REC)
+            na = (n // self.params.every[1] + 1) * L.ACC_OUT
+            self._EA = np.empty(na) if self.compiled else [0.0] * na
             self._buf_n = n
 
     # -- stepping -------------------------------------------------------------------------
     def run_steps(self, n: int) -> None:
-        """``n`` plant steps (the hot loop, :func:`sim.plant_step.advance`), then the sensors."""
+        """``n`` plant steps (the hot loop, :func:`sim.plant_step.advance`: the sensors' noise,
+        quantisation and latency included); the accelerometer's samples join its queue."""
         if n <= 0:
             return
-        self._buffers(n)
+        if n > self._buf_n:
+            self._buffers(n)
         noise = self.noise
-        noise.ensure(n // self.params.every[2] + 1)
-        EA, ES = self._EA, self._ES
-        na, ns = self._k.advance(self.S, self.P, self.TL, self.TS, n, EA, ES, noise.Z, noise.H)
-        noise.used(ns)
+        noise.ensure(n // self._every_sample + 1, n // self._every_accel + 1)
+        EA = self._EA
+        na, ns = self._k.advance(self.S, self.P, self.TL, self.TS, n, EA, noise.Z, noise.H)
+        noise.used(ns, na)
+        if na:
+            rec = EA[: na * L.ACC_OUT].tolist() if self.compiled else EA[: na * L.ACC_OUT]
+            pend, lat = self._acc_pending, self._acc_lat
+            for o in range(0, len(rec), L.ACC_OUT):
+                t = rec[o]
+                pend.append((t + lat, AccelSample(t, rec[o + 1], rec[o + 2], rec[o + 3])))
+
+    def sensor_frame(self) -> SensorFrame:
+        """What the ECU sees now: the readings the step's latency queues show
+        (:func:`sim.plant_step.poll`), the accelerometer samples due since the last call."""
+        now = self.n * self.dt
+        v = self.S[L.VIS : L.VIS + L.VIS_LEN]
         if self.compiled:
-            top_up(self.s_acc, 3 * (na + 1), self._k.box_muller)
-            self.sensors.take(EA[: na * L.ACC_REC].tolist(), ES[: ns * L.SAMPLE_REC].tolist())
-        else:
-            self.sensors.take(EA[: na * L.ACC_REC], ES[: ns * L.SAMPLE_REC])
+            v = v.tolist()
+        p = self._acc_pending
+        acc: tuple[AccelSample, ...] = ()
+        if p:
+            lim = now + 1e-9
+            out = []
+            while p and p[0][0] <= lim:
+                out.append(p.popleft()[1])
+            acc = tuple(out)
+        ts = v[10]
+        return SensorFrame(
+            now,
+            Reading(v[0], v[1]),
+            Reading(v[2], v[3]),
+            Reading(v[4], v[5]),
+            Reading(v[6], v[7]),
+            acc,
+            (
+                ValveStatus(v[11], v[15], v[16], 0, ts),
+                ValveStatus(v[12], v[17], v[18], 0, ts),
+                ValveStatus(v[13], v[19], v[20], 0, ts),
+                ValveStatus(v[14], v[21], v[22], 0, ts),
+            ),
+            load_kg=Reading(v[8], v[9]),
+        )

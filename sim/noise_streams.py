@@ -33,14 +33,22 @@ def box_muller(words, out, o: int) -> None:
 
 class NoiseStreams:
     """Deviate buffers ``Z[c]`` with cursors ``H[c]`` for the channels' generators (None: no
-    noise). ``ensure(samples)`` makes room for that many more sample events; the step takes
-    ``per_sample[c]`` deviates at most per sample event from channel c."""
+    noise). ``ensure(samples, accels)`` makes room for that many more sample and accelerometer
+    events; the step takes at most ``per_sample[c]`` deviates per sample event and
+    ``per_accel[c]`` per accelerometer event from channel c (``used(samples, accels)`` after)."""
 
-    def __init__(self, rngs: list[random.Random | None], per_sample: list[int], compiled_bm=None):
+    def __init__(
+        self,
+        rngs: list[random.Random | None],
+        per_sample: list[int],
+        compiled_bm=None,
+        per_accel: list[int] | None = None,
+    ):
         for r in rngs:
             if r is not None and r.gauss_next is not None:
                 raise ValueError("noise stream: the generator holds a pending gauss() deviate")
         self.rngs, self.per_sample = rngs, per_sample
+        self.per_accel = per_accel or [0] * len(rngs)
         self.bm = compiled_bm  # the compiled box_muller, or None: Python lists
         n = len(rngs)
         self.fill = [0] * n  # deviates in each buffer
@@ -51,13 +59,14 @@ class NoiseStreams:
             self.Z = np.zeros((n, 4 * BLOCK))
             self.H = np.zeros(n, dtype=np.int64)
         self.budget = 0  # sample events covered
+        self.budget_accel = 0  # accelerometer events covered
 
-    def ensure(self, samples: int) -> None:
-        if samples <= self.budget:
+    def ensure(self, samples: int, accels: int = 0) -> None:
+        if samples <= self.budget and accels <= self.budget_accel:
             return
-        want = max(samples, BLOCK // 4)
+        want, want_a = max(samples, BLOCK // 4), max(accels, BLOCK // 4)
         for c, rng in enumerate(self.rngs):
-            need = want * self.per_sample[c]
+            need = want * self.per_sample[c] + want_a * self.per_accel[c]
             if rng is None or need == 0:
                 continue
             h = int(self.H[c])
@@ -84,23 +93,8 @@ class NoiseStreams:
                 self.bm(words, Z[c], left)
             self.H[c] = 0
             self.fill[c] = left + k
-        self.budget = want
+        self.budget, self.budget_accel = want, want_a
 
-    def used(self, samples: int) -> None:
+    def used(self, samples: int, accels: int = 0) -> None:
         self.budget -= samples
-
-
-def top_up(channel, need: int, bm) -> None:
-    """Give a :mod:`sim.sensors` channel at least ``need`` deviates in its ``z`` list (next
-    last, the order refill_normals keeps), made by the compiled ``bm`` from its generator."""
-    z = channel.z
-    if len(z) >= need or channel.noise <= 0.0:
-        return
-    rng = channel.rng
-    if rng.gauss_next is not None:
-        return  # leave the pending deviate to refill_normals
-    k = need + BLOCK
-    k += k % 2
-    out = np.empty(k)
-    bm(np.frombuffer(rng.getrandbits(64 * k).to_bytes(8 * k, "little"), dtype="<u4"), out, 0)
-    z[0:0] = out[::-1].tolist()
+        self.budget_accel -= accels

@@ -21,11 +21,12 @@ class Kernels(NamedTuple):
     advance: Callable
     refresh: Callable
     sample: Callable
+    poll: Callable
     box_muller: Callable | None  # None: the noise streams are drawn as Python
     compiled: bool
 
 
-PYTHON = Kernels(plant_step.advance, plant_step.refresh, plant_step.sample, None, False)
+PYTHON = Kernels(plant_step.advance, plant_step.refresh, plant_step.sample, plant_step.poll, None, False)
 
 
 def jit_wanted() -> bool:
@@ -52,9 +53,10 @@ def compiled() -> Kernels | None:
     ports = jit(port_pressures.refresh_ports)
     refresh = jit(plant_step.refresh, refresh_modal=modal, refresh_ports=ports)
     reading = jit(plant_step._reading)
-    sample = jit(plant_step.sample, _reading=reading)
-    advance = jit(plant_step.advance, refresh=refresh, stroke_increment=stroke, sample=sample)
-    return Kernels(advance, refresh, sample, jit(noise_streams.box_muller), True)
+    poll = jit(plant_step.poll)
+    sample = jit(plant_step.sample, _reading=reading, poll=poll)
+    advance = jit(plant_step.advance, refresh=refresh, stroke_increment=stroke, sample=sample, poll=poll)
+    return Kernels(advance, refresh, sample, poll, jit(noise_streams.box_muller), True)
 
 
 def kernels(jit: bool | None = None) -> Kernels:

@@ -40,7 +40,17 @@ ACC_HIST = 86  # tip (x, y, z) two and one accelerometer periods back
 PAYLOAD = 92  # basket load, kg
 LAST_ACCEL = 93  # last noise-free accelerometer sample (basket frame)
 F_STATIC_LIFT = 96  # lift-cylinder force holding the boom's weight (statics), N
-STATE_LEN = 97
+YAW_HIST = 97  # basket heading theta1 + theta5 two and one accelerometer samples back
+# the sensors' latency (sim.sensors.Channel's queues, in the vector): what the ECU sees now ...
+VIS = 99  # (value, t) of slew, lift, tele, yaw, load; then the valve status: t, 4 flows, 4 x (p_a, p_b)
+VIS_VALVE = VIS + 10
+VIS_LEN = 23
+VIS_SEQ = VIS + VIS_LEN  # per VIS_GROUPS entry: the ring record it shows (-1: the initial reading)
+RING_N = VIS_SEQ + 6  # sample records pushed since the reset
+RING = RING_N + 1  # ... and the last RING_CAP sample records (SAMPLE_REC each), oldest overwritten
+RING_CAP = 16
+STATE_LEN = RING + RING_CAP * 19
+CORE_LEN = VIS  # the plant's own state (what truth() reads)
 
 # -- parameter vector P -------------------------------------------------------------------------
 DT = 0
@@ -62,7 +72,10 @@ NOISE = 66  # per noisy channel (CHANNELS order): noise std, quantisation step
 P_NOISE, P_LSB = 84, 85  # valve port pressure sensors, Pa
 EVERY_LOAD = 86
 BOOM_M0, BOOM_M1 = 87, 88  # the sections' first mass moment about the pivot: M0 + M1 l3, kg m
-PARAM_LEN = 89
+LATENCY = 89  # per VIS_GROUPS entry, s
+ACC_NOISE, ACC_LSB = 95, 96  # tip accelerometer
+MOUNT = 97  # accelerometer mount offset x, y (basket frame), m; 1.0 if it has one
+PARAM_LEN = 100
 
 # -- sensor channels whose noise and quantisation the step applies -------------------------------
 CHANNELS = (
@@ -77,9 +90,14 @@ CHANNELS = (
     "load_cell",
 )  # valve0's stream also carries the pressure noise
 C_LIFT, C_TELE, C_SLEW, C_YAW, C_VALVE, C_LOAD = 0, 1, 2, 3, 4, 8
+C_ACCEL = 9  # the accelerometer's stream (three deviates per accelerometer sample)
+
+# -- latency groups: the readings each takes from a sample record (VIS order) ----------------------
+VIS_GROUPS = ("slew_encoder", "lift_laser", "tele_laser", "yaw_encoder", "load_cell", "valve_status")
 
 # -- event records written by the step -----------------------------------------------------------
 ACC_REC = 6  # t, ax, ay, az (turntable frame, noise-free), theta1, theta5 at the sample
+ACC_OUT = 4  # t, ax, ay, az: the accelerometer's readings (basket frame, noise, quantisation)
 SAMPLE_REC = 19  # t, lift, tele, slew, yaw readings, load sampled (0/1), load, 4 flows, 4 x (p_a, p_b)
 TRUE_REC = 18  # noise-free: t, l_AB, tele, slew, yaw, 4 flows, 4 x (p_a, p_b), n (the reference step)
 
@@ -111,6 +129,9 @@ class PlantParams:
     pressure_noise: tuple[float, float]
     every_load: int
     boom_moment: tuple[float, float]  # (M0, M1): sum over sections of mass x centre = M0 + M1 l3
+    latency: tuple[float, ...] = (0.0,) * 6  # per VIS_GROUPS entry, s
+    accel: tuple[float, float] = (0.0, 0.0)  # accelerometer noise std, quantisation
+    mount: tuple[float, float, float] = (0.0, 0.0, 0.0)  # its offset x, y and 1.0 if it has one
 
     @staticmethod
     def boom_mass_moment(sections, l3_ret: float) -> tuple[float, float]:
@@ -170,6 +191,9 @@ class PlantParams:
             (p.pressure_sensor.noise_std, p.pressure_sensor.quantization),
             steps_per_sample(p.load_cell.rate_hz, p.step_s, "plant.load_cell"),
             cls.boom_mass_moment(secs, machine.geometry.l3_retracted_m),
+            _latency(machine, every_sample * p.step_s),
+            (float(machine.sensors.tip_accelerometer.noise_std), float(machine.sensors.tip_accelerometer.quantization)),
+            _mount(machine),
         )
 
     def vector(self, grid: tuple[float, ...]) -> list[float]:
@@ -198,7 +222,31 @@ class PlantParams:
         P[P_NOISE], P[P_LSB] = self.pressure_noise
         P[EVERY_LOAD] = self.every_load
         P[BOOM_M0], P[BOOM_M1] = self.boom_moment
+        P[LATENCY : LATENCY + 6] = self.latency
+        P[ACC_NOISE], P[ACC_LSB] = self.accel
+        P[MOUNT : MOUNT + 3] = self.mount
         return [float(v) for v in P]
+
+
+def _latency(machine, sample_s: float) -> tuple[float, ...]:
+    """The latency groups' latencies; each must fit the ring of sample records."""
+    from awp_console.errors import ConfigError
+
+    s = machine.sensors
+    specs = (s.slew_encoder, s.lift_laser, s.tele_laser, s.yaw_encoder, machine.plant.load_cell, s.valve_status)
+    out = tuple(float(c.latency_s) for c in specs)
+    for name, lat in zip(VIS_GROUPS, out):
+        if not 0.0 <= lat <= (RING_CAP - 2) * sample_s:
+            where = "plant.load_cell" if name == "load_cell" else f"sensors.{name}"
+            raise ConfigError(
+                "", f"{where}.latency_s", f"{lat:g} s: the twin holds 0 .. {(RING_CAP - 2) * sample_s:g} s"
+            )
+    return out
+
+
+def _mount(machine) -> tuple[float, float, float]:
+    off = tuple(float(v) for v in getattr(machine.sensors.tip_accelerometer, "mount_offset_m", (0.0, 0.0, 0.0)))
+    return (off[0], off[1], 1.0 if any(off) else 0.0)
 
 
 def _noise(machine) -> tuple[tuple[float, float], ...]:

@@ -27,8 +27,11 @@ from awp_console.sim.plant_layout import (
     ACC_HIST,
     ACC_K,
     ACC_LAG,
-    ACC_REC,
+    ACC_LSB,
+    ACC_NOISE,
+    ACC_OUT,
     AT_STOP,
+    C_ACCEL,
     C_LIFT,
     C_LOAD,
     C_SLEW,
@@ -45,6 +48,7 @@ from awp_console.sim.plant_layout import (
     GAML,
     GAMS,
     GEOM,
+    GRAVITY,
     H1A,
     H1B,
     H2A,
@@ -54,9 +58,11 @@ from awp_console.sim.plant_layout import (
     L3_RET,
     L_O0O1,
     LAST_ACCEL,
+    LATENCY,
     LEVER,
     MODAL_L3,
     MODAL_TH2,
+    MOUNT,
     NOISE,
     P_LSB,
     P_NOISE,
@@ -67,13 +73,20 @@ from awp_console.sim.plant_layout import (
     QMAX,
     QS,
     QSL,
+    RING,
+    RING_CAP,
+    RING_N,
     SAMPLE_REC,
     SPOOL,
     STOPS,
     TELE_RATIO,
     TH2,
+    VIS,
+    VIS_SEQ,
+    VIS_VALVE,
     VL,
     VS,
+    YAW_HIST,
     YV,
     ZOHL,
     ZOHS,
@@ -103,19 +116,22 @@ def _reading(v: float, P, Z, H, c: int) -> float:
     return round(v / lsb) * lsb if lsb > 0.0 else v
 
 
-def sample(S, P, Z, H, ES, o: int, k: int) -> None:
-    """One sample event at step k into ES[o:o + SAMPLE_REC]: readings of the lasers (the lift
-    laser sees the oil compression), encoders (the slew one the slew plane's), load cell and
-    valve status (delivered flow, port pressures with valve 0's noise stream)."""
-    ES[o] = k * P[DT]
-    ES[o + 1] = _reading(S[POS + 1] + S[LEVER] * S[JL] * S[QL], P, Z, H, C_LIFT)
-    ES[o + 2] = _reading(S[POS + 2], P, Z, H, C_TELE)
-    ES[o + 3] = _reading(S[POS] + S[JS] * S[QS], P, Z, H, C_SLEW)
-    ES[o + 4] = _reading(S[POS + 3], P, Z, H, C_YAW)
+def sample(S, P, Z, H, k: int) -> None:
+    """One sample event at step k, pushed into the ring of sample records (the oldest dropped):
+    readings of the lasers (the lift laser sees the oil compression), encoders (the slew one the
+    slew plane's), load cell and valve status (delivered flow, port pressures with valve 0's
+    noise stream); then the channels' queues are polled at its time."""
+    seq = int(S[RING_N])
+    o = RING + (seq % RING_CAP) * SAMPLE_REC
+    S[o] = k * P[DT]
+    S[o + 1] = _reading(S[POS + 1] + S[LEVER] * S[JL] * S[QL], P, Z, H, C_LIFT)
+    S[o + 2] = _reading(S[POS + 2], P, Z, H, C_TELE)
+    S[o + 3] = _reading(S[POS] + S[JS] * S[QS], P, Z, H, C_SLEW)
+    S[o + 4] = _reading(S[POS + 3], P, Z, H, C_YAW)
     if k % int(P[EVERY_LOAD]) == 0:
-        ES[o + 5], ES[o + 6] = 1.0, _reading(S[PAYLOAD], P, Z, H, C_LOAD)
+        S[o + 5], S[o + 6] = 1.0, _reading(S[PAYLOAD], P, Z, H, C_LOAD)
     else:
-        ES[o + 5], ES[o + 6] = 0.0, 0.0
+        S[o + 5], S[o + 6] = 0.0, 0.0
     pn, q = P[P_NOISE], P[P_LSB]
     for i in range(4):
         yi = S[Y + i]  # the delivered flow
@@ -123,17 +139,53 @@ def sample(S, P, Z, H, ES, o: int, k: int) -> None:
             f = 0.0
         else:
             f = yi * (S[COMP + 2 * i] if yi > 0.0 else S[COMP + 2 * i + 1]) * P[QMAX + i]
-        ES[o + 7 + i] = _reading(f, P, Z, H, C_VALVE + i)
+        S[o + 7 + i] = _reading(f, P, Z, H, C_VALVE + i)
         pa, pb = S[PRESS + 2 * i], S[PRESS + 2 * i + 1]
         if pn > 0.0:
             pa += 0.0 + Z[C_VALVE][H[C_VALVE]] * pn  # rng.gauss(0.0, pn)
             pb += 0.0 + Z[C_VALVE][H[C_VALVE] + 1] * pn
             H[C_VALVE] += 2
-        ES[o + 11 + 2 * i] = round(pa / q) * q if q else pa
-        ES[o + 12 + 2 * i] = round(pb / q) * q if q else pb
+        S[o + 11 + 2 * i] = round(pa / q) * q if q else pa
+        S[o + 12 + 2 * i] = round(pb / q) * q if q else pb
+    S[RING_N] = seq + 1
+    poll(S, P, k * P[DT])
 
 
-def advance(S, P, TL, TS, n, EA, ES, Z, H):
+def poll(S, P, now: float) -> None:
+    """The channels' latency queues at ``now`` (sim.sensors.Channel.poll: of the entries due by
+    now the latest wins): each latency group (VIS_GROUPS) shows the newest sample record due
+    by now, the load cell the newest that read it."""
+    lim = now + 1e-9
+    count = int(S[RING_N])
+    first = count - RING_CAP
+    for g in range(6):
+        seen = int(S[VIS_SEQ + g])
+        lat = P[LATENCY + g]
+        seq = seen
+        i = seen + 1 if seen + 1 > first else first
+        while i < count:
+            o = RING + (i % RING_CAP) * SAMPLE_REC
+            if g == 4 and S[o + 5] == 0.0:  # this record has no load reading
+                i += 1
+                continue
+            if S[o] + lat > lim:
+                break
+            seq = i
+            i += 1
+        if seq == seen:
+            continue
+        S[VIS_SEQ + g] = seq
+        o = RING + (seq % RING_CAP) * SAMPLE_REC
+        if g == 5:
+            S[VIS_VALVE] = S[o]
+            for j in range(12):
+                S[VIS_VALVE + 1 + j] = S[o + 7 + j]
+        else:
+            f = 3 if g == 0 else 1 if g == 1 else 2 if g == 2 else 4 if g == 3 else 6
+            S[VIS + 2 * g], S[VIS + 2 * g + 1] = S[o + f], S[o]
+
+
+def advance(S, P, TL, TS, n, EA, Z, H):
     if n <= 0:
         return 0, 0
     dt = P[DT]
@@ -158,9 +210,11 @@ def advance(S, P, TL, TS, n, EA, ES, Z, H):
     qL, vL, qS, vS = S[QL], S[VL], S[QS], S[VS]
     l3_ret, tele_ratio, L01 = P[L3_RET], P[TELE_RATIO], P[L_O0O1]
     acc_k, acc_lag = P[ACC_K], P[ACC_LAG]
+    acc_noise, acc_lsb, grav = P[ACC_NOISE], P[ACC_LSB], P[GRAVITY]
+    mount_x, mount_y, mount_on = P[MOUNT], P[MOUNT + 1], P[MOUNT + 2]
     R, A, Q = int(P[EVERY_REFRESH]), int(P[EVERY_ACCEL]), int(P[EVERY_SAMPLE])
-    if len(EA) < (n // A + 1) * ACC_REC or len(ES) < (n // Q + 1) * SAMPLE_REC:
-        raise ValueError("advance: event buffers too short for n steps")
+    if len(EA) < (n // A + 1) * ACC_OUT:
+        raise ValueError("advance: the accelerometer buffer is too short for n steps")
     na = ns = 0
     reload = True
     k = int(S[N])
@@ -304,14 +358,41 @@ def advance(S, P, TL, TS, n, EA, ES, Z, H):
                 az = (tz - 2 * S[h + 5] + S[h + 2]) * acc_k
                 S[h], S[h + 1], S[h + 2] = S[h + 3], S[h + 4], S[h + 5]
                 S[h + 3], S[h + 4], S[h + 5] = tx, ty, tz
-                o = na * ACC_REC
+                bx = S[LAST_ACCEL] = cs1 * ax + sn1 * ay
+                by = S[LAST_ACCEL + 1] = -sn1 * ax + cs1 * ay
+                bz = S[LAST_ACCEL + 2] = az
+                # the accelerometer as fitted (sim.sensors.AccelChannel.sample's arithmetic):
+                # into the basket frame, the mount's share of the yaw motion, gravity, noise
+                if x3 != 0.0:
+                    c5, s5 = cos(x3), sin(x3)
+                    bx, by = c5 * bx + s5 * by, -s5 * bx + c5 * by
+                if mount_on != 0.0:
+                    yaw2, yaw1 = S[YAW_HIST], S[YAW_HIST + 1]
+                    yaw0 = x0 + x3
+                    S[YAW_HIST], S[YAW_HIST + 1] = yaw1, yaw0
+                    alpha = (yaw0 - 2.0 * yaw1 + yaw2) / (acc_lag * acc_lag)
+                    rate = (yaw0 - yaw2) / (2.0 * acc_lag)
+                    bx += -alpha * mount_y - rate * rate * mount_x
+                    by += alpha * mount_x - rate * rate * mount_y
+                bz += grav
+                if acc_noise > 0.0:
+                    hc = H[C_ACCEL]
+                    bx += 0.0 + Z[C_ACCEL][hc] * acc_noise
+                    by += 0.0 + Z[C_ACCEL][hc + 1] * acc_noise
+                    bz += 0.0 + Z[C_ACCEL][hc + 2] * acc_noise
+                    H[C_ACCEL] = hc + 3
+                if acc_lsb > 0.0:
+                    bx, by, bz = (
+                        round(bx / acc_lsb) * acc_lsb,
+                        round(by / acc_lsb) * acc_lsb,
+                        round(bz / acc_lsb) * acc_lsb,
+                    )
+                o = na * ACC_OUT
                 EA[o] = k * dt - acc_lag  # the second difference is centred one period back
-                EA[o + 1] = S[LAST_ACCEL] = cs1 * ax + sn1 * ay
-                EA[o + 2] = S[LAST_ACCEL + 1] = -sn1 * ax + cs1 * ay
-                EA[o + 3] = S[LAST_ACCEL + 2] = az
-                EA[o + 4], EA[o + 5] = x0, x3  # the basket's pose: its channel turns into its frame
+                EA[o + 1], EA[o + 2], EA[o + 3] = bx, by, bz
                 na += 1
             if ev_p:  # the lasers, encoders, load cell and valve status
-                sample(S, P, Z, H, ES, ns * SAMPLE_REC, k)
+                sample(S, P, Z, H, k)
                 ns += 1
+    poll(S, P, end * dt)
     return na, ns
