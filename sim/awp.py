@@ -42,7 +42,7 @@ from awp_console.link.signals import AccelSample, Reading, SensorFrame, ValveSta
 from awp_console.sim import plant_layout as L
 from awp_console.sim.noise_streams import NoiseStreams
 from awp_console.sim.plant_base import PlantBase, PlantJoints, Truth
-from awp_console.sim.plant_jit import kernels
+from awp_console.sim.plant_jit import entry_point, kernels
 from awp_console.sim.plant_layout import G, StateView
 
 __all__ = ["AwpPlant", "G", "PlantJoints", "Truth"]
@@ -69,6 +69,7 @@ class AwpPlant(StateView, PlantBase):
         self.S = np.zeros(L.STATE_LEN) if self.compiled else [0.0] * L.STATE_LEN
         self._grid = None
         self._buf_n = -1
+        self._adv_z = self._adv = None
         self._initial = initial
         self.reset(initial, self._payload0)
         if self.compiled:  # load (or compile) the step now, not in the first run_steps
@@ -76,6 +77,7 @@ class AwpPlant(StateView, PlantBase):
 
     # -- the state vector's set-up --------------------------------------------------------
     def _invalidate_modal(self) -> None:
+        self._adv_z = None  # the step's arrays change: resolve its entry point again
         sl = self.slice
         grid = (sl.l3_0, sl.dl3, float(sl.n_l3), sl.th_0, sl.dth, float(sl.n_th))
         if grid != self._grid:
@@ -186,6 +188,7 @@ class AwpPlant(StateView, PlantBase):
             na = (n // self.params.every[1] + 1) * L.ACC_OUT
             self._EA = np.empty(na) if self.compiled else [0.0] * na
             self._buf_n = n
+            self._adv_z = None
 
     # -- stepping -------------------------------------------------------------------------
     def run_steps(self, n: int) -> None:
@@ -197,8 +200,11 @@ class AwpPlant(StateView, PlantBase):
             self._buffers(n)
         noise = self.noise
         noise.ensure(n // self._every_sample + 1, n // self._every_accel + 1)
-        EA = self._EA
-        na, ns = self._k.advance(self.S, self.P, self.TL, self.TS, n, EA, noise.Z, noise.H)
+        EA, Z = self._EA, noise.Z
+        if Z is not self._adv_z:  # first call, or an array was replaced (the noise grew its buffer)
+            self._adv = entry_point(self._k.advance, self.S, self.P, self.TL, self.TS, n, EA, Z, noise.H)
+            self._adv_z = Z
+        na, ns = self._adv(self.S, self.P, self.TL, self.TS, n, EA, Z, noise.H)
         noise.used(ns, na)
         if na:
             rec = EA[: na * L.ACC_OUT].tolist() if self.compiled else EA[: na * L.ACC_OUT]
