@@ -49,10 +49,11 @@ class Layout:
         s = self.starts(l3)
         return tuple(s[k] + self.sections[k].length - s[k + 1] for k in range(len(s) - 1))
 
-    def properties_at(self, x: float, l3: float) -> tuple[float, float]:
-        """(EI of the outermost section covering x, sum of masses per length covering x)."""
+    def properties_at(self, x: float, l3: float, starts: tuple[float, ...] | None = None) -> tuple[float, float]:
+        """(EI of the outermost section covering x, sum of masses per length covering x);
+        ``starts``: ``self.starts(l3)`` when the caller has it."""
         ei, rho = None, 0.0
-        for s0, sec in zip(self.starts(l3), self.sections):
+        for s0, sec in zip(self.starts(l3) if starts is None else starts, self.sections):
             if s0 <= x <= s0 + sec.length:
                 if ei is None:
                     ei = sec.EI
@@ -100,39 +101,38 @@ def assemble(layout: Layout, l3: float, k_root: float, tip_mass: float, elements
         xs.extend(a + (b - a) * (i + 1) / n for i in range(n))
     x = np.array(xs)
     ndof = 2 * len(x)
+    h = x[1:] - x[:-1]
+    starts = layout.starts(l3)
+    props = [layout.properties_at(0.5 * (x[e] + x[e + 1]), l3, starts) for e in range(len(x) - 1)]
+    # the element matrices of all elements at once (entry by entry the same arithmetic)
+    ke_f = np.array([p[0] / he**3 for p, he in zip(props, h)])
+    me_f = np.array([p[1] * he / 420 for p, he in zip(props, h)])
+    z = np.zeros_like(h)
+    ke = ke_f[:, None, None] * np.array(
+        [
+            [12 + z, 6 * h, -12 + z, 6 * h],
+            [6 * h, 4 * h * h, -6 * h, 2 * h * h],
+            [-12 + z, -6 * h, 12 + z, -6 * h],
+            [6 * h, 2 * h * h, -6 * h, 4 * h * h],
+        ]
+    ).transpose(2, 0, 1)
+    me = me_f[:, None, None] * np.array(
+        [
+            [156 + z, 22 * h, 54 + z, -13 * h],
+            [22 * h, 4 * h * h, 13 * h, -3 * h * h],
+            [54 + z, 13 * h, 156 + z, -22 * h],
+            [-13 * h, -3 * h * h, -22 * h, 4 * h * h],
+        ]
+    ).transpose(2, 0, 1)
     K = np.zeros((ndof, ndof))
     M = np.zeros((ndof, ndof))
-    for e in range(len(x) - 1):
-        h = x[e + 1] - x[e]
-        ei, rho = layout.properties_at(0.5 * (x[e] + x[e + 1]), l3)
-        ke = (
-            ei
-            / h**3
-            * np.array(
-                [
-                    [12, 6 * h, -12, 6 * h],
-                    [6 * h, 4 * h * h, -6 * h, 2 * h * h],
-                    [-12, -6 * h, 12, -6 * h],
-                    [6 * h, 2 * h * h, -6 * h, 4 * h * h],
-                ]
-            )
-        )
-        me = (
-            rho
-            * h
-            / 420
-            * np.array(
-                [
-                    [156, 22 * h, 54, -13 * h],
-                    [22 * h, 4 * h * h, 13 * h, -3 * h * h],
-                    [54, 13 * h, 156, -22 * h],
-                    [-13 * h, -3 * h * h, -22 * h, 4 * h * h],
-                ]
-            )
-        )
-        i = 2 * e
-        K[i : i + 4, i : i + 4] += ke
-        M[i : i + 4, i : i + 4] += me
+    # every entry gets at most two element contributions (a shared node), so adding the even
+    # elements, then the odd ones gives the element loop's sums exactly
+    for first in (0, 1):
+        for e in range(first, len(h), 2):
+            i = 2 * e
+            K[i : i + 4, i : i + 4] += ke[e]
+            M[i : i + 4, i : i + 4] += me[e]
     M[-2, -2] += tip_mass
     if math.isinf(k_root):
         keep = np.arange(2, ndof)  # clamped: root displacement and slope fixed
