@@ -41,8 +41,9 @@ import math
 from dataclasses import dataclass
 
 from awp_console.errors import InputError
+from awp_console.experiments.pool import add_jobs_argument, check_jobs, pool_map
 from awp_console.experiments.report import Column, Figure, Report, add_output_arguments, finish, positive
-from awp_console.experiments.shaping import lift_sweep_rad, pool_map, start_joints
+from awp_console.experiments.shaping import lift_sweep_rad, start_joints
 
 DEFAULT_POINTS = 8  # ring-down lengths
 DEFAULT_TABLE_POINTS = 24  # lengths in the written table: linear between them is within 0.15 % of the curve
@@ -454,9 +455,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--deflection", action="store_true", help="instead: the static sag survey and the fit of controller.deflection"
     )
-    p.add_argument(
-        "--jobs", type=int, default=None, help="worker processes (default: the CPU count; 1: serial, same results)"
-    )
+    add_jobs_argument(p)
     add_output_arguments(p)
 
 
@@ -468,8 +467,7 @@ def plan(args, machine) -> list[RingDown]:
         raise InputError(f"--record-s {args.record_s:g} must be >= 2 s (the fit needs a few periods)")
     if args.table_points < 2:
         raise InputError(f"--table-points {args.table_points} must be >= 2")
-    if args.jobs is not None and args.jobs < 1:
-        raise InputError(f"--jobs {args.jobs} must be >= 1")
+    check_jobs(args.jobs)
     payloads = default_payloads(machine) if args.payload_kg is None else sorted(set(args.payload_kg))
     for kg in payloads:
         if not 0.0 <= kg <= 1.2 * machine.rated_payload_kg:

@@ -10,7 +10,7 @@ ZVD and EI. ``--extend`` adds the case where the telescope extends at full speed
 during the move: a lift move starts half its sweep below it, a slew move at it.
 
 Cases are independent (a fresh twin each, seeded): they run in worker processes, one per CPU
-(:func:`pool_map`), with results identical to a serial run.
+(:func:`awp_console.experiments.pool.pool_map`), with results identical to a serial run.
 
 Metrics, from the twin's true tip (noise free, its total acceleration = second difference of
 its position):
@@ -29,10 +29,10 @@ from __future__ import annotations
 
 import argparse
 import math
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 
 from awp_console.errors import InputError
+from awp_console.experiments.pool import add_jobs_argument, check_jobs, pool_map
 from awp_console.experiments.report import Column, Figure, Report, add_output_arguments, finish, positive
 
 SHAPERS = ("none", "fixed_zv", "tvzv", "zvd", "ei")
@@ -387,9 +387,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "on it); several give one case each (default: about horizontal, a lift move "
         "starting at -2.5 deg)",
     )
-    p.add_argument(
-        "--jobs", type=int, default=None, help="worker processes (default: the CPU count; 1: serial, same results)"
-    )
+    add_jobs_argument(p)
     add_output_arguments(p)
 
 
@@ -400,8 +398,7 @@ def plan(args, machine) -> list[Move]:
     for kg in payloads:
         if not 0.0 <= kg <= 1.2 * machine.rated_payload_kg:
             raise InputError(f"--payload-kg {kg:g} outside 0 .. {1.2 * machine.rated_payload_kg:g} kg")
-    if args.jobs is not None and args.jobs < 1:
-        raise InputError(f"--jobs {args.jobs} must be >= 1")
+    check_jobs(args.jobs)
     axes = ("lift", "slew") if args.axis == "both" else (args.axis,)
     elevations = args.elevation_deg if args.elevation_deg is not None else [None]
     moves = []
@@ -444,33 +441,6 @@ def _one(job):
 def run_all(machine, moves: list[Move], window_s: float, jobs: int | None = None):
     """(Record, MoveMetrics) per move, in order; ``jobs`` > 1 runs them in worker processes."""
     return pool_map(_one, [(machine, mv, window_s) for mv in moves], machine, jobs)
-
-
-def pool_map(fn, work: list, machine, jobs: int | None = None) -> list:
-    """``[fn(w) for w in work]``, in ``jobs`` (default ``os.cpu_count()``) worker processes when
-    there are several: each case is independent and seeded, so the results, returned in order,
-    are identical to a serial run. The modal table and the shapers' history sizing are computed
-    once here and inherited by the forked workers (elsewhere they are spawned, and rebuild them)."""
-    import multiprocessing
-    import os
-
-    from awp_console.experiments.report import track
-
-    jobs = jobs or os.cpu_count() or 1
-    if jobs <= 1 or len(work) <= 1:
-        return [fn(w) for w in track(work, "runs")]
-    from awp_console.control.shaper_table import max_zv_delay
-    from awp_console.sim.modal_table import modal_table
-
-    modal_table(machine)  # built once here; forked workers inherit the cache
-    for table in (machine.controller.shaper.lift, machine.controller.shaper.slew):
-        max_zv_delay(table)
-    methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
-    workers = min(jobs, len(work))
-    chunk = max(1, len(work) // (workers * 8))  # fewer round trips, still balanced
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
-        return list(track(ex.map(fn, work, chunksize=chunk), "runs", total=len(work)))
 
 
 def case_dict(mv: Move, m: MoveMetrics, rec: Record) -> dict:

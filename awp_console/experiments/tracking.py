@@ -236,7 +236,7 @@ def _one(job):
 
 def run(args: argparse.Namespace) -> int:
     from awp_console.config import load_machine
-    from awp_console.experiments.shaping import pool_map
+    from awp_console.experiments.pool import pool_map
 
     machine = load_machine(args.machine)
     lim = machine.limits.cartesian

@@ -1,0 +1,62 @@
+"""Independent experiment cases over every core: the ``--jobs`` option and :func:`pool_map`.
+
+Each case is a fresh, seeded twin, so a case's result does not depend on the process it ran in:
+results come back in order and are identical to a serial run (``--jobs 1``). The modal table and
+the shapers' history sizing are computed once in the parent; forked workers inherit them and
+numba's on-disk cache (``cache=True``) spares a worker recompiling the step.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from awp_console.errors import InputError
+
+JOBS_HELP = "worker processes (default: the CPU count; 1: serial, same results)"
+
+
+def add_jobs_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--jobs", type=int, default=None, help=JOBS_HELP)
+
+
+def check_jobs(jobs: int | None) -> None:
+    if jobs is not None and jobs < 1:
+        raise InputError(f"--jobs {jobs} must be >= 1")
+
+
+def cpu_count() -> int:
+    """The CPUs this process may run on (its affinity), at least 1."""
+    import os
+
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except (AttributeError, OSError):
+        return os.cpu_count() or 1
+
+
+def pool_map(fn, work: list, machine, jobs: int | None = None) -> list:
+    """``[fn(w) for w in work]``, in ``jobs`` (default :func:`cpu_count`) worker processes when
+    there are several, in order. Forked workers inherit what the parent computed here (the
+    modal table, the shapers' history sizing); spawned ones (where fork is missing) rebuild it."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from awp_console.experiments.report import track
+
+    jobs = jobs or cpu_count()
+    if jobs <= 1 or len(work) <= 1:
+        return [fn(w) for w in track(work, "runs")]
+    from awp_console.control.shaper_table import max_zv_delay
+    from awp_console.sim.modal_table import modal_table
+    from awp_console.sim.plant_jit import kernels
+
+    modal_table(machine)  # built once here; forked workers inherit the cache
+    kernels()  # the compiled step loaded once here, too
+    for table in (machine.controller.shaper.lift, machine.controller.shaper.slew):
+        max_zv_delay(table)
+    methods = multiprocessing.get_all_start_methods()
+    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    workers = min(jobs, len(work))
+    chunk = max(1, len(work) // (workers * 8))  # fewer round trips, still balanced
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+        return list(track(ex.map(fn, work, chunksize=chunk), "runs", total=len(work)))
