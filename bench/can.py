@@ -1,7 +1,9 @@
 """CAN benchmarks: closed loop through the virtual bus; demand-to-status latency through the hub.
 
 - ``can_closed_loop_realtime_factor``: controller <-> vehicle node (the twin) over a ``virtual``
-  bus in lockstep, the record maneuver, simulated seconds per wall second.
+  bus in lockstep, the record maneuver, simulated seconds per wall second;
+  ``can_closed_loop_realtime_factor_cpu`` the same per CPU second of the process (a shared
+  machine's load does not count).
 - ``can_latency_ms_p99``: ECU and vehicle node in two processes through the socketcand-protocol
   hub; wall time from sending a ValveCommand that toggles neutral/flow to the first
   ValveStatusLift frame whose ValveState reflects it (the command repeated at its 10 ms cycle
@@ -25,7 +27,9 @@ import sys
 import time
 
 
-def _realtime_factor(seconds: float = 5.0) -> float:
+def _realtime_factor(seconds: float = 5.0) -> tuple[float, float]:
+    """(simulated s per wall s, simulated s per CPU s of this process: the ECU, the vehicle
+    node and the bus all run in it, so other load on the machine does not count)."""
     from awp_console.config import load_machine
     from awp_console.link.can_log import maneuver_commands
     from awp_console.link.vehicle_node import virtual_rig
@@ -35,10 +39,11 @@ def _realtime_factor(seconds: float = 5.0) -> float:
     link, node = virtual_rig(m, "bench-can")
     try:
         loop = MachineLoop(m, link)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for d, cmd in maneuver_commands(seconds):
             loop.run(d, cmd)
-        return link.time_s / (time.perf_counter() - t0)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        return link.time_s / wall, link.time_s / cpu
     finally:
         link.close()
         node.close()
@@ -266,7 +271,9 @@ def flood_stale_fraction(
 
 
 def run() -> dict[str, float]:
-    out = {"can_closed_loop_realtime_factor": _realtime_factor(), "can_latency_ms_p99": _latency_ms_p99()}
+    wall, cpu = _realtime_factor()
+    out = {"can_closed_loop_realtime_factor": wall, "can_closed_loop_realtime_factor_cpu": cpu}
+    out["can_latency_ms_p99"] = _latency_ms_p99()
     f = flood_stale_fraction()
     out["can_flood_stale_fraction"] = f["can_flood_stale_fraction"]
     out["can_flood_delivered_fps"] = f["can_flood_delivered_fps"]

@@ -64,6 +64,7 @@ def run(n_ticks: int = 20000) -> dict[str, float]:
     gc.disable()
     try:
         perf = time.perf_counter_ns
+        c0 = time.thread_time()
         for k in range(n_ticks):
             # the frame is made just before the tick, as the link hands over a fresh one (a
             # pre-built list of 20000 frames measured cache misses of the harness, ~16 us);
@@ -75,6 +76,8 @@ def run(n_ticks: int = 20000) -> dict[str, float]:
             d = ctl.step(t, f, cmd)
             samples.append(perf() - t0)
             rig.apply(d, dt)
+        cpu_s = time.thread_time() - c0
+        harness_s = _harness_cpu_s(rig, cmds, d, n_ticks, dt)
     finally:
         gc.enable()
     st = ctl.status
@@ -85,7 +88,28 @@ def run(n_ticks: int = 20000) -> dict[str, float]:
     return {
         "controller_tick_us_median": statistics.median(samples) / 1000.0,
         "controller_tick_us_p99": samples[int(0.99 * len(samples))] / 1000.0,
+        # CPU time of this thread (other load on the machine does not count): the timed loop
+        # less the same loop without the tick, per tick (a mean, not a median)
+        "controller_tick_cpu_us_mean": max(0.0, cpu_s - harness_s) / n_ticks * 1e6,
     }
+
+
+def _harness_cpu_s(rig, cmds, d, n_ticks: int, dt: float) -> float:
+    """Thread CPU time of the timed loop's harness alone (frames, clock reads, the rig moved by
+    the last demands ``d``), the controller's state untouched."""
+    perf, samples = time.perf_counter_ns, []
+    y0 = list(rig.y)
+    c0 = time.thread_time()
+    for k in range(n_ticks):
+        t = k * dt
+        f = rig.frame(t, dt)
+        cmd = cmds[(k // 500) % 2]
+        t0 = perf()
+        samples.append(perf() - t0 if f is not None and cmd is not None else 0)
+        rig.apply(d, dt)
+    out = time.thread_time() - c0
+    rig.y = y0
+    return out
 
 
 if __name__ == "__main__":
