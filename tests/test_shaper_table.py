@@ -75,6 +75,28 @@ def test_longest_delay_over_the_3d_table():
     assert s._buf is buf  # never reallocated in the tick
 
 
+@pytest.mark.parametrize("axes", [(L3, EL, KG), (L3, (0.0,), KG), ((8.0, 19.0), EL, (0.0,))])
+def test_longest_delay_is_the_lookup_of_every_sample(axes):
+    """max_zv_delay (on arrays) against TableGrid.at + zv_raw sample by sample (the per-tick
+    arithmetic): equal to the last bit, on a table with random values (the longest delay inside
+    a cell as often as at a point), with and without payload and elevation axes."""
+    import random
+
+    from awp_console.control.shaper_table import _samples, table_grid
+    from awp_console.control.shapers import zv_raw
+
+    rng = random.Random(7)
+    l3s, els, kgs = axes
+    tw = tuple(tuple(tuple(rng.uniform(2.0, 9.0) for _ in l3s) for _ in els) for _ in kgs)
+    tz = tuple(tuple(tuple(rng.uniform(0.0, 0.6) for _ in l3s) for _ in els) for _ in kgs)
+    t = ShaperTable(l3s, tw, tz, payload_kg=kgs, elevation_deg=els)
+    grid = table_grid(t)
+    for n in ((3, 2, 1), (7, 5, 3)):
+        xs, ps, es = _samples(grid.xs, n[0]), _samples(grid.ps, n[1]), _samples(grid.es, n[2])
+        ref = max(zv_raw(*grid.at(x, p, e))[1] for x in xs for p in ps for e in es)
+        assert max_zv_delay(t, *n) == ref
+
+
 def test_tvzv_follows_the_measured_elevation():
     s = AxisShaper("tvzv", RATE, table=GRID)
     s.step(0.0, 15.0, 100.0, math.radians(20.0) - math.pi / 2)

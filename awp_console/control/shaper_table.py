@@ -109,12 +109,50 @@ def max_zv_delay(
     """The longest dT2 (eq. 18) the table can ask for, over the interpolated surface
     (``samples_per_segment`` steps per l3 interval, ``payload_samples`` per payload interval,
     ``elevation_samples`` per elevation interval). Cached: every shaper on a table sizes its
-    history with it."""
+    history with it. Every sample is :meth:`TableGrid.at` and :func:`zv_raw`'s dT2 by the same
+    float operations, done on arrays (about a million samples a table)."""
+    import numpy as np
+
     grid = table_grid(table)
-    xs = _samples(grid.xs, samples_per_segment)
-    ps = _samples(grid.ps, payload_samples)
-    es = _samples(grid.es, elevation_samples)
-    return max(zv_raw(*grid.at(x, p, e))[1] for x in xs for p in ps for e in es)
+    xs = np.array(_samples(grid.xs, samples_per_segment))[:, None, None]
+    ps = np.array(_samples(grid.ps, payload_samples))[None, :, None]
+    es = np.array(_samples(grid.es, elevation_samples))[None, None, :]
+    i, f = _segments(grid.xs, xs)
+    j, g = _segments(grid.ps, ps)
+    k, h = _segments(grid.es, es)
+    out = []
+    for field in (grid.w, grid.z):
+        v = np.array(field)  # [payload][elevation][l3]
+        first = _bilerp_array(v, j, k, h, i, f)
+        second = _bilerp_array(v, np.minimum(j + 1, v.shape[0] - 1), k, h, i, f)
+        out.append(np.where(g != 0.0, first + g * (second - first), first))
+    omega, zeta = out
+    return float(np.max(math.pi / (omega * np.sqrt(1.0 - zeta * zeta))))
+
+
+def _segments(axis: list[float], x):
+    """:func:`segment` of every element of the array ``x``: arrays (i, f)."""
+    import numpy as np
+
+    a = np.array(axis)
+    i = np.clip(np.searchsorted(a, x, side="right") - 1, 0, max(len(axis) - 2, 0))
+    inside = (x > a[0]) & (x < a[-1])
+    i1 = np.minimum(i + 1, len(axis) - 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where(inside, (x - a[i]) / (a[i1] - a[i]), 0.0)
+    return np.where(x >= a[-1], len(axis) - 1, np.where(inside, i, 0)), f
+
+
+def _bilerp_array(v, j, k, h, i, f):
+    """:func:`_bilerp` of the payload blocks ``v[j]`` on arrays."""
+    import numpy as np
+
+    def lerp(kk):
+        row_i, row_i1 = v[j, kk, i], v[j, kk, np.minimum(i + 1, v.shape[2] - 1)]
+        return np.where(f == 0.0, row_i, row_i + f * (row_i1 - row_i))
+
+    first = lerp(k)
+    return np.where(h == 0.0, first, first + h * (lerp(np.minimum(k + 1, v.shape[1] - 1)) - first))
 
 
 __all__ = ["HALF_PI", "TableGrid", "design_for_l3", "max_zv_delay", "segment", "table_grid"]
