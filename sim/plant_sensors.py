@@ -1,4 +1,6 @@
 """The twin's sensor glue: true values recorded by the step -> the sensor channels -> frames.
+(The reference plant's path; the production plant does the same arithmetic inside its step,
+:mod:`sim.plant_step`, and uses these channels only for their generators and initial readings.)
 
 The step records the accelerometer's noise-free samples and the other channels' readings (noise
 and quantisation applied by the step, from the channels' own generators, :mod:`sim.noise_streams`);

@@ -1,16 +1,17 @@
-"""The hot step of the twin: ``advance(S, P, TL, TS, n, EA, ES)`` runs ``n`` plant steps.
+"""The hot step of the twin: ``advance(S, P, TL, TS, n, EA, Z, H)`` runs ``n`` plant steps.
 
 Per step (``P[DT]``, 1 ms): each valve's spool lag (exact ZOH), its stroke (trapezoid of the
 flow fraction, direction-dependent gain, a reversal split at the zero crossing, end stops), the
 rigid theta2 from the lift-cylinder length (inverse of eq. 11), the joints' rigid angular
 accelerations (second differences) and the two modal oscillators forced by them (exact ZOH).
 Events, by step count: the modal refresh (:func:`refresh`), the accelerometer (second difference
-of the true tip, recorded noise-free into ``EA``, :data:`~sim.plant_layout.ACC_REC` per sample;
-its channel in :mod:`sim.sensors` adds noise and quantisation) and the position/valve sampling
-(:func:`sample`: readings with their channels' seeded noise (``Z``/``H``,
-:mod:`sim.noise_streams`) and quantisation into ``ES``, ``SAMPLE_REC`` per sample; the latency
-is applied by :mod:`sim.plant_sensors`).
-Returns (accelerometer records, sample records) written.
+of the true tip, then the channel as fitted: basket frame, the mount's yaw terms, gravity, its
+seeded noise and quantisation; :data:`~sim.plant_layout.ACC_OUT` per sample into ``EA``, its
+latency applied by :mod:`sim.awp`) and the position/valve sampling (:func:`sample`: readings
+with their channels' seeded noise (``Z``/``H``, :mod:`sim.noise_streams`) and quantisation,
+pushed into the ring of sample records in ``S``; :func:`poll` applies the channels' latency, so
+``S[VIS:]`` holds what the ECU sees). Returns (accelerometer samples, sample events) written.
+Same arithmetic as :mod:`sim.sensors` / :mod:`sim.plant_sensors` (the reference plant's path).
 
 The four axes are unrolled and the state lives in locals between events: this function is the
 production step, run compiled (:mod:`sim.plant_jit`) or, without numba, as Python on lists. It
