@@ -60,24 +60,13 @@ def run(n_ticks: int = 20000) -> dict[str, float]:
     rig = _Rig(ctl, (0.2, -1.2, 12.0, 0.1))
     go = (0.3, 0.2, 0.1, 0.05)
     cmds = [OperatorCommand(mode="cartesian", sticks=tuple(sign * v for v in go), enable=True) for sign in (1, -1)]
-    samples = []
     gc.disable()
     try:
-        perf = time.perf_counter_ns
-        c0 = time.thread_time()
-        for k in range(n_ticks):
-            # the frame is made just before the tick, as the link hands over a fresh one (a
-            # pre-built list of 20000 frames measured cache misses of the harness, ~16 us);
-            # the sticks reverse every 5 s, so the tip stays inside the envelope
-            t = k * dt
-            f = rig.frame(t, dt)
-            cmd = cmds[(k // 500) % 2]
-            t0 = perf()
-            d = ctl.step(t, f, cmd)
-            samples.append(perf() - t0)
-            rig.apply(d, dt)
-        cpu_s = time.thread_time() - c0
-        harness_s = _harness_cpu_s(rig, cmds, d, n_ticks, dt)
+        samples, cpu_s, d = _loop(ctl.step, rig, cmds, n_ticks, dt, None)
+        # the same loop with the tick left out (the rig moved by the last demands): the harness
+        y0 = list(rig.y)
+        harness_s = _loop(None, rig, cmds, n_ticks, dt, d)[1]
+        rig.y = y0
     finally:
         gc.enable()
     st = ctl.status
@@ -94,22 +83,25 @@ def run(n_ticks: int = 20000) -> dict[str, float]:
     }
 
 
-def _harness_cpu_s(rig, cmds, d, n_ticks: int, dt: float) -> float:
-    """Thread CPU time of the timed loop's harness alone (frames, clock reads, the rig moved by
-    the last demands ``d``), the controller's state untouched."""
+def _loop(step, rig, cmds, n_ticks: int, dt: float, hold):
+    """(tick times in ns, thread CPU time of the loop, last demands): ``step`` (the controller's,
+    or None: the tick left out, the rig follows the demands ``hold``) every tick."""
     perf, samples = time.perf_counter_ns, []
-    y0 = list(rig.y)
+    d = hold
     c0 = time.thread_time()
     for k in range(n_ticks):
+        # the frame is made just before the tick, as the link hands over a fresh one (a
+        # pre-built list of 20000 frames measured cache misses of the harness, ~16 us);
+        # the sticks reverse every 5 s, so the tip stays inside the envelope
         t = k * dt
         f = rig.frame(t, dt)
         cmd = cmds[(k // 500) % 2]
         t0 = perf()
-        samples.append(perf() - t0 if f is not None and cmd is not None else 0)
+        if step is not None:
+            d = step(t, f, cmd)
+        samples.append(perf() - t0)
         rig.apply(d, dt)
-    out = time.thread_time() - c0
-    rig.y = y0
-    return out
+    return samples, time.thread_time() - c0, d
 
 
 if __name__ == "__main__":
