@@ -47,6 +47,8 @@ from awp_console.sim.plant_layout import G, StateView
 
 __all__ = ["AwpPlant", "G", "PlantJoints", "Truth"]
 
+_new = tuple.__new__
+
 
 class AwpPlant(StateView, PlantBase):
     """The 24 m AWP twin. See the module docstring for the API and the model.
@@ -211,7 +213,7 @@ class AwpPlant(StateView, PlantBase):
             pend, lat = self._acc_pending, self._acc_lat
             for o in range(0, len(rec), L.ACC_OUT):
                 t = rec[o]
-                pend.append((t + lat, AccelSample(t, rec[o + 1], rec[o + 2], rec[o + 3])))
+                pend.append((t + lat, _new(AccelSample, (t, rec[o + 1], rec[o + 2], rec[o + 3]))))
 
     def sensor_frame(self) -> SensorFrame:
         """What the ECU sees now: the readings the step's latency queues show
@@ -229,18 +231,19 @@ class AwpPlant(StateView, PlantBase):
                 out.append(p.popleft()[1])
             acc = tuple(out)
         ts = v[10]
+        new = _new  # the named tuples made without their Python-level __new__ (every field given)
         return SensorFrame(
             now,
-            Reading(v[0], v[1]),
-            Reading(v[2], v[3]),
-            Reading(v[4], v[5]),
-            Reading(v[6], v[7]),
+            new(Reading, (v[0], v[1])),
+            new(Reading, (v[2], v[3])),
+            new(Reading, (v[4], v[5])),
+            new(Reading, (v[6], v[7])),
             acc,
             (
-                ValveStatus(v[11], v[15], v[16], 0, ts),
-                ValveStatus(v[12], v[17], v[18], 0, ts),
-                ValveStatus(v[13], v[19], v[20], 0, ts),
-                ValveStatus(v[14], v[21], v[22], 0, ts),
+                new(ValveStatus, (v[11], v[15], v[16], 0, ts)),
+                new(ValveStatus, (v[12], v[17], v[18], 0, ts)),
+                new(ValveStatus, (v[13], v[19], v[20], 0, ts)),
+                new(ValveStatus, (v[14], v[21], v[22], 0, ts)),
             ),
-            load_kg=Reading(v[8], v[9]),
+            new(Reading, (v[8], v[9])),
         )
