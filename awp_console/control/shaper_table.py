@@ -17,7 +17,6 @@ import math
 from bisect import bisect_right
 
 from awp_console.config.awp import ShaperTable
-from awp_console.control.shapers import zv_raw
 from awp_console.errors import InputError
 
 HALF_PI = 0.5 * math.pi
@@ -109,7 +108,7 @@ def max_zv_delay(
     """The longest dT2 (eq. 18) the table can ask for, over the interpolated surface
     (``samples_per_segment`` steps per l3 interval, ``payload_samples`` per payload interval,
     ``elevation_samples`` per elevation interval). Cached: every shaper on a table sizes its
-    history with it. Every sample is :meth:`TableGrid.at` and :func:`zv_raw`'s dT2 by the same
+    history with it. Every sample is :meth:`TableGrid.at` and ``shapers.zv_raw``'s dT2 by the same
     float operations, done on arrays (about a million samples a table)."""
     import numpy as np
 
