@@ -60,21 +60,13 @@ def run(n_ticks: int = 20000) -> dict[str, float]:
     rig = _Rig(ctl, (0.2, -1.2, 12.0, 0.1))
     go = (0.3, 0.2, 0.1, 0.05)
     cmds = [OperatorCommand(mode="cartesian", sticks=tuple(sign * v for v in go), enable=True) for sign in (1, -1)]
-    samples = []
     gc.disable()
     try:
-        perf = time.perf_counter_ns
-        for k in range(n_ticks):
-            # the frame is made just before the tick, as the link hands over a fresh one (a
-            # pre-built list of 20000 frames measured cache misses of the harness, ~16 us);
-            # the sticks reverse every 5 s, so the tip stays inside the envelope
-            t = k * dt
-            f = rig.frame(t, dt)
-            cmd = cmds[(k // 500) % 2]
-            t0 = perf()
-            d = ctl.step(t, f, cmd)
-            samples.append(perf() - t0)
-            rig.apply(d, dt)
+        samples, cpu_s, d = _loop(ctl.step, rig, cmds, n_ticks, dt, None)
+        # the same loop with the tick left out (the rig moved by the last demands): the harness
+        y0 = list(rig.y)
+        harness_s = _loop(None, rig, cmds, n_ticks, dt, d)[1]
+        rig.y = y0
     finally:
         gc.enable()
     st = ctl.status
@@ -85,7 +77,31 @@ def run(n_ticks: int = 20000) -> dict[str, float]:
     return {
         "controller_tick_us_median": statistics.median(samples) / 1000.0,
         "controller_tick_us_p99": samples[int(0.99 * len(samples))] / 1000.0,
+        # CPU time of this thread (other load on the machine does not count): the timed loop
+        # less the same loop without the tick, per tick (a mean, not a median)
+        "controller_tick_cpu_us_mean": max(0.0, cpu_s - harness_s) / n_ticks * 1e6,
     }
+
+
+def _loop(step, rig, cmds, n_ticks: int, dt: float, hold):
+    """(tick times in ns, thread CPU time of the loop, last demands): ``step`` (the controller's,
+    or None: the tick left out, the rig follows the demands ``hold``) every tick."""
+    perf, samples = time.perf_counter_ns, []
+    d = hold
+    c0 = time.thread_time()
+    for k in range(n_ticks):
+        # the frame is made just before the tick, as the link hands over a fresh one (a
+        # pre-built list of 20000 frames measured cache misses of the harness, ~16 us);
+        # the sticks reverse every 5 s, so the tip stays inside the envelope
+        t = k * dt
+        f = rig.frame(t, dt)
+        cmd = cmds[(k // 500) % 2]
+        t0 = perf()
+        if step is not None:
+            d = step(t, f, cmd)
+        samples.append(perf() - t0)
+        rig.apply(d, dt)
+    return samples, time.thread_time() - c0, d
 
 
 if __name__ == "__main__":

@@ -115,6 +115,11 @@
     if (changed) push(true);
   }
   function releaseAll() { buttons.clear(); drags.clear(); keys.clear(); push(true); }
+  // the window losing focus (another window, a dialog) or the page hidden releases everything;
+  // an element's blur (a re-rendered button, a click elsewhere on the page) does not: blur does
+  // not bubble, but a capturing listener on window sees every element's
+  function onBlur(e) { if (e.target === window) releaseAll(); }
+  function onVisibility() { if (document.visibilityState === "hidden") releaseAll(); }
   function typing(e) {
     const t = e.target;
     return t instanceof HTMLElement && (t.isContentEditable || ["INPUT", "TEXTAREA", "SELECT"].includes(t.tagName));
@@ -144,7 +149,7 @@
 
   const listeners = [["pointerdown", onDown], ["pointermove", onMove], ["pointerup", onUp],
                      ["pointercancel", onUp], ["keydown", onKeyDown], ["keyup", onKeyUp],
-                     ["blur", releaseAll], ["gamepaddisconnected", onPadGone]];
+                     ["blur", onBlur], ["gamepaddisconnected", onPadGone]];
   for (const [name, fn] of listeners) window.addEventListener(name, fn, true);
   const poll = setInterval(pollPad, CFG.period_ms);
   // frames keep their priority on a starved main thread when timers do not: say alive there too
