@@ -32,7 +32,7 @@ DESCRIPTION = """\
 Operator console and digital twin of a 24 m articulated aerial work platform (boom lift) and of the
 thesis's flexible beam test bed: a browser console (viser) on the simulated twin or on a CAN bus,
 the paper's coordinated Cartesian control with deflection compensation and input shaping, the
-experiments that reproduce the seeds' results, CAN tools (hub, vehicle node, record, replay),
+experiments that reproduce the seeds' results, CAN tools (hub, vehicle node, record, replay, monitor),
 benchmarks and exports (MCAP, URDF)."""
 
 EPILOG = """\
@@ -53,6 +53,7 @@ COMMANDS = [
     "awp_console.commands.experiment",
     "awp_console.commands.bench",
     "awp_console.commands.can",
+    "awp_console.commands.monitor",
     "awp_console.commands.export",
     "awp_console.commands.watch",
 ]

@@ -1,13 +1,19 @@
-"""CAN sub-commands: ``vehicle``, ``can-hub``, ``record``, ``replay``.
+"""CAN sub-commands: ``vehicle``, ``can-hub``, ``record``, ``replay`` (``monitor``: its own module).
 
 - ``awp-console can-hub [--port 29536]``: the socketcand-protocol server on 127.0.0.1, so two
   processes share a bus (``--link can --can-interface socketcand`` and ``vehicle``).
-- ``awp-console vehicle [--interface socketcand --channel awp --port P] [--seconds S]``: the twin
-  on a bus, paced to real time.
+- ``awp-console vehicle [bus options] [--host H --port P] [--seconds S]``: the twin on a bus,
+  paced to real time.
 - ``awp-console record --seconds S --log FILE``: closed loop on the twin over a virtual bus through
-  the scripted maneuver, every frame logged (.log candump, .asc, .blf, ...).
+  the scripted maneuver, every frame logged in any format python-can writes; ``--source bus [bus
+  options]`` logs a real bus instead. SIGTERM/SIGINT end it cleanly (the log complete, a summary
+  line on stderr).
 - ``awp-console replay FILE [--no-console] [--realtime]``: play a log into the console, or print
   decoded statistics.
+
+Bus options are python-can's own (:mod:`awp_console.commands.can_args`): ``~/.canrc`` and the
+``CAN_*`` environment fill what is not given. Bad arguments (a port, a log path or a log that is
+no log) are refused while parsing: one line, exit 2.
 """
 
 from __future__ import annotations
@@ -16,55 +22,107 @@ import argparse
 import json
 import sys
 
+from awp_console.commands.can_args import add_bus_options, bus_from_args, stop_on_signals
 
-def _bus_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument(
-        "--interface", default="socketcand", help="python-can interface (socketcand, virtual, socketcan, ...)"
-    )
-    p.add_argument("--channel", default="awp", help="python-can channel (socketcand: the bus name)")
+
+def _arg_type(check):
+    """An argparse ``type`` from ``check(text)`` raising InputError (exit 2, one line)."""
+
+    def convert(text: str):
+        from awp_console.errors import InputError
+
+        try:
+            return check(text)
+        except InputError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+
+    convert.__name__ = check.__name__
+    return convert
+
+
+def _tcp_port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a TCP port number") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{port} outside the TCP ports 0 .. 65535")
+    return port
+
+
+def _log_to_write(text: str) -> str:
+    from awp_console.link.can_log import check_log_path
+
+    check_log_path(text, must_exist=False)
+    return text
+
+
+def _log_to_read(text: str) -> str:
+    from awp_console.link.can_log import probe_log
+
+    probe_log(text)
+    return text
+
+
+def _hub_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--host", default=None, help="socketcand server address (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=None, help="socketcand server port (default 29536)")
-    p.add_argument("--bitrate", type=int, default=None, help="bit/s, for interfaces that set it")
+    p.add_argument("--port", type=_tcp_port, default=None, help="socketcand server port (default 29536)")
 
 
-def _bus_options(args: argparse.Namespace) -> dict:
-    opts = {}
-    if args.interface == "socketcand":
-        if args.host is not None:
-            opts["host"] = args.host
-        if args.port is not None:
-            opts["port"] = args.port
-    return opts
+#: python-can's formats (awp_console.link.can_log has the tables; not imported to build the parser)
+WRITE_FORMATS = ".asc, .blf, .csv, .db, .log (candump), .mf4 (with asammdf), .trc, .txt, and .gz of the text ones"
+READ_FORMATS = ".asc, .blf, .csv, .db, .log (candump), .mf4 (with asammdf), .trc, and .gz of the text ones"
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("vehicle", help="the twin as a vehicle node on a CAN bus (its own process)")
     p.add_argument("--machine", default="awp24", help="machine file name or path")
-    _bus_args(p)
+    add_bus_options(p)
+    _hub_options(p)
     p.add_argument("--seconds", type=float, default=None, help="stop after this much time (default: run)")
     p.add_argument("--step", type=float, default=0.002, help="node step, s (default 0.002)")
     p.set_defaults(func=run_vehicle)
 
     p = sub.add_parser("can-hub", help="socketcand-protocol server on 127.0.0.1 (a bus between processes)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=29536, help="TCP port (default 29536; 0 picks one)")
+    p.add_argument("--port", type=_tcp_port, default=29536, help="TCP port (default 29536; 0 picks one)")
     p.set_defaults(func=run_hub)
 
-    p = sub.add_parser("record", help="closed loop on the twin over a virtual bus, every frame logged")
+    p = sub.add_parser(
+        "record",
+        help="closed loop on the twin over a virtual bus (or a real bus: --source bus), every frame logged",
+    )
     p.add_argument("--machine", default="awp24", help="machine file name or path")
-    p.add_argument("--seconds", type=float, required=True, help="maneuver length, s")
-    p.add_argument("--log", required=True, help="output file: .log (candump), .asc, .blf, .csv, .trc")
+    p.add_argument(
+        "--source",
+        choices=("twin", "bus"),
+        default="twin",
+        help="twin: the scripted maneuver on the twin (default); bus: every frame on the bus options' bus",
+    )
+    p.add_argument(
+        "--seconds",
+        type=float,
+        default=None,
+        help="maneuver length, s (needed for the twin); on a bus: stop after (default: at SIGTERM/SIGINT)",
+    )
+    p.add_argument(
+        "--log",
+        required=True,
+        type=_arg_type(_log_to_write),
+        help=f"output file, the suffix picks python-can's writer: {WRITE_FORMATS}",
+    )
+    add_bus_options(p)
     p.set_defaults(func=run_record)
 
     p = sub.add_parser("replay", help="play a CAN log into the console (or print its statistics)")
-    p.add_argument("file", help="log file (.log, .asc, .blf, .csv, .trc)")
+    p.add_argument("file", type=_arg_type(_log_to_read), help=f"log file ({READ_FORMATS})")
     p.add_argument("--machine", default="awp24", help="machine file name or path")
     p.add_argument("--no-console", action="store_true", help="decode and print statistics, no browser")
     p.add_argument("--realtime", action="store_true", help="with --no-console: pace to the log's time stamps")
     p.add_argument("--json", action="store_true", help="with --no-console: one JSON object")
     p.add_argument("--loop", action="store_true", help="console: start over at the end of the log")
     p.add_argument("--host", default="127.0.0.1", help="console address (default 127.0.0.1)")
-    p.add_argument("--port", type=int, default=8080, help="console port (0 picks a free one)")
+    p.add_argument("--port", type=_tcp_port, default=8080, help="console port (0 picks a free one)")
     p.set_defaults(func=run_replay)
 
 
@@ -75,17 +133,13 @@ def run_vehicle(args: argparse.Namespace) -> int:
 
     if not 0 < args.step <= 0.1:
         raise InputError(f"--step {args.step}: expected a value in (0, 0.1] s")
+    cfg = bus_from_args(args, host=args.host, port=args.port)
+    if cfg["interface"] != "socketcand":
+        cfg.pop("host", None), cfg.pop("port", None)
     machine = load_machine(args.machine)
     # its own process: command staleness on this process's monotonic clock
-    node = VehicleNode(
-        machine,
-        interface=args.interface,
-        channel=args.channel,
-        bitrate=args.bitrate,
-        clock="monotonic",
-        **_bus_options(args),
-    )
-    print(f"awp-console vehicle: {machine.name} on {args.interface}:{args.channel}", flush=True)
+    node = VehicleNode(machine, clock="monotonic", **cfg)
+    print(f"awp-console vehicle: {machine.name} on {cfg['interface']}:{cfg['channel']}", flush=True)
     try:
         node.run(args.seconds, dt_s=args.step)
     except KeyboardInterrupt:
@@ -117,10 +171,20 @@ def run_record(args: argparse.Namespace) -> int:
     from awp_console.config import load_machine
     from awp_console.link.can_log import record
 
-    out = record(load_machine(args.machine), args.seconds, args.log)
-    print(f"awp-console record: {out['frames']} frames, {out['seconds']:.2f} s -> {out['path']}")
+    bus = bus_from_args(args) if args.source == "bus" else None
+    machine = load_machine(args.machine)
+    where = f"{bus['interface']}:{bus['channel']}" if bus else "the twin's virtual bus"
+    with stop_on_signals() as stop:
+        print(f"awp-console record: {where} -> {args.log}", file=sys.stderr, flush=True)
+        out = record(machine, args.seconds, args.log, stop=stop, bus=bus)
+    how = f", stopped by {stop.by}" if stop.by else ""
+    print(
+        f"awp-console record: {out['frames']} frames, {out['seconds']:.2f} s -> {out['path']}{how}",
+        file=sys.stderr,
+        flush=True,
+    )
     for fault in out["faults"]:
-        print(f"  loop fault: {fault}")
+        print(f"  loop fault: {fault}", file=sys.stderr)
     return 0
 
 

@@ -14,6 +14,8 @@ from __future__ import annotations
 import argparse
 import os
 
+from awp_console.commands.can_args import add_bus_options, bus_from_args
+
 #: numpy is not imported yet when the command runs (heavy imports live inside ``run``): one
 #: OpenBLAS/OpenMP thread, so idle BLAS spinners do not take a core from the browser and the
 #: machine loop on a 2-core box (the console's arrays are tiny)
@@ -24,12 +26,7 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("serve", help="serve the browser console (3D twin, joystick, live plots)")
     p.add_argument("--machine", default="awp24", help="machine file name or path (awp24, fbtb)")
     p.add_argument("--link", choices=("twin", "can"), default="twin", help="the simulated twin or a CAN bus")
-    p.add_argument(
-        "--can-interface",
-        default="socketcand",
-        help="python-can interface for --link can (socketcand, socketcan, pcan, virtual, ...)",
-    )
-    p.add_argument("--can-channel", default=None, help="python-can channel for --link can")
+    add_bus_options(p, serve_aliases=True)  # for --link can; --can-interface/--can-channel kept
     p.add_argument("--monitor", action="store_true", help="watch a real machine on CAN: never send")
     p.add_argument(
         "--host",
@@ -84,11 +81,13 @@ def run(args: argparse.Namespace) -> int:
         print(ARGV_PIN_WARNING, file=sys.stderr, flush=True)  # before any error about the PIN itself
     pin, _ = load_pin(args.operator_pin_file, args.operator_pin)
     OriginPolicy.for_console(args.host, 0, tuple(args.allow_origin))  # a bad --allow-origin: one line, now
+    bus = bus_from_args(args) if args.link == "can" else {"interface": "socketcand", "channel": None}
     opts = ServeOptions(
         machine=args.machine,
         link=args.link,
-        can_interface=args.can_interface,
-        can_channel=args.can_channel,
+        can_interface=bus.pop("interface"),
+        can_channel=bus.pop("channel"),
+        can_bus=tuple(bus.items()),
         monitor=args.monitor,
         host=args.host,
         port=args.port,

@@ -18,6 +18,7 @@ class ServeOptions:
     link: str = "twin"
     can_interface: str = "socketcand"
     can_channel: str | None = None
+    can_bus: tuple = ()  # more can.Bus keywords (bitrate, ...) as (key, value) pairs
     monitor: bool = False
     host: str = "127.0.0.1"
     port: int = 8080
@@ -55,7 +56,7 @@ def open_machine_link(opts: ServeOptions, machine):
         raise InputError("--monitor watches a real machine: it needs --link can")
     if opts.link == "twin":
         return open_link("twin", machine)
-    kw = {"interface": opts.can_interface, "read_only": opts.monitor}
+    kw = {"interface": opts.can_interface, "read_only": opts.monitor, **dict(opts.can_bus)}
     if opts.can_channel is not None:
         kw["channel"] = opts.can_channel
     return open_link("can", machine, **kw)

@@ -7,6 +7,11 @@
 background thread otherwise (the socketcand client retries its connect for 10 s, which must not
 stall the control loop). While the bus is down, sends are dropped (and counted) and receives
 return nothing, so a caller's staleness checks take over.
+
+:func:`resolve_bus_config` fills a bus configuration the way ``can.Bus`` does (python-can's
+``~/.canrc`` / ``can.conf``, ``CAN_INTERFACE``, ``CAN_CHANNEL``, ``CAN_BITRATE``, ``CAN_CONFIG``),
+what is given winning, and only then the project's defaults (the local hub), so a user's own
+python-can set-up works while the link still knows the concrete interface it reopens.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from typing import Any
 
 import can
 
-from awp_console.errors import LinkError
+from awp_console.errors import InputError, LinkError
 
 log = logging.getLogger(__name__)
 
@@ -43,6 +48,29 @@ def bus_config(interface: str, channel: str, bitrate: int | None, options: dict[
         cfg.setdefault("tcp_tune", True)
     if interface == "virtual":
         cfg.setdefault("preserve_timestamps", True)  # logs carry link time, not wall time
+    return cfg
+
+
+DEFAULT_INTERFACE = "socketcand"
+DEFAULT_CHANNEL = "awp"
+
+
+def resolve_bus_config(
+    given: dict[str, Any], *, interface: str = DEFAULT_INTERFACE, channel: str = DEFAULT_CHANNEL
+) -> dict[str, Any]:
+    """``given`` (None values dropped) merged with python-can's configuration sources; then the
+    defaults ``interface``/``channel`` for what none of them names. Raises InputError (one line)
+    on an unknown interface or a bad value in a python-can config source."""
+    given = {k: v for k, v in given.items() if v is not None}
+    try:
+        sources = (given, can.rc, can.util.load_environment_config(), can.util.load_file_config())
+        if not any(src.get("interface") or src.get("bustype") for src in sources):
+            given["interface"] = interface
+        cfg = dict(can.util.load_config(config=given))
+    except (can.CanInterfaceNotImplementedError, ValueError, TypeError) as e:
+        raise InputError(f"CAN bus configuration (options, CAN_* environment, ~/.canrc): {e}") from None
+    if cfg.get("channel") is None:
+        cfg["channel"] = channel
     return cfg
 
 

@@ -1,10 +1,18 @@
 """Logging and replay with python-can's own writers and readers (.blf, .asc, candump .log, ...).
 
+- :data:`WRITE_SUFFIXES` / :data:`READ_SUFFIXES`: what python-can writes and reads here (its writer
+  and reader tables; ``.mf4`` only with asammdf installed; ``.gz`` for the stream formats).
 - :class:`Recorder`: a listener writing every frame through ``can.Logger`` (the file suffix picks
-  the writer). ``stop()`` is idempotent: ``Notifier.stop()`` stops its listeners, and a second
-  ``Logger.stop()`` crashes the BLF writer (docs/design.md section 5).
+  the writer). ``stop()`` is idempotent (``Notifier.stop()`` stops its listeners, and a second
+  ``Logger.stop()`` crashes the BLF writer) and complete: the BLF header gets its object count,
+  the last buffer is written, the SQLite writer's queue is drained before it stops (its thread
+  otherwise ends after one more batch of 500 and drops the rest).
 - :func:`record`: the closed loop on the twin over a virtual bus through :data:`MANEUVER`, a tap
-  on the same channel logging every frame of both nodes (time stamps are link time).
+  on the same channel logging every frame of both nodes (time stamps are link time); or, with a
+  bus configuration, every frame on that bus. Either stops early, cleanly, when ``stop`` is set.
+- :func:`read_log`: every frame of a log; a file that is not a log of its kind (empty, garbage,
+  no frame at all) is an InputError, a log cut short (a BLF whose header promises more, an ASC
+  without its end line, a reader failing after the first frames) a warning naming how far it got.
 - :class:`ReplayLink`: a read-only :class:`MachineLink` playing a log at link time (``advance``),
   for the console; :func:`log_statistics` decodes a whole log (``--no-console``).
 """
@@ -12,13 +20,18 @@
 from __future__ import annotations
 
 import itertools
+import logging
 import math
-from collections.abc import Iterator
+import os
+import threading
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import can
+from can.io.logger import MESSAGE_WRITERS
+from can.io.player import MESSAGE_READERS
 
 from awp_console.errors import InputError
 from awp_console.link.base import MachineLink
@@ -27,43 +40,177 @@ from awp_console.link.can_node import CanEndpoint
 from awp_console.link.codec import CanCodec
 from awp_console.link.signals import SensorFrame
 
-SUFFIXES = (".asc", ".blf", ".log", ".csv", ".trc")
+log = logging.getLogger(__name__)
+
+
+def _have_asammdf() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("asammdf") is not None
+
+
+_MF4 = {".mf4"} if _have_asammdf() else set()
+_NO_GZIP = {".blf", ".db", ".mf4"}  # python-can compresses only its stream (text/byte) writers
+_BASE_WRITE = sorted(s for s in MESSAGE_WRITERS if s != ".mf4" or _MF4)
+_BASE_READ = sorted(s for s in MESSAGE_READERS if s != ".mf4" or _MF4)
+#: file suffixes python-can writes here (``can.Logger``)
+WRITE_SUFFIXES = tuple(_BASE_WRITE + [s + ".gz" for s in _BASE_WRITE if s not in _NO_GZIP])
+#: file suffixes python-can reads here (``can.LogReader``; its ``.txt`` is write-only)
+READ_SUFFIXES = tuple(_BASE_READ + [s + ".gz" for s in _BASE_READ if s not in _NO_GZIP])
+SUFFIXES = READ_SUFFIXES  # the formats that round-trip (record, then replay)
+
+
+def log_format(path: str | Path) -> str:
+    """``.blf``, ``.asc.gz``, ...: the suffix that picks the writer/reader (lower case)."""
+    sfx = [s.lower() for s in Path(path).suffixes]
+    if sfx and sfx[-1] == ".gz":
+        return "".join(sfx[-2:])
+    return sfx[-1] if sfx else ""
 
 
 def check_log_path(path: str | Path, *, must_exist: bool) -> Path:
+    """A log to read (``must_exist``) or to write: suffix, file or folder checked; InputError."""
     p = Path(path)
-    if p.suffix.lower() not in SUFFIXES:
-        raise InputError(f"log file {p}: suffix {p.suffix or '(none)'} is not one of {', '.join(SUFFIXES)}")
+    fmt = log_format(p)
+    known = READ_SUFFIXES if must_exist else WRITE_SUFFIXES
+    if fmt not in known:
+        what = "read" if must_exist else "write"
+        extra = "" if _MF4 or fmt != ".mf4" else " (.mf4 needs the asammdf package)"
+        raise InputError(
+            f"log file {p}: suffix {fmt or '(none)'} is not one python-can can {what}{extra}: {', '.join(known)}"
+        )
     if must_exist and not p.is_file():
         raise InputError(f"log file {p}: no such file")
+    if not must_exist:
+        folder = p.parent
+        if not folder.is_dir():
+            raise InputError(f"log file {p}: folder {folder} does not exist")
+        if not os.access(folder, os.W_OK):
+            raise InputError(f"log file {p}: folder {folder} is not writable")
+        if p.is_dir():
+            raise InputError(f"log file {p}: is a folder")
     return p
 
 
 class Recorder:
-    """``Recorder(path)(msg)`` writes a frame; ``stop()`` closes the file once."""
+    """``Recorder(path)(msg)`` writes a frame; ``stop()`` closes the file once, completely."""
 
     def __init__(self, path: str | Path):
         self.path = check_log_path(path, must_exist=False)
-        self._logger = can.Logger(str(self.path))
+        try:
+            self._logger = can.Logger(str(self.path))
+        except (OSError, ValueError, NotImplementedError) as e:
+            raise InputError(f"log file {self.path}: cannot write: {e}") from None
         self.frames = 0
         self._stopped = False
+        self._lock = threading.Lock()  # a Notifier thread writes while the main thread stops
 
     def __call__(self, msg: can.Message) -> None:
-        self._logger.on_message_received(msg)
-        self.frames += 1
+        with self._lock:
+            if self._stopped:
+                return
+            self._logger.on_message_received(msg)
+            self.frames += 1
 
     def stop(self) -> None:
-        if not self._stopped:
+        with self._lock:
+            if self._stopped:
+                return
             self._stopped = True
-            self._logger.stop()
+            logger = self._logger
+            if isinstance(logger, can.SqliteWriter):
+                _drain_sqlite(logger)
+            logger.stop()
 
 
-def read_log(path: str | Path) -> Iterator[can.Message]:
+def _drain_sqlite(writer: can.SqliteWriter, timeout_s: float = 60.0) -> None:
+    """Wait until the SQLite writer's thread has taken every queued frame (see module doc)."""
+    import time
+
+    t_end = time.monotonic() + timeout_s
+    while not writer.buffer.empty() and time.monotonic() < t_end:
+        time.sleep(0.01)
+
+
+def _truncation(p: Path, reader: Any, frames: int) -> str | None:
+    """Why a log read to its end without an error is still incomplete (None: it is complete)."""
+    fmt = log_format(p)
+    if fmt == ".blf":
+        size = p.stat().st_size
+        if reader.file_size != size:
+            return f"the header gives {reader.file_size} bytes, the file has {size}"
+        if reader.object_count != frames:
+            return f"the header counts {reader.object_count} objects"
+    elif fmt == ".asc":
+        with open(p, "rb") as f:
+            f.seek(max(0, p.stat().st_size - 200))
+            tail = f.read().decode("latin-1").rstrip()
+        if not tail.endswith("End TriggerBlock"):
+            return "no 'End TriggerBlock' line at its end"
+    elif fmt in (".log", ".csv", ".trc"):
+        with open(p, "rb") as f:
+            f.seek(max(0, p.stat().st_size - 1))
+            if f.read() != b"\n":
+                return "its last line is cut off"
+    return None
+
+
+def read_log(path: str | Path, on_truncated: Callable[[str], None] | None = None) -> Iterator[can.Message]:
+    """Every frame of a log. Not a log (empty, garbage, no frame): InputError. Cut short: a
+    warning (``on_truncated(text)``, default: logged) naming the frames and time read."""
     p = check_log_path(path, must_exist=True)
+    if p.stat().st_size == 0:
+        raise InputError(f"log file {p}: empty file, not a {log_format(p)} log")
+    warn = on_truncated or log.warning
+    n = 0
+    first = last = None
     try:
-        yield from can.LogReader(str(p))
-    except (ValueError, OSError) as e:
-        raise InputError(f"log file {p}: cannot read: {e}") from e
+        reader = can.LogReader(str(p))
+    except Exception as e:  # noqa: BLE001 - python-can's readers raise many kinds on a bad file
+        raise InputError(f"log file {p}: not a {log_format(p)} log: {_why(e)}") from None
+    try:
+        it = iter(reader)
+        while True:
+            try:
+                msg = next(it)
+            except StopIteration:
+                break
+            except Exception as e:  # noqa: BLE001 - as above
+                if n == 0:
+                    raise InputError(f"log file {p}: not a {log_format(p)} log: {_why(e)}") from None
+                warn(_cut_text(p, n, first, last, _why(e)))
+                return
+            n += 1
+            first = msg.timestamp if first is None else first
+            last = msg.timestamp
+            yield msg
+        if n == 0:
+            raise InputError(f"log file {p}: no CAN frames in it (not a {log_format(p)} log?)")
+        why = _truncation(p, reader, n)
+        if why is not None:
+            warn(_cut_text(p, n, first, last, why))
+    finally:
+        reader.stop()
+
+
+def _why(e: BaseException) -> str:
+    return f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+
+
+def _cut_text(p: Path, n: int, first: float | None, last: float | None, why: str) -> str:
+    span = (last - first) if first is not None and last is not None else 0.0
+    return f"log file {p}: truncated ({why}); read {n} frames, {span:.3f} s of the log"
+
+
+def probe_log(path: str | Path) -> Path:
+    """A readable log with at least one frame (its first frame read), else InputError."""
+    p = check_log_path(path, must_exist=True)
+    it = read_log(p, on_truncated=lambda _text: None)
+    try:
+        next(it)
+    finally:
+        it.close()
+    return p
 
 
 # -- record ---------------------------------------------------------------------------------------
@@ -100,41 +247,88 @@ def maneuver_commands(seconds: float) -> Iterator[tuple[float, Any]]:
         yield d, OperatorCommand(seg.mode, seg.sticks, enable=seg.enable)
 
 
-def record(machine: Any, seconds: float, path: str | Path, channel: str = "awp-record") -> dict[str, Any]:
-    """Run the closed loop (controller <-> vehicle node over a virtual bus) and log every frame."""
+def record(
+    machine: Any,
+    seconds: float | None,
+    path: str | Path,
+    channel: str = "awp-record",
+    *,
+    stop: threading.Event | None = None,
+    bus: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Log every frame to ``path``, until ``seconds`` or ``stop`` is set (then cleanly).
+
+    Without ``bus``: the closed loop (controller <-> vehicle node over a virtual bus) through the
+    maneuver, ``seconds`` of link time as fast as it runs. With ``bus`` (``can.Bus`` keywords):
+    every frame on that bus (listen only), ``seconds`` of wall time (None: until ``stop``).
+    """
+    stop = stop or threading.Event()
+    if seconds is not None and (not seconds > 0 or not math.isfinite(seconds)):
+        raise InputError(f"--seconds {seconds}: expected a positive number")
+    if bus is None and seconds is None:
+        raise InputError("--seconds: needed to record the twin's maneuver")
+    rec = Recorder(path)
+    try:
+        out = (
+            _record_bus(rec, bus, seconds, stop)
+            if bus is not None
+            else _record_twin(rec, machine, seconds, channel, stop)
+        )
+    finally:
+        rec.stop()
+    out.update(frames=rec.frames, path=str(rec.path), stopped_early=stop.is_set())
+    return out
+
+
+def _record_twin(rec: Recorder, machine: Any, seconds: float, channel: str, stop: threading.Event) -> dict[str, Any]:
     from awp_console.link.can_bus import bus_config
     from awp_console.link.vehicle_node import virtual_rig
     from awp_console.runtime import MachineLoop
 
-    if not seconds > 0 or not math.isfinite(seconds):
-        raise InputError(f"--seconds {seconds}: expected a positive number")
-    rec = Recorder(path)
     tap = can.Bus(**bus_config("virtual", channel, None, {}))  # hears both nodes
     link, node = virtual_rig(machine, channel)
     try:
         loop = MachineLoop(machine, link)
 
-        def drain(_snap: Any) -> None:
+        def drain() -> None:
             while (msg := tap.recv(0.0)) is not None:
                 rec(msg)
 
-        loop.add_listener(drain)
         for d, cmd in maneuver_commands(seconds):
-            loop.run(d, cmd)
-        drain(None)
+            for _ in range(int(round(d / loop.dt_s))):
+                if stop.is_set():
+                    break
+                loop.set_command(cmd)
+                loop.step()
+                drain()
+        drain()
         return {
-            "frames": rec.frames,
             "seconds": link.time_s,
+            "sent": link.stats["tx"] + node.stats["tx"],
             "ecu": link.stats,
             "vehicle": node.stats,
             "faults": list(loop.loop_faults),
-            "path": str(rec.path),
         }
     finally:
-        rec.stop()
         tap.shutdown()
         link.close()
         node.close()
+
+
+def _record_bus(rec: Recorder, cfg: dict[str, Any], seconds: float | None, stop: threading.Event) -> dict[str, Any]:
+    import time
+
+    from awp_console.link.can_bus import open_bus
+
+    bus = open_bus(cfg)
+    t0 = time.monotonic()
+    notifier = can.Notifier(bus, [rec], timeout=0.1)
+    try:
+        stop.wait(seconds)
+    finally:
+        notifier.stop(timeout=1.0)
+        bus.shutdown()
+    return {"seconds": time.monotonic() - t0, "bus": f"{cfg.get('interface')}:{cfg.get('channel')}", "faults": []}
 
 
 # -- replay ---------------------------------------------------------------------------------------
