@@ -178,8 +178,9 @@ def run_record(args: argparse.Namespace) -> int:
         print(f"awp-console record: {where} -> {args.log}", file=sys.stderr, flush=True)
         out = record(machine, args.seconds, args.log, stop=stop, bus=bus)
     how = f", stopped by {stop.by}" if stop.by else ""
+    sent = f" of {out['sent']} sent" if "sent" in out else ""
     print(
-        f"awp-console record: {out['frames']} frames, {out['seconds']:.2f} s -> {out['path']}{how}",
+        f"awp-console record: {out['frames']} frames{sent}, {out['seconds']:.2f} s -> {out['path']}{how}",
         file=sys.stderr,
         flush=True,
     )
