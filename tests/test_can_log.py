@@ -59,12 +59,15 @@ def test_candump_log_decodes_with_cantools(tmp_path):
 def test_record_and_replay_commands(tmp_path, capsys):
     path = tmp_path / "cli.log"
     assert main(["record", "--seconds", "0.2", "--log", str(path)]) == 0
-    assert "frames" in capsys.readouterr().out
+    assert "frames" in capsys.readouterr().err  # the summary line goes to stderr
     assert main(["replay", str(path), "--no-console"]) == 0
     out = capsys.readouterr().out
     assert "BoomSensors" in out and "rejected: unknown 0" in out
-    assert main(["replay", str(tmp_path / "missing.log"), "--no-console"]) == 1
-    assert "no such file" in capsys.readouterr().err
-    assert main(["record", "--seconds", "1", "--log", str(tmp_path / "x.txt")]) == 1
-    assert "suffix" in capsys.readouterr().err
+    # refused while parsing: one line, exit 2
+    with pytest.raises(SystemExit) as e:
+        main(["replay", str(tmp_path / "missing.log"), "--no-console"])
+    assert e.value.code == 2 and "no such file" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as e:
+        main(["record", "--seconds", "1", "--log", str(tmp_path / "x.xyz")])
+    assert e.value.code == 2 and "suffix" in capsys.readouterr().err
     assert len(list(read_log(path))) > 100
