@@ -225,19 +225,43 @@ def test_bus_options_resolve_through_python_can_config(tmp_path, monkeypatch):
     args = parser.parse_args(["serve", "--link", "can", "--can-interface", "socketcand", "--can-channel", "x"])
     assert bus_from_args(args) == {"interface": "socketcand", "channel": "x", "bitrate": 125000}
     args = parser.parse_args(["vehicle", "-i", "virtual", "--bus-kwargs", "preserve_timestamps=True"])
-    assert bus_from_args(args) == {"interface": "virtual", "channel": "env", "bitrate": 125000, "preserve_timestamps": True}
+    assert bus_from_args(args) == {
+        "interface": "virtual",
+        "channel": "env",
+        "bitrate": 125000,
+        "preserve_timestamps": True,
+    }
 
 
 def test_serve_passes_the_bus_configuration_to_the_can_link(tmp_path, monkeypatch):
     from awp_console.console.options import ServeOptions, open_machine_link
 
     ch = "serve-canrc"
-    opts = ServeOptions(link="can", can_interface="virtual", can_channel=ch, can_bus=(("bitrate", 250000),), monitor=True)
+    opts = ServeOptions(
+        link="can", can_interface="virtual", can_channel=ch, can_bus=(("bitrate", 250000),), monitor=True
+    )
     link = open_machine_link(opts, M)
     try:
         assert link.node.keeper.cfg["bitrate"] == 250000 and link.node.keeper.cfg["channel"] == ch
     finally:
         link.close()
+
+
+def test_record_of_the_twin_refuses_bus_options(tmp_path, capsys):
+    assert main(["record", "--seconds", "1", "--log", str(tmp_path / "x.blf"), "-i", "virtual"]) == 1
+    assert "they need --source bus" in capsys.readouterr().err and not (tmp_path / "x.blf").exists()
+
+
+def test_monitor_on_a_dead_hub_is_one_line(tmp_path):
+    import socket
+
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    env = _clean_env(tmp_path)
+    r = _cli(["monitor", "--seconds", "1", "--bus-kwargs", f"port={port}"], tmp_path, env=env, timeout=60)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "cannot open CAN bus socketcand:awp" in r.stderr and len(r.stderr.strip().splitlines()) == 1
 
 
 def test_record_a_bus_named_by_can_config(tmp_path):

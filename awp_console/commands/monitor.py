@@ -95,11 +95,14 @@ def _from_log(monitor: Any, args: argparse.Namespace, show: Any, stop: Any) -> N
 
 
 def _from_bus(monitor: Any, args: argparse.Namespace, show: Any, stop: Any) -> None:
-    from awp_console.link.can_bus import open_bus
+    import can
 
-    cfg = bus_from_args(args)
+    from awp_console.errors import LinkError
+    from awp_console.link.can_bus import GuardedBus, full_bus_config, open_bus
+
+    cfg = full_bus_config(bus_from_args(args))
     cfg["receive_own_messages"] = False  # listen only: nothing of ours to hear, nothing sent
-    bus = open_bus(cfg)
+    bus = GuardedBus(open_bus(cfg))  # a dead socketcand server raises instead of spinning
     print(f"awp-console monitor: listening on {cfg['interface']}:{cfg['channel']}", file=sys.stderr, flush=True)
     t0 = time.monotonic()
     t_end = None if args.seconds is None else t0 + args.seconds
@@ -109,7 +112,10 @@ def _from_bus(monitor: Any, args: argparse.Namespace, show: Any, stop: Any) -> N
             now = time.monotonic()
             if t_end is not None and now >= t_end:
                 break
-            msg = bus.recv(timeout=max(0.0, min(next_show, t_end or next_show) - now))
+            try:
+                msg = bus.recv(timeout=max(0.0, min(next_show, t_end or next_show) - now))
+            except can.CanError as e:
+                raise LinkError(f"CAN bus {cfg['interface']}:{cfg['channel']} failed: {e}") from None
             if msg is not None:
                 monitor.feed(msg, time.monotonic() - t0 if not msg.timestamp else None)
             if time.monotonic() >= next_show:

@@ -74,6 +74,13 @@ def resolve_bus_config(
     return cfg
 
 
+def full_bus_config(cfg: dict[str, Any]) -> dict[str, Any]:
+    """A resolved configuration (:func:`resolve_bus_config`) with the project's bus defaults."""
+    rest = dict(cfg)
+    interface, channel, bitrate = rest.pop("interface"), rest.pop("channel"), rest.pop("bitrate", None)
+    return bus_config(interface, channel, bitrate, rest)
+
+
 def open_bus(cfg: dict[str, Any]) -> can.BusABC:
     if cfg.get("interface") == "socketcand":
         # its client logs a WARNING for every frame split across two TCP reads: normal, not news

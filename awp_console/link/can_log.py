@@ -318,9 +318,9 @@ def _record_twin(rec: Recorder, machine: Any, seconds: float, channel: str, stop
 def _record_bus(rec: Recorder, cfg: dict[str, Any], seconds: float | None, stop: threading.Event) -> dict[str, Any]:
     import time
 
-    from awp_console.link.can_bus import open_bus
+    from awp_console.link.can_bus import full_bus_config, open_bus
 
-    bus = open_bus(cfg)
+    bus = open_bus(full_bus_config(cfg))
     t0 = time.monotonic()
     notifier = can.Notifier(bus, [rec], timeout=0.1)
     try:
