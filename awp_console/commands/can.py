@@ -22,51 +22,20 @@ import argparse
 import json
 import sys
 
-from awp_console.commands.can_args import add_bus_options, bus_from_args, stop_on_signals
-
-
-def _arg_type(check):
-    """An argparse ``type`` from ``check(text)`` raising InputError (exit 2, one line)."""
-
-    def convert(text: str):
-        from awp_console.errors import InputError
-
-        try:
-            return check(text)
-        except InputError as e:
-            raise argparse.ArgumentTypeError(str(e)) from None
-
-    convert.__name__ = check.__name__
-    return convert
-
-
-def _tcp_port(text: str) -> int:
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a TCP port number") from None
-    if not 0 <= port <= 65535:
-        raise argparse.ArgumentTypeError(f"{port} outside the TCP ports 0 .. 65535")
-    return port
-
-
-def _log_to_write(text: str) -> str:
-    from awp_console.link.can_log import check_log_path
-
-    check_log_path(text, must_exist=False)
-    return text
-
-
-def _log_to_read(text: str) -> str:
-    from awp_console.link.can_log import probe_log
-
-    probe_log(text)
-    return text
+from awp_console.commands.can_args import (
+    add_bus_options,
+    bus_from_args,
+    positive_seconds,
+    readable_log,
+    stop_on_signals,
+    tcp_port,
+    writable_log,
+)
 
 
 def _hub_options(p: argparse.ArgumentParser) -> None:
     p.add_argument("--host", default=None, help="socketcand server address (default 127.0.0.1)")
-    p.add_argument("--port", type=_tcp_port, default=None, help="socketcand server port (default 29536)")
+    p.add_argument("--port", type=tcp_port, default=None, help="socketcand server port (default 29536)")
 
 
 #: python-can's formats (awp_console.link.can_log has the tables; not imported to build the parser)
@@ -79,13 +48,13 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--machine", default="awp24", help="machine file name or path")
     add_bus_options(p)
     _hub_options(p)
-    p.add_argument("--seconds", type=float, default=None, help="stop after this much time (default: run)")
+    p.add_argument("--seconds", type=positive_seconds, default=None, help="stop after this much time (default: run)")
     p.add_argument("--step", type=float, default=0.002, help="node step, s (default 0.002)")
     p.set_defaults(func=run_vehicle)
 
     p = sub.add_parser("can-hub", help="socketcand-protocol server on 127.0.0.1 (a bus between processes)")
     p.add_argument("--host", default="127.0.0.1", help="address to bind (default 127.0.0.1)")
-    p.add_argument("--port", type=_tcp_port, default=29536, help="TCP port (default 29536; 0 picks one)")
+    p.add_argument("--port", type=tcp_port, default=29536, help="TCP port (default 29536; 0 picks one)")
     p.set_defaults(func=run_hub)
 
     p = sub.add_parser(
@@ -101,28 +70,28 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument(
         "--seconds",
-        type=float,
+        type=positive_seconds,
         default=None,
         help="maneuver length, s (needed for the twin); on a bus: stop after (default: at SIGTERM/SIGINT)",
     )
     p.add_argument(
         "--log",
         required=True,
-        type=_arg_type(_log_to_write),
+        type=writable_log,
         help=f"output file, the suffix picks python-can's writer: {WRITE_FORMATS}",
     )
     add_bus_options(p)
     p.set_defaults(func=run_record)
 
     p = sub.add_parser("replay", help="play a CAN log into the console (or print its statistics)")
-    p.add_argument("file", type=_arg_type(_log_to_read), help=f"log file ({READ_FORMATS})")
+    p.add_argument("file", type=readable_log, help=f"log file ({READ_FORMATS})")
     p.add_argument("--machine", default="awp24", help="machine file name or path")
     p.add_argument("--no-console", action="store_true", help="decode and print statistics, no browser")
     p.add_argument("--realtime", action="store_true", help="with --no-console: pace to the log's time stamps")
     p.add_argument("--json", action="store_true", help="with --no-console: one JSON object")
     p.add_argument("--loop", action="store_true", help="console: start over at the end of the log")
     p.add_argument("--host", default="127.0.0.1", help="console address (default 127.0.0.1)")
-    p.add_argument("--port", type=_tcp_port, default=8080, help="console port (0 picks a free one)")
+    p.add_argument("--port", type=tcp_port, default=8080, help="console port (0 picks a free one)")
     p.set_defaults(func=run_replay)
 
 

@@ -76,3 +76,57 @@ def stop_on_signals() -> Iterator[SignalStop]:
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
+
+
+# -- argparse types: a bad value is refused while parsing (one line, exit 2) ----------------------
+def _from_input_error(check):
+    """An argparse ``type`` from ``check(text)`` raising InputError."""
+
+    def convert(text: str):
+        from awp_console.errors import InputError
+
+        try:
+            return check(text)
+        except InputError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+
+    convert.__name__ = check.__name__
+    return convert
+
+
+def tcp_port(text: str) -> int:
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a TCP port number") from None
+    if not 0 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"{port} outside the TCP ports 0 .. 65535")
+    return port
+
+
+def positive_seconds(text: str) -> float:
+    import math
+
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (v > 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"{text}: expected a positive number of seconds")
+    return v
+
+
+@_from_input_error
+def writable_log(text: str) -> str:
+    from awp_console.link.can_log import check_log_path
+
+    check_log_path(text, must_exist=False)
+    return text
+
+
+@_from_input_error
+def readable_log(text: str) -> str:
+    from awp_console.link.can_log import probe_log
+
+    probe_log(text)
+    return text

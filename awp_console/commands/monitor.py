@@ -16,30 +16,13 @@ import sys
 import time
 from typing import Any
 
-from awp_console.commands.can_args import add_bus_options, bus_from_args, stop_on_signals
-
-
-def _positive(text: str) -> float:
-    import math
-
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"{text}: expected a positive number of seconds")
-    return v
-
-
-def _readable_log(text: str) -> str:
-    from awp_console.errors import InputError
-    from awp_console.link.can_log import probe_log
-
-    try:
-        probe_log(text)
-    except InputError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
-    return text
+from awp_console.commands.can_args import (
+    add_bus_options,
+    bus_from_args,
+    positive_seconds,
+    readable_log,
+    stop_on_signals,
+)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -50,9 +33,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--machine", default="awp24", help="machine file name or path")
     add_bus_options(p)
-    p.add_argument("--log", type=_readable_log, default=None, metavar="FILE", help="read a recorded log, not a bus")
-    p.add_argument("--seconds", type=_positive, default=None, help="stop after this much time (default: run)")
-    p.add_argument("--period", type=_positive, default=1.0, help="seconds between two states (default 1)")
+    p.add_argument("--log", type=readable_log, default=None, metavar="FILE", help="read a recorded log, not a bus")
+    p.add_argument("--seconds", type=positive_seconds, default=None, help="stop after this much time (default: run)")
+    p.add_argument("--period", type=positive_seconds, default=1.0, help="seconds between two states (default 1)")
     p.add_argument("--json", action="store_true", help="one JSON object per line (JSON Lines) on stdout")
     p.set_defaults(func=run)
 
