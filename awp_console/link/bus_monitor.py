@@ -131,13 +131,18 @@ class BusMonitor:
         return name
 
     def rates_hz(self) -> dict[str, float]:
-        """Frames per second of each message over the last ``window_s`` (to the latest frame)."""
+        """Frames per second of each message over the last ``window_s`` (to the latest frame):
+        intervals over their span; one frame in the window: 1 / window; none: 0."""
         out = {}
         lo = self.t_s - self.window_s
         for name, times in sorted(self._seen.items()):
-            while times and times[0] < lo - 1e-9:
+            while times and times[0] <= lo + 1e-9:
                 times.popleft()
-            out[name] = (len(times) - 1) / (times[-1] - times[0]) if len(times) > 1 and times[-1] > times[0] else 0.0
+            n = len(times)
+            if n > 1 and times[-1] > times[0]:
+                out[name] = (n - 1) / (times[-1] - times[0])
+            else:
+                out[name] = n / self.window_s
         return out
 
     def state(self) -> dict[str, Any]:
