@@ -24,7 +24,7 @@ import logging
 import math
 import os
 import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -155,7 +155,7 @@ def _truncation(p: Path, reader: Any, frames: int) -> str | None:
     return None
 
 
-def read_log(path: str | Path, on_truncated: Callable[[str], None] | None = None) -> Iterator[can.Message]:
+def read_log(path: str | Path, on_truncated: Callable[[str], None] | None = None) -> Generator[can.Message, None, None]:
     """Every frame of a log. Not a log (empty, garbage, no frame): InputError. Cut short: a
     warning (``on_truncated(text)``, default: logged) naming the frames and time read."""
     p = check_log_path(path, must_exist=True)
@@ -269,11 +269,11 @@ def record(
         raise InputError("--seconds: needed to record the twin's maneuver")
     rec = Recorder(path)
     try:
-        out = (
-            _record_bus(rec, bus, seconds, stop)
-            if bus is not None
-            else _record_twin(rec, machine, seconds, channel, stop)
-        )
+        if bus is not None:
+            out = _record_bus(rec, bus, seconds, stop)
+        else:
+            assert seconds is not None  # checked above
+            out = _record_twin(rec, machine, seconds, channel, stop)
     finally:
         rec.stop()
     out.update(frames=rec.frames, path=str(rec.path), stopped_early=stop.is_set())
