@@ -54,6 +54,12 @@ def rogue(channel: str) -> can.BusABC:
     return can.Bus(**bus_config("virtual", channel, None, {}))
 
 
+def with_lab_raw(msg: can.Message, raw: int) -> can.Message:
+    """``msg`` (BoomSensors) with l_AB's 16-bit field (bits 17..32) set to ``raw``, CRC made right."""
+    v = int.from_bytes(msg.data[:5], "little") & ~(0xFFFF << 17) | (raw << 17)
+    return sealed(msg.arbitration_id, v.to_bytes(5, "little") + bytes(msg.data[5:]))
+
+
 # -- DBC and codec ------------------------------------------------------------------------------
 def test_every_cyclic_message_has_cycle_time_and_alive_counter():
     for m in CODEC.db.messages:
@@ -66,7 +72,8 @@ def test_every_cyclic_message_has_cycle_time_and_alive_counter():
     for name in ("BoomSensors", "BasketSensors", "TipAccel", "ValveStatusLift"):
         fid = CODEC.message(name).frame_id
         assert fid >> 26 == 6 and (fid >> 16) & 0xFF == 0xFF, name
-    assert (CODEC.message("BJM1").frame_id >> 8) & 0x3FFFF == 64982
+    # our basket joystick is not BJM1 (PGN 64982): four axes and E2E, proprietary B PGN 0xFF40
+    assert (CODEC.message("BasketJoystick").frame_id >> 8) & 0x3FFFF == 0xFF40
     assert (CODEC.message(DM1).frame_id >> 8) & 0x3FFFF == 65226
     assert CODEC.cycle_s("TipAccel") <= 1 / 100  # at least 100 Hz
 
@@ -109,9 +116,9 @@ def test_demands_saturate_at_the_dbc_range_and_neutral_is_explicit():
     "msg, kind",
     [
         (can.Message(arbitration_id=0x18FF2090, data=b"\x00\x01\x02", is_extended_id=True), "malformed"),
-        (can.Message(arbitration_id=0x18FF9990, data=bytes(8), is_extended_id=True), "unknown"),
-        (can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False), "unknown"),
-        (sealed(0x18FF2090, bytes(8)), "out_of_range"),  # l_AB = 0 m, CRC right
+        (can.Message(arbitration_id=0x18FF9990, data=bytes(8), is_extended_id=True), "other_node"),
+        (can.Message(arbitration_id=0x123, data=bytes(8), is_extended_id=False), "other_node"),
+        (with_lab_raw(CODEC.encode_boom(0.5, 2.9, 1.0, 1), 0xFB00), "out_of_range"),  # reserved raw, CRC right
         (can.Message(arbitration_id=0x18FF2090, data=bytes(8), is_extended_id=True), "checksum"),
         (can.Message(arbitration_id=0x18FF2090, is_extended_id=True, is_error_frame=True), "malformed"),
     ],
@@ -210,7 +217,7 @@ def test_stale_sensor_controlled_stop_and_dm1(rig):
     tap.shutdown()
 
 
-@pytest.mark.parametrize("kind", ["alive", "checksum", "out_of_range", "malformed", "unknown"])
+@pytest.mark.parametrize("kind", ["alive", "checksum", "out_of_range", "malformed"])
 def test_bad_frames_are_counted_reported_ignored(rig, kind):
     link, node = rig
     bad = rogue(link.node.keeper.cfg["channel"])
@@ -223,13 +230,10 @@ def test_bad_frames_are_counted_reported_ignored(rig, kind):
         msg = CODEC.encode_boom(0.5, 2.9, 1.0, alive + 1)  # right counter, one bit flipped in transit
         msg.data[3] ^= 0x10
     elif kind == "out_of_range":
-        msg = CODEC.encode_boom(0.5, 2.9, 1.0, alive + 1)
-        msg.data[2:5] = b"\xfe\xff\xff"  # l_AB raw 0xFFFF = 6.55 m > 3.3 m, CRC made right again
-        msg = sealed(msg.arbitration_id, bytes(msg.data))
-    elif kind == "malformed":
-        msg = can.Message(arbitration_id=CODEC.message(BOOM_SENSORS).frame_id, data=b"\x01\x02", is_extended_id=True)
+        # l_AB raw 0xFB00 = 7.9 m > 3.3 m: in the reserved range (not N/A, not error), CRC right
+        msg = with_lab_raw(CODEC.encode_boom(0.5, 2.9, 1.0, alive + 1), 0xFB00)
     else:
-        msg = can.Message(arbitration_id=0x18FF7790, data=bytes(8), is_extended_id=True)
+        msg = can.Message(arbitration_id=CODEC.message(BOOM_SENSORS).frame_id, data=b"\x01\x02", is_extended_id=True)
     bad.send(msg)
     f = link.read_sensors()
     assert link.stats[kind] == 1

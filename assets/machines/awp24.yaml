@@ -5,6 +5,9 @@ kind: awp
 name: awp24
 description: 24 m telescopic boom lift, slew + lift + 3-piece telescope + basket yaw, 227 kg rated
 rated_payload_kg: 227.0            # paper section II
+# The CAN mapping (assets/can/*.yaml, docs/interfaces.md "CAN mapping"): awp_j1939.yaml (our
+# proprietary valve command) or awp_isobus.yaml (ISO 11783-7 auxiliary valve commands).
+can: {mapping: awp_j1939.yaml}
 
 geometry:
   base_height_m: 2.0               # O0 (slew axis at boom-pivot height) above ground

@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Literal
 
 from awp_console.config.awp_plant import PlantParams
+from awp_console.config.can_map import CanSection
 from awp_console.config.schema import CheckError, bounded, dataclass
 
 
@@ -429,6 +430,7 @@ class AwpMachine:
     plant: PlantParams
     controller: ControllerParams
     rated_payload_kg: float = bounded(gt=0, max=1e4, unit="kg")
+    can: CanSection = dataclasses.field(default_factory=CanSection)  # the CAN mapping file it names
     source: str = ""  # path of the file it came from (set by the loader)
 
     def _check(self) -> None:
@@ -485,7 +487,11 @@ class AwpMachine:
     def _resolve(self, path: Path) -> AwpMachine:
         """Apply ``controller.shaper_calibration_file`` (relative to the machine file): its
         ``shaper:`` section (written by ``awp-console experiment calibrate``) replaces the
-        inline table."""
+        inline table. The CAN mapping the ``can:`` section names is loaded and checked here, so a
+        bad one fails at load time."""
+        from awp_console.config.can_map import can_map_of
+
+        can_map_of(dataclasses.replace(self, source=str(path)))
         cal = self.controller.shaper_calibration_file
         if cal is None:
             return self

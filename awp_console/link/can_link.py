@@ -40,22 +40,17 @@ from awp_console.link.can_bus import bus_config
 from awp_console.link.can_node import CanEndpoint
 from awp_console.link.codec import (
     ALARM_BITS,
-    BASKET_SENSORS,
-    BOOM_SENSORS,
     DM1,
     DM1_MAX_DTCS,
-    ECU_STATUS,
     FMI_ABNORMAL_UPDATE_RATE,
-    JOYSTICK,
     MODE_FLOW,
     MODE_STOP,
+    READING_KEYS,
     SPN,
-    TIP_ACCEL,
-    VALVE_COMMAND,
-    VALVE_STATUS,
     CanCodec,
     Dtc,
     Joystick,
+    codec_for,
 )
 from awp_console.link.signals import AXES, AccelSample, Fault, Reading, SensorFrame, ValveDemands, ValveStatus
 
@@ -75,7 +70,11 @@ _KIND_ALARMS = {
 
 
 class SensorAssembler:
-    """Latest decoded messages -> :class:`SensorFrame` (shared by the CAN link and replay)."""
+    """Latest decoded messages -> :class:`SensorFrame` (shared by the CAN link and replay).
+
+    Which message carries which reading is the codec's mapping. A reading sent as "not available"
+    or "error" (NaN), or whose node flags a sensor fault, is invalid: it keeps its last valid value
+    and gets no valid time (``t_s = -inf``), so it is stale at once."""
 
     def __init__(self, machine: Any, codec: CanCodec):
         s = machine.sensors
@@ -92,20 +91,42 @@ class SensorAssembler:
         self._accel_raw: list[tuple[dict[str, float], float]] = []
         self.demands_seen: ValveDemands | None = None
         self.joystick: Joystick | None = None
+        self.joystick_t_s = NEVER  # when the last valid joystick frame arrived
         self.dtcs: tuple[Dtc, ...] = ()  # the last complete DM1 set seen
         self._dm1_parts: dict[int, Dtc] = {}
         self.ecu_status: dict[str, float] | None = None
+        self._cmd: dict[str, dict[str, float]] = {}
+        c = codec
+        self._readings = {name: (key, c.message_of(key)) for name, key in READING_KEYS.items()}
+        self._faults = {
+            key: (f, c.message_of(f))
+            for key, f in (
+                ("sensor.theta1", "sensor.boom_fault"),
+                ("sensor.l_ab", "sensor.boom_fault"),
+                ("sensor.tele_stroke", "sensor.boom_fault"),
+                ("sensor.theta5", "sensor.basket_fault"),
+            )
+            if c.has(f) and c.message_of(f) == c.message_of(key)
+        }
+        self._accel_msg = c.message_of("sensor.accel_x")
+        self._status_msgs = {axis: c.message_of(f"status.{axis}.flow") for axis in AXES}
+        self._joy_msg = c.message_of("joystick.axis1") if c.has("joystick.axis1") else None
+        self._ecu_msg = c.message_of("ecu.mode")
+        self._last_good = {name: sum(c.si_range(key)) / 2 for name, (key, _m) in self._readings.items()}
+        self.required = tuple(dict.fromkeys(m for _k, m in self._readings.values()))
 
     def on_message(self, name: str, values: dict[str, float], t_s: float) -> None:
-        if name == TIP_ACCEL:
+        if name == self._accel_msg:
             self._accel_raw.append((values, t_s))
-        elif name == VALVE_COMMAND:
-            self.demands_seen = CanCodec.demands(values, t_s)
-        elif name == JOYSTICK:
-            self.joystick = CanCodec.joystick(values)
+        elif name in self.codec.command_messages:
+            self._cmd[name] = values
+            self.demands_seen = self.codec.demands_of(self._cmd, t_s)
+        elif name == self._joy_msg:
+            self.joystick = self.codec.joystick(values)
+            self.joystick_t_s = t_s if self.joystick.valid else NEVER
         elif name == DM1:
             self._on_dm1(values)
-        elif name == ECU_STATUS:
+        elif name == self._ecu_msg:
             self.ecu_status = values
 
     @property
@@ -126,47 +147,56 @@ class SensorAssembler:
     def _accel(self) -> tuple[AccelSample, ...]:
         raw, self._accel_raw = self._accel_raw, []
         out = []
-        n = len(raw)
         for i, (v, t) in enumerate(raw):
             # samples drained in one batch share an arrival time; spread them back at the rate
             same_after = sum(1 for _, t2 in raw[i + 1 :] if t2 == t)
-            out.append(CanCodec.accel(v, t - self._accel_lat - same_after * self._accel_dt))
-        return tuple(out) if n else ()
+            a = self.codec.accel(v, t - self._accel_lat - same_after * self._accel_dt)
+            if a.ax_mps2 == a.ax_mps2 and a.ay_mps2 == a.ay_mps2 and a.az_mps2 == a.az_mps2:
+                out.append(a)  # a sample with a not-available or error axis is dropped
+        return tuple(out)
+
+    def _reading(self, name: str, latest: dict, valid: Any) -> Reading:
+        key, msg = self._readings[name]
+        values, t = latest[msg]
+        v = self.codec.si(key, values)
+        ok = v == v and (valid is None or valid(msg))
+        fault = self._faults.get(key)
+        if ok and fault is not None:
+            ok = self.codec.si(fault[0], values) != 1  # the node flags the sensor faulty
+        if not ok:
+            return Reading(self._last_good[name], NEVER)
+        self._last_good[name] = v
+        return Reading(v, t - self._lat[name])
 
     def frame(
         self, latest: dict[str, tuple[dict[str, float], float]], now_s: float, valid: Any = None
     ) -> SensorFrame | None:
         """The frame from the latest accepted messages; ``valid(name)`` False (E2E invalid)
         gives that message's readings no valid time (``t_s = -inf``)."""
-        boom, basket = latest.get(BOOM_SENSORS), latest.get(BASKET_SENSORS)
-        if boom is None or basket is None:
+        if any(m not in latest for m in self.required):
             return None
-        (b, tb), (k, tk) = boom, basket
-        if valid is not None:
-            tb = tb if valid(BOOM_SENSORS) else NEVER
-            tk = tk if valid(BASKET_SENSORS) else NEVER
-        lat = self._lat
+        readings = [self._reading(name, latest, valid) for name in READING_KEYS]
         valves = []
         for axis in AXES:
-            name = VALVE_STATUS[axis]
+            name = self._status_msgs[axis]
             v = latest.get(name)
             if v is None:
                 valves.append(ValveStatus(0.0, 0.0, 0.0, 0, NEVER))
             else:
                 t = v[1] - self._valve_lat if valid is None or valid(name) else NEVER
-                valves.append(CanCodec.valve_status(v[0], t))
-        # the load cell's latency is plant knowledge, not in the ECU's sensor list: arrival time
-        load = Reading(k["BasketLoad"], tk) if k["LoadValid"] == 1 else None
-        return SensorFrame(
-            now_s,
-            Reading(b["Theta1"], tb - lat["theta1_rad"]),
-            Reading(b["LiftCylinderLength"], tb - lat["l_ab_m"]),
-            Reading(b["TeleStroke"], tb - lat["tele_stroke_m"]),
-            Reading(k["Theta5"], tk - lat["theta5_rad"]),
-            self._accel(),
-            tuple(valves),
-            load,
-        )
+                st = self.codec.valve_status(v[0], t, axis)
+                if st.flow_m3s != st.flow_m3s:  # not available / error: no valid time
+                    st = ValveStatus(0.0, 0.0, 0.0, st.fault, NEVER)
+                valves.append(st)
+        load = None
+        if self.codec.has("sensor.load"):
+            lm = latest.get(self.codec.message_of("sensor.load"))
+            if lm is not None:
+                kg = self.codec.si("sensor.load", lm[0])
+                ok = kg == kg and (valid is None or valid(self.codec.message_of("sensor.load")))
+                # the load cell's latency is plant knowledge, not in the ECU's sensor list: arrival time
+                load = Reading(kg, lm[1]) if ok else None
+        return SensorFrame(now_s, *readings, self._accel(), tuple(valves), load)
 
 
 class CanLink(MachineLink):
@@ -181,6 +211,7 @@ class CanLink(MachineLink):
         lockstep: tuple[Any, ...] = (),
         rx: str = "auto",
         dbc: str | None = None,
+        can_map: Any = None,
         raw_listeners: tuple = (),
         clock: str = "auto",
         **bus_options: Any,
@@ -195,8 +226,10 @@ class CanLink(MachineLink):
         self.clock = ("link" if self.lockstep else "monotonic") if clock == "auto" else clock
         self._t0 = time.monotonic()
         threaded = rx == "thread" or (rx == "auto" and not self.lockstep)
-        codec = CanCodec(dbc) if dbc else CanCodec()
+        codec = codec_for(machine, can_map, dbc)
         self.sensors = SensorAssembler(machine, codec)
+        if codec.map is not None and codec.map.filter_foreign:
+            bus_options.setdefault("can_filters", codec.can_filters())
         cfg = bus_config(interface, channel, bitrate, bus_options)
         wall = self.clock == "monotonic" and interface == "socketcand" and cfg.get("host") in _LOCAL_HOSTS
         now = (lambda: self._t) if self.clock == "link" else (lambda: time.monotonic() - self._t0)
@@ -213,7 +246,8 @@ class CanLink(MachineLink):
             wall_stamps=wall,
         )
         self.codec = codec
-        self._status_every = codec.cycle_s(ECU_STATUS)
+        self._status_msg = codec.message_of("ecu.mode")
+        self._status_every = codec.cycle_s(self._status_msg)
         self._dm1_every = codec.cycle_s(DM1)
         self._next_status = 0.0
         self._next_dm1 = 0.0
@@ -247,6 +281,11 @@ class CanLink(MachineLink):
         return self.sensors.joystick
 
     @property
+    def joystick_t_s(self) -> float:
+        """Link time of the last valid joystick frame (-inf: none)."""
+        return self.sensors.joystick_t_s
+
+    @property
     def demands_seen(self) -> ValveDemands | None:
         """The last ValveCommand seen on the bus (another ECU's, in monitor mode)."""
         return self.sensors.demands_seen
@@ -272,7 +311,8 @@ class CanLink(MachineLink):
         stale = self.stale_signals(frame, now) if frame is not None else []
         self._update_stale(stale, now)
         mode = MODE_STOP if any(d.red_stop for d in self.dm1_set) else MODE_FLOW
-        self.node.send(VALVE_COMMAND, lambda a: self.codec.encode_demands(demands, a, mode))
+        for name in self.codec.command_messages:
+            self.node.send(name, lambda a, name=name: self.codec.encode_command(name, demands, a, mode))
         self._housekeeping(stale, now)
 
     def _report_faults(self, faults: tuple[Fault, ...]) -> None:
@@ -332,7 +372,7 @@ class CanLink(MachineLink):
                     bits |= ALARM_BITS[alarm]
             errors = c["unknown"] + c["malformed"] + c["checksum"] + c["out_of_range"] + c["alive"]
             mode = ECU_MODE_STOP if self.dm1_set else ECU_MODE_OPEN_LOOP
-            self.node.send(ECU_STATUS, lambda a: self.codec.encode_ecu_status(mode, bits, errors, a))
+            self.node.send(self._status_msg, lambda a: self.codec.encode_ecu_status(mode, bits, errors, a))
         if t + 1e-9 >= self._next_dm1:
             self._next_dm1 = t + self._dm1_every
             dtcs = self.dm1_set

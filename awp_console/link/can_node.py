@@ -5,9 +5,10 @@ Shared by the ECU side (:class:`awp_console.link.can_link.CanLink`) and the vehi
 lockstep on a ``virtual`` bus) or a python-can :class:`can.Notifier` thread, whose silent death
 (docs/design.md section 5) the :meth:`CanEndpoint.check` watchdog detects, reports and repairs.
 
-A frame that fails a check (unknown id, malformed, CRC, out of range, sequence counter: see
-:mod:`awp_console.link.e2e`) is counted in :attr:`CanEndpoint.stats`, reported through
-``on_event`` (and :attr:`events`), and ignored; it never moves the counter reference. Too many bad
+A frame of another node (not a mapped PGN and source address, :mod:`awp_console.link.codec`) is
+counted as ``other_nodes`` and ignored: normal traffic, never reported. A frame of ours that fails
+a check (malformed, CRC, out of range, sequence counter: see :mod:`awp_console.link.e2e`) is
+counted in :attr:`CanEndpoint.stats`, reported through ``on_event`` (and :attr:`events`), and ignored; it never moves the counter reference. Too many bad
 frames of one message make that signal invalid (:meth:`CanEndpoint.signal_valid`).
 Raw listeners (a recorder, a console feed) see every frame before the checks.
 """
@@ -25,7 +26,7 @@ import can
 
 from awp_console.errors import LinkError
 from awp_console.link.can_bus import BusKeeper
-from awp_console.link.codec import ALIVE, ALIVE_MODULO, CanCodec, FrameError
+from awp_console.link.codec import ALIVE_MODULO, CanCodec, FrameError
 from awp_console.link.e2e import E2eReceiver
 
 log = logging.getLogger(__name__)
@@ -45,7 +46,10 @@ STAT_KEYS = (
     "bus_errors",
     "reconnects",
     "notifier_restarts",
+    "other_nodes",
 )
+#: FrameError kinds that are normal traffic, not faults: counted under this stat, never reported
+QUIET_KINDS = {"other_node": "other_nodes"}
 
 
 class CanEndpoint:
@@ -76,7 +80,7 @@ class CanEndpoint:
         self.stats = dict.fromkeys(STAT_KEYS, 0)
         self.events: deque[tuple[float, str]] = deque(maxlen=200)
         self.latest: dict[str, tuple[dict[str, float], float]] = {}
-        self.e2e = {m.name: E2eReceiver(self.codec.cycle_s(m.name)) for m in self.codec.db.messages}
+        self.e2e = {name: E2eReceiver(self.codec.cycle_s(name) or 1.0) for name in self.codec.messages}
         self._alive_tx: dict[str, int] = {}
         self._lock = threading.Lock()
         self.keeper = BusKeeper(cfg, self.report) if cfg is not None else None  # None: no bus (replay)
@@ -141,6 +145,10 @@ class CanEndpoint:
         try:
             name, values = self.codec.decode(msg)
         except FrameError as e:
+            quiet = QUIET_KINDS.get(e.kind)
+            if quiet is not None:
+                self.stats[quiet] += 1
+                return None
             known = self.codec.name_of(msg)
             if known is not None:  # a bad frame under one of our ids counts against that signal
                 with self._lock:
@@ -149,7 +157,8 @@ class CanEndpoint:
             return None
         with self._lock:
             rx = self.e2e[name]
-            wrong = rx.accept(int(values[ALIVE]), t)
+            counter = self.codec.counter(name)
+            wrong = rx.accept(int(values[counter]), t) if counter is not None else None
             stored = wrong is None and rx.valid(t)  # while the signal is invalid no frame counts as data
             if wrong is None:
                 self.stats["rx"] += 1

@@ -1,40 +1,52 @@
-"""DBC codec: ``assets/can/awp.dbc`` <-> the link's dataclasses, with cantools (never by hand).
+"""DBC codec: the mapped messages of the machine's DBC <-> the link's dataclasses, with cantools.
 
-Pure translation and validation; no bus, no clock. :meth:`CanCodec.encode` fills the E2E CRC of
-the messages that carry one (:mod:`awp_console.link.e2e`). :meth:`CanCodec.decode` checks a frame
-against the DBC (known id, data length, CRC, every signal inside its [min, max]) and raises
-:class:`FrameError` whose ``kind`` ("unknown", "malformed", "checksum", "out_of_range") is what the
-receivers count. The sequence counter is checked by the receiver (it needs history).
+Pure translation and validation; no bus, no clock. Which message and signal carries each quantity
+is data: the machine file's CAN mapping (:mod:`awp_console.config.can_map`; default
+``assets/can/awp_j1939.yaml`` over ``assets/can/awp.dbc``). :meth:`CanCodec.encode` fills the E2E
+counter and CRC of the messages the mapping gives them (:mod:`awp_console.link.e2e`).
 
-Lookups go through ``get_message_by_frame_id`` (``db.decode_message`` ignores ``frame_id_mask``,
-docs/design.md section 5). Signal resolutions in the DBC equal the sensor quantization in the machine
-file, so a quantized reading crosses the bus unchanged.
+Frames are matched by J1939 PGN and source address (cantools' ``j1939`` helpers; the priority is
+ignored, as J1939 receivers do). A frame that is not one of the mapped (PGN, source) pairs, or a
+standard 11-bit frame, is another node's traffic: :meth:`CanCodec.decode` raises
+:class:`FrameError` of kind "other_node", which receivers count and never alarm on. The checks of
+our own frames give the other kinds ("malformed", "checksum", "out_of_range").
+
+J1939 ranges (the DBC comment): a raw value in a field's "not available" or "error" range decodes
+as NaN (:meth:`CanCodec.decode_checked` says which); any other raw value outside the signal's
+[min, max] is "out_of_range". On the sending side ``None`` (or NaN) sends "not available" and
+:data:`ERROR` the error indicator; signals a message does not fill are sent as all ones.
+The sequence counter is checked by the receiver (it needs history).
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import can
 import cantools
+from cantools.j1939 import frame_id_pack, frame_id_unpack, pgn_from_frame_id
 
-from awp_console.errors import LinkError
+from awp_console.config.can_map import CanMap, default_can_map, load_dbc
+from awp_console.errors import ConfigError, LinkError
 from awp_console.link.e2e import CRC_BYTE, CRC_SIGNAL, crc_ok, data_id, frame_crc
 from awp_console.link.signals import AXES, SPN_ACCEL, SPN_READING, AccelSample, ValveDemands, ValveStatus
 from awp_console.resources import DBC_PATH  # noqa: F401  (re-exported)
 
+# the J1939 mapping's message names (assets/can/awp_j1939.yaml); other mappings: codec.message_of()
 VALVE_COMMAND = "ValveCommand"
 VALVE_STATUS = {axis: f"ValveStatus{axis.capitalize()}" for axis in AXES}  # in AXES order
 BOOM_SENSORS = "BoomSensors"
 BASKET_SENSORS = "BasketSensors"
 TIP_ACCEL = "TipAccel"
 ECU_STATUS = "EcuStatus"
-JOYSTICK = "BJM1"
+JOYSTICK = "BasketJoystick"
 DM1 = "DM1"
 ALIVE = "AliveCounter"
 ALIVE_MODULO = 16
+ERROR = "error"  # a signal value that sends the J1939 error indicator
 
 # ValveCommand.ValveMode
 MODE_NEUTRAL, MODE_FLOW, MODE_STOP = 0, 1, 2
@@ -60,12 +72,29 @@ FMI_ABNORMAL_UPDATE_RATE = 9
 FMI_NETWORK_DATA_ERROR = 19
 DM1_MAX_DTCS = 15  # DtcIndex is 4 bits
 
-_DEMAND_SIGNALS = ("SlewFlowDemand", "LiftFlowDemand", "TeleFlowDemand", "YawFlowDemand")
-_FLASH_OFF = 0xFF  # J1939 lamp flash: 11 = do not flash, four lamps
+_FLASH_OFF = 3  # J1939 lamp flash: 11 = do not flash
+_ID_MASK = 0x03FFFFFF  # a 29-bit id without its priority
+#: the readings of a SensorFrame and their quantities
+READING_KEYS = {
+    "theta1_rad": "sensor.theta1",
+    "l_ab_m": "sensor.l_ab",
+    "tele_stroke_m": "sensor.tele_stroke",
+    "theta5_rad": "sensor.theta5",
+}
+FAULT_KEYS = {"sensor.theta1": "sensor.boom_fault", "sensor.l_ab": "sensor.boom_fault"}
+
+
+def j1939_ranges(length: int) -> tuple[int, int] | None:
+    """(first error raw, first not-available raw) of an unsigned J1939 field of ``length`` bits."""
+    if length >= 8:
+        return 0xFE << (length - 8), 0xFF << (length - 8)
+    if length >= 2:
+        return (1 << length) - 2, (1 << length) - 1
+    return None
 
 
 class FrameError(LinkError):
-    """A received frame that is not a valid message of our DBC. ``kind`` names the check."""
+    """A received frame that is not a valid message of our mapping. ``kind`` names the check."""
 
     def __init__(self, kind: str, message: str):
         self.kind = kind
@@ -74,11 +103,14 @@ class FrameError(LinkError):
 
 @dataclass(frozen=True, slots=True)
 class Joystick:
-    """BJM1-like basket joystick: sticks as fractions in [-1, 1] (slew, lift, tele, yaw order)."""
+    """Basket joystick: axes as fractions in [-1, 1] (slew, lift, tele, yaw order; in cartesian
+    mode x, y, z, phi rate), deadman, e-stop, the mode it selects (None: keep the console's)."""
 
     sticks: tuple[float, float, float, float]
     enable: bool
     estop: bool
+    mode: str | None = None
+    valid: bool = True  # False: an axis or the deadman sent "not available" or "error"
 
 
 @dataclass(frozen=True, slots=True)
@@ -91,168 +123,363 @@ class Dtc:
     red_stop: bool = True
 
 
-class CanCodec:
-    """The DBC and the conversions; one instance per link or node (cantools objects are cheap)."""
+@dataclass(frozen=True, slots=True)
+class _Sig:
+    name: str
+    scale: float
+    offset: float
+    lo: float | None
+    hi: float | None
+    ranges: tuple[int, int] | None  # (error, not available) first raw values, None: no such range
+    snap: bool  # offset is a whole number of steps: decoded values sit on the resolution grid
+    max_raw: int
 
-    def __init__(self, dbc_path: str | Path = DBC_PATH):
-        try:
-            self.db = cantools.database.load_file(str(dbc_path))
-        except (OSError, cantools.database.UnsupportedDatabaseFormatError) as e:
-            raise LinkError(f"cannot load DBC {dbc_path}: {e}") from e
-        self._by_id = {m.frame_id: m for m in self.db.messages}
-        # E2E-protected messages: name -> Data ID (the CRC must sit in the last byte)
-        self.e2e = {m.name: data_id(m.frame_id) for m in self.db.messages if CRC_SIGNAL in [s.name for s in m.signals]}
-        for name in self.e2e:
-            sig = self.db.get_message_by_name(name).get_signal_by_name(CRC_SIGNAL)
-            if (sig.start, sig.length) != (8 * CRC_BYTE, 8):
-                raise LinkError(
-                    f"DBC {dbc_path}: {name}.{CRC_SIGNAL} must be bits 56..63, is "
-                    f"{sig.start}..{sig.start + sig.length - 1}"
-                )
-        self._limits = {m.name: [(s.name, s.minimum, s.maximum) for s in m.signals] for m in self.db.messages}
-        lim = {s: (s, lo, hi) for s, lo, hi in self._limits[VALVE_COMMAND]}
-        self._demand_limits = [lim[s] for s in _DEMAND_SIGNALS]
+
+@dataclass(frozen=True, slots=True)
+class _Msg:
+    name: str
+    db: Any  # the cantools message
+    frame_id: int  # the 29-bit id we send it with (the mapping's source address)
+    counter: str | None
+    crc: str | None
+    sigs: tuple[_Sig, ...]
+
+
+def _sig(s: Any) -> _Sig:
+    snap = abs(s.offset / s.scale - round(s.offset / s.scale)) < 1e-6
+    return _Sig(s.name, s.scale, s.offset, s.minimum, s.maximum, j1939_ranges(s.length), snap, (1 << s.length) - 1)
+
+
+class CanCodec:
+    """The mapping, its DBC and the conversions; one instance per link or node.
+
+    ``CanCodec()``: the default mapping. ``CanCodec(can_map=m)``: mapping ``m``. ``CanCodec(dbc)``
+    with a DBC path and no mapping: every message of that DBC, sent under its own id, counter and
+    CRC where it has ``AliveCounter`` / ``Crc`` signals (the typed helpers need a mapping)."""
+
+    def __init__(self, dbc_path: str | Path | None = None, *, can_map: CanMap | None = None):
+        if can_map is None and dbc_path is None:
+            can_map = default_can_map()
+        self.map = can_map
+        if can_map is not None:
+            try:
+                self.db = load_dbc(can_map)
+            except ConfigError as e:
+                raise LinkError(str(e)) from e
+        else:
+            try:
+                self.db = cantools.database.load_file(str(dbc_path))
+            except (OSError, cantools.database.UnsupportedDatabaseFormatError, ValueError) as e:
+                raise LinkError(f"cannot load DBC {dbc_path}: {e}") from e
+        self._msgs: dict[str, _Msg] = {}
+        for m in self.db.messages:
+            sig_names = {s.name for s in m.signals}
+            if can_map is not None:
+                spec = can_map.messages.get(m.name)
+                if spec is None:
+                    continue  # in the DBC, not mapped: another node's message
+                u = frame_id_unpack(m.frame_id & 0x1FFFFFFF)
+                fid = frame_id_pack(u.priority, u.reserved, u.data_page, u.pdu_format, u.pdu_specific, can_map.address(m.name))
+                counter, crc = spec.counter, spec.crc
+            elif m.is_extended_frame:
+                fid = m.frame_id
+                counter = ALIVE if ALIVE in sig_names else None
+                crc = CRC_SIGNAL if CRC_SIGNAL in sig_names else None
+            else:
+                continue
+            if crc is not None:
+                sig = m.get_signal_by_name(crc)
+                if (sig.start, sig.length) != (8 * CRC_BYTE, 8) or m.length != 8:
+                    raise LinkError(
+                        f"DBC {m.name}.{crc} must be bits 56..63 of an 8-byte frame, is "
+                        f"{sig.start}..{sig.start + sig.length - 1}"
+                    )
+            self._msgs[m.name] = _Msg(m.name, m, fid, counter, crc, tuple(_sig(s) for s in m.signals))
+        self._by_key = {self._key(x.frame_id): x for x in self._msgs.values()}
+        #: E2E-protected messages: name -> Data ID
+        self.e2e = {x.name: data_id(x.frame_id) for x in self._msgs.values() if x.crc is not None}
+        q = can_map.quantities if can_map is not None else {}
+        self.q = q
+        cmd = [q[f"demand.{a}"].message for a in AXES if f"demand.{a}" in q]
+        #: the messages that carry the valve command, in AXES order of their first demand
+        self.command_messages: tuple[str, ...] = tuple(dict.fromkeys(cmd))
+
+    @staticmethod
+    def _key(frame_id: int) -> tuple[int, int]:
+        return pgn_from_frame_id(frame_id & 0x1FFFFFFF), frame_id & 0xFF
 
     # -- generic ------------------------------------------------------------------------------
+    @property
+    def messages(self) -> tuple[str, ...]:
+        """The mapped messages (every one this codec sends or accepts)."""
+        return tuple(self._msgs)
+
     def message(self, name: str) -> Any:
-        return self.db.get_message_by_name(name)
+        """The cantools message ``name`` (its ``frame_id`` is the one we send it with)."""
+        x = self._msgs.get(name)
+        if x is None:
+            raise LinkError(f"message {name} is not in the CAN mapping ({', '.join(self._msgs)})")
+        return _Sent(x.db, x.frame_id)
+
+    def message_of(self, key: str) -> str:
+        """The message that carries quantity ``key`` (e.g. ``sensor.theta1``)."""
+        return self._ref(key).message
+
+    def has(self, key: str) -> bool:
+        return key in self.q
+
+    def counter(self, name: str) -> str | None:
+        """The sequence counter signal of message ``name`` (None: it carries none)."""
+        x = self._msgs.get(name)
+        return x.counter if x else None
 
     def name_of(self, msg: can.Message) -> str | None:
-        """The DBC name of a frame's id, or None (a standard id, or not ours)."""
-        m = self._by_id.get(msg.arbitration_id) if msg.is_extended_id else None
-        return m.name if m is not None else None
+        """The mapped message of a frame (by PGN and source address), or None (not ours)."""
+        if not msg.is_extended_id:
+            return None
+        x = self._by_key.get(self._key(msg.arbitration_id))
+        return x.name if x is not None else None
 
     def cycle_s(self, name: str) -> float:
         """GenMsgCycleTime of message ``name``, s."""
-        return self.message(name).cycle_time / 1000.0
+        return (self._msgs[name].db.cycle_time or 0) / 1000.0
 
-    def encode(self, name: str, signals: dict[str, float], alive: int = 0) -> can.Message:
-        """A python-can frame for message ``name``; raises FrameError if a value is out of range."""
-        m = self.message(name)
-        values = dict(signals)
-        values[ALIVE] = alive % ALIVE_MODULO
-        did = self.e2e.get(name)
-        if did is not None:
-            values[CRC_SIGNAL] = 0
+    def can_filters(self) -> list[dict[str, Any]]:
+        """python-can ``can_filters`` passing exactly the mapped (PGN, source) pairs, any priority."""
+        return [
+            {"can_id": x.frame_id & _ID_MASK, "can_mask": _ID_MASK, "extended": True} for x in self._msgs.values()
+        ]
+
+    def encode(self, name: str, signals: dict[str, Any], alive: int = 0) -> can.Message:
+        """A python-can frame for message ``name`` from physical values (None/NaN: not available,
+        :data:`ERROR`: error indicator; absent: all ones); raises FrameError if a value is out of range."""
+        x = self._msgs.get(name)
+        if x is None:
+            raise FrameError("out_of_range", f"cannot encode {name}: not in the CAN mapping")
+        raw: dict[str, int] = {}
+        for s in x.sigs:
+            if s.name not in signals:
+                raw[s.name] = s.max_raw
+                continue
+            v = signals[s.name]
+            if v is ERROR or v is None or (isinstance(v, float) and math.isnan(v)):
+                if s.ranges is None:
+                    raise FrameError("out_of_range", f"cannot encode {name}.{s.name}: no J1939 range for {v!r}")
+                raw[s.name] = s.ranges[0] if v is ERROR else s.ranges[1]
+                continue
+            if (s.lo is not None and v < s.lo - 1e-12) or (s.hi is not None and v > s.hi + 1e-12):
+                raise FrameError("out_of_range", f"cannot encode {name}: {s.name} = {v:g} outside [{s.lo:g}, {s.hi:g}]")
+            raw[s.name] = max(0, min(round((v - s.offset) / s.scale), s.max_raw))
+        if x.counter is not None:
+            raw[x.counter] = alive % ALIVE_MODULO
+        if x.crc is not None:
+            raw[x.crc] = 0
         try:
-            data = bytearray(m.encode(values, strict=True, padding=False))
+            data = bytearray(x.db.encode(raw, scaling=False, strict=False, padding=True))
         except (cantools.database.EncodeError, KeyError, ValueError) as e:
             raise FrameError("out_of_range", f"cannot encode {name}: {e}") from e
-        if did is not None:
-            data[CRC_BYTE] = frame_crc(did, data)
-        return can.Message(arbitration_id=m.frame_id, is_extended_id=m.is_extended_frame, data=data)
+        if x.crc is not None:
+            data[CRC_BYTE] = frame_crc(data_id(x.frame_id), data)
+        return can.Message(arbitration_id=x.frame_id, is_extended_id=True, data=data)
 
     def decode(self, msg: can.Message) -> tuple[str, dict[str, float]]:
-        """(message name, signals) of a received frame; raises FrameError naming what is wrong."""
+        """(message name, signals) of a received frame; raises FrameError naming what is wrong.
+        A value sent as "not available" or "error" is NaN."""
+        name, values, _invalid = self.decode_checked(msg)
+        return name, values
+
+    def decode_checked(self, msg: can.Message) -> tuple[str, dict[str, float], dict[str, str]]:
+        """Like :meth:`decode`, plus {signal: "not_available" | "error"} of the NaN values."""
         if msg.is_error_frame or msg.is_remote_frame:
             raise FrameError(
                 "malformed", f"{'error' if msg.is_error_frame else 'remote'} frame 0x{msg.arbitration_id:08X}"
             )
-        m = self._by_id.get(msg.arbitration_id) if msg.is_extended_id else None
-        if m is None:
-            raise FrameError("unknown", f"frame id 0x{msg.arbitration_id:X} is not in the DBC")
-        if len(msg.data) != m.length:
-            raise FrameError("malformed", f"{m.name}: {len(msg.data)} data bytes, DBC says {m.length}")
-        did = self.e2e.get(m.name)
-        if did is not None and not crc_ok(did, msg.data):
+        if not msg.is_extended_id:
+            raise FrameError("other_node", f"11-bit frame 0x{msg.arbitration_id:03X}: not J1939")
+        pgn, sa = key = self._key(msg.arbitration_id)
+        x = self._by_key.get(key)
+        if x is None:
+            raise FrameError("other_node", f"PGN 0x{pgn:04X} from source 0x{sa:02X} is not in the CAN mapping")
+        if len(msg.data) != x.db.length:
+            raise FrameError("malformed", f"{x.name}: {len(msg.data)} data bytes, DBC says {x.db.length}")
+        if x.crc is not None and not crc_ok(data_id(x.frame_id), msg.data):
             raise FrameError(
-                "checksum", f"{m.name}: CRC 0x{msg.data[CRC_BYTE]:02X}, expected 0x{frame_crc(did, msg.data):02X}"
+                "checksum",
+                f"{x.name}: CRC 0x{msg.data[CRC_BYTE]:02X}, expected 0x{frame_crc(data_id(x.frame_id), msg.data):02X}",
             )
         try:
-            values = m.decode(bytes(msg.data), decode_choices=False, scaling=True)
+            raw = x.db.decode(bytes(msg.data), decode_choices=False, scaling=False)
         except cantools.database.DecodeError as e:
-            raise FrameError("malformed", f"{m.name}: {e}") from e
-        for sig, lo, hi in self._limits[m.name]:
-            v = values[sig]
-            if (lo is not None and v < lo - 1e-12) or (hi is not None and v > hi + 1e-12):
-                raise FrameError("out_of_range", f"{m.name}.{sig} = {v:g} outside [{lo:g}, {hi:g}]")
-        return m.name, values
+            raise FrameError("malformed", f"{x.name}: {e}") from e
+        values: dict[str, float] = {}
+        invalid: dict[str, str] = {}
+        for s in x.sigs:
+            r = raw[s.name]
+            v = r * s.scale + s.offset
+            if s.snap:
+                v = round(v / s.scale) * s.scale
+            if (s.lo is not None and v < s.lo - 1e-12) or (s.hi is not None and v > s.hi + 1e-12):
+                if s.ranges is not None and r >= s.ranges[0]:
+                    invalid[s.name] = "not_available" if r >= s.ranges[1] else "error"
+                    v = math.nan
+                else:
+                    raise FrameError("out_of_range", f"{x.name}.{s.name} = {v:g} outside [{s.lo:g}, {s.hi:g}]")
+            values[s.name] = v
+        return x.name, values, invalid
+
+    # -- quantities -----------------------------------------------------------------------------
+    def _ref(self, key: str):
+        ref = self.q.get(key)
+        if ref is None:
+            raise LinkError(f"the CAN mapping carries no {key}")
+        return ref
+
+    def si(self, key: str, values: dict[str, float]) -> float:
+        """Quantity ``key`` in SI from its message's decoded ``values`` (NaN: not available / error)."""
+        ref = self._ref(key)
+        v = values[ref.signal]
+        d = ref.direction
+        if d is not None:
+            state = values[d.signal]
+            sign = 1.0 if state == d.extend else -1.0 if state == d.retract else 0.0 if state == d.block else math.nan
+            v = abs(v) * sign if v == v else v
+            if v == 0.0:
+                return 0.0
+        return ref.scale * v + ref.offset
+
+    def signals_for(self, name: str, quantities: dict[str, Any]) -> dict[str, Any]:
+        """Signal values of message ``name`` from SI quantities (those it carries; None: not
+        available; :data:`ERROR`: error); a value beyond the signal's range saturates."""
+        out: dict[str, Any] = {}
+        sigs = {s.name: s for s in self._msgs[name].sigs}
+        for key, v in quantities.items():
+            ref = self.q.get(key)
+            if ref is None or ref.message != name:
+                continue
+            if v is None or v is ERROR:
+                out[ref.signal] = v
+                continue
+            u = (v - ref.offset) / ref.scale
+            d = ref.direction
+            if d is not None:
+                out[d.signal] = d.extend if u > 0 else d.retract if u < 0 else d.block
+                u = abs(u)
+            s = sigs[ref.signal]
+            out[ref.signal] = min(max(u, s.lo if s.lo is not None else u), s.hi if s.hi is not None else u)
+        return out
+
+    def encode_quantities(self, name: str, quantities: dict[str, Any], alive: int, **signals: Any) -> can.Message:
+        """Message ``name`` from SI quantities (plus raw ``signals`` by DBC name)."""
+        return self.encode(name, {**self.signals_for(name, quantities), **signals}, alive)
+
+    def si_range(self, key: str) -> tuple[float, float]:
+        """The SI range quantity ``key`` can carry."""
+        ref = self._ref(key)
+        s = next(s for s in self._msgs[ref.message].sigs if s.name == ref.signal)
+        lo, hi = s.lo if s.lo is not None else 0.0, s.hi if s.hi is not None else 0.0
+        if ref.direction is not None:
+            lo = -hi
+        a, b = ref.scale * lo + ref.offset, ref.scale * hi + ref.offset
+        return (min(a, b), max(a, b))
 
     # -- typed messages -------------------------------------------------------------------------
-    def encode_demands(self, d: ValveDemands, alive: int, mode: int = MODE_FLOW) -> can.Message:
-        # a demand beyond the DBC range saturates (the valve section would saturate anyway)
-        sig = {s: min(max(q, lo), hi) for (s, lo, hi), q in zip(self._demand_limits, d.as_tuple())}
-        sig["ValveMode"] = MODE_NEUTRAL if mode == MODE_FLOW and d.is_neutral() else mode
-        return self.encode(VALVE_COMMAND, sig, alive)
+    def encode_command(self, name: str, d: ValveDemands, alive: int, mode: int = MODE_FLOW) -> can.Message:
+        """Command message ``name`` (one of :attr:`command_messages`) carrying ``d``."""
+        q: dict[str, Any] = dict(zip((f"demand.{a}" for a in AXES), d.as_tuple()))
+        if self.has("demand.mode"):
+            q["demand.mode"] = MODE_NEUTRAL if mode == MODE_FLOW and d.is_neutral() else mode
+        return self.encode_quantities(name, q, alive)
 
-    @staticmethod
-    def demands(values: dict[str, float], t_s: float) -> ValveDemands:
-        if values["ValveMode"] == MODE_NEUTRAL:
+    def encode_demands(self, d: ValveDemands, alive: int, mode: int = MODE_FLOW) -> can.Message:
+        """The first command message (the only one of the J1939 mapping) carrying ``d``; a demand
+        beyond the DBC range saturates (the valve section would saturate anyway)."""
+        return self.encode_command(self.command_messages[0], d, alive, mode)
+
+    def demands_of(self, latest: dict[str, dict[str, float]], t_s: float) -> ValveDemands | None:
+        """The valve demands from the latest values of each command message (None: one missing;
+        a NaN demand: not available or error)."""
+        if any(n not in latest for n in self.command_messages):
+            return None
+        if self.has("demand.mode") and latest[self.message_of("demand.mode")][self.q["demand.mode"].signal] == MODE_NEUTRAL:
             return ValveDemands(t_s=t_s)
-        return ValveDemands.from_tuple([values[s] for s in _DEMAND_SIGNALS], t_s)
+        return ValveDemands.from_tuple([self.si(f"demand.{a}", latest[self.message_of(f"demand.{a}")]) for a in AXES], t_s)
+
+    def demands(self, values: dict[str, float], t_s: float) -> ValveDemands:
+        """The demands of a single-message command (the J1939 mapping's ValveCommand)."""
+        d = self.demands_of(dict.fromkeys(self.command_messages, values), t_s)
+        assert d is not None
+        return d
 
     def encode_valve_status(self, axis: str, v: ValveStatus, alive: int, state: int) -> can.Message:
-        return self.encode(
-            VALVE_STATUS[axis],
-            {
-                "Flow": v.flow_m3s,
-                "PressureA": max(v.p_a_Pa, 0.0),
-                "PressureB": max(v.p_b_Pa, 0.0),
-                "Fault": v.fault,
-                "ValveState": state,
-            },
-            alive,
-        )
+        k = f"status.{axis}."
+        q = {
+            k + "flow": v.flow_m3s,
+            k + "pressure_a": max(v.p_a_Pa, 0.0),
+            k + "pressure_b": max(v.p_b_Pa, 0.0),
+            k + "fault": v.fault,
+            k + "state": state,
+        }
+        return self.encode_quantities(self.message_of(k + "flow"), q, alive)
 
-    @staticmethod
-    def valve_status(values: dict[str, float], t_s: float) -> ValveStatus:
-        return ValveStatus(values["Flow"], values["PressureA"], values["PressureB"], int(values["Fault"]), t_s)
+    def valve_status(self, values: dict[str, float], t_s: float, axis: str = "slew") -> ValveStatus:
+        k = f"status.{axis}."
+        fault = self.si(k + "fault", values)
+        return ValveStatus(
+            self.si(k + "flow", values),
+            self.si(k + "pressure_a", values),
+            self.si(k + "pressure_b", values),
+            int(fault) if fault == fault else VALVE_FAULT_INVALID,
+            t_s,
+        )
 
     def encode_boom(self, theta1: float, l_ab: float, stroke: float, alive: int, fault: int = 0) -> can.Message:
-        return self.encode(
-            BOOM_SENSORS,
-            {"Theta1": theta1, "LiftCylinderLength": l_ab, "TeleStroke": stroke, "SensorFault": fault},
-            alive,
-        )
+        q = {"sensor.theta1": theta1, "sensor.l_ab": l_ab, "sensor.tele_stroke": stroke, "sensor.boom_fault": fault}
+        return self.encode_quantities(self.message_of("sensor.theta1"), q, alive)
 
     def encode_basket(self, theta5: float, alive: int, fault: int = 0, load_kg: float | None = None) -> can.Message:
-        """Basket node: yaw encoder and (if fitted) the load cell, clamped at 0 kg (noise)."""
-        return self.encode(
-            BASKET_SENSORS,
-            {
-                "Theta5": theta5,
-                "SensorFault": fault,
-                "BasketLoad": max(load_kg, 0.0) if load_kg is not None else 0.0,
-                "LoadValid": int(load_kg is not None),
-            },
-            alive,
-        )
+        """Basket node: yaw encoder and (if fitted) the load cell, clamped at 0 kg (noise); no load
+        cell: not available."""
+        q = {
+            "sensor.theta5": theta5,
+            "sensor.basket_fault": fault,
+            "sensor.load": max(load_kg, 0.0) if load_kg is not None else None,
+        }
+        return self.encode_quantities(self.message_of("sensor.theta5"), q, alive)
 
     def encode_accel(self, a: AccelSample, alive: int, fault: int = 0) -> can.Message:
-        return self.encode(
-            TIP_ACCEL, {"AccelX": a.ax_mps2, "AccelY": a.ay_mps2, "AccelZ": a.az_mps2, "SensorFault": fault}, alive
-        )
+        q = {"sensor.accel_x": a.ax_mps2, "sensor.accel_y": a.ay_mps2, "sensor.accel_z": a.az_mps2}
+        q["sensor.accel_fault"] = fault
+        return self.encode_quantities(self.message_of("sensor.accel_x"), q, alive)
 
-    @staticmethod
-    def accel(values: dict[str, float], t_s: float) -> AccelSample:
-        return AccelSample(t_s, values["AccelX"], values["AccelY"], values["AccelZ"])
+    def accel(self, values: dict[str, float], t_s: float) -> AccelSample:
+        return AccelSample(t_s, self.si("sensor.accel_x", values), self.si("sensor.accel_y", values), self.si("sensor.accel_z", values))
 
     def encode_joystick(self, j: Joystick, alive: int) -> can.Message:
         s = j.sticks
-        return self.encode(
-            JOYSTICK,
-            {
-                "Stick1X": s[0],
-                "Stick1Y": s[1],
-                "Stick2X": s[2],
-                "Stick2Y": s[3],
-                "Enable": int(j.enable),
-                "EStop": int(j.estop),
-            },
-            alive,
-        )
+        q: dict[str, Any] = {f"joystick.axis{i + 1}": s[i] for i in range(4)}
+        q["joystick.enable"] = int(j.enable)
+        q["joystick.estop"] = int(j.estop)
+        q["joystick.mode"] = None if j.mode is None else int(j.mode == "cartesian")
+        return self.encode_quantities(self.message_of("joystick.axis1"), q, alive)
 
-    @staticmethod
-    def joystick(values: dict[str, float]) -> Joystick:
-        sticks = (values["Stick1X"], values["Stick1Y"], values["Stick2X"], values["Stick2Y"])
-        return Joystick(sticks, values["Enable"] == 1, values["EStop"] == 1)
+    def joystick(self, values: dict[str, float]) -> Joystick:
+        """The joystick of a decoded joystick message; a NaN axis or deadman makes it invalid (no enable)."""
+        sticks = tuple(self.si(f"joystick.axis{i + 1}", values) for i in range(4))
+        enable = self.si("joystick.enable", values)
+        estop = self.si("joystick.estop", values) if self.has("joystick.estop") else 0.0
+        mode = self.si("joystick.mode", values) if self.has("joystick.mode") else math.nan
+        valid = all(v == v for v in (*sticks, enable))
+        return Joystick(
+            tuple(v if v == v else 0.0 for v in sticks),  # type: ignore[arg-type]
+            valid and enable == 1,
+            estop == 1,
+            None if mode != mode else "cartesian" if mode == 1 else "open_loop",
+            valid,
+        )
 
     def encode_ecu_status(self, mode: int, alarm_bits: int, rx_errors: int, alive: int) -> can.Message:
-        return self.encode(
-            ECU_STATUS,
-            {"EcuMode": mode, "AlarmBits": alarm_bits & 0xFFFF, "RxErrorCount": min(rx_errors, 0xFFFF)},
-            alive,
-        )
+        q = {"ecu.mode": mode, "ecu.alarms": alarm_bits & 0xFFFF, "ecu.rx_errors": min(rx_errors, 64255)}
+        return self.encode_quantities(self.message_of("ecu.mode"), q, alive)
 
     def encode_dm1(
         self,
@@ -277,7 +504,10 @@ class CanCodec:
                 "AmberWarningLamp": int(amber),
                 "RedStopLamp": int(red),
                 "MalfunctionLamp": 0,
-                "LampFlash": _FLASH_OFF,
+                "FlashProtectLamp": _FLASH_OFF,
+                "FlashAmberWarningLamp": _FLASH_OFF,
+                "FlashRedStopLamp": _FLASH_OFF,
+                "FlashMalfunctionLamp": _FLASH_OFF,
                 "SpnLow": spn & 0xFFFF,
                 "Fmi": fmi,
                 "SpnHigh": spn >> 16,
@@ -295,3 +525,27 @@ class CanCodec:
         if spn == 0:
             return None
         return Dtc(spn, int(values["Fmi"]), int(values["OccurrenceCount"]), values["RedStopLamp"] == 1)
+
+
+class _Sent:
+    """A cantools message as this codec sends it: its ``frame_id`` carries the mapping's source."""
+
+    def __init__(self, m: Any, frame_id: int):
+        self._m = m
+        self.frame_id = frame_id
+
+    def __getattr__(self, key: str) -> Any:
+        return getattr(self._m, key)
+
+
+def codec_for(machine: Any = None, can_map: CanMap | None = None, dbc: str | Path | None = None) -> CanCodec:
+    """The codec of ``can_map`` (default: the machine file's mapping); ``dbc`` replaces its DBC file(s)."""
+    import dataclasses
+
+    from awp_console.config.can_map import can_map_of, check_against_dbc
+
+    cm = can_map if can_map is not None else can_map_of(machine) if machine is not None else default_can_map()
+    if dbc:
+        cm = dataclasses.replace(cm, dbc=(str(Path(dbc).resolve()),), base_dir="")
+        check_against_dbc(cm)
+    return CanCodec(can_map=cm)

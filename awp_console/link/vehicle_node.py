@@ -1,22 +1,25 @@
 """The vehicle node: the twin plant (:mod:`sim.awp`) on a CAN bus, as the real machine sits on its bus.
 
-It consumes ``ValveCommand`` (valve block, address 0x80) and publishes the sensor and valve status
-messages of ``assets/can/awp.dbc`` at their cycle times (the accelerometer sample by sample),
-E2E-protected like every node of the bus. It drives the plant itself, stepped in
+It consumes the valve command (valve block, address 0x80) and publishes the sensor and valve status
+messages at their cycle times (the accelerometer sample by sample), E2E-protected like every node
+of the bus, in whichever CAN mapping the machine file names (``can: {mapping: ...}``: our J1939
+``ValveCommand`` or ISO 11783-7 auxiliary valve commands, one per section). It drives the plant itself, stepped in
 ``plant.step_s`` substeps with the fractional remainder carried (as the twin link steps it), so the
 twin on a bus and the twin in process are the same machine. ``sim/`` knows nothing of this module.
 
 Valve-node safety, judged on the node's own clock (``clock``: "sim", the plant's time, when a CAN
 link steps the node in lockstep; "monotonic", time.monotonic(), when it runs as its own process):
 a command older than ``stale_cycles`` cycles, a command signal made invalid by bad frames (E2E:
-CRC, sequence counter), or ``ValveMode`` neutral puts every section to neutral. After a stale or
+CRC, sequence counter), a demand sent as "not available" or "error", or a neutral command puts
+every section to neutral. After a stale or
 invalid command the node stays in fail-safe until a valid command with every demand zero arrives
 (re-arm): an ECU that comes back from a pause cannot restart motion with what it commanded before.
 The valve status reports the section's measured flow (what it delivers, not the demand) with fault
 bits 1 (stale) / 2 (invalid) and state 2 (fail-safe).
 
 In process: ``VehicleNode(machine, interface="virtual", channel="awp")`` stepped in lockstep
-(:func:`virtual_rig`). As its own process: ``awp-console vehicle`` runs :meth:`VehicleNode.run`
+(:func:`virtual_rig`; :func:`can_rig` adds a listen-only tap and the lockstep hook-up the tests and
+benches share). As its own process: ``awp-console vehicle`` runs :meth:`VehicleNode.run`
 paced to real time. Fault injection for tests: :attr:`muted` message names are not published.
 """
 
@@ -28,18 +31,13 @@ from typing import Any
 from awp_console.link.can_bus import bus_config
 from awp_console.link.can_node import CanEndpoint
 from awp_console.link.codec import (
-    BASKET_SENSORS,
-    BOOM_SENSORS,
     STATE_FAILSAFE,
     STATE_FLOW,
     STATE_NEUTRAL,
-    TIP_ACCEL,
-    VALVE_COMMAND,
     VALVE_FAULT_INVALID,
     VALVE_FAULT_NONE,
     VALVE_FAULT_STALE,
-    VALVE_STATUS,
-    CanCodec,
+    codec_for,
 )
 from awp_console.link.signals import AXES, NEUTRAL, SensorFrame, ValveDemands, ValveStatus
 
@@ -59,6 +57,7 @@ class VehicleNode:
         seed: int | None = None,
         threaded: bool = False,
         clock: str = "sim",
+        can_map: Any = None,
         **bus_options: Any,
     ):
         from awp_console.sim.awp import AwpPlant
@@ -68,7 +67,9 @@ class VehicleNode:
         self.machine = machine
         self.plant = AwpPlant(machine, initial=initial, payload_kg=payload_kg, seed=seed)
         self._pending_s = 0.0
-        self.codec = CanCodec()
+        self.codec = c = codec_for(machine, can_map)
+        if c.map is not None and c.map.filter_foreign:
+            bus_options.setdefault("can_filters", c.can_filters())
         t0 = time.monotonic()
         node_clock = (lambda: self.plant.t_s) if clock == "sim" else (lambda: time.monotonic() - t0)
         self.node = CanEndpoint(
@@ -78,9 +79,12 @@ class VehicleNode:
             threaded=threaded,
             name="vehicle",
         )
-        c = self.codec
-        self.cmd_stale_s = machine.controller.safety.stale_cycles * c.cycle_s(VALVE_COMMAND)
-        self._cycles = {name: c.cycle_s(name) for name in (BOOM_SENSORS, BASKET_SENSORS, *VALVE_STATUS.values())}
+        self.boom_msg = c.message_of("sensor.theta1")
+        self.basket_msg = c.message_of("sensor.theta5")
+        self.accel_msg = c.message_of("sensor.accel_x")
+        self.status_msgs = {axis: c.message_of(f"status.{axis}.flow") for axis in AXES}
+        self.cmd_stale_s = machine.controller.safety.stale_cycles * max(c.cycle_s(n) for n in c.command_messages)
+        self._cycles = {name: c.cycle_s(name) for name in (self.boom_msg, self.basket_msg, *self.status_msgs.values())}
         self._due = dict.fromkeys(self._cycles, 0.0)
         self.muted: set[str] = set()
         self.demands: ValveDemands = NEUTRAL
@@ -108,18 +112,22 @@ class VehicleNode:
     def _valve_input(self) -> ValveDemands:
         t = self.time_s
         now = self.node.clock()
-        self.command_invalid = not self.node.signal_valid(VALVE_COMMAND, now)
-        cmd = self.node.latest.get(VALVE_COMMAND)
-        if cmd is None:
+        names = self.codec.command_messages
+        self.command_invalid = not all(self.node.signal_valid(n, now) for n in names)
+        cmds = [self.node.latest.get(n) for n in names]
+        if any(c is None for c in cmds):
             self.command_stale = self._ever_commanded
+            if self._ever_commanded:
+                self.failsafe = True
             return ValveDemands(t_s=t)
-        values, t_rx = cmd
         self._ever_commanded = True
-        self.command_stale = now - t_rx > self.cmd_stale_s + 1e-9
-        if self.command_stale or self.command_invalid:
+        self.command_stale = any(now - t_rx > self.cmd_stale_s + 1e-9 for _v, t_rx in cmds)
+        d = self.codec.demands_of({n: v for n, (v, _t) in zip(names, cmds)}, t)
+        if d is None or any(q != q for q in d.as_tuple()):  # a demand sent as not available / error
+            self.command_invalid = True
+        if self.command_stale or self.command_invalid or d is None:
             self.failsafe = True
             return ValveDemands(t_s=t)
-        d = CanCodec.demands(values, t)
         if self.failsafe:
             if not d.is_neutral():
                 return ValveDemands(t_s=t)  # re-arm only on a neutral command
@@ -144,23 +152,24 @@ class VehicleNode:
     def publish(self, f: SensorFrame) -> None:
         self.frame = f
         t, c, muted, send = self.time_s, self.codec, self.muted, self.node.send
+        boom, basket, accel = self.boom_msg, self.basket_msg, self.accel_msg
         for a in f.accel:
-            if TIP_ACCEL not in muted:
-                send(TIP_ACCEL, lambda al, a=a: c.encode_accel(a, al))
+            if accel not in muted:
+                send(accel, lambda al, a=a: c.encode_accel(a, al))
         due = [name for name, t_due in self._due.items() if t + 1e-9 >= t_due]
         for name in due:
             self._due[name] = max(self._due[name] + self._cycles[name], t)
-        if BOOM_SENSORS in due and BOOM_SENSORS not in muted:
-            send(BOOM_SENSORS, lambda al: c.encode_boom(f.theta1_rad.value, f.l_ab_m.value, f.tele_stroke_m.value, al))
-        if BASKET_SENSORS in due and BASKET_SENSORS not in muted:
+        if boom in due and boom not in muted:
+            send(boom, lambda al: c.encode_boom(f.theta1_rad.value, f.l_ab_m.value, f.tele_stroke_m.value, al))
+        if basket in due and basket not in muted:
             load = f.load_kg.value if f.load_kg is not None else None
-            send(BASKET_SENSORS, lambda al: c.encode_basket(f.theta5_rad.value, al, load_kg=load))
+            send(basket, lambda al: c.encode_basket(f.theta5_rad.value, al, load_kg=load))
         bits = (VALVE_FAULT_STALE if self.command_stale else VALVE_FAULT_NONE) | (
             VALVE_FAULT_INVALID if self.command_invalid else VALVE_FAULT_NONE
         )
         state = STATE_FAILSAFE if bits or self.failsafe else STATE_NEUTRAL if self.demands.is_neutral() else STATE_FLOW
         for axis, v in zip(AXES, f.valves):
-            name = VALVE_STATUS[axis]
+            name = self.status_msgs[axis]
             if name in due and name not in muted:
                 # the measured flow the section delivers, its own fault bits plus the node's
                 v = ValveStatus(v.flow_m3s, v.p_a_Pa, v.p_b_Pa, v.fault | bits, v.t_s)
