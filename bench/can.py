@@ -49,6 +49,7 @@ def _latency_ms_p99(samples: int = 200) -> float:
 
     import can
 
+    from awp_console.link import rig
     from awp_console.link.can_hub import CanHub
     from awp_console.link.codec import VALVE_STATUS, CanCodec
     from awp_console.link.signals import ValveDemands
@@ -56,23 +57,7 @@ def _latency_ms_p99(samples: int = 200) -> float:
     logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)  # split TCP reads
     codec = CanCodec()
     hub = CanHub(port=0).start()
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "awp_console",
-            "vehicle",
-            "--interface",
-            "socketcand",
-            "--port",
-            str(hub.port),
-            "--step",
-            "0.002",
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env=dict(os.environ),
-    )
+    proc = rig.start_vehicle(hub.port)
     bus = can.Bus(interface="socketcand", channel="awp", host="127.0.0.1", port=hub.port, tcp_tune=True)
     status_id = codec.message(VALVE_STATUS["lift"]).frame_id
     alive = 0
@@ -113,8 +98,7 @@ def _latency_ms_p99(samples: int = 200) -> float:
         return lat[min(len(lat) - 1, int(0.99 * len(lat)))]
     finally:
         bus.shutdown()
-        proc.terminate()
-        proc.wait(timeout=10)
+        rig.stop_process(proc)
         hub.stop()
 
 
@@ -194,29 +178,13 @@ def flood_stale_fraction(
 
     from awp_console.config import load_machine
     from awp_console.control.controller import OperatorCommand
-    from awp_console.link import open_link
+    from awp_console.link import open_link, rig
     from awp_console.runtime import MachineLoop
 
     logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
     m = load_machine("awp24")
     hub_proc, port = start_hub_process(hub_cmd)
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "awp_console",
-            "vehicle",
-            "--interface",
-            "socketcand",
-            "--port",
-            str(port),
-            "--step",
-            "0.002",
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env=dict(os.environ),
-    )
+    proc = rig.start_vehicle(port)
     link = open_link("can", m, interface="socketcand", channel="awp", port=port)
     flooder = None
     flood_rx = [0]
@@ -259,8 +227,7 @@ def flood_stale_fraction(
         if flooder is not None:
             flooder.kill()
             flooder.wait(timeout=10)
-        proc.terminate()
-        proc.wait(timeout=10)
+        rig.stop_process(proc)
         hub_proc.terminate()
         hub_proc.wait(timeout=10)
 

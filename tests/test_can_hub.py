@@ -14,7 +14,7 @@ import pytest
 
 from awp_console.config import load_machine
 from awp_console.control.controller import OperatorCommand
-from awp_console.link import ValveDemands, open_link
+from awp_console.link import ValveDemands, open_link, rig
 from awp_console.link.can_hub import JOIN_DELAY_S, CanHub
 from awp_console.link.codec import CanCodec
 from awp_console.runtime import MachineLoop
@@ -53,27 +53,7 @@ def test_hub_forwards_to_every_other_client_not_back():
 
 def test_two_process_loop_through_the_hub():
     hub = CanHub(port=0).start()
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "awp_console",
-            "vehicle",
-            "--interface",
-            "socketcand",
-            "--port",
-            str(hub.port),
-            "--seconds",
-            "120",
-            "--step",
-            "0.002",
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.STDOUT,
-        text=True,
-        env=env,
-    )
+    proc = rig.start_vehicle(hub.port, seconds=120, output=True)
     link = open_link("can", M, interface="socketcand", channel="awp", port=hub.port)
     try:
         assert wait_for(lambda: link.stats["rx"] > 50 or proc.poll() is not None, 40), "vehicle sent nothing"

@@ -15,8 +15,7 @@ import pytest
 from awp_console.config import load_machine
 from awp_console.config.awp import stale_horizons_s
 from awp_console.control.controller import OperatorCommand
-from awp_console.link import open_link
-from awp_console.link.can_hub import CanHub
+from awp_console.link import open_link, rig
 from awp_console.link.codec import BOOM_SENSORS, VALVE_COMMAND, VALVE_STATUS
 from awp_console.link.vehicle_node import VehicleNode
 from awp_console.runtime import MachineLoop
@@ -37,30 +36,8 @@ def wait_for(cond, seconds: float, poll_s: float = 0.01) -> bool:
 
 @pytest.fixture
 def hub_and_vehicle():
-    hub = CanHub(port=0).start()
-    proc = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "awp_console",
-            "vehicle",
-            "--interface",
-            "socketcand",
-            "--port",
-            str(hub.port),
-            "--seconds",
-            "120",
-            "--step",
-            "0.002",
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        cwd=ROOT,
-    )
-    yield hub, proc
-    proc.terminate()
-    proc.wait(timeout=10)
-    hub.stop()
+    with rig.hub_and_vehicle(seconds=120) as (hub, proc):
+        yield hub, proc
 
 
 def test_ecu_clock_is_monotonic_and_readings_are_on_it(hub_and_vehicle):

@@ -112,7 +112,9 @@ class CanMap:
                 raise CheckError(f"addresses.{name}", f"wrong value {sa!r}: expected a J1939 address 0..253")
         for name, m in self.messages.items():
             if m.source not in self.addresses:
-                raise CheckError(f"messages.{name}.source", f"unknown node {m.source!r}: expected one of {', '.join(self.addresses)}")
+                raise CheckError(
+                    f"messages.{name}.source", f"unknown node {m.source!r}: expected one of {', '.join(self.addresses)}"
+                )
         for key in REQUIRED:
             if key not in self.quantities:
                 raise CheckError("quantities", f"missing quantity {key}")
@@ -202,10 +204,14 @@ def check_against_dbc(cm: CanMap, db=None) -> None:
     for key, ref in cm.quantities.items():
         sigs = {s.name for s in names[ref.message].signals}
         if ref.signal not in sigs:
-            raise ConfigError(cm.source, f"can.quantities.{key}.signal", f"no signal {ref.signal} in message {ref.message}")
+            raise ConfigError(
+                cm.source, f"can.quantities.{key}.signal", f"no signal {ref.signal} in message {ref.message}"
+            )
         if ref.direction is not None and ref.direction.signal not in sigs:
             raise ConfigError(
-                cm.source, f"can.quantities.{key}.direction.signal", f"no signal {ref.direction.signal} in message {ref.message}"
+                cm.source,
+                f"can.quantities.{key}.direction.signal",
+                f"no signal {ref.direction.signal} in message {ref.message}",
             )
 
 

@@ -22,6 +22,7 @@ import time
 from awp_console.console import input_wiring
 from awp_console.console import panels as pn
 from awp_console.console.arbitration import Access, Arbiter
+from awp_console.console.can_input import CanJoystickDriver
 from awp_console.console.display import AdaptiveRate, Display
 from awp_console.console.joystick import JOG_LABELS, SPEED_RANGES, Jog, Stick, combine, read
 from awp_console.console.options import DISPLAY_HZ, ServeOptions, check_display_hz, check_port, open_machine_link
@@ -68,6 +69,7 @@ class Console(ServedConsole):
         self.has_truth = callable(getattr(link, "truth", None))
         timeout_s = machine.controller.safety.deadman_timeout_s
         self.arbiter = Arbiter(Access.for_host(opts.host, opts.operator_pin, opts.monitor or link.read_only), timeout_s)
+        self.can_joystick = CanJoystickDriver.for_link(self.arbiter, link)  # None: no joystick on the link
         self.sticks = {"left": Stick("left"), "right": Stick("right")}
         self.jog = Jog(timeout_s)
         self.page = PageDriver(self.arbiter, self.jog, self.sticks, timeout_s)
@@ -261,6 +263,9 @@ class Console(ServedConsole):
         mode = self.ui.mode.value
         reading = read(self.sticks["left"], self.sticks["right"], mode)
         sticks = combine(reading.sticks, self.jog.sticks(now))
+        joy = self.can_joystick.update(now) if self.can_joystick is not None else None
+        if joy is not None:  # the CAN joystick holds control: its sticks and mode
+            sticks, mode = joy.sticks, joy.mode or mode
         neutral = all(v == 0.0 for v in sticks)
         self.enable_state = self.arbiter.update(now, neutral or self.scenarios.scripted)
         sticks = self.scenarios.sticks(self._loop_t_s, self.enable_state.enabled, sticks)

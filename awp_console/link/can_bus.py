@@ -65,7 +65,7 @@ class GuardedBus(can.BusABC):
     def __init__(self, inner: can.BusABC):
         self.inner = inner
         self._spins = 0
-        super().__init__(channel=inner.channel_info)
+        super().__init__(channel=inner.channel_info, can_filters=inner.filters)  # keep the inner filters
         self.channel_info = f"guarded {inner.channel_info}"
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
@@ -73,10 +73,14 @@ class GuardedBus(can.BusABC):
         # wait-until-timeout loop (a dead socketcand client returns at once, every time)
         t0 = time.perf_counter()
         msg, filtered = self.inner._recv_internal(timeout)
+        dropped = False
+        while msg is not None and not filtered and not self._matches_filters(msg):
+            dropped = True  # kept out by can_filters: read on, so a polling drain does not stop here
+            msg, filtered = self.inner._recv_internal(0.0)
         if msg is not None:
             self._spins = 0
-            return msg, filtered
-        if timeout is not None and timeout >= 0.005 and time.perf_counter() - t0 < 0.1 * timeout:
+            return msg, True
+        if not dropped and timeout is not None and timeout >= 0.005 and time.perf_counter() - t0 < 0.1 * timeout:
             self._spins += 1
             if self._spins >= SPIN_LIMIT:
                 raise BusDead(

@@ -92,6 +92,7 @@ class SensorAssembler:
         self.demands_seen: ValveDemands | None = None
         self.joystick: Joystick | None = None
         self.joystick_t_s = NEVER  # when the last valid joystick frame arrived
+        self.joystick_frames = 0  # joystick frames accepted (valid or not)
         self.dtcs: tuple[Dtc, ...] = ()  # the last complete DM1 set seen
         self._dm1_parts: dict[int, Dtc] = {}
         self.ecu_status: dict[str, float] | None = None
@@ -124,6 +125,7 @@ class SensorAssembler:
         elif name == self._joy_msg:
             self.joystick = self.codec.joystick(values)
             self.joystick_t_s = t_s if self.joystick.valid else NEVER
+            self.joystick_frames += 1
         elif name == DM1:
             self._on_dm1(values)
         elif name == self._ecu_msg:

@@ -81,7 +81,6 @@ READING_KEYS = {
     "tele_stroke_m": "sensor.tele_stroke",
     "theta5_rad": "sensor.theta5",
 }
-FAULT_KEYS = {"sensor.theta1": "sensor.boom_fault", "sensor.l_ab": "sensor.boom_fault"}
 
 
 def j1939_ranges(length: int) -> tuple[int, int] | None:
@@ -179,7 +178,9 @@ class CanCodec:
                 if spec is None:
                     continue  # in the DBC, not mapped: another node's message
                 u = frame_id_unpack(m.frame_id & 0x1FFFFFFF)
-                fid = frame_id_pack(u.priority, u.reserved, u.data_page, u.pdu_format, u.pdu_specific, can_map.address(m.name))
+                fid = frame_id_pack(
+                    u.priority, u.reserved, u.data_page, u.pdu_format, u.pdu_specific, can_map.address(m.name)
+                )
                 counter, crc = spec.counter, spec.crc
             elif m.is_extended_frame:
                 fid = m.frame_id
@@ -246,9 +247,7 @@ class CanCodec:
 
     def can_filters(self) -> list[dict[str, Any]]:
         """python-can ``can_filters`` passing exactly the mapped (PGN, source) pairs, any priority."""
-        return [
-            {"can_id": x.frame_id & _ID_MASK, "can_mask": _ID_MASK, "extended": True} for x in self._msgs.values()
-        ]
+        return [{"can_id": x.frame_id & _ID_MASK, "can_mask": _ID_MASK, "extended": True} for x in self._msgs.values()]
 
     def encode(self, name: str, signals: dict[str, Any], alive: int = 0) -> can.Message:
         """A python-can frame for message ``name`` from physical values (None/NaN: not available,
@@ -400,9 +399,14 @@ class CanCodec:
         a NaN demand: not available or error)."""
         if any(n not in latest for n in self.command_messages):
             return None
-        if self.has("demand.mode") and latest[self.message_of("demand.mode")][self.q["demand.mode"].signal] == MODE_NEUTRAL:
+        if (
+            self.has("demand.mode")
+            and latest[self.message_of("demand.mode")][self.q["demand.mode"].signal] == MODE_NEUTRAL
+        ):
             return ValveDemands(t_s=t_s)
-        return ValveDemands.from_tuple([self.si(f"demand.{a}", latest[self.message_of(f"demand.{a}")]) for a in AXES], t_s)
+        return ValveDemands.from_tuple(
+            [self.si(f"demand.{a}", latest[self.message_of(f"demand.{a}")]) for a in AXES], t_s
+        )
 
     def demands(self, values: dict[str, float], t_s: float) -> ValveDemands:
         """The demands of a single-message command (the J1939 mapping's ValveCommand)."""
@@ -432,11 +436,16 @@ class CanCodec:
             t_s,
         )
 
-    def encode_boom(self, theta1: float, l_ab: float, stroke: float, alive: int, fault: int = 0) -> can.Message:
+    def encode_boom(
+        self, theta1: float | None, l_ab: float | None, stroke: float | None, alive: int, fault: int = 0
+    ) -> can.Message:
+        """Boom node: slew encoder, lift laser, tele laser (None: not available)."""
         q = {"sensor.theta1": theta1, "sensor.l_ab": l_ab, "sensor.tele_stroke": stroke, "sensor.boom_fault": fault}
         return self.encode_quantities(self.message_of("sensor.theta1"), q, alive)
 
-    def encode_basket(self, theta5: float, alive: int, fault: int = 0, load_kg: float | None = None) -> can.Message:
+    def encode_basket(
+        self, theta5: float | None, alive: int, fault: int = 0, load_kg: float | None = None
+    ) -> can.Message:
         """Basket node: yaw encoder and (if fitted) the load cell, clamped at 0 kg (noise); no load
         cell: not available."""
         q = {
@@ -452,7 +461,9 @@ class CanCodec:
         return self.encode_quantities(self.message_of("sensor.accel_x"), q, alive)
 
     def accel(self, values: dict[str, float], t_s: float) -> AccelSample:
-        return AccelSample(t_s, self.si("sensor.accel_x", values), self.si("sensor.accel_y", values), self.si("sensor.accel_z", values))
+        return AccelSample(
+            t_s, self.si("sensor.accel_x", values), self.si("sensor.accel_y", values), self.si("sensor.accel_z", values)
+        )
 
     def encode_joystick(self, j: Joystick, alive: int) -> can.Message:
         s = j.sticks

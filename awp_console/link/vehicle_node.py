@@ -18,9 +18,9 @@ The valve status reports the section's measured flow (what it delivers, not the 
 bits 1 (stale) / 2 (invalid) and state 2 (fail-safe).
 
 In process: ``VehicleNode(machine, interface="virtual", channel="awp")`` stepped in lockstep
-(:func:`virtual_rig`; :func:`can_rig` adds a listen-only tap and the lockstep hook-up the tests and
-benches share). As its own process: ``awp-console vehicle`` runs :meth:`VehicleNode.run`
-paced to real time. Fault injection for tests: :attr:`muted` message names are not published.
+(:func:`virtual_rig`); the hub-and-process rig is :mod:`awp_console.link.rig`. As its own process: ``awp-console vehicle`` runs :meth:`VehicleNode.run`
+paced to real time. Fault injection for tests: :attr:`muted` message names are not published;
+:attr:`not_available` quantities (``sensor.theta1``, ...) are sent as J1939 "not available".
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ from typing import Any
 from awp_console.link.can_bus import bus_config
 from awp_console.link.can_node import CanEndpoint
 from awp_console.link.codec import (
+    READING_KEYS,
     STATE_FAILSAFE,
     STATE_FLOW,
     STATE_NEUTRAL,
@@ -87,6 +88,7 @@ class VehicleNode:
         self._cycles = {name: c.cycle_s(name) for name in (self.boom_msg, self.basket_msg, *self.status_msgs.values())}
         self._due = dict.fromkeys(self._cycles, 0.0)
         self.muted: set[str] = set()
+        self.not_available: set[str] = set()
         self.demands: ValveDemands = NEUTRAL
         self.command_stale = False
         self.command_invalid = False
@@ -159,11 +161,17 @@ class VehicleNode:
         due = [name for name, t_due in self._due.items() if t + 1e-9 >= t_due]
         for name in due:
             self._due[name] = max(self._due[name] + self._cycles[name], t)
+        na = self.not_available
+
+        def value(key: str, v: float) -> float | None:
+            return None if key in na else v
+
         if boom in due and boom not in muted:
-            send(boom, lambda al: c.encode_boom(f.theta1_rad.value, f.l_ab_m.value, f.tele_stroke_m.value, al))
+            b = (value(k, r.value) for k, r in zip(READING_KEYS.values(), (f.theta1_rad, f.l_ab_m, f.tele_stroke_m)))
+            send(boom, lambda al, b=tuple(b): c.encode_boom(*b, al))
         if basket in due and basket not in muted:
             load = f.load_kg.value if f.load_kg is not None else None
-            send(basket, lambda al: c.encode_basket(f.theta5_rad.value, al, load_kg=load))
+            send(basket, lambda al: c.encode_basket(value("sensor.theta5", f.theta5_rad.value), al, load_kg=load))
         bits = (VALVE_FAULT_STALE if self.command_stale else VALVE_FAULT_NONE) | (
             VALVE_FAULT_INVALID if self.command_invalid else VALVE_FAULT_NONE
         )
