@@ -232,6 +232,8 @@ class CanLink(MachineLink):
         self.sensors = SensorAssembler(machine, codec)
         if codec.map is not None and codec.map.filter_foreign:
             bus_options.setdefault("can_filters", codec.can_filters())
+        if bitrate is None and codec.map is not None and interface not in ("virtual", "socketcand"):
+            bitrate = codec.map.bitrate_bps  # the mapping's bitrate for a real interface
         cfg = bus_config(interface, channel, bitrate, bus_options)
         wall = self.clock == "monotonic" and interface == "socketcand" and cfg.get("host") in _LOCAL_HOSTS
         now = (lambda: self._t) if self.clock == "link" else (lambda: time.monotonic() - self._t0)

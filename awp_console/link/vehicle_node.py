@@ -71,6 +71,8 @@ class VehicleNode:
         self.codec = c = codec_for(machine, can_map)
         if c.map is not None and c.map.filter_foreign:
             bus_options.setdefault("can_filters", c.can_filters())
+        if bitrate is None and c.map is not None and interface not in ("virtual", "socketcand"):
+            bitrate = c.map.bitrate_bps  # the mapping's bitrate for a real interface
         t0 = time.monotonic()
         node_clock = (lambda: self.plant.t_s) if clock == "sim" else (lambda: time.monotonic() - t0)
         self.node = CanEndpoint(
