@@ -180,6 +180,10 @@ def test_not_available_and_error_decode_as_invalid_and_encode_both_ways():
     assert bad == {"LiftCylinderLength": "error", "SensorFault": "not_available"}  # unfilled: N/A
     _, v, bad = c.decode_checked(c.encode_basket(0.1, 0))  # no load cell: not available
     assert bad == {"BasketLoad": "not_available"}
+    _, v, bad = c.decode_checked(c.encode_boom(7.0, 2.5, 1.0, 2))  # a reading beyond its range ...
+    assert bad == {"Theta1": "error"}  # ... goes out as the error indicator, never clamped
+    big = c.decode(c.encode_demands(ValveDemands(1.0, 0.0, 0.0, 0.0), 3))[1]  # a demand saturates
+    assert big["SlewFlowDemand"] == pytest.approx(8e-5)
     with pytest.raises(FrameError) as e:  # not N/A, not error, outside the range: out of range
         c.encode("BoomSensors", {"Theta1": 9.0}, 0)
     assert e.value.kind == "out_of_range"
@@ -316,7 +320,7 @@ def test_either_mapping_drives_the_twin_closed_loop_with_no_code_change(tmp_path
         assert math.dist(tips[0], tips[149]) > 0.3  # the cartesian move really moved the tip
         assert loop.loop_faults == [] and not loop.latest.faults
         assert link.stats["malformed"] == link.stats["alive"] == link.stats["out_of_range"] == 0
-        assert node.applied_steps > 1000 and node.stats["rx"] > 290
+        assert node.applied_steps > 250 and node.stats["rx"] > 290  # one node step per tick, 300 ticks
         pgns = set()
         while (msg := tap.recv(0.0)) is not None:
             pgns.add((msg.arbitration_id >> 8) & 0x3FFFF)
@@ -328,7 +332,6 @@ def test_either_mapping_drives_the_twin_closed_loop_with_no_code_change(tmp_path
         assert {0xFE30, 0xFE31, 0xFE32, 0xFE33} <= pgns and 0xEF80 not in pgns  # ISO 11783-7 style
     else:
         assert 0xEF80 in pgns and not pgns & {0xFE30, 0xFE31, 0xFE32, 0xFE33}
-    return tips
 
 
 def test_the_two_mappings_give_the_same_motion(tmp_path):

@@ -348,7 +348,8 @@ class CanCodec:
 
     def signals_for(self, name: str, quantities: dict[str, Any]) -> dict[str, Any]:
         """Signal values of message ``name`` from SI quantities (those it carries; None: not
-        available; :data:`ERROR`: error); a value beyond the signal's range saturates."""
+        available; :data:`ERROR`: error). Beyond the signal's range a demand saturates and a
+        measurement is sent as the error indicator (the receiver then treats it as stale)."""
         out: dict[str, Any] = {}
         sigs = {s.name: s for s in self._msgs[name].sigs}
         for key, v in quantities.items():
@@ -364,7 +365,13 @@ class CanCodec:
                 out[d.signal] = d.extend if u > 0 else d.retract if u < 0 else d.block
                 u = abs(u)
             s = sigs[ref.signal]
-            out[ref.signal] = min(max(u, s.lo if s.lo is not None else u), s.hi if s.hi is not None else u)
+            lo, hi = s.lo if s.lo is not None else u, s.hi if s.hi is not None else u
+            if key.startswith("demand.") or lo <= u <= hi:
+                out[ref.signal] = min(max(u, lo), hi)  # a demand saturates, as the valve section would
+            elif s.ranges is not None:
+                out[ref.signal] = ERROR  # a measurement beyond its range: J1939's error indicator
+            else:
+                out[ref.signal] = u  # encode() names the value out of range
         return out
 
     def encode_quantities(self, name: str, quantities: dict[str, Any], alive: int, **signals: Any) -> can.Message:
