@@ -32,10 +32,10 @@ class _Decoder:
         from awp_console.control.kinematics import Kinematics
         from awp_console.link.can_link import SensorAssembler
         from awp_console.link.can_node import CanEndpoint
-        from awp_console.link.codec import ALARM_BITS, CanCodec
+        from awp_console.link.codec import ALARM_BITS, codec_for
 
         self._t = 0.0
-        codec = CanCodec()
+        codec = codec_for(machine)  # the machine file's mapping
         self.codec = codec
         self.sensors = SensorAssembler(machine, codec)
         self.node = CanEndpoint(
@@ -90,7 +90,7 @@ class _Decoder:
         return out
 
     def faults(self, t_s: float) -> list[dict[str, Any]]:
-        from awp_console.link.codec import VALVE_STATUS, CanCodec
+        from awp_console.link.codec import VALVE_STATUS
 
         out: list[dict[str, Any]] = [
             {"source": "DM1", "spn": d.spn, "fmi": d.fmi, "occurrences": d.occurrences, "red_stop": d.red_stop}
@@ -98,7 +98,7 @@ class _Decoder:
         ]
         for axis in AXES:
             v = self.node.latest.get(VALVE_STATUS[axis])
-            if v is not None and (fault := CanCodec.valve_status(v[0], v[1]).fault):
+            if v is not None and (fault := self.codec.valve_status(v[0], v[1], axis).fault):
                 out.append({"source": f"valve {axis}", "fault_bits": int(fault)})
         return out
 

@@ -37,7 +37,7 @@ from awp_console.errors import InputError
 from awp_console.link.base import MachineLink
 from awp_console.link.can_link import SensorAssembler
 from awp_console.link.can_node import CanEndpoint
-from awp_console.link.codec import CanCodec
+from awp_console.link.codec import CanCodec, codec_for
 from awp_console.link.signals import SensorFrame
 
 log = logging.getLogger(__name__)
@@ -342,7 +342,7 @@ class ReplayLink(MachineLink):
         self.path = check_log_path(path, must_exist=True)
         self.loop = loop
         self._t = 0.0
-        codec = CanCodec()
+        codec = codec_for(machine)  # the machine file's mapping
         self.sensors = SensorAssembler(machine, codec)
         self.node = CanEndpoint(
             None, lambda: self._t, codec=codec, read_only=True, on_message=self.sensors.on_message, name="replay"
