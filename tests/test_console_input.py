@@ -271,3 +271,22 @@ def test_a_stick_refuses_a_deflection_outside_the_unit_disc():
         s.hold(1, (float("nan"), 0.0), 0.0)
     s.hold(1, (0.6, 0.8), 0.0)
     assert s.value == (0.6, 0.8) and s.owner == 1 and s.trigger
+
+
+def test_page_send_gap_is_told_apart_from_the_arrival_gap():
+    """A snapshot late at the server but sent on time by the page: the server side was slow."""
+    q = InputQuality(window_s=5.0, late_s=0.15)
+    t = 0.0
+    for k in range(20):  # sent every 50 ms; the 10th arrives 450 ms late
+        t = 0.05 * k + (0.45 if k >= 10 else 0.0)
+        q.add(t, 0.01, 0.05 * k)
+    s = q.stats(t)
+    assert s["max_s"] == pytest.approx(0.5)
+    assert s["page_gap_max_s"] == pytest.approx(0.05)
+    assert "page send gap max 50 ms" in q.describe(t)
+
+
+def test_a_snapshot_with_a_bad_send_time_is_refused():
+    with pytest.raises(InputError, match="sent_ms"):
+        parse({"seq": 1, "sent_ms": "soon"}, set())
+    assert parse({"seq": 1, "sent_ms": 1234.5}, set()).sent_s == pytest.approx(1.2345)

@@ -327,3 +327,46 @@ def test_jog_labels_by_mode_and_combine_clamps():
     with pytest.raises(InputError, match="axis"):
         Jog(T).hold(1, 4, 1, 0.0)
     assert combine((0.8, 0.0, -0.5, 0.0), (0.6, 0.0, -0.6, 0.0)) == (1.0, 0.0, -1.0, 0.0)
+
+
+def test_display_rate_backs_off_while_the_server_event_loop_lags():
+    """The input channel shares the web server's event loop with the display: a lagging loop
+    halves the display rate even when the page keeps up, and it comes back once the loop is quick."""
+    from awp_console.console.display import AdaptiveRate
+
+    r = AdaptiveRate(30.0)
+    t = 0.0
+    while t < 3.0:
+        r.update(0.01, t, lag_s=0.2)
+        t += 0.1
+    assert r.hz <= 7.5
+    while t < 20.0:
+        r.update(0.01, t, lag_s=0.005)
+        t += 0.1
+    assert r.hz == 30.0
+
+
+def test_event_loop_lag_probe_measures_a_blocked_loop():
+    import asyncio
+    import threading
+    import time as _time
+
+    from awp_console.console.loop_lag import LoopLag
+
+    loop = asyncio.new_event_loop()
+    th = threading.Thread(target=loop.run_forever, daemon=True)
+    th.start()
+    lag = LoopLag()
+    try:
+        lag.start(loop)
+        _time.sleep(0.3)
+        quiet = lag.recent_max(_time.monotonic())
+        loop.call_soon_threadsafe(_time.sleep, 0.4)  # a callback that blocks the loop
+        _time.sleep(0.7)
+        blocked = lag.recent_max(_time.monotonic())
+    finally:
+        lag.stop()
+        loop.call_soon_threadsafe(loop.stop)
+        th.join(2)
+    assert quiet is not None and quiet < 0.2
+    assert blocked is not None and blocked > 0.3

@@ -26,6 +26,7 @@ from awp_console.console.arbitration import Access, Arbiter
 from awp_console.console.can_input import CanJoystickDriver
 from awp_console.console.display import AdaptiveRate, Display
 from awp_console.console.joystick import JOG_LABELS, SPEED_RANGES, Jog, Stick, combine, read
+from awp_console.console.loop_lag import LoopLag
 from awp_console.console.options import DISPLAY_HZ, ServeOptions, check_display_hz, check_port, open_machine_link
 from awp_console.console.page_driver import PageDriver
 from awp_console.console.page_input import KEYS, MAX_MESSAGE_BYTES, SEND_PERIOD_S, InputQuality, parse
@@ -127,6 +128,8 @@ class Console(ServedConsole):
         self.rate = AdaptiveRate(self.display_hz)
         input_wiring.wire_shared(self)
         self.attach_web()  # Origin gate, input checks, callback guard, /awp/state (served.py)
+        self.loop_lag = LoopLag()  # the web server's event loop: input and display share it
+        self.loop_lag.start(self.web.event_loop)
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
         self.loop.add_listener(self.guard_listener(self._on_tick))
@@ -143,6 +146,7 @@ class Console(ServedConsole):
         if self._display.is_alive():
             self._display.join(timeout=2.0)
         self.loop.stop()
+        self.loop_lag.stop()
         self.close_web()
         self.server.stop()
         self.loop.link.close()
@@ -200,7 +204,7 @@ class Console(ServedConsole):
             self._page_stall[cid] = (now, inp.stall_s)
             if cid != self.arbiter.holder or self.arbiter.access.read_only:
                 return
-            self.quality.add(now, inp.stall_s)
+            self.quality.add(now, inp.stall_s, inp.sent_s)
             self.page.apply(cid, inp, self.mode, now)
             self.note_input(cid, now)
             self.refresh_command()
@@ -243,7 +247,12 @@ class Console(ServedConsole):
     def input_quality_text(self) -> str:
         now = time.monotonic()
         with self.lock:
-            text = self.quality.describe(now) + f"  \ndisplay {self.rate.hz:.0f} Hz (of {self.display_hz:.0f})"
+            lag = self.loop_lag.recent_max(now, self.quality.window_s)
+            text = (
+                self.quality.describe(now)
+                + f"  \ndisplay {self.rate.hz:.0f} Hz (of {self.display_hz:.0f})"
+                + ("" if lag is None else f"; server event loop lag max {1000 * lag:.0f} ms")
+            )
             if self.arbiter.holder is not None and self.page.pad_lost(self.arbiter.holder):
                 text += "  \n**gamepad lost**: release the deadman and press it again"
         return text
@@ -332,7 +341,7 @@ class Console(ServedConsole):
         now = time.monotonic()
         with self.lock:
             stall = self._pace_stall(now)
-        self.rate.update(stall, now)
+        self.rate.update(stall, now, self.loop_lag.recent_max(now))
         if not self.rate.due(now):
             return
         if self.display.push_frame(self.frames):

@@ -29,6 +29,10 @@ class AdaptiveRate:
 
     STALL_HIGH_S = 0.25
     STALL_LOW_S = 0.10
+    #: the server's event loop (which also carries the operator's input) lagging this much
+    #: halves the rate too, and it must be below LAG_LOW_S to raise it again
+    LAG_HIGH_S = 0.08
+    LAG_LOW_S = 0.03
     DOWN_AFTER_S = 0.5
     UP_AFTER_S = 2.0
 
@@ -38,13 +42,19 @@ class AdaptiveRate:
         self._changed_s = -float("inf")
         self._next_s = -float("inf")
 
-    def update(self, stall_s: float | None, now_s: float) -> float:
-        """Feed the holder's recent main-thread stall (None: no page reports)."""
-        if stall_s is None:
+    def update(self, stall_s: float | None, now_s: float, lag_s: float | None = None) -> float:
+        """Feed the holder's recent main-thread stall (None: no page reports) and the server's
+        recent event-loop lag (None: not measured)."""
+        lag = 0.0 if lag_s is None else lag_s
+        if stall_s is None and lag <= self.LAG_HIGH_S:
             self.hz = self.max_hz
-        elif stall_s > self.STALL_HIGH_S and now_s - self._changed_s > self.DOWN_AFTER_S and self.hz > self.min_hz:
+            return self.hz
+        stall = 0.0 if stall_s is None else stall_s
+        high = stall > self.STALL_HIGH_S or lag > self.LAG_HIGH_S
+        low = stall < self.STALL_LOW_S and lag < self.LAG_LOW_S
+        if high and now_s - self._changed_s > self.DOWN_AFTER_S and self.hz > self.min_hz:
             self.hz, self._changed_s = max(self.min_hz, self.hz / 2), now_s
-        elif stall_s < self.STALL_LOW_S and now_s - self._changed_s > self.UP_AFTER_S and self.hz < self.max_hz:
+        elif low and now_s - self._changed_s > self.UP_AFTER_S and self.hz < self.max_hz:
             self.hz, self._changed_s = min(self.max_hz, self.hz * 2), now_s
         return self.hz
 

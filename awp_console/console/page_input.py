@@ -66,6 +66,7 @@ class PageInput:
     keys: tuple[str, ...]
     pad: Pad | None
     stall_s: float  # age of the main thread's last confirmation
+    sent_s: float | None = None  # the worker's clock when it sent this (only differences count)
 
     @property
     def live(self) -> bool:
@@ -97,7 +98,7 @@ def parse(msg, labels) -> PageInput:
     """Check one decoded JSON message; ``labels``: the button labels the page may report."""
     if not isinstance(msg, dict):
         raise InputError("page input: expected a JSON object")
-    unknown = set(msg) - {"seq", "jog", "enable", "mouse", "keys", "pad", "stall_ms"}
+    unknown = set(msg) - {"seq", "jog", "enable", "mouse", "keys", "pad", "stall_ms", "sent_ms"}
     if unknown:
         raise InputError(f"page input: unknown key {sorted(unknown)[0][:40]!r}")
     seq = msg.get("seq", 0)
@@ -135,6 +136,7 @@ def parse(msg, labels) -> PageInput:
         _strings(msg.get("keys", []), "keys", KEYS),
         pad,
         _num(msg.get("stall_ms", 0.0), "stall_ms", 0.0) / 1000.0,
+        None if msg.get("sent_ms") is None else _num(msg["sent_ms"], "sent_ms", 0.0) / 1000.0,
     )
 
 
@@ -184,18 +186,29 @@ class InputQuality:
         self.window_s, self.late_s = window_s, late_s
         self._t: deque[float] = deque()
         self._stall: deque[tuple[float, float]] = deque()
+        self._sent: deque[tuple[float, float]] = deque()  # (arrival, page-side gap since the last send)
+        self._last_sent: float | None = None
 
     def clear(self) -> None:
         self._t.clear()
         self._stall.clear()
+        self._sent.clear()
+        self._last_sent = None
 
-    def add(self, t_s: float, stall_s: float = 0.0) -> None:
+    def add(self, t_s: float, stall_s: float = 0.0, sent_s: float | None = None) -> None:
+        """A snapshot arrived at ``t_s``; ``sent_s``: when the page sent it (its own clock), so
+        that a gap can be told apart: the browser sending late, or the way to the server."""
         self._t.append(t_s)
         self._stall.append((t_s, stall_s))
+        if sent_s is not None:
+            if self._last_sent is not None and sent_s >= self._last_sent:
+                self._sent.append((t_s, sent_s - self._last_sent))
+            self._last_sent = sent_s
+        for q in (self._stall, self._sent):
+            while q and q[0][0] < t_s - self.window_s:
+                q.popleft()
         while self._t and self._t[0] < t_s - self.window_s:
             self._t.popleft()
-        while self._stall and self._stall[0][0] < t_s - self.window_s:
-            self._stall.popleft()
 
     def stats(self, now_s: float) -> dict[str, float] | None:
         """mean/max spacing (s), late count (spacing > ``late_s``), max page stall (s); None
@@ -210,6 +223,7 @@ class InputQuality:
             "max_s": max(gaps),
             "late": sum(g > self.late_s for g in gaps),
             "stall_max_s": max(s for _, s in self._stall),
+            "page_gap_max_s": max((g for _, g in self._sent), default=None),
             "n": len(self._t),
         }
 
@@ -226,4 +240,5 @@ class InputQuality:
             f"input channel: {s['n']} snapshots in {self.window_s:.0f} s, spacing mean "
             f"{1000 * s['mean_s']:.0f} ms, max {1000 * s['max_s']:.0f} ms, late (>{1000 * self.late_s:.0f} ms) "
             f"{s['late']}; page main thread stall max {1000 * s['stall_max_s']:.0f} ms"
+            + ("" if s["page_gap_max_s"] is None else f", page send gap max {1000 * s['page_gap_max_s']:.0f} ms")
         )

@@ -218,6 +218,11 @@ class Site:
         server.on_client_connect(self._on_connect)
         _sites[self.port] = self
 
+    @property
+    def event_loop(self):
+        """viser's event loop (its own thread): the console's web traffic, input included."""
+        return self._ws._background_event_loop
+
     def close(self) -> None:
         if _sites.get(self.port) is self:
             del _sites[self.port]

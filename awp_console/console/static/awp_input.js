@@ -23,7 +23,8 @@
     function send() {
       if (ws === null || ws.readyState !== 1 || state === null) return;
       seq += 1;
-      const msg = Object.assign({}, state, { seq: seq, stall_ms: Math.max(0, performance.now() - lastMain) });
+      const now = performance.now();
+      const msg = Object.assign({}, state, { seq: seq, stall_ms: Math.max(0, now - lastMain), sent_ms: now });
       ws.send(JSON.stringify(msg));
     }
     onmessage = (e) => {

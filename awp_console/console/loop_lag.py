@@ -1,0 +1,54 @@
+"""How late the web server's event loop runs: the page input channel's snapshots, every GUI
+event and every outgoing display frame share that one loop, so its lag is the delay the
+operator's hand meets on the server. A small task sleeps :data:`PROBE_PERIOD_S` on the loop and
+records how much longer it took; the display backs off while the lag is high
+(:class:`awp_console.console.display.AdaptiveRate`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import threading
+import time
+from collections import deque
+
+PROBE_PERIOD_S = 0.02
+
+
+class LoopLag:
+    def __init__(self, window_s: float = 5.0):
+        self.window_s = window_s
+        self._lags: deque[tuple[float, float]] = deque()  # (monotonic time, lag s)
+        self._lock = threading.Lock()
+        self._future = None
+
+    def start(self, loop: asyncio.AbstractEventLoop) -> None:
+        """Run the probe on ``loop`` (another thread's running loop)."""
+        self._future = asyncio.run_coroutine_threadsafe(self._probe(), loop)
+
+    def stop(self) -> None:
+        if self._future is not None:
+            self._future.cancel()
+
+    async def _probe(self) -> None:
+        while True:
+            t0 = time.monotonic()
+            await asyncio.sleep(PROBE_PERIOD_S)
+            t1 = time.monotonic()
+            self.add(t1, max(0.0, t1 - t0 - PROBE_PERIOD_S))
+
+    def add(self, t_s: float, lag_s: float) -> None:
+        with self._lock:
+            self._lags.append((t_s, lag_s))
+            while self._lags and self._lags[0][0] < t_s - self.window_s:
+                self._lags.popleft()
+
+    def recent_max(self, now_s: float, window_s: float = 1.0) -> float | None:
+        """The longest lag in the last ``window_s``; None before the probe has run. A probe that
+        has not come back counts as lagging since its last report."""
+        with self._lock:
+            if not self._lags:
+                return None
+            last_t = self._lags[-1][0]
+            worst = max((lag for t, lag in self._lags if t >= now_s - window_s), default=0.0)
+        return max(worst, now_s - last_t - PROBE_PERIOD_S)
