@@ -12,7 +12,8 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
-from typing import Literal
+from collections.abc import Callable
+from typing import Any, Literal
 
 from awp_console.config.awp_plant import PlantParams
 from awp_console.config.schema import CheckError, bounded, dataclass
@@ -305,12 +306,12 @@ class ShaperTable:
 
     def grid(self, key: str) -> tuple[tuple[tuple[float, ...], ...], ...]:
         """``omega_rad_s`` or ``zeta`` as [payload][elevation][l3] (missing axes of length 1)."""
-        v = getattr(self, key)
+        v: tuple[Any, ...] = getattr(self, key)  # nested as the axes present
         if self.elevation_deg is None:
-            v = tuple((r,) for r in v) if self.payload_kg is not None else ((v,),)
-        elif self.payload_kg is None:
-            v = (v,)
-        return v  # type: ignore[return-value]
+            return tuple((r,) for r in v) if self.payload_kg is not None else ((v,),)
+        if self.payload_kg is None:
+            return (v,)
+        return v
 
     def _horizontal(self, key: str) -> tuple[tuple[float, ...], ...]:
         e = self.elevation_axis_deg
@@ -328,7 +329,16 @@ class ShaperTable:
         return self._horizontal("zeta")
 
 
-def _check_nested(key: str, v, sizes: list[int], ok, want: str, shape: str, axes: str, where: str = "") -> None:
+def _check_nested(
+    key: str,
+    v: tuple[Any, ...],
+    sizes: list[int],
+    ok: Callable[[float], bool],
+    want: str,
+    shape: str,
+    axes: str,
+    where: str = "",
+) -> None:
     """``v`` nested as ``sizes`` (outer first), every number passing ``ok``."""
     name = key + where
     if len(sizes) == 1:

@@ -174,7 +174,7 @@ class Exercise:
             if f.at_s >= self.time_limit_s:
                 raise CheckError(f"faults[{i}].at_s", f"{f.at_s} s is not before time_limit_s {self.time_limit_s} s")
 
-    def criteria_json(self) -> list[dict]:
+    def criteria_json(self) -> list[dict[str, object]]:
         return [
             {"metric": c.metric, "op": c.op, "threshold": c.threshold, "unit": c.unit, "label": c.label}
             for c in self.criteria

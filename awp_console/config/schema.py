@@ -177,12 +177,12 @@ def _convert(tp: Any, raw: Any, file: str, path: str) -> Any:
     raise TypeError(f"schema: unsupported field type {tp!r} at {path}")
 
 
-def build(cls: type, raw: Any, *, file: str, path: str = "") -> Any:
+def build(cls: type[_T], raw: Any, *, file: str, path: str = "") -> _T:
     """Build dataclass ``cls`` from ``raw`` (a mapping from YAML), validating every key."""
     if not isinstance(raw, dict):
         raise ConfigError(file, path, f"wrong type {type(raw).__name__}: expected a mapping")
     hints = get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]  # cls is a dataclass by contract
     unknown = [k for k in raw if k not in fields]
     if unknown:
         raise ConfigError(file, _join(path, str(unknown[0])), f"unknown key; expected one of: {', '.join(fields)}")
