@@ -12,6 +12,35 @@ time, never subtracting gravity on its own.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Protocol, TypeAlias, cast
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import ArrayLike
+
+
+class _AccelXyz(Protocol):
+    """An accelerometer sample with named axes (the link's ``AccelSample``)."""
+
+    @property
+    def ax_mps2(self) -> float: ...
+    @property
+    def ay_mps2(self) -> float: ...
+    @property
+    def az_mps2(self) -> float: ...
+
+
+class _Yaws(Protocol):
+    """Joint angles with the two yaws (the measured ``Joints``)."""
+
+    @property
+    def theta1(self) -> float: ...
+    @property
+    def theta5(self) -> float: ...
+
+
+AccelLike: TypeAlias = "_AccelXyz | Sequence[float]"  # a sample or (ax, ay, az), m/s^2
 
 G_MPS2 = 9.80665  # standard gravity, as the twin's
 
@@ -21,7 +50,7 @@ def _rotate(x: float, y: float, yaw: float) -> tuple[float, float]:
     return c * x - s * y, s * x + c * y
 
 
-def basket_to_turntable(sample, theta5_rad: float) -> tuple[float, float, float]:
+def basket_to_turntable(sample: AccelLike, theta5_rad: float) -> tuple[float, float, float]:
     """Specific force of ``sample`` (an ``AccelSample`` or (ax, ay, az)) in the turntable frame
     (x along the boom's horizontal direction), gravity still in."""
     ax, ay, az = _xyz(sample)
@@ -29,14 +58,14 @@ def basket_to_turntable(sample, theta5_rad: float) -> tuple[float, float, float]
     return x, y, az
 
 
-def tip_accel_turntable(sample, theta5_rad: float) -> tuple[float, float, float]:
+def tip_accel_turntable(sample: AccelLike, theta5_rad: float) -> tuple[float, float, float]:
     """The tip's acceleration, m/s^2, in the turntable frame (x along the boom, y lateral: the
     slew plane, z up: with x the lift plane), gravity removed."""
     x, y, z = basket_to_turntable(sample, theta5_rad)
     return x, y, z - G_MPS2
 
 
-def tip_accel_world(sample, joints) -> tuple[float, float, float]:
+def tip_accel_world(sample: AccelLike, joints: _Yaws) -> tuple[float, float, float]:
     """The tip's acceleration, m/s^2, in the world frame O0 (z up), gravity removed.
     ``joints``: anything with ``theta1`` and ``theta5`` in rad (the measured ``Joints``)."""
     ax, ay, az = _xyz(sample)
@@ -44,21 +73,22 @@ def tip_accel_world(sample, joints) -> tuple[float, float, float]:
     return x, y, az - G_MPS2
 
 
-def vibration_magnitude(sample) -> float:
+def vibration_magnitude(sample: AccelLike) -> float:
     """|a| of the tip, m/s^2, gravity removed (the basket is level: gravity is on its z axis;
     the magnitude does not depend on the yaw)."""
     ax, ay, az = _xyz(sample)
     return math.sqrt(ax * ax + ay * ay + (az - G_MPS2) ** 2)
 
 
-def _xyz(sample) -> tuple[float, float, float]:
-    if hasattr(sample, "ax_mps2"):
-        return sample.ax_mps2, sample.ay_mps2, sample.az_mps2
+def _xyz(sample: AccelLike) -> tuple[float, float, float]:
+    if hasattr(sample, "ax_mps2"):  # before unpacking: the link's AccelSample is a tuple too
+        named = cast(_AccelXyz, sample)
+        return named.ax_mps2, named.ay_mps2, named.az_mps2
     ax, ay, az = sample
     return float(ax), float(ay), float(az)
 
 
-def tip_accel_world_array(acc, theta1_rad, theta5_rad):
+def tip_accel_world_array(acc: ArrayLike, theta1_rad: ArrayLike, theta5_rad: ArrayLike) -> np.ndarray:
     """:func:`tip_accel_world` on arrays: ``acc`` (n, 3) samples in the basket frame,
     ``theta1_rad``, ``theta5_rad`` scalars or (n,) arrays -> (n, 3) world frame, gravity removed."""
     import numpy as np

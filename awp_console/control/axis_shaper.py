@@ -9,6 +9,7 @@ a delay of 0.5731 s is 57.31 ticks, not 57.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 
 from awp_console.config.awp import ShaperTable
 from awp_console.control.shaper_table import HALF_PI, TableGrid, max_zv_delay
@@ -16,6 +17,8 @@ from awp_console.control.shapers import KINDS, SHAPERS, check_mode, zv_raw, zvd
 from awp_console.errors import InputError
 
 _NAN = float("nan")
+# (kind, amplitudes, delay fractions c_i, design last delay s, omega rad/s, zeta)
+_Shape = tuple[str, tuple[float, ...], tuple[float, ...], float, float, float]
 
 # tvzv re-designs (eq. 14-18) when l3, the payload estimate or the elevation moved by at least this
 DESIGN_RESOLUTION_L3_M = 5e-4
@@ -101,7 +104,7 @@ class AxisShaper:
         self._buf: list[float] = [float(initial)] * 2
         self._k = 0  # index of the newest sample (tick counter)
         self._ensure_capacity(self._longest_delay())
-        self._pending: tuple | None = None
+        self._pending: _Shape | None = None
         self._l3 = _NAN
         self._design_l3 = self._design_p = self._design_e = math.inf  # nothing designed yet
         self._apply(self._shape(kind))
@@ -109,7 +112,7 @@ class AxisShaper:
         self._flat: float | None = float(initial)  # the whole history equals this (None: not)
 
     # -- set-up (never in the tick) -------------------------------------------------------------
-    def _check_fixed(self, fixed) -> tuple[float, float]:
+    def _check_fixed(self, fixed: Iterable[float]) -> tuple[float, float]:
         try:
             omega, zeta = (float(v) for v in fixed)
         except (TypeError, ValueError):
@@ -137,7 +140,7 @@ class AxisShaper:
             new[(k - j) % n] = old[(k - j) % m]
         self._buf = new
 
-    def _shape(self, kind: str):
+    def _shape(self, kind: str) -> _Shape:
         """(kind, amplitudes, delay fractions c_i, design last delay, omega, zeta) for ``kind``."""
         if kind not in SHAPERS:
             raise InputError(f"{self._who()}kind {kind!r} is not one of {', '.join(KINDS)}")
@@ -153,7 +156,7 @@ class AxisShaper:
         last = times[-1]
         return kind, tuple(amps), tuple(t / last for t in times), last, *self._fixed
 
-    def _apply(self, shape) -> None:
+    def _apply(self, shape: _Shape) -> None:
         self._kind, self._amps, self._c, self._D, self._omega, self._zeta = shape
         self._scheduled = self._kind == "tvzv"
         if self._scheduled and self._l3 == self._l3:  # known l3: design now
@@ -161,6 +164,7 @@ class AxisShaper:
 
     def _design(self, l3: float) -> None:
         self._design_l3, self._design_p, self._design_e = l3, self._p, self._e
+        assert self._grid is not None  # "tvzv" (the only kind designed here) needs the table
         omega, zeta = self._grid.at(l3, self._p, self._e)  # eq. 14, f(l3, m_payload, elevation)
         a1, dt2 = zv_raw(omega, zeta)  # eqs. 15-18
         self._amps = (a1, 1.0 - a1)  # sum exactly 1 (1 - a1 is exact for a1 in [0.5, 1])

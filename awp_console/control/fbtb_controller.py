@@ -130,7 +130,8 @@ class FbtbControl:
             t, nf = p.tunings[self.tuning], self.fit.tunings[self.tuning]
             l_beam = min(p.inertia_lengths_m, key=lambda v: abs(v - length_m))
             J = p.inertia_mass_kg * l_beam * l_beam / 3.0  # the code's Jbeam
-            return Gains(t.Kp_V_rad, t.Kd_V_s_rad, self._aux(t.aux_V_m2_N), nf.notch_hz, nf.pole_ratio, J)
+            notch = (nf.notch_hz[0], nf.notch_hz[1])  # the file holds exactly two (schema: length=2)
+            return Gains(t.Kp_V_rad, t.Kd_V_s_rad, self._aux(t.aux_V_m2_N), notch, nf.pole_ratio, J)
         t2, t4 = p.tunings["2m"], p.tunings["4m"]
         f = min(1.0, max(0.0, (length_m - t2.length_m) / (t4.length_m - t2.length_m)))
 

@@ -31,6 +31,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from awp_console.config.awp import AwpMachine, DHRow
 from awp_console.errors import ConfigError, UnreachableError
 
 TWO_PI = 2.0 * math.pi
@@ -38,6 +39,8 @@ _TOL = 1e-9  # m or rad: limit checks accept values this far outside (round-off 
 # joint_rates: below this horizontal reach from the slew axis the slew rate is computed with this
 # reach instead (|theta1_dot| <= |v_tangential| / _RHO_MIN_M), so it stays finite at the axis.
 _RHO_MIN_M = 0.05
+# one DH row, resolved: (prismatic, independent joint, coupling gain, a_m, alpha rad, d_m, theta rad)
+_Row = tuple[bool, str, float, float, float, float, float]
 
 
 class Joints(NamedTuple):
@@ -87,7 +90,7 @@ def _deg(v: float) -> float:
 class Kinematics:
     """Forward/inverse kinematics and actuator transform of one machine (an ``AwpMachine``)."""
 
-    def __init__(self, machine) -> None:
+    def __init__(self, machine: AwpMachine) -> None:
         self.machine = machine
         g, lim = machine.geometry, machine.limits
         self._file = getattr(machine, "source", "") or getattr(machine, "name", "machine")
@@ -129,9 +132,9 @@ class Kinematics:
         self.closed_form = self._closed_form_matches()
 
     # ---- DH chain (eqs. 1-3), any table -------------------------------------------------------
-    def _dh_rows(self, dh) -> tuple:
+    def _dh_rows(self, dh: tuple[DHRow, ...]) -> tuple[_Row, ...]:
         indep = {"theta1", "theta2", "l3", "theta5"}
-        rows = []
+        rows: list[_Row] = []
         for i, r in enumerate(dh):
             src = r.coupled_to if r.coupled_to is not None else r.joint
             gain = r.coupling_gain if r.coupled_to is not None else 1.0

@@ -28,10 +28,34 @@ from __future__ import annotations
 import math
 import threading
 from collections import deque
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Protocol
 
 from awp_console.control.shaper_table import HALF_PI, design_for_l3
 from awp_console.errors import InputError
+
+if TYPE_CHECKING:
+    import numpy as np
+    from numpy.typing import ArrayLike
+
+    from awp_console.config.awp import AwpMachine, ShaperTable
+    from awp_console.experiments.identify import ModalFit
+    from awp_console.runtime import Snapshot
+
+
+class _TimedAccel(Protocol):
+    """One accelerometer sample with its time (the link's ``AccelSample``)."""
+
+    @property
+    def t_s(self) -> float: ...
+    @property
+    def ax_mps2(self) -> float: ...
+    @property
+    def ay_mps2(self) -> float: ...
+    @property
+    def az_mps2(self) -> float: ...
+
 
 PLANES = ("slew", "lift")  # the shaped planes, in the flow order (slew = index 0, lift = 1)
 FLOW_ZERO_FRAC = 1e-3  # a flow below this share of the valve's maximum counts as zero
@@ -109,7 +133,13 @@ class ModeTracker:
     ``tables``: {"slew": ShaperTable, "lift": ShaperTable} (the controller's calibration);
     ``max_flow_m3s``: the four valve sections' maximum flows, AXES order (what "zero" means)."""
 
-    def __init__(self, tables, max_flow_m3s, settings: TrackerSettings | None = None, history: int = 20):
+    def __init__(
+        self,
+        tables: Mapping[str, ShaperTable],
+        max_flow_m3s: Sequence[float],
+        settings: TrackerSettings | None = None,
+        history: int = 20,
+    ) -> None:
         missing = [p for p in PLANES if p not in tables]
         if missing:
             raise InputError(f"mode tracker: no shaper table for {', '.join(missing)}")
@@ -127,14 +157,23 @@ class ModeTracker:
         self.skipped: deque[str] = deque(maxlen=history)  # why a stop gave no estimate
 
     @classmethod
-    def for_machine(cls, machine, settings: TrackerSettings | None = None) -> ModeTracker:
+    def for_machine(cls, machine: AwpMachine, settings: TrackerSettings | None = None) -> ModeTracker:
         v = machine.hardware.valves
         sh = machine.controller.shaper
         flows = (v.slew.max_flow_m3s, v.lift.max_flow_m3s, v.tele.max_flow_m3s, v.yaw.max_flow_m3s)
         return cls({"slew": sh.slew, "lift": sh.lift}, flows, settings)
 
     # -- the loop thread --------------------------------------------------------------------
-    def feed(self, t_s: float, flows, accel, theta2_rad: float, l3_m: float, theta5_rad: float, payload_kg: float):
+    def feed(
+        self,
+        t_s: float,
+        flows: Sequence[float],
+        accel: Iterable[_TimedAccel],
+        theta2_rad: float,
+        l3_m: float,
+        theta5_rad: float,
+        payload_kg: float,
+    ) -> None:
         """One tick: ``flows`` the four valve demands sent (m^3/s, AXES order), ``accel`` the
         tick's accelerometer samples (``AccelSample``: basket frame, specific force), the measured
         theta2, l3, theta5 and the payload estimate the shaper uses."""
@@ -168,7 +207,7 @@ class ModeTracker:
             self._window = None
             self._close(w)
 
-    def feed_snapshot(self, snap) -> None:
+    def feed_snapshot(self, snap: Snapshot) -> None:
         """:meth:`feed` from a :class:`~awp_console.runtime.Snapshot` (the loop's listener)."""
         st, frame = snap.status, snap.frame
         if st is None or frame is None:
@@ -273,7 +312,7 @@ class ModeTracker:
         return "  \n".join(lines)
 
 
-def fit_plane(t, acc, theta5_rad, plane: str):
+def fit_plane(t: Sequence[float] | np.ndarray, acc: ArrayLike, theta5_rad: ArrayLike, plane: str) -> ModalFit:
     """omega and zeta of ``plane`` from an accelerometer record (``acc`` (n, 3), basket frame,
     gravity in; ``theta5_rad`` the measured basket yaw per sample): the lift plane on the
     dominant direction of the turntable frame's x-z motion, the slew plane on y."""

@@ -19,9 +19,13 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from awp_console.control.kinematics import Actuators, Pose
+from awp_console.control.kinematics import Actuators, Kinematics, Pose
 from awp_console.errors import InputError
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 ACTUATORS = ("slew", "lift", "tele", "yaw")
 UNITS = ("rad/s", "m/s", "m/s", "rad/s")
@@ -37,7 +41,7 @@ class TopSpeeds:
     retract: tuple[float, float, float, float]
 
     @classmethod
-    def from_machine(cls, machine) -> TopSpeeds:
+    def from_machine(cls, machine: AwpMachine) -> TopSpeeds:
         hw, v = machine.hardware, machine.hardware.valves
         r = machine.geometry.tele_ratio
         lc, tc = hw.lift_cylinder, hw.tele_cylinder
@@ -96,7 +100,9 @@ class ScaledPath:
         return f"path time-scaled {100.0 * self.scale:.0f} %: {self.worst}"
 
 
-def time_scale(path: PathFn, duration_s: float, kin, top: TopSpeeds, share: float = DEFAULT_SHARE) -> ScaledPath:
+def time_scale(
+    path: PathFn, duration_s: float, kin: Kinematics, top: TopSpeeds, share: float = DEFAULT_SHARE
+) -> ScaledPath:
     """The slowest clock at which ``path`` (defined on 0 .. ``duration_s``) keeps every actuator
     at or below ``share`` of its top speed (sampled; the IK with the previous slew angle)."""
     if not (math.isfinite(duration_s) and duration_s > 0.0):

@@ -19,8 +19,14 @@ with the cylinder on an end stop (relief pressure): :func:`payload_from_pressure
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 from awp_console.errors import InputError
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine, PayloadEstimateParams
+    from awp_console.control.kinematics import Kinematics
+    from awp_console.link.signals import SensorFrame
 
 G_MPS2 = 9.80665
 MIN_REACH = 0.1  # cos(elevation) below this (elevation > 84 deg): no estimate
@@ -31,7 +37,9 @@ def cylinder_force_N(p_a_Pa: float, p_b_Pa: float, area_piston_m2: float, area_a
     return p_a_Pa * area_piston_m2 - p_b_Pa * area_annulus_m2
 
 
-def payload_from_pressures(p_a_Pa: float, p_b_Pa: float, theta2_rad: float, l3_m: float, kin, params) -> float:
+def payload_from_pressures(
+    p_a_Pa: float, p_b_Pa: float, theta2_rad: float, l3_m: float, kin: Kinematics, params: PayloadEstimateParams
+) -> float:
     """Basket load, kg, from the lift section's port pressures at measured theta2 and l3.
     ``kin``: the :class:`~awp_console.control.kinematics.Kinematics` (geometry, cylinder areas);
     ``params``: :class:`~awp_console.config.awp.PayloadEstimateParams`."""
@@ -54,7 +62,7 @@ class PayloadEstimator:
     ``update`` returns the estimate (kg) or None while it cannot weigh (no pressures, a stale
     valve status, the cylinder at an end stop, the boom too steep); :attr:`why` says why."""
 
-    def __init__(self, machine, kin, dt_s: float):
+    def __init__(self, machine: AwpMachine, kin: Kinematics, dt_s: float) -> None:
         p = machine.controller.payload_estimate
         if p is None:
             raise InputError(f"machine {machine.name}: controller.payload_estimate is not set")
@@ -69,19 +77,23 @@ class PayloadEstimator:
     def reset(self) -> None:
         self.value = None
 
-    def update(self, t_s: float, frame, theta2_rad: float, l3_m: float) -> float | None:
+    def update(self, t_s: float, frame: SensorFrame, theta2_rad: float, l3_m: float) -> float | None:
         if len(frame.valves) < 2:
-            return self._none("no lift valve status")
+            self._none("no lift valve status")
+            return None
         v = frame.valves[1]
         if t_s - v.t_s > self._stale_s:
-            return self._none("lift valve status stale")
+            self._none("lift valve status stale")
+            return None
         lo, hi = self._stroke
         if not lo < frame.l_ab_m.value < hi:
-            return self._none("lift cylinder at an end stop")
+            self._none("lift cylinder at an end stop")
+            return None
         try:
             kg = payload_from_pressures(v.p_a_Pa, v.p_b_Pa, theta2_rad, l3_m, self.kin, self.params)
         except InputError as e:
-            return self._none(str(e))
+            self._none(str(e))
+            return None
         self.value = kg if self.value is None else self.value + (kg - self.value) * self._alpha
         self.why = ""
         return self.value

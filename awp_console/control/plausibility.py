@@ -30,8 +30,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-from awp_console.link.signals import SPN_READING, SPN_VALVE, Fault, Reading, SensorFrame
+from awp_console.link.signals import SPN_READING as SPN_READING  # re-exported: the controller's import
+from awp_console.link.signals import SPN_VALVE, Fault, Reading, SensorFrame, ValveStatus
 
 #: proprietary J1939 SPNs (520192+), docs/interfaces.md
 FMI_ERRATIC = 2  # data erratic, intermittent or incorrect
@@ -43,7 +45,12 @@ VALVE_FAIL_SAFE_BITS = 0b11
 VALVE_FAIL_SAFE = (1, 2, 3)  # the codes made of those bits alone
 READINGS = ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad")
 VALVES = ("slew", "lift", "tele", "yaw")
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
+    from awp_console.control.kinematics import Kinematics
+
 UNITS = ("rad", "m", "m", "rad")
+_NO_STATUS = ValveStatus(0.0, 0.0, 0.0)  # stands in when a frame has no valve status
 
 
 @dataclass(frozen=True, slots=True)
@@ -74,7 +81,7 @@ class PlausibilityParams:
     flow_window_s: float
 
 
-def params_from_machine(machine, kin) -> PlausibilityParams:
+def params_from_machine(machine: AwpMachine, kin: Kinematics) -> PlausibilityParams:
     """The check parameters of an AWP machine (``kin``: its :class:`Kinematics`)."""
     hw, sen = machine.hardware, machine.sensors
     p = machine.controller.safety.plausibility
@@ -107,8 +114,9 @@ def params_from_machine(machine, kin) -> PlausibilityParams:
             )
         )
     vs = sen.valve_status
+    c_slew, c_lift, c_tele, c_yaw = chans
     return PlausibilityParams(
-        tuple(chans),
+        (c_slew, c_lift, c_tele, c_yaw),
         p.speed_margin,
         p.motion_window_s,
         p.motion_tol_s,
@@ -192,7 +200,9 @@ class PlausibilityMonitor:
         self._ref: list[tuple[float, float]] = [(0.0, 0.0)] * 4  # (reading, travel) at the window's start
         self._left = [0, 0, 0, 0]  # updates of the axis left in its window
         self._tick = 0
-        self._sent = [(0.0, 0.0, 0.0, 0.0)] * self._delay_ticks  # the demands of the last ticks, a ring
+        self._sent: list[tuple[float, ...]] = [
+            (0.0, 0.0, 0.0, 0.0)
+        ] * self._delay_ticks  # the demands of the last ticks, a ring
         self._q_exp = [0.0, 0.0, 0.0, 0.0]
         self._mismatch_since: list[float | None] = [None, None, None, None]
         self._fail_safe: list[Fault | None] = [None, None, None, None]
@@ -237,11 +247,12 @@ class PlausibilityMonitor:
         self._tick = tick + 1
         i = tick & 3
         value = last[i][0]
-        vs = frame.valves
-        if len(vs) == 4:
-            vs = vs[i]
+        valves = frame.valves
+        if len(valves) == 4:
+            vs = valves[i]
             fresh = vs[4] >= t_s - self._valve_stale_s
         else:
+            vs = _NO_STATUS  # never read: not fresh
             fresh = False
         if self.demands_applied:  # the valve model: the demand, delayed, through the valve's lag
             ring = self._sent
@@ -288,6 +299,7 @@ class PlausibilityMonitor:
 
     def _jump(self, i: int, r: Reading, faults: list[Fault] | None) -> list[Fault] | None:
         """A step beyond one tick's allowance: judge it on the samples' own times."""
+        assert self._last is not None  # set by check() before any jump is judged
         p = self._last[i]
         if r[1] > p[1]:
             allowed = self._jump_rate[i] * (r[1] - p[1]) + self._jump_noise[i]
@@ -321,7 +333,7 @@ class PlausibilityMonitor:
             )
         ]
 
-    def _valve(self, i: int, t_s: float, vs, value: float) -> list[Fault] | None:
+    def _valve(self, i: int, t_s: float, vs: ValveStatus, value: float) -> list[Fault] | None:
         c = self.p.channels[i]
         code = vs[3]
         if code in VALVE_FAIL_SAFE:
@@ -347,11 +359,12 @@ class PlausibilityMonitor:
             if min(value - c.lo, c.hi - value) < self._end_band[i]:
                 bad = False
         since = self._mismatch_since
+        start = since[i]
         if not bad:
             since[i] = None
-        elif since[i] is None:
+        elif start is None:
             since[i] = t_s
-        elif t_s - since[i] >= self.p.flow_window_s:
+        elif t_s - start >= self.p.flow_window_s:
             return [
                 Fault(
                     SPN_VALVE[c.valve],

@@ -4,13 +4,14 @@ checked against, and the frequency band over which it stays small."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from awp_console.errors import InputError
 
 _NAN = float("nan")
 
 
-def residual_vibration(amplitudes, times_s, omega_rad_s: float, zeta: float) -> float:
+def residual_vibration(amplitudes: Sequence[float], times_s: Sequence[float], omega_rad_s: float, zeta: float) -> float:
     """Singer-Seering residual vibration V(omega, zeta) of an impulse sequence: the vibration
     amplitude left after the last impulse, as a fraction of the amplitude a single impulse of the
     same total size starts (1.0 = no reduction):
@@ -28,7 +29,9 @@ def residual_vibration(amplitudes, times_s, omega_rad_s: float, zeta: float) -> 
     return math.hypot(c, s) / abs(total)
 
 
-def insensitive_band(amplitudes, times_s, omega_rad_s: float, zeta: float, vmax: float = 0.05) -> tuple[float, float]:
+def insensitive_band(
+    amplitudes: Sequence[float], times_s: Sequence[float], omega_rad_s: float, zeta: float, vmax: float = 0.05
+) -> tuple[float, float]:
     """The frequency band (lo, hi) around omega_rad_s, in rad/s, in which V <= vmax: how far the
     real mode may be from the design before the shaper lets more than vmax through.
     (A scan in 0.1 % steps from 0.3 to 3 times omega; (nan, nan) if V > vmax at the design.)"""

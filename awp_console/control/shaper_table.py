@@ -15,9 +15,13 @@ from __future__ import annotations
 import functools
 import math
 from bisect import bisect_right
+from typing import TYPE_CHECKING
 
 from awp_console.config.awp import ShaperTable
 from awp_console.errors import InputError
+
+if TYPE_CHECKING:
+    import numpy as np
 
 HALF_PI = 0.5 * math.pi
 
@@ -129,7 +133,7 @@ def max_zv_delay(
     return float(np.max(math.pi / (omega * np.sqrt(1.0 - zeta * zeta))))
 
 
-def _segments(axis: list[float], x):
+def _segments(axis: list[float], x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """:func:`segment` of every element of the array ``x``: arrays (i, f)."""
     import numpy as np
 
@@ -142,12 +146,15 @@ def _segments(axis: list[float], x):
     return np.where(x >= a[-1], len(axis) - 1, np.where(inside, i, 0)), f
 
 
-def _bilerp_array(v, j, k, h, i, f):
+def _bilerp_array(
+    v: np.ndarray, j: np.ndarray, k: np.ndarray, h: np.ndarray, i: np.ndarray, f: np.ndarray
+) -> np.ndarray:
     """:func:`_bilerp` of the payload blocks ``v[j]`` on arrays."""
     import numpy as np
 
-    def lerp(kk):
-        row_i, row_i1 = v[j, kk, i], v[j, kk, np.minimum(i + 1, v.shape[2] - 1)]
+    def lerp(kk: np.ndarray) -> np.ndarray:
+        row_i: np.ndarray = v[j, kk, i]
+        row_i1: np.ndarray = v[j, kk, np.minimum(i + 1, v.shape[2] - 1)]
         return np.where(f == 0.0, row_i, row_i + f * (row_i1 - row_i))
 
     first = lerp(k)

@@ -15,6 +15,7 @@ on synthetic records with known omega and zeta.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -63,10 +64,12 @@ def envelope_decay(t: np.ndarray, a: np.ndarray, omega: float) -> float:
     return max(-slope, 1e-4 * omega)
 
 
-def fit_damped(t, a, omega0: float | None = None) -> ModalFit:
-    """Least-squares damped-sinusoid fit; ``t`` starts anywhere (it is shifted to 0)."""
-    t = np.asarray(t, dtype=float)
-    a = np.asarray(a, dtype=float)
+def fit_damped(
+    t_s: Sequence[float] | np.ndarray, a_in: Sequence[float] | np.ndarray, omega0: float | None = None
+) -> ModalFit:
+    """Least-squares damped-sinusoid fit of signal ``a_in`` at times ``t_s`` (starting anywhere: shifted to 0)."""
+    t = np.asarray(t_s, dtype=float)
+    a = np.asarray(a_in, dtype=float)
     if t.ndim != 1 or t.shape != a.shape or len(t) < 50:
         raise InputError(
             f"identify: need matching 1-D time and signal arrays of >= 50 samples, got {t.shape} and {a.shape}"
