@@ -5,9 +5,8 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 LOCK := requirements-lock.txt
 CHROMIUM := /usr/bin/chromium
-# `make test` always runs ruff (lint and format check); LINT=1 adds `make lint` (mypy too), off
-# until mypy passes on the whole tree (`make lint` lists what is left).
-LINT ?= 0
+# `make test` runs ruff (lint and format check) and mypy (pyproject.toml [tool.mypy]; what is not
+# typed yet is listed there, "typed next"), then the tests.
 
 .PHONY: run test lint bench venv lock clean
 
@@ -46,9 +45,10 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
 
-test: $(STAMP) $(CHROMIUM) $(if $(filter 1,$(LINT)),lint)
+test: $(STAMP) $(CHROMIUM)
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
+	$(BIN)/mypy
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)

@@ -126,7 +126,9 @@ class MachineLoop:
         self.loop_faults: list[str] = []
         self.overruns = 0
         self.max_late_s = 0.0  # the latest start of a paced tick seen, s
-        self._has_truth = callable(getattr(link, "truth", None))
+        truth = getattr(link, "truth", None)  # the twin's ground truth (a real machine has none)
+        self._truth: Callable[[], Any] | None = truth if callable(truth) else None
+        self._has_truth = self._truth is not None
 
     # -- inputs -----------------------------------------------------------------------------
     def stamp(self, cmd: OperatorCommand) -> StampedCommand:
@@ -268,7 +270,7 @@ class MachineLoop:
             self._record_fault(f)
         if not faults and self._logged:
             self._logged.clear()  # all clear: a fault that comes back is logged again
-        truth = link.truth() if self._has_truth else None
+        truth = self._truth() if self._truth is not None else None
         return Snapshot(t, frame, status, demands, cmd, truth, tuple(faults), active, age, self.overruns, late)
 
     @staticmethod

@@ -182,6 +182,7 @@ def start_hub_process(cmd: list[str] | None = None) -> tuple[subprocess.Popen, i
     """``awp-console can-hub --port 0`` as its own process (as in use); returns (process, port)."""
     cmd = cmd or [sys.executable, "-m", "awp_console", "can-hub", "--port", "0"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=dict(os.environ))
+    assert proc.stdout is not None  # stdout=PIPE
     line = proc.stdout.readline()  # "awp-console can-hub: socketcand protocol on HOST:PORT"
     try:
         return proc, int(line.rsplit(":", 1)[1])
@@ -200,6 +201,7 @@ def flood_stale_fraction(
     from awp_console.config import load_machine
     from awp_console.control.controller import OperatorCommand
     from awp_console.link import open_link
+    from awp_console.link.can_link import CanLink
     from awp_console.runtime import MachineLoop
 
     logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
@@ -223,6 +225,7 @@ def flood_stale_fraction(
         env=dict(os.environ),
     )
     link = open_link("can", m, interface="socketcand", channel="awp", port=port)
+    assert isinstance(link, CanLink)
     flooder = None
     flood_rx = [0]
     flood_id = FLOOD_ID

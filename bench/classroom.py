@@ -19,8 +19,14 @@ where every station did, "classroom_display_hz_min" the slowest station's displa
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 from awp_console.bench.closed_loop import command, make_loop
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
+    from awp_console.control.controller import OperatorCommand
+    from awp_console.runtime import MachineLoop
 
 RUN_S = 4.0  # paced seconds per trial
 MAX_LAG_S = 0.05
@@ -61,7 +67,8 @@ def run() -> dict[str, float]:
         probe.step()
     per_tick = (time.perf_counter() - t0) / 300
     n = max(1, int(0.85 * probe.dt_s / per_tick))
-    loops, cmds = [], []
+    loops: list[MachineLoop] = []
+    cmds: list[list[OperatorCommand]] = []
     best, best_share = 0, 0.0
     for _ in range(MAX_TRIALS):
         while len(loops) < n:
@@ -92,7 +99,7 @@ CONSOLE_RUN_S = 4.0
 CONSOLE_WARMUP_S = 1.0
 
 
-def _console_trial(machine, n: int) -> tuple[bool, float]:
+def _console_trial(machine: AwpMachine, n: int) -> tuple[bool, float]:
     """N classroom stations for CONSOLE_RUN_S: (all kept up, slowest display rate Hz)."""
     from awp_console.console.classroom import Classroom
     from awp_console.console.options import ServeOptions
@@ -116,7 +123,7 @@ def _console_trial(machine, n: int) -> tuple[bool, float]:
         room.stop()
 
 
-def run_consoles(machine, first_guess: int) -> dict[str, float]:
+def run_consoles(machine: AwpMachine, first_guess: int) -> dict[str, float]:
     """The largest classroom (stations as ``serve --classroom`` runs them) kept at real time."""
     n, best, best_hz = first_guess, 0, 0.0
     tried: set[int] = set()

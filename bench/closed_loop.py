@@ -10,11 +10,17 @@ plant's valves move. Timed with the calling thread's CPU time (see bench/twin.py
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
+    from awp_console.control.controller import OperatorCommand
+    from awp_console.runtime import MachineLoop
 
 STICKS = ((0.5, 0.0, 0.3, 0.0), (0.0, 0.4, 0.0, 0.3), (-0.4, 0.0, -0.3, 0.0), (0.0, -0.4, 0.2, -0.3))
 
 
-def make_loop(machine, seed: int = 1):
+def make_loop(machine: AwpMachine, seed: int = 1) -> MachineLoop:
     """One operator station: a twin link, a controller (tvzv shaper, SDC) and their loop."""
     from awp_console.control.controller import Controller
     from awp_console.link.twin import TwinLink
@@ -23,7 +29,7 @@ def make_loop(machine, seed: int = 1):
     return MachineLoop(machine, TwinLink(machine, seed=seed), Controller(machine, shaper="tvzv", sdc=True))
 
 
-def command(k: int, phase: int = 0):
+def command(k: int, phase: int = 0) -> OperatorCommand:
     """The operator command of tick k (the sticks change every 200 ticks)."""
     from awp_console.control.controller import OperatorCommand
 

@@ -188,7 +188,7 @@ def _browser(c, suffix: str = "") -> dict[str, float | None]:
     return {k + suffix: v for k, v in out.items()}
 
 
-def run() -> dict[str, float]:
+def run() -> dict[str, float | None]:
     c = _console()
     try:
         one = _watch(c, 1)[0]

@@ -59,7 +59,10 @@ def run(n_ticks: int = 20000) -> dict[str, float]:
     dt = ctl.dt_s
     rig = _Rig(ctl, (0.2, -1.2, 12.0, 0.1))
     go = (0.3, 0.2, 0.1, 0.05)
-    cmds = [OperatorCommand(mode="cartesian", sticks=tuple(sign * v for v in go), enable=True) for sign in (1, -1)]
+    cmds = [
+        OperatorCommand(mode="cartesian", sticks=(sign * go[0], sign * go[1], sign * go[2], sign * go[3]), enable=True)
+        for sign in (1, -1)
+    ]
     gc.disable()
     try:
         samples, cpu_s, d = _loop(ctl.step, rig, cmds, n_ticks, dt, None)
@@ -70,7 +73,9 @@ def run(n_ticks: int = 20000) -> dict[str, float]:
     finally:
         gc.enable()
     st = ctl.status
-    if not st.enabled or getattr(st, "faults", ()):  # a stopped controller skips most of the tick
+    if st is None:
+        raise RuntimeError("controller_tick bench: the controller has no status after the run")
+    if not st.enabled or st.faults:  # a stopped controller skips most of the tick
         raise RuntimeError(f"controller_tick bench: the controller stopped: {st.faults or st.alarms}")
     samples = samples[200:]  # warm-up
     samples.sort()

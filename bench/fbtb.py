@@ -8,9 +8,13 @@ The thesis needed 20-35 min per run on an SGI workstation; the issue's target is
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from awp_console.config.fbtb import FbtbMachine
 
 
-def _time_table1(machine, model: str) -> tuple[float, float, int]:
+def _time_table1(machine: FbtbMachine, model: str) -> tuple[float, float, int]:
     from awp_console.experiments.fbtb_tables import table1
 
     t0 = time.perf_counter()

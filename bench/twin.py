@@ -11,6 +11,10 @@ measured time by up to 2x on a 2-core machine). Afterwards the step's vectors ar
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from awp_console.sim.awp import AwpPlant
 
 
 def _check_floats(plant) -> None:
@@ -34,7 +38,7 @@ def _check_floats(plant) -> None:
                 raise TypeError(f"bench.twin: plant.{name} holds a {type(e).__name__}, not float")
 
 
-def _factor(jit: bool | None) -> tuple[float, object]:
+def _factor(jit: bool | None) -> tuple[float, AwpPlant]:
     from awp_console.config import load_machine
     from awp_console.link.signals import ValveDemands
     from awp_console.link.twin import TwinLink

@@ -15,6 +15,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 
 def _bus_args(p: argparse.ArgumentParser) -> None:
@@ -75,7 +79,7 @@ def run_vehicle(args: argparse.Namespace) -> int:
 
     if not 0 < args.step <= 0.1:
         raise InputError(f"--step {args.step}: expected a value in (0, 0.1] s")
-    machine = load_machine(args.machine)
+    machine: AwpMachine = load_machine(args.machine)
     # its own process: command staleness on this process's monotonic clock
     node = VehicleNode(
         machine,
@@ -141,12 +145,12 @@ def run_replay(args: argparse.Namespace) -> int:
             if not key.endswith("AliveCounter"):
                 print(f"  {key:36s} {lo:12.6g} .. {hi:12.6g}")
         return 0
-    machine = load_machine(args.machine)
+    machine: AwpMachine = load_machine(args.machine)
     link = ReplayLink(machine, args.file, loop=args.loop)
     return _console(machine, link, args)
 
 
-def _console(machine, link, args: argparse.Namespace) -> int:
+def _console(machine: AwpMachine, link, args: argparse.Namespace) -> int:
     import time
 
     from awp_console.console.app import Console, ServeOptions, check_port

@@ -13,6 +13,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -110,7 +114,7 @@ def run_run(args: argparse.Namespace) -> int:
     if not args.trainee.strip():
         raise InputError("exercise run: --trainee needs a name")
     ex = load_exercise(args.id)
-    machine = load_machine(args.machine)
+    machine: AwpMachine = load_machine(args.machine)
     from awp_console.training.attempt import run_batch
     from awp_console.training.autopilot import autopilot
 

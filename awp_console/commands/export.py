@@ -10,6 +10,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
+    from awp_console.config.fbtb import FbtbMachine
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -92,8 +97,8 @@ def run_urdf(args: argparse.Namespace) -> int:
     from awp_console.export.urdf import machine_urdf
 
     _check_out(args.output, ".urdf")
-    machine = load_machine(args.machine)
-    if getattr(machine, "kind", None) != "awp":
+    machine: AwpMachine | FbtbMachine = load_machine(args.machine)
+    if machine.kind != "awp":
         raise InputError(f"--machine {args.machine}: kind {machine.kind!r} has no DH chain (expected kind 'awp')")
     with open(args.output, "w") as f:
         f.write(machine_urdf(machine))

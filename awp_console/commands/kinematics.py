@@ -9,6 +9,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
+    from awp_console.config.fbtb import FbtbMachine
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -80,10 +85,10 @@ def run(args: argparse.Namespace) -> int:
     values = args.ik if args.ik is not None else args.fk
     if not all(math.isfinite(v) for v in values + [args.theta1_near_deg]):
         raise InputError(f"expected finite numbers, got {' '.join(map(str, values))}")
-    machine = load_machine(args.machine)
-    if getattr(machine, "kind", None) != "awp":
+    machine: AwpMachine | FbtbMachine = load_machine(args.machine)
+    if machine.kind != "awp":
         raise InputError(
-            f"--machine {args.machine}: kind {getattr(machine, 'kind', '?')!r} has no boom kinematics "
+            f"--machine {args.machine}: kind {machine.kind!r} has no boom kinematics "
             "(expected a machine file of kind 'awp', e.g. awp24)"
         )
     kin = Kinematics(machine)

@@ -11,8 +11,8 @@ Sections, following docs/design.md section 1:
 from __future__ import annotations
 
 import dataclasses
-from pathlib import Path
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, Literal
 
 from awp_console.config.awp_plant import PlantParams

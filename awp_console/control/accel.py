@@ -20,7 +20,7 @@ if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
 
-class _AccelXyz(Protocol):
+class AccelXyz(Protocol):
     """An accelerometer sample with named axes (the link's ``AccelSample``)."""
 
     @property
@@ -40,7 +40,7 @@ class _Yaws(Protocol):
     def theta5(self) -> float: ...
 
 
-AccelLike: TypeAlias = "_AccelXyz | Sequence[float]"  # a sample or (ax, ay, az), m/s^2
+AccelLike: TypeAlias = "AccelXyz | Sequence[float]"  # a sample or (ax, ay, az), m/s^2
 
 G_MPS2 = 9.80665  # standard gravity, as the twin's
 
@@ -82,7 +82,7 @@ def vibration_magnitude(sample: AccelLike) -> float:
 
 def _xyz(sample: AccelLike) -> tuple[float, float, float]:
     if hasattr(sample, "ax_mps2"):  # before unpacking: the link's AccelSample is a tuple too
-        named = cast(_AccelXyz, sample)
+        named = cast(AccelXyz, sample)
         return named.ax_mps2, named.ay_mps2, named.az_mps2
     ax, ay, az = sample
     return float(ax), float(ay), float(az)
@@ -105,6 +105,8 @@ def tip_accel_world_array(acc: ArrayLike, theta1_rad: ArrayLike, theta5_rad: Arr
 
 __all__ = [
     "G_MPS2",
+    "AccelLike",
+    "AccelXyz",
     "basket_to_turntable",
     "tip_accel_turntable",
     "tip_accel_world",

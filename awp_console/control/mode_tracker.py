@@ -32,6 +32,7 @@ from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
+from awp_console.control.accel import AccelXyz
 from awp_console.control.shaper_table import HALF_PI, design_for_l3
 from awp_console.errors import InputError
 
@@ -44,17 +45,11 @@ if TYPE_CHECKING:
     from awp_console.runtime import Snapshot
 
 
-class _TimedAccel(Protocol):
+class _TimedAccel(AccelXyz, Protocol):
     """One accelerometer sample with its time (the link's ``AccelSample``)."""
 
     @property
     def t_s(self) -> float: ...
-    @property
-    def ax_mps2(self) -> float: ...
-    @property
-    def ay_mps2(self) -> float: ...
-    @property
-    def az_mps2(self) -> float: ...
 
 
 PLANES = ("slew", "lift")  # the shaped planes, in the flow order (slew = index 0, lift = 1)

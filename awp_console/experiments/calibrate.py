@@ -39,11 +39,17 @@ from __future__ import annotations
 import argparse
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 from awp_console.errors import InputError
 from awp_console.experiments.pool import add_jobs_argument, check_jobs, pool_map
 from awp_console.experiments.report import Column, Figure, Report, add_output_arguments, finish, positive
 from awp_console.experiments.shaping import lift_sweep_rad, start_joints
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from awp_console.config.awp import AwpMachine
 
 DEFAULT_POINTS = 8  # ring-down lengths
 DEFAULT_TABLE_POINTS = 24  # lengths in the written table: linear between them is within 0.15 % of the curve
@@ -68,9 +74,9 @@ class RingDown:
 
 @dataclass
 class RingDownRecord:
-    t: object  # accelerometer sample times, s (numpy)
-    accel: object  # (n, 3) what the sensor reports: specific force, basket frame, m/s^2
-    theta5: object  # the measured basket yaw at each sample, rad
+    t: np.ndarray  # accelerometer sample times, s
+    accel: np.ndarray  # (n, 3) what the sensor reports: specific force, basket frame, m/s^2
+    theta5: np.ndarray  # the measured basket yaw at each sample, rad
     t_zero: float  # valve demand zero from here
     elevation_stop_deg: float  # measured (lift laser) at the start of the fit
     omega_true: float  # the twin's mode of the plane at the start of the fit (the check)
@@ -91,7 +97,7 @@ class ModalPoint:
     elevation_stop_deg: float = 0.0
 
 
-def ring_down_start(machine, rd: RingDown):
+def ring_down_start(machine: AwpMachine, rd: RingDown):
     """Start joints: the lift ring-down begins its sweep below ``rd.elevation_deg``."""
     el = math.radians(rd.elevation_deg)
     if rd.axis == "lift":
@@ -173,7 +179,7 @@ def identify_point(rd: RingDown, rec: RingDownRecord) -> ModalPoint:
     )
 
 
-def run_ring_downs(machine, cases: list[RingDown], jobs: int | None = None) -> list[RingDownRecord]:
+def run_ring_downs(machine: AwpMachine, cases: list[RingDown], jobs: int | None = None) -> list[RingDownRecord]:
     """Every ring-down, in order, in worker processes (identical to a serial run)."""
     return pool_map(run_ring_down, [(machine, rd) for rd in cases], machine, jobs)
 
@@ -208,12 +214,24 @@ def fit_lengths(points: list[ModalPoint]) -> LengthFit:
     return LengthFit(tuple(float(c) for c in cw), tuple(float(c) for c in cz))
 
 
-def table_lengths(machine, n: int) -> list[float]:
+def table_lengths(machine: AwpMachine, n: int) -> list[float]:
     lim = machine.limits.joints.l3_m
     return [lim.min + (lim.max - lim.min) * i / (n - 1) for i in range(n)]
 
 
-Fits = "LengthFit | dict[float, LengthFit] | dict[float, dict[float, LengthFit]]"
+Fits: TypeAlias = "LengthFit | dict[float, LengthFit] | dict[float, dict[float, LengthFit]]"
+
+
+def _one_fit(f: LengthFit | dict[float, LengthFit]) -> LengthFit:
+    if not isinstance(f, LengthFit):
+        raise InputError("calibrate: payload rows mix l3 fits with per-elevation fits")
+    return f
+
+
+def _per_elevation(f: LengthFit | dict[float, LengthFit]) -> dict[float, LengthFit]:
+    if isinstance(f, LengthFit):
+        raise InputError("calibrate: payload rows mix per-elevation fits with l3 fits")
+    return f
 
 
 def calibration_yaml(fits: dict[str, Fits], lengths: list[float], note: str) -> str:
@@ -246,18 +264,19 @@ def calibration_yaml(fits: dict[str, Fits], lengths: list[float], note: str) -> 
         if isinstance(first, LengthFit):
             for key, name in (("omega_rad_s", "omega"), ("zeta", "zeta")):
                 lines.append(f"    {key}:" + " " * (14 - len(key)) + "# one row per payload_kg")
-                lines.extend(f"      - {row(f[kg], name)}  # {kg:g} kg" for kg in kgs)
+                lines.extend(f"      - {row(_one_fit(f[kg]), name)}  # {kg:g} kg" for kg in kgs)
             continue
+        per_kg = {kg: _per_elevation(f[kg]) for kg in kgs}
         els = sorted(first)
         for kg in kgs:
-            if sorted(f[kg]) != els:
+            if sorted(per_kg[kg]) != els:
                 raise InputError(f"calibrate: payload {kg:g} kg has other elevations than {kgs[0]:g} kg")
         lines.append("    elevation_deg: [" + ", ".join(f"{e:.1f}" for e in els) + "]")
         for key, name in (("omega_rad_s", "omega"), ("zeta", "zeta")):
             lines.append(f"    {key}:" + " " * (14 - len(key)) + "# per payload_kg, one row per elevation_deg")
             for kg in kgs:
                 lines.append(f"      - # {kg:g} kg")
-                lines.extend(f"        - {row(f[kg][e], name)}  # {e:g} deg" for e in els)
+                lines.extend(f"        - {row(per_kg[kg][e], name)}  # {e:g} deg" for e in els)
     return "\n".join(lines) + "\n"
 
 
@@ -271,7 +290,9 @@ class SagPoint:
     tip_error_m: float  # |true tip - rigid FK of the readings|
 
 
-def survey_point(machine, l3: float, elevation_rad: float, payload_kg: float, seconds: float = 0.5) -> SagPoint:
+def survey_point(
+    machine: AwpMachine, l3: float, elevation_rad: float, payload_kg: float, seconds: float = 0.5
+) -> SagPoint:
     """Park the twin, average the sensor readings for ``seconds``, survey the tip."""
     from awp_console.control.controller import Controller
     from awp_console.link.twin import TwinLink
@@ -312,14 +333,14 @@ def fit_deflection(points: list[SagPoint], tip_mass_kg: float, g: float):
         m, l3 = tip_mass_kg + p.payload_kg, p.l3_m
         rows.append((m * l3 * l3 / 3.0 * s, l3**3 / 8.0 * s, m * l3 * s, 0.5 * l3 * l3 * s))
         y.append(p.delta_theta2)
-    A, y = np.asarray(rows), np.asarray(y)
+    A, Y = np.asarray(rows), np.asarray(y)
     best = None
     for rho in np.linspace(20.0, 400.0, 381):
         X = np.column_stack([A[:, 0] + rho * A[:, 1], A[:, 2] + rho * A[:, 3]])
-        coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+        coef, *_ = np.linalg.lstsq(X, Y, rcond=None)
         if coef[0] <= 0 or coef[1] <= 0:
             continue
-        res = float(np.sum((X @ coef - y) ** 2))
+        res = float(np.sum((X @ coef - Y) ** 2))
         if best is None or res < best[0]:
             best = (res, rho, 1.0 / coef[0], 1.0 / coef[1])
     if best is None:
@@ -328,7 +349,7 @@ def fit_deflection(points: list[SagPoint], tip_mass_kg: float, g: float):
     return float(ei), float(rho), float(k)
 
 
-def run_deflection(args, machine) -> int:
+def run_deflection(args: argparse.Namespace, machine: AwpMachine) -> int:
     from dataclasses import replace
 
     from awp_console.control.deflection import G, delta_theta2
@@ -456,7 +477,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_output_arguments(p)
 
 
-def plan(args, machine) -> list[RingDown]:
+def plan(args, machine: AwpMachine) -> list[RingDown]:
     """The ring-downs of the grid, every argument checked before any run."""
     positive("--record-s", args.record_s)
     positive("--move-s", args.move_s)
@@ -520,7 +541,7 @@ def run(args: argparse.Namespace) -> int:
         }
         for a in axes
     }
-    cases = []
+    cases: list[dict[str, Any]] = []
     for p in points:
         f = fits[p.axis][p.payload_kg][p.elevation_deg]
         cases.append(
@@ -545,14 +566,14 @@ def run(args: argparse.Namespace) -> int:
         )
     w_err = max(abs(c["omega_err_pct"]) for c in cases)
     z_err = max(abs(c["zeta_err_pct"]) for c in cases)
-    by_payload = {}
+    by_payload: dict[str, dict[str, float]] = {}
     for kg in payloads:
         cs = [c for c in cases if c["payload_kg"] == kg]
         by_payload[f"{kg:g}"] = {
             "max_omega_err_pct": max(abs(c["omega_err_pct"]) for c in cs),
             "max_zeta_err_pct": max(abs(c["zeta_err_pct"]) for c in cs),
         }
-    by_elevation = {}
+    by_elevation: dict[str, dict[str, float]] = {}
     for e in elevations:
         cs = [c for c in cases if c["elevation_deg"] == e]
         by_elevation[f"{e:g}"] = {
@@ -660,7 +681,7 @@ def _table_fits(fits_axis, payloads, elevations):
     return {kg: fits_axis[kg] for kg in payloads}
 
 
-def default_payloads(machine) -> list[float]:
+def default_payloads(machine: AwpMachine) -> list[float]:
     """The default calibration loads: an empty, a half-rated and a rated basket (omega is
     curved in the load, about 1/sqrt(m0 + m): with only the two ends, linear interpolation is
     1.3-1.6 % off at half load)."""
@@ -668,7 +689,7 @@ def default_payloads(machine) -> list[float]:
     return [0.0, 0.5 * rated, rated]
 
 
-def _fit_figure(points, fits, machine) -> Figure:
+def _fit_figure(points, fits, machine: AwpMachine) -> Figure:
     """omega and zeta over l3 per plane (panels) for each payload and elevation (lines)."""
 
     def draw(fig):

@@ -9,8 +9,12 @@ numba's on-disk cache (``cache=True``) spares a worker recompiling the step.
 from __future__ import annotations
 
 import argparse
+from typing import TYPE_CHECKING
 
 from awp_console.errors import InputError
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 JOBS_HELP = "worker processes (default: the CPU count; 1: serial, same results)"
 
@@ -34,7 +38,7 @@ def cpu_count() -> int:
         return os.cpu_count() or 1
 
 
-def pool_map(fn, work: list, machine, jobs: int | None = None) -> list:
+def pool_map(fn, work: list, machine: AwpMachine, jobs: int | None = None) -> list:
     """``[fn(w) for w in work]``, in ``jobs`` (default :func:`cpu_count`) worker processes when
     there are several, in order. Forked workers inherit what the parent computed here (the
     modal table, the shapers' history sizing); spawned ones (where fork is missing) rebuild it."""

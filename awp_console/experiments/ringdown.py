@@ -13,10 +13,14 @@ import csv
 import json
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from awp_console.errors import InputError
+
+if TYPE_CHECKING:
+    from awp_console.link.signals import AccelSample
 
 SETTLE_S = 0.4  # after the stop command: spool closed (6 Hz loop), rigid motion over
 READ_S = 0.01  # the ECU's read period, s
@@ -66,7 +70,8 @@ def ringdown(
     if plane == "lift" and link.plant.pos[1] > link.plant.stops[1][1] - 0.1:
         q = -q
     move = ValveDemands(slew_m3s=q) if plane == "slew" else ValveDemands(lift_m3s=q)
-    samples, theta5 = [], []
+    samples: list[AccelSample] = []
+    theta5: list[float] = []
     n_move = round(move_s / READ_S)
     n_all = round((move_s + seconds) / READ_S)
     link.send_demands(move)

@@ -30,10 +30,14 @@ from __future__ import annotations
 import argparse
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from awp_console.errors import InputError
 from awp_console.experiments.pool import add_jobs_argument, check_jobs, pool_map
 from awp_console.experiments.report import Column, Figure, Report, add_output_arguments, finish, positive
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 SHAPERS = ("none", "fixed_zv", "tvzv", "zvd", "ei")
 AXIS_INDEX = {"slew": 0, "lift": 1}
@@ -48,7 +52,7 @@ def default_elevation(axis: str) -> float:
     return math.radians(LIFT_START_ELEVATION_DEG if axis == "lift" else 0.0)
 
 
-def lift_sweep_rad(machine, elevation_rad: float, move_s: float) -> float:
+def lift_sweep_rad(machine: AwpMachine, elevation_rad: float, move_s: float) -> float:
     """How far a full-stick lift move of ``move_s`` raises the boom from ``elevation_rad``, rad
     (the piston side at full valve flow through the lift geometry of eq. 11; a step of 0.05 s)."""
     from awp_console.control.kinematics import Kinematics
@@ -61,7 +65,7 @@ def lift_sweep_rad(machine, elevation_rad: float, move_s: float) -> float:
     return th2 + 0.5 * math.pi - elevation_rad
 
 
-def start_elevation(machine, axis: str, elevation_deg: float | None, move_s: float) -> float:
+def start_elevation(machine: AwpMachine, axis: str, elevation_deg: float | None, move_s: float) -> float:
     """The start elevation, rad, of a move ``axis`` made at ``elevation_deg`` (None: the default,
     about horizontal): a lift move is centred on it; one clear error if the move leaves the
     boom's range."""
@@ -145,7 +149,7 @@ class Record:
         return self
 
 
-def twin_loop(machine, joints, payload_kg: float, controller_payload_kg: float | None = None):
+def twin_loop(machine: AwpMachine, joints, payload_kg: float, controller_payload_kg: float | None = None):
     """A fresh twin at rest at ``joints`` with ``payload_kg`` in the basket, and its control loop.
     The controller keeps its own payload estimate unless ``controller_payload_kg`` is given."""
     from awp_console.control.controller import Controller
@@ -159,7 +163,7 @@ def twin_loop(machine, joints, payload_kg: float, controller_payload_kg: float |
     return MachineLoop(machine, link, ctrl)
 
 
-def start_joints(machine, l3: float, elevation_rad: float):
+def start_joints(machine: AwpMachine, l3: float, elevation_rad: float):
     from awp_console.control.kinematics import Joints
 
     lim = machine.limits.joints.l3_m
@@ -168,7 +172,7 @@ def start_joints(machine, l3: float, elevation_rad: float):
     return Joints(0.0, elevation_rad - 0.5 * math.pi, l3, 0.0)
 
 
-def run_move(machine, mv: Move) -> Record:
+def run_move(machine: AwpMachine, mv: Move) -> Record:
     """Script the move on a fresh twin and record it."""
     from awp_console.control.controller import OperatorCommand
 
@@ -181,7 +185,8 @@ def run_move(machine, mv: Move) -> Record:
     ax = AXIS_INDEX[mv.axis]
     sticks = [0.0, 0.0, 1.0 if mv.extend else 0.0, 0.0]
     sticks[ax] = 1.0
-    go = OperatorCommand(mode="open_loop", sticks=tuple(sticks), enable=True)
+    s0, s1, s2, s3 = sticks
+    go = OperatorCommand(mode="open_loop", sticks=(s0, s1, s2, s3), enable=True)
     stop = OperatorCommand(mode="open_loop", enable=True)
     rec = Record()
     # at rest with enable held first, as an operator would: the shaper sees a flat history
@@ -391,7 +396,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_output_arguments(p)
 
 
-def plan(args, machine) -> list[Move]:
+def plan(args, machine: AwpMachine) -> list[Move]:
     for name in ("move_s", "window_s", "max_settle_s"):
         positive("--" + name.replace("_", "-"), getattr(args, name))
     payloads = args.payload_kg if args.payload_kg is not None else [machine.controller.payload_kg]
@@ -438,7 +443,7 @@ def _one(job):
     return rec.compact(), metrics(rec, mv, window_s, ramp_step)
 
 
-def run_all(machine, moves: list[Move], window_s: float, jobs: int | None = None):
+def run_all(machine: AwpMachine, moves: list[Move], window_s: float, jobs: int | None = None):
     """(Record, MoveMetrics) per move, in order; ``jobs`` > 1 runs them in worker processes."""
     return pool_map(_one, [(machine, mv, window_s) for mv in moves], machine, jobs)
 
@@ -486,7 +491,7 @@ def _cond(c: dict) -> tuple:
     return (c["axis"], c["l3_m"], c["elevation_deg"], c["payload_kg"], c["extend"])
 
 
-def check_targets(cases: list[dict], machine) -> dict:
+def check_targets(cases: list[dict], machine: AwpMachine) -> dict:
     """The issue's claims, each True/False with the numbers behind it."""
     tv = [c for c in cases if c["shaper"] == "tvzv" and c["rms_cut_pct"] is not None]
     out: dict = {}

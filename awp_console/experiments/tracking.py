@@ -18,12 +18,19 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from awp_console.errors import InputError
 from awp_console.experiments.report import Column, Figure, Report, add_output_arguments, finish, positive
 from awp_console.resources import asset_path
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
+
+Point3 = tuple[float, float, float]  # m, frame O0
 
 SCENE = asset_path("scenes", "building.yaml")
 HOLD_START_S = 3.0  # at the first corner before the clock starts (the boom settles)
@@ -62,7 +69,7 @@ class Path3:
     def duration_s(self) -> float:
         return sum(leg[3] for leg in self.legs())
 
-    def at(self, t: float):
+    def at(self, t: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """(position, velocity) at time t from the start of the path (held at the ends)."""
         a = self.accel_mps2
         for p, u, L, T, ta, vp in self.legs():
@@ -88,7 +95,7 @@ def load_scene(path: Path = SCENE) -> dict:
     return raw
 
 
-def full_extension_point(machine, face_x: float, side_y: float) -> tuple[float, float, float]:
+def full_extension_point(machine: AwpMachine, face_x: float, side_y: float) -> tuple[float, float, float]:
     """On the face plane x = face_x, toward ``side_y``'s side: reach = reach_max - margin and
     l3 = l3_max - margin (so the boom is fully extended inside the envelope)."""
     lim, m = machine.limits, FULL_EXTENSION_MARGIN_M
@@ -103,14 +110,23 @@ def full_extension_point(machine, face_x: float, side_y: float) -> tuple[float, 
     return (face_x, y, math.sqrt(l3 * l3 - r * r))
 
 
-def build_path(machine, scene: dict, speed_mps: float, accel_mps2: float) -> Path3:
-    pts = [tuple(float(v) for v in p) for p in scene["edge_path"]]
+def _point3(p: Sequence[float], i: int) -> Point3:
+    if len(p) != 3:
+        raise InputError(f"scene edge_path[{i}]: expected [x, y, z] in m, got {list(p)!r}")
+    x, y, z = (float(v) for v in p)
+    return x, y, z
+
+
+def build_path(machine: AwpMachine, scene: dict, speed_mps: float, accel_mps2: float) -> Path3:
+    pts = [_point3(p, i) for i, p in enumerate(scene["edge_path"])]
     last = pts[-1]
     pts.append(full_extension_point(machine, last[0], last[1] if last[1] != 0 else -1.0))
     return Path3(tuple(pts), speed_mps, accel_mps2, leg_speeds(machine, pts, speed_mps))
 
 
-def leg_speeds(machine, pts, speed_mps: float, share: float = ACTUATOR_SHARE) -> tuple[float, ...]:
+def leg_speeds(
+    machine: AwpMachine, pts: Sequence[Point3], speed_mps: float, share: float = ACTUATOR_SHARE
+) -> tuple[float, ...]:
     """Per leg: ``speed_mps``, or less where an actuator would need more than ``share`` of its
     top speed (valve max flow over the smaller-speed area) anywhere along the leg."""
     from awp_console.control.kinematics import Kinematics, Pose
@@ -131,7 +147,7 @@ def leg_speeds(machine, pts, speed_mps: float, share: float = ACTUATOR_SHARE) ->
         need = 0.0
         for i in range(21):
             f = i / 20
-            j = kin.ik(Pose(*(pi + f * di for pi, di in zip(p, d)), 0.0))
+            j = kin.ik(Pose(p[0] + f * d[0], p[1] + f * d[1], p[2] + f * d[2], 0.0))
             a = kin.actuator_rates(j, u)
             need = max(need, abs(a.theta1) / top[0], abs(a.l_ab) / top[1], abs(a.l3) / top[2])
         out.append(min(speed_mps, share / need) if need > 0 else speed_mps)
@@ -152,7 +168,7 @@ class Track:
 
 
 def run_case(
-    machine, path: Path3, sdc: bool, shaper: str, payload_kg: float | None = None, time_scaled: bool = True
+    machine: AwpMachine, path: Path3, sdc: bool, shaper: str, payload_kg: float | None = None, time_scaled: bool = True
 ) -> Track:
     """Follow ``path`` on a fresh twin. ``time_scaled``: slow the path's clock where it asks an
     actuator for more than it has (the path is kept, and flagged); False: as scripted (the
@@ -164,9 +180,9 @@ def run_case(
 
     kin = Kinematics(machine)
 
-    def pose_rate(t):
+    def pose_rate(t: float) -> tuple[Pose, Pose]:
         p, v = path.at(t)
-        return Pose(*p, 0.0), Pose(*v, 0.0)
+        return Pose(p[0], p[1], p[2], 0.0), Pose(v[0], v[1], v[2], 0.0)
 
     timed = time_scale(pose_rate, path.duration_s, kin, TopSpeeds.from_machine(machine))
     if not time_scaled:
@@ -267,17 +283,19 @@ def run(args: argparse.Namespace) -> int:
             f"--speed-mps {args.speed_mps:g} above the Cartesian limit {min(lim.v_xy_max_mps, lim.v_z_max_mps):g} m/s"
         )
     path = build_path(machine, load_scene(Path(args.scene)), args.speed_mps, args.accel_mps2)
+    speeds = path.leg_speeds or ()  # build_path always sets them
     if args.legs is not None:
         if args.legs < 1:
             raise InputError(f"--legs {args.legs} must be >= 1")
-        path = Path3(path.points[: args.legs + 1], path.speed_mps, path.accel_mps2, path.leg_speeds[: args.legs])
+        path = Path3(path.points[: args.legs + 1], path.speed_mps, path.accel_mps2, speeds[: args.legs])
+        speeds = speeds[: args.legs]
     sdcs = {"both": (False, True), "on": (True,), "off": (False,)}[args.sdc]
     tracks = pool_map(_one, [(machine, path, s, args.shaper) for s in sdcs], machine)
     cases = [case_dict(s, tr) for s, tr in zip(sdcs, tracks)]
     summary = {
         "shaper": args.shaper,
         "speed_mps": args.speed_mps,
-        "leg_speeds_mps": list(path.leg_speeds),
+        "leg_speeds_mps": list(speeds),
         "path_points": [list(p) for p in path.points],
     }
     on = [c for c in cases if c["sdc"]]

@@ -13,9 +13,12 @@ import math
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from awp_console.errors import InputError
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 
 def _schema(message: Any) -> bytes:
@@ -101,7 +104,7 @@ def export_log(log: str | Path, out: str | Path) -> dict[str, Any]:
     return result
 
 
-def export_twin(machine: Any, seconds: float, out: str | Path) -> dict[str, Any]:
+def export_twin(machine: AwpMachine, seconds: float, out: str | Path) -> dict[str, Any]:
     """The twin's closed loop over a virtual bus through the recorded maneuver -> MCAP."""
     from awp_console.link.can_log import record
 

@@ -12,9 +12,12 @@ from __future__ import annotations
 
 import math
 import xml.etree.ElementTree as ET
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 
 def _constant(row: Any) -> np.ndarray:
@@ -46,7 +49,7 @@ def _origin(parent: ET.Element, t: np.ndarray) -> None:
     ET.SubElement(parent, "origin", xyz=fmt(tuple(t[:3, 3])), rpy=fmt(_rpy(t[:3, :3])))
 
 
-def _limits(machine: Any) -> dict[str, tuple[float, float, float]]:
+def _limits(machine: AwpMachine) -> dict[str, tuple[float, float, float]]:
     """joint -> (lower, upper, velocity) in rad or m and rad/s or m/s, from the machine file."""
     j, hw = machine.limits.joints, machine.hardware
     v = hw.valves
@@ -64,7 +67,7 @@ def _limits(machine: Any) -> dict[str, tuple[float, float, float]]:
     }
 
 
-def machine_urdf(machine: Any) -> str:
+def machine_urdf(machine: AwpMachine) -> str:
     """URDF text of an AWP machine (``kind: awp``)."""
     limits = _limits(machine)
     robot = ET.Element("robot", name=machine.name)

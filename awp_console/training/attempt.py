@@ -13,6 +13,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime
+from typing import TYPE_CHECKING
 
 from awp_console.config.exercise import Exercise
 from awp_console.control.controller import OperatorCommand
@@ -20,6 +21,10 @@ from awp_console.control.kinematics import Joints
 from awp_console.training import criteria
 from awp_console.training.exercise import AttemptResult, evaluate
 from awp_console.training.trace import Trace, row
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
+    from awp_console.runtime import MachineLoop, Snapshot
 
 CHECK_EVERY = 25  # ticks between completion checks
 
@@ -47,7 +52,7 @@ class Attempt:
     def __init__(
         self,
         exercise: Exercise,
-        machine,
+        machine: AwpMachine,
         trainee: str,
         *,
         building=None,
@@ -77,7 +82,7 @@ class Attempt:
             self._laser = Telemetry(machine, building).laser_ray
             self._edge = EdgeFollow(building)
         self.trace = Trace()
-        self.loop = None
+        self.loop: MachineLoop | None = None
         self.t0_s = 0.0
         self.time_s = 0.0
         self.finished = False
@@ -88,18 +93,19 @@ class Attempt:
         self.fault_log: list[dict] = []
 
     # -- set-up -----------------------------------------------------------------------------
-    def start(self, loop) -> None:
+    def start(self, loop: MachineLoop) -> None:
         """Reset ``loop``'s twin to the start pose (rested, faults cleared, e-stop reset) and the
         controller to the exercise's shaper; the attempt's clock starts now."""
         ex = self.exercise
         link = loop.link
         with loop.locked():
-            if not callable(getattr(link, "reset", None)):
+            reset_twin = getattr(link, "reset", None)  # the twin's; a real machine has none
+            if not callable(reset_twin):
                 from awp_console.errors import InputError
 
                 raise InputError("an exercise needs the twin (its start pose resets the machine)")
             payload = ex.start.payload_kg if ex.start.payload_kg is not None else self.machine.rated_payload_kg
-            link.reset(start_joints(ex), payload)
+            reset_twin(start_joints(ex), payload)
             ctl = loop.controller
             ctl.reset()
             ctl.set_shaper(ex.shaper)
@@ -122,6 +128,7 @@ class Attempt:
     def _faults_due(self, t: float) -> None:
         while self._schedule and self._schedule[0][0] <= t + 1e-9:
             _, kind, f = self._schedule.pop(0)
+            assert self.loop is not None  # start() sets the loop and the schedule together
             if kind == 0:
                 self.loop.inject_fault(f.fault, **f.params)
                 self.fault_log.append(
@@ -134,17 +141,19 @@ class Attempt:
                         e["cleared_s"] = round(t, 3)
 
     # -- each tick --------------------------------------------------------------------------
-    def observe(self, snap, *, reset: bool = False) -> None:
+    def observe(self, snap: Snapshot, *, reset: bool = False) -> None:
         """Record one tick's snapshot (``reset``: the operator reset the e-stop this tick)."""
         if self.finished:
             return
         t = snap.t_s - self.t0_s
         self.time_s = t
         dot = None
-        if self._laser is not None and snap.status is not None:
+        if self._laser is not None and self._edge is not None and snap.status is not None:
+            import numpy as np
+
             from awp_console.training.trace import tip_of
 
-            ray = self._laser(snap.status.joints, tip_of(snap))
+            ray = self._laser(snap.status.joints, np.asarray(tip_of(snap)))
             dot = None if ray is None else ray[1]
             self._edge.update(t, dot, 0.0)
         self.trace.append(row(snap, t, reset=reset, injected=self.injected, dot=dot))

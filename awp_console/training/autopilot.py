@@ -14,27 +14,34 @@ does the task the wrong way (for tests showing that criteria can fail).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from awp_console.config.exercise import Exercise
-from awp_console.control.controller import OperatorCommand
+from awp_console.control.controller import Mode, OperatorCommand
 from awp_console.training.attempt import Action
 from awp_console.training.trace import tip_of
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 NEUTRAL = (0.0, 0.0, 0.0, 0.0)
 
 
-def _act(mode: str, sticks=NEUTRAL, *, enable: bool = True, estop: bool = False, reset: bool = False) -> Action:
-    s = tuple(max(-1.0, min(1.0, float(v))) for v in sticks)
-    return Action(OperatorCommand(mode=mode, sticks=s, enable=enable, estop=estop), reset)
+def _act(
+    mode: Mode, sticks: Sequence[float] = NEUTRAL, *, enable: bool = True, estop: bool = False, reset: bool = False
+) -> Action:
+    s0, s1, s2, s3 = (max(-1.0, min(1.0, float(v))) for v in sticks)
+    return Action(OperatorCommand(mode=mode, sticks=(s0, s1, s2, s3), enable=enable, estop=estop), reset)
 
 
 class Script:
     """Open-loop timed segments: (duration_s, sticks or a function of the segment's time,
     enable, estop, reset); None after the last."""
 
-    def __init__(self, segments, mode: str = "open_loop"):
+    def __init__(self, segments, mode: Mode = "open_loop"):
         self.segments = list(segments)
         self.mode = mode
         self._ends = np.cumsum([s[0] for s in self.segments])
@@ -62,7 +69,7 @@ class CartesianDriver:
 
     def __init__(
         self,
-        machine,
+        machine: AwpMachine,
         path,
         *,
         heading_rad: float | None = None,
@@ -140,7 +147,7 @@ class CartesianDriver:
         return (v[0] / self.v_xy, v[1] / self.v_xy, v[2] / self.v_z, w / self.w_phi)
 
 
-def _tip_of_start(machine, ex: Exercise) -> np.ndarray:
+def _tip_of_start(machine: AwpMachine, ex: Exercise) -> np.ndarray:
     from awp_console.control.kinematics import Kinematics
     from awp_console.training.attempt import start_joints
 
@@ -202,7 +209,7 @@ def _raised_cosine(t0: float, t1: float, a: float, b: float):
     return lambda t: a + (b - a) * 0.5 * (1.0 - math.cos(math.pi * min(1.0, max(0.0, (t - t0) / (t1 - t0)))))
 
 
-def autopilot(ex: Exercise, machine):
+def autopilot(ex: Exercise, machine: AwpMachine):
     """The scripted driver that passes exercise ``ex``."""
     if ex.task == "familiarisation":
         segs = []
@@ -239,6 +246,7 @@ def autopilot(ex: Exercise, machine):
         return CartesianDriver(machine, [start + 3.5 * u], heading_rad=math.atan2(u[1], u[0]), v_max_mps=0.3)
     if ex.task == "precision_stop":
         b = ex.obstacle
+        assert b is not None  # the exercise schema requires it for precision_stop
         stop_x = b.x_min - ex.basket_half_m - 0.3
         return CartesianDriver(
             machine, [(stop_x, start[1], start[2])], heading_rad=0.0, v_max_mps=0.3, kp_per_s=0.5, end_hold_s=2.0
@@ -248,7 +256,7 @@ def autopilot(ex: Exercise, machine):
     raise ValueError(f"no autopilot for task {ex.task!r}")
 
 
-def _edge_driver(ex: Exercise, machine):
+def _edge_driver(ex: Exercise, machine: AwpMachine):
     """The basket faces the wall (heading 0): its laser dot is the tip 0.3 m lower on the face,
     so the tip follows the edge path raised by 0.3 m, ``stand_off`` short of the face."""
     from awp_console.console.scenarios import load_building
@@ -269,7 +277,7 @@ def _edge_driver(ex: Exercise, machine):
     )
 
 
-def bad_driver(ex: Exercise, machine):
+def bad_driver(ex: Exercise, machine: AwpMachine):
     """A careless operator (for tests): slams the lift stick and lets it snap back (smooth),
     drives straight through the target without stopping (precision stop, targets), keeps
     pushing through an alarm (overload)."""
@@ -279,5 +287,6 @@ def bad_driver(ex: Exercise, machine):
         return Script([_seg(14.0, (0.0, 0.5, 0.0, 0.0)), _seg(0.2, enable=False), _seg(3.0, (0.0, 0.5, 0.0, 0.0))])
     if ex.task == "precision_stop":
         start = _tip_of_start(machine, ex)
+        assert ex.obstacle is not None  # the exercise schema requires it for precision_stop
         return CartesianDriver(machine, [(ex.obstacle.x_min + 0.2, start[1], start[2])], v_max_mps=0.45, kp_per_s=5.0)
     raise ValueError(f"no bad driver for task {ex.task!r}")

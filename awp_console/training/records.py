@@ -23,6 +23,13 @@ from pathlib import Path
 from awp_console.errors import InputError
 from awp_console.training.trace import COLUMNS, Trace, from_blob, to_blob
 
+
+def _new_id(cur: sqlite3.Cursor) -> int:
+    """The row id of the row ``cur``'s INSERT made (sqlite3 sets it on every INSERT)."""
+    assert cur.lastrowid is not None
+    return cur.lastrowid
+
+
 SCHEMA_VERSION = 1
 FILE_NAME = "records.sqlite"
 
@@ -158,7 +165,7 @@ class Records:
 
         with self.db:
             cur = self.db.execute("INSERT INTO trainees (name, created_at) VALUES (?, ?)", (name, utc_now()))
-        return int(cur.lastrowid)
+        return _new_id(cur)
 
     def save(self, result, rate_hz: float = 100.0) -> int:
         """Store one finished attempt with its criteria, metrics and trace; its record id."""
@@ -182,7 +189,7 @@ class Records:
                     json.dumps(result.faults),
                 ),
             )
-            aid = int(cur.lastrowid)
+            aid = _new_id(cur)
             self.db.executemany(
                 "INSERT INTO criteria VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
                 [
