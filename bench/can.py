@@ -166,6 +166,7 @@ def start_hub_process(cmd: list[str] | None = None) -> tuple[subprocess.Popen, i
     """``awp-console can-hub --port 0`` as its own process (as in use); returns (process, port)."""
     cmd = cmd or [sys.executable, "-m", "awp_console", "can-hub", "--port", "0"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True, env=dict(os.environ))
+    assert proc.stdout is not None  # stdout=PIPE
     line = proc.stdout.readline()  # "awp-console can-hub: socketcand protocol on HOST:PORT"
     try:
         return proc, int(line.rsplit(":", 1)[1])
@@ -184,6 +185,7 @@ def flood_stale_fraction(
     from awp_console.config import load_machine
     from awp_console.control.controller import OperatorCommand
     from awp_console.link import open_link, rig
+    from awp_console.link.can_link import CanLink
     from awp_console.runtime import MachineLoop
 
     logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)
@@ -191,6 +193,7 @@ def flood_stale_fraction(
     hub_proc, port = start_hub_process(hub_cmd)
     proc = rig.start_vehicle(port)
     link = open_link("can", m, interface="socketcand", channel="awp", port=port)
+    assert isinstance(link, CanLink)
     flooder = None
     flood_rx = [0]
     flood_id = FLOOD_ID

@@ -21,6 +21,10 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 from awp_console.commands.can_args import (
     add_bus_options,
@@ -105,7 +109,7 @@ def run_vehicle(args: argparse.Namespace) -> int:
     cfg = bus_from_args(args, host=args.host, port=args.port)
     if cfg["interface"] != "socketcand":
         cfg.pop("host", None), cfg.pop("port", None)
-    machine = load_machine(args.machine)
+    machine: AwpMachine = load_machine(args.machine)
     # its own process: command staleness on this process's monotonic clock
     node = VehicleNode(machine, clock="monotonic", **cfg)
     print(f"awp-console vehicle: {machine.name} on {cfg['interface']}:{cfg['channel']}", flush=True)
@@ -179,12 +183,12 @@ def run_replay(args: argparse.Namespace) -> int:
             if not key.endswith("AliveCounter"):
                 print(f"  {key:36s} {lo:12.6g} .. {hi:12.6g}")
         return 0
-    machine = load_machine(args.machine)
+    machine: AwpMachine = load_machine(args.machine)
     link = ReplayLink(machine, args.file, loop=args.loop)
     return _console(machine, link, args)
 
 
-def _console(machine, link, args: argparse.Namespace) -> int:
+def _console(machine: AwpMachine, link, args: argparse.Namespace) -> int:
     import time
 
     from awp_console.console.app import Console, ServeOptions, check_port

@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     opts = ServeOptions(
         machine=args.machine,
         link=args.link,
-        can_interface=bus.pop("interface"),
+        can_interface=str(bus.pop("interface")),
         can_channel=bus.pop("channel"),
         can_bus=tuple(bus.items()),
         monitor=args.monitor,

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import functools
 from pathlib import Path
+from typing import Any
 
 from awp_console.config.schema import CheckError, bounded, build, dataclass
 from awp_console.errors import ConfigError
@@ -174,7 +175,7 @@ def default_can_map() -> CanMap:
     return load_can_map(asset_path("can", DEFAULT_MAPPING))
 
 
-def load_dbc(cm: CanMap):
+def load_dbc(cm: CanMap) -> Any:
     """The cantools database of the mapping's DBC file(s); a ConfigError names a bad one."""
     import cantools
 
@@ -187,7 +188,7 @@ def load_dbc(cm: CanMap):
     return db
 
 
-def check_against_dbc(cm: CanMap, db=None) -> None:
+def check_against_dbc(cm: CanMap, db: Any = None) -> None:
     """Every message and signal the mapping names exists in its DBC."""
     db = db if db is not None else load_dbc(cm)
     names = {m.name: m for m in db.messages}
@@ -220,7 +221,7 @@ def _load_cached(path: str) -> CanMap:
     return load_can_map(path)
 
 
-def can_map_of(machine) -> CanMap:
+def can_map_of(machine: Any) -> CanMap:
     """The mapping a machine's ``can:`` section names (the default mapping if it has none)."""
     section = getattr(machine, "can", None)
     if section is None:
