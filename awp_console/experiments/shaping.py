@@ -301,8 +301,9 @@ def metrics(rec: Record, mv: Move, window_s: float, ramp_step_m3s: float) -> Mov
     u, us = np.asarray(rec.u), np.asarray(rec.u_s)
     after = t >= ts
     tol = 1e-9 * max(np.max(np.abs(u)), 1e-12)
-    zero_s = _first(t, after & (np.abs(us) <= tol))
-    zero_u = _first(t, after & (np.abs(u) <= tol))
+    # zero for good: the valve-deadband treatment sends a stop's tail as pulses with zeros between
+    zero_s = _zero_from(t, after, np.abs(us) <= tol)
+    zero_u = _zero_from(t, after, np.abs(u) <= tol)
     a = total_accel(rec)
     a2 = np.sum(a * a, axis=1)
     still = _first(t, (t >= zero_s) & (np.abs(np.asarray(rec.flow)) <= tol))  # valve closed: no rigid motion
@@ -344,6 +345,18 @@ def metrics(rec: Record, mv: Move, window_s: float, ramp_step_m3s: float) -> Mov
         omega_true=float(plane_w[i_stop]),
         zeta_true=float(plane_z[i_stop]),
     )
+
+
+def _zero_from(t, after, zero) -> float:
+    """The first time after which (within ``after``) ``zero`` holds at every later sample."""
+    import numpy as np
+
+    live = np.nonzero(after & ~zero)[0]
+    start = np.nonzero(after)[0]
+    if len(start) == 0:
+        return math.nan
+    i = live[-1] + 1 if len(live) else start[0]
+    return float(t[i]) if i < len(t) else math.nan
 
 
 def _first(t, mask) -> float:
