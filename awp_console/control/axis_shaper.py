@@ -12,7 +12,7 @@ import math
 
 from awp_console.config.awp import ShaperTable
 from awp_console.control.shaper_table import HALF_PI, TableGrid, max_zv_delay
-from awp_console.control.shapers import KINDS, SHAPERS, check_mode, zv_raw, zvd
+from awp_console.control.shapers import KINDS, SHAPERS, check_mode, zvd
 from awp_console.errors import InputError
 
 _NAN = float("nan")
@@ -104,6 +104,7 @@ class AxisShaper:
         self._pending: tuple | None = None
         self._l3 = _NAN
         self._design_l3 = self._design_p = self._design_e = math.inf  # nothing designed yet
+        self._zs = 1.0  # sqrt(1 - zeta^2) of the current tvzv design (set with its zeta)
         self._apply(self._shape(kind))
         self._d = self._D  # history is constant: start at the design delay
         self._flat: float | None = float(initial)  # the whole history equals this (None: not)
@@ -162,9 +163,12 @@ class AxisShaper:
     def _design(self, l3: float) -> None:
         self._design_l3, self._design_p, self._design_e = l3, self._p, self._e
         omega, zeta = self._grid.at(l3, self._p, self._e)  # eq. 14, f(l3, m_payload, elevation)
-        a1, dt2 = zv_raw(omega, zeta)  # eqs. 15-18
-        self._amps = (a1, 1.0 - a1)  # sum exactly 1 (1 - a1 is exact for a1 in [0.5, 1])
-        self._D, self._omega, self._zeta = dt2, omega, zeta
+        if zeta != self._zeta:  # A1 depends on zeta alone: zv_raw's operations, written out
+            s = math.sqrt(1.0 - zeta * zeta)
+            a1 = 1.0 / (1.0 + math.exp(-zeta * math.pi / s))
+            self._amps = (a1, 1.0 - a1)  # sum exactly 1 (1 - a1 is exact for a1 in [0.5, 1])
+            self._zs = s
+        self._D, self._omega, self._zeta = math.pi / (omega * self._zs), omega, zeta  # eqs. 15-18
 
     def set_kind(self, kind: str, *, fixed: tuple[float, float] | None = None) -> None:
         """Switch shaper without a bump; the history is kept. ``fixed`` replaces (omega, zeta)."""

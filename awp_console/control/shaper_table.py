@@ -27,7 +27,7 @@ class TableGrid:
     (omega, zeta) at (l3, payload, elevation). Axes a table lacks have one point (used at every
     value). ``es`` holds the elevations in radians."""
 
-    __slots__ = ("xs", "ps", "es", "w", "z")
+    __slots__ = ("xs", "ps", "es", "w", "z", "_cell")
 
     def __init__(self, table: ShaperTable):
         self.xs = [float(v) for v in table.l3_m]
@@ -35,17 +35,46 @@ class TableGrid:
         self.es = [math.radians(float(v)) for v in table.elevation_axis_deg]
         self.w = [[[float(v) for v in row] for row in block] for block in table.grid("omega_rad_s")]
         self.z = [[[float(v) for v in row] for row in block] for block in table.grid("zeta")]
+        # the (l3, payload, elevation) cell of the last lookup: (lo, hi, index) per axis, an
+        # interior interval [lo, hi) where segment() gives that index (a value inside it skips
+        # the bisection; the weights are computed as segment() computes them)
+        self._cell = ((math.inf, -math.inf, 0),) * 3
 
     def at(self, l3: float, payload_kg: float, elevation_rad: float = 0.0) -> tuple[float, float]:
-        i, f = segment(self.xs, l3)
-        j, g = segment(self.ps, payload_kg)
-        k, h = segment(self.es, elevation_rad)
-        w, z = self.w, self.z
-        omega, zeta = _bilerp(w[j], k, h, i, f), _bilerp(z[j], k, h, i, f)
+        """(omega, zeta) at (l3, payload, elevation): :func:`segment` per axis, then the
+        trilinear blend by :func:`_bilerp`'s operations, written out (the per-tick path of the
+        time-varying ZV: the same floats, without the calls)."""
+        cx, cp, ce = self._cell
+        if cx[0] <= l3 < cx[1]:
+            i = cx[2]
+            f = (l3 - cx[0]) / (cx[1] - cx[0])
+        else:
+            i, f = self._seg(0, self.xs, l3)
+        if cp[0] <= payload_kg < cp[1]:
+            j = cp[2]
+            g = (payload_kg - cp[0]) / (cp[1] - cp[0])
+        else:
+            j, g = self._seg(1, self.ps, payload_kg)
+        if ce[0] <= elevation_rad < ce[1]:
+            k = ce[2]
+            h = (elevation_rad - ce[0]) / (ce[1] - ce[0])
+        else:
+            k, h = self._seg(2, self.es, elevation_rad)
+        omega, zeta = _blend(self.w[j], self.z[j], k, h, i, f)
         if g != 0.0:  # between two payload blocks, same (elevation, l3) weights
-            omega += g * (_bilerp(w[j + 1], k, h, i, f) - omega)
-            zeta += g * (_bilerp(z[j + 1], k, h, i, f) - zeta)
+            w1, z1 = _blend(self.w[j + 1], self.z[j + 1], k, h, i, f)
+            omega += g * (w1 - omega)
+            zeta += g * (z1 - zeta)
         return omega, zeta
+
+    def _seg(self, axis: int, xs: list[float], x: float) -> tuple[int, float]:
+        """:func:`segment`, remembering an interior interval as the axis's cell."""
+        i, f = segment(xs, x)
+        if i < len(xs) - 1 and xs[i] <= x:
+            cell = list(self._cell)
+            cell[axis] = (xs[i], xs[i + 1], i)
+            self._cell = (cell[0], cell[1], cell[2])
+        return i, f
 
 
 def segment(xs: list[float], x: float) -> tuple[int, float]:
@@ -65,6 +94,23 @@ def _lerp(row: list[float], i: int, f: float) -> float:
 def _bilerp(block: list[list[float]], k: int, h: float, i: int, f: float) -> float:
     v = _lerp(block[k], i, f)
     return v if h == 0.0 else v + h * (_lerp(block[k + 1], i, f) - v)
+
+
+def _blend(wb: list[list[float]], zb: list[list[float]], k: int, h: float, i: int, f: float) -> tuple[float, float]:
+    """(_bilerp(wb, ...), _bilerp(zb, ...)) in one call, the same operations."""
+    rw, rz = wb[k], zb[k]
+    if f == 0.0:
+        w, z = rw[i], rz[i]
+    else:
+        w, z = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
+    if h == 0.0:
+        return w, z
+    rw, rz = wb[k + 1], zb[k + 1]
+    if f == 0.0:
+        w1, z1 = rw[i], rz[i]
+    else:
+        w1, z1 = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
+    return w + h * (w1 - w), z + h * (z1 - z)
 
 
 @functools.lru_cache(maxsize=64)
