@@ -7,6 +7,7 @@ Public API (used by :class:`awp_console.link.twin.TwinLink`, the CAN vehicle nod
     plant.step(dt_s)                       # advance by dt_s in whole plant.step_s substeps
     plant.sensor_frame() -> SensorFrame    # what the ECU sees (accel samples since last call)
     plant.truth() -> Truth                 # ground truth, for experiments and the console only
+    plant.truth_later() -> Truth           # the same, its fields computed when first read
     plant.set_payload(kg); plant.reset(joints=None, payload_kg=None)
 
 Model (one fixed step ``plant.step_s``):
@@ -33,6 +34,7 @@ the lift-plane deflection is along d(tip)/d(theta2), the slew-plane one along d(
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections import deque
 
@@ -48,6 +50,39 @@ from awp_console.sim.plant_layout import G, StateView
 __all__ = ["AwpPlant", "G", "PlantJoints", "Truth"]
 
 _new = tuple.__new__
+_TRUTH_FIELDS = tuple(f.name for f in dataclasses.fields(Truth))
+_object_new = object.__new__
+# SensorFrame's slots in field order: the frame is built by setting them (half the cost of the
+# frozen dataclass's __init__, which sets each field through object.__setattr__ by name)
+_FRAME_FIELDS = tuple(f.name for f in dataclasses.fields(SensorFrame))
+if _FRAME_FIELDS != (
+    "t_s", "theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad", "accel", "valves", "load_kg", "tilt_deg"
+):  # fmt: skip
+    raise ImportError(f"sim.awp: SensorFrame's fields changed to {_FRAME_FIELDS}; update AwpPlant.sensor_frame")
+_FRAME_SLOTS = tuple(getattr(SensorFrame, name).__set__ for name in _FRAME_FIELDS)
+
+
+class LazyTruth(Truth):
+    """A :class:`Truth` whose fields are computed when the first of them is read, from a copy
+    of the plant's state vector taken when it was made (:meth:`AwpPlant.truth_later`): the
+    closed loop makes one every tick and most are never read. Equal, hashable, printable and
+    picklable as its values (every one of those reads the fields)."""
+
+    __slots__ = ("_src",)
+
+    def __getattr__(self, name: str):
+        try:
+            src = object.__getattribute__(self, "_src")
+        except AttributeError:
+            raise AttributeError(name) from None
+        if src is None or name not in _TRUTH_FIELDS:
+            raise AttributeError(name)
+        plant, state, t_s = src
+        full = plant._truth_of(state.tolist() if plant.compiled else state, t_s)
+        for f in _TRUTH_FIELDS:
+            object.__setattr__(self, f, getattr(full, f))
+        object.__setattr__(self, "_src", None)
+        return getattr(full, name)
 
 
 class AwpPlant(StateView, PlantBase):
@@ -112,7 +147,16 @@ class AwpPlant(StateView, PlantBase):
     # -- outputs --------------------------------------------------------------------------
     def truth(self) -> Truth:
         """PlantBase.truth from one copy of the state vector (the same arithmetic)."""
-        s = self.S[: L.CORE_LEN].tolist() if self.compiled else self.S
+        return self._truth_of(self.S[: L.CORE_LEN].tolist() if self.compiled else self.S, self.n * self.dt)
+
+    def truth_later(self) -> Truth:
+        """:meth:`truth` of now, computed when one of its fields is first read (:class:`LazyTruth`)."""
+        t = LazyTruth.__new__(LazyTruth)
+        object.__setattr__(t, "_src", (self, self.S[: L.CORE_LEN].copy() if self.compiled else self.S[: L.CORE_LEN], self.n * self.dt))
+        return t
+
+    def _truth_of(self, s, t_s: float) -> Truth:
+        """The :class:`Truth` of the plant's state vector ``s`` (a list) at time ``t_s``."""
         x0, x1, x2, x3 = s[L.POS : L.POS + 4]
         th2, qL, qS = s[L.TH2], s[L.QL], s[L.QS]
         l3 = self.l3_ret + self.tele_ratio * x2
@@ -131,7 +175,7 @@ class AwpPlant(StateView, PlantBase):
         pr = s[L.PRESS : L.PRESS + 8]
         pay = s[L.PAYLOAD]
         return Truth(
-            self.n * self.dt,
+            t_s,
             j,
             tip,
             rigid,
@@ -214,7 +258,7 @@ class AwpPlant(StateView, PlantBase):
             for o in range(0, len(rec), L.ACC_OUT):
                 t = rec[o]
                 pend.append((t + lat, _new(AccelSample, (t, rec[o + 1], rec[o + 2], rec[o + 3]))))
-        if self.faults:
+        if self.faults.active:  # (the dict, not PlantFaults.__bool__: one call less per tick)
             self.faults.after_steps(self, n * self.dt)
 
     def sensor_frame(self) -> SensorFrame:
@@ -234,20 +278,24 @@ class AwpPlant(StateView, PlantBase):
             acc = tuple(out)
         ts = v[10]
         new = _new  # the named tuples made without their Python-level __new__ (every field given)
-        f = SensorFrame(
-            now,
-            new(Reading, (v[0], v[1])),
-            new(Reading, (v[2], v[3])),
-            new(Reading, (v[4], v[5])),
-            new(Reading, (v[6], v[7])),
-            acc,
+        f = _object_new(SensorFrame)  # every field set below, in SensorFrame's order
+        s0, s1, s2, s3, s4, s5, s6, s7, s8 = _FRAME_SLOTS
+        s0(f, now)
+        s1(f, new(Reading, (v[0], v[1])))
+        s2(f, new(Reading, (v[2], v[3])))
+        s3(f, new(Reading, (v[4], v[5])))
+        s4(f, new(Reading, (v[6], v[7])))
+        s5(f, acc)
+        s6(
+            f,
             (
                 new(ValveStatus, (v[11], v[15], v[16], 0, ts)),
                 new(ValveStatus, (v[12], v[17], v[18], 0, ts)),
                 new(ValveStatus, (v[13], v[19], v[20], 0, ts)),
                 new(ValveStatus, (v[14], v[21], v[22], 0, ts)),
             ),
-            new(Reading, (v[8], v[9])),
-            new(Reading, (self.sensors.tilt_deg, now)),  # the chassis tilt sensor
         )
-        return self.faults.frame(f) if self.faults else f  # what the instructor broke (sim/faults.py)
+        s7(f, new(Reading, (v[8], v[9])))
+        s8(f, new(Reading, (self.sensors.tilt_deg, now)))  # the chassis tilt sensor
+        faults = self.faults
+        return faults.frame(f) if faults.active else f  # what the instructor broke (sim/faults.py)

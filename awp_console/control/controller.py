@@ -54,6 +54,8 @@ _FLOW_MARGIN = 0.85  # share of a valve's flow the Cartesian feedforward may use
 # SPN_LOOP FMI 9 overrun, FMI 12 an exception in a tick; SPN_LOAD FMI 0 overload
 FMI_STALE = 9  # abnormal update rate
 FMI_ERRATIC = 2  # data erratic (a reading out of its range)
+_new = tuple.__new__  # a named tuple from a tuple of every field, without its Python-level __new__
+_ZERO4 = (0.0, 0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, slots=True)
@@ -193,6 +195,8 @@ class Controller:
         self._slew_shaper, self._lift_shaper = self.shapers["slew"], self.shapers["lift"]
         self.set_shaper(shaper)
         self.sdc = sdc
+        self._deflection = c.deflection
+        self._open_db = c.open_loop_deadband
         self.payload_kg = c.payload_kg
         lim = machine.limits.cartesian
         self._v_max = (lim.v_xy_max_mps, lim.v_xy_max_mps, lim.v_z_max_mps, math.radians(lim.phi_rate_max_deg_s))
@@ -330,16 +334,23 @@ class Controller:
     ) -> ValveDemands:
         """One tick at time ``t_s``. ``command_age_s``: the command's age on the loop's clock;
         ``stop``: a fault of the loop that stops motion this tick (held until re-armed)."""
-        y_a, j_a = self.measured(frame)
-        sag = self.sag(j_a)  # eq. 10 + root term at the measured l3, theta2 (used twice below)
+        kin = self.kin
+        t1, t5 = frame.theta1_rad[0], frame.theta5_rad[0]
+        l3 = kin.l3_from_stroke(frame.tele_stroke_m[0])
+        l_ab = frame.l_ab_m[0]
+        y_a = _new(Actuators, (t1, l_ab, l3, t5))  # measured() written out
+        theta2 = kin.theta2_from_l_ab(l_ab)
+        j_a = _new(Joints, (t1, theta2, l3, t5))
+        # eq. 10 + root term at the measured l3, theta2 (used twice below; sag() written out)
+        sag = delta_theta2(l3, theta2, self._deflection, self.payload_kg) if self.sdc else 0.0
         alarms: list[str] = []
         h1, h2, h3, h4 = self._stale_t
         stale_spns: tuple[int, ...] = ()
         if (
-            t_s - frame.theta1_rad.t_s > h1
-            or t_s - frame.l_ab_m.t_s > h2
-            or t_s - frame.tele_stroke_m.t_s > h3
-            or t_s - frame.theta5_rad.t_s > h4
+            t_s - frame.theta1_rad[1] > h1
+            or t_s - frame.l_ab_m[1] > h2
+            or t_s - frame.tele_stroke_m[1] > h3
+            or t_s - frame.theta5_rad[1] > h4
         ):
             sa = self._stale_after
             for name, r in frame.readings().items():
@@ -375,7 +386,7 @@ class Controller:
                     )
             else:
                 self._overload_since = None
-        alarm_codes = [Fault(SPN_LOAD, 0, a) for a in alarms]
+        alarm_codes = [Fault(SPN_LOAD, 0, a) for a in alarms] if alarms else []
         tilt = frame.tilt_deg
         if tilt is not None and abs(tilt.value) > self._tilt_limit_deg:
             alarms.append(f"tilt: chassis at {abs(tilt.value):.1f} deg > {self._tilt_limit_deg:.1f} deg")
@@ -403,9 +414,9 @@ class Controller:
         clamped = False
         self._notes = ()
         if self._estop_latched:
-            target = (0.0, 0.0, 0.0, 0.0)
+            target = _ZERO4
         elif not motion:
-            target = (0.0, 0.0, 0.0, 0.0)
+            target = _ZERO4
             self._x_d = None
             for a in self.axes:
                 a.reset()
@@ -417,17 +428,22 @@ class Controller:
 
         # rate limit U (bumpless mode switches, ramped stops), then shape lift and slew
         u = self._u
-        for i, step in enumerate(self._ramp_step):
-            du = target[i] - u[i]
-            u[i] += step if du > step else -step if du < -step else du
-        l3 = j_a.l3
+        r0, r1, r2, r3 = self._ramp_step
+        du = target[0] - u[0]
+        u[0] += r0 if du > r0 else -r0 if du < -r0 else du
+        du = target[1] - u[1]
+        u[1] += r1 if du > r1 else -r1 if du < -r1 else du
+        du = target[2] - u[2]
+        u[2] += r2 if du > r2 else -r2 if du < -r2 else du
+        du = target[3] - u[3]
+        u[3] += r3 if du > r3 else -r3 if du < -r3 else du
         slew_s, lift_s = self._slew_shaper, self._lift_shaper
         if self._estop_latched:  # e-stop bypasses the shaper and the ramp
             u[0] = u[1] = u[2] = u[3] = 0.0
             u_s = (slew_s.bypass(0.0), lift_s.bypass(0.0), 0.0, 0.0)
         else:
             m = self.payload_kg  # eq. 14 scheduled on l3 and the payload estimate (load cell)
-            u_s = (slew_s.step(u[0], l3, m, j_a.theta2), lift_s.step(u[1], l3, m, j_a.theta2), u[2], u[3])
+            u_s = (slew_s.step(u[0], l3, m, theta2), lift_s.step(u[1], l3, m, theta2), u[2], u[3])
         self._sent = u_s
         if motion:
             reason = ""
@@ -475,10 +491,10 @@ class Controller:
             active,
             self._notes,
         )
-        return ValveDemands(u_s[0], u_s[1], u_s[2], u_s[3], t_s)
+        return _new(ValveDemands, (u_s[0], u_s[1], u_s[2], u_s[3], t_s))
 
     def _open_loop(self, cmd: OperatorCommand) -> tuple[float, float, float, float]:
-        db = self.machine.controller.open_loop_deadband
+        db = self._open_db
         out = []
         for stick, qmax in zip(cmd.sticks, self._max_flow):
             mag = abs(stick)
@@ -501,24 +517,24 @@ class Controller:
             k = cmd.speed
             vm = self._v_max
             s = cmd.sticks
-            rate = Pose(s[0] * vm[0] * k, s[1] * vm[1] * k, s[2] * vm[2] * k, s[3] * vm[3] * k)
+            rate = _new(Pose, (s[0] * vm[0] * k, s[1] * vm[1] * k, s[2] * vm[2] * k, s[3] * vm[3] * k))
             if s[0] or s[1] or s[2] or s[3]:
                 rate, jr = self._limit_rate(self._j_d or kin.ik_clamped(x, j_a.theta1)[0], rate)
-            x_new = Pose(x.x + rate.x * dt, x.y + rate.y * dt, x.z + rate.z * dt, x.phi + rate.phi * dt)
+            x_new = _new(Pose, (x[0] + rate[0] * dt, x[1] + rate[1] * dt, x[2] + rate[2] * dt, x[3] + rate[3] * dt))
         j_d, clamped = kin.ik_clamped(x_new, j_a.theta1)  # Theta_d (eq. 8)
         if clamped:  # hold X_d at the reachable pose: stop at the envelope, never jump
             x_new = kin.fk(j_d)
-            rate = Pose(0.0, 0.0, 0.0, 0.0)
+            rate = _new(Pose, _ZERO4)
             jr = None
         self._x_d = x_new
         self._j_d = j_d
         if sag:  # Theta'_d = Theta_d - delta Theta (Fig. 2), eq. 10 at the measured l3, theta2
-            j_d = Joints(j_d.theta1, j_d.theta2 - sag, j_d.l3, j_d.theta5)
+            j_d = _new(Joints, (j_d[0], j_d[1] - sag, j_d[2], j_d[3]))
         y_d = kin.to_actuators(j_d)  # Y_d (eqs. 11-12)
         if jr is None:
             ydot = kin.actuator_rates(j_d, rate)
         else:  # the Jacobian of the previous X_d (one tick, <= 5 mm away): feedforward only
-            ydot = Actuators(jr.theta1, kin.dl_ab_dtheta2(j_d.theta2) * jr.theta2, jr.l3, jr.theta5)
+            ydot = _new(Actuators, (jr[0], kin.dl_ab_dtheta2(j_d[1]) * jr[1], jr[2], jr[3]))
         if cmd.target is not None:  # a scripted path: say if it was slowed or asks too much
             need, axis = overspeed(ydot, self._top)
             note = cmd.target.note
@@ -532,10 +548,10 @@ class Controller:
                 self._notes = (note,)
         a = self.axes
         q = (
-            a[0].step(y_d.theta1, ydot.theta1, y_a.theta1),
-            a[1].step(y_d.l_ab, ydot.l_ab, y_a.l_ab),
-            a[2].step(y_d.l3, ydot.l3, y_a.l3),
-            a[3].step(y_d.theta5, ydot.theta5, y_a.theta5),
+            a[0].step(y_d[0], ydot[0], y_a[0]),
+            a[1].step(y_d[1], ydot[1], y_a[1]),
+            a[2].step(y_d[2], ydot[2], y_a[2]),
+            a[3].step(y_d[3], ydot[3], y_a[3]),
         )
         return q, clamped
 
@@ -548,10 +564,10 @@ class Controller:
         ``j``: the rigid joints of the current X_d. Returns the rate and its joint rates."""
         kin = self.kin
         jr = kin.joint_rates(j, rate)
-        v_act = (jr.theta1, kin.dl_ab_dtheta2(j.theta2) * jr.theta2, jr.l3, jr.theta5)
+        v1 = kin.dl_ab_dtheta2(j[1]) * jr[1]
         scale = 1.0
         # flow needed / flow allowed per axis, with the area of the direction of motion
-        for v, (a_pos, a_neg, q_ok) in zip(v_act, self._flow_caps):
+        for v, (a_pos, a_neg, q_ok) in zip((jr[0], v1, jr[2], jr[3]), self._flow_caps):
             r = (v * a_pos if v >= 0.0 else -v * a_neg) / q_ok
             if r * scale > 1.0:
                 scale = 1.0 / r
@@ -568,8 +584,8 @@ class Controller:
         if scale >= 1.0:
             return rate, jr
         return (
-            Pose(rate.x * scale, rate.y * scale, rate.z * scale, rate.phi * scale),
-            Joints(jr.theta1 * scale, jr.theta2 * scale, jr.l3 * scale, jr.theta5 * scale),
+            _new(Pose, (rate[0] * scale, rate[1] * scale, rate[2] * scale, rate[3] * scale)),
+            _new(Joints, (jr[0] * scale, jr[1] * scale, jr[2] * scale, jr[3] * scale)),
         )
 
 

@@ -40,6 +40,9 @@ _TOL = 1e-9  # m or rad: limit checks accept values this far outside (round-off 
 _RHO_MIN_M = 0.05
 
 
+_new = tuple.__new__  # the hot paths build their named tuples without the Python-level __new__
+
+
 class Joints(NamedTuple):
     """Joint space of Table I: rad, rad, m, rad."""
 
@@ -127,6 +130,19 @@ class Kinematics:
         # telescope linkage: l3 = l3_retracted + tele_ratio * stroke
         self._l3_0, self._tele_ratio = g.l3_retracted_m, g.tele_ratio
         self.closed_form = self._closed_form_matches()
+        # within_limits' bounds, the tolerance applied once (the limits are set here only)
+        self._box = (
+            self.t1_min - _TOL,
+            self.t1_max + _TOL,
+            self._t2_lo - _TOL,
+            self._t2_hi + _TOL,
+            self.l3_min - _TOL,
+            self.l3_max + _TOL,
+            self.t5_min - _TOL,
+            self.t5_max + _TOL,
+            self.z_min - _TOL,
+            self.reach_max + _TOL,
+        )
 
     # ---- DH chain (eqs. 1-3), any table -------------------------------------------------------
     def _dh_rows(self, dh) -> tuple:
@@ -186,10 +202,9 @@ class Kinematics:
     # ---- forward, closed form (hot path) -----------------------------------------------------
     def _fk_closed(self, j: Joints) -> Pose:
         # eqs. 6-7: rho = L_O0O1 - l3 sin(theta2) from the slew axis, z0 = l3 cos(theta2)
-        rho = self.L - j.l3 * math.sin(j.theta2)
-        return Pose(
-            rho * math.cos(j.theta1), rho * math.sin(j.theta1), j.l3 * math.cos(j.theta2), wrap_pi(j.theta1 + j.theta5)
-        )
+        t1, t2, l3, t5 = j.theta1, j.theta2, j.l3, j.theta5  # attributes: PlantJoints is duck-typed
+        rho = self.L - l3 * math.sin(t2)
+        return _new(Pose, (rho * math.cos(t1), rho * math.sin(t1), l3 * math.cos(t2), wrap_pi(t1 + t5)))
 
     def fk(self, j: Joints) -> Pose:
         """Tip pose; closed form when the table has Table II's structure, else the DH product."""
@@ -212,7 +227,7 @@ class Kinematics:
         r = rho - self.L
         t5 = phi - t1
         t5 -= TWO_PI * round((t5 - self._t5_mid) / TWO_PI)
-        return Joints(t1, math.atan2(-r, z), math.hypot(r, z), t5)
+        return _new(Joints, (t1, math.atan2(-r, z), math.hypot(r, z), t5))
 
     def violations(self, j: Joints) -> list[str]:
         """Every joint, actuator-stroke and Cartesian-envelope limit ``j`` breaks (empty: none)."""
@@ -248,13 +263,14 @@ class Kinematics:
     def within_limits(self, j: Joints) -> bool:
         """Joint limits, lift-cylinder stroke and the Cartesian envelope all respected."""
         t2, l3 = j.theta2, j.l3
+        t1_lo, t1_hi, t2_lo, t2_hi, l3_lo, l3_hi, t5_lo, t5_hi, z_lo, reach_hi = self._box
         if not (
-            self.t1_min - _TOL <= j.theta1 <= self.t1_max + _TOL
-            and self._t2_lo - _TOL <= t2 <= self._t2_hi + _TOL  # joint limits and lift stroke
-            and self.l3_min - _TOL <= l3 <= self.l3_max + _TOL
-            and self.t5_min - _TOL <= j.theta5 <= self.t5_max + _TOL
-            and l3 * math.cos(t2) >= self.z_min - _TOL
-            and abs(self.L - l3 * math.sin(t2)) <= self.reach_max + _TOL
+            t1_lo <= j.theta1 <= t1_hi
+            and t2_lo <= t2 <= t2_hi  # joint limits and lift stroke
+            and l3_lo <= l3 <= l3_hi
+            and t5_lo <= j.theta5 <= t5_hi
+            and l3 * math.cos(t2) >= z_lo
+            and abs(self.L - l3 * math.sin(t2)) <= reach_hi
         ):
             return False
         return True
@@ -386,11 +402,12 @@ class Kinematics:
 
     def to_actuators(self, j: Joints) -> Actuators:
         """Eq. 12: Y(Theta) = [theta1, L_AB(theta2), l3, theta5]."""
-        return Actuators(j.theta1, self.l_ab(j.theta2), j.l3, j.theta5)
+        l_ab = math.sqrt(self._k2 - self._k1 * math.cos(self._gamma0 - j.theta2))  # l_ab() written out
+        return _new(Actuators, (j.theta1, l_ab, j.l3, j.theta5))
 
     def to_joints(self, a: Actuators) -> Joints:
         """Inverse of eq. 12 (measured actuators -> joints)."""
-        return Joints(a.theta1, self.theta2_from_l_ab(a.l_ab), a.l3, a.theta5)
+        return _new(Joints, (a.theta1, self.theta2_from_l_ab(a.l_ab), a.l3, a.theta5))
 
     def l3_from_stroke(self, s: float) -> float:
         """Boom length from the telescope-cylinder stroke (linkage ratio, geometry.tele_ratio)."""
@@ -411,7 +428,7 @@ class Kinematics:
         slew rate saturates instead of blowing up; outside it the result is exact. l3 >= the
         retracted length > 0, so the other rows are never singular.
         """
-        return Joints(*self._rates(j, pose_rate))
+        return _new(Joints, self._rates(j, pose_rate))
 
     def _rates(self, j: Joints, pose_rate: Pose) -> tuple[float, float, float, float]:
         c1, s1 = math.cos(j.theta1), math.sin(j.theta1)
@@ -427,4 +444,4 @@ class Kinematics:
     def actuator_rates(self, j: Joints, pose_rate: Pose) -> Actuators:
         """Actuator velocities [theta1_dot, L_AB_dot, l3_dot, theta5_dot] (eq. 13 feedforward)."""
         t1d, t2d, l3d, t5d = self._rates(j, pose_rate)
-        return Actuators(t1d, self.dl_ab_dtheta2(j.theta2) * t2d, l3d, t5d)
+        return _new(Actuators, (t1d, self.dl_ab_dtheta2(j.theta2) * t2d, l3d, t5d))

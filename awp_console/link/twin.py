@@ -51,8 +51,9 @@ class TwinLink(MachineLink):
 
     # -- twin only --------------------------------------------------------------------------
     def truth(self):
-        """Ground truth (:class:`sim.awp.Truth`): true tip, deflection, modal state."""
-        return self.plant.truth()
+        """Ground truth (:class:`sim.awp.Truth`): true tip, deflection, modal state; computed
+        when first read (the loop asks every tick, its readers are fewer)."""
+        return self.plant.truth_later()
 
     def set_payload(self, kg: float) -> None:
         """Change the basket load, kg (0 .. 120 % of rated)."""
