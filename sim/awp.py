@@ -47,7 +47,7 @@ from awp_console.sim.plant_base import PlantBase, PlantJoints, Truth
 from awp_console.sim.plant_jit import entry_point, kernels
 from awp_console.sim.plant_layout import G, StateView
 
-__all__ = ["AwpPlant", "G", "PlantJoints", "Truth"]
+__all__ = ["AwpPlant", "G", "LazyTruth", "PlantJoints", "Truth"]
 
 _new = tuple.__new__
 _TRUTH_FIELDS = tuple(f.name for f in dataclasses.fields(Truth))
@@ -152,7 +152,9 @@ class AwpPlant(StateView, PlantBase):
     def truth_later(self) -> Truth:
         """:meth:`truth` of now, computed when one of its fields is first read (:class:`LazyTruth`)."""
         t = LazyTruth.__new__(LazyTruth)
-        object.__setattr__(t, "_src", (self, self.S[: L.CORE_LEN].copy() if self.compiled else self.S[: L.CORE_LEN], self.n * self.dt))
+        object.__setattr__(
+            t, "_src", (self, self.S[: L.CORE_LEN].copy() if self.compiled else self.S[: L.CORE_LEN], self.n * self.dt)
+        )
         return t
 
     def _truth_of(self, s, t_s: float) -> Truth:
@@ -245,7 +247,9 @@ class AwpPlant(StateView, PlantBase):
         if n > self._buf_n:
             self._buffers(n)
         noise = self.noise
-        noise.ensure(n // self._every_sample + 1, n // self._every_accel + 1)
+        ns, na = n // self._every_sample + 1, n // self._every_accel + 1
+        if ns > noise.budget or na > noise.budget_accel:  # NoiseStreams.ensure's own test, first
+            noise.ensure(ns, na)
         EA, Z = self._EA, noise.Z
         if Z is not self._adv_z:  # first call, or an array was replaced (the noise grew its buffer)
             self._adv = entry_point(self._k.advance, self.S, self.P, self.TL, self.TS, n, EA, Z, noise.H)

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from awp_console.errors import InputError
 from awp_console.link.signals import SensorFrame, ValveDemands
 from awp_console.sim.faults import PlantFaults
-from awp_console.sim.hydraulics import deadband
 from awp_console.sim.lift_geometry import LiftGeometry
 from awp_console.sim.modal_table import modal_table
 from awp_console.sim.plant_layout import PlantParams
@@ -170,13 +169,14 @@ class PlantBase:
 
     def set_demands(self, d: ValveDemands) -> None:
         """Hold these flow demands (m^3/s, signed) until the next call."""
-        db, qm = self.deadband, self.qmax
+        db = self.deadband
+        m0, m1, m2, m3 = self.qmax
         out = []
-        for q, m in zip((d.slew_m3s, d.lift_m3s, d.tele_m3s, d.yaw_m3s), qm):
-            f = float(q) / m  # a numpy scalar demand would slow the whole step
+        # float(): a numpy scalar demand would slow the whole step; saturation, then deadband()
+        for f in (float(d.slew_m3s) / m0, float(d.lift_m3s) / m1, float(d.tele_m3s) / m2, float(d.yaw_m3s) / m3):
             f = 1.0 if f > 1.0 else -1.0 if f < -1.0 else f
-            out.append(deadband(f, db))
-        self.u = self.faults.valves(out) if self.faults else out
+            out.append(0.0 if -db <= f <= db else f)
+        self.u = self.faults.valves(out) if self.faults.active else out
 
     # -- stepping -------------------------------------------------------------------------
     @property
