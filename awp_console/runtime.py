@@ -29,6 +29,15 @@ stops (reason "loop overrun X s", the stop ramp runs on for the time lost: after
 ``stop_ramp_s`` the first tick sends zero flow), the pacer resyncs instead of running catch-up
 ticks, and motion resumes only after a neutral command.
 
+Group mode (many loops, one thread: the classroom): :class:`LoopGroup` paces every member loop
+from one thread. ``group.add(loop)`` puts a loop in the group; its :meth:`start` then joins the
+group's pacer and :meth:`stop` leaves it (the API stays the same). Each control period the pacer
+ticks every member in turn, each with its own safety behaviour: its command ages on the clock and
+expires, a group tick that starts late is an overrun for every member (a member whose own tick
+starts late, behind the others, overruns alone), and an exception escaping one member's tick
+stops that member only (neutral valves at once, the fault shown in its snapshot, motion held
+until a neutral command) while the others keep their pace.
+
 Faults never leave a valve commanding flow: an exception in the controller or the link is
 recorded in the snapshot's ``faults``, logged with its traceback, and the loop sends neutral
 demands (if it may send).
@@ -41,7 +50,7 @@ import threading
 import time
 import traceback
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 from awp_console.control.controller import (
@@ -127,6 +136,10 @@ class MachineLoop:
         self.overruns = 0
         self.max_late_s = 0.0  # the latest start of a paced tick seen, s
         self._has_truth = callable(getattr(link, "truth", None))
+        self._group: LoopGroup | None = None  # set by LoopGroup.add: paced by the group's thread
+        self._in_group = False  # joined the group's pacer (started)
+        self._last_start_s: float | None = None  # the group pacer's start of this loop's last tick
+        self._tick_stop: Fault | None = None  # a tick that raised: the next tick holds a stop
 
     # -- inputs -----------------------------------------------------------------------------
     def stamp(self, cmd: OperatorCommand) -> StampedCommand:
@@ -216,6 +229,8 @@ class MachineLoop:
             self._log_once(text, "command source failed")
             cmd, age = NEUTRAL_COMMAND, 0.0
             stop = Fault(SPN_COMMAND, FMI_ERRATIC, text)
+        if self._tick_stop is not None:  # the previous tick raised: hold motion until neutral
+            stop, self._tick_stop = self._tick_stop, None
         late = self._late_s
         if late:
             stop = Fault(SPN_LOOP, FMI_STALE, f"loop overrun {late:.2f} s")
@@ -300,30 +315,65 @@ class MachineLoop:
 
     # -- real-time pacing -------------------------------------------------------------------
     def start(self) -> None:
-        """Run the loop in a background thread paced to real time."""
-        if self._thread is not None:
+        """Run the loop paced to real time: in a background thread, or in its group's pacer."""
+        if self.running:
             return
         self._stop.clear()
         self._paced_now = True
+        if self._group is not None:
+            self._last_start_s = None
+            self._group._attach(self)
+            self._in_group = True
+            return
         self._thread = threading.Thread(target=self._paced, name="machine-loop", daemon=True)
         self._thread.start()
 
     def stop(self) -> None:
         self._stop.set()
+        if self._in_group:
+            self._group._detach(self)  # returns after the group's tick in progress
+            self._in_group = False
         if self._thread is not None:
             self._thread.join(timeout=2.0)
             self._thread = None
         self._paced_now = False
-        # leave the valves neutral
+        self._send_neutral()  # leave the valves neutral
+
+    def _send_neutral(self) -> None:
         if not self.link.read_only:
             try:
                 self.link.send_demands(ValveDemands(t_s=self.link.time_s))
-            except Exception:  # noqa: BLE001 - best effort on shutdown
+            except Exception:  # noqa: BLE001 - best effort (shutdown, a failed tick)
                 pass
 
     @property
     def running(self) -> bool:
-        return self._thread is not None
+        return self._thread is not None or self._in_group
+
+    def _paced_tick(self, late: float, overrun: bool) -> None:
+        """One paced tick, ``late`` s behind its deadline (``overrun``: count it, stop motion)."""
+        if late > self.max_late_s:
+            self.max_late_s = late
+        if overrun:
+            self.overruns += 1
+            self._late_s = late
+        try:
+            self.step()
+        except Exception as e:  # noqa: BLE001 - the pacer must not die; this loop stops motion
+            self._tick_failed(e)
+        self._late_s = 0.0
+
+    def _tick_failed(self, e: Exception) -> None:
+        """A tick raised past its own guards: neutral valves now, the fault shown, motion held
+        (the next tick's stop) until a neutral command."""
+        text = "loop tick failed: " + self._describe(e)
+        self._log_once(text, "loop tick failed")
+        self._record_fault(text)
+        self._send_neutral()
+        self._tick_stop = Fault(SPN_LOOP, FMI_SOFTWARE, text)
+        last = self.latest
+        if last is not None and text not in last.faults:
+            self.latest = replace(last, demands=ValveDemands(t_s=last.t_s), faults=last.faults + (text,))
 
     def _paced(self) -> None:
         clock, dt, limit = self.clock, self.dt_s, self.overrun_limit_s
@@ -331,18 +381,117 @@ class MachineLoop:
         while not self._stop.is_set():
             now = clock()
             late = now - next_t
-            if late > self.max_late_s:
-                self.max_late_s = late
-            if late > limit:  # a stall, an overload, a stopped process: stop motion, resync
-                self.overruns += 1
-                self._late_s = late
+            overrun = late > limit  # a stall, an overload, a stopped process: stop motion, resync
+            if overrun:
                 next_t = now
-            try:
-                self.step()
-            except Exception as e:  # noqa: BLE001 - the loop thread must not die
-                self._log_once(self._describe(e), "loop tick failed")
-                self._record_fault(self._describe(e))
-            self._late_s = 0.0
+            self._paced_tick(late, overrun)
+            next_t += dt
+            delay = next_t - clock()
+            if delay > 0:
+                self._stop.wait(delay)
+
+
+class LoopGroup:
+    """One pacer thread for many machine loops of the same control period (module docstring,
+    "Group mode"). ``add`` a loop, then its ``start``/``stop`` join and leave this pacer."""
+
+    def __init__(self, *, clock: Callable[[], float] = time.monotonic, name: str = "machine-loops"):
+        self.clock = clock
+        self.name = name
+        self.dt_s: float | None = None
+        self._members: tuple[MachineLoop, ...] = ()
+        self._tick_lock = threading.RLock()  # held for a whole group tick; membership changes wait
+        self._wake = threading.Event()
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        self.overruns = 0  # group ticks in which a member overran (started too late)
+        self.max_late_s = 0.0
+        self.ticks = 0
+        self.busy_s = 0.0  # time spent ticking members, s (for the benchmark's busy share)
+        self._peak_late_s = 0.0  # the latest member tick start since take_peak_late()
+
+    @property
+    def members(self) -> tuple[MachineLoop, ...]:
+        return self._members
+
+    def add(self, loop: MachineLoop) -> MachineLoop:
+        """Pace ``loop`` here from its next :meth:`MachineLoop.start` on."""
+        if loop.running:
+            raise RuntimeError("LoopGroup.add: the loop runs already; add it before start()")
+        if self.dt_s is None:
+            self.dt_s = loop.dt_s
+        elif abs(loop.dt_s - self.dt_s) > 1e-12:
+            raise ValueError(f"LoopGroup.add: control period {loop.dt_s} s differs from the group's {self.dt_s} s")
+        loop._group = self
+        return loop
+
+    def _attach(self, loop: MachineLoop) -> None:
+        with self._tick_lock:
+            if loop not in self._members:
+                self._members = self._members + (loop,)
+            if self._thread is None:
+                self._stop.clear()
+                self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
+                self._thread.start()
+        self._wake.set()
+
+    def _detach(self, loop: MachineLoop) -> None:
+        with self._tick_lock:
+            self._members = tuple(m for m in self._members if m is not loop)
+
+    def take_peak_late(self) -> float:
+        """How late the latest member tick started since the last call, s (the display's load signal)."""
+        peak, self._peak_late_s = self._peak_late_s, 0.0
+        return peak
+
+    def close(self) -> None:
+        """Stop the pacer thread (the members' ``stop`` leaves each one's valves neutral)."""
+        self._stop.set()
+        self._wake.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        self._thread = None
+
+    def _run(self) -> None:
+        clock, dt = self.clock, self.dt_s
+        next_t = clock()
+        while not self._stop.is_set():
+            if not self._members:
+                self._wake.clear()
+                if not self._members:
+                    self._wake.wait()
+                next_t = clock()
+                continue
+            t0 = clock()
+            with self._tick_lock:
+                members = self._members
+                late = t0 - next_t
+                if late > self.max_late_s:
+                    self.max_late_s = late
+                group_overrun = any(late > lp.overrun_limit_s for lp in members)
+                if group_overrun:
+                    next_t = t0
+                overran = group_overrun
+                for lp in members:
+                    if lp._stop.is_set():  # stopped during this tick (from a listener)
+                        continue
+                    now = clock()
+                    own = now - next_t  # behind its deadline (and the members ticked before it)
+                    if lp._last_start_s is not None:  # or its own gap since its last tick
+                        own = max(own, now - lp._last_start_s - dt)
+                    lp._last_start_s = now
+                    if own > self._peak_late_s:
+                        self._peak_late_s = own
+                    over = group_overrun or own > lp.overrun_limit_s
+                    overran |= over
+                    lp._paced_tick(own, over)
+                if overran:
+                    self.overruns += 1
+            t1 = clock()
+            self.busy_s += t1 - t0
+            self.ticks += 1
+            if t1 - next_t > max(lp.overrun_limit_s for lp in members):
+                next_t = t1  # resync: no burst of catch-up ticks (each member's gap counts)
             next_t += dt
             delay = next_t - clock()
             if delay > 0:

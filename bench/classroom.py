@@ -9,15 +9,22 @@ stick pattern (a different phase of the closed-loop bench's). The largest N
 that kept up there is "classroom_bare_twins_realtime" (one stepping thread, nothing else).
 
 The classroom itself (``serve --classroom``, :mod:`awp_console.console.classroom`) runs more
-per station: its own paced loop thread, a display thread pushing frames at the display rate and
-a viser server. :func:`run_consoles` starts that runtime (no browser) for N stations, for a few
-seconds each trial, and counts a station as real time when its twin's clock kept up with the
-wall clock (no overrun, never more than 50 ms late); "classroom_twins_realtime" is the largest N
-where every station did, "classroom_display_hz_min" the slowest station's display rate there.
+per station: its machine loop in the shared pacer thread, its frames from the shared display
+thread and a viser server. :func:`run_consoles` starts that runtime for N stations, each watched
+by one lightweight websocket client (bench/classroom_watch.py, in its own process as a browser
+would be; it registers as a viser client, so the station pushes frames and viser sends them), for
+a few seconds each trial, and counts a station as real time when its twin's clock kept up with
+the wall clock (no overrun, no tick started more than 50 ms late). "classroom_twins_realtime" is
+the largest N where every station did; at that N, "classroom_display_hz_min" and
+"classroom_display_hz_median" are the stations' display rates (frames pushed per second),
+"classroom_watcher_hz_min" the slowest watcher's rate of viser message windows received,
+"classroom_pacer_busy_share" the pacer thread's busy share of the wall clock and
+"classroom_late_ms_max" the latest tick start (or clock lag) of any station.
 """
 
 from __future__ import annotations
 
+import json
 import time
 
 from awp_console.bench.closed_loop import command, make_loop
@@ -25,6 +32,7 @@ from awp_console.bench.closed_loop import command, make_loop
 RUN_S = 4.0  # paced seconds per trial
 MAX_LAG_S = 0.05
 MAX_TRIALS = 6
+MAX_STATIONS = 40  # the classroom's --classroom limit
 
 
 def _trial(loops, cmds, run_s: float) -> tuple[bool, float]:
@@ -90,42 +98,100 @@ def run() -> dict[str, float]:
 
 CONSOLE_RUN_S = 4.0
 CONSOLE_WARMUP_S = 1.0
+WATCH_READY_S = 60.0
 
 
-def _console_trial(machine, n: int) -> tuple[bool, float]:
-    """N classroom stations for CONSOLE_RUN_S: (all kept up, slowest display rate Hz)."""
+def _read_line(proc, timeout_s: float) -> str:
+    """One line from the watcher process, or "" after ``timeout_s``."""
+    import select
+
+    ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
+    return proc.stdout.readline().strip() if ready else ""
+
+
+def _start_watchers(urls):
+    """The watcher process (bench/classroom_watch.py): one registered websocket per station."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "awp_console.bench.classroom_watch", *urls],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    if _read_line(proc, WATCH_READY_S) != "ready":
+        proc.kill()
+        proc.wait()
+        raise RuntimeError(f"bench.classroom: the watcher clients did not connect to {len(urls)} stations")
+    return proc
+
+
+def _console_trial(machine, n: int) -> dict:
+    """N classroom stations, one watcher client each, for CONSOLE_RUN_S: whether every station
+    kept real time, each station's display rate (frames pushed/s; windows reaching its watcher/s)
+    and the pacer's busy share."""
+    from awp_console.console.browser import wait_for
     from awp_console.console.classroom import Classroom
     from awp_console.console.options import ServeOptions
 
     room = Classroom(machine, ServeOptions(port=0), tuple(f"t{i}" for i in range(n)), with_instructor=False)
+    watchers = None
     try:
-        room.start()  # no browser holds control: each twin and controller runs at rest
+        room.start()  # nobody holds control: each twin and controller runs at rest
+        watchers = _start_watchers([c.url for c in room.consoles])
+        if not wait_for(lambda: all(c.clients for c in room.consoles), WATCH_READY_S):
+            raise RuntimeError("bench.classroom: a station did not register its watcher client")
         time.sleep(CONSOLE_WARMUP_S)
+        pacer = room.pacer
         start = [(time.perf_counter(), c.loop.link.time_s, c.loop.overruns, c.frames) for c in room.consoles]
         for c in room.consoles:
             c.loop.max_late_s = 0.0
+        busy0, wall0 = pacer.busy_s, time.perf_counter()
+        watchers.stdin.write("reset\n")
+        watchers.stdin.flush()
         time.sleep(CONSOLE_RUN_S)
-        ok, hz = True, float("inf")
+        watchers.stdin.write("report\n")
+        watchers.stdin.flush()
+        ok, hz, late = True, [], 0.0
         for (w0, t0, o0, f0), c in zip(start, room.consoles):
             wall = time.perf_counter() - w0
             lag = wall - (c.loop.link.time_s - t0)
             ok &= c.loop.overruns == o0 and c.loop.max_late_s <= MAX_LAG_S and lag <= MAX_LAG_S
-            hz = min(hz, (c.frames - f0) / wall)
-        return ok, hz
+            late = max(late, c.loop.max_late_s, lag)
+            hz.append((c.frames - f0) / wall)
+        busy = (pacer.busy_s - busy0) / (time.perf_counter() - wall0)
+        line = _read_line(watchers, 10.0)
+        seen = json.loads(line) if line else {}
+        got = [float(seen.get(c.url, 0.0)) for c in room.consoles]
+        return {
+            "ok": ok and len(got) == n,
+            "display_hz_min": min(hz),
+            "display_hz_median": sorted(hz)[n // 2],
+            "watcher_hz_min": min(got),
+            "pacer_busy_share": busy,
+            "late_ms_max": 1000 * late,
+            "display_round_hz": room.display.hz,
+        }
     finally:
+        if watchers is not None:
+            watchers.kill()
+            watchers.wait()
         room.stop()
 
 
 def run_consoles(machine, first_guess: int) -> dict[str, float]:
-    """The largest classroom (stations as ``serve --classroom`` runs them) kept at real time."""
-    n, best, best_hz = first_guess, 0, 0.0
+    """The largest classroom (stations as ``serve --classroom`` runs them, a watcher client on
+    each) kept at real time, and what its stations got."""
+    n, best, at_best = min(first_guess, MAX_STATIONS), 0, None
     tried: set[int] = set()
     for _ in range(MAX_TRIALS):
         tried.add(n)
-        ok, hz = _console_trial(machine, n)
-        if ok:
-            best, best_hz = max(best, n), hz if n >= best else best_hz
-            nxt = int(n * 1.4) + 1
+        r = _console_trial(machine, n)
+        if r["ok"]:
+            if n > best:
+                best, at_best = n, r
+            nxt = min(MAX_STATIONS, int(n * 1.4) + 1)
         else:
             nxt = max(1, int(n * 0.75))
             if nxt <= best:
@@ -133,7 +199,15 @@ def run_consoles(machine, first_guess: int) -> dict[str, float]:
         if nxt in tried:
             break
         n = nxt
-    return {"classroom_twins_realtime": float(best), "classroom_display_hz_min": round(best_hz, 1)}
+    r = at_best or {}
+    return {
+        "classroom_twins_realtime": float(best),
+        "classroom_display_hz_min": round(r.get("display_hz_min", 0.0), 1),
+        "classroom_display_hz_median": round(r.get("display_hz_median", 0.0), 1),
+        "classroom_watcher_hz_min": round(r.get("watcher_hz_min", 0.0), 1),
+        "classroom_pacer_busy_share": round(r.get("pacer_busy_share", 0.0), 3),
+        "classroom_late_ms_max": round(r.get("late_ms_max", 0.0), 1),
+    }
 
 
 if __name__ == "__main__":

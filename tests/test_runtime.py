@@ -16,8 +16,9 @@ import pytest
 
 from awp_console.config import load_machine
 from awp_console.control.controller import FMI_STALE, SPN_COMMAND, SPN_LOOP, Controller, OperatorCommand
+from awp_console.link.signals import ValveDemands
 from awp_console.link.twin import TwinLink
-from awp_console.runtime import MachineLoop, StampedCommand
+from awp_console.runtime import LoopGroup, MachineLoop, StampedCommand
 
 MACHINE = load_machine("awp24")
 SAFETY = MACHINE.controller.safety
@@ -262,3 +263,178 @@ def test_paced_a_sigstop_of_the_process_sends_zero_flow_on_the_first_tick_after_
     assert first.demands.is_neutral() and not first.status.enabled  # zero flow at once
     assert first.status.reason.startswith("loop overrun 1.") and first.overruns >= 1
     assert all(s.demands.is_neutral() for s in snaps[i:])
+
+
+# -- group mode: one pacer thread for many loops (the classroom) --------------------------------
+class BreakableTwin(RecordingTwin):
+    """The twin whose ground-truth read raises while ``broken`` (past the loop's own guards), and
+    which keeps the demands the loop last sent to its valves."""
+
+    def __init__(self, machine, **kw):
+        super().__init__(machine, **kw)
+        self.broken = False
+        self.sent: ValveDemands | None = None
+
+    def send_demands(self, demands):
+        self.sent = demands
+        super().send_demands(demands)
+
+    def truth(self):
+        if self.broken:
+            raise RuntimeError("truth read failed")
+        return super().truth()
+
+
+@pytest.fixture()
+def group():
+    g = LoopGroup()
+    loops = []
+    for _ in range(3):
+        lp = MachineLoop(MACHINE, BreakableTwin(MACHINE), Controller(MACHINE, shaper="none"))
+        lp.run(0.3)
+        loops.append(g.add(lp))
+    yield g, loops
+    for lp in loops:
+        lp.stop()
+        lp.link.close()
+    g.close()
+
+
+def lifting(lp) -> bool:
+    s = lp.latest
+    return s is not None and s.status.enabled and s.status.u[1] == pytest.approx(QMAX_LIFT)
+
+
+def drive(loops, sources, tries: int = 5) -> None:
+    """Get every loop lifting from ``sources``; an overrun on the way (a scheduling stall of
+    this shared machine) holds motion, so re-arm with a neutral command and try again."""
+    for _ in range(tries):
+        for lp in loops:
+            lp.set_source(lambda: NEUTRAL_ENABLED)
+        assert wait_for(lambda: all(lp.latest is not None and lp.latest.status.reason == "" for lp in loops), 10.0)
+        for lp, src in zip(loops, sources):
+            lp.set_source(src)
+        if wait_for(lambda: all(lifting(lp) for lp in loops), 3.0):
+            return
+    raise AssertionError(f"not lifting: {[(lp.overruns, lp.latest.status.reason) for lp in loops]}")
+
+
+def test_group_paces_every_loop_in_one_thread(group):
+    g, loops = group
+    before = threading.active_count()
+    for lp in loops:
+        lp.start()
+    assert threading.active_count() == before + 1 and all(lp.running for lp in loops)
+    t0 = [lp.link.time_s for lp in loops]
+    w0 = time.monotonic()
+    assert wait_for(lambda: all(lp.link.time_s - t >= 1.0 for lp, t in zip(loops, t0)), 10.0)
+    wall = time.monotonic() - w0
+    for lp, t in zip(loops, t0):  # paced: link time follows the wall clock, not the CPU
+        assert lp.link.time_s - t <= wall + 0.05
+
+
+def test_group_a_station_whose_tick_raises_stops_only_that_station(group, caplog):
+    g, (a, b, c) = group
+    for lp in (a, b, c):
+        lp.start()
+    drive((a, b, c), [lambda: LIFT] * 3)
+    with caplog.at_level(logging.ERROR, logger="awp_console.runtime"):
+        b.link.broken = True
+        assert wait_for(lambda: any("truth read failed" in f for f in b.loop_faults), 5.0)
+        assert wait_for(lambda: b.link.sent is not None and b.link.sent.is_neutral(), 5.0)
+        snap = b.latest  # the fault shows in the station's snapshot, valves neutral
+        assert any("loop tick failed: RuntimeError: truth read failed" in f for f in snap.faults)
+        assert snap.demands.is_neutral()
+        # the others keep their pace and their motion meanwhile
+        ta, tc = a.link.time_s, c.link.time_s
+        assert wait_for(lambda: a.link.time_s > ta + 0.3 and c.link.time_s > tc + 0.3, 5.0)
+        assert lifting(a) and lifting(c) and not a.loop_faults and not c.loop_faults
+        assert b.link.sent.is_neutral()
+    assert any("Traceback" in r.getMessage() and "truth read failed" in r.getMessage() for r in caplog.records)
+    # repaired: the station stays stopped while its source still says "lift" (held until neutral)
+    b.link.broken = False
+    t = b.link.time_s
+    assert wait_for(lambda: b.link.time_s > t + 0.2, 5.0)
+    assert not b.latest.status.enabled and b.latest.demands.is_neutral()
+    b.set_source(lambda: NEUTRAL_ENABLED)
+    assert wait_for(lambda: b.latest.status.reason == "", 5.0)
+    b.set_source(lambda: LIFT)
+    assert wait_for(lambda: lifting(b), 5.0)
+
+
+def test_group_every_station_command_expires(group):
+    g, loops = group
+    recs = [Recorder() for _ in loops]
+    for lp, rec in zip(loops, recs):
+        lp.add_listener(rec)
+        lp.start()
+    t_set = time.monotonic()
+    for lp in loops:
+        lp.set_command(LIFT)  # once: the pacer ticks on, the command ages on the clock
+    assert wait_for(lambda: all(lp.latest.status.reason == "command stale" for lp in loops), 10.0)
+    elapsed = time.monotonic() - t_set
+    assert SAFETY.deadman_timeout_s <= elapsed < SAFETY.deadman_timeout_s + 1.0
+    assert wait_for(lambda: all(lp.latest.demands.is_neutral() for lp in loops), 5.0)
+    for rec in recs:
+        snaps = rec.all()
+        assert any(s.status.enabled for s in snaps)  # it moved before it expired
+        stale = [s for s in snaps if s.command_age_s > SAFETY.deadman_timeout_s]
+        assert stale and all(not s.status.enabled for s in stale)
+
+
+def test_group_a_late_tick_is_an_overrun_for_every_station(group):
+    """One station's source stalls 0.3 s once: every station's next tick starts late, each one
+    counts an overrun and stops motion; the pacer resyncs (no catch-up burst)."""
+    g, loops = group
+    state = {"stall": False}
+
+    def stalling():
+        if state["stall"]:
+            state["stall"] = False
+            time.sleep(0.3)
+        return LIFT
+
+    recs = []
+    for lp in loops:
+        rec = Recorder()
+        lp.add_listener(rec)
+        recs.append(rec)
+        lp.start()
+    drive(loops, [stalling if i == 1 else (lambda: LIFT) for i in range(len(loops))])
+    before = [lp.overruns for lp in loops]
+    g_before = g.overruns
+    seen = [len(rec.all()) for rec in recs]
+    state["stall"] = True
+    assert wait_for(lambda: all(lp.overruns > n for lp, n in zip(loops, before)), 10.0)
+    assert g.overruns > g_before
+    for lp, rec, n, k in zip(loops, recs, before, seen):
+        late = next(s for s in rec.all()[k:] if s.late_s >= 0.25)
+        assert late.overruns == n + 1 and not late.status.enabled
+        assert late.status.reason.startswith("loop overrun 0.") and (SPN_LOOP, FMI_STALE) in codes(late)
+        assert wait_for(lambda lp=lp: lp.latest.demands.is_neutral(), 5.0)
+    t_late = recs[0].wall[next(k for k, s in enumerate(recs[0].all()) if s.late_s >= 0.25)]
+    burst = [w for w in recs[0].wall if 0 < w - t_late <= 0.2]
+    assert len(burst) <= 0.2 / loops[0].dt_s + 2
+
+
+def test_group_stop_leaves_the_pacer_and_start_rejoins(group):
+    g, (a, b, c) = group
+    for lp in (a, b, c):
+        lp.start()
+    assert wait_for(lambda: all(lp.latest is not None and lp.latest.t_s > 0.5 for lp in (a, b, c)), 10.0)
+    b.stop()
+    assert not b.running and b not in g.members
+    t_b, t_a = b.link.time_s, a.link.time_s
+    assert wait_for(lambda: a.link.time_s > t_a + 0.3, 5.0)
+    assert b.link.time_s == t_b
+    b.start()
+    assert wait_for(lambda: b.link.time_s > t_b + 0.2, 5.0)
+
+
+def test_group_refuses_a_loop_of_another_period(group):
+    g, _ = group
+    lp = MachineLoop(MACHINE, RecordingTwin(MACHINE), Controller(MACHINE, shaper="none"))
+    lp.dt_s = 2 * lp.dt_s
+    with pytest.raises(ValueError, match="control period"):
+        g.add(lp)
+    lp.link.close()

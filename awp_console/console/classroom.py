@@ -10,7 +10,12 @@ server per trainee keeps each trainee's page exactly the single-console page (sa
 tests), isolates a misbehaving browser to its own station, and lets a watcher (a second browser
 of the same trainee, the instructor) open that station's page read-only.
 
-Threads per station: the paced machine loop (100 Hz), the display thread and viser's event loop.
+Threads: one pacer (:class:`awp_console.runtime.LoopGroup`) ticks every station's machine loop
+each control period (each loop keeps its own command expiry, overrun stop and fault handling; a
+station whose tick raises stops alone), one display thread
+(:class:`awp_console.console.served.SharedDisplay`) pushes frames to the stations a browser
+watches at a rate adapted to the load, and viser's event loop per station. The instructor's
+pause and resume stop and start a station's loop as before (it leaves and rejoins the pacer).
 ``bench/classroom.py`` measures how many stations this runtime keeps at real time.
 """
 
@@ -83,12 +88,16 @@ class Classroom:
         with_instructor: bool = True,
     ):
         from awp_console.console.app import Console
+        from awp_console.console.served import SharedDisplay
+        from awp_console.runtime import LoopGroup
 
         n = len(names)
         ports = ports or plan_ports(opts.host, opts.port, n + (1 if with_instructor else 0))
         self.machine, self.opts = machine, opts
         self.stations = tuple(Station(i + 1, names[i], ports[i]) for i in range(n))
         self.consoles: list = []
+        self.pacer = LoopGroup(name="classroom-loops")
+        self.display = None
         try:
             for st in self.stations:
                 o = replace(opts, port=st.port)
@@ -97,7 +106,9 @@ class Classroom:
                 if c.port != st.port:  # someone took the port between the check and viser's bind
                     raise InputError(f"port {st.port} on {opts.host} was taken while starting (viser chose {c.port})")
                 c.station = st
+                self.pacer.add(c.loop)
                 c.server.gui.add_markdown(f"**station {st.index}: {st.name}**", order=-200.0)
+            self.display = SharedDisplay(self.consoles, self.consoles[0].display_hz if n else 1.0, pacer=self.pacer)
             self.instructor = None
             if with_instructor:
                 from awp_console.console.instructor import InstructorPage
@@ -109,18 +120,23 @@ class Classroom:
 
     def start(self) -> None:
         for c in self.consoles:
-            c.start()
+            c.loop.start()  # joins the shared pacer (the console's own display thread stays idle)
+        self.display.start()
         if self.instructor is not None:
             self.instructor.start()
 
     def stop(self) -> None:
         if getattr(self, "instructor", None) is not None:
             self.instructor.stop()
+        if getattr(self, "display", None) is not None:
+            self.display.stop()
         for c in self.consoles:
             try:
                 c.stop()
             except Exception:  # noqa: BLE001 - stop the others anyway
                 log.exception("stopping station %s", getattr(c, "station", "?"))
+        if getattr(self, "pacer", None) is not None:
+            self.pacer.close()
 
     def describe(self) -> str:
         rows = [f"  station {s.index} ({s.name}): {c.url}" for s, c in zip(self.stations, self.consoles)]

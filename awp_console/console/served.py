@@ -203,6 +203,96 @@ class ServedConsole:
                 next_t = time.perf_counter()
 
 
+class SharedDisplay:
+    """One display thread for many consoles (the classroom's stations), at a rate adapted to load.
+
+    Each round pushes one frame to every station that has a browser connected (a station nobody
+    watches skips its frames; its machine loop runs on regardless), then waits for the next round.
+    The round rate is the highest, up to ``max_hz``, at which the display's own work stays within
+    ``cpu_share`` of one core (the frames' cost, measured, counted twice for viser's sending of
+    them), and it is halved while the machine loops' pacer (``pacer``, a
+    :class:`awp_console.runtime.LoopGroup`) starts its ticks late: the machines come first.
+    ``hz`` is the current round rate; a station's own :class:`AdaptiveRate` can slow it further
+    for a slow browser.
+    """
+
+    LATE_HIGH_S = 0.03  # a pacer tick this late: the display halves its rate
+    LATE_LOW_S = 0.01  # every pacer tick within this: the rate may rise again
+    UP_AFTER_S = 2.0
+    DOWN_AFTER_S = 0.5
+    VIEWER_FACTOR = 2.0  # viser's sending of a frame, relative to building it
+
+    def __init__(self, consoles, max_hz: float, *, pacer=None, cpu_share: float = 0.25, min_hz: float = 2.0):
+        import threading
+
+        self.consoles = list(consoles)
+        self.max_hz, self.min_hz = float(max_hz), min(float(min_hz), float(max_hz))
+        self.hz = self.max_hz
+        self.pacer = pacer
+        self.cpu_share = cpu_share
+        self.cost_s = 0.0  # smoothed cost of one round's frames, s
+        self.rounds = 0
+        self.skipped = 0  # station frames skipped for want of a browser
+        self._limit_hz = self.max_hz  # the load-feedback limit (halved on late pacer ticks)
+        self._changed_s = -float("inf")
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="classroom-display", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(timeout=2.0)
+
+    def _round(self) -> int:
+        """One frame to every watched station; returns how many got one."""
+        pushed = 0
+        for c in self.consoles:
+            if not c.clients:
+                self.skipped += 1
+                continue
+            try:
+                c.push_frame(self.rounds)
+                pushed += 1
+            except Exception as e:  # noqa: BLE001 - one station's display must not stop the others
+                try:
+                    c._status_md.content = f"display error: {type(e).__name__}: {e}"
+                except Exception:  # noqa: BLE001
+                    pass
+        return pushed
+
+    def adapt(self, cost_s: float, pacer_late_s: float, now_s: float) -> float:
+        """The next round rate from this round's cost and the pacer's latest lateness."""
+        self.cost_s = cost_s if self.cost_s == 0.0 else 0.8 * self.cost_s + 0.2 * cost_s
+        if pacer_late_s > self.LATE_HIGH_S and now_s - self._changed_s > self.DOWN_AFTER_S:
+            self._limit_hz, self._changed_s = max(self.min_hz, self._limit_hz / 2), now_s
+        elif pacer_late_s < self.LATE_LOW_S and now_s - self._changed_s > self.UP_AFTER_S:
+            if self._limit_hz < self.max_hz:
+                self._limit_hz, self._changed_s = min(self.max_hz, self._limit_hz * 2), now_s
+        budget_hz = self.cpu_share / (self.VIEWER_FACTOR * self.cost_s) if self.cost_s > 0 else self.max_hz
+        self.hz = max(self.min_hz, min(self._limit_hz, budget_hz))
+        return self.hz
+
+    def _run(self) -> None:
+        next_t = time.perf_counter()
+        while not self._stop.is_set():
+            t0 = time.perf_counter()
+            pushed = self._round()
+            t1 = time.perf_counter()
+            self.rounds += 1
+            late = self.pacer.take_peak_late() if self.pacer is not None else 0.0
+            if pushed:
+                self.adapt(t1 - t0, late, t1)
+            next_t += 1.0 / self.hz
+            delay = next_t - time.perf_counter()
+            if delay > 0:
+                self._stop.wait(delay)
+            else:
+                next_t = time.perf_counter()
+
+
 #: the PIN field is drawn as dots: viser 1.1.1's text input has no password type; it renders the
 #: label as ``<label for=UUID>`` (the handle's uuid) in the same flex row as the input, so the
 #: row is found with ``:has()``; ``-webkit-text-security`` works in Chromium, Safari and Firefox

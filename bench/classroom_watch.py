@@ -1,0 +1,77 @@
+"""Lightweight browser stand-ins for the classroom bench: one websocket per station, each
+registering as a viser client (its first camera message, as a browser's page sends) and counting
+the message windows that reach it. Runs in its own process (browsers are not in the server's
+process): ``python -m awp_console.bench.classroom_watch URL...`` prints "ready" once every
+client is registered; a "reset" line on stdin zeroes the counts, a "report" line prints one JSON
+line {url: windows per second since the reset} and exits.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import sys
+import time
+
+CAMERA = {
+    "type": "ViewerCameraMessage",
+    "wxyz": [1.0, 0.0, 0.0, 0.0],
+    "position": [-9.0, -17.0, 9.0],
+    "fov": 0.87,
+    "near": 0.01,
+    "far": 1000.0,
+    "image_height": 400,
+    "image_width": 640,
+    "look_at": [7.0, 0.0, 3.0],
+    "up_direction": [0.0, 0.0, 1.0],
+}
+
+
+class Count:
+    def __init__(self):
+        self.windows = 0
+        self.since_s = time.monotonic()
+
+    def reset(self) -> None:
+        self.windows, self.since_s = 0, time.monotonic()
+
+    def hz(self) -> float:
+        return self.windows / max(time.monotonic() - self.since_s, 1e-9)
+
+
+async def watch(url: str, count: Count, ready: asyncio.Event) -> None:
+    import msgspec
+    import viser
+    import websockets
+
+    ws_url = url.replace("http://", "ws://")
+    async with websockets.connect(
+        ws_url, subprotocols=[f"viser-v{viser.__version__}"], max_size=None, compression=None
+    ) as ws:
+        await ws.send(msgspec.msgpack.encode(CAMERA))
+        ready.set()
+        async for _ in ws:
+            count.windows += 1
+
+
+async def main(urls: list[str]) -> None:
+    counts = {u: Count() for u in urls}
+    readies = [asyncio.Event() for _ in urls]
+    tasks = [asyncio.create_task(watch(u, counts[u], r)) for u, r in zip(urls, readies)]
+    await asyncio.wait_for(asyncio.gather(*(r.wait() for r in readies)), 60)
+    print("ready", flush=True)
+    loop = asyncio.get_running_loop()
+    while True:
+        line = (await loop.run_in_executor(None, sys.stdin.readline)).strip()
+        if line == "reset":
+            for c in counts.values():
+                c.reset()
+        elif line in ("report", ""):
+            print(json.dumps({u: round(c.hz(), 2) for u, c in counts.items()}), flush=True)
+            break
+    for t in tasks:
+        t.cancel()
+
+
+if __name__ == "__main__":
+    asyncio.run(main(sys.argv[1:]))
