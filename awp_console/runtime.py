@@ -408,6 +408,8 @@ class LoopGroup:
         self.max_late_s = 0.0
         self.ticks = 0
         self.busy_s = 0.0  # time spent ticking members, s (for the benchmark's busy share)
+        self.cpu_s = 0.0  # the pacer thread's CPU time spent ticking members, s
+        self.member_ticks = 0  # member loop ticks run
         self._peak_late_s = 0.0  # the latest member tick start since take_peak_late()
 
     @property
@@ -462,13 +464,16 @@ class LoopGroup:
                     self._wake.wait()
                 next_t = clock()
                 continue
-            t0 = clock()
+            t0, c0 = clock(), time.thread_time()
             with self._tick_lock:
                 members = self._members
+                if not members:  # the last one left meanwhile
+                    continue
                 late = t0 - next_t
                 if late > self.max_late_s:
                     self.max_late_s = late
-                group_overrun = any(late > lp.overrun_limit_s for lp in members)
+                limit = min(lp.overrun_limit_s for lp in members)
+                group_overrun = late > limit
                 if group_overrun:
                     next_t = t0
                 overran = group_overrun
@@ -489,8 +494,10 @@ class LoopGroup:
                     self.overruns += 1
             t1 = clock()
             self.busy_s += t1 - t0
+            self.cpu_s += time.thread_time() - c0
             self.ticks += 1
-            if t1 - next_t > max(lp.overrun_limit_s for lp in members):
+            self.member_ticks += len(members)
+            if t1 - next_t > limit:
                 next_t = t1  # resync: no burst of catch-up ticks (each member's gap counts)
             next_t += dt
             delay = next_t - clock()

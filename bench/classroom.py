@@ -14,12 +14,20 @@ thread and a viser server. :func:`run_consoles` starts that runtime for N statio
 by one lightweight websocket client (bench/classroom_watch.py, in its own process as a browser
 would be; it registers as a viser client, so the station pushes frames and viser sends them), for
 a few seconds each trial, and counts a station as real time when its twin's clock kept up with
-the wall clock (no overrun, no tick started more than 50 ms late). "classroom_twins_realtime" is
+the wall clock (no overrun, no tick started more than 50 ms late). Each station's twin moves
+(its loop pulls the closed-loop bench's stick pattern, its own phase), so every frame has
+something new to show. "classroom_twins_realtime" is
 the largest N where every station did; at that N, "classroom_display_hz_min" and
 "classroom_display_hz_median" are the stations' display rates (frames pushed per second),
 "classroom_watcher_hz_min" the slowest watcher's rate of viser message windows received,
 "classroom_pacer_busy_share" the pacer thread's busy share of the wall clock and
 "classroom_late_ms_max" the latest tick start (or clock lag) of any station.
+What a station costs, load aside (CPU time does not grow while other processes hold the
+cores): "classroom_station_cpu_share" (the server process's CPU seconds per second, per station,
+watcher process excluded), "classroom_tick_cpu_ms" (the pacer's CPU per station tick),
+"classroom_frame_cpu_ms" (the display thread's CPU per station frame) and
+"classroom_twins_cpu_capacity", how many stations fit in 80 % of one core at that cost (one
+process runs Python on one core at a time): what an idle machine would keep at real time.
 """
 
 from __future__ import annotations
@@ -33,6 +41,7 @@ RUN_S = 4.0  # paced seconds per trial
 MAX_LAG_S = 0.05
 MAX_TRIALS = 6
 MAX_STATIONS = 40  # the classroom's --classroom limit
+CPU_BUDGET = 0.8  # of one core (one process: the GIL), for "classroom_twins_cpu_capacity"
 
 
 def _trial(loops, cmds, run_s: float) -> tuple[bool, float]:
@@ -138,7 +147,9 @@ def _console_trial(machine, n: int) -> dict:
     room = Classroom(machine, ServeOptions(port=0), tuple(f"t{i}" for i in range(n)), with_instructor=False)
     watchers = None
     try:
-        room.start()  # nobody holds control: each twin and controller runs at rest
+        for i, c in enumerate(room.consoles):  # each twin moves (its own stick pattern): frames to show
+            c.loop.set_source(lambda lp=c.loop, i=i: command(round(lp.link.time_s / lp.dt_s), phase=i))
+        room.start()
         watchers = _start_watchers([c.url for c in room.consoles])
         if not wait_for(lambda: all(c.clients for c in room.consoles), WATCH_READY_S):
             raise RuntimeError("bench.classroom: a station did not register its watcher client")
@@ -147,7 +158,9 @@ def _console_trial(machine, n: int) -> dict:
         start = [(time.perf_counter(), c.loop.link.time_s, c.loop.overruns, c.frames) for c in room.consoles]
         for c in room.consoles:
             c.loop.max_late_s = 0.0
-        busy0, wall0 = pacer.busy_s, time.perf_counter()
+        disp = room.display
+        busy0, wall0, cpu0 = pacer.busy_s, time.perf_counter(), time.process_time()
+        pcpu0, ticks0, dcpu0, frames0 = pacer.cpu_s, pacer.member_ticks, disp.cpu_s, disp.frames
         watchers.stdin.write("reset\n")
         watchers.stdin.flush()
         time.sleep(CONSOLE_RUN_S)
@@ -160,7 +173,11 @@ def _console_trial(machine, n: int) -> dict:
             ok &= c.loop.overruns == o0 and c.loop.max_late_s <= MAX_LAG_S and lag <= MAX_LAG_S
             late = max(late, c.loop.max_late_s, lag)
             hz.append((c.frames - f0) / wall)
-        busy = (pacer.busy_s - busy0) / (time.perf_counter() - wall0)
+        span = time.perf_counter() - wall0
+        busy = (pacer.busy_s - busy0) / span
+        cpu_share = (time.process_time() - cpu0) / span
+        tick_ms = 1000 * (pacer.cpu_s - pcpu0) / max(1, pacer.member_ticks - ticks0)
+        frame_ms = 1000 * (disp.cpu_s - dcpu0) / max(1, disp.frames - frames0)
         line = _read_line(watchers, 10.0)
         seen = json.loads(line) if line else {}
         got = [float(seen.get(c.url, 0.0)) for c in room.consoles]
@@ -172,6 +189,10 @@ def _console_trial(machine, n: int) -> dict:
             "pacer_busy_share": busy,
             "late_ms_max": 1000 * late,
             "display_round_hz": room.display.hz,
+            "n": n,
+            "process_cpu_share": cpu_share,
+            "tick_cpu_ms": tick_ms,
+            "frame_cpu_ms": frame_ms,
         }
     finally:
         if watchers is not None:
@@ -183,11 +204,11 @@ def _console_trial(machine, n: int) -> dict:
 def run_consoles(machine, first_guess: int) -> dict[str, float]:
     """The largest classroom (stations as ``serve --classroom`` runs them, a watcher client on
     each) kept at real time, and what its stations got."""
-    n, best, at_best = min(first_guess, MAX_STATIONS), 0, None
+    n, best, at_best, last = min(first_guess, MAX_STATIONS), 0, None, {}
     tried: set[int] = set()
     for _ in range(MAX_TRIALS):
         tried.add(n)
-        r = _console_trial(machine, n)
+        r = last = _console_trial(machine, n)
         if r["ok"]:
             if n > best:
                 best, at_best = n, r
@@ -200,6 +221,8 @@ def run_consoles(machine, first_guess: int) -> dict[str, float]:
             break
         n = nxt
     r = at_best or {}
+    cost = at_best or last  # the CPU cost per station (the process's CPU time, one core's worth)
+    per_station = cost["process_cpu_share"] / cost["n"]
     return {
         "classroom_twins_realtime": float(best),
         "classroom_display_hz_min": round(r.get("display_hz_min", 0.0), 1),
@@ -207,6 +230,10 @@ def run_consoles(machine, first_guess: int) -> dict[str, float]:
         "classroom_watcher_hz_min": round(r.get("watcher_hz_min", 0.0), 1),
         "classroom_pacer_busy_share": round(r.get("pacer_busy_share", 0.0), 3),
         "classroom_late_ms_max": round(r.get("late_ms_max", 0.0), 1),
+        "classroom_station_cpu_share": round(per_station, 4),
+        "classroom_tick_cpu_ms": round(cost["tick_cpu_ms"], 3),
+        "classroom_frame_cpu_ms": round(cost["frame_cpu_ms"], 3),
+        "classroom_twins_cpu_capacity": float(int(CPU_BUDGET / per_station)) if per_station > 0 else 0.0,
     }
 
 

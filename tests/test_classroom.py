@@ -219,3 +219,45 @@ def test_instructor_page_needs_its_pin_over_the_websocket(room):
         assert wait_for(lambda: "control:" in st.live[1].content, 10)  # the live view runs
     finally:
         cl.close()
+
+
+# -- the shared pacer and display -------------------------------------------------------------------
+def test_one_pacer_thread_ticks_every_station(room):
+    import threading
+
+    assert set(room.pacer.members) == {c.loop for c in room.consoles}
+    names = [t.name for t in threading.enumerate()]
+    assert names.count("classroom-loops") == 1 and "machine-loop" not in names
+    assert names.count("classroom-display") == 1 and "console-display" not in names
+
+
+def test_a_station_without_a_browser_skips_frames_and_its_machine_runs(room):
+    a = room.consoles[0]
+    assert wait_for(lambda: not a.clients, 20), "a browser is still connected"
+    f0, t0 = a.frames, a.loop.latest.t_s
+    assert wait_for(lambda: a.loop.latest.t_s > t0 + 0.5, 10)
+    assert a.frames == f0  # nobody watches: no frame built
+    cl = RawClient(a.url).connect()
+    try:
+        assert wait_for(lambda: a.clients, 20)
+        assert wait_for(lambda: a.frames > f0, 10), "a watched station got no frame"
+    finally:
+        cl.close()
+
+
+def test_a_station_at_rest_still_gets_a_new_alarm_at_once(room):
+    """At rest the display holds back frames with nothing new (frame_key); a fault, an alarm or a
+    stop reason changes the key, so that frame goes out in the next round."""
+    from dataclasses import replace
+
+    from awp_console.console.served import frame_key
+
+    c = room.consoles[1]
+    snap = c.loop.latest
+    key = frame_key(snap, c)
+    assert frame_key(replace(snap), c) == key  # the same picture: nothing to send
+    assert frame_key(replace(snap, faults=snap.faults + ("loop tick failed: X",)), c) != key
+    st = replace(snap.status, alarms=snap.status.alarms + ("TILT: chassis tilt beyond the limit",))
+    assert frame_key(replace(snap, status=st), c) != key
+    st = replace(snap.status, estop_latched=not snap.status.estop_latched)
+    assert frame_key(replace(snap, status=st), c) != key

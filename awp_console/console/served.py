@@ -207,7 +207,9 @@ class SharedDisplay:
     """One display thread for many consoles (the classroom's stations), at a rate adapted to load.
 
     Each round pushes one frame to every station that has a browser connected (a station nobody
-    watches skips its frames; its machine loop runs on regardless), then waits for the next round.
+    watches skips its frames; its machine loop runs on regardless; a station whose twin is at rest
+    with nothing new to show (:func:`frame_key`) gets a frame every ``REST_PERIOD_S`` only), then
+    waits for the next round.
     The round rate is the highest, up to ``max_hz``, at which the display's own work stays within
     ``cpu_share`` of one core (the frames' cost, measured, counted twice for viser's sending of
     them), and it is halved while the machine loops' pacer (``pacer``, a
@@ -216,6 +218,7 @@ class SharedDisplay:
     for a slow browser.
     """
 
+    REST_PERIOD_S = 0.5  # a station at rest (frame_key unchanged) gets a frame this often
     LATE_HIGH_S = 0.03  # a pacer tick this late: the display halves its rate
     LATE_LOW_S = 0.01  # every pacer tick within this: the rate may rise again
     UP_AFTER_S = 2.0
@@ -232,7 +235,12 @@ class SharedDisplay:
         self.cpu_share = cpu_share
         self.cost_s = 0.0  # smoothed cost of one round's frames, s
         self.rounds = 0
+        self.frames = 0  # station frames pushed
+        self.cpu_s = 0.0  # the display thread's CPU time building frames, s
         self.skipped = 0  # station frames skipped for want of a browser
+        self._shown: list = [None] * len(self.consoles)  # the snapshot each station's last frame showed
+        self._keys: list = [None] * len(self.consoles)  # its frame_key
+        self._shown_s = [-float("inf")] * len(self.consoles)  # when (perf_counter s)
         self._limit_hz = self.max_hz  # the load-feedback limit (halved on late pacer ticks)
         self._changed_s = -float("inf")
         self._stop = threading.Event()
@@ -246,16 +254,26 @@ class SharedDisplay:
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)
 
-    def _round(self) -> int:
-        """One frame to every watched station; returns how many got one."""
+    def _round(self, now_s: float) -> int:
+        """One frame to every watched station whose machine ticked since its last frame (a
+        paused twin's page keeps its last frame); returns how many got one."""
         pushed = 0
-        for c in self.consoles:
+        for i, c in enumerate(self.consoles):
             if not c.clients:
                 self.skipped += 1
                 continue
+            snap = c.loop.latest
+            if snap is self._shown[i]:
+                continue
+            key = frame_key(snap, c)
+            if key is not None and key == self._keys[i] and now_s - self._shown_s[i] < self.REST_PERIOD_S:
+                continue  # at rest, nothing new to show: the scene stays, texts at the rest rate
+            frames = c.frames
             try:
                 c.push_frame(self.rounds)
                 pushed += 1
+                if c.frames > frames:  # pushed (not held back by the station's own rate)
+                    self._shown[i], self._keys[i], self._shown_s[i] = snap, key, now_s
             except Exception as e:  # noqa: BLE001 - one station's display must not stop the others
                 try:
                     c._status_md.content = f"display error: {type(e).__name__}: {e}"
@@ -278,9 +296,11 @@ class SharedDisplay:
     def _run(self) -> None:
         next_t = time.perf_counter()
         while not self._stop.is_set():
-            t0 = time.perf_counter()
-            pushed = self._round()
+            t0, c0 = time.perf_counter(), time.thread_time()
+            pushed = self._round(t0)
             t1 = time.perf_counter()
+            self.cpu_s += time.thread_time() - c0
+            self.frames += pushed
             self.rounds += 1
             late = self.pacer.take_peak_late() if self.pacer is not None else 0.0
             if pushed:
@@ -291,6 +311,38 @@ class SharedDisplay:
                 self._stop.wait(delay)
             else:
                 next_t = time.perf_counter()
+
+
+#: joint changes below these show no difference on the page (rad, m): the twin is at rest
+REST_ANGLE_RAD = 1e-4
+REST_LENGTH_M = 2e-4
+
+
+def frame_key(snap, console):
+    """What a frame shows that must reach the page at once: the twin's pose (quantised to what
+    is visible), the alarms, faults, e-stop and stop reason. None: no status yet (always push)."""
+    st = getattr(snap, "status", None)
+    if st is None:
+        return None
+    tr = getattr(snap, "truth", None)
+    j = getattr(tr, "joints", None) or st.joints
+    pose = (
+        round(j.theta1 / REST_ANGLE_RAD),
+        round(j.theta2 / REST_ANGLE_RAD),
+        round(j.l3 / REST_LENGTH_M),
+        round(j.theta5 / REST_ANGLE_RAD),
+    )
+    return (
+        pose,
+        st.alarms,
+        st.faults,
+        snap.faults,
+        st.estop_latched,
+        st.enabled,
+        st.reason,
+        tuple(getattr(console, "input_faults", ())),
+        getattr(console, "_input_fault", None),
+    )
 
 
 #: the PIN field is drawn as dots: viser 1.1.1's text input has no password type; it renders the
