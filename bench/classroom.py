@@ -9,28 +9,44 @@ stick pattern (a different phase of the closed-loop bench's). The largest N
 that kept up there is "classroom_bare_twins_realtime" (one stepping thread, nothing else).
 
 The classroom itself (``serve --classroom``, :mod:`awp_console.console.classroom`) runs more
-per station: its own paced loop thread, a display thread pushing frames at the display rate and
-a viser server. :func:`run_consoles` starts that runtime (no browser) for N stations, for a few
-seconds each trial, and counts a station as real time when its twin's clock kept up with the
-wall clock (no overrun, never more than 50 ms late); "classroom_twins_realtime" is the largest N
-where every station did, "classroom_display_hz_min" the slowest station's display rate there.
+per station: its machine loop in the shared pacer thread, its frames from the shared display
+thread and a viser server. :func:`run_consoles` starts that runtime for N stations, each watched
+by one lightweight websocket client (bench/classroom_watch.py, in its own process as a browser
+would be; it registers as a viser client, so the station pushes frames and viser sends them), for
+a few seconds each trial, and counts a station as real time when its twin's clock kept up with
+the wall clock (no overrun, no tick started more than 50 ms late). Each station's twin moves
+(its loop pulls the closed-loop bench's stick pattern, its own phase), so every frame has
+something new to show. "classroom_twins_realtime" is
+the largest N where every station did; at that N, "classroom_display_hz_min" and
+"classroom_display_hz_median" are the stations' display rates (frames pushed per second),
+"classroom_watcher_hz_min" the slowest watcher's rate of viser message windows received,
+"classroom_pacer_busy_share" the pacer thread's busy share of the wall clock and
+"classroom_late_ms_max" the latest tick start (or clock lag) of any station.
+What a station costs, load aside (CPU time does not grow while other processes hold the
+cores): "classroom_station_cpu_share" (the server process's CPU seconds per second, per station,
+watcher process excluded), "classroom_tick_cpu_ms" (the pacer's CPU per station tick),
+"classroom_frame_cpu_ms" (the display thread's CPU per station frame) and
+"classroom_twins_cpu_capacity", how many stations fit in 80 % of one core at that cost (one
+process runs Python on one core at a time): what an idle machine would keep at real time.
 """
 
 from __future__ import annotations
 
+import json
 import time
 from typing import TYPE_CHECKING
 
 from awp_console.bench.closed_loop import command, make_loop
 
 if TYPE_CHECKING:
-    from awp_console.config.awp import AwpMachine
     from awp_console.control.controller import OperatorCommand
     from awp_console.runtime import MachineLoop
 
 RUN_S = 4.0  # paced seconds per trial
 MAX_LAG_S = 0.05
 MAX_TRIALS = 6
+MAX_STATIONS = 40  # the classroom's --classroom limit
+CPU_BUDGET = 0.8  # of one core (one process: the GIL), for "classroom_twins_cpu_capacity"
 
 
 def _trial(loops, cmds, run_s: float) -> tuple[bool, float]:
@@ -97,42 +113,113 @@ def run() -> dict[str, float]:
 
 CONSOLE_RUN_S = 4.0
 CONSOLE_WARMUP_S = 1.0
+WATCH_READY_S = 60.0
 
 
-def _console_trial(machine: AwpMachine, n: int) -> tuple[bool, float]:
-    """N classroom stations for CONSOLE_RUN_S: (all kept up, slowest display rate Hz)."""
+def _read_line(proc, timeout_s: float) -> str:
+    """One line from the watcher process, or "" after ``timeout_s``."""
+    import select
+
+    ready, _, _ = select.select([proc.stdout], [], [], timeout_s)
+    return proc.stdout.readline().strip() if ready else ""
+
+
+def _start_watchers(urls):
+    """The watcher process (bench/classroom_watch.py): one registered websocket per station."""
+    import subprocess
+    import sys
+
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "awp_console.bench.classroom_watch", *urls],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    if _read_line(proc, WATCH_READY_S) != "ready":
+        proc.kill()
+        proc.wait()
+        raise RuntimeError(f"bench.classroom: the watcher clients did not connect to {len(urls)} stations")
+    return proc
+
+
+def _console_trial(machine, n: int) -> dict:
+    """N classroom stations, one watcher client each, for CONSOLE_RUN_S: whether every station
+    kept real time, each station's display rate (frames pushed/s; windows reaching its watcher/s)
+    and the pacer's busy share."""
+    from awp_console.console.browser import wait_for
     from awp_console.console.classroom import Classroom
     from awp_console.console.options import ServeOptions
 
     room = Classroom(machine, ServeOptions(port=0), tuple(f"t{i}" for i in range(n)), with_instructor=False)
+    watchers = None
     try:
-        room.start()  # no browser holds control: each twin and controller runs at rest
+        for i, c in enumerate(room.consoles):  # each twin moves (its own stick pattern): frames to show
+            c.loop.set_source(lambda lp=c.loop, i=i: command(round(lp.link.time_s / lp.dt_s), phase=i))
+        room.start()
+        watchers = _start_watchers([c.url for c in room.consoles])
+        if not wait_for(lambda: all(c.clients for c in room.consoles), WATCH_READY_S):
+            raise RuntimeError("bench.classroom: a station did not register its watcher client")
         time.sleep(CONSOLE_WARMUP_S)
+        pacer = room.pacer
         start = [(time.perf_counter(), c.loop.link.time_s, c.loop.overruns, c.frames) for c in room.consoles]
         for c in room.consoles:
             c.loop.max_late_s = 0.0
+        disp = room.display
+        assert disp is not None, "the classroom builds its display with its stations"
+        busy0, wall0, cpu0 = pacer.busy_s, time.perf_counter(), time.process_time()
+        pcpu0, ticks0, dcpu0, frames0 = pacer.cpu_s, pacer.member_ticks, disp.cpu_s, disp.frames
+        watchers.stdin.write("reset\n")
+        watchers.stdin.flush()
         time.sleep(CONSOLE_RUN_S)
-        ok, hz = True, float("inf")
+        watchers.stdin.write("report\n")
+        watchers.stdin.flush()
+        ok, hz, late = True, [], 0.0
         for (w0, t0, o0, f0), c in zip(start, room.consoles):
             wall = time.perf_counter() - w0
             lag = wall - (c.loop.link.time_s - t0)
             ok &= c.loop.overruns == o0 and c.loop.max_late_s <= MAX_LAG_S and lag <= MAX_LAG_S
-            hz = min(hz, (c.frames - f0) / wall)
-        return ok, hz
+            late = max(late, c.loop.max_late_s, lag)
+            hz.append((c.frames - f0) / wall)
+        span = time.perf_counter() - wall0
+        busy = (pacer.busy_s - busy0) / span
+        cpu_share = (time.process_time() - cpu0) / span
+        tick_ms = 1000 * (pacer.cpu_s - pcpu0) / max(1, pacer.member_ticks - ticks0)
+        frame_ms = 1000 * (disp.cpu_s - dcpu0) / max(1, disp.frames - frames0)
+        line = _read_line(watchers, 10.0)
+        seen = json.loads(line) if line else {}
+        got = [float(seen.get(c.url, 0.0)) for c in room.consoles]
+        return {
+            "ok": ok and len(got) == n,
+            "display_hz_min": min(hz),
+            "display_hz_median": sorted(hz)[n // 2],
+            "watcher_hz_min": min(got),
+            "pacer_busy_share": busy,
+            "late_ms_max": 1000 * late,
+            "display_round_hz": disp.hz,
+            "n": n,
+            "process_cpu_share": cpu_share,
+            "tick_cpu_ms": tick_ms,
+            "frame_cpu_ms": frame_ms,
+        }
     finally:
+        if watchers is not None:
+            watchers.kill()
+            watchers.wait()
         room.stop()
 
 
-def run_consoles(machine: AwpMachine, first_guess: int) -> dict[str, float]:
-    """The largest classroom (stations as ``serve --classroom`` runs them) kept at real time."""
-    n, best, best_hz = first_guess, 0, 0.0
+def run_consoles(machine, first_guess: int) -> dict[str, float]:
+    """The largest classroom (stations as ``serve --classroom`` runs them, a watcher client on
+    each) kept at real time, and what its stations got."""
+    n, best, at_best, last = min(first_guess, MAX_STATIONS), 0, None, {}
     tried: set[int] = set()
     for _ in range(MAX_TRIALS):
         tried.add(n)
-        ok, hz = _console_trial(machine, n)
-        if ok:
-            best, best_hz = max(best, n), hz if n >= best else best_hz
-            nxt = int(n * 1.4) + 1
+        r = last = _console_trial(machine, n)
+        if r["ok"]:
+            if n > best:
+                best, at_best = n, r
+            nxt = min(MAX_STATIONS, int(n * 1.4) + 1)
         else:
             nxt = max(1, int(n * 0.75))
             if nxt <= best:
@@ -140,7 +227,21 @@ def run_consoles(machine: AwpMachine, first_guess: int) -> dict[str, float]:
         if nxt in tried:
             break
         n = nxt
-    return {"classroom_twins_realtime": float(best), "classroom_display_hz_min": round(best_hz, 1)}
+    r = at_best or {}
+    cost = at_best or last  # the CPU cost per station (the process's CPU time, one core's worth)
+    per_station = cost["process_cpu_share"] / cost["n"]
+    return {
+        "classroom_twins_realtime": float(best),
+        "classroom_display_hz_min": round(r.get("display_hz_min", 0.0), 1),
+        "classroom_display_hz_median": round(r.get("display_hz_median", 0.0), 1),
+        "classroom_watcher_hz_min": round(r.get("watcher_hz_min", 0.0), 1),
+        "classroom_pacer_busy_share": round(r.get("pacer_busy_share", 0.0), 3),
+        "classroom_late_ms_max": round(r.get("late_ms_max", 0.0), 1),
+        "classroom_station_cpu_share": round(per_station, 4),
+        "classroom_tick_cpu_ms": round(cost["tick_cpu_ms"], 3),
+        "classroom_frame_cpu_ms": round(cost["frame_cpu_ms"], 3),
+        "classroom_twins_cpu_capacity": float(int(CPU_BUDGET / per_station)) if per_station > 0 else 0.0,
+    }
 
 
 if __name__ == "__main__":
