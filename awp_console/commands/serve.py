@@ -63,6 +63,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "lowers it while the operator's page cannot keep up",
     )
     p.add_argument(
+        "--db",
+        default=None,
+        metavar="PATH",
+        help="trainee records file (SQLite; default: the per-user records.sqlite)",
+    )
+    p.add_argument(
         "--classroom",
         default=None,
         metavar="N|NAMES",
@@ -108,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
         operator_pin=pin,
         allow_origins=tuple(args.allow_origin),
         display_hz=args.display_hz,
+        records_db=args.db,
     )
     if args.classroom is not None:
         from awp_console.console.classroom import parse_slots, run_classroom

@@ -32,6 +32,7 @@ from awp_console.console.scenario_run import ScenarioRun
 from awp_console.console.scenarios import load_building
 from awp_console.console.served import ServedConsole
 from awp_console.console.telemetry import Telemetry, actual_tip
+from awp_console.console.training_panel import TrainingPanel
 from awp_console.control.controller import Controller, OperatorCommand
 from awp_console.control.kinematics import Kinematics
 from awp_console.errors import AwpError, InputError
@@ -50,6 +51,7 @@ class Console(ServedConsole):
     station = None  # the classroom station (classroom.Station) this console serves, if any
     paused = False  # the instructor froze the twin (its loop stopped)
     exercise_id: str | None = None  # the exercise the instructor picked
+    training = None  # the exercise panel (training_panel.TrainingPanel)
 
     def __init__(
         self,
@@ -128,6 +130,7 @@ class Console(ServedConsole):
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
         self.loop.add_listener(self.guard_listener(self._on_tick))
+        self.training = TrainingPanel(self)  # its listener runs after _on_tick (a driver's command wins)
         self._stop = threading.Event()
         self._display = threading.Thread(target=self._display_loop, name="console-display", daemon=True)
 
@@ -268,6 +271,10 @@ class Console(ServedConsole):
         if set_plant is not None:
             set_plant(kg)  # the twin carries what the operator loads
 
+    def start_exercise(self, exercise_id: str) -> None:
+        """Start ``exercise_id`` on this console (the instructor's pick; the page's Start)."""
+        self.training.start(exercise_id)
+
     def start_scenario(self, kind: str) -> None:
         kind = ch.internal(ch.SCENARIO_LABELS, kind, "scenario")
         with self.lock:
@@ -287,13 +294,14 @@ class Console(ServedConsole):
         neutral = all(v == 0.0 for v in sticks)
         self.enable_state = self.arbiter.update(now, neutral or self.scenarios.scripted)
         sticks = self.scenarios.sticks(self._loop_t_s, self.enable_state.enabled, sticks)
-        return OperatorCommand(
+        cmd = OperatorCommand(
             mode=mode,
             sticks=sticks,
             enable=self.enable_state.enabled,
             estop=self.arbiter.estop_latched,
             speed=SPEED_RANGES[self.ui.speed.value],
         )
+        return cmd if self.training is None else self.training.command(cmd)  # replay, scripted driver
 
     def _command_source(self) -> OperatorCommand:
         """Pulled by the machine loop at the start of every tick (loop thread): the command made

@@ -71,6 +71,10 @@ class Display:
         snap = c.loop.latest
         if snap is None or snap.status is None:
             return False
+        if c.training is not None and c.training.replay_frame(n):  # the trace drives the view
+            with c.server.atomic():
+                self._push_alarm(snap)
+            return True
         st, tel, ui = snap.status, c.telemetry, c.ui
         tip = actual_tip(snap)
         tr = snap.truth
@@ -103,6 +107,8 @@ class Display:
                     c.ui_input_quality.content = text
                 c._refresh_roles()
                 self.tracker.update()
+                if c.training is not None:
+                    c.training.update_text()
             if n % PLOTS_EVERY == 1:
                 for cid in list(c.eye_clients):
                     client = c.server.get_clients().get(cid)

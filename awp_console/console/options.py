@@ -24,6 +24,7 @@ class ServeOptions:
     operator_pin: str | None = None
     allow_origins: tuple[str, ...] = ()
     display_hz: float = DISPLAY_HZ
+    records_db: str | None = None  # the trainee records file (None: the per-user default)
 
 
 def check_display_hz(hz: float) -> float:
