@@ -186,3 +186,42 @@ def test_the_instructor_injects_a_fault_and_the_trainee_sees_the_machines_alarm(
         assert "chassis_tilt" not in text(page)  # what the machine shows, not what the instructor did
     finally:
         act.clear_faults(c)
+
+
+def test_the_run_stores_the_attempt_and_a_replay_commands_neutral(tmp_path):
+    """ExerciseRun on a loop stepped by hand (no browser): the autopilot's attempt passes, is
+    stored, and its replay keeps the command neutral; the console's E-STOP beats the driver."""
+    from awp_console.console.exercise_run import ExerciseRun
+    from awp_console.control.controller import OperatorCommand
+    from awp_console.link.twin import TwinLink
+    from awp_console.runtime import MachineLoop
+    from awp_console.training.records import Records
+
+    m = load_machine("awp24")
+    loop = MachineLoop(m, TwinLink(m, seed=1))
+    run = ExerciseRun(m, loop, tmp_path / "r.sqlite")
+    loop.add_listener(run.on_tick)
+    with pytest.raises(InputError, match="empty"):
+        run.start(EXERCISE)  # nobody signed in
+    run.sign_in(NAME)
+    run.driver_factory = autopilot
+    run.start(EXERCISE)
+    console_cmd = OperatorCommand(mode="open_loop")
+    for _ in range(200):
+        loop.step()
+    assert run.command(console_cmd, estop_latched=False).enable  # the driver drives
+    stop = run.command(console_cmd, estop_latched=True)
+    assert stop.estop and not stop.enable and all(v == 0.0 for v in stop.sticks)
+    while run.running:
+        loop.step()
+    assert run.saved.wait(20) and run.save_error is None
+    assert run.attempt.result.passed
+    with Records(tmp_path / "r.sqlite") as rec:
+        row = rec.attempt(run.record_id)
+    assert row["trainee"] == NAME and row["passed"] and row["trace_rows"] == len(run.attempt.trace)
+    run.start_replay()
+    cmd = run.command(OperatorCommand(mode="open_loop", sticks=(0.0, 1.0, 0.0, 0.0), enable=True), False)
+    assert not cmd.enable and all(v == 0.0 for v in cmd.sticks)
+    assert run.replay_row() is not None
+    run.stop_replay()
+    assert run.command(console_cmd, False) is console_cmd
