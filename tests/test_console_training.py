@@ -159,7 +159,7 @@ def test_replay_shows_REPLAY_and_drives_the_view_not_the_machine(env):
     click_button(page, "Replay last attempt")
     assert wait_for(lambda: "REPLAY" in text(page), 30)
     rp = tp.run.replay
-    basket, moved, still, neutral = [], 0.0, True, True
+    basket, moved, neutral = [], 0.0, True
     t_end = time.monotonic() + 6.0
     while time.monotonic() < t_end and tp.run.replay is not None:
         basket.append(tuple(c.scene.basket.position))

@@ -236,9 +236,7 @@ class TrainingPanel:
         self._replaying = True
         t, row = got
         c = self.c
-        j = Joints(
-            row_value(row, "theta1_rad"), row_value(row, "theta2_rad"), row_value(row, "l3_m"), row_value(row, "theta5_rad")
-        )
+        j = Joints(*(row_value(row, n) for n in ("theta1_rad", "theta2_rad", "l3_m", "theta5_rad")))
         if not all(math.isfinite(v) for v in (j.theta1, j.theta2, j.l3, j.theta5)):
             return True
         tip = np.array([row_value(row, "tip_x_m"), row_value(row, "tip_y_m"), row_value(row, "tip_z_m")])
