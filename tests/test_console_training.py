@@ -4,6 +4,10 @@ A trainee types their name and signs in, picks an exercise from the list by its 
 the exercise's scripted driver (the autopilot, or the careless one) drives through the loop's
 command on the server side; the page shows PASS or FAIL as the criteria say, and the record is
 in ``awp-console records export --csv`` run as a real subprocess on the test's SQLite file.
+The attempts run on the console's own loop, stepped by a test thread (about twice real time)
+instead of the pacer: on this loaded 2-core box paced ticks start late now and then, and the
+machine then stops motion until the sticks come back to neutral (as it must), which a timed
+script cannot do. Everything else (listeners, command, display, page) is the console's.
 The instructor injects a fault and the trainee's page shows the machine's alarm; a replay drives
 the page from the stored trace and never the machine.
 """
@@ -14,7 +18,9 @@ import csv
 import math
 import subprocess
 import sys
+import threading
 import time
+from contextlib import contextmanager
 
 import pytest
 
@@ -38,11 +44,11 @@ def env(tmp_path_factory):
     db = tmp_path_factory.mktemp("records") / "records.sqlite"
     m = load_machine("awp24")
     opts = ServeOptions(port=0, records_db=str(db))
-    c = Console(m, open_machine_link(opts, m), opts)
+    c = Console(m, open_machine_link(opts, m), opts, display_hz=10.0)  # less load on a busy machine
     c.start()
     try:
         with chromium_browser() as (pw, browser):
-            page = browser.new_context(viewport={"width": 1000, "height": 700}).new_page()
+            page = browser.new_context(viewport={"width": 800, "height": 500}).new_page()
             page.goto(c.url)
             assert wait_for(lambda: len(c.clients) > 0, 90), "browser did not connect"
             cid = max(c.clients)
@@ -92,12 +98,50 @@ def pick(page, handle, option: str) -> None:
     assert wait_for(lambda: handle.value == option, 10), f"the dropdown holds {handle.value!r}"
 
 
+@contextmanager
+def stepped(loop):
+    """``loop`` stepped by a thread of the test (unpaced, a tick every half period), then paced again."""
+    loop.stop()
+    done = threading.Event()
+
+    def run() -> None:
+        while not done.is_set():
+            loop.step()
+            time.sleep(loop.dt_s / 2)
+
+    th = threading.Thread(target=run, name="test-stepper", daemon=True)
+    th.start()
+    try:
+        yield
+    finally:
+        done.set()
+        th.join(timeout=5.0)
+        loop.start()
+
+
 def test_names_are_checked_in_one_line():
     assert check_trainee_name("  Anna  ") == "Anna"
     for bad, words in (("", "empty"), ("x" * 41, "at most 40"), ("a\tb", "not allowed"), ("<b>", "not allowed")):
         with pytest.raises(InputError) as e:
             check_trainee_name(bad)
         assert words in str(e.value) and "\n" not in str(e.value)
+
+
+def run_attempt(c, page, verdict: str) -> tuple[int, bool, float]:
+    """Press Start; the attempt ends with ``verdict`` on the page; (record id, passed, score)."""
+    tp = c.training
+    click_button(page, "Start exercise")
+    assert wait_for(lambda: tp.run.running, 20), "the attempt did not start"
+    att = tp.run.attempt
+    assert wait_for(lambda: "EXERCISE RUNNING" in text(page), 30)
+    assert wait_for(lambda: att.finished, 120), f"the attempt did not end ({att.time_s:.1f} s)"
+    assert wait_for(lambda: tp.run.saved.is_set(), 20) and tp.run.save_error is None
+    r = att.result
+    assert r.passed == all(x.passed for x in r.criteria)  # as its criteria say
+    assert r.passed is (verdict == "PASS"), [(x.metric, x.value, x.threshold) for x in r.criteria]
+    assert wait_for(lambda: f"{verdict}: score {r.score:.1f}" in text(page), 30)
+    assert f"stored as record {tp.run.record_id}" in text(page)
+    return tp.run.record_id, r.passed, r.score
 
 
 def test_a_trainee_signs_in_and_the_exercise_passes_or_fails_as_its_criteria_say(env):
@@ -111,23 +155,14 @@ def test_a_trainee_signs_in_and_the_exercise_passes_or_fails_as_its_criteria_say
     click_button(page, "sign in")
     assert wait_for(lambda: f"signed in: {NAME}" in text(page), 30)
     pick(page, tp.pick, TITLE)
-    assert wait_for(lambda: "shaper off" in text(page) and "time limit 60 s" in text(page), 20)
+    assert wait_for(lambda: "vibration shaper OFF" in text(page), 20), "no guidance"  # its guidance
+    assert "time limit 60 s" in text(page)
 
     outcomes = []
     for driver, verdict in ((autopilot, "PASS"), (bad_driver, "FAIL")):
         tp.run.driver_factory = driver  # the scripted operator, through the loop's command
-        click_button(page, "Start exercise")
-        assert wait_for(lambda: tp.run.running, 20), "the attempt did not start"
-        att = tp.run.attempt
-        assert wait_for(lambda: "EXERCISE RUNNING" in text(page), 30)
-        assert wait_for(lambda: att.finished, 120), f"the attempt did not end ({att.time_s:.1f} s)"
-        assert wait_for(lambda: tp.run.saved.is_set(), 20) and tp.run.save_error is None
-        r = att.result
-        assert r.passed == all(x.passed for x in r.criteria)  # as its criteria say
-        assert r.passed is (verdict == "PASS"), [(x.metric, x.value, x.threshold) for x in r.criteria]
-        assert wait_for(lambda: f"{verdict}: score {r.score:.1f}" in text(page), 30)
-        assert f"stored as record {tp.run.record_id}" in text(page)
-        outcomes.append((tp.run.record_id, r.passed, r.score))
+        with stepped(c.loop):
+            outcomes.append(run_attempt(c, page, verdict))
     tp.run.driver_factory = None
 
     out = db.parent / "attempts.csv"
@@ -177,8 +212,13 @@ def test_replay_shows_REPLAY_and_drives_the_view_not_the_machine(env):
     assert wait_for(lambda: tp.run.replay is None and "REPLAY" not in text(page), 30)
 
 
-def test_the_instructor_injects_a_fault_and_the_trainee_sees_the_machines_alarm(env):
+def test_the_instructors_pick_starts_it_and_a_fault_shows_as_the_machines_alarm(env):
     c, page, _ = env
+    tp = c.training
+    act.set_exercise(c, "cartesian")  # the instructor page's pick: Console.start_exercise
+    assert tp.run.running and tp.run.attempt.exercise.id == "cartesian" and not tp.run.attempt.autopilot
+    assert wait_for(lambda: "EXERCISE RUNNING" in text(page) and "Drive the tip in cartesian mode" in text(page), 30)
+    assert c.mode == "cartesian"  # the page follows the exercise's mode
     assert "chassis at" not in text(page)
     act.inject(c, "chassis_tilt", tilt_deg=7.0)
     try:
@@ -186,6 +226,10 @@ def test_the_instructor_injects_a_fault_and_the_trainee_sees_the_machines_alarm(
         assert "chassis_tilt" not in text(page)  # what the machine shows, not what the instructor did
     finally:
         act.clear_faults(c)
+    click_button(page, "Stop exercise")  # the trainee ends it early: scored and stored
+    assert wait_for(lambda: tp.run.saved.is_set(), 30) and tp.run.save_error is None
+    assert tp.run.attempt.result.ended_by == "trainee"
+    assert wait_for(lambda: "FAIL: score" in text(page), 30)
 
 
 def test_the_run_stores_the_attempt_and_a_replay_commands_neutral(tmp_path):

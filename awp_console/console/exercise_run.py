@@ -251,11 +251,12 @@ class ExerciseRun:
                 LiveCriterion(r.label or r.metric, r.value, r.op, r.threshold, r.unit, r.passed)
                 for r in att.result.criteria
             ]
-        rows = list(att.trace._rows)  # a copy: the loop thread appends meanwhile
+        part = Trace()
+        part._rows = list(att.trace._rows)  # a shallow copy (the loop thread appends meanwhile)
         m: dict[str, float] = {}
-        if len(rows) >= 2:
+        if len(part) >= 2:
             try:
-                m = criteria.metrics(att.exercise, Trace(rows), att.building)
+                m = criteria.metrics(att.exercise, part, att.building)
             except (ValueError, IndexError, ZeroDivisionError, FloatingPointError):
                 m = {}  # not measurable on this part of the trace yet
         out = []
