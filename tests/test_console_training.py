@@ -140,7 +140,7 @@ def run_attempt(c, page, verdict: str) -> tuple[int, bool, float]:
     assert r.passed == all(x.passed for x in r.criteria)  # as its criteria say
     assert r.passed is (verdict == "PASS"), [(x.metric, x.value, x.threshold) for x in r.criteria]
     assert wait_for(lambda: f"{verdict}: score {r.score:.1f}" in text(page), 30)
-    assert f"stored as record {tp.run.record_id}" in text(page)
+    assert wait_for(lambda: f"stored as record {tp.run.record_id}" in text(page), 30)
     return tp.run.record_id, r.passed, r.score
 
 
@@ -243,7 +243,8 @@ def test_the_run_stores_the_attempt_and_a_replay_commands_neutral(tmp_path):
 
     m = load_machine("awp24")
     loop = MachineLoop(m, TwinLink(m, seed=1))
-    run = ExerciseRun(m, loop, tmp_path / "r.sqlite")
+    latched = [False]  # the console's E-STOP latch
+    run = ExerciseRun(m, loop, tmp_path / "r.sqlite", estop_latched=lambda: latched[0])
     loop.add_listener(run.on_tick)
     with pytest.raises(InputError, match="empty"):
         run.start(EXERCISE)  # nobody signed in
@@ -263,6 +264,16 @@ def test_the_run_stores_the_attempt_and_a_replay_commands_neutral(tmp_path):
     with Records(tmp_path / "r.sqlite") as rec:
         row = rec.attempt(run.record_id)
     assert row["trainee"] == NAME and row["passed"] and row["trace_rows"] == len(run.attempt.trace)
+    run.start(EXERCISE)  # again: E-STOP pressed between ticks, the driver's next command cannot undo it
+    for _ in range(50):
+        loop.step()
+    latched[0] = True
+    loop.step()
+    loop.step()
+    assert loop.command.estop and not loop.command.enable and loop.latest.status.estop_latched
+    latched[0] = False
+    run.stop()
+    assert run.saved.wait(20) and not run.attempt.result.passed
     run.start_replay()
     cmd = run.command(OperatorCommand(mode="open_loop", sticks=(0.0, 1.0, 0.0, 0.0), enable=True), False)
     assert not cmd.enable and all(v == 0.0 for v in cmd.sticks)

@@ -81,8 +81,18 @@ class ExerciseRun:
     """One station's exercises: see the module docstring. Thread use: :meth:`on_tick` in the loop
     thread; the rest from viser's event loop or the display thread."""
 
-    def __init__(self, machine, loop, records_path=None, *, building=None, clock: Callable[[], float] = time.monotonic):
+    def __init__(
+        self,
+        machine,
+        loop,
+        records_path=None,
+        *,
+        building=None,
+        clock: Callable[[], float] = time.monotonic,
+        estop_latched: Callable[[], bool] = lambda: False,
+    ):
         self.machine, self.loop = machine, loop
+        self.estop_latched = estop_latched  # the console's E-STOP (it beats a scripted driver)
         self.records_path = records_path
         self.building = building
         self.clock = clock
@@ -169,7 +179,7 @@ class ExerciseRun:
                 self.loop.controller.reset_estop()
             self._reset_pending = True
         self._action = act
-        self.loop.set_command(act.command)
+        self.loop.set_command(self.command(act.command))
 
     def _finished(self, att) -> None:
         self.driver, self._action = None, None
@@ -190,7 +200,7 @@ class ExerciseRun:
             self.saved.set()
 
     # -- the console's command --------------------------------------------------------------
-    def command(self, cmd: OperatorCommand, estop_latched: bool) -> OperatorCommand:
+    def command(self, cmd: OperatorCommand, estop_latched: bool | None = None) -> OperatorCommand:
         """The command the machine gets, given the console's own ``cmd``: neutral while a replay
         runs, the scripted driver's while it drives; the console's E-STOP always wins."""
         if self.replay is not None:
@@ -198,7 +208,7 @@ class ExerciseRun:
         act = self._action
         if act is None:
             return cmd
-        if estop_latched:
+        if self.estop_latched() if estop_latched is None else estop_latched:
             return OperatorCommand(mode=act.command.mode, estop=True)
         return act.command
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import html
 import logging
 import math
+import time
 
 import numpy as np
 
@@ -30,7 +31,8 @@ from awp_console.errors import InputError
 log = logging.getLogger(__name__)
 
 REPLAY_WINDOW_S = 10.0
-LIVE_TEXT_PERIOD_S = 1.0  # the live criteria are measured on the trace this often
+LIVE_TEXT_PERIOD_S = 1.0  # the live criteria are measured on the trace this often, at most
+LIVE_CPU_SHARE_MAX = 0.05  # and take at most this share of the display thread's time
 REPLAY_ACCEL = plots.PlotSpec(
     "replay: tip acceleration", ("|a| (gravity removed)",), ("#d62728",), y_label="m/s^2", y_soft=(0.0, 0.5)
 )
@@ -61,7 +63,11 @@ class TrainingPanel:
 
         self.c = console
         self.run = ExerciseRun(
-            console.m, console.loop, getattr(console.opts, "records_db", None), building=console.building
+            console.m,
+            console.loop,
+            getattr(console.opts, "records_db", None),
+            building=console.building,
+            estop_latched=lambda: console.arbiter.estop_latched,
         )
         console.loop.add_listener(console.guard_listener(self.run.on_tick))
         self.exercises = {ex.title: ex for ex in load_exercises()}
@@ -69,6 +75,7 @@ class TrainingPanel:
         self._live_at = -math.inf
         self._shown: tuple = ()
         self._replaying = False
+        self._period_s = LIVE_TEXT_PERIOD_S
         gui = console.server.gui
         titles = tuple(self.exercises) or ("(no exercise)",)
         with gui.add_folder("Exercise (training)", order=-50.0, expand_by_default=True):
@@ -172,16 +179,20 @@ class TrainingPanel:
 
     def command(self, cmd):
         """The console's command as the run changes it (replay: neutral; a scripted driver's)."""
-        return self.run.command(cmd, self.c.arbiter.estop_latched)
+        return self.run.command(cmd)
 
     # -- the display thread -----------------------------------------------------------------
     def update_text(self, force: bool = False) -> None:
         """The banner and the live criteria (measured at most once a second)."""
         now = self.run.clock()
-        if not force and now - self._live_at < LIVE_TEXT_PERIOD_S:
+        if not force and now - self._live_at < self._period_s:
             return
         self._live_at = now
+        t0 = time.perf_counter()
         banner, live = self._texts()
+        # a long trace (the edge task's metrics loop over it) costs more: measure less often,
+        # so the measuring never takes more than a few percent of the CPU from the machine loop
+        self._period_s = max(LIVE_TEXT_PERIOD_S, (time.perf_counter() - t0) / LIVE_CPU_SHARE_MAX)
         if (banner, live) == self._shown:
             return
         self._shown = (banner, live)
