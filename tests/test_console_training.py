@@ -255,12 +255,21 @@ def test_the_run_stores_the_attempt_and_a_replay_commands_neutral(tmp_path):
     for _ in range(200):
         loop.step()
     assert run.command(console_cmd, estop_latched=False).enable  # the driver drives
+    live = run.live_criteria()  # measured on the trace so far: raised a little, not 10 deg yet
+    assert [c.label for c in live] == [c.label for c in run.attempt.exercise.criteria]
+    assert 0.0 < live[0].measured < 10.0 and not live[0].passed
     stop = run.command(console_cmd, estop_latched=True)
     assert stop.estop and not stop.enable and all(v == 0.0 for v in stop.sticks)
     while run.running:
         loop.step()
+        if len(run.attempt.trace) % 700 == 0:
+            run.live_criteria()  # converted piecewise as the trace grows
     assert run.saved.wait(20) and run.save_error is None
     assert run.attempt.result.passed
+    assert [(c.measured, c.passed) for c in run.live_criteria()] == [
+        (r.value, r.passed) for r in run.attempt.result.criteria
+    ]
+    assert len(run._live[1]) > 1000  # the live copy grew with the trace
     with Records(tmp_path / "r.sqlite") as rec:
         row = rec.attempt(run.record_id)
     assert row["trainee"] == NAME and row["passed"] and row["trace_rows"] == len(run.attempt.trace)

@@ -27,9 +27,35 @@ import numpy as np
 
 from awp_console.control.controller import OperatorCommand
 from awp_console.errors import InputError
-from awp_console.training.trace import INDEX, Trace
+from awp_console.training.trace import COLUMNS, INDEX, Trace
 
 NAME_MAX_CHARS = 40
+#: rows converted to numpy per call: ``np.array`` of nested lists holds the GIL throughout
+#: (15-30 ms per 1000 rows on a busy 2-core box), and the machine loop must never wait for it
+#: anywhere near its overrun limit (0.1 s)
+CHUNK_ROWS = 500
+
+
+def rows_to_array(rows: list, chunk: int = CHUNK_ROWS) -> np.ndarray:
+    """``rows`` (lists of floats) as one array, converted a chunk at a time (other threads run
+    between chunks)."""
+    parts = [np.array(rows[i : i + chunk], dtype=float).reshape(-1, len(COLUMNS)) for i in range(0, len(rows), chunk)]
+    return np.concatenate(parts) if parts else np.zeros((0, len(COLUMNS)))
+
+
+class ArrayTrace(Trace):
+    """A trace over a ready numpy array (no per-row lists)."""
+
+    def __init__(self, array: np.ndarray):
+        super().__init__()
+        self._array = array
+
+    def __len__(self) -> int:
+        return len(self._array)
+
+    @property
+    def array(self) -> np.ndarray:
+        return self._array
 
 
 def check_trainee_name(text) -> str:
@@ -107,6 +133,7 @@ class ExerciseRun:
         self._action = None
         self._reset_pending = False
         self._lock = threading.Lock()
+        self._live: tuple = (None, np.zeros((0, len(COLUMNS))))  # (attempt, its rows so far as an array)
 
     # -- trainee and exercise ---------------------------------------------------------------
     def sign_in(self, text) -> str:
@@ -223,7 +250,7 @@ class ExerciseRun:
         if aid is None:
             raise InputError("replay: no attempt stored yet on this station")
         with Records(self.records_path, create=False) as rec:
-            trace = rec.trace(aid)
+            trace = ArrayTrace(rows_to_array(rec.trace(aid)._rows))
         if len(trace) < 2:
             raise InputError(f"replay: attempt {aid} has an empty trace")
         self.replay = Replay(trace, aid, self.clock())
@@ -261,8 +288,7 @@ class ExerciseRun:
                 LiveCriterion(r.label or r.metric, r.value, r.op, r.threshold, r.unit, r.passed)
                 for r in att.result.criteria
             ]
-        part = Trace()
-        part._rows = list(att.trace._rows)  # a shallow copy (the loop thread appends meanwhile)
+        part = self._rows_so_far(att)
         m: dict[str, float] = {}
         if len(part) >= 2:
             try:
@@ -274,6 +300,18 @@ class ExerciseRun:
             v = float(m.get(c.metric, math.nan))
             out.append(LiveCriterion(c.label or c.metric, v, c.op, c.threshold, c.unit, c.passes(v)))
         return out
+
+    def _rows_so_far(self, att) -> ArrayTrace:
+        """The attempt's trace so far; only the rows new since the last call are converted."""
+        seen, arr = self._live
+        if seen is not att:
+            arr = np.zeros((0, len(COLUMNS)))
+        rows = att.trace._rows  # the loop thread appends meanwhile: read up to a length
+        new = rows[len(arr) : len(rows)]
+        if new:
+            arr = np.concatenate([arr, rows_to_array(new)])
+        self._live = (att, arr)
+        return ArrayTrace(arr)
 
 
 def row_value(row: np.ndarray, name: str) -> float:
