@@ -127,6 +127,20 @@ def test_names_are_checked_in_one_line():
         assert words in str(e.value) and "\n" not in str(e.value)
 
 
+def test_serve_refuses_a_bad_records_file_in_one_line(tmp_path):
+    bad = tmp_path / "not-records.sqlite"
+    bad.write_text("hello, not SQLite\n" * 100)
+    for db, words in ((tmp_path, "is a folder"), (bad, "not an awp-console records file")):
+        p = subprocess.run(
+            [sys.executable, "-m", "awp_console", "serve", "--port", "0", "--db", str(db)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert p.returncode == 1 and words in p.stderr, p.stderr
+        assert p.stderr.strip().count("\n") == 0 and "Traceback" not in p.stderr
+
+
 def run_attempt(c, page, verdict: str) -> tuple[int, bool, float]:
     """Press Start; the attempt ends with ``verdict`` on the page; (record id, passed, score)."""
     tp = c.training

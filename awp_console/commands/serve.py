@@ -103,6 +103,10 @@ def run(args: argparse.Namespace) -> int:
         print(ARGV_PIN_WARNING, file=sys.stderr, flush=True)  # before any error about the PIN itself
     pin, _ = load_pin(args.operator_pin_file, args.operator_pin)
     OriginPolicy.for_console(args.host, 0, tuple(args.allow_origin))  # a bad --allow-origin: one line, now
+    if args.db is not None:  # a bad records file: one line now, not after a trainee's first attempt
+        from awp_console.training.records import Records
+
+        Records(args.db).close()
     opts = ServeOptions(
         machine=args.machine,
         link=args.link,
