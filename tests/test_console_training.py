@@ -127,6 +127,32 @@ def test_names_are_checked_in_one_line():
         assert words in str(e.value) and "\n" not in str(e.value)
 
 
+def test_the_pages_estop_reset_is_in_the_trace(tmp_path):
+    """A trainee's reset on the page (the controller's latch let go) is marked in the trace."""
+    from awp_console.console.exercise_run import ExerciseRun
+    from awp_console.control.controller import OperatorCommand
+    from awp_console.link.twin import TwinLink
+    from awp_console.runtime import MachineLoop
+
+    m = load_machine("awp24")
+    loop = MachineLoop(m, TwinLink(m, seed=2))
+    run = ExerciseRun(m, loop, tmp_path / "r.sqlite")
+    loop.add_listener(run.on_tick)
+    run.start("familiarisation", NAME)
+    loop.set_command(OperatorCommand(estop=True))
+    for _ in range(20):
+        loop.step()
+    assert loop.latest.status.estop_latched
+    loop.set_command(OperatorCommand())
+    with loop.locked():
+        loop.controller.reset_estop()  # what the page's reset button does
+    for _ in range(5):
+        loop.step()
+    col = run.attempt.trace.col("reset")
+    assert col.sum() == 1.0 and col[20] == 1.0
+    run.stop()
+
+
 def test_serve_refuses_a_bad_records_file_in_one_line(tmp_path):
     bad = tmp_path / "not-records.sqlite"
     bad.write_text("hello, not SQLite\n" * 100)

@@ -132,6 +132,7 @@ class ExerciseRun:
         self.saved = threading.Event()
         self._action = None
         self._reset_pending = False
+        self._was_latched = False
         self._lock = threading.Lock()
         self._live: tuple = (None, np.zeros((0, len(COLUMNS))))  # (attempt, its rows so far as an array)
 
@@ -162,7 +163,7 @@ class ExerciseRun:
             driver = factory(ex, self.machine) if factory is not None else None
             self.saved.clear()
             self.record_id, self.save_error = None, None
-            self.driver, self._action, self._reset_pending = None, None, False
+            self.driver, self._action, self._reset_pending, self._was_latched = None, None, False, False
             att.start(self.loop)
             self.attempt = att
             if driver is not None:
@@ -187,8 +188,11 @@ class ExerciseRun:
         with self._lock:
             if att is not self.attempt or att.finished:
                 return
-            att.observe(snap, reset=self._reset_pending)
-            self._reset_pending = False
+            # the e-stop reset, the driver's or the page's (the controller's latch let go this tick)
+            latched = bool(snap.status is not None and snap.status.estop_latched)
+            reset = self._reset_pending or (self._was_latched and not latched)
+            self._was_latched, self._reset_pending = latched, False
+            att.observe(snap, reset=reset)
             if not att.finished and self.driver is not None:
                 act = self.driver(att.time_s, snap, att)
                 if act is None:
