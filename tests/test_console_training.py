@@ -245,11 +245,14 @@ def test_replay_shows_REPLAY_and_drives_the_view_not_the_machine(env):
     # the view follows the trace (the careless driver lifted the boom at full stick)
     spread = max(abs(a[2] - b[2]) for a in basket for b in basket)
     assert spread > 0.05, f"the basket did not move in the view ({spread:.3f} m)"
+    assert tp.plot_accel.visible and tp.plot_flows.visible  # the replay plots
+    assert len(tp.plot_flows.data[0]) > 10, "the replay plots got no data"
     assert neutral, "the machine got a command during the replay"
     assert moved < 0.02 * DEG, f"the twin moved {moved:.5f} during the replay"
     assert rp.duration_s > 5.0
     click_button(page, "Stop replay")
     assert wait_for(lambda: tp.run.replay is None and "REPLAY" not in text(page), 30)
+    assert wait_for(lambda: not tp.plot_accel.visible, 10)
 
 
 def test_the_instructors_pick_starts_it_and_a_fault_shows_as_the_machines_alarm(env):

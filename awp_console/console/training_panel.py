@@ -90,8 +90,10 @@ class TrainingPanel:
             self.live = gui.add_markdown("")
             self.replay_button = gui.add_button("Replay last attempt", color="violet")
             self.stop_replay_button = gui.add_button("Stop replay", color="gray")
+            # shown only while replaying: a chart costs a software renderer even when idle
             self.plot_accel = plots.add_uplot(gui, REPLAY_ACCEL, height=140)
             self.plot_flows = plots.add_uplot(gui, REPLAY_FLOWS, height=140)
+            self._show_plots(False)
         self._wire()
 
     # -- buttons ----------------------------------------------------------------------------
@@ -240,11 +242,14 @@ class TrainingPanel:
         """While replaying: the 3D model and the replay plots from the trace (False otherwise)."""
         got = self.run.replay_row()
         if got is None:
-            if self._replaying:  # the replay just ended: the banner goes
+            if self._replaying:  # the replay just ended: the banner and its plots go
                 self._replaying = False
+                self._show_plots(False)
                 self.update_text(force=True)
             return False
-        self._replaying = True
+        if not self._replaying:
+            self._replaying = True
+            self._show_plots(True)
         t, row = got
         c = self.c
         j = Joints(*(row_value(row, n) for n in ("theta1_rad", "theta2_rad", "l3_m", "theta5_rad")))
@@ -264,6 +269,9 @@ class TrainingPanel:
                 self._replay_plots(t)
         self.update_text()
         return True
+
+    def _show_plots(self, on: bool) -> None:
+        self.plot_accel.visible = self.plot_flows.visible = on
 
     def _replay_plots(self, t_s: float) -> None:
         rp = self.run.replay
