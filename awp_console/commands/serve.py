@@ -60,6 +60,12 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "lowers it while the operator's page cannot keep up",
     )
     p.add_argument(
+        "--db",
+        default=None,
+        metavar="PATH",
+        help="trainee records file (SQLite; default: the per-user records.sqlite)",
+    )
+    p.add_argument(
         "--classroom",
         default=None,
         metavar="N|NAMES",
@@ -95,6 +101,10 @@ def run(args: argparse.Namespace) -> int:
     pin, _ = load_pin(args.operator_pin_file, args.operator_pin)
     OriginPolicy.for_console(args.host, 0, tuple(args.allow_origin))  # a bad --allow-origin: one line, now
     bus = bus_from_args(args) if args.link == "can" else {"interface": "socketcand", "channel": None}
+    if args.db is not None:  # a bad records file: one line now, not after a trainee's first attempt
+        from awp_console.training.records import Records
+
+        Records(args.db).close()
     opts = ServeOptions(
         machine=args.machine,
         link=args.link,
@@ -107,6 +117,7 @@ def run(args: argparse.Namespace) -> int:
         operator_pin=pin,
         allow_origins=tuple(args.allow_origin),
         display_hz=args.display_hz,
+        records_db=args.db,
     )
     if args.classroom is not None:
         from awp_console.console.classroom import parse_slots, run_classroom

@@ -18,6 +18,8 @@ SHAPER_LABELS = {
     "ei": "EI shaper",
 }
 SCENARIO_LABELS = {"free": "Free operation", "edge": "Building edge", "vibration": "Vibration test"}
+#: scenarios started by their own button, not from the dropdown (the mode tracker's "Calibrate")
+BUTTON_SCENARIO_LABELS = {"calibrate": "Mode calibration"}
 
 
 def labels(table: dict[str, str], keys) -> tuple[str, ...]:
