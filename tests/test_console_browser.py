@@ -36,7 +36,7 @@ pytestmark = [
     # xfail, not skip: the tests still run, and a pass shows as XPASS
     pytest.mark.xfail(
         strict=False,
-        reason="known failing on the merged main (see the closing note): the page input channel does not engage control in headless Chromium on this machine",
+        reason="known failing (closing note): at load 5-15 on this 2-core VM the server event loop lagged up to 0.5 s and the 100 Hz loop ran at 56 Hz; after the page layout merge the jog tests no longer engage",
     ),
 ]
 ART = Path(__file__).parent / "artifacts"
