@@ -349,3 +349,40 @@ def test_the_two_mappings_give_the_same_motion(tmp_path):
             node.close()
     # the closed loop tracks the same cartesian command; the ISO demands' 0.4 % steps differ little
     assert math.dist(*ends) < 0.02, ends
+
+
+@pytest.mark.parametrize("mapping", MAPPINGS)
+def test_monitor_decodes_a_recorded_log_of_either_mapping_with_foreign_traffic(tmp_path, mapping):
+    """Frames of a closed-loop run (each mapping) plus another ECU's EEC1, recorded to a real BLF
+    file with python-can and read back by the `monitor` decoder of that machine file."""
+    from awp_console.link.bus_monitor import BusMonitor
+    from awp_console.link.can_log import read_log
+
+    machine = machine_with(tmp_path, mapping)
+    link, node = virtual_rig(machine, f"mon-{mapping}")
+    tap = rogue(f"mon-{mapping}")
+    other = rogue(f"mon-{mapping}")
+    eec1 = can.Message(arbitration_id=0x0CF00400, data=bytes(8), is_extended_id=True)  # PGN 61444 from SA 0x00
+    path = tmp_path / f"{mapping}.blf"
+    try:
+        loop = MachineLoop(machine, link)
+        for d, cmd in SCRIPT[:1]:
+            loop.run(d, cmd)
+            for _ in range(20):
+                other.send(eec1)
+        with can.Logger(str(path)) as log:
+            while (msg := tap.recv(0.0)) is not None:
+                log(msg)
+    finally:
+        for b in (tap, other):
+            b.shutdown()
+        link.close()
+        node.close()
+    mon = BusMonitor(machine)
+    for msg in read_log(path):
+        mon.feed(msg)
+    st = mon.state()
+    assert st["other_node_frames"] == 20 and st["frames"] > 500
+    assert st["alarms"] == [] and st["faults"] == []
+    assert st["joints"] is not None and st["joints"]["l3_m"] > 9.0
+    assert st["demands"] is not None and any(abs(v) > 1e-6 for v in st["demands"].values())
