@@ -49,6 +49,7 @@ import logging
 import threading
 import time
 import traceback
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
@@ -66,6 +67,8 @@ from awp_console.errors import AwpError
 from awp_console.link.base import MachineLink
 from awp_console.link.signals import NEUTRAL, Fault, SensorFrame, ValveDemands
 
+#: loops running paced in their own thread (a test session stops what a test module left running)
+PACED: weakref.WeakSet[MachineLoop] = weakref.WeakSet()
 log = logging.getLogger("awp_console.runtime")
 
 FMI_ERRATIC = 2  # the command source failed
@@ -329,6 +332,7 @@ class MachineLoop:
             return
         self._thread = threading.Thread(target=self._paced, name="machine-loop", daemon=True)
         self._thread.start()
+        PACED.add(self)
 
     def stop(self) -> None:
         self._stop.set()
