@@ -89,13 +89,28 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _StderrHandler(logging.StreamHandler):  # type: ignore[type-arg]  # (StreamHandler is generic in typeshed)
+    """Writes to whatever ``sys.stderr`` is when a record is emitted, not to the stream of the
+    call that set logging up (a replaced or closed stream would swallow or break later records)."""
+
+    @property
+    def stream(self):  # type: ignore[no-untyped-def]  # a property where StreamHandler has an attribute
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, _value) -> None:  # type: ignore[no-untyped-def]
+        pass
+
+
 def setup_logging(args: argparse.Namespace) -> None:
     """Log records to stderr (never stdout: that is the command's output)."""
     if args.log_level is not None:
         level = getattr(logging, args.log_level.upper())
     else:
         level = {0: logging.WARNING, 1: logging.INFO}.get(args.verbose, logging.DEBUG)
-    logging.basicConfig(level=level, stream=sys.stderr, format="%(levelname)s %(name)s: %(message)s", force=True)
+    logging.basicConfig(
+        level=level, handlers=[_StderrHandler()], format="%(levelname)s %(name)s: %(message)s", force=True
+    )
 
 
 _CONFIG_DIR = Path(__file__).resolve().parent / "config"
