@@ -85,9 +85,9 @@ def test_mcap_from_a_twin_run(tmp_path):
 @pytest.mark.parametrize(
     "content, name, words",
     [
-        (b"garbage\n", "bad.log", "cannot read"),
-        (b"", "empty.blf", "cannot read"),
-        (bytes(range(256)) * 4, "noise.blf", "cannot read"),
+        (b"garbage\n", "bad.log", "not a .log log"),
+        (b"", "empty.blf", "empty file, not a .blf log"),
+        (bytes(range(256)) * 4, "noise.blf", "not a .blf log"),
     ],
 )
 def test_mcap_refuses_unreadable_logs_in_one_line(tmp_path, content, name, words):
