@@ -95,8 +95,13 @@ def test_a_silent_joystick_loses_the_deadman_and_control(rig):
     drive(console, joy, 0.2)
     drive(console, joy, 0.5, LIFT)
     assert console.loop.latest.demands.lift_m3s > 0
-    snaps = drive(console, joy, 1.2, send=False)  # its frames stop (cable cut)
+    snaps = drive(console, joy, 2.0, send=False)  # its frames stop (cable cut)
     assert snaps[-1].demands.is_neutral() and not snaps[-1].command.enable
+    # zero flow within the dead man, the stop ramp and the shaper's longest ZV delay (table: 0.712 s)
+    safety = console.m.controller.safety
+    bound_s = safety.deadman_timeout_s + safety.stop_ramp_s + 0.72 + 2 * console.loop.dt_s
+    t_zero = next(s.t_s for s in snaps if s.demands.is_neutral()) - snaps[0].t_s
+    assert t_zero <= bound_s, (t_zero, bound_s)
     assert console.arbiter.holder_name() is None and console.state()["holder"] is None
 
 
