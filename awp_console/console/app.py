@@ -32,7 +32,7 @@ from awp_console.console.page_driver import PageDriver
 from awp_console.console.page_input import KEYS, MAX_MESSAGE_BYTES, SEND_PERIOD_S, InputQuality, parse
 from awp_console.console.scenario_run import ScenarioRun
 from awp_console.console.scenarios import load_building
-from awp_console.console.served import ServedConsole
+from awp_console.console.served import ServedConsole, run_until_interrupt
 from awp_console.console.telemetry import Telemetry, actual_tip
 from awp_console.console.training_panel import TrainingPanel
 from awp_console.control.controller import Controller, OperatorCommand
@@ -417,11 +417,4 @@ def run_console(opts: ServeOptions, *, ready=None) -> int:
     print(f"awp-console: serving {machine.name} on {console.url}  ({console.arbitration_note()})", flush=True)
     if ready is not None:
         ready(console)
-    try:
-        while True:
-            time.sleep(0.5)
-    except KeyboardInterrupt:
-        print("awp-console: stopping", flush=True)
-    finally:
-        console.stop()
-    return 0
+    return run_until_interrupt(console.stop)

@@ -22,10 +22,10 @@ pause and resume stop and start a station's loop as before (it leaves and rejoin
 from __future__ import annotations
 
 import logging
-import time
 from dataclasses import dataclass, replace
 
 from awp_console.console.options import ServeOptions, check_port, open_machine_link
+from awp_console.console.served import run_until_interrupt
 from awp_console.errors import InputError
 
 log = logging.getLogger(__name__)
@@ -159,11 +159,4 @@ def run_classroom(opts: ServeOptions, names: tuple[str, ...], instructor_pin: st
     room = Classroom(machine, opts, names, instructor_pin=instructor_pin)
     room.start()
     print(f"awp-console: classroom of {len(names)} on {machine.name}\n{room.describe()}", flush=True)
-    try:
-        while True:
-            time.sleep(0.5)
-    except KeyboardInterrupt:
-        print("awp-console: stopping", flush=True)
-    finally:
-        room.stop()
-    return 0
+    return run_until_interrupt(room.stop)

@@ -16,6 +16,7 @@ from __future__ import annotations
 import html
 import logging
 import time
+from collections.abc import Callable
 
 log = logging.getLogger("awp_console.console")
 
@@ -361,3 +362,15 @@ def fault_html(lines: tuple[str, ...]) -> str:
         f"(the holder resets)</div>"
         for t in lines
     )
+
+
+def run_until_interrupt(stop: Callable[[], None]) -> int:
+    """Block until Ctrl-C, then ``stop()`` (a served console or classroom): the serve commands' end."""
+    try:
+        while True:
+            time.sleep(0.5)
+    except KeyboardInterrupt:
+        print("awp-console: stopping", flush=True)
+    finally:
+        stop()
+    return 0
