@@ -24,6 +24,7 @@ from awp_console.console.browser import (
     VIEWPORT,
     chromium_browser,
     click_button,
+    covering,
     frozen,
     press_button,
     renderer_pids,
@@ -33,11 +34,6 @@ from awp_console.console.panels import KNOB_SPOTS
 
 pytestmark = [
     pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium not installed"),
-    # xfail, not skip: the tests still run, and a pass shows as XPASS
-    pytest.mark.xfail(
-        strict=False,
-        reason="known failing (closing note): at load 5-15 on this 2-core VM the server event loop lagged up to 0.5 s and the 100 Hz loop ran at 56 Hz; after the page layout merge the jog tests no longer engage",
-    ),
 ]
 ART = Path(__file__).parent / "artifacts"
 DEG = math.radians(1.0)
@@ -365,6 +361,9 @@ def test_gamepad_drives_with_the_deadman_and_losing_it_stops(env):
 def test_estop_latches_and_only_the_holder_resets(env):
     c = env.c
     env.settle()
+    # nothing covers E-STOP: not viser's "Software WebGL rendering detected" notice (shown on
+    # every GPU-less PC, above the view at 640 px), nor an alarm notification
+    assert covering(env.op, "E-STOP", timeout_s=60) is None, covering(env.op, "E-STOP")
     click_button(env.op, "E-STOP", timeout_s=60)
     assert wait_for(lambda: env.st.estop_latched, 10)
     assert wait_for(lambda: "E-STOP LATCHED" in env.text(env.op), 60)  # the red banner
@@ -391,6 +390,9 @@ def test_overload_stops_motion_and_shows_the_alarm(env):
     c.ui.payload.value = round(1.2 * rated)  # the slider's end: 120 % (trainable overload)
     assert wait_for(lambda: any("overload" in a for a in env.st.alarms), 10)
     assert wait_for(lambda: "ALARM: overload" in env.text(env.op), 60)
+    # the alarm's notification (it stacks over the view) leaves E-STOP on top
+    assert wait_for(lambda: "motion stopped" in env.text(env.op), 30)
+    assert covering(env.op, "E-STOP") is None, covering(env.op, "E-STOP")
     press_button(env.op, "lift up", timeout_s=60)
     assert not wait_for(lambda: not env.neutral(), 1.5)  # the controller stops motion
     env.op.mouse.up()

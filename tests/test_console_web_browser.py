@@ -13,11 +13,6 @@ from awp_console.link import open_link
 
 pytestmark = [
     pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian chromium not installed"),
-    # xfail, not skip: the tests still run, and a pass shows as XPASS
-    pytest.mark.xfail(
-        strict=False,
-        reason="known failing (closing note): at load 5-15 on this 2-core VM the server event loop lagged up to 0.5 s and the 100 Hz loop ran at 56 Hz; after the page layout merge the jog tests no longer engage",
-    ),
 ]
 PIN = "7391"
 

@@ -196,6 +196,22 @@ def button_xy(page, text: str, timeout_s: float = 20.0) -> tuple[float, float]:
     return xy[0], xy[1]
 
 
+_COVER = """([text, x, y]) => {
+  const e = document.elementFromPoint(x, y);
+  if (e === null) return "nothing";
+  const b = e.closest('button');
+  if (b !== null && b.textContent.trim() === text) return null;
+  return e.tagName + " '" + (e.textContent || "").trim().slice(0, 60) + "'";
+}"""
+
+
+def covering(page, text: str, timeout_s: float = 20.0) -> str | None:
+    """What covers the centre of the button labelled ``text`` (``None``: the button is on top,
+    a click there presses it)."""
+    x, y = button_xy(page, text, timeout_s)
+    return page.evaluate(_COVER, [text, x, y])
+
+
 def press_button(page, text: str, timeout_s: float = 20.0) -> None:
     """Press and keep holding the button labelled ``text`` (its hold stream runs); release
     with ``page.mouse.up()``."""

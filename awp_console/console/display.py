@@ -143,7 +143,7 @@ class Display:
             st.alarms, faults, st.estop_latched, shown_kg, c.m.rated_payload_kg, warn=self._payload_warn
         )
         # the bar is always shown (its own place in the safety panel): nothing else moves
-        c.ui.alarm.content = html or page_layout.ALARM_IDLE_HTML
+        c.ui.alarm.content = page_layout.alarm_bar(html)
         for a in new:
             for client in list(c.server.get_clients().values()):
                 client.add_notification("ALARM", a + ": motion stopped", color="red", auto_close_seconds=8.0)

@@ -11,6 +11,8 @@ import gzip
 import json
 from pathlib import Path
 
+from awp_console.console import page_layout
+
 SCRIPT = Path(__file__).with_name("static") / "awp_boot.js"
 #: a software renderer draws at this fraction of the device pixel ratio (pixels cost 4x less)
 RENDER_SCALE = 0.5
@@ -25,7 +27,8 @@ def boot_tag(render_scale: float = RENDER_SCALE, duty: float = FRAME_DUTY) -> by
     src = SCRIPT.read_text(encoding="utf-8").replace(
         "__AWP_BOOT_CONFIG__", json.dumps({"render_scale": render_scale, "duty": duty})
     )
-    return b"<script>" + src.encode("utf-8") + b"</script>"
+    style = page_layout.safety_style()
+    return b"<style>" + style.encode("utf-8") + b"</style><script>" + src.encode("utf-8") + b"</script>"
 
 
 def insert(html: bytes, tag: bytes) -> bytes:

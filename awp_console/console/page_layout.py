@@ -28,7 +28,26 @@ PRODUCT_NAME = "AWP console: 24 m boom lift trainer"
 WIDE_SCREEN_PX = 1100
 PLOT_PANEL_PX = 420
 SAFETY_PANEL_PX = 250
-ALARM_IDLE_HTML = '<div style="color:#2b8a3e;font-weight:600;padding:4px 8px;margin:2px 8px">no alarm</div>'
+#: the attribute that marks the safety panel's alarm bar; the boot style raises the floating panel
+#: that holds it above everything else on the page (viser's notifications sit at z-index 400 and,
+#: on a narrow screen, would cover E-STOP: "Software WebGL rendering detected" does on every
+#: GPU-less PC)
+SAFETY_MARK = "data-awp-safety"
+SAFETY_Z_INDEX = 1000
+ALARM_IDLE = '<div style="color:#2b8a3e;font-weight:600;padding:4px 8px;margin:2px 8px">no alarm</div>'
+
+
+def alarm_bar(html: str) -> str:
+    """The alarm bar's content: ``html``, or "no alarm", inside the safety mark."""
+    return f"<div {SAFETY_MARK}>{html or ALARM_IDLE}</div>"
+
+
+ALARM_IDLE_HTML = alarm_bar("")
+
+
+def safety_style() -> str:
+    """CSS: the floating panel holding the alarm bar stays on top of every notification."""
+    return f".mantine-Paper-root:has([{SAFETY_MARK}]) {{ z-index: {SAFETY_Z_INDEX} !important; }}"
 
 
 def install_page(server) -> None:
