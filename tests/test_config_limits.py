@@ -21,7 +21,7 @@ LAUGHS = "\n".join(  # 9 levels of 9 aliases: 9**9 strings if expanded
 
 
 def _bomb() -> str:
-    """The shipped machine file with a "billion laughs" as its description (~8.6 kB)."""
+    """The shipped machine file with a "billion laughs" as its description (about 10 kB)."""
     text = (MACHINES_DIR / "awp24.yaml").read_text()
     start = text.index("description:")
     end = text.index("\n", start)
@@ -49,16 +49,15 @@ def _refused(path: Path) -> ConfigError:
     return e.value
 
 
-@pytest.mark.xfail(
-    strict=False, reason="failed twice in CI-like runs under load: a wall-time bound in a unit test (closing note)"
-)
 def test_billion_laughs_is_refused_fast_without_the_expansion(tmp_path):
     p = tmp_path / "bomb.yaml"
     p.write_text(_bomb())
-    assert 8000 < p.stat().st_size < 9000
-    t0 = time.perf_counter()
+    assert p.stat().st_size < 16_000  # a few kB of file (the machine file grows), 9**9 strings expanded
+    # bounded work, not wall time (a loaded machine stretches wall time; expanding the bomb
+    # took 150 s of CPU): this thread's CPU time stays far below one second
+    t0 = time.thread_time()
     e = _refused(p)
-    assert time.perf_counter() - t0 < 2.0
+    assert time.thread_time() - t0 < 1.0, time.thread_time() - t0
     assert "lol" not in str(e) and ("aliases" in str(e) or "expands" in str(e))
 
 

@@ -64,6 +64,33 @@ def l_ab(c):
     return c.loop.latest.status.actuators.l_ab
 
 
+def lift_jog(c, cl, rise_m, timeout_s=20.0):
+    """Hold "lift up" from ``cl`` until the lift cylinder has extended ``rise_m``; returns the
+    running :class:`Holder`. A loop overrun on a loaded machine stops motion until the button
+    is pressed again (as it does for an operator): then the press is repeated."""
+    uuid = c.ui.jog[(1, 1)]._impl.uuid
+    t_end = time.monotonic() + timeout_s
+    while True:
+        h = Holder(cl, uuid).start()
+        l0 = l_ab(c)
+        wait_for(
+            lambda: l_ab(c) > l0 + rise_m or "overrun" in c.loop.latest.status.reason,
+            max(0.1, t_end - time.monotonic()),
+        )
+        if l_ab(c) > l0 + rise_m:
+            return h
+        h.stop()
+        reason = c.loop.latest.status.reason
+        assert "overrun" in reason and time.monotonic() < t_end, (
+            "the jog did not lift",
+            c.enable_state.reason,
+            reason,
+            c.jog.pressed(),
+            c.input_faults,
+        )
+        assert wait_for(lambda: not c.jog.pressed(), 5), "the hold did not end"
+
+
 # -- 10.8: Origin ---------------------------------------------------------------------------
 def forbidden(url, origin):
     with pytest.raises(websockets.exceptions.InvalidStatus) as e:
@@ -164,10 +191,6 @@ def stop_distance_m(machine, shaper):
 
 
 @pytest.mark.parametrize("shaper", ["none", "tvzv"])
-@pytest.mark.xfail(
-    strict=False,
-    reason="tvzv case: travel after the injection at the edge of the stop distance on the merged main (closing note)",
-)
 def test_issue_reproduction_bogus_speed_range_then_disconnect_stops_the_boom(machine, shaper, capsys):
     """The holder jogs lift up, a GUI update "speed range" = "bogus" arrives, the holder
     disconnects: before, the KeyError left enable + lift 0.6 in force for 12 s and more."""
@@ -177,9 +200,7 @@ def test_issue_reproduction_bogus_speed_range_then_disconnect_stops_the_boom(mac
         assert wait_for(lambda: c.loop.controller.shaper_kind == shaper, 5)
         cl, cid = join(c)
         take(c, cl, cid)
-        h = Holder(cl, c.ui.jog[(1, 1)]._impl.uuid).start()
-        l0 = l_ab(c)
-        assert wait_for(lambda: l_ab(c) > l0 + 0.03, 20), "the jog did not lift"
+        h = lift_jog(c, cl, 0.03)
         cl.gui_update(c.ui.speed._impl.uuid, value="bogus")
         l_inj, t_inj = l_ab(c), time.monotonic()
         h.stop()
@@ -213,10 +234,8 @@ def test_exception_in_a_gui_callback_stops_motion_at_once_and_is_logged(console,
 
     cl, cid = join(c)
     take(c, cl, cid)
-    h = Holder(cl, c.ui.jog[(1, 1)]._impl.uuid).start()
+    h = lift_jog(c, cl, 0.01)
     try:
-        l0 = l_ab(c)
-        assert wait_for(lambda: l_ab(c) > l0 + 0.01, 20)
         cl.gui_update(c.ui.exaggeration._impl.uuid, value=7.0)
         t0 = time.monotonic()
         assert wait_for(lambda: c.input_faults, 5)
@@ -242,10 +261,8 @@ def test_exception_in_the_tick_listener_makes_the_command_neutral(console):
     c = console
     cl, cid = join(c)
     take(c, cl, cid)
-    h = Holder(cl, c.ui.jog[(1, 1)]._impl.uuid).start()
+    h = lift_jog(c, cl, 0.01)
     try:
-        l0 = l_ab(c)
-        assert wait_for(lambda: l_ab(c) > l0 + 0.01, 20)
         with c.lock:
             c.sticks["left"].value = (None, 0.0)  # corrupt input state: the command cannot be built
         assert wait_for(lambda: c.input_faults, 3)

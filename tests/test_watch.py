@@ -106,13 +106,8 @@ def test_watch_refuses_a_server_that_is_not_an_awp_console():
     assert r.returncode != 0 and r.stderr.count("\n") == 1 and "not an awp console" in r.stderr, r.stderr
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="known failing after the merge of the safety and web branches: the reason/faults fallback (closing note)",
-)
 def test_state_reads_the_controllers_reason_and_active_faults_when_it_has_them():
     import dataclasses
-    import types
 
     from awp_console.console.state_api import state_dict
     from awp_console.control.controller import Controller, OperatorCommand
@@ -126,12 +121,8 @@ def test_state_reads_the_controllers_reason_and_active_faults_when_it_has_them()
     assert s["holder"] == "browser 3" and s["enabled"] and s["demands"]["lift_m3s"] > 0
     assert s["reason"] == getattr(snap.status, "reason", None) or "enabled"
     assert "INPUT FAULT x" in s["alarms"] and json.dumps(s, allow_nan=False)
-    st = snap.status
-    later = types.SimpleNamespace(
-        **{f.name: getattr(st, f.name) for f in dataclasses.fields(st)},
-        tip=st.tip,
-        reason="command stale",
-        faults_active=(Fault(5001, 2, "lift laser erratic"),),
+    later = dataclasses.replace(
+        snap.status, reason="command stale", faults_active=(Fault(5001, 2, "lift laser erratic"),)
     )
     s = state_dict(dataclasses.replace(snap, status=later), None, "enabled")
     assert s["reason"] == "command stale" and s["faults"] == ["lift laser erratic (SPN 5001 FMI 2)"]
