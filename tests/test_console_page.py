@@ -216,6 +216,21 @@ def test_the_vibration_test_aborts_when_enable_is_released():
     assert not run.vib_results
 
 
+def test_the_calibrate_scenario_ends_after_its_moves_and_ring_downs():
+    run = ScenarioRun(load_building())
+    assert run.start("calibrate", "tvzv") == "open_loop"
+    sc = run.active
+    assert sc is not None and run.scripted
+    n = int(round(sc.duration_s / 0.01))
+    for k in range(n - 1):
+        run.sticks(k * 0.01, True, (0.0,) * 4)
+        run.tick(k * 0.01, True, 0.0)
+    assert run.active is sc  # still running just before its end
+    run.sticks(n * 0.01, True, (0.0,) * 4)
+    run.tick(n * 0.01, True, 0.0)
+    assert run.active is None and not run.scripted
+
+
 def test_a_finished_test_freezes_from_its_move_start():
     from awp_console.console.display import last_test
     from awp_console.console.telemetry import Telemetry

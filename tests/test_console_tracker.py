@@ -30,11 +30,6 @@ def join(c):
     return cl, max(set(c.clients) - n)
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason="after this session's merges the calibrate scenario does not end once both planes are identified, "
-    "so the shaper is not put back (closing note)",
-)
 def test_calibrate_from_the_console_shows_both_planes_beside_the_table(console):
     c = console
     panel = c.display.tracker

@@ -62,6 +62,10 @@ class ScenarioRun:
     def tick(self, t_s: float, enabled: bool, accel_mag: float) -> None:
         """Once per control tick, after :meth:`sticks`."""
         sc = self.active
+        if isinstance(sc, CalibrationScript):  # ends on its own clock (ENABLE released: neutral sticks)
+            if sc.done(t_s):
+                self.active = None
+            return
         if not isinstance(sc, VibrationTest):
             return
         if not enabled:
@@ -72,8 +76,6 @@ class ScenarioRun:
         if sc.update(t_s, accel_mag):
             self.vib_results.append((sc.shaper, sc.result))
             self.last_move_t0, self.last_stop_after_s = sc.t0, sc.move_s + 0.5
-            self.active = None
-        elif isinstance(sc, CalibrationScript) and sc.done(t_s):
             self.active = None
 
     def text(self) -> str:
