@@ -152,6 +152,11 @@ class ControllerStatus:
 class Controller:
     """The ECU logic. Create once per machine; call :meth:`step` every ``1/rate_hz`` s."""
 
+    # the motion state that reset() (re)sets
+    _x_d: Pose | None  # the desired pose X_d; None until engaged from the measured pose
+    _j_d: Joints | None  # rigid joints of X_d (previous tick)
+    _mode: str
+
     def __init__(self, machine: AwpMachine, *, shaper: str = "tvzv", sdc: bool = True):
         self.machine = machine
         c = machine.controller
@@ -254,9 +259,9 @@ class Controller:
         for s in self.shapers.values():
             s.bypass(0.0)
         self._u = [0.0, 0.0, 0.0, 0.0]
-        self._x_d: Pose | None = None
-        self._j_d: Joints | None = None  # rigid joints of X_d (previous tick)
-        self._mode: str = "open_loop"
+        self._x_d = None
+        self._j_d = None
+        self._mode = "open_loop"
         self._estop_latched = False
         self._faults: list[str] = []
         self._fault_codes: tuple[Fault, ...] = ()  # the latched faults as codes
@@ -502,7 +507,9 @@ class Controller:
             out.append(math.copysign(frac * cmd.speed * qmax, stick) if frac else 0.0)
         return out[0], out[1], out[2], out[3]
 
-    def _cartesian(self, cmd: OperatorCommand, y_a: Actuators, j_a: Joints, sag: float):
+    def _cartesian(
+        self, cmd: OperatorCommand, y_a: Actuators, j_a: Joints, sag: float
+    ) -> tuple[tuple[float, float, float, float], bool]:
         kin, dt = self.kin, self.dt_s
         if self._x_d is None:  # engage: X_d from the measured (deflected) tip, as in the paper
             self._x_d = self.estimated_tip(j_a, sag)
@@ -546,12 +553,12 @@ class Controller:
                 )
             if note:
                 self._notes = (note,)
-        a = self.axes
+        ax = self.axes
         q = (
-            a[0].step(y_d[0], ydot[0], y_a[0]),
-            a[1].step(y_d[1], ydot[1], y_a[1]),
-            a[2].step(y_d[2], ydot[2], y_a[2]),
-            a[3].step(y_d[3], ydot[3], y_a[3]),
+            ax[0].step(y_d[0], ydot[0], y_a[0]),
+            ax[1].step(y_d[1], ydot[1], y_a[1]),
+            ax[2].step(y_d[2], ydot[2], y_a[2]),
+            ax[3].step(y_d[3], ydot[3], y_a[3]),
         )
         return q, clamped
 

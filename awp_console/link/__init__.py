@@ -26,7 +26,8 @@ def open_link(kind: str, machine: Any, **options: Any) -> MachineLink:
     except KeyError:
         raise ValueError(f"unknown link {kind!r}: expected one of {', '.join(BACKENDS)}") from None
     module, cls = target.split(":")
-    return getattr(importlib.import_module(module), cls)(machine, **options)
+    backend: type[MachineLink] = getattr(importlib.import_module(module), cls)
+    return backend(machine, **options)
 
 
 __all__ = [

@@ -9,7 +9,12 @@ Lukkien's bound). 8 data bytes: 131 bits, 160 at worst. The rate of each message
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # for the annotation only: counting bits needs no cantools at run time
+    from cantools.database.can import Message
 
 _STUFFED_EXT, _STUFFED_STD, _UNSTUFFED = 54, 34, 13
 
@@ -32,9 +37,10 @@ class BusLoad:
         return 100.0 * self.bits_per_s / self.bitrate_bps
 
 
-def bus_load(messages, bitrate_bps: int, worst: bool = True) -> BusLoad:
+def bus_load(messages: Iterable[Message], bitrate_bps: int, worst: bool = True) -> BusLoad:
     """The load of cantools ``messages`` sent at their cycle times (messages without one: not sent)."""
-    rates, bits = {}, 0.0
+    rates: dict[str, float] = {}
+    bits = 0.0
     for m in messages:
         if not m.cycle_time:
             continue

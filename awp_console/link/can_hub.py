@@ -35,6 +35,7 @@ import socket
 import threading
 import time
 from collections import deque
+from typing import TypedDict
 
 log = logging.getLogger(__name__)
 
@@ -81,8 +82,18 @@ class _Outbox:
         return out
 
 
+class ClientStats(TypedDict):
+    """One client's counters (:meth:`CanHub.client_stats`)."""
+
+    addr: str  # host:port
+    channel: str | None
+    sent: int
+    dropped: int
+    queued: int
+
+
 class _Client:
-    def __init__(self, sock: socket.socket, addr: tuple, queue_frames: int, bus_fps: float):
+    def __init__(self, sock: socket.socket, addr: tuple[str, int], queue_frames: int, bus_fps: float):
         self.sock = sock
         self.addr = addr
         self.channel: str | None = None
@@ -146,7 +157,7 @@ class _Client:
         finally:
             self.lock.release()
 
-    def stats(self) -> dict:
+    def stats(self) -> ClientStats:
         with self.cond:
             return {
                 "addr": f"{self.addr[0]}:{self.addr[1]}",
@@ -249,7 +260,7 @@ class CanHub:
         with self._lock:
             return self._dropped_gone + sum(c.outbox.dropped for c in self._clients)
 
-    def client_stats(self) -> list[dict]:
+    def client_stats(self) -> list[ClientStats]:
         with self._lock:
             clients = list(self._clients)
         return [c.stats() for c in clients]
@@ -343,7 +354,7 @@ class CanHub:
     def _send_or_drop(self, c: _Client, data: bytes) -> bool:
         """Write ``data``; a client that takes nothing for ``stuck_s`` is disconnected (logged)."""
         deadline = time.monotonic() + self.stuck_s
-        view = memoryview(data)
+        view: memoryview | None = memoryview(data)
         with c.lock:
             while view and not self._stop.is_set():
                 try:

@@ -33,7 +33,10 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from typing import Any
+
+import can
 
 from awp_console.errors import InputError
 from awp_console.link.base import MachineLink
@@ -59,6 +62,8 @@ ECU_MODE_OPEN_LOOP, ECU_MODE_STOP = 1, 3
 CLOCKS = ("auto", "link", "monotonic")
 NEVER = -math.inf  # the time of a reading that has no valid frame (none yet, or E2E invalid)
 _LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+#: the latest accepted message of each name: (decoded signal values, arrival time s)
+_Latest = dict[str, tuple[dict[str, float], float]]
 _KIND_ALARMS = {
     "alive": "alive",
     "checksum": "checksum",
@@ -158,7 +163,7 @@ class SensorAssembler:
                 out.append(a)  # a sample with a not-available or error axis is dropped
         return tuple(out)
 
-    def _reading(self, name: str, latest: dict, valid: Any) -> Reading:
+    def _reading(self, name: str, latest: _Latest, valid: Callable[[str], bool] | None) -> Reading:
         key, msg = self._readings[name]
         values, t = latest[msg]
         v = self.codec.si(key, values)
@@ -172,13 +177,13 @@ class SensorAssembler:
         return Reading(v, t - self._lat[name])
 
     def frame(
-        self, latest: dict[str, tuple[dict[str, float], float]], now_s: float, valid: Any = None
+        self, latest: _Latest, now_s: float, valid: Callable[[str], bool] | None = None
     ) -> SensorFrame | None:
         """The frame from the latest accepted messages; ``valid(name)`` False (E2E invalid)
         gives that message's readings no valid time (``t_s = -inf``)."""
         if any(m not in latest for m in self.required):
             return None
-        readings = [self._reading(name, latest, valid) for name in READING_KEYS]
+        r = {name: self._reading(name, latest, valid) for name in READING_KEYS}
         valves = []
         for axis in AXES:
             name = self._status_msgs[axis]
@@ -199,7 +204,9 @@ class SensorAssembler:
                 ok = kg == kg and (valid is None or valid(self.codec.message_of("sensor.load")))
                 # the load cell's latency is plant knowledge, not in the ECU's sensor list: arrival time
                 load = Reading(kg, lm[1]) if ok else None
-        return SensorFrame(now_s, *readings, self._accel(), tuple(valves), load)
+        return SensorFrame(
+            now_s, r["theta1_rad"], r["l_ab_m"], r["tele_stroke_m"], r["theta5_rad"], self._accel(), tuple(valves), load
+        )
 
 
 class CanLink(MachineLink):
@@ -215,7 +222,7 @@ class CanLink(MachineLink):
         rx: str = "auto",
         dbc: str | None = None,
         can_map: Any = None,
-        raw_listeners: tuple = (),
+        raw_listeners: tuple[Callable[[can.Message], None], ...] = (),
         clock: str = "auto",
         **bus_options: Any,
     ):
@@ -334,7 +341,7 @@ class CanLink(MachineLink):
         self._update_stale(stale, now)
         mode = MODE_STOP if any(d.red_stop for d in self.dm1_set) else MODE_FLOW
         for name in self.codec.command_messages:
-            self.node.send(name, lambda a, name=name: self.codec.encode_command(name, demands, a, mode))
+            self.node.send(name, lambda a: self.codec.encode_command(name, demands, a, mode))  # built at once
         self._housekeeping(stale, now)
 
     def _report_faults(self, faults: tuple[Fault, ...]) -> None:
@@ -403,7 +410,7 @@ class CanLink(MachineLink):
                 return
             red, amber = any(d.red_stop for d in dtcs), any(not d.red_stop for d in dtcs)
             for i, d in enumerate(dtcs):
-                self.node.send(DM1, lambda a, d=d, i=i: self.codec.encode_dm1(d, a, i, len(dtcs), red, amber))
+                self.node.send(DM1, lambda a: self.codec.encode_dm1(d, a, i, len(dtcs), red, amber))  # built at once
 
     def _advance(self, dt_s: float) -> None:
         if self.clock == "link":

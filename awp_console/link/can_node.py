@@ -224,11 +224,12 @@ class CanEndpoint:
         return self.e2e[name].last_counter
 
     def _start_notifier(self) -> None:
-        bus = self.keeper.bus
-        if bus is None:
+        keeper = self.keeper
+        bus = keeper.bus if keeper is not None else None
+        if keeper is None or bus is None:
             return
         self._notifier = can.Notifier(bus, [self._on_rx], timeout=0.1)
-        self._generation = self.keeper.generation
+        self._generation = keeper.generation
 
     def _on_rx(self, msg: can.Message) -> None:
         self.handle(msg)
@@ -243,7 +244,8 @@ class CanEndpoint:
 
     def check(self) -> None:
         """Watchdog (threaded mode): restart a dead Notifier, follow a reopened bus."""
-        if not self.threaded:
+        keeper = self.keeper
+        if not self.threaded or keeper is None:  # no bus (replay): no notifier to watch
             return
         n = self._notifier
         if n is not None and not self.notifier_alive():
@@ -253,9 +255,9 @@ class CanEndpoint:
             if isinstance(exc, (can.CanError, OSError)):
                 self._bus_failed(exc)
             self.stats["notifier_restarts"] += 1
-        elif n is not None and self._generation != self.keeper.generation:
+        elif n is not None and self._generation != keeper.generation:
             self._stop_notifier()
-        if self._notifier is None and self.keeper.bus is not None:
+        if self._notifier is None and keeper.bus is not None:
             self._start_notifier()
 
     def _stop_notifier(self) -> None:

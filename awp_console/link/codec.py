@@ -23,13 +23,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from collections.abc import Callable
+from typing import Any, NamedTuple, cast
 
 import can
 import cantools
-from cantools.j1939 import frame_id_pack, frame_id_unpack, pgn_from_frame_id
+from cantools import j1939
 
-from awp_console.config.can_map import CanMap, default_can_map, load_dbc
+from awp_console.config.can_map import CanMap, SignalRef, default_can_map, load_dbc
 from awp_console.errors import ConfigError, LinkError
 from awp_console.link.e2e import CRC_BYTE, CRC_SIGNAL, crc_ok, data_id, frame_crc
 from awp_console.link.signals import AXES, SPN_ACCEL, SPN_READING, AccelSample, ValveDemands, ValveStatus
@@ -81,6 +82,23 @@ READING_KEYS = {
     "tele_stroke_m": "sensor.tele_stroke",
     "theta5_rad": "sensor.theta5",
 }
+
+
+class _FrameId(NamedTuple):
+    """cantools.j1939.FrameId (cantools leaves its J1939 helpers unannotated)."""
+
+    priority: int
+    reserved: int
+    data_page: int
+    pdu_format: int
+    pdu_specific: int
+    source_address: int
+
+
+# the J1939 id helpers with their signatures: a typed boundary, the calls themselves are unchanged
+_frame_id_unpack = cast(Callable[[int], _FrameId], j1939.frame_id_unpack)
+_frame_id_pack = cast(Callable[[int, int, int, int, int, int], int], j1939.frame_id_pack)
+_pgn_from_frame_id = cast(Callable[[int], int], j1939.pgn_from_frame_id)
 
 
 def j1939_ranges(length: int) -> tuple[int, int] | None:
@@ -177,8 +195,8 @@ class CanCodec:
                 spec = can_map.messages.get(m.name)
                 if spec is None:
                     continue  # in the DBC, not mapped: another node's message
-                u = frame_id_unpack(m.frame_id & 0x1FFFFFFF)
-                fid = frame_id_pack(
+                u = _frame_id_unpack(m.frame_id & 0x1FFFFFFF)
+                fid = _frame_id_pack(
                     u.priority, u.reserved, u.data_page, u.pdu_format, u.pdu_specific, can_map.address(m.name)
                 )
                 counter, crc = spec.counter, spec.crc
@@ -207,7 +225,7 @@ class CanCodec:
 
     @staticmethod
     def _key(frame_id: int) -> tuple[int, int]:
-        return pgn_from_frame_id(frame_id & 0x1FFFFFFF), frame_id & 0xFF
+        return _pgn_from_frame_id(frame_id & 0x1FFFFFFF), frame_id & 0xFF
 
     # -- generic ------------------------------------------------------------------------------
     @property
@@ -327,7 +345,7 @@ class CanCodec:
         return x.name, values, invalid
 
     # -- quantities -----------------------------------------------------------------------------
-    def _ref(self, key: str):
+    def _ref(self, key: str) -> SignalRef:
         ref = self.q.get(key)
         if ref is None:
             raise LinkError(f"the CAN mapping carries no {key}")

@@ -98,7 +98,7 @@ class E2eReceiver:
     last_ok_s: float = -math.inf  # when the last frame counted
     _chain: int | None = None  # last counter of a candidate re-sync chain
     _chain_len: int = 0
-    _bad_t: deque = field(default_factory=deque)
+    _bad_t: deque[float] = field(default_factory=deque)  # times of the recent bad frames, s
 
     def accept(self, counter: int, t_s: float) -> str | None:
         """Check a frame whose CRC matched; None if it counts, else what was wrong."""

@@ -13,6 +13,10 @@ import os
 import subprocess
 import sys
 from collections.abc import Iterator
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # the hub itself is imported where it is started
+    from awp_console.link.can_hub import CanHub
 
 
 def vehicle_command(
@@ -34,24 +38,19 @@ def start_vehicle(
     step_s: float = 0.002,
     machine: str | None = None,
     output: bool = False,
-) -> subprocess.Popen:
+) -> subprocess.Popen[str]:
     """The vehicle node as its own process; ``output=True`` pipes its stdout and stderr (text)."""
-    pipe = (
-        {"stdout": subprocess.PIPE, "stderr": subprocess.STDOUT, "text": True}
-        if output
-        else {
-            "stdout": subprocess.DEVNULL,
-            "stderr": subprocess.DEVNULL,
-        }
-    )
+    out, err = (subprocess.PIPE, subprocess.STDOUT) if output else (subprocess.DEVNULL, subprocess.DEVNULL)
     return subprocess.Popen(
         vehicle_command(port, seconds=seconds, step_s=step_s, machine=machine),
         env=dict(os.environ, PYTHONUNBUFFERED="1"),
-        **pipe,
+        stdout=out,
+        stderr=err,
+        text=output,
     )
 
 
-def stop_process(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
+def stop_process(proc: subprocess.Popen[str] | subprocess.Popen[bytes], timeout_s: float = 10.0) -> None:
     """Terminate ``proc`` and wait for it (killed if it does not stop within ``timeout_s``)."""
     if proc.poll() is None:
         proc.terminate()
@@ -65,7 +64,7 @@ def stop_process(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
 @contextlib.contextmanager
 def hub_and_vehicle(
     *, seconds: float | None = 120.0, step_s: float = 0.002, machine: str | None = None, output: bool = False
-) -> Iterator[tuple]:
+) -> Iterator[tuple[CanHub, subprocess.Popen[str]]]:
     """A hub on a free port and the vehicle process on it: ``(hub, proc)``; both stopped on exit."""
     from awp_console.link.can_hub import CanHub
 
