@@ -7,10 +7,13 @@ imports the plant.
 from __future__ import annotations
 
 import importlib
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from awp_console.link.base import MachineLink
 from awp_console.link.signals import AXES, AccelSample, Reading, SensorFrame, ValveDemands, ValveStatus
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 # name -> "module:Class"
 BACKENDS = {
@@ -19,7 +22,7 @@ BACKENDS = {
 }
 
 
-def open_link(kind: str, machine: Any, **options: Any) -> MachineLink:
+def open_link(kind: str, machine: AwpMachine, **options: Any) -> MachineLink:
     """Create the link backend ``kind`` for ``machine`` (an :class:`AwpMachine`)."""
     try:
         target = BACKENDS[kind]

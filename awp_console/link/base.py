@@ -10,11 +10,14 @@ link to a real machine just lets time pass (or waits, when paced). ``time_s`` is
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any
+from typing import TYPE_CHECKING
 
 from awp_console.config.awp import stale_horizons_s
 from awp_console.errors import InputError, LinkError, LinkTimeout
 from awp_console.link.signals import Fault, SensorFrame, ValveDemands
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 __all__ = ["MachineLink", "stale_horizons_s"]
 
@@ -23,7 +26,7 @@ class MachineLink(ABC):
     #: a read-only link (monitor mode, replay) never transmits
     read_only: bool = False
 
-    def __init__(self, machine: Any, *, read_only: bool = False):
+    def __init__(self, machine: AwpMachine, *, read_only: bool = False):
         self.machine = machine
         self.read_only = read_only or self.read_only
         self._last_frame: SensorFrame | None = None

@@ -14,11 +14,14 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import can
 
 from awp_console.link.signals import AXES
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 STATE_KEYS = ("t_s", "frames", "other_node_frames", "rates_hz", "alarms", "faults", "joints", "demands")
 JOINT_KEYS = ("theta1_deg", "theta2_deg", "l3_m", "theta5_deg")
@@ -28,7 +31,7 @@ DEMAND_KEYS = ("slew_m3s", "lift_m3s", "tele_m3s", "yaw_m3s")
 class _Decoder:
     """The project's codec and sensor assembly, read-only (no bus): the monitor's one decoder."""
 
-    def __init__(self, machine: Any):
+    def __init__(self, machine: AwpMachine):
         from awp_console.control.kinematics import Kinematics
         from awp_console.link.can_link import SensorAssembler
         from awp_console.link.can_node import CanEndpoint
@@ -106,7 +109,7 @@ class _Decoder:
 class BusMonitor:
     """Feed frames in (``feed``); ``state()`` is the decoded machine state as a JSON-able dict."""
 
-    def __init__(self, machine: Any, *, window_s: float = 1.0):
+    def __init__(self, machine: AwpMachine, *, window_s: float = 1.0):
         self._dec = _Decoder(machine)
         self.window_s = window_s
         self.frames = 0

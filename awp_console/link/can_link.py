@@ -34,7 +34,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 import can
 
@@ -58,10 +58,22 @@ from awp_console.link.codec import (
 )
 from awp_console.link.signals import AXES, AccelSample, Fault, Reading, SensorFrame, ValveDemands, ValveStatus
 
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
+    from awp_console.config.can_map import CanMap
+
 ECU_MODE_OPEN_LOOP, ECU_MODE_STOP = 1, 3
 CLOCKS = ("auto", "link", "monotonic")
 NEVER = -math.inf  # the time of a reading that has no valid frame (none yet, or E2E invalid)
 _LOCAL_HOSTS = ("127.0.0.1", "localhost", "::1")
+
+
+class Stepped(Protocol):
+    """An in-process node stepped in lockstep by :meth:`CanLink.advance` (a VehicleNode)."""
+
+    def step(self, dt_s: float) -> None: ...
+
+
 #: the latest accepted message of each name: (decoded signal values, arrival time s)
 _Latest = dict[str, tuple[dict[str, float], float]]
 _KIND_ALARMS = {
@@ -82,7 +94,7 @@ class SensorAssembler:
     or "error" (NaN), or whose node flags a sensor fault, is invalid: it keeps its last valid value
     and gets no valid time (``t_s = -inf``), so it is stale at once."""
 
-    def __init__(self, machine: Any, codec: CanCodec):
+    def __init__(self, machine: AwpMachine, codec: CanCodec):
         s = machine.sensors
         self.codec = codec
         self._lat = {
@@ -176,9 +188,7 @@ class SensorAssembler:
         self._last_good[name] = v
         return Reading(v, t - self._lat[name])
 
-    def frame(
-        self, latest: _Latest, now_s: float, valid: Callable[[str], bool] | None = None
-    ) -> SensorFrame | None:
+    def frame(self, latest: _Latest, now_s: float, valid: Callable[[str], bool] | None = None) -> SensorFrame | None:
         """The frame from the latest accepted messages; ``valid(name)`` False (E2E invalid)
         gives that message's readings no valid time (``t_s = -inf``)."""
         if any(m not in latest for m in self.required):
@@ -212,16 +222,16 @@ class SensorAssembler:
 class CanLink(MachineLink):
     def __init__(
         self,
-        machine: Any,
+        machine: AwpMachine,
         *,
         interface: str = "virtual",
         channel: str = "awp",
         bitrate: int | None = None,
         read_only: bool = False,
-        lockstep: tuple[Any, ...] = (),
+        lockstep: tuple[Stepped, ...] = (),
         rx: str = "auto",
         dbc: str | None = None,
-        can_map: Any = None,
+        can_map: CanMap | None = None,
         raw_listeners: tuple[Callable[[can.Message], None], ...] = (),
         clock: str = "auto",
         **bus_options: Any,

@@ -24,10 +24,10 @@ import logging
 import math
 import os
 import threading
-from collections.abc import Callable, Generator, Iterator
+from collections.abc import Callable, Generator, Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import can
 from can.io.logger import MESSAGE_WRITERS
@@ -38,7 +38,13 @@ from awp_console.link.base import MachineLink
 from awp_console.link.can_link import SensorAssembler
 from awp_console.link.can_node import CanEndpoint
 from awp_console.link.codec import CanCodec, codec_for
-from awp_console.link.signals import SensorFrame
+from awp_console.link.signals import SensorFrame, ValveDemands
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import (
+        AwpMachine,  # the controller is imported where the maneuver is built (link does not need control)
+    )
+    from awp_console.control.controller import Mode, OperatorCommand
 
 log = logging.getLogger(__name__)
 
@@ -219,7 +225,7 @@ class Segment:
     """``seconds`` of one operator command (see :class:`OperatorCommand`)."""
 
     seconds: float
-    mode: str
+    mode: Mode
     sticks: tuple[float, float, float, float]
     enable: bool = True
 
@@ -234,7 +240,7 @@ MANEUVER = (
 )
 
 
-def maneuver_commands(seconds: float) -> Iterator[tuple[float, Any]]:
+def maneuver_commands(seconds: float) -> Iterator[tuple[float, OperatorCommand]]:
     """(duration, OperatorCommand) pairs covering ``seconds``, the maneuver repeated as needed."""
     from awp_console.control.controller import OperatorCommand
 
@@ -248,7 +254,7 @@ def maneuver_commands(seconds: float) -> Iterator[tuple[float, Any]]:
 
 
 def record(
-    machine: Any,
+    machine: AwpMachine,
     seconds: float | None,
     path: str | Path,
     channel: str = "awp-record",
@@ -280,7 +286,9 @@ def record(
     return out
 
 
-def _record_twin(rec: Recorder, machine: Any, seconds: float, channel: str, stop: threading.Event) -> dict[str, Any]:
+def _record_twin(
+    rec: Recorder, machine: AwpMachine, seconds: float, channel: str, stop: threading.Event
+) -> dict[str, Any]:
     from awp_console.link.can_bus import bus_config
     from awp_console.link.vehicle_node import virtual_rig
     from awp_console.runtime import MachineLoop
@@ -337,7 +345,7 @@ class ReplayLink(MachineLink):
 
     read_only = True
 
-    def __init__(self, machine: Any, path: str | Path, *, loop: bool = False):
+    def __init__(self, machine: AwpMachine, path: str | Path, *, loop: bool = False):
         super().__init__(machine, read_only=True)
         self.path = check_log_path(path, must_exist=True)
         self.loop = loop
@@ -379,24 +387,25 @@ class ReplayLink(MachineLink):
     def _receive(self, timeout_s: float | None) -> SensorFrame | None:
         return self.sensors.frame(self.node.latest, self._t)
 
-    def _send(self, demands: Any) -> None:  # never reached: read_only
+    def _send(self, demands: ValveDemands) -> None:  # never reached: read_only
         raise AssertionError("ReplayLink never sends")
 
 
 def log_statistics(path: str | Path, realtime: bool = False) -> dict[str, Any]:
     """Decode every frame of a log: counts per message, rejected frames, signal ranges."""
     codec = CanCodec()
-    msgs: Iterator[can.Message] = read_log(path)
+    msgs: Iterable[can.Message] = read_log(path)
     if realtime:
         msgs = can.MessageSync(msgs, timestamps=True)
     node = CanEndpoint(None, lambda: 0.0, codec=codec, read_only=True, name="stats")
     per: dict[str, int] = {}
     ranges: dict[str, list[float]] = {}
-    first = last = None
+    first = last = 0.0
     total = 0
     for msg in msgs:
         total += 1
-        first = msg.timestamp if first is None else first
+        if total == 1:
+            first = msg.timestamp
         last = msg.timestamp
         name = node.handle(msg, msg.timestamp)
         if name is None:

@@ -21,10 +21,10 @@ The sequence counter is checked by the receiver (it needs history).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from collections.abc import Callable
-from typing import Any, NamedTuple, cast
+from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
 import can
 import cantools
@@ -35,6 +35,9 @@ from awp_console.errors import ConfigError, LinkError
 from awp_console.link.e2e import CRC_BYTE, CRC_SIGNAL, crc_ok, data_id, frame_crc
 from awp_console.link.signals import AXES, SPN_ACCEL, SPN_READING, AccelSample, ValveDemands, ValveStatus
 from awp_console.resources import DBC_PATH  # noqa: F401  (re-exported)
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 # the J1939 mapping's message names (assets/can/awp_j1939.yaml); other mappings: codec.message_of()
 VALVE_COMMAND = "ValveCommand"
@@ -574,7 +577,9 @@ class _Sent:
         return getattr(self._m, key)
 
 
-def codec_for(machine: Any = None, can_map: CanMap | None = None, dbc: str | Path | None = None) -> CanCodec:
+def codec_for(
+    machine: AwpMachine | None = None, can_map: CanMap | None = None, dbc: str | Path | None = None
+) -> CanCodec:
     """The codec of ``can_map`` (default: the machine file's mapping); ``dbc`` replaces its DBC file(s)."""
     import dataclasses
 

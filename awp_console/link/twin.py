@@ -7,10 +7,17 @@ to the next call, so time never drifts); ``read_sensors()`` returns what the ECU
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from awp_console.link.base import MachineLink
 from awp_console.link.signals import SensorFrame, ValveDemands
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
+
+    # mypy checks sim/ as `sim`; installed, the same modules are awp_console.sim
+    from sim.awp import AwpPlant
+    from sim.plant_base import Truth
 
 
 class TwinLink(MachineLink):
@@ -18,7 +25,7 @@ class TwinLink(MachineLink):
 
     def __init__(
         self,
-        machine: Any,
+        machine: AwpMachine,
         *,
         initial: Any = None,
         payload_kg: float | None = None,
@@ -26,14 +33,15 @@ class TwinLink(MachineLink):
         read_only: bool = False,
     ):
         super().__init__(machine, read_only=read_only)
-        from awp_console.sim.awp import AwpPlant  # the plant is imported only when a twin link is opened
+        from awp_console.sim import awp  # the plant is imported only when a twin link is opened
 
-        self.plant = AwpPlant(machine, initial=initial, payload_kg=payload_kg, seed=seed)
+        self.plant: AwpPlant = awp.AwpPlant(machine, initial=initial, payload_kg=payload_kg, seed=seed)
         self._pending_s = 0.0
 
     @property
     def time_s(self) -> float:
-        return self.plant.t_s
+        t_s: float = self.plant.t_s  # mypy cannot follow sim/'s own awp_console.sim imports: typed here
+        return t_s
 
     def _send(self, demands: ValveDemands) -> None:
         self.plant.set_demands(demands)
@@ -50,10 +58,11 @@ class TwinLink(MachineLink):
         return self.plant.sensor_frame()
 
     # -- twin only --------------------------------------------------------------------------
-    def truth(self):
+    def truth(self) -> Truth:
         """Ground truth (:class:`sim.awp.Truth`): true tip, deflection, modal state; computed
         when first read (the loop asks every tick, its readers are fewer)."""
-        return self.plant.truth_later()
+        truth: Truth = self.plant.truth_later()  # mypy cannot follow sim/'s own awp_console.sim imports: typed here
+        return truth
 
     def set_payload(self, kg: float) -> None:
         """Change the basket load, kg (0 .. 120 % of rated)."""
@@ -66,7 +75,9 @@ class TwinLink(MachineLink):
         self.plant.faults.clear(self.plant, name)
 
     def _injected(self) -> tuple[str, ...]:
-        return self.plant.faults.names
+        # mypy cannot follow sim/'s own awp_console.sim imports: typed here
+        names: tuple[str, ...] = self.plant.faults.names
+        return names
 
     def reset(self, joints: Any = None, payload_kg: float | None = None) -> None:
         """Restart the twin at rest at ``joints`` (None: the start pose), time 0."""

@@ -26,7 +26,7 @@ paced to real time. Fault injection for tests: :attr:`muted` message names are n
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from awp_console.link.can_bus import bus_config
 from awp_console.link.can_node import CanEndpoint
@@ -42,13 +42,24 @@ from awp_console.link.codec import (
 )
 from awp_console.link.signals import AXES, NEUTRAL, SensorFrame, ValveDemands, ValveStatus
 
+if TYPE_CHECKING:
+    import threading
+
+    from awp_console.config.awp import AwpMachine
+    from awp_console.config.can_map import CanMap
+    from awp_console.link.can_link import CanLink
+
+    # mypy checks sim/ as `sim`; installed, the same modules are awp_console.sim
+    from sim.awp import AwpPlant
+    from sim.plant_base import Truth
+
 CLOCKS = ("sim", "monotonic")
 
 
 class VehicleNode:
     def __init__(
         self,
-        machine: Any,
+        machine: AwpMachine,
         *,
         interface: str = "virtual",
         channel: str = "awp",
@@ -58,15 +69,15 @@ class VehicleNode:
         seed: int | None = None,
         threaded: bool = False,
         clock: str = "sim",
-        can_map: Any = None,
+        can_map: CanMap | None = None,
         **bus_options: Any,
     ):
-        from awp_console.sim.awp import AwpPlant
+        from awp_console.sim import awp
 
         if clock not in CLOCKS:
             raise ValueError(f"VehicleNode: clock must be one of {', '.join(CLOCKS)}, got {clock!r}")
         self.machine = machine
-        self.plant = AwpPlant(machine, initial=initial, payload_kg=payload_kg, seed=seed)
+        self.plant: AwpPlant = awp.AwpPlant(machine, initial=initial, payload_kg=payload_kg, seed=seed)
         self._pending_s = 0.0
         self.codec = c = codec_for(machine, can_map)
         if c.map is not None and c.map.filter_foreign:
@@ -103,14 +114,16 @@ class VehicleNode:
     @property
     def time_s(self) -> float:
         """Plant (simulated) time, s."""
-        return self.plant.t_s
+        t_s: float = self.plant.t_s  # mypy cannot follow sim/'s own awp_console.sim imports: typed here
+        return t_s
 
     @property
     def stats(self) -> dict[str, int]:
         return self.node.counts
 
-    def truth(self):
-        return self.plant.truth()
+    def truth(self) -> Truth:
+        truth: Truth = self.plant.truth()  # mypy cannot follow sim/'s own awp_console.sim imports: typed here
+        return truth
 
     # -- one step -----------------------------------------------------------------------------
     def _valve_input(self) -> ValveDemands:
@@ -118,8 +131,9 @@ class VehicleNode:
         now = self.node.clock()
         names = self.codec.command_messages
         self.command_invalid = not all(self.node.signal_valid(n, now) for n in names)
-        cmds = [self.node.latest.get(n) for n in names]
-        if any(c is None for c in cmds):
+        got = [self.node.latest.get(n) for n in names]
+        cmds = [c for c in got if c is not None]
+        if len(cmds) < len(got):
             self.command_stale = self._ever_commanded
             if self._ever_commanded:
                 self.failsafe = True
@@ -159,7 +173,7 @@ class VehicleNode:
         boom, basket, accel = self.boom_msg, self.basket_msg, self.accel_msg
         for a in f.accel:
             if accel not in muted:
-                send(accel, lambda al, a=a: c.encode_accel(a, al))
+                send(accel, lambda al: c.encode_accel(a, al))  # built at once (send calls it)
         due = [name for name, t_due in self._due.items() if t + 1e-9 >= t_due]
         for name in due:
             self._due[name] = max(self._due[name] + self._cycles[name], t)
@@ -169,8 +183,10 @@ class VehicleNode:
             return None if key in na else v
 
         if boom in due and boom not in muted:
-            b = (value(k, r.value) for k, r in zip(READING_KEYS.values(), (f.theta1_rad, f.l_ab_m, f.tele_stroke_m)))
-            send(boom, lambda al, b=tuple(b): c.encode_boom(*b, al))
+            th1 = value(READING_KEYS["theta1_rad"], f.theta1_rad.value)
+            l_ab = value(READING_KEYS["l_ab_m"], f.l_ab_m.value)
+            stroke = value(READING_KEYS["tele_stroke_m"], f.tele_stroke_m.value)
+            send(boom, lambda al: c.encode_boom(th1, l_ab, stroke, al))
         if basket in due and basket not in muted:
             load = f.load_kg.value if f.load_kg is not None else None
             send(basket, lambda al: c.encode_basket(value("sensor.theta5", f.theta5_rad.value), al, load_kg=load))
@@ -183,10 +199,10 @@ class VehicleNode:
             if name in due and name not in muted:
                 # the measured flow the section delivers, its own fault bits plus the node's
                 v = ValveStatus(v.flow_m3s, v.p_a_Pa, v.p_b_Pa, v.fault | bits, v.t_s)
-                send(name, lambda al, axis=axis, v=v: c.encode_valve_status(axis, v, al, state))
+                send(name, lambda al: c.encode_valve_status(axis, v, al, state))
 
     # -- own process ----------------------------------------------------------------------------
-    def run(self, seconds: float | None = None, dt_s: float = 0.002, stop: Any = None) -> None:
+    def run(self, seconds: float | None = None, dt_s: float = 0.002, stop: threading.Event | None = None) -> None:
         """Step paced to real time (``dt_s`` per step) for ``seconds`` (None: until ``stop`` is set)."""
         next_t = time.perf_counter()
         end = None if seconds is None else self.time_s + seconds
@@ -203,7 +219,7 @@ class VehicleNode:
         self.node.close()
 
 
-def virtual_rig(machine: Any, channel: str = "awp", **plant_options: Any):
+def virtual_rig(machine: AwpMachine, channel: str = "awp", **plant_options: Any) -> tuple[CanLink, VehicleNode]:
     """An ECU-side CanLink and a VehicleNode meeting on a ``virtual`` channel, in lockstep.
 
     The link is opened first so it hears the node's first frames (a machine publishes before any
