@@ -21,19 +21,23 @@ The sequence counter is checked by the receiver (it needs history).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
 import can
 import cantools
-from cantools.j1939 import frame_id_pack, frame_id_unpack, pgn_from_frame_id
+from cantools import j1939
 
-from awp_console.config.can_map import CanMap, default_can_map, load_dbc
+from awp_console.config.can_map import CanMap, SignalRef, default_can_map, load_dbc
 from awp_console.errors import ConfigError, LinkError
 from awp_console.link.e2e import CRC_BYTE, CRC_SIGNAL, crc_ok, data_id, frame_crc
 from awp_console.link.signals import AXES, SPN_ACCEL, SPN_READING, AccelSample, ValveDemands, ValveStatus
 from awp_console.resources import DBC_PATH  # noqa: F401  (re-exported)
+
+if TYPE_CHECKING:
+    from awp_console.config.awp import AwpMachine
 
 # the J1939 mapping's message names (assets/can/awp_j1939.yaml); other mappings: codec.message_of()
 VALVE_COMMAND = "ValveCommand"
@@ -81,6 +85,23 @@ READING_KEYS = {
     "tele_stroke_m": "sensor.tele_stroke",
     "theta5_rad": "sensor.theta5",
 }
+
+
+class _FrameId(NamedTuple):
+    """cantools.j1939.FrameId (cantools leaves its J1939 helpers unannotated)."""
+
+    priority: int
+    reserved: int
+    data_page: int
+    pdu_format: int
+    pdu_specific: int
+    source_address: int
+
+
+# the J1939 id helpers with their signatures: a typed boundary, the calls themselves are unchanged
+_frame_id_unpack = cast(Callable[[int], _FrameId], j1939.frame_id_unpack)
+_frame_id_pack = cast(Callable[[int, int, int, int, int, int], int], j1939.frame_id_pack)
+_pgn_from_frame_id = cast(Callable[[int], int], j1939.pgn_from_frame_id)
 
 
 def j1939_ranges(length: int) -> tuple[int, int] | None:
@@ -177,8 +198,8 @@ class CanCodec:
                 spec = can_map.messages.get(m.name)
                 if spec is None:
                     continue  # in the DBC, not mapped: another node's message
-                u = frame_id_unpack(m.frame_id & 0x1FFFFFFF)
-                fid = frame_id_pack(
+                u = _frame_id_unpack(m.frame_id & 0x1FFFFFFF)
+                fid = _frame_id_pack(
                     u.priority, u.reserved, u.data_page, u.pdu_format, u.pdu_specific, can_map.address(m.name)
                 )
                 counter, crc = spec.counter, spec.crc
@@ -207,7 +228,7 @@ class CanCodec:
 
     @staticmethod
     def _key(frame_id: int) -> tuple[int, int]:
-        return pgn_from_frame_id(frame_id & 0x1FFFFFFF), frame_id & 0xFF
+        return _pgn_from_frame_id(frame_id & 0x1FFFFFFF), frame_id & 0xFF
 
     # -- generic ------------------------------------------------------------------------------
     @property
@@ -327,7 +348,7 @@ class CanCodec:
         return x.name, values, invalid
 
     # -- quantities -----------------------------------------------------------------------------
-    def _ref(self, key: str):
+    def _ref(self, key: str) -> SignalRef:
         ref = self.q.get(key)
         if ref is None:
             raise LinkError(f"the CAN mapping carries no {key}")
@@ -556,7 +577,9 @@ class _Sent:
         return getattr(self._m, key)
 
 
-def codec_for(machine: Any = None, can_map: CanMap | None = None, dbc: str | Path | None = None) -> CanCodec:
+def codec_for(
+    machine: AwpMachine | None = None, can_map: CanMap | None = None, dbc: str | Path | None = None
+) -> CanCodec:
     """The codec of ``can_map`` (default: the machine file's mapping); ``dbc`` replaces its DBC file(s)."""
     import dataclasses
 
