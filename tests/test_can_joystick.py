@@ -4,6 +4,7 @@ the console's own arbitration, the twin on the bus (vehicle node, lockstep)."""
 from __future__ import annotations
 
 import math
+import time
 
 import can
 import pytest
@@ -53,10 +54,15 @@ def rig(request):
     node.close()
 
 
-def drive(console, joy, seconds: float, sticks=CENTRE, enable=True, send=True, **kw):
-    """Run the console's loop tick by tick; the joystick sends every other tick (50 Hz)."""
+def drive(console, joy, seconds: float, sticks=CENTRE, enable=True, send=True, real_time=False, **kw):
+    """Run the console's loop tick by tick; the joystick sends every other tick (50 Hz).
+    ``real_time``: tick i starts no earlier than i * dt after the first (a silence is judged on
+    the console's monotonic clock, and an idle machine steps the twin many times faster)."""
     snaps = []
+    t0 = time.monotonic()
     for i in range(round(seconds / console.loop.dt_s)):
+        if real_time:
+            time.sleep(max(0.0, t0 + i * console.loop.dt_s - time.monotonic()))
         if send and i % 2 == 0:
             joy.send(sticks, enable, **kw)
         snaps.append(console.loop.step())
@@ -95,7 +101,7 @@ def test_a_silent_joystick_loses_the_deadman_and_control(rig):
     drive(console, joy, 0.2)
     drive(console, joy, 0.5, LIFT)
     assert console.loop.latest.demands.lift_m3s > 0
-    snaps = drive(console, joy, 2.0, send=False)  # its frames stop (cable cut)
+    snaps = drive(console, joy, 2.0, send=False, real_time=True)  # its frames stop (cable cut)
     assert snaps[-1].demands.is_neutral() and not snaps[-1].command.enable
     # zero flow within the dead man, the stop ramp and the shaper's longest ZV delay (table: 0.712 s)
     safety = console.m.controller.safety
