@@ -103,11 +103,23 @@
     try { e.target.setPointerCapture(e.pointerId); } catch (err) { /* capture is a nicety */ }
     push(true);
   }
+  // Chromium holds pointermove back to the next animation frame (tens of ms on a software
+  // renderer, more with a core busy); pointerrawupdate (secure contexts: localhost, https)
+  // arrives as soon as the main thread is free, so a knob drag is sent from it where it exists
+  const RAW = "onpointerrawupdate" in window;
+  function onRaw(e) {
+    const d = drags.get(e.pointerId);
+    if (d === undefined) return;
+    d.now = fractions(e, d.rect);
+    push(true);
+  }
   function onMove(e) {
     const d = drags.get(e.pointerId);
     if (d === undefined) return;
-    e.stopImmediatePropagation(); e.preventDefault();
-    d.now = fractions(e, d.rect);
+    e.stopImmediatePropagation(); e.preventDefault(); // a knob drag: not a camera orbit
+    const now = fractions(e, d.rect);
+    if (RAW && now[0] === d.now[0] && now[1] === d.now[1]) return; // already sent
+    d.now = now;
     push(true);
   }
   function onUp(e) {
@@ -149,6 +161,7 @@
   function onPadGone() { pad = null; push(true); }
 
   const listeners = [["pointerdown", onDown], ["pointermove", onMove], ["pointerup", onUp],
+                     ...(RAW ? [["pointerrawupdate", onRaw]] : []),
                      ["pointercancel", onUp], ["keydown", onKeyDown], ["keyup", onKeyUp],
                      ["blur", onBlur], ["gamepaddisconnected", onPadGone]];
   for (const [name, fn] of listeners) window.addEventListener(name, fn, true);
