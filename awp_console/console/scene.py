@@ -2,16 +2,23 @@
 
 Shared by every browser (``server.scene``). Per frame only the moving parts are assigned: the
 turntable's rotation, the boom's batched box instances, the lift cylinder, the basket, the laser
-dot and (at a lower rate) the tip paths. Geometry comes from :mod:`awp_console.console.geometry`.
+dot and (at a lower rate) the tip paths. The static geometry comes from
+:mod:`awp_console.console.geometry`, the per-frame poses from :mod:`.scene_frame` (plain floats).
+
+A value is sent only when it moved by more than the screen shows (``POSITION_TOL_M``,
+``ANGLE_TOL_RAD``) from what was last sent, so the browser is never further off than that and a
+still machine costs no scene messages (issue 15).
 """
 
 from __future__ import annotations
 
 import math
+from operator import sub
 
 import numpy as np
 
 from awp_console.console import geometry as geo
+from awp_console.console import scene_frame as sf
 
 UNIT_BOX_V = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)], dtype=np.float32)
 UNIT_BOX_F = np.array(
@@ -32,23 +39,17 @@ UNIT_BOX_F = np.array(
     dtype=np.uint32,
 )
 PATH_POINTS = 300
+#: a part moved less than this since it was last sent is not sent again (far below a pixel at
+#: the console's viewing distances); scales of unit boxes are lengths, so they use it too
+POSITION_TOL_M = 1e-4
+#: the same for orientations: a quaternion moved by less than a quarter of this in each
+#: component (so its rotation by less than this) is not sent again
+ANGLE_TOL_RAD = math.radians(0.01)
+QUAT_TOL = ANGLE_TOL_RAD / 4
 
 
-def _wxyz_z(angle: float) -> tuple[float, float, float, float]:
-    return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
-
-
-def _segment(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-    """Position, wxyz and length of a unit-x box stretched from a to b."""
-    d = b - a
-    n = float(np.linalg.norm(d))
-    x = d / n
-    ref = np.array([0.0, 0.0, 1.0]) if abs(x[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    y = np.cross(ref, x)
-    y /= np.linalg.norm(y)
-    z = np.cross(x, y)
-    q = geo._quat_from_frames(x[None], y[None], z[None])[0]
-    return 0.5 * (a + b), q, n
+def _moved(new: tuple[float, ...], old: tuple[float, ...] | None, tol: float) -> bool:
+    return old is None or len(new) != len(old) or max(map(abs, map(sub, new, old))) >= tol
 
 
 class TwinScene:
@@ -63,6 +64,10 @@ class TwinScene:
         self.mount = (lm.L_AO1_m, lm.L_BO1_m, math.radians(lm.angle_O0O1A_deg), math.radians(lm.angle_BO1O3_deg))
         self.building = building
         self.exaggeration = 1.0
+        self.shape = sf.BoomShape(
+            self.L01, self.lengths, self.l3_min, self.mount, machine.hardware.lift_cylinder.closed_length_m
+        )
+        self._sent: dict[str, tuple[float, ...]] = {}  # what the browsers were last sent, per part
         self._build_static()
 
     # -- once ---------------------------------------------------------------------------
@@ -218,38 +223,54 @@ class TwinScene:
             w.position = (self._rear_x, side * track / 2, self._wheel_z)
 
     # -- per frame ------------------------------------------------------------------------
+    def _changed(self, key: str, value: tuple[float, ...], tol: float) -> bool:
+        """``value`` moved by ``tol`` or more from what was last sent under ``key`` (then it is
+        recorded as sent: the caller assigns it)."""
+        if not _moved(value, self._sent.get(key), tol):
+            return False
+        self._sent[key] = value
+        return True
+
+    def _pose(self, key: str, handle, position: sf.Vec | None, wxyz: sf.Quat | None) -> None:
+        """Assign a node's pose parts that moved. viser's own pose setters skip a value within
+        its ``np.allclose`` of the last one, so what it holds (what was sent) is recorded."""
+        if position is not None and self._changed(key + ".position", position, POSITION_TOL_M):
+            handle.position = position
+            self._sent[key + ".position"] = tuple(handle.position.tolist())
+        if wxyz is not None and self._changed(key + ".wxyz", wxyz, QUAT_TOL):
+            handle.wxyz = wxyz
+            self._sent[key + ".wxyz"] = tuple(handle.wxyz.tolist())
+
+    def _place(self, key: str, handle, part: sf.Part) -> None:
+        self._pose(key, handle, part.position, part.wxyz)
+        if self._changed(key + ".scale", (part.length_m, 1.0, 1.0), POSITION_TOL_M):
+            handle.scale = (part.length_m, 1.0, 1.0)
+
     def update(self, joints, tip_deflection: np.ndarray, payload_kg: float, laser: tuple | None) -> None:
         """Assign the moving parts. ``joints`` is a Joints; deflection in O0, m (not exaggerated)."""
-        t1, t2, l3, t5 = joints.theta1, joints.theta2, joints.l3, joints.theta5
-        pose = geo.boom_pose(self.L01, t1, t2, l3)
-        d = tip_deflection * self.exaggeration
-        p, q, sc, _ = geo.boom_instances(pose, self.lengths, self.l3_min, d)
-        self.turntable.wxyz = _wxyz_z(t1)
-        self.boom.batched_positions = p
-        self.boom.batched_wxyzs = q
-        self.boom.batched_scales = sc
-        a, b = geo.lift_pins(self.L01, t1, t2, *self.mount)
-        lab = float(np.linalg.norm(b - a))
-        closed = self.m.hardware.lift_cylinder.closed_length_m
-        barrel_end = a + (b - a) * min(1.0, closed * 0.95 / lab)
-        for h, (u, v) in ((self.barrel, (a, barrel_end)), (self.rod, (a + (b - a) * 0.3, b))):
-            c, w, n = _segment(u, v)
-            h.position, h.wxyz = tuple(c), tuple(w)
-            h.scale = (n, 1.0, 1.0)
-        tip = pose.tip + d
-        self.basket.position = tuple(tip)
-        self.basket.wxyz = _wxyz_z(t1 + t5)  # level: theta4 = -theta2 keeps the floor horizontal
-        k = max(0.05, payload_kg / self.m.rated_payload_kg)
-        self.payload.scale = (1.0, 1.0, min(2.0, k))
+        k = self.exaggeration
+        dx, dy, dz = (float(v) * k for v in tip_deflection)
+        f = sf.frame_pose(self.shape, joints.theta1, joints.theta2, joints.l3, joints.theta5, (dx, dy, dz))
+        self._pose("turntable", self.turntable, None, f.turntable_wxyz)
+        if self._changed("boom.positions", f.boom_positions, POSITION_TOL_M):
+            self.boom.batched_positions = np.array(f.boom_positions, dtype=np.float32).reshape(-1, 3)
+        if self._changed("boom.wxyzs", f.boom_wxyzs, QUAT_TOL):
+            self.boom.batched_wxyzs = np.array(f.boom_wxyzs, dtype=np.float32).reshape(-1, 4)
+        if self._changed("boom.scales", f.boom_scales, POSITION_TOL_M):
+            self.boom.batched_scales = np.array(f.boom_scales, dtype=np.float32).reshape(-1, 3)
+        self._place("barrel", self.barrel, f.barrel)
+        self._place("rod", self.rod, f.rod)
+        self._pose("basket", self.basket, f.basket_position, f.basket_wxyz)
+        size = (1.0, 1.0, min(2.0, max(0.05, payload_kg / self.m.rated_payload_kg)))
+        if self._changed("payload.scale", size, POSITION_TOL_M):
+            self.payload.scale = size
         self.payload.visible = payload_kg > 0
         if laser is None:
             self.laser_dot.visible = self.laser_beam.visible = False
         else:
-            origin, hit = laser
-            self.laser_dot.position = tuple(hit)
-            c, w, n = _segment(np.asarray(origin), np.asarray(hit))
-            self.laser_beam.position, self.laser_beam.wxyz = tuple(c), tuple(w)
-            self.laser_beam.scale = (n, 1.0, 1.0)
+            origin, hit = (tuple(float(v) for v in p) for p in laser)
+            self._pose("laser_dot", self.laser_dot, hit, None)
+            self._place("laser_beam", self.laser_beam, sf.segment(origin, hit))
             self.laser_dot.visible = self.laser_beam.visible = True
 
     def update_paths(self, desired: np.ndarray, actual: np.ndarray) -> None:

@@ -1,0 +1,141 @@
+"""The twin's moving parts for one display frame, in plain floats (no numpy, no viser).
+
+The same shapes as :mod:`awp_console.console.geometry` (``boom_pose``, ``boom_instances``,
+``lift_pins``; the numpy reference, tested against this module) computed with ``math`` on
+tuples: a frame is a few hundred float operations, which many small numpy calls made cost
+milliseconds of the display thread per frame (issue 15).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+from awp_console.console.geometry import SECTION_LOOK, SEGMENTS_PER_SECTION, section_spans
+
+Vec = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+
+class Part(NamedTuple):
+    """A unit-x box stretched between two points: its centre, orientation and length (m)."""
+
+    position: Vec
+    wxyz: Quat
+    length_m: float
+
+
+class BoomShape(NamedTuple):
+    """What the drawing needs of the machine (m, rad)."""
+
+    L01_m: float
+    lengths_m: tuple[float, ...]
+    l3_min_m: float
+    mount: tuple[float, float, float, float]  # L_AO1, L_BO1, angle O0O1A, angle BO1O3
+    closed_m: float  # the lift cylinder's closed length
+
+
+class FramePose(NamedTuple):
+    turntable_wxyz: Quat
+    boom_positions: tuple[float, ...]  # flat (n * 3)
+    boom_wxyzs: tuple[float, ...]  # flat (n * 4)
+    boom_scales: tuple[float, ...]  # flat (n * 3)
+    barrel: Part
+    rod: Part
+    basket_position: Vec
+    basket_wxyz: Quat
+
+
+def cross(a: Vec, b: Vec) -> Vec:
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def wxyz_z(angle: float) -> Quat:
+    """Rotation by ``angle`` (rad) about z."""
+    return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
+
+
+def quat_from_frame(x: Vec, y: Vec, z: Vec) -> Quat:
+    """wxyz of the rotation matrix with columns x, y, z (as geometry._quat_from_frames)."""
+    m00, m11, m22 = x[0], y[1], z[2]
+    w = math.sqrt(max(0.0, 1 + m00 + m11 + m22)) / 2
+    qx = math.copysign(math.sqrt(max(0.0, 1 + m00 - m11 - m22)) / 2, y[2] - z[1])
+    qy = math.copysign(math.sqrt(max(0.0, 1 - m00 + m11 - m22)) / 2, z[0] - x[2])
+    qz = math.copysign(math.sqrt(max(0.0, 1 - m00 - m11 + m22)) / 2, x[1] - y[0])
+    return (w, qx, qy, qz)
+
+
+def segment(a: Vec, b: Vec) -> Part:
+    """A unit-x box from ``a`` to ``b`` (y horizontal unless the segment is near vertical)."""
+    d = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
+    n = math.sqrt(d[0] * d[0] + d[1] * d[1] + d[2] * d[2])
+    x = (d[0] / n, d[1] / n, d[2] / n)
+    ref = (0.0, 0.0, 1.0) if abs(x[2]) < 0.9 else (1.0, 0.0, 0.0)
+    y = cross(ref, x)
+    ny = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
+    y = (y[0] / ny, y[1] / ny, y[2] / ny)
+    centre = (0.5 * (a[0] + b[0]), 0.5 * (a[1] + b[1]), 0.5 * (a[2] + b[2]))
+    return Part(centre, quat_from_frame(x, y, cross(x, y)), n)
+
+
+def lift_pins(shape: BoomShape, theta1: float, theta2: float) -> tuple[Vec, Vec]:
+    """Pins A (turntable) and B (boom) in O0, as geometry.lift_pins."""
+    L_AO1, L_BO1, angle_O0O1A, angle_BO1O3 = shape.mount
+    c1, s1 = math.cos(theta1), math.sin(theta1)
+    alpha = math.pi + angle_O0O1A
+    beta = theta2 + math.pi / 2 + angle_BO1O3
+    ra, za = L_AO1 * math.cos(alpha), L_AO1 * math.sin(alpha)
+    rb, zb = L_BO1 * math.cos(beta), L_BO1 * math.sin(beta)
+    L = shape.L01_m
+    return ((L + ra) * c1, (L + ra) * s1, za), ((L + rb) * c1, (L + rb) * s1, zb)
+
+
+def frame_pose(shape: BoomShape, theta1: float, theta2: float, l3: float, theta5: float, d: Vec) -> FramePose:
+    """The moving parts for joints (rad, rad, m, rad) and the drawn tip deflection ``d`` (O0, m)."""
+    e = theta2 + math.pi / 2
+    c1, s1, ce, se = math.cos(theta1), math.sin(theta1), math.cos(e), math.sin(e)
+    px, py = shape.L01_m * c1, shape.L01_m * s1
+    ax, ay, az = ce * c1, ce * s1, se
+    normal = cross((ax, ay, az), (-s1, c1, 0.0))
+    dx, dy, dz = d
+    pos: list[float] = []
+    quats: list[float] = []
+    scales: list[float] = []
+    n = SEGMENTS_PER_SECTION
+    for k, (a, b) in enumerate(section_spans(shape.lengths_m, shape.l3_min_m, l3)):
+        h, w = SECTION_LOOK[min(k, len(SECTION_LOOK) - 1)]
+        step = (b - a) / n
+        prev = None
+        for i in range(n + 1):
+            s = a + i * step if i < n else b
+            u = max(0.0, s / l3)
+            f = 0.5 * (3 * u * u - u * u * u)
+            p = (px + s * ax + f * dx, py + s * ay + f * dy, s * az + f * dz)
+            if prev is not None:
+                v = (p[0] - prev[0], p[1] - prev[1], p[2] - prev[2])
+                length = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+                x = (v[0] / length, v[1] / length, v[2] / length)
+                y = cross(normal, x)
+                ny = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
+                y = (y[0] / ny, y[1] / ny, y[2] / ny)
+                pos += (0.5 * (p[0] + prev[0]), 0.5 * (p[1] + prev[1]), 0.5 * (p[2] + prev[2]))
+                quats += quat_from_frame(x, y, cross(x, y))
+                scales += (length * 1.02, w, h)
+            prev = p
+    a_pin, b_pin = lift_pins(shape, theta1, theta2)
+    ab = (b_pin[0] - a_pin[0], b_pin[1] - a_pin[1], b_pin[2] - a_pin[2])
+    lab = math.sqrt(ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2])
+    k_end = min(1.0, shape.closed_m * 0.95 / lab)
+    barrel_end = (a_pin[0] + ab[0] * k_end, a_pin[1] + ab[1] * k_end, a_pin[2] + ab[2] * k_end)
+    rod_start = (a_pin[0] + ab[0] * 0.3, a_pin[1] + ab[1] * 0.3, a_pin[2] + ab[2] * 0.3)
+    tip = (px + l3 * ax + dx, py + l3 * ay + dy, l3 * az + dz)
+    return FramePose(
+        turntable_wxyz=wxyz_z(theta1),
+        boom_positions=tuple(pos),
+        boom_wxyzs=tuple(quats),
+        boom_scales=tuple(scales),
+        barrel=segment(a_pin, barrel_end),
+        rod=segment(rod_start, b_pin),
+        basket_position=tip,
+        basket_wxyz=wxyz_z(theta1 + theta5),  # level: theta4 = -theta2 keeps the floor horizontal
+    )
