@@ -42,10 +42,11 @@ PATH_POINTS = 300
 #: a part moved less than this since it was last sent is not sent again (far below a pixel at
 #: the console's viewing distances); scales of unit boxes are lengths, so they use it too
 POSITION_TOL_M = 1e-4
-#: the same for orientations: a quaternion moved by less than a quarter of this in each
-#: component (so its rotation by less than this) is not sent again
+#: the same for orientations: a quaternion moved by less than QUAT_TOL in each of its four
+#: components moved by a chord |dq| < 2 QUAT_TOL, a rotation 4 asin(|dq| / 2) < ANGLE_TOL_RAD
 ANGLE_TOL_RAD = math.radians(0.01)
-QUAT_TOL = ANGLE_TOL_RAD / 4
+QUAT_TOL = math.sin(ANGLE_TOL_RAD / 4)
+ONE = (1.0, 0.0, 0.0, 0.0)  # wxyz of no rotation
 
 
 def _moved(new: tuple[float, ...], old: tuple[float, ...] | None, tol: float) -> bool:
@@ -172,6 +173,8 @@ class TwinScene:
             lod="off",
             flat_shading=True,
         )
+        # the lift cylinder's frame sits at pin A pointing at pin B: the barrel is still in it
+        self.lift = s.add_frame("/lift", show_axes=False)
         self.barrel = s.add_box("/lift/barrel", dimensions=(1.0, 0.2, 0.2), color=(60, 60, 60))
         self.rod = s.add_box("/lift/rod", dimensions=(1.0, 0.11, 0.11), color=(210, 210, 220))
         self.basket = s.add_frame("/basket", show_axes=False)
@@ -258,8 +261,10 @@ class TwinScene:
             self.boom.batched_wxyzs = np.array(f.boom_wxyzs, dtype=np.float32).reshape(-1, 4)
         if self._changed("boom.scales", f.boom_scales, POSITION_TOL_M):
             self.boom.batched_scales = np.array(f.boom_scales, dtype=np.float32).reshape(-1, 3)
-        self._place("barrel", self.barrel, f.barrel)
-        self._place("rod", self.rod, f.rod)
+        self._pose("lift", self.lift, f.lift_pin_a, f.lift_wxyz)
+        lab = f.lift_ab_m
+        self._place("barrel", self.barrel, sf.Part((0.5 * f.barrel_m, 0.0, 0.0), ONE, f.barrel_m))
+        self._place("rod", self.rod, sf.Part((0.65 * lab, 0.0, 0.0), ONE, 0.7 * lab))  # from 0.3 |AB| to B
         self._pose("basket", self.basket, f.basket_position, f.basket_wxyz)
         size = (1.0, 1.0, min(2.0, max(0.05, payload_kg / self.m.rated_payload_kg)))
         if self._changed("payload.scale", size, POSITION_TOL_M):

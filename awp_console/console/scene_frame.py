@@ -40,8 +40,10 @@ class FramePose(NamedTuple):
     boom_positions: tuple[float, ...]  # flat (n * 3)
     boom_wxyzs: tuple[float, ...]  # flat (n * 4)
     boom_scales: tuple[float, ...]  # flat (n * 3)
-    barrel: Part
-    rod: Part
+    lift_pin_a: Vec  # the lift cylinder's frame: at pin A, x towards pin B, y horizontal
+    lift_wxyz: Quat
+    lift_ab_m: float  # |AB|
+    barrel_m: float  # the barrel's length (from A)
     basket_position: Vec
     basket_wxyz: Quat
 
@@ -125,17 +127,16 @@ def frame_pose(shape: BoomShape, theta1: float, theta2: float, l3: float, theta5
     a_pin, b_pin = lift_pins(shape, theta1, theta2)
     ab = (b_pin[0] - a_pin[0], b_pin[1] - a_pin[1], b_pin[2] - a_pin[2])
     lab = math.sqrt(ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2])
-    k_end = min(1.0, shape.closed_m * 0.95 / lab)
-    barrel_end = (a_pin[0] + ab[0] * k_end, a_pin[1] + ab[1] * k_end, a_pin[2] + ab[2] * k_end)
-    rod_start = (a_pin[0] + ab[0] * 0.3, a_pin[1] + ab[1] * 0.3, a_pin[2] + ab[2] * 0.3)
     tip = (px + l3 * ax + dx, py + l3 * ay + dy, l3 * az + dz)
     return FramePose(
         turntable_wxyz=wxyz_z(theta1),
         boom_positions=tuple(pos),
         boom_wxyzs=tuple(quats),
         boom_scales=tuple(scales),
-        barrel=segment(a_pin, barrel_end),
-        rod=segment(rod_start, b_pin),
+        lift_pin_a=a_pin,
+        lift_wxyz=segment(a_pin, b_pin).wxyz,
+        lift_ab_m=lab,
+        barrel_m=min(lab, shape.closed_m * 0.95),
         basket_position=tip,
         basket_wxyz=wxyz_z(theta1 + theta5),  # level: theta4 = -theta2 keeps the floor horizontal
     )

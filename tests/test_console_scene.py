@@ -1,0 +1,169 @@
+"""The 3D twin's per-frame update (issue 15): the float geometry matches the numpy reference,
+the browser's copy of every moving part stays within the send thresholds of the exact pose, and
+a machine that does not move (beyond the thresholds) sends the browsers nothing."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from awp_console.config import load_machine
+from awp_console.console import geometry as geo
+from awp_console.console import scene_frame as sf
+from awp_console.console.scenarios import load_building
+from awp_console.console.scene import ANGLE_TOL_RAD, POSITION_TOL_M, TwinScene
+from awp_console.control.kinematics import Joints
+
+F32 = float(np.finfo(np.float32).eps)  # the batched arrays go out as float32
+#: viser's pose setters skip a value within np.allclose (rtol 1e-5) of the one they hold
+VISER_RTOL = 1e-5
+
+
+@pytest.fixture(scope="module")
+def machine():
+    return load_machine("awp24")
+
+
+@pytest.fixture(scope="module")
+def twin(machine):
+    import viser
+
+    server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    try:
+        yield server, TwinScene(server.scene, machine, load_building())
+    finally:
+        server.stop()
+
+
+def _shape(machine) -> sf.BoomShape:
+    g, lm = machine.geometry, machine.geometry.lift_mount
+    return sf.BoomShape(
+        g.L_O0O1_m,
+        tuple(s.length_m for s in machine.plant.boom.sections),
+        g.l3_retracted_m,
+        (lm.L_AO1_m, lm.L_BO1_m, math.radians(lm.angle_O0O1A_deg), math.radians(lm.angle_BO1O3_deg)),
+        machine.hardware.lift_cylinder.closed_length_m,
+    )
+
+
+def _rotate(q, v) -> np.ndarray:
+    w, x, y, z = q
+    r = np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+            [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+            [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+    return r @ np.asarray(v, dtype=float)
+
+
+def _angle(q, p) -> float:
+    """Rotation angle between unit quaternions (rad), well conditioned for small angles."""
+    q, p = np.asarray(q, dtype=float), np.asarray(p, dtype=float)
+    chord = min(np.linalg.norm(q - p), np.linalg.norm(q + p))
+    return 4 * math.asin(min(1.0, chord / 2))
+
+
+def _quat_angles(qs, ps) -> float:
+    return max(_angle(q, p) for q, p in zip(qs, ps))
+
+
+def test_float_frame_matches_the_numpy_geometry(machine):
+    shape = _shape(machine)
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        t1, t2 = rng.uniform(-math.pi, math.pi), rng.uniform(-1.4, 0.2)
+        l3, t5 = rng.uniform(shape.l3_min_m, machine.limits.joints.l3_m.max), rng.uniform(-1, 1)
+        d = rng.normal(0, 0.2, 3)
+        f = sf.frame_pose(shape, t1, t2, l3, t5, tuple(d))
+        pose = geo.boom_pose(shape.L01_m, t1, t2, l3)
+        p, q, sc, _ = geo.boom_instances(pose, shape.lengths_m, shape.l3_min_m, d)
+        assert np.allclose(np.reshape(f.boom_positions, (-1, 3)), p, atol=1e-9)
+        assert np.allclose(np.reshape(f.boom_wxyzs, (-1, 4)), q, atol=1e-9)
+        assert np.allclose(np.reshape(f.boom_scales, (-1, 3)), sc, atol=1e-9)
+        assert np.allclose(f.basket_position, pose.tip + d, atol=1e-9)
+        a, b = geo.lift_pins(shape.L01_m, t1, t2, *shape.mount)
+        assert np.allclose(f.lift_pin_a, a, atol=1e-9)
+        assert f.lift_ab_m == pytest.approx(float(np.linalg.norm(b - a)), abs=1e-9)
+        x = _rotate(f.lift_wxyz, (1, 0, 0))
+        assert np.allclose(x, (b - a) / np.linalg.norm(b - a), atol=1e-9)  # the frame points A -> B
+        if abs(x[2]) < 0.9:  # its y stays horizontal (unless the cylinder stands near vertical)
+            assert abs(_rotate(f.lift_wxyz, (0, 1, 0))[2]) < 1e-9
+
+
+def _state(k: int, step: float):
+    """A slow or fast move: every joint and the deflection change by ``step`` times a sine."""
+    s = math.sin(0.05 * k) * k * step
+    joints = Joints(0.3 + s, -0.7 + 0.5 * s, 12.0 + 10 * s, 0.1 - s)
+    return joints, np.array([0.01 * s, -0.02 * s, -0.05 + 0.03 * s]), 80.0 + 100 * s
+
+
+def _check_browser_copy(machine, scene: TwinScene, joints, d, laser) -> None:
+    """What viser holds for each moving part (what the browsers got) is the exact pose within
+    the thresholds (and float32 / viser's own relative skip where they apply)."""
+    shape = _shape(machine)
+    t1, t2, l3, t5 = joints
+    pose = geo.boom_pose(shape.L01_m, t1, t2, l3)
+    p, q, sc, _ = geo.boom_instances(pose, shape.lengths_m, shape.l3_min_m, d)
+    b = scene.boom
+    assert np.abs(b.batched_positions - p).max() <= POSITION_TOL_M + F32 * np.abs(p).max()
+    assert np.abs(b.batched_scales - sc).max() <= POSITION_TOL_M + F32 * np.abs(sc).max()
+    assert _quat_angles(b.batched_wxyzs, q) <= ANGLE_TOL_RAD + 4 * F32
+    assert np.allclose(scene.basket.position, pose.tip + d, rtol=VISER_RTOL, atol=POSITION_TOL_M)
+    assert _angle(scene.basket.wxyz, sf.wxyz_z(t1 + t5)) <= ANGLE_TOL_RAD + 1e-12
+    assert _angle(scene.turntable.wxyz, sf.wxyz_z(t1)) <= ANGLE_TOL_RAD + 1e-12
+    # the lift cylinder: its rod's far end (in the lift frame) lands on pin B
+    a_pin, b_pin = geo.lift_pins(shape.L01_m, t1, t2, *shape.mount)
+    lab = float(np.linalg.norm(b_pin - a_pin))
+    rod_end = np.asarray(scene.rod.position) + np.array([0.5 * scene.rod.scale[0], 0.0, 0.0])
+    b_shown = np.asarray(scene.lift.position) + _rotate(scene.lift.wxyz, rod_end)
+    reach = lab * ANGLE_TOL_RAD  # an orientation within the threshold moves a point this far
+    assert np.abs(b_shown - b_pin).max() <= 3 * POSITION_TOL_M + VISER_RTOL * (np.abs(b_pin).max() + lab) + reach
+    if laser is not None:
+        assert np.allclose(scene.laser_dot.position, laser[1], rtol=VISER_RTOL, atol=POSITION_TOL_M)
+        assert scene.laser_dot.visible and scene.laser_beam.visible
+
+
+@pytest.mark.parametrize("step", [2e-6, 1e-4])  # creeping below the thresholds per frame; moving
+def test_a_moving_boom_keeps_the_browser_copy_within_the_thresholds(machine, twin, step):
+    _, scene = twin
+    for k in range(200):
+        joints, d, payload = _state(k, step)
+        tip = geo.boom_pose(scene.L01, joints.theta1, joints.theta2, joints.l3).tip + d
+        laser = (tip + (0.9, 0.0, -0.3), tip + (5.0, 0.1 * math.sin(k * step * 50), -0.3))
+        scene.update(joints, d, payload, laser)
+        _check_browser_copy(machine, scene, joints, d, laser)
+    assert scene.payload.visible
+
+
+def test_a_still_machine_sends_no_scene_messages(machine, twin):
+    from viser_raw import RawClient
+
+    server, scene = twin
+    joints, d, payload = _state(0, 0.0)
+    scene.update(joints, d, payload, None)
+    client = RawClient(f"http://127.0.0.1:{server.get_port()}").connect()
+    try:
+        time.sleep(1.0)  # the scene's initial state
+        client.received = 0
+        for k in range(60):  # a resting machine's numerical noise, far below a pixel
+            wobble = 1e-7 * math.sin(k)
+            j = Joints(joints.theta1 + wobble, joints.theta2 - wobble, joints.l3 + wobble, joints.theta5)
+            with server.atomic():
+                scene.update(j, d + wobble, payload + 1e-3 * wobble, None)
+            time.sleep(1 / 120)
+        time.sleep(0.5)
+        assert client.received == 0, f"{client.received} message windows for a machine that did not move"
+        moved = Joints(joints.theta1 + 0.01, joints.theta2, joints.l3, joints.theta5)
+        with server.atomic():
+            scene.update(moved, d, payload, None)
+        deadline = time.monotonic() + 5.0
+        while client.received == 0 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert client.received > 0, "a slew of 0.01 rad reached no client"
+    finally:
+        client.close()
