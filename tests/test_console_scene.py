@@ -64,7 +64,7 @@ def _rotate(q, v) -> np.ndarray:
 def _angle(q, p) -> float:
     """Rotation angle between unit quaternions (rad), well conditioned for small angles."""
     q, p = np.asarray(q, dtype=float), np.asarray(p, dtype=float)
-    chord = min(np.linalg.norm(q - p), np.linalg.norm(q + p))
+    chord = float(min(np.linalg.norm(q - p), np.linalg.norm(q + p)))
     return 4 * math.asin(min(1.0, chord / 2))
 
 
@@ -86,6 +86,7 @@ def test_float_frame_matches_the_numpy_geometry(machine):
         assert np.allclose(np.reshape(f.boom_wxyzs, (-1, 4)), q, atol=1e-9)
         assert np.allclose(np.reshape(f.boom_scales, (-1, 3)), sc, atol=1e-9)
         assert np.allclose(f.basket_position, pose.tip + d, atol=1e-9)
+        assert np.allclose(sf.bending_only(tuple(d), t1, t2), d - (d @ pose.axis) * pose.axis, atol=1e-12)
         a, b = geo.lift_pins(shape.L01_m, t1, t2, *shape.mount)
         assert np.allclose(f.lift_pin_a, a, atol=1e-9)
         assert f.lift_ab_m == pytest.approx(float(np.linalg.norm(b - a)), abs=1e-9)

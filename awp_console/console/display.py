@@ -11,8 +11,8 @@ import numpy as np
 
 from awp_console.console import choices as ch
 from awp_console.console import distances, page_layout, plots
-from awp_console.console import geometry as geo
 from awp_console.console import panels as pn
+from awp_console.console.scene_frame import bending_only
 from awp_console.console.telemetry import actual_tip
 from awp_console.console.tracker_panel import TrackerPanel
 
@@ -93,8 +93,8 @@ class Display:
         else:  # real machine: the controller's sag estimate
             rigid = c.kin.fk(st.joints)
             defl = np.zeros(3) if tip is None else tip - np.array([rigid.x, rigid.y, rigid.z])
-        pose = geo.boom_pose(c.m.geometry.L_O0O1_m, st.joints.theta1, st.joints.theta2, st.joints.l3)
-        defl = defl - (defl @ pose.axis) * pose.axis  # bending only, no axial part
+        j = st.joints
+        defl = bending_only(tuple(defl.tolist()), j.theta1, j.theta2)  # no axial part
         now = snap.t_s
         with c.server.atomic():
             c.scene.update(st.joints, defl, st.payload_kg, tel.laser)

@@ -98,32 +98,35 @@ def frame_pose(shape: BoomShape, theta1: float, theta2: float, l3: float, theta5
     c1, s1, ce, se = math.cos(theta1), math.sin(theta1), math.cos(e), math.sin(e)
     px, py = shape.L01_m * c1, shape.L01_m * s1
     ax, ay, az = ce * c1, ce * s1, se
-    normal = cross((ax, ay, az), (-s1, c1, 0.0))
     dx, dy, dz = d
     pos: list[float] = []
     quats: list[float] = []
     scales: list[float] = []
     n = SEGMENTS_PER_SECTION
+    nx, ny, nz = cross((ax, ay, az), (-s1, c1, 0.0))
     for k, (a, b) in enumerate(section_spans(shape.lengths_m, shape.l3_min_m, l3)):
         h, w = SECTION_LOOK[min(k, len(SECTION_LOOK) - 1)]
         step = (b - a) / n
-        prev = None
+        x0 = y0 = z0 = 0.0
         for i in range(n + 1):
-            s = a + i * step if i < n else b
+            s = a + i * step if i < n else b  # as np.linspace(a, b, n + 1)
             u = max(0.0, s / l3)
-            f = 0.5 * (3 * u * u - u * u * u)
-            p = (px + s * ax + f * dx, py + s * ay + f * dy, s * az + f * dz)
-            if prev is not None:
-                v = (p[0] - prev[0], p[1] - prev[1], p[2] - prev[2])
-                length = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-                x = (v[0] / length, v[1] / length, v[2] / length)
-                y = cross(normal, x)
-                ny = math.sqrt(y[0] * y[0] + y[1] * y[1] + y[2] * y[2])
-                y = (y[0] / ny, y[1] / ny, y[2] / ny)
-                pos += (0.5 * (p[0] + prev[0]), 0.5 * (p[1] + prev[1]), 0.5 * (p[2] + prev[2]))
-                quats += quat_from_frame(x, y, cross(x, y))
+            f = 0.5 * (3 * u * u - u * u * u)  # the cantilever's shape (geometry.bend)
+            x1, y1, z1 = px + s * ax + f * dx, py + s * ay + f * dy, s * az + f * dz
+            if i:
+                vx, vy, vz = x1 - x0, y1 - y0, z1 - z0
+                length = math.sqrt(vx * vx + vy * vy + vz * vz)
+                vx, vy, vz = vx / length, vy / length, vz / length
+                # y = normal x v (normalised), z = v x y: the segment's frame
+                wx, wy, wz = ny * vz - nz * vy, nz * vx - nx * vz, nx * vy - ny * vx
+                r = math.sqrt(wx * wx + wy * wy + wz * wz)
+                wx, wy, wz = wx / r, wy / r, wz / r
+                pos += (0.5 * (x1 + x0), 0.5 * (y1 + y0), 0.5 * (z1 + z0))
+                quats += quat_from_frame(
+                    (vx, vy, vz), (wx, wy, wz), (vy * wz - vz * wy, vz * wx - vx * wz, vx * wy - vy * wx)
+                )
                 scales += (length * 1.02, w, h)
-            prev = p
+            x0, y0, z0 = x1, y1, z1
     a_pin, b_pin = lift_pins(shape, theta1, theta2)
     ab = (b_pin[0] - a_pin[0], b_pin[1] - a_pin[1], b_pin[2] - a_pin[2])
     lab = math.sqrt(ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2])
@@ -140,3 +143,12 @@ def frame_pose(shape: BoomShape, theta1: float, theta2: float, l3: float, theta5
         basket_position=tip,
         basket_wxyz=wxyz_z(theta1 + theta5),  # level: theta4 = -theta2 keeps the floor horizontal
     )
+
+
+def bending_only(d: Vec, theta1: float, theta2: float) -> Vec:
+    """A tip deflection without its part along the boom (the boom does not stretch)."""
+    e = theta2 + math.pi / 2
+    ce = math.cos(e)
+    ax, ay, az = ce * math.cos(theta1), ce * math.sin(theta1), math.sin(e)
+    k = d[0] * ax + d[1] * ay + d[2] * az
+    return (d[0] - k * ax, d[1] - k * ay, d[2] - k * az)
