@@ -1,11 +1,13 @@
 """Shaping experiment, reduced: one length, the shapers that carry the paper's claims."""
 
 import math
+import threading
 
 import pytest
 
 from awp_console.cli import main
 from awp_console.config import load_machine
+from awp_console.experiments.pool import start_method
 from awp_console.experiments.shaping import Move, add_reductions, case_dict, default_elevation, run_all
 
 
@@ -95,7 +97,18 @@ def test_moves_in_worker_processes_equal_the_serial_ones(machine):
     ]
     serial = run_all(machine, moves, 1.0, jobs=1)
     pooled = run_all(machine, moves, 1.0, jobs=2)
-    for (ra, ma), (rb, mb) in zip(serial, pooled):
+    # another thread running (a console, a test session's servers): spawned workers, which do not
+    # inherit a lock that thread may hold; the same numbers again
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    other.start()
+    try:
+        assert start_method() == "spawn"
+        spawned = run_all(machine, moves[:2], 1.0, jobs=2)
+    finally:
+        stop.set()
+        other.join()
+    for (ra, ma), (rb, mb) in list(zip(serial, pooled)) + list(zip(serial, spawned)):
         assert np.array_equal(np.array(astuple(ma), dtype=float), np.array(astuple(mb), dtype=float), equal_nan=True)
         assert np.array_equal(ra.tip, rb.tip) and np.array_equal(ra.accel, rb.accel)
 
@@ -104,13 +117,7 @@ def test_moves_in_worker_processes_equal_the_serial_ones(machine):
     "axis",
     [
         "lift",
-        pytest.param(
-            "slew",
-            marks=pytest.mark.xfail(
-                strict=False,
-                reason="failed once in a full fresh-clone run, passes alone and after its neighbours (closing note)",
-            ),
-        ),
+        "slew",
     ],
 )
 def test_tvzv_holds_at_60_deg_elevation_with_a_zv_delay(machine, axis):

@@ -38,10 +38,23 @@ def cpu_count() -> int:
         return os.cpu_count() or 1
 
 
+def start_method() -> str:
+    """How workers start: "fork" (cheap: they inherit the parent's tables and compiled step) only
+    while this process runs a single thread; a fork copies whatever lock another thread holds at
+    that instant (logging's, a C library's), and a worker that needs it hangs for good. With
+    other threads running (a console serving, a test session's servers) workers are spawned."""
+    import multiprocessing
+    import threading
+
+    if "fork" in multiprocessing.get_all_start_methods() and threading.active_count() == 1:
+        return "fork"
+    return "spawn"
+
+
 def pool_map(fn, work: list, machine: AwpMachine, jobs: int | None = None) -> list:
     """``[fn(w) for w in work]``, in ``jobs`` (default :func:`cpu_count`) worker processes when
     there are several, in order. Forked workers inherit what the parent computed here (the
-    modal table, the shapers' history sizing); spawned ones (where fork is missing) rebuild it."""
+    modal table, the shapers' history sizing); spawned ones (:func:`start_method`) rebuild it."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
@@ -58,8 +71,7 @@ def pool_map(fn, work: list, machine: AwpMachine, jobs: int | None = None) -> li
     kernels()  # the compiled step loaded once here, too
     for table in (machine.controller.shaper.lift, machine.controller.shaper.slew):
         max_zv_delay(table)
-    methods = multiprocessing.get_all_start_methods()
-    ctx = multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+    ctx = multiprocessing.get_context(start_method())
     workers = min(jobs, len(work))
     chunk = max(1, len(work) // (workers * 8))  # fewer round trips, still balanced
     with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
