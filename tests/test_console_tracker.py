@@ -1,6 +1,7 @@
 """The mode tracker on the AWP page (issue 13 item 2): a raw websocket client (tests/viser_raw.py)
 takes control, presses "Calibrate" and holds ENABLE; the console runs the ring-downs on the twin
-through its machine loop, shows the identified modes beside the table's and restores the shaper."""
+through its machine loop (on the twin, and on a machine over CAN), shows the identified modes
+beside the table's and restores the shaper."""
 
 import pytest
 from viser_raw import Holder, RawClient
@@ -10,17 +11,27 @@ from awp_console.console.browser import wait_for
 from awp_console.link import open_link
 
 
-@pytest.fixture()
-def console():
+@pytest.fixture(params=["twin", "can"])
+def console(request):
+    """The console on the twin, and on a machine over CAN (a vehicle node on a python-can
+    virtual bus, real frame encoding, in lockstep with the console's paced loop)."""
     from awp_console.console.app import Console, ServeOptions
+    from awp_console.link.vehicle_node import virtual_rig
 
     m = load_machine("awp24")
-    c = Console(m, open_link("twin", m), ServeOptions(port=0), port=0, display_hz=5.0)
+    node = None
+    if request.param == "can":
+        link, node = virtual_rig(m, f"tracker-{request.node.name}")
+    else:
+        link = open_link("twin", m)
+    c = Console(m, link, ServeOptions(port=0), port=0, display_hz=5.0)
     c.start()
     try:
         yield c
     finally:
         c.stop()
+        if node is not None:
+            node.close()
 
 
 def join(c):
