@@ -193,12 +193,12 @@ def test_reset_puts_the_twin_back_at_its_start(room):
     assert wait_for(lambda: b.loop.latest.t_s < 1.0, 5), "the twin's clock did not restart"
 
 
-def test_fault_injection_without_the_injector_is_refused_with_the_reason(room):
+def test_an_unknown_fault_is_refused_naming_the_faults_there_are(room):
     a = room.consoles[0]
-    if act.injector_missing(a) is None:
-        pytest.skip("this build's twin has a fault injector (the exercise branch's tests cover it)")
-    with pytest.raises(InputError, match="no fault injector"):
-        act.inject(a, act.fault_names()[0])
+    with pytest.raises(InputError, match="fault 'bogus': expected one of") as e:
+        act.inject(a, "bogus")
+    assert all(name in str(e.value) for name in act.fault_names()) and "\n" not in str(e.value)
+    assert a.loop.injected_faults == ()
 
 
 def test_instructor_page_needs_its_pin_over_the_websocket(room):

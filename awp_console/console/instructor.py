@@ -195,14 +195,9 @@ class InstructorPage:
                     go,
                     lambda c=c, ex=ex: act.set_exercise(c, None if ex.value == NO_EXERCISE else ex.value),
                 )
-                why = act.injector_missing(c)
-                fd = gui.add_dropdown(
-                    "fault", options=faults, initial_value=faults[0], disabled=locked or why is not None
-                )
-                inj = gui.add_button("inject fault", color="orange", disabled=locked or why is not None)
-                clr = gui.add_button("clear injected faults", disabled=locked or why is not None)
-                if why is not None:
-                    gui.add_markdown(f"fault injection off: {why}")
+                fd = gui.add_dropdown("fault", options=faults, initial_value=faults[0], disabled=locked)
+                inj = gui.add_button("inject fault", color="orange", disabled=locked)
+                clr = gui.add_button("clear injected faults", disabled=locked)
                 self._wire(client, st, inj, lambda c=c, fd=fd: act.inject(c, fd.value))
                 self._wire(client, st, clr, lambda c=c: act.clear_faults(c))
 

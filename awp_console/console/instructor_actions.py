@@ -28,13 +28,6 @@ def fault_names() -> tuple[str, ...]:
     return tuple(FAULTS)
 
 
-def injector_missing(c) -> str | None:
-    """Why faults cannot be injected on this station (None: they can)."""
-    if not callable(getattr(c.loop, "inject_fault", None)):
-        return "this build's twin has no fault injector (MachineLoop.inject_fault)"
-    return None
-
-
 def exercise_ids() -> tuple[str, ...]:
     """The exercises in ``assets/exercises/*.yaml`` (file stems), sorted; () if none."""
     from awp_console.resources import asset_path
@@ -119,16 +112,12 @@ def set_exercise(c, exercise_id: str | None) -> str:
     if exercise_id is not None and exercise_id not in ids:
         raise InputError(f"exercise {exercise_id!r}: not in assets/exercises ({', '.join(ids) or 'none'})")
     c.exercise_id = exercise_id
-    start = getattr(c, "start_exercise", None)  # the exercise engine's hook, when merged
-    if callable(start) and exercise_id is not None:
-        start(exercise_id)
+    if exercise_id is not None:
+        c.start_exercise(exercise_id)
     return f"exercise: {exercise_id or 'none'}"
 
 
 def inject(c, name: str, **params) -> str:
-    why = injector_missing(c)
-    if why is not None:
-        raise InputError(f"station {c.station.index}: {why}")
     if name not in fault_names():
         raise InputError(f"fault {name!r}: expected one of {', '.join(fault_names())}")
     c.loop.inject_fault(name, **params)
@@ -136,9 +125,6 @@ def inject(c, name: str, **params) -> str:
 
 
 def clear_faults(c) -> str:
-    why = injector_missing(c)
-    if why is not None:
-        raise InputError(f"station {c.station.index}: {why}")
     c.loop.clear_faults()
     return "injected faults cleared"
 
@@ -174,9 +160,9 @@ def live_text(c) -> str:
         alarms = tuple(st.alarms) + tuple(st.faults) + tuple(snap.faults)
         if alarms:
             lines.append("machine shows: " + "; ".join(alarms[:4]))
-    if getattr(c, "paused", False):
+    if c.paused:
         lines.append("**twin paused**")
-    ex = getattr(c, "exercise_id", None)
+    ex = c.exercise_id
     if ex:
         lines.append(f"exercise: {ex}")
     return "  \n".join(lines)
