@@ -1,0 +1,105 @@
+"""The fast controller tick gives what the plain tick gave (issue 15): a seeded closed-loop run on
+the twin, driven by :class:`awp_console.control.controller.Controller`, with the reference tick
+(tests/ref_tick/, the controller's modules as they were before the fast paths) stepped in lockstep
+on the same sensor frames and commands. Every tick's valve demands and status must be the same
+floats (exactly), through Cartesian moves with both time-varying shapers and SDC, open loop, a
+shaper switch, a released enable, an overload, a drifting sensor (a latched fault), a stale
+command, an e-stop and its reset."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from ref_tick.controller import Controller as RefController
+from ref_tick.controller import OperatorCommand as RefCommand
+
+from awp_console.config import load_machine
+from awp_console.control.controller import Controller, OperatorCommand
+from awp_console.link.twin import TwinLink
+from awp_console.runtime import MachineLoop
+
+MACHINE = load_machine("awp24")
+STICKS = ((0.5, 0.0, 0.3, 0.0), (0.0, 0.4, 0.0, 0.3), (-0.4, 0.0, -0.3, 0.0), (0.0, -0.4, 0.2, -0.3))
+
+
+def _command(k: int) -> tuple[dict, float]:
+    """(OperatorCommand fields, its age) of tick k of the 10 s script (100 Hz)."""
+    s = STICKS[(k // 80) % 4]
+    if k < 250:
+        return {"mode": "cartesian", "sticks": s, "enable": True}, 0.0
+    if k < 300:
+        return {"mode": "open_loop", "sticks": (0.3, -0.5, 0.2, 0.4), "enable": True, "speed": 0.6}, 0.0
+    if k < 330:
+        return {"mode": "cartesian", "sticks": s, "enable": False}, 0.0  # released: the stop ramp
+    if k < 400:
+        return {"mode": "cartesian", "sticks": s, "enable": True, "speed": 0.5}, 0.0
+    if k < 420:
+        return {"mode": "cartesian", "sticks": s, "enable": True}, 0.8  # stale: held until neutral
+    if k < 425:
+        return {"mode": "cartesian", "enable": False}, 0.0  # neutral re-arms
+    if 600 <= k < 605:
+        return {"mode": "cartesian", "sticks": s, "enable": True, "estop": True}, 0.0
+    return {"mode": "cartesian", "sticks": s, "enable": True}, 0.0
+
+
+def _same(a, b, what: str) -> None:
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return
+    assert a == b, f"{what}: fast {a!r} != reference {b!r}"
+
+
+def _status_fields(st) -> dict:
+    keys = (
+        "t_s mode enabled joints actuators sag_rad x_d u u_s shaping shaper sdc payload_kg estop_latched "
+        "clamped alarms faults reason faults_active notes"
+    ).split()
+    return {k: getattr(st, k) for k in keys}
+
+
+@pytest.mark.parametrize("sdc", [True, False])
+def test_fast_tick_equals_the_reference_tick_over_a_closed_loop_run(sdc):
+    link = TwinLink(MACHINE, seed=7)
+    fast = Controller(MACHINE, shaper="tvzv", sdc=sdc)
+    ref = RefController(MACHINE, shaper="tvzv", sdc=sdc)
+    loop = MachineLoop(MACHINE, link, fast)
+    ref.plausibility.demands_applied = fast.plausibility.demands_applied
+    enabled = faulted = 0
+    for k in range(1000):  # 10 s at 100 Hz
+        if k == 450:
+            for c in (fast, ref):
+                c.set_shaper("zvd")  # bumpless switch (the delays shrink, then grow)
+        if k == 520:
+            for c in (fast, ref):
+                c.set_shaper("tvzv")
+        if k == 540:
+            link.set_payload(1.2 * MACHINE.rated_payload_kg)  # the load cell reads an overload
+        if k == 590:
+            link.set_payload(0.5 * MACHINE.rated_payload_kg)
+        if k == 700:
+            for c in (fast, ref):
+                c.reset_estop()
+        if k == 800:
+            link.inject_fault("lift_laser_drift", rate_mps=0.05)
+        fields, age = _command(k)
+        t = link.time_s
+        frame = link.read_sensors(timeout_s=0.0)
+        d_fast = fast.step(t, frame, OperatorCommand(**fields), age)
+        d_ref = ref.step(t, frame, RefCommand(**fields), age)
+        _same(tuple(d_fast), tuple(d_ref), f"tick {k} demands")
+        a, b = _status_fields(fast.status), _status_fields(ref.status)
+        for key in a:
+            if key == "shaping":
+                for i, (x, y) in enumerate(zip(a[key], b[key])):
+                    _same(x, y, f"tick {k} status.shaping[{i}]")
+            else:
+                _same(a[key], b[key], f"tick {k} status.{key}")
+        _same(fast.status.tip, ref.status.tip, f"tick {k} status.tip")
+        enabled += fast.status.enabled
+        faulted += bool(fast.status.faults)
+        link.send_demands(d_fast)
+        link.report_faults(fast.status.faults_active)
+        link.advance(loop.dt_s)
+    # the script went where it was meant to: motion most of the time, and a latched fault at the end
+    assert enabled > 500
+    assert faulted > 0 and fast.status.faults
