@@ -37,7 +37,7 @@ class AxisDrive:
 class AxisController:
     """One actuator's eq. 13 loop at a fixed tick ``dt_s``."""
 
-    __slots__ = ("gains", "drive", "dt_s", "integral", "saturated", "q")
+    __slots__ = ("gains", "drive", "dt_s", "integral", "saturated", "q", "_k")
 
     def __init__(self, gains: AxisGains, drive: AxisDrive, dt_s: float):
         self.gains = gains
@@ -46,6 +46,17 @@ class AxisController:
         self.integral = 0.0
         self.saturated = False
         self.q = 0.0
+        # the tick's constants, read once per tick
+        self._k = (
+            dt_s,
+            gains.integral_limit,
+            gains.kf,
+            gains.kp_per_s,
+            gains.ki_per_s2,
+            drive.flow_per_unit_pos,
+            drive.flow_per_unit_neg,
+            drive.max_flow_m3s,
+        )
 
     def reset(self) -> None:
         self.integral = 0.0
@@ -54,20 +65,21 @@ class AxisController:
 
     def step(self, y_d: float, ydot_d: float, y_a: float) -> float:
         """Flow demand q_n (m^3/s) for desired position/velocity and the measurement (eq. 13)."""
-        g = self.gains
+        dt, lim, kf, kp, ki, a_pos, a_neg, qmax = self._k
         e = y_d - y_a
         # conditional integration: hold the integral while saturated in the error's direction
         if not (self.saturated and e * self.q > 0.0):
-            integral = self.integral + e * self.dt_s
-            lim = g.integral_limit
+            integral = self.integral + e * dt
             self.integral = lim if integral > lim else -lim if integral < -lim else integral
-        v = g.kf * ydot_d + g.kp_per_s * e + g.ki_per_s2 * self.integral
-        q = self.drive.flow(v)
-        qmax = self.drive.max_flow_m3s
-        self.saturated = q > qmax or q < -qmax
+        v = kf * ydot_d + kp * e + ki * self.integral
+        q = v * (a_pos if v >= 0.0 else a_neg)  # AxisDrive.flow written out
         if q > qmax:
+            self.saturated = True
             q = qmax
         elif q < -qmax:
+            self.saturated = True
             q = -qmax
+        else:
+            self.saturated = False
         self.q = q
         return q

@@ -211,32 +211,45 @@ class AxisShaper:
                 shape, self._pending = self._pending, None
                 self._apply(shape)
         if self._scheduled:
+            p = self._p
             if payload_kg is not None:
-                p = float(payload_kg)
-                if p == p:  # a NaN payload holds the previous one
-                    self._p = p
+                x = float(payload_kg)
+                if x == x:  # a NaN payload holds the previous one
+                    self._p = p = x
+            e = self._e
             if theta2_rad is not None:
-                e = float(theta2_rad) + HALF_PI
-                if e == e:  # a NaN angle holds the previous elevation
-                    self._e = e
-            l3 = float(l3)
-            if l3 == l3:  # a NaN l3 holds the previous length
-                self._l3 = l3
-            if self._l3 == self._l3:
+                x = float(theta2_rad) + HALF_PI
+                if x == x:  # a NaN angle holds the previous elevation
+                    self._e = e = x
+            x = float(l3)
+            if x == x:  # a NaN l3 holds the previous length
+                self._l3 = x
+            else:
+                x = self._l3
+            if x == x:
                 # re-design only when l3, the payload or the elevation moved by more than the resolution
-                # (0.5 mm changes omega by < 0.01 %; it halves the tick's shaper cost in motion)
+                # (0.5 mm changes omega by < 0.01 %; it halves the tick's shaper cost in motion);
+                # abs(a) >= r written as a >= r or a <= -r (the same test, NaN included)
+                a = x - self._design_l3
+                b = p - self._design_p
+                c = e - self._design_e
                 if (
-                    abs(self._l3 - self._design_l3) >= DESIGN_RESOLUTION_L3_M
-                    or abs(self._p - self._design_p) >= DESIGN_RESOLUTION_KG
-                    or abs(self._e - self._design_e) >= DESIGN_RESOLUTION_RAD
+                    a >= DESIGN_RESOLUTION_L3_M
+                    or a <= -DESIGN_RESOLUTION_L3_M
+                    or b >= DESIGN_RESOLUTION_KG
+                    or b <= -DESIGN_RESOLUTION_KG
+                    or c >= DESIGN_RESOLUTION_RAD
+                    or c <= -DESIGN_RESOLUTION_RAD
                 ):
-                    self._design(self._l3)
+                    self._design(x)
             elif self._D == 0.0 and self._omega != self._omega:
                 raise InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
-        target = 0.0 if self._pending is not None else self._D
-        d, dt = self._d, self._dt
-        if flat is not None:  # the history behind the newest sample is constant: every read at
-            d = target  # a delay > 0 sees the same value, so the delay may jump (first move after a switch)
+        pending = self._pending
+        target = 0.0 if pending is not None else self._D
+        dt = self._dt
+        d = target if flat is not None else self._d  # the history behind the newest sample is
+        # constant: every read at a delay > 0 sees the same value, so the delay may jump (first move
+        # after a switch)
         d = d + dt if target > d + dt else d - dt if target < d - dt else target
         self._d = d
         if d == 0.0:
@@ -258,10 +271,15 @@ class AxisShaper:
                 if f > 0.0:
                     v += f * (buf[(k - i - 1) % n] - v)
                 out += amps[j] * (v - u)
-        if self._pending is not None and d == 0.0:
-            shape, self._pending = self._pending, None
-            self._apply(shape)
-        if self._db > 0.0:
+        if pending is not None and d == 0.0:
+            self._pending = None
+            self._apply(pending)
+        db = self._db
+        if db > 0.0:
+            if u != 0.0 or out > db or out < -db:  # _through_deadband's pass-through, written out
+                self._db_owed = 0.0
+                self._db_last = out
+                return out
             return self._through_deadband(out, u)
         return out
 

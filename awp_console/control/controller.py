@@ -183,6 +183,7 @@ class Controller:
         self._flow_caps = tuple(
             (d.flow_per_unit_pos, d.flow_per_unit_neg, _FLOW_MARGIN * d.max_flow_m3s) for d in self.drives
         )
+        self._caps_flat = tuple(x for c in self._flow_caps for x in c)
         self._ramp_step = tuple(q * self.dt_s / c.safety.stop_ramp_s for q in self._max_flow)
         self._stale_after = stale_horizons_s(machine)
         self._stale_t = tuple(self._stale_after[k] for k in ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad"))
@@ -571,13 +572,24 @@ class Controller:
         ``j``: the rigid joints of the current X_d. Returns the rate and its joint rates."""
         kin = self.kin
         jr = kin.joint_rates(j, rate)
+        v0, v2, v3 = jr[0], jr[2], jr[3]
         v1 = kin.dl_ab_dtheta2(j[1]) * jr[1]
+        # flow needed / flow allowed per axis, with the area of the direction of motion (the four
+        # axes written out: (area +, area -, allowed flow) per axis, _flow_caps flattened)
+        p0, n0, q0, p1, n1, q1, p2, n2, q2, p3, n3, q3 = self._caps_flat
         scale = 1.0
-        # flow needed / flow allowed per axis, with the area of the direction of motion
-        for v, (a_pos, a_neg, q_ok) in zip((jr[0], v1, jr[2], jr[3]), self._flow_caps):
-            r = (v * a_pos if v >= 0.0 else -v * a_neg) / q_ok
-            if r * scale > 1.0:
-                scale = 1.0 / r
+        r = (v0 * p0 if v0 >= 0.0 else -v0 * n0) / q0
+        if r * scale > 1.0:
+            scale = 1.0 / r
+        r = (v1 * p1 if v1 >= 0.0 else -v1 * n1) / q1
+        if r * scale > 1.0:
+            scale = 1.0 / r
+        r = (v2 * p2 if v2 >= 0.0 else -v2 * n2) / q2
+        if r * scale > 1.0:
+            scale = 1.0 / r
+        r = (v3 * p3 if v3 >= 0.0 else -v3 * n3) / q3
+        if r * scale > 1.0:
+            scale = 1.0 / r
         brake = scale * self._brake_s
         for value, v, (lo, hi) in zip(j, jr, self._joint_ranges):
             if v > 0.0:

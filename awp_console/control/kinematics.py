@@ -300,9 +300,33 @@ class Kinematics:
         target is projected onto the reachable region (l3 and theta2 limits, lift stroke, z_min,
         reach_max): the nearest point of that region, not a per-joint clamp.
         """
-        self._need_closed_form()
-        j = self._solve(p.x, p.y, p.z, p.phi, theta1_near)
-        if self.within_limits(j):
+        if not self.closed_form:
+            self._need_closed_form()
+        # _solve and within_limits written out (the controller's tick calls this every tick):
+        # the same float operations, the limits with their tolerance from _box
+        x, y, z = p.x, p.y, p.z
+        rho = math.hypot(x, y)
+        t1 = math.atan2(y, x) if rho > 0.0 else theta1_near  # on the slew axis theta1 is free
+        t1_lo, t1_hi, t2_lo, t2_hi, l3_lo, l3_hi, t5_lo, t5_hi, z_lo, reach_hi = self._box
+        t1 += TWO_PI * round((theta1_near - t1) / TWO_PI)  # _theta1_branch (t1_lo/hi: limits +- _TOL)
+        if t1 > t1_hi and t1 - TWO_PI >= t1_lo:
+            t1 -= TWO_PI
+        elif t1 < t1_lo and t1 + TWO_PI <= t1_hi:
+            t1 += TWO_PI
+        r = rho - self.L
+        t5 = p.phi - t1
+        t5 -= TWO_PI * round((t5 - self._t5_mid) / TWO_PI)
+        t2 = math.atan2(-r, z)
+        l3 = math.hypot(r, z)
+        j = _new(Joints, (t1, t2, l3, t5))
+        if (
+            t1_lo <= t1 <= t1_hi
+            and t2_lo <= t2 <= t2_hi  # joint limits and lift stroke
+            and l3_lo <= l3 <= l3_hi
+            and t5_lo <= t5 <= t5_hi
+            and l3 * math.cos(t2) >= z_lo
+            and abs(self.L - l3 * math.sin(t2)) <= reach_hi
+        ):
             return j, False
         t1 = min(max(j.theta1, self.t1_min), self.t1_max)
         t5 = min(max(j.theta5, self.t5_min), self.t5_max)
@@ -431,7 +455,18 @@ class Kinematics:
         slew rate saturates instead of blowing up; outside it the result is exact. l3 >= the
         retracted length > 0, so the other rows are never singular.
         """
-        return _new(Joints, self._rates(j, pose_rate))
+        # _rates written out (the controller's tick: every tick)
+        t1, t2 = j.theta1, j.theta2
+        c1, s1 = math.cos(t1), math.sin(t1)
+        c2, s2 = math.cos(t2), math.sin(t2)
+        xd, yd, zd = pose_rate.x, pose_rate.y, pose_rate.z
+        vr = c1 * xd + s1 * yd
+        l3 = j.l3
+        rho = self.L - l3 * s2
+        if rho < _RHO_MIN_M and rho > -_RHO_MIN_M:  # abs(rho) < _RHO_MIN_M
+            rho = _RHO_MIN_M if rho >= 0.0 else -_RHO_MIN_M
+        t1d = (c1 * yd - s1 * xd) / rho
+        return _new(Joints, (t1d, (-c2 * vr - s2 * zd) / l3, c2 * zd - s2 * vr, pose_rate.phi - t1d))
 
     def _rates(self, j: Joints, pose_rate: Pose) -> tuple[float, float, float, float]:
         c1, s1 = math.cos(j.theta1), math.sin(j.theta1)
@@ -447,4 +482,7 @@ class Kinematics:
     def actuator_rates(self, j: Joints, pose_rate: Pose) -> Actuators:
         """Actuator velocities [theta1_dot, L_AB_dot, l3_dot, theta5_dot] (eq. 13 feedforward)."""
         t1d, t2d, l3d, t5d = self._rates(j, pose_rate)
-        return _new(Actuators, (t1d, self.dl_ab_dtheta2(j.theta2) * t2d, l3d, t5d))
+        g = self._gamma0 - j.theta2  # dl_ab_dtheta2 written out
+        k1 = self._k1
+        dl = -0.5 * k1 * math.sin(g) / math.sqrt(self._k2 - k1 * math.cos(g))
+        return _new(Actuators, (t1d, dl * t2d, l3d, t5d))
