@@ -347,6 +347,10 @@ class AxisShaper:
         """The boom elevation the "tvzv" design uses, rad (theta2 + 90 deg)."""
         return self._e
 
+    def shown(self) -> tuple[float, float, float]:
+        """(:attr:`omega_n`, :attr:`zeta`, :attr:`delay_s`) in one call (the controller's status)."""
+        return self._omega, self._zeta, self._d
+
     @property
     def delay_s(self) -> float:
         """The last impulse's applied delay, s (dT2 of eq. 18 for ZV once settled)."""

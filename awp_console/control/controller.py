@@ -265,6 +265,7 @@ class Controller:
         self._mode = "open_loop"
         self._estop_latched = False
         self._faults: list[str] = []
+        self._faults_t: tuple[str, ...] = ()  # the same, as the status shows them
         self._fault_codes: tuple[Fault, ...] = ()  # the latched faults as codes
         self._hold: Fault | None = None  # stale command / loop stop: until a neutral command
         self._overload_since: float | None = None
@@ -276,6 +277,7 @@ class Controller:
         """Clear a latched e-stop and the latched faults (the operator's reset)."""
         self._estop_latched = False
         self._faults = []
+        self._faults_t = ()
         self._fault_codes = ()
         self.plausibility.reset()
 
@@ -286,6 +288,7 @@ class Controller:
                 return
         self._fault_codes += (fault,)
         self._faults.append(fault.text)
+        self._faults_t = tuple(self._faults)
 
     @property
     def hold(self) -> Fault | None:
@@ -451,6 +454,8 @@ class Controller:
             m = self.payload_kg  # eq. 14 scheduled on l3 and the payload estimate (load cell)
             u_s = (slew_s.step(u[0], l3, m, theta2), lift_s.step(u[1], l3, m, theta2), u[2], u[3])
         self._sent = u_s
+        ws, zs, ds = slew_s.shown()
+        wl, zl, dl = lift_s.shown()
         if motion:
             reason = ""
             active = self._fault_codes
@@ -482,16 +487,16 @@ class Controller:
             y_a,
             sag,
             self._x_d,
-            tuple(u),
+            (u[0], u[1], u[2], u[3]),
             u_s,
-            (slew_s.omega_n, lift_s.omega_n, slew_s.zeta, lift_s.zeta, slew_s.delay_s, lift_s.delay_s),
+            (ws, wl, zs, zl, ds, dl),
             self._shaper_kind,
             self.sdc,
             self.payload_kg,
             self._estop_latched,
             clamped,
-            tuple(alarms),
-            tuple(self._faults),
+            tuple(alarms) if alarms else (),
+            self._faults_t,
             self.kin,
             reason,
             active,
@@ -538,11 +543,11 @@ class Controller:
         self._j_d = j_d
         if sag:  # Theta'_d = Theta_d - delta Theta (Fig. 2), eq. 10 at the measured l3, theta2
             j_d = _new(Joints, (j_d[0], j_d[1] - sag, j_d[2], j_d[3]))
-        y_d = kin.to_actuators(j_d)  # Y_d (eqs. 11-12)
-        if jr is None:
-            ydot = kin.actuator_rates(j_d, rate)
-        else:  # the Jacobian of the previous X_d (one tick, <= 5 mm away): feedforward only
-            ydot = _new(Actuators, (jr[0], kin.dl_ab_dtheta2(j_d[1]) * jr[1], jr[2], jr[3]))
+        y_d, lever = kin.to_actuators_lever(j_d)  # Y_d (eqs. 11-12) and dL_AB/dtheta2 at Theta'_d
+        if jr is None:  # actuator_rates(j_d, rate), its lever shared with Y_d
+            jr = kin.joint_rates(j_d, rate)
+        # else: the Jacobian of the previous X_d (one tick, <= 5 mm away): feedforward only
+        ydot = _new(Actuators, (jr[0], lever * jr[1], jr[2], jr[3]))
         if cmd.target is not None:  # a scripted path: say if it was slowed or asks too much
             need, axis = overspeed(ydot, self._top)
             note = cmd.target.note

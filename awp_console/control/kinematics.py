@@ -432,6 +432,14 @@ class Kinematics:
         l_ab = math.sqrt(self._k2 - self._k1 * math.cos(self._gamma0 - j.theta2))  # l_ab() written out
         return _new(Actuators, (j.theta1, l_ab, j.l3, j.theta5))
 
+    def to_actuators_lever(self, j: Joints) -> tuple[Actuators, float]:
+        """(:meth:`to_actuators`, :meth:`dl_ab_dtheta2` at ``j.theta2``): eq. 12 and the lift
+        cylinder's lever, sharing eq. 11's square root (the same floats as the two calls)."""
+        g = self._gamma0 - j.theta2
+        k1 = self._k1
+        l_ab = math.sqrt(self._k2 - k1 * math.cos(g))
+        return _new(Actuators, (j.theta1, l_ab, j.l3, j.theta5)), -0.5 * k1 * math.sin(g) / l_ab
+
     def to_joints(self, a: Actuators) -> Joints:
         """Inverse of eq. 12 (measured actuators -> joints)."""
         return _new(Joints, (a.theta1, self.theta2_from_l_ab(a.l_ab), a.l3, a.theta5))
