@@ -241,7 +241,15 @@ class AxisShaper:
                     or c >= DESIGN_RESOLUTION_RAD
                     or c <= -DESIGN_RESOLUTION_RAD
                 ):
-                    self._design(x)
+                    # _design(x) written out
+                    self._design_l3, self._design_p, self._design_e = x, p, e
+                    omega, zeta = self._grid.at(x, p, e)  # type: ignore[union-attr]  # tvzv has its table
+                    if zeta != self._zeta:  # A1 depends on zeta alone
+                        zs = math.sqrt(1.0 - zeta * zeta)
+                        a1 = 1.0 / (1.0 + math.exp(-zeta * math.pi / zs))
+                        self._amps = (a1, 1.0 - a1)
+                        self._zs = zs
+                    self._D, self._omega, self._zeta = math.pi / (omega * self._zs), omega, zeta
             elif self._D == 0.0 and self._omega != self._omega:
                 raise InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
         pending = self._pending

@@ -37,7 +37,7 @@ from typing import Literal
 
 from awp_console.config.awp import AwpMachine, stale_horizons_s
 from awp_console.control.axis import AxisController, AxisDrive
-from awp_console.control.deflection import delta_theta2
+from awp_console.control.deflection import delta_theta2, sag_function
 from awp_console.control.kinematics import Actuators, Joints, Kinematics, Pose
 from awp_console.control.path_timing import TopSpeeds, describe_overspeed, overspeed
 from awp_console.control.plausibility import SPN_READING, PlausibilityMonitor, params_from_machine
@@ -202,6 +202,8 @@ class Controller:
         self.set_shaper(shaper)
         self.sdc = sdc
         self._deflection = c.deflection
+        self._sag = sag_function(c.deflection)  # delta_theta2 with this estimate
+        self._l3_0, self._tele_ratio = machine.geometry.l3_retracted_m, machine.geometry.tele_ratio
         self._open_db = c.open_loop_deadband
         self.payload_kg = c.payload_kg
         lim = machine.limits.cartesian
@@ -345,13 +347,13 @@ class Controller:
         ``stop``: a fault of the loop that stops motion this tick (held until re-armed)."""
         kin = self.kin
         t1, t5 = frame.theta1_rad[0], frame.theta5_rad[0]
-        l3 = kin.l3_from_stroke(frame.tele_stroke_m[0])
+        l3 = self._l3_0 + self._tele_ratio * frame.tele_stroke_m[0]  # kin.l3_from_stroke written out
         l_ab = frame.l_ab_m[0]
         y_a = _new(Actuators, (t1, l_ab, l3, t5))  # measured() written out
         theta2 = kin.theta2_from_l_ab(l_ab)
         j_a = _new(Joints, (t1, theta2, l3, t5))
         # eq. 10 + root term at the measured l3, theta2 (used twice below; sag() written out)
-        sag = delta_theta2(l3, theta2, self._deflection, self.payload_kg) if self.sdc else 0.0
+        sag = self._sag(l3, theta2, self.payload_kg) if self.sdc else 0.0
         alarms: list[str] = []
         h1, h2, h3, h4 = self._stale_t
         stale_spns: tuple[int, ...] = ()
@@ -375,31 +377,39 @@ class Controller:
         if stop is None and mon.fail_safe is not None:
             stop = mon.fail_safe  # a valve went neutral on its own: hold until it and a neutral command agree
         load = frame.load_kg
-        if load is not None and not self._load_range[0] <= load.value <= self._load_range[1]:
-            self._latch(Fault(SPN_LOAD, FMI_ERRATIC, f"load cell failed: reading {load.value:.0f} kg out of range"))
-            load = None
-        if load is not None and self._use_load_cell and t_s - load.t_s <= self._load_stale_s:
-            if self._load_filt is None:
-                self._load_filt = max(load.value, 0.0)
-            else:
-                self._load_filt += (max(load.value, 0.0) - self._load_filt) * self._load_alpha
-            self.payload_kg = self._load_filt
+        alarms: list[str] | tuple[()] = ()  # a list once there is one
+        alarm_codes: list[Fault] | tuple[()] = ()
         if load is not None:
-            if load.value > self._overload_kg:
-                if self._overload_since is None:
-                    self._overload_since = t_s
-                if t_s - self._overload_since >= self._overload_hold_s:
-                    alarms.append(
-                        f"overload: basket load {load.value:.0f} kg > "
-                        f"{self._overload_kg:.0f} kg ({self.machine.rated_payload_kg:.0f} kg rated)"
-                    )
+            lv = load[0]
+            lo, hi = self._load_range
+            if not lo <= lv <= hi:
+                self._latch(Fault(SPN_LOAD, FMI_ERRATIC, f"load cell failed: reading {lv:.0f} kg out of range"))
             else:
-                self._overload_since = None
-        alarm_codes = [Fault(SPN_LOAD, 0, a) for a in alarms] if alarms else []
+                if self._use_load_cell and t_s - load[1] <= self._load_stale_s:
+                    x = 0.0 if 0.0 > lv else lv  # max(lv, 0.0)
+                    filt = self._load_filt
+                    if filt is None:
+                        filt = x
+                    else:
+                        filt += (x - filt) * self._load_alpha
+                    self._load_filt = filt
+                    self.payload_kg = filt
+                if lv > self._overload_kg:
+                    if self._overload_since is None:
+                        self._overload_since = t_s
+                    if t_s - self._overload_since >= self._overload_hold_s:
+                        alarms = [
+                            f"overload: basket load {lv:.0f} kg > "
+                            f"{self._overload_kg:.0f} kg ({self.machine.rated_payload_kg:.0f} kg rated)"
+                        ]
+                        alarm_codes = [Fault(SPN_LOAD, 0, alarms[0])]
+                else:
+                    self._overload_since = None
         tilt = frame.tilt_deg
         if tilt is not None and abs(tilt.value) > self._tilt_limit_deg:
-            alarms.append(f"tilt: chassis at {abs(tilt.value):.1f} deg > {self._tilt_limit_deg:.1f} deg")
-            alarm_codes.append(Fault(SPN_TILT, 0, alarms[-1]))
+            text = f"tilt: chassis at {abs(tilt.value):.1f} deg > {self._tilt_limit_deg:.1f} deg"
+            alarms = [*alarms, text]
+            alarm_codes = [*alarm_codes, Fault(SPN_TILT, 0, text)]
         if cmd.estop:
             self._estop_latched = True
         if cmd.mode != self._mode:

@@ -17,6 +17,7 @@ commands theta2_d - delta_theta2, so the deflected tip lands on the target.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 from awp_console.config.awp import DeflectionEstimate
 from awp_console.control.kinematics import Joints
@@ -36,6 +37,27 @@ def delta_theta2(l3: float, theta2: float, est: DeflectionEstimate, payload_kg: 
     if k is None:
         return bend
     return bend + (m * l3 + 0.5 * est.rho_kg_m * l3 * l3) * s / k
+
+
+def sag_function(est: DeflectionEstimate) -> Callable[[float, float, float], float]:
+    """:func:`delta_theta2` for one estimate, its constants read once: ``f(l3, theta2,
+    payload_kg)`` (the controller's tick). The same float operations, so the same result."""
+    tip, rho = est.tip_mass_kg, est.rho_kg_m
+    ei3, ei8 = 3.0 * est.EI_Nm2, 8.0 * est.EI_Nm2
+    half_rho, k = 0.5 * rho, est.root_stiffness_Nm_rad
+    sin = math.sin
+
+    def sag(l3: float, theta2: float, payload_kg: float) -> float:
+        if not payload_kg >= 0.0:
+            raise InputError(f"payload {payload_kg!r} kg: expected a mass >= 0")
+        m = tip + payload_kg
+        s = G * sin(theta2)
+        bend = (m * l3 * l3 / ei3 + rho * l3**3 / ei8) * s  # eq. 10
+        if k is None:
+            return bend
+        return bend + (m * l3 + half_rho * l3 * l3) * s / k
+
+    return sag
 
 
 def compensate(

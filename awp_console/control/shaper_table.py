@@ -49,22 +49,38 @@ class TableGrid:
         trilinear blend by :func:`_bilerp`'s operations, written out (the per-tick path of the
         time-varying ZV: the same floats, without the calls)."""
         cx, cp, ce = self._cell
-        if cx[0] <= l3 < cx[1]:
+        lo = cx[0]
+        if lo <= l3 < cx[1]:
             i = cx[2]
-            f = (l3 - cx[0]) / (cx[1] - cx[0])
+            f = (l3 - lo) / (cx[1] - lo)
         else:
             i, f = self._seg(0, self.xs, l3)
-        if cp[0] <= payload_kg < cp[1]:
+        lo = cp[0]
+        if lo <= payload_kg < cp[1]:
             j = cp[2]
-            g = (payload_kg - cp[0]) / (cp[1] - cp[0])
+            g = (payload_kg - lo) / (cp[1] - lo)
         else:
             j, g = self._seg(1, self.ps, payload_kg)
-        if ce[0] <= elevation_rad < ce[1]:
+        lo = ce[0]
+        if lo <= elevation_rad < ce[1]:
             k = ce[2]
-            h = (elevation_rad - ce[0]) / (ce[1] - ce[0])
+            h = (elevation_rad - lo) / (ce[1] - lo)
         else:
             k, h = self._seg(2, self.es, elevation_rad)
-        omega, zeta = _blend(self.w[j], self.z[j], k, h, i, f)
+        # _blend(self.w[j], self.z[j], k, h, i, f), written out
+        wb, zb = self.w[j], self.z[j]
+        rw, rz = wb[k], zb[k]
+        if f == 0.0:
+            omega, zeta = rw[i], rz[i]
+        else:
+            omega, zeta = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
+        if h != 0.0:
+            rw, rz = wb[k + 1], zb[k + 1]
+            if f == 0.0:
+                w1, z1 = rw[i], rz[i]
+            else:
+                w1, z1 = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
+            omega, zeta = omega + h * (w1 - omega), zeta + h * (z1 - zeta)
         if g != 0.0:  # between two payload blocks, same (elevation, l3) weights
             w1, z1 = _blend(self.w[j + 1], self.z[j + 1], k, h, i, f)
             omega += g * (w1 - omega)
