@@ -103,6 +103,41 @@ class Snapshot:
     late_s: float = 0.0  # how late this tick started (paced; 0 in batch)
 
 
+_SNAPSHOT_SLOTS = tuple(getattr(Snapshot, f).__set__ for f in Snapshot.__dataclass_fields__)
+_object_new = object.__new__
+
+
+def _snapshot(
+    t_s: float,
+    frame: SensorFrame | None,
+    status: ControllerStatus | None,
+    demands: ValveDemands,
+    command: OperatorCommand,
+    truth: Any,
+    faults: tuple[str, ...],
+    fault_codes: tuple[Fault, ...],
+    command_age_s: float,
+    overruns: int,
+    late_s: float,
+) -> Snapshot:
+    """``Snapshot(...)`` of every field, in order, without the frozen dataclass's per-field
+    ``object.__setattr__`` (the loop makes one every tick: about half the cost)."""
+    s = _object_new(Snapshot)
+    s0, s1, s2, s3, s4, s5, s6, s7, s8, s9, s10 = _SNAPSHOT_SLOTS
+    s0(s, t_s)
+    s1(s, frame)
+    s2(s, status)
+    s3(s, demands)
+    s4(s, command)
+    s5(s, truth)
+    s6(s, faults)
+    s7(s, fault_codes)
+    s8(s, command_age_s)
+    s9(s, overruns)
+    s10(s, late_s)
+    return s
+
+
 class MachineLoop:
     def __init__(
         self,
@@ -220,8 +255,12 @@ class MachineLoop:
     def _tick(self) -> Snapshot:
         link, ctl = self.link, self.controller
         faults: list[str] = self._listener_faults
-        self._listener_faults = []
-        codes: list[Fault] = [Fault(SPN_LOOP, FMI_SOFTWARE, f) for f in faults]
+        codes: list[Fault]
+        if faults:
+            self._listener_faults = []
+            codes = [Fault(SPN_LOOP, FMI_SOFTWARE, f) for f in faults]
+        else:  # (a fresh list: the listeners' list stays theirs)
+            faults, codes = [], []
         frame = None
         demands = NEUTRAL
         status = None
@@ -267,11 +306,10 @@ class MachineLoop:
         hold = ctl.hold if status is not None else stop
         if hold is not None:
             faults.append(hold.text)
-        active = (
-            tuple(codes) + status.faults_active
-            if status is not None
-            else tuple(codes) + ((stop,) if stop is not None else ())
-        )
+        if status is not None:
+            active = tuple(codes) + status.faults_active if codes else status.faults_active
+        else:
+            active = tuple(codes) + ((stop,) if stop is not None else ())
         try:
             link.report_faults(active)
         except Exception as e:  # noqa: BLE001
@@ -289,7 +327,7 @@ class MachineLoop:
         if not faults and self._logged:
             self._logged.clear()  # all clear: a fault that comes back is logged again
         truth = self._truth() if self._truth is not None else None
-        return Snapshot(t, frame, status, demands, cmd, truth, tuple(faults), active, age, self.overruns, late)
+        return _snapshot(t, frame, status, demands, cmd, truth, tuple(faults), active, age, self.overruns, late)
 
     @staticmethod
     def _describe(e: BaseException) -> str:

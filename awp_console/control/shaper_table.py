@@ -31,7 +31,7 @@ class TableGrid:
     (omega, zeta) at (l3, payload, elevation). Axes a table lacks have one point (used at every
     value). ``es`` holds the elevations in radians."""
 
-    __slots__ = ("xs", "ps", "es", "w", "z", "_cell")
+    __slots__ = ("xs", "ps", "es", "w", "z", "_cell", "_ends")
 
     def __init__(self, table: ShaperTable):
         self.xs = [float(v) for v in table.l3_m]
@@ -43,6 +43,9 @@ class TableGrid:
         # interior interval [lo, hi) where segment() gives that index (a value inside it skips
         # the bisection; the weights are computed as segment() computes them)
         self._cell = ((math.inf, -math.inf, 0),) * 3
+        # (first, last, last index) per axis: a value at or beyond an end is clamped as segment()
+        # clamps it, without the call (an empty basket sits on the payload axis's first point)
+        self._ends = tuple((a[0], a[-1], len(a) - 1) for a in (self.xs, self.ps, self.es))
 
     def at(self, l3: float, payload_kg: float, elevation_rad: float = 0.0) -> tuple[float, float]:
         """(omega, zeta) at (l3, payload, elevation): :func:`segment` per axis, then the
@@ -54,19 +57,37 @@ class TableGrid:
             i = cx[2]
             f = (l3 - lo) / (cx[1] - lo)
         else:
-            i, f = self._seg(0, self.xs, l3)
+            e0, e1, n = self._ends[0]
+            if l3 <= e0:
+                i, f = 0, 0.0
+            elif l3 >= e1:
+                i, f = n, 0.0
+            else:
+                i, f = self._seg(0, self.xs, l3)
         lo = cp[0]
         if lo <= payload_kg < cp[1]:
             j = cp[2]
             g = (payload_kg - lo) / (cp[1] - lo)
         else:
-            j, g = self._seg(1, self.ps, payload_kg)
+            e0, e1, n = self._ends[1]
+            if payload_kg <= e0:
+                j, g = 0, 0.0
+            elif payload_kg >= e1:
+                j, g = n, 0.0
+            else:
+                j, g = self._seg(1, self.ps, payload_kg)
         lo = ce[0]
         if lo <= elevation_rad < ce[1]:
             k = ce[2]
             h = (elevation_rad - lo) / (ce[1] - lo)
         else:
-            k, h = self._seg(2, self.es, elevation_rad)
+            e0, e1, n = self._ends[2]
+            if elevation_rad <= e0:
+                k, h = 0, 0.0
+            elif elevation_rad >= e1:
+                k, h = n, 0.0
+            else:
+                k, h = self._seg(2, self.es, elevation_rad)
         # _blend(self.w[j], self.z[j], k, h, i, f), written out
         wb, zb = self.w[j], self.z[j]
         rw, rz = wb[k], zb[k]

@@ -35,6 +35,10 @@ class ValveDemands(NamedTuple):
         return self.slew_m3s == 0.0 and self.lift_m3s == 0.0 and self.tele_m3s == 0.0 and self.yaw_m3s == 0.0
 
     def check_finite(self) -> None:
+        # every flow finite <=> the sum of flow * 0 is (+-)0 (inf * 0 and nan * 0 are nan): one
+        # expression for the loop's every tick, the names only when one is not
+        if self[0] * 0.0 + self[1] * 0.0 + self[2] * 0.0 + self[3] * 0.0 == 0.0:
+            return
         for name, v in zip(AXES, self.as_tuple()):
             if not math.isfinite(v):
                 raise ValueError(f"valve demand {name}_m3s is not finite ({v})")
