@@ -106,6 +106,7 @@ class Kinematics:
         self.l3_min, self.l3_max = jl.l3_m.min, jl.l3_m.max
         self.t5_min, self.t5_max = math.radians(jl.theta5_deg.min), math.radians(jl.theta5_deg.max)
         self._t5_mid = 0.5 * (self.t5_min + self.t5_max)
+        self._t2_mid = 0.5 * (self.t2_min + self.t2_max)
         self.z_min = lim.cartesian.z_min_m
         self.reach_max = lim.cartesian.reach_max_m
         if self.t2_max > _TOL:
@@ -424,8 +425,7 @@ class Kinematics:
         if self._gamma_upper:
             g = TWO_PI - g
         t2 = self._gamma0 - g
-        mid = 0.5 * (self.t2_min + self.t2_max)
-        return t2 - TWO_PI * round((t2 - mid) / TWO_PI)
+        return t2 - TWO_PI * round((t2 - self._t2_mid) / TWO_PI)
 
     def to_actuators(self, j: Joints) -> Actuators:
         """Eq. 12: Y(Theta) = [theta1, L_AB(theta2), l3, theta5]."""
