@@ -103,6 +103,7 @@ class Snapshot:
     late_s: float = 0.0  # how late this tick started (paced; 0 in batch)
 
 
+_new = tuple.__new__  # a named tuple from a tuple of every field, without its Python-level __new__
 _SNAPSHOT_SLOTS = tuple(getattr(Snapshot, f).__set__ for f in Snapshot.__dataclass_fields__)
 _object_new = object.__new__
 
@@ -184,7 +185,7 @@ class MachineLoop:
     # -- inputs -----------------------------------------------------------------------------
     def stamp(self, cmd: OperatorCommand) -> StampedCommand:
         """``cmd`` stamped as arriving now (loop clock and link time)."""
-        return StampedCommand(cmd, self.clock(), self.link.time_s)
+        return _new(StampedCommand, (cmd, self.clock(), self.link.time_s))
 
     def set_command(self, cmd: OperatorCommand) -> None:
         """Store ``cmd`` (stamped now) in the slot the default source returns."""

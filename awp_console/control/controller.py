@@ -230,6 +230,7 @@ class Controller:
             (jl.l3_m.min, jl.l3_m.max),
             (rad(jl.theta5_deg.min), rad(jl.theta5_deg.max)),
         )
+        self._ranges_flat = tuple(x for r in self._joint_ranges for x in r)
         self.reset()
 
     # -- settings ---------------------------------------------------------------------------
@@ -606,7 +607,9 @@ class Controller:
         if r * scale > 1.0:
             scale = 1.0 / r
         brake = scale * self._brake_s
-        for value, v, (lo, hi) in zip(j, jr, self._joint_ranges):
+        # braking zones, the four axes in turn (the joints and their ranges, flattened)
+        lo0, hi0, lo1, hi1, lo2, hi2, lo3, hi3 = self._ranges_flat
+        for value, v, lo, hi in ((j[0], v0, lo0, hi0), (j[1], jr[1], lo1, hi1), (j[2], v2, lo2, hi2), (j[3], v3, lo3, hi3)):
             if v > 0.0:
                 travel, dist = v * brake, hi - value
             else:
