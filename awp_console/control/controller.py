@@ -355,7 +355,6 @@ class Controller:
         j_a = _new(Joints, (t1, theta2, l3, t5))
         # eq. 10 + root term at the measured l3, theta2 (used twice below; sag() written out)
         sag = self._sag(l3, theta2, self.payload_kg) if self.sdc else 0.0
-        alarms: list[str] = []
         h1, h2, h3, h4 = self._stale_t
         stale_spns: tuple[int, ...] = ()
         if (
@@ -609,7 +608,12 @@ class Controller:
         brake = scale * self._brake_s
         # braking zones, the four axes in turn (the joints and their ranges, flattened)
         lo0, hi0, lo1, hi1, lo2, hi2, lo3, hi3 = self._ranges_flat
-        for value, v, lo, hi in ((j[0], v0, lo0, hi0), (j[1], jr[1], lo1, hi1), (j[2], v2, lo2, hi2), (j[3], v3, lo3, hi3)):
+        for value, v, lo, hi in (
+            (j[0], v0, lo0, hi0),
+            (j[1], jr[1], lo1, hi1),
+            (j[2], v2, lo2, hi2),
+            (j[3], v3, lo3, hi3),
+        ):
             if v > 0.0:
                 travel, dist = v * brake, hi - value
             else:

@@ -19,8 +19,8 @@ from __future__ import annotations
 import math
 
 from awp_console.config.awp import DeflectionEstimate
-from ref_tick.kinematics import Joints
 from awp_console.errors import InputError
+from ref_tick.kinematics import Joints
 
 G = 9.80665  # m/s^2, standard gravity
 
