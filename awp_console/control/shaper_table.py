@@ -102,8 +102,20 @@ class TableGrid:
             else:
                 w1, z1 = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
             omega, zeta = omega + h * (w1 - omega), zeta + h * (z1 - zeta)
-        if g != 0.0:  # between two payload blocks, same (elevation, l3) weights
-            w1, z1 = _blend(self.w[j + 1], self.z[j + 1], k, h, i, f)
+        if g != 0.0:  # between two payload blocks, same (elevation, l3) weights: _blend again
+            wb, zb = self.w[j + 1], self.z[j + 1]
+            rw, rz = wb[k], zb[k]
+            if f == 0.0:
+                w1, z1 = rw[i], rz[i]
+            else:
+                w1, z1 = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
+            if h != 0.0:
+                rw, rz = wb[k + 1], zb[k + 1]
+                if f == 0.0:
+                    w2, z2 = rw[i], rz[i]
+                else:
+                    w2, z2 = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
+                w1, z1 = w1 + h * (w2 - w1), z1 + h * (z2 - z1)
             omega += g * (w1 - omega)
             zeta += g * (z1 - zeta)
         return omega, zeta
