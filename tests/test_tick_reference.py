@@ -103,3 +103,26 @@ def test_fast_tick_equals_the_reference_tick_over_a_closed_loop_run(sdc):
     # the script went where it was meant to: motion most of the time, and a latched fault at the end
     assert enabled > 500
     assert faulted > 0 and fast.status.faults
+
+
+def test_the_loops_snapshot_fast_path_is_a_frozen_snapshot():
+    import dataclasses
+
+    from awp_console.link.signals import ValveDemands
+    from awp_console.runtime import Snapshot, _snapshot
+
+    args = (1.5, None, None, ValveDemands(1e-4, t_s=1.5), OperatorCommand(), None, ("x",), (), 0.25, 3, 0.01)
+    fast, plain = _snapshot(*args), Snapshot(*args)
+    assert fast == plain and tuple(getattr(fast, f.name) for f in dataclasses.fields(Snapshot)) == args
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        fast.t_s = 2.0
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_check_finite_still_names_the_flow_that_is_not(bad):
+    from awp_console.link.signals import ValveDemands
+
+    ValveDemands(1e-4, -2e-4, 3e-4, 0.0).check_finite()  # finite: no error
+    ValveDemands(1e300, -1e300, 1e-300, 0.0).check_finite()
+    with pytest.raises(ValueError, match="tele_m3s"):
+        ValveDemands(1e-4, 0.0, bad, 0.0).check_finite()
