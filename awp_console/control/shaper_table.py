@@ -31,7 +31,7 @@ class TableGrid:
     (omega, zeta) at (l3, payload, elevation). Axes a table lacks have one point (used at every
     value). ``es`` holds the elevations in radians."""
 
-    __slots__ = ("xs", "ps", "es", "w", "z", "_cell", "_ends")
+    __slots__ = ("xs", "ps", "es", "w", "z", "_cell", "_ends", "_ci", "_cj", "_ck", "_corners")
 
     def __init__(self, table: ShaperTable):
         self.xs = [float(v) for v in table.l3_m]
@@ -46,6 +46,8 @@ class TableGrid:
         # (first, last, last index) per axis: a value at or beyond an end is clamped as segment()
         # clamps it, without the call (an empty basket sits on the payload axis's first point)
         self._ends = tuple((a[0], a[-1], len(a) - 1) for a in (self.xs, self.ps, self.es))
+        self._ci = self._cj = self._ck = -1  # the cell whose corners _corners holds (none yet)
+        self._corners: tuple[float, ...] = ()
 
     def at(self, l3: float, payload_kg: float, elevation_rad: float = 0.0) -> tuple[float, float]:
         """(omega, zeta) at (l3, payload, elevation): :func:`segment` per axis, then the
@@ -88,37 +90,50 @@ class TableGrid:
                 k, h = n, 0.0
             else:
                 k, h = self._seg(2, self.es, elevation_rad)
-        # _blend(self.w[j], self.z[j], k, h, i, f), written out
-        wb, zb = self.w[j], self.z[j]
-        rw, rz = wb[k], zb[k]
+        # the trilinear blend, _blend's operations written out on the cell's corner values
+        # (read from the lists once per cell, not per lookup)
+        if i != self._ci or j != self._cj or k != self._ck:
+            self._load_corners(i, j, k)
+        a0, a1, b0, b1, c0, c1, d0, d1, p0, p1, q0, q1, r0, r1, s0, s1 = self._corners
         if f == 0.0:
-            omega, zeta = rw[i], rz[i]
+            omega, zeta = a0, p0
         else:
-            omega, zeta = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
+            omega, zeta = a0 + f * (a1 - a0), p0 + f * (p1 - p0)
         if h != 0.0:
-            rw, rz = wb[k + 1], zb[k + 1]
             if f == 0.0:
-                w1, z1 = rw[i], rz[i]
+                w1, z1 = b0, q0
             else:
-                w1, z1 = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
+                w1, z1 = b0 + f * (b1 - b0), q0 + f * (q1 - q0)
             omega, zeta = omega + h * (w1 - omega), zeta + h * (z1 - zeta)
         if g != 0.0:  # between two payload blocks, same (elevation, l3) weights: _blend again
-            wb, zb = self.w[j + 1], self.z[j + 1]
-            rw, rz = wb[k], zb[k]
             if f == 0.0:
-                w1, z1 = rw[i], rz[i]
+                w1, z1 = c0, r0
             else:
-                w1, z1 = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
+                w1, z1 = c0 + f * (c1 - c0), r0 + f * (r1 - r0)
             if h != 0.0:
-                rw, rz = wb[k + 1], zb[k + 1]
                 if f == 0.0:
-                    w2, z2 = rw[i], rz[i]
+                    w2, z2 = d0, s0
                 else:
-                    w2, z2 = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
+                    w2, z2 = d0 + f * (d1 - d0), s0 + f * (s1 - s0)
                 w1, z1 = w1 + h * (w2 - w1), z1 + h * (z2 - z1)
             omega += g * (w1 - omega)
             zeta += g * (z1 - zeta)
         return omega, zeta
+
+    def _load_corners(self, i: int, j: int, k: int) -> None:
+        """The omega and zeta values at the corners of cell (l3 i, payload j, elevation k):
+        (block j, block j + 1) x (row k, row k + 1) x (column i, column i + 1), omega then zeta;
+        a neighbour beyond an axis's end repeats the last point (its weight is 0 there)."""
+        i1 = min(i + 1, len(self.xs) - 1)
+        j1 = min(j + 1, len(self.ps) - 1)
+        k1 = min(k + 1, len(self.es) - 1)
+        out: list[float] = []
+        for grid in (self.w, self.z):
+            for jj, kk in ((j, k), (j, k1), (j1, k), (j1, k1)):
+                row = grid[jj][kk]
+                out += (row[i], row[i1])
+        self._corners = tuple(out)
+        self._ci, self._cj, self._ck = i, j, k
 
     def _seg(self, axis: int, xs: list[float], x: float) -> tuple[int, float]:
         """:func:`segment`, remembering an interior interval as the axis's cell."""
