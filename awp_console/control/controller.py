@@ -608,20 +608,38 @@ class Controller:
         brake = scale * self._brake_s
         # braking zones, the four axes in turn (the joints and their ranges, flattened)
         lo0, hi0, lo1, hi1, lo2, hi2, lo3, hi3 = self._ranges_flat
-        for value, v, lo, hi in (
-            (j[0], v0, lo0, hi0),
-            (j[1], jr[1], lo1, hi1),
-            (j[2], v2, lo2, hi2),
-            (j[3], v3, lo3, hi3),
-        ):
-            if v > 0.0:
-                travel, dist = v * brake, hi - value
-            else:
-                travel, dist = -v * brake, value - lo
-            if travel > 1e-12 and dist < travel:
-                f = max(dist, 0.0) / travel
-                scale *= f
-                brake *= f
+        j0, j1, j2, j3 = j
+        v = jr[1]
+        if v0 > 0.0:
+            travel, dist = v0 * brake, hi0 - j0
+        else:
+            travel, dist = -v0 * brake, j0 - lo0
+        if travel > 1e-12 and dist < travel:
+            f = max(dist, 0.0) / travel
+            scale *= f
+            brake *= f
+        if v > 0.0:
+            travel, dist = v * brake, hi1 - j1
+        else:
+            travel, dist = -v * brake, j1 - lo1
+        if travel > 1e-12 and dist < travel:
+            f = max(dist, 0.0) / travel
+            scale *= f
+            brake *= f
+        if v2 > 0.0:
+            travel, dist = v2 * brake, hi2 - j2
+        else:
+            travel, dist = -v2 * brake, j2 - lo2
+        if travel > 1e-12 and dist < travel:
+            f = max(dist, 0.0) / travel
+            scale *= f
+            brake *= f
+        if v3 > 0.0:
+            travel, dist = v3 * brake, hi3 - j3
+        else:
+            travel, dist = -v3 * brake, j3 - lo3
+        if travel > 1e-12 and dist < travel:
+            scale *= max(dist, 0.0) / travel
         if scale >= 1.0:
             return rate, jr
         return (
