@@ -211,32 +211,53 @@ class AxisShaper:
                 shape, self._pending = self._pending, None
                 self._apply(shape)
         if self._scheduled:
+            p = self._p
             if payload_kg is not None:
-                p = float(payload_kg)
-                if p == p:  # a NaN payload holds the previous one
-                    self._p = p
+                x = float(payload_kg)
+                if x == x:  # a NaN payload holds the previous one
+                    self._p = p = x
+            e = self._e
             if theta2_rad is not None:
-                e = float(theta2_rad) + HALF_PI
-                if e == e:  # a NaN angle holds the previous elevation
-                    self._e = e
-            l3 = float(l3)
-            if l3 == l3:  # a NaN l3 holds the previous length
-                self._l3 = l3
-            if self._l3 == self._l3:
+                x = float(theta2_rad) + HALF_PI
+                if x == x:  # a NaN angle holds the previous elevation
+                    self._e = e = x
+            x = float(l3)
+            if x == x:  # a NaN l3 holds the previous length
+                self._l3 = x
+            else:
+                x = self._l3
+            if x == x:
                 # re-design only when l3, the payload or the elevation moved by more than the resolution
-                # (0.5 mm changes omega by < 0.01 %; it halves the tick's shaper cost in motion)
+                # (0.5 mm changes omega by < 0.01 %; it halves the tick's shaper cost in motion);
+                # abs(a) >= r written as a >= r or a <= -r (the same test, NaN included)
+                a = x - self._design_l3
+                b = p - self._design_p
+                c = e - self._design_e
                 if (
-                    abs(self._l3 - self._design_l3) >= DESIGN_RESOLUTION_L3_M
-                    or abs(self._p - self._design_p) >= DESIGN_RESOLUTION_KG
-                    or abs(self._e - self._design_e) >= DESIGN_RESOLUTION_RAD
+                    a >= DESIGN_RESOLUTION_L3_M
+                    or a <= -DESIGN_RESOLUTION_L3_M
+                    or b >= DESIGN_RESOLUTION_KG
+                    or b <= -DESIGN_RESOLUTION_KG
+                    or c >= DESIGN_RESOLUTION_RAD
+                    or c <= -DESIGN_RESOLUTION_RAD
                 ):
-                    self._design(self._l3)
+                    # _design(x) written out
+                    self._design_l3, self._design_p, self._design_e = x, p, e
+                    omega, zeta = self._grid.at(x, p, e)  # type: ignore[union-attr]  # tvzv has its table
+                    if zeta != self._zeta:  # A1 depends on zeta alone
+                        zs = math.sqrt(1.0 - zeta * zeta)
+                        a1 = 1.0 / (1.0 + math.exp(-zeta * math.pi / zs))
+                        self._amps = (a1, 1.0 - a1)
+                        self._zs = zs
+                    self._D, self._omega, self._zeta = math.pi / (omega * self._zs), omega, zeta
             elif self._D == 0.0 and self._omega != self._omega:
                 raise InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
-        target = 0.0 if self._pending is not None else self._D
-        d, dt = self._d, self._dt
-        if flat is not None:  # the history behind the newest sample is constant: every read at
-            d = target  # a delay > 0 sees the same value, so the delay may jump (first move after a switch)
+        pending = self._pending
+        target = 0.0 if pending is not None else self._D
+        dt = self._dt
+        d = target if flat is not None else self._d  # the history behind the newest sample is
+        # constant: every read at a delay > 0 sees the same value, so the delay may jump (first move
+        # after a switch)
         d = d + dt if target > d + dt else d - dt if target < d - dt else target
         self._d = d
         if d == 0.0:
@@ -247,8 +268,8 @@ class AxisShaper:
             # 1 (c_0 = 0: the first impulse reads u itself), and exactly u for a constant history
             out = u
             rate = self.rate_hz
-            for j in range(1, len(amps)):
-                x = cs[j] * d * rate  # delay in ticks
+            if len(amps) == 2:  # ZV (fixed or time-varying): the loop below for j = 1, written out
+                x = cs[1] * d * rate  # delay in ticks
                 i = int(x)
                 f = x - i
                 if f > 0.999999999:  # float noise just below a whole tick
@@ -257,11 +278,28 @@ class AxisShaper:
                 v = buf[(k - i) % n]
                 if f > 0.0:
                     v += f * (buf[(k - i - 1) % n] - v)
-                out += amps[j] * (v - u)
-        if self._pending is not None and d == 0.0:
-            shape, self._pending = self._pending, None
-            self._apply(shape)
-        if self._db > 0.0:
+                out += amps[1] * (v - u)
+            else:
+                for j in range(1, len(amps)):
+                    x = cs[j] * d * rate  # delay in ticks
+                    i = int(x)
+                    f = x - i
+                    if f > 0.999999999:  # float noise just below a whole tick
+                        i += 1
+                        f = 0.0
+                    v = buf[(k - i) % n]
+                    if f > 0.0:
+                        v += f * (buf[(k - i - 1) % n] - v)
+                    out += amps[j] * (v - u)
+        if pending is not None and d == 0.0:
+            self._pending = None
+            self._apply(pending)
+        db = self._db
+        if db > 0.0:
+            if u != 0.0 or out > db or out < -db:  # _through_deadband's pass-through, written out
+                self._db_owed = 0.0
+                self._db_last = out
+                return out
             return self._through_deadband(out, u)
         return out
 
@@ -328,6 +366,10 @@ class AxisShaper:
     def elevation_rad(self) -> float:
         """The boom elevation the "tvzv" design uses, rad (theta2 + 90 deg)."""
         return self._e
+
+    def shown(self) -> tuple[float, float, float]:
+        """(:attr:`omega_n`, :attr:`zeta`, :attr:`delay_s`) in one call (the controller's status)."""
+        return self._omega, self._zeta, self._d
 
     @property
     def delay_s(self) -> float:

@@ -37,7 +37,7 @@ from typing import Literal
 
 from awp_console.config.awp import AwpMachine, stale_horizons_s
 from awp_console.control.axis import AxisController, AxisDrive
-from awp_console.control.deflection import delta_theta2
+from awp_console.control.deflection import delta_theta2, sag_function
 from awp_console.control.kinematics import Actuators, Joints, Kinematics, Pose
 from awp_console.control.path_timing import TopSpeeds, describe_overspeed, overspeed
 from awp_console.control.plausibility import SPN_READING, PlausibilityMonitor, params_from_machine
@@ -183,6 +183,7 @@ class Controller:
         self._flow_caps = tuple(
             (d.flow_per_unit_pos, d.flow_per_unit_neg, _FLOW_MARGIN * d.max_flow_m3s) for d in self.drives
         )
+        self._caps_flat = tuple(x for c in self._flow_caps for x in c)
         self._ramp_step = tuple(q * self.dt_s / c.safety.stop_ramp_s for q in self._max_flow)
         self._stale_after = stale_horizons_s(machine)
         self._stale_t = tuple(self._stale_after[k] for k in ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad"))
@@ -201,6 +202,8 @@ class Controller:
         self.set_shaper(shaper)
         self.sdc = sdc
         self._deflection = c.deflection
+        self._sag = sag_function(c.deflection)  # delta_theta2 with this estimate
+        self._l3_0, self._tele_ratio = machine.geometry.l3_retracted_m, machine.geometry.tele_ratio
         self._open_db = c.open_loop_deadband
         self.payload_kg = c.payload_kg
         lim = machine.limits.cartesian
@@ -227,6 +230,7 @@ class Controller:
             (jl.l3_m.min, jl.l3_m.max),
             (rad(jl.theta5_deg.min), rad(jl.theta5_deg.max)),
         )
+        self._ranges_flat = tuple(x for r in self._joint_ranges for x in r)
         self.reset()
 
     # -- settings ---------------------------------------------------------------------------
@@ -264,6 +268,7 @@ class Controller:
         self._mode = "open_loop"
         self._estop_latched = False
         self._faults: list[str] = []
+        self._faults_t: tuple[str, ...] = ()  # the same, as the status shows them
         self._fault_codes: tuple[Fault, ...] = ()  # the latched faults as codes
         self._hold: Fault | None = None  # stale command / loop stop: until a neutral command
         self._overload_since: float | None = None
@@ -275,6 +280,7 @@ class Controller:
         """Clear a latched e-stop and the latched faults (the operator's reset)."""
         self._estop_latched = False
         self._faults = []
+        self._faults_t = ()
         self._fault_codes = ()
         self.plausibility.reset()
 
@@ -285,6 +291,7 @@ class Controller:
                 return
         self._fault_codes += (fault,)
         self._faults.append(fault.text)
+        self._faults_t = tuple(self._faults)
 
     @property
     def hold(self) -> Fault | None:
@@ -341,14 +348,13 @@ class Controller:
         ``stop``: a fault of the loop that stops motion this tick (held until re-armed)."""
         kin = self.kin
         t1, t5 = frame.theta1_rad[0], frame.theta5_rad[0]
-        l3 = kin.l3_from_stroke(frame.tele_stroke_m[0])
+        l3 = self._l3_0 + self._tele_ratio * frame.tele_stroke_m[0]  # kin.l3_from_stroke written out
         l_ab = frame.l_ab_m[0]
         y_a = _new(Actuators, (t1, l_ab, l3, t5))  # measured() written out
         theta2 = kin.theta2_from_l_ab(l_ab)
         j_a = _new(Joints, (t1, theta2, l3, t5))
         # eq. 10 + root term at the measured l3, theta2 (used twice below; sag() written out)
-        sag = delta_theta2(l3, theta2, self._deflection, self.payload_kg) if self.sdc else 0.0
-        alarms: list[str] = []
+        sag = self._sag(l3, theta2, self.payload_kg) if self.sdc else 0.0
         h1, h2, h3, h4 = self._stale_t
         stale_spns: tuple[int, ...] = ()
         if (
@@ -371,31 +377,39 @@ class Controller:
         if stop is None and mon.fail_safe is not None:
             stop = mon.fail_safe  # a valve went neutral on its own: hold until it and a neutral command agree
         load = frame.load_kg
-        if load is not None and not self._load_range[0] <= load.value <= self._load_range[1]:
-            self._latch(Fault(SPN_LOAD, FMI_ERRATIC, f"load cell failed: reading {load.value:.0f} kg out of range"))
-            load = None
-        if load is not None and self._use_load_cell and t_s - load.t_s <= self._load_stale_s:
-            if self._load_filt is None:
-                self._load_filt = max(load.value, 0.0)
-            else:
-                self._load_filt += (max(load.value, 0.0) - self._load_filt) * self._load_alpha
-            self.payload_kg = self._load_filt
+        alarms: list[str] | tuple[()] = ()  # a list once there is one
+        alarm_codes: list[Fault] | tuple[()] = ()
         if load is not None:
-            if load.value > self._overload_kg:
-                if self._overload_since is None:
-                    self._overload_since = t_s
-                if t_s - self._overload_since >= self._overload_hold_s:
-                    alarms.append(
-                        f"overload: basket load {load.value:.0f} kg > "
-                        f"{self._overload_kg:.0f} kg ({self.machine.rated_payload_kg:.0f} kg rated)"
-                    )
+            lv = load[0]
+            lo, hi = self._load_range
+            if not lo <= lv <= hi:
+                self._latch(Fault(SPN_LOAD, FMI_ERRATIC, f"load cell failed: reading {lv:.0f} kg out of range"))
             else:
-                self._overload_since = None
-        alarm_codes = [Fault(SPN_LOAD, 0, a) for a in alarms] if alarms else []
+                if self._use_load_cell and t_s - load[1] <= self._load_stale_s:
+                    x = 0.0 if 0.0 > lv else lv  # max(lv, 0.0)
+                    filt = self._load_filt
+                    if filt is None:
+                        filt = x
+                    else:
+                        filt += (x - filt) * self._load_alpha
+                    self._load_filt = filt
+                    self.payload_kg = filt
+                if lv > self._overload_kg:
+                    if self._overload_since is None:
+                        self._overload_since = t_s
+                    if t_s - self._overload_since >= self._overload_hold_s:
+                        alarms = [
+                            f"overload: basket load {lv:.0f} kg > "
+                            f"{self._overload_kg:.0f} kg ({self.machine.rated_payload_kg:.0f} kg rated)"
+                        ]
+                        alarm_codes = [Fault(SPN_LOAD, 0, alarms[0])]
+                else:
+                    self._overload_since = None
         tilt = frame.tilt_deg
         if tilt is not None and abs(tilt.value) > self._tilt_limit_deg:
-            alarms.append(f"tilt: chassis at {abs(tilt.value):.1f} deg > {self._tilt_limit_deg:.1f} deg")
-            alarm_codes.append(Fault(SPN_TILT, 0, alarms[-1]))
+            text = f"tilt: chassis at {abs(tilt.value):.1f} deg > {self._tilt_limit_deg:.1f} deg"
+            alarms = [*alarms, text]
+            alarm_codes = [*alarm_codes, Fault(SPN_TILT, 0, text)]
         if cmd.estop:
             self._estop_latched = True
         if cmd.mode != self._mode:
@@ -450,6 +464,8 @@ class Controller:
             m = self.payload_kg  # eq. 14 scheduled on l3 and the payload estimate (load cell)
             u_s = (slew_s.step(u[0], l3, m, theta2), lift_s.step(u[1], l3, m, theta2), u[2], u[3])
         self._sent = u_s
+        ws, zs, ds = slew_s.shown()
+        wl, zl, dl = lift_s.shown()
         if motion:
             reason = ""
             active = self._fault_codes
@@ -481,16 +497,16 @@ class Controller:
             y_a,
             sag,
             self._x_d,
-            tuple(u),
+            (u[0], u[1], u[2], u[3]),
             u_s,
-            (slew_s.omega_n, lift_s.omega_n, slew_s.zeta, lift_s.zeta, slew_s.delay_s, lift_s.delay_s),
+            (ws, wl, zs, zl, ds, dl),
             self._shaper_kind,
             self.sdc,
             self.payload_kg,
             self._estop_latched,
             clamped,
-            tuple(alarms),
-            tuple(self._faults),
+            tuple(alarms) if alarms else (),
+            self._faults_t,
             self.kin,
             reason,
             active,
@@ -537,11 +553,11 @@ class Controller:
         self._j_d = j_d
         if sag:  # Theta'_d = Theta_d - delta Theta (Fig. 2), eq. 10 at the measured l3, theta2
             j_d = _new(Joints, (j_d[0], j_d[1] - sag, j_d[2], j_d[3]))
-        y_d = kin.to_actuators(j_d)  # Y_d (eqs. 11-12)
-        if jr is None:
-            ydot = kin.actuator_rates(j_d, rate)
-        else:  # the Jacobian of the previous X_d (one tick, <= 5 mm away): feedforward only
-            ydot = _new(Actuators, (jr[0], kin.dl_ab_dtheta2(j_d[1]) * jr[1], jr[2], jr[3]))
+        y_d, lever = kin.to_actuators_lever(j_d)  # Y_d (eqs. 11-12) and dL_AB/dtheta2 at Theta'_d
+        if jr is None:  # actuator_rates(j_d, rate), its lever shared with Y_d
+            jr = kin.joint_rates(j_d, rate)
+        # else: the Jacobian of the previous X_d (one tick, <= 5 mm away): feedforward only
+        ydot = _new(Actuators, (jr[0], lever * jr[1], jr[2], jr[3]))
         if cmd.target is not None:  # a scripted path: say if it was slowed or asks too much
             need, axis = overspeed(ydot, self._top)
             note = cmd.target.note
@@ -571,23 +587,59 @@ class Controller:
         ``j``: the rigid joints of the current X_d. Returns the rate and its joint rates."""
         kin = self.kin
         jr = kin.joint_rates(j, rate)
+        v0, v2, v3 = jr[0], jr[2], jr[3]
         v1 = kin.dl_ab_dtheta2(j[1]) * jr[1]
+        # flow needed / flow allowed per axis, with the area of the direction of motion (the four
+        # axes written out: (area +, area -, allowed flow) per axis, _flow_caps flattened)
+        p0, n0, q0, p1, n1, q1, p2, n2, q2, p3, n3, q3 = self._caps_flat
         scale = 1.0
-        # flow needed / flow allowed per axis, with the area of the direction of motion
-        for v, (a_pos, a_neg, q_ok) in zip((jr[0], v1, jr[2], jr[3]), self._flow_caps):
-            r = (v * a_pos if v >= 0.0 else -v * a_neg) / q_ok
-            if r * scale > 1.0:
-                scale = 1.0 / r
+        r = (v0 * p0 if v0 >= 0.0 else -v0 * n0) / q0
+        if r * scale > 1.0:
+            scale = 1.0 / r
+        r = (v1 * p1 if v1 >= 0.0 else -v1 * n1) / q1
+        if r * scale > 1.0:
+            scale = 1.0 / r
+        r = (v2 * p2 if v2 >= 0.0 else -v2 * n2) / q2
+        if r * scale > 1.0:
+            scale = 1.0 / r
+        r = (v3 * p3 if v3 >= 0.0 else -v3 * n3) / q3
+        if r * scale > 1.0:
+            scale = 1.0 / r
         brake = scale * self._brake_s
-        for value, v, (lo, hi) in zip(j, jr, self._joint_ranges):
-            if v > 0.0:
-                travel, dist = v * brake, hi - value
-            else:
-                travel, dist = -v * brake, value - lo
-            if travel > 1e-12 and dist < travel:
-                f = max(dist, 0.0) / travel
-                scale *= f
-                brake *= f
+        # braking zones, the four axes in turn (the joints and their ranges, flattened)
+        lo0, hi0, lo1, hi1, lo2, hi2, lo3, hi3 = self._ranges_flat
+        j0, j1, j2, j3 = j
+        v = jr[1]
+        if v0 > 0.0:
+            travel, dist = v0 * brake, hi0 - j0
+        else:
+            travel, dist = -v0 * brake, j0 - lo0
+        if travel > 1e-12 and dist < travel:
+            f = max(dist, 0.0) / travel
+            scale *= f
+            brake *= f
+        if v > 0.0:
+            travel, dist = v * brake, hi1 - j1
+        else:
+            travel, dist = -v * brake, j1 - lo1
+        if travel > 1e-12 and dist < travel:
+            f = max(dist, 0.0) / travel
+            scale *= f
+            brake *= f
+        if v2 > 0.0:
+            travel, dist = v2 * brake, hi2 - j2
+        else:
+            travel, dist = -v2 * brake, j2 - lo2
+        if travel > 1e-12 and dist < travel:
+            f = max(dist, 0.0) / travel
+            scale *= f
+            brake *= f
+        if v3 > 0.0:
+            travel, dist = v3 * brake, hi3 - j3
+        else:
+            travel, dist = -v3 * brake, j3 - lo3
+        if travel > 1e-12 and dist < travel:
+            scale *= max(dist, 0.0) / travel
         if scale >= 1.0:
             return rate, jr
         return (

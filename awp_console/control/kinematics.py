@@ -106,6 +106,7 @@ class Kinematics:
         self.l3_min, self.l3_max = jl.l3_m.min, jl.l3_m.max
         self.t5_min, self.t5_max = math.radians(jl.theta5_deg.min), math.radians(jl.theta5_deg.max)
         self._t5_mid = 0.5 * (self.t5_min + self.t5_max)
+        self._t2_mid = 0.5 * (self.t2_min + self.t2_max)
         self.z_min = lim.cartesian.z_min_m
         self.reach_max = lim.cartesian.reach_max_m
         if self.t2_max > _TOL:
@@ -300,9 +301,33 @@ class Kinematics:
         target is projected onto the reachable region (l3 and theta2 limits, lift stroke, z_min,
         reach_max): the nearest point of that region, not a per-joint clamp.
         """
-        self._need_closed_form()
-        j = self._solve(p.x, p.y, p.z, p.phi, theta1_near)
-        if self.within_limits(j):
+        if not self.closed_form:
+            self._need_closed_form()
+        # _solve and within_limits written out (the controller's tick calls this every tick):
+        # the same float operations, the limits with their tolerance from _box
+        x, y, z = p.x, p.y, p.z
+        rho = math.hypot(x, y)
+        t1 = math.atan2(y, x) if rho > 0.0 else theta1_near  # on the slew axis theta1 is free
+        t1_lo, t1_hi, t2_lo, t2_hi, l3_lo, l3_hi, t5_lo, t5_hi, z_lo, reach_hi = self._box
+        t1 += TWO_PI * round((theta1_near - t1) / TWO_PI)  # _theta1_branch (t1_lo/hi: limits +- _TOL)
+        if t1 > t1_hi and t1 - TWO_PI >= t1_lo:
+            t1 -= TWO_PI
+        elif t1 < t1_lo and t1 + TWO_PI <= t1_hi:
+            t1 += TWO_PI
+        r = rho - self.L
+        t5 = p.phi - t1
+        t5 -= TWO_PI * round((t5 - self._t5_mid) / TWO_PI)
+        t2 = math.atan2(-r, z)
+        l3 = math.hypot(r, z)
+        j = _new(Joints, (t1, t2, l3, t5))
+        if (
+            t1_lo <= t1 <= t1_hi
+            and t2_lo <= t2 <= t2_hi  # joint limits and lift stroke
+            and l3_lo <= l3 <= l3_hi
+            and t5_lo <= t5 <= t5_hi
+            and l3 * math.cos(t2) >= z_lo
+            and abs(self.L - l3 * math.sin(t2)) <= reach_hi
+        ):
             return j, False
         t1 = min(max(j.theta1, self.t1_min), self.t1_max)
         t5 = min(max(j.theta5, self.t5_min), self.t5_max)
@@ -400,13 +425,20 @@ class Kinematics:
         if self._gamma_upper:
             g = TWO_PI - g
         t2 = self._gamma0 - g
-        mid = 0.5 * (self.t2_min + self.t2_max)
-        return t2 - TWO_PI * round((t2 - mid) / TWO_PI)
+        return t2 - TWO_PI * round((t2 - self._t2_mid) / TWO_PI)
 
     def to_actuators(self, j: Joints) -> Actuators:
         """Eq. 12: Y(Theta) = [theta1, L_AB(theta2), l3, theta5]."""
         l_ab = math.sqrt(self._k2 - self._k1 * math.cos(self._gamma0 - j.theta2))  # l_ab() written out
         return _new(Actuators, (j.theta1, l_ab, j.l3, j.theta5))
+
+    def to_actuators_lever(self, j: Joints) -> tuple[Actuators, float]:
+        """(:meth:`to_actuators`, :meth:`dl_ab_dtheta2` at ``j.theta2``): eq. 12 and the lift
+        cylinder's lever, sharing eq. 11's square root (the same floats as the two calls)."""
+        g = self._gamma0 - j.theta2
+        k1 = self._k1
+        l_ab = math.sqrt(self._k2 - k1 * math.cos(g))
+        return _new(Actuators, (j.theta1, l_ab, j.l3, j.theta5)), -0.5 * k1 * math.sin(g) / l_ab
 
     def to_joints(self, a: Actuators) -> Joints:
         """Inverse of eq. 12 (measured actuators -> joints)."""
@@ -431,7 +463,18 @@ class Kinematics:
         slew rate saturates instead of blowing up; outside it the result is exact. l3 >= the
         retracted length > 0, so the other rows are never singular.
         """
-        return _new(Joints, self._rates(j, pose_rate))
+        # _rates written out (the controller's tick: every tick)
+        t1, t2 = j.theta1, j.theta2
+        c1, s1 = math.cos(t1), math.sin(t1)
+        c2, s2 = math.cos(t2), math.sin(t2)
+        xd, yd, zd = pose_rate.x, pose_rate.y, pose_rate.z
+        vr = c1 * xd + s1 * yd
+        l3 = j.l3
+        rho = self.L - l3 * s2
+        if rho < _RHO_MIN_M and rho > -_RHO_MIN_M:  # abs(rho) < _RHO_MIN_M
+            rho = _RHO_MIN_M if rho >= 0.0 else -_RHO_MIN_M
+        t1d = (c1 * yd - s1 * xd) / rho
+        return _new(Joints, (t1d, (-c2 * vr - s2 * zd) / l3, c2 * zd - s2 * vr, pose_rate.phi - t1d))
 
     def _rates(self, j: Joints, pose_rate: Pose) -> tuple[float, float, float, float]:
         c1, s1 = math.cos(j.theta1), math.sin(j.theta1)
@@ -447,4 +490,7 @@ class Kinematics:
     def actuator_rates(self, j: Joints, pose_rate: Pose) -> Actuators:
         """Actuator velocities [theta1_dot, L_AB_dot, l3_dot, theta5_dot] (eq. 13 feedforward)."""
         t1d, t2d, l3d, t5d = self._rates(j, pose_rate)
-        return _new(Actuators, (t1d, self.dl_ab_dtheta2(j.theta2) * t2d, l3d, t5d))
+        g = self._gamma0 - j.theta2  # dl_ab_dtheta2 written out
+        k1 = self._k1
+        dl = -0.5 * k1 * math.sin(g) / math.sqrt(self._k2 - k1 * math.cos(g))
+        return _new(Actuators, (t1d, dl * t2d, l3d, t5d))

@@ -31,7 +31,7 @@ class TableGrid:
     (omega, zeta) at (l3, payload, elevation). Axes a table lacks have one point (used at every
     value). ``es`` holds the elevations in radians."""
 
-    __slots__ = ("xs", "ps", "es", "w", "z", "_cell")
+    __slots__ = ("xs", "ps", "es", "w", "z", "_cell", "_ends", "_ci", "_cj", "_ck", "_corners")
 
     def __init__(self, table: ShaperTable):
         self.xs = [float(v) for v in table.l3_m]
@@ -43,33 +43,97 @@ class TableGrid:
         # interior interval [lo, hi) where segment() gives that index (a value inside it skips
         # the bisection; the weights are computed as segment() computes them)
         self._cell = ((math.inf, -math.inf, 0),) * 3
+        # (first, last, last index) per axis: a value at or beyond an end is clamped as segment()
+        # clamps it, without the call (an empty basket sits on the payload axis's first point)
+        self._ends = tuple((a[0], a[-1], len(a) - 1) for a in (self.xs, self.ps, self.es))
+        self._ci = self._cj = self._ck = -1  # the cell whose corners _corners holds (none yet)
+        self._corners: tuple[float, ...] = ()
 
     def at(self, l3: float, payload_kg: float, elevation_rad: float = 0.0) -> tuple[float, float]:
         """(omega, zeta) at (l3, payload, elevation): :func:`segment` per axis, then the
         trilinear blend by :func:`_bilerp`'s operations, written out (the per-tick path of the
         time-varying ZV: the same floats, without the calls)."""
         cx, cp, ce = self._cell
-        if cx[0] <= l3 < cx[1]:
+        lo = cx[0]
+        if lo <= l3 < cx[1]:
             i = cx[2]
-            f = (l3 - cx[0]) / (cx[1] - cx[0])
+            f = (l3 - lo) / (cx[1] - lo)
         else:
-            i, f = self._seg(0, self.xs, l3)
-        if cp[0] <= payload_kg < cp[1]:
+            e0, e1, n = self._ends[0]
+            if l3 <= e0:
+                i, f = 0, 0.0
+            elif l3 >= e1:
+                i, f = n, 0.0
+            else:
+                i, f = self._seg(0, self.xs, l3)
+        lo = cp[0]
+        if lo <= payload_kg < cp[1]:
             j = cp[2]
-            g = (payload_kg - cp[0]) / (cp[1] - cp[0])
+            g = (payload_kg - lo) / (cp[1] - lo)
         else:
-            j, g = self._seg(1, self.ps, payload_kg)
-        if ce[0] <= elevation_rad < ce[1]:
+            e0, e1, n = self._ends[1]
+            if payload_kg <= e0:
+                j, g = 0, 0.0
+            elif payload_kg >= e1:
+                j, g = n, 0.0
+            else:
+                j, g = self._seg(1, self.ps, payload_kg)
+        lo = ce[0]
+        if lo <= elevation_rad < ce[1]:
             k = ce[2]
-            h = (elevation_rad - ce[0]) / (ce[1] - ce[0])
+            h = (elevation_rad - lo) / (ce[1] - lo)
         else:
-            k, h = self._seg(2, self.es, elevation_rad)
-        omega, zeta = _blend(self.w[j], self.z[j], k, h, i, f)
-        if g != 0.0:  # between two payload blocks, same (elevation, l3) weights
-            w1, z1 = _blend(self.w[j + 1], self.z[j + 1], k, h, i, f)
+            e0, e1, n = self._ends[2]
+            if elevation_rad <= e0:
+                k, h = 0, 0.0
+            elif elevation_rad >= e1:
+                k, h = n, 0.0
+            else:
+                k, h = self._seg(2, self.es, elevation_rad)
+        # the trilinear blend, _blend's operations written out on the cell's corner values
+        # (read from the lists once per cell, not per lookup)
+        if i != self._ci or j != self._cj or k != self._ck:
+            self._load_corners(i, j, k)
+        a0, a1, b0, b1, c0, c1, d0, d1, p0, p1, q0, q1, r0, r1, s0, s1 = self._corners
+        if f == 0.0:
+            omega, zeta = a0, p0
+        else:
+            omega, zeta = a0 + f * (a1 - a0), p0 + f * (p1 - p0)
+        if h != 0.0:
+            if f == 0.0:
+                w1, z1 = b0, q0
+            else:
+                w1, z1 = b0 + f * (b1 - b0), q0 + f * (q1 - q0)
+            omega, zeta = omega + h * (w1 - omega), zeta + h * (z1 - zeta)
+        if g != 0.0:  # between two payload blocks, same (elevation, l3) weights: _blend again
+            if f == 0.0:
+                w1, z1 = c0, r0
+            else:
+                w1, z1 = c0 + f * (c1 - c0), r0 + f * (r1 - r0)
+            if h != 0.0:
+                if f == 0.0:
+                    w2, z2 = d0, s0
+                else:
+                    w2, z2 = d0 + f * (d1 - d0), s0 + f * (s1 - s0)
+                w1, z1 = w1 + h * (w2 - w1), z1 + h * (z2 - z1)
             omega += g * (w1 - omega)
             zeta += g * (z1 - zeta)
         return omega, zeta
+
+    def _load_corners(self, i: int, j: int, k: int) -> None:
+        """The omega and zeta values at the corners of cell (l3 i, payload j, elevation k):
+        (block j, block j + 1) x (row k, row k + 1) x (column i, column i + 1), omega then zeta;
+        a neighbour beyond an axis's end repeats the last point (its weight is 0 there)."""
+        i1 = min(i + 1, len(self.xs) - 1)
+        j1 = min(j + 1, len(self.ps) - 1)
+        k1 = min(k + 1, len(self.es) - 1)
+        out: list[float] = []
+        for grid in (self.w, self.z):
+            for jj, kk in ((j, k), (j, k1), (j1, k), (j1, k1)):
+                row = grid[jj][kk]
+                out += (row[i], row[i1])
+        self._corners = tuple(out)
+        self._ci, self._cj, self._ck = i, j, k
 
     def _seg(self, axis: int, xs: list[float], x: float) -> tuple[int, float]:
         """:func:`segment`, remembering an interior interval as the axis's cell."""
