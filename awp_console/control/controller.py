@@ -183,7 +183,6 @@ class Controller:
         self._flow_caps = tuple(
             (d.flow_per_unit_pos, d.flow_per_unit_neg, _FLOW_MARGIN * d.max_flow_m3s) for d in self.drives
         )
-        self._caps_flat = tuple(x for c in self._flow_caps for x in c)
         self._ramp_step = tuple(q * self.dt_s / c.safety.stop_ramp_s for q in self._max_flow)
         self._stale_after = stale_horizons_s(machine)
         self._stale_t = tuple(self._stale_after[k] for k in ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad"))
@@ -230,7 +229,6 @@ class Controller:
             (jl.l3_m.min, jl.l3_m.max),
             (rad(jl.theta5_deg.min), rad(jl.theta5_deg.max)),
         )
-        self._ranges_flat = tuple(x for r in self._joint_ranges for x in r)
         self.reset()
 
     # -- settings ---------------------------------------------------------------------------
@@ -587,59 +585,22 @@ class Controller:
         ``j``: the rigid joints of the current X_d. Returns the rate and its joint rates."""
         kin = self.kin
         jr = kin.joint_rates(j, rate)
-        v0, v2, v3 = jr[0], jr[2], jr[3]
-        v1 = kin.dl_ab_dtheta2(j[1]) * jr[1]
-        # flow needed / flow allowed per axis, with the area of the direction of motion (the four
-        # axes written out: (area +, area -, allowed flow) per axis, _flow_caps flattened)
-        p0, n0, q0, p1, n1, q1, p2, n2, q2, p3, n3, q3 = self._caps_flat
+        # actuator speeds: the lift's joint rate becomes the cylinder's (eq. 11)
+        speeds = (jr[0], kin.dl_ab_dtheta2(j[1]) * jr[1], jr[2], jr[3])
         scale = 1.0
-        r = (v0 * p0 if v0 >= 0.0 else -v0 * n0) / q0
-        if r * scale > 1.0:
-            scale = 1.0 / r
-        r = (v1 * p1 if v1 >= 0.0 else -v1 * n1) / q1
-        if r * scale > 1.0:
-            scale = 1.0 / r
-        r = (v2 * p2 if v2 >= 0.0 else -v2 * n2) / q2
-        if r * scale > 1.0:
-            scale = 1.0 / r
-        r = (v3 * p3 if v3 >= 0.0 else -v3 * n3) / q3
-        if r * scale > 1.0:
-            scale = 1.0 / r
+        # flow needed / flow allowed per axis, with the area of the direction of motion
+        for v, (area_pos, area_neg, allowed) in zip(speeds, self._flow_caps):
+            r = (v * area_pos if v >= 0.0 else -v * area_neg) / allowed
+            if r * scale > 1.0:
+                scale = 1.0 / r
+        # braking zones, the four joints in turn: X_d stops within one stop ramp of a limit
         brake = scale * self._brake_s
-        # braking zones, the four axes in turn (the joints and their ranges, flattened)
-        lo0, hi0, lo1, hi1, lo2, hi2, lo3, hi3 = self._ranges_flat
-        j0, j1, j2, j3 = j
-        v = jr[1]
-        if v0 > 0.0:
-            travel, dist = v0 * brake, hi0 - j0
-        else:
-            travel, dist = -v0 * brake, j0 - lo0
-        if travel > 1e-12 and dist < travel:
-            f = max(dist, 0.0) / travel
-            scale *= f
-            brake *= f
-        if v > 0.0:
-            travel, dist = v * brake, hi1 - j1
-        else:
-            travel, dist = -v * brake, j1 - lo1
-        if travel > 1e-12 and dist < travel:
-            f = max(dist, 0.0) / travel
-            scale *= f
-            brake *= f
-        if v2 > 0.0:
-            travel, dist = v2 * brake, hi2 - j2
-        else:
-            travel, dist = -v2 * brake, j2 - lo2
-        if travel > 1e-12 and dist < travel:
-            f = max(dist, 0.0) / travel
-            scale *= f
-            brake *= f
-        if v3 > 0.0:
-            travel, dist = v3 * brake, hi3 - j3
-        else:
-            travel, dist = -v3 * brake, j3 - lo3
-        if travel > 1e-12 and dist < travel:
-            scale *= max(dist, 0.0) / travel
+        for v, q, (lo, hi) in zip(jr, j, self._joint_ranges):
+            travel, dist = (v * brake, hi - q) if v > 0.0 else (-v * brake, q - lo)
+            if travel > 1e-12 and dist < travel:
+                f = max(dist, 0.0) / travel
+                scale *= f
+                brake *= f
         if scale >= 1.0:
             return rate, jr
         return (
