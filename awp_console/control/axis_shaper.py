@@ -268,8 +268,8 @@ class AxisShaper:
             # 1 (c_0 = 0: the first impulse reads u itself), and exactly u for a constant history
             out = u
             rate = self.rate_hz
-            if len(amps) == 2:  # ZV (fixed or time-varying): the loop below for j = 1, written out
-                x = cs[1] * d * rate  # delay in ticks
+            for j in range(1, len(amps)):
+                x = cs[j] * d * rate  # delay in ticks
                 i = int(x)
                 f = x - i
                 if f > 0.999999999:  # float noise just below a whole tick
@@ -278,19 +278,7 @@ class AxisShaper:
                 v = buf[(k - i) % n]
                 if f > 0.0:
                     v += f * (buf[(k - i - 1) % n] - v)
-                out += amps[1] * (v - u)
-            else:
-                for j in range(1, len(amps)):
-                    x = cs[j] * d * rate  # delay in ticks
-                    i = int(x)
-                    f = x - i
-                    if f > 0.999999999:  # float noise just below a whole tick
-                        i += 1
-                        f = 0.0
-                    v = buf[(k - i) % n]
-                    if f > 0.0:
-                        v += f * (buf[(k - i - 1) % n] - v)
-                    out += amps[j] * (v - u)
+                out += amps[j] * (v - u)
         if pending is not None and d == 0.0:
             self._pending = None
             self._apply(pending)
