@@ -317,12 +317,6 @@ class Console(ServedConsole):
         )
         return cmd if self.training is None else self.training.command(cmd)  # replay, scripted driver
 
-    def _command_source(self) -> OperatorCommand:
-        """Pulled by the machine loop at the start of every tick (loop thread): the command made
-        now. Lock order everywhere: the loop's lock, then ``self.lock``."""
-        with self.lock:
-            return self.current_command(time.monotonic())
-
     def refresh_command(self) -> None:
         """An input changed: the next tick uses it (call under ``self.lock``)."""
         self.loop.set_command(self.current_command(time.monotonic()))
