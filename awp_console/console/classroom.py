@@ -94,17 +94,23 @@ class Classroom:
         n = len(names)
         ports = ports or plan_ports(opts.host, opts.port, n + (1 if with_instructor else 0))
         self.machine, self.opts = machine, opts
-        self.stations = tuple(Station(i + 1, names[i], ports[i]) for i in range(n))
+        stations = [Station(i + 1, names[i], ports[i]) for i in range(n)]
+        self.stations = tuple(stations)
         self.consoles: list = []
         self.pacer = LoopGroup(name="classroom-loops")
         self.display = None
         try:
-            for st in self.stations:
+            for k, st in enumerate(stations):
                 o = replace(opts, port=st.port)
                 c = Console(machine, open_machine_link(o, machine), o, port=st.port)
                 self.consoles.append(c)
                 if c.port != st.port:  # someone took the port between the check and viser's bind
-                    raise InputError(f"port {st.port} on {opts.host} was taken while starting (viser chose {c.port})")
+                    if opts.port != 0:  # consecutive ports were asked for: say which one went
+                        raise InputError(
+                            f"port {st.port} on {opts.host} was taken while starting (viser chose {c.port})"
+                        )
+                    st = stations[k] = replace(st, port=c.port)  # --port 0: any free port will do
+                    self.stations = tuple(stations)
                 c.station = st
                 self.pacer.add(c.loop)
                 c.server.gui.add_markdown(f"**station {st.index}: {st.name}**", order=-200.0)
