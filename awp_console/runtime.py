@@ -417,6 +417,9 @@ class LoopGroup:
         self.cpu_s = 0.0  # the pacer thread's CPU time spent ticking members, s
         self.member_ticks = 0  # member loop ticks run
         self._peak_late_s = 0.0  # the latest member tick start since take_peak_late()
+        #: set after every group tick (the display works in the pacer's slack: wait_tick)
+        self.ticked = threading.Event()
+        self.next_tick_s = 0.0  # when the next group tick is due, on ``clock``
 
     @property
     def members(self) -> tuple[MachineLoop, ...]:
@@ -446,6 +449,18 @@ class LoopGroup:
     def _detach(self, loop: MachineLoop) -> None:
         with self._tick_lock:
             self._members = tuple(m for m in self._members if m is not loop)
+
+    def wait_tick(self, timeout_s: float) -> bool:
+        """Wait until the pacer ends its next group tick (or ``timeout_s``); True if it did.
+        Another thread (the classroom display) then has until ``next_tick_s`` without
+        taking the interpreter from the pacer."""
+        ok = self.ticked.wait(timeout_s)
+        self.ticked.clear()
+        return ok
+
+    def slack_s(self) -> float:
+        """Time until the next group tick is due, s (<= 0: due or running)."""
+        return self.next_tick_s - self.clock()
 
     def take_peak_late(self) -> float:
         """How late the latest member tick started since the last call, s (the display's load signal)."""
@@ -507,6 +522,8 @@ class LoopGroup:
             if t1 - next_t > limit:
                 next_t = t1  # resync: no burst of catch-up ticks (each member's gap counts)
             next_t += dt
+            self.next_tick_s = next_t
+            self.ticked.set()
             delay = next_t - clock()
             if delay > 0:
                 self._stop.wait(delay)

@@ -31,6 +31,13 @@ from awp_console.errors import InputError
 log = logging.getLogger(__name__)
 
 MAX_TRAINEES = 40
+#: the interpreter's thread switch interval while a classroom runs (CPython's default is 5 ms).
+#: The pacer shares one interpreter with the display thread and a viser event loop per
+#: station; a thread that wants the interpreter waits until the holder has run this long, and
+#: with many threads ready the pacer could wait several intervals per group tick (measured at
+#: 12 stations: the pacer's busy share of the wall clock 0.78 at 5 ms, 0.48 at 1 ms, its latest
+#: tick 370 ms late vs 28 ms). 1 ms bounds that at a few hundred extra switches a second.
+SWITCH_INTERVAL_S = 0.001
 NAME_MAX_CHARS = 40
 
 
@@ -125,6 +132,11 @@ class Classroom:
             raise
 
     def start(self) -> None:
+        import sys
+
+        if getattr(self, "_switch_s", None) is None:
+            self._switch_s = sys.getswitchinterval()
+            sys.setswitchinterval(min(self._switch_s, SWITCH_INTERVAL_S))
         for c in self.consoles:
             c.loop.start()  # joins the shared pacer (the console's own display thread stays idle)
         self.display.start()
@@ -143,6 +155,11 @@ class Classroom:
                 log.exception("stopping station %s", getattr(c, "station", "?"))
         if getattr(self, "pacer", None) is not None:
             self.pacer.close()
+        if getattr(self, "_switch_s", None) is not None:
+            import sys
+
+            sys.setswitchinterval(self._switch_s)  # the process's own again
+            self._switch_s = None
 
     def describe(self) -> str:
         rows = [f"  station {s.index} ({s.name}): {c.url}" for s, c in zip(self.stations, self.consoles)]

@@ -205,49 +205,82 @@ class ServedConsole:
 
 
 class SharedDisplay:
-    """One display thread for many consoles (the classroom's stations), at a rate adapted to load.
+    """One display thread for many consoles (the classroom's stations), within a CPU budget.
 
-    Each round pushes one frame to every station that has a browser connected (a station nobody
-    watches skips its frames; its machine loop runs on regardless; a station whose twin is at rest
-    with nothing new to show (:func:`frame_key`) gets a frame every ``REST_PERIOD_S`` only), then
-    waits for the next round.
-    The round rate is the highest, up to ``max_hz``, at which the display's own work stays within
-    ``cpu_share`` of one core (the frames' cost, measured, counted twice for viser's sending of
-    them), and it is halved while the machine loops' pacer (``pacer``, a
-    :class:`awp_console.runtime.LoopGroup`) starts its ticks late: the machines come first.
-    ``hz`` is the current round rate; a station's own :class:`AdaptiveRate` can slow it further
-    for a slow browser.
+    Every watched station gets frames at the same per-station rate ``hz``, each on its own
+    schedule (staggered, so the stations' frames spread over the period instead of one burst
+    that holds the interpreter for tens of ms). A station nobody watches skips its frames (its
+    machine loop runs on regardless); a station whose machine did not tick since its last frame
+    (paused) or whose twin is at rest with nothing new to show (:func:`frame_key`) gets a frame
+    every ``REST_PERIOD_S`` only.
+
+    The rate: what fits the display's CPU budget (``cpu_share`` of one core for building the
+    frames and viser's sending of them, ``VIEWER_FACTOR`` times the measured build cost, shared
+    by the watched stations), at most ``max_hz`` and never below ``floor_hz``, the rate an
+    operator still sees as motion (:data:`FLOOR_HZ`). Only the machines come before that floor:
+    while the pacer (``pacer``, a :class:`awp_console.runtime.LoopGroup`) starts its ticks late,
+    the rate halves, down to ``min_hz``, and it comes back once the ticks are on time.
+
+    With a pacer the thread works in the pacer's slack: it wakes when a group tick ends and
+    builds the due frames that fit before the next tick is due (at least one per wake, so a
+    busy pacer cannot starve the display). A station's own :class:`AdaptiveRate` can still slow
+    its frames for a slow browser.
     """
 
+    #: an operator's floor: 8 Hz (125 ms between frames) still reads as motion, not as jumps
+    #: (apparent motion breaks up below about 5-8 Hz), adds at most 125 ms (62 ms on average) to
+    #: what the trainee sees of the twin's reaction, under the ~200 ms of a human's visual
+    #: reaction, and shows the boom's fastest tip (about 0.5 m/s) in steps of about 6 cm
+    FLOOR_HZ = 8.0
     REST_PERIOD_S = 0.5  # a station at rest (frame_key unchanged) gets a frame this often
     LATE_HIGH_S = 0.03  # a pacer tick this late: the display halves its rate
     LATE_LOW_S = 0.01  # every pacer tick within this: the rate may rise again
     UP_AFTER_S = 2.0
     DOWN_AFTER_S = 0.5
     VIEWER_FACTOR = 2.0  # viser's sending of a frame, relative to building it
+    WAKE_S = 0.01  # how often the thread looks for due frames (without a pacer; the pacer's period)
+    RETRY_S = 0.01  # a frame the station's own rate held back: asked again this soon
+    SLACK_MARGIN_S = 0.001  # a frame starts in the pacer's slack only with this much to spare
 
-    def __init__(self, consoles, max_hz: float, *, pacer=None, cpu_share: float = 0.25, min_hz: float = 2.0):
+    def __init__(
+        self,
+        consoles,
+        max_hz: float,
+        *,
+        pacer=None,
+        cpu_share: float = 0.3,
+        floor_hz: float = FLOOR_HZ,
+        min_hz: float = 2.0,
+    ):
         import threading
 
         self.consoles = list(consoles)
-        self.max_hz, self.min_hz = float(max_hz), min(float(min_hz), float(max_hz))
-        self.hz = self.max_hz
+        self.max_hz = float(max_hz)
+        self.floor_hz = min(float(floor_hz), self.max_hz)
+        self.min_hz = min(float(min_hz), self.floor_hz)
+        self.hz = self.max_hz  # every watched station's frame rate now
+        self.budget_hz = self.max_hz  # what the CPU budget allows (before the floor)
         self.pacer = pacer
         self.cpu_share = cpu_share
-        self.cost_s = 0.0  # smoothed cost of one round's frames, s
-        self.rounds = 0
+        self.frame_cpu_s = 0.0  # smoothed CPU time of one station frame, s
+        self.frame_wall_s = 0.0  # smoothed wall time of one, s (what fits in the pacer's slack)
+        self.rounds = 0  # wakes of the display thread
         self.frames = 0  # station frames pushed
         self.cpu_s = 0.0  # the display thread's CPU time building frames, s
-        self.skipped = 0  # station frames skipped for want of a browser
-        self._shown: list = [None] * len(self.consoles)  # the snapshot each station's last frame showed
-        self._keys: list = [None] * len(self.consoles)  # its frame_key
-        self._shown_s = [-float("inf")] * len(self.consoles)  # when (perf_counter s)
+        self.skipped = 0  # station frame slots skipped for want of a browser
+        n = len(self.consoles)
+        self._shown: list = [None] * n  # the snapshot each station's last frame showed
+        self._keys: list = [None] * n  # its frame_key
+        self._shown_s = [-float("inf")] * n  # when (perf_counter s)
+        self._due = [0.0] * n  # when each station's next frame is due (perf_counter s)
         self._limit_hz = self.max_hz  # the load-feedback limit (halved on late pacer ticks)
         self._changed_s = -float("inf")
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name="classroom-display", daemon=True)
 
     def start(self) -> None:
+        now, n = time.perf_counter(), max(1, len(self.consoles))
+        self._due = [now + i / (n * self.hz) for i in range(len(self.consoles))]  # staggered
         self._thread.start()
 
     def stop(self) -> None:
@@ -255,63 +288,97 @@ class SharedDisplay:
         if self._thread.is_alive():
             self._thread.join(timeout=2.0)
 
+    def watched(self) -> int:
+        return sum(1 for c in self.consoles if c.clients)
+
+    def _fits(self) -> bool:
+        """Another frame fits before the pacer's next tick is due."""
+        if self.pacer is None:
+            return True
+        return self.pacer.slack_s() > self.frame_wall_s + self.SLACK_MARGIN_S
+
     def _round(self, now_s: float) -> int:
-        """One frame to every watched station whose machine ticked since its last frame (a
-        paused twin's page keeps its last frame); returns how many got one."""
-        pushed = 0
+        """The due frames of the watched stations, most overdue first, as many as fit in the
+        pacer's slack (at least one); returns how many were pushed. A paused twin's page keeps
+        its last frame."""
+        period = 1.0 / self.hz
+        due = []
         for i, c in enumerate(self.consoles):
+            if self._due[i] > now_s:
+                continue
             if not c.clients:
                 self.skipped += 1
+                self._due[i] = now_s + period
                 continue
-            snap = c.loop.latest
-            if snap is self._shown[i]:
-                continue
-            key = frame_key(snap, c)
-            if key is not None and key == self._keys[i] and now_s - self._shown_s[i] < self.REST_PERIOD_S:
-                continue  # at rest, nothing new to show: the scene stays, texts at the rest rate
-            frames = c.frames
-            try:
-                c.push_frame(self.rounds)
-                pushed += 1
-                if c.frames > frames:  # pushed (not held back by the station's own rate)
-                    self._shown[i], self._keys[i], self._shown_s[i] = snap, key, now_s
-            except Exception as e:  # noqa: BLE001 - one station's display must not stop the others
-                try:
-                    c._status_md.content = f"display error: {type(e).__name__}: {e}"
-                except Exception:  # noqa: BLE001
-                    pass
+            due.append(i)
+        due.sort(key=self._due.__getitem__)
+        pushed = 0
+        for i in due:
+            if pushed and not self._fits():
+                break  # the rest wait for the next slack (they stay due, most overdue first)
+            pushed += self._frame(i, time.perf_counter(), period)
         return pushed
 
-    def adapt(self, cost_s: float, pacer_late_s: float, now_s: float) -> float:
-        """The next round rate from this round's cost and the pacer's latest lateness."""
-        self.cost_s = cost_s if self.cost_s == 0.0 else 0.8 * self.cost_s + 0.2 * cost_s
+    def _frame(self, i: int, now_s: float, period: float) -> int:
+        """Station ``i``'s frame if it has something to show; 1 if pushed."""
+        c = self.consoles[i]
+        snap = c.loop.latest
+        key = frame_key(snap, c) if snap is not self._shown[i] else self._keys[i]
+        if snap is self._shown[i] or (
+            key is not None and key == self._keys[i] and now_s - self._shown_s[i] < self.REST_PERIOD_S
+        ):
+            self._due[i] = now_s + period  # paused or at rest: nothing new (texts at the rest rate)
+            return 0
+        frames = c.frames
+        c0 = time.thread_time()
+        try:
+            c.push_frame(self.rounds)
+        except Exception as e:  # noqa: BLE001 - one station's display must not stop the others
+            try:
+                c._status_md.content = f"display error: {type(e).__name__}: {e}"
+            except Exception:  # noqa: BLE001
+                pass
+        cpu, wall = time.thread_time() - c0, time.perf_counter() - now_s
+        self.cpu_s += cpu
+        if c.frames <= frames:  # held back by the station's own rate (a slow browser)
+            self._due[i] = now_s + self.RETRY_S
+            return 0
+        self._shown[i], self._keys[i], self._shown_s[i] = snap, key, now_s
+        # on schedule: the next one a period after this one was due (the stagger stays); far
+        # behind: a period from now (no burst of catch-up frames)
+        self._due[i] = max(self._due[i] + period, now_s)
+        first = self.frame_cpu_s == 0.0
+        self.frame_cpu_s = cpu if first else 0.9 * self.frame_cpu_s + 0.1 * cpu
+        self.frame_wall_s = wall if first else 0.9 * self.frame_wall_s + 0.1 * wall
+        return 1
+
+    def adapt(self, frame_cpu_s: float, watched: int, pacer_late_s: float, now_s: float) -> float:
+        """Every watched station's next frame rate from the frame cost, the number of watched
+        stations and the pacer's latest lateness."""
         if pacer_late_s > self.LATE_HIGH_S and now_s - self._changed_s > self.DOWN_AFTER_S:
             self._limit_hz, self._changed_s = max(self.min_hz, self._limit_hz / 2), now_s
         elif pacer_late_s < self.LATE_LOW_S and now_s - self._changed_s > self.UP_AFTER_S:
             if self._limit_hz < self.max_hz:
                 self._limit_hz, self._changed_s = min(self.max_hz, self._limit_hz * 2), now_s
-        budget_hz = self.cpu_share / (self.VIEWER_FACTOR * self.cost_s) if self.cost_s > 0 else self.max_hz
-        self.hz = max(self.min_hz, min(self._limit_hz, budget_hz))
+        cost = self.VIEWER_FACTOR * frame_cpu_s * max(1, watched)
+        self.budget_hz = self.cpu_share / cost if cost > 0 else self.max_hz
+        budget = max(self.floor_hz, min(self.max_hz, self.budget_hz))
+        self.hz = max(self.min_hz, min(self._limit_hz, budget))
         return self.hz
 
     def _run(self) -> None:
-        next_t = time.perf_counter()
         while not self._stop.is_set():
-            t0, c0 = time.perf_counter(), time.thread_time()
-            pushed = self._round(t0)
-            t1 = time.perf_counter()
-            self.cpu_s += time.thread_time() - c0
-            self.frames += pushed
+            if self.pacer is not None and self.pacer.members:
+                self.pacer.wait_tick(self.WAKE_S * 5)  # the slack after a group tick
+            else:
+                self._stop.wait(self.WAKE_S)
+            if self._stop.is_set():
+                break
+            now = time.perf_counter()
+            self.frames += self._round(now)
             self.rounds += 1
             late = self.pacer.take_peak_late() if self.pacer is not None else 0.0
-            if pushed:
-                self.adapt(t1 - t0, late, t1)
-            next_t += 1.0 / self.hz
-            delay = next_t - time.perf_counter()
-            if delay > 0:
-                self._stop.wait(delay)
-            else:
-                next_t = time.perf_counter()
+            self.adapt(self.frame_cpu_s, self.watched(), late, time.perf_counter())
 
 
 #: joint changes below these show no difference on the page (rad, m): the twin is at rest
