@@ -16,8 +16,11 @@ PROBE_PERIOD_S = 0.02
 
 
 class LoopLag:
-    def __init__(self, window_s: float = 5.0):
+    def __init__(self, window_s: float = 5.0, period_s: float = PROBE_PERIOD_S):
         self.window_s = window_s
+        #: the probe's sleep, s: a longer one wakes the loop less often (the classroom: one loop
+        #: per station) and reads a lag up to this much short
+        self.period_s = period_s
         self._lags: deque[tuple[float, float]] = deque()  # (monotonic time, lag s)
         self._lock = threading.Lock()
         self._future = None
@@ -32,10 +35,11 @@ class LoopLag:
 
     async def _probe(self) -> None:
         while True:
+            period = self.period_s
             t0 = time.monotonic()
-            await asyncio.sleep(PROBE_PERIOD_S)
+            await asyncio.sleep(period)
             t1 = time.monotonic()
-            self.add(t1, max(0.0, t1 - t0 - PROBE_PERIOD_S))
+            self.add(t1, max(0.0, t1 - t0 - period))
 
     def add(self, t_s: float, lag_s: float) -> None:
         with self._lock:
@@ -51,4 +55,4 @@ class LoopLag:
                 return None
             last_t = self._lags[-1][0]
             worst = max((lag for t, lag in self._lags if t >= now_s - window_s), default=0.0)
-        return max(worst, now_s - last_t - PROBE_PERIOD_S)
+        return max(worst, now_s - last_t - self.period_s)

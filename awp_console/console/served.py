@@ -238,9 +238,10 @@ class SharedDisplay:
     UP_AFTER_S = 2.0
     DOWN_AFTER_S = 0.5
     VIEWER_FACTOR = 2.0  # viser's sending of a frame, relative to building it
-    WAKE_S = 0.01  # how often the thread looks for due frames (without a pacer; the pacer's period)
+    WAKE_S = 0.01  # about the pacer's period: the display wakes this long before a frame is due
     RETRY_S = 0.01  # a frame the station's own rate held back: asked again this soon
     SLACK_MARGIN_S = 0.001  # a frame starts in the pacer's slack only with this much to spare
+    UNWATCHED_LOOK_S = 0.2  # how often a station nobody watches is looked at (a browser came?)
 
     def __init__(
         self,
@@ -308,7 +309,7 @@ class SharedDisplay:
                 continue
             if not c.clients:
                 self.skipped += 1
-                self._due[i] = now_s + period
+                self._due[i] = now_s + max(period, self.UNWATCHED_LOOK_S)
                 continue
             due.append(i)
         due.sort(key=self._due.__getitem__)
@@ -368,10 +369,15 @@ class SharedDisplay:
 
     def _run(self) -> None:
         while not self._stop.is_set():
+            # asleep until about a pacer period before the next frame is due, then the slack
+            # after the next group tick (no wake per tick when no frame is due)
+            ahead = min(self._due, default=0.0) - time.perf_counter()
             if self.pacer is not None and self.pacer.members:
-                self.pacer.wait_tick(self.WAKE_S * 5)  # the slack after a group tick
+                if ahead > 2 * self.WAKE_S:
+                    self._stop.wait(ahead - self.WAKE_S)
+                self.pacer.wait_tick(self.WAKE_S * 5)
             else:
-                self._stop.wait(self.WAKE_S)
+                self._stop.wait(max(ahead, self.WAKE_S / 10))
             if self._stop.is_set():
                 break
             now = time.perf_counter()

@@ -7,7 +7,6 @@ import math
 
 import numpy as np
 
-from awp_console.console import geometry as geo
 from awp_console.console import plots
 from awp_console.control.kinematics import Joints, Kinematics
 from awp_console.control.mode_tracker import ModeTracker
@@ -46,6 +45,8 @@ class Telemetry:
             else None
         )
         self.load_cell_kg: float | None = None
+        #: the building face (a point, the normal) as floats, for the laser every tick
+        self._face = (tuple(map(float, building.face_point)), tuple(map(float, building.face_normal)))
 
     def clear_paths(self) -> None:
         self.path_d.clear()
@@ -85,17 +86,24 @@ class Telemetry:
         self.ticks.append(snap.t_s, (self.err, laser_err, u[1] * k, us[1] * k, u[0] * k, us[0] * k))
 
     def laser_ray(self, j: Joints, tip: np.ndarray | None):
+        """(origin, hit) of the basket's laser on the building face, or None. Every tick, so in
+        floats (:func:`geometry.laser_hit` on arrays costs several times as much)."""
         if tip is None:
             return None
         b = self.building
         phi = j.theta1 + j.theta5
-        d = np.array([math.cos(phi), math.sin(phi), 0.0])
-        origin = tip + 0.9 * d + np.array([0.0, 0.0, -0.3])
-        hit = geo.laser_hit(origin, d, b.face_point, b.face_normal)
-        if (
-            hit is None
-            or not (b.y_min <= hit[1] <= b.y_max)
-            or not (-self.m.geometry.base_height_m <= hit[2] <= b.height_m - self.m.geometry.base_height_m)
-        ):
+        dx, dy = math.cos(phi), math.sin(phi)
+        tx, ty, tz = (float(v) for v in tip[:3])
+        ox, oy, oz = tx + 0.9 * dx, ty + 0.9 * dy, tz - 0.3
+        (px, py, pz), (nx, ny, nz) = self._face
+        denom = dx * nx + dy * ny
+        if abs(denom) < 1e-9:
             return None
-        return origin, hit
+        t = ((px - ox) * nx + (py - oy) * ny + (pz - oz) * nz) / denom
+        if t <= 0:
+            return None
+        hx, hy, hz = ox + t * dx, oy + t * dy, oz
+        base = self.m.geometry.base_height_m
+        if not (b.y_min <= hy <= b.y_max) or not (-base <= hz <= b.height_m - base):
+            return None
+        return np.array([ox, oy, oz]), np.array([hx, hy, hz])
