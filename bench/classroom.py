@@ -82,7 +82,7 @@ def run() -> dict[str, float]:
     for _ in range(300):
         probe.step()
     per_tick = (time.perf_counter() - t0) / 300
-    n = max(1, int(0.85 * probe.dt_s / per_tick))
+    n = first = max(1, int(0.85 * probe.dt_s / per_tick))
     loops: list[MachineLoop] = []
     cmds: list[list[OperatorCommand]] = []
     best, best_share = 0, 0.0
@@ -107,7 +107,8 @@ def run() -> dict[str, float]:
     faults = [f for lp in loops for f in lp.loop_faults]
     if faults:
         raise RuntimeError(f"bench.classroom: a station's loop reported a fault: {faults[-1]}")
-    consoles = run_consoles(machine, first_guess=max(1, int(0.5 * best)))
+    # half the bare count; if no bare run kept up (a loaded machine), half the first guess
+    consoles = run_consoles(machine, first_guess=max(1, int(0.5 * (best or first))))
     return {"classroom_bare_twins_realtime": float(best), "classroom_busy_share": best_share, **consoles}
 
 

@@ -32,7 +32,9 @@ def test_the_laser_ray_in_floats_is_the_geometric_one_hits_and_misses():
     rng = np.random.default_rng(3)
     hits = misses = 0
     for _ in range(2000):
-        j = Joints(rng.uniform(-math.pi, math.pi), rng.uniform(0.0, 1.5), rng.uniform(5.0, 20.0), rng.uniform(-1.5, 1.5))
+        j = Joints(
+            rng.uniform(-math.pi, math.pi), rng.uniform(0.0, 1.5), rng.uniform(5.0, 20.0), rng.uniform(-1.5, 1.5)
+        )
         tip = rng.uniform((-5.0, -15.0, -2.0), (25.0, 15.0, 25.0))
         got, want = tel.laser_ray(j, tip), reference_ray(tel, j, tip)
         if want is None:

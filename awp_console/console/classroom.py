@@ -21,6 +21,7 @@ pause and resume stop and start a station's loop as before (it leaves and rejoin
 
 from __future__ import annotations
 
+import gc
 import logging
 from dataclasses import dataclass, replace
 
@@ -144,6 +145,13 @@ class Classroom:
         if getattr(self, "_switch_s", None) is None:
             self._switch_s = sys.getswitchinterval()
             sys.setswitchinterval(min(self._switch_s, SWITCH_INTERVAL_S))
+        if not getattr(self, "_frozen", False):
+            # the stations' servers, scenes and twins live as long as the classroom: out of the
+            # cyclic collector's full passes, which otherwise walk all of them (at 20 stations
+            # ~0.1 s with the interpreter held: the pacer's ticks start that late)
+            gc.collect()
+            gc.freeze()
+            self._frozen = True
         for c in self.consoles:
             c.loop.start()  # joins the shared pacer (the console's own display thread stays idle)
         self.display.start()
@@ -167,6 +175,9 @@ class Classroom:
 
             sys.setswitchinterval(self._switch_s)  # the process's own again
             self._switch_s = None
+        if getattr(self, "_frozen", False):
+            gc.unfreeze()  # the stopped stations become collectable
+            self._frozen = False
 
     def describe(self) -> str:
         rows = [f"  station {s.index} ({s.name}): {c.url}" for s, c in zip(self.stations, self.consoles)]
