@@ -107,8 +107,9 @@ def run() -> dict[str, float]:
     faults = [f for lp in loops for f in lp.loop_faults]
     if faults:
         raise RuntimeError(f"bench.classroom: a station's loop reported a fault: {faults[-1]}")
-    # half the bare count; if no bare run kept up (a loaded machine), half the first guess
-    consoles = run_consoles(machine, first_guess=max(1, int(0.5 * (best or first))))
+    # half the bare count; if no bare run kept up (a loaded machine: the first guess is an idle
+    # core's), a quarter of the first guess, not 1 (six trials from 1 reach 12 at most)
+    consoles = run_consoles(machine, first_guess=max(1, int(0.5 * best) if best else first // 4))
     return {"classroom_bare_twins_realtime": float(best), "classroom_busy_share": best_share, **consoles}
 
 
