@@ -14,7 +14,11 @@ Threads: one pacer (:class:`awp_console.runtime.LoopGroup`) ticks every station'
 each control period (each loop keeps its own command expiry, overrun stop and fault handling; a
 station whose tick raises stops alone), one display thread
 (:class:`awp_console.console.served.SharedDisplay`) pushes frames to the stations a browser
-watches at a rate adapted to the load, and viser's event loop per station. The instructor's
+watches, staggered, in the pacer's slack, at a per-station rate that fits a CPU budget (never
+below an operator's 8 Hz floor unless the pacer itself runs late), and viser's event loop per
+station. While a classroom runs the interpreter switches threads every 1 ms (the pacer waits
+less for the others), the long-lived heap is frozen out of the cyclic collector's full passes,
+and each station's event-loop lag probe wakes every 50 ms. The instructor's
 pause and resume stop and start a station's loop as before (it leaves and rejoins the pacer).
 ``bench/classroom.py`` measures how many stations this runtime keeps at real time.
 """
