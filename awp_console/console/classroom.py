@@ -14,13 +14,18 @@ Threads: one pacer (:class:`awp_console.runtime.LoopGroup`) ticks every station'
 each control period (each loop keeps its own command expiry, overrun stop and fault handling; a
 station whose tick raises stops alone), one display thread
 (:class:`awp_console.console.served.SharedDisplay`) pushes frames to the stations a browser
-watches at a rate adapted to the load, and viser's event loop per station. The instructor's
+watches, staggered, in the pacer's slack, at a per-station rate that fits a CPU budget (never
+below an operator's 8 Hz floor unless the pacer itself runs late), and viser's event loop per
+station. While a classroom runs the interpreter switches threads every 1 ms (the pacer waits
+less for the others), the long-lived heap is frozen out of the cyclic collector's full passes,
+and each station's event-loop lag probe wakes every 50 ms. The instructor's
 pause and resume stop and start a station's loop as before (it leaves and rejoins the pacer).
 ``bench/classroom.py`` measures how many stations this runtime keeps at real time.
 """
 
 from __future__ import annotations
 
+import gc
 import logging
 from dataclasses import dataclass, replace
 
@@ -31,6 +36,19 @@ from awp_console.errors import InputError
 log = logging.getLogger(__name__)
 
 MAX_TRAINEES = 40
+#: the interpreter's thread switch interval while a classroom runs (CPython's default is 5 ms).
+#: The pacer shares one interpreter with the display thread and a viser event loop per
+#: station; a thread that wants the interpreter waits until the holder has run this long, and
+#: with many threads ready the pacer could wait several intervals per group tick (measured at
+#: 12 stations: the pacer's busy share of the wall clock 0.78 at 5 ms, 0.48 at 1 ms, its latest
+#: tick 370 ms late vs 28 ms). 1 ms bounds that at a few hundred extra switches a second.
+SWITCH_INTERVAL_S = 0.001
+#: each station's event-loop lag probe sleeps this long (a single console's: 20 ms). A wake of
+#: an idle event loop costs about 0.1 ms of CPU on the 2-core test machine, so 50 probes a
+#: second cost each station 4-5 ms of CPU a second (40 stations: a fifth of the one core the
+#: classroom's interpreter runs on); at 50 ms they cost 2.5 times less, and a lag reads at most 50 ms
+#: short (the display still backs off for a stalled event loop: AdaptiveRate.LAG_HIGH_S).
+LAG_PROBE_S = 0.05
 NAME_MAX_CHARS = 40
 
 
@@ -94,18 +112,25 @@ class Classroom:
         n = len(names)
         ports = ports or plan_ports(opts.host, opts.port, n + (1 if with_instructor else 0))
         self.machine, self.opts = machine, opts
-        self.stations = tuple(Station(i + 1, names[i], ports[i]) for i in range(n))
+        stations = [Station(i + 1, names[i], ports[i]) for i in range(n)]
+        self.stations = tuple(stations)
         self.consoles: list = []
         self.pacer = LoopGroup(name="classroom-loops")
         self.display = None
         try:
-            for st in self.stations:
+            for k, st in enumerate(stations):
                 o = replace(opts, port=st.port)
                 c = Console(machine, open_machine_link(o, machine), o, port=st.port)
                 self.consoles.append(c)
                 if c.port != st.port:  # someone took the port between the check and viser's bind
-                    raise InputError(f"port {st.port} on {opts.host} was taken while starting (viser chose {c.port})")
+                    if opts.port != 0:  # consecutive ports were asked for: say which one went
+                        raise InputError(
+                            f"port {st.port} on {opts.host} was taken while starting (viser chose {c.port})"
+                        )
+                    st = stations[k] = replace(st, port=c.port)  # --port 0: any free port will do
+                    self.stations = tuple(stations)
                 c.station = st
+                c.loop_lag.period_s = LAG_PROBE_S
                 self.pacer.add(c.loop)
                 c.server.gui.add_markdown(f"**station {st.index}: {st.name}**", order=-200.0)
             self.display = SharedDisplay(self.consoles, self.consoles[0].display_hz if n else 1.0, pacer=self.pacer)
@@ -119,6 +144,18 @@ class Classroom:
             raise
 
     def start(self) -> None:
+        import sys
+
+        if getattr(self, "_switch_s", None) is None:
+            self._switch_s = sys.getswitchinterval()
+            sys.setswitchinterval(min(self._switch_s, SWITCH_INTERVAL_S))
+        if not getattr(self, "_frozen", False):
+            # the stations' servers, scenes and twins live as long as the classroom: out of the
+            # cyclic collector's full passes, which otherwise walk all of them (at 20 stations
+            # ~0.1 s with the interpreter held: the pacer's ticks start that late)
+            gc.collect()
+            gc.freeze()
+            self._frozen = True
         for c in self.consoles:
             c.loop.start()  # joins the shared pacer (the console's own display thread stays idle)
         self.display.start()
@@ -137,6 +174,14 @@ class Classroom:
                 log.exception("stopping station %s", getattr(c, "station", "?"))
         if getattr(self, "pacer", None) is not None:
             self.pacer.close()
+        if getattr(self, "_switch_s", None) is not None:
+            import sys
+
+            sys.setswitchinterval(self._switch_s)  # the process's own again
+            self._switch_s = None
+        if getattr(self, "_frozen", False):
+            gc.unfreeze()  # the stopped stations become collectable
+            self._frozen = False
 
     def describe(self) -> str:
         rows = [f"  station {s.index} ({s.name}): {c.url}" for s, c in zip(self.stations, self.consoles)]
