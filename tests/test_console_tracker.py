@@ -27,7 +27,7 @@ def console(request):
     c = Console(m, link, ServeOptions(port=0), port=0, display_hz=5.0)
     c.start()
     try:
-        yield c
+        yield c, (link if node is None else node).plant  # the plant: its true basket load
     finally:
         c.stop()
         if node is not None:
@@ -42,7 +42,7 @@ def join(c):
 
 
 def test_calibrate_from_the_console_shows_both_planes_beside_the_table(console):
-    c = console
+    c, plant = console
     panel = c.display.tracker
     watcher, _ = join(c)
     watcher.click(panel.button._impl.uuid)  # nobody holds control: refused
@@ -69,5 +69,5 @@ def test_calibrate_from_the_console_shows_both_planes_beside_the_table(console):
     assert tracker.notice() == ""
     # the load from the lift pressures beside the load cell's (the twin's default basket load)
     assert wait_for(lambda: "from lift pressure" in panel.load.content and "n/a" not in panel.load.content, 5)
-    cell = c.telemetry.load_cell_kg
-    assert abs(c.telemetry.payload.value - cell) < 5.0, panel.load.content
+    # within 5 kg of the true basket load (the cell itself reads it with 2 kg of noise)
+    assert abs(c.telemetry.payload.value - plant.payload_kg) < 5.0, (panel.load.content, plant.payload_kg)

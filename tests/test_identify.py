@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
+from awp_console.control.identify import fit_damped, half_power_zeta
 from awp_console.errors import InputError
-from awp_console.experiments.identify import fit_damped, half_power_zeta
 
 
 def _record(w, z, rng, fs=200.0, seconds=20.0, noise=0.01):

@@ -4,7 +4,7 @@ After each stop (the valve flows of the slew or the lift section were not zero a
 are) the tracker records the tip accelerometer's free decay: from ``settle_s`` after the flows
 reached zero (the spools closed) for ``record_s``. It then identifies omega and zeta of each
 plane that moved from that record alone, with the calibration's own code
-(:func:`awp_console.experiments.identify.fit_damped` on the plane's signal, gravity removed by
+(:func:`awp_console.control.identify.fit_damped` on the plane's signal, gravity removed by
 :func:`awp_console.control.accel.tip_accel_world_array` with the measured basket yaw), and
 looks the shaper table up at the pose and payload estimate of the stop
 (:func:`awp_console.control.shaper_table.design_for_l3`). A drift of the identified omega from
@@ -33,6 +33,10 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
 from awp_console.control.accel import AccelXyz
+
+# scipy.signal and .optimize take ~1.4 s to import: at import time here, not on the display
+# thread at the first stop after the console started (a frozen view for that long)
+from awp_console.control.identify import dominant_component, fit_damped
 from awp_console.control.shaper_table import HALF_PI, design_for_l3
 from awp_console.errors import InputError
 
@@ -41,7 +45,7 @@ if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
     from awp_console.config.awp import AwpMachine, ShaperTable
-    from awp_console.experiments.identify import ModalFit
+    from awp_console.control.identify import ModalFit
     from awp_console.runtime import Snapshot
 
 
@@ -312,7 +316,6 @@ def fit_plane(t: Sequence[float] | np.ndarray, acc: ArrayLike, theta5_rad: Array
     gravity in; ``theta5_rad`` the measured basket yaw per sample): the lift plane on the
     dominant direction of the turntable frame's x-z motion, the slew plane on y."""
     from awp_console.control.accel import tip_accel_world_array
-    from awp_console.experiments.identify import dominant_component, fit_damped
 
     if plane not in PLANES:
         raise InputError(f"mode tracker: plane {plane!r} is not one of {', '.join(PLANES)}")

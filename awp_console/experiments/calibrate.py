@@ -6,7 +6,7 @@ default -10 .. 75 deg in 15 deg steps) and basket load (``--payload-kg``, defaul
 half and rated), per plane: full valve flow on the axis for ``--move-s`` and the controller's stop ramp
 (open loop, straight to the valves: a lift ring-down is placed so the boom stops at the grid's
 elevation), then ``--record-s`` of free decay. omega_n and zeta are identified from the
-accelerometer samples alone (:func:`awp_console.experiments.identify.fit_damped`, a damped-sinusoid
+accelerometer samples alone (:func:`awp_console.control.identify.fit_damped`, a damped-sinusoid
 least-squares fit, unbiased where half-power bandwidth is not), on the record's dominant
 direction, after :func:`awp_console.control.accel.tip_accel_world_array` has turned the
 sensor's specific force (basket frame, gravity in) into the tip's motion with the measured

@@ -54,7 +54,7 @@ def ringdown(
 ) -> RingdownResult:
     """Run the maneuver on a fresh twin and identify the dominant mode of ``plane``."""
     from awp_console.control.accel import tip_accel_world_array
-    from awp_console.experiments.identify import dominant_component, fit_damped
+    from awp_console.control.identify import dominant_component, fit_damped
     from awp_console.link.signals import ValveDemands
     from awp_console.link.twin import TwinLink
     from awp_console.sim.awp import PlantJoints

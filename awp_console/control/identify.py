@@ -60,7 +60,7 @@ def envelope_decay(t: np.ndarray, a: np.ndarray, omega: float) -> float:
     good = e > 0.2 * e.max()
     if good.sum() < 10:
         return 0.02 * omega
-    slope = np.polyfit(t[keep][good], np.log(e[good]), 1)[0]
+    slope = float(np.polyfit(t[keep][good], np.log(e[good]), 1)[0])
     return max(-slope, 1e-4 * omega)
 
 
@@ -81,15 +81,16 @@ def fit_damped(
     s0 = envelope_decay(t, a, w0)
     z0 = min(max(s0 / w0, 1e-3), 0.5)
 
-    def basis(w, z):
+    def basis(w: float, z: float) -> np.ndarray:
         sig, wd = z * w, w * math.sqrt(1 - z * z)
         e = np.exp(-sig * t)
         return np.column_stack([e * np.cos(wd * t), e * np.sin(wd * t), np.ones_like(t)])
 
-    def residual(p):  # variable projection: the linear amplitudes solved exactly per (w, z)
+    def residual(p: np.ndarray) -> np.ndarray:  # variable projection: the linear amplitudes solved exactly per (w, z)
         X = basis(p[0], p[1])
         coef, *_ = np.linalg.lstsq(X, a, rcond=None)
-        return X @ coef - a
+        r: np.ndarray = X @ coef - a
+        return r
 
     sol = scipy.optimize.least_squares(
         residual, [w0, z0], bounds=([0.5 * w0, 1e-4], [2.0 * w0, 0.9]), x_scale=[w0, z0], xtol=1e-12, ftol=1e-12
@@ -104,10 +105,11 @@ def dominant_component(signals: np.ndarray) -> np.ndarray:
     """Project a (n, k) multi-axis record on its principal direction (after removing means)."""
     x = signals - signals.mean(axis=0)
     _, _, vt = np.linalg.svd(x, full_matrices=False)
-    return x @ vt[0]
+    out: np.ndarray = x @ vt[0]
+    return out
 
 
-def half_power_zeta(t, a) -> tuple[float, float]:
+def half_power_zeta(t: np.ndarray, a: np.ndarray) -> tuple[float, float]:
     """(omega, zeta) by the half-power bandwidth of the power spectrum: the biased reference."""
     dt = float(np.median(np.diff(t)))
     n = 1 << int(math.ceil(math.log2(len(a) * 16)))
@@ -122,4 +124,4 @@ def half_power_zeta(t, a) -> tuple[float, float]:
     j = k
     while j < len(p) - 1 and p[j] > half:
         j += 1
-    return 2 * math.pi * f[k], (f[j] - f[i]) / (2 * f[k])
+    return 2 * math.pi * float(f[k]), float((f[j] - f[i]) / (2 * f[k]))
