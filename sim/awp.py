@@ -153,7 +153,9 @@ class AwpPlant(StateView, PlantBase):
         """:meth:`truth` of now, computed when one of its fields is first read (:class:`LazyTruth`)."""
         t = LazyTruth.__new__(LazyTruth)
         object.__setattr__(
-            t, "_src", (self, self.S[: L.CORE_LEN].copy() if self.compiled else self.S[: L.CORE_LEN], self.n * self.dt)
+            t,
+            "_src",
+            (self, self.S[: L.CORE_LEN].copy(), self.n * self.dt),  # a copy: the plant steps on
         )
         return t
 

@@ -27,14 +27,25 @@ def machine():
     return load_machine("awp24")
 
 
+def _ignore(*args) -> None:
+    pass
+
+
 @pytest.fixture(scope="module")
 def twin(machine):
     import viser
 
+    from awp_console.console.access import OriginPolicy
+    from awp_console.console.web import Site
+
     server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    # the console's web gate, as a console sets it up (once any console ran in this process, the
+    # gate refuses a port that has no site: fail closed)
+    site = Site(server, OriginPolicy.for_console("127.0.0.1", server.get_port()), dict, _ignore, _ignore)
     try:
         yield server, TwinScene(server.scene, machine, load_building())
     finally:
+        site.close()
         server.stop()
 
 
@@ -147,7 +158,8 @@ def test_a_still_machine_sends_no_scene_messages(machine, twin):
     server, scene = twin
     joints, d, payload = _state(0, 0.0)
     scene.update(joints, d, payload, None)
-    client = RawClient(f"http://127.0.0.1:{server.get_port()}").connect()
+    url = f"http://127.0.0.1:{server.get_port()}"
+    client = RawClient(url, origin=url).connect()
     try:
         time.sleep(1.0)  # the scene's initial state
         client.received = 0

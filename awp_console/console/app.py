@@ -329,7 +329,7 @@ class Console(ServedConsole):
         now = time.monotonic()
         with self.lock:
             self._loop_t_s = snap.t_s
-            tel.record_flows(snap, self.scenarios.edge_error(snap.t_s, tel.laser, tel.accel_mag))
+            tel.record_flows(snap, self.scenarios.edge_error(snap.t_s, lambda: tel.laser, tel.accel_mag))
             # set under the lock: a reset/e-stop handler then never races a stale command
             self.loop.set_command(self.current_command(now))
             self.scenarios.tick(snap.t_s, self.enable_state.enabled, tel.accel_mag)

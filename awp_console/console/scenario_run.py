@@ -45,10 +45,13 @@ class ScenarioRun:
         """The scenario drives the sticks itself (the operator only holds ENABLE)."""
         return isinstance(self.active, (VibrationTest, CalibrationScript))
 
-    def edge_error(self, t_s: float, laser, accel_mag: float) -> float:
+    def edge_error(self, t_s: float, laser_of, accel_mag: float) -> float:
+        """The laser dot's distance from the edge (the edge scenario), nan otherwise;
+        ``laser_of()`` gives the laser ray, read only while the scenario runs."""
         sc = self.active
         if not isinstance(sc, EdgeFollow):
             return float("nan")
+        laser = laser_of()
         e = sc.update(t_s, None if laser is None else laser[1], accel_mag)
         return float("nan") if e is None else e
 

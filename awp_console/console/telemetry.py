@@ -35,7 +35,8 @@ class Telemetry:
         self.path_d = plots.Ring(2000, 3)
         self.path_a = plots.Ring(2000, 3)
         self.accel_mag = 0.0
-        self.laser = None
+        self._snap = None  # the latest tick's snapshot (with a status)
+        self._laser_of: tuple = (None, None)  # (snapshot, its laser ray)
         self.err = float("nan")
         self._tick_n = 0
         self.tracker = ModeTracker.for_machine(machine)  # fed here, fitted by the display thread
@@ -53,7 +54,9 @@ class Telemetry:
         self.path_a.clear()
 
     def record(self, snap) -> None:
-        """Accelerometer samples, tracking error, paths and the laser ray of one tick."""
+        """Accelerometer samples, tracking error and paths of one tick. The tip (on the twin its
+        true pose, the costliest part of a tick here) is computed only on ticks that need it
+        (Cartesian mode's tracking error, a path sample); the laser ray when it is read."""
         frame, st = snap.frame, snap.status
         self.tracker.feed_snapshot(snap)
         if frame is not None and st is not None and self.payload is not None:
@@ -61,23 +64,41 @@ class Telemetry:
             self.load_cell_kg = None if frame.load_kg is None else frame.load_kg.value
         if frame is not None:
             th5 = frame.theta5_rad.value
+            motion = None
             for a in frame.accel:  # specific force in the basket frame -> motion, gravity removed
-                self.accel.append(a.t_s, plots.accel_motion(a, th5))
-            if frame.accel:
-                self.accel_mag = math.sqrt(sum(v * v for v in plots.accel_motion(frame.accel[-1], th5)))
-        tip = actual_tip(snap)
+                motion = plots.accel_motion(a, th5)
+                self.accel.append(a.t_s, motion)
+            if motion is not None:
+                self.accel_mag = math.sqrt(sum(v * v for v in motion))
         self.err = float("nan")
         if st is None:
             return
+        self._snap = snap
+        self._tick_n += 1
+        path_tick = self._tick_n % PATH_EVERY == 0
+        if st.x_d is None and not path_tick:
+            return
+        tip = actual_tip(snap)
         if st.x_d is not None and tip is not None:
             self.err = math.sqrt((st.x_d.x - tip[0]) ** 2 + (st.x_d.y - tip[1]) ** 2 + (st.x_d.z - tip[2]) ** 2)
-        self._tick_n += 1
-        if self._tick_n % PATH_EVERY == 0:
+        if path_tick:
             if st.x_d is not None:
                 self.path_d.append(snap.t_s, (st.x_d.x, st.x_d.y, st.x_d.z))
             if tip is not None:
                 self.path_a.append(snap.t_s, tuple(tip))
-        self.laser = self.laser_ray(st.joints, tip)
+
+    @property
+    def laser(self):
+        """The laser ray of the latest tick (:meth:`laser_ray`), computed when first read (by the
+        display at its rate, by the edge scenario every tick while it runs); None before a tick."""
+        snap = self._snap
+        if snap is None:
+            return None
+        seen, ray = self._laser_of
+        if seen is not snap:
+            ray = self.laser_ray(snap.status.joints, actual_tip(snap))
+            self._laser_of = (snap, ray)
+        return ray
 
     def record_flows(self, snap, laser_err: float) -> None:
         st = snap.status
