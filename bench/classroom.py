@@ -44,7 +44,7 @@ if TYPE_CHECKING:
 
 RUN_S = 4.0  # paced seconds per trial
 MAX_LAG_S = 0.05
-MAX_TRIALS = 6
+MAX_TRIALS = 8
 MAX_STATIONS = 40  # the classroom's --classroom limit
 CPU_BUDGET = 0.8  # of one core (one process: the GIL), for "classroom_twins_cpu_capacity"
 
@@ -86,6 +86,7 @@ def run() -> dict[str, float]:
     loops: list[MachineLoop] = []
     cmds: list[list[OperatorCommand]] = []
     best, best_share = 0, 0.0
+    failed = None  # the smallest count that did not keep up
     for _ in range(MAX_TRIALS):
         while len(loops) < n:
             i = len(loops)
@@ -97,12 +98,15 @@ def run() -> dict[str, float]:
             if n > best:
                 best, best_share = n, share
             grow = int(n * 0.9 / max(share, 1e-3))
+            if failed is not None:  # between what kept up and what did not
+                grow = min(grow, (n + failed) // 2)
             if share > 0.8 or grow <= n:
                 break
             n = grow
-        else:
-            n = max(1, min(n - 1, int(n * 0.85)))
-            if n <= best:
+        else:  # bisect down: the first guess is an idle core's, a loaded machine is far below it
+            failed = n if failed is None else min(failed, n)
+            n = (best + n) // 2 if best else n // 2
+            if n <= best or n < 1:
                 break
     faults = [f for lp in loops for f in lp.loop_faults]
     if faults:
