@@ -15,9 +15,9 @@ from awp_console.link.signals import SensorFrame, ValveDemands
 if TYPE_CHECKING:
     from awp_console.config.awp import AwpMachine
 
-    # mypy checks sim/ as `sim`; installed, the same modules are awp_console.sim
-    from sim.awp import AwpPlant
-    from sim.plant_base import Truth
+    # the package name, as everywhere (mypy does not follow the package-dir mapping: Any to it)
+    from awp_console.sim.awp import AwpPlant
+    from awp_console.sim.plant_base import Truth
 
 
 class TwinLink(MachineLink):
@@ -55,7 +55,8 @@ class TwinLink(MachineLink):
             self.plant.run_steps(n)
 
     def _receive(self, timeout_s: float | None) -> SensorFrame | None:
-        return self.plant.sensor_frame()
+        frame: SensorFrame = self.plant.sensor_frame()  # typed here: the plant is Any to mypy
+        return frame
 
     # -- twin only --------------------------------------------------------------------------
     def truth(self) -> Truth:

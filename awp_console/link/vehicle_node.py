@@ -49,9 +49,9 @@ if TYPE_CHECKING:
     from awp_console.config.can_map import CanMap
     from awp_console.link.can_link import CanLink
 
-    # mypy checks sim/ as `sim`; installed, the same modules are awp_console.sim
-    from sim.awp import AwpPlant
-    from sim.plant_base import Truth
+    # the package name, as everywhere (mypy does not follow the package-dir mapping: Any to it)
+    from awp_console.sim.awp import AwpPlant
+    from awp_console.sim.plant_base import Truth
 
 CLOCKS = ("sim", "monotonic")
 
