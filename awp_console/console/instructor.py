@@ -127,12 +127,14 @@ class InstructorPage:
     async def _on_connect(self, client) -> None:
         open_page = not self.pin and not self.remote
         st = _Client(unlocked=open_page)
-        with self._lock:
-            self.clients[client.client_id] = st
+        # built first, then listed: a listed client always has its widgets (no await here, so
+        # the disconnect handler cannot run in between)
         if self.pin:
             self._build_unlock(client, st)
         else:
             self._build_stations(client, st)
+        with self._lock:
+            self.clients[client.client_id] = st
 
     async def _on_disconnect(self, client) -> None:
         with self._lock:
