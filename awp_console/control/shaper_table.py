@@ -53,43 +53,9 @@ class TableGrid:
         """(omega, zeta) at (l3, payload, elevation): :func:`segment` per axis, then the
         trilinear blend by :func:`_bilerp`'s operations, written out (the per-tick path of the
         time-varying ZV: the same floats, without the calls)."""
-        cx, cp, ce = self._cell
-        lo = cx[0]
-        if lo <= l3 < cx[1]:
-            i = cx[2]
-            f = (l3 - lo) / (cx[1] - lo)
-        else:
-            e0, e1, n = self._ends[0]
-            if l3 <= e0:
-                i, f = 0, 0.0
-            elif l3 >= e1:
-                i, f = n, 0.0
-            else:
-                i, f = self._seg(0, self.xs, l3)
-        lo = cp[0]
-        if lo <= payload_kg < cp[1]:
-            j = cp[2]
-            g = (payload_kg - lo) / (cp[1] - lo)
-        else:
-            e0, e1, n = self._ends[1]
-            if payload_kg <= e0:
-                j, g = 0, 0.0
-            elif payload_kg >= e1:
-                j, g = n, 0.0
-            else:
-                j, g = self._seg(1, self.ps, payload_kg)
-        lo = ce[0]
-        if lo <= elevation_rad < ce[1]:
-            k = ce[2]
-            h = (elevation_rad - lo) / (ce[1] - lo)
-        else:
-            e0, e1, n = self._ends[2]
-            if elevation_rad <= e0:
-                k, h = 0, 0.0
-            elif elevation_rad >= e1:
-                k, h = n, 0.0
-            else:
-                k, h = self._seg(2, self.es, elevation_rad)
+        i, f = self._locate(0, self.xs, l3)
+        j, g = self._locate(1, self.ps, payload_kg)
+        k, h = self._locate(2, self.es, elevation_rad)
         # the trilinear blend, _blend's operations written out on the cell's corner values
         # (read from the lists once per cell, not per lookup)
         if i != self._ci or j != self._cj or k != self._ck:
@@ -134,6 +100,19 @@ class TableGrid:
                 out += (row[i], row[i1])
         self._corners = tuple(out)
         self._ci, self._cj, self._ck = i, j, k
+
+    def _locate(self, axis: int, xs: list[float], x: float) -> tuple[int, float]:
+        """:func:`segment` on one axis: the last lookup's cell without a search, an end clamped
+        without a call."""
+        lo, hi, i = self._cell[axis]
+        if lo <= x < hi:
+            return i, (x - lo) / (hi - lo)
+        e0, e1, n = self._ends[axis]
+        if x <= e0:
+            return 0, 0.0
+        if x >= e1:
+            return n, 0.0
+        return self._seg(axis, xs, x)
 
     def _seg(self, axis: int, xs: list[float], x: float) -> tuple[int, float]:
         """:func:`segment`, remembering an interior interval as the axis's cell."""
