@@ -311,6 +311,29 @@ def test_keyboard_held_key_drives_and_release_stops(env):
     assert wait_for(env.neutral, 5)
 
 
+def pad_drive(env, axes, deadman, moved, timeout_s=90.0) -> bool:
+    """Deadman with the sticks centred, then ``axes``, until ``moved()``. A page stalled longer
+    than the deadman timeout on a loaded machine freezes the pad's timestamp: the pad is then
+    lost until its deadman is released (as for an operator), so the press is repeated."""
+    c, page = env.c, env.op
+    centred = [0.0, 0.0, 0.0, 0.0]
+    released = [0.0] * 17
+    t_end = time.monotonic() + timeout_s
+    while True:
+        page.evaluate("([a, b]) => window.__setPad(a, b)", [centred, deadman])
+        if not wait_for(lambda: c.enable_state.enabled or c.page.pad_lost(env.op_id), t_end - time.monotonic()):
+            return False
+        if c.enable_state.enabled:
+            page.evaluate("([a, b]) => window.__setPad(a, b)", [axes, deadman])
+            wait_for(lambda: moved() or c.page.pad_lost(env.op_id), max(0.1, t_end - time.monotonic()))
+            if moved():
+                return True
+        if not c.page.pad_lost(env.op_id) or time.monotonic() > t_end:
+            return False
+        page.evaluate("([a, b]) => window.__setPad(a, b)", [centred, released])
+        wait_for(lambda: not c.page.pad_lost(env.op_id), max(0.1, t_end - time.monotonic()))
+
+
 def test_gamepad_drives_with_the_deadman_and_losing_it_stops(env):
     c, page = env.c, env.op
     env.settle()
@@ -324,20 +347,17 @@ def test_gamepad_drives_with_the_deadman_and_losing_it_stops(env):
     )
     assert not wait_for(lambda: not env.neutral(), 2.0)
     # deadman first with the sticks centred, then push: the lift goes up
-    page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, 0.0, 0.0, 0.0], trigger])
-    assert wait_for(lambda: c.enable_state.enabled, 90), c.enable_state.reason
     e0 = env.st.joints.theta2
-    page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, -0.8, 0.0, 0.0], trigger])
-    assert wait_for(lambda: env.st.u[1] > 0 and env.st.joints.theta2 - e0 > 0.3 * DEG, 90), c.enable_state.reason
+    lifted = pad_drive(
+        env, [0.0, -0.8, 0.0, 0.0], trigger, lambda: env.st.u[1] > 0 and env.st.joints.theta2 - e0 > 0.3 * DEG
+    )
+    assert lifted, c.enable_state.reason
     # releasing the trigger stops
     page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, -0.8, 0.0, 0.0], released])
     assert wait_for(env.neutral, 5)
     # shoulder button as deadman, right stick up: telescope out
-    page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, 0.0, 0.0, 0.0], shoulder])
-    assert wait_for(lambda: c.enable_state.enabled, 90), c.enable_state.reason
     l0 = env.st.joints.l3
-    page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, 0.0, 0.0, -0.8], shoulder])
-    assert wait_for(lambda: env.st.joints.l3 - l0 > 0.05, 90), c.enable_state.reason
+    assert pad_drive(env, [0.0, 0.0, 0.0, -0.8], shoulder, lambda: env.st.joints.l3 - l0 > 0.05), c.enable_state.reason
     # the pad hangs (timestamp frozen, no event): motion stops, and stays stopped when it wakes up
     page.evaluate("() => { window.__padFrozen = true; }")
     t0 = time.monotonic()
@@ -349,10 +369,7 @@ def test_gamepad_drives_with_the_deadman_and_losing_it_stops(env):
     # release and press again: it drives; then the pad is unplugged: stop
     page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, 0.0, 0.0, 0.0], released])
     assert wait_for(lambda: not c.page.pad_lost(env.op_id), 30)
-    page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, 0.0, 0.0, 0.0], trigger])
-    assert wait_for(lambda: c.enable_state.enabled, 90), c.enable_state.reason
-    page.evaluate("([a, b]) => window.__setPad(a, b)", [[0.0, -0.8, 0.0, 0.0], trigger])
-    assert wait_for(lambda: not env.neutral(), 90), c.enable_state.reason
+    assert pad_drive(env, [0.0, -0.8, 0.0, 0.0], trigger, lambda: not env.neutral()), c.enable_state.reason
     page.evaluate("() => window.__dropPad()")
     assert wait_for(env.neutral, 5)
     assert "enable released" in c.enable_state.reason or "heartbeat" in c.enable_state.reason

@@ -293,8 +293,9 @@ def test_the_run_stores_the_attempt_and_a_replay_commands_neutral(tmp_path):
         run.start(EXERCISE)  # nobody signed in
     run.sign_in(NAME)
     run.driver_factory = autopilot
-    run.start(EXERCISE)
     console_cmd = OperatorCommand(mode="open_loop")
+    loop.set_source(lambda: run.command(console_cmd))  # the console's arbitration, pulled each tick
+    run.start(EXERCISE)
     for _ in range(200):
         loop.step()
     assert run.command(console_cmd, estop_latched=False).enable  # the driver drives

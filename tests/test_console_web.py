@@ -257,7 +257,9 @@ def test_exception_in_a_gui_callback_stops_motion_at_once_and_is_logged(console,
     print(f"zero flow {t_zero:.2f} s after the callback fault")
 
 
-def test_exception_in_the_tick_listener_makes_the_command_neutral(console):
+def test_exception_in_the_command_source_makes_the_command_neutral(console):
+    """The loop pulls the command each tick; input state it cannot build a command from is an
+    input fault (every browser shows it) and the tick is neutral."""
     c = console
     cl, cid = join(c)
     take(c, cl, cid)
@@ -271,7 +273,8 @@ def test_exception_in_the_tick_listener_makes_the_command_neutral(console):
     finally:
         h.stop()
         cl.close()
-    assert "tick listener" in c.input_faults[-1]
+    assert "command source" in c.input_faults[-1]
+    assert any("command source failed" in f for f in c.loop.loop_faults)
 
 
 # -- 10.8: the PIN ---------------------------------------------------------------------------

@@ -6,10 +6,19 @@ its channel (:mod:`input_channel`, :mod:`page_input`, :mod:`page_driver`), the l
 buffers (:mod:`telemetry`), the display frame (:mod:`display`) and the scenarios
 (:mod:`scenario_run`).
 
-Threads: the machine loop (100 Hz, paced, owns the link) calls :meth:`Console._on_tick` after
-each tick; viser's event loop runs the GUI, drag and page-channel callbacks, each of which
-recomputes the command at once (:meth:`Console.current_command`); a display thread pushes
-frames at ``display_hz`` inside ``server.atomic()``.
+Threads: the machine loop (100 Hz, paced, owns the link) pulls the operator's command at the
+start of every tick from :meth:`Console.command_source` (the one place a command is made, from
+the input state) and calls :meth:`Console._on_tick` after it (telemetry, the scenario);
+viser's event loop runs the GUI, drag and page-channel callbacks, which only change the input
+state under ``Console.lock`` (no handler sends a command); a display thread pushes frames at
+``display_hz`` inside ``server.atomic()``.
+
+The command's arbitration (:meth:`Console.current_command`): the holder's sticks, jog buttons
+or the CAN joystick, gated by the arbiter's deadman and E-STOP; then the scenario's scripted
+sticks; then the exercise run (a replay sends neutral, a scripted driver's command replaces the
+operator's); E-STOP latched beats all of them. An input fault, the instructor's E-STOP or a reset
+change the state the next pull reads, so none of them can be overtaken by a command computed
+before it.
 """
 
 from __future__ import annotations
@@ -18,6 +27,7 @@ import logging
 import math
 import threading
 import time
+import traceback
 
 from awp_console.console import cameras, input_wiring, page_layout
 from awp_console.console import choices as ch
@@ -38,7 +48,7 @@ from awp_console.console.training_panel import TrainingPanel
 from awp_console.control.controller import Controller, OperatorCommand
 from awp_console.control.kinematics import Kinematics
 from awp_console.errors import AwpError, InputError
-from awp_console.runtime import MachineLoop
+from awp_console.runtime import MachineLoop, StampedCommand
 
 __all__ = ["Console", "ServeOptions", "DISPLAY_HZ", "check_port", "open_machine_link", "run_console"]
 ENABLE_LABEL = "ENABLE (hold)"
@@ -46,6 +56,9 @@ ENABLE_LABEL = "ENABLE (hold)"
 KNOB_GRAB = pn.KNOB_TRAVEL + 2 * pn.KNOB_RADIUS
 #: the stall assumed for a browser whose page has not reported for a second
 PENDING_STALL_S = 1.0
+#: the longest a tick waits for the input state (an input handler holds it): the last command
+#: is used instead, ageing on the loop's clock until the deadman makes it neutral
+SOURCE_LOCK_WAIT_S = 0.005
 log = logging.getLogger(__name__)
 
 
@@ -73,7 +86,7 @@ class Console(ServedConsole):
         self.display_hz = check_display_hz(opts.display_hz if display_hz is None else display_hz)
         self.m, self.opts = machine, opts
         self.kin = Kinematics(machine)
-        self.loop = MachineLoop(machine, link, Controller(machine))
+        self.loop = MachineLoop(machine, link, Controller(machine), source=self.command_source)
         self.has_truth = callable(getattr(link, "truth", None))
         timeout_s = machine.controller.safety.deadman_timeout_s
         self.arbiter = Arbiter(Access.for_host(opts.host, opts.operator_pin, opts.monitor or link.read_only), timeout_s)
@@ -95,6 +108,8 @@ class Console(ServedConsole):
         self._last_demands = (0.0, 0.0, 0.0, 0.0)
         self._loop_t_s = 0.0
         self._input_fault: str | None = None
+        self._pulled: StampedCommand | None = None  # the command the loop pulled last
+        self.ticks_unrecorded = 0  # ticks whose scenario step was skipped: a handler held the state
         self._knobs_shown: dict[int, tuple] = {}
         self.eye_clients: set[int] = set()  # browsers whose camera rides in the basket
 
@@ -103,6 +118,9 @@ class Console(ServedConsole):
         page_layout.install_page(self.server)
         self.scene = TwinScene(self.server.scene, machine, self.building)
         self.ui = pn.build_shared(self.server.gui, machine, self.loop.controller, self.arbiter.access.describe())
+        # the settings the command needs, held here (the loop thread never reads a GUI handle)
+        self._mode = ch.internal(ch.MODE_LABELS, self.ui.mode.value, "mode")
+        self._speed = SPEED_RANGES[self.ui.speed.value]
         with self.server.gui.add_folder("Input quality"):
             self.ui_input_quality = self.server.gui.add_markdown(self.quality.describe(0.0))
         self.scene.set_track(self.ui.track.value)
@@ -135,7 +153,7 @@ class Console(ServedConsole):
         self.server.on_client_connect(self._on_connect)
         self.server.on_client_disconnect(self._on_disconnect)
         self.loop.add_listener(self.guard_listener(self._on_tick))
-        self.training = TrainingPanel(self)  # its listener runs after _on_tick (a driver's command wins)
+        self.training = TrainingPanel(self)  # its driver's command reaches the loop through current_command
         self._stop = threading.Event()
         self._display = threading.Thread(target=self._display_loop, name="console-display", daemon=True)
 
@@ -193,7 +211,6 @@ class Console(ServedConsole):
                     s.centre()
             if was_holder:
                 self.jog.clear()
-            self.refresh_command()
         self.clients.pop(cid, None)
         self._knobs_shown.pop(cid, None)
         self.eye_clients.discard(cid)
@@ -210,13 +227,11 @@ class Console(ServedConsole):
             self.quality.add(now, inp.stall_s, inp.sent_s)
             self.page.apply(cid, inp, self.mode, now)
             self.note_input(cid, now)
-            self.refresh_command()
 
     def _on_page_close(self, cid: int, now: float) -> None:
         with self.lock:
             self._page_stall.pop(cid, None)
             self.page.drop(cid, now)
-            self.refresh_command()
 
     def _on_page_error(self, cid: int | None, text: str) -> None:
         """A refused snapshot: that browser's holds are released (press again), the fault shown."""
@@ -225,7 +240,6 @@ class Console(ServedConsole):
             self._input_fault = f"page input refused: {text[:120]}"
             if cid is not None:
                 self.page.drop(cid, now)
-                self.refresh_command()
 
     def note_input(self, cid: int, now: float, fresh: bool = False) -> None:
         """An input event of the holder arrived (benchmark time stamps)."""
@@ -264,13 +278,29 @@ class Console(ServedConsole):
     @property
     def mode(self) -> str:
         """The drive mode's internal value (the dropdown shows its label)."""
-        return ch.internal(ch.MODE_LABELS, self.ui.mode.value, "mode")
+        return self._mode
 
     def set_mode(self, mode: str) -> None:
+        """The mode dropdown changed (its callback): the next tick drives in ``mode``."""
         mode = ch.internal(ch.MODE_LABELS, mode, "mode")
         with self.lock:
+            self._mode = mode
             self.jog.invalidate()  # a held button changes meaning: release and press again
         pn.relabel_jog(self.ui.jog, mode)
+
+    def select_mode(self, mode: str) -> None:
+        """The console itself picks ``mode`` (a scenario, an exercise): at once, and on the page."""
+        mode = ch.internal(ch.MODE_LABELS, mode, "mode")
+        with self.lock:
+            self._mode = mode
+        self.ui.mode.value = ch.label(ch.MODE_LABELS, mode)  # its callback relabels the jog buttons
+
+    def set_speed(self, range_name: str) -> None:
+        """The speed range dropdown changed: its scale for the next tick."""
+        if range_name not in SPEED_RANGES:
+            raise InputError(f"speed range {range_name!r}: one of {', '.join(SPEED_RANGES)}")
+        with self.lock:
+            self._speed = SPEED_RANGES[range_name]
 
     def set_jog_level(self, level: float) -> None:
         with self.lock:
@@ -292,14 +322,14 @@ class Console(ServedConsole):
             self.telemetry.clear_paths()
             mode = self.scenarios.start(kind, self.loop.controller.shaper_kind)
         if mode is not None:
-            self.ui.mode.value = ch.label(ch.MODE_LABELS, mode)
+            self.select_mode(mode)
         self.ui.scenario_text.content = self.scenarios.text()
 
     # -- the command ---------------------------------------------------------------------
     def current_command(self, now: float) -> OperatorCommand:
         """The operator's command at monotonic time ``now`` from the arbiter, sticks, jog and
         scenario (call under ``self.lock``). The one place a command is made."""
-        mode = self.mode
+        mode = self._mode
         reading = read(self.sticks["left"], self.sticks["right"], mode)
         sticks = combine(reading.sticks, self.jog.sticks(now))
         joy = self.can_joystick.update(now) if self.can_joystick is not None else None
@@ -313,26 +343,45 @@ class Console(ServedConsole):
             sticks=sticks,
             enable=self.enable_state.enabled,
             estop=self.arbiter.estop_latched,
-            speed=SPEED_RANGES[self.ui.speed.value],
+            speed=self._speed,
         )
         return cmd if self.training is None else self.training.command(cmd)  # replay, scripted driver
 
-    def refresh_command(self) -> None:
-        """An input changed: the next tick uses it (call under ``self.lock``)."""
-        self.loop.set_command(self.current_command(time.monotonic()))
+    def command_source(self) -> StampedCommand:
+        """The loop's command source, pulled at the start of every tick (the loop thread).
+
+        It waits at most :data:`SOURCE_LOCK_WAIT_S` for the input state; if an input handler
+        holds it longer, the tick gets the last command with its old stamp, which ages and turns
+        neutral at the deadman timeout. An exception here is an input fault (motion stops, every
+        browser shows it) and the loop makes this tick neutral."""
+        loop = self.loop
+        if not self.lock.acquire(timeout=SOURCE_LOCK_WAIT_S):
+            return self._pulled if self._pulled is not None else loop.stamp(OperatorCommand(mode=self._mode))
+        try:
+            pulled = loop.stamp(self.current_command(time.monotonic()))
+        except Exception as e:
+            self.lock.release()
+            self.input_fault(f"exception in the command source: {type(e).__name__}: {e}", traceback.format_exc())
+            raise
+        self._pulled = pulled
+        self.lock.release()
+        return pulled
 
     # -- the loop thread -----------------------------------------------------------------
     def _on_tick(self, snap) -> None:
-        """After each 100 Hz tick: buffer data, set the next command. Keep it cheap."""
+        """After each 100 Hz tick: buffer data, run the scenario. Keep it cheap."""
         tel = self.telemetry
         tel.record(snap)
         now = time.monotonic()
-        with self.lock:
-            self._loop_t_s = snap.t_s
-            tel.record_flows(snap, self.scenarios.edge_error(snap.t_s, lambda: tel.laser, tel.accel_mag))
-            # set under the lock: a reset/e-stop handler then never races a stale command
-            self.loop.set_command(self.current_command(now))
-            self.scenarios.tick(snap.t_s, self.enable_state.enabled, tel.accel_mag)
+        if self.lock.acquire(timeout=SOURCE_LOCK_WAIT_S):  # the loop thread never waits on a handler
+            try:
+                self._loop_t_s = snap.t_s
+                tel.record_flows(snap, self.scenarios.edge_error(snap.t_s, lambda: tel.laser, tel.accel_mag))
+                self.scenarios.tick(snap.t_s, self.enable_state.enabled, tel.accel_mag)
+            finally:
+                self.lock.release()
+        else:
+            self.ticks_unrecorded += 1  # the scenario and the flow plot miss this tick
         d = snap.demands.as_tuple()
         if d != self._last_demands:
             self._last_demands = d

@@ -209,8 +209,7 @@ class ExerciseRun:
             with self.loop.locked():
                 self.loop.controller.reset_estop()
             self._reset_pending = True
-        self._action = act
-        self.loop.set_command(self.command(act.command))
+        self._action = act  # the loop's next pull takes it (:meth:`command`)
 
     def _finished(self, att) -> None:
         self.driver, self._action = None, None

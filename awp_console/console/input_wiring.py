@@ -14,7 +14,6 @@ import time
 from awp_console.console import cameras
 from awp_console.console import choices as ch
 from awp_console.console import panels as pn
-from awp_console.control.controller import OperatorCommand
 
 
 def wire_shared(c) -> None:
@@ -33,14 +32,12 @@ def wire_shared(c) -> None:
     async def _(event) -> None:
         with c.lock:
             c.arbiter.enable_release(event.client_id, time.monotonic())
-            c.refresh_command()
 
     @ui.estop.on_click
     async def _(event) -> None:
         with c.lock:
             c.arbiter.estop(event.client_id)
-            c.scenarios.estop()
-            c.loop.set_command(OperatorCommand(estop=True))
+            c.scenarios.estop()  # the loop's next pull carries the latch
 
     @ui.reset.on_click
     async def _(event) -> None:
@@ -49,7 +46,6 @@ def wire_shared(c) -> None:
             ok, msg = c.arbiter.reset(event.client_id)
             if ok:
                 ctl.reset_estop()
-                c.loop.set_command(OperatorCommand(estop=False))
                 c.clear_input_faults()
         if not ok and event.client is not None:
             event.client.add_notification("reset refused", msg, color="red", auto_close_seconds=4.0)
@@ -80,7 +76,7 @@ def wire_shared(c) -> None:
     setting(ui.payload, c.set_payload)
     setting(ui.mode, c.set_mode)
     setting(ui.jog_level, c.set_jog_level)
-    setting(ui.speed, lambda v: None)
+    setting(ui.speed, c.set_speed)
 
     @ui.track.on_update
     async def _(event) -> None:
@@ -113,7 +109,6 @@ def _wire_jog(c, btn, axis: int, sign: int) -> None:
             others = all(s.value == (0.0, 0.0) for s in c.sticks.values()) and c.jog.running(now) == [(axis, sign)]
             c.arbiter.jog_hold(cid, now, fresh=res == "fresh", others_neutral=others)
             c.note_input(cid, now, fresh=res == "fresh")
-            c.refresh_command()
 
     @btn.on_click
     async def _(event) -> None:
@@ -124,7 +119,6 @@ def _wire_jog(c, btn, axis: int, sign: int) -> None:
                 c.page.released.append((time.monotonic(), cid, f"GUI click: {(axis, sign)} released"))
                 c.jog.release(cid, axis, sign)
                 c.arbiter.jog_release(cid, time.monotonic(), any_left=c.jog.pressed())
-                c.refresh_command()
         if not mine and event.client is not None:
             event.client.add_notification("read-only", "take control to drive", color="yellow", auto_close_seconds=3.0)
 
@@ -158,7 +152,6 @@ def _wire_knob(c, client, cp: pn.ClientPanels, name: str, knob) -> None:
                 all(s.value == (0.0, 0.0) for s in c.sticks.values()),
             )
             c.note_input(cid, now)
-            c.refresh_command()
 
     knob.on_drag("left")(on_drag)
     knob.on_drag("left", modifier="shift")(on_drag)

@@ -220,8 +220,7 @@ class InstructorPage:
     def _estop(c) -> str:
         with c.lock:
             c.arbiter.estop(act.INSTRUCTOR_ID)
-            c.scenarios.estop()
-            c.loop.set_command(act.OperatorCommand(estop=True))
+            c.scenarios.estop()  # the station's next tick pulls the latch
         return "e-stop latched (the holder resets it)"
 
     # -- live view ------------------------------------------------------------------------

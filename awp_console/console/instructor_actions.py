@@ -14,7 +14,6 @@ from __future__ import annotations
 import math
 import time
 
-from awp_console.control.controller import OperatorCommand
 from awp_console.errors import InputError
 
 INSTRUCTOR_ID = -1
@@ -50,7 +49,6 @@ def take_over(c) -> str:
             arb.release(arb.holder)
             c._drop_inputs()
         ok, msg = arb.request(INSTRUCTOR_ID, arb.access.pin)
-        c.refresh_command()
     c._refresh_roles()
     if not ok:
         raise InputError(f"station {c.station.index}: {msg}")
@@ -63,7 +61,6 @@ def hand_back(c) -> str:
         c.arbiter.release(INSTRUCTOR_ID)
         c._drop_inputs()
         c.arbiter.disconnect(INSTRUCTOR_ID)
-        c.refresh_command()
     c._refresh_roles()
     return "control handed back: the trainee may take it" if held else "you did not hold control"
 
@@ -84,9 +81,7 @@ def pause(c) -> str:
 def resume(c) -> str:
     if c.loop.running:
         return "running"
-    with c.lock:
-        c.refresh_command()  # stamped now: the first tick after the pause sees no stale command
-    c.loop.start()
+    c.loop.start()  # its first tick pulls a fresh command (no stale one waits in a slot)
     c.paused = False
     return "running"
 
@@ -102,7 +97,6 @@ def reset_twin(c, joints=None) -> str:
         c.scenarios.start("free", c.loop.controller.shaper_kind)
         c.telemetry.clear_paths()
         c._drop_inputs()
-        c.loop.set_command(OperatorCommand(estop=c.arbiter.estop_latched))
     return "twin reset to the start pose"
 
 

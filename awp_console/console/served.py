@@ -107,16 +107,11 @@ class ServedConsole:
 
     def input_fault(self, text: str, tb: str = "") -> None:
         """Stop motion now, log ``tb``, show ``text`` in every browser (until the holder resets)."""
-        from awp_console.control.controller import OperatorCommand
-
-        with self.lock:
+        with self.lock:  # the state the loop's next pull reads: sticks centred, enable dropped
             for s in getattr(self, "sticks", {}).values():
                 s.centre()
             self.jog.invalidate()
             self.arbiter.fault_stop()
-            loop = getattr(self, "loop", None)
-            if loop is not None:
-                loop.set_command(OperatorCommand(mode=loop.command.mode, estop=self.arbiter.estop_latched))
             fresh = text not in self.input_faults
             if fresh:
                 self.input_faults = (self.input_faults + (text,))[-4:]

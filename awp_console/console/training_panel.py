@@ -173,7 +173,7 @@ class TrainingPanel:
             c.telemetry.clear_paths()
             c._drop_inputs()
         # the page's settings follow the exercise (the twin already has them)
-        c.ui.mode.value = ch.label(ch.MODE_LABELS, ex.mode)
+        c.select_mode(ex.mode)
         c.ui.shaper.value = ch.label(ch.SHAPER_LABELS, ex.shaper)
         if ex.title in self.exercises and self.pick.value != ex.title:
             self.pick.value = ex.title
