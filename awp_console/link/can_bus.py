@@ -17,12 +17,14 @@ python-can set-up works while the link still knows the concrete interface it reo
 from __future__ import annotations
 
 import logging
+import queue
 import threading
 import time
 from collections.abc import Callable
 from typing import Any
 
 import can
+from can.interfaces.virtual import VirtualBus
 
 from awp_console.errors import InputError, LinkError
 
@@ -94,14 +96,43 @@ def open_bus(cfg: dict[str, Any]) -> can.BusABC:
         raise LinkError(f"cannot open CAN bus {where}: {e}") from e
 
 
+#: what :class:`GuardedBus` uses of python-can's VirtualBus for its fast path
+_VIRTUAL_ATTRS = ("channel", "channel_id", "queue", "receive_own_messages", "preserve_timestamps", "_check_if_open")
+
+
+def _copy(msg: can.Message) -> can.Message:
+    """What ``copy.deepcopy(msg)`` gives (the data copied, the rest immutable), without deepcopy's
+    generic machinery (about 15 us a frame)."""
+    return can.Message(
+        timestamp=msg.timestamp,
+        arbitration_id=msg.arbitration_id,
+        is_extended_id=msg.is_extended_id,
+        is_remote_frame=msg.is_remote_frame,
+        is_error_frame=msg.is_error_frame,
+        channel=msg.channel,
+        dlc=msg.dlc,
+        data=bytearray(msg.data),
+        is_fd=msg.is_fd,
+        is_rx=msg.is_rx,
+        bitrate_switch=msg.bitrate_switch,
+        error_state_indicator=msg.error_state_indicator,
+    )
+
+
 class GuardedBus(can.BusABC):
-    """A pass-through bus that raises :class:`BusDead` when the inner bus only spins."""
+    """A pass-through bus that raises :class:`BusDead` when the inner bus only spins.
+
+    On python-can's ``virtual`` interface it sends and drains the channel's queues itself, as
+    ``VirtualBus.send`` / ``recv(0)`` do (each other bus on the channel gets its own copy, stamped,
+    ``is_rx`` set; a full queue is an error), minus deepcopy and BusABC's timing loop: the lockstep
+    rig's per-frame cost."""
 
     def __init__(self, inner: can.BusABC):
         self.inner = inner
         self._spins = 0
         super().__init__(channel=inner.channel_info, can_filters=inner.filters)  # keep the inner filters
         self.channel_info = f"guarded {inner.channel_info}"
+        self._virtual = isinstance(inner, VirtualBus) and all(hasattr(inner, a) for a in _VIRTUAL_ATTRS)
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         # call the inner _recv_internal directly: BusABC.recv would hide the spin inside its own
@@ -124,8 +155,44 @@ class GuardedBus(can.BusABC):
                 )
         return None, True
 
+    def recv_now(self) -> can.Message | None:
+        """``recv(0.0)``: a frame already waiting (and passing the filters), or None."""
+        if not self._virtual:
+            return self.recv(0.0)
+        inner = self.inner
+        inner._check_if_open()  # type: ignore[attr-defined]
+        q = inner.queue  # type: ignore[attr-defined]
+        while True:
+            try:
+                msg: can.Message = q.get_nowait()
+            except queue.Empty:
+                return None
+            if self._matches_filters(msg):
+                self._spins = 0
+                return msg
+
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self.inner.send(msg, timeout)
+        if not self._virtual:
+            self.inner.send(msg, timeout)
+            return
+        inner: Any = self.inner
+        inner._check_if_open()
+        timestamp = msg.timestamp if inner.preserve_timestamps else time.time()
+        own = inner.queue
+        all_sent = True
+        for bus_queue in inner.channel:
+            if bus_queue is own and not inner.receive_own_messages:
+                continue
+            copy = _copy(msg)
+            copy.timestamp = timestamp
+            copy.channel = inner.channel_id
+            copy.is_rx = bus_queue is not own
+            try:
+                bus_queue.put(copy, block=True, timeout=timeout)
+            except queue.Full:
+                all_sent = False
+        if not all_sent:
+            raise can.CanOperationError("Could not send message to one or more recipients")
 
     def shutdown(self) -> None:
         super().shutdown()

@@ -192,11 +192,11 @@ class CanEndpoint:
             return 0
         n = 0
         try:
-            msg = bus.recv(timeout_s if timeout_s else 0.0)
+            msg = bus.recv(timeout_s) if timeout_s else bus.recv_now()
             while msg is not None and n < limit:
                 self.handle(msg)
                 n += 1
-                msg = bus.recv(0.0)
+                msg = bus.recv_now()
         except can.CanError as e:
             self._bus_failed(e)
         return n

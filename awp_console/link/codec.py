@@ -51,6 +51,7 @@ DM1 = "DM1"
 ALIVE = "AliveCounter"
 ALIVE_MODULO = 16
 ERROR = "error"  # a signal value that sends the J1939 error indicator
+_ABSENT = object()  # a signal encode() was not given
 
 # ValveCommand.ValveMode
 MODE_NEUTRAL, MODE_FLOW, MODE_STOP = 0, 1, 2
@@ -101,7 +102,6 @@ class _FrameId(NamedTuple):
 # the J1939 id helpers with their signatures: a typed boundary, the calls themselves are unchanged
 _frame_id_unpack = cast(Callable[[int], _FrameId], j1939.frame_id_unpack)
 _frame_id_pack = cast(Callable[[int, int, int, int, int, int], int], j1939.frame_id_pack)
-_pgn_from_frame_id = cast(Callable[[int], int], j1939.pgn_from_frame_id)
 
 
 def j1939_ranges(length: int) -> tuple[int, int] | None:
@@ -153,6 +153,32 @@ class _Sig:
     ranges: tuple[int, int] | None  # (error, not available) first raw values, None: no such range
     snap: bool  # offset is a whole number of steps: decoded values sit on the resolution grid
     max_raw: int
+    lo_b: float  # lo - 1e-12 (-inf: no minimum): the range check's bounds, computed once
+    hi_b: float  # hi + 1e-12 (inf: no maximum)
+
+
+@dataclass(frozen=True, slots=True)
+class _Layout:
+    """The bits of a message whose signals are all little-endian unsigned integers (every message
+    of our DBCs): the payload, read as one little-endian integer, holds signal ``i`` of ``sigs`` at
+    ``shifts[i]``, ``masks[i]`` wide; ``pad`` are the bits cantools sets as padding. Encoding and
+    decoding are then a few integer operations instead of cantools' bitstruct formats (the same
+    bytes: checked against cantools when built, and by tests/test_can_fast_codec.py)."""
+
+    length: int
+    shifts: tuple[int, ...]
+    masks: tuple[int, ...]
+    pad: int
+
+    def pack(self, raws: list[int]) -> bytearray:
+        v = self.pad
+        for r, sh in zip(raws, self.shifts):
+            v |= r << sh
+        return bytearray(v.to_bytes(self.length, "little"))
+
+    def unpack(self, data: bytes | bytearray) -> list[int]:
+        v = int.from_bytes(data, "little")
+        return [(v >> sh) & m for sh, m in zip(self.shifts, self.masks)]
 
 
 @dataclass(frozen=True, slots=True)
@@ -163,11 +189,57 @@ class _Msg:
     counter: str | None
     crc: str | None
     sigs: tuple[_Sig, ...]
+    layout: _Layout | None = None  # None: cantools encodes and decodes it
+    key: tuple[int, int] = (0, 0)  # (PGN, source address) it is matched by
+    counter_index: int = -1  # index in sigs of the counter (-1: none)
+    crc_index: int = -1  # index in sigs of the CRC (-1: none)
+    did: int = 0  # E2E Data ID (meaningful with a CRC)
 
 
 def _sig(s: Any) -> _Sig:
     snap = abs(s.offset / s.scale - round(s.offset / s.scale)) < 1e-6
-    return _Sig(s.name, s.scale, s.offset, s.minimum, s.maximum, j1939_ranges(s.length), snap, (1 << s.length) - 1)
+    lo_b = s.minimum - 1e-12 if s.minimum is not None else -math.inf
+    hi_b = s.maximum + 1e-12 if s.maximum is not None else math.inf
+    return _Sig(
+        s.name, s.scale, s.offset, s.minimum, s.maximum, j1939_ranges(s.length), snap, (1 << s.length) - 1, lo_b, hi_b
+    )
+
+
+def _layout(m: Any) -> _Layout | None:
+    """The integer layout of cantools message ``m``, or None if it has signals it cannot describe
+    (big-endian, signed, float, multiplexed, container) or does not reproduce cantools' bytes."""
+    sigs = list(m.signals)
+    if m.is_multiplexed() or m.is_container or not sigs:
+        return None
+    if any(s.byte_order != "little_endian" or s.is_signed or s.is_float for s in sigs):
+        return None
+    lay = _Layout(
+        m.length,
+        tuple(s.start for s in sigs),
+        tuple((1 << s.length) - 1 for s in sigs),
+        int.from_bytes(m.encode({s.name: 0 for s in sigs}, scaling=False, strict=False, padding=True), "little"),
+    )
+    # the same bytes as cantools for a few patterns, or cantools it stays
+    for raws in (
+        [0] * len(sigs),
+        [mk for mk in lay.masks],
+        [0x5555555555555555 & mk for mk in lay.masks],
+        [0xAAAAAAAAAAAAAAAA & mk for mk in lay.masks],
+        [(i * 0x9E3779B1) & mk for i, mk in enumerate(lay.masks, 1)],
+    ):
+        want = m.encode(dict(zip((s.name for s in sigs), raws)), scaling=False, strict=False, padding=True)
+        got = m.decode(want, decode_choices=False, scaling=False)
+        if bytes(lay.pack(raws)) != want or lay.unpack(want) != [got[s.name] for s in sigs]:
+            return None
+    return lay
+
+
+def _pgn_key(frame_id: int) -> tuple[int, int]:
+    """(PGN, source address) of a 29-bit id, as cantools.j1939.pgn_from_frame_id computes the PGN
+    (reserved, data page, PDU format, and PDU specific only for PDU2 formats >= 240)."""
+    pf = (frame_id >> 16) & 0xFF
+    pgn = ((frame_id >> 8) & 0x3FF00) | ((frame_id >> 8) & 0xFF if pf >= 240 else 0)
+    return pgn, frame_id & 0xFF
 
 
 class CanCodec:
@@ -216,8 +288,22 @@ class CanCodec:
                         f"DBC {m.name}.{crc} must be bits 56..63 of an 8-byte frame, is "
                         f"{sig.start}..{sig.start + sig.length - 1}"
                     )
-            self._msgs[m.name] = _Msg(m.name, m, fid, counter, crc, tuple(_sig(s) for s in m.signals))
-        self._by_key = {self._key(x.frame_id): x for x in self._msgs.values()}
+            sigs = tuple(_sig(s) for s in m.signals)
+            names = [s.name for s in sigs]
+            self._msgs[m.name] = _Msg(
+                m.name,
+                m,
+                fid,
+                counter,
+                crc,
+                sigs,
+                _layout(m),
+                self._key(fid),
+                names.index(counter) if counter in names else -1,
+                names.index(crc) if crc in names else -1,
+                data_id(fid),
+            )
+        self._by_key = {x.key: x for x in self._msgs.values()}
         #: E2E-protected messages: name -> Data ID
         self.e2e = {x.name: data_id(x.frame_id) for x in self._msgs.values() if x.crc is not None}
         q = can_map.quantities if can_map is not None else {}
@@ -225,10 +311,16 @@ class CanCodec:
         cmd = [q[f"demand.{a}"].message for a in AXES if f"demand.{a}" in q]
         #: the messages that carry the valve command, in AXES order of their first demand
         self.command_messages: tuple[str, ...] = tuple(dict.fromkeys(cmd))
+        # signals_for's look-ups, once: message -> {quantity: (its ref, its signal, a demand)}
+        self._plans: dict[str, dict[str, tuple[SignalRef, _Sig | None, bool]]] = {n: {} for n in self._msgs}
+        for key, ref in q.items():
+            if ref.message in self._msgs:
+                sig = next((s for s in self._msgs[ref.message].sigs if s.name == ref.signal), None)
+                self._plans[ref.message][key] = (ref, sig, key.startswith("demand."))
 
     @staticmethod
     def _key(frame_id: int) -> tuple[int, int]:
-        return _pgn_from_frame_id(frame_id & 0x1FFFFFFF), frame_id & 0xFF
+        return _pgn_key(frame_id & 0x1FFFFFFF)
 
     # -- generic ------------------------------------------------------------------------------
     @property
@@ -276,30 +368,36 @@ class CanCodec:
         x = self._msgs.get(name)
         if x is None:
             raise FrameError("out_of_range", f"cannot encode {name}: not in the CAN mapping")
-        raw: dict[str, int] = {}
+        raws: list[int] = []
+        get = signals.get
         for s in x.sigs:
-            if s.name not in signals:
-                raw[s.name] = s.max_raw
+            v = get(s.name, _ABSENT)
+            if v is _ABSENT:
+                raws.append(s.max_raw)
                 continue
-            v = signals[s.name]
-            if v is ERROR or v is None or (isinstance(v, float) and math.isnan(v)):
+            if v is ERROR or v is None or (isinstance(v, float) and v != v):
                 if s.ranges is None:
                     raise FrameError("out_of_range", f"cannot encode {name}.{s.name}: no J1939 range for {v!r}")
-                raw[s.name] = s.ranges[0] if v is ERROR else s.ranges[1]
+                raws.append(s.ranges[0] if v is ERROR else s.ranges[1])
                 continue
-            if (s.lo is not None and v < s.lo - 1e-12) or (s.hi is not None and v > s.hi + 1e-12):
+            if v < s.lo_b or v > s.hi_b:
                 raise FrameError("out_of_range", f"cannot encode {name}: {s.name} = {v:g} outside [{s.lo:g}, {s.hi:g}]")
-            raw[s.name] = max(0, min(round((v - s.offset) / s.scale), s.max_raw))
-        if x.counter is not None:
-            raw[x.counter] = alive % ALIVE_MODULO
+            r = round((v - s.offset) / s.scale)
+            raws.append(0 if r < 0 else r if r < s.max_raw else s.max_raw)
+        if x.counter_index >= 0:
+            raws[x.counter_index] = alive % ALIVE_MODULO
+        if x.crc_index >= 0:
+            raws[x.crc_index] = 0
+        if x.layout is not None:
+            data = x.layout.pack(raws)
+        else:
+            raw = {s.name: r for s, r in zip(x.sigs, raws)}
+            try:
+                data = bytearray(x.db.encode(raw, scaling=False, strict=False, padding=True))
+            except (cantools.database.EncodeError, KeyError, ValueError) as e:
+                raise FrameError("out_of_range", f"cannot encode {name}: {e}") from e
         if x.crc is not None:
-            raw[x.crc] = 0
-        try:
-            data = bytearray(x.db.encode(raw, scaling=False, strict=False, padding=True))
-        except (cantools.database.EncodeError, KeyError, ValueError) as e:
-            raise FrameError("out_of_range", f"cannot encode {name}: {e}") from e
-        if x.crc is not None:
-            data[CRC_BYTE] = frame_crc(data_id(x.frame_id), data)
+            data[CRC_BYTE] = frame_crc(x.did, data)
         return can.Message(arbitration_id=x.frame_id, is_extended_id=True, data=data)
 
     def decode(self, msg: can.Message) -> tuple[str, dict[str, float]]:
@@ -322,23 +420,27 @@ class CanCodec:
             raise FrameError("other_node", f"PGN 0x{pgn:04X} from source 0x{sa:02X} is not in the CAN mapping")
         if len(msg.data) != x.db.length:
             raise FrameError("malformed", f"{x.name}: {len(msg.data)} data bytes, DBC says {x.db.length}")
-        if x.crc is not None and not crc_ok(data_id(x.frame_id), msg.data):
+        if x.crc is not None and not crc_ok(x.did, msg.data):
             raise FrameError(
                 "checksum",
-                f"{x.name}: CRC 0x{msg.data[CRC_BYTE]:02X}, expected 0x{frame_crc(data_id(x.frame_id), msg.data):02X}",
+                f"{x.name}: CRC 0x{msg.data[CRC_BYTE]:02X}, expected 0x{frame_crc(x.did, msg.data):02X}",
             )
-        try:
-            raw = x.db.decode(bytes(msg.data), decode_choices=False, scaling=False)
-        except cantools.database.DecodeError as e:
-            raise FrameError("malformed", f"{x.name}: {e}") from e
+        if x.layout is not None:
+            raws = x.layout.unpack(msg.data)
+        else:
+            try:
+                raw = x.db.decode(bytes(msg.data), decode_choices=False, scaling=False)
+            except cantools.database.DecodeError as e:
+                raise FrameError("malformed", f"{x.name}: {e}") from e
+            raws = [raw[s.name] for s in x.sigs]
         values: dict[str, float] = {}
         invalid: dict[str, str] = {}
-        for s in x.sigs:
-            r = raw[s.name]
-            v = r * s.scale + s.offset
+        for s, r in zip(x.sigs, raws):
+            scale = s.scale
+            v = r * scale + s.offset
             if s.snap:
-                v = round(v / s.scale) * s.scale
-            if (s.lo is not None and v < s.lo - 1e-12) or (s.hi is not None and v > s.hi + 1e-12):
+                v = round(v / scale) * scale
+            if v < s.lo_b or v > s.hi_b:
                 if s.ranges is not None and r >= s.ranges[0]:
                     invalid[s.name] = "not_available" if r >= s.ranges[1] else "error"
                     v = math.nan
@@ -372,11 +474,12 @@ class CanCodec:
         available; :data:`ERROR`: error). Beyond the signal's range a demand saturates and a
         measurement is sent as the error indicator (the receiver then treats it as stale)."""
         out: dict[str, Any] = {}
-        sigs = {s.name: s for s in self._msgs[name].sigs}
+        plan = self._plans[name]
         for key, v in quantities.items():
-            ref = self.q.get(key)
-            if ref is None or ref.message != name:
+            p = plan.get(key)
+            if p is None:
                 continue
+            ref, s, demand = p
             if v is None or v is ERROR:
                 out[ref.signal] = v
                 continue
@@ -385,9 +488,10 @@ class CanCodec:
             if d is not None:
                 out[d.signal] = d.extend if u > 0 else d.retract if u < 0 else d.block
                 u = abs(u)
-            s = sigs[ref.signal]
+            if s is None:
+                raise KeyError(ref.signal)
             lo, hi = s.lo if s.lo is not None else u, s.hi if s.hi is not None else u
-            if key.startswith("demand.") or lo <= u <= hi:
+            if demand or lo <= u <= hi:
                 out[ref.signal] = min(max(u, lo), hi)  # a demand saturates, as the valve section would
             elif s.ranges is not None:
                 out[ref.signal] = ERROR  # a measurement beyond its range: J1939's error indicator
