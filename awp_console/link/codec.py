@@ -20,6 +20,7 @@ The sequence counter is checked by the receiver (it needs history).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -194,6 +195,9 @@ class _Msg:
     counter_index: int = -1  # index in sigs of the counter (-1: none)
     crc_index: int = -1  # index in sigs of the CRC (-1: none)
     did: int = 0  # E2E Data ID (meaningful with a CRC)
+    enc: Callable[..., bytearray | None] | None = None  # _compile's (None: no layout)
+    dec: Callable[..., dict[str, float] | None] | None = None
+    encq: Callable[..., bytearray | None] | None = None  # _compile_quantities'
 
 
 def _sig(s: Any) -> _Sig:
@@ -232,6 +236,115 @@ def _layout(m: Any) -> _Layout | None:
         if bytes(lay.pack(raws)) != want or lay.unpack(want) != [got[s.name] for s in sigs]:
             return None
     return lay
+
+
+def _compile(x: _Msg) -> tuple[Callable[..., bytearray | None], Callable[..., dict[str, float] | None]]:
+    """The encoder and decoder of message ``x`` (it has a layout) as straight-line Python, its
+    constants bound once: ``enc(signals, alive)`` gives the payload (CRC byte 0) and ``dec(data)``
+    the values, computed as :meth:`CanCodec.encode` / :meth:`CanCodec.decode_checked` compute them.
+    Either returns None for a frame that needs the general path: a value not a plain in-range
+    number (None, NaN, :data:`ERROR`, out of range: its not-available/error or the exception), a
+    counter or CRC given by the caller, a received value outside its range."""
+    lay = x.layout
+    assert lay is not None
+    ns: dict[str, Any] = {"A": _ABSENT, "NUM": (int, float), "from_bytes": int.from_bytes}
+    enc = ["def enc(signals, alive):", "    get = signals.get"]
+    dec = ["def dec(data):", '    v = from_bytes(data, "little")']
+    terms = [f"{lay.pad}"]
+    for i, (sig, sh, mk) in enumerate(zip(x.sigs, lay.shifts, lay.masks)):
+        ns.update({f"S{i}": sig.scale, f"O{i}": sig.offset, f"L{i}": sig.lo_b, f"H{i}": sig.hi_b})
+        n = repr(sig.name)
+        if i == x.crc_index:
+            enc.append(f"    if {n} in signals: return None")
+        elif i == x.counter_index:
+            enc += [f"    if {n} in signals: return None", f"    r{i} = alive % {ALIVE_MODULO}"]
+            terms.append(f"(r{i} << {sh})")
+        else:
+            enc += [
+                f"    v = get({n}, A)",
+                "    if v is A:",
+                f"        r{i} = {sig.max_raw}",
+                "    else:",
+                f"        if not isinstance(v, NUM) or not (L{i} <= v <= H{i}):",
+                "            return None",
+                f"        r{i} = round((v - O{i}) / S{i})",
+                f"        if r{i} < 0:",
+                f"            r{i} = 0",
+                f"        elif r{i} > {sig.max_raw}:",
+                f"            r{i} = {sig.max_raw}",
+            ]
+            terms.append(f"(r{i} << {sh})")
+        dec.append(f"    a{i} = ((v >> {sh}) & {mk}) * S{i} + O{i}")
+        if sig.snap:
+            dec.append(f"    a{i} = round(a{i} / S{i}) * S{i}")
+        dec.append(f"    if not (L{i} <= a{i} <= H{i}): return None")
+    enc.append(f'    return bytearray(({" | ".join(terms)}).to_bytes({lay.length}, "little"))')
+    dec.append("    return {" + ", ".join(f"{s.name!r}: a{i}" for i, s in enumerate(x.sigs)) + "}")
+    exec("\n".join(enc) + "\n\n" + "\n".join(dec), ns)  # noqa: S102 - generated from the DBC's numbers only
+    return ns["enc"], ns["dec"]
+
+
+def _compile_quantities(x: _Msg, plan: dict[str, tuple[SignalRef, _Sig | None, bool]]) -> Callable[..., bytearray | None] | None:
+    """``encq(quantities, alive)``: :meth:`CanCodec.signals_for` then :meth:`CanCodec.encode` of
+    message ``x`` in one straight-line function (the same arithmetic), for plain in-range numbers;
+    None (the general path) otherwise. Not compiled (None) for a mapping with a direction signal or
+    two quantities on one signal."""
+    lay = x.layout
+    if lay is None or any(ref.direction is not None or sig is None for ref, sig, _d in plan.values()):
+        return None
+    by_sig: dict[str, tuple[str, SignalRef, bool]] = {}
+    for key, (ref, _sig, demand) in plan.items():
+        if ref.signal in by_sig or ref.signal in (x.counter, x.crc):
+            return None
+        by_sig[ref.signal] = (key, ref, demand)
+    ns: dict[str, Any] = {"A": _ABSENT, "NUM": (int, float), "ERROR": ERROR}
+    code = ["def encq(quantities, alive):", "    get = quantities.get"]
+    terms = [f"{lay.pad}"]
+    for i, (sig, sh) in enumerate(zip(x.sigs, lay.shifts)):
+        if i == x.crc_index:
+            continue
+        if i == x.counter_index:
+            code.append(f"    r{i} = alive % {ALIVE_MODULO}")
+            terms.append(f"(r{i} << {sh})")
+            continue
+        q = by_sig.get(sig.name)
+        if q is None:
+            terms.append(f"({sig.max_raw} << {sh})")  # signals_for gives it no value: all ones
+            continue
+        key, ref, demand = q
+        ns.update({f"QA{i}": ref.scale, f"QB{i}": ref.offset, f"S{i}": sig.scale, f"O{i}": sig.offset})
+        ns.update({f"LO{i}": sig.lo, f"HI{i}": sig.hi, f"L{i}": sig.lo_b, f"H{i}": sig.hi_b})
+        code += [
+            f"    v = get({key!r}, A)",
+            "    if v is A:",
+            f"        r{i} = {sig.max_raw}",
+            "    else:",
+            "        if v is None or v is ERROR or not isinstance(v, NUM):",
+            "            return None",
+            f"        u = (v - QB{i}) / QA{i}",
+        ]
+        if demand:  # a demand saturates (signals_for: min(max(u, lo), hi))
+            lo = f"LO{i}" if sig.lo is not None else "u"
+            hi = f"HI{i}" if sig.hi is not None else "u"
+            code.append(f"        u = min(max(u, {lo}), {hi})")
+        else:  # a measurement beyond its range: the general path (error indicator)
+            lo = f"LO{i}" if sig.lo is not None else "u"
+            hi = f"HI{i}" if sig.hi is not None else "u"
+            code += [f"        if not ({lo} <= u <= {hi}):", "            return None"]
+        code += [
+            f"        if not (L{i} <= u <= H{i}):",
+            "            return None",
+            f"        r{i} = round((u - O{i}) / S{i})",
+            f"        if r{i} < 0:",
+            f"            r{i} = 0",
+            f"        elif r{i} > {sig.max_raw}:",
+            f"            r{i} = {sig.max_raw}",
+        ]
+        terms.append(f"(r{i} << {sh})")
+    code.append(f'    return bytearray(({" | ".join(terms)}).to_bytes({lay.length}, "little"))')
+    exec("\n".join(code), ns)  # noqa: S102 - generated from the DBC's and the mapping's numbers only
+    fn: Callable[..., bytearray | None] = ns["encq"]
+    return fn
 
 
 def _pgn_key(frame_id: int) -> tuple[int, int]:
@@ -303,6 +416,10 @@ class CanCodec:
                 names.index(crc) if crc in names else -1,
                 data_id(fid),
             )
+        for x in self._msgs.values():
+            if x.layout is not None:
+                enc, dec = _compile(x)
+                self._msgs[x.name] = dataclasses.replace(x, enc=enc, dec=dec)
         self._by_key = {x.key: x for x in self._msgs.values()}
         #: E2E-protected messages: name -> Data ID
         self.e2e = {x.name: data_id(x.frame_id) for x in self._msgs.values() if x.crc is not None}
@@ -317,6 +434,10 @@ class CanCodec:
             if ref.message in self._msgs:
                 sig = next((s for s in self._msgs[ref.message].sigs if s.name == ref.signal), None)
                 self._plans[ref.message][key] = (ref, sig, key.startswith("demand."))
+        for x in list(self._msgs.values()):
+            if x.layout is not None:
+                self._msgs[x.name] = dataclasses.replace(x, encq=_compile_quantities(x, self._plans[x.name]))
+        self._by_key = {x.key: x for x in self._msgs.values()}
 
     @staticmethod
     def _key(frame_id: int) -> tuple[int, int]:
@@ -368,6 +489,12 @@ class CanCodec:
         x = self._msgs.get(name)
         if x is None:
             raise FrameError("out_of_range", f"cannot encode {name}: not in the CAN mapping")
+        if x.enc is not None:
+            data = x.enc(signals, alive)
+            if data is not None:
+                if x.crc is not None:
+                    data[CRC_BYTE] = frame_crc(x.did, data)
+                return can.Message(arbitration_id=x.frame_id, is_extended_id=True, data=data)
         raws: list[int] = []
         get = signals.get
         for s in x.sigs:
@@ -425,6 +552,10 @@ class CanCodec:
                 "checksum",
                 f"{x.name}: CRC 0x{msg.data[CRC_BYTE]:02X}, expected 0x{frame_crc(x.did, msg.data):02X}",
             )
+        if x.dec is not None:
+            fast = x.dec(msg.data)
+            if fast is not None:
+                return x.name, fast, {}
         if x.layout is not None:
             raws = x.layout.unpack(msg.data)
         else:
@@ -501,6 +632,13 @@ class CanCodec:
 
     def encode_quantities(self, name: str, quantities: dict[str, Any], alive: int, **signals: Any) -> can.Message:
         """Message ``name`` from SI quantities (plus raw ``signals`` by DBC name)."""
+        x = self._msgs.get(name)
+        if x is not None and x.encq is not None and not signals:
+            data = x.encq(quantities, alive)
+            if data is not None:
+                if x.crc is not None:
+                    data[CRC_BYTE] = frame_crc(x.did, data)
+                return can.Message(arbitration_id=x.frame_id, is_extended_id=True, data=data)
         return self.encode(name, {**self.signals_for(name, quantities), **signals}, alive)
 
     def si_range(self, key: str) -> tuple[float, float]:
