@@ -197,7 +197,7 @@ class _Msg:
     did: int = 0  # E2E Data ID (meaningful with a CRC)
     enc: Callable[..., bytearray | None] | None = None  # _compile's (None: no layout)
     dec: Callable[..., dict[str, float] | None] | None = None
-    encq: Callable[..., bytearray | None] | None = None  # _compile_quantities'
+    encq: Callable[..., bytearray | None] | None = None  # _compile_quantities's (None: general path)
 
 
 def _sig(s: Any) -> _Sig:
@@ -284,7 +284,9 @@ def _compile(x: _Msg) -> tuple[Callable[..., bytearray | None], Callable[..., di
     return ns["enc"], ns["dec"]
 
 
-def _compile_quantities(x: _Msg, plan: dict[str, tuple[SignalRef, _Sig | None, bool]]) -> Callable[..., bytearray | None] | None:
+def _compile_quantities(
+    x: _Msg, plan: dict[str, tuple[SignalRef, _Sig | None, bool]]
+) -> Callable[..., bytearray | None] | None:
     """``encq(quantities, alive)``: :meth:`CanCodec.signals_for` then :meth:`CanCodec.encode` of
     message ``x`` in one straight-line function (the same arithmetic), for plain in-range numbers;
     None (the general path) otherwise. Not compiled (None) for a mapping with a direction signal or
@@ -589,7 +591,9 @@ class CanCodec:
 
     def si(self, key: str, values: dict[str, float]) -> float:
         """Quantity ``key`` in SI from its message's decoded ``values`` (NaN: not available / error)."""
-        ref = self._ref(key)
+        ref = self.q.get(key)
+        if ref is None:
+            raise LinkError(f"the CAN mapping carries no {key}")
         v = values[ref.signal]
         d = ref.direction
         if d is not None:

@@ -46,7 +46,7 @@ WINDOW_CYCLES = 20
 #: consecutive in-sequence frames (good CRC) that re-synchronise to a restarted sender
 SYNC_FRAMES = 3
 
-CRC_BYTE = 7
+CRC_BYTE = 7  # frame_crc unrolls bytes 0..6
 CRC_SIGNAL = "Crc"
 
 
@@ -80,8 +80,14 @@ def frame_crc(did: int, data: bytes | bytearray) -> int:
     """The CRC byte of a frame with Data ID ``did`` and payload ``data`` (bytes 0..6 used)."""
     t = _TABLE
     c = t[t[0xFF ^ (did & 0xFF)] ^ (did >> 8)]
-    for i in range(CRC_BYTE):
-        c = t[c ^ data[i]]
+    # bytes 0..CRC_BYTE-1 (= 6), unrolled: one table step each
+    c = t[c ^ data[0]]
+    c = t[c ^ data[1]]
+    c = t[c ^ data[2]]
+    c = t[c ^ data[3]]
+    c = t[c ^ data[4]]
+    c = t[c ^ data[5]]
+    c = t[c ^ data[6]]
     return c ^ 0xFF
 
 
