@@ -1,0 +1,85 @@
+"""Axis control (paper eq. 13): velocity feedforward + PI per actuator, flow out.
+
+The gains are in velocity units (``AxisGains``): the requested actuator velocity is
+``v = kf*ydot_d + kp*e + ki*int(e)`` and the flow demand is ``q = A_dir * v``, where ``A_dir`` is the
+flow per unit of motion in the direction of ``v`` (piston or annulus area for a cylinder,
+displacement*gear for a motor). So the flow gains differ by direction by the area ratio, as the
+paper notes below eq. 13, with one tuning per axis.
+
+Anti-windup: the integral is clamped to ``integral_limit`` and is not integrated further while
+the flow saturates in the direction the error pushes (conditional integration).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from awp_console.config.awp import AxisGains
+
+
+@dataclass(frozen=True, slots=True)
+class AxisDrive:
+    """Flow per unit of actuator motion in each direction, and the valve's flow limit."""
+
+    flow_per_unit_pos: float  # m^3 per m (cylinder extending) or per rad (motor, positive)
+    flow_per_unit_neg: float  # retracting / negative rotation
+    max_flow_m3s: float
+
+    def flow(self, v: float) -> float:
+        """Flow for actuator velocity ``v`` (m/s or rad/s), unsaturated."""
+        return v * (self.flow_per_unit_pos if v >= 0.0 else self.flow_per_unit_neg)
+
+    def velocity(self, q: float) -> float:
+        """Inverse of :meth:`flow`."""
+        return q / (self.flow_per_unit_pos if q >= 0.0 else self.flow_per_unit_neg)
+
+
+class AxisController:
+    """One actuator's eq. 13 loop at a fixed tick ``dt_s``."""
+
+    __slots__ = ("gains", "drive", "dt_s", "integral", "saturated", "q", "_k")
+
+    def __init__(self, gains: AxisGains, drive: AxisDrive, dt_s: float):
+        self.gains = gains
+        self.drive = drive
+        self.dt_s = dt_s
+        self.integral = 0.0
+        self.saturated = False
+        self.q = 0.0
+        # the tick's constants, read once per tick
+        self._k = (
+            dt_s,
+            gains.integral_limit,
+            gains.kf,
+            gains.kp_per_s,
+            gains.ki_per_s2,
+            drive.flow_per_unit_pos,
+            drive.flow_per_unit_neg,
+            drive.max_flow_m3s,
+        )
+
+    def reset(self) -> None:
+        self.integral = 0.0
+        self.saturated = False
+        self.q = 0.0
+
+    def step(self, y_d: float, ydot_d: float, y_a: float) -> float:
+        """Flow demand q_n (m^3/s) for desired position/velocity and the measurement (eq. 13)."""
+        dt, lim, kf, kp, ki, a_pos, a_neg, qmax = self._k
+        e = y_d - y_a
+        # conditional integration: hold the integral while saturated in the error's direction
+        if not (self.saturated and e * self.q > 0.0):
+            integral = self.integral + e * dt
+            self.integral = lim if integral > lim else -lim if integral < -lim else integral
+        v = kf * ydot_d + kp * e + ki * self.integral
+        q = v * (a_pos if v >= 0.0 else a_neg)  # AxisDrive.flow written out
+        if q > qmax:
+            self.saturated = True
+            q = qmax
+        elif q < -qmax:
+            self.saturated = True
+            q = -qmax
+        else:
+            self.saturated = False
+        self.q = q
+        return q

@@ -1,0 +1,253 @@
+"""Eq. 14 extended: the calibration table f_omega, f_zeta looked up at the measured boom length,
+elevation and basket load.
+
+The paper schedules on l3 alone, "with the assumption that ... the effect from payload is
+negligibly small". On the twin omega moves about 16 % between an empty and a rated basket and
+about 28 % between -10 and 70 deg of elevation (the oil column's lever and the gravity
+stiffening change with the boom angle), so a :class:`ShaperTable` may carry a payload axis and
+an elevation axis: f(l3, elevation, m), linear along each axis (trilinear with both), clamped at
+the edges, exact at the table's own points. The controller passes its measured l3 and theta2
+(elevation = theta2 + 90 deg) and its payload estimate (the basket load cell, low-passed).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from bisect import bisect_right
+from typing import TYPE_CHECKING
+
+from awp_console.config.awp import ShaperTable
+from awp_console.errors import InputError
+
+if TYPE_CHECKING:
+    import numpy as np
+
+HALF_PI = 0.5 * math.pi
+
+
+class TableGrid:
+    """A :class:`ShaperTable` as plain-float lists for the per-tick lookup of eq. 14:
+    (omega, zeta) at (l3, payload, elevation). Axes a table lacks have one point (used at every
+    value). ``es`` holds the elevations in radians."""
+
+    __slots__ = ("xs", "ps", "es", "w", "z", "_cell", "_ends", "_ci", "_cj", "_ck", "_corners")
+
+    def __init__(self, table: ShaperTable):
+        self.xs = [float(v) for v in table.l3_m]
+        self.ps = [float(v) for v in table.payload_axis]
+        self.es = [math.radians(float(v)) for v in table.elevation_axis_deg]
+        self.w = [[[float(v) for v in row] for row in block] for block in table.grid("omega_rad_s")]
+        self.z = [[[float(v) for v in row] for row in block] for block in table.grid("zeta")]
+        # the (l3, payload, elevation) cell of the last lookup: (lo, hi, index) per axis, an
+        # interior interval [lo, hi) where segment() gives that index (a value inside it skips
+        # the bisection; the weights are computed as segment() computes them)
+        self._cell = ((math.inf, -math.inf, 0),) * 3
+        # (first, last, last index) per axis: a value at or beyond an end is clamped as segment()
+        # clamps it, without the call (an empty basket sits on the payload axis's first point)
+        self._ends = tuple((a[0], a[-1], len(a) - 1) for a in (self.xs, self.ps, self.es))
+        self._ci = self._cj = self._ck = -1  # the cell whose corners _corners holds (none yet)
+        self._corners: tuple[float, ...] = ()
+
+    def at(self, l3: float, payload_kg: float, elevation_rad: float = 0.0) -> tuple[float, float]:
+        """(omega, zeta) at (l3, payload, elevation): :func:`segment` per axis, then the
+        trilinear blend by :func:`_bilerp`'s operations, written out (the per-tick path of the
+        time-varying ZV: the same floats, without the calls)."""
+        i, f = self._locate(0, self.xs, l3)
+        j, g = self._locate(1, self.ps, payload_kg)
+        k, h = self._locate(2, self.es, elevation_rad)
+        # the trilinear blend, _blend's operations written out on the cell's corner values
+        # (read from the lists once per cell, not per lookup)
+        if i != self._ci or j != self._cj or k != self._ck:
+            self._load_corners(i, j, k)
+        a0, a1, b0, b1, c0, c1, d0, d1, p0, p1, q0, q1, r0, r1, s0, s1 = self._corners
+        if f == 0.0:
+            omega, zeta = a0, p0
+        else:
+            omega, zeta = a0 + f * (a1 - a0), p0 + f * (p1 - p0)
+        if h != 0.0:
+            if f == 0.0:
+                w1, z1 = b0, q0
+            else:
+                w1, z1 = b0 + f * (b1 - b0), q0 + f * (q1 - q0)
+            omega, zeta = omega + h * (w1 - omega), zeta + h * (z1 - zeta)
+        if g != 0.0:  # between two payload blocks, same (elevation, l3) weights: _blend again
+            if f == 0.0:
+                w1, z1 = c0, r0
+            else:
+                w1, z1 = c0 + f * (c1 - c0), r0 + f * (r1 - r0)
+            if h != 0.0:
+                if f == 0.0:
+                    w2, z2 = d0, s0
+                else:
+                    w2, z2 = d0 + f * (d1 - d0), s0 + f * (s1 - s0)
+                w1, z1 = w1 + h * (w2 - w1), z1 + h * (z2 - z1)
+            omega += g * (w1 - omega)
+            zeta += g * (z1 - zeta)
+        return omega, zeta
+
+    def _load_corners(self, i: int, j: int, k: int) -> None:
+        """The omega and zeta values at the corners of cell (l3 i, payload j, elevation k):
+        (block j, block j + 1) x (row k, row k + 1) x (column i, column i + 1), omega then zeta;
+        a neighbour beyond an axis's end repeats the last point (its weight is 0 there)."""
+        i1 = min(i + 1, len(self.xs) - 1)
+        j1 = min(j + 1, len(self.ps) - 1)
+        k1 = min(k + 1, len(self.es) - 1)
+        out: list[float] = []
+        for grid in (self.w, self.z):
+            for jj, kk in ((j, k), (j, k1), (j1, k), (j1, k1)):
+                row = grid[jj][kk]
+                out += (row[i], row[i1])
+        self._corners = tuple(out)
+        self._ci, self._cj, self._ck = i, j, k
+
+    def _locate(self, axis: int, xs: list[float], x: float) -> tuple[int, float]:
+        """:func:`segment` on one axis: the last lookup's cell without a search, an end clamped
+        without a call."""
+        lo, hi, i = self._cell[axis]
+        if lo <= x < hi:
+            return i, (x - lo) / (hi - lo)
+        e0, e1, n = self._ends[axis]
+        if x <= e0:
+            return 0, 0.0
+        if x >= e1:
+            return n, 0.0
+        return self._seg(axis, xs, x)
+
+    def _seg(self, axis: int, xs: list[float], x: float) -> tuple[int, float]:
+        """:func:`segment`, remembering an interior interval as the axis's cell."""
+        i, f = segment(xs, x)
+        if i < len(xs) - 1 and xs[i] <= x:
+            cell = list(self._cell)
+            cell[axis] = (xs[i], xs[i + 1], i)
+            self._cell = (cell[0], cell[1], cell[2])
+        return i, f
+
+
+def segment(xs: list[float], x: float) -> tuple[int, float]:
+    """(i, f): x = xs[i] + f (xs[i+1] - xs[i]), clamped to the ends (f = 0 there: exact values)."""
+    if x <= xs[0]:
+        return 0, 0.0
+    if x >= xs[-1]:
+        return len(xs) - 1, 0.0
+    i = bisect_right(xs, x) - 1
+    return i, (x - xs[i]) / (xs[i + 1] - xs[i])
+
+
+def _lerp(row: list[float], i: int, f: float) -> float:
+    return row[i] if f == 0.0 else row[i] + f * (row[i + 1] - row[i])
+
+
+def _bilerp(block: list[list[float]], k: int, h: float, i: int, f: float) -> float:
+    v = _lerp(block[k], i, f)
+    return v if h == 0.0 else v + h * (_lerp(block[k + 1], i, f) - v)
+
+
+def _blend(wb: list[list[float]], zb: list[list[float]], k: int, h: float, i: int, f: float) -> tuple[float, float]:
+    """(_bilerp(wb, ...), _bilerp(zb, ...)) in one call, the same operations."""
+    rw, rz = wb[k], zb[k]
+    if f == 0.0:
+        w, z = rw[i], rz[i]
+    else:
+        w, z = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
+    if h == 0.0:
+        return w, z
+    rw, rz = wb[k + 1], zb[k + 1]
+    if f == 0.0:
+        w1, z1 = rw[i], rz[i]
+    else:
+        w1, z1 = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
+    return w + h * (w1 - w), z + h * (z1 - z)
+
+
+@functools.lru_cache(maxsize=64)
+def table_grid(table: ShaperTable) -> TableGrid:
+    """The (cached) :class:`TableGrid` of a table (tables are frozen, so hashable)."""
+    return TableGrid(table)
+
+
+def design_for_l3(
+    table: ShaperTable, l3: float, payload_kg: float | None = None, elevation_rad: float | None = None
+) -> tuple[float, float]:
+    """(f_omega, f_zeta) of eq. 14 at boom length ``l3`` (m), extended by the basket load
+    ``payload_kg`` (None: the table's first payload) and the boom elevation ``elevation_rad``
+    (theta2 + 90 deg; None: horizontal), interpolated in the table and clamped at its edges."""
+    if not math.isfinite(l3):
+        raise InputError(f"l3 {l3!r} m must be a finite number")
+    grid = table_grid(table)
+    if payload_kg is None:
+        payload_kg = grid.ps[0]
+    elif not math.isfinite(payload_kg):
+        raise InputError(f"payload {payload_kg!r} kg must be a finite number")
+    if elevation_rad is None:
+        elevation_rad = 0.0
+    elif not math.isfinite(elevation_rad):
+        raise InputError(f"elevation {elevation_rad!r} rad must be a finite number")
+    return grid.at(float(l3), float(payload_kg), float(elevation_rad))
+
+
+def _samples(axis: list[float], per_interval: int) -> list[float]:
+    return [
+        axis[i] + (axis[i + 1] - axis[i]) * k / per_interval
+        for i in range(len(axis) - 1)
+        for k in range(per_interval + 1)
+    ] or axis
+
+
+@functools.lru_cache(maxsize=64)
+def max_zv_delay(
+    table: ShaperTable, samples_per_segment: int = 64, payload_samples: int = 16, elevation_samples: int = 4
+) -> float:
+    """The longest dT2 (eq. 18) the table can ask for, over the interpolated surface
+    (``samples_per_segment`` steps per l3 interval, ``payload_samples`` per payload interval,
+    ``elevation_samples`` per elevation interval). Cached: every shaper on a table sizes its
+    history with it. Every sample is :meth:`TableGrid.at` and ``shapers.zv_raw``'s dT2 by the same
+    float operations, done on arrays (about a million samples a table)."""
+    import numpy as np
+
+    grid = table_grid(table)
+    xs = np.array(_samples(grid.xs, samples_per_segment))[:, None, None]
+    ps = np.array(_samples(grid.ps, payload_samples))[None, :, None]
+    es = np.array(_samples(grid.es, elevation_samples))[None, None, :]
+    i, f = _segments(grid.xs, xs)
+    j, g = _segments(grid.ps, ps)
+    k, h = _segments(grid.es, es)
+    out = []
+    for field in (grid.w, grid.z):
+        v = np.array(field)  # [payload][elevation][l3]
+        first = _bilerp_array(v, j, k, h, i, f)
+        second = _bilerp_array(v, np.minimum(j + 1, v.shape[0] - 1), k, h, i, f)
+        out.append(np.where(g != 0.0, first + g * (second - first), first))
+    omega, zeta = out
+    return float(np.max(math.pi / (omega * np.sqrt(1.0 - zeta * zeta))))
+
+
+def _segments(axis: list[float], x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`segment` of every element of the array ``x``: arrays (i, f)."""
+    import numpy as np
+
+    a = np.array(axis)
+    i = np.clip(np.searchsorted(a, x, side="right") - 1, 0, max(len(axis) - 2, 0))
+    inside = (x > a[0]) & (x < a[-1])
+    i1 = np.minimum(i + 1, len(axis) - 1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = np.where(inside, (x - a[i]) / (a[i1] - a[i]), 0.0)
+    return np.where(x >= a[-1], len(axis) - 1, np.where(inside, i, 0)), f
+
+
+def _bilerp_array(
+    v: np.ndarray, j: np.ndarray, k: np.ndarray, h: np.ndarray, i: np.ndarray, f: np.ndarray
+) -> np.ndarray:
+    """:func:`_bilerp` of the payload blocks ``v[j]`` on arrays."""
+    import numpy as np
+
+    def lerp(kk: np.ndarray) -> np.ndarray:
+        row_i: np.ndarray = v[j, kk, i]
+        row_i1: np.ndarray = v[j, kk, np.minimum(i + 1, v.shape[2] - 1)]
+        return np.where(f == 0.0, row_i, row_i + f * (row_i1 - row_i))
+
+    first = lerp(k)
+    return np.where(h == 0.0, first, first + h * (lerp(np.minimum(k + 1, v.shape[1] - 1)) - first))
+
+
+__all__ = ["HALF_PI", "TableGrid", "design_for_l3", "max_zv_delay", "segment", "table_grid"]
