@@ -12,9 +12,9 @@ import math
 from collections.abc import Iterable
 
 from awp_console.config.awp import ShaperTable
-from ref_control_v0.shaper_table import HALF_PI, TableGrid, max_zv_delay
 from awp_console.control.shapers import KINDS, SHAPERS, check_mode, zvd
 from awp_console.errors import InputError
+from ref_control_v0.shaper_table import HALF_PI, TableGrid, max_zv_delay
 
 _NAN = float("nan")
 # (kind, amplitudes, delay fractions c_i, design last delay s, omega rad/s, zeta)

@@ -36,15 +36,15 @@ from dataclasses import dataclass
 from typing import Literal
 
 from awp_console.config.awp import AwpMachine, stale_horizons_s
-from ref_control_v0.axis import AxisController, AxisDrive
-from ref_control_v0.deflection import delta_theta2, sag_function
-from ref_control_v0.kinematics import Actuators, Joints, Kinematics, Pose
 from awp_console.control.path_timing import TopSpeeds, describe_overspeed, overspeed
-from ref_control_v0.plausibility import SPN_READING, PlausibilityMonitor, params_from_machine
 from awp_console.control.shapers import SHAPER_KINDS  # one list, derived from the shaper table
-from ref_control_v0.axis_shaper import AxisShaper
 from awp_console.errors import InputError
 from awp_console.link.signals import AXES, SPN_COMMAND, SPN_LOAD, SPN_LOOP, SPN_TILT, Fault, SensorFrame, ValveDemands
+from ref_control_v0.axis import AxisController, AxisDrive
+from ref_control_v0.axis_shaper import AxisShaper
+from ref_control_v0.deflection import delta_theta2, sag_function
+from ref_control_v0.kinematics import Actuators, Joints, Kinematics, Pose
+from ref_control_v0.plausibility import SPN_READING, PlausibilityMonitor, params_from_machine
 
 Mode = Literal["open_loop", "cartesian"]
 MODES = ("open_loop", "cartesian")

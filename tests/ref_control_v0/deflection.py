@@ -20,8 +20,8 @@ import math
 from collections.abc import Callable
 
 from awp_console.config.awp import DeflectionEstimate
-from ref_control_v0.kinematics import Joints
 from awp_console.errors import InputError
+from ref_control_v0.kinematics import Joints
 
 G = 9.80665  # m/s^2, standard gravity
 
