@@ -17,6 +17,7 @@ from awp_console.control.shapers import KINDS, SHAPERS, check_mode, zvd
 from awp_console.errors import InputError
 
 _NAN = float("nan")
+_PI = math.pi
 # (kind, amplitudes, delay fractions c_i, design last delay s, omega rad/s, zeta)
 _Shape = tuple[str, tuple[float, ...], tuple[float, ...], float, float, float]
 
@@ -246,10 +247,10 @@ class AxisShaper:
                     omega, zeta = self._grid.at(x, p, e)  # type: ignore[union-attr]  # tvzv has its table
                     if zeta != self._zeta:  # A1 depends on zeta alone
                         zs = math.sqrt(1.0 - zeta * zeta)
-                        a1 = 1.0 / (1.0 + math.exp(-zeta * math.pi / zs))
+                        a1 = 1.0 / (1.0 + math.exp(-zeta * _PI / zs))
                         self._amps = (a1, 1.0 - a1)
                         self._zs = zs
-                    self._D, self._omega, self._zeta = math.pi / (omega * self._zs), omega, zeta
+                    self._D, self._omega, self._zeta = _PI / (omega * self._zs), omega, zeta
             elif self._D == 0.0 and self._omega != self._omega:
                 raise InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
         pending = self._pending
@@ -263,13 +264,12 @@ class AxisShaper:
         if d == 0.0:
             out = u
         else:
-            amps, cs = self._amps, self._c
+            amps = self._amps
             # u + sum_j A_j (u(t - tau_j) - u): equal to sum_j A_j u(t - tau_j) as the A_j sum to
             # 1 (c_0 = 0: the first impulse reads u itself), and exactly u for a constant history
-            out = u
             rate = self.rate_hz
-            for j in range(1, len(amps)):
-                x = cs[j] * d * rate  # delay in ticks
+            if len(amps) == 2:  # ZV (fixed or tvzv): the loop below for its one delayed impulse
+                x = self._c[1] * d * rate  # delay in ticks
                 i = int(x)
                 f = x - i
                 if f > 0.999999999:  # float noise just below a whole tick
@@ -278,7 +278,21 @@ class AxisShaper:
                 v = buf[(k - i) % n]
                 if f > 0.0:
                     v += f * (buf[(k - i - 1) % n] - v)
-                out += amps[j] * (v - u)
+                out = u + amps[1] * (v - u)
+            else:
+                out = u
+                cs = self._c
+                for j in range(1, len(amps)):
+                    x = cs[j] * d * rate  # delay in ticks
+                    i = int(x)
+                    f = x - i
+                    if f > 0.999999999:  # float noise just below a whole tick
+                        i += 1
+                        f = 0.0
+                    v = buf[(k - i) % n]
+                    if f > 0.0:
+                        v += f * (buf[(k - i - 1) % n] - v)
+                    out += amps[j] * (v - u)
         if pending is not None and d == 0.0:
             self._pending = None
             self._apply(pending)

@@ -476,6 +476,24 @@ class Kinematics:
         t1d = (c1 * yd - s1 * xd) / rho
         return _new(Joints, (t1d, (-c2 * vr - s2 * zd) / l3, c2 * zd - s2 * vr, pose_rate.phi - t1d))
 
+    def joint_rates_lever(self, j: Joints, pose_rate: Pose) -> tuple[Joints, float]:
+        """(:meth:`joint_rates`, :meth:`dl_ab_dtheta2` at ``j.theta2``) in one call: the same
+        floats as the two calls (the controller's rate limit, every tick in motion)."""
+        t1, t2 = j[0], j[1]
+        c1, s1 = math.cos(t1), math.sin(t1)
+        c2, s2 = math.cos(t2), math.sin(t2)
+        xd, yd, zd = pose_rate[0], pose_rate[1], pose_rate[2]
+        vr = c1 * xd + s1 * yd
+        l3 = j[2]
+        rho = self.L - l3 * s2
+        if rho < _RHO_MIN_M and rho > -_RHO_MIN_M:  # abs(rho) < _RHO_MIN_M
+            rho = _RHO_MIN_M if rho >= 0.0 else -_RHO_MIN_M
+        t1d = (c1 * yd - s1 * xd) / rho
+        g = self._gamma0 - t2
+        k1 = self._k1
+        lever = -0.5 * k1 * math.sin(g) / math.sqrt(self._k2 - k1 * math.cos(g))
+        return _new(Joints, (t1d, (-c2 * vr - s2 * zd) / l3, c2 * zd - s2 * vr, pose_rate[3] - t1d)), lever
+
     def _rates(self, j: Joints, pose_rate: Pose) -> tuple[float, float, float, float]:
         c1, s1 = math.cos(j.theta1), math.sin(j.theta1)
         c2, s2 = math.cos(j.theta2), math.sin(j.theta2)
