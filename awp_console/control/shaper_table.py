@@ -53,9 +53,23 @@ class TableGrid:
         """(omega, zeta) at (l3, payload, elevation): :func:`segment` per axis, then the
         trilinear blend by :func:`_bilerp`'s operations, written out (the per-tick path of the
         time-varying ZV: the same floats, without the calls)."""
-        i, f = self._locate(0, self.xs, l3)
-        j, g = self._locate(1, self.ps, payload_kg)
-        k, h = self._locate(2, self.es, elevation_rad)
+        # _locate per axis, its common case (the value inside the last lookup's cell) written out
+        cx, cp, ce = self._cell
+        lo, hi, i = cx
+        if lo <= l3 < hi:
+            f = (l3 - lo) / (hi - lo)
+        else:
+            i, f = self._locate(0, self.xs, l3)
+        lo, hi, j = cp
+        if lo <= payload_kg < hi:
+            g = (payload_kg - lo) / (hi - lo)
+        else:
+            j, g = self._locate(1, self.ps, payload_kg)
+        lo, hi, k = ce
+        if lo <= elevation_rad < hi:
+            h = (elevation_rad - lo) / (hi - lo)
+        else:
+            k, h = self._locate(2, self.es, elevation_rad)
         # the trilinear blend, _blend's operations written out on the cell's corner values
         # (read from the lists once per cell, not per lookup)
         if i != self._ci or j != self._cj or k != self._ck:
