@@ -70,6 +70,7 @@ def test_the_tick_matches_the_old_code_path_over_a_20_s_closed_loop_run(sdc):
     loop = MachineLoop(MACHINE, link, ctl)
     step = ctl.step
     seen = {"ticks": 0, "designs": set(), "moving": 0}
+    bad: list[str] = []
 
     def both(t_s, frame, cmd, command_age_s=0.0, stop=None):
         d = step(t_s, frame, cmd, command_age_s, stop)
@@ -81,12 +82,16 @@ def test_the_tick_matches_the_old_code_path_over_a_20_s_closed_loop_run(sdc):
             )
         r = ref.step(t_s, frame, rcmd, command_age_s, stop)
         k = seen["ticks"]
-        assert _same(tuple(d), tuple(r)), f"tick {k}: demands {d} != reference {r}"
         s, rs = ctl.status, ref.status
         assert s is not None and rs is not None
+        # (recorded, not raised: the loop would turn an exception into a loop fault)
+        if not _same(tuple(d), tuple(r)):
+            bad.append(f"tick {k}: demands {d} != reference {r}")
         for name in ("enabled", "sag_rad", "x_d", "u", "u_s", "shaping", "payload_kg", "clamped", "reason", "faults"):
-            assert _same(getattr(s, name), getattr(rs, name)), f"tick {k}: status.{name}"
-        assert _same(tuple(s.joints), tuple(rs.joints)) and _same(tuple(s.actuators), tuple(rs.actuators))
+            if not _same(getattr(s, name), getattr(rs, name)):
+                bad.append(f"tick {k}: status.{name} {getattr(s, name)} != reference {getattr(rs, name)}")
+        if not (_same(tuple(s.joints), tuple(rs.joints)) and _same(tuple(s.actuators), tuple(rs.actuators))):
+            bad.append(f"tick {k}: measured joints or actuators differ")
         seen["ticks"] = k + 1
         seen["designs"].add(s.shaping[:4])
         seen["moving"] += s.enabled and any(s.u_s)
@@ -102,6 +107,7 @@ def test_the_tick_matches_the_old_code_path_over_a_20_s_closed_loop_run(sdc):
             loop.step()
     finally:
         link.close()
+    assert not bad, f"{len(bad)} differences from the old code path, the first: {bad[0]}"
     assert not loop.loop_faults
     assert seen["ticks"] == DT_TICKS
     # the run exercised what it is meant to: motion on most ticks, the tvzv re-designing
