@@ -18,6 +18,7 @@ from awp_console.errors import InputError
 
 _NAN = float("nan")
 _PI = math.pi
+_floor = math.floor
 # (kind, amplitudes, delay fractions c_i, design last delay s, omega rad/s, zeta)
 _Shape = tuple[str, tuple[float, ...], tuple[float, ...], float, float, float]
 
@@ -270,7 +271,7 @@ class AxisShaper:
             rate = self.rate_hz
             if len(amps) == 2:  # ZV (fixed or tvzv): the loop below for its one delayed impulse
                 x = self._c[1] * d * rate  # delay in ticks
-                i = int(x)
+                i = _floor(x)  # int(x) for x >= 0 (a delay), the cheaper call
                 f = x - i
                 if f > 0.999999999:  # float noise just below a whole tick
                     i += 1
@@ -284,7 +285,7 @@ class AxisShaper:
                 cs = self._c
                 for j in range(1, len(amps)):
                     x = cs[j] * d * rate  # delay in ticks
-                    i = int(x)
+                    i = _floor(x)  # int(x) for x >= 0 (a delay), the cheaper call
                     f = x - i
                     if f > 0.999999999:  # float noise just below a whole tick
                         i += 1

@@ -309,14 +309,19 @@ class Kinematics:
         rho = math.hypot(x, y)
         t1 = math.atan2(y, x) if rho > 0.0 else theta1_near  # on the slew axis theta1 is free
         t1_lo, t1_hi, t2_lo, t2_hi, l3_lo, l3_hi, t5_lo, t5_hi, z_lo, reach_hi = self._box
-        t1 += TWO_PI * round((theta1_near - t1) / TWO_PI)  # _theta1_branch (t1_lo/hi: limits +- _TOL)
+        # _theta1_branch (t1_lo/hi: limits +- _TOL). round(q) as (0 if -0.5 < q < 0.5 else round(q)):
+        # the same value, without round()'s call in the common case (~0.4 us each on a slow
+        # machine, three a tick); NaN and inf still reach round() and raise
+        q = (theta1_near - t1) / TWO_PI
+        t1 += TWO_PI * (0 if -0.5 < q < 0.5 else round(q))
         if t1 > t1_hi and t1 - TWO_PI >= t1_lo:
             t1 -= TWO_PI
         elif t1 < t1_lo and t1 + TWO_PI <= t1_hi:
             t1 += TWO_PI
         r = rho - self.L
         t5 = p.phi - t1
-        t5 -= TWO_PI * round((t5 - self._t5_mid) / TWO_PI)
+        q = (t5 - self._t5_mid) / TWO_PI
+        t5 -= TWO_PI * (0 if -0.5 < q < 0.5 else round(q))
         t2 = math.atan2(-r, z)
         l3 = math.hypot(r, z)
         j = _new(Joints, (t1, t2, l3, t5))
@@ -425,7 +430,8 @@ class Kinematics:
         if self._gamma_upper:
             g = TWO_PI - g
         t2 = self._gamma0 - g
-        return t2 - TWO_PI * round((t2 - self._t2_mid) / TWO_PI)
+        q = (t2 - self._t2_mid) / TWO_PI
+        return t2 - TWO_PI * (0 if -0.5 < q < 0.5 else round(q))  # round(q), see ik_clamped
 
     def to_actuators(self, j: Joints) -> Actuators:
         """Eq. 12: Y(Theta) = [theta1, L_AB(theta2), l3, theta5]."""
