@@ -56,6 +56,7 @@ FMI_STALE = 9  # abnormal update rate
 FMI_ERRATIC = 2  # data erratic (a reading out of its range)
 _new = tuple.__new__  # a named tuple from a tuple of every field, without its Python-level __new__
 _ZERO4 = (0.0, 0.0, 0.0, 0.0)
+_T4 = tuple[float, float, float, float]  # a Pose's, Joints' or Actuators' fields, as a plain tuple
 
 
 @dataclass(frozen=True, slots=True)
@@ -533,21 +534,22 @@ class Controller:
             for a in self.axes:
                 a.reset()
         x = self._x_d
-        jr = None  # joint rates of the stick rate, when _limit_rate has them
+        jr: _T4 | None = None  # joint rates of the stick rate, when _limit_rate has them
+        rate: _T4  # the tick's X_d rate: a Pose or its plain tuple (x, y, z, phi)
         if cmd.target is not None:
             x_new, rate = cmd.target.pose, cmd.target.rate
         else:
             k = cmd.speed
             vm = self._v_max
             s = cmd.sticks
-            rate = _new(Pose, (s[0] * vm[0] * k, s[1] * vm[1] * k, s[2] * vm[2] * k, s[3] * vm[3] * k))
+            rate = (s[0] * vm[0] * k, s[1] * vm[1] * k, s[2] * vm[2] * k, s[3] * vm[3] * k)
             if s[0] or s[1] or s[2] or s[3]:
                 rate, jr = self._limit_rate(self._j_d or kin.ik_clamped(x, j_a.theta1)[0], rate)
             x_new = _new(Pose, (x[0] + rate[0] * dt, x[1] + rate[1] * dt, x[2] + rate[2] * dt, x[3] + rate[3] * dt))
         j_d, clamped = kin.ik_clamped(x_new, j_a.theta1)  # Theta_d (eq. 8)
         if clamped:  # hold X_d at the reachable pose: stop at the envelope, never jump
             x_new = kin.fk(j_d)
-            rate = _new(Pose, _ZERO4)
+            rate = _ZERO4
             jr = None
         self._x_d = x_new
         self._j_d = j_d
@@ -557,15 +559,16 @@ class Controller:
         if jr is None:  # actuator_rates(j_d, rate), its lever shared with Y_d
             jr = kin.joint_rates(j_d, rate)
         # else: the Jacobian of the previous X_d (one tick, <= 5 mm away): feedforward only
-        ydot = _new(Actuators, (jr[0], lever * jr[1], jr[2], jr[3]))
+        ydot = (jr[0], lever * jr[1], jr[2], jr[3])  # Y_d's rate (an Actuators' fields)
         if cmd.target is not None:  # a scripted path: say if it was slowed or asks too much
-            need, axis = overspeed(ydot, self._top)
+            ydot_a = _new(Actuators, ydot)
+            need, axis = overspeed(ydot_a, self._top)
             note = cmd.target.note
             if need > 1.0:
                 note = (
                     (note + "; " if note else "")
                     + "target faster than the actuators: "
-                    + describe_overspeed(ydot, self._top, axis)
+                    + describe_overspeed(ydot_a, self._top, axis)
                 )
             if note:
                 self._notes = (note,)
@@ -578,14 +581,15 @@ class Controller:
         )
         return q, clamped
 
-    def _limit_rate(self, j: Joints, rate: Pose) -> tuple[Pose, Joints]:
+    def _limit_rate(self, j: Joints, rate: _T4) -> tuple[_T4, _T4]:
         """Scale the operator's Cartesian rate down (direction kept, so the path stays straight):
         - so that no actuator needs more than ``_FLOW_MARGIN`` of its valve's flow (coordinated
           motion: the slowest axis sets the pace instead of saturating and bending the path);
         - so that X_d can stop before a joint limit (linear braking zone of one ``stop_ramp_s``
           of travel) instead of hitting it at full speed.
-        ``j``: the rigid joints of the current X_d. Returns the rate and its joint rates.
-        (The per-axis loops are written out, one axis after the other in the same order.)"""
+        ``j``: the rigid joints of the current X_d. Returns the rate and its joint rates (plain
+        4-tuples: Pose's and Joints' fields)."""
+        # (the per-axis loops are written out, one axis after the other in the same order)
         jr, lever = self.kin.joint_rates_lever(j, rate)
         v0, v1, v2, v3 = jr
         v1 = lever * v1  # actuator speeds: the lift's joint rate becomes the cylinder's (eq. 11)
@@ -607,25 +611,47 @@ class Controller:
         # braking zones, the four joints in turn: X_d stops within one stop ramp of a limit
         brake = scale * self._brake_s
         lo0, hi0, lo1, hi1, lo2, hi2, lo3, hi3 = self._joint_ranges_flat
-        for v, q, lo, hi in (
-            (jr[0], j[0], lo0, hi0),
-            (jr[1], j[1], lo1, hi1),
-            (jr[2], j[2], lo2, hi2),
-            (jr[3], j[3], lo3, hi3),
-        ):
-            if v > 0.0:
-                travel, dist = v * brake, hi - q
-            else:
-                travel, dist = -v * brake, q - lo
-            if travel > 1e-12 and dist < travel:
-                f = (0.0 if dist < 0.0 else dist) / travel  # max(dist, 0.0), -0.0 and NaN included
-                scale *= f
-                brake *= f
+        v, q = jr[0], j[0]
+        if v > 0.0:
+            travel, dist = v * brake, hi0 - q
+        else:
+            travel, dist = -v * brake, q - lo0
+        if travel > 1e-12 and dist < travel:
+            f = (0.0 if dist < 0.0 else dist) / travel  # max(dist, 0.0), -0.0 and NaN included
+            scale *= f
+            brake *= f
+        v, q = jr[1], j[1]
+        if v > 0.0:
+            travel, dist = v * brake, hi1 - q
+        else:
+            travel, dist = -v * brake, q - lo1
+        if travel > 1e-12 and dist < travel:
+            f = (0.0 if dist < 0.0 else dist) / travel  # max(dist, 0.0), -0.0 and NaN included
+            scale *= f
+            brake *= f
+        v, q = jr[2], j[2]
+        if v > 0.0:
+            travel, dist = v * brake, hi2 - q
+        else:
+            travel, dist = -v * brake, q - lo2
+        if travel > 1e-12 and dist < travel:
+            f = (0.0 if dist < 0.0 else dist) / travel  # max(dist, 0.0), -0.0 and NaN included
+            scale *= f
+            brake *= f
+        v, q = jr[3], j[3]
+        if v > 0.0:
+            travel, dist = v * brake, hi3 - q
+        else:
+            travel, dist = -v * brake, q - lo3
+        if travel > 1e-12 and dist < travel:
+            f = (0.0 if dist < 0.0 else dist) / travel  # max(dist, 0.0), -0.0 and NaN included
+            scale *= f
+            brake *= f
         if scale >= 1.0:
             return rate, jr
         return (
-            _new(Pose, (rate[0] * scale, rate[1] * scale, rate[2] * scale, rate[3] * scale)),
-            _new(Joints, (jr[0] * scale, jr[1] * scale, jr[2] * scale, jr[3] * scale)),
+            (rate[0] * scale, rate[1] * scale, rate[2] * scale, rate[3] * scale),
+            (jr[0] * scale, jr[1] * scale, jr[2] * scale, jr[3] * scale),
         )
 
 

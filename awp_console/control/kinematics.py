@@ -459,7 +459,7 @@ class Kinematics:
         return (l3 - self._l3_0) / self._tele_ratio
 
     # ---- velocities (Jacobians) ----------------------------------------------------------------
-    def joint_rates(self, j: Joints, pose_rate: Pose) -> Joints:
+    def joint_rates(self, j: Joints, pose_rate: Pose | tuple[float, float, float, float]) -> Joints:
         """Joint velocities for the tip velocity ``pose_rate`` at joints ``j`` (closed-form J^-1).
 
         Differentiating eqs. 6-7: with rho = L_O0O1 - l3 sin(theta2) the reach from the slew axis,
@@ -473,18 +473,21 @@ class Kinematics:
         t1, t2 = j.theta1, j.theta2
         c1, s1 = math.cos(t1), math.sin(t1)
         c2, s2 = math.cos(t2), math.sin(t2)
-        xd, yd, zd = pose_rate.x, pose_rate.y, pose_rate.z
+        xd, yd, zd = pose_rate[0], pose_rate[1], pose_rate[2]  # x, y, z (a Pose or a plain 4-tuple)
         vr = c1 * xd + s1 * yd
         l3 = j.l3
         rho = self.L - l3 * s2
         if rho < _RHO_MIN_M and rho > -_RHO_MIN_M:  # abs(rho) < _RHO_MIN_M
             rho = _RHO_MIN_M if rho >= 0.0 else -_RHO_MIN_M
         t1d = (c1 * yd - s1 * xd) / rho
-        return _new(Joints, (t1d, (-c2 * vr - s2 * zd) / l3, c2 * zd - s2 * vr, pose_rate.phi - t1d))
+        return _new(Joints, (t1d, (-c2 * vr - s2 * zd) / l3, c2 * zd - s2 * vr, pose_rate[3] - t1d))
 
-    def joint_rates_lever(self, j: Joints, pose_rate: Pose) -> tuple[Joints, float]:
+    def joint_rates_lever(
+        self, j: Joints, pose_rate: tuple[float, float, float, float]
+    ) -> tuple[tuple[float, float, float, float], float]:
         """(:meth:`joint_rates`, :meth:`dl_ab_dtheta2` at ``j.theta2``) in one call: the same
-        floats as the two calls (the controller's rate limit, every tick in motion)."""
+        floats as the two calls (the controller's rate limit, every tick in motion); the joint
+        rates as a plain 4-tuple (theta1, theta2, l3, theta5 order), not a :class:`Joints`."""
         t1, t2 = j[0], j[1]
         c1, s1 = math.cos(t1), math.sin(t1)
         c2, s2 = math.cos(t2), math.sin(t2)
@@ -498,7 +501,7 @@ class Kinematics:
         g = self._gamma0 - t2
         k1 = self._k1
         lever = -0.5 * k1 * math.sin(g) / math.sqrt(self._k2 - k1 * math.cos(g))
-        return _new(Joints, (t1d, (-c2 * vr - s2 * zd) / l3, c2 * zd - s2 * vr, pose_rate[3] - t1d)), lever
+        return (t1d, (-c2 * vr - s2 * zd) / l3, c2 * zd - s2 * vr, pose_rate[3] - t1d), lever
 
     def _rates(self, j: Joints, pose_rate: Pose) -> tuple[float, float, float, float]:
         c1, s1 = math.cos(j.theta1), math.sin(j.theta1)
