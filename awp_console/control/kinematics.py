@@ -309,14 +309,19 @@ class Kinematics:
         rho = math.hypot(x, y)
         t1 = math.atan2(y, x) if rho > 0.0 else theta1_near  # on the slew axis theta1 is free
         t1_lo, t1_hi, t2_lo, t2_hi, l3_lo, l3_hi, t5_lo, t5_hi, z_lo, reach_hi = self._box
-        t1 += TWO_PI * round((theta1_near - t1) / TWO_PI)  # _theta1_branch (t1_lo/hi: limits +- _TOL)
+        # _theta1_branch (t1_lo/hi: limits +- _TOL). round(q) as (0 if -0.5 < q < 0.5 else round(q)):
+        # the same value, without round()'s call in the common case (~0.4 us each on a slow
+        # machine, three a tick); NaN and inf still reach round() and raise
+        q = (theta1_near - t1) / TWO_PI
+        t1 += TWO_PI * (0 if -0.5 < q < 0.5 else round(q))
         if t1 > t1_hi and t1 - TWO_PI >= t1_lo:
             t1 -= TWO_PI
         elif t1 < t1_lo and t1 + TWO_PI <= t1_hi:
             t1 += TWO_PI
         r = rho - self.L
         t5 = p.phi - t1
-        t5 -= TWO_PI * round((t5 - self._t5_mid) / TWO_PI)
+        q = (t5 - self._t5_mid) / TWO_PI
+        t5 -= TWO_PI * (0 if -0.5 < q < 0.5 else round(q))
         t2 = math.atan2(-r, z)
         l3 = math.hypot(r, z)
         j = _new(Joints, (t1, t2, l3, t5))
@@ -425,7 +430,8 @@ class Kinematics:
         if self._gamma_upper:
             g = TWO_PI - g
         t2 = self._gamma0 - g
-        return t2 - TWO_PI * round((t2 - self._t2_mid) / TWO_PI)
+        q = (t2 - self._t2_mid) / TWO_PI
+        return t2 - TWO_PI * (0 if -0.5 < q < 0.5 else round(q))  # round(q), see ik_clamped
 
     def to_actuators(self, j: Joints) -> Actuators:
         """Eq. 12: Y(Theta) = [theta1, L_AB(theta2), l3, theta5]."""
@@ -453,7 +459,7 @@ class Kinematics:
         return (l3 - self._l3_0) / self._tele_ratio
 
     # ---- velocities (Jacobians) ----------------------------------------------------------------
-    def joint_rates(self, j: Joints, pose_rate: Pose) -> Joints:
+    def joint_rates(self, j: Joints, pose_rate: Pose | tuple[float, float, float, float]) -> Joints:
         """Joint velocities for the tip velocity ``pose_rate`` at joints ``j`` (closed-form J^-1).
 
         Differentiating eqs. 6-7: with rho = L_O0O1 - l3 sin(theta2) the reach from the slew axis,
@@ -467,14 +473,35 @@ class Kinematics:
         t1, t2 = j.theta1, j.theta2
         c1, s1 = math.cos(t1), math.sin(t1)
         c2, s2 = math.cos(t2), math.sin(t2)
-        xd, yd, zd = pose_rate.x, pose_rate.y, pose_rate.z
+        xd, yd, zd = pose_rate[0], pose_rate[1], pose_rate[2]  # x, y, z (a Pose or a plain 4-tuple)
         vr = c1 * xd + s1 * yd
         l3 = j.l3
         rho = self.L - l3 * s2
         if rho < _RHO_MIN_M and rho > -_RHO_MIN_M:  # abs(rho) < _RHO_MIN_M
             rho = _RHO_MIN_M if rho >= 0.0 else -_RHO_MIN_M
         t1d = (c1 * yd - s1 * xd) / rho
-        return _new(Joints, (t1d, (-c2 * vr - s2 * zd) / l3, c2 * zd - s2 * vr, pose_rate.phi - t1d))
+        return _new(Joints, (t1d, (-c2 * vr - s2 * zd) / l3, c2 * zd - s2 * vr, pose_rate[3] - t1d))
+
+    def joint_rates_lever(
+        self, j: Joints, pose_rate: tuple[float, float, float, float]
+    ) -> tuple[tuple[float, float, float, float], float]:
+        """(:meth:`joint_rates`, :meth:`dl_ab_dtheta2` at ``j.theta2``) in one call: the same
+        floats as the two calls (the controller's rate limit, every tick in motion); the joint
+        rates as a plain 4-tuple (theta1, theta2, l3, theta5 order), not a :class:`Joints`."""
+        t1, t2 = j[0], j[1]
+        c1, s1 = math.cos(t1), math.sin(t1)
+        c2, s2 = math.cos(t2), math.sin(t2)
+        xd, yd, zd = pose_rate[0], pose_rate[1], pose_rate[2]
+        vr = c1 * xd + s1 * yd
+        l3 = j[2]
+        rho = self.L - l3 * s2
+        if rho < _RHO_MIN_M and rho > -_RHO_MIN_M:  # abs(rho) < _RHO_MIN_M
+            rho = _RHO_MIN_M if rho >= 0.0 else -_RHO_MIN_M
+        t1d = (c1 * yd - s1 * xd) / rho
+        g = self._gamma0 - t2
+        k1 = self._k1
+        lever = -0.5 * k1 * math.sin(g) / math.sqrt(self._k2 - k1 * math.cos(g))
+        return (t1d, (-c2 * vr - s2 * zd) / l3, c2 * zd - s2 * vr, pose_rate[3] - t1d), lever
 
     def _rates(self, j: Joints, pose_rate: Pose) -> tuple[float, float, float, float]:
         c1, s1 = math.cos(j.theta1), math.sin(j.theta1)
