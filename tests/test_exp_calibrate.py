@@ -18,6 +18,7 @@ from awp_console.experiments.calibrate import (
     fit_deflection,
     fit_lengths,
     identify_point,
+    identify_ring_downs,
     run_ring_downs,
 )
 
@@ -57,6 +58,8 @@ def test_ring_downs_in_worker_processes_equal_the_serial_ones(machine):
     for a, b in zip(serial, pooled):
         assert np.array_equal(a.t, b.t) and np.array_equal(a.accel, b.accel)  # bit for bit
         assert (a.t_zero, a.omega_true, a.elevation_stop_deg) == (b.t_zero, b.omega_true, b.elevation_stop_deg)
+    # identified in the workers (the job carries no machine: the workers hold it) = identified here
+    assert identify_ring_downs(machine, grid, jobs=2) == [identify_point(rd, r) for rd, r in zip(grid, serial)]
 
 
 def test_fit_recovers_a_power_law_and_the_table_loads():

@@ -184,6 +184,17 @@ def run_ring_downs(machine: AwpMachine, cases: list[RingDown], jobs: int | None 
     return pool_map(run_ring_down, [(machine, rd) for rd in cases], machine, jobs)
 
 
+def ring_down_point(job) -> ModalPoint:
+    """One ring-down and its identification (a worker's job: the record stays in the worker)."""
+    return identify_point(job[1], run_ring_down(job))
+
+
+def identify_ring_downs(machine: AwpMachine, cases: list[RingDown], jobs: int | None = None) -> list[ModalPoint]:
+    """Every ring-down identified, in order, in worker processes (identical to a serial run of
+    :func:`run_ring_down` and :func:`identify_point`): the fits run in the workers, too."""
+    return pool_map(ring_down_point, [(machine, rd) for rd in cases], machine, jobs)
+
+
 @dataclass(frozen=True)
 class LengthFit:
     """f_omega(l3), f_zeta(l3): polynomial coefficients in log l3 (highest power first)."""
@@ -526,8 +537,7 @@ def run(args: argparse.Namespace) -> int:
     if args.deflection:
         return run_deflection(args, machine)
     grid = plan(args, machine)
-    records = run_ring_downs(machine, grid, args.jobs)
-    points = [identify_point(rd, rec) for rd, rec in zip(grid, records)]
+    points = identify_ring_downs(machine, grid, args.jobs)
     axes = sorted({p.axis for p in points}, key=("lift", "slew").index)
     payloads = sorted({p.payload_kg for p in points})
     elevations = sorted({p.elevation_deg for p in points})

@@ -51,10 +51,42 @@ def start_method() -> str:
     return "spawn"
 
 
+_worker: dict = {}  # in a worker process: "machine", the machine its jobs refer to
+
+
+def _init_worker(machine: AwpMachine) -> None:
+    """A worker's start (the pool's initializer): the machine its jobs refer to, the modal table
+    and the compiled step. Forked workers inherit them from the parent (nothing to do but note
+    the machine); spawned ones build them here, once per worker rather than once per case."""
+    _worker["machine"] = machine
+    _prepare(machine)
+
+
+def _prepare(machine: AwpMachine) -> None:
+    from awp_console.control.shaper_table import max_zv_delay
+    from awp_console.sim.modal_table import modal_table
+    from awp_console.sim.plant_jit import kernels
+
+    modal_table(machine)
+    kernels()
+    for table in (machine.controller.shaper.lift, machine.controller.shaper.slew):
+        max_zv_delay(table)
+
+
+def _call(job):
+    """A job of :func:`pool_map` in a worker: ``fn(w)``, the machine put back where it was cut."""
+    fn, cut, rest = job
+    return fn((_worker["machine"], *rest) if cut else rest)
+
+
 def pool_map(fn, work: list, machine: AwpMachine, jobs: int | None = None) -> list:
     """``[fn(w) for w in work]``, in ``jobs`` (default :func:`cpu_count`) worker processes when
     there are several, in order. Forked workers inherit what the parent computed here (the
-    modal table, the shapers' history sizing); spawned ones (:func:`start_method`) rebuild it."""
+    modal table, the shapers' history sizing); spawned ones (:func:`start_method`) rebuild it,
+    once each (the pool's initializer). A job that is a tuple starting with ``machine`` is sent
+    without it (the workers hold it from their start: a machine is about 25 kB of pickle a job).
+    Jobs go out one at a time, so a worker that drew short cases takes the next one while the
+    other is still on a long one (cases differ several-fold: settling, ring-down lengths)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
@@ -63,16 +95,14 @@ def pool_map(fn, work: list, machine: AwpMachine, jobs: int | None = None) -> li
     jobs = jobs or cpu_count()
     if jobs <= 1 or len(work) <= 1:
         return [fn(w) for w in track(work, "runs")]
-    from awp_console.control.shaper_table import max_zv_delay
-    from awp_console.sim.modal_table import modal_table
-    from awp_console.sim.plant_jit import kernels
-
-    modal_table(machine)  # built once here; forked workers inherit the cache
-    kernels()  # the compiled step loaded once here, too
-    for table in (machine.controller.shaper.lift, machine.controller.shaper.slew):
-        max_zv_delay(table)
+    _prepare(machine)  # built once here; forked workers inherit the caches
     ctx = multiprocessing.get_context(start_method())
     workers = min(jobs, len(work))
-    chunk = max(1, len(work) // (workers * 8))  # fewer round trips, still balanced
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
-        return list(track(ex.map(fn, work, chunksize=chunk), "runs", total=len(work)))
+    sent = []
+    for w in work:
+        cut = isinstance(w, tuple) and len(w) > 0 and w[0] is machine
+        sent.append((fn, cut, w[1:] if cut else w))
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(machine,)
+    ) as ex:
+        return list(track(ex.map(_call, sent, chunksize=1), "runs", total=len(work)))
