@@ -189,3 +189,42 @@ def test_elevation_set_gives_one_case_each_and_the_cut_table(machine):
     assert s["tvzv_rms_cut_pct_by_plane"]["lift"] == {"min": 95.0, "median": 96.5, "n": 2}
     assert s["tvzv_rms_cut_pct_by_elevation"]["70"]["min"] == pytest.approx(95.0)
     assert s["tvzv_cuts_90pct_everywhere"] and "70 deg" in s["tvzv_worst_case"]
+
+
+@pytest.mark.parametrize("axis", ["lift", "slew"])
+def test_truth_probe_reads_the_twins_truth_bit_for_bit(machine, axis):
+    """The record's truth fields (TruthProbe, read from the state vector) equal the plant's own
+    Truth every tick: a move with the telescope out, the stop, the ring-out (flows through zero)."""
+    from awp_console.control.controller import OperatorCommand
+    from awp_console.experiments.shaping import AXIS_INDEX, TruthProbe, start_joints, twin_loop
+
+    ax = AXIS_INDEX[axis]
+    loop = twin_loop(machine, start_joints(machine, 12.0, default_elevation(axis)), 227.0)
+    loop.controller.set_shaper("tvzv")
+    probe = TruthProbe(loop.link.plant, ax)
+    got, want = [], []
+
+    def both(s):
+        tr = s.truth
+        got.append(probe.read())
+        want.append(
+            (
+                tr.joints.l3,
+                tr.deflection_lift_m,
+                tr.deflection_slew_m,
+                tr.omega_lift,
+                tr.omega_slew,
+                tr.zeta_lift,
+                tr.zeta_slew,
+                tr.tip,
+                tr.valve_flows_m3s[ax],
+            )
+        )
+
+    loop.add_listener(both)
+    sticks = [0.0, 0.0, 1.0, 0.0]
+    sticks[ax] = 1.0
+    loop.run(1.5, OperatorCommand(mode="open_loop", sticks=tuple(sticks), enable=True))
+    loop.run(1.5, OperatorCommand(mode="open_loop", enable=True))
+    assert len(got) == 300 and any(g[-1] != 0.0 for g in got) and got[-1][-1] == 0.0
+    assert got == want  # exact: the same floats

@@ -192,7 +192,8 @@ def run_move(machine: AwpMachine, mv: Move) -> Record:
     # at rest with enable held first, as an operator would: the shaper sees a flat history
     # (AxisShaper snaps its delay to the design value only on a tick with an unchanged command)
     loop.run(REST_S, stop)
-    loop.add_listener(lambda s: _log(rec, s, ax, mv.axis))
+    probe = TruthProbe(loop.link.plant, ax)
+    loop.add_listener(lambda s: _log(rec, s, ax, mv.axis, probe))
     loop.run(mv.move_s, go)
     rec.t_stop = loop.link.time_s
     loop.run(mv.after_s, stop)
@@ -201,21 +202,60 @@ def run_move(machine: AwpMachine, mv: Move) -> Record:
     return rec
 
 
-def _log(rec: Record, s, ax: int, axis: str) -> None:
-    st, tr = s.status, s.truth
+class TruthProbe:
+    """The twin's ground truth that a shaping record keeps, per tick: l3, the modal deflections,
+    frequencies and dampings, the true tip and the axis's delivered flow. Read from the plant's
+    state vector with the float operations of ``AwpPlant._truth_of`` (so the values are the
+    same, bit for bit: tests/test_exp_shaping.py compares them with ``truth()`` every tick),
+    without building the whole :class:`Truth` (its 20 fields and the lazy copy cost about
+    40 us a tick, most of a record's logging). Read right after a tick, where the loop's truth
+    of that tick was taken."""
+
+    def __init__(self, plant, ax: int):
+        from awp_console.sim import plant_layout as L
+
+        self.plant, self.ax = plant, ax
+        self._n = L.CORE_LEN
+        self._pos, self._th2, self._ql, self._qs, self._mode = L.POS, L.TH2, L.QL, L.QS, L.MODE
+        self._y, self._comp, self._stop = L.Y + ax, L.COMP + 2 * ax, L.AT_STOP + ax
+
+    def read(self) -> tuple:
+        """(l3, q_lift, q_slew, w_lift, w_slew, z_lift, z_slew, tip, flow of the axis)."""
+        p = self.plant
+        s = p.S[: self._n]
+        if not isinstance(s, list):
+            s = s.tolist()
+        pos = self._pos
+        x0, x2 = s[pos], s[pos + 2]
+        th2, qL, qS = s[self._th2], s[self._ql], s[self._qs]
+        l3 = p.l3_ret + p.tele_ratio * x2
+        s2, c2 = math.sin(th2), math.cos(th2)
+        s1, c1 = math.sin(x0), math.cos(x0)
+        r = p.L01 - l3 * s2 - c2 * qL
+        tip = (r * c1 - s1 * qS, r * s1 + c1 * qS, l3 * c2 - s2 * qL)
+        ax, yi, ci = self.ax, s[self._y], self._comp
+        stop = s[self._stop] != 0.0 and (yi > 0.0) == (s[pos + ax] >= p.stops[ax][1])
+        flow = 0.0 if stop else yi * (s[ci] if yi > 0.0 else s[ci + 1]) * p.qmax[ax]
+        m = self._mode
+        return l3, qL, qS, s[m], s[m + 2], s[m + 1], s[m + 3], tip, flow
+
+
+def _log(rec: Record, s, ax: int, axis: str, probe: TruthProbe) -> None:
+    st = s.status
     rec.t.append(s.t_s)
     rec.u.append(st.u[ax])
     rec.u_s.append(st.u_s[ax])
     rec.delay.append(st.delay_s[axis])
-    rec.l3.append(tr.joints.l3)
-    rec.q_lift.append(tr.deflection_lift_m)
-    rec.q_slew.append(tr.deflection_slew_m)
-    rec.w_lift.append(tr.omega_lift)
-    rec.w_slew.append(tr.omega_slew)
-    rec.z_lift.append(tr.zeta_lift)
-    rec.z_slew.append(tr.zeta_slew)
-    rec.tip.append(tr.tip)
-    rec.flow.append(tr.valve_flows_m3s[ax])
+    l3, q_lift, q_slew, w_lift, w_slew, z_lift, z_slew, tip, flow = probe.read()
+    rec.l3.append(l3)
+    rec.q_lift.append(q_lift)
+    rec.q_slew.append(q_slew)
+    rec.w_lift.append(w_lift)
+    rec.w_slew.append(w_slew)
+    rec.z_lift.append(z_lift)
+    rec.z_slew.append(z_slew)
+    rec.tip.append(tip)
+    rec.flow.append(flow)
     j = st.joints
     rec.theta15.append((j.theta1, j.theta5))
     for a in s.frame.accel:
