@@ -125,10 +125,12 @@ def run_ring_down(job) -> RingDownRecord:
     n_ramp = max(1, round(c.safety.stop_ramp_s / READ_S))
     n_rest, n_move = round(REST_S / READ_S), round(rd.move_s / READ_S)
     n_all = n_rest + n_move + n_ramp + round(rd.record_s / READ_S)
-    t, acc, th5 = [], [], []
+    samples: list = []  # the AccelSamples (t_s, ax, ay, az) as they arrive
+    th5: list[float] = []
     t_zero = math.nan
     fit_from = math.inf
     el_stop = w_true = z_true = math.nan
+    f_sent = None  # the plant holds its demands: sent again only when they change (same flows)
     for k in range(n_all):
         if k < n_rest:
             f = 0.0
@@ -139,21 +141,20 @@ def run_ring_down(job) -> RingDownRecord:
         if f == 0.0 and k >= n_rest and t_zero != t_zero:
             t_zero = link.time_s
             fit_from = t_zero + SETTLE_BEFORE_FIT_S
-        d = ValveDemands(lift_m3s=q * f) if rd.axis == "lift" else ValveDemands(slew_m3s=q * f)
-        link.send_demands(d)
+        if f != f_sent:
+            link.send_demands(ValveDemands(lift_m3s=q * f) if rd.axis == "lift" else ValveDemands(slew_m3s=q * f))
+            f_sent = f
         link.advance(READ_S)
         frame = link.read_sensors()
         if frame.accel:
-            y5 = frame.theta5_rad.value
-            for a in frame.accel:
-                t.append(a.t_s)
-                acc.append((a.ax_mps2, a.ay_mps2, a.az_mps2))
-                th5.append(y5)
+            samples.extend(frame.accel)
+            th5.extend([frame.theta5_rad.value] * len(frame.accel))
         if el_stop != el_stop and link.time_s >= fit_from:
             tr = link.truth()
             el_stop = math.degrees(kin.theta2_from_l_ab(frame.l_ab_m.value, clip=True)) + 90.0
             w_true, z_true = (tr.omega_lift, tr.zeta_lift) if rd.axis == "lift" else (tr.omega_slew, tr.zeta_slew)
-    return RingDownRecord(np.asarray(t), np.asarray(acc), np.asarray(th5), t_zero, el_stop, w_true, z_true)
+    rows = np.asarray(samples, dtype=float).reshape(-1, 4)
+    return RingDownRecord(rows[:, 0].copy(), rows[:, 1:].copy(), np.asarray(th5), t_zero, el_stop, w_true, z_true)
 
 
 def identify_point(rd: RingDown, rec: RingDownRecord) -> ModalPoint:
