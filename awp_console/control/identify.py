@@ -81,10 +81,15 @@ def fit_damped(
     s0 = envelope_decay(t, a, w0)
     z0 = min(max(s0 / w0, 1e-3), 0.5)
 
-    def basis(w: float, z: float) -> np.ndarray:
+    def basis(w: float, z: float) -> np.ndarray:  # the columns filled in place: column_stack's values
         sig, wd = z * w, w * math.sqrt(1 - z * z)
         e = np.exp(-sig * t)
-        return np.column_stack([e * np.cos(wd * t), e * np.sin(wd * t), np.ones_like(t)])
+        X = np.empty((len(t), 3))
+        wdt = wd * t
+        np.multiply(e, np.cos(wdt), out=X[:, 0])
+        np.multiply(e, np.sin(wdt), out=X[:, 1])
+        X[:, 2] = 1.0
+        return X
 
     def residual(p: np.ndarray) -> np.ndarray:  # variable projection: the linear amplitudes solved exactly per (w, z)
         X = basis(p[0], p[1])
