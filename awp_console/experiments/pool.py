@@ -102,7 +102,5 @@ def pool_map(fn, work: list, machine: AwpMachine, jobs: int | None = None) -> li
     for w in work:
         cut = isinstance(w, tuple) and len(w) > 0 and w[0] is machine
         sent.append((fn, cut, w[1:] if cut else w))
-    with ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(machine,)
-    ) as ex:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(machine,)) as ex:
         return list(track(ex.map(_call, sent, chunksize=1), "runs", total=len(work)))
