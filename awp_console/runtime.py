@@ -65,7 +65,7 @@ from awp_console.control.controller import (
 )
 from awp_console.errors import AwpError
 from awp_console.link.base import MachineLink
-from awp_console.link.signals import NEUTRAL, Fault, SensorFrame, ValveDemands
+from awp_console.signals import NEUTRAL, Fault, SensorFrame, ValveDemands
 
 #: loops running paced in their own thread (a test session stops what a test module left running)
 PACED: weakref.WeakSet[MachineLoop] = weakref.WeakSet()

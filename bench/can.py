@@ -57,7 +57,7 @@ def _latency_ms_p99(samples: int = 200) -> float:
     from awp_console.link import rig
     from awp_console.link.can_hub import CanHub
     from awp_console.link.codec import VALVE_STATUS, CanCodec
-    from awp_console.link.signals import ValveDemands
+    from awp_console.signals import ValveDemands
 
     logging.getLogger("can.interfaces.socketcand.socketcand").setLevel(logging.ERROR)  # split TCP reads
     codec = CanCodec()

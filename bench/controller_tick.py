@@ -18,7 +18,7 @@ import time
 
 from awp_console.config import load_machine
 from awp_console.control.controller import Controller, OperatorCommand
-from awp_console.link.signals import AccelSample, Reading, SensorFrame, ValveStatus
+from awp_console.signals import AccelSample, Reading, SensorFrame, ValveStatus
 
 
 class _Rig:

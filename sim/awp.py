@@ -40,7 +40,7 @@ from collections import deque
 
 import numpy as np
 
-from awp_console.link.signals import AccelSample, Reading, SensorFrame, ValveStatus
+from awp_console.signals import AccelSample, Reading, SensorFrame, ValveStatus
 from awp_console.sim import plant_layout as L
 from awp_console.sim.noise_streams import NoiseStreams
 from awp_console.sim.plant_base import PlantBase, PlantJoints, Truth

@@ -32,7 +32,7 @@ import dataclasses
 import math
 
 from awp_console.errors import InputError
-from awp_console.link.signals import Reading, SensorFrame
+from awp_console.signals import Reading, SensorFrame
 from awp_console.sim import plant_layout as L
 
 #: every fault's parameters and defaults (None: a default taken from the plant at injection)

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass
 
 from awp_console.errors import InputError
-from awp_console.link.signals import SensorFrame, ValveDemands
+from awp_console.signals import SensorFrame, ValveDemands
 from awp_console.sim.faults import PlantFaults
 from awp_console.sim.lift_geometry import LiftGeometry
 from awp_console.sim.modal_table import modal_table

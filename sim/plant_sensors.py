@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from collections import deque
 
-from awp_console.link.signals import Reading, SensorFrame, ValveStatus
+from awp_console.signals import Reading, SensorFrame, ValveStatus
 from awp_console.sim.plant_layout import ACC_REC, SAMPLE_REC, TRUE_REC
 from awp_console.sim.sensors import AccelChannel, Channel, refill_normals
 

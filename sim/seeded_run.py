@@ -10,7 +10,7 @@ import random
 
 import numpy as np
 
-from awp_console.link.signals import ValveDemands
+from awp_console.signals import ValveDemands
 
 TICK_S = 0.01  # the controller's period: demands change and frames are read at 100 Hz
 

@@ -14,7 +14,7 @@ from collections import deque
 from math import cos, log, sin, sqrt
 
 from awp_console.errors import ConfigError
-from awp_console.link.signals import AccelSample, Reading
+from awp_console.signals import AccelSample, Reading
 
 G_MPS2 = 9.80665  # standard gravity (the plant's G)
 

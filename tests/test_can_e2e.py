@@ -21,7 +21,7 @@ from awp_console.link.e2e import (
     crc_ok,
     data_id,
 )
-from awp_console.link.signals import ValveDemands
+from awp_console.signals import ValveDemands
 from awp_console.link.vehicle_node import virtual_rig
 from awp_console.runtime import MachineLoop
 

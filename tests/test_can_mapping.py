@@ -19,7 +19,7 @@ from awp_console.link.bus_load import bus_load, frame_bits
 from awp_console.link.can_bus import bus_config
 from awp_console.link.can_link import CanLink
 from awp_console.link.codec import ALIVE, CanCodec, FrameError, codec_for
-from awp_console.link.signals import ValveDemands
+from awp_console.signals import ValveDemands
 from awp_console.link.vehicle_node import VehicleNode, virtual_rig
 from awp_console.resources import asset_path
 from awp_console.runtime import MachineLoop

@@ -15,7 +15,7 @@ from awp_console.config import load_machine
 from awp_console.control.controller import CartesianTarget, Controller, OperatorCommand
 from awp_console.control.kinematics import Joints, Pose
 from awp_console.errors import InputError
-from awp_console.link.signals import Fault, Reading, SensorFrame
+from awp_console.signals import Fault, Reading, SensorFrame
 
 MACHINE = load_machine("awp24")
 

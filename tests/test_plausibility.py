@@ -23,7 +23,7 @@ from awp_console.control.plausibility import (
     PlausibilityMonitor,
     params_from_machine,
 )
-from awp_console.link.signals import Reading, SensorFrame, ValveDemands, ValveStatus
+from awp_console.signals import Reading, SensorFrame, ValveDemands, ValveStatus
 from awp_console.link.twin import TwinLink
 from awp_console.runtime import MachineLoop
 

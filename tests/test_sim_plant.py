@@ -5,7 +5,7 @@ import math
 import pytest
 
 from awp_console.config import load_machine
-from awp_console.link.signals import ValveDemands
+from awp_console.signals import ValveDemands
 from awp_console.sim.awp import AwpPlant
 from awp_console.sim.hydraulics import SpoolZoh, stroke_increment
 

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from awp_console.config import load_machine
-from awp_console.link.signals import ValveDemands
+from awp_console.signals import ValveDemands
 from awp_console.sim.awp import AwpPlant, PlantJoints
 from awp_console.sim.plant_jit import compiled
 from awp_console.sim.reference_step import ReferencePlant

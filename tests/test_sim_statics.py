@@ -14,7 +14,7 @@ import math
 import pytest
 
 from awp_console.config import load_machine
-from awp_console.link.signals import ValveDemands
+from awp_console.signals import ValveDemands
 from awp_console.sim.awp import AwpPlant, PlantJoints
 from awp_console.sim.boom import layout_from_machine
 from awp_console.sim.lift_geometry import LiftGeometry

@@ -111,7 +111,7 @@ def test_state_reads_the_controllers_reason_and_active_faults_when_it_has_them()
 
     from awp_console.console.state_api import state_dict
     from awp_console.control.controller import Controller, OperatorCommand
-    from awp_console.link.signals import Fault
+    from awp_console.signals import Fault
     from awp_console.runtime import MachineLoop
 
     m = load_machine("awp24")

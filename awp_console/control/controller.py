@@ -44,13 +44,13 @@ from awp_console.control.plausibility import SPN_READING, PlausibilityMonitor, p
 from awp_console.control.shapers import SHAPER_KINDS  # one list, derived from the shaper table
 from awp_console.control.shaping import AxisShaper
 from awp_console.errors import InputError
-from awp_console.link.signals import AXES, SPN_COMMAND, SPN_LOAD, SPN_LOOP, SPN_TILT, Fault, SensorFrame, ValveDemands
+from awp_console.signals import AXES, SPN_COMMAND, SPN_LOAD, SPN_LOOP, SPN_TILT, Fault, SensorFrame, ValveDemands
 
 Mode = Literal["open_loop", "cartesian"]
 MODES = ("open_loop", "cartesian")
 _FLOW_MARGIN = 0.85  # share of a valve's flow the Cartesian feedforward may use (rest: PI)
 #: proprietary J1939 SPNs of the ECU's own faults (the sensors' and valves' are in plausibility)
-# the ECU's own SPNs (link/signals.py): SPN_COMMAND FMI 9 stale, FMI 2 its source failed;
+# the ECU's own SPNs (signals.py): SPN_COMMAND FMI 9 stale, FMI 2 its source failed;
 # SPN_LOOP FMI 9 overrun, FMI 12 an exception in a tick; SPN_LOAD FMI 0 overload
 FMI_STALE = 9  # abnormal update rate
 FMI_ERRATIC = 2  # data erratic (a reading out of its range)

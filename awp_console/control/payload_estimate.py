@@ -26,7 +26,7 @@ from awp_console.errors import InputError
 if TYPE_CHECKING:
     from awp_console.config.awp import AwpMachine, PayloadEstimateParams
     from awp_console.control.kinematics import Kinematics
-    from awp_console.link.signals import SensorFrame
+    from awp_console.signals import SensorFrame
 
 G_MPS2 = 9.80665
 MIN_REACH = 0.1  # cos(elevation) below this (elevation > 84 deg): no estimate

@@ -32,8 +32,8 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from awp_console.link.signals import SPN_READING as SPN_READING  # re-exported: the controller's import
-from awp_console.link.signals import SPN_VALVE, Fault, Reading, SensorFrame, ValveStatus
+from awp_console.signals import SPN_READING as SPN_READING  # re-exported: the controller's import
+from awp_console.signals import SPN_VALVE, Fault, Reading, SensorFrame, ValveStatus
 
 #: proprietary J1939 SPNs (520192+), docs/interfaces.md
 FMI_ERRATIC = 2  # data erratic, intermittent or incorrect

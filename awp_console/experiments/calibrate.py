@@ -113,7 +113,7 @@ def run_ring_down(job) -> RingDownRecord:
     import numpy as np
 
     from awp_console.control.kinematics import Kinematics
-    from awp_console.link.signals import ValveDemands
+    from awp_console.signals import ValveDemands
     from awp_console.link.twin import TwinLink
 
     machine, rd = job

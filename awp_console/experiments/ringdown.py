@@ -20,7 +20,7 @@ import numpy as np
 from awp_console.errors import InputError
 
 if TYPE_CHECKING:
-    from awp_console.link.signals import AccelSample
+    from awp_console.signals import AccelSample
 
 SETTLE_S = 0.4  # after the stop command: spool closed (6 Hz loop), rigid motion over
 READ_S = 0.01  # the ECU's read period, s
@@ -55,7 +55,7 @@ def ringdown(
     """Run the maneuver on a fresh twin and identify the dominant mode of ``plane``."""
     from awp_console.control.accel import tip_accel_world_array
     from awp_console.control.identify import dominant_component, fit_damped
-    from awp_console.link.signals import ValveDemands
+    from awp_console.signals import ValveDemands
     from awp_console.link.twin import TwinLink
     from awp_console.sim.awp import PlantJoints
 

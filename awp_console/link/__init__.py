@@ -10,7 +10,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 from awp_console.link.base import MachineLink
-from awp_console.link.signals import AXES, AccelSample, Reading, SensorFrame, ValveDemands, ValveStatus
+from awp_console.signals import AXES, AccelSample, Reading, SensorFrame, ValveDemands, ValveStatus
 
 if TYPE_CHECKING:
     from awp_console.config.awp import AwpMachine

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 from awp_console.config.awp import stale_horizons_s
 from awp_console.errors import InputError, LinkError, LinkTimeout
-from awp_console.link.signals import Fault, SensorFrame, ValveDemands
+from awp_console.signals import Fault, SensorFrame, ValveDemands
 
 if TYPE_CHECKING:
     from awp_console.config.awp import AwpMachine

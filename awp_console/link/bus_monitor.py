@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING, Any
 
 import can
 
-from awp_console.link.signals import AXES
+from awp_console.signals import AXES
 
 if TYPE_CHECKING:
     from awp_console.config.awp import AwpMachine

@@ -56,7 +56,7 @@ from awp_console.link.codec import (
     Joystick,
     codec_for,
 )
-from awp_console.link.signals import AXES, AccelSample, Fault, Reading, SensorFrame, ValveDemands, ValveStatus
+from awp_console.signals import AXES, AccelSample, Fault, Reading, SensorFrame, ValveDemands, ValveStatus
 
 if TYPE_CHECKING:
     from awp_console.config.awp import AwpMachine

@@ -38,7 +38,7 @@ from awp_console.link.base import MachineLink
 from awp_console.link.can_link import SensorAssembler
 from awp_console.link.can_node import CanEndpoint
 from awp_console.link.codec import CanCodec, codec_for
-from awp_console.link.signals import SensorFrame, ValveDemands
+from awp_console.signals import SensorFrame, ValveDemands
 
 if TYPE_CHECKING:
     from awp_console.config.awp import (

@@ -33,7 +33,7 @@ from cantools import j1939
 from awp_console.config.can_map import CanMap, SignalRef, default_can_map, load_dbc
 from awp_console.errors import ConfigError, LinkError
 from awp_console.link.e2e import CRC_BYTE, CRC_SIGNAL, crc_ok, data_id, frame_crc
-from awp_console.link.signals import AXES, SPN_ACCEL, SPN_READING, AccelSample, ValveDemands, ValveStatus
+from awp_console.signals import AXES, SPN_ACCEL, SPN_READING, AccelSample, ValveDemands, ValveStatus
 from awp_console.resources import DBC_PATH  # noqa: F401  (re-exported)
 
 if TYPE_CHECKING:
@@ -70,7 +70,7 @@ ALARM_BITS = {
 }
 
 # J1939-73 DM1: manufacturer-specific SPNs (520192 + n) and failure mode identifiers
-SPN = {**SPN_READING, "accel": SPN_ACCEL}  # the readings' SPNs, one table (link/signals.py)
+SPN = {**SPN_READING, "accel": SPN_ACCEL}  # the readings' SPNs, one table (signals.py)
 FMI_DATA_ERRATIC = 2
 FMI_ABNORMAL_UPDATE_RATE = 9
 FMI_NETWORK_DATA_ERROR = 19

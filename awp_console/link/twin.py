@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any
 
 from awp_console.link.base import MachineLink
-from awp_console.link.signals import SensorFrame, ValveDemands
+from awp_console.signals import SensorFrame, ValveDemands
 
 if TYPE_CHECKING:
     from awp_console.config.awp import AwpMachine

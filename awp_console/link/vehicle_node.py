@@ -40,7 +40,7 @@ from awp_console.link.codec import (
     VALVE_FAULT_STALE,
     codec_for,
 )
-from awp_console.link.signals import AXES, NEUTRAL, SensorFrame, ValveDemands, ValveStatus
+from awp_console.signals import AXES, NEUTRAL, SensorFrame, ValveDemands, ValveStatus
 
 if TYPE_CHECKING:
     import threading
