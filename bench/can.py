@@ -31,8 +31,8 @@ def _realtime_factor(seconds: float = 5.0) -> tuple[float, float]:
     """(simulated s per wall s, simulated s per CPU s of this process: the ECU, the vehicle
     node and the bus all run in it, so other load on the machine does not count)."""
     from awp_console.config import load_machine
-    from awp_console.link.can_log import maneuver_commands
     from awp_console.link.vehicle_node import virtual_rig
+    from awp_console.recording import maneuver_commands
     from awp_console.runtime import MachineLoop
 
     m = load_machine("awp24")

@@ -40,8 +40,8 @@ def _check_floats(plant) -> None:
 
 def _factor(jit: bool | None) -> tuple[float, AwpPlant]:
     from awp_console.config import load_machine
-    from awp_console.signals import ValveDemands
     from awp_console.link.twin import TwinLink
+    from awp_console.signals import ValveDemands
 
     machine = load_machine("awp24")
     v = machine.hardware.valves

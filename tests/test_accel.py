@@ -17,8 +17,8 @@ from awp_console.control.accel import (
     vibration_magnitude,
 )
 from awp_console.control.kinematics import Joints
-from awp_console.signals import AccelSample, ValveDemands
 from awp_console.link.twin import TwinLink
+from awp_console.signals import AccelSample, ValveDemands
 from awp_console.sim.awp import PlantJoints
 
 

@@ -25,9 +25,9 @@ from awp_console.link.codec import (
     FrameError,
 )
 from awp_console.link.e2e import data_id, frame_crc
-from awp_console.signals import AXES, ValveDemands
 from awp_console.link.vehicle_node import virtual_rig
 from awp_console.runtime import MachineLoop
+from awp_console.signals import AXES, ValveDemands
 
 M = load_machine("awp24")
 CODEC = CanCodec()

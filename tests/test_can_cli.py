@@ -18,10 +18,11 @@ from pathlib import Path
 import can
 import pytest
 
+from awp_console.bus_monitor import STATE_KEYS
 from awp_console.cli import main
 from awp_console.config import load_machine
-from awp_console.link.bus_monitor import STATE_KEYS
-from awp_console.link.can_log import READ_SUFFIXES, WRITE_SUFFIXES, Recorder, log_statistics, record
+from awp_console.link.can_log import READ_SUFFIXES, WRITE_SUFFIXES, Recorder, log_statistics
+from awp_console.recording import record
 
 M = load_machine("awp24")
 EEC1_ID = 0x0CF00400  # J1939 EEC1 from an engine ECU at address 0x00: another node's traffic

@@ -9,9 +9,9 @@ from awp_console.config import load_machine
 from awp_console.control.controller import NEUTRAL_COMMAND, OperatorCommand
 from awp_console.link import open_link
 from awp_console.link.codec import BOOM_SENSORS, DM1, FMI_ABNORMAL_UPDATE_RATE, FMI_DATA_ERRATIC, SPN, CanCodec
-from awp_console.signals import SPN_VALVE, Fault
 from awp_console.link.vehicle_node import virtual_rig
 from awp_console.runtime import MachineLoop
+from awp_console.signals import SPN_VALVE, Fault
 
 M = load_machine("awp24")
 CODEC = CanCodec()

@@ -21,9 +21,9 @@ from awp_console.link.e2e import (
     crc_ok,
     data_id,
 )
-from awp_console.signals import ValveDemands
 from awp_console.link.vehicle_node import virtual_rig
 from awp_console.runtime import MachineLoop
+from awp_console.signals import ValveDemands
 
 M = load_machine("awp24")
 CODEC = CanCodec()

@@ -9,8 +9,9 @@ import pytest
 
 from awp_console.cli import main
 from awp_console.config import load_machine
-from awp_console.link.can_log import ReplayLink, log_statistics, read_log, record
+from awp_console.link.can_log import ReplayLink, log_statistics, read_log
 from awp_console.link.codec import DBC_PATH
+from awp_console.recording import record
 
 M = load_machine("awp24")
 

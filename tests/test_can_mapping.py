@@ -19,10 +19,10 @@ from awp_console.link.bus_load import bus_load, frame_bits
 from awp_console.link.can_bus import bus_config
 from awp_console.link.can_link import CanLink
 from awp_console.link.codec import ALIVE, CanCodec, FrameError, codec_for
-from awp_console.signals import ValveDemands
 from awp_console.link.vehicle_node import VehicleNode, virtual_rig
 from awp_console.resources import asset_path
 from awp_console.runtime import MachineLoop
+from awp_console.signals import ValveDemands
 
 M = load_machine("awp24")
 MAPPINGS = ("awp_j1939.yaml", "awp_isobus.yaml")
@@ -355,7 +355,7 @@ def test_the_two_mappings_give_the_same_motion(tmp_path):
 def test_monitor_decodes_a_recorded_log_of_either_mapping_with_foreign_traffic(tmp_path, mapping):
     """Frames of a closed-loop run (each mapping) plus another ECU's EEC1, recorded to a real BLF
     file with python-can and read back by the `monitor` decoder of that machine file."""
-    from awp_console.link.bus_monitor import BusMonitor
+    from awp_console.bus_monitor import BusMonitor
     from awp_console.link.can_log import read_log
 
     machine = machine_with(tmp_path, mapping)

@@ -10,9 +10,9 @@ from awp_console.console import geometry as geo
 from awp_console.console.arbitration import Access, Arbiter
 from awp_console.console.joystick import Stick, deflection, stick_axes
 from awp_console.console.plots import Ring, marker, spectrum
-from awp_console.console.scenarios import EdgeFollow, VibrationTest, load_building
 from awp_console.control.kinematics import Joints, Kinematics
 from awp_console.errors import InputError
+from awp_console.training.scenarios import EdgeFollow, VibrationTest, load_building
 
 T = 0.5  # deadman timeout of the machine file
 

@@ -16,11 +16,11 @@ from awp_console.console import choices as ch
 from awp_console.console import panels as pn
 from awp_console.console.browser import chromium_browser, click_button, wait_for
 from awp_console.console.scenario_run import ScenarioRun
-from awp_console.console.scenarios import load_building
 from awp_console.control.controller import Controller, OperatorCommand
 from awp_console.errors import InputError
 from awp_console.link import open_link
 from awp_console.runtime import MachineLoop
+from awp_console.training.scenarios import load_building
 
 NAN = re.compile(r"\bnan\b", re.IGNORECASE)
 WIDE = {"width": 1280, "height": 800}

@@ -13,9 +13,9 @@ import pytest
 from awp_console.config import load_machine
 from awp_console.console import geometry as geo
 from awp_console.console import scene_frame as sf
-from awp_console.console.scenarios import load_building
 from awp_console.console.scene import ANGLE_TOL_RAD, POSITION_TOL_M, TwinScene
 from awp_console.control.kinematics import Joints
+from awp_console.training.scenarios import load_building
 
 F32 = float(np.finfo(np.float32).eps)  # the batched arrays go out as float32
 #: viser's pose setters skip a value within np.allclose (rtol 1e-5) of the one they hold

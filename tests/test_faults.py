@@ -12,9 +12,9 @@ import pytest
 from awp_console.config import load_machine
 from awp_console.control.controller import OperatorCommand
 from awp_console.errors import InputError
-from awp_console.signals import SPN_LOAD, SPN_TILT
 from awp_console.link.twin import TwinLink
 from awp_console.runtime import MachineLoop
+from awp_console.signals import SPN_LOAD, SPN_TILT
 
 M = load_machine("awp24")
 HOLD = OperatorCommand(mode="open_loop", enable=True)  # enable held, sticks centred

@@ -23,9 +23,9 @@ from awp_console.control.plausibility import (
     PlausibilityMonitor,
     params_from_machine,
 )
-from awp_console.signals import Reading, SensorFrame, ValveDemands, ValveStatus
 from awp_console.link.twin import TwinLink
 from awp_console.runtime import MachineLoop
+from awp_console.signals import Reading, SensorFrame, ValveDemands, ValveStatus
 
 MACHINE = load_machine("awp24")
 KIN = Kinematics(MACHINE)

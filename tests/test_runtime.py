@@ -16,9 +16,9 @@ import pytest
 
 from awp_console.config import load_machine
 from awp_console.control.controller import FMI_STALE, SPN_COMMAND, SPN_LOOP, Controller, OperatorCommand
-from awp_console.signals import ValveDemands
 from awp_console.link.twin import TwinLink
 from awp_console.runtime import LoopGroup, MachineLoop, StampedCommand
+from awp_console.signals import ValveDemands
 
 MACHINE = load_machine("awp24")
 SAFETY = MACHINE.controller.safety

@@ -8,9 +8,9 @@ import numpy as np
 
 from awp_console.config import load_machine
 from awp_console.console import geometry as geo
-from awp_console.console.scenarios import load_building
 from awp_console.console.telemetry import Telemetry
 from awp_console.control.kinematics import Joints
+from awp_console.training.scenarios import load_building
 
 
 def reference_ray(tel, j, tip):

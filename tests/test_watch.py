@@ -111,8 +111,8 @@ def test_state_reads_the_controllers_reason_and_active_faults_when_it_has_them()
 
     from awp_console.console.state_api import state_dict
     from awp_console.control.controller import Controller, OperatorCommand
-    from awp_console.signals import Fault
     from awp_console.runtime import MachineLoop
+    from awp_console.signals import Fault
 
     m = load_machine("awp24")
     loop = MachineLoop(m, open_link("twin", m), Controller(m))

@@ -144,7 +144,7 @@ def run_record(args: argparse.Namespace) -> int:
     from awp_console.commands.can_args import given_bus_options
     from awp_console.config import load_machine
     from awp_console.errors import InputError
-    from awp_console.link.can_log import record
+    from awp_console.recording import record
 
     if args.source == "twin" and given_bus_options(args):
         raise InputError("bus options name the bus to log: they need --source bus (the twin runs on its own)")

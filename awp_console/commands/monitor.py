@@ -1,7 +1,7 @@
 """``awp-console monitor [bus options] [--seconds S] [--json] [--log FILE]``: watch the machine.
 
 Listens only: the bus is opened with ``receive_own_messages`` off and nothing is ever sent. Every
-``--period`` s it shows the decoded machine state (:class:`awp_console.link.bus_monitor.BusMonitor`):
+``--period`` s it shows the decoded machine state (:class:`awp_console.bus_monitor.BusMonitor`):
 with ``--json`` one JSON object per line on stdout (JSON Lines: t_s, frames, other_node_frames,
 rates_hz, alarms, faults, joints, demands, rejected), else a live table. ``--log FILE`` reads a
 recorded log instead of a bus (periods of log time, as fast as it reads). Stops after
@@ -41,8 +41,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from awp_console.bus_monitor import BusMonitor
     from awp_console.config import load_machine
-    from awp_console.link.bus_monitor import BusMonitor
 
     monitor = BusMonitor(load_machine(args.machine))
     show = _json_lines if args.json else _Table()

@@ -15,6 +15,7 @@ from typing import Literal
 
 from awp_console.config import read_yaml
 from awp_console.config.schema import CheckError, bounded, build, dataclass
+from awp_console.config.shaper_kinds import SHAPER_KINDS
 from awp_console.errors import ConfigError
 from awp_console.resources import asset_path
 
@@ -147,8 +148,6 @@ class Exercise:
     source: str = ""
 
     def _check(self) -> None:
-        from awp_console.control.shapers import SHAPER_KINDS
-
         if self.shaper not in SHAPER_KINDS:
             raise CheckError("shaper", f"unknown shaper {self.shaper!r}: expected one of {', '.join(SHAPER_KINDS)}")
         metrics = TASK_METRICS[self.task]

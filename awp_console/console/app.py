@@ -41,7 +41,6 @@ from awp_console.console.options import DISPLAY_HZ, ServeOptions, check_display_
 from awp_console.console.page_driver import PageDriver
 from awp_console.console.page_input import KEYS, MAX_MESSAGE_BYTES, SEND_PERIOD_S, InputQuality, parse
 from awp_console.console.scenario_run import ScenarioRun
-from awp_console.console.scenarios import load_building
 from awp_console.console.served import ServedConsole, run_until_interrupt
 from awp_console.console.telemetry import Telemetry, actual_tip
 from awp_console.console.training_panel import TrainingPanel
@@ -49,6 +48,7 @@ from awp_console.control.controller import Controller, OperatorCommand
 from awp_console.control.kinematics import Kinematics
 from awp_console.errors import AwpError, InputError
 from awp_console.runtime import MachineLoop, StampedCommand
+from awp_console.training.scenarios import load_building
 
 __all__ = ["Console", "ServeOptions", "DISPLAY_HZ", "check_port", "open_machine_link", "run_console"]
 ENABLE_LABEL = "ENABLE (hold)"

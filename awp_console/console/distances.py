@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from awp_console.console.geometry import distance_to_polyline
+from awp_console.training.scenarios import distance_to_polyline
 
 
 def describe(laser, tip: np.ndarray | None, building) -> str:

@@ -162,12 +162,3 @@ def laser_hit(
         return None
     t = float((plane_point - origin) @ plane_normal) / denom
     return None if t <= 0 else origin + t * direction
-
-
-def distance_to_polyline(p: np.ndarray, pts: np.ndarray) -> float:
-    """Shortest distance from ``p`` to the polyline through ``pts`` (m, 3)."""
-    a, b = pts[:-1], pts[1:]
-    ab = b - a
-    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
-    q = a + t[:, None] * ab
-    return float(np.min(np.linalg.norm(p - q, axis=1)))

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 from awp_console.console import choices as ch
 from awp_console.console import plots
 from awp_console.console.joystick import JOG_LABELS, MODES, SPEED_RANGES
-from awp_console.console.scenarios import SCENARIOS
 from awp_console.control.controller import SHAPER_KINDS
+from awp_console.training.scenarios import SCENARIOS
 
 SHAPER_LABELS = ch.SHAPER_LABELS
 HUD_DISTANCE_M = 3.0

@@ -5,8 +5,8 @@ from __future__ import annotations
 
 import math
 
-from awp_console.console.scenarios import EdgeFollow, VibrationTest, results_table
 from awp_console.control.mode_tracker import CalibrationScript
+from awp_console.training.scenarios import EdgeFollow, VibrationTest, results_table
 
 NEUTRAL = (0.0, 0.0, 0.0, 0.0)
 

@@ -11,6 +11,7 @@ from awp_console.console import plots
 from awp_console.control.kinematics import Joints, Kinematics
 from awp_console.control.mode_tracker import ModeTracker
 from awp_console.control.payload_estimate import PayloadEstimator
+from awp_console.training.scenarios import building_face, laser_ray
 
 PATH_EVERY = 5  # ticks per tip-path sample (20 Hz)
 
@@ -47,7 +48,7 @@ class Telemetry:
         )
         self.load_cell_kg: float | None = None
         #: the building face (a point, the normal) as floats, for the laser every tick
-        self._face = (tuple(map(float, building.face_point)), tuple(map(float, building.face_normal)))
+        self._face = building_face(building)
 
     def clear_paths(self) -> None:
         self.path_d.clear()
@@ -107,24 +108,6 @@ class Telemetry:
         self.ticks.append(snap.t_s, (self.err, laser_err, u[1] * k, us[1] * k, u[0] * k, us[0] * k))
 
     def laser_ray(self, j: Joints, tip: np.ndarray | None):
-        """(origin, hit) of the basket's laser on the building face, or None. Every tick, so in
-        floats (:func:`geometry.laser_hit` on arrays costs several times as much)."""
-        if tip is None:
-            return None
-        b = self.building
-        phi = j.theta1 + j.theta5
-        dx, dy = math.cos(phi), math.sin(phi)
-        tx, ty, tz = (float(v) for v in tip[:3])
-        ox, oy, oz = tx + 0.9 * dx, ty + 0.9 * dy, tz - 0.3
-        (px, py, pz), (nx, ny, nz) = self._face
-        denom = dx * nx + dy * ny
-        if abs(denom) < 1e-9:
-            return None
-        t = ((px - ox) * nx + (py - oy) * ny + (pz - oz) * nz) / denom
-        if t <= 0:
-            return None
-        hx, hy, hz = ox + t * dx, oy + t * dy, oz
-        base = self.m.geometry.base_height_m
-        if not (b.y_min <= hy <= b.y_max) or not (-base <= hz <= b.height_m - base):
-            return None
-        return np.array([ox, oy, oz]), np.array([hx, hy, hz])
+        """(origin, hit) of the basket's laser on the building face, or None
+        (:func:`awp_console.training.scenarios.laser_ray`)."""
+        return laser_ray(self.building, self._face, self.m.geometry.base_height_m, j, tip)

@@ -45,8 +45,23 @@ if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
     from awp_console.config.awp import AwpMachine, ShaperTable
+    from awp_console.control.controller import ControllerStatus
     from awp_console.control.identify import ModalFit
-    from awp_console.runtime import Snapshot
+    from awp_console.signals import SensorFrame, ValveDemands
+
+
+class SnapshotLike(Protocol):
+    """What :meth:`ModeTracker.feed_snapshot` reads of a :class:`~awp_console.runtime.Snapshot`
+    (a Protocol: control does not import the runtime above it)."""
+
+    @property
+    def t_s(self) -> float: ...
+    @property
+    def frame(self) -> SensorFrame | None: ...
+    @property
+    def status(self) -> ControllerStatus | None: ...
+    @property
+    def demands(self) -> ValveDemands: ...
 
 
 class _TimedAccel(AccelXyz, Protocol):
@@ -206,7 +221,7 @@ class ModeTracker:
             self._window = None
             self._close(w)
 
-    def feed_snapshot(self, snap: Snapshot) -> None:
+    def feed_snapshot(self, snap: SnapshotLike) -> None:
         """:meth:`feed` from a :class:`~awp_console.runtime.Snapshot` (the loop's listener)."""
         st, frame = snap.status, snap.frame
         if st is None or frame is None:

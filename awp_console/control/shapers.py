@@ -2,8 +2,9 @@
 
 Each takes the mode's natural frequency ``omega_rad_s`` and damping ratio ``zeta`` and returns
 ``(amplitudes, times_s)`` with the amplitudes summing to 1 and the first impulse at t = 0.
-:data:`SHAPERS` is the one list of shaper kinds: :data:`SHAPER_KINDS` (what the console lists
-and the controller accepts) is derived from it, in its order.
+:data:`SHAPERS` has exactly the kinds of :data:`SHAPER_KINDS` (what the console lists and the
+controller accepts; data in ``config/shaper_kinds.py`` so the config layer checks an exercise's
+shaper without importing control), in its order: checked at import.
 
 Seed typo fixed here (eqs. 15-16): the paper writes K = exp(+zeta*pi/sqrt(1-zeta^2)), which with
 A1 = 1/(1+K), A2 = K/(1+K) gives A1 < A2 and leaves residual vibration (7.8 % of the unshaped
@@ -18,6 +19,7 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from awp_console.config.shaper_kinds import SHAPER_KINDS  # the one kind list, owned by config (data)
 from awp_console.errors import InputError
 
 Impulses = tuple[tuple[float, ...], tuple[float, ...]]  # (amplitudes, times_s)
@@ -115,7 +117,8 @@ SHAPERS: dict[str, ShaperDef] = {
     "ei": ShaperDef("ei", ei, 3, "extra-insensitive, fixed; V <= 5 % over the widest band", max_zeta=EI_MAX_ZETA),
 }
 
-SHAPER_KINDS: tuple[str, ...] = tuple(SHAPERS)  # the one kind list: console, controller, AxisShaper
+if tuple(SHAPERS) != SHAPER_KINDS:  # the one kind list: console, controller, AxisShaper, exercises
+    raise ImportError(f"shaper table {tuple(SHAPERS)} != config.shaper_kinds.SHAPER_KINDS {SHAPER_KINDS}")
 KINDS = SHAPER_KINDS
 
 __all__ = [

@@ -113,8 +113,8 @@ def run_ring_down(job) -> RingDownRecord:
     import numpy as np
 
     from awp_console.control.kinematics import Kinematics
-    from awp_console.signals import ValveDemands
     from awp_console.link.twin import TwinLink
+    from awp_console.signals import ValveDemands
 
     machine, rd = job
     kin = Kinematics(machine)

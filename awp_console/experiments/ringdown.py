@@ -55,8 +55,8 @@ def ringdown(
     """Run the maneuver on a fresh twin and identify the dominant mode of ``plane``."""
     from awp_console.control.accel import tip_accel_world_array
     from awp_console.control.identify import dominant_component, fit_damped
-    from awp_console.signals import ValveDemands
     from awp_console.link.twin import TwinLink
+    from awp_console.signals import ValveDemands
     from awp_console.sim.awp import PlantJoints
 
     if plane not in ("lift", "slew"):

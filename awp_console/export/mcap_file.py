@@ -106,7 +106,7 @@ def export_log(log: str | Path, out: str | Path) -> dict[str, Any]:
 
 def export_twin(machine: AwpMachine, seconds: float, out: str | Path) -> dict[str, Any]:
     """The twin's closed loop over a virtual bus through the recorded maneuver -> MCAP."""
-    from awp_console.link.can_log import record
+    from awp_console.recording import record
 
     with tempfile.TemporaryDirectory(prefix="awp-mcap-") as tmp:
         log = Path(tmp) / "run.log"

@@ -33,8 +33,8 @@ from cantools import j1939
 from awp_console.config.can_map import CanMap, SignalRef, default_can_map, load_dbc
 from awp_console.errors import ConfigError, LinkError
 from awp_console.link.e2e import CRC_BYTE, CRC_SIGNAL, crc_ok, data_id, frame_crc
-from awp_console.signals import AXES, SPN_ACCEL, SPN_READING, AccelSample, ValveDemands, ValveStatus
 from awp_console.resources import DBC_PATH  # noqa: F401  (re-exported)
+from awp_console.signals import AXES, SPN_ACCEL, SPN_READING, AccelSample, ValveDemands, ValveStatus
 
 if TYPE_CHECKING:
     from awp_console.config.awp import AwpMachine

@@ -69,17 +69,17 @@ class Attempt:
         self.autopilot = autopilot
         self._clock = clock
         if building is None and exercise.task == "edge":
-            from awp_console.console.scenarios import load_building
+            from awp_console.training.scenarios import load_building
 
             building = load_building()
         self.building = building
         self._laser = None
         self._edge = None
         if exercise.task == "edge":
-            from awp_console.console.scenarios import EdgeFollow
-            from awp_console.console.telemetry import Telemetry
+            from awp_console.training.scenarios import EdgeFollow, building_face, laser_ray
 
-            self._laser = Telemetry(machine, building).laser_ray
+            face, base_m = building_face(building), machine.geometry.base_height_m
+            self._laser = lambda j, tip, b=building: laser_ray(b, face, base_m, j, tip)
             self._edge = EdgeFollow(building)
         self.trace = Trace()
         self.loop: MachineLoop | None = None

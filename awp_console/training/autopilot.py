@@ -259,7 +259,7 @@ def autopilot(ex: Exercise, machine: AwpMachine):
 def _edge_driver(ex: Exercise, machine: AwpMachine):
     """The basket faces the wall (heading 0): its laser dot is the tip 0.3 m lower on the face,
     so the tip follows the edge path raised by 0.3 m, ``stand_off`` short of the face."""
-    from awp_console.console.scenarios import load_building
+    from awp_console.training.scenarios import load_building
 
     b = load_building()
     x = b.x_min - 2.0

@@ -3,7 +3,7 @@
 ``metrics(exercise, trace, building)`` returns the task's metrics (the names and units of
 ``TASK_METRICS`` in awp_console/config/exercise.py); ``complete(exercise, trace, building)`` says
 whether the task is done before its time limit (targets reached, edge followed). The edge task's
-score is the console's own (:class:`awp_console.console.scenarios.EdgeFollow`), fed from the trace.
+score is the console's own (:class:`awp_console.training.scenarios.EdgeFollow`), fed from the trace.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from awp_console.config.exercise import TASK_METRICS, Exercise
-from awp_console.console.scenarios import EdgeFollow
+from awp_console.training.scenarios import EdgeFollow
 from awp_console.training.trace import Trace
 
 NAN = float("nan")

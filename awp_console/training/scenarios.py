@@ -13,12 +13,26 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from awp_console.config import ASSETS_DIR, read_yaml
-from awp_console.console.geometry import distance_to_polyline
+from awp_console.config import read_yaml
 from awp_console.errors import ConfigError
+from awp_console.resources import ASSETS_DIR
+
+if TYPE_CHECKING:
+    from awp_console.control.kinematics import Joints
+
+
+def distance_to_polyline(p: np.ndarray, pts: np.ndarray) -> float:
+    """Shortest distance from ``p`` to the polyline through ``pts`` (m, 3)."""
+    a, b = pts[:-1], pts[1:]
+    ab = b - a
+    t = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0, 1)
+    q = a + t[:, None] * ab
+    return float(np.min(np.linalg.norm(p - q, axis=1)))
+
 
 SCENARIOS = ("free", "edge", "vibration")
 SCENES_DIR = ASSETS_DIR / "scenes"
@@ -67,6 +81,38 @@ def load_building(path: str | Path = SCENES_DIR / "building.yaml") -> Building:
     if not (b.x_max > b.x_min and b.y_max > b.y_min and b.height_m > 0):
         raise ConfigError(str(path), "box", "expected x_max > x_min, y_max > y_min, height_m > 0")
     return b
+
+
+def building_face(building: Building) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The building face (a point, the normal) as floats, for :func:`laser_ray` every tick."""
+    return (tuple(map(float, building.face_point)), tuple(map(float, building.face_normal)))
+
+
+def laser_ray(
+    building: Building, face: tuple[tuple[float, ...], tuple[float, ...]], base_height_m: float, j: Joints, tip
+) -> tuple[np.ndarray, np.ndarray] | None:
+    """(origin, hit) of the basket's laser on the building face, or None. Every tick, so in
+    floats (``console.geometry.laser_hit`` on arrays costs several times as much). ``face`` is
+    :func:`building_face` of ``building``; ``tip`` the tip (O0, m) or None."""
+    if tip is None:
+        return None
+    b = building
+    phi = j.theta1 + j.theta5
+    dx, dy = math.cos(phi), math.sin(phi)
+    tx, ty, tz = (float(v) for v in tip[:3])
+    ox, oy, oz = tx + 0.9 * dx, ty + 0.9 * dy, tz - 0.3
+    (px, py, pz), (nx, ny, nz) = face
+    denom = dx * nx + dy * ny
+    if abs(denom) < 1e-9:
+        return None
+    t = ((px - ox) * nx + (py - oy) * ny + (pz - oz) * nz) / denom
+    if t <= 0:
+        return None
+    hx, hy, hz = ox + t * dx, oy + t * dy, oz
+    base = base_height_m
+    if not (b.y_min <= hy <= b.y_max) or not (-base <= hz <= b.height_m - base):
+        return None
+    return np.array([ox, oy, oz]), np.array([hx, hy, hz])
 
 
 @dataclass

@@ -7,7 +7,8 @@ fault bits), the joints (from the measured actuators, eq. 12 inverted) and the v
 ECU sends. It owns no bus and has no way to transmit.
 
 Every call into the project's codec lives in :class:`_Decoder` (one small place): when the
-mapping changes, only it follows.
+mapping changes, only it follows. A view above ``link/`` (it uses the controller's kinematics for
+the joints; ``link/`` imports no ``control``).
 """
 
 from __future__ import annotations
