@@ -120,6 +120,11 @@ class Env:
     def neutral(self):
         return self.c.loop.latest.demands.is_neutral()
 
+    def true_theta2(self):
+        """The twin's true boom angle: "no motion" is judged on it, not on the angle sensor,
+        whose noise alone moves the reading by up to 0.065 deg in 1.5 s at rest."""
+        return self.c.loop.latest.truth.joints.theta2
+
     def take_control(self, page, cid):
         """Click 'take control' until the server grants it (the panel is built after connect)."""
         t_end = time.monotonic() + 90
@@ -205,12 +210,12 @@ def test_one_browser_holds_control_a_second_watches_read_only(env):
     # the watcher sees who holds control, in its own page
     assert wait_for(lambda: f"control: {holder}" in env.text(env.watcher), 60), env.text(env.watcher)[:400]
     click_button(env.watcher, "take control", timeout_s=60)
-    e0 = env.st.joints
+    e0 = env.true_theta2()
     press_button(env.watcher, "lift up", timeout_s=60)  # a watcher's jog does nothing
     assert not wait_for(lambda: c.jog.pressed() or not env.neutral(), 2.0)
     env.watcher.mouse.up()
     assert c.arbiter.holder == env.op_id
-    assert abs(env.st.joints.theta2 - e0.theta2) < 0.05 * DEG
+    assert abs(env.true_theta2() - e0) < 0.05 * DEG
 
 
 def test_input_quality_is_shown_on_the_page(env):
@@ -384,11 +389,11 @@ def test_estop_latches_and_only_the_holder_resets(env):
     click_button(env.op, "E-STOP", timeout_s=60)
     assert wait_for(lambda: env.st.estop_latched, 10)
     assert wait_for(lambda: "E-STOP LATCHED" in env.text(env.op), 60)  # the red banner
-    e0 = env.st.joints.theta2
+    e0 = env.true_theta2()
     press_button(env.op, "lift up", timeout_s=60)
     assert not wait_for(lambda: not env.neutral(), 1.5)  # latched: no motion while held
     env.op.mouse.up()
-    assert "e-stop" in c.enable_state.reason and abs(env.st.joints.theta2 - e0) < 0.05 * DEG
+    assert "e-stop" in c.enable_state.reason and abs(env.true_theta2() - e0) < 0.05 * DEG
     click_button(env.watcher, "reset e-stop / faults", timeout_s=60)  # a watcher cannot reset
     assert not wait_for(lambda: not env.st.estop_latched, 1.5)
     click_button(env.op, "reset e-stop / faults", timeout_s=60)
