@@ -269,8 +269,10 @@ class AxisShaper:
             # u + sum_j A_j (u(t - tau_j) - u): equal to sum_j A_j u(t - tau_j) as the A_j sum to
             # 1 (c_0 = 0: the first impulse reads u itself), and exactly u for a constant history
             rate = self.rate_hz
-            if len(amps) == 2:  # ZV (fixed or tvzv): the loop below for its one delayed impulse
-                x = self._c[1] * d * rate  # delay in ticks
+            out = u
+            cs = self._c
+            for j in range(1, len(amps)):
+                x = cs[j] * d * rate  # delay in ticks
                 i = _floor(x)  # int(x) for x >= 0 (a delay), the cheaper call
                 f = x - i
                 if f > 0.999999999:  # float noise just below a whole tick
@@ -279,21 +281,7 @@ class AxisShaper:
                 v = buf[(k - i) % n]
                 if f > 0.0:
                     v += f * (buf[(k - i - 1) % n] - v)
-                out = u + amps[1] * (v - u)
-            else:
-                out = u
-                cs = self._c
-                for j in range(1, len(amps)):
-                    x = cs[j] * d * rate  # delay in ticks
-                    i = _floor(x)  # int(x) for x >= 0 (a delay), the cheaper call
-                    f = x - i
-                    if f > 0.999999999:  # float noise just below a whole tick
-                        i += 1
-                        f = 0.0
-                    v = buf[(k - i) % n]
-                    if f > 0.0:
-                        v += f * (buf[(k - i - 1) % n] - v)
-                    out += amps[j] * (v - u)
+                out += amps[j] * (v - u)
         if pending is not None and d == 0.0:
             self._pending = None
             self._apply(pending)

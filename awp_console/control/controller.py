@@ -184,7 +184,6 @@ class Controller:
         self._flow_caps = tuple(
             (d.flow_per_unit_pos, d.flow_per_unit_neg, _FLOW_MARGIN * d.max_flow_m3s) for d in self.drives
         )
-        self._flow_caps_flat = tuple(x for c in self._flow_caps for x in c)
         self._ramp_step = tuple(q * self.dt_s / c.safety.stop_ramp_s for q in self._max_flow)
         self._stale_after = stale_horizons_s(machine)
         self._stale_t = tuple(self._stale_after[k] for k in ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad"))
@@ -231,7 +230,6 @@ class Controller:
             (jl.l3_m.min, jl.l3_m.max),
             (rad(jl.theta5_deg.min), rad(jl.theta5_deg.max)),
         )
-        self._joint_ranges_flat = tuple(x for r in self._joint_ranges for x in r)
         self.reset()
 
     # -- settings ---------------------------------------------------------------------------
@@ -589,64 +587,26 @@ class Controller:
           of travel) instead of hitting it at full speed.
         ``j``: the rigid joints of the current X_d. Returns the rate and its joint rates (plain
         4-tuples: Pose's and Joints' fields)."""
-        # (the per-axis loops are written out, one axis after the other in the same order)
         jr, lever = self.kin.joint_rates_lever(j, rate)
-        v0, v1, v2, v3 = jr
-        v1 = lever * v1  # actuator speeds: the lift's joint rate becomes the cylinder's (eq. 11)
-        p0, n0, m0, p1, n1, m1, p2, n2, m2, p3, n3, m3 = self._flow_caps_flat
+        # actuator speeds: the lift's joint rate becomes the cylinder's (eq. 11)
+        speeds = (jr[0], lever * jr[1], jr[2], jr[3])
         scale = 1.0
         # flow needed / flow allowed per axis, with the area of the direction of motion
-        r = (v0 * p0 if v0 >= 0.0 else -v0 * n0) / m0
-        if r * scale > 1.0:
-            scale = 1.0 / r
-        r = (v1 * p1 if v1 >= 0.0 else -v1 * n1) / m1
-        if r * scale > 1.0:
-            scale = 1.0 / r
-        r = (v2 * p2 if v2 >= 0.0 else -v2 * n2) / m2
-        if r * scale > 1.0:
-            scale = 1.0 / r
-        r = (v3 * p3 if v3 >= 0.0 else -v3 * n3) / m3
-        if r * scale > 1.0:
-            scale = 1.0 / r
+        for v, (p, n, m) in zip(speeds, self._flow_caps):
+            r = (v * p if v >= 0.0 else -v * n) / m
+            if r * scale > 1.0:
+                scale = 1.0 / r
         # braking zones, the four joints in turn: X_d stops within one stop ramp of a limit
         brake = scale * self._brake_s
-        lo0, hi0, lo1, hi1, lo2, hi2, lo3, hi3 = self._joint_ranges_flat
-        v, q = jr[0], j[0]
-        if v > 0.0:
-            travel, dist = v * brake, hi0 - q
-        else:
-            travel, dist = -v * brake, q - lo0
-        if travel > 1e-12 and dist < travel:
-            f = (0.0 if dist < 0.0 else dist) / travel  # max(dist, 0.0), -0.0 and NaN included
-            scale *= f
-            brake *= f
-        v, q = jr[1], j[1]
-        if v > 0.0:
-            travel, dist = v * brake, hi1 - q
-        else:
-            travel, dist = -v * brake, q - lo1
-        if travel > 1e-12 and dist < travel:
-            f = (0.0 if dist < 0.0 else dist) / travel  # max(dist, 0.0), -0.0 and NaN included
-            scale *= f
-            brake *= f
-        v, q = jr[2], j[2]
-        if v > 0.0:
-            travel, dist = v * brake, hi2 - q
-        else:
-            travel, dist = -v * brake, q - lo2
-        if travel > 1e-12 and dist < travel:
-            f = (0.0 if dist < 0.0 else dist) / travel  # max(dist, 0.0), -0.0 and NaN included
-            scale *= f
-            brake *= f
-        v, q = jr[3], j[3]
-        if v > 0.0:
-            travel, dist = v * brake, hi3 - q
-        else:
-            travel, dist = -v * brake, q - lo3
-        if travel > 1e-12 and dist < travel:
-            f = (0.0 if dist < 0.0 else dist) / travel  # max(dist, 0.0), -0.0 and NaN included
-            scale *= f
-            brake *= f
+        for v, q, (lo, hi) in zip(jr, j, self._joint_ranges):
+            if v > 0.0:
+                travel, dist = v * brake, hi - q
+            else:
+                travel, dist = -v * brake, q - lo
+            if travel > 1e-12 and dist < travel:
+                f = (0.0 if dist < 0.0 else dist) / travel  # max(dist, 0.0), -0.0 and NaN included
+                scale *= f
+                brake *= f
         if scale >= 1.0:
             return rate, jr
         return (
