@@ -159,23 +159,33 @@ class AwpPlant(StateView, PlantBase):
         )
         return t
 
-    def _truth_of(self, s, t_s: float) -> Truth:
-        """The :class:`Truth` of the plant's state vector ``s`` (a list) at time ``t_s``."""
-        x0, x1, x2, x3 = s[L.POS : L.POS + 4]
-        th2, qL, qS = s[L.TH2], s[L.QL], s[L.QS]
-        l3 = self.l3_ret + self.tele_ratio * x2
-        j = PlantJoints(x0, th2, l3, x3)
+    def tips_of(self, s) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
+        """(l3, the rigid tip, the deflected tip) of the state vector ``s`` (a list): the rigid
+        kinematics with the lift and slew modal deflections qL, qS added at the tip."""
+        x0, th2, qL, qS = s[L.POS], s[L.TH2], s[L.QL], s[L.QS]
+        l3 = self.l3_ret + self.tele_ratio * s[L.POS + 2]
         s2, c2 = math.sin(th2), math.cos(th2)
         s1, c1 = math.sin(x0), math.cos(x0)
         r = self.L01 - l3 * s2
         rigid = (r * c1, r * s1, l3 * c2)
         r = self.L01 - l3 * s2 - c2 * qL
         tip = (r * c1 - s1 * qS, r * s1 + c1 * qS, l3 * c2 - s2 * qL)
-        flows = []
-        for i in range(4):
-            yi, ci = s[L.Y + i], L.COMP + 2 * i
-            stop = s[L.AT_STOP + i] != 0.0 and (yi > 0.0) == (s[L.POS + i] >= self.stops[i][1])
-            flows.append(0.0 if stop else yi * (s[ci] if yi > 0.0 else s[ci + 1]) * self.qmax[i])
+        return l3, rigid, tip
+
+    def flow_of(self, s, i: int) -> float:
+        """Axis ``i``'s delivered flow in state ``s``, m^3/s: none while it sits on an end stop
+        and pushes into it."""
+        yi, ci = s[L.Y + i], L.COMP + 2 * i
+        stop = s[L.AT_STOP + i] != 0.0 and (yi > 0.0) == (s[L.POS + i] >= self.stops[i][1])
+        return 0.0 if stop else yi * (s[ci] if yi > 0.0 else s[ci + 1]) * self.qmax[i]
+
+    def _truth_of(self, s, t_s: float) -> Truth:
+        """The :class:`Truth` of the plant's state vector ``s`` (a list) at time ``t_s``."""
+        x0, x1, x2, x3 = s[L.POS : L.POS + 4]
+        qL, qS = s[L.QL], s[L.QS]
+        l3, rigid, tip = self.tips_of(s)
+        j = PlantJoints(x0, s[L.TH2], l3, x3)
+        flows = [self.flow_of(s, i) for i in range(4)]
         pr = s[L.PRESS : L.PRESS + 8]
         pay = s[L.PAYLOAD]
         return Truth(

@@ -204,20 +204,19 @@ def run_move(machine: AwpMachine, mv: Move) -> Record:
 
 class TruthProbe:
     """The twin's ground truth that a shaping record keeps, per tick: l3, the modal deflections,
-    frequencies and dampings, the true tip and the axis's delivered flow. Read from the plant's
-    state vector with the float operations of ``AwpPlant._truth_of`` (so the values are the
-    same, bit for bit: tests/test_exp_shaping.py compares them with ``truth()`` every tick),
-    without building the whole :class:`Truth` (its 20 fields and the lazy copy cost about
-    40 us a tick, most of a record's logging). Read right after a tick, where the loop's truth
-    of that tick was taken."""
+    frequencies and dampings, the true tip and the axis's delivered flow, from the plant's state
+    vector through the functions ``AwpPlant._truth_of`` uses (``tips_of``, ``flow_of``: the
+    same values; tests/test_exp_shaping.py compares them with ``truth()`` every tick), without
+    building the whole :class:`Truth` (its 20 fields and the lazy copy cost about 40 us a tick,
+    most of a record's logging). Read right after a tick, where the loop's truth of that tick
+    was taken."""
 
     def __init__(self, plant, ax: int):
         from awp_console.sim import plant_layout as L
 
         self.plant, self.ax = plant, ax
         self._n = L.CORE_LEN
-        self._pos, self._th2, self._ql, self._qs, self._mode = L.POS, L.TH2, L.QL, L.QS, L.MODE
-        self._y, self._comp, self._stop = L.Y + ax, L.COMP + 2 * ax, L.AT_STOP + ax
+        self._ql, self._qs, self._mode = L.QL, L.QS, L.MODE
 
     def read(self) -> tuple:
         """(l3, q_lift, q_slew, w_lift, w_slew, z_lift, z_slew, tip, flow of the axis)."""
@@ -225,19 +224,9 @@ class TruthProbe:
         s = p.S[: self._n]
         if not isinstance(s, list):
             s = s.tolist()
-        pos = self._pos
-        x0, x2 = s[pos], s[pos + 2]
-        th2, qL, qS = s[self._th2], s[self._ql], s[self._qs]
-        l3 = p.l3_ret + p.tele_ratio * x2
-        s2, c2 = math.sin(th2), math.cos(th2)
-        s1, c1 = math.sin(x0), math.cos(x0)
-        r = p.L01 - l3 * s2 - c2 * qL
-        tip = (r * c1 - s1 * qS, r * s1 + c1 * qS, l3 * c2 - s2 * qL)
-        ax, yi, ci = self.ax, s[self._y], self._comp
-        stop = s[self._stop] != 0.0 and (yi > 0.0) == (s[pos + ax] >= p.stops[ax][1])
-        flow = 0.0 if stop else yi * (s[ci] if yi > 0.0 else s[ci + 1]) * p.qmax[ax]
+        l3, _, tip = p.tips_of(s)
         m = self._mode
-        return l3, qL, qS, s[m], s[m + 2], s[m + 1], s[m + 3], tip, flow
+        return l3, s[self._ql], s[self._qs], s[m], s[m + 2], s[m + 1], s[m + 3], tip, p.flow_of(s, self.ax)
 
 
 def _log(rec: Record, s, ax: int, axis: str, probe: TruthProbe) -> None:
