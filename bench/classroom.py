@@ -16,14 +16,17 @@ would be; it registers as a viser client, so the station pushes frames and viser
 a few seconds each trial, and counts a station as real time when its twin's clock kept up with
 the wall clock (no overrun, no tick started more than 50 ms late). Each station's twin moves
 (its loop pulls the closed-loop bench's stick pattern, its own phase), so every frame has
-something new to show. "classroom_twins_realtime" is
-the largest N where every station did; at that N, "classroom_display_hz_min" and
+something new to show. Each trial runs N stations in the processes ``serve --classroom N``'s
+auto rule picks for N (:func:`~awp_console.console.classroom_processes.auto_processes`: 1 up to
+10 stations, else one per 10 up to the core count); the stations' figures come from each
+process's "stats" request. "classroom_twins_realtime" is the largest N where every station did,
+"classroom_processes" the processes at that N; at that N, "classroom_display_hz_min" and
 "classroom_display_hz_median" are the stations' display rates (frames pushed per second),
 "classroom_watcher_hz_min" the slowest watcher's rate of viser message windows received,
-"classroom_pacer_busy_share" the pacer thread's busy share of the wall clock and
+"classroom_pacer_busy_share" the busiest pacer thread's busy share of the wall clock and
 "classroom_late_ms_max" the latest tick start (or clock lag) of any station.
 What a station costs, load aside (CPU time does not grow while other processes hold the
-cores): "classroom_station_cpu_share" (the server process's CPU seconds per second, per station,
+cores): "classroom_station_cpu_share" (the server processes' CPU seconds per second, per station,
 watcher process excluded), "classroom_tick_cpu_ms" (the pacer's CPU per station tick),
 "classroom_frame_cpu_ms" (the display thread's CPU per station frame) and
 "classroom_twins_cpu_capacity", how many stations fit in 80 % of one core at that cost (one
@@ -148,61 +151,78 @@ def _start_watchers(urls):
     return proc
 
 
-def _console_trial(machine, n: int) -> dict:
-    """N classroom stations, one watcher client each, for CONSOLE_RUN_S: whether every station
-    kept real time, each station's display rate (frames pushed/s; windows reaching its watcher/s)
-    and the pacer's busy share."""
+def drive_bench_pattern(c) -> None:
+    """Station ``c``'s twin moves with its own phase of the closed-loop bench's stick pattern
+    (module-level: a station process gets it by name)."""
+    i = c.station.index - 1
+    c.loop.set_source(lambda lp=c.loop, i=i: command(round(lp.link.time_s / lp.dt_s), phase=i))
+
+
+def _room_stats(room, reset_late: bool = False) -> list[dict]:
+    """Every classroom process's stations and CPU (classroom_processes.room_stats)."""
+    from awp_console.console.classroom_processes import room_stats
+
+    return room.stats(reset_late) if hasattr(room, "workers") else [room_stats(room, reset_late)]
+
+
+def _console_trial(machine, n: int, processes: int = 1) -> dict:
+    """N classroom stations in ``processes`` processes, one watcher client each, for
+    CONSOLE_RUN_S: whether every station kept real time, each station's display rate (frames
+    pushed/s; windows reaching its watcher/s) and the busiest pacer's busy share."""
     from awp_console.console.browser import wait_for
-    from awp_console.console.classroom import Classroom
+    from awp_console.console.classroom_processes import build_room
     from awp_console.console.options import ServeOptions
 
-    room = Classroom(machine, ServeOptions(port=0), tuple(f"t{i}" for i in range(n)), with_instructor=False)
+    room = build_room(machine, ServeOptions(port=0), tuple(f"t{i}" for i in range(n)), processes, with_instructor=False)
     watchers = None
     try:
-        for i, c in enumerate(room.consoles):  # each twin moves (its own stick pattern): frames to show
-            c.loop.set_source(lambda lp=c.loop, i=i: command(round(lp.link.time_s / lp.dt_s), phase=i))
+        if processes == 1:
+            for c in room.consoles:  # each twin moves (its own stick pattern): frames to show
+                drive_bench_pattern(c)
+        else:
+            room.apply(drive_bench_pattern)
         room.start()
-        watchers = _start_watchers([c.url for c in room.consoles])
-        if not wait_for(lambda: all(c.clients for c in room.consoles), WATCH_READY_S):
+        watchers = _start_watchers([h.url for h in room.handles])
+        watched = lambda: all(s["clients"] for p in _room_stats(room) for s in p["stations"])  # noqa: E731
+        if not wait_for(watched, WATCH_READY_S):
             raise RuntimeError("bench.classroom: a station did not register its watcher client")
         time.sleep(CONSOLE_WARMUP_S)
-        pacer = room.pacer
-        start = [(time.perf_counter(), c.loop.link.time_s, c.loop.overruns, c.frames) for c in room.consoles]
-        for c in room.consoles:
-            c.loop.max_late_s = 0.0
-        disp = room.display
-        assert disp is not None, "the classroom builds its display with its stations"
-        busy0, wall0, cpu0 = pacer.busy_s, time.perf_counter(), time.process_time()
-        pcpu0, ticks0, dcpu0, frames0 = pacer.cpu_s, pacer.member_ticks, disp.cpu_s, disp.frames
+        before = _room_stats(room, reset_late=True)
+        wall0 = time.perf_counter()
         watchers.stdin.write("reset\n")
         watchers.stdin.flush()
         time.sleep(CONSOLE_RUN_S)
         watchers.stdin.write("report\n")
         watchers.stdin.flush()
-        ok, hz, late = True, [], 0.0
-        for (w0, t0, o0, f0), c in zip(start, room.consoles):
-            wall = time.perf_counter() - w0
-            lag = wall - (c.loop.link.time_s - t0)
-            ok &= c.loop.overruns == o0 and c.loop.max_late_s <= MAX_LAG_S and lag <= MAX_LAG_S
-            late = max(late, c.loop.max_late_s, lag)
-            hz.append((c.frames - f0) / wall)
+        after = _room_stats(room)
         span = time.perf_counter() - wall0
-        busy = (pacer.busy_s - busy0) / span
-        cpu_share = (time.process_time() - cpu0) / span
-        tick_ms = 1000 * (pacer.cpu_s - pcpu0) / max(1, pacer.member_ticks - ticks0)
-        frame_ms = 1000 * (disp.cpu_s - dcpu0) / max(1, disp.frames - frames0)
+        ok, hz, late = True, [], 0.0
+        for p0, p1 in zip(before, after):
+            for s0, s1 in zip(p0["stations"], p1["stations"]):
+                wall = s1["perf_s"] - s0["perf_s"]
+                lag = wall - (s1["time_s"] - s0["time_s"])
+                ok &= s1["overruns"] == s0["overruns"] and s1["max_late_s"] <= MAX_LAG_S and lag <= MAX_LAG_S
+                late = max(late, s1["max_late_s"], lag)
+                hz.append((s1["frames"] - s0["frames"]) / wall)
+        d = lambda key: [p1[key] - p0[key] for p0, p1 in zip(before, after)]  # noqa: E731
+        busy = max(b / (p1["perf_s"] - p0["perf_s"]) for b, p0, p1 in zip(d("pacer_busy_s"), before, after))
+        cpu_share = sum(d("cpu_s")) / span  # every process's CPU seconds per second
+        tick_ms = 1000 * sum(d("pacer_cpu_s")) / max(1, sum(d("member_ticks")))
+        frame_ms = 1000 * sum(d("display_cpu_s")) / max(1, sum(d("display_frames")))
         line = _read_line(watchers, 10.0)
         seen = json.loads(line) if line else {}
-        got = [float(seen.get(c.url, 0.0)) for c in room.consoles]
+        got = [float(seen.get(h.url, 0.0)) for h in room.handles]
+        hz.sort()
         return {
             "ok": ok and len(got) == n,
-            "display_hz_min": min(hz),
-            "display_hz_median": sorted(hz)[n // 2],
+            "display_hz_min": hz[0],
+            "display_hz_median": hz[n // 2],
             "watcher_hz_min": min(got),
             "pacer_busy_share": busy,
             "late_ms_max": 1000 * late,
-            "display_round_hz": disp.hz,
+            "display_round_hz": min(p["display_hz"] for p in after),
             "n": n,
+            "processes": processes,
             "process_cpu_share": cpu_share,
             "tick_cpu_ms": tick_ms,
             "frame_cpu_ms": frame_ms,
@@ -215,13 +235,15 @@ def _console_trial(machine, n: int) -> dict:
 
 
 def run_consoles(machine, first_guess: int) -> dict[str, float]:
-    """The largest classroom (stations as ``serve --classroom`` runs them, a watcher client on
-    each) kept at real time, and what its stations got."""
+    """The largest classroom (stations as ``serve --classroom`` runs them, in the processes its
+    auto rule picks for N, a watcher client on each) kept at real time, and what its stations got."""
+    from awp_console.console.classroom_processes import auto_processes
+
     n, best, at_best, last = min(first_guess, MAX_STATIONS), 0, None, {}
     tried: set[int] = set()
     for _ in range(MAX_TRIALS):
         tried.add(n)
-        r = last = _console_trial(machine, n)
+        r = last = _console_trial(machine, n, auto_processes(n))
         if r["ok"]:
             if n > best:
                 best, at_best = n, r
@@ -238,6 +260,7 @@ def run_consoles(machine, first_guess: int) -> dict[str, float]:
     per_station = cost["process_cpu_share"] / cost["n"]
     return {
         "classroom_twins_realtime": float(best),
+        "classroom_processes": float(r.get("processes", 0)),
         "classroom_display_hz_min": round(r.get("display_hz_min", 0.0), 1),
         "classroom_display_hz_median": round(r.get("display_hz_median", 0.0), 1),
         "classroom_watcher_hz_min": round(r.get("watcher_hz_min", 0.0), 1),

@@ -73,6 +73,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
         "--port up; the instructor page on the next port",
     )
     p.add_argument(
+        "--processes",
+        default="auto",
+        metavar="P|auto",
+        help="--classroom only: run the stations in P processes, 1..N (the parent hosts the first "
+        "slice and the instructor page; one Python process uses one core); auto (default): 1 up to "
+        "10 stations, else one per 10 stations up to the core count",
+    )
+    p.add_argument(
         "--instructor-pin-file",
         default=None,
         metavar="PATH",
@@ -123,9 +131,13 @@ def run(args: argparse.Namespace) -> int:
         from awp_console.console.classroom import parse_slots, run_classroom
         from awp_console.console.instructor import load_instructor_pin
 
-        return run_classroom(opts, parse_slots(args.classroom), load_instructor_pin(args.instructor_pin_file))
-    if args.instructor_pin_file:
-        from awp_console.errors import InputError
+        return run_classroom(
+            opts, parse_slots(args.classroom), load_instructor_pin(args.instructor_pin_file), args.processes
+        )
+    from awp_console.errors import InputError
 
+    if args.instructor_pin_file:
         raise InputError("--instructor-pin-file: the instructor page needs --classroom")
+    if args.processes != "auto":
+        raise InputError("--processes: the stations' processes need --classroom")
     return run_console(opts)

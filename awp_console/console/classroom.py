@@ -104,17 +104,21 @@ class Classroom:
         instructor_pin: str | None = None,
         ports: tuple[int, ...] | None = None,
         with_instructor: bool = True,
+        first_index: int = 1,
     ):
         from awp_console.console.app import Console
         from awp_console.console.served import SharedDisplay
+        from awp_console.console.station_handle import LocalStation
         from awp_console.runtime import LoopGroup
 
         n = len(names)
         ports = ports or plan_ports(opts.host, opts.port, n + (1 if with_instructor else 0))
         self.machine, self.opts = machine, opts
-        stations = [Station(i + 1, names[i], ports[i]) for i in range(n)]
+        # first_index: this process's first station of a classroom split over processes
+        stations = [Station(first_index + i, names[i], ports[i]) for i in range(n)]
         self.stations = tuple(stations)
         self.consoles: list = []
+        self.handles: list = []  # what the instructor page works through (station_handle.py)
         self.pacer = LoopGroup(name="classroom-loops")
         self.display = None
         try:
@@ -122,6 +126,7 @@ class Classroom:
                 o = replace(opts, port=st.port)
                 c = Console(machine, open_machine_link(o, machine), o, port=st.port)
                 self.consoles.append(c)
+                self.handles.append(LocalStation(c))
                 if c.port != st.port:  # someone took the port between the check and viser's bind
                     if opts.port != 0:  # consecutive ports were asked for: say which one went
                         raise InputError(
@@ -190,18 +195,22 @@ class Classroom:
         return "\n".join(rows)
 
 
-def run_classroom(opts: ServeOptions, names: tuple[str, ...], instructor_pin: str | None) -> int:
-    """Serve a classroom until Ctrl-C."""
+def run_classroom(
+    opts: ServeOptions, names: tuple[str, ...], instructor_pin: str | None, processes: int | str = "auto"
+) -> int:
+    """Serve a classroom until Ctrl-C (in ``processes`` processes: classroom_processes.py)."""
     from awp_console.config import load_machine
+    from awp_console.console.classroom_processes import build_room, parse_processes
     from awp_console.console.options import check_display_hz
 
+    count = parse_processes(processes, len(names))
     check_display_hz(opts.display_hz)
     if opts.link != "twin" or opts.monitor:
         raise InputError("--classroom gives each trainee a twin: it needs --link twin (no --monitor)")
     machine = load_machine(opts.machine)
     if getattr(machine, "kind", None) != "awp":
         raise InputError(f"--classroom: machine {opts.machine!r} has no trainee console (only the AWP has)")
-    room = Classroom(machine, opts, names, instructor_pin=instructor_pin)
+    room = build_room(machine, opts, names, count, instructor_pin=instructor_pin)
     room.start()
     print(f"awp-console: classroom of {len(names)} on {machine.name}\n{room.describe()}", flush=True)
     return run_until_interrupt(room.stop)

@@ -10,7 +10,8 @@ trainee's (:mod:`.web`).
 Per station: the trainee's inputs and machine state live (4 Hz), take over / hand back, E-STOP,
 pause / resume and reset of the twin, the exercise (from ``assets/exercises/*.yaml``; disabled
 when there are none) and fault injection (disabled, with the reason, when the twin has no
-injector). Actions are :mod:`.instructor_actions`.
+injector). Actions are :mod:`.instructor_actions`, run through each station's handle
+(:mod:`.station_handle`: a console in this process or in a station process of the classroom).
 """
 
 from __future__ import annotations
@@ -112,8 +113,14 @@ class InstructorPage:
         return {
             "instructor": True,
             "stations": [
-                {"index": s.index, "name": s.name, "url": c.url, "holder": c.arbiter.holder_name()}
-                for s, c in zip(self.room.stations, self.room.consoles)
+                {
+                    "index": h.station.index,
+                    "name": h.station.name,
+                    "url": h.url,
+                    "holder": h.holder_name(),
+                    "lost": h.lost,
+                }
+                for h in self.room.handles
             ],
         }
 
@@ -167,22 +174,23 @@ class InstructorPage:
         faults = act.fault_names()
         if not st.unlocked:
             gui.add_markdown(f"read-only: {self.access_note()}")
-        for station, c in zip(self.room.stations, self.room.consoles):
+        for h in self.room.handles:
+            station = h.station
             with gui.add_folder(f"Station {station.index}: {station.name}"):
-                gui.add_markdown(f"trainee page: [{c.url}]({c.url})")
+                gui.add_markdown(f"trainee page: [{h.url}]({h.url})")
                 st.live[station.index] = gui.add_markdown("...")
                 locked = not st.unlocked
                 row = [
-                    ("take over", "blue", act.take_over),
-                    ("hand back", "gray", act.hand_back),
-                    ("E-STOP station", "red", self._estop),
-                    ("pause twin", "yellow", act.pause),
-                    ("resume twin", "green", act.resume),
-                    ("reset twin", "gray", act.reset_twin),
+                    ("take over", "blue", "take_over"),
+                    ("hand back", "gray", "hand_back"),
+                    ("E-STOP station", "red", "estop"),
+                    ("pause twin", "yellow", "pause"),
+                    ("resume twin", "green", "resume"),
+                    ("reset twin", "gray", "reset_twin"),
                 ]
-                for label, color, fn in row:
+                for label, color, action in row:
                     b = gui.add_button(label, color=color, disabled=locked)
-                    self._wire(client, st, b, lambda fn=fn, c=c: fn(c))
+                    self._wire(client, st, b, lambda action=action, h=h: h.do(action))
                 ex = gui.add_dropdown(
                     "exercise",
                     options=(NO_EXERCISE,) + exercises,
@@ -195,13 +203,13 @@ class InstructorPage:
                     client,
                     st,
                     go,
-                    lambda c=c, ex=ex: act.set_exercise(c, None if ex.value == NO_EXERCISE else ex.value),
+                    lambda h=h, ex=ex: h.do("set_exercise", None if ex.value == NO_EXERCISE else ex.value),
                 )
                 fd = gui.add_dropdown("fault", options=faults, initial_value=faults[0], disabled=locked)
                 inj = gui.add_button("inject fault", color="orange", disabled=locked)
                 clr = gui.add_button("clear injected faults", disabled=locked)
-                self._wire(client, st, inj, lambda c=c, fd=fd: act.inject(c, fd.value))
-                self._wire(client, st, clr, lambda c=c: act.clear_faults(c))
+                self._wire(client, st, inj, lambda h=h, fd=fd: h.do("inject", fd.value))
+                self._wire(client, st, clr, lambda h=h: h.do("clear_faults"))
 
     def _wire(self, client, st: _Client, button, run) -> None:
         @button.on_click
@@ -216,19 +224,13 @@ class InstructorPage:
                 return
             client.add_notification(button.label, msg, color="green", auto_close_seconds=2.0)
 
-    @staticmethod
-    def _estop(c) -> str:
-        with c.lock:
-            c.arbiter.estop(act.INSTRUCTOR_ID)
-            c.scenarios.estop()  # the station's next tick pulls the latch
-        return "e-stop latched (the holder resets it)"
-
     # -- live view ------------------------------------------------------------------------
     def _update_loop(self) -> None:
         period = 1.0 / UPDATE_HZ
         while not self._stop.wait(period):
             try:
-                texts = {s.index: act.live_text(c) for s, c in zip(self.room.stations, self.room.consoles)}
+                # a station in an unreachable process says so at once (station_handle.py)
+                texts = {h.station.index: h.live_text() for h in self.room.handles}
                 with self._lock:
                     clients = list(self.clients.values())
                 for st in clients:

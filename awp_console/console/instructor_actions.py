@@ -123,6 +123,25 @@ def clear_faults(c) -> str:
     return "injected faults cleared"
 
 
+def estop(c) -> str:
+    """The station's E-STOP, latched as ground control's (the holder resets it)."""
+    with c.lock:
+        c.arbiter.estop(INSTRUCTOR_ID)
+        c.scenarios.estop()  # the station's next tick pulls the latch
+    return "e-stop latched (the holder resets it)"
+
+
+#: what an instructor does to a station, by name (a station in another process gets the name)
+ACTIONS = ("take_over", "hand_back", "pause", "resume", "reset_twin", "set_exercise", "inject", "clear_faults", "estop")
+
+
+def run_action(c, action: str, *args, **kw) -> str:
+    """Instructor action ``action`` (one of :data:`ACTIONS`) on console ``c``."""
+    if action not in ACTIONS:
+        raise InputError(f"instructor action {action!r}: expected one of {', '.join(ACTIONS)}")
+    return globals()[action](c, *args, **kw)
+
+
 # -- what the instructor sees --------------------------------------------------------------
 def _f(v: float, fmt: str) -> str:
     return f"{v:{fmt}}" if isinstance(v, (int, float)) and math.isfinite(v) else "-"
