@@ -22,6 +22,7 @@ from awp_console.console.browser import wait_for
 from awp_console.console.classroom import parse_slots
 from awp_console.console.classroom_processes import (
     LOST,
+    NOT_ANSWERING,
     ProcessClassroom,
     RemoteStation,
     auto_processes,
@@ -171,11 +172,26 @@ def test_the_estop_reaches_a_workers_station(room):
 # -- failures -------------------------------------------------------------------------------------
 def test_a_killed_worker_is_lost_and_refused_at_once_and_stop_leaves_no_child(caplog):
     caplog.set_level(logging.ERROR)
+    before = station_children()  # the module's classroom's worker, if it runs
     r = ProcessClassroom(load_machine("awp24"), ServeOptions(port=0), parse_slots("anna,ben"), 2)
     try:
         r.start()
         h = r.handles[1]
         assert "control:" in h.live_text()
+        # a worker that hangs: the live view waits once (0.5 s), then says so at once
+        os.kill(r.workers[0].proc.pid, signal.SIGSTOP)
+        try:
+            t0 = time.monotonic()
+            assert h.live_text() == NOT_ANSWERING and h.live_text() == NOT_ANSWERING
+            assert time.monotonic() - t0 < 1.5
+            with pytest.raises(InputError, match=r"^station 2 \(ben\): its process does not answer$"):
+                h.do("pause")
+            assert time.monotonic() - t0 < 4.0
+        finally:
+            os.kill(r.workers[0].proc.pid, signal.SIGCONT)
+        # answered again, each request its own answer (the late ones are dropped)
+        assert h.do("take_over") == "ground control holds the station" and h.holds()
+        assert h.do("resume") == "running"  # the late pause reached the worker after all
         os.kill(r.workers[0].proc.pid, signal.SIGKILL)
         assert wait_for(lambda: h.lost, 3), "the dead worker was not noticed"
         t0 = time.monotonic()
@@ -189,12 +205,13 @@ def test_a_killed_worker_is_lost_and_refused_at_once_and_stop_leaves_no_child(ca
         assert len(lost) == 1 and "2 (ben)" in lost[0].getMessage()
     finally:
         r.stop()
-    assert station_children() == []
+    assert station_children() == before
 
 
 def test_a_worker_that_cannot_start_is_one_line_and_the_others_stop():
     from awp_console.console.classroom import plan_ports
 
+    before = station_children()
     with socket.socket() as held:  # station 2's port (the worker's first) is taken
         held.bind(("127.0.0.1", 0))
         held.listen()
@@ -204,7 +221,7 @@ def test_a_worker_that_cannot_start_is_one_line_and_the_others_stop():
         with pytest.raises(InputError) as e:
             ProcessClassroom(load_machine("awp24"), opts, parse_slots("3"), 2, ports=(a, taken, c, instr))
     assert f"port {taken}" in str(e.value) and "\n" not in str(e.value)
-    assert station_children() == []
+    assert station_children() == before
 
 
 def running(pid: int) -> bool:
@@ -240,3 +257,10 @@ def test_a_dead_parent_leaves_no_twin_running():
         if p.poll() is None:
             p.kill()
             p.wait(10)
+
+
+def test_stop_joins_every_worker_and_leaves_no_child(room):
+    (w,) = room.workers
+    room.stop()
+    assert not w.proc.is_alive() and w.proc.exitcode == 0, w.proc.exitcode
+    assert station_children() == []

@@ -21,6 +21,11 @@ less for the others), the long-lived heap is frozen out of the cyclic collector'
 and each station's event-loop lag probe wakes every 50 ms. The instructor's
 pause and resume stop and start a station's loop as before (it leaves and rejoins the pacer).
 ``bench/classroom.py`` measures how many stations this runtime keeps at real time.
+
+This is one process; ``--processes P`` splits the stations over P processes
+(:mod:`.classroom_processes`), each slice one Classroom like this, without the instructor page
+(the parent's has it). The instructor page works through each station's handle
+(:mod:`.station_handle`), wherever the console runs.
 """
 
 from __future__ import annotations

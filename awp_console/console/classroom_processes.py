@@ -43,7 +43,8 @@ ANSWER_S = 2.0  # an instructor action's wait for its station process
 LIVE_ANSWER_S = 0.5  # the live view's wait (it runs at 4 Hz over every station)
 QUIET_S = 2.0  # after a missed live answer, the live view does not wait on that process again for this long
 READY_S = 120.0  # a worker's start (imports, viser servers, twins)
-STOP_GRACE_S = 5.0  # a worker's own stop before it is terminated
+STOP_GRACE_S = 5.0  # a worker's own stop before it is terminated (and this per station)
+STOP_PER_STATION_S = 0.5
 NOT_ANSWERING = "**station process not answering**"
 LOST = "**station lost**: its process ended (its twin with it)"
 
@@ -287,7 +288,7 @@ class Worker:
                 self._lock.release()
 
     def join(self) -> None:
-        self.proc.join(STOP_GRACE_S)
+        self.proc.join(STOP_GRACE_S + STOP_PER_STATION_S * len(self.stations))
         if self.proc.is_alive():
             log.warning("classroom: the process of stations %s did not stop: terminated", self.names())
             self.proc.terminate()
@@ -402,6 +403,8 @@ class ProcessClassroom:
                     w.mark_lost()
 
     def stop(self) -> None:
+        if self._done.is_set():
+            return  # stopped already (stop is also the failed start's clean-up)
         self._done.set()
         if self._watch.is_alive():
             self._watch.join(timeout=1.0)
