@@ -4,25 +4,16 @@ injection into the worker's station shows as that trainee's alarm (and not the o
 
 from __future__ import annotations
 
-import math
 import time
 
-from viser_raw import Holder, RawClient
+from test_classroom import DEG, STILL, jog_uuid, joints, take_control_raw
+from viser_raw import Holder
 
 from awp_console.config import load_machine
 from awp_console.console.browser import chromium_browser, click_button, wait_for
 from awp_console.console.classroom import parse_slots
 from awp_console.console.classroom_processes import ProcessClassroom
 from awp_console.console.options import ServeOptions
-
-DEG = math.pi / 180
-#: at rest a twin's true joints move less than this (angles rad, l3 m)
-STILL = (0.02 * DEG, 0.02 * DEG, 0.0005, 0.02 * DEG)
-
-
-def joints(c):
-    j = c.loop.latest.truth.joints
-    return (j.theta1, j.theta2, j.l3, j.theta5)
 
 
 def test_two_trainees_in_two_processes_have_separate_twins_and_the_alarm_reaches_the_workers_page():
@@ -50,15 +41,9 @@ def test_two_trainees_in_two_processes_have_separate_twins_and_the_alarm_reaches
             holder_b = stats_b()["holder"]
             assert holder_b not in (None, "ground control")
             # station 1's trainee lifts (viser's hold stream over the websocket)
-            n = len(a.clients)
-            cl = RawClient(a.url).connect()
-            assert wait_for(lambda: len(a.clients) > n, 20)
-            cid = max(a.clients)
-            cl.click(a.clients[cid].take._impl.uuid)
-            assert wait_for(lambda: a.arbiter.holder == cid, 10)
+            cl = take_control_raw(a)
             a0, b0 = joints(a), stats_b()["joints"]
-            lift = next(b._impl.uuid for b in a.ui.jog.values() if b.label == "lift up")
-            held = Holder(cl, lift).start()
+            held = Holder(cl, jog_uuid(a, "lift up")).start()
             try:
                 b_moved, b_neutral = [0.0] * 4, True
                 t_end = time.monotonic() + 60
