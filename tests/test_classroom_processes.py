@@ -231,28 +231,50 @@ def running(pid: int) -> bool:
         return False
 
 
-def test_a_dead_parent_leaves_no_twin_running():
-    """The classroom's parent is killed (no stop): its worker sees its pipe close and ends."""
+def serve_in_two_processes():
+    """``serve --classroom 2 --processes 2`` in its own session (as a terminal's job): (the
+    process, its worker's pid) once it printed its stations."""
     p = subprocess.Popen(
         [sys.executable, "-m", "awp_console", "serve", "--classroom", "2", "--processes", "2", "--port", "0"],
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
         text=True,
+        start_new_session=True,
     )
+    t_end = time.monotonic() + 120
+    lines: list[str] = []
+    while time.monotonic() < t_end and not any("instructor:" in ln for ln in lines):
+        line = p.stdout.readline()
+        if not line:
+            break
+        lines.append(line)
+    assert any("instructor:" in ln for ln in lines), "".join(lines)
+    assert any("2 processes" in ln for ln in lines), "".join(lines)
+    workers = [pid for pid, cmd in children(p.pid) if "multiprocessing" in cmd]
+    assert len(workers) == 1
+    return p, workers[0]
+
+
+def test_a_dead_parent_leaves_no_twin_running():
+    """The classroom's parent is killed (no stop): its worker sees its pipe close and ends."""
+    p, worker = serve_in_two_processes()
     try:
-        t_end = time.monotonic() + 120
-        lines = []
-        while time.monotonic() < t_end and not any("instructor:" in ln for ln in lines):
-            line = p.stdout.readline()
-            if not line:
-                break
-            lines.append(line)
-        assert any("instructor:" in ln for ln in lines), "".join(lines)
-        workers = [pid for pid, cmd in children(p.pid) if "multiprocessing" in cmd]
-        assert len(workers) == 1
         p.kill()
         p.wait(10)
-        assert wait_for(lambda: not running(workers[0]), 15), "the worker outlived its parent"
+        assert wait_for(lambda: not running(worker), 15), "the worker outlived its parent"
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait(10)
+
+
+def test_ctrl_c_stops_the_classroom_and_its_worker():
+    """Ctrl-C reaches the whole job (the worker too, which leaves the stop to its parent)."""
+    p, worker = serve_in_two_processes()
+    try:
+        os.killpg(p.pid, signal.SIGINT)
+        assert p.wait(60) == 0
+        assert not running(worker)
     finally:
         if p.poll() is None:
             p.kill()
