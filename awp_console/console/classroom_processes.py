@@ -253,7 +253,8 @@ class Worker:
         """The worker's answer, InputError with its one line, or _Unreachable."""
         if self.lost or self.stopping or (live and time.monotonic() < self._quiet_until):
             raise _Unreachable
-        if not self._lock.acquire(timeout=timeout_s):
+        if not self._lock.acquire(timeout=timeout_s):  # another request waits on a hung worker
+            self._quiet_until = time.monotonic() + QUIET_S
             raise _Unreachable
         try:
             self._seq += 1
