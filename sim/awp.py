@@ -277,6 +277,23 @@ class AwpPlant(StateView, PlantBase):
         if self.faults.active:  # (the dict, not PlantFaults.__bool__: one call less per tick)
             self.faults.after_steps(self, n * self.dt)
 
+    def accel_due(self) -> tuple[AccelSample, ...]:
+        """The accelerometer samples whose latency is over now, taken from the queue (what
+        :meth:`sensor_frame` reports as ``accel``; a sample is reported once)."""
+        p = self._acc_pending
+        if not p:
+            return ()
+        lim = self.n * self.dt + 1e-9
+        out = []
+        while p and p[0][0] <= lim:
+            out.append(p.popleft()[1])
+        return tuple(out)
+
+    def reading_value(self, group: int) -> float:
+        """The value the ECU sees now of reading ``group`` (0 slew encoder, 1 lift laser, 2 tele
+        laser, 3 yaw encoder, 4 load cell): :meth:`sensor_frame`'s, without building the frame."""
+        return float(self.S[L.VIS + 2 * group])
+
     def sensor_frame(self) -> SensorFrame:
         """What the ECU sees now: the readings the step's latency queues show
         (:func:`sim.plant_step.poll`), the accelerometer samples due since the last call."""
@@ -284,14 +301,7 @@ class AwpPlant(StateView, PlantBase):
         v = self.S[L.VIS : L.VIS + L.VIS_LEN]
         if self.compiled:
             v = v.tolist()
-        p = self._acc_pending
-        acc: tuple[AccelSample, ...] = ()
-        if p:
-            lim = now + 1e-9
-            out = []
-            while p and p[0][0] <= lim:
-                out.append(p.popleft()[1])
-            acc = tuple(out)
+        acc = self.accel_due()
         ts = v[10]
         new = _new  # the named tuples made without their Python-level __new__ (every field given)
         f = _object_new(SensorFrame)  # every field set below, in SensorFrame's order
