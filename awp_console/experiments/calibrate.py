@@ -57,6 +57,7 @@ DEFAULT_ELEVATIONS_DEG = (-10.0, 0.0, 15.0, 30.0, 45.0, 60.0, 75.0)
 SETTLE_BEFORE_FIT_S = 0.3  # after the valve demand is zero: spool closed
 REST_S = 0.2  # at rest before the move
 READ_S = 0.01  # the ECU's read period
+LIFT_READING, YAW_READING = 1, 3  # the twin's reading groups (AwpPlant.reading_value): lift laser, yaw encoder
 
 
 @dataclass(frozen=True)
@@ -119,6 +120,7 @@ def run_ring_down(job) -> RingDownRecord:
     machine, rd = job
     kin = Kinematics(machine)
     link = TwinLink(machine, initial=ring_down_start(machine, rd), payload_kg=rd.payload_kg)
+    plant = link.plant
     hw = machine.hardware.valves
     q = hw.lift.max_flow_m3s if rd.axis == "lift" else hw.slew.max_flow_m3s
     c = machine.controller
@@ -145,13 +147,14 @@ def run_ring_down(job) -> RingDownRecord:
             link.send_demands(ValveDemands(lift_m3s=q * f) if rd.axis == "lift" else ValveDemands(slew_m3s=q * f))
             f_sent = f
         link.advance(READ_S)
-        frame = link.read_sensors()
-        if frame.accel:
-            samples.extend(frame.accel)
-            th5.extend([frame.theta5_rad.value] * len(frame.accel))
+        # what read_sensors() would show of the frame (no faults on a fresh twin), not the frame
+        acc = plant.accel_due()
+        if acc:
+            samples.extend(acc)
+            th5.extend([plant.reading_value(YAW_READING)] * len(acc))
         if el_stop != el_stop and link.time_s >= fit_from:
             tr = link.truth()
-            el_stop = math.degrees(kin.theta2_from_l_ab(frame.l_ab_m.value, clip=True)) + 90.0
+            el_stop = math.degrees(kin.theta2_from_l_ab(plant.reading_value(LIFT_READING), clip=True)) + 90.0
             w_true, z_true = (tr.omega_lift, tr.zeta_lift) if rd.axis == "lift" else (tr.omega_slew, tr.zeta_slew)
     rows = np.asarray(samples, dtype=float).reshape(-1, 4)
     return RingDownRecord(rows[:, 0].copy(), rows[:, 1:].copy(), np.asarray(th5), t_zero, el_stop, w_true, z_true)
@@ -180,9 +183,21 @@ def identify_point(rd: RingDown, rec: RingDownRecord) -> ModalPoint:
     )
 
 
+def warm_ring_down(machine: AwpMachine) -> None:
+    """What every ring-down and its fit read, built once before the workers start (the pool's
+    ``warm``): the modal table, the compiled step loaded for a twin's arrays (one twin made),
+    the fit's scipy modules. No shaper: a ring-down runs open loop."""
+    from awp_console.control import mode_tracker  # noqa: F401  (imports scipy's optimize and signal, ~1 s)
+    from awp_console.link.twin import TwinLink
+    from awp_console.sim.modal_table import modal_table
+
+    modal_table(machine)
+    TwinLink(machine)
+
+
 def run_ring_downs(machine: AwpMachine, cases: list[RingDown], jobs: int | None = None) -> list[RingDownRecord]:
     """Every ring-down, in order, in worker processes (identical to a serial run)."""
-    return pool_map(run_ring_down, [(machine, rd) for rd in cases], machine, jobs)
+    return pool_map(run_ring_down, [(machine, rd) for rd in cases], machine, jobs, warm_ring_down)
 
 
 def ring_down_point(job) -> ModalPoint:
@@ -193,7 +208,7 @@ def ring_down_point(job) -> ModalPoint:
 def identify_ring_downs(machine: AwpMachine, cases: list[RingDown], jobs: int | None = None) -> list[ModalPoint]:
     """Every ring-down identified, in order, in worker processes (identical to a serial run of
     :func:`run_ring_down` and :func:`identify_point`): the fits run in the workers, too."""
-    return pool_map(ring_down_point, [(machine, rd) for rd in cases], machine, jobs)
+    return pool_map(ring_down_point, [(machine, rd) for rd in cases], machine, jobs, warm_ring_down)
 
 
 @dataclass(frozen=True)

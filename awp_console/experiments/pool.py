@@ -9,6 +9,7 @@ numba's on-disk cache (``cache=True``) spares a worker recompiling the step.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from awp_console.errors import InputError
@@ -54,15 +55,17 @@ def start_method() -> str:
 _worker: dict = {}  # in a worker process: "machine", the machine its jobs refer to
 
 
-def _init_worker(machine: AwpMachine) -> None:
-    """A worker's start (the pool's initializer): the machine its jobs refer to, the modal table
-    and the compiled step. Forked workers inherit them from the parent (nothing to do but note
-    the machine); spawned ones build them here, once per worker rather than once per case."""
+def _init_worker(machine: AwpMachine, warm: Callable[[AwpMachine], None]) -> None:
+    """A worker's start (the pool's initializer): the machine its jobs refer to and what
+    ``warm`` builds for them. Forked workers inherit that from the parent (nothing to do but
+    note the machine); spawned ones build it here, once per worker rather than once per case."""
     _worker["machine"] = machine
-    _prepare(machine)
+    warm(machine)
 
 
-def _prepare(machine: AwpMachine) -> None:
+def warm_closed_loop(machine: AwpMachine) -> None:
+    """What a closed-loop case reads: the modal table, the compiled step, the shapers' history
+    sizing (the default ``warm`` of :func:`pool_map`)."""
     from awp_console.control.shaper_table import max_zv_delay
     from awp_console.sim.modal_table import modal_table
     from awp_console.sim.plant_jit import kernels
@@ -79,11 +82,18 @@ def _call(job):
     return fn((_worker["machine"], *rest) if cut else rest)
 
 
-def pool_map(fn, work: list, machine: AwpMachine, jobs: int | None = None) -> list:
+def pool_map(
+    fn,
+    work: list,
+    machine: AwpMachine,
+    jobs: int | None = None,
+    warm: Callable[[AwpMachine], None] = warm_closed_loop,
+) -> list:
     """``[fn(w) for w in work]``, in ``jobs`` (default :func:`cpu_count`) worker processes when
-    there are several, in order. Forked workers inherit what the parent computed here (the
-    modal table, the shapers' history sizing); spawned ones (:func:`start_method`) rebuild it,
-    once each (the pool's initializer). A job that is a tuple starting with ``machine`` is sent
+    there are several, in order. ``warm(machine)`` (a module-level function) builds what every
+    case reads (default :func:`warm_closed_loop`): forked workers inherit what the parent built
+    with it here; spawned ones (:func:`start_method`) build it again, once each (the pool's
+    initializer). A job that is a tuple starting with ``machine`` is sent
     without it (the workers hold it from their start: a machine is about 25 kB of pickle a job).
     Jobs go out one at a time, so a worker that drew short cases takes the next one while the
     other is still on a long one (cases differ several-fold: settling, ring-down lengths)."""
@@ -95,12 +105,12 @@ def pool_map(fn, work: list, machine: AwpMachine, jobs: int | None = None) -> li
     jobs = jobs or cpu_count()
     if jobs <= 1 or len(work) <= 1:
         return [fn(w) for w in track(work, "runs")]
-    _prepare(machine)  # built once here; forked workers inherit the caches
+    warm(machine)  # built once here; forked workers inherit the caches
     ctx = multiprocessing.get_context(start_method())
     workers = min(jobs, len(work))
     sent = []
     for w in work:
         cut = isinstance(w, tuple) and len(w) > 0 and w[0] is machine
         sent.append((fn, cut, w[1:] if cut else w))
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(machine,)) as ex:
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(machine, warm)) as ex:
         return list(track(ex.map(_call, sent, chunksize=1), "runs", total=len(work)))
