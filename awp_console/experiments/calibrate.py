@@ -109,6 +109,17 @@ def ring_down_start(machine: AwpMachine, rd: RingDown):
     return start_joints(machine, rd.l3_m, el)._replace(theta5=math.radians(rd.theta5_deg))
 
 
+def sample_rows(samples: list) -> np.ndarray:
+    """The (n, 4) array of n accelerometer samples (t_s, ax, ay, az): ``np.asarray(samples)``'s
+    values, from the flat run of floats (numpy reads a list of tuples several times slower)."""
+    import itertools
+
+    import numpy as np
+
+    flat = np.fromiter(itertools.chain.from_iterable(samples), dtype=float, count=4 * len(samples))
+    return flat.reshape(-1, 4)
+
+
 def run_ring_down(job) -> RingDownRecord:
     """One ring-down on a fresh twin, open loop through the valve demands (a worker's job)."""
     import numpy as np
@@ -156,7 +167,7 @@ def run_ring_down(job) -> RingDownRecord:
             tr = link.truth()
             el_stop = math.degrees(kin.theta2_from_l_ab(plant.reading_value(LIFT_READING), clip=True)) + 90.0
             w_true, z_true = (tr.omega_lift, tr.zeta_lift) if rd.axis == "lift" else (tr.omega_slew, tr.zeta_slew)
-    rows = np.asarray(samples, dtype=float).reshape(-1, 4)
+    rows = sample_rows(samples)
     return RingDownRecord(rows[:, 0].copy(), rows[:, 1:].copy(), np.asarray(th5), t_zero, el_stop, w_true, z_true)
 
 
