@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any, TypeAlias
 from awp_console.errors import InputError
 from awp_console.experiments.pool import add_jobs_argument, check_jobs, pool_map
 from awp_console.experiments.report import Column, Figure, Report, add_output_arguments, finish, positive
-from awp_console.experiments.shaping import lift_sweep_rad, start_joints
+from awp_console.experiments.shaping import kinematics_of, lift_sweep_rad, start_joints
 
 if TYPE_CHECKING:
     import numpy as np
@@ -124,12 +124,11 @@ def run_ring_down(job) -> RingDownRecord:
     """One ring-down on a fresh twin, open loop through the valve demands (a worker's job)."""
     import numpy as np
 
-    from awp_console.control.kinematics import Kinematics
     from awp_console.link.twin import TwinLink
     from awp_console.signals import ValveDemands
 
     machine, rd = job
-    kin = Kinematics(machine)
+    kin = kinematics_of(machine)
     link = TwinLink(machine, initial=ring_down_start(machine, rd), payload_kg=rd.payload_kg)
     plant = link.plant
     hw = machine.hardware.valves

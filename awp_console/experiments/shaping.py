@@ -28,6 +28,7 @@ Also reported: the RMS of the real accelerometer (with its noise) over the same 
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
@@ -38,6 +39,7 @@ from awp_console.experiments.report import Column, Figure, Report, add_output_ar
 
 if TYPE_CHECKING:
     from awp_console.config.awp import AwpMachine
+    from awp_console.control.kinematics import Kinematics
 
 SHAPERS = ("none", "fixed_zv", "tvzv", "zvd", "ei")
 AXIS_INDEX = {"slew": 0, "lift": 1}
@@ -52,12 +54,19 @@ def default_elevation(axis: str) -> float:
     return math.radians(LIFT_START_ELEVATION_DEG if axis == "lift" else 0.0)
 
 
+@functools.lru_cache(maxsize=4)
+def kinematics_of(machine: AwpMachine) -> Kinematics:
+    """The machine's :class:`Kinematics` (read-only after its construction, about 1 ms: made
+    once per machine, not per case)."""
+    from awp_console.control.kinematics import Kinematics
+
+    return Kinematics(machine)
+
+
 def lift_sweep_rad(machine: AwpMachine, elevation_rad: float, move_s: float) -> float:
     """How far a full-stick lift move of ``move_s`` raises the boom from ``elevation_rad``, rad
     (the piston side at full valve flow through the lift geometry of eq. 11; a step of 0.05 s)."""
-    from awp_console.control.kinematics import Kinematics
-
-    kin = Kinematics(machine)
+    kin = kinematics_of(machine)
     rate_m_s = machine.hardware.valves.lift.max_flow_m3s / machine.hardware.lift_cylinder.area_piston_m2
     th2, n = elevation_rad - 0.5 * math.pi, max(1, round(move_s / 0.05))
     for _ in range(n):
