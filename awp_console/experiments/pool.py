@@ -1,9 +1,10 @@
 """Independent experiment cases over every core: the ``--jobs`` option and :func:`pool_map`.
 
 Each case is a fresh, seeded twin, so a case's result does not depend on the process it ran in:
-results come back in order and are identical to a serial run (``--jobs 1``). The modal table and
-the shapers' history sizing are computed once in the parent; forked workers inherit them and
-numba's on-disk cache (``cache=True``) spares a worker recompiling the step.
+results come back in order and are identical to a serial run (``--jobs 1``). What every case
+reads (``warm``: the modal table, the compiled step, the shapers' history sizing or the fit's
+imports) is built once in the parent; forked workers inherit it and numba's on-disk cache
+(``cache=True``) spares a spawned worker recompiling the step.
 """
 
 from __future__ import annotations
@@ -112,5 +113,7 @@ def pool_map(
     for w in work:
         cut = isinstance(w, tuple) and len(w) > 0 and w[0] is machine
         sent.append((fn, cut, w[1:] if cut else w))
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(machine, warm)) as ex:
+    with ProcessPoolExecutor(
+        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(machine, warm)
+    ) as ex:
         return list(track(ex.map(_call, sent, chunksize=1), "runs", total=len(work)))
