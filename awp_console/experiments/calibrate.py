@@ -44,7 +44,7 @@ from typing import TYPE_CHECKING, Any, TypeAlias
 from awp_console.errors import InputError
 from awp_console.experiments.pool import add_jobs_argument, check_jobs, pool_map
 from awp_console.experiments.report import Column, Figure, Report, add_output_arguments, finish, positive
-from awp_console.experiments.shaping import lift_sweep_rad, start_joints
+from awp_console.experiments.shaping import kinematics_of, lift_sweep_rad, start_joints
 
 if TYPE_CHECKING:
     import numpy as np
@@ -57,6 +57,7 @@ DEFAULT_ELEVATIONS_DEG = (-10.0, 0.0, 15.0, 30.0, 45.0, 60.0, 75.0)
 SETTLE_BEFORE_FIT_S = 0.3  # after the valve demand is zero: spool closed
 REST_S = 0.2  # at rest before the move
 READ_S = 0.01  # the ECU's read period
+LIFT_READING, YAW_READING = 1, 3  # the twin's reading groups (AwpPlant.reading_value): lift laser, yaw encoder
 
 
 @dataclass(frozen=True)
@@ -108,17 +109,28 @@ def ring_down_start(machine: AwpMachine, rd: RingDown):
     return start_joints(machine, rd.l3_m, el)._replace(theta5=math.radians(rd.theta5_deg))
 
 
+def sample_rows(samples: list) -> np.ndarray:
+    """The (n, 4) array of n accelerometer samples (t_s, ax, ay, az): ``np.asarray(samples)``'s
+    values, from the flat run of floats (numpy reads a list of tuples several times slower)."""
+    import itertools
+
+    import numpy as np
+
+    flat = np.fromiter(itertools.chain.from_iterable(samples), dtype=float, count=4 * len(samples))
+    return flat.reshape(-1, 4)
+
+
 def run_ring_down(job) -> RingDownRecord:
     """One ring-down on a fresh twin, open loop through the valve demands (a worker's job)."""
     import numpy as np
 
-    from awp_console.control.kinematics import Kinematics
     from awp_console.link.twin import TwinLink
     from awp_console.signals import ValveDemands
 
     machine, rd = job
-    kin = Kinematics(machine)
+    kin = kinematics_of(machine)
     link = TwinLink(machine, initial=ring_down_start(machine, rd), payload_kg=rd.payload_kg)
+    plant = link.plant
     hw = machine.hardware.valves
     q = hw.lift.max_flow_m3s if rd.axis == "lift" else hw.slew.max_flow_m3s
     c = machine.controller
@@ -145,15 +157,16 @@ def run_ring_down(job) -> RingDownRecord:
             link.send_demands(ValveDemands(lift_m3s=q * f) if rd.axis == "lift" else ValveDemands(slew_m3s=q * f))
             f_sent = f
         link.advance(READ_S)
-        frame = link.read_sensors()
-        if frame.accel:
-            samples.extend(frame.accel)
-            th5.extend([frame.theta5_rad.value] * len(frame.accel))
+        # what read_sensors() would show of the frame (no faults on a fresh twin), not the frame
+        acc = plant.accel_due()
+        if acc:
+            samples.extend(acc)
+            th5.extend([plant.reading_value(YAW_READING)] * len(acc))
         if el_stop != el_stop and link.time_s >= fit_from:
             tr = link.truth()
-            el_stop = math.degrees(kin.theta2_from_l_ab(frame.l_ab_m.value, clip=True)) + 90.0
+            el_stop = math.degrees(kin.theta2_from_l_ab(plant.reading_value(LIFT_READING), clip=True)) + 90.0
             w_true, z_true = (tr.omega_lift, tr.zeta_lift) if rd.axis == "lift" else (tr.omega_slew, tr.zeta_slew)
-    rows = np.asarray(samples, dtype=float).reshape(-1, 4)
+    rows = sample_rows(samples)
     return RingDownRecord(rows[:, 0].copy(), rows[:, 1:].copy(), np.asarray(th5), t_zero, el_stop, w_true, z_true)
 
 
@@ -180,9 +193,21 @@ def identify_point(rd: RingDown, rec: RingDownRecord) -> ModalPoint:
     )
 
 
+def warm_ring_down(machine: AwpMachine) -> None:
+    """What every ring-down and its fit read, built once before the workers start (the pool's
+    ``warm``): the modal table, the compiled step loaded for a twin's arrays (one twin made),
+    the fit's scipy modules. No shaper: a ring-down runs open loop."""
+    from awp_console.control import mode_tracker  # noqa: F401  (imports scipy's optimize and signal, ~1 s)
+    from awp_console.link.twin import TwinLink
+    from awp_console.sim.modal_table import modal_table
+
+    modal_table(machine)
+    TwinLink(machine)
+
+
 def run_ring_downs(machine: AwpMachine, cases: list[RingDown], jobs: int | None = None) -> list[RingDownRecord]:
     """Every ring-down, in order, in worker processes (identical to a serial run)."""
-    return pool_map(run_ring_down, [(machine, rd) for rd in cases], machine, jobs)
+    return pool_map(run_ring_down, [(machine, rd) for rd in cases], machine, jobs, warm_ring_down)
 
 
 def ring_down_point(job) -> ModalPoint:
@@ -193,7 +218,7 @@ def ring_down_point(job) -> ModalPoint:
 def identify_ring_downs(machine: AwpMachine, cases: list[RingDown], jobs: int | None = None) -> list[ModalPoint]:
     """Every ring-down identified, in order, in worker processes (identical to a serial run of
     :func:`run_ring_down` and :func:`identify_point`): the fits run in the workers, too."""
-    return pool_map(ring_down_point, [(machine, rd) for rd in cases], machine, jobs)
+    return pool_map(ring_down_point, [(machine, rd) for rd in cases], machine, jobs, warm_ring_down)
 
 
 @dataclass(frozen=True)
