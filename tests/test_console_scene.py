@@ -180,3 +180,78 @@ def test_a_still_machine_sends_no_scene_messages(machine, twin):
         assert client.received > 0, "a slew of 0.01 rad reached no client"
     finally:
         client.close()
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.dtype == b.dtype and np.array_equal(a, b)
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, tuple):
+        return isinstance(b, tuple) and len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    return type(a) is type(b) and a == b
+
+
+def test_the_fast_setters_hold_and_queue_what_visers_own_setters_do(twin):
+    """scene_send's setters against viser's: the same skips (np.allclose, equal values), the same
+    state held, the same messages queued, for steps from exact repeats to large moves."""
+    from awp_console.console import scene_send as send
+
+    server, _ = twin
+    s = server.scene
+    queued: list = []
+    s._queue_scene_message = lambda m, orig=s._queue_scene_message: (queued.append(m), orig(m))[1]
+    try:
+        pair = {
+            k: (s.add_box(f"/fast/{k}", dimensions=(1, 1, 1)), s.add_box(f"/viser/{k}", dimensions=(1, 1, 1)))
+            for k in ("a", "b")
+        }
+        v = np.zeros((18, 3), dtype=np.float32)
+        batched = tuple(
+            s.add_batched_meshes_simple(
+                f"/{side}/boom",
+                vertices=np.eye(3, dtype=np.float32),
+                faces=np.array([[0, 1, 2]], dtype=np.uint32),
+                batched_wxyzs=np.tile((1.0, 0.0, 0.0, 0.0), (18, 1)),
+                batched_positions=v,
+                batched_scales=v + 1,
+            )
+            for side in ("fast", "viser")
+        )
+        rng = np.random.default_rng(15)
+        pos, q, scale = np.array([12.0, -3.0, 20.0]), np.array([1.0, 0.0, 0.0, 0.0]), 1.0
+        sent = 0
+        for k in range(400):
+            step = (0.0, 1e-12, 1e-7, 2e-4, 1e-3, 0.3)[k % 6]  # repeats, within allclose, moves
+            pos = pos + step * rng.standard_normal(3) * (k % 5 != 0)
+            q = q + step * rng.standard_normal(4)
+            q = q / np.linalg.norm(q)
+            scale = scale + step * (k % 2)
+            arr = (pos[None, :] + np.arange(18)[:, None] * step).astype(np.float32)
+            before = len(queued)
+            fast, slow = pair["a"][0], pair["a"][1]
+            sent += send.set_position(fast, tuple(pos.tolist()))
+            slow.position = tuple(pos.tolist())
+            send.set_wxyz(fast, tuple(q.tolist()))
+            slow.wxyz = tuple(q.tolist())
+            send.set_prop(fast, "scale", (scale, 1.0, 1.0))
+            slow.scale = (scale, 1.0, 1.0)
+            send.set_array(batched[0], "batched_positions", arr.copy())
+            batched[1].batched_positions = arr.copy()
+            new = queued[before:]
+            fast_msgs = [m for m in new if m.name.startswith("/fast/")]
+            slow_msgs = [m for m in new if m.name.startswith("/viser/")]
+            assert len(fast_msgs) == len(slow_msgs), f"step {k}: {fast_msgs} vs {slow_msgs}"
+            for a, b in zip(fast_msgs, slow_msgs):
+                assert type(a) is type(b)
+                fa = {n: x for n, x in vars(a).items() if n != "name" and not n.startswith("_")}
+                fb = {n: x for n, x in vars(b).items() if n != "name" and not n.startswith("_")}
+                assert _same(fa, fb), f"step {k}: {a} vs {b}"
+            assert np.array_equal(fast.position, slow.position) and np.array_equal(fast.wxyz, slow.wxyz)
+            assert fast.scale == slow.scale
+            assert np.array_equal(batched[0].batched_positions, batched[1].batched_positions)
+        assert 100 < sent < 400  # both kinds of step were met: sent and skipped
+    finally:
+        del s._queue_scene_message
+        for h in [h for p in pair.values() for h in p] + list(batched):
+            h.remove()

@@ -19,6 +19,7 @@ import numpy as np
 
 from awp_console.console import geometry as geo
 from awp_console.console import scene_frame as sf
+from awp_console.console import scene_send as send
 
 UNIT_BOX_V = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)], dtype=np.float32)
 UNIT_BOX_F = np.array(
@@ -235,19 +236,20 @@ class TwinScene:
         return True
 
     def _pose(self, key: str, handle, position: sf.Vec | None, wxyz: sf.Quat | None) -> None:
-        """Assign a node's pose parts that moved. viser's own pose setters skip a value within
-        its ``np.allclose`` of the last one, so what it holds (what was sent) is recorded."""
+        """Assign a node's pose parts that moved. viser's pose setters (:mod:`.scene_send`)
+        skip a value within its ``np.allclose`` of the last one, so what it holds (what was
+        sent) is recorded."""
         if position is not None and self._changed(key + ".position", position, POSITION_TOL_M):
-            handle.position = position
+            send.set_position(handle, position)
             self._sent[key + ".position"] = tuple(handle.position.tolist())
         if wxyz is not None and self._changed(key + ".wxyz", wxyz, QUAT_TOL):
-            handle.wxyz = wxyz
+            send.set_wxyz(handle, wxyz)
             self._sent[key + ".wxyz"] = tuple(handle.wxyz.tolist())
 
     def _place(self, key: str, handle, part: sf.Part) -> None:
         self._pose(key, handle, part.position, part.wxyz)
         if self._changed(key + ".scale", (part.length_m, 1.0, 1.0), POSITION_TOL_M):
-            handle.scale = (part.length_m, 1.0, 1.0)
+            send.set_prop(handle, "scale", (part.length_m, 1.0, 1.0))
 
     def update(self, joints, tip_deflection: np.ndarray, payload_kg: float, laser: tuple | None) -> None:
         """Assign the moving parts. ``joints`` is a Joints; deflection in O0, m (not exaggerated)."""
@@ -256,11 +258,11 @@ class TwinScene:
         f = sf.frame_pose(self.shape, joints.theta1, joints.theta2, joints.l3, joints.theta5, (dx, dy, dz))
         self._pose("turntable", self.turntable, None, f.turntable_wxyz)
         if self._changed("boom.positions", f.boom_positions, POSITION_TOL_M):
-            self.boom.batched_positions = np.array(f.boom_positions, dtype=np.float32).reshape(-1, 3)
+            send.set_array(self.boom, "batched_positions", np.array(f.boom_positions, dtype=np.float32).reshape(-1, 3))
         if self._changed("boom.wxyzs", f.boom_wxyzs, QUAT_TOL):
-            self.boom.batched_wxyzs = np.array(f.boom_wxyzs, dtype=np.float32).reshape(-1, 4)
+            send.set_array(self.boom, "batched_wxyzs", np.array(f.boom_wxyzs, dtype=np.float32).reshape(-1, 4))
         if self._changed("boom.scales", f.boom_scales, POSITION_TOL_M):
-            self.boom.batched_scales = np.array(f.boom_scales, dtype=np.float32).reshape(-1, 3)
+            send.set_array(self.boom, "batched_scales", np.array(f.boom_scales, dtype=np.float32).reshape(-1, 3))
         self._pose("lift", self.lift, f.lift_pin_a, f.lift_wxyz)
         lab = f.lift_ab_m
         self._place("barrel", self.barrel, sf.Part((0.5 * f.barrel_m, 0.0, 0.0), ONE, f.barrel_m))
@@ -268,7 +270,7 @@ class TwinScene:
         self._pose("basket", self.basket, f.basket_position, f.basket_wxyz)
         size = (1.0, 1.0, min(2.0, max(0.05, payload_kg / self.m.rated_payload_kg)))
         if self._changed("payload.scale", size, POSITION_TOL_M):
-            self.payload.scale = size
+            send.set_prop(self.payload, "scale", size)
         self.payload.visible = payload_kg > 0
         if laser is None:
             self.laser_dot.visible = self.laser_beam.visible = False
