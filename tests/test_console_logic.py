@@ -370,3 +370,56 @@ def test_event_loop_lag_probe_measures_a_blocked_loop():
         th.join(2)
     assert quiet is not None and quiet < 0.2
     assert blocked is not None and blocked > 0.3
+
+
+def test_display_deadlines_stay_on_their_grid_and_skip_missed_slots():
+    """The pacer's deadlines: start + k * period after late wakes (no drift), a slot missed by
+    a long stall is skipped (no burst of catch-up frames)."""
+    from awp_console.console.pacing import next_slot
+
+    period, d = 1 / 30, 100.0
+    for k in range(1, 300):
+        late = (0.0, 0.004, 0.02, 0.0329)[k % 4]  # woken late, but within the period
+        d = next_slot(d, period, 100.0 + (k - 1) * period + late)
+        assert d == pytest.approx(100.0 + k * period, abs=1e-9)
+    # a 100 ms stall after slot k: the slots in it are skipped, the next is the grid's next one
+    now = d + 0.1
+    nxt = next_slot(d, period, now)
+    assert now < nxt <= now + period
+    assert (nxt - 100.0) / period == pytest.approx(round((nxt - 100.0) / period), abs=1e-6)
+
+
+def test_display_rate_gives_every_slot_to_jittered_calls():
+    """The display thread calls at 30 Hz, each call woken 0-12 ms late, one call 1.5 periods
+    late (a stalled thread: its slot is lost, no extra frame after it): every other call is a
+    frame at 30 Hz, every other slot at 15 Hz, and the deadlines stay on the first call's grid."""
+    from awp_console.console.display import AdaptiveRate
+
+    rng = np.random.default_rng(15)
+    jitter = np.concatenate(([0.012], rng.uniform(0.0, 0.012, 899)))
+    calls = 5.0 + np.arange(900) / 30.0 + jitter
+    calls = np.concatenate((calls[:400], [calls[400] + 0.05], calls[402:]))  # slot 401 missed
+    r = AdaptiveRate(30.0)
+    assert sum(r.due(t) for t in calls) == 899
+    assert (r._next_s - 5.012) * 30.0 == pytest.approx(900, abs=1e-6)
+    r = AdaptiveRate(30.0)
+    r.hz = 15.0
+    assert sum(r.due(t) for t in calls) == 450
+
+
+def test_loop_lag_window_max_reads_only_the_window():
+    """recent_max scans newest first and stops at the window's start: the same value as the
+    maximum over every stored lag in the window."""
+    from awp_console.console.loop_lag import LoopLag
+
+    rng = np.random.default_rng(15)
+    lag = LoopLag(window_s=5.0)
+    t = 0.0
+    for _ in range(600):
+        t += rng.uniform(0.01, 0.05)
+        lag.add(t, float(rng.exponential(0.01)))
+        for w in (0.3, 1.0, 3.0):
+            now = t + rng.uniform(0.0, 0.03)
+            inside = [x for s, x in lag._lags if s >= now - w]
+            want = max(max(inside, default=0.0), now - t - lag.period_s)
+            assert lag.recent_max(now, w) == want

@@ -7,11 +7,14 @@ renderer has less to do.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from awp_console.console import choices as ch
 from awp_console.console import distances, page_layout, plots
 from awp_console.console import panels as pn
+from awp_console.console.pacing import next_slot
 from awp_console.console.scene_frame import bending_only
 from awp_console.console.telemetry import actual_tip
 from awp_console.console.tracker_panel import TrackerPanel
@@ -59,11 +62,14 @@ class AdaptiveRate:
         return self.hz
 
     def due(self, now_s: float) -> bool:
-        """A frame is due at ``now_s`` (the display thread calls at the top rate)."""
-        if now_s + 1e-3 < self._next_s:
+        """A frame is due at ``now_s`` (the display thread calls at the top rate, each call up
+        to half its period off its slot). The deadlines stay on one grid (a late call moves
+        none of the later ones; missed slots are skipped), so the rate is exactly ``hz``."""
+        if not math.isfinite(self._next_s):
+            self._next_s = now_s
+        elif now_s < self._next_s - 0.5 / self.max_hz:
             return False
-        period = 1.0 / self.hz
-        self._next_s = max(self._next_s + period, now_s)
+        self._next_s = next_slot(self._next_s, 1.0 / self.hz, now_s)
         return True
 
 

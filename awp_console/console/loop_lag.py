@@ -54,5 +54,10 @@ class LoopLag:
             if not self._lags:
                 return None
             last_t = self._lags[-1][0]
-            worst = max((lag for t, lag in self._lags if t >= now_s - window_s), default=0.0)
+            worst, since = 0.0, now_s - window_s
+            for t, lag in reversed(self._lags):  # newest first: only the window's (of 5 s) are read
+                if t < since:
+                    break
+                if lag > worst:
+                    worst = lag
         return max(worst, now_s - last_t - self.period_s)

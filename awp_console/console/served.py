@@ -179,6 +179,8 @@ class ServedConsole:
             self._refresh_roles()
 
     def _display_loop(self) -> None:
+        from awp_console.console.pacing import next_slot
+
         period = 1.0 / self.display_hz
         next_t = time.perf_counter()
         n = 0
@@ -191,12 +193,9 @@ class ServedConsole:
                 except Exception:  # noqa: BLE001
                     pass
             n += 1
-            next_t += period
-            delay = next_t - time.perf_counter()
-            if delay > 0:
-                self._stop.wait(delay)
-            else:
-                next_t = time.perf_counter()
+            now = time.perf_counter()
+            next_t = next_slot(next_t, period, now)  # absolute deadlines: no drift, no burst
+            self._stop.wait(next_t - now)
 
 
 class SharedDisplay:
