@@ -423,3 +423,36 @@ def test_loop_lag_window_max_reads_only_the_window():
             inside = [x for s, x in lag._lags if s >= now - w]
             want = max(max(inside, default=0.0), now - t - lag.period_s)
             assert lag.recent_max(now, w) == want
+
+
+def test_a_flat_time_plot_is_sent_once_and_any_change_at_the_next_update():
+    """A plot whose traces are one constant over the whole window draws the same at every
+    update (its x axis is fixed): sent once. A changed sample, changed constants, a trace not
+    spanning the window or a NaN are sent at the next update."""
+    from awp_console.console.plots import WINDOW_S, TimePlots
+
+    class Handle:
+        data = None
+        sent = 0
+
+        def __setattr__(self, name, value):
+            object.__setattr__(self, name, value)
+            if name == "data":
+                object.__setattr__(self, "sent", self.sent + 1)
+
+    h, plots_ = Handle(), TimePlots()
+    t = np.linspace(-WINDOW_S + 0.01, -0.01, 500)
+    zeros = np.zeros((500, 2))
+    assert plots_.send(h, t, zeros) and not plots_.send(h, t - 0.004, zeros)  # scrolled: same lines
+    bump = zeros.copy()
+    bump[-1, 1] = 1e-9  # one new sample differs, far below a pixel: sent anyway
+    assert plots_.send(h, t, bump)
+    assert plots_.send(h, t, zeros)
+    assert plots_.send(h, t, zeros + 0.5)  # other constants
+    assert not plots_.send(h, t, zeros + 0.5)
+    assert plots_.send(h, t[250:], zeros[250:] + 0.5) and plots_.send(h, t[250:], zeros[250:] + 0.5)  # half window
+    nan = zeros + 0.5
+    nan[:, 0] = np.nan
+    assert plots_.send(h, t, nan) and plots_.send(h, t, nan)
+    assert h.sent == 8
+    np.testing.assert_array_equal(h.data[2], nan[:, 1])  # the last data sent is what the page has

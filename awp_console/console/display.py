@@ -80,6 +80,7 @@ class Display:
         self.tracker = TrackerPanel(console)  # the mode tracker's text and "Calibrate" button
         self._payload_warn = False
         self._results_seen = 0
+        self.time_plots = plots.TimePlots()  # a flat plot is not re-sent
 
     def push_frame(self, n: int) -> bool:
         """One frame; False if the machine has no status yet."""
@@ -106,10 +107,10 @@ class Display:
             c.scene.update(st.joints, defl, st.payload_kg, tel.laser)
             if n % PLOTS_EVERY == 0:
                 t, v = tel.accel.window(now)
-                ui.plot_accel.data = plots.as_data(t, v)
+                self.time_plots.send(ui.plot_accel, t, v)
                 t, v = tel.ticks.window(now)
-                ui.plot_tracking.data = plots.as_data(t, np.nan_to_num(v[:, 0:2]))
-                ui.plot_flows.data = plots.as_data(t, v[:, 2:6])
+                self.time_plots.send(ui.plot_tracking, t, np.nan_to_num(v[:, 0:2]))
+                self.time_plots.send(ui.plot_flows, t, v[:, 2:6])
             if n % SPECTRUM_EVERY == 0:
                 self._push_spectrum(st)
             self._push_alarm(snap)

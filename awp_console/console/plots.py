@@ -13,6 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 
 WINDOW_S = 10.0
+#: a time plot's traces are drawn from their first to their last sample: ends within this of the
+#: axis' ends (-WINDOW_S, 0) show the same line (the plot is >= 250 px wide: 40 ms a pixel)
+FLAT_END_TOL_S = 0.025
 DISPLAY_POINTS = 500  # per series per plot: 4 x 500 float64 = 16 KiB a frame
 M3S_TO_LPM = 60000.0
 
@@ -127,6 +130,9 @@ FLOWS = PlotSpec(
 )
 #: the last finished test, frozen: its whole run from the start of the move
 LAST_WINDOW_S = 10.0
+#: a time plot's traces are drawn from their first to their last sample: ends within this of the
+#: axis' ends (-WINDOW_S, 0) show the same line (the plot is >= 250 px wide: 40 ms a pixel)
+FLAT_END_TOL_S = 0.025
 LAST_ACCEL = PlotSpec(
     "last test: tip acceleration",
     ("ax", "ay", "az"),
@@ -183,3 +189,33 @@ def as_data(t: np.ndarray, cols: np.ndarray) -> tuple[np.ndarray, ...]:
     return (np.ascontiguousarray(t, dtype=float),) + tuple(
         np.ascontiguousarray(cols[:, j], dtype=float) for j in range(cols.shape[1])
     )
+
+
+def flat_key(t: np.ndarray, cols: np.ndarray, window_s: float = WINDOW_S) -> tuple[float, ...] | None:
+    """The constants of a time plot (t relative to now, s) whose every trace is one constant
+    over the whole window: the x axis is fixed, so the page draws the same lines for any such
+    data with the same constants. None when a sample differs (a NaN always does) or the traces
+    do not span the window: such data must be sent."""
+    if len(t) < 2 or t[0] > -window_s + FLAT_END_TOL_S or t[-1] < -FLAT_END_TOL_S:
+        return None
+    first = cols[0]
+    if not bool(np.all(cols == first)):
+        return None
+    return tuple(first.tolist())
+
+
+class TimePlots:
+    """Sends the live time plots' data, except a flat plot already showing the same constants
+    (a machine at rest: the tracking error and flow plots are flat zeros at 10 Hz otherwise)."""
+
+    def __init__(self) -> None:
+        self._flat: dict[int, tuple[float, ...] | None] = {}  # per handle: flat_key last sent
+
+    def send(self, handle, t: np.ndarray, cols: np.ndarray) -> bool:
+        """Assign ``handle.data`` from (t, cols) unless it would draw what the page shows."""
+        key = flat_key(t, cols)
+        if key is not None and self._flat.get(id(handle)) == key:
+            return False
+        self._flat[id(handle)] = key
+        handle.data = as_data(t, cols)
+        return True
