@@ -5,6 +5,7 @@ twins throughout."""
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import signal
@@ -286,3 +287,26 @@ def test_stop_joins_every_worker_and_leaves_no_child(room):
     room.stop()
     assert not w.proc.is_alive() and w.proc.exitcode == 0, w.proc.exitcode
     assert station_children() == []
+
+
+JSON_AFTER_A_CLASSROOM = """
+import contextlib, json, sys
+from awp_console.config import load_machine
+from awp_console.console.classroom_processes import ProcessClassroom
+from awp_console.console.options import ServeOptions
+
+with contextlib.redirect_stdout(sys.stderr):  # as `bench --json` runs its benches
+    room = ProcessClassroom(load_machine("awp24"), ServeOptions(port=0), ("a", "b"), 2, with_instructor=False)
+    room.start()
+    room.stop()
+print(json.dumps({"stations": 2}))
+"""
+
+
+def test_a_workers_output_stays_off_a_json_stdout():
+    """``bench --json`` keeps stdout for its one document: a worker's viser banners and
+    "Server stopped" lines (its own stdout, inherited) go to stderr."""
+    p = subprocess.run([sys.executable, "-c", JSON_AFTER_A_CLASSROOM], capture_output=True, text=True, timeout=180)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert json.loads(p.stdout) == {"stations": 2}, p.stdout[:500]
+    assert "Server stopped" in p.stderr  # the workers' and the parent's servers said so, there

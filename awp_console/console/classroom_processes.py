@@ -167,7 +167,11 @@ def serve_requests(conn, room: Classroom) -> None:
 def worker_main(conn, opts, names: tuple[str, ...], ports: tuple[int, ...], first_index: int) -> None:
     """A station process: its slice of the classroom, until the parent stops it or goes."""
     import signal
+    import sys
 
+    # the parent's stdout may be a --json document (``bench --json``): what a worker prints
+    # (viser's banners, "Server stopped") is diagnostics, on stderr
+    sys.stdout = sys.stderr
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C reaches the whole group: the parent stops us
     logging.basicConfig(
         level=logging.WARNING,
