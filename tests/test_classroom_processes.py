@@ -238,7 +238,7 @@ def serve_in_two_processes():
     p = subprocess.Popen(
         [sys.executable, "-m", "awp_console", "serve", "--classroom", "2", "--processes", "2", "--port", "0"],
         stdout=subprocess.PIPE,
-        stderr=subprocess.DEVNULL,
+        stderr=subprocess.STDOUT,  # read after the end, for the assertion messages
         text=True,
         start_new_session=True,
     )
@@ -274,7 +274,8 @@ def test_ctrl_c_stops_the_classroom_and_its_worker():
     p, worker = serve_in_two_processes()
     try:
         os.killpg(p.pid, signal.SIGINT)
-        assert p.wait(60) == 0
+        out, _ = p.communicate(timeout=60)
+        assert p.returncode == 0, out[-3000:]
         assert not running(worker)
     finally:
         if p.poll() is None:

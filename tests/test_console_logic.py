@@ -456,3 +456,27 @@ def test_a_flat_time_plot_is_sent_once_and_any_change_at_the_next_update():
     assert plots_.send(h, t, nan) and plots_.send(h, t, nan)
     assert h.sent == 8
     np.testing.assert_array_equal(h.data[2], nan[:, 1])  # the last data sent is what the page has
+
+
+@pytest.mark.parametrize("at", ["start", "banner"])
+def test_a_ctrl_c_while_starting_or_right_after_the_banner_still_stops_the_server(at, capsys):
+    """`serve` prints its banner and waits for Ctrl-C; a script that interrupts as soon as it
+    reads the banner (or a user while the server starts) must get stop() and exit 0, not a
+    KeyboardInterrupt traceback past a running server."""
+    from awp_console.console.served import run_until_interrupt
+
+    calls: list[str] = []
+
+    def interrupt(what: str):
+        def f():
+            calls.append(what)
+            if what == at:
+                raise KeyboardInterrupt
+            return "banner"
+
+        return f
+
+    assert run_until_interrupt(lambda: calls.append("stop"), interrupt("start"), interrupt("banner")) == 0
+    assert calls[-1] == "stop" and calls.count("stop") == 1
+    assert calls[: calls.index("stop")] == (["start"] if at == "start" else ["start", "banner"])
+    assert "stopping" in capsys.readouterr().out

@@ -456,8 +456,14 @@ def run_console(opts: ServeOptions, *, ready=None) -> int:
     if console.port != port:  # viser moved to another port: someone took ours meanwhile
         console.stop()
         raise InputError(f"port {port} on {opts.host} was taken while starting (viser chose {console.port})")
-    console.start()
-    print(f"awp-console: serving {machine.name} on {console.url}  ({console.arbitration_note()})", flush=True)
-    if ready is not None:
-        ready(console)
-    return run_until_interrupt(console.stop)
+
+    def start() -> None:
+        console.start()
+        if ready is not None:
+            ready(console)
+
+    return run_until_interrupt(
+        console.stop,
+        start,
+        lambda: f"awp-console: serving {machine.name} on {console.url}  ({console.arbitration_note()})",
+    )

@@ -216,6 +216,6 @@ def run_classroom(
     if getattr(machine, "kind", None) != "awp":
         raise InputError(f"--classroom: machine {opts.machine!r} has no trainee console (only the AWP has)")
     room = build_room(machine, opts, names, count, instructor_pin=instructor_pin)
-    room.start()
-    print(f"awp-console: classroom of {len(names)} on {machine.name}\n{room.describe()}", flush=True)
-    return run_until_interrupt(room.stop)
+    return run_until_interrupt(
+        room.stop, room.start, lambda: f"awp-console: classroom of {len(names)} on {machine.name}\n{room.describe()}"
+    )

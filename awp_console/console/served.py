@@ -431,9 +431,20 @@ def fault_html(lines: tuple[str, ...]) -> str:
     )
 
 
-def run_until_interrupt(stop: Callable[[], None]) -> int:
-    """Block until Ctrl-C, then ``stop()`` (a served console or classroom): the serve commands' end."""
+def run_until_interrupt(
+    stop: Callable[[], None],
+    start: Callable[[], None] | None = None,
+    banner: Callable[[], str] | None = None,
+) -> int:
+    """``start()``, print ``banner()``, block until Ctrl-C, then ``stop()`` (a served console or
+    classroom): the serve commands' end. A Ctrl-C at any moment from ``start`` on (while it
+    starts, or just after the banner, before the wait: a script that waits for the banner and
+    interrupts at once) ends in ``stop()`` and exit 0, never a traceback past a running server."""
     try:
+        if start is not None:
+            start()
+        if banner is not None:
+            print(banner(), flush=True)
         while True:
             time.sleep(0.5)
     except KeyboardInterrupt:
