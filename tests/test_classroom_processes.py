@@ -241,6 +241,9 @@ def serve_in_two_processes():
         stderr=subprocess.STDOUT,  # read after the end, for the assertion messages
         text=True,
         start_new_session=True,
+        # Ctrl-C as at a terminal: a shell's background job (`make test &`, CI runners) inherits
+        # SIGINT ignored, and Python then never raises KeyboardInterrupt
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     t_end = time.monotonic() + 120
     lines: list[str] = []

@@ -261,7 +261,9 @@ def test_paced_a_sigstop_of_the_process_sends_zero_flow_on_the_first_tick_after_
     i = next(k for k, s in enumerate(snaps) if s.late_s >= 0.9)
     first = snaps[i]
     assert first.demands.is_neutral() and not first.status.enabled  # zero flow at once
-    assert first.status.reason.startswith("loop overrun 1.") and first.overruns >= 1
+    # the reason names the time lost (the waker's "sleep 1" starts before the SIGSTOP lands, so
+    # a little under 1 s is possible: 0.99 s was seen)
+    assert first.status.reason == f"loop overrun {first.late_s:.2f} s" and first.overruns >= 1
     assert all(s.demands.is_neutral() for s in snaps[i:])
 
 
