@@ -54,6 +54,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
+from awp_console import collector
 from awp_console.control.controller import (
     FMI_STALE,
     NEUTRAL_COMMAND,
@@ -173,6 +174,7 @@ class MachineLoop:
         self.latest: Snapshot | None = None
         self.loop_faults: list[str] = []
         self.overruns = 0
+        self._holds_heap = False  # this loop holds the heap frozen (collector.hold) while paced
         self.max_late_s = 0.0  # the latest start of a paced tick seen, s
         truth = getattr(link, "truth", None)  # the twin's ground truth (a real machine has none)
         self._truth: Callable[[], Any] | None = truth if callable(truth) else None
@@ -364,6 +366,9 @@ class MachineLoop:
             return
         self._stop.clear()
         self._paced_now = True
+        if not self._holds_heap:  # the collector's full passes would stall the pacer (collector.py)
+            collector.hold()
+            self._holds_heap = True
         if self._group is not None:
             self._last_start_s = None
             self._group._attach(self)
@@ -383,6 +388,9 @@ class MachineLoop:
             self._thread = None
         self._paced_now = False
         self._send_neutral()  # leave the valves neutral
+        if self._holds_heap:
+            self._holds_heap = False
+            collector.release()
 
     def _send_neutral(self) -> None:
         if not self.link.read_only:

@@ -30,7 +30,6 @@ This is one process; ``--processes P`` splits the stations over P processes
 
 from __future__ import annotations
 
-import gc
 import logging
 from dataclasses import dataclass, replace
 
@@ -159,15 +158,11 @@ class Classroom:
         if getattr(self, "_switch_s", None) is None:
             self._switch_s = sys.getswitchinterval()
             sys.setswitchinterval(min(self._switch_s, SWITCH_INTERVAL_S))
-        if not getattr(self, "_frozen", False):
-            # the stations' servers, scenes and twins live as long as the classroom: out of the
-            # cyclic collector's full passes, which otherwise walk all of them (at 20 stations
-            # ~0.1 s with the interpreter held: the pacer's ticks start that late)
-            gc.collect()
-            gc.freeze()
-            self._frozen = True
         for c in self.consoles:
-            c.loop.start()  # joins the shared pacer (the console's own display thread stays idle)
+            # joins the shared pacer (the console's own display thread stays idle); the first
+            # start freezes every station's server, scene and twin out of the collector's full
+            # passes (awp_console/collector.py: at 20 stations one took ~0.1 s)
+            c.loop.start()
         self.display.start()
         if self.instructor is not None:
             self.instructor.start()
@@ -189,9 +184,6 @@ class Classroom:
 
             sys.setswitchinterval(self._switch_s)  # the process's own again
             self._switch_s = None
-        if getattr(self, "_frozen", False):
-            gc.unfreeze()  # the stopped stations become collectable
-            self._frozen = False
 
     def describe(self) -> str:
         rows = [f"  station {s.index} ({s.name}): {c.url}" for s, c in zip(self.stations, self.consoles)]

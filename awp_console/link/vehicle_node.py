@@ -28,6 +28,7 @@ from __future__ import annotations
 import time
 from typing import TYPE_CHECKING, Any
 
+from awp_console import collector
 from awp_console.link.can_bus import bus_config
 from awp_console.link.can_node import CanEndpoint
 from awp_console.link.codec import (
@@ -204,16 +205,20 @@ class VehicleNode:
     # -- own process ----------------------------------------------------------------------------
     def run(self, seconds: float | None = None, dt_s: float = 0.002, stop: threading.Event | None = None) -> None:
         """Step paced to real time (``dt_s`` per step) for ``seconds`` (None: until ``stop`` is set)."""
-        next_t = time.perf_counter()
-        end = None if seconds is None else self.time_s + seconds
-        while (end is None or self.time_s < end - 1e-9) and not (stop is not None and stop.is_set()):
-            self.step(dt_s)
-            next_t += dt_s
-            delay = next_t - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-            elif delay < -0.25:
-                next_t = time.perf_counter()
+        collector.hold()  # a full collector pass would stall the node's frames (collector.py)
+        try:
+            next_t = time.perf_counter()
+            end = None if seconds is None else self.time_s + seconds
+            while (end is None or self.time_s < end - 1e-9) and not (stop is not None and stop.is_set()):
+                self.step(dt_s)
+                next_t += dt_s
+                delay = next_t - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+                elif delay < -0.25:
+                    next_t = time.perf_counter()
+        finally:
+            collector.release()
 
     def close(self) -> None:
         self.node.close()
