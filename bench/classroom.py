@@ -19,7 +19,9 @@ the wall clock (no overrun, no tick started more than 50 ms late). Each station'
 something new to show. Each trial runs N stations in the processes ``serve --classroom N``'s
 auto rule picks for N (:func:`~awp_console.console.classroom_processes.auto_processes`: 1 up to
 10 stations, else one per 10 up to the core count); the stations' figures come from each
-process's "stats" request. "classroom_twins_realtime" is the largest N where every station did,
+process's "stats" request. "classroom_twins_realtime" is the largest N where every station did (:func:`search_largest`: N
+grows by 40 % until a trial falls behind, then bisects between the largest N that kept up and the
+smallest that did not),
 "classroom_processes" the processes at that N; at that N, "classroom_display_hz_min" and
 "classroom_display_hz_median" are the stations' display rates (frames pushed per second),
 "classroom_watcher_hz_min" the slowest watcher's rate of viser message windows received,
@@ -37,6 +39,7 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 from awp_console.bench.closed_loop import command, make_loop
@@ -234,27 +237,43 @@ def _console_trial(machine, n: int, processes: int = 1) -> dict:
         room.stop()
 
 
+def search_largest(
+    trial: Callable[[int], dict], first: int, max_n: int, max_trials: int = MAX_TRIALS
+) -> dict[int, dict]:
+    """Every trial's result by N (in the order run), searching for the largest N whose
+    ``trial(N)["ok"]``: N grows by 40 % from ``first`` until a trial fails, shrinks by 25 % until
+    one passes, then bisects between the largest N that passed and the smallest that failed."""
+    n, best, fail = max(1, min(first, max_n)), 0, max_n + 1
+    results: dict[int, dict] = {}
+    for _ in range(max_trials):
+        results[n] = r = trial(n)
+        if r["ok"]:
+            best = max(best, n)
+        else:
+            fail = min(fail, n)
+        if fail <= best + 1:
+            break  # the boundary is found
+        if fail > max_n:
+            nxt = min(max_n, int(n * 1.4) + 1)
+        elif best == 0:
+            nxt = max(1, int(n * 0.75))
+        else:
+            nxt = (best + fail) // 2
+        if nxt in results:
+            break
+        n = nxt
+    return results
+
+
 def run_consoles(machine, first_guess: int) -> dict[str, float]:
     """The largest classroom (stations as ``serve --classroom`` runs them, in the processes its
     auto rule picks for N, a watcher client on each) kept at real time, and what its stations got."""
     from awp_console.console.classroom_processes import auto_processes
 
-    n, best, at_best, last = min(first_guess, MAX_STATIONS), 0, None, {}
-    tried: set[int] = set()
-    for _ in range(MAX_TRIALS):
-        tried.add(n)
-        r = last = _console_trial(machine, n, auto_processes(n))
-        if r["ok"]:
-            if n > best:
-                best, at_best = n, r
-            nxt = min(MAX_STATIONS, int(n * 1.4) + 1)
-        else:
-            nxt = max(1, int(n * 0.75))
-            if nxt <= best:
-                break
-        if nxt in tried:
-            break
-        n = nxt
+    results = search_largest(lambda n: _console_trial(machine, n, auto_processes(n)), first_guess, MAX_STATIONS)
+    best = max((n for n, r in results.items() if r["ok"]), default=0)
+    at_best = results.get(best)
+    last = list(results.values())[-1]
     r = at_best or {}
     cost = at_best or last  # the CPU cost per station (the process's CPU time, one core's worth)
     per_station = cost["process_cpu_share"] / cost["n"]
