@@ -78,7 +78,12 @@ class LazyTruth(Truth):
         if src is None or name not in _TRUTH_FIELDS:
             raise AttributeError(name)
         plant, state, t_s = src
-        full = plant._truth_of(state.tolist() if plant.compiled else state, t_s)
+        s = state.tolist() if plant.compiled else state
+        if name == "tip":  # the console's telemetry reads only the tip on most ticks: that alone
+            tip = plant.tips_of(s)[2]  # (the other fields stay lazy; _truth_of's tip is this one)
+            object.__setattr__(self, "tip", tip)
+            return tip
+        full = plant._truth_of(s, t_s)
         for f in _TRUTH_FIELDS:
             object.__setattr__(self, f, getattr(full, f))
         object.__setattr__(self, "_src", None)

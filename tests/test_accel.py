@@ -12,6 +12,7 @@ from awp_console.config import load_machine
 from awp_console.control.accel import (
     G_MPS2,
     tip_accel_turntable,
+    tip_accels_turntable,
     tip_accel_world,
     tip_accel_world_array,
     vibration_magnitude,
@@ -149,3 +150,13 @@ def test_ringdown_refuses_an_angle_outside_the_boom_range(capsys, tmp_path):
     assert main(["experiment", "ringdown", "--l3", "12", "--theta2-deg", "1000", "--csv", str(tmp_path / "x.csv")]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--theta2-deg 1000" in err[0] and "-104" in err[0]
+
+
+def test_tip_accels_turntable_is_tip_accel_turntable_per_sample():
+    """The telemetry's batch form (one yaw rotation for all the tick's samples) gives exactly the
+    per-sample function's values, AccelSamples and plain triples alike."""
+    samples = [AccelSample(0.01 * i, 0.3 * i - 1.0, 0.7 - 0.2 * i, G_MPS2 + 0.05 * i) for i in range(5)]
+    samples.append((0.4, -0.1, 9.9))
+    for th5 in (0.0, 0.37, -2.9):
+        assert tip_accels_turntable(samples, th5) == [tip_accel_turntable(s, th5) for s in samples]
+    assert tip_accels_turntable([], 1.0) == []

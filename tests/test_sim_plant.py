@@ -1,5 +1,6 @@
 """Plant physics: valves (bandwidth, saturation, deadband), end stops, sensors, determinism."""
 
+import dataclasses
 import math
 
 import pytest
@@ -103,3 +104,19 @@ def test_static_sag_grows_with_length_and_payload(machine):
     )
     assert sag(22.65, 227) < sag(15.7, 227) < sag(8.75, 227) < 0
     assert sag(22.65, 272) < sag(22.65, 0)
+
+
+@pytest.mark.parametrize("jit", [True, False])
+def test_lazy_truth_tip_alone_then_every_field(machine, jit):
+    """truth_later(): reading the tip alone (the console's telemetry, every tick) gives the full
+    truth's tip; the other fields read later are still those of that instant, not of now."""
+    p = AwpPlant(machine, seed=3, jit=jit)
+    p.set_demands(ValveDemands(2e-4, 3e-4, 1e-4, 0.0))
+    p.step(0.5)
+    lazy, full = p.truth_later(), p.truth()
+    assert lazy.tip == full.tip
+    assert all(type(v) is float for v in lazy.tip)
+    p.step(0.2)  # the plant moves on
+    assert p.truth().tip != full.tip
+    names = [f.name for f in dataclasses.fields(full)]
+    assert [getattr(lazy, n) for n in names] == [getattr(full, n) for n in names]

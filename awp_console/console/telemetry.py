@@ -8,6 +8,7 @@ import math
 import numpy as np
 
 from awp_console.console import plots
+from awp_console.control.accel import tip_accels_turntable
 from awp_console.control.kinematics import Joints, Kinematics
 from awp_console.control.mode_tracker import ModeTracker
 from awp_console.control.payload_estimate import PayloadEstimator
@@ -63,14 +64,13 @@ class Telemetry:
         if frame is not None and st is not None and self.payload is not None:
             self.payload.update(snap.t_s, frame, st.joints.theta2, st.joints.l3)
             self.load_cell_kg = None if frame.load_kg is None else frame.load_kg.value
-        if frame is not None:
-            th5 = frame.theta5_rad.value
-            motion = None
-            for a in frame.accel:  # specific force in the basket frame -> motion, gravity removed
-                motion = plots.accel_motion(a, th5)
-                self.accel.append(a.t_s, motion)
-            if motion is not None:
-                self.accel_mag = math.sqrt(sum(v * v for v in motion))
+        if frame is not None and frame.accel:
+            # specific force in the basket frame -> motion, gravity removed (plots.accel_motion)
+            ring = self.accel
+            for a, motion in zip(frame.accel, tip_accels_turntable(frame.accel, frame.theta5_rad.value)):
+                ring.append(a.t_s, motion)
+            x, y, z = motion
+            self.accel_mag = math.sqrt(x * x + y * y + z * z)
         self.err = float("nan")
         if st is None:
             return

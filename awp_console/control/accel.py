@@ -12,7 +12,7 @@ time, never subtracting gravity on its own.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from typing import TYPE_CHECKING, Protocol, TypeAlias, cast
 
 if TYPE_CHECKING:
@@ -65,6 +65,17 @@ def tip_accel_turntable(sample: AccelLike, theta5_rad: float) -> tuple[float, fl
     return x, y, z - G_MPS2
 
 
+def tip_accels_turntable(samples: Iterable[AccelLike], theta5_rad: float) -> list[tuple[float, float, float]]:
+    """:func:`tip_accel_turntable` of each of ``samples`` at one yaw (the rotation made once:
+    the console's telemetry turns every sample of every tick)."""
+    c, s = math.cos(theta5_rad), math.sin(theta5_rad)
+    out = []
+    for sample in samples:
+        ax, ay, az = _xyz(sample)
+        out.append((c * ax - s * ay, s * ax + c * ay, az - G_MPS2))  # _rotate's arithmetic
+    return out
+
+
 def tip_accel_world(sample: AccelLike, joints: _Yaws) -> tuple[float, float, float]:
     """The tip's acceleration, m/s^2, in the world frame O0 (z up), gravity removed.
     ``joints``: anything with ``theta1`` and ``theta5`` in rad (the measured ``Joints``)."""
@@ -109,6 +120,7 @@ __all__ = [
     "AccelXyz",
     "basket_to_turntable",
     "tip_accel_turntable",
+    "tip_accels_turntable",
     "tip_accel_world",
     "tip_accel_world_array",
     "vibration_magnitude",
