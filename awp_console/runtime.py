@@ -54,7 +54,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
-from awp_console import collector
+from awp_console import collector, realtime
 from awp_console.control.controller import (
     FMI_STALE,
     NEUTRAL_COMMAND,
@@ -175,6 +175,7 @@ class MachineLoop:
         self.loop_faults: list[str] = []
         self.overruns = 0
         self._holds_heap = False  # this loop holds the heap frozen (collector.hold) while paced
+        self._policy = realtime.NORMAL  # the scheduling policy of its own pacer thread (realtime.py)
         self.max_late_s = 0.0  # the latest start of a paced tick seen, s
         truth = getattr(link, "truth", None)  # the twin's ground truth (a real machine has none)
         self._truth: Callable[[], Any] | None = truth if callable(truth) else None
@@ -364,6 +365,7 @@ class MachineLoop:
         """Run the loop paced to real time: in a background thread, or in its group's pacer."""
         if self.running:
             return
+        priority = realtime.wanted_priority()  # a bad AWP_RT_PRIORITY: one line, nothing started
         self._stop.clear()
         self._paced_now = True
         if not self._holds_heap:  # the collector's full passes would stall the pacer (collector.py)
@@ -371,10 +373,10 @@ class MachineLoop:
             self._holds_heap = True
         if self._group is not None:
             self._last_start_s = None
-            self._group._attach(self)
+            self._group._attach(self, priority)
             self._in_group = True
             return
-        self._thread = threading.Thread(target=self._paced, name="machine-loop", daemon=True)
+        self._thread = threading.Thread(target=self._paced, args=(priority,), name="machine-loop", daemon=True)
         self._thread.start()
         PACED.add(self)
 
@@ -398,6 +400,14 @@ class MachineLoop:
                 self.link.send_demands(ValveDemands(t_s=self.link.time_s))
             except Exception:  # noqa: BLE001 - best effort (shutdown, a failed tick)
                 pass
+
+    @property
+    def pacer_policy(self) -> str:
+        """The scheduling policy of the thread that paces this loop (its own or its group's):
+        "fifo" (real-time, :mod:`awp_console.realtime`) or "normal"."""
+        if self._in_group and self._group is not None:
+            return self._group.policy
+        return self._policy
 
     @property
     def running(self) -> bool:
@@ -428,7 +438,8 @@ class MachineLoop:
         if last is not None and text not in last.faults:
             self.latest = replace(last, demands=ValveDemands(t_s=last.t_s), faults=last.faults + (text,))
 
-    def _paced(self) -> None:
+    def _paced(self, priority: int = 0) -> None:
+        self._policy = realtime.promote(priority)
         clock, dt, limit = self.clock, self.dt_s, self.overrun_limit_s
         next_t = clock()
         while not self._stop.is_set():
@@ -467,6 +478,8 @@ class LoopGroup:
         #: set after every group tick (the display works in the pacer's slack: wait_tick)
         self.ticked = threading.Event()
         self.next_tick_s = 0.0  # when the next group tick is due, on ``clock``
+        self.priority = 0  # the real-time priority its pacer thread asks for (the first member's)
+        self.policy = realtime.NORMAL  # the scheduling policy its pacer thread got (realtime.py)
 
     @property
     def members(self) -> tuple[MachineLoop, ...]:
@@ -483,11 +496,12 @@ class LoopGroup:
         loop._group = self
         return loop
 
-    def _attach(self, loop: MachineLoop) -> None:
+    def _attach(self, loop: MachineLoop, priority: int = 0) -> None:
         with self._tick_lock:
             if loop not in self._members:
                 self._members = self._members + (loop,)
             if self._thread is None:
+                self.priority = priority
                 self._stop.clear()
                 self._thread = threading.Thread(target=self._run, name=self.name, daemon=True)
                 self._thread.start()
@@ -523,6 +537,7 @@ class LoopGroup:
         self._thread = None
 
     def _run(self) -> None:
+        self.policy = realtime.promote(self.priority)
         clock, dt = self.clock, self.dt_s
         assert dt is not None, "a group paces only after its first member joined"
         next_t = clock()

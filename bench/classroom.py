@@ -26,7 +26,9 @@ smallest that did not),
 "classroom_display_hz_median" are the stations' display rates (frames pushed per second),
 "classroom_watcher_hz_min" the slowest watcher's rate of viser message windows received,
 "classroom_pacer_busy_share" the busiest pacer thread's busy share of the wall clock and
-"classroom_late_ms_max" the latest tick start (or clock lag) of any station.
+"classroom_late_ms_max" the latest tick start (or clock lag) of any station;
+"classroom_pacer_realtime" is 1 when every process's pacer ran under the real-time policy
+(:mod:`awp_console.realtime`), 0 when the OS refused it or ``AWP_RT_PRIORITY=0``.
 What a station costs, load aside (CPU time does not grow while other processes hold the
 cores): "classroom_station_cpu_share" (the server processes' CPU seconds per second, per station,
 watcher process excluded), "classroom_tick_cpu_ms" (the pacer's CPU per station tick),
@@ -229,6 +231,8 @@ def _console_trial(machine, n: int, processes: int = 1) -> dict:
             "process_cpu_share": cpu_share,
             "tick_cpu_ms": tick_ms,
             "frame_cpu_ms": frame_ms,
+            # every process's pacer under the real-time policy (awp_console/realtime.py)
+            "pacer_realtime": float(all(p["pacer_policy"] == "fifo" for p in after)),
         }
     finally:
         if watchers is not None:
@@ -289,6 +293,7 @@ def run_consoles(machine, first_guess: int) -> dict[str, float]:
         "classroom_tick_cpu_ms": round(cost["tick_cpu_ms"], 3),
         "classroom_frame_cpu_ms": round(cost["frame_cpu_ms"], 3),
         "classroom_twins_cpu_capacity": float(int(CPU_BUDGET / per_station)) if per_station > 0 else 0.0,
+        "classroom_pacer_realtime": float(cost.get("pacer_realtime", 0.0)),
     }
 
 

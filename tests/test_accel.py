@@ -12,9 +12,9 @@ from awp_console.config import load_machine
 from awp_console.control.accel import (
     G_MPS2,
     tip_accel_turntable,
-    tip_accels_turntable,
     tip_accel_world,
     tip_accel_world_array,
+    tip_accels_turntable,
     vibration_magnitude,
 )
 from awp_console.control.kinematics import Joints

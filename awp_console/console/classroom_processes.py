@@ -121,6 +121,7 @@ def room_stats(room: Classroom, reset_late: bool = False) -> dict:
         "display_cpu_s": d.cpu_s if d else 0.0,
         "display_frames": d.frames if d else 0,
         "display_hz": d.hz if d else 0.0,
+        "pacer_policy": room.pacer.policy,
         "stations": [station_stats(c, reset_late) for c in room.consoles],
     }
 

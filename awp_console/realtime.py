@@ -1,0 +1,81 @@
+"""Real-time scheduling for the pacer threads (docs/interfaces.md, "Control loop", Real-time).
+
+A machine loop's pacer competes for the cores with everything else on the PC: the console's
+display and web threads, other stations' processes, the browser. Under the normal policy the
+scheduler may leave a woken pacer waiting behind them for tens of milliseconds, and the loop
+stops the boom when a tick starts more than ``safety.loop_overrun_s`` late. The display also
+reads the pacer's lateness as load and slows down. So each pacer thread asks for the first-in,
+first-out real-time policy (SCHED_FIFO) at a low real-time priority as it starts: a runnable
+pacer then takes a core at once. It holds a core only for its tick (a few ms per 10 ms period)
+and sleeps between ticks; Linux keeps 5 % of every second for normal threads in any case
+(``sched_rt_runtime_us``).
+
+The OS grants the policy to root or with CAP_SYS_NICE or an RLIMIT_RTPRIO (``ulimit -r``) of
+at least the priority; otherwise the pacer stays under the normal policy, logged once. The
+environment variable ``AWP_RT_PRIORITY`` sets the priority, 1-99; 0 keeps the normal policy.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import threading
+
+from awp_console.errors import InputError
+
+ENV = "AWP_RT_PRIORITY"
+DEFAULT_PRIORITY = 10  # above every normal thread, below the kernel's own real-time threads
+FIFO, NORMAL = "fifo", "normal"
+
+log = logging.getLogger(__name__)
+_refusals_logged: set[str] = set()
+_lock = threading.Lock()
+
+
+def wanted_priority() -> int:
+    """The pacers' real-time priority from ``AWP_RT_PRIORITY`` (unset: the default; 0: none).
+    Raises InputError naming the variable on anything but an integer 0-99."""
+    text = os.environ.get(ENV, "").strip()
+    if not text:
+        return DEFAULT_PRIORITY
+    try:
+        priority = int(text)
+    except ValueError:
+        raise InputError(f"{ENV}={text!r}: not an integer 0-99 (0: no real-time priority)") from None
+    if not 0 <= priority <= 99:
+        raise InputError(f"{ENV}={priority}: out of 0-99 (0: no real-time priority)")
+    return priority
+
+
+def promote(priority: int) -> str:
+    """Run the calling thread under SCHED_FIFO at ``priority`` (0: leave it normal). Returns the
+    policy the thread runs under: :data:`FIFO` or :data:`NORMAL` (refused, or no such policy)."""
+    setter = getattr(os, "sched_setscheduler", None)
+    if priority <= 0 or setter is None:
+        return NORMAL
+    try:
+        setter(0, os.SCHED_FIFO, os.sched_param(priority))  # pid 0: the calling thread (Linux)
+    except OSError as e:
+        reason = e.strerror or type(e).__name__
+        with _lock:
+            first = reason not in _refusals_logged
+            _refusals_logged.add(reason)
+        if first:
+            log.info(
+                "pacer: real-time priority %d refused (%s): the loop runs under the normal policy "
+                "(grant CAP_SYS_NICE or ulimit -r %d, or set %s=0 to silence this)",
+                priority,
+                reason,
+                priority,
+                ENV,
+            )
+        return NORMAL
+    return FIFO
+
+
+def current_policy() -> str:
+    """The calling thread's policy: :data:`FIFO` or :data:`NORMAL`."""
+    getter = getattr(os, "sched_getscheduler", None)
+    if getter is None:
+        return NORMAL
+    return FIFO if getter(0) == os.SCHED_FIFO else NORMAL

@@ -1,0 +1,162 @@
+"""The pacer threads ask for the real-time policy (awp_console/realtime.py).
+
+Classroom trials (20 stations in two processes, a watcher process, this 2-core VM) showed the
+normal policy leaving woken pacers behind the other threads: one trial in five fell behind by
+105 ms (past the 100 ms overrun limit), and the displays, which read the pacer's lateness as
+load, ran at 1.0-1.5 Hz. With the pacers under SCHED_FIFO: five in five kept up, 7-35 ms late
+at worst, displays at 4.2-8.2 Hz.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import threading
+import time
+
+import pytest
+
+from awp_console import realtime
+from awp_console.config import load_machine
+from awp_console.control.controller import Controller, OperatorCommand
+from awp_console.errors import InputError
+from awp_console.link.twin import TwinLink
+from awp_console.runtime import LoopGroup, MachineLoop
+
+MACHINE = load_machine("awp24")
+LIFT = OperatorCommand("open_loop", (0.0, 0.5, 0.0, 0.0), enable=True)
+linux_only = pytest.mark.skipif(not hasattr(os, "sched_getscheduler"), reason="no POSIX scheduling policies")
+
+
+def _loop() -> MachineLoop:
+    return MachineLoop(MACHINE, TwinLink(MACHINE, seed=1), Controller(MACHINE, shaper="tvzv", sdc=True))
+
+
+def _in_thread(fn):
+    out: list = []
+    t = threading.Thread(target=lambda: out.append(fn()))
+    t.start()
+    t.join()
+    return out[0]
+
+
+def _grantable() -> bool:
+    """Whether this process may use SCHED_FIFO at the default priority (tried in a thread of its own)."""
+    return _in_thread(lambda: realtime.promote(realtime.DEFAULT_PRIORITY)) == realtime.FIFO
+
+
+@pytest.mark.parametrize(("text", "priority"), [("", realtime.DEFAULT_PRIORITY), ("0", 0), (" 42 ", 42), ("99", 99)])
+def test_the_priority_comes_from_the_environment(monkeypatch, text, priority):
+    monkeypatch.setenv(realtime.ENV, text)
+    assert realtime.wanted_priority() == priority
+
+
+@pytest.mark.parametrize("text", ["high", "1.5", "-1", "100"])
+def test_a_bad_priority_is_one_line_naming_the_variable(monkeypatch, text):
+    monkeypatch.setenv(realtime.ENV, text)
+    with pytest.raises(InputError) as e:
+        realtime.wanted_priority()
+    assert realtime.ENV in str(e.value) and "\n" not in str(e.value)
+
+
+def test_a_bad_priority_stops_the_loop_from_starting(monkeypatch):
+    monkeypatch.setenv(realtime.ENV, "high")
+    loop = _loop()
+    with pytest.raises(InputError, match=realtime.ENV):
+        loop.start()
+    assert not loop.running
+
+
+@linux_only
+def test_promote_reports_the_policy_the_thread_really_has():
+    def attempt():
+        got = realtime.promote(realtime.DEFAULT_PRIORITY)
+        return got, realtime.current_policy()
+
+    got, really = _in_thread(attempt)
+    assert got == really
+    assert _in_thread(lambda: (realtime.promote(0), realtime.current_policy())) == (realtime.NORMAL, realtime.NORMAL)
+
+
+@linux_only
+@pytest.mark.parametrize("grouped", [False, True])
+def test_a_paced_loop_runs_under_fifo_where_granted_and_says_so(monkeypatch, grouped):
+    monkeypatch.delenv(realtime.ENV, raising=False)
+    loop = _loop()
+    group = LoopGroup(name="rt-test") if grouped else None
+    if group is not None:
+        group.add(loop)
+    loop.start()
+    try:
+        deadline = time.monotonic() + 2.0
+        while loop.latest is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        thread = group._thread if group is not None else loop._thread
+        assert thread is not None and thread.native_id is not None
+        policy = os.sched_getscheduler(thread.native_id)  # the pacer thread, seen by the OS
+        expected = realtime.FIFO if _grantable() else realtime.NORMAL
+        assert loop.pacer_policy == expected
+        assert (policy == os.SCHED_FIFO) == (expected == realtime.FIFO)
+    finally:
+        loop.stop()
+        if group is not None:
+            group.close()
+
+
+@linux_only
+def test_zero_keeps_the_pacer_normal(monkeypatch):
+    monkeypatch.setenv(realtime.ENV, "0")
+    loop = _loop()
+    loop.start()
+    try:
+        time.sleep(0.1)
+        assert loop._thread is not None and loop._thread.native_id is not None
+        assert os.sched_getscheduler(loop._thread.native_id) != os.SCHED_FIFO
+        assert loop.pacer_policy == realtime.NORMAL
+    finally:
+        loop.stop()
+
+
+def _burn(stop) -> None:
+    while not stop.is_set():
+        sum(i * i for i in range(10_000))
+
+
+@linux_only
+def test_a_fifo_pacer_keeps_time_with_every_core_busy_elsewhere(monkeypatch):
+    """A classroom process's pacer (ten stations, about a third of a core) with one CPU-bound
+    process per core plus one more: every tick starts within a quarter of the overrun limit and
+    nothing overruns (measured here: 3-9 ms late at worst under SCHED_FIFO, 12-19 ms under the
+    normal policy)."""
+    if not _grantable():
+        pytest.skip("the OS refuses SCHED_FIFO here (no CAP_SYS_NICE, RLIMIT_RTPRIO 0)")
+    monkeypatch.delenv(realtime.ENV, raising=False)
+    ctx = multiprocessing.get_context("spawn")
+    stop = ctx.Event()
+    hogs = [ctx.Process(target=_burn, args=(stop,), daemon=True) for _ in range((os.cpu_count() or 1) + 1)]
+    for h in hogs:
+        h.start()
+    group = LoopGroup(name="rt-hogs")
+    loops = [group.add(_loop()) for _ in range(10)]
+    try:
+        time.sleep(0.5)  # the hogs run
+        for lp in loops:
+            lp.set_source(lambda: LIFT)
+            lp.start()
+        time.sleep(0.5)
+        t0 = loops[0].link.time_s
+        for lp in loops:
+            lp.max_late_s = 0.0
+        time.sleep(3.0)
+        assert group.policy == realtime.FIFO and all(lp.pacer_policy == realtime.FIFO for lp in loops)
+        assert sum(lp.overruns for lp in loops) == 0
+        late = max(lp.max_late_s for lp in loops)
+        assert late < 0.25 * MACHINE.controller.safety.loop_overrun_s, f"a tick started {late * 1000:.0f} ms late"
+        assert loops[0].link.time_s - t0 > 2.9  # the twins kept real time
+    finally:
+        for lp in loops:
+            lp.stop()
+        group.close()
+        stop.set()
+        for h in hogs:
+            h.join(timeout=5)
