@@ -169,7 +169,11 @@ class Mode:
 
 
 def first_mode(layout: Layout, l3: float, k_root: float, tip_mass: float, elements: int = 24) -> Mode:
-    bm = assemble(layout, l3, k_root, tip_mass, elements)
+    return mode_of(assemble(layout, l3, k_root, tip_mass, elements))
+
+
+def mode_of(bm: BeamMatrices) -> Mode:
+    """The dominant mode of assembled matrices (:func:`first_mode` without the assembly)."""
     w, v = scipy.linalg.eigh(bm.K, bm.M, subset_by_index=[0, 0])
     phi = v[:, 0] / v[-2, 0]
     mstar = phi @ bm.M @ phi
@@ -183,6 +187,10 @@ def static_tip(
     layout: Layout, l3: float, k_root: float, tip_mass: float, accel: float = 1.0, elements: int = 24
 ) -> tuple[float, float]:
     """(tip displacement, root rotation) under a uniform transverse acceleration ``accel``."""
-    bm = assemble(layout, l3, k_root, tip_mass, elements)
+    return static_of(assemble(layout, l3, k_root, tip_mass, elements), accel)
+
+
+def static_of(bm: BeamMatrices, accel: float = 1.0) -> tuple[float, float]:
+    """:func:`static_tip` of assembled matrices."""
     u = np.linalg.solve(bm.K, bm.f_trans * accel)
     return float(u[-2]), float(u[0]) if _offset(bm) else 0.0

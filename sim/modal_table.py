@@ -26,7 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from awp_console.sim.boom import first_mode, layout_from_machine, static_tip
+from awp_console.sim import modal_cache
+from awp_console.sim.boom import assemble, first_mode, layout_from_machine, mode_of, static_of
 from awp_console.sim.hydraulics import cylinder_stiffness, motor_stiffness, series
 from awp_console.sim.lift_geometry import LiftGeometry
 
@@ -68,7 +69,8 @@ def point(machine, plane: str, l3: float, theta2: float, payload: float) -> tupl
     tip = boom.basket_mass_kg + payload
     if plane == "lift":
         k, k_oil = lift_root_stiffness(machine, theta2)
-        mode = first_mode(lay, l3, k, tip)
+        bm = assemble(lay, l3, k, tip)  # one assembly for the mode and the static sag
+        mode = mode_of(bm)
         gamma = mode.gamma_rot
         joint = mode.root_per_tip * k / k_oil  # share of the root rotation in the oil
         moment = mode.root_per_tip * k
@@ -82,7 +84,7 @@ def point(machine, plane: str, l3: float, theta2: float, payload: float) -> tupl
         joint = mode.root_per_tip / c * k0 / k_oil
         moment = mode.root_per_tip / c * k0
         zeta = modal_damping(boom.damping_slew, l3)
-    qs = static_tip(lay, l3, k, tip)[0] if plane == "lift" else 0.0
+    qs = static_of(bm)[0] if plane == "lift" else 0.0
     return (mode.omega, zeta, gamma, qs, joint, moment)
 
 
@@ -165,6 +167,21 @@ def _key(machine):
 
 @functools.lru_cache(maxsize=8)
 def _build(key) -> ModalTable:
+    """The table for ``key``: from the disk cache (:mod:`sim.modal_cache`) or computed (and stored)."""
+    path = modal_cache.path_for(key)
+    if path is not None:
+        l3s, ths, pays = grid(_machine_of(key))
+        n = (len(l3s), len(ths), len(pays), len(FIELDS))
+        got = modal_cache.load(path, ((len(l3s),), (len(ths),), (len(pays),), n, n))
+        if got is not None and all(np.array_equal(a, b) for a, b in zip(got, (l3s, ths, pays))):
+            return ModalTable(*got)
+    table = _compute(key)
+    if path is not None:
+        modal_cache.store(path, (table.l3, table.theta2, table.payload, table.lift, table.slew))
+    return table
+
+
+def _machine_of(key):
     plant, geometry, hardware, limits, rated = key
 
     class _M:  # the parts of a machine the table reads
@@ -173,6 +190,12 @@ def _build(key) -> ModalTable:
     m = _M()
     m.plant, m.geometry, m.hardware, m.limits, m.rated_payload_kg = plant, geometry, hardware, limits, rated
     m.source = ""
+    return m
+
+
+def _compute(key) -> ModalTable:
+    """One FE solve per grid point and plane."""
+    m = _machine_of(key)
     l3s, ths, pays = grid(m)
     out = {}
     for plane in ("lift", "slew"):

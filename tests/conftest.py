@@ -1,11 +1,17 @@
 """Test-session hygiene: a paced machine loop that a test module leaves running would go on
 logging into later modules' captured output (their one-line-error checks then fail)."""
 
+import os
+import tempfile
 import warnings
 
 import pytest
 
 from awp_console.runtime import PACED
+
+# the session's own disk cache (sim/modal_cache.py), shared with the processes it starts: the
+# suite never writes into the user's ~/.cache, and starts from a cold cache as a fresh install does
+os.environ.setdefault("AWP_CACHE_DIR", tempfile.mkdtemp(prefix="awp-test-cache-"))
 
 
 @pytest.fixture(autouse=True, scope="module")
