@@ -10,6 +10,12 @@ pacer then takes a core at once. It holds a core only for its tick (a few ms per
 and sleeps between ticks; Linux keeps 5 % of every second for normal threads in any case
 (``sched_rt_runtime_us``).
 
+A real-time thread that never sleeps would keep every normal thread off its core: the web
+server's, the one that takes a browser's E-STOP. So a pacer running behind (an overloaded PC:
+its ticks take longer than their period) still sleeps :data:`MIN_YIELD_SHARE` of a period after
+each tick; it then falls further behind and the loop's overrun stop ends motion, as under the
+normal policy, while input and the pages keep at least that share of its core.
+
 The OS grants the policy to root or with CAP_SYS_NICE or an RLIMIT_RTPRIO (``ulimit -r``) of
 at least the priority; otherwise the pacer stays under the normal policy, logged once. The
 environment variable ``AWP_RT_PRIORITY`` sets the priority, 1-99; 0 keeps the normal policy.
@@ -26,6 +32,7 @@ from awp_console.errors import InputError
 ENV = "AWP_RT_PRIORITY"
 DEFAULT_PRIORITY = 10  # above every normal thread, below the kernel's own real-time threads
 FIFO, NORMAL = "fifo", "normal"
+MIN_YIELD_SHARE = 0.1  # of a control period: what a real-time pacer sleeps after a tick at the least
 
 log = logging.getLogger(__name__)
 _refusals_logged: set[str] = set()

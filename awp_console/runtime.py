@@ -451,6 +451,8 @@ class MachineLoop:
             self._paced_tick(late, overrun)
             next_t += dt
             delay = next_t - clock()
+            if self._policy == realtime.FIFO:  # behind, a real-time pacer still yields its core
+                delay = max(delay, realtime.MIN_YIELD_SHARE * dt)
             if delay > 0:
                 self._stop.wait(delay)
 
@@ -587,5 +589,7 @@ class LoopGroup:
             self.next_tick_s = next_t
             self.ticked.set()
             delay = next_t - clock()
+            if self.policy == realtime.FIFO:  # behind, a real-time pacer still yields its core
+                delay = max(delay, realtime.MIN_YIELD_SHARE * dt)
             if delay > 0:
                 self._stop.wait(delay)

@@ -40,6 +40,7 @@ process runs Python on one core at a time): what an idle machine would keep at r
 from __future__ import annotations
 
 import json
+import sys
 import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
@@ -274,7 +275,18 @@ def run_consoles(machine, first_guess: int) -> dict[str, float]:
     auto rule picks for N, a watcher client on each) kept at real time, and what its stations got."""
     from awp_console.console.classroom_processes import auto_processes
 
-    results = search_largest(lambda n: _console_trial(machine, n, auto_processes(n)), first_guess, MAX_STATIONS)
+    def trial(n: int) -> dict:
+        r = _console_trial(machine, n, auto_processes(n))
+        print(  # stderr: stdout holds the --json document alone
+            f"bench classroom: {n} stations in {r['processes']} processes "
+            f"{'kept up' if r['ok'] else 'fell behind'}: latest tick {r['late_ms_max']:.0f} ms, "
+            f"display {r['display_hz_min']:.1f}-{r['display_hz_median']:.1f} Hz",
+            file=sys.stderr,
+            flush=True,
+        )
+        return r
+
+    results = search_largest(trial, first_guess, MAX_STATIONS)
     best = max((n for n, r in results.items() if r["ok"]), default=0)
     at_best = results.get(best)
     last = list(results.values())[-1]

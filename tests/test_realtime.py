@@ -160,3 +160,56 @@ def test_a_fifo_pacer_keeps_time_with_every_core_busy_elsewhere(monkeypatch):
         stop.set()
         for h in hogs:
             h.join(timeout=5)
+
+
+def _starvation_probe(q) -> None:
+    """In a process of its own on one core: an overloaded real-time pacer (its listener burns
+    15 ms a 10 ms tick) beside a normal thread; puts (policy, the normal thread's longest gap, s)."""
+    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
+    group = LoopGroup(name="rt-overload")
+    loop = group.add(_loop())
+
+    def burn(_snap) -> None:
+        t_end = time.thread_time() + 0.015
+        while time.thread_time() < t_end:
+            pass
+
+    loop.add_listener(burn)
+    stop = threading.Event()
+    seen: list[float] = []
+
+    def normal() -> None:
+        while not stop.is_set():
+            seen.append(time.monotonic())
+            time.sleep(0)
+
+    t = threading.Thread(target=normal)
+    loop.start()
+    time.sleep(0.3)
+    t.start()
+    time.sleep(2.0)
+    stop.set()
+    t.join(timeout=5.0)
+    loop.stop()
+    group.close()
+    gaps = [b - a for a, b in zip(seen, seen[1:])]
+    q.put((group.policy, max(gaps) if gaps else float("inf"), len(seen)))
+
+
+@linux_only
+def test_an_overloaded_fifo_pacer_still_leaves_its_core_to_normal_threads(monkeypatch):
+    """A pacer that runs behind never sleeps; under SCHED_FIFO it would hold its core and the
+    web and input threads (a browser's E-STOP) would wait for the kernel's real-time throttling
+    (50 ms at the end of every second, gaps of ~0.95 s). It sleeps a tenth of a period after
+    every tick instead: on one core, the normal thread beside it never waits long."""
+    if not _grantable():
+        pytest.skip("the OS refuses SCHED_FIFO here (no CAP_SYS_NICE, RLIMIT_RTPRIO 0)")
+    monkeypatch.delenv(realtime.ENV, raising=False)
+    ctx = multiprocessing.get_context("spawn")
+    q = ctx.Queue()
+    p = ctx.Process(target=_starvation_probe, args=(q,))
+    p.start()
+    policy, gap, n = q.get(timeout=60)
+    p.join(timeout=10)
+    assert policy == realtime.FIFO
+    assert n > 10 and gap < 0.2, f"the normal thread waited {gap * 1000:.0f} ms ({n} runs)"
