@@ -246,3 +246,19 @@ def test_a_finished_test_freezes_from_its_move_start():
     peak = omega[np.argmax(amp[:, 0])]
     assert abs(peak - 2 * math.pi * 1.5) < 0.5  # the spectrum after the stop sees the 1.5 Hz ringing
     assert last_test(tel, None, 2.5) is None
+
+
+def test_the_per_browser_tab_icons_are_read_at_start_not_on_the_first_connection():
+    """Ten browsers connecting at once each read viser's icon zip for the tabs their page adds
+    (its icon cache has no lock) and held the machine loops 100-170 ms: the console reads them
+    when it installs its page, so a connection finds them cached."""
+    from viser._icons import svg_from_icon
+
+    svg_from_icon.cache_clear()
+    page_layout.warm_page_icons()
+    before = svg_from_icon.cache_info()
+    assert before.currsize >= len(page_layout.CLIENT_PAGE_ICONS)
+    for name in page_layout.CLIENT_PAGE_ICONS:
+        svg_from_icon(name)
+    after = svg_from_icon.cache_info()
+    assert after.hits - before.hits == len(page_layout.CLIENT_PAGE_ICONS) and after.misses == before.misses

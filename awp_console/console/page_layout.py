@@ -50,9 +50,29 @@ def safety_style() -> str:
     return f".mantine-Paper-root:has([{SAFETY_MARK}]) {{ z-index: {SAFETY_Z_INDEX} !important; }}"
 
 
+#: the icons of the tabs each browser's page adds as it connects (:func:`build_client_page`)
+CLIENT_PAGE_ICONS = ("chart-line", "snowflake")
+
+
+def warm_page_icons() -> None:
+    """Read the per-browser tabs' icons into viser's icon cache now, at start. Read on the first
+    connection instead, ten browsers connecting at once ran ten reads of viser's 1.9 MB icon zip
+    in ten threads (its cache is not locked), and the machine loops waited 100-170 ms for the
+    interpreter meanwhile. Viser's icon reader is private: if it moves, the page only loses this
+    warm-up."""
+    try:
+        from viser._icons import svg_from_icon
+    except ImportError:
+        return
+    for name in CLIENT_PAGE_ICONS:
+        svg_from_icon(name)
+
+
 def install_page(server) -> None:
     """Title and lighting for every browser of ``server`` (once, at start)."""
     from viser import _messages
+
+    warm_page_icons()
 
     script = f"document.title = {json.dumps(PRODUCT_NAME)};"
     server._websock_server.queue_message(_messages.RunJavascriptMessage(source=script))
@@ -124,10 +144,10 @@ def build_client_page(client, ui, wide: bool) -> dict:
     """A browser's plot panel and camera buttons; returns the camera buttons by view name."""
     gui = client.gui
     panel = gui.add_panel()
-    with panel.add_tab("Live plots", icon="chart-line"):
+    with panel.add_tab("Live plots", icon=CLIENT_PAGE_ICONS[0]):
         for fan in ui.live_plots:
             fan.attach(client.client_id, gui)
-    with panel.add_tab("Last test (frozen)", icon="snowflake"):
+    with panel.add_tab("Last test (frozen)", icon=CLIENT_PAGE_ICONS[1]):
         ui.last_text.attach(client.client_id, gui)
         for fan in ui.last_plots:
             fan.attach(client.client_id, gui)
