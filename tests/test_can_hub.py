@@ -72,7 +72,8 @@ def test_two_process_loop_through_the_hub():
         loop.start()
         loop.set_command(OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0), enable=True))
         # lift extended on the other process's plant: wait for it, not for a fixed time
-        assert wait_for(lambda: link.read_sensors().l_ab_m.value > start + 0.01, 30), (
+        # (a fresh-clone run on a slowed VM saw 7 stale stops in 30 s and no centimetre of lift)
+        assert wait_for(lambda: link.read_sensors().l_ab_m.value > start + 0.01, 60), (
             f"lift did not extend ({len(stops)} stale stops)"
         )
         loop.stop()

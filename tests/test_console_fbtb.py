@@ -98,7 +98,9 @@ def test_fbtb_page_renders_and_the_thesis_moves_run(fbtb):
         assert wait_for(lambda: c.move_log[-1].figures().get("rise_s") is not None, 30)
         with c.lock:
             f = c.move_log[-1].figures()
-        assert wait_for(lambda: f"{f['rise_s']:.2f} s" in text() and f"{f['overshoot_pct']:.2f} %" in text(), 10)
+        # the page shows them at its display rate, which a loaded 2-core VM slows (a fresh-clone
+        # run missed 10 s once)
+        assert wait_for(lambda: f"{f['rise_s']:.2f} s" in text() and f"{f['overshoot_pct']:.2f} %" in text(), 30)
         assert "overshoot" in text() and "settling (5 %)" in text()
         click_button(page, "translate 4 m -> 2 m")
         assert wait_for(lambda: c.state.length_m < 3.9, 10)  # mass shifting: the platform moves in
