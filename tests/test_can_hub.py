@@ -59,22 +59,40 @@ def test_two_process_loop_through_the_hub():
         assert wait_for(lambda: link.stats["rx"] > 50 or proc.poll() is not None, 40), "vehicle sent nothing"
         loop = MachineLoop(M, link)
         start = link.read_sensors().l_ab_m.value
-        stops = []
+        lift = OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0), enable=True)
+        stops: list[tuple[str, ...]] = []
+        holds: list[str] = []
+        release = threading.Event()
+
+        def operator():
+            # the operator holds the stick: a command stamped every tick, as a joystick's stream
+            # is (one command set once goes stale after the deadman's 0.5 s and holds motion);
+            # after a held stop the stick is released for one tick and pushed again
+            if release.is_set():
+                release.clear()
+                return loop.stamp(OperatorCommand("open_loop", (0.0, 0.0, 0.0, 0.0), enable=True))
+            return loop.stamp(lift)
 
         def rearm(snap) -> None:
             # on this shared machine the vehicle process can really be late by more than the
-            # stale horizon: that is a correct stop, latched; re-arm like an operator would
-            if snap.status is not None and any(f.startswith("stale") for f in snap.status.faults):
+            # stale horizon, and this loop can overrun: those are correct stops, latched or held;
+            # re-arm like an operator would
+            if snap.status is None:
+                return
+            if any(f.startswith("stale") for f in snap.status.faults):
                 stops.append(snap.status.faults)
                 loop.controller.reset()
+            elif loop.controller.hold is not None and not release.is_set():
+                holds.append(loop.controller.hold.text)
+                release.set()
 
         loop.add_listener(rearm)
+        loop.set_source(operator)
         loop.start()
-        loop.set_command(OperatorCommand("open_loop", (0.0, 1.0, 0.0, 0.0), enable=True))
         # lift extended on the other process's plant: wait for it, not for a fixed time
         # (a fresh-clone run on a slowed VM saw 7 stale stops in 30 s and no centimetre of lift)
         assert wait_for(lambda: link.read_sensors().l_ab_m.value > start + 0.01, 60), (
-            f"lift did not extend ({len(stops)} stale stops)"
+            f"lift did not extend ({len(stops)} stale stops, holds: {sorted(set(holds))})"
         )
         loop.stop()
         st = link.stats
