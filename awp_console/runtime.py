@@ -101,7 +101,7 @@ class Snapshot:
     fault_codes: tuple[Fault, ...] = ()  # every active fault as SPN/FMI (what report_faults got)
     command_age_s: float = 0.0  # age of the command used, on the loop's clock
     overruns: int = 0  # paced ticks that started too late, since the loop was made
-    late_s: float = 0.0  # how late this tick started (paced; 0 in batch)
+    late_s: float = 0.0  # how late this tick started behind its deadline (paced; 0 in batch)
 
 
 _new = tuple.__new__  # a named tuple from a tuple of every field, without its Python-level __new__
@@ -168,6 +168,7 @@ class MachineLoop:
         self._stop = threading.Event()
         self._paced_now = False  # command ages on the clock (paced) or in link time (batch)
         self._late_s = 0.0  # lateness of the tick about to run (set by the pacer on an overrun)
+        self._start_late_s = 0.0  # how late the tick about to run starts (set by the pacer)
         self._logged: set[str] = set()  # fault texts logged and still active
         self._listener_faults: list[str] = []  # listener exceptions, shown with the next tick
         self._ctl_faults: tuple[str, ...] = ()  # the controller's latched faults, last tick
@@ -331,7 +332,8 @@ class MachineLoop:
         if not faults and self._logged:
             self._logged.clear()  # all clear: a fault that comes back is logged again
         truth = self._truth() if self._truth is not None else None
-        return _snapshot(t, frame, status, demands, cmd, truth, tuple(faults), active, age, self.overruns, late)
+        started = self._start_late_s
+        return _snapshot(t, frame, status, demands, cmd, truth, tuple(faults), active, age, self.overruns, started)
 
     @staticmethod
     def _describe(e: BaseException) -> str:
@@ -417,6 +419,7 @@ class MachineLoop:
         """One paced tick, ``late`` s behind its deadline (``overrun``: count it, stop motion)."""
         if late > self.max_late_s:
             self.max_late_s = late
+        self._start_late_s = late
         if overrun:
             self.overruns += 1
             self._late_s = late
@@ -424,7 +427,7 @@ class MachineLoop:
             self.step()
         except Exception as e:  # noqa: BLE001 - the pacer must not die; this loop stops motion
             self._tick_failed(e)
-        self._late_s = 0.0
+        self._late_s = self._start_late_s = 0.0
 
     def _tick_failed(self, e: Exception) -> None:
         """A tick raised past its own guards: neutral valves now, the fault shown, motion held

@@ -245,6 +245,41 @@ def test_paced_a_stalled_tick_is_an_overrun_that_stops_motion(loop):
     assert wait_for(lambda: loop.latest.status.enabled, 5.0)
 
 
+@pytest.mark.parametrize("grouped", [False, True])
+def test_paced_a_tick_that_starts_late_within_the_limit_says_how_late(loop, grouped):
+    """A source that stalls 40 ms once, under the 100 ms overrun limit: the next tick's snapshot
+    says how late it started, motion goes on, nothing is counted as an overrun (the classroom's
+    load figures and the real-time test read this lateness)."""
+    state = {"stall": False}
+
+    def source():
+        if state["stall"]:
+            state["stall"] = False
+            time.sleep(0.04)
+        return StampedCommand(LIFT, time.monotonic(), loop.link.time_s)
+
+    group = LoopGroup(name="late-test") if grouped else None
+    if group is not None:
+        group.add(loop)
+    rec = Recorder()
+    loop.add_listener(rec)
+    loop.set_source(source)
+    loop.start()
+    try:
+        assert wait_for(lambda: loop.latest.status.enabled, 10.0)
+        n = len(rec.all())
+        state["stall"] = True
+        assert wait_for(lambda: len(rec.all()) > n + 20, 10.0)
+        after = rec.all()[n:]
+        late = max(s.late_s for s in after)
+        assert 0.02 < late < SAFETY.loop_overrun_s
+        assert loop.overruns == 0 and all(s.status.enabled for s in after)
+    finally:
+        loop.stop()
+        if group is not None:
+            group.close()
+
+
 def test_paced_a_sigstop_of_the_process_sends_zero_flow_on_the_first_tick_after_it(loop):
     """The whole process stopped for 1 s (SIGSTOP, then SIGCONT from a child process). Before,
     the first tick ran enabled on 1 s old data and the valve node applied full lift."""

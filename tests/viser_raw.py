@@ -40,7 +40,11 @@ class RawClient:
         self._thread.start()
 
     def connect(self, timeout_s: float = 10.0) -> RawClient:
-        asyncio.run_coroutine_threadsafe(self._connect(), self._loop).result(timeout_s)
+        try:
+            asyncio.run_coroutine_threadsafe(self._connect(), self._loop).result(timeout_s)
+        except BaseException:
+            self.close()  # a refused client leaves no loop thread behind
+            raise
         return self
 
     async def _connect(self) -> None:
