@@ -56,14 +56,15 @@ def wanted_priority() -> int:
 
 def promote(priority: int) -> str:
     """Run the calling thread under SCHED_FIFO at ``priority`` (0: leave it normal). Returns the
-    policy the thread runs under: :data:`FIFO` or :data:`NORMAL` (refused, or no such policy)."""
+    policy the thread runs under: :data:`FIFO` or :data:`NORMAL` (refused, or no such policy).
+    Never raises: a pacer thread that died here would leave its loop without ticks."""
     setter = getattr(os, "sched_setscheduler", None)
     if priority <= 0 or setter is None:
         return NORMAL
     try:
         setter(0, os.SCHED_FIFO, os.sched_param(priority))  # pid 0: the calling thread (Linux)
-    except OSError as e:
-        reason = e.strerror or type(e).__name__
+    except Exception as e:  # noqa: BLE001 - whatever the OS or a platform says: the pacer paces on, normal
+        reason = (e.strerror if isinstance(e, OSError) else None) or f"{type(e).__name__}: {e}"
         with _lock:
             first = reason not in _refusals_logged
             _refusals_logged.add(reason)

@@ -69,6 +69,28 @@ def test_a_bad_priority_stops_the_loop_from_starting(monkeypatch):
 
 
 @linux_only
+@pytest.mark.parametrize("error", [ValueError("priority out of range"), AttributeError("no SCHED_FIFO")])
+def test_a_pacer_whose_promotion_raises_anything_paces_on_under_the_normal_policy(monkeypatch, caplog, error):
+    """Not only a refusal (OSError): whatever the call raises, the pacer thread lives and ticks."""
+
+    def broken(*_args):
+        raise error
+
+    monkeypatch.delenv(realtime.ENV, raising=False)
+    monkeypatch.setattr(os, "sched_setscheduler", broken)
+    loop = _loop()
+    loop.start()
+    try:
+        deadline = time.monotonic() + 5.0
+        while (loop.latest is None or loop.latest.t_s < 0.2) and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert loop.latest is not None and loop.latest.t_s >= 0.2, "the pacer did not tick"
+        assert loop.pacer_policy == realtime.NORMAL
+    finally:
+        loop.stop()
+
+
+@linux_only
 def test_promote_reports_the_policy_the_thread_really_has():
     def attempt():
         got = realtime.promote(realtime.DEFAULT_PRIORITY)
