@@ -81,6 +81,16 @@ def promote(priority: int) -> str:
     return FIFO
 
 
+def pause_s(until_next_s: float, period_s: float, policy: str) -> float:
+    """How long a pacer sleeps after a tick, ``until_next_s`` before the next deadline (negative:
+    behind): that long, and under :data:`FIFO` at least :data:`MIN_YIELD_SHARE` of a period (a
+    real-time pacer running behind still yields its core)."""
+    if policy == FIFO:
+        floor = MIN_YIELD_SHARE * period_s
+        return floor if until_next_s < floor else until_next_s
+    return until_next_s
+
+
 def current_policy() -> str:
     """The calling thread's policy: :data:`FIFO` or :data:`NORMAL`."""
     getter = getattr(os, "sched_getscheduler", None)

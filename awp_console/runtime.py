@@ -453,9 +453,7 @@ class MachineLoop:
                 next_t = now
             self._paced_tick(late, overrun)
             next_t += dt
-            delay = next_t - clock()
-            if self._policy == realtime.FIFO:  # behind, a real-time pacer still yields its core
-                delay = max(delay, realtime.MIN_YIELD_SHARE * dt)
+            delay = realtime.pause_s(next_t - clock(), dt, self._policy)
             if delay > 0:
                 self._stop.wait(delay)
 
@@ -591,8 +589,6 @@ class LoopGroup:
             next_t += dt
             self.next_tick_s = next_t
             self.ticked.set()
-            delay = next_t - clock()
-            if self.policy == realtime.FIFO:  # behind, a real-time pacer still yields its core
-                delay = max(delay, realtime.MIN_YIELD_SHARE * dt)
+            delay = realtime.pause_s(next_t - clock(), dt, self.policy)
             if delay > 0:
                 self._stop.wait(delay)
