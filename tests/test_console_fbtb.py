@@ -164,3 +164,44 @@ def test_the_console_step_settles_the_tip_and_its_figures_are_the_experiments():
         assert f"{f['rise_s']:.2f} s" in md and f"{f['overshoot_pct']:.2f} %" in md
     finally:
         c.stop()
+
+
+def test_an_exception_in_the_loop_latches_the_estop_every_browser_sees_and_the_loop_lives(caplog):
+    """A bug in a cycle (here the controller raising) must not kill the 1 kHz loop thread: the
+    e-stop latches (valve closed), the banner every browser gets names the fault, it is logged
+    once, the plant goes on; the holder's reset brings a fresh controller back."""
+    from awp_console.config import load_machine
+    from awp_console.console.app import ServeOptions
+    from awp_console.console.fbtb_app import FbtbConsole
+
+    c = FbtbConsole(load_machine("fbtb"), ServeOptions(machine="fbtb", port=0), port=0, display_hz=10.0)
+    c.start()
+    try:
+        assert wait_for(lambda: c.t_s > 0.2, 10)
+        from awp_console import collector
+
+        assert collector.holders() >= 1  # the loop keeps the heap out of the collector's full passes
+
+        def broken(*_a, **_k):
+            raise RuntimeError("injected controller bug")
+
+        with c.lock:
+            c.ctl.step = broken
+        assert wait_for(lambda: c.estop_latched and "injected controller bug" in c.loop_fault, 5)
+        t1 = c.t_s
+        assert wait_for(lambda: c.t_s > t1 + 0.3, 10), "the loop thread died"
+        assert c._loop.is_alive()
+        assert wait_for(lambda: "injected controller bug" in c.alarm.content and c.alarm.visible, 10)
+        assert "E-STOP LATCHED" in c.alarm.content
+        time.sleep(0.3)
+        logged = [r for r in caplog.records if "test-bed loop failed" in r.getMessage()]
+        assert len(logged) == 1
+        c.arbiter.connect(-1, "script")
+        assert c.arbiter.request(-1)[0]
+        ok, _ = c.reset_estop(-1)
+        assert ok
+        time.sleep(0.3)
+        assert not c.estop_latched and c.loop_fault == ""
+        assert wait_for(lambda: "injected" not in c.alarm.content, 10)
+    finally:
+        c.stop()

@@ -18,17 +18,21 @@ until the holder resets.
 
 from __future__ import annotations
 
+import logging
 import math
 import threading
 import time
 
 import numpy as np
 
+from awp_console import collector, realtime
 from awp_console.console import panels as pn
 from awp_console.console import plots
 from awp_console.console.arbitration import Access, Arbiter
 from awp_console.console.joystick import Jog
 from awp_console.console.served import ServedConsole
+
+log = logging.getLogger(__name__)
 
 DISPLAY_HZ = 10.0
 BATCH = 10  # plant cycles per loop wake-up (10 ms)
@@ -195,6 +199,9 @@ class FbtbConsole(ServedConsole):
         self.jog = Jog(DEADMAN_S, level=1.0)
         self.enable_state = self.arbiter.update(0.0, True)
         self.estop_latched = False
+        self.loop_fault = ""  # why the loop stopped the bed (an exception in a cycle), until a reset
+        self.pacer_policy = realtime.NORMAL  # the loop thread's scheduling policy (realtime.py)
+        self._priority = 0
         self.t_s = 0.0
         self._reset_plant(4.0, 0.0)
         self._torque_limit = machine.plant.hydraulics.torque_limit_Nm - 1e-6
@@ -225,6 +232,17 @@ class FbtbConsole(ServedConsole):
         self._meas = (theta, 0.0, 0.0)
         self._t_origin = self.t_s - self.plant.t  # console time = plant time + origin
         self.state = self.plant.state
+
+    def reset_estop(self, client_id: int) -> tuple[bool, str]:
+        """The holder's reset: the e-stop and a loop fault cleared, a new controller at the
+        measured angle. (False, why) for anyone else."""
+        with self.lock:
+            ok, msg = self.arbiter.reset(client_id)
+            if ok:
+                self.estop_latched = False
+                self.loop_fault = ""
+                self._restart_controller()
+        return ok, msg
 
     def _restart_controller(self) -> None:
         """A new controller at the measured angle (tuning change, e-stop reset)."""
@@ -276,17 +294,40 @@ class FbtbConsole(ServedConsole):
             self.move_log[-1].add(self.t_s, st.theta_rad, defl_mm, st.torque_Nm)
 
     def _run_loop(self) -> None:
-        period = BATCH * self.plant.dt
-        next_t = time.perf_counter()
-        while not self._stop.is_set():
-            with self.lock:
-                self._cycles(BATCH, time.monotonic())
-            next_t += period
-            delay = next_t - time.perf_counter()
-            if delay > 0:
-                self._stop.wait(delay)
-            elif delay < -0.5:
-                next_t = time.perf_counter()  # far behind (a stall): do not race to catch up
+        self.pacer_policy = realtime.promote(self._priority)
+        collector.hold()  # a full collector pass would stall the 1 kHz plant (collector.py)
+        try:
+            period = BATCH * self.plant.dt
+            next_t = time.perf_counter()
+            while not self._stop.is_set():
+                with self.lock:
+                    try:
+                        self._cycles(BATCH, time.monotonic())
+                    except Exception as e:  # noqa: BLE001 - the loop must not die: valve closed, shown
+                        self._cycle_failed(e)
+                next_t += period
+                delay = realtime.pause_s(next_t - time.perf_counter(), period, self.pacer_policy)
+                if delay > 0:
+                    self._stop.wait(delay)
+                elif delay < -0.5:
+                    next_t = time.perf_counter()  # far behind (a stall): do not race to catch up
+        finally:
+            collector.release()
+
+    def _cycle_failed(self, e: Exception) -> None:
+        """A plant/controller cycle raised (called with the lock held): the e-stop latches (the
+        valve closes, jogs end), every browser's banner says why, logged once per fault text.
+        The loop goes on with the valve closed; the holder's reset restarts the controller."""
+        text = f"test-bed loop failed: {type(e).__name__}: {e}"
+        if text != self.loop_fault:
+            log.error("%s: e-stop latched, valve closed", text, exc_info=e)
+        self.loop_fault = text
+        self.estop_latched = True
+        self.jog.clear()
+        try:  # the plant on with the valve closed (a fault in the plant itself: it stands still)
+            self._cycles(BATCH, time.monotonic())
+        except Exception:  # noqa: BLE001
+            pass
 
     # -- moves (the thesis's) ------------------------------------------------------------
     def start_move(self, kind: str) -> str:
@@ -376,11 +417,7 @@ class FbtbConsole(ServedConsole):
 
         @self.reset.on_click
         async def _(event) -> None:
-            with self.lock:
-                ok, msg = self.arbiter.reset(event.client_id)
-                if ok:
-                    self.estop_latched = False
-                    self._restart_controller()
+            ok, msg = self.reset_estop(event.client_id)
             if not ok and event.client is not None:
                 event.client.add_notification("reset refused", msg, color="red", auto_close_seconds=4.0)
 
@@ -559,7 +596,8 @@ class FbtbConsole(ServedConsole):
                     md = moves_markdown(self.move_log)
                 if md != self.moves_md.content:
                     self.moves_md.content = md
-                html = pn.alarm_html((), (), self.estop_latched, 0.0, 1.0)  # e-stop: valve closed
+                faults = (self.loop_fault,) if self.loop_fault else ()
+                html = pn.alarm_html((), faults, self.estop_latched, 0.0, 1.0)  # e-stop: valve closed
                 self.alarm.content = html
                 self.alarm.visible = bool(html)
                 self._refresh_roles()
@@ -567,6 +605,7 @@ class FbtbConsole(ServedConsole):
 
     # -- lifecycle -----------------------------------------------------------------------
     def start(self) -> None:
+        self._priority = realtime.wanted_priority()  # a bad AWP_RT_PRIORITY: one line, nothing started
         self._loop.start()
         self._display.start()
 
