@@ -181,10 +181,11 @@ def test_a_fifo_pacer_keeps_time_with_every_core_busy_elsewhere(monkeypatch):
 
     What a tick's start measures is the first station's: the later stations' starts add the
     ticks before them in the round, CPU time and not scheduling. Measured here, the first
-    station's ticks under FIFO: 99th percentile 0.1-0.5 ms, latest 0.3 ms; under the normal
-    policy in the same probe: 99th percentile 6-16 ms in most runs, 0.4 ms at the 90th in one run
-    of seven (too rarely late to serve as this test's control). A CI run once saw a later
-    station's tick start 28 ms late under FIFO: the round itself ran long."""
+    station's ticks under FIFO: 95th and 99th percentiles 0.1-0.5 ms, latest 0.3 ms; under the
+    normal policy in the same probe: 95th percentile 3.4-3.9 ms in three runs of four (0.7 ms in
+    the fourth: not late reliably enough to serve as this test's control). A CI run once saw some
+    station's tick start 28 ms late under FIFO, against the old bound of 25 ms on the latest start
+    of any station: a pause of the VM or a long round, which that figure could not tell apart."""
     if not _grantable():
         pytest.skip("the OS refuses SCHED_FIFO here (no CAP_SYS_NICE, RLIMIT_RTPRIO 0)")
     monkeypatch.delenv(realtime.ENV, raising=False)
@@ -206,14 +207,17 @@ def test_a_fifo_pacer_keeps_time_with_every_core_busy_elsewhere(monkeypatch):
             h.join(timeout=5)
     assert policy == realtime.FIFO
     assert len(wake) > 250, len(wake)
-    p99 = float(np.percentile(wake, 99))
+    p95, p99 = float(np.percentile(wake, 95)), float(np.percentile(wake, 99))
     summary = (
-        f"the first station's tick starts: p99 {p99 * 1000:.1f} ms, latest {max(wake) * 1000:.1f} ms; "
+        f"the first station's tick starts: p95 {p95 * 1000:.1f} ms, p99 {p99 * 1000:.1f} ms, "
+        f"latest {max(wake) * 1000:.1f} ms; "
         f"any station's latest {latest_s * 1000:.0f} ms; {overruns} overruns"
     )
     assert overruns == 0, summary
     assert ran_s > 2.9, summary  # the twins kept real time
-    assert p99 < 0.02 * MACHINE.controller.safety.loop_overrun_s, summary
+    # the 95th percentile: a VM's rare pause of every vCPU (tens of ms, seen on CI) delays a few
+    # ticks whatever their policy; the normal policy's scheduling delays a tick in ten by 4-8 ms
+    assert p95 < 0.02 * MACHINE.controller.safety.loop_overrun_s, summary
 
 
 def _starvation_probe(q) -> None:
