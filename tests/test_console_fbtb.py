@@ -205,3 +205,25 @@ def test_an_exception_in_the_loop_latches_the_estop_every_browser_sees_and_the_l
         assert wait_for(lambda: "injected" not in c.alarm.content, 10)
     finally:
         c.stop()
+
+
+def test_after_a_stall_the_loop_resyncs_instead_of_racing_to_catch_up():
+    """The loop held off for 1 s (the lock taken, as a stalled process would be): afterwards the
+    plant runs at real time from where it stood, not 1 s of cycles in a burst. Under SCHED_FIFO
+    the pacer's minimum yield makes every pause positive, so the resync must not hang on it."""
+    from awp_console.config import load_machine
+    from awp_console.console.app import ServeOptions
+    from awp_console.console.fbtb_app import FbtbConsole
+
+    c = FbtbConsole(load_machine("fbtb"), ServeOptions(machine="fbtb", port=0), port=0, display_hz=2.0)
+    c.start()
+    try:
+        assert wait_for(lambda: c.t_s > 0.2, 10)
+        with c.lock:
+            time.sleep(1.0)
+            t_held = c.t_s
+        time.sleep(0.3)
+        gained = c.t_s - t_held
+        assert 0.1 < gained < 0.6, f"{gained:.2f} s of plant time in 0.3 s after a 1 s stall (policy {c.pacer_policy})"
+    finally:
+        c.stop()

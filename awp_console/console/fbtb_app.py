@@ -306,11 +306,12 @@ class FbtbConsole(ServedConsole):
                     except Exception as e:  # noqa: BLE001 - the loop must not die: valve closed, shown
                         self._cycle_failed(e)
                 next_t += period
-                delay = realtime.pause_s(next_t - time.perf_counter(), period, self.pacer_policy)
+                ahead = next_t - time.perf_counter()
+                if ahead < -0.5:
+                    next_t = time.perf_counter()  # far behind (a stall): do not race to catch up
+                delay = realtime.pause_s(ahead, period, self.pacer_policy)
                 if delay > 0:
                     self._stop.wait(delay)
-                elif delay < -0.5:
-                    next_t = time.perf_counter()  # far behind (a stall): do not race to catch up
         finally:
             collector.release()
 
