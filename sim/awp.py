@@ -40,11 +40,12 @@ from collections import deque
 
 import numpy as np
 
+from awp_console.jit import entry_point
 from awp_console.signals import AccelSample, Reading, SensorFrame, ValveStatus
 from awp_console.sim import plant_layout as L
 from awp_console.sim.noise_streams import NoiseStreams
 from awp_console.sim.plant_base import PlantBase, PlantJoints, Truth
-from awp_console.sim.plant_jit import entry_point, kernels
+from awp_console.sim.plant_jit import kernels
 from awp_console.sim.plant_layout import G, StateView
 
 __all__ = ["AwpPlant", "G", "LazyTruth", "PlantJoints", "Truth"]

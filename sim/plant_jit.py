@@ -59,18 +59,6 @@ def compiled() -> Kernels | None:
     return Kernels(advance, refresh, sample, poll, jit(noise_streams.box_muller), True)
 
 
-def entry_point(fn: Callable, *args) -> Callable:
-    """``fn`` (a kernel) for arguments of exactly the types of ``args``: compiled, the compiled
-    version's entry point (no per-call type dispatch, about 1 us a call; call it with arguments
-    of those types only), else ``fn`` itself."""
-    compile_ = getattr(fn, "compile", None)
-    if compile_ is None:
-        return fn
-    import numba
-
-    return compile_(tuple(numba.typeof(a) for a in args))
-
-
 def kernels(jit: bool | None = None) -> Kernels:
     """The step to use: compiled if asked (None: if available and wanted), else Python."""
     explicit = jit is not None

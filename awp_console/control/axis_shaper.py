@@ -10,22 +10,24 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable
+from typing import Any
 
 from awp_console.config.awp import ShaperTable
-from awp_console.control.shaper_table import HALF_PI, TableGrid, max_zv_delay
+from awp_console.control import shaper_kernel as sk
+from awp_console.control.shaper_jit import kernels
+from awp_console.control.shaper_table import max_zv_delay, table_grid
 from awp_console.control.shapers import KINDS, SHAPERS, check_mode, zvd
 from awp_console.errors import InputError
+from awp_console.jit import entry_point
 
 _NAN = float("nan")
-_PI = math.pi
-_floor = math.floor
 # (kind, amplitudes, delay fractions c_i, design last delay s, omega rad/s, zeta)
 _Shape = tuple[str, tuple[float, ...], tuple[float, ...], float, float, float]
 
 # tvzv re-designs (eq. 14-18) when l3, the payload estimate or the elevation moved by at least this
-DESIGN_RESOLUTION_L3_M = 5e-4
-DESIGN_RESOLUTION_KG = 0.25
-DESIGN_RESOLUTION_RAD = 5e-4  # 0.03 deg: omega moves < 0.02 %
+DESIGN_RESOLUTION_L3_M = sk.RES_L3
+DESIGN_RESOLUTION_KG = sk.RES_KG
+DESIGN_RESOLUTION_RAD = sk.RES_RAD  # 0.03 deg: omega moves < 0.02 %
 DEADBAND_PULSE_FACTOR = 1.00005  # a deadband pulse is this much of the band: just outside it
 
 
@@ -61,6 +63,10 @@ class AxisShaper:
       band's edge (error feedback: the first tick in the band steps to the edge, later ones send
       a pulse once half a pulse is owed). Elsewhere the demand passes unchanged. No step is
       larger than the band and the tail keeps its sign; it ends within a few ticks.
+
+    The tick's arithmetic is :mod:`awp_console.control.shaper_kernel` on this shaper's state
+    (``_S``, its slots named there), history (``_buf``) and table (``_G``): compiled with numba
+    (arrays), or Python on lists (:mod:`awp_console.control.shaper_jit`).
     """
 
     def __init__(
@@ -82,37 +88,47 @@ class AxisShaper:
             raise InputError(f"shaper initial command {initial!r} must be finite")
         self.name = name
         self.rate_hz = float(rate_hz)
-        self._dt = 1.0 / self.rate_hz
         self._table = table
-        self._grid = TableGrid(table) if table is not None else None
+        grid = table_grid(table) if table is not None else None
         if payload_kg is not None and not math.isfinite(payload_kg):
             raise InputError(f"shaper payload {payload_kg!r} kg must be finite")
-        self._p = (
-            float(payload_kg) if payload_kg is not None else (self._grid.ps[0] if self._grid is not None else _NAN)
-        )
         if not math.isfinite(elevation_rad):
             raise InputError(f"shaper elevation {elevation_rad!r} rad must be finite")
-        self._e = float(elevation_rad)
         if not (math.isfinite(deadband_m3s) and deadband_m3s >= 0.0):
             raise InputError(f"shaper deadband {deadband_m3s!r} m^3/s must be a finite number >= 0")
-        self._db = float(deadband_m3s)
-        self._db_pulse = DEADBAND_PULSE_FACTOR * self._db  # just outside the band: delivered
-        self._db_owed = 0.0  # volume inside the band not yet sent, m^3 (flow units x s)
-        self._db_last = 0.0  # the last demand sent
-        self._db_sign = 1.0  # the sign of the stop's tail being sent through the band
+        k = self._kern = kernels()
+        S: Any = [0.0] * sk.STATE_SIZE  # a list, or an array for the compiled tick
+        S[sk.CELL : sk.CELL + sk.CELL_SIZE] = sk.new_cell()
+        S[sk.RATE] = self.rate_hz
+        S[sk.DT] = 1.0 / self.rate_hz
+        S[sk.P] = float(payload_kg) if payload_kg is not None else (grid.ps[0] if grid is not None else _NAN)
+        S[sk.E] = float(elevation_rad)
+        S[sk.DB] = float(deadband_m3s)
+        S[sk.DB_PULSE] = DEADBAND_PULSE_FACTOR * S[sk.DB]  # just outside the band: delivered
+        S[sk.DB_SIGN] = 1.0  # the sign of the stop's tail being sent through the band
+        S[sk.L3] = _NAN
+        S[sk.DL3] = S[sk.DP] = S[sk.DE] = math.inf  # nothing designed yet
+        S[sk.ZS] = 1.0  # sqrt(1 - zeta^2) of the current tvzv design (set with its zeta)
+        G: Any = grid.packed if grid is not None else [0.0, 0.0, 0.0]
+        buf: Any = [float(initial)] * 2
+        if k.compiled:
+            import numpy as np
+
+            S, G, buf = np.array(S), np.array(G), np.array(buf)
+        self._S, self._G, self._buf = S, G, buf
         self._fixed: tuple[float, float] | None = None
         if fixed is not None:
             self._fixed = self._check_fixed(fixed)
-        self._buf: list[float] = [float(initial)] * 2
-        self._k = 0  # index of the newest sample (tick counter)
         self._ensure_capacity(self._longest_delay())
         self._pending: _Shape | None = None
-        self._l3 = _NAN
-        self._design_l3 = self._design_p = self._design_e = math.inf  # nothing designed yet
-        self._zs = 1.0  # sqrt(1 - zeta^2) of the current tvzv design (set with its zeta)
         self._apply(self._shape(kind))
-        self._d = self._D  # history is constant: start at the design delay
-        self._flat: float | None = float(initial)  # the whole history equals this (None: not)
+        S[sk.D] = S[sk.D_DESIGN]  # history is constant: start at the design delay
+        S[sk.FLAT], S[sk.FLAT_V] = 1.0, float(initial)  # the whole history equals this
+        self._bind()
+
+    def _bind(self) -> None:
+        """The fused tick for this state's types (compiled: its entry point, no type dispatch)."""
+        self._step = entry_point(self._kern.step, self._S, self._buf, self._G, 0.0, 0.0, 0.0, 0.0)
 
     # -- set-up (never in the tick) -------------------------------------------------------------
     def _check_fixed(self, fixed: Iterable[float]) -> tuple[float, float]:
@@ -134,14 +150,20 @@ class AxisShaper:
 
     def _ensure_capacity(self, delay_s: float) -> None:
         n = int(math.ceil(delay_s * self.rate_hz * 1.01)) + 3  # the read needs sample i+1 too
-        old, m, k = self._buf, len(self._buf), self._k
+        old, m, k = self._buf, len(self._buf), int(self._S[sk.K])
         if n <= m:
             return
-        oldest = old[(k + 1) % m]
-        new = [oldest] * n
+        oldest = float(old[(k + 1) % m])
+        new: Any = [oldest] * n
         for j in range(m):  # newest first, same absolute tick indices
-            new[(k - j) % n] = old[(k - j) % m]
+            new[(k - j) % n] = float(old[(k - j) % m])
+        if self._kern.compiled:
+            import numpy as np
+
+            new = np.array(new)
         self._buf = new
+        if hasattr(self, "_step"):
+            self._bind()
 
     def _shape(self, kind: str) -> _Shape:
         """(kind, amplitudes, delay fractions c_i, design last delay, omega, zeta) for ``kind``."""
@@ -160,21 +182,16 @@ class AxisShaper:
         return kind, tuple(amps), tuple(t / last for t in times), last, *self._fixed
 
     def _apply(self, shape: _Shape) -> None:
-        self._kind, self._amps, self._c, self._D, self._omega, self._zeta = shape
-        self._scheduled = self._kind == "tvzv"
-        if self._scheduled and self._l3 == self._l3:  # known l3: design now
-            self._design(self._l3)
-
-    def _design(self, l3: float) -> None:
-        self._design_l3, self._design_p, self._design_e = l3, self._p, self._e
-        assert self._grid is not None  # "tvzv" (the only kind designed here) needs the table
-        omega, zeta = self._grid.at(l3, self._p, self._e)  # eq. 14, f(l3, m_payload, elevation)
-        if zeta != self._zeta:  # A1 depends on zeta alone: zv_raw's operations, written out
-            s = math.sqrt(1.0 - zeta * zeta)
-            a1 = 1.0 / (1.0 + math.exp(-zeta * math.pi / s))
-            self._amps = (a1, 1.0 - a1)  # sum exactly 1 (1 - a1 is exact for a1 in [0.5, 1])
-            self._zs = s
-        self._D, self._omega, self._zeta = math.pi / (omega * self._zs), omega, zeta  # eqs. 15-18
+        S = self._S
+        self._kind, amps, cs, S[sk.D_DESIGN], S[sk.OMEGA], S[sk.ZETA] = shape
+        if len(amps) > sk.MAX_IMPULSES:
+            raise InputError(f"{self._who()}{len(amps)} impulses: at most {sk.MAX_IMPULSES}")
+        S[sk.N_IMP] = len(amps)
+        for j, (a, c) in enumerate(zip(amps, cs)):
+            S[sk.AMP + j], S[sk.C + j] = a, c
+        S[sk.SCHED] = 1.0 if self._kind == "tvzv" else 0.0
+        if S[sk.SCHED] and S[sk.L3] == S[sk.L3]:  # known l3: design now
+            self._kern.design(S, self._G, float(S[sk.L3]))
 
     def set_kind(self, kind: str, *, fixed: tuple[float, float] | None = None) -> None:
         """Switch shaper without a bump; the history is kept. ``fixed`` replaces (omega, zeta)."""
@@ -187,7 +204,7 @@ class AxisShaper:
             self._fixed = old_fixed  # a refused switch changes nothing
             raise
         self._ensure_capacity(self._longest_delay())
-        if self._d == 0.0:
+        if self._S[sk.D] == 0.0:
             self._pending = None
             self._apply(shape)
         else:
@@ -200,136 +217,45 @@ class AxisShaper:
         u = float(u)
         if u - u != 0.0:  # NaN or +-inf
             raise InputError(f"{self._who()}command {u!r} is not finite")
-        buf = self._buf
-        n = len(buf)
-        k = self._k + 1
-        self._k = k
-        buf[k % n] = u
-        flat = self._flat  # the history before this sample was constant (= flat)
-        if flat is not None:
-            if u != flat:
-                self._flat = None
-            if self._pending is not None:  # constant history: switch at once
-                shape, self._pending = self._pending, None
-                self._apply(shape)
-        if self._scheduled:
-            p = self._p
-            if payload_kg is not None:
-                x = float(payload_kg)
-                if x == x:  # a NaN payload holds the previous one
-                    self._p = p = x
-            e = self._e
-            if theta2_rad is not None:
-                x = float(theta2_rad) + HALF_PI
-                if x == x:  # a NaN angle holds the previous elevation
-                    self._e = e = x
-            x = float(l3)
-            if x == x:  # a NaN l3 holds the previous length
-                self._l3 = x
-            else:
-                x = self._l3
-            if x == x:
-                # re-design only when l3, the payload or the elevation moved by more than the resolution
-                # (0.5 mm changes omega by < 0.01 %; it halves the tick's shaper cost in motion);
-                # abs(a) >= r written as a >= r or a <= -r (the same test, NaN included)
-                a = x - self._design_l3
-                b = p - self._design_p
-                c = e - self._design_e
-                if (
-                    a >= DESIGN_RESOLUTION_L3_M
-                    or a <= -DESIGN_RESOLUTION_L3_M
-                    or b >= DESIGN_RESOLUTION_KG
-                    or b <= -DESIGN_RESOLUTION_KG
-                    or c >= DESIGN_RESOLUTION_RAD
-                    or c <= -DESIGN_RESOLUTION_RAD
-                ):
-                    # _design(x) written out
-                    self._design_l3, self._design_p, self._design_e = x, p, e
-                    omega, zeta = self._grid.at(x, p, e)  # type: ignore[union-attr]  # tvzv has its table
-                    if zeta != self._zeta:  # A1 depends on zeta alone
-                        zs = math.sqrt(1.0 - zeta * zeta)
-                        a1 = 1.0 / (1.0 + math.exp(-zeta * _PI / zs))
-                        self._amps = (a1, 1.0 - a1)
-                        self._zs = zs
-                    self._D, self._omega, self._zeta = _PI / (omega * self._zs), omega, zeta
-            elif self._D == 0.0 and self._omega != self._omega:
+        p = _NAN if payload_kg is None else float(payload_kg)
+        th = _NAN if theta2_rad is None else float(theta2_rad)
+        if self._pending is None:
+            out = self._step(self._S, self._buf, self._G, u, float(l3), p, th)
+            if out != out:
                 raise InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
+            return float(out)
+        return self._step_switching(u, float(l3), p, th)
+
+    def _step_switching(self, u: float, l3: float, p: float, th: float) -> float:
+        """:func:`shaper_kernel.step` in its pieces, with a kind switch pending: it is applied at
+        once on a constant history, else when the old delays have shrunk to zero."""
+        k, S, buf = self._kern, self._S, self._buf
+        flat = k.push(S, buf, u)
+        if flat and self._pending is not None:  # constant history: switch at once
+            shape, self._pending = self._pending, None
+            self._apply(shape)
+        if S[sk.SCHED] and not k.schedule(S, self._G, l3, p, th):
+            raise InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
         pending = self._pending
-        target = 0.0 if pending is not None else self._D
-        dt = self._dt
-        d = target if flat is not None else self._d  # the history behind the newest sample is
-        # constant: every read at a delay > 0 sees the same value, so the delay may jump (first move
-        # after a switch)
-        d = d + dt if target > d + dt else d - dt if target < d - dt else target
-        self._d = d
-        if d == 0.0:
-            out = u
-        else:
-            amps = self._amps
-            # u + sum_j A_j (u(t - tau_j) - u): equal to sum_j A_j u(t - tau_j) as the A_j sum to
-            # 1 (c_0 = 0: the first impulse reads u itself), and exactly u for a constant history
-            rate = self.rate_hz
-            out = u
-            cs = self._c
-            for j in range(1, len(amps)):
-                x = cs[j] * d * rate  # delay in ticks
-                i = _floor(x)  # int(x) for x >= 0 (a delay), the cheaper call
-                f = x - i
-                if f > 0.999999999:  # float noise just below a whole tick
-                    i += 1
-                    f = 0.0
-                v = buf[(k - i) % n]
-                if f > 0.0:
-                    v += f * (buf[(k - i - 1) % n] - v)
-                out += amps[j] * (v - u)
-        if pending is not None and d == 0.0:
+        out = k.output(S, buf, u, flat, pending is not None)
+        if pending is not None and S[sk.D] == 0.0:
             self._pending = None
             self._apply(pending)
-        db = self._db
-        if db > 0.0:
-            if u != 0.0 or out > db or out < -db:  # _through_deadband's pass-through, written out
-                self._db_owed = 0.0
-                self._db_last = out
-                return out
-            return self._through_deadband(out, u)
-        return out
-
-    def _through_deadband(self, want: float, u: float) -> float:
-        """The demand to send for ``want`` through the valve's deadband (see the class doc):
-        only in a stop's tail (the unshaped command ``u`` is zero, the shaped one decays to zero
-        with one sign), so the treatment never adds a reversal or a step larger than the band."""
-        db = self._db
-        prev = self._db_last
-        if u != 0.0 or want > db or want < -db:
-            self._db_owed = 0.0
-            self._db_last = want
-            return want
-        edge = self._db_pulse
-        if prev > edge or prev < -edge:  # entering the band: the tail's sign, first step to its edge
-            self._db_sign = 1.0 if prev > 0.0 else -1.0
-            self._db_owed = 0.0
-            out = self._db_sign * self._db_pulse
-        else:
-            sign = self._db_sign
-            owed = sign * (self._db_owed + want * self._dt)  # along the tail's sign
-            out = sign * self._db_pulse if owed >= 0.5 * self._db_pulse * self._dt else 0.0
-        self._db_owed += (want - out) * self._dt
-        self._db_last = out
-        return out
+        return float(k.deadband(S, out, u))
 
     def bypass(self, u: float) -> float:
         """E-stop: return ``u`` unshaped and fill the whole history with it (no jump on return)."""
         u = float(u)
-        buf = self._buf
+        buf, S = self._buf, self._S
         buf[:] = [u] * len(buf)
-        self._k += 1
-        self._db_owed = 0.0
-        self._db_last = u
+        S[sk.K] += 1
+        S[sk.DB_OWED] = 0.0
+        S[sk.DB_LAST] = u
         if self._pending is not None:  # a constant history makes any switch bumpless
             shape, self._pending = self._pending, None
             self._apply(shape)
-        self._d = self._D
-        self._flat = u
+        S[sk.D] = S[sk.D_DESIGN]
+        S[sk.FLAT], S[sk.FLAT_V] = 1.0, u
         return u
 
     # -- what the console shows -----------------------------------------------------------------
@@ -341,50 +267,57 @@ class AxisShaper:
     @property
     def omega_n(self) -> float:
         """Design natural frequency, rad/s (nan for "none", and for "tvzv" before the first l3)."""
-        return self._omega
+        return float(self._S[sk.OMEGA])
 
     @property
     def zeta(self) -> float:
         """Design damping ratio (nan for "none", and for "tvzv" before the first l3)."""
-        return self._zeta
+        return float(self._S[sk.ZETA])
 
     @property
     def payload_kg(self) -> float:
         """The basket load the "tvzv" design uses, kg (nan without a table)."""
-        return self._p
+        return float(self._S[sk.P])
 
     @property
     def elevation_rad(self) -> float:
         """The boom elevation the "tvzv" design uses, rad (theta2 + 90 deg)."""
-        return self._e
+        return float(self._S[sk.E])
 
     def shown(self) -> tuple[float, float, float]:
         """(:attr:`omega_n`, :attr:`zeta`, :attr:`delay_s`) in one call (the controller's status)."""
-        return self._omega, self._zeta, self._d
+        S = self._S
+        return float(S[sk.OMEGA]), float(S[sk.ZETA]), float(S[sk.D])
 
     @property
     def delay_s(self) -> float:
         """The last impulse's applied delay, s (dT2 of eq. 18 for ZV once settled)."""
-        return self._d
+        return float(self._S[sk.D])
 
     @property
     def design_delay_s(self) -> float:
         """The last impulse's design delay, s (what delay_s converges to)."""
-        return self._D
+        return float(self._S[sk.D_DESIGN])
+
+    def _impulses(self, first: int) -> tuple[float, ...]:
+        S = self._S
+        return tuple(float(S[first + j]) for j in range(int(S[sk.N_IMP])))
 
     @property
     def amplitudes(self) -> tuple[float, ...]:
-        return tuple(self._amps)
+        return self._impulses(sk.AMP)
 
     @property
     def times_s(self) -> tuple[float, ...]:
         """The impulse times applied now (design times scaled to :attr:`delay_s`)."""
-        return tuple(c * self._d for c in self._c)
+        d = float(self._S[sk.D])
+        return tuple(c * d for c in self._impulses(sk.C))
 
     @property
     def mean_delay_s(self) -> float:
         """sum(A_i t_i): extra travel after a stop = this times the flow (docs/design.md section 7)."""
-        return sum(a * c * self._d for a, c in zip(self._amps, self._c))
+        d = float(self._S[sk.D])
+        return sum(a * c * d for a, c in zip(self.amplitudes, self._impulses(sk.C)))
 
     @property
     def history_len(self) -> int:

@@ -18,20 +18,22 @@ from bisect import bisect_right
 from typing import TYPE_CHECKING
 
 from awp_console.config.awp import ShaperTable
+from awp_console.control import shaper_kernel as sk
 from awp_console.errors import InputError
 
 if TYPE_CHECKING:
     import numpy as np
 
-HALF_PI = 0.5 * math.pi
+HALF_PI = sk.HALF_PI
 
 
 class TableGrid:
     """A :class:`ShaperTable` as plain-float lists for the per-tick lookup of eq. 14:
     (omega, zeta) at (l3, payload, elevation). Axes a table lacks have one point (used at every
-    value). ``es`` holds the elevations in radians."""
+    value). ``es`` holds the elevations in radians; ``packed`` is the table as the shaper's
+    kernel reads it (:func:`awp_console.control.shaper_kernel.pack_table`)."""
 
-    __slots__ = ("xs", "ps", "es", "w", "z", "_cell", "_ends", "_ci", "_cj", "_ck", "_corners")
+    __slots__ = ("xs", "ps", "es", "w", "z", "packed", "_cell")
 
     def __init__(self, table: ShaperTable):
         self.xs = [float(v) for v in table.l3_m]
@@ -39,103 +41,16 @@ class TableGrid:
         self.es = [math.radians(float(v)) for v in table.elevation_axis_deg]
         self.w = [[[float(v) for v in row] for row in block] for block in table.grid("omega_rad_s")]
         self.z = [[[float(v) for v in row] for row in block] for block in table.grid("zeta")]
-        # the (l3, payload, elevation) cell of the last lookup: (lo, hi, index) per axis, an
-        # interior interval [lo, hi) where segment() gives that index (a value inside it skips
-        # the bisection; the weights are computed as segment() computes them)
-        self._cell = ((math.inf, -math.inf, 0),) * 3
-        # (first, last, last index) per axis: a value at or beyond an end is clamped as segment()
-        # clamps it, without the call (an empty basket sits on the payload axis's first point)
-        self._ends = tuple((a[0], a[-1], len(a) - 1) for a in (self.xs, self.ps, self.es))
-        self._ci = self._cj = self._ck = -1  # the cell whose corners _corners holds (none yet)
-        self._corners: tuple[float, ...] = ()
+        self.packed = sk.pack_table(self.xs, self.ps, self.es, self.w, self.z)
+        # the (l3, payload, elevation) cell of the last lookup and its corner values: a value
+        # inside it skips the bisection (the weights are computed as segment() computes them)
+        self._cell = sk.new_cell()
 
     def at(self, l3: float, payload_kg: float, elevation_rad: float = 0.0) -> tuple[float, float]:
         """(omega, zeta) at (l3, payload, elevation): :func:`segment` per axis, then the
-        trilinear blend by :func:`_bilerp`'s operations, written out (the per-tick path of the
-        time-varying ZV: the same floats, without the calls)."""
-        # _locate per axis, its common case (the value inside the last lookup's cell) written out
-        cx, cp, ce = self._cell
-        lo, hi, i = cx
-        if lo <= l3 < hi:
-            f = (l3 - lo) / (hi - lo)
-        else:
-            i, f = self._locate(0, self.xs, l3)
-        lo, hi, j = cp
-        if lo <= payload_kg < hi:
-            g = (payload_kg - lo) / (hi - lo)
-        else:
-            j, g = self._locate(1, self.ps, payload_kg)
-        lo, hi, k = ce
-        if lo <= elevation_rad < hi:
-            h = (elevation_rad - lo) / (hi - lo)
-        else:
-            k, h = self._locate(2, self.es, elevation_rad)
-        # the trilinear blend, _blend's operations written out on the cell's corner values
-        # (read from the lists once per cell, not per lookup)
-        if i != self._ci or j != self._cj or k != self._ck:
-            self._load_corners(i, j, k)
-        a0, a1, b0, b1, c0, c1, d0, d1, p0, p1, q0, q1, r0, r1, s0, s1 = self._corners
-        if f == 0.0:
-            omega, zeta = a0, p0
-        else:
-            omega, zeta = a0 + f * (a1 - a0), p0 + f * (p1 - p0)
-        if h != 0.0:
-            if f == 0.0:
-                w1, z1 = b0, q0
-            else:
-                w1, z1 = b0 + f * (b1 - b0), q0 + f * (q1 - q0)
-            omega, zeta = omega + h * (w1 - omega), zeta + h * (z1 - zeta)
-        if g != 0.0:  # between two payload blocks, same (elevation, l3) weights: _blend again
-            if f == 0.0:
-                w1, z1 = c0, r0
-            else:
-                w1, z1 = c0 + f * (c1 - c0), r0 + f * (r1 - r0)
-            if h != 0.0:
-                if f == 0.0:
-                    w2, z2 = d0, s0
-                else:
-                    w2, z2 = d0 + f * (d1 - d0), s0 + f * (s1 - s0)
-                w1, z1 = w1 + h * (w2 - w1), z1 + h * (z2 - z1)
-            omega += g * (w1 - omega)
-            zeta += g * (z1 - zeta)
-        return omega, zeta
-
-    def _load_corners(self, i: int, j: int, k: int) -> None:
-        """The omega and zeta values at the corners of cell (l3 i, payload j, elevation k):
-        (block j, block j + 1) x (row k, row k + 1) x (column i, column i + 1), omega then zeta;
-        a neighbour beyond an axis's end repeats the last point (its weight is 0 there)."""
-        i1 = min(i + 1, len(self.xs) - 1)
-        j1 = min(j + 1, len(self.ps) - 1)
-        k1 = min(k + 1, len(self.es) - 1)
-        out: list[float] = []
-        for grid in (self.w, self.z):
-            for jj, kk in ((j, k), (j, k1), (j1, k), (j1, k1)):
-                row = grid[jj][kk]
-                out += (row[i], row[i1])
-        self._corners = tuple(out)
-        self._ci, self._cj, self._ck = i, j, k
-
-    def _locate(self, axis: int, xs: list[float], x: float) -> tuple[int, float]:
-        """:func:`segment` on one axis: the last lookup's cell without a search, an end clamped
-        without a call."""
-        lo, hi, i = self._cell[axis]
-        if lo <= x < hi:
-            return i, (x - lo) / (hi - lo)
-        e0, e1, n = self._ends[axis]
-        if x <= e0:
-            return 0, 0.0
-        if x >= e1:
-            return n, 0.0
-        return self._seg(axis, xs, x)
-
-    def _seg(self, axis: int, xs: list[float], x: float) -> tuple[int, float]:
-        """:func:`segment`, remembering an interior interval as the axis's cell."""
-        i, f = segment(xs, x)
-        if i < len(xs) - 1 and xs[i] <= x:
-            cell = list(self._cell)
-            cell[axis] = (xs[i], xs[i + 1], i)
-            self._cell = (cell[0], cell[1], cell[2])
-        return i, f
+        trilinear blend by :func:`_bilerp`'s operations (the shaper's lookup,
+        :func:`awp_console.control.shaper_kernel.table_at`, run as Python)."""
+        return sk.table_at(self.packed, self._cell, 0, l3, payload_kg, elevation_rad)
 
 
 def segment(xs: list[float], x: float) -> tuple[int, float]:
@@ -155,23 +70,6 @@ def _lerp(row: list[float], i: int, f: float) -> float:
 def _bilerp(block: list[list[float]], k: int, h: float, i: int, f: float) -> float:
     v = _lerp(block[k], i, f)
     return v if h == 0.0 else v + h * (_lerp(block[k + 1], i, f) - v)
-
-
-def _blend(wb: list[list[float]], zb: list[list[float]], k: int, h: float, i: int, f: float) -> tuple[float, float]:
-    """(_bilerp(wb, ...), _bilerp(zb, ...)) in one call, the same operations."""
-    rw, rz = wb[k], zb[k]
-    if f == 0.0:
-        w, z = rw[i], rz[i]
-    else:
-        w, z = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
-    if h == 0.0:
-        return w, z
-    rw, rz = wb[k + 1], zb[k + 1]
-    if f == 0.0:
-        w1, z1 = rw[i], rz[i]
-    else:
-        w1, z1 = rw[i] + f * (rw[i + 1] - rw[i]), rz[i] + f * (rz[i + 1] - rz[i])
-    return w + h * (w1 - w), z + h * (z1 - z)
 
 
 @functools.lru_cache(maxsize=64)
