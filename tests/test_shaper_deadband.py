@@ -67,8 +67,8 @@ def test_the_controller_uses_the_data_sheet_deadband():
     m = load_machine("awp24")
     assert m.hardware.valves.deadband_frac == 0.02
     c = Controller(m)
-    assert c.shapers["lift"]._db == pytest.approx(0.02 * m.hardware.valves.lift.max_flow_m3s)
-    assert c.shapers["slew"]._db == pytest.approx(0.02 * m.hardware.valves.slew.max_flow_m3s)
+    assert c.shapers["lift"].deadband_m3s == pytest.approx(0.02 * m.hardware.valves.lift.max_flow_m3s)
+    assert c.shapers["slew"].deadband_m3s == pytest.approx(0.02 * m.hardware.valves.slew.max_flow_m3s)
 
 
 def test_a_bad_deadband_is_refused():

@@ -320,6 +320,11 @@ class AxisShaper:
         return sum(a * c * d for a, c in zip(self.amplitudes, self._impulses(sk.C)))
 
     @property
+    def deadband_m3s(self) -> float:
+        """The valve deadband the stop's tail is sent through, m^3/s (0: off)."""
+        return float(self._S[sk.DB])
+
+    @property
     def history_len(self) -> int:
         return len(self._buf)
 
