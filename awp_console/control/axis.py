@@ -13,6 +13,7 @@ the flow saturates in the direction the error pushes (conditional integration).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from awp_console.config.awp import AxisGains
 
@@ -35,17 +36,21 @@ class AxisDrive:
 
 
 class AxisController:
-    """One actuator's eq. 13 loop at a fixed tick ``dt_s``."""
+    """One actuator's eq. 13 loop at a fixed tick ``dt_s``.
 
-    __slots__ = ("gains", "drive", "dt_s", "integral", "saturated", "q", "_k")
+    Its state (integral, saturated, q) lives in ``state[offset:offset + 3]``: its own list, or
+    the controller's array shared with the compiled motion path
+    (:mod:`awp_console.control.motion_kernel`, which runs this step's operations)."""
 
-    def __init__(self, gains: AxisGains, drive: AxisDrive, dt_s: float):
+    __slots__ = ("gains", "drive", "dt_s", "_s", "_o", "_k")
+
+    def __init__(self, gains: AxisGains, drive: AxisDrive, dt_s: float, state: Any = None, offset: int = 0):
         self.gains = gains
         self.drive = drive
         self.dt_s = dt_s
-        self.integral = 0.0
-        self.saturated = False
-        self.q = 0.0
+        self._s: Any = [0.0, 0.0, 0.0] if state is None else state
+        self._o = offset if state is not None else 0
+        self.reset()
         # the tick's constants, read once per tick
         self._k = (
             dt_s,
@@ -58,28 +63,41 @@ class AxisController:
             drive.max_flow_m3s,
         )
 
+    @property
+    def integral(self) -> float:
+        return float(self._s[self._o])
+
+    @property
+    def saturated(self) -> bool:
+        return bool(self._s[self._o + 1])
+
+    @property
+    def q(self) -> float:
+        """The last flow demand, m^3/s."""
+        return float(self._s[self._o + 2])
+
     def reset(self) -> None:
-        self.integral = 0.0
-        self.saturated = False
-        self.q = 0.0
+        s, o = self._s, self._o
+        s[o] = s[o + 1] = s[o + 2] = 0.0
 
     def step(self, y_d: float, ydot_d: float, y_a: float) -> float:
         """Flow demand q_n (m^3/s) for desired position/velocity and the measurement (eq. 13)."""
         dt, lim, kf, kp, ki, a_pos, a_neg, qmax = self._k
+        s, o = self._s, self._o
         e = y_d - y_a
         # conditional integration: hold the integral while saturated in the error's direction
-        if not (self.saturated and e * self.q > 0.0):
-            integral = self.integral + e * dt
-            self.integral = lim if integral > lim else -lim if integral < -lim else integral
-        v = kf * ydot_d + kp * e + ki * self.integral
+        if not (s[o + 1] and e * s[o + 2] > 0.0):
+            integral = float(s[o]) + e * dt
+            s[o] = lim if integral > lim else -lim if integral < -lim else integral
+        v = kf * ydot_d + kp * e + ki * float(s[o])
         q = v * (a_pos if v >= 0.0 else a_neg)  # AxisDrive.flow written out
         if q > qmax:
-            self.saturated = True
+            s[o + 1] = 1.0
             q = qmax
         elif q < -qmax:
-            self.saturated = True
+            s[o + 1] = 1.0
             q = -qmax
         else:
-            self.saturated = False
-        self.q = q
+            s[o + 1] = 0.0
+        s[o + 2] = q
         return q

@@ -33,9 +33,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
+
+import numpy as np
 
 from awp_console.config.awp import AwpMachine, stale_horizons_s
+from awp_console.control import motion_jit
+from awp_console.control import motion_kernel as mk
 from awp_console.control.axis import AxisController, AxisDrive
 from awp_console.control.deflection import delta_theta2, sag_function
 from awp_console.control.kinematics import Actuators, Joints, Kinematics, Pose
@@ -44,6 +48,7 @@ from awp_console.control.plausibility import SPN_READING, PlausibilityMonitor, p
 from awp_console.control.shapers import SHAPER_KINDS  # one list, derived from the shaper table
 from awp_console.control.shaping import AxisShaper
 from awp_console.errors import InputError
+from awp_console.jit import entry_point
 from awp_console.signals import AXES, SPN_COMMAND, SPN_LOAD, SPN_LOOP, SPN_TILT, Fault, SensorFrame, ValveDemands
 
 Mode = Literal["open_loop", "cartesian"]
@@ -176,9 +181,13 @@ class Controller:
             AxisDrive(hw.yaw_drive.flow_per_rad_m3, hw.yaw_drive.flow_per_rad_m3, v.yaw.max_flow_m3s),
         )
         g = c.axis
+        motion = motion_jit.kernel() if self.kin.closed_form else None
+        self._ax_state: Any = [0.0] * (4 * mk.AXIS_STATE)  # the four axes' state, shared with motion
+        if motion is not None:
+            self._ax_state = np.zeros(4 * mk.AXIS_STATE)
         self.axes = tuple(
-            AxisController(gains, drive, self.dt_s)
-            for gains, drive in zip((g.slew, g.lift, g.tele, g.yaw), self.drives)
+            AxisController(gains, drive, self.dt_s, self._ax_state, mk.AXIS_STATE * i)
+            for i, (gains, drive) in enumerate(zip((g.slew, g.lift, g.tele, g.yaw), self.drives))
         )
         self._max_flow = tuple(d.max_flow_m3s for d in self.drives)
         self._flow_caps = tuple(
@@ -230,6 +239,18 @@ class Controller:
             (jl.l3_m.min, jl.l3_m.max),
             (rad(jl.theta5_deg.min), rad(jl.theta5_deg.max)),
         )
+        # the compiled Cartesian path (motion_kernel; None: the Python path only)
+        self._motion: Any = None
+        if motion is not None:
+            P = np.array(
+                mk.pack(
+                    self.kin, self.dt_s, self._brake_s, self._flow_caps, self._joint_ranges, (a._k for a in self.axes)
+                )
+            )
+            self._motion_out = np.zeros(mk.OUT_SIZE)
+            self._motion_p = P
+            args = (P, self._ax_state, self._motion_out, *([0.0] * 4), False, *([0.0] * 5), *([0.0] * 4), False)
+            self._motion = entry_point(motion, *args, *([0.0] * 5))
         self.reset()
 
     # -- settings ---------------------------------------------------------------------------
@@ -532,6 +553,47 @@ class Controller:
             for a in self.axes:
                 a.reset()
         x = self._x_d
+        motion = self._motion
+        if motion is not None and cmd.target is None:  # the compiled path (motion_kernel)
+            k = cmd.speed
+            vm = self._v_max
+            s = cmd.sticks
+            jd = self._j_d
+            has_jd = jd is not None
+            j = jd if jd is not None else _ZERO4
+            if (
+                motion(
+                    self._motion_p,
+                    self._ax_state,
+                    self._motion_out,
+                    x[0],
+                    x[1],
+                    x[2],
+                    x[3],
+                    has_jd,
+                    j[0],
+                    j[1],
+                    j[2],
+                    j[3],
+                    j_a[0],
+                    s[0] * vm[0] * k,
+                    s[1] * vm[1] * k,
+                    s[2] * vm[2] * k,
+                    s[3] * vm[3] * k,
+                    bool(s[0] or s[1] or s[2] or s[3]),
+                    sag,
+                    y_a[0],
+                    y_a[1],
+                    y_a[2],
+                    y_a[3],
+                )
+                == mk.OK
+            ):
+                o = self._motion_out.tolist()
+                self._x_d = _new(Pose, (o[0], o[1], o[2], o[3]))
+                self._j_d = _new(Joints, (o[4], o[5], o[6], o[7]))
+                return (o[8], o[9], o[10], o[11]), False
+            # the envelope clamps X_d: the Python path below (the kernel changed nothing)
         jr: _T4 | None = None  # joint rates of the stick rate, when _limit_rate has them
         rate: _T4  # the tick's X_d rate: a Pose or its plain tuple (x, y, z, phi)
         if cmd.target is not None:

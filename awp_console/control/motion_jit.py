@@ -1,0 +1,33 @@
+"""The Cartesian motion path (:mod:`awp_console.control.motion_kernel`) compiled with numba
+(:mod:`awp_console.jit`), unless ``AWP_CONTROL_JIT`` is "0" or numba is missing: then the
+controller runs its Python path (the reference the kernel is held to)."""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable
+from typing import Any
+
+from awp_console.control import motion_kernel as mk
+from awp_console.control.shaper_jit import jit_wanted
+
+
+@functools.lru_cache(maxsize=1)
+def _compiled() -> Callable[..., Any] | None:
+    try:
+        from awp_console.jit import compile_functions
+
+        f = compile_functions(
+            mk._dl_mul, mk._norm, mk.hypot, mk.ik, mk.joint_rates, mk.lever, mk.axis_step, mk.cartesian
+        )
+    except ImportError:
+        return None
+    return f["cartesian"]
+
+
+def kernel() -> Callable[..., Any] | None:
+    """The compiled :func:`motion_kernel.cartesian`, or None (not wanted, or no numba)."""
+    return _compiled() if jit_wanted() else None
+
+
+__all__ = ["kernel"]
