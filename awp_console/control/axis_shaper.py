@@ -286,8 +286,9 @@ class AxisShaper:
 
     def shown(self) -> tuple[float, float, float]:
         """(:attr:`omega_n`, :attr:`zeta`, :attr:`delay_s`) in one call (the controller's status)."""
-        S = self._S
-        return float(S[sk.OMEGA]), float(S[sk.ZETA]), float(S[sk.D])
+        v = self._S[sk.D : sk.ZETA + 1]  # D, D_DESIGN, OMEGA, ZETA: one slice, not three reads
+        d, _, omega, zeta = v.tolist() if self._kern.compiled else v
+        return omega, zeta, d
 
     @property
     def delay_s(self) -> float:

@@ -30,6 +30,7 @@ RES_RAD = 5e-4
 
 # -- a shaper's state S ---------------------------------------------------------------------------
 K = 0  # index of the newest sample (tick counter)
+# D .. ZETA are adjacent (AxisShaper.shown reads them as one slice)
 D = 1  # applied last-impulse delay, s
 D_DESIGN = 2  # design last-impulse delay, s
 OMEGA = 3  # design omega, rad/s (nan: none yet)
