@@ -222,7 +222,7 @@ class AxisShaper:
         if self._pending is None:
             out = self._step(self._S, self._buf, self._G, u, float(l3), p, th)
             if out != out:
-                raise InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
+                raise self.no_l3(l3)
             return float(out)
         return self._step_switching(u, float(l3), p, th)
 
@@ -235,13 +235,17 @@ class AxisShaper:
             shape, self._pending = self._pending, None
             self._apply(shape)
         if S[sk.SCHED] and not k.schedule(S, self._G, l3, p, th):
-            raise InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
+            raise self.no_l3(l3)
         pending = self._pending
         out = k.output(S, buf, u, flat, pending is not None)
         if pending is not None and S[sk.D] == 0.0:
             self._pending = None
             self._apply(pending)
         return float(k.deadband(S, out, u))
+
+    def no_l3(self, l3: float) -> InputError:
+        """The error of a "tvzv" tick that has never had a measured l3 (``l3``: this tick's)."""
+        return InputError(f"{self._who()}tvzv needs a measured l3, got {l3!r}")
 
     def bypass(self, u: float) -> float:
         """E-stop: return ``u`` unshaped and fill the whole history with it (no jump on return)."""

@@ -40,6 +40,7 @@ import numpy as np
 from awp_console.config.awp import AwpMachine, stale_horizons_s
 from awp_console.control import motion_jit
 from awp_console.control import motion_kernel as mk
+from awp_console.control import output_kernel as ok
 from awp_console.control.axis import AxisController, AxisDrive
 from awp_console.control.deflection import delta_theta2, sag_function
 from awp_console.control.kinematics import Actuators, Joints, Kinematics, Pose
@@ -251,6 +252,17 @@ class Controller:
             self._motion_p = P
             args = (P, self._ax_state, self._motion_out, *([0.0] * 4), False, *([0.0] * 5), *([0.0] * 4), False)
             self._motion = entry_point(motion, *args, *([0.0] * 5))
+        # the compiled output stage (output_kernel: the ramp and both shapers; None: Python)
+        self._output: Any = None
+        self._u: Any = [0.0, 0.0, 0.0, 0.0]  # U after the ramp (an array for the compiled stage)
+        stage = motion_jit.output_kernel()
+        if stage is not None and self._slew_shaper._kern.compiled and self._lift_shaper._kern.compiled:
+            self._ramp = np.array(self._ramp_step)
+            self._u = np.zeros(4)
+            self._output_out = np.zeros(ok.OUT_SIZE)
+            args = (self._ramp, self._u, self._output_out)
+            sl, li = self._slew_shaper, self._lift_shaper
+            self._output = entry_point(stage, *args, sl._S, sl._buf, sl._G, li._S, li._buf, li._G, *([0.0] * 7))
         self.reset()
 
     # -- settings ---------------------------------------------------------------------------
@@ -282,7 +294,7 @@ class Controller:
             a.reset()
         for s in self.shapers.values():
             s.bypass(0.0)
-        self._u = [0.0, 0.0, 0.0, 0.0]
+        self._u[:] = (0.0, 0.0, 0.0, 0.0)  # in place: the compiled output stage holds it
         self._x_d = None
         self._j_d = None
         self._mode = "open_loop"
@@ -324,7 +336,7 @@ class Controller:
         if not elapsed_s > 0.0:
             return
         if elapsed_s >= self._brake_s:
-            self._u = [0.0, 0.0, 0.0, 0.0]
+            self._u[:] = (0.0, 0.0, 0.0, 0.0)
             for s in self.shapers.values():
                 s.bypass(0.0)
             return
@@ -466,26 +478,41 @@ class Controller:
             target, clamped = self._cartesian(cmd, y_a, j_a, sag)
 
         # rate limit U (bumpless mode switches, ramped stops), then shape lift and slew
-        u = self._u
-        r0, r1, r2, r3 = self._ramp_step
-        du = target[0] - u[0]
-        u[0] += r0 if du > r0 else -r0 if du < -r0 else du
-        du = target[1] - u[1]
-        u[1] += r1 if du > r1 else -r1 if du < -r1 else du
-        du = target[2] - u[2]
-        u[2] += r2 if du > r2 else -r2 if du < -r2 else du
-        du = target[3] - u[3]
-        u[3] += r3 if du > r3 else -r3 if du < -r3 else du
         slew_s, lift_s = self._slew_shaper, self._lift_shaper
-        if self._estop_latched:  # e-stop bypasses the shaper and the ramp
-            u[0] = u[1] = u[2] = u[3] = 0.0
-            u_s = (slew_s.bypass(0.0), lift_s.bypass(0.0), 0.0, 0.0)
-        else:
+        stage = self._output
+        if stage is not None and not self._estop_latched and slew_s._pending is None and lift_s._pending is None:
             m = self.payload_kg  # eq. 14 scheduled on l3 and the payload estimate (load cell)
-            u_s = (slew_s.step(u[0], l3, m, theta2), lift_s.step(u[1], l3, m, theta2), u[2], u[3])
+            code = stage(
+                self._ramp,
+                self._u,
+                self._output_out,
+                slew_s._S,
+                slew_s._buf,
+                slew_s._G,
+                lift_s._S,
+                lift_s._buf,
+                lift_s._G,
+                target[0],
+                target[1],
+                target[2],
+                target[3],
+                l3,
+                m,
+                theta2,
+            )
+            if code != ok.OK:  # the Python path's error, as AxisShaper.step raises it
+                if code == ok.SLEW_NOT_FINITE:
+                    slew_s.step(self._u[0], l3, m, theta2)
+                if code == ok.LIFT_NOT_FINITE:
+                    lift_s.step(self._u[1], l3, m, theta2)
+                raise (slew_s if code == ok.SLEW_NO_L3 else lift_s).no_l3(l3)
+            o = self._output_out.tolist()
+            u_t = (o[0], o[1], o[2], o[3])
+            u_s = (o[4], o[5], o[2], o[3])
+            shaping = (o[6], o[9], o[7], o[10], o[8], o[11])
+        else:
+            u_t, u_s, shaping = self._output_python(target, l3, theta2)
         self._sent = u_s
-        ws, zs, ds = slew_s.shown()
-        wl, zl, dl = lift_s.shown()
         if motion:
             reason = ""
             active = self._fault_codes
@@ -517,9 +544,9 @@ class Controller:
             y_a,
             sag,
             self._x_d,
-            (u[0], u[1], u[2], u[3]),
+            u_t,
             u_s,
-            (ws, wl, zs, zl, ds, dl),
+            shaping,
             self._shaper_kind,
             self.sdc,
             self.payload_kg,
@@ -533,6 +560,32 @@ class Controller:
             self._notes,
         )
         return _new(ValveDemands, (u_s[0], u_s[1], u_s[2], u_s[3], t_s))
+
+    def _output_python(
+        self, target: _T4, l3: float, theta2: float
+    ) -> tuple[_T4, tuple[float, float, float, float], tuple[float, float, float, float, float, float]]:
+        """The output stage as Python (output_kernel's reference): ramp U toward ``target``,
+        then shape the slew and lift flows; (U, U_s, the shapers' (omega, zeta, delay))."""
+        u = self._u
+        r0, r1, r2, r3 = self._ramp_step
+        du = target[0] - u[0]
+        u[0] += r0 if du > r0 else -r0 if du < -r0 else du
+        du = target[1] - u[1]
+        u[1] += r1 if du > r1 else -r1 if du < -r1 else du
+        du = target[2] - u[2]
+        u[2] += r2 if du > r2 else -r2 if du < -r2 else du
+        du = target[3] - u[3]
+        u[3] += r3 if du > r3 else -r3 if du < -r3 else du
+        slew_s, lift_s = self._slew_shaper, self._lift_shaper
+        if self._estop_latched:  # e-stop bypasses the shaper and the ramp
+            u[0] = u[1] = u[2] = u[3] = 0.0
+            u_s = (slew_s.bypass(0.0), lift_s.bypass(0.0), 0.0, 0.0)
+        else:
+            m = self.payload_kg  # eq. 14 scheduled on l3 and the payload estimate (load cell)
+            u_s = (slew_s.step(u[0], l3, m, theta2), lift_s.step(u[1], l3, m, theta2), float(u[2]), float(u[3]))
+        ws, zs, ds = slew_s.shown()
+        wl, zl, dl = lift_s.shown()
+        return (float(u[0]), float(u[1]), float(u[2]), float(u[3])), u_s, (ws, wl, zs, zl, ds, dl)
 
     def _open_loop(self, cmd: OperatorCommand) -> tuple[float, float, float, float]:
         db = self._open_db

@@ -1,4 +1,5 @@
-"""The Cartesian motion path (:mod:`awp_console.control.motion_kernel`) compiled with numba
+"""The Cartesian motion path (:mod:`awp_console.control.motion_kernel`) and the output stage
+(:mod:`awp_console.control.output_kernel`) compiled with numba
 (:mod:`awp_console.jit`), unless ``AWP_CONTROL_JIT`` is "0" or numba is missing: then the
 controller runs its Python path (the reference the kernel is held to)."""
 
@@ -9,7 +10,8 @@ from collections.abc import Callable
 from typing import Any
 
 from awp_console.control import motion_kernel as mk
-from awp_console.control.shaper_jit import jit_wanted
+from awp_console.control import output_kernel as ok
+from awp_console.control.shaper_jit import compiled, jit_wanted
 
 
 @functools.lru_cache(maxsize=1)
@@ -30,4 +32,19 @@ def kernel() -> Callable[..., Any] | None:
     return _compiled() if jit_wanted() else None
 
 
-__all__ = ["kernel"]
+@functools.lru_cache(maxsize=1)
+def _compiled_output() -> Callable[..., Any] | None:
+    shapers = compiled()
+    if shapers is None:
+        return None
+    from awp_console.jit import compile_functions
+
+    return compile_functions(ok.output_stage, shaper_step=shapers.step)["output_stage"]
+
+
+def output_kernel() -> Callable[..., Any] | None:
+    """The compiled :func:`output_kernel.output_stage`, or None (not wanted, or no numba)."""
+    return _compiled_output() if jit_wanted() else None
+
+
+__all__ = ["kernel", "output_kernel"]
