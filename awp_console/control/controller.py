@@ -40,7 +40,7 @@ import numpy as np
 from awp_console.config.awp import AwpMachine, stale_horizons_s
 from awp_console.control import motion_jit
 from awp_console.control import motion_kernel as mk
-from awp_console.control import output_kernel as ok
+from awp_console.control import shaper_kernel as sk
 from awp_console.control.axis import AxisController, AxisDrive
 from awp_console.control.deflection import delta_theta2, sag_function
 from awp_console.control.kinematics import Actuators, Joints, Kinematics, Pose
@@ -252,14 +252,14 @@ class Controller:
             self._motion_p = P
             args = (P, self._ax_state, self._motion_out, *([0.0] * 4), False, *([0.0] * 5), *([0.0] * 4), False)
             self._motion = entry_point(motion, *args, *([0.0] * 5))
-        # the compiled output stage (output_kernel: the ramp and both shapers; None: Python)
+        # the compiled output stage (shaper_kernel.output_stage: the ramp and both shapers; None: Python)
         self._output: Any = None
         self._u: Any = [0.0, 0.0, 0.0, 0.0]  # U after the ramp (an array for the compiled stage)
         stage = motion_jit.output_kernel()
         if stage is not None and self._slew_shaper._kern.compiled and self._lift_shaper._kern.compiled:
             self._ramp = np.array(self._ramp_step)
             self._u = np.zeros(4)
-            self._output_out = np.zeros(ok.OUT_SIZE)
+            self._output_out = np.zeros(sk.OUT_SIZE)
             args = (self._ramp, self._u, self._output_out)
             sl, li = self._slew_shaper, self._lift_shaper
             self._output = entry_point(stage, *args, sl._S, sl._buf, sl._G, li._S, li._buf, li._G, *([0.0] * 7))
@@ -500,12 +500,12 @@ class Controller:
                 m,
                 theta2,
             )
-            if code != ok.OK:  # the Python path's error, as AxisShaper.step raises it
-                if code == ok.SLEW_NOT_FINITE:
+            if code != sk.OK:  # the Python path's error, as AxisShaper.step raises it
+                if code == sk.SLEW_NOT_FINITE:
                     slew_s.step(self._u[0], l3, m, theta2)
-                if code == ok.LIFT_NOT_FINITE:
+                if code == sk.LIFT_NOT_FINITE:
                     lift_s.step(self._u[1], l3, m, theta2)
-                raise (slew_s if code == ok.SLEW_NO_L3 else lift_s).no_l3(l3)
+                raise (slew_s if code == sk.SLEW_NO_L3 else lift_s).no_l3(l3)
             o = self._output_out.tolist()
             u_t = (o[0], o[1], o[2], o[3])
             u_s = (o[4], o[5], o[2], o[3])
@@ -564,7 +564,7 @@ class Controller:
     def _output_python(
         self, target: _T4, l3: float, theta2: float
     ) -> tuple[_T4, tuple[float, float, float, float], tuple[float, float, float, float, float, float]]:
-        """The output stage as Python (output_kernel's reference): ramp U toward ``target``,
+        """The output stage as Python (shaper_kernel.output_stage's reference): ramp U toward ``target``,
         then shape the slew and lift flows; (U, U_s, the shapers' (omega, zeta, delay))."""
         u = self._u
         r0, r1, r2, r3 = self._ramp_step

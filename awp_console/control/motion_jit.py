@@ -1,5 +1,5 @@
 """The Cartesian motion path (:mod:`awp_console.control.motion_kernel`) and the output stage
-(:mod:`awp_console.control.output_kernel`) compiled with numba
+(:func:`awp_console.control.shaper_kernel.output_stage`, compiled with the shapers) compiled with numba
 (:mod:`awp_console.jit`), unless ``AWP_CONTROL_JIT`` is "0" or numba is missing: then the
 controller runs its Python path (the reference the kernel is held to)."""
 
@@ -10,7 +10,6 @@ from collections.abc import Callable
 from typing import Any
 
 from awp_console.control import motion_kernel as mk
-from awp_console.control import output_kernel as ok
 from awp_console.control.shaper_jit import compiled, jit_wanted
 
 
@@ -32,19 +31,10 @@ def kernel() -> Callable[..., Any] | None:
     return _compiled() if jit_wanted() else None
 
 
-@functools.lru_cache(maxsize=1)
-def _compiled_output() -> Callable[..., Any] | None:
-    shapers = compiled()
-    if shapers is None:
-        return None
-    from awp_console.jit import compile_functions
-
-    return compile_functions(ok.output_stage, shaper_step=shapers.step)["output_stage"]
-
-
 def output_kernel() -> Callable[..., Any] | None:
-    """The compiled :func:`output_kernel.output_stage`, or None (not wanted, or no numba)."""
-    return _compiled_output() if jit_wanted() else None
+    """The compiled :func:`shaper_kernel.output_stage`, or None (not wanted, or no numba)."""
+    shapers = compiled() if jit_wanted() else None
+    return shapers.output_stage if shapers is not None else None
 
 
 __all__ = ["kernel", "output_kernel"]

@@ -20,10 +20,13 @@ class ShaperKernels(NamedTuple):
     deadband: Callable[..., Any]
     design: Callable[..., Any]
     table_at: Callable[..., Any]
+    output_stage: Callable[..., Any]
     compiled: bool
 
 
-PYTHON = ShaperKernels(sk.step, sk.push, sk.schedule, sk.output, sk.deadband, sk.design, sk.table_at, False)
+PYTHON = ShaperKernels(
+    sk.step, sk.push, sk.schedule, sk.output, sk.deadband, sk.design, sk.table_at, sk.output_stage, False
+)
 
 
 def jit_wanted() -> bool:
@@ -37,12 +40,29 @@ def compiled() -> ShaperKernels | None:
         from awp_console.jit import compile_functions
 
         f = compile_functions(
-            sk._bisect_right, sk._locate, sk.table_at, sk.design, sk.push, sk.schedule, sk.output, sk.deadband, sk.step
+            sk._bisect_right,
+            sk._locate,
+            sk.table_at,
+            sk.design,
+            sk.push,
+            sk.schedule,
+            sk.output,
+            sk.deadband,
+            sk.step,
+            sk.output_stage,
         )
     except ImportError:
         return None
     return ShaperKernels(
-        f["step"], f["push"], f["schedule"], f["output"], f["deadband"], f["design"], f["table_at"], True
+        f["step"],
+        f["push"],
+        f["schedule"],
+        f["output"],
+        f["deadband"],
+        f["design"],
+        f["table_at"],
+        f["output_stage"],
+        True,
     )
 
 

@@ -1,7 +1,8 @@
 """The shaper's per-tick arithmetic as plain functions on flat float sequences: the table lookup
-of eq. 14 (:func:`table_at`), the time-varying ZV design (eqs. 15-18, :func:`design`) and one
+of eq. 14 (:func:`table_at`), the time-varying ZV design (eqs. 15-18, :func:`design`), one
 tick of :class:`~awp_console.control.axis_shaper.AxisShaper` (:func:`step`, or its pieces for a
-kind switch in progress).
+kind switch in progress) and the controller's output stage (the ramp of U, then both shapers:
+:func:`output_stage`).
 
 The same functions run compiled (numba, :mod:`awp_console.jit`: ``S`` and ``buf`` are float64
 arrays) or as Python on lists (the fallback, ``AWP_CONTROL_JIT=0``): one source for both, the
@@ -330,8 +331,76 @@ def step(
     return deadband(S, output(S, buf, u, flat, False), u)
 
 
+# -- the controller's output stage ------------------------------------------------------------------
+# The unshaped flow demand U rate-limited to full flow per stop ramp (bumpless mode switches, ramped
+# stops), then the slew and lift flows through their shapers: Controller._output_python's
+# operations. Here, beside step(), because numba's on-disk cache is invalidated by a change of the
+# function's own file only (a caller elsewhere would keep running an old step). The controller uses
+# it when no e-stop is latched and neither shaper has a kind switch pending; a command that is not
+# finite returns its code before that shaper is touched, so the Python path raises its error.
+# -- output_stage's codes and outputs --------------------------------------------------------
+OK = 0
+SLEW_NOT_FINITE = 1  # the slew command is NaN or infinite: the shaper's own check raises
+SLEW_NO_L3 = 2  # tvzv without a measured l3 (after the slew shaper took the sample)
+LIFT_NOT_FINITE = 3
+LIFT_NO_L3 = 4
+OUT_SIZE = 12  # U (4), the two shaped flows, (omega, zeta, delay) of slew and lift
+
+
+def output_stage(
+    R: Sequence[float],
+    U: MutableSequence[float],
+    O: MutableSequence[float],
+    S1: MutableSequence[float],
+    b1: MutableSequence[float],
+    G1: Sequence[float],
+    S2: MutableSequence[float],
+    b2: MutableSequence[float],
+    G2: Sequence[float],
+    t0: float,
+    t1: float,
+    t2: float,
+    t3: float,
+    l3: float,
+    payload_kg: float,
+    theta2: float,
+) -> int:
+    """Ramp U toward the target (t0..t3), shape U's slew (S1) and lift (S2) flows; into O."""
+    r = R[0]
+    du = t0 - U[0]
+    U[0] += r if du > r else -r if du < -r else du
+    r = R[1]
+    du = t1 - U[1]
+    U[1] += r if du > r else -r if du < -r else du
+    r = R[2]
+    du = t2 - U[2]
+    U[2] += r if du > r else -r if du < -r else du
+    r = R[3]
+    du = t3 - U[3]
+    U[3] += r if du > r else -r if du < -r else du
+    u = U[0]
+    if u - u != 0.0:
+        return SLEW_NOT_FINITE
+    y0 = step(S1, b1, G1, u, l3, payload_kg, theta2)
+    if y0 != y0:
+        return SLEW_NO_L3
+    u = U[1]
+    if u - u != 0.0:
+        return LIFT_NOT_FINITE
+    y1 = step(S2, b2, G2, u, l3, payload_kg, theta2)
+    if y1 != y1:
+        return LIFT_NO_L3
+    O[0], O[1], O[2], O[3] = U[0], U[1], U[2], U[3]
+    O[4], O[5] = y0, y1
+    O[6], O[7], O[8] = S1[OMEGA], S1[ZETA], S1[D]
+    O[9], O[10], O[11] = S2[OMEGA], S2[ZETA], S2[D]
+    return OK
+
+
 __all__ = [
     "CELL_SIZE",
+    "OUT_SIZE",
+    "output_stage",
     "STATE_SIZE",
     "deadband",
     "design",
