@@ -53,10 +53,14 @@ def test_lift_laser_failure_goes_stale_and_stops(loop):
 
 
 def test_lift_laser_out_of_range_reading_stops(loop):
+    """A laser reading 0 m (no triangle has that length): a latched data-erratic fault naming the
+    reading and a controlled stop, not an exception in the tick."""
+    assert run_until(loop, LIFT, lambda s: s.status.enabled and s.demands.lift_m3s > 0, 2.0)
     loop.inject_fault("lift_laser_failure", value_m=0.0)
-    s = run_until(loop, LIFT, lambda s: bool(s.faults), 1.0)
-    assert s is not None and "lift cylinder L_AB" in s.faults[0]
-    assert s.demands.is_neutral()
+    s = run_until(loop, LIFT, lambda s: bool(s.status.faults), 1.0)
+    assert s is not None and s.status.faults[0].startswith("implausible l_ab_m: reading 0.0 m outside its possible")
+    assert not s.faults  # no tick failed
+    assert run_until(loop, LIFT, stopped, 1.5) is not None
 
 
 def test_lift_laser_drift_is_implausible(loop):

@@ -63,6 +63,8 @@ FMI_ERRATIC = 2  # data erratic (a reading out of its range)
 _new = tuple.__new__  # a named tuple from a tuple of every field, without its Python-level __new__
 _ZERO4 = (0.0, 0.0, 0.0, 0.0)
 _T4 = tuple[float, float, float, float]  # a Pose's, Joints' or Actuators' fields, as a plain tuple
+READING_NAMES = ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad")  # SensorFrame's positions
+READING_UNITS = ("rad", "m", "m", "rad")
 
 
 @dataclass(frozen=True, slots=True)
@@ -196,7 +198,7 @@ class Controller:
         )
         self._ramp_step = tuple(q * self.dt_s / c.safety.stop_ramp_s for q in self._max_flow)
         self._stale_after = stale_horizons_s(machine)
-        self._stale_t = tuple(self._stale_after[k] for k in ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad"))
+        self._stale_t = tuple(self._stale_after[k] for k in READING_NAMES)
         self._shaper_kind = "none"
         fixed = (c.fixed_zv.omega_rad_s, c.fixed_zv.zeta)
         db = v.deadband_frac  # the shaped demands carry what falls inside the valve's deadband
@@ -230,6 +232,14 @@ class Controller:
         self._load_range = (-0.1 * machine.rated_payload_kg, 3.0 * machine.rated_payload_kg)
         self._deadman_s = c.safety.deadman_timeout_s
         self.plausibility = PlausibilityMonitor(params_from_machine(machine, self.kin), self.dt_s)
+        # each position reading's possible range: its travel (end stops) widened by a twentieth of
+        # it on each side (noise, quantisation, a sensor mounted a little off); NaN fails it too
+        box: list[float] = []
+        for ch in self.plausibility.p.channels:
+            margin = 0.05 * (ch.hi - ch.lo)
+            box += (ch.lo - margin, ch.hi + margin)
+        self._reading_box = tuple(box)
+        self._good: tuple[float, float, float, float] | None = None  # the last readings inside it
         self._top = TopSpeeds.from_machine(machine)  # a scripted target beyond these is flagged
         self._notes: tuple[str, ...] = ()
         jl = machine.limits.joints
@@ -346,6 +356,28 @@ class Controller:
             d = step * k
             u[i] = u[i] - d if u[i] > d else u[i] + d if u[i] < -d else 0.0
 
+    def _out_of_range(self, values: _T4) -> _T4:
+        """Latch a data-erratic fault for each position reading outside its possible range
+        (``_reading_box``); the values to compute this tick on: the last good ones (the
+        middle of the range before any), so the stop ramps down from finite numbers."""
+        box, good = self._reading_box, self._good
+        out = []
+        for i, (name, unit, v) in enumerate(zip(READING_NAMES, READING_UNITS, values)):
+            lo, hi = box[2 * i], box[2 * i + 1]
+            if lo <= v <= hi:
+                out.append(v)
+                continue
+            self._latch(
+                Fault(
+                    SPN_READING[name],
+                    FMI_ERRATIC,
+                    f"implausible {name}: reading {v!r} {unit} outside its possible range "
+                    f"[{lo:.4g}, {hi:.4g}] {unit} (FMI 2)",
+                )
+            )
+            out.append(good[i] if good is not None else 0.5 * (lo + hi))
+        return out[0], out[1], out[2], out[3]
+
     # -- the tick ---------------------------------------------------------------------------
     def measured(self, frame: SensorFrame) -> tuple[Actuators, Joints]:
         kin = self.kin
@@ -379,9 +411,13 @@ class Controller:
         """One tick at time ``t_s``. ``command_age_s``: the command's age on the loop's clock;
         ``stop``: a fault of the loop that stops motion this tick (held until re-armed)."""
         kin = self.kin
-        t1, t5 = frame.theta1_rad[0], frame.theta5_rad[0]
-        l3 = self._l3_0 + self._tele_ratio * frame.tele_stroke_m[0]  # kin.l3_from_stroke written out
-        l_ab = frame.l_ab_m[0]
+        t1, l_ab, stroke, t5 = frame.theta1_rad[0], frame.l_ab_m[0], frame.tele_stroke_m[0], frame.theta5_rad[0]
+        b0, b1, b2, b3, b4, b5, b6, b7 = self._reading_box
+        if b0 <= t1 <= b1 and b2 <= l_ab <= b3 and b4 <= stroke <= b5 and b6 <= t5 <= b7:
+            self._good = (t1, l_ab, stroke, t5)
+        else:  # NaN, infinite or far outside the travel: latched, the tick computed on the last good values
+            t1, l_ab, stroke, t5 = self._out_of_range((t1, l_ab, stroke, t5))
+        l3 = self._l3_0 + self._tele_ratio * stroke  # kin.l3_from_stroke written out
         y_a = _new(Actuators, (t1, l_ab, l3, t5))  # measured() written out
         theta2 = kin.theta2_from_l_ab(l_ab)
         j_a = _new(Joints, (t1, theta2, l3, t5))
@@ -438,8 +474,13 @@ class Controller:
                 else:
                     self._overload_since = None
         tilt = frame.tilt_deg
-        if tilt is not None and abs(tilt.value) > self._tilt_limit_deg:
-            text = f"tilt: chassis at {abs(tilt.value):.1f} deg > {self._tilt_limit_deg:.1f} deg"
+        if tilt is not None and not abs(tilt.value) <= self._tilt_limit_deg:  # NaN included
+            tv = tilt.value
+            text = (
+                f"tilt: chassis at {abs(tv):.1f} deg > {self._tilt_limit_deg:.1f} deg"
+                if tv == tv
+                else f"tilt sensor failed: reading {tv!r} deg is not a number"
+            )
             alarms = [*alarms, text]
             alarm_codes = [*alarm_codes, Fault(SPN_TILT, 0, text)]
         if cmd.estop:
