@@ -122,6 +122,22 @@ def test_valve_fault_code_is_a_fault():
     assert faults[0].text == "valve lift: fault code 4 (FMI 7)"
 
 
+@pytest.mark.parametrize("applied", [True, False])
+@pytest.mark.parametrize("q", [math.nan, math.inf])
+def test_a_valve_flow_reading_that_is_not_a_number_is_a_fault(applied, q):
+    """NaN fails every comparison: it used to pass the flow check silently and turn the axis's
+    motion check off for good (its travel NaN). Now a data-erratic valve fault, in both modes."""
+    mon = PlausibilityMonitor(PARAMS, DT)
+    mon.demands_applied = applied
+    faults = run_checks(mon, 12, lambda k: Y0, lambda k: (0.0, q if k >= 4 else 0.0, 0.0, 0.0))
+    bad = [f for f in faults if f.spn == SPN_VALVE["lift"]]
+    assert bad and (bad[0].fmi, bad[0].text) == (
+        FMI_ERRATIC,
+        f"valve lift: flow reading {q!r} m^3/s is not a number (FMI 2)",
+    )
+    assert all(math.isfinite(x) for x in mon._travel)  # the motion check goes on
+
+
 def test_valve_flow_mismatch_held_for_the_window_is_a_fault():
     mon = PlausibilityMonitor(PARAMS, DT)
     q = 0.5 * MACHINE.hardware.valves.lift.max_flow_m3s  # the valve delivers flow nobody demanded

@@ -272,8 +272,13 @@ class PlausibilityMonitor:
                     new = self._valve(i, t_s, vs, value)
                     if new is not None:
                         faults = new if faults is None else faults + new
+                    if q - q != 0.0:  # a flow reading that is not a number: the demand's travel
+                        q = sent[i]
         elif fresh:
             q = vs[0]
+            if q - q != 0.0:
+                self._left[i] = 0
+                return [self._valve_not_a_number(i, q)] if faults is None else [*faults, self._valve_not_a_number(i, q)]
         else:  # monitor mode without valve status: nothing to compare the motion with
             self._left[i] = 0
             return faults
@@ -333,6 +338,10 @@ class PlausibilityMonitor:
             )
         ]
 
+    def _valve_not_a_number(self, i: int, q: float) -> Fault:
+        valve = self.p.channels[i].valve
+        return Fault(SPN_VALVE[valve], FMI_ERRATIC, f"valve {valve}: flow reading {q!r} m^3/s is not a number (FMI 2)")
+
     def _valve(self, i: int, t_s: float, vs: ValveStatus, value: float) -> list[Fault] | None:
         c = self.p.channels[i]
         code = vs[3]
@@ -354,6 +363,8 @@ class PlausibilityMonitor:
         if code:
             return [Fault(SPN_VALVE[c.valve], FMI_NOT_AS_COMMANDED, f"valve {c.valve}: fault code {code} (FMI 7)")]
         q, e = vs[0], self._q_exp[i]
+        if q - q != 0.0:  # NaN or infinite: no comparison would ever fail on it
+            return [self._valve_not_a_number(i, q)]
         bad = abs(q - e) > self._flow_tol[i]
         if bad and abs(q) < abs(e) and q * e >= 0.0:  # a shortfall: fine at an end stop
             if min(value - c.lo, c.hi - value) < self._end_band[i]:
