@@ -2,7 +2,9 @@
 
 - console_update_hz: websocket message windows per second reaching one watcher client
   (a bare client speaking viser's protocol, :class:`awp_console.console.browser.Watcher`);
-  console_update_hz_10_clients: the slowest of 10 watcher clients;
+  console_update_hz_10_clients: the slowest of 10 watcher clients; console_display_hz (and
+  _10_clients): display frames the server pushed per second over the same seconds (a frame that
+  changes nothing visible, the twin at rest, sends no message: one such frame in 6 s reads 29.8);
 - console_server_cpu_pct: CPU of this process (the server: machine loop, display, websocket)
   over ``SECONDS`` of real time with one real headless Chromium page connected (30 Hz display);
 - console_input_latency_ms: median time from a ground-control jog button pressed in that
@@ -41,7 +43,10 @@ def _console():
     return c
 
 
-def _watch(c, n: int) -> list[float]:
+def _watch(c, n: int) -> tuple[list[float], float]:
+    """(windows per second at each of ``n`` watchers, display frames pushed per second at the
+    server over the same time). A frame that changes nothing the page shows sends no message,
+    so a scene at rest can reach a watcher in fewer windows than the display pushed."""
     from awp_console.console.browser import Watcher, wait_for
 
     ws = [Watcher(c.url).start() for _ in range(n)]
@@ -49,11 +54,13 @@ def _watch(c, n: int) -> list[float]:
     time.sleep(1.5)  # the initial scene backlog
     for w in ws:
         w.reset_counts()
+    f0, t0 = c.frames, time.monotonic()
     time.sleep(SECONDS)
+    pushed = (c.frames - f0) / (time.monotonic() - t0)
     rates = [w.rate_hz() for w in ws]
     for w in ws:
         w.stop()
-    return rates
+    return rates, pushed
 
 
 def _median(v: list[float]) -> float | None:
@@ -191,13 +198,15 @@ def _browser(c, suffix: str = "") -> dict[str, float | None]:
 def run() -> dict[str, float | None]:
     c = _console()
     try:
-        one = _watch(c, 1)[0]
-        ten = min(_watch(c, 10))
+        rates, pushed = _watch(c, 1)
+        one = rates[0]
+        rates, pushed_10 = _watch(c, 10)
+        ten = min(rates)
         lat_server = _server_latency(c)
         browser = _browser(c)
         busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
         try:
-            one_busy = _watch(c, 1)[0]
+            one_busy = _watch(c, 1)[0][0]
             browser_busy = _browser(c, "_busy")
         finally:
             busy.kill()
@@ -206,6 +215,8 @@ def run() -> dict[str, float | None]:
         c.stop()
     return {
         "console_update_hz": round(one, 1),
+        "console_display_hz": round(pushed, 2),
+        "console_display_hz_10_clients": round(pushed_10, 2),
         **browser,
         "console_input_latency_server_ms": lat_server,
         "console_update_hz_10_clients": round(ten, 1),

@@ -396,6 +396,11 @@ class Console(ServedConsole):
         if not self.rate.due(now):
             return
         if self.display.push_frame(self.frames):
+            # the frame is complete: out now, in a window of its own. viser otherwise windows
+            # messages for 1/60 s after each window (and again after a poll that fell inside a
+            # frame's atomic block): frames went out 17-35 ms after they were made, and two
+            # frames shared one window a few times a minute (29.8 windows/s at 30 Hz)
+            self.server.flush()
             self._show_knobs()
             self.frames += 1
 
@@ -432,6 +437,9 @@ class Console(ServedConsole):
         self._knobs_shown[cid] = values
         for name, knob in cp.knobs.items():
             knob.position = pn.knob_position(cp.rests[name], self.sticks[name].value, cp.travel)
+        client = self.server.get_clients().get(cid)
+        if client is not None:  # the knobs are this browser's scene: its own buffer, out now
+            client.flush()
 
 
 def run_console(opts: ServeOptions, *, ready=None) -> int:
