@@ -14,6 +14,7 @@ import types
 from collections.abc import Callable
 from typing import NamedTuple
 
+from awp_console.jit import njit_cached
 from awp_console.sim import boom_modes, hydraulics, noise_streams, plant_step, port_pressures
 
 
@@ -37,7 +38,7 @@ def jit_wanted() -> bool:
 def compiled() -> Kernels | None:
     """The compiled kernels, or None without numba."""
     try:
-        import numba
+        import numba  # noqa: F401 - only: is numba there
     except ImportError:
         return None
 
@@ -46,7 +47,7 @@ def compiled() -> Kernels | None:
         g.update(names)
         f = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
         f.__qualname__, f.__module__ = fn.__qualname__, fn.__module__
-        return numba.njit(cache=True, nogil=True, error_model="python")(f)
+        return njit_cached(f)
 
     stroke = jit(hydraulics.stroke_increment)
     modal = jit(boom_modes.refresh_modal)

@@ -82,3 +82,27 @@ def test_tvzv_without_a_measured_length_is_refused_in_both():
     with pytest.raises(InputError, match="tvzv needs a measured l3"):
         s.step(0.0, math.nan)
     assert s.step(1e-4, 12.0) == s.step(1e-4, math.nan)  # a later NaN holds the last length
+
+
+def test_without_a_writable_cache_the_kernels_still_compile(monkeypatch, caplog):
+    """numba raises RuntimeError when it finds no writable cache location (a read-only install
+    and no writable home): the kernels compile without the cache, and say so once."""
+    import numba
+    import numpy as np
+
+    from awp_console.control import shaper_kernel as sk
+    from awp_console.jit import compile_functions
+
+    real = numba.njit
+
+    def njit(*a, **kw):
+        if kw.get("cache"):
+            raise RuntimeError("cannot cache function 'x': no locator available for file 'x.py'")
+        return real(*a, **kw)
+
+    monkeypatch.setattr(numba, "njit", njit)
+    with caplog.at_level("WARNING", logger="awp_console.jit"):
+        f = compile_functions(sk._bisect_right)
+    assert f["_bisect_right"](np.array([0.0, 1.0, 2.0]), 0, 3, 1.5) == 2  # compiled, and right
+    assert hasattr(f["_bisect_right"], "compile")
+    assert "cannot cache _bisect_right" in caplog.text
