@@ -118,3 +118,30 @@ def test_hypot_is_cpythons():
     for x, y in ((0.0, 0.0), (3.0, 4.0), (0.0, -2.0), (math.inf, math.nan), (math.nan, 1.0), (1e-310, 1e-310)):
         a, b = hypot(x, y), math.hypot(x, y)
         assert a == b or (a != a and b != b), (x, y, a, b)
+
+
+@pytest.mark.parametrize("root", [True, False])
+def test_the_compiled_measurement_is_the_python_one(root):
+    """theta2 from L_AB (the inverse of eq. 11) and the sag (eq. 10 + root term), compiled, against
+    Kinematics.theta2_from_l_ab and deflection.sag_function over the lift's whole range, with and
+    without the root compliance; outside the triangle and for a negative payload it returns NaN
+    (the Python functions then raise)."""
+    import dataclasses
+
+    m = load_machine("awp24")
+    if not root:
+        c = m.controller
+        m = dataclasses.replace(
+            m,
+            controller=dataclasses.replace(c, deflection=dataclasses.replace(c.deflection, root_stiffness_Nm_rad=None)),
+        )
+    ctl = Controller(m)
+    rnd = random.Random(3)
+    for _ in range(20000):
+        l_ab, l3, p = rnd.uniform(1.6, 3.15), rnd.uniform(8.0, 25.0), rnd.uniform(0.0, 300.0)
+        t2, sag = ctl._measure(ctl._motion_p, l_ab, l3, p, True)
+        ref = ctl.kin.theta2_from_l_ab(l_ab)
+        assert (t2, sag) == (ref, ctl._sag(l3, ref, p)), (l_ab, l3, p)
+        assert ctl._measure(ctl._motion_p, l_ab, l3, p, False) == (ref, 0.0)
+    assert math.isnan(ctl._measure(ctl._motion_p, 10.0, 12.0, 0.0, True)[0])
+    assert math.isnan(ctl._measure(ctl._motion_p, 2.4, 12.0, -1.0, True)[1])

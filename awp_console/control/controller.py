@@ -250,18 +250,27 @@ class Controller:
             (jl.l3_m.min, jl.l3_m.max),
             (rad(jl.theta5_deg.min), rad(jl.theta5_deg.max)),
         )
-        # the compiled Cartesian path (motion_kernel; None: the Python path only)
+        # the compiled Cartesian path and measurement (motion_kernel; None: the Python path only)
         self._motion: Any = None
+        self._measure: Any = None
         if motion is not None:
             P = np.array(
                 mk.pack(
-                    self.kin, self.dt_s, self._brake_s, self._flow_caps, self._joint_ranges, (a._k for a in self.axes)
+                    self.kin,
+                    self.dt_s,
+                    self._brake_s,
+                    self._flow_caps,
+                    self._joint_ranges,
+                    (a._k for a in self.axes),
+                    c.deflection,
                 )
             )
             self._motion_out = np.zeros(mk.OUT_SIZE)
             self._motion_p = P
             args = (P, self._ax_state, self._motion_out, *([0.0] * 4), False, *([0.0] * 5), *([0.0] * 4), False)
             self._motion = entry_point(motion, *args, *([0.0] * 5))
+            measure = motion_jit.measure_kernel()
+            self._measure = entry_point(measure, P, 0.0, 0.0, 0.0, False) if measure is not None else None
         # the compiled output stage (shaper_kernel.output_stage: the ramp and both shapers; None: Python)
         self._output: Any = None
         self._u: Any = [0.0, 0.0, 0.0, 0.0]  # U after the ramp (an array for the compiled stage)
@@ -419,10 +428,17 @@ class Controller:
             t1, l_ab, stroke, t5 = self._out_of_range((t1, l_ab, stroke, t5))
         l3 = self._l3_0 + self._tele_ratio * stroke  # kin.l3_from_stroke written out
         y_a = _new(Actuators, (t1, l_ab, l3, t5))  # measured() written out
-        theta2 = kin.theta2_from_l_ab(l_ab)
+        measure = self._measure
+        if measure is not None:  # motion_kernel.measure: theta2 and the sag in one compiled call
+            theta2, sag = measure(self._motion_p, l_ab, l3, self.payload_kg, self.sdc)
+            if theta2 != theta2 or sag != sag:  # the Python functions raise their errors
+                theta2 = kin.theta2_from_l_ab(l_ab)
+                sag = self._sag(l3, theta2, self.payload_kg)
+        else:
+            theta2 = kin.theta2_from_l_ab(l_ab)
+            # eq. 10 + root term at the measured l3, theta2 (used twice below; sag() written out)
+            sag = self._sag(l3, theta2, self.payload_kg) if self.sdc else 0.0
         j_a = _new(Joints, (t1, theta2, l3, t5))
-        # eq. 10 + root term at the measured l3, theta2 (used twice below; sag() written out)
-        sag = self._sag(l3, theta2, self.payload_kg) if self.sdc else 0.0
         h1, h2, h3, h4 = self._stale_t
         stale_spns: tuple[int, ...] = ()
         if (

@@ -1,7 +1,7 @@
-"""The Cartesian motion path (:mod:`awp_console.control.motion_kernel`) and the output stage
-(:func:`awp_console.control.shaper_kernel.output_stage`, compiled with the shapers) compiled with numba
-(:mod:`awp_console.jit`), unless ``AWP_CONTROL_JIT`` is "0" or numba is missing: then the
-controller runs its Python path (the reference the kernel is held to)."""
+"""The Cartesian motion path and the measurement (:mod:`awp_console.control.motion_kernel`) and the
+output stage (:func:`awp_console.control.shaper_kernel.output_stage`, compiled with the shapers)
+compiled with numba (:mod:`awp_console.jit`), unless ``AWP_CONTROL_JIT`` is "0" or numba is
+missing: then the controller runs its Python path (the reference the kernels are held to)."""
 
 from __future__ import annotations
 
@@ -14,21 +14,27 @@ from awp_console.control.shaper_jit import compiled, jit_wanted
 
 
 @functools.lru_cache(maxsize=1)
-def _compiled() -> Callable[..., Any] | None:
+def _compiled() -> dict[str, Callable[..., Any]] | None:
     try:
         from awp_console.jit import compile_functions
 
-        f = compile_functions(
-            mk._dl_mul, mk._norm, mk.hypot, mk.ik, mk.joint_rates, mk.lever, mk.axis_step, mk.cartesian
+        return compile_functions(
+            mk._dl_mul, mk._norm, mk.hypot, mk.ik, mk.joint_rates, mk.lever, mk.axis_step, mk.cartesian, mk.measure
         )
     except ImportError:
         return None
-    return f["cartesian"]
 
 
 def kernel() -> Callable[..., Any] | None:
     """The compiled :func:`motion_kernel.cartesian`, or None (not wanted, or no numba)."""
-    return _compiled() if jit_wanted() else None
+    f = _compiled() if jit_wanted() else None
+    return f["cartesian"] if f is not None else None
+
+
+def measure_kernel() -> Callable[..., Any] | None:
+    """The compiled :func:`motion_kernel.measure`, or None (not wanted, or no numba)."""
+    f = _compiled() if jit_wanted() else None
+    return f["measure"] if f is not None else None
 
 
 def output_kernel() -> Callable[..., Any] | None:
@@ -37,4 +43,4 @@ def output_kernel() -> Callable[..., Any] | None:
     return shapers.output_stage if shapers is not None else None
 
 
-__all__ = ["kernel", "output_kernel"]
+__all__ = ["kernel", "measure_kernel", "output_kernel"]

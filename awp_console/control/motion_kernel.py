@@ -40,7 +40,16 @@ BRAKE = 16  # stop_ramp_s
 CAPS = 17  # per axis (flow per unit +, -, allowed flow): 12 slots
 RANGES = 29  # per joint (lo, hi): 8 slots
 AXK = 37  # per axis AxisController's constants (dt, lim, kf, kp, ki, a_pos, a_neg, qmax): 32 slots
-SIZE = 69
+GAMMA_UPPER = 69  # 1: gamma in (pi, 2 pi) (Kinematics._gamma_upper)
+T2_MID = 70
+TIP_MASS = 71  # the deflection estimate (eq. 10 + root term): tip mass, rho, 3 EI, 8 EI, rho / 2,
+RHO = 72  # root stiffness (0: none)
+EI3 = 73
+EI8 = 74
+HALF_RHO = 75
+ROOT_K = 76
+SIZE = 77
+G = 9.80665  # m/s^2, deflection.G
 AXIS_STATE = 3  # integral, saturated (0/1), q
 OUT_SIZE = 12
 
@@ -52,12 +61,16 @@ def pack(
     flow_caps: Iterable[Sequence[float]],
     joint_ranges: Iterable[Sequence[float]],
     axis_constants: Iterable[Sequence[float]],
+    deflection: Any,
 ) -> list[float]:
     """``P`` from a :class:`Kinematics` and the controller's constants (its attributes)."""
     out = [float(kin.L), *map(float, kin._box), kin._t5_mid, kin._gamma0, kin._k1, kin._k2, dt_s, brake_s]
     out += [float(v) for cap in flow_caps for v in cap]
     out += [float(v) for r in joint_ranges for v in r]
     out += [float(v) for k in axis_constants for v in k]
+    k = deflection.root_stiffness_Nm_rad
+    out += [1.0 if kin._gamma_upper else 0.0, kin._t2_mid, deflection.tip_mass_kg, deflection.rho_kg_m]
+    out += [3.0 * deflection.EI_Nm2, 8.0 * deflection.EI_Nm2, 0.5 * deflection.rho_kg_m, 0.0 if k is None else k]
     if len(out) != SIZE:
         raise ValueError(f"motion kernel constants: {len(out)} values, expected {SIZE}")
     return out
@@ -152,6 +165,33 @@ def ik(
         and abs(P[L] - l3 * math.sin(t2)) <= reach_hi
     )
     return inside, t1, t2, l3, t5
+
+
+def measure(P: Sequence[float], l_ab: float, l3: float, payload_kg: float, sdc: bool) -> tuple[float, float]:
+    """(theta2, sag) at the measured L_AB and l3: Kinematics.theta2_from_l_ab (the inverse of
+    eq. 11 on the limits' branch) and deflection.sag_function's eq. 10 + root term (0 with SDC
+    off). NaN theta2: no triangle has that L_AB; NaN sag: the payload is not >= 0 (the Python
+    functions raise their errors)."""
+    c = (P[K2] - l_ab * l_ab) / P[K1]
+    if not -1.0 <= c <= 1.0:
+        return math.nan, math.nan
+    g = math.acos(c)
+    if P[GAMMA_UPPER] != 0.0:
+        g = TWO_PI - g
+    t2 = P[GAMMA0] - g
+    q = (t2 - P[T2_MID]) / TWO_PI
+    t2 = t2 - TWO_PI * (0 if -0.5 < q < 0.5 else round(q))
+    if not sdc:
+        return t2, 0.0
+    if not payload_kg >= 0.0:
+        return t2, math.nan
+    m = P[TIP_MASS] + payload_kg
+    s = G * math.sin(t2)
+    bend = (m * l3 * l3 / P[EI3] + P[RHO] * l3**3.0 / P[EI8]) * s  # eq. 10
+    k = P[ROOT_K]
+    if k == 0.0:
+        return t2, bend
+    return t2, bend + (m * l3 + P[HALF_RHO] * l3 * l3) * s / k
 
 
 def joint_rates(
@@ -284,4 +324,16 @@ def cartesian(
     return OK
 
 
-__all__ = ["AXIS_STATE", "FALLBACK", "OK", "OUT_SIZE", "SIZE", "axis_step", "cartesian", "hypot", "ik", "pack"]
+__all__ = [
+    "AXIS_STATE",
+    "FALLBACK",
+    "OK",
+    "OUT_SIZE",
+    "SIZE",
+    "axis_step",
+    "cartesian",
+    "hypot",
+    "ik",
+    "measure",
+    "pack",
+]
