@@ -45,7 +45,7 @@ from awp_console.control.axis import AxisController, AxisDrive
 from awp_console.control.deflection import delta_theta2, sag_function
 from awp_console.control.kinematics import Actuators, Joints, Kinematics, Pose
 from awp_console.control.path_timing import TopSpeeds, describe_overspeed, overspeed
-from awp_console.control.plausibility import SPN_READING, PlausibilityMonitor, params_from_machine
+from awp_console.control.plausibility import READINGS, SPN_READING, UNITS, PlausibilityMonitor, params_from_machine
 from awp_console.control.shapers import SHAPER_KINDS  # one list, derived from the shaper table
 from awp_console.control.shaping import AxisShaper
 from awp_console.errors import InputError
@@ -63,8 +63,6 @@ FMI_ERRATIC = 2  # data erratic (a reading out of its range)
 _new = tuple.__new__  # a named tuple from a tuple of every field, without its Python-level __new__
 _ZERO4 = (0.0, 0.0, 0.0, 0.0)
 _T4 = tuple[float, float, float, float]  # a Pose's, Joints' or Actuators' fields, as a plain tuple
-READING_NAMES = ("theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad")  # SensorFrame's positions
-READING_UNITS = ("rad", "m", "m", "rad")
 
 
 @dataclass(frozen=True, slots=True)
@@ -198,7 +196,7 @@ class Controller:
         )
         self._ramp_step = tuple(q * self.dt_s / c.safety.stop_ramp_s for q in self._max_flow)
         self._stale_after = stale_horizons_s(machine)
-        self._stale_t = tuple(self._stale_after[k] for k in READING_NAMES)
+        self._stale_t = tuple(self._stale_after[k] for k in READINGS)
         self._shaper_kind = "none"
         fixed = (c.fixed_zv.omega_rad_s, c.fixed_zv.zeta)
         db = v.deadband_frac  # the shaped demands carry what falls inside the valve's deadband
@@ -371,7 +369,7 @@ class Controller:
         middle of the range before any), so the stop ramps down from finite numbers."""
         box, good = self._reading_box, self._good
         out = []
-        for i, (name, unit, v) in enumerate(zip(READING_NAMES, READING_UNITS, values)):
+        for i, (name, unit, v) in enumerate(zip(READINGS, UNITS, values)):
             lo, hi = box[2 * i], box[2 * i + 1]
             if lo <= v <= hi:
                 out.append(v)
