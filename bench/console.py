@@ -6,7 +6,9 @@
   _10_clients): display frames the server pushed per second over the same seconds (a frame that
   changes nothing visible, the twin at rest, sends no message: one such frame in 6 s reads 29.8);
 - console_server_cpu_pct: CPU of this process (the server: machine loop, display, websocket)
-  over ``SECONDS`` of real time with one real headless Chromium page connected (30 Hz display);
+  over ``SECONDS`` of real time with one real headless Chromium page connected, once the display
+  serves it at the full 30 Hz (console_server_cpu_display_hz: the frames pushed in that window;
+  a page still loading is served slower for its first ~10 s, which read 9.3 % instead of 13-15);
 - console_input_latency_ms: median time from a ground-control jog button pressed in that
   Chromium page (the mouse-down dispatched) to the first changed valve demand at the server;
 - console_jog_hold_interval_ms / _max_ms / console_jog_hold_late: median and longest interval
@@ -174,10 +176,16 @@ def _browser(c, suffix: str = "") -> dict[str, float | None]:
         page.goto(c.url)
         wait_for(lambda: len(c.clients) > n0, 60)
         cid = max(c.clients)
+        # a loading page slows the display (AdaptiveRate), which then climbs back by doublings
+        # every 2 s: measure at the full rate only, the rate the page is served at for good
+        wait_for(lambda: c.page.live(cid, time.monotonic()), 60)
+        wait_for(lambda: c.rate.hz >= c.rate.max_hz, 60)
         time.sleep(2.0)
-        t0, w0 = time.process_time(), time.monotonic()
+        t0, w0, f0 = time.process_time(), time.monotonic(), c.frames
         time.sleep(SECONDS)
-        cpu = 100.0 * (time.process_time() - t0) / (time.monotonic() - w0)
+        wall = time.monotonic() - w0
+        cpu = 100.0 * (time.process_time() - t0) / wall
+        cpu_hz = (c.frames - f0) / wall
         for _ in range(20):  # the access panel is built after connect: click until granted
             click_button(page, "take control", 60)
             if wait_for(lambda: c.arbiter.holder == cid, 3):
@@ -185,6 +193,7 @@ def _browser(c, suffix: str = "") -> dict[str, float | None]:
         wait_for(lambda: c.page.live(cid, time.monotonic()), 30)
         out = {
             "console_server_cpu_pct": round(cpu, 1),
+            "console_server_cpu_display_hz": round(cpu_hz, 2),
             **_jog_latency(c, page),
             "console_input_latency_knob_ms": _knob_latency(c, page),
         }
