@@ -79,7 +79,7 @@ class LazyTruth(Truth):
         if src is None or name not in _TRUTH_FIELDS:
             raise AttributeError(name)
         plant, state, t_s = src
-        s = state.tolist() if plant.compiled else state
+        s = np.frombuffer(state).tolist() if plant.compiled else state
         if name == "tip":  # the console's telemetry reads only the tip on most ticks: that alone
             tip = plant.tips_of(s)[2]  # (the other fields stay lazy; _truth_of's tip is this one)
             object.__setattr__(self, "tip", tip)
@@ -150,19 +150,28 @@ class AwpPlant(StateView, PlantBase):
     def acc_hist(self, v) -> None:
         self.S[L.ACC_HIST : L.ACC_HIST + 6] = [float(e) for tip in v for e in tip]
 
+    @property
+    def t_s(self) -> float:
+        """Plant time, s: n * dt (S[N] holds the step count n exactly, so no int() is needed)."""
+        S = self.S
+        return (S.item(L.N) if self.compiled else S[L.N]) * self.dt
+
+    def set_demands(self, d) -> None:
+        """PlantBase.set_demands, stored straight into the state vector."""
+        S = self.S
+        S[L.U], S[L.U + 1], S[L.U + 2], S[L.U + 3] = self._valve_fractions(d)
+
     # -- outputs --------------------------------------------------------------------------
     def truth(self) -> Truth:
         """PlantBase.truth from one copy of the state vector (the same arithmetic)."""
-        return self._truth_of(self.S[: L.CORE_LEN].tolist() if self.compiled else self.S, self.n * self.dt)
+        return self._truth_of(self.S[: L.CORE_LEN].tolist() if self.compiled else self.S, self.t_s)
 
     def truth_later(self) -> Truth:
         """:meth:`truth` of now, computed when one of its fields is first read (:class:`LazyTruth`)."""
         t = LazyTruth.__new__(LazyTruth)
-        object.__setattr__(
-            t,
-            "_src",
-            (self, self.S[: L.CORE_LEN].copy(), self.n * self.dt),  # a copy: the plant steps on
-        )
+        # a copy, the plant steps on (compiled: as bytes, one object, half an array copy's cost)
+        state = self.S[: L.CORE_LEN].tobytes() if self.compiled else self.S[: L.CORE_LEN]
+        object.__setattr__(t, "_src", (self, state, self.t_s))
         return t
 
     def tips_of(self, s) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
@@ -289,7 +298,7 @@ class AwpPlant(StateView, PlantBase):
         p = self._acc_pending
         if not p:
             return ()
-        lim = self.n * self.dt + 1e-9
+        lim = self.t_s + 1e-9
         out = []
         while p and p[0][0] <= lim:
             out.append(p.popleft()[1])
@@ -303,7 +312,7 @@ class AwpPlant(StateView, PlantBase):
     def sensor_frame(self) -> SensorFrame:
         """What the ECU sees now: the readings the step's latency queues show
         (:func:`sim.plant_step.poll`), the accelerometer samples due since the last call."""
-        now = self.n * self.dt
+        now = self.t_s
         v = self.S[L.VIS : L.VIS + L.VIS_LEN]
         if self.compiled:
             v = v.tolist()

@@ -169,6 +169,10 @@ class PlantBase:
 
     def set_demands(self, d: ValveDemands) -> None:
         """Hold these flow demands (m^3/s, signed) until the next call."""
+        self.u = self._valve_fractions(d)
+
+    def _valve_fractions(self, d: ValveDemands) -> list[float]:
+        """The demands as valve fractions: saturated, deadband, then the injected faults."""
         db = self.deadband
         m0, m1, m2, m3 = self.qmax
         out = []
@@ -176,7 +180,7 @@ class PlantBase:
         for f in (float(d.slew_m3s) / m0, float(d.lift_m3s) / m1, float(d.tele_m3s) / m2, float(d.yaw_m3s) / m3):
             f = 1.0 if f > 1.0 else -1.0 if f < -1.0 else f
             out.append(0.0 if -db <= f <= db else f)
-        self.u = self.faults.valves(out) if self.faults.active else out
+        return self.faults.valves(out) if self.faults.active else out
 
     # -- stepping -------------------------------------------------------------------------
     @property
