@@ -1,10 +1,11 @@
 """Console benchmarks: update rate reaching clients, server CPU, input latency, hold-event spacing.
 
 - console_update_hz: websocket message windows per second reaching one watcher client
-  (a bare client speaking viser's protocol, :class:`awp_console.console.browser.Watcher`);
+  (a bare client speaking viser's protocol, :class:`awp_console.console.browser.Watcher`) while
+  the boom slews (:class:`_Operator`; a frame that changes nothing visible sends no message, so
+  a machine at rest reaches a watcher in a few windows a second, its plots and texts);
   console_update_hz_10_clients: the slowest of 10 watcher clients; console_display_hz (and
-  _10_clients): display frames the server pushed per second over the same seconds (a frame that
-  changes nothing visible, the twin at rest, sends no message: one such frame in 6 s reads 29.8);
+  _10_clients): display frames the server pushed per second over the same seconds;
 - console_server_cpu_pct: CPU of this process (the server: machine loop, display, websocket)
   over ``SECONDS`` of real time with one real headless Chromium page connected, once the display
   serves it at the full 30 Hz (console_server_cpu_display_hz: the frames pushed in that window;
@@ -28,6 +29,7 @@ import os
 import statistics
 import subprocess
 import sys
+import threading
 import time
 
 SECONDS = 6.0
@@ -45,21 +47,71 @@ def _console():
     return c
 
 
+class _Operator:
+    """A bench operator (no browser) holding control and slewing the boom at full speed (the
+    left knob dragged sideways; 0.073 rad/s, the basket 20 mm a frame at 30 Hz), as page
+    snapshots every 50 ms (the page's rate). Every display frame then has a change to send."""
+
+    CID = -2
+
+    def __init__(self, c):
+        self.c = c
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="bench-operator", daemon=True)
+
+    def __enter__(self):
+        from awp_console.console.browser import wait_for
+
+        c = self.c
+        with c.lock:
+            c.arbiter.connect(self.CID, "bench operator")
+            c.arbiter.request(self.CID)
+        self._thread.start()
+        wait_for(lambda: not c.loop.latest.demands.is_neutral(), 10)
+        # the new holder's page had not reported yet: the display slowed (AdaptiveRate) and
+        # climbs back by doublings every 2 s
+        wait_for(lambda: c.rate.hz >= c.rate.max_hz, 30)
+        return self
+
+    def _run(self) -> None:
+        seq, t0 = 0, time.monotonic()
+        while not self._stop.is_set():
+            seq += 1
+            u = 0.2 if time.monotonic() - t0 < 0.3 else 0.3  # the grab (centred: engages), the drag
+            self.c._on_page_message(self.CID, _snapshot(seq, {"left": [[0.2, 0.8], [u, 0.8]]}), time.monotonic())
+            self._stop.wait(0.05)
+        self.c._on_page_message(self.CID, _snapshot(seq + 1), time.monotonic())
+
+    def __exit__(self, *exc) -> None:
+        from awp_console.console.browser import wait_for
+
+        self._stop.set()
+        self._thread.join()
+        c = self.c
+        wait_for(lambda: c.loop.latest.demands.is_neutral(), 5)
+        with c.lock:
+            c.page.drop(self.CID, time.monotonic())
+            c.arbiter.disconnect(self.CID)
+        c.quality.clear()
+
+
 def _watch(c, n: int) -> tuple[list[float], float]:
     """(windows per second at each of ``n`` watchers, display frames pushed per second at the
-    server over the same time). A frame that changes nothing the page shows sends no message,
-    so a scene at rest can reach a watcher in fewer windows than the display pushed."""
+    server over the same time), while the boom moves (:class:`_Operator`): a frame that changes
+    nothing the page shows sends no message, so a machine at rest reaches a watcher in a few
+    windows a second (its plots and texts)."""
     from awp_console.console.browser import Watcher, wait_for
 
     ws = [Watcher(c.url).start() for _ in range(n)]
     wait_for(lambda: all(w.windows > 0 for w in ws), 20)
-    time.sleep(1.5)  # the initial scene backlog
-    for w in ws:
-        w.reset_counts()
-    f0, t0 = c.frames, time.monotonic()
-    time.sleep(SECONDS)
-    pushed = (c.frames - f0) / (time.monotonic() - t0)
-    rates = [w.rate_hz() for w in ws]
+    with _Operator(c):
+        time.sleep(1.5)  # the initial scene backlog
+        for w in ws:
+            w.reset_counts()
+        f0, t0 = c.frames, time.monotonic()
+        time.sleep(SECONDS)
+        pushed = (c.frames - f0) / (time.monotonic() - t0)
+        rates = [w.rate_hz() for w in ws]
     for w in ws:
         w.stop()
     return rates, pushed

@@ -255,3 +255,27 @@ def test_the_fast_setters_hold_and_queue_what_visers_own_setters_do(twin):
         del s._queue_scene_message
         for h in [h for p in pair.values() for h in p] + list(batched):
             h.remove()
+
+
+def test_a_resting_twin_s_sensor_dither_sends_almost_no_scene_messages(machine):
+    """The twin at rest, as the console shows it: the joints from its quantised, noisy sensors
+    (theta2 from L_AB dithers over 5e-4 rad, the telescope over 4 mm). With thresholds below
+    that dither a still machine sent 5.4 scene values a frame; the shown parts must hold still."""
+    from awp_console.console.app import Console, ServeOptions
+    from awp_console.link import open_link
+
+    c = Console(machine, open_link("twin", machine), ServeOptions(port=0), port=0)
+    try:
+        for _ in range(300):  # settle
+            c.loop.step()
+        sent, frames = 0, 0
+        for k in range(1500):  # 15 s at 100 Hz, a frame every third tick (30 Hz)
+            c.loop.step()
+            if k % 3 == 0:
+                before = dict(c.scene._sent)
+                c.display.push_frame(frames)
+                sent += sum(1 for key, v in c.scene._sent.items() if before.get(key) != v)
+                frames += 1
+        assert sent / frames < 0.3, f"{sent} scene values sent in {frames} frames of a machine at rest"
+    finally:
+        c.server.stop()

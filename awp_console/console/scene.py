@@ -40,18 +40,34 @@ UNIT_BOX_F = np.array(
     dtype=np.uint32,
 )
 PATH_POINTS = 300
-#: a part moved less than this since it was last sent is not sent again (far below a pixel at
-#: the console's viewing distances); scales of unit boxes are lengths, so they use it too
-POSITION_TOL_M = 1e-4
-#: the same for orientations: a quaternion moved by less than QUAT_TOL in each of its four
-#: components moved by a chord |dq| < 2 QUAT_TOL, a rotation 4 asin(|dq| / 2) < ANGLE_TOL_RAD
-ANGLE_TOL_RAD = math.radians(0.01)
-QUAT_TOL = math.sin(ANGLE_TOL_RAD / 4)
+#: a part moved less than this since it was last sent is not sent again: a seventh of a pixel
+#: at the closest preset view (home: 24 m away, viser's 75 deg field of view on 1000 px, 37 mm a
+#: pixel). Above the sensors' dither at rest: the quantised L_AB and telescope readings move the
+#: shown basket by 1-5 mm from tick to tick, and with 0.1 mm a still machine sent 8-10 scene
+#: messages every frame (2 of the console's 15.7 % CPU at 30 Hz). Scales of unit boxes are
+#: lengths, so they use it too
+POSITION_TOL_M = 5e-3
+#: the same for orientations, the rotation between the shown and the new orientation (theta2's
+#: dither at rest spans 5e-4 rad): 20 mm at a 20 m boom's end, half a pixel at the home view
+ANGLE_TOL_RAD = 1e-3
 ONE = (1.0, 0.0, 0.0, 0.0)  # wxyz of no rotation
 
 
 def _moved(new: tuple[float, ...], old: tuple[float, ...] | None, tol: float) -> bool:
     return old is None or len(new) != len(old) or max(map(abs, map(sub, new, old))) >= tol
+
+
+def _turned(new: tuple[float, ...], old: tuple[float, ...] | None, tol_rad: float) -> bool:
+    """Some unit quaternion of ``new`` (wxyz after wxyz) is ``tol_rad`` or more from ``old``'s
+    (the rotation between them is 2 acos |q_old . q_new|)."""
+    if old is None or len(new) != len(old):
+        return True
+    cos_half = math.cos(tol_rad / 2)
+    for i in range(0, len(new), 4):
+        dot = new[i] * old[i] + new[i + 1] * old[i + 1] + new[i + 2] * old[i + 2] + new[i + 3] * old[i + 3]
+        if not abs(dot) > cos_half:  # (a NaN turned)
+            return True
+    return False
 
 
 class TwinScene:
@@ -227,10 +243,10 @@ class TwinScene:
             w.position = (self._rear_x, side * track / 2, self._wheel_z)
 
     # -- per frame ------------------------------------------------------------------------
-    def _changed(self, key: str, value: tuple[float, ...], tol: float) -> bool:
-        """``value`` moved by ``tol`` or more from what was last sent under ``key`` (then it is
-        recorded as sent: the caller assigns it)."""
-        if not _moved(value, self._sent.get(key), tol):
+    def _changed(self, key: str, value: tuple[float, ...], tol: float, moved=_moved) -> bool:
+        """``value`` moved by ``tol`` or more from what was last sent under ``key`` (``moved``
+        tells; then it is recorded as sent: the caller assigns it)."""
+        if not moved(value, self._sent.get(key), tol):
             return False
         self._sent[key] = value
         return True
@@ -242,7 +258,7 @@ class TwinScene:
         if position is not None and self._changed(key + ".position", position, POSITION_TOL_M):
             send.set_position(handle, position)
             self._sent[key + ".position"] = tuple(handle.position.tolist())
-        if wxyz is not None and self._changed(key + ".wxyz", wxyz, QUAT_TOL):
+        if wxyz is not None and self._changed(key + ".wxyz", wxyz, ANGLE_TOL_RAD, _turned):
             send.set_wxyz(handle, wxyz)
             self._sent[key + ".wxyz"] = tuple(handle.wxyz.tolist())
 
@@ -259,7 +275,7 @@ class TwinScene:
         self._pose("turntable", self.turntable, None, f.turntable_wxyz)
         if self._changed("boom.positions", f.boom_positions, POSITION_TOL_M):
             send.set_array(self.boom, "batched_positions", np.array(f.boom_positions, dtype=np.float32).reshape(-1, 3))
-        if self._changed("boom.wxyzs", f.boom_wxyzs, QUAT_TOL):
+        if self._changed("boom.wxyzs", f.boom_wxyzs, ANGLE_TOL_RAD, _turned):
             send.set_array(self.boom, "batched_wxyzs", np.array(f.boom_wxyzs, dtype=np.float32).reshape(-1, 4))
         if self._changed("boom.scales", f.boom_scales, POSITION_TOL_M):
             send.set_array(self.boom, "batched_scales", np.array(f.boom_scales, dtype=np.float32).reshape(-1, 3))
