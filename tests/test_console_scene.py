@@ -262,6 +262,7 @@ def test_a_resting_twin_s_sensor_dither_sends_almost_no_scene_messages(machine):
     (theta2 from L_AB dithers over 5e-4 rad, the telescope over 4 mm). With thresholds below
     that dither a still machine sent 5.4 scene values a frame; the shown parts must hold still."""
     from awp_console.console.app import Console, ServeOptions
+    from awp_console.console.telemetry import actual_tip
     from awp_console.link import open_link
 
     c = Console(machine, open_link("twin", machine), ServeOptions(port=0), port=0)
@@ -273,9 +274,31 @@ def test_a_resting_twin_s_sensor_dither_sends_almost_no_scene_messages(machine):
             c.loop.step()
             if k % 3 == 0:
                 before = dict(c.scene._sent)
-                c.display.push_frame(frames)
+                c.display._push_scene(c.loop.latest, actual_tip(c.loop.latest))  # as a watched frame
                 sent += sum(1 for key, v in c.scene._sent.items() if before.get(key) != v)
                 frames += 1
         assert sent / frames < 0.3, f"{sent} scene values sent in {frames} frames of a machine at rest"
+    finally:
+        c.server.stop()
+
+
+def test_a_console_nobody_watches_builds_no_scene(machine):
+    """No browser connected: the display frame skips the scene and the plots (5 of an idle
+    console's 11 % CPU); the texts and the alarm still run."""
+    from awp_console.console.app import Console, ServeOptions
+    from awp_console.link import open_link
+
+    c = Console(machine, open_link("twin", machine), ServeOptions(port=0), port=0)
+    try:
+        c.loop.step()
+        c.loop.link.set_payload(100.0)  # the payload box would be resent
+        assert not c.clients
+        before = dict(c.scene._sent)
+        for n in range(30):
+            for _ in range(3):
+                c.loop.step()
+            assert c.display.push_frame(n)
+        assert c.scene._sent == before
+        assert c.ui.status.content  # the status text was built
     finally:
         c.server.stop()

@@ -94,24 +94,20 @@ class Display:
             return True
         st, tel, ui = snap.status, c.telemetry, c.ui
         tip = actual_tip(snap)
-        tr = snap.truth
-        if tr is not None and getattr(tr, "tip_rigid", None) is not None:
-            defl = tip - np.asarray(tr.tip_rigid, dtype=float)
-        else:  # real machine: the controller's sag estimate
-            rigid = c.kin.fk(st.joints)
-            defl = np.zeros(3) if tip is None else tip - np.array([rigid.x, rigid.y, rigid.z])
-        j = st.joints
-        defl = bending_only(tuple(defl.tolist()), j.theta1, j.theta2)  # no axial part
         now = snap.t_s
+        # nobody watches: no scene and no plots to build (a browser that connects gets the
+        # scene's last state, then the parts that moved since, in its first frame)
+        watched = bool(c.clients)
         with c.server.atomic():
-            c.scene.update(st.joints, defl, st.payload_kg, tel.laser)
-            if n % PLOTS_EVERY == 0:
+            if watched:
+                self._push_scene(snap, tip)
+            if watched and n % PLOTS_EVERY == 0:
                 t, v = tel.accel.window(now)
                 self.time_plots.send(ui.plot_accel, t, v)
                 t, v = tel.ticks.window(now)
                 self.time_plots.send(ui.plot_tracking, t, np.nan_to_num(v[:, 0:2]))
                 self.time_plots.send(ui.plot_flows, t, v[:, 2:6])
-            if n % SPECTRUM_EVERY == 0:
+            if watched and n % SPECTRUM_EVERY == 0:
                 self._push_spectrum(st)
             self._push_alarm(snap)
             if n % TEXT_EVERY == 0:
@@ -131,9 +127,21 @@ class Display:
                     client = c.server.get_clients().get(cid)
                     if client is not None:
                         c.follow_basket(client)
-            if n % PATHS_EVERY == 0:
+            if watched and n % PATHS_EVERY == 0:
                 c.scene.update_paths(tel.path_d.ordered()[1], tel.path_a.ordered()[1])
         return True
+
+    def _push_scene(self, snap, tip) -> None:
+        """The 3D twin: the sensed joints, the drawn deflection (bending only), payload, laser."""
+        c, st, tr = self.c, snap.status, snap.truth
+        if tr is not None and getattr(tr, "tip_rigid", None) is not None:
+            defl = tip - np.asarray(tr.tip_rigid, dtype=float)
+        else:  # real machine: the controller's sag estimate
+            rigid = c.kin.fk(st.joints)
+            defl = np.zeros(3) if tip is None else tip - np.array([rigid.x, rigid.y, rigid.z])
+        j = st.joints
+        defl = bending_only(tuple(defl.tolist()), j.theta1, j.theta2)  # no axial part
+        c.scene.update(j, defl, st.payload_kg, c.telemetry.laser)
 
     def _push_alarm(self, snap) -> None:
         """The red banner (only sent when it changes) and a notification when an alarm starts."""
