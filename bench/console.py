@@ -9,7 +9,8 @@
 - console_server_cpu_pct: CPU of this process (the server: machine loop, display, websocket)
   over ``SECONDS`` of real time with one real headless Chromium page connected, once the display
   serves it at the full 30 Hz (console_server_cpu_display_hz: the frames pushed in that window;
-  a page still loading is served slower for its first ~10 s, which read 9.3 % instead of 13-15);
+  a page still loading is served slower for its first ~10 s, which read 9.3 % instead of 13-15),
+  the machine at rest; console_server_cpu_pct_moving: the same while the boom slews;
 - console_input_latency_ms: median time from a ground-control jog button pressed in that
   Chromium page (the mouse-down dispatched) to the first changed valve demand at the server;
 - console_jog_hold_interval_ms / _max_ms / console_jog_hold_late: median and longest interval
@@ -238,6 +239,11 @@ def _browser(c, suffix: str = "") -> dict[str, float | None]:
         wall = time.monotonic() - w0
         cpu = 100.0 * (time.process_time() - t0) / wall
         cpu_hz = (c.frames - f0) / wall
+        with _Operator(c):  # the same with the boom slewing: every frame sends the moved parts
+            time.sleep(1.0)
+            t0, w0 = time.process_time(), time.monotonic()
+            time.sleep(SECONDS)
+            cpu_moving = 100.0 * (time.process_time() - t0) / (time.monotonic() - w0)
         for _ in range(20):  # the access panel is built after connect: click until granted
             click_button(page, "take control", 60)
             if wait_for(lambda: c.arbiter.holder == cid, 3):
@@ -246,6 +252,7 @@ def _browser(c, suffix: str = "") -> dict[str, float | None]:
         out = {
             "console_server_cpu_pct": round(cpu, 1),
             "console_server_cpu_display_hz": round(cpu_hz, 2),
+            "console_server_cpu_pct_moving": round(cpu_moving, 1),
             **_jog_latency(c, page),
             "console_input_latency_knob_ms": _knob_latency(c, page),
         }

@@ -292,7 +292,7 @@ def test_a_console_nobody_watches_builds_no_scene(machine):
     try:
         c.loop.step()
         c.loop.link.set_payload(100.0)  # the payload box would be resent
-        assert not c.clients
+        assert not c.server._websock_server._live_connections
         before = dict(c.scene._sent)
         for n in range(30):
             for _ in range(3):
@@ -301,4 +301,31 @@ def test_a_console_nobody_watches_builds_no_scene(machine):
         assert c.scene._sent == before
         assert c.ui.status.content  # the status text was built
     finally:
+        c.server.stop()
+
+
+def test_a_bare_websocket_connection_counts_as_watching(machine):
+    """A connection that has not sent its camera yet (a page loading, a protocol-level client)
+    gets the broadcast scene: it is not in viser's client list, but the scene is built for it."""
+    from awp_console.console.app import Console, ServeOptions
+    from awp_console.console.browser import Watcher, wait_for
+    from awp_console.link import open_link
+
+    c = Console(machine, open_link("twin", machine), ServeOptions(port=0), port=0)
+    w = Watcher(c.url).start()
+    try:
+        assert wait_for(lambda: bool(c.server._websock_server._live_connections), 20)
+        assert not c.server.get_clients()
+        c.loop.step()
+        c.display.push_frame(0)
+        c.server.flush()
+        assert wait_for(lambda: w.messages > 0, 10)
+        c.loop.link.set_payload(60.0)  # the payload box shrinks: a scene message
+        before = dict(c.scene._sent)
+        for _ in range(200):  # the load cell and the payload shown follow within 2 s
+            c.loop.step()
+        c.display.push_frame(1)
+        assert c.scene._sent != before, "the scene was not built for a connected watcher"
+    finally:
+        w.stop()
         c.server.stop()

@@ -95,9 +95,11 @@ class Display:
         st, tel, ui = snap.status, c.telemetry, c.ui
         tip = actual_tip(snap)
         now = snap.t_s
-        # nobody watches: no scene and no plots to build (a browser that connects gets the
-        # scene's last state, then the parts that moved since, in its first frame)
-        watched = bool(c.clients)
+        # no websocket connected: no scene and no plots to build. One that connects gets the
+        # scene's last state, then the parts that moved since, in its first frame. (Connections,
+        # not viser's clients: those are listed after their first camera message only, and every
+        # connection gets the broadcast scene before)
+        watched = bool(c.server._websock_server._live_connections)
         with c.server.atomic():
             if watched:
                 self._push_scene(snap, tip)
