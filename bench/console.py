@@ -26,6 +26,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import statistics
 import subprocess
@@ -48,6 +49,22 @@ def _console():
     return c
 
 
+@contextlib.contextmanager
+def _holding(c, cid: int, name: str):
+    """A browserless page ``cid`` connected and holding control (its snapshots go through
+    ``c._on_page_message``, as the input channel hands them over); dropped afterwards."""
+    with c.lock:
+        c.arbiter.connect(cid, name)
+        c.arbiter.request(cid)
+    try:
+        yield
+    finally:
+        with c.lock:
+            c.page.drop(cid, time.monotonic())
+            c.arbiter.disconnect(cid)
+        c.quality.clear()
+
+
 class _Operator:
     """A bench operator (no browser) holding control and slewing the boom at full speed (the
     left knob dragged sideways; 0.073 rad/s, the basket 20 mm a frame at 30 Hz), as page
@@ -64,9 +81,8 @@ class _Operator:
         from awp_console.console.browser import wait_for
 
         c = self.c
-        with c.lock:
-            c.arbiter.connect(self.CID, "bench operator")
-            c.arbiter.request(self.CID)
+        self._held = contextlib.ExitStack()
+        self._held.enter_context(_holding(c, self.CID, "bench operator"))
         self._thread.start()
         wait_for(lambda: not c.loop.latest.demands.is_neutral(), 10)
         # the new holder's page had not reported yet: the display slowed (AdaptiveRate) and
@@ -90,10 +106,7 @@ class _Operator:
         self._thread.join()
         c = self.c
         wait_for(lambda: c.loop.latest.demands.is_neutral(), 5)
-        with c.lock:
-            c.page.drop(self.CID, time.monotonic())
-            c.arbiter.disconnect(self.CID)
-        c.quality.clear()
+        self._held.close()
 
 
 def _watch(c, n: int) -> tuple[list[float], float]:
@@ -131,26 +144,20 @@ def _server_latency(c, n: int = 5) -> float | None:
     from awp_console.console.browser import wait_for
 
     cid = -1
-    with c.lock:
-        c.arbiter.connect(cid, "bench")
-        c.arbiter.request(cid)
     out, seq = [], 0
-    for _ in range(n):
-        seq += 1
-        c._on_page_message(cid, _snapshot(seq, {"left": [[0.2, 0.8], [0.2, 0.8]]}), time.monotonic())
-        time.sleep(0.2)
-        seq += 1
-        t0 = time.monotonic()
-        c._on_page_message(cid, _snapshot(seq, {"left": [[0.2, 0.8], [0.2, 0.72]]}), t0)
-        if wait_for(lambda: c.last_demand_change_s > t0, 2.0, poll_s=0.001):
-            out.append(1000.0 * (c.last_demand_change_s - t0))
-        seq += 1
-        c._on_page_message(cid, _snapshot(seq), time.monotonic())
-        wait_for(lambda: c.loop.latest.demands.is_neutral(), 5)
-    with c.lock:
-        c.page.drop(cid, time.monotonic())
-        c.arbiter.disconnect(cid)
-    c.quality.clear()
+    with _holding(c, cid, "bench"):
+        for _ in range(n):
+            seq += 1
+            c._on_page_message(cid, _snapshot(seq, {"left": [[0.2, 0.8], [0.2, 0.8]]}), time.monotonic())
+            time.sleep(0.2)
+            seq += 1
+            t0 = time.monotonic()
+            c._on_page_message(cid, _snapshot(seq, {"left": [[0.2, 0.8], [0.2, 0.72]]}), t0)
+            if wait_for(lambda: c.last_demand_change_s > t0, 2.0, poll_s=0.001):
+                out.append(1000.0 * (c.last_demand_change_s - t0))
+            seq += 1
+            c._on_page_message(cid, _snapshot(seq), time.monotonic())
+            wait_for(lambda: c.loop.latest.demands.is_neutral(), 5)
     return _median(out)
 
 
