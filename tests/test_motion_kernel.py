@@ -139,9 +139,9 @@ def test_the_compiled_measurement_is_the_python_one(root):
     rnd = random.Random(3)
     for _ in range(20000):
         l_ab, l3, p = rnd.uniform(1.6, 3.15), rnd.uniform(8.0, 25.0), rnd.uniform(0.0, 300.0)
-        t2, sag = ctl._measure(ctl._motion_p, l_ab, l3, p, True)
+        t2, sag = ctl._measure(ctl._arena, l_ab, l3, p, True)
         ref = ctl.kin.theta2_from_l_ab(l_ab)
         assert (t2, sag) == (ref, ctl._sag(l3, ref, p)), (l_ab, l3, p)
-        assert ctl._measure(ctl._motion_p, l_ab, l3, p, False) == (ref, 0.0)
-    assert math.isnan(ctl._measure(ctl._motion_p, 10.0, 12.0, 0.0, True)[0])
-    assert math.isnan(ctl._measure(ctl._motion_p, 2.4, 12.0, -1.0, True)[1])
+        assert ctl._measure(ctl._arena, l_ab, l3, p, False) == (ref, 0.0)
+    assert math.isnan(ctl._measure(ctl._arena, 10.0, 12.0, 0.0, True)[0])
+    assert math.isnan(ctl._measure(ctl._arena, 2.4, 12.0, -1.0, True)[1])

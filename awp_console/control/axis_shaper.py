@@ -111,24 +111,40 @@ class AxisShaper:
         S[sk.ZS] = 1.0  # sqrt(1 - zeta^2) of the current tvzv design (set with its zeta)
         G: Any = grid.packed if grid is not None else [0.0, 0.0, 0.0]
         buf: Any = [float(initial)] * 2
-        if k.compiled:
-            import numpy as np
-
-            S, G, buf = np.array(S), np.array(G), np.array(buf)
         self._S, self._G, self._buf = S, G, buf
+        self._n_g = len(G)
+        self._A: Any = None  # compiled: state | table | history in one array (shaper_kernel.step_packed)
+        if k.compiled:
+            self._pack(S, G, buf)
         self._fixed: tuple[float, float] | None = None
         if fixed is not None:
             self._fixed = self._check_fixed(fixed)
         self._ensure_capacity(self._longest_delay())
         self._pending: _Shape | None = None
         self._apply(self._shape(kind))
+        S = self._S  # (a view into the packed array, once packed)
         S[sk.D] = S[sk.D_DESIGN]  # history is constant: start at the design delay
         S[sk.FLAT], S[sk.FLAT_V] = 1.0, float(initial)  # the whole history equals this
         self._bind()
 
     def _bind(self) -> None:
         """The fused tick for this state's types (compiled: its entry point, no type dispatch)."""
-        self._step = entry_point(self._kern.step, self._S, self._buf, self._G, 0.0, 0.0, 0.0, 0.0)
+        k = self._kern
+        if self._A is not None and k.step_packed is not None:
+            self._step = entry_point(k.step_packed, self._A, self._n_g, 0.0, 0.0, 0.0, 0.0)
+        else:
+            self._step = entry_point(k.step, self._S, self._buf, self._G, 0.0, 0.0, 0.0, 0.0)
+
+    def _pack(self, S: Any, G: Any, buf: Any) -> None:
+        """State, table and history back to back in one float64 array, ``_S``, ``_G``, ``_buf``
+        views into it: the compiled tick's one array argument (the controller's output stage
+        passes ``_A`` too, read every tick: a history that grows is a new array)."""
+        import numpy as np
+
+        n_s, g_end = len(S), len(S) + len(G)
+        A = np.empty(g_end + len(buf))
+        A[:n_s], A[n_s:g_end], A[g_end:] = S, G, buf
+        self._A, self._S, self._G, self._buf = A, A[:n_s], A[n_s:g_end], A[g_end:]
 
     # -- set-up (never in the tick) -------------------------------------------------------------
     def _check_fixed(self, fixed: Iterable[float]) -> tuple[float, float]:
@@ -157,11 +173,10 @@ class AxisShaper:
         new: Any = [oldest] * n
         for j in range(m):  # newest first, same absolute tick indices
             new[(k - j) % n] = float(old[(k - j) % m])
-        if self._kern.compiled:
-            import numpy as np
-
-            new = np.array(new)
-        self._buf = new
+        if self._A is not None:
+            self._pack(self._S, self._G, new)
+        else:
+            self._buf = new
         if hasattr(self, "_step"):
             self._bind()
 
@@ -220,7 +235,11 @@ class AxisShaper:
         p = _NAN if payload_kg is None else float(payload_kg)
         th = _NAN if theta2_rad is None else float(theta2_rad)
         if self._pending is None:
-            out = self._step(self._S, self._buf, self._G, u, float(l3), p, th)
+            A = self._A
+            if A is not None:
+                out = self._step(A, self._n_g, u, float(l3), p, th)
+            else:
+                out = self._step(self._S, self._buf, self._G, u, float(l3), p, th)
             if out != out:
                 raise self.no_l3(l3)
             return float(out)

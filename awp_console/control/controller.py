@@ -61,6 +61,7 @@ _FLOW_MARGIN = 0.85  # share of a valve's flow the Cartesian feedforward may use
 FMI_STALE = 9  # abnormal update rate
 FMI_ERRATIC = 2  # data erratic (a reading out of its range)
 _new = tuple.__new__  # a named tuple from a tuple of every field, without its Python-level __new__
+_STAGE = mk.BLOCK  # the output stage's R | U | O in the controller's arena
 _ZERO4 = (0.0, 0.0, 0.0, 0.0)
 _T4 = tuple[float, float, float, float]  # a Pose's, Joints' or Actuators' fields, as a plain tuple
 
@@ -183,9 +184,14 @@ class Controller:
         )
         g = c.axis
         motion = motion_jit.kernel() if self.kin.closed_form else None
+        stage = motion_jit.output_kernel()
+        # the compiled calls' one array (numba unboxes each array argument at about 0.2 us):
+        # the motion block (P | AX | O, motion_kernel.cartesian), then the output stage's R | U | O
+        # at _STAGE (shaper_kernel.output_stage); the attributes are views into it
+        self._arena = np.zeros(mk.BLOCK + sk.STAGE_SIZE)
         self._ax_state: Any = [0.0] * (4 * mk.AXIS_STATE)  # the four axes' state, shared with motion
         if motion is not None:
-            self._ax_state = np.zeros(4 * mk.AXIS_STATE)
+            self._ax_state = self._arena[mk.AX0 : mk.OUT0]
         self.axes = tuple(
             AxisController(gains, drive, self.dt_s, self._ax_state, mk.AXIS_STATE * i)
             for i, (gains, drive) in enumerate(zip((g.slew, g.lift, g.tele, g.yaw), self.drives))
@@ -251,35 +257,33 @@ class Controller:
         # the compiled Cartesian path and measurement (motion_kernel; None: the Python path only)
         self._motion: Any = None
         self._measure: Any = None
+        K = self._arena
         if motion is not None:
-            P = np.array(
-                mk.pack(
-                    self.kin,
-                    self.dt_s,
-                    self._brake_s,
-                    self._flow_caps,
-                    self._joint_ranges,
-                    (a._k for a in self.axes),
-                    c.deflection,
-                )
+            K[: mk.SIZE] = mk.pack(
+                self.kin,
+                self.dt_s,
+                self._brake_s,
+                self._flow_caps,
+                self._joint_ranges,
+                (a._k for a in self.axes),
+                c.deflection,
             )
-            self._motion_out = np.zeros(mk.OUT_SIZE)
-            self._motion_p = P
-            args = (P, self._ax_state, self._motion_out, *([0.0] * 4), False, *([0.0] * 5), *([0.0] * 4), False)
+            self._motion_p = K[: mk.SIZE]
+            self._motion_out = K[mk.OUT0 : mk.BLOCK]
+            args = (K, *([0.0] * 4), False, *([0.0] * 5), *([0.0] * 4), False)
             self._motion = entry_point(motion, *args, *([0.0] * 5))
-            measure = motion_jit.measure_kernel()
-            self._measure = entry_point(measure, P, 0.0, 0.0, 0.0, False) if measure is not None else None
+            measure = motion_jit.measure_kernel()  # reads P, the array's head
+            self._measure = entry_point(measure, K, 0.0, 0.0, 0.0, False) if measure is not None else None
         # the compiled output stage (shaper_kernel.output_stage: the ramp and both shapers; None: Python)
         self._output: Any = None
         self._u: Any = [0.0, 0.0, 0.0, 0.0]  # U after the ramp (an array for the compiled stage)
-        stage = motion_jit.output_kernel()
-        if stage is not None and self._slew_shaper._kern.compiled and self._lift_shaper._kern.compiled:
-            self._ramp = np.array(self._ramp_step)
-            self._u = np.zeros(4)
-            self._output_out = np.zeros(sk.OUT_SIZE)
-            args = (self._ramp, self._u, self._output_out)
-            sl, li = self._slew_shaper, self._lift_shaper
-            self._output = entry_point(stage, *args, sl._S, sl._buf, sl._G, li._S, li._buf, li._G, *([0.0] * 7))
+        sl, li = self._slew_shaper, self._lift_shaper
+        if stage is not None and sl._A is not None and li._A is not None:
+            o = _STAGE
+            K[o : o + 4] = self._ramp_step
+            self._u = K[o + 4 : o + 8]
+            self._output_out = K[o + 8 : o + sk.STAGE_SIZE]
+            self._output = entry_point(stage, K, o, sl._A, sl._n_g, li._A, li._n_g, *([0.0] * 7))
         self.reset()
 
     # -- settings ---------------------------------------------------------------------------
@@ -428,7 +432,7 @@ class Controller:
         y_a = _new(Actuators, (t1, l_ab, l3, t5))  # measured() written out
         measure = self._measure
         if measure is not None:  # motion_kernel.measure: theta2 and the sag in one compiled call
-            theta2, sag = measure(self._motion_p, l_ab, l3, self.payload_kg, self.sdc)
+            theta2, sag = measure(self._arena, l_ab, l3, self.payload_kg, self.sdc)
             if theta2 != theta2 or sag != sag:  # the Python functions raise their errors
                 theta2 = kin.theta2_from_l_ab(l_ab)
                 sag = self._sag(l3, theta2, self.payload_kg)
@@ -538,15 +542,12 @@ class Controller:
         if stage is not None and not self._estop_latched and slew_s._pending is None and lift_s._pending is None:
             m = self.payload_kg  # eq. 14 scheduled on l3 and the payload estimate (load cell)
             code = stage(
-                self._ramp,
-                self._u,
-                self._output_out,
-                slew_s._S,
-                slew_s._buf,
-                slew_s._G,
-                lift_s._S,
-                lift_s._buf,
-                lift_s._G,
+                self._arena,
+                _STAGE,
+                slew_s._A,
+                slew_s._n_g,
+                lift_s._A,
+                lift_s._n_g,
                 target[0],
                 target[1],
                 target[2],
@@ -671,9 +672,7 @@ class Controller:
             j = jd if jd is not None else _ZERO4
             if (
                 motion(
-                    self._motion_p,
-                    self._ax_state,
-                    self._motion_out,
+                    self._arena,
                     x[0],
                     x[1],
                     x[2],

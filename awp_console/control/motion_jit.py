@@ -19,7 +19,15 @@ def _compiled() -> dict[str, Callable[..., Any]] | None:
         from awp_console.jit import compile_functions
 
         return compile_functions(
-            mk._dl_mul, mk._norm, mk.hypot, mk.ik, mk.joint_rates, mk.lever, mk.axis_step, mk.cartesian, mk.measure
+            mk._dl_mul,
+            mk._norm,
+            mk.hypot,
+            mk.ik,
+            mk.joint_rates,
+            mk.lever,
+            mk.axis_step,
+            mk.cartesian,
+            mk.measure,
         )
     except ImportError:
         return None

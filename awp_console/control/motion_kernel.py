@@ -14,7 +14,8 @@ in the last bit.
 
 Layouts: ``P``, the constants (slots below, :func:`pack`); ``AX``, the four axes' state
 (integral, saturated, q per axis, :data:`AXIS_STATE` slots each); ``O``, the outputs (X_d, the
-rigid Theta_d, the four flows).
+rigid Theta_d, the four flows); the controller holds all three in one array (``P | AX | O``,
+:func:`cartesian`), :func:`measure` reading its head.
 """
 
 from __future__ import annotations
@@ -52,6 +53,10 @@ SIZE = 77
 G = 9.80665  # m/s^2, deflection.G
 AXIS_STATE = 3  # integral, saturated (0/1), q
 OUT_SIZE = 12
+# the controller's one array for the compiled calls (cartesian): P | AX | O
+AX0 = SIZE
+OUT0 = AX0 + 4 * AXIS_STATE
+BLOCK = OUT0 + OUT_SIZE
 
 
 def pack(
@@ -240,9 +245,7 @@ def axis_step(P: Sequence[float], AX: MutableSequence[float], i: int, y_d: float
 
 
 def cartesian(
-    P: Sequence[float],
-    AX: MutableSequence[float],
-    O: MutableSequence[float],
+    M: MutableSequence[float],
     x0: float,
     x1: float,
     x2: float,
@@ -266,7 +269,10 @@ def cartesian(
 ) -> int:
     """One Cartesian tick from X_d (x0..x3) at the operator's rate (r0..r3), the previous rigid
     Theta_d (``has_jd``: jd0..jd3), the measured theta1, sag and Y_a: X_d, Theta_d and the flows
-    into ``O``; FALLBACK (``O`` and ``AX`` untouched) when the envelope clamps."""
+    into ``O``; FALLBACK (``O`` and ``AX`` untouched) when the envelope clamps. ``M[:BLOCK]`` is
+    P | AX | O, one array: numba unboxes each array argument of a call at about 0.2 us, a number
+    at 0.02 us. Compiled only (a slice of an array is a view)."""
+    P, AX, O = M[:SIZE], M[AX0:OUT0], M[OUT0:BLOCK]
     dt = P[DT]
     jr_known = False
     jr0 = jr1 = jr2 = jr3 = 0.0
@@ -325,9 +331,12 @@ def cartesian(
 
 
 __all__ = [
+    "AX0",
     "AXIS_STATE",
+    "BLOCK",
     "FALLBACK",
     "OK",
+    "OUT0",
     "OUT_SIZE",
     "SIZE",
     "axis_step",

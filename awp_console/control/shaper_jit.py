@@ -1,6 +1,6 @@
 """The shapers' per-tick functions (:mod:`awp_console.control.shaper_kernel`) compiled with numba
 (:mod:`awp_console.jit`), unless ``AWP_CONTROL_JIT`` is "0" or numba is missing: then the same
-functions run as Python on lists."""
+functions run as Python on lists (without the packed tick, which needs arrays: None)."""
 
 from __future__ import annotations
 
@@ -21,11 +21,12 @@ class ShaperKernels(NamedTuple):
     design: Callable[..., Any]
     table_at: Callable[..., Any]
     output_stage: Callable[..., Any]
+    step_packed: Callable[..., Any] | None
     compiled: bool
 
 
 PYTHON = ShaperKernels(
-    sk.step, sk.push, sk.schedule, sk.output, sk.deadband, sk.design, sk.table_at, sk.output_stage, False
+    sk.step, sk.push, sk.schedule, sk.output, sk.deadband, sk.design, sk.table_at, sk.output_stage, None, False
 )
 
 
@@ -50,6 +51,7 @@ def compiled() -> ShaperKernels | None:
             sk.deadband,
             sk.step,
             sk.output_stage,
+            sk.step_packed,
         )
     except ImportError:
         return None
@@ -62,6 +64,7 @@ def compiled() -> ShaperKernels | None:
         f["design"],
         f["table_at"],
         f["output_stage"],
+        f["step_packed"],
         True,
     )
 

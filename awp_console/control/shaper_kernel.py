@@ -7,6 +7,8 @@ kind switch in progress) and the controller's output stage (the ramp of U, then 
 The same functions run compiled (numba, :mod:`awp_console.jit`: ``S`` and ``buf`` are float64
 arrays) or as Python on lists (the fallback, ``AWP_CONTROL_JIT=0``): one source for both, the
 same float operations in the same order, so both give the same bits (tests/test_shaper_kernel.py).
+:func:`step_packed` and :func:`output_stage` take a shaper's arrays held back to back in one (a
+compiled call's array argument costs about ten times a number's): compiled only.
 
 Layouts (every value a float; indices stored as floats):
 - ``G``, a table: ``[nx, np, ne, xs..., ps..., es..., omega..., zeta...]``; the grids are
@@ -331,6 +333,16 @@ def step(
     return deadband(S, output(S, buf, u, flat, False), u)
 
 
+def step_packed(
+    A: MutableSequence[float], n_g: int, u: float, l3: float, payload_kg: float, theta2_rad: float
+) -> float:
+    """:func:`step` on a shaper held in one array ``A`` = state (``STATE_SIZE``) | table (``n_g``) |
+    history: compiled only (a slice of an array is a view). One array argument instead of three:
+    numba unboxes each array argument of a call at about 0.2 us, a number at 0.02 us."""
+    g_end = STATE_SIZE + n_g
+    return step(A[:STATE_SIZE], A[g_end:], A[STATE_SIZE:g_end], u, l3, payload_kg, theta2_rad)
+
+
 # -- the controller's output stage ------------------------------------------------------------------
 # The unshaped flow demand U rate-limited to full flow per stop ramp (bumpless mode switches, ramped
 # stops), then the slew and lift flows through their shapers: Controller._output_python's
@@ -345,18 +357,16 @@ SLEW_NO_L3 = 2  # tvzv without a measured l3 (after the slew shaper took the sam
 LIFT_NOT_FINITE = 3
 LIFT_NO_L3 = 4
 OUT_SIZE = 12  # U (4), the two shaped flows, (omega, zeta, delay) of slew and lift
+STAGE_SIZE = 8 + OUT_SIZE  # the stage's block in the controller's array: R (4), U (4), O
 
 
 def output_stage(
-    R: Sequence[float],
-    U: MutableSequence[float],
-    O: MutableSequence[float],
-    S1: MutableSequence[float],
-    b1: MutableSequence[float],
-    G1: Sequence[float],
-    S2: MutableSequence[float],
-    b2: MutableSequence[float],
-    G2: Sequence[float],
+    C: MutableSequence[float],
+    o: int,
+    A1: MutableSequence[float],
+    n1: int,
+    A2: MutableSequence[float],
+    n2: int,
     t0: float,
     t1: float,
     t2: float,
@@ -365,7 +375,13 @@ def output_stage(
     payload_kg: float,
     theta2: float,
 ) -> int:
-    """Ramp U toward the target (t0..t3), shape U's slew (S1) and lift (S2) flows; into O."""
+    """Ramp U toward the target (t0..t3), shape U's slew (S1) and lift (S2) flows; into O.
+    R (the ramp's step per tick), U and O are ``C[o:o + STAGE_SIZE]``; each shaper is one array
+    (:func:`step_packed`'s layout; ``n1``, ``n2``: their tables' sizes). Compiled only."""
+    R, U, O = C[o : o + 4], C[o + 4 : o + 8], C[o + 8 : o + STAGE_SIZE]
+    g1, g2 = STATE_SIZE + n1, STATE_SIZE + n2
+    S1, b1, G1 = A1[:STATE_SIZE], A1[g1:], A1[STATE_SIZE:g1]
+    S2, b2, G2 = A2[:STATE_SIZE], A2[g2:], A2[STATE_SIZE:g2]
     r = R[0]
     du = t0 - U[0]
     U[0] += r if du > r else -r if du < -r else du
@@ -401,6 +417,7 @@ __all__ = [
     "CELL_SIZE",
     "OUT_SIZE",
     "output_stage",
+    "STAGE_SIZE",
     "STATE_SIZE",
     "deadband",
     "design",
@@ -410,5 +427,6 @@ __all__ = [
     "push",
     "schedule",
     "step",
+    "step_packed",
     "table_at",
 ]
