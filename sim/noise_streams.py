@@ -71,7 +71,9 @@ class NoiseStreams:
                 continue
             h = int(self.H[c])
             left = self.fill[c] - h
-            k = need - left + BLOCK  # draw a block more than needed, in pairs
+            # draw a block more than needed, in pairs; none if the buffer holds that already (the
+            # load cell's channel, read on one sample event in ten, keeps a long rest after a long step)
+            k = max(0, need - left + BLOCK)
             k += k % 2
             if self.bm is None:
                 z = self.Z[c][h : self.fill[c]]
