@@ -135,7 +135,7 @@ def test_a_valve_flow_reading_that_is_not_a_number_is_a_fault(applied, q):
         FMI_ERRATIC,
         f"valve lift: flow reading {q!r} m^3/s is not a number (FMI 2)",
     )
-    assert all(math.isfinite(x) for x in mon._travel)  # the motion check goes on
+    assert all(math.isfinite(x) for x in mon.travel)  # the motion check goes on
 
 
 def test_valve_flow_mismatch_held_for_the_window_is_a_fault():

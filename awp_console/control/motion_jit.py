@@ -1,5 +1,6 @@
-"""The Cartesian motion path and the measurement (:mod:`awp_console.control.motion_kernel`) and the
-output stage (:func:`awp_console.control.shaper_kernel.output_stage`, compiled with the shapers)
+"""The Cartesian motion path and the measurement (:mod:`awp_console.control.motion_kernel`), the
+plausibility checks' quiet tick (:mod:`awp_console.control.plausibility_kernel`) and the output
+stage (:func:`awp_console.control.shaper_kernel.output_stage`, compiled with the shapers)
 compiled with numba (:mod:`awp_console.jit`), unless ``AWP_CONTROL_JIT`` is "0" or numba is
 missing: then the controller runs its Python path (the reference the kernels are held to)."""
 
@@ -10,6 +11,7 @@ from collections.abc import Callable
 from typing import Any
 
 from awp_console.control import motion_kernel as mk
+from awp_console.control import plausibility_kernel as pk
 from awp_console.control.shaper_jit import compiled, jit_wanted
 
 
@@ -28,6 +30,7 @@ def _compiled() -> dict[str, Callable[..., Any]] | None:
             mk.axis_step,
             mk.cartesian,
             mk.measure,
+            pk.quiet_tick,
         )
     except ImportError:
         return None
@@ -45,10 +48,16 @@ def measure_kernel() -> Callable[..., Any] | None:
     return f["measure"] if f is not None else None
 
 
+def plausibility_kernel() -> Callable[..., Any] | None:
+    """The compiled :func:`plausibility_kernel.quiet_tick`, or None (not wanted, or no numba)."""
+    f = _compiled() if jit_wanted() else None
+    return f["quiet_tick"] if f is not None else None
+
+
 def output_kernel() -> Callable[..., Any] | None:
     """The compiled :func:`shaper_kernel.output_stage`, or None (not wanted, or no numba)."""
     shapers = compiled() if jit_wanted() else None
     return shapers.output_stage if shapers is not None else None
 
 
-__all__ = ["kernel", "measure_kernel", "output_kernel"]
+__all__ = ["kernel", "measure_kernel", "output_kernel", "plausibility_kernel"]

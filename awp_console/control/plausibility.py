@@ -30,8 +30,11 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
+from awp_console.control import motion_jit
+from awp_console.control import plausibility_kernel as pk
+from awp_console.jit import entry_point
 from awp_console.signals import SPN_READING as SPN_READING  # re-exported: the controller's import
 from awp_console.signals import SPN_VALVE, Fault, Reading, SensorFrame, ValveStatus
 
@@ -134,7 +137,11 @@ class PlausibilityMonitor:
     Cost (the controller tick has a 50 us budget): the jump check runs for every reading every
     tick (a step within one tick's allowance needs no more); the valve model, the motion and the
     valve comparisons take one axis per tick in turn (each axis every 4 ticks), so every tick
-    costs about the same."""
+    costs about the same. The state and constants are one flat array (``_st``, the slots of
+    :mod:`~awp_console.control.plausibility_kernel`): with numba the quiet tick, in which no
+    check has anything to say, is compiled (:func:`plausibility_kernel.quiet_tick`, about 1.5 us
+    instead of 4.5); any other tick, and every tick without numba, runs the Python check here
+    on the same array."""
 
     __slots__ = (
         "p",
@@ -144,25 +151,17 @@ class PlausibilityMonitor:
         "_jump_noise",
         "_tol",
         "_end_band",
-        "_rate_pos",
-        "_rate_neg",
+        "_rate_pos4",
+        "_rate_neg4",
         "_n_window",
         "_delay_ticks",
         "_lag_alpha4",
         "_tick_allowance",
         "_flow_tol",
         "_valve_stale_s",
-        "_last",
-        "_travel",
-        "_rate_pos4",
-        "_rate_neg4",
-        "_ref",
-        "_left",
+        "_st",
+        "_quiet",
         "_tick",
-        "_sent",
-        "_q_exp",
-        "_mismatch_since",
-        "_t_prev",
         "_fail_safe",
         "fail_safe",
     )
@@ -175,12 +174,10 @@ class PlausibilityMonitor:
         self._jump_noise = tuple(c.jump_noise for c in ch)
         self._tol = tuple(c.v_max * params.motion_tol_s for c in ch)
         self._end_band = self._tol
-        self._rate_pos = tuple(c.rate_per_flow_pos for c in ch)
-        self._rate_neg = tuple(c.rate_per_flow_neg for c in ch)
         self._n_window = max(1, round(params.motion_window_s / (4 * dt_s)))  # updates of one axis
         # travel per m^3/s over the 4 ticks between two updates of one axis
-        self._rate_pos4 = tuple(4 * dt_s * x for x in self._rate_pos)
-        self._rate_neg4 = tuple(4 * dt_s * x for x in self._rate_neg)
+        self._rate_pos4 = tuple(4 * dt_s * c.rate_per_flow_pos for c in ch)
+        self._rate_neg4 = tuple(4 * dt_s * c.rate_per_flow_neg for c in ch)
         self._delay_ticks = 1 + max(0, round(params.valve_delay_s / dt_s))
         # the lag over the 4 ticks between two updates of one axis (the demand held meanwhile)
         self._lag_alpha4 = 1.0 - (params.valve_lag_s / (params.valve_lag_s + dt_s)) ** 4
@@ -191,62 +188,76 @@ class PlausibilityMonitor:
         self._flow_tol = tuple(params.flow_tol_frac * c.max_flow_m3s for c in ch)
         self._valve_stale_s = params.valve_stale_s
         self.demands_applied = True
+        st: Any = [0.0] * (pk.SENT + 4 * self._delay_ticks)
+        st[pk.ALLOW : pk.ALLOW + 8] = self._tick_allowance
+        st[pk.RATE_POS4 : pk.RATE_POS4 + 4] = self._rate_pos4
+        st[pk.RATE_NEG4 : pk.RATE_NEG4 + 4] = self._rate_neg4
+        st[pk.TOL : pk.TOL + 4] = self._tol
+        st[pk.FLOW_TOL : pk.FLOW_TOL + 4] = self._flow_tol
+        st[pk.LAG_ALPHA4], st[pk.N_WINDOW], st[pk.VALVE_STALE] = self._lag_alpha4, self._n_window, self._valve_stale_s
+        quiet = motion_jit.plausibility_kernel()
+        self._quiet: Any = None
+        if quiet is not None:
+            import numpy as np
+
+            st = np.array(st)
+            self._quiet = entry_point(quiet, st, *([0.0] * 9), 0, 0, *([0.0] * 7))
+        self._st = st
         self.reset()
 
     def reset(self) -> None:
         """Forget the history (after an e-stop reset or a restart of the machine's time)."""
-        self._last: list[Reading] | None = None  # the latest sample of each reading (first tick: set)
-        self._travel = [0.0, 0.0, 0.0, 0.0]  # integral of the flow-derived rate, per axis
-        self._ref: list[tuple[float, float]] = [(0.0, 0.0)] * 4  # (reading, travel) at the window's start
-        self._left = [0, 0, 0, 0]  # updates of the axis left in its window
+        st = self._st
+        st[: pk.STATE_SLOTS] = [0.0] * pk.STATE_SLOTS
+        st[pk.T_PREV] = -math.inf
+        st[pk.SINCE : pk.SINCE + 4] = [math.nan] * 4  # no mismatch under way
+        st[pk.SENT :] = [0.0] * (len(st) - pk.SENT)  # the demands of the last ticks, a ring
         self._tick = 0
-        self._sent: list[tuple[float, ...]] = [
-            (0.0, 0.0, 0.0, 0.0)
-        ] * self._delay_ticks  # the demands of the last ticks, a ring
-        self._q_exp = [0.0, 0.0, 0.0, 0.0]
-        self._mismatch_since: list[float | None] = [None, None, None, None]
-        self._fail_safe: list[Fault | None] = [None, None, None, None]
+        self._fail_safe: list[Fault | None] = [None, None, None, None]  # FAIL_SAFE's faults
         self.fail_safe: Fault | None = None  # a valve in fail-safe (neutral): motion held
-        self._t_prev = -math.inf
 
     def check(self, t_s: float, frame: SensorFrame, sent: tuple[float, ...]) -> list[Fault] | None:
         """New faults at time ``t_s`` (None: none); ``sent``: the flows demanded last tick
         (m^3/s, AXES order)."""
-        if t_s < self._t_prev:
+        quiet = self._quiet
+        valves = frame.valves
+        if quiet is not None and self.demands_applied and len(valves) == 4:
+            tick = self._tick
+            i = tick & 3
+            vs = valves[i]
+            a, b, c, d = frame.theta1_rad, frame.l_ab_m, frame.tele_stroke_m, frame.theta5_rad
+            k = tick % self._delay_ticks
+            s0, s1, s2, s3 = sent
+            if quiet(self._st, t_s, a[0], a[1], b[0], b[1], c[0], c[1], d[0], d[1], i, k, vs[0], vs[3], vs[4], s0, s1, s2, s3) == pk.QUIET:  # fmt: skip
+                self._tick = tick + 1
+                return None
+        return self._check(t_s, frame, sent)
+
+    def _check(self, t_s: float, frame: SensorFrame, sent: tuple[float, ...]) -> list[Fault] | None:
+        """:meth:`check` as Python (plausibility_kernel.quiet_tick's reference)."""
+        st = self._st
+        if t_s < st[pk.T_PREV]:
             self.reset()  # the machine's clock restarted (twin reset): no history to compare with
-        self._t_prev = t_s
-        if self._last is None:
-            self._last = [frame.theta1_rad, frame.l_ab_m, frame.tele_stroke_m, frame.theta5_rad]
+        st[pk.T_PREV] = t_s
+        readings = (frame.theta1_rad, frame.l_ab_m, frame.tele_stroke_m, frame.theta5_rad)
+        if not st[pk.INIT]:
+            for j, r in enumerate(readings):
+                st[pk.LAST_V + j], st[pk.LAST_T + j] = r[0], r[1]
+            st[pk.INIT] = 1.0
         faults = None
         # 1. jumps: against the reading of the previous tick, within one tick's allowance; only a
         # larger step (or a first sample after a gap) is judged on the samples' own times
-        last = self._last
-        hi0, lo0, hi1, lo1, hi2, lo2, hi3, lo3 = self._tick_allowance
-        r = frame.theta1_rad
-        d = r[0] - last[0][0]
-        if d > hi0 or d < lo0:
-            faults = self._jump(0, r, faults)
-        last[0] = r
-        r = frame.l_ab_m
-        d = r[0] - last[1][0]
-        if d > hi1 or d < lo1:
-            faults = self._jump(1, r, faults)
-        last[1] = r
-        r = frame.tele_stroke_m
-        d = r[0] - last[2][0]
-        if d > hi2 or d < lo2:
-            faults = self._jump(2, r, faults)
-        last[2] = r
-        r = frame.theta5_rad
-        d = r[0] - last[3][0]
-        if d > hi3 or d < lo3:
-            faults = self._jump(3, r, faults)
-        last[3] = r
+        allow = self._tick_allowance
+        for j, r in enumerate(readings):
+            d = r[0] - st[pk.LAST_V + j]
+            if d > allow[2 * j] or d < allow[2 * j + 1]:
+                faults = self._jump(j, r, faults)
+            st[pk.LAST_V + j], st[pk.LAST_T + j] = r[0], r[1]
         # 2., 3.: one axis per tick
         tick = self._tick
         self._tick = tick + 1
         i = tick & 3
-        value = last[i][0]
+        value = st[pk.LAST_V + i]
         valves = frame.valves
         if len(valves) == 4:
             vs = valves[i]
@@ -255,20 +266,16 @@ class PlausibilityMonitor:
             vs = _NO_STATUS  # never read: not fresh
             fresh = False
         if self.demands_applied:  # the valve model: the demand, delayed, through the valve's lag
-            ring = self._sent
-            k = tick % self._delay_ticks
-            e = self._q_exp
-            e[i] += (ring[k][i] - e[i]) * self._lag_alpha4
-            ring[k] = sent
+            slot = pk.SENT + 4 * (tick % self._delay_ticks)
+            e = st[pk.Q_EXP + i]
+            e += (st[slot + i] - e) * self._lag_alpha4
+            st[pk.Q_EXP + i] = e
+            st[slot : slot + 4] = sent[:4]
             q = vs[0] if fresh else sent[i]
             if fresh:
                 tol = self._flow_tol[i]
-                if (
-                    vs[3]
-                    or self._mismatch_since[i] is not None
-                    or self._fail_safe[i] is not None
-                    or not -tol <= q - e[i] <= tol
-                ):
+                since = st[pk.SINCE + i]
+                if vs[3] or since == since or self._fail_safe[i] is not None or not -tol <= q - e <= tol:
                     new = self._valve(i, t_s, vs, value)
                     if new is not None:
                         faults = new if faults is None else faults + new
@@ -277,35 +284,40 @@ class PlausibilityMonitor:
         elif fresh:
             q = vs[0]
             if q - q != 0.0:
-                self._left[i] = 0
+                st[pk.LEFT + i] = 0.0
                 return [self._valve_not_a_number(i, q)] if faults is None else [*faults, self._valve_not_a_number(i, q)]
         else:  # monitor mode without valve status: nothing to compare the motion with
-            self._left[i] = 0
+            st[pk.LEFT + i] = 0.0
             return faults
         # motion vs flow: the flow-derived travel against the reading's travel since the start of
         # the current window (windows of motion_window_s, back to back)
-        travel = self._travel
-        tr = travel[i] + q * (self._rate_pos4[i] if q >= 0.0 else self._rate_neg4[i])
-        travel[i] = tr
-        left = self._left[i]
-        if left <= 0:  # a new window begins
-            self._ref[i] = (value, tr)
+        tr = st[pk.TRAVEL + i] + q * (self._rate_pos4[i] if q >= 0.0 else self._rate_neg4[i])
+        st[pk.TRAVEL + i] = tr
+        left = st[pk.LEFT + i]
+        if left <= 0.0:  # a new window begins
+            st[pk.REF_V + i], st[pk.REF_TR + i] = value, tr
             left = self._n_window
         else:
-            h = self._ref[i]
+            h = (st[pk.REF_V + i], st[pk.REF_TR + i])
             tol = self._tol[i]
             err = (value - h[0]) - (tr - h[1])
             if err > tol or err < -tol:
                 new = self._motion_fault(i, value, h, tr, fresh)
                 if new is not None:
                     faults = new if faults is None else faults + new
-        self._left[i] = left - 1
+        st[pk.LEFT + i] = left - 1
         return faults
+
+    @property
+    def travel(self) -> tuple[float, float, float, float]:
+        """The flow-derived travel of each axis so far (reading units)."""
+        t = self._st[pk.TRAVEL : pk.TRAVEL + 4]
+        return (float(t[0]), float(t[1]), float(t[2]), float(t[3]))
 
     def _jump(self, i: int, r: Reading, faults: list[Fault] | None) -> list[Fault] | None:
         """A step beyond one tick's allowance: judge it on the samples' own times."""
-        assert self._last is not None  # set by check() before any jump is judged
-        p = self._last[i]
+        st = self._st
+        p = Reading(float(st[pk.LAST_V + i]), float(st[pk.LAST_T + i]))
         if r[1] > p[1]:
             allowed = self._jump_rate[i] * (r[1] - p[1]) + self._jump_noise[i]
             if abs(r[0] - p[0]) > allowed:
@@ -345,6 +357,7 @@ class PlausibilityMonitor:
     def _valve(self, i: int, t_s: float, vs: ValveStatus, value: float) -> list[Fault] | None:
         c = self.p.channels[i]
         code = vs[3]
+        st = self._st
         if code in VALVE_FAIL_SAFE:
             fs = self._fail_safe
             if fs[i] is None:
@@ -355,26 +368,27 @@ class PlausibilityMonitor:
                     f"valve {c.valve}: fail-safe, {what} at the valve (code {code})",
                 )
                 self.fail_safe = fs[i]
+                st[pk.FAIL_SAFE + i] = 1.0
             return None
         if self._fail_safe[i] is not None:  # recovered
             fs = self._fail_safe
             fs[i] = None
+            st[pk.FAIL_SAFE + i] = 0.0
             self.fail_safe = next((f for f in fs if f is not None), None)
         if code:
             return [Fault(SPN_VALVE[c.valve], FMI_NOT_AS_COMMANDED, f"valve {c.valve}: fault code {code} (FMI 7)")]
-        q, e = vs[0], self._q_exp[i]
+        q, e = vs[0], st[pk.Q_EXP + i]
         if q - q != 0.0:  # NaN or infinite: no comparison would ever fail on it
             return [self._valve_not_a_number(i, q)]
         bad = abs(q - e) > self._flow_tol[i]
         if bad and abs(q) < abs(e) and q * e >= 0.0:  # a shortfall: fine at an end stop
             if min(value - c.lo, c.hi - value) < self._end_band[i]:
                 bad = False
-        since = self._mismatch_since
-        start = since[i]
+        start = st[pk.SINCE + i]  # nan: no mismatch under way
         if not bad:
-            since[i] = None
-        elif start is None:
-            since[i] = t_s
+            st[pk.SINCE + i] = math.nan
+        elif start != start:
+            st[pk.SINCE + i] = t_s
         elif t_s - start >= self.p.flow_window_s:
             return [
                 Fault(
