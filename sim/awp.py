@@ -24,9 +24,9 @@ Model (one fixed step ``plant.step_s``):
 
 Where the parts live: parameters and the state layout :mod:`sim.plant_layout`; the boom's
 modes :mod:`sim.boom_modes`; port pressures :mod:`sim.port_pressures`; the hot step
-:mod:`sim.plant_step` (compiled by :mod:`sim.plant_jit`); the sensor glue
-:mod:`sim.plant_sensors`; set-up and outputs :mod:`sim.plant_base`; the plain reference step
-:mod:`sim.reference_step`.
+:mod:`sim.plant_step` (compiled by :mod:`sim.plant_jit`, run on one array holding all of its
+arrays, :mod:`sim.plant_arena`); the sensor glue :mod:`sim.plant_sensors`; set-up and outputs
+:mod:`sim.plant_base`; the plain reference step :mod:`sim.reference_step`.
 
 Conventions (docs/interfaces.md): theta2 from the vertical, r = -l3 sin(theta2), z = l3 cos(theta2);
 the lift-plane deflection is along d(tip)/d(theta2), the slew-plane one along d(tip)/d(theta1).
@@ -36,7 +36,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections import deque
 
 import numpy as np
 
@@ -44,6 +43,7 @@ from awp_console.jit import entry_point
 from awp_console.signals import AccelSample, Reading, SensorFrame, ValveStatus
 from awp_console.sim import plant_layout as L
 from awp_console.sim.noise_streams import NoiseStreams
+from awp_console.sim.plant_arena import pack
 from awp_console.sim.plant_base import PlantBase, PlantJoints, Truth
 from awp_console.sim.plant_jit import kernels
 from awp_console.sim.plant_layout import G, StateView
@@ -112,15 +112,15 @@ class AwpPlant(StateView, PlantBase):
         self.S = np.zeros(L.STATE_LEN) if self.compiled else [0.0] * L.STATE_LEN
         self._grid = None
         self._buf_n = -1
-        self._adv_z = self._adv = None
+        self._arena: np.ndarray | None = None  # compiled: the step's arrays in one (sim.plant_arena)
         self._initial = initial
         self.reset(initial, self._payload0)
-        if self.compiled:  # load (or compile) the step now, not in the first run_steps
-            self._k.advance(self.S, self.P, self.TL, self.TS, 0, self._EA, self.noise.Z, self.noise.H)
+        # compiled: the step's entry point for the arena, loaded (or compiled) now, not in the first run_steps
+        self._run = entry_point(self._k.run, np.empty(0), 0) if self.compiled else None
 
     # -- the state vector's set-up --------------------------------------------------------
     def _invalidate_modal(self) -> None:
-        self._adv_z = None  # the step's arrays change: resolve its entry point again
+        self._stale()  # P, TL, TS are replaced
         sl = self.slice
         grid = (sl.l3_0, sl.dl3, float(sl.n_l3), sl.th_0, sl.dth, float(sl.n_th))
         if grid != self._grid:
@@ -249,13 +249,16 @@ class AwpPlant(StateView, PlantBase):
             S[L.VIS_SEQ + i] = -1.0
         S[L.RING_N] = 0.0
         S[L.YAW_HIST], S[L.YAW_HIST + 1] = acc.yaw_hist
-        self._acc_pending: deque = deque(maxlen=acc.MAX_BACKLOG)  # (due, AccelSample), time order
-        self._acc_lat = acc.latency
+        self._acc_q = np.zeros(L.ACC_Q_LEN) if self.compiled else [0.0] * L.ACC_Q_LEN  # (sim.plant_step.queue_accel)
+        self._acc_q[L.ACC_LAT] = acc.latency
+        self._acc_due = 0  # the queue's samples due and not handed out
         self._every_accel, self._every_sample = prm.every[1], prm.every[2]
         self.noise.ensure(1)
         self._buffers(1)
         self._k.sample(S, self.P, self.noise.Z, self.noise.H, self.n)
         self.noise.used(1)
+        self._k0 = self.n  # the step count the noise streams' account is kept to
+        self._stale()  # new noise streams and queue
 
     def _buffers(self, n: int) -> None:
         """The accelerometer's record buffer for the samples of n steps."""
@@ -263,7 +266,12 @@ class AwpPlant(StateView, PlantBase):
             na = (n // self.params.every[1] + 1) * L.ACC_OUT
             self._EA = np.empty(na) if self.compiled else [0.0] * na
             self._buf_n = n
-            self._adv_z = None
+            self._stale()
+
+    def _stale(self) -> None:
+        """One of the step's arrays was replaced: the next run_steps prepares (and packs) first."""
+        self._arena = None
+        self._n_ok = 0
 
     # -- stepping -------------------------------------------------------------------------
     def run_steps(self, n: int) -> None:
@@ -271,38 +279,61 @@ class AwpPlant(StateView, PlantBase):
         quantisation and latency included); the accelerometer's samples join its queue."""
         if n <= 0:
             return
-        if n > self._buf_n:
-            self._buffers(n)
-        noise = self.noise
-        ns, na = n // self._every_sample + 1, n // self._every_accel + 1
-        if ns > noise.budget or na > noise.budget_accel:  # NoiseStreams.ensure's own test, first
-            noise.ensure(ns, na)
-        EA, Z = self._EA, noise.Z
-        if Z is not self._adv_z:  # first call, or an array was replaced (the noise grew its buffer)
-            self._adv = entry_point(self._k.advance, self.S, self.P, self.TL, self.TS, n, EA, Z, noise.H)
-            self._adv_z = Z
-        na, ns = self._adv(self.S, self.P, self.TL, self.TS, n, EA, Z, noise.H)
-        noise.used(ns, na)
-        if na:
-            rec = EA[: na * L.ACC_OUT].tolist() if self.compiled else EA[: na * L.ACC_OUT]
-            pend, lat = self._acc_pending, self._acc_lat
-            for o in range(0, len(rec), L.ACC_OUT):
-                t = rec[o]
-                pend.append((t + lat, _new(AccelSample, (t, rec[o + 1], rec[o + 2], rec[o + 3]))))
+        if n > self._n_ok:  # the buffers may run short (or an array was replaced)
+            self._prepare(n)
+        self._n_ok -= n
+        if self._run is not None:
+            self._acc_due = self._run(self._arena, n)
+        else:  # the Python step, on the plant's lists
+            S = self.S
+            na = self._k.advance(S, self.P, self.TL, self.TS, n, self._EA, self.noise.Z, self.noise.H)[0]
+            self._acc_due = self._k.queue_accel(self._acc_q, self._EA, na, S[L.N] * self.dt)
         if self.faults.active:  # (the dict, not PlantFaults.__bool__: one call less per tick)
             self.faults.after_steps(self, n * self.dt)
+
+    def _prepare(self, n: int) -> None:
+        """Buffers for ``n`` steps and more: the noise streams' account and refill, the
+        accelerometer's record buffer, the arena (compiled); ``_n_ok``, the steps they cover."""
+        noise, k, k0 = self.noise, self.n, self._k0
+        es, ea = self._every_sample, self._every_accel
+        # the events in steps (k0, k] are k // e - k0 // e: the account by the step count, not per call
+        noise.used(k // es - k0 // es, k // ea - k0 // ea)
+        self._k0 = k
+        noise.ensure(n // es + 1, n // ea + 1)
+        n_ok = min((k // es + noise.budget + 1) * es, (k // ea + noise.budget_accel + 1) * ea) - 1 - k
+        self._buffers(n_ok)
+        if self.compiled and (self._arena is None or noise.Z.base is not self._arena):  # (Z: the noise grew it)
+            self._pack()
+        self._n_ok = n_ok
+
+    def _pack(self) -> None:
+        """The step's arrays into a new arena (:mod:`sim.plant_arena`), the plant's attributes its views."""
+        noise = self.noise
+        parts = (self.S, self.P, self.TL, self.TS, self._EA, noise.Z, noise.H, self._acc_q)
+        self._arena, (self.S, self.P, self.TL, self.TS, self._EA, noise.Z, noise.H, self._acc_q) = pack(parts)
 
     def accel_due(self) -> tuple[AccelSample, ...]:
         """The accelerometer samples whose latency is over now, taken from the queue (what
         :meth:`sensor_frame` reports as ``accel``; a sample is reported once)."""
-        p = self._acc_pending
-        if not p:
+        m = self._acc_due
+        if not m:
             return ()
-        lim = self.t_s + 1e-9
-        out = []
-        while p and p[0][0] <= lim:
-            out.append(p.popleft()[1])
-        return tuple(out)
+        self._acc_due = 0
+        q = self._acc_q
+        r = int(q[L.ACC_R])
+        q[L.ACC_R] = r + m  # handed out
+        o = L.ACC_RING + (r % L.ACC_CAP) * L.ACC_OUT
+        rec = q[o : o + m * L.ACC_OUT]
+        if self.compiled:
+            rec = rec.tolist()
+        if m == 2:  # a 200 Hz accelerometer read at 100 Hz: written out, half the cost of the loop
+            return (
+                _new(AccelSample, (rec[0], rec[1], rec[2], rec[3])),
+                _new(AccelSample, (rec[4], rec[5], rec[6], rec[7])),
+            )
+        return tuple(
+            [_new(AccelSample, (rec[i], rec[i + 1], rec[i + 2], rec[i + 3])) for i in range(0, len(rec), L.ACC_OUT)]
+        )
 
     def reading_value(self, group: int) -> float:
         """The value the ECU sees now of reading ``group`` (0 slew encoder, 1 lift laser, 2 tele
@@ -312,10 +343,11 @@ class AwpPlant(StateView, PlantBase):
     def sensor_frame(self) -> SensorFrame:
         """What the ECU sees now: the readings the step's latency queues show
         (:func:`sim.plant_step.poll`), the accelerometer samples due since the last call."""
-        now = self.t_s
-        v = self.S[L.VIS : L.VIS + L.VIS_LEN]
+        S = self.S  # (t_s's arithmetic, without its call)
         if self.compiled:
-            v = v.tolist()
+            now, v = S.item(L.N) * self.dt, S[L.VIS : L.VIS + L.VIS_LEN].tolist()
+        else:
+            now, v = S[L.N] * self.dt, S[L.VIS : L.VIS + L.VIS_LEN]
         acc = self.accel_due()
         ts = v[10]
         new = _new  # the named tuples made without their Python-level __new__ (every field given)

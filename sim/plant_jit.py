@@ -15,7 +15,7 @@ from collections.abc import Callable
 from typing import NamedTuple
 
 from awp_console.jit import njit_cached
-from awp_console.sim import boom_modes, hydraulics, noise_streams, plant_step, port_pressures
+from awp_console.sim import boom_modes, hydraulics, noise_streams, plant_arena, plant_step, port_pressures
 
 
 class Kernels(NamedTuple):
@@ -23,11 +23,22 @@ class Kernels(NamedTuple):
     refresh: Callable
     sample: Callable
     poll: Callable
+    queue_accel: Callable
+    run: Callable | None  # the step on the plant's arena (sim.plant_arena); None: the Python step, on lists
     box_muller: Callable | None  # None: the noise streams are drawn as Python
     compiled: bool
 
 
-PYTHON = Kernels(plant_step.advance, plant_step.refresh, plant_step.sample, plant_step.poll, None, False)
+PYTHON = Kernels(
+    plant_step.advance,
+    plant_step.refresh,
+    plant_step.sample,
+    plant_step.poll,
+    plant_step.queue_accel,
+    None,
+    None,
+    False,
+)
 
 
 def jit_wanted() -> bool:
@@ -57,7 +68,9 @@ def compiled() -> Kernels | None:
     poll = jit(plant_step.poll)
     sample = jit(plant_step.sample, _reading=reading, poll=poll)
     advance = jit(plant_step.advance, refresh=refresh, stroke_increment=stroke, sample=sample, poll=poll)
-    return Kernels(advance, refresh, sample, poll, jit(noise_streams.box_muller), True)
+    queue = jit(plant_step.queue_accel)
+    run = jit(plant_arena.run, advance=advance, queue_accel=queue)
+    return Kernels(advance, refresh, sample, poll, queue, run, jit(noise_streams.box_muller), True)
 
 
 def kernels(jit: bool | None = None) -> Kernels:

@@ -12,6 +12,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from awp_console.sim.sensors import AccelChannel
+
 # -- state vector S -----------------------------------------------------------------------------
 U = 0  # 4 demand fractions after deadband and saturation, AXES order
 Y = 4  # 4 spool positions (flow fractions)
@@ -100,6 +102,16 @@ ACC_REC = 6  # t, ax, ay, az (turntable frame, noise-free), theta1, theta5 at th
 ACC_OUT = 4  # t, ax, ay, az: the accelerometer's readings (basket frame, noise, quantisation)
 SAMPLE_REC = 19  # t, lift, tele, slew, yaw readings, load sampled (0/1), load, 4 flows, 4 x (p_a, p_b)
 TRUE_REC = 18  # noise-free: t, l_AB, tele, slew, yaw, 4 flows, 4 x (p_a, p_b), n (the reference step)
+
+# -- the accelerometer's latency queue Q (sim.plant_step.queue_accel) ------------------------------
+# counts of records since the reset: pushed, handed out (or dropped: the oldest beyond ACC_CAP
+# go, as sim.sensors.AccelChannel's), due by the plant's time; then the latency, s, and the ring
+# of the last ACC_CAP records (ACC_OUT each), written twice over (slot i and i + ACC_CAP) so that
+# any ACC_CAP consecutive records lie back to back
+ACC_W, ACC_R, ACC_D, ACC_LAT = 0, 1, 2, 3
+ACC_RING = 4
+ACC_CAP = AccelChannel.MAX_BACKLOG
+ACC_Q_LEN = ACC_RING + 2 * ACC_CAP * ACC_OUT
 
 G = 9.80665  # standard gravity, m/s^2
 

@@ -7,7 +7,7 @@ accelerations (second differences) and the two modal oscillators forced by them 
 Events, by step count: the modal refresh (:func:`refresh`), the accelerometer (second difference
 of the true tip, then the channel as fitted: basket frame, the mount's yaw terms, gravity, its
 seeded noise and quantisation; :data:`~sim.plant_layout.ACC_OUT` per sample into ``EA``, its
-latency applied by :mod:`sim.awp`) and the position/valve sampling (:func:`sample`: readings
+latency applied by :func:`queue_accel`) and the position/valve sampling (:func:`sample`: readings
 with their channels' seeded noise (``Z``/``H``, :mod:`sim.noise_streams`) and quantisation,
 pushed into the ring of sample records in ``S``; :func:`poll` applies the channels' latency, so
 ``S[VIS:]`` holds what the ECU sees). Returns (accelerometer samples, sample events) written.
@@ -25,12 +25,18 @@ from math import acos, cos, pi, sin
 from awp_console.sim.boom_modes import refresh_modal
 from awp_console.sim.hydraulics import stroke_increment
 from awp_console.sim.plant_layout import (
+    ACC_CAP,
+    ACC_D,
     ACC_HIST,
     ACC_K,
     ACC_LAG,
+    ACC_LAT,
     ACC_LSB,
     ACC_NOISE,
     ACC_OUT,
+    ACC_R,
+    ACC_RING,
+    ACC_W,
     AT_STOP,
     C_ACCEL,
     C_LIFT,
@@ -184,6 +190,26 @@ def poll(S, P, now: float) -> None:
         else:
             f = 3 if g == 0 else 1 if g == 1 else 2 if g == 2 else 4 if g == 3 else 6
             S[VIS + 2 * g], S[VIS + 2 * g + 1] = S[o + f], S[o]
+
+
+def queue_accel(Q, EA, na: int, now: float) -> int:
+    """The accelerometer's ``na`` records in ``EA`` (t, ax, ay, az) into its latency queue ``Q``
+    (:data:`~sim.plant_layout.ACC_W` ...), then the count due at ``now`` (a record is due at
+    t + latency; sim.sensors.AccelChannel.poll's test). Returns how many are due and not handed
+    out (from ``Q[ACC_R]`` on)."""
+    w = int(Q[ACC_W])
+    for i in range(max(0, na - ACC_CAP), na):  # the older ones would be dropped at once
+        o, e = ACC_RING + ((w + i) % ACC_CAP) * ACC_OUT, i * ACC_OUT
+        for j in range(ACC_OUT):
+            Q[o + j] = Q[o + ACC_CAP * ACC_OUT + j] = EA[e + j]
+    w += na
+    r = max(int(Q[ACC_R]), w - ACC_CAP)
+    d = max(int(Q[ACC_D]), r)
+    lim, lat = now + 1e-9, Q[ACC_LAT]
+    while d < w and Q[ACC_RING + (d % ACC_CAP) * ACC_OUT] + lat <= lim:
+        d += 1
+    Q[ACC_W], Q[ACC_R], Q[ACC_D] = w, r, d
+    return d - r
 
 
 def advance(S, P, TL, TS, n, EA, Z, H):

@@ -34,3 +34,50 @@ def test_short_steps_after_a_long_one(machine):
     steps = [7.0] + [0.01] * 300 + [3.0] + [0.01] * 50
     fast, plain = AwpPlant(machine, seed=3, jit=True), AwpPlant(machine, seed=3, jit=False)
     assert _record(fast, machine, steps) == _record(plain, machine, steps)
+
+
+def _corners(plant, machine) -> list[str]:
+    """Frames, accelerometer samples and truth through the glue's corners: a long step (the
+    noise buffers grow, the arena is packed again), a payload change, faults that act after the
+    steps, a reset, a reader that does not poll (the queue keeps the last 4096 samples)."""
+    out = _record(plant, machine, [0.01] * 50 + [7.0] + [0.01] * 20)
+    plant.set_payload(80.0)
+    plant.faults.inject(plant, "wind_gust", {})
+    plant.faults.inject(plant, "valve_leak", {"axis": 1.0})
+    out += _record(plant, machine, [0.01] * 30 + [0.003, 0.007])
+    plant.faults.clear(plant)
+    plant.reset()
+    out += _record(plant, machine, [0.01] * 30 + [25.0])
+    for _ in range(30):
+        plant.step(0.73)
+    out += [repr(plant.accel_due()), repr(plant.accel_due())]
+    return out + _record(plant, machine, [0.001, 0.004, 0.01, 0.02])
+
+
+def test_compiled_and_python_steps_agree_through_the_glue(machine):
+    fast, plain = AwpPlant(machine, seed=4, jit=True), AwpPlant(machine, seed=4, jit=False)
+    assert _corners(fast, machine) == _corners(plain, machine)
+
+
+@pytest.mark.parametrize("jit", [True, False])
+def test_accel_queue_hands_out_what_the_channels_deque_does(machine, jit):
+    """The plant's accelerometer queue (sim.plant_step.queue_accel, AwpPlant.accel_due) against the
+    reference plant's (sim.sensors.AccelChannel: a deque of at most 4096 samples): the same
+    samples in the same order, polled every tick, after a long unpolled step and after many."""
+    from awp_console.sim.reference_step import ReferencePlant
+
+    plants = AwpPlant(machine, seed=6, jit=jit), ReferencePlant(machine, seed=6)
+    q = machine.sensors.tip_accelerometer.quantization * 1.0001
+    counts = []
+    for steps in [[0.01]] * 20 + [[0.003, 0.002], [25.0], [0.73] * 30, [0.001] * 7]:
+        a, b = (_poll_after(p, steps) for p in plants)
+        assert [s.t_s for s in a] == [s.t_s for s in b]
+        assert all(abs(x - y) <= q for sa, sb in zip(a, b) for x, y in zip(sa[1:], sb[1:]))
+        counts.append(len(a))
+    assert counts[20:] == [1, 4096, 4096, 1]
+
+
+def _poll_after(plant, steps_s):
+    for dt in steps_s:
+        plant.step(dt)
+    return plant.sensor_frame().accel
