@@ -6,14 +6,20 @@ sequences. :func:`compile_functions` compiles a set of them that call each other
 module's globals (each name rebound to its compiled version); :func:`entry_point` picks the
 compiled version for one argument signature (about 1 us a call, no per-call type dispatch).
 Compiled code is cached on disk (numba ``cache=True``; a read-only install falls back to numba's
-user-wide cache), so a process pays the compile time only the first time after a change.
+user-wide cache) under names that follow every source file of a compile set
+(:func:`sources_digest`), so a process pays the compile time only the first time after a change
+to any of them.
 """
 
 from __future__ import annotations
 
+import hashlib
+import inspect
 import logging
+import sys
 import types
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from pathlib import Path
 from typing import Any
 
 log = logging.getLogger(__name__)
@@ -33,19 +39,44 @@ def njit_cached(f: Callable[..., Any]) -> Callable[..., Any]:
         return numba.njit(cache=False, nogil=True, error_model="python")(f)
 
 
+def sources_digest(modules: Iterable[str]) -> str:
+    """A short hash of the source files of the named (imported) modules.
+
+    numba's disk cache knows a compiled function by its name and checks only its own file's
+    time stamp: a function compiled with a callee from another file kept running the old callee
+    after that file changed. Each function of a compile set is cached under its name plus this
+    digest of every file of the set, so a change to any of them compiles the set afresh."""
+    h = hashlib.sha256()
+    for name in sorted(set(modules)):
+        path = inspect.getsourcefile(sys.modules[name])
+        h.update(name.encode())
+        h.update(Path(path).read_bytes() if path else b"")
+    return h.hexdigest()[:12]
+
+
+def cache_named(fn: Callable, g: dict[str, Any], digest: str) -> Callable:
+    """A copy of plain function ``fn`` reading its globals from ``g``, named for the disk cache
+    with ``digest`` (:func:`sources_digest` of its compile set)."""
+    f = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
+    f.__qualname__, f.__module__ = f"{fn.__qualname__}__{digest}", fn.__module__
+    return f
+
+
 def compile_functions(*fns: Callable, **names: Callable) -> dict[str, Callable]:
     """``fns`` compiled (nopython, nogil, Python's error model), each calling the compiled
     versions of the others (and ``names``, already compiled) where its code names them; by name.
+    Cached on disk under names that change with any file of the set (:func:`sources_digest`).
     Raises ImportError without numba."""
     import numba  # noqa: F401 - ImportError here: no numba
 
+    digest = sources_digest(
+        [fn.__module__ for fn in fns] + [getattr(v, "py_func", v).__module__ for v in names.values()]
+    )
     out: dict[str, Callable] = {}
     spaces = []
     for fn in fns:
         g = dict(fn.__globals__)  # its module's names; the compiled ones replace them below
-        f = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
-        f.__qualname__, f.__module__ = fn.__qualname__, fn.__module__
-        out[fn.__name__] = njit_cached(f)
+        out[fn.__name__] = njit_cached(cache_named(fn, g, digest))
         spaces.append(g)
     for g in spaces:  # read when each is first compiled (lazily, at its first call)
         g.update(names)
@@ -65,4 +96,4 @@ def entry_point(fn: Callable, *args) -> Callable:
     return compile_(tuple(numba.typeof(a) for a in args))
 
 
-__all__ = ["compile_functions", "entry_point", "njit_cached"]
+__all__ = ["cache_named", "compile_functions", "entry_point", "njit_cached", "sources_digest"]
