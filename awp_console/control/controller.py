@@ -183,7 +183,7 @@ class Controller:
             AxisDrive(hw.yaw_drive.flow_per_rad_m3, hw.yaw_drive.flow_per_rad_m3, v.yaw.max_flow_m3s),
         )
         g = c.axis
-        motion = motion_jit.kernel() if self.kin.closed_form else None
+        motion = motion_jit.fused_kernel() if self.kin.closed_form else None
         stage = motion_jit.output_kernel()
         # the compiled calls' one array (numba unboxes each array argument at about 0.2 us):
         # the motion block (P | AX | O, motion_kernel.cartesian), then the output stage's R | U | O
@@ -258,7 +258,8 @@ class Controller:
         self._motion: Any = None
         self._measure: Any = None
         K = self._arena
-        if motion is not None:
+        sl, li = self._slew_shaper, self._lift_shaper
+        if motion is not None and sl._A is not None and li._A is not None:
             K[: mk.SIZE] = mk.pack(
                 self.kin,
                 self.dt_s,
@@ -270,14 +271,13 @@ class Controller:
             )
             self._motion_p = K[: mk.SIZE]
             self._motion_out = K[mk.OUT0 : mk.BLOCK]
-            args = (K, *([0.0] * 4), False, *([0.0] * 5), *([0.0] * 4), False)
-            self._motion = entry_point(motion, *args, *([0.0] * 5))
+            args = (K, sl._A, sl._n_g, li._A, li._n_g, False, *([0.0] * 4), False, *([0.0] * 5), *([0.0] * 4), False)
+            self._motion = entry_point(motion, *args, *([0.0] * 8))  # motion_kernel.cartesian_output
             measure = motion_jit.measure_kernel()  # reads P, the array's head
             self._measure = entry_point(measure, K, 0.0, 0.0, 0.0, False) if measure is not None else None
         # the compiled output stage (shaper_kernel.output_stage: the ramp and both shapers; None: Python)
         self._output: Any = None
         self._u: Any = [0.0, 0.0, 0.0, 0.0]  # U after the ramp (an array for the compiled stage)
-        sl, li = self._slew_shaper, self._lift_shaper
         if stage is not None and sl._A is not None and li._A is not None:
             o = _STAGE
             K[o : o + 4] = self._ramp_step
@@ -523,6 +523,9 @@ class Controller:
 
         clamped = False
         self._notes = ()
+        slew_s, lift_s = self._slew_shaper, self._lift_shaper
+        stage = self._output
+        staged: int | None = None  # the output stage's code, when the Cartesian kernel ran it
         if self._estop_latched:
             target = _ZERO4
         elif not motion:
@@ -534,28 +537,32 @@ class Controller:
             target = self._open_loop(cmd)
             self._x_d = None
         else:
-            target, clamped = self._cartesian(cmd, y_a, j_a, sag)
+            fuse = stage is not None and slew_s._pending is None and lift_s._pending is None
+            target, clamped, staged = self._cartesian(cmd, y_a, j_a, sag, l3, theta2, fuse)
 
         # rate limit U (bumpless mode switches, ramped stops), then shape lift and slew
-        slew_s, lift_s = self._slew_shaper, self._lift_shaper
-        stage = self._output
-        if stage is not None and not self._estop_latched and slew_s._pending is None and lift_s._pending is None:
+        if staged is not None or (
+            stage is not None and not self._estop_latched and slew_s._pending is None and lift_s._pending is None
+        ):
             m = self.payload_kg  # eq. 14 scheduled on l3 and the payload estimate (load cell)
-            code = stage(
-                self._arena,
-                _STAGE,
-                slew_s._A,
-                slew_s._n_g,
-                lift_s._A,
-                lift_s._n_g,
-                target[0],
-                target[1],
-                target[2],
-                target[3],
-                l3,
-                m,
-                theta2,
-            )
+            if staged is not None:
+                code = staged
+            else:
+                code = stage(
+                    self._arena,
+                    _STAGE,
+                    slew_s._A,
+                    slew_s._n_g,
+                    lift_s._A,
+                    lift_s._n_g,
+                    target[0],
+                    target[1],
+                    target[2],
+                    target[3],
+                    l3,
+                    m,
+                    theta2,
+                )
             if code != sk.OK:  # the Python path's error, as AxisShaper.step raises it
                 if code == sk.SLEW_NOT_FINITE:
                     slew_s.step(self._u[0], l3, m, theta2)
@@ -653,8 +660,10 @@ class Controller:
         return out[0], out[1], out[2], out[3]
 
     def _cartesian(
-        self, cmd: OperatorCommand, y_a: Actuators, j_a: Joints, sag: float
-    ) -> tuple[tuple[float, float, float, float], bool]:
+        self, cmd: OperatorCommand, y_a: Actuators, j_a: Joints, sag: float, l3: float, theta2: float, fuse: bool
+    ) -> tuple[tuple[float, float, float, float], bool, int | None]:
+        """(the four axes' flows, clamped, the output stage's code when the compiled path ran it
+        too: with ``fuse``, at the measured ``l3`` and ``theta2``; else None)."""
         kin, dt = self.kin, self.dt_s
         if self._x_d is None:  # engage: X_d from the measured (deflected) tip, as in the paper
             self._x_d = self.estimated_tip(j_a, sag)
@@ -670,36 +679,43 @@ class Controller:
             jd = self._j_d
             has_jd = jd is not None
             j = jd if jd is not None else _ZERO4
-            if (
-                motion(
-                    self._arena,
-                    x[0],
-                    x[1],
-                    x[2],
-                    x[3],
-                    has_jd,
-                    j[0],
-                    j[1],
-                    j[2],
-                    j[3],
-                    j_a[0],
-                    s[0] * vm[0] * k,
-                    s[1] * vm[1] * k,
-                    s[2] * vm[2] * k,
-                    s[3] * vm[3] * k,
-                    bool(s[0] or s[1] or s[2] or s[3]),
-                    sag,
-                    y_a[0],
-                    y_a[1],
-                    y_a[2],
-                    y_a[3],
-                )
-                == mk.OK
-            ):
+            sl, li = self._slew_shaper, self._lift_shaper
+            code = motion(
+                self._arena,
+                sl._A,
+                sl._n_g,
+                li._A,
+                li._n_g,
+                fuse,
+                x[0],
+                x[1],
+                x[2],
+                x[3],
+                has_jd,
+                j[0],
+                j[1],
+                j[2],
+                j[3],
+                j_a[0],
+                s[0] * vm[0] * k,
+                s[1] * vm[1] * k,
+                s[2] * vm[2] * k,
+                s[3] * vm[3] * k,
+                bool(s[0] or s[1] or s[2] or s[3]),
+                sag,
+                y_a[0],
+                y_a[1],
+                y_a[2],
+                y_a[3],
+                l3,
+                self.payload_kg,
+                theta2,
+            )
+            if code != mk.MOTION_FELL_BACK:
                 o = self._motion_out.tolist()
                 self._x_d = _new(Pose, (o[0], o[1], o[2], o[3]))
                 self._j_d = _new(Joints, (o[4], o[5], o[6], o[7]))
-                return (o[8], o[9], o[10], o[11]), False
+                return (o[8], o[9], o[10], o[11]), False, code if fuse else None
             # the envelope clamps X_d: the Python path below (the kernel changed nothing)
         jr: _T4 | None = None  # joint rates of the stick rate, when _limit_rate has them
         rate: _T4  # the tick's X_d rate: a Pose or its plain tuple (x, y, z, phi)
@@ -746,7 +762,7 @@ class Controller:
             ax[2].step(y_d[2], ydot[2], y_a[2]),
             ax[3].step(y_d[3], ydot[3], y_a[3]),
         )
-        return q, clamped
+        return q, clamped, None
 
     def _limit_rate(self, j: Joints, rate: _T4) -> tuple[_T4, _T4]:
         """Scale the operator's Cartesian rate down (direction kept, so the path stays straight):

@@ -24,6 +24,8 @@ import math
 from collections.abc import Iterable, MutableSequence, Sequence
 from typing import Any
 
+from awp_console.control.shaper_kernel import output_stage
+
 TWO_PI = 2.0 * math.pi
 DBL_MIN = 2.2250738585072014e-308  # sys.float_info.min
 RHO_MIN_M = 0.05  # kinematics._RHO_MIN_M: the slew rate's reach floor near the slew axis
@@ -330,17 +332,69 @@ def cartesian(
     return OK
 
 
+MOTION_FELL_BACK = -1  # cartesian_output: the motion kernel's FALLBACK (the stage not run)
+
+
+def cartesian_output(
+    M: MutableSequence[float],
+    A1: MutableSequence[float],
+    n1: int,
+    A2: MutableSequence[float],
+    n2: int,
+    run_stage: bool,
+    x0: float,
+    x1: float,
+    x2: float,
+    x3: float,
+    has_jd: bool,
+    jd0: float,
+    jd1: float,
+    jd2: float,
+    jd3: float,
+    theta1_meas: float,
+    r0: float,
+    r1: float,
+    r2: float,
+    r3: float,
+    moving: bool,
+    sag: float,
+    ya0: float,
+    ya1: float,
+    ya2: float,
+    ya3: float,
+    l3: float,
+    payload_kg: float,
+    theta2: float,
+) -> int:
+    """:func:`cartesian` and then, with ``run_stage``, the controller's output stage
+    (:func:`shaper_kernel.output_stage`: its block at ``M[BLOCK:]``, the shapers ``A1``, ``A2``)
+    on the four flows, in one call (a call's own cost is about 0.3 us). MOTION_FELL_BACK: the
+    envelope clamps, nothing changed; else the stage's code (OK without ``run_stage``)."""
+    code = cartesian(
+        M, x0, x1, x2, x3, has_jd, jd0, jd1, jd2, jd3, theta1_meas, r0, r1, r2, r3, moving, sag, ya0, ya1, ya2, ya3
+    )
+    if code != OK:
+        return MOTION_FELL_BACK
+    if not run_stage:
+        return OK
+    return output_stage(
+        M, BLOCK, A1, n1, A2, n2, M[OUT0 + 8], M[OUT0 + 9], M[OUT0 + 10], M[OUT0 + 11], l3, payload_kg, theta2
+    )
+
+
 __all__ = [
     "AX0",
     "AXIS_STATE",
     "BLOCK",
     "FALLBACK",
+    "MOTION_FELL_BACK",
     "OK",
     "OUT0",
     "OUT_SIZE",
     "SIZE",
     "axis_step",
     "cartesian",
+    "cartesian_output",
     "hypot",
     "ik",
     "measure",
