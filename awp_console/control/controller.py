@@ -183,7 +183,7 @@ class Controller:
             AxisDrive(hw.yaw_drive.flow_per_rad_m3, hw.yaw_drive.flow_per_rad_m3, v.yaw.max_flow_m3s),
         )
         g = c.axis
-        motion = motion_jit.fused_kernel() if self.kin.closed_form else None
+        motion = motion_jit.kernel() if self.kin.closed_form else None
         stage = motion_jit.output_kernel()
         # the compiled calls' one array (numba unboxes each array argument at about 0.2 us):
         # the motion block (P | AX | O, motion_kernel.cartesian), then the output stage's R | U | O
@@ -272,7 +272,7 @@ class Controller:
             self._motion_p = K[: mk.SIZE]
             self._motion_out = K[mk.OUT0 : mk.BLOCK]
             args = (K, sl._A, sl._n_g, li._A, li._n_g, False, *([0.0] * 4), False, *([0.0] * 5), *([0.0] * 4), False)
-            self._motion = entry_point(motion, *args, *([0.0] * 8))  # motion_kernel.cartesian_output
+            self._motion = entry_point(motion, *args, *([0.0] * 8))
             measure = motion_jit.measure_kernel()  # reads P, the array's head
             self._measure = entry_point(measure, K, 0.0, 0.0, 0.0, False) if measure is not None else None
         # the compiled output stage (shaper_kernel.output_stage: the ramp and both shapers; None: Python)
@@ -711,7 +711,7 @@ class Controller:
                 self.payload_kg,
                 theta2,
             )
-            if code != mk.MOTION_FELL_BACK:
+            if code != mk.FALLBACK:
                 o = self._motion_out.tolist()
                 self._x_d = _new(Pose, (o[0], o[1], o[2], o[3]))
                 self._j_d = _new(Joints, (o[4], o[5], o[6], o[7]))

@@ -32,7 +32,6 @@ def _compiled() -> dict[str, Callable[..., Any]] | None:
             mk.lever,
             mk.axis_step,
             mk.cartesian,
-            mk.cartesian_output,
             mk.measure,
             pk.quiet_tick,
             output_stage=shapers.output_stage,
@@ -42,16 +41,10 @@ def _compiled() -> dict[str, Callable[..., Any]] | None:
 
 
 def kernel() -> Callable[..., Any] | None:
-    """The compiled :func:`motion_kernel.cartesian`, or None (not wanted, or no numba)."""
+    """The compiled :func:`motion_kernel.cartesian` (the Cartesian tick, and the output stage
+    with it when asked), or None (not wanted, or no numba)."""
     f = _compiled() if jit_wanted() else None
     return f["cartesian"] if f is not None else None
-
-
-def fused_kernel() -> Callable[..., Any] | None:
-    """The compiled :func:`motion_kernel.cartesian_output` (the Cartesian tick and the output
-    stage in one call), or None (not wanted, or no numba)."""
-    f = _compiled() if jit_wanted() else None
-    return f["cartesian_output"] if f is not None else None
 
 
 def measure_kernel() -> Callable[..., Any] | None:
@@ -72,4 +65,4 @@ def output_kernel() -> Callable[..., Any] | None:
     return shapers.output_stage if shapers is not None else None
 
 
-__all__ = ["fused_kernel", "kernel", "measure_kernel", "output_kernel", "plausibility_kernel"]
+__all__ = ["kernel", "measure_kernel", "output_kernel", "plausibility_kernel"]

@@ -29,8 +29,8 @@ from awp_console.control.shaper_kernel import output_stage
 TWO_PI = 2.0 * math.pi
 DBL_MIN = 2.2250738585072014e-308  # sys.float_info.min
 RHO_MIN_M = 0.05  # kinematics._RHO_MIN_M: the slew rate's reach floor near the slew axis
-OK = 0
-FALLBACK = 1
+OK = 0  # (shaper_kernel.output_stage's OK, its codes > 0)
+FALLBACK = -1
 
 L = 0  # L_O0O1, m
 BOX = 1  # Kinematics._box: t1, t2, l3, t5 (lo, hi), z_lo, reach_hi (10 slots)
@@ -248,6 +248,11 @@ def axis_step(P: Sequence[float], AX: MutableSequence[float], i: int, y_d: float
 
 def cartesian(
     M: MutableSequence[float],
+    A1: MutableSequence[float],
+    g1: int,
+    A2: MutableSequence[float],
+    g2: int,
+    run_stage: bool,
     x0: float,
     x1: float,
     x2: float,
@@ -268,12 +273,18 @@ def cartesian(
     ya1: float,
     ya2: float,
     ya3: float,
+    l3_meas: float,
+    payload_kg: float,
+    theta2_meas: float,
 ) -> int:
     """One Cartesian tick from X_d (x0..x3) at the operator's rate (r0..r3), the previous rigid
     Theta_d (``has_jd``: jd0..jd3), the measured theta1, sag and Y_a: X_d, Theta_d and the flows
     into ``O``; FALLBACK (``O`` and ``AX`` untouched) when the envelope clamps. ``M[:BLOCK]`` is
     P | AX | O, one array: numba unboxes each array argument of a call at about 0.2 us, a number
-    at 0.02 us. Compiled only (a slice of an array is a view)."""
+    at 0.02 us. Compiled only (a slice of an array is a view). With ``run_stage`` the
+    controller's output stage (:func:`shaper_kernel.output_stage`: its block at ``M[BLOCK:]``, the
+    shapers ``A1``, ``A2``, their tables' sizes ``g1``, ``g2``) then runs on the four flows at the measured l3, payload and theta2,
+    in the same call (a call's own cost is about 0.3 us), and its code is returned."""
     P, AX, O = M[:SIZE], M[AX0:OUT0], M[OUT0:BLOCK]
     dt = P[DT]
     jr_known = False
@@ -329,57 +340,9 @@ def cartesian(
     O[9] = axis_step(P, AX, 1, l_ab, lv * jr1, ya1)
     O[10] = axis_step(P, AX, 2, l3, jr2, ya2)
     O[11] = axis_step(P, AX, 3, t5, jr3, ya3)
-    return OK
-
-
-MOTION_FELL_BACK = -1  # cartesian_output: the motion kernel's FALLBACK (the stage not run)
-
-
-def cartesian_output(
-    M: MutableSequence[float],
-    A1: MutableSequence[float],
-    n1: int,
-    A2: MutableSequence[float],
-    n2: int,
-    run_stage: bool,
-    x0: float,
-    x1: float,
-    x2: float,
-    x3: float,
-    has_jd: bool,
-    jd0: float,
-    jd1: float,
-    jd2: float,
-    jd3: float,
-    theta1_meas: float,
-    r0: float,
-    r1: float,
-    r2: float,
-    r3: float,
-    moving: bool,
-    sag: float,
-    ya0: float,
-    ya1: float,
-    ya2: float,
-    ya3: float,
-    l3: float,
-    payload_kg: float,
-    theta2: float,
-) -> int:
-    """:func:`cartesian` and then, with ``run_stage``, the controller's output stage
-    (:func:`shaper_kernel.output_stage`: its block at ``M[BLOCK:]``, the shapers ``A1``, ``A2``)
-    on the four flows, in one call (a call's own cost is about 0.3 us). MOTION_FELL_BACK: the
-    envelope clamps, nothing changed; else the stage's code (OK without ``run_stage``)."""
-    code = cartesian(
-        M, x0, x1, x2, x3, has_jd, jd0, jd1, jd2, jd3, theta1_meas, r0, r1, r2, r3, moving, sag, ya0, ya1, ya2, ya3
-    )
-    if code != OK:
-        return MOTION_FELL_BACK
     if not run_stage:
         return OK
-    return output_stage(
-        M, BLOCK, A1, n1, A2, n2, M[OUT0 + 8], M[OUT0 + 9], M[OUT0 + 10], M[OUT0 + 11], l3, payload_kg, theta2
-    )
+    return output_stage(M, BLOCK, A1, g1, A2, g2, O[8], O[9], O[10], O[11], l3_meas, payload_kg, theta2_meas)
 
 
 __all__ = [
@@ -387,14 +350,12 @@ __all__ = [
     "AXIS_STATE",
     "BLOCK",
     "FALLBACK",
-    "MOTION_FELL_BACK",
     "OK",
     "OUT0",
     "OUT_SIZE",
     "SIZE",
     "axis_step",
     "cartesian",
-    "cartesian_output",
     "hypot",
     "ik",
     "measure",
