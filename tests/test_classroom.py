@@ -257,7 +257,7 @@ def test_a_station_at_rest_still_gets_a_new_alarm_at_once(room):
     key = frame_key(snap, c)
     assert frame_key(replace(snap), c) == key  # the same picture: nothing to send
     assert frame_key(replace(snap, faults=snap.faults + ("loop tick failed: X",)), c) != key
-    st = replace(snap.status, alarms=snap.status.alarms + ("TILT: chassis tilt beyond the limit",))
+    st = snap.status._replace(alarms=snap.status.alarms + ("TILT: chassis tilt beyond the limit",))
     assert frame_key(replace(snap, status=st), c) != key
-    st = replace(snap.status, estop_latched=not snap.status.estop_latched)
+    st = snap.status._replace(estop_latched=not snap.status.estop_latched)
     assert frame_key(replace(snap, status=st), c) != key

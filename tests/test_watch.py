@@ -121,9 +121,7 @@ def test_state_reads_the_controllers_reason_and_active_faults_when_it_has_them()
     assert s["holder"] == "browser 3" and s["enabled"] and s["demands"]["lift_m3s"] > 0
     assert s["reason"] == getattr(snap.status, "reason", None) or "enabled"
     assert "INPUT FAULT x" in s["alarms"] and json.dumps(s, allow_nan=False)
-    later = dataclasses.replace(
-        snap.status, reason="command stale", faults_active=(Fault(5001, 2, "lift laser erratic"),)
-    )
+    later = snap.status._replace(reason="command stale", faults_active=(Fault(5001, 2, "lift laser erratic"),))
     s = state_dict(dataclasses.replace(snap, status=later), None, "enabled")
     assert s["reason"] == "command stale" and s["faults"] == ["lift laser erratic (SPN 5001 FMI 2)"]
     assert state_dict(None, None, "waiting")["joints"] is None

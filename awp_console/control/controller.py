@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 
@@ -106,13 +106,13 @@ class OperatorCommand:
 NEUTRAL_COMMAND = OperatorCommand()
 
 
-@dataclass(slots=True)
-class ControllerStatus:
+class ControllerStatus(NamedTuple):
     """What the console and experiments may show about the ECU's state after a tick.
 
-    A new instance every tick; treat it as read-only (not frozen: a frozen dataclass of this size
-    costs ~10 us to build, a fifth of the tick budget). Derived views (``tip``, ``omega_n``,
-    ``zeta``, ``delay_s``) are computed when read, not every tick."""
+    A new instance every tick, immutable (a named tuple: built from one tuple in 0.2 us, where a
+    slotted dataclass of this size takes 0.9 us and a frozen one 10 us; ``_replace`` makes a
+    changed copy). Derived views (``tip``, ``omega_n``, ``zeta``, ``delay_s``) are computed when
+    read, not every tick."""
 
     t_s: float
     mode: str
@@ -599,28 +599,31 @@ class Controller:
                 if not cmd.enable
                 else "stopped"
             )
-        self.status = ControllerStatus(
-            t_s,
-            self._mode,
-            motion,
-            j_a,
-            y_a,
-            sag,
-            self._x_d,
-            u_t,
-            u_s,
-            shaping,
-            self._shaper_kind,
-            self.sdc,
-            self.payload_kg,
-            self._estop_latched,
-            clamped,
-            tuple(alarms) if alarms else (),
-            self._faults_t,
-            self.kin,
-            reason,
-            active,
-            self._notes,
+        self.status = _new(
+            ControllerStatus,
+            (
+                t_s,
+                self._mode,
+                motion,
+                j_a,
+                y_a,
+                sag,
+                self._x_d,
+                u_t,
+                u_s,
+                shaping,
+                self._shaper_kind,
+                self.sdc,
+                self.payload_kg,
+                self._estop_latched,
+                clamped,
+                tuple(alarms) if alarms else (),
+                self._faults_t,
+                self.kin,
+                reason,
+                active,
+                self._notes,
+            ),
         )
         return _new(ValveDemands, (u_s[0], u_s[1], u_s[2], u_s[3], t_s))
 
