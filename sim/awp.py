@@ -236,7 +236,7 @@ class AwpPlant(StateView, PlantBase):
             [ch.rng if ch.noise > 0.0 or i == L.C_VALVE else None for i, ch in enumerate(chans)]
             + [acc.rng if acc.noise > 0.0 else None],
             per_sample,
-            self._k.box_muller,
+            self._k.noise_refill,
             [0] * len(chans) + [3],
         )
         # what the ECU sees before the first reading arrives (the channels' initial readings)
@@ -251,6 +251,7 @@ class AwpPlant(StateView, PlantBase):
         S[L.YAW_HIST], S[L.YAW_HIST + 1] = acc.yaw_hist
         self._acc_q = np.zeros(L.ACC_Q_LEN) if self.compiled else [0.0] * L.ACC_Q_LEN  # (sim.plant_step.queue_accel)
         self._acc_q[L.ACC_LAT] = acc.latency
+        self._views()
         self._acc_due = 0  # the queue's samples due and not handed out
         self._every_accel, self._every_sample = prm.every[1], prm.every[2]
         self.noise.ensure(1)
@@ -311,6 +312,15 @@ class AwpPlant(StateView, PlantBase):
         noise = self.noise
         parts = (self.S, self.P, self.TL, self.TS, self._EA, noise.Z, noise.H, self._acc_q)
         self._arena, (self.S, self.P, self.TL, self.TS, self._EA, noise.Z, noise.H, self._acc_q) = pack(parts)
+        self._views()
+
+    def _views(self) -> None:
+        """What the per-tick reads index, S and the accelerometer's queue: compiled, memoryviews
+        (an element as a float, a slice's tolist, each at about half numpy's cost)."""
+        if self.compiled:
+            self._sv, self._qv = memoryview(self.S), memoryview(self._acc_q)
+        else:
+            self._sv, self._qv = self.S, self._acc_q
 
     def accel_due(self) -> tuple[AccelSample, ...]:
         """The accelerometer samples whose latency is over now, taken from the queue (what
@@ -319,7 +329,7 @@ class AwpPlant(StateView, PlantBase):
         if not m:
             return ()
         self._acc_due = 0
-        q = self._acc_q
+        q = self._qv
         r = int(q[L.ACC_R])
         q[L.ACC_R] = r + m  # handed out
         o = L.ACC_RING + (r % L.ACC_CAP) * L.ACC_OUT
@@ -343,11 +353,10 @@ class AwpPlant(StateView, PlantBase):
     def sensor_frame(self) -> SensorFrame:
         """What the ECU sees now: the readings the step's latency queues show
         (:func:`sim.plant_step.poll`), the accelerometer samples due since the last call."""
-        S = self.S  # (t_s's arithmetic, without its call)
+        S = self._sv
+        now, v = S[L.N] * self.dt, S[L.VIS : L.VIS + L.VIS_LEN]  # (now: t_s's arithmetic, without its call)
         if self.compiled:
-            now, v = S.item(L.N) * self.dt, S[L.VIS : L.VIS + L.VIS_LEN].tolist()
-        else:
-            now, v = S[L.N] * self.dt, S[L.VIS : L.VIS + L.VIS_LEN]
+            v = v.tolist()
         acc = self.accel_due()
         ts = v[10]
         new = _new  # the named tuples made without their Python-level __new__ (every field given)

@@ -2,9 +2,12 @@
 successive ``rng.gauss(0.0, 1.0)`` calls (and :func:`sim.sensors.refill_normals`) would give,
 drawn ahead into a buffer the step reads with a cursor.
 
-Compiled, the uniform numbers come in bulk from ``rng.getrandbits`` (the same Mersenne Twister
-words ``rng.random()`` uses, in the same order) and the Box-Muller pairs are made by
-:func:`box_muller`; as Python, from ``rng.random()``. Either way the stream is ``rng.gauss``'s.
+As Python, the uniform numbers come from ``rng.random()``. Compiled, every channel is refilled
+in one call (:func:`refill`) from a copy of its generator's Mersenne Twister state, taken at the
+start: :func:`genrand` is CPython's ``genrand_uint32`` (the words ``rng.random()`` takes, two a
+number, in the same order), so the stream is ``rng.gauss``'s either way; the generators
+themselves are not drawn from again. (The words from ``rng.getrandbits``, through a Python int,
+and a compiled call per channel took a refill 1.8x as long: ~2 us of the twin's 10 ms tick.)
 """
 
 from __future__ import annotations
@@ -16,19 +19,66 @@ import numpy as np
 
 TWOPI = 2.0 * pi
 BLOCK = 1024  # deviates drawn per refill (at least)
+MT_N, MT_M = 624, 397  # the Mersenne Twister's state words, its shift
+MT_UPPER, MT_LOWER, MT_MATRIX = 0x80000000, 0x7FFFFFFF, 0x9908B0DF
 
 
-def box_muller(words, out, o: int) -> None:
-    """Deviates from 32-bit words (4 per pair, as random.random() takes two words per
-    number): out[o], out[o + 1], ... = the rng.gauss stream (random.gauss's arithmetic)."""
-    for i in range(len(words) // 4):
-        w = 4 * i
-        r1 = ((words[w] >> 5) * 67108864.0 + (words[w + 1] >> 6)) * (1.0 / 9007199254740992.0)
-        r2 = ((words[w + 2] >> 5) * 67108864.0 + (words[w + 3] >> 6)) * (1.0 / 9007199254740992.0)
-        x2pi = r1 * TWOPI
-        g2rad = sqrt(-2.0 * log(1.0 - r2))
+def _mix(a: int, b: int, c: int) -> int:
+    """One word of the Mersenne Twister's next state: from a word, its successor and the word
+    MT_M on."""
+    y = (a & MT_UPPER) | (b & MT_LOWER)
+    return c ^ (y >> 1) ^ (MT_MATRIX if y & 1 else 0)
+
+
+def _twist(mt) -> None:
+    """The next MT_N state words at once, in place (CPython's three loops: no index wraps)."""
+    for kk in range(MT_N - MT_M):
+        mt[kk] = _mix(mt[kk], mt[kk + 1], mt[kk + MT_M])
+    for kk in range(MT_N - MT_M, MT_N - 1):
+        mt[kk] = _mix(mt[kk], mt[kk + 1], mt[kk + MT_M - MT_N])
+    mt[MT_N - 1] = _mix(mt[MT_N - 1], mt[0], mt[MT_M - 1])
+
+
+def genrand(mt) -> int:
+    """The next 32-bit word of the Mersenne Twister state ``mt`` (MT_N words, then the index, as
+    ``random.Random.getstate()[1]`` holds them; int64), as CPython's genrand_uint32."""
+    i = mt[MT_N]
+    if i >= MT_N:
+        _twist(mt)
+        i = 0
+    mt[MT_N] = i + 1
+    y = mt[i]
+    y ^= y >> 11
+    y ^= (y << 7) & 0x9D2C5680
+    y ^= (y << 15) & 0xEFC60000
+    return y ^ (y >> 18)
+
+
+def uniform(mt) -> float:
+    """random.random()'s number from the state ``mt``: a 53-bit fraction from two words."""
+    return ((genrand(mt) >> 5) * 67108864.0 + (genrand(mt) >> 6)) * (1.0 / 9007199254740992.0)
+
+
+def draw(mt, out, o: int, k: int) -> None:
+    """out[o : o + k] = the next k (even) deviates of ``mt``'s stream (random.gauss's arithmetic)."""
+    for i in range(k // 2):
+        x2pi = uniform(mt) * TWOPI
+        g2rad = sqrt(-2.0 * log(1.0 - uniform(mt)))
         out[o + 2 * i] = cos(x2pi) * g2rad
         out[o + 2 * i + 1] = sin(x2pi) * g2rad
+
+
+def refill(Z, H, fill, MT, k) -> None:
+    """Every channel c with k[c] >= 0: its unread deviates moved to the front of Z[c], then k[c]
+    more drawn from MT[c] after them, the cursor H[c] back at 0."""
+    for c in range(len(k)):
+        if k[c] < 0:
+            continue
+        h, left = H[c], fill[c] - H[c]
+        for j in range(left):  # forward: the source is never behind the destination
+            Z[c, j] = Z[c, h + j]
+        draw(MT[c], Z[c], left, k[c])
+        H[c], fill[c] = 0, left + k[c]
 
 
 class NoiseStreams:
@@ -41,7 +91,7 @@ class NoiseStreams:
         self,
         rngs: list[random.Random | None],
         per_sample: list[int],
-        compiled_bm=None,
+        compiled_refill=None,
         per_accel: list[int] | None = None,
     ):
         for r in rngs:
@@ -49,15 +99,18 @@ class NoiseStreams:
                 raise ValueError("noise stream: the generator holds a pending gauss() deviate")
         self.rngs, self.per_sample = rngs, per_sample
         self.per_accel = per_accel or [0] * len(rngs)
-        self.bm = compiled_bm  # the compiled box_muller, or None: Python lists
+        self.refill = compiled_refill  # the compiled refill, or None: Python lists
         n = len(rngs)
-        self.fill = [0] * n  # deviates in each buffer
-        if self.bm is None:
+        if self.refill is None:
+            self.fill: list | np.ndarray = [0] * n  # deviates in each buffer
             self.Z: list | np.ndarray = [[] for _ in range(n)]
             self.H: list | np.ndarray = [0] * n
         else:
+            self.fill = np.zeros(n, dtype=np.int64)
             self.Z = np.zeros((n, 4 * BLOCK))
             self.H = np.zeros(n, dtype=np.int64)
+            none = (0,) * (MT_N + 1)
+            self.MT = np.array([none if r is None else r.getstate()[1] for r in rngs], dtype=np.int64)
         self.budget = 0  # sample events covered
         self.budget_accel = 0  # accelerometer events covered
 
@@ -65,37 +118,49 @@ class NoiseStreams:
         if samples <= self.budget and accels <= self.budget_accel:
             return
         want, want_a = max(samples, BLOCK // 4), max(accels, BLOCK // 4)
+        k = self._counts(want, want_a)
+        if self.refill is None:
+            self._draw_python(k)
+        else:
+            self._draw_compiled(k)
+        self.budget, self.budget_accel = want, want_a
+
+    def _counts(self, want: int, want_a: int) -> list[int]:
+        """Deviates to draw per channel for ``want`` sample and ``want_a`` accelerometer events
+        (-1: the channel takes none): a block more than they need, in pairs; none if the buffer
+        holds that already (the load cell's channel, read on one sample event in ten, keeps a long
+        rest after a long step)."""
+        out = []
         for c, rng in enumerate(self.rngs):
             need = want * self.per_sample[c] + want_a * self.per_accel[c]
             if rng is None or need == 0:
+                out.append(-1)
                 continue
-            h = int(self.H[c])
-            left = self.fill[c] - h
-            # draw a block more than needed, in pairs; none if the buffer holds that already (the
-            # load cell's channel, read on one sample event in ten, keeps a long rest after a long step)
-            k = max(0, need - left + BLOCK)
-            k += k % 2
-            if self.bm is None:
-                z = self.Z[c][h : self.fill[c]]
-                random_ = rng.random
-                for _ in range(k // 2):
-                    x2pi = random_() * TWOPI
-                    g2rad = sqrt(-2.0 * log(1.0 - random_()))
-                    z.append(cos(x2pi) * g2rad)
-                    z.append(sin(x2pi) * g2rad)
-                self.Z[c] = z
-            else:
-                Z = self.Z
-                if left + k > Z.shape[1]:
-                    Z = np.zeros((Z.shape[0], 2 * (left + k)))
-                    Z[:, : self.Z.shape[1]] = self.Z
-                    self.Z = Z
-                Z[c, :left] = Z[c, h : self.fill[c]].copy()
-                words = np.frombuffer(rng.getrandbits(64 * k).to_bytes(8 * k, "little"), dtype="<u4")
-                self.bm(words, Z[c], left)
-            self.H[c] = 0
-            self.fill[c] = left + k
-        self.budget, self.budget_accel = want, want_a
+            k = max(0, need - (int(self.fill[c]) - int(self.H[c])) + BLOCK)
+            out.append(k + k % 2)
+        return out
+
+    def _draw_python(self, k: list[int]) -> None:
+        for c, rng in enumerate(self.rngs):
+            if k[c] < 0:
+                continue
+            z = self.Z[c][self.H[c] : self.fill[c]]
+            random_ = rng.random
+            for _ in range(k[c] // 2):
+                x2pi = random_() * TWOPI
+                g2rad = sqrt(-2.0 * log(1.0 - random_()))
+                z.append(cos(x2pi) * g2rad)
+                z.append(sin(x2pi) * g2rad)
+            self.Z[c], self.H[c], self.fill[c] = z, 0, len(z)
+
+    def _draw_compiled(self, k: list[int]) -> None:
+        ka = np.array(k, dtype=np.int64)
+        width = int(np.max(self.fill - self.H + ka))
+        if width > self.Z.shape[1]:  # a larger buffer (the plant's arena follows: sim.awp)
+            Z = np.zeros((self.Z.shape[0], 2 * width))
+            Z[:, : self.Z.shape[1]] = self.Z
+            self.Z = Z
+        self.refill(self.Z, self.H, self.fill, self.MT, ka)
 
     def used(self, samples: int, accels: int = 0) -> None:
         self.budget -= samples

@@ -25,7 +25,7 @@ class Kernels(NamedTuple):
     poll: Callable
     queue_accel: Callable
     run: Callable | None  # the step on the plant's arena (sim.plant_arena); None: the Python step, on lists
-    box_muller: Callable | None  # None: the noise streams are drawn as Python
+    noise_refill: Callable | None  # None: the noise streams are drawn as Python
     compiled: bool
 
 
@@ -70,7 +70,9 @@ def compiled() -> Kernels | None:
     advance = jit(plant_step.advance, refresh=refresh, stroke_increment=stroke, sample=sample, poll=poll)
     queue = jit(plant_step.queue_accel)
     run = jit(plant_arena.run, advance=advance, queue_accel=queue)
-    return Kernels(advance, refresh, sample, poll, queue, run, jit(noise_streams.box_muller), True)
+    genrand = jit(noise_streams.genrand, _twist=jit(noise_streams._twist, _mix=jit(noise_streams._mix)))
+    draw = jit(noise_streams.draw, uniform=jit(noise_streams.uniform, genrand=genrand))
+    return Kernels(advance, refresh, sample, poll, queue, run, jit(noise_streams.refill, draw=draw), True)
 
 
 def kernels(jit: bool | None = None) -> Kernels:

@@ -3,6 +3,8 @@ step give the same frames, accelerometer samples and truth on runs through the g
 
 from __future__ import annotations
 
+import random
+
 import pytest
 
 from awp_console.config import load_machine
@@ -81,3 +83,28 @@ def _poll_after(plant, steps_s):
     for dt in steps_s:
         plant.step(dt)
     return plant.sensor_frame().accel
+
+
+def test_compiled_noise_is_the_generators_gauss_stream():
+    """The compiled refill (its own Mersenne Twister, from the generator's state) gives what
+    rng.gauss gives, across the twister's regenerations of its 624 words, for a generator that
+    drew before, a channel read partly and one without noise."""
+    from awp_console.sim.noise_streams import NoiseStreams
+    from awp_console.sim.plant_jit import compiled
+
+    def generators():
+        g = [random.Random(7), None, random.Random(8)]
+        g[2].random()  # the twister's index is odd
+        return g
+
+    streams = NoiseStreams(generators(), [1, 0, 3], compiled().noise_refill)
+    oracle = generators()
+    for round_ in range(4):
+        streams.ensure(600 * (round_ + 1))
+        for c in (0, 2):
+            h, f = int(streams.H[c]), int(streams.fill[c])
+            got = streams.Z[c, h:f].tolist()
+            taken = f if c == 0 else h + (f - h) // 3  # channel 2 leaves a rest for the next refill
+            assert got[: taken - h] == [oracle[c].gauss(0.0, 1.0) for _ in range(taken - h)]
+            streams.H[c] = taken
+        streams.used(streams.budget)
