@@ -61,6 +61,9 @@ if _FRAME_FIELDS != (
 ):  # fmt: skip
     raise ImportError(f"sim.awp: SensorFrame's fields changed to {_FRAME_FIELDS}; update AwpPlant.sensor_frame")
 _FRAME_SLOTS = tuple(getattr(SensorFrame, name).__set__ for name in _FRAME_FIELDS)
+# what the ECU sees (sim.plant_step.poll), then the sample record each latency group shows
+_VIS = slice(L.VIS, L.VIS_SEQ + len(L.VIS_GROUPS))
+_LOAD_SEQ = L.VIS_SEQ + L.VIS_GROUPS.index("load_cell") - L.VIS
 
 
 class LazyTruth(Truth):
@@ -116,7 +119,7 @@ class AwpPlant(StateView, PlantBase):
         self._initial = initial
         self.reset(initial, self._payload0)
         # compiled: the step's entry point for the arena, loaded (or compiled) now, not in the first run_steps
-        self._run = entry_point(self._k.run, np.empty(0), 0) if self.compiled else None
+        self._run = entry_point(self._k.run, np.empty(0), 0, 0) if self.compiled else None
 
     # -- the state vector's set-up --------------------------------------------------------
     def _invalidate_modal(self) -> None:
@@ -252,7 +255,8 @@ class AwpPlant(StateView, PlantBase):
         self._acc_q = np.zeros(L.ACC_Q_LEN) if self.compiled else [0.0] * L.ACC_Q_LEN  # (sim.plant_step.queue_accel)
         self._acc_q[L.ACC_LAT] = acc.latency
         self._views()
-        self._acc_due = 0  # the queue's samples due and not handed out
+        self._acc_r = self._acc_d = 0  # the queue's first sample to hand out, its first not due
+        self._load_seq, self._load = None, None  # the load cell's last reading in a frame, its record
         self._every_accel, self._every_sample = prm.every[1], prm.every[2]
         self.noise.ensure(1)
         self._buffers(1)
@@ -284,11 +288,11 @@ class AwpPlant(StateView, PlantBase):
             self._prepare(n)
         self._n_ok -= n
         if self._run is not None:
-            self._acc_due = self._run(self._arena, n)
+            self._acc_r, self._acc_d = self._run(self._arena, n, self._acc_r)
         else:  # the Python step, on the plant's lists
             S = self.S
             na = self._k.advance(S, self.P, self.TL, self.TS, n, self._EA, self.noise.Z, self.noise.H)[0]
-            self._acc_due = self._k.queue_accel(self._acc_q, self._EA, na, S[L.N] * self.dt)
+            self._acc_r, self._acc_d = self._k.queue_accel(self._acc_q, self._EA, na, S[L.N] * self.dt, self._acc_r)
         if self.faults.active:  # (the dict, not PlantFaults.__bool__: one call less per tick)
             self.faults.after_steps(self, n * self.dt)
 
@@ -325,18 +329,15 @@ class AwpPlant(StateView, PlantBase):
     def accel_due(self) -> tuple[AccelSample, ...]:
         """The accelerometer samples whose latency is over now, taken from the queue (what
         :meth:`sensor_frame` reports as ``accel``; a sample is reported once)."""
-        m = self._acc_due
-        if not m:
+        r, d = self._acc_r, self._acc_d
+        if r == d:
             return ()
-        self._acc_due = 0
-        q = self._qv
-        r = int(q[L.ACC_R])
-        q[L.ACC_R] = r + m  # handed out
+        self._acc_r = d
         o = L.ACC_RING + (r % L.ACC_CAP) * L.ACC_OUT
-        rec = q[o : o + m * L.ACC_OUT]
+        rec = self._qv[o : o + (d - r) * L.ACC_OUT]
         if self.compiled:
             rec = rec.tolist()
-        if m == 2:  # a 200 Hz accelerometer read at 100 Hz: written out, half the cost of the loop
+        if d - r == 2:  # a 200 Hz accelerometer read at 100 Hz: written out, half the cost of the loop
             return (
                 _new(AccelSample, (rec[0], rec[1], rec[2], rec[3])),
                 _new(AccelSample, (rec[4], rec[5], rec[6], rec[7])),
@@ -354,7 +355,7 @@ class AwpPlant(StateView, PlantBase):
         """What the ECU sees now: the readings the step's latency queues show
         (:func:`sim.plant_step.poll`), the accelerometer samples due since the last call."""
         S = self._sv
-        now, v = S[L.N] * self.dt, S[L.VIS : L.VIS + L.VIS_LEN]  # (now: t_s's arithmetic, without its call)
+        now, v = S[L.N] * self.dt, S[_VIS]  # (now: t_s's arithmetic, without its call)
         if self.compiled:
             v = v.tolist()
         acc = self.accel_due()
@@ -377,7 +378,9 @@ class AwpPlant(StateView, PlantBase):
                 new(ValveStatus, (v[14], v[21], v[22], 0, ts)),
             ),
         )
-        s7(f, new(Reading, (v[8], v[9])))
+        if v[_LOAD_SEQ] != self._load_seq:  # a new load reading (10 Hz): the last one's Reading kept till then
+            self._load_seq, self._load = v[_LOAD_SEQ], new(Reading, (v[8], v[9]))
+        s7(f, self._load)
         s8(f, new(Reading, (self.sensors.tilt_deg, now)))  # the chassis tilt sensor
         faults = self.faults
         return faults.frame(f) if faults.active else f  # what the instructor broke (sim/faults.py)

@@ -40,10 +40,10 @@ def pack(parts: tuple[np.ndarray, ...]) -> tuple[np.ndarray, tuple[np.ndarray, .
     return A, tuple(views)
 
 
-def run(A, n: int) -> int:
+def run(A, n: int, r: int) -> tuple[int, int]:
     """``n`` plant steps (:func:`sim.plant_step.advance`) on the arena ``A``; the accelerometer's
-    records then join its queue: :func:`sim.plant_step.queue_accel`'s count, at the plant's time
-    after them."""
+    records then join its queue (:func:`sim.plant_step.queue_accel`, at the plant's time after
+    them, ``r`` records handed out)."""
     s, p, tl, ts, ea, z, h, q, end = (
         int(A[0]), int(A[1]), int(A[2]), int(A[3]), int(A[4]), int(A[5]), int(A[6]), int(A[7]), int(A[8])
     )  # fmt: skip
@@ -52,4 +52,4 @@ def run(A, n: int) -> int:
     TS = A[ts:ea].reshape((int(A[TS_SHAPE]), int(A[TS_SHAPE + 1]), int(A[TS_SHAPE + 2])))
     Z = A[z:h].reshape((int(A[Z_SHAPE]), int(A[Z_SHAPE + 1])))
     na = advance(S, P, TL, TS, n, EA, Z, A[h:q].view(np.int64))[0]
-    return queue_accel(A[q:end], EA, na, S[N] * P[DT])
+    return queue_accel(A[q:end], EA, na, S[N] * P[DT], r)

@@ -104,12 +104,12 @@ SAMPLE_REC = 19  # t, lift, tele, slew, yaw readings, load sampled (0/1), load, 
 TRUE_REC = 18  # noise-free: t, l_AB, tele, slew, yaw, 4 flows, 4 x (p_a, p_b), n (the reference step)
 
 # -- the accelerometer's latency queue Q (sim.plant_step.queue_accel) ------------------------------
-# counts of records since the reset: pushed, handed out (or dropped: the oldest beyond ACC_CAP
-# go, as sim.sensors.AccelChannel's), due by the plant's time; then the latency, s, and the ring
-# of the last ACC_CAP records (ACC_OUT each), written twice over (slot i and i + ACC_CAP) so that
-# any ACC_CAP consecutive records lie back to back
-ACC_W, ACC_R, ACC_D, ACC_LAT = 0, 1, 2, 3
-ACC_RING = 4
+# counts of records since the reset: pushed, due by the plant's time (the count handed out is the
+# caller's); then the latency, s, and the ring of the last ACC_CAP records (ACC_OUT each; the
+# oldest beyond go, as from sim.sensors.AccelChannel's deque), written twice over (slot i and
+# i + ACC_CAP) so that any ACC_CAP consecutive records lie back to back
+ACC_W, ACC_D, ACC_LAT = 0, 1, 2
+ACC_RING = 3
 ACC_CAP = AccelChannel.MAX_BACKLOG
 ACC_Q_LEN = ACC_RING + 2 * ACC_CAP * ACC_OUT
 

@@ -34,7 +34,6 @@ from awp_console.sim.plant_layout import (
     ACC_LSB,
     ACC_NOISE,
     ACC_OUT,
-    ACC_R,
     ACC_RING,
     ACC_W,
     AT_STOP,
@@ -192,24 +191,24 @@ def poll(S, P, now: float) -> None:
             S[VIS + 2 * g], S[VIS + 2 * g + 1] = S[o + f], S[o]
 
 
-def queue_accel(Q, EA, na: int, now: float) -> int:
+def queue_accel(Q, EA, na: int, now: float, r: int) -> tuple[int, int]:
     """The accelerometer's ``na`` records in ``EA`` (t, ax, ay, az) into its latency queue ``Q``
     (:data:`~sim.plant_layout.ACC_W` ...), then the count due at ``now`` (a record is due at
-    t + latency; sim.sensors.AccelChannel.poll's test). Returns how many are due and not handed
-    out (from ``Q[ACC_R]`` on)."""
+    t + latency; sim.sensors.AccelChannel.poll's test). ``r`` records were handed out; returns
+    (the first record to hand out, the first not due): r, or later if the ring dropped it."""
     w = int(Q[ACC_W])
     for i in range(max(0, na - ACC_CAP), na):  # the older ones would be dropped at once
         o, e = ACC_RING + ((w + i) % ACC_CAP) * ACC_OUT, i * ACC_OUT
         for j in range(ACC_OUT):
             Q[o + j] = Q[o + ACC_CAP * ACC_OUT + j] = EA[e + j]
     w += na
-    r = max(int(Q[ACC_R]), w - ACC_CAP)
+    r = max(r, w - ACC_CAP)
     d = max(int(Q[ACC_D]), r)
     lim, lat = now + 1e-9, Q[ACC_LAT]
     while d < w and Q[ACC_RING + (d % ACC_CAP) * ACC_OUT] + lat <= lim:
         d += 1
-    Q[ACC_W], Q[ACC_R], Q[ACC_D] = w, r, d
-    return d - r
+    Q[ACC_W], Q[ACC_D] = w, d
+    return r, d
 
 
 def advance(S, P, TL, TS, n, EA, Z, H):
