@@ -108,3 +108,18 @@ def test_compiled_noise_is_the_generators_gauss_stream():
             assert got[: taken - h] == [oracle[c].gauss(0.0, 1.0) for _ in range(taken - h)]
             streams.H[c] = taken
         streams.used(streams.budget)
+
+
+@pytest.mark.parametrize("jit", [True, False])
+def test_frames_load_reading_is_the_one_the_ecu_sees(machine, jit):
+    """The frame keeps the load cell's Reading while its sample record is the same: the value is
+    still the one the step shows each tick (the first record replaces the initial reading at the
+    same time stamp, t = 0), through payload changes and a reset."""
+    plant = AwpPlant(machine, seed=7, jit=jit)
+    for k in range(400):
+        if k in (50, 120):
+            plant.set_payload(k)
+        if k == 200:
+            plant.reset(payload_kg=0.0)
+        plant.step(0.01)
+        assert repr(plant.sensor_frame().load_kg.value) == repr(plant.reading_value(4))
