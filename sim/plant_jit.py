@@ -10,12 +10,11 @@ from __future__ import annotations
 
 import functools
 import os
-import types
 from collections.abc import Callable
 from typing import NamedTuple
 
-from awp_console.jit import njit_cached
-from awp_console.sim import boom_modes, hydraulics, noise_streams, plant_arena, plant_step, port_pressures
+from awp_console.jit import cache_named, njit_cached, sources_digest
+from awp_console.sim import boom_modes, hydraulics, noise_streams, plant_arena, plant_layout, plant_step, port_pressures
 
 
 class Kernels(NamedTuple):
@@ -53,12 +52,17 @@ def compiled() -> Kernels | None:
     except ImportError:
         return None
 
+    # the set's functions call each other across these files: each is cached under a name that
+    # follows all of them (awp_console.jit.sources_digest; numba checks only a function's own file)
+    digest = sources_digest(
+        m.__name__
+        for m in (hydraulics, boom_modes, port_pressures, plant_layout, plant_step, plant_arena, noise_streams)
+    )
+
     def jit(fn, **names):
         g = dict(fn.__globals__)
         g.update(names)
-        f = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
-        f.__qualname__, f.__module__ = fn.__qualname__, fn.__module__
-        return njit_cached(f)
+        return njit_cached(cache_named(fn, g, digest))
 
     stroke = jit(hydraulics.stroke_increment)
     modal = jit(boom_modes.refresh_modal)
