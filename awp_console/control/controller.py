@@ -269,7 +269,6 @@ class Controller:
                 (a._k for a in self.axes),
                 c.deflection,
             )
-            self._motion_p = K[: mk.SIZE]
             self._motion_out = K[mk.OUT0 : mk.BLOCK]
             args = (K, sl._A, sl._n_g, li._A, li._n_g, False, *([0.0] * 4), False, *([0.0] * 5), *([0.0] * 4), False)
             self._motion = entry_point(motion, *args, *([0.0] * 8))
@@ -525,6 +524,10 @@ class Controller:
         self._notes = ()
         slew_s, lift_s = self._slew_shaper, self._lift_shaper
         stage = self._output
+        # the compiled output stage runs unless e-stop bypasses it or a kind switch is pending
+        compiled_stage = (
+            stage is not None and not self._estop_latched and slew_s._pending is None and lift_s._pending is None
+        )
         staged: int | None = None  # the output stage's code, when the Cartesian kernel ran it
         if self._estop_latched:
             target = _ZERO4
@@ -537,13 +540,10 @@ class Controller:
             target = self._open_loop(cmd)
             self._x_d = None
         else:
-            fuse = stage is not None and slew_s._pending is None and lift_s._pending is None
-            target, clamped, staged = self._cartesian(cmd, y_a, j_a, sag, l3, theta2, fuse)
+            target, clamped, staged = self._cartesian(cmd, y_a, j_a, sag, l3, theta2, compiled_stage)
 
         # rate limit U (bumpless mode switches, ramped stops), then shape lift and slew
-        if staged is not None or (
-            stage is not None and not self._estop_latched and slew_s._pending is None and lift_s._pending is None
-        ):
+        if compiled_stage:
             m = self.payload_kg  # eq. 14 scheduled on l3 and the payload estimate (load cell)
             if staged is not None:
                 code = staged
