@@ -362,6 +362,17 @@ class MachineLoop:
             out.append(self.step())
         return out
 
+    def run_for(self, seconds: float, command: OperatorCommand | None = None) -> Snapshot | None:
+        """:meth:`run` keeping none of the snapshots but the last (None: no tick): for a batch
+        that reads them through its listeners. Every tick's snapshot kept alive costs a tick
+        about 12 % more (a frame, a status and a truth each, never freed while the run lasts)."""
+        snap = None
+        for _ in range(int(round(seconds / self.dt_s))):
+            if command is not None:
+                self.set_command(command)
+            snap = self.step()
+        return snap
+
     # -- real-time pacing -------------------------------------------------------------------
     def start(self) -> None:
         """Run the loop paced to real time: in a background thread, or in its group's pacer."""

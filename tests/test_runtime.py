@@ -85,6 +85,27 @@ def test_run_with_a_command_holds_it_for_the_whole_run(loop):
     assert snaps[-1].demands.lift_m3s == pytest.approx(QMAX_LIFT)
 
 
+def test_run_for_ticks_as_run_does_and_keeps_only_the_last_snapshot():
+    """Two fresh twins, one driven by run and one by run_for: the listeners see the same ticks
+    (demands, status), and run_for's one snapshot is run's last."""
+    seen: dict[str, list] = {"run": [], "run_for": []}
+    last = {}
+    for how in seen:
+        link = TwinLink(MACHINE, seed=3)
+        lp = MachineLoop(MACHINE, link, Controller(MACHINE, shaper="tvzv"))
+        lp.add_listener(lambda s, out=seen[how]: out.append((s.t_s, s.demands, s.status.u_s, s.status.reason)))
+        if how == "run":
+            snaps = lp.run(1.5, LIFT) + lp.run(0.8)  # the second part unstamped: the command expires
+            last[how] = snaps[-1]
+        else:
+            assert lp.run_for(1.5, LIFT) is not None
+            last[how] = lp.run_for(0.8)
+            assert lp.run_for(0.004) is None  # rounds to no tick
+        link.close()
+    assert len(seen["run"]) == 230 and seen["run"] == seen["run_for"]
+    assert last["run"].demands == last["run_for"].demands and last["run_for"].status.reason == "command stale"
+
+
 def test_a_stale_command_that_is_not_enabled_is_plain_neutral(loop):
     loop.set_command(OperatorCommand("open_loop"))
     s = loop.run(1.0)[-1]

@@ -200,14 +200,13 @@ def run_move(machine: AwpMachine, mv: Move) -> Record:
     rec = Record()
     # at rest with enable held first, as an operator would: the shaper sees a flat history
     # (AxisShaper snaps its delay to the design value only on a tick with an unchanged command)
-    loop.run(REST_S, stop)
-    probe = TruthProbe(loop.link.plant, ax)
-    loop.add_listener(lambda s: _log(rec, s, ax, mv.axis, probe))
-    loop.run(mv.move_s, go)
+    loop.run_for(REST_S, stop)
+    loop.add_listener(RecordLogger(rec, TruthProbe(loop.link.plant, ax), ax))
+    loop.run_for(mv.move_s, go)
     rec.t_stop = loop.link.time_s
-    loop.run(mv.after_s, stop)
+    loop.run_for(mv.after_s, stop)
     while loop.link.time_s - rec.t_stop < mv.max_settle_s and not _settled_at_end(rec):
-        loop.run(2.0)
+        loop.run_for(2.0)
     return rec
 
 
@@ -224,8 +223,10 @@ class TruthProbe:
         from awp_console.sim import plant_layout as L
 
         self.plant, self.ax = plant, ax
-        self._n = L.CORE_LEN
         self._ql, self._qs, self._mode = L.QL, L.QS, L.MODE
+        # the head of the state vector that tips_of and flow_of read (half of it: tolist() of
+        # the rest was a third of a read)
+        self._n = 1 + max(L.POS + 3, L.TH2, L.QL, L.QS, L.MODE + 3, L.Y + 3, L.COMP + 7, L.AT_STOP + 3)
 
     def read(self) -> tuple:
         """(l3, q_lift, q_slew, w_lift, w_slew, z_lift, z_slew, tip, flow of the axis)."""
@@ -238,26 +239,33 @@ class TruthProbe:
         return l3, s[self._ql], s[self._qs], s[m], s[m + 2], s[m + 1], s[m + 3], tip, p.flow_of(s, self.ax)
 
 
-def _log(rec: Record, s, ax: int, axis: str, probe: TruthProbe) -> None:
-    st = s.status
-    rec.t.append(s.t_s)
-    rec.u.append(st.u[ax])
-    rec.u_s.append(st.u_s[ax])
-    rec.delay.append(st.delay_s[axis])
-    l3, q_lift, q_slew, w_lift, w_slew, z_lift, z_slew, tip, flow = probe.read()
-    rec.l3.append(l3)
-    rec.q_lift.append(q_lift)
-    rec.q_slew.append(q_slew)
-    rec.w_lift.append(w_lift)
-    rec.w_slew.append(w_slew)
-    rec.z_lift.append(z_lift)
-    rec.z_slew.append(z_slew)
-    rec.tip.append(tip)
-    rec.flow.append(flow)
-    j = st.joints
-    rec.theta15.append((j.theta1, j.theta5))
-    for a in s.frame.accel:
-        rec.accel.append((a.t_s, a.ax_mps2, a.ay_mps2, a.az_mps2))
+class RecordLogger:
+    """A loop listener appending each tick's snapshot and the twin's truth to a :class:`Record`
+    (its lists' appends bound once: a tick's logging is some 20 appends)."""
+
+    def __init__(self, rec: Record, probe: TruthProbe, ax: int):
+        self.probe, self.ax = probe, ax
+        self.shaping_delay = 4 if ax == 0 else 5  # ControllerStatus.shaping: (..., delay slew, delay lift)
+        r = rec
+        self._appends = tuple(
+            x.append for x in (r.l3, r.q_lift, r.q_slew, r.w_lift, r.w_slew, r.z_lift, r.z_slew, r.tip, r.flow)
+        )
+        self._t, self._u, self._u_s, self._delay = r.t.append, r.u.append, r.u_s.append, r.delay.append
+        self._theta15, self._accel = r.theta15.append, r.accel.append
+
+    def __call__(self, s) -> None:
+        st, ax = s.status, self.ax
+        self._t(s.t_s)
+        self._u(st.u[ax])
+        self._u_s(st.u_s[ax])
+        self._delay(st.shaping[self.shaping_delay])
+        for add, v in zip(self._appends, self.probe.read()):
+            add(v)
+        j = st.joints
+        self._theta15((j.theta1, j.theta5))
+        accel = self._accel
+        for a in s.frame.accel:
+            accel((a.t_s, a.ax_mps2, a.ay_mps2, a.az_mps2))
 
 
 def vibration(rec: Record):

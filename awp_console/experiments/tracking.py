@@ -196,7 +196,7 @@ def run_case(
     tr = Track([], [], [], [], [], 0, (), timed.scale, timed.flag)
     dt = loop.dt_s
     hold = OperatorCommand(mode="cartesian", enable=True, target=CartesianTarget(Pose(*first, 0.0)))
-    loop.run(HOLD_START_S, hold)
+    loop.run_for(HOLD_START_S, hold)
     t0 = loop.link.time_s
     n = int(round((timed.duration_s + HOLD_END_S) / dt))
     for _ in range(n):
