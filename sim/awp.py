@@ -53,14 +53,23 @@ __all__ = ["AwpPlant", "G", "LazyTruth", "PlantJoints", "Truth"]
 _new = tuple.__new__
 _TRUTH_FIELDS = tuple(f.name for f in dataclasses.fields(Truth))
 _object_new = object.__new__
-# SensorFrame's slots in field order: the frame is built by setting them (half the cost of the
-# frozen dataclass's __init__, which sets each field through object.__setattr__ by name)
 _FRAME_FIELDS = tuple(f.name for f in dataclasses.fields(SensorFrame))
 if _FRAME_FIELDS != (
     "t_s", "theta1_rad", "l_ab_m", "tele_stroke_m", "theta5_rad", "accel", "valves", "load_kg", "tilt_deg"
 ):  # fmt: skip
     raise ImportError(f"sim.awp: SensorFrame's fields changed to {_FRAME_FIELDS}; update AwpPlant.sensor_frame")
-_FRAME_SLOTS = tuple(getattr(SensorFrame, name).__set__ for name in _FRAME_FIELDS)
+
+
+class _FrameDraft(SensorFrame):
+    """A :class:`SensorFrame` being filled in: its layout without the frozen ``__setattr__``, so
+    that :meth:`AwpPlant.sensor_frame` sets the fields as plain slot stores (a third of the cost
+    of calling each slot's descriptor), then makes it a SensorFrame (``__class__``: same layout)."""
+
+    __slots__ = ()
+    __setattr__ = object.__setattr__  # (both: only then does the type take object's C-level setattr)
+    __delattr__ = object.__delattr__
+
+
 # what the ECU sees (sim.plant_step.poll), then the sample record each latency group shows
 _VIS = slice(L.VIS, L.VIS_SEQ + len(L.VIS_GROUPS))
 _LOAD_SEQ = L.VIS_SEQ + L.VIS_GROUPS.index("load_cell") - L.VIS
@@ -361,26 +370,23 @@ class AwpPlant(StateView, PlantBase):
         acc = self.accel_due()
         ts = v[10]
         new = _new  # the named tuples made without their Python-level __new__ (every field given)
-        f = _object_new(SensorFrame)  # every field set below, in SensorFrame's order
-        s0, s1, s2, s3, s4, s5, s6, s7, s8 = _FRAME_SLOTS
-        s0(f, now)
-        s1(f, new(Reading, (v[0], v[1])))
-        s2(f, new(Reading, (v[2], v[3])))
-        s3(f, new(Reading, (v[4], v[5])))
-        s4(f, new(Reading, (v[6], v[7])))
-        s5(f, acc)
-        s6(
-            f,
-            (
-                new(ValveStatus, (v[11], v[15], v[16], 0, ts)),
-                new(ValveStatus, (v[12], v[17], v[18], 0, ts)),
-                new(ValveStatus, (v[13], v[19], v[20], 0, ts)),
-                new(ValveStatus, (v[14], v[21], v[22], 0, ts)),
-            ),
+        f = _object_new(_FrameDraft)
+        f.t_s = now
+        f.theta1_rad = new(Reading, (v[0], v[1]))
+        f.l_ab_m = new(Reading, (v[2], v[3]))
+        f.tele_stroke_m = new(Reading, (v[4], v[5]))
+        f.theta5_rad = new(Reading, (v[6], v[7]))
+        f.accel = acc
+        f.valves = (
+            new(ValveStatus, (v[11], v[15], v[16], 0, ts)),
+            new(ValveStatus, (v[12], v[17], v[18], 0, ts)),
+            new(ValveStatus, (v[13], v[19], v[20], 0, ts)),
+            new(ValveStatus, (v[14], v[21], v[22], 0, ts)),
         )
         if v[_LOAD_SEQ] != self._load_seq:  # a new load reading (10 Hz): the last one's Reading kept till then
             self._load_seq, self._load = v[_LOAD_SEQ], new(Reading, (v[8], v[9]))
-        s7(f, self._load)
-        s8(f, new(Reading, (self.sensors.tilt_deg, now)))  # the chassis tilt sensor
+        f.load_kg = self._load
+        f.tilt_deg = new(Reading, (self.sensors.tilt_deg, now))  # the chassis tilt sensor
+        f.__class__ = SensorFrame
         faults = self.faults
         return faults.frame(f) if faults.active else f  # what the instructor broke (sim/faults.py)
