@@ -127,35 +127,35 @@ class Record:
     w_slew: list = field(default_factory=list)
     z_lift: list = field(default_factory=list)
     z_slew: list = field(default_factory=list)
-    tip: list = field(default_factory=list)  # true tip (x, y, z), m
+    tip: list = field(default_factory=list)  # true tip (x, y, z), m: flat while recording, (n, 3) compact
     flow: list = field(default_factory=list)  # delivered flow of the axis, m^3/s
-    accel: list = field(default_factory=list)  # (t, ax, ay, az) accelerometer samples (sensor, basket frame)
-    theta15: list = field(default_factory=list)  # measured (theta1, theta5) per tick, rad
+    accel: list = field(
+        default_factory=list
+    )  # (t, ax, ay, az) accelerometer samples (sensor, basket frame): flat, (n, 4)
+    theta15: list = field(default_factory=list)  # measured (theta1, theta5) per tick, rad: flat, (n, 2)
     t_stop: float = math.nan  # stop command (stick released)
 
     def compact(self) -> Record:
-        """The traces as numpy arrays (a worker process sends them back many times faster)."""
+        """The traces as numpy arrays (a worker process sends them back many times faster); the
+        per-tick tuples, kept flat while recording (a flat list converts several times faster
+        than one of tuples), as rows."""
         import numpy as np
 
-        for f in (
-            "t",
-            "u",
-            "u_s",
-            "delay",
-            "l3",
-            "q_lift",
-            "q_slew",
-            "w_lift",
-            "w_slew",
-            "z_lift",
-            "z_slew",
-            "tip",
-            "flow",
-            "accel",
-            "theta15",
-        ):
+        for f in ("t", "u", "u_s", "delay", "l3", "q_lift", "q_slew", "w_lift", "w_slew", "z_lift", "z_slew", "flow"):
             setattr(self, f, np.asarray(getattr(self, f), dtype=float))
+        for f, width in TUPLE_WIDTHS.items():
+            setattr(self, f, rows(getattr(self, f), width))
         return self
+
+
+TUPLE_WIDTHS = {"tip": 3, "accel": 4, "theta15": 2}  # the Record fields of one tuple per tick (or sample)
+
+
+def rows(x, width: int):
+    """A Record's tuple field (flat while recording, or already rows) as an (n, width) array."""
+    import numpy as np
+
+    return np.asarray(x, dtype=float).reshape(-1, width)
 
 
 def twin_loop(machine: AwpMachine, joints, payload_kg: float, controller_payload_kg: float | None = None):
@@ -248,10 +248,10 @@ class RecordLogger:
         self.shaping_delay = 4 if ax == 0 else 5  # ControllerStatus.shaping: (..., delay slew, delay lift)
         r = rec
         self._appends = tuple(
-            x.append for x in (r.l3, r.q_lift, r.q_slew, r.w_lift, r.w_slew, r.z_lift, r.z_slew, r.tip, r.flow)
+            x.append for x in (r.l3, r.q_lift, r.q_slew, r.w_lift, r.w_slew, r.z_lift, r.z_slew, r.flow)
         )
         self._t, self._u, self._u_s, self._delay = r.t.append, r.u.append, r.u_s.append, r.delay.append
-        self._theta15, self._accel = r.theta15.append, r.accel.append
+        self._tip, self._theta15, self._accel = r.tip.extend, r.theta15.extend, r.accel.extend  # flat
 
     def __call__(self, s) -> None:
         st, ax = s.status, self.ax
@@ -259,8 +259,17 @@ class RecordLogger:
         self._u(st.u[ax])
         self._u_s(st.u_s[ax])
         self._delay(st.shaping[self.shaping_delay])
-        for add, v in zip(self._appends, self.probe.read()):
-            add(v)
+        l3, q_lift, q_slew, w_lift, w_slew, z_lift, z_slew, tip, flow = self.probe.read()
+        a0, a1, a2, a3, a4, a5, a6, a7 = self._appends
+        a0(l3)
+        a1(q_lift)
+        a2(q_slew)
+        a3(w_lift)
+        a4(w_slew)
+        a5(z_lift)
+        a6(z_slew)
+        a7(flow)
+        self._tip(tip)
         j = st.joints
         self._theta15((j.theta1, j.theta5))
         accel = self._accel
@@ -291,7 +300,7 @@ def total_accel(rec: Record):
     import numpy as np
 
     t = np.asarray(rec.t)
-    return _second_difference(np.asarray(rec.tip), t[1] - t[0])
+    return _second_difference(rows(rec.tip, 3), t[1] - t[0])
 
 
 def _second_difference(x, dt):
@@ -313,7 +322,7 @@ def _settled_at_end(rec: Record, hold_s: float = 1.0) -> bool:
     n = min(len(rec.t), int(round(hold_s / dt)) + 4)  # the tail only (the envelope is local)
     tail = Record(
         t=rec.t[-n:],
-        tip=rec.tip[-n:],
+        tip=rec.tip[-3 * n :],
         w_lift=rec.w_lift[-n:],
         w_slew=rec.w_slew[-n:],
         q_lift=rec.q_lift[-n:],
@@ -367,13 +376,13 @@ def metrics(rec: Record, mv: Move, window_s: float, ramp_step_m3s: float) -> Mov
         settle = None
     else:
         settle = float(t[above[-1] + 1] - ts)
-    acc = np.asarray(rec.accel)
+    acc = rows(rec.accel, 4)
     sw = (acc[:, 0] >= still) & (acc[:, 0] <= still + window_s)
     sensor_rms = math.nan
     if sw.any():
         from awp_console.control.accel import tip_accel_world_array
 
-        th = np.asarray(rec.theta15)[np.minimum(np.searchsorted(t, acc[sw, 0]), len(t) - 1)]
+        th = rows(rec.theta15, 2)[np.minimum(np.searchsorted(t, acc[sw, 0]), len(t) - 1)]
         a_w = tip_accel_world_array(acc[sw, 1:], th[:, 0], th[:, 1])
         sensor_rms = float(np.sqrt(np.mean(np.sum(a_w**2, axis=1))))
     i_stop = int(np.searchsorted(t, ts))
