@@ -13,8 +13,9 @@ import pytest
 from cantools import j1939
 
 from awp_console.config.can_map import load_can_map, mapping_path
-from awp_console.link.codec import ERROR, CanCodec, FrameError, _pgn_key
+from awp_console.link.codec import ERROR, MODE_FLOW, MODE_NEUTRAL, MODE_STOP, CanCodec, FrameError, _pgn_key
 from awp_console.link.e2e import frame_crc
+from awp_console.signals import AXES, AccelSample, ValveDemands, ValveStatus
 
 
 def _slow(c: CanCodec) -> CanCodec:
@@ -22,6 +23,7 @@ def _slow(c: CanCodec) -> CanCodec:
     s = CanCodec(can_map=c.map)
     s._msgs = {n: dataclasses.replace(x, layout=None, enc=None, dec=None, encq=None) for n, x in s._msgs.items()}
     s._by_key = {x.key: x for x in s._msgs.values()}
+    s._by_id = {}
     return s
 
 
@@ -136,3 +138,57 @@ def test_pgn_key_matches_cantools() -> None:
     ids = [rng.getrandbits(29) for _ in range(5000)] + [0, 0x1FFFFFFF, 0x18FECA27, 0x0CEF8027]
     for fid in ids:
         assert _pgn_key(fid) == (j1939.pgn_from_frame_id(fid), fid & 0xFF)
+
+
+def _number(rng: random.Random, lo: float, hi: float) -> object:
+    r = rng.random()
+    if r < 0.05:
+        return None
+    if r < 0.08:
+        return math.nan
+    if r < 0.12:
+        return hi + (hi - lo) + 1.0  # beyond the range: saturated (demand) or the error indicator
+    if r < 0.16:
+        return -0.0 if r < 0.14 else lo - (hi - lo) - 1.0
+    if r < 0.25:
+        return rng.choice((lo, hi, 0.0, 0))
+    return rng.uniform(lo, hi)
+
+
+@pytest.mark.parametrize("mapping", MAPPINGS)
+def test_typed_encoders_match_the_general_path(mapping: str) -> None:
+    """The typed helpers' generated positional encoders give the bytes (or errors) the cantools path gives."""
+    codec = _codec(mapping)
+    slow = _slow(codec)
+    rng = random.Random(2024)
+
+    def num(key: str) -> object:
+        return _number(rng, *codec.si_range(key)) if codec.has(key) else rng.uniform(-1.0, 1.0)
+
+    def flt(key: str) -> float:  # a float field (a NamedTuple's): NaN, never None
+        v = num(key)
+        return math.nan if v is None else v
+
+    for _ in range(400):
+        alive = rng.randrange(40)
+        d = ValveDemands(*(flt(f"demand.{a}") for a in AXES))
+        mode = rng.choice((MODE_FLOW, MODE_STOP, MODE_NEUTRAL))
+        cases = [lambda c, n=n: c.encode_command(n, d, alive, mode) for n in codec.command_messages]
+        fault, state = rng.choice((0, 1, 2, 3)), rng.choice((0, 1, 2))
+        st = ValveStatus(flt("status.lift.flow"), flt("status.lift.pressure_a"), flt("status.lift.pressure_b"), fault)
+        acc = AccelSample(0.0, flt("sensor.accel_x"), flt("sensor.accel_y"), flt("sensor.accel_z"))
+        boom = [num("sensor.theta1"), num("sensor.l_ab"), num("sensor.tele_stroke")]
+        th5, load = num("sensor.theta5"), rng.choice((None, -3.0, 120.0, math.nan, 5e6))
+        cases += [lambda c, a=a: c.encode_valve_status(a, st, alive, state) for a in AXES]
+        cases += [
+            lambda c: c.encode_boom(*boom, alive, fault=rng.choice((0, 1))),
+            lambda c: c.encode_basket(th5, alive, load_kg=load),
+            lambda c: c.encode_accel(acc, alive),
+            lambda c: c.encode_ecu_status(rng.choice((1, 3)), rng.randrange(1 << 17), rng.randrange(70000), alive),
+        ]
+        for case in cases:
+            state_rng = rng.getstate()
+            a = _outcome(lambda: case(codec))
+            rng.setstate(state_rng)  # the same draws for the cantools path
+            b = _outcome(lambda: case(slow))
+            assert a == b

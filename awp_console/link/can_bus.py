@@ -27,6 +27,7 @@ import can
 from can.interfaces.virtual import VirtualBus
 
 from awp_console.errors import InputError, LinkError
+from awp_console.link.frames import copy_frame
 
 log = logging.getLogger(__name__)
 
@@ -100,23 +101,22 @@ def open_bus(cfg: dict[str, Any]) -> can.BusABC:
 _VIRTUAL_ATTRS = ("channel", "channel_id", "queue", "receive_own_messages", "preserve_timestamps", "_check_if_open")
 
 
-def _copy(msg: can.Message) -> can.Message:
-    """What ``copy.deepcopy(msg)`` gives (the data copied, the rest immutable), without deepcopy's
-    generic machinery (about 15 us a frame)."""
-    return can.Message(
-        timestamp=msg.timestamp,
-        arbitration_id=msg.arbitration_id,
-        is_extended_id=msg.is_extended_id,
-        is_remote_frame=msg.is_remote_frame,
-        is_error_frame=msg.is_error_frame,
-        channel=msg.channel,
-        dlc=msg.dlc,
-        data=bytearray(msg.data),
-        is_fd=msg.is_fd,
-        is_rx=msg.is_rx,
-        bitrate_switch=msg.bitrate_switch,
-        error_state_indicator=msg.error_state_indicator,
-    )
+def _put(q: queue.Queue[can.Message], msg: can.Message, timeout: float | None) -> bool:
+    """``q.put(msg, block=True, timeout=timeout)``; False if the queue stayed full. An unbounded
+    queue (the virtual channel's default) cannot be full: the frame is appended under the queue's
+    lock and a receiver waits to be woken only if one is waiting (``Queue.put`` notifies always)."""
+    if q.maxsize > 0:
+        try:
+            q.put(msg, block=True, timeout=timeout)
+        except queue.Full:
+            return False
+        return True
+    with q.mutex:
+        q.queue.append(msg)
+        q.unfinished_tasks += 1
+        if q.not_empty._waiters:  # type: ignore[attr-defined]
+            q.not_empty.notify()
+    return True
 
 
 class GuardedBus(can.BusABC):
@@ -124,8 +124,9 @@ class GuardedBus(can.BusABC):
 
     On python-can's ``virtual`` interface it sends and drains the channel's queues itself, as
     ``VirtualBus.send`` / ``recv(0)`` do (each other bus on the channel gets its own copy, stamped,
-    ``is_rx`` set; a full queue is an error), minus deepcopy and BusABC's timing loop: the lockstep
-    rig's per-frame cost."""
+    ``is_rx`` set; a full queue is an error), minus deepcopy, BusABC's timing loop and, for the
+    channel's unbounded queues, ``Queue``'s locking round trips (:func:`_put`): the lockstep rig's
+    per-frame cost. :meth:`send_owned` hands the sender's frame itself to the last recipient."""
 
     def __init__(self, inner: can.BusABC):
         self.inner = inner
@@ -133,6 +134,9 @@ class GuardedBus(can.BusABC):
         super().__init__(channel=inner.channel_info, can_filters=inner.filters)  # keep the inner filters
         self.channel_info = f"guarded {inner.channel_info}"
         self._virtual = isinstance(inner, VirtualBus) and all(hasattr(inner, a) for a in _VIRTUAL_ATTRS)
+        if self._virtual:
+            q = inner.queue  # type: ignore[attr-defined]
+            self._virtual = hasattr(q, "queue") and hasattr(q.not_empty, "_waiters")
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
         # call the inner _recv_internal directly: BusABC.recv would hide the spin inside its own
@@ -162,16 +166,30 @@ class GuardedBus(can.BusABC):
         inner = self.inner
         inner._check_if_open()  # type: ignore[attr-defined]
         q = inner.queue  # type: ignore[attr-defined]
+        pop = q.queue.popleft  # this bus is the queue's one consumer; a deque pops atomically
+        filters = self.filters
         while True:
             try:
-                msg: can.Message = q.get_nowait()
-            except queue.Empty:
+                msg: can.Message = pop()
+            except IndexError:
                 return None
-            if self._matches_filters(msg):
+            if q.maxsize > 0:
+                with q.mutex:
+                    q.not_full.notify()  # a sender blocked on a full queue
+            if not filters or self._matches_filters(msg):
                 self._spins = 0
                 return msg
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._send(msg, timeout, owned=False)
+
+    def send_owned(self, msg: can.Message) -> None:
+        """:meth:`send` of a frame the caller gives up (it keeps no reference and never changes
+        it again): on the ``virtual`` interface the last recipient gets ``msg`` itself, any other
+        a copy, so no two buses share a frame object."""
+        self._send(msg, None, owned=True)
+
+    def _send(self, msg: can.Message, timeout: float | None, owned: bool) -> None:
         if not self._virtual:
             self.inner.send(msg, timeout)
             return
@@ -179,17 +197,14 @@ class GuardedBus(can.BusABC):
         inner._check_if_open()
         timestamp = msg.timestamp if inner.preserve_timestamps else time.time()
         own = inner.queue
+        to = [q for q in inner.channel if q is not own or inner.receive_own_messages]
         all_sent = True
-        for bus_queue in inner.channel:
-            if bus_queue is own and not inner.receive_own_messages:
-                continue
-            copy = _copy(msg)
+        for i, bus_queue in enumerate(to):
+            copy = msg if owned and i == len(to) - 1 else copy_frame(msg)
             copy.timestamp = timestamp
             copy.channel = inner.channel_id
             copy.is_rx = bus_queue is not own
-            try:
-                bus_queue.put(copy, block=True, timeout=timeout)
-            except queue.Full:
+            if not _put(bus_queue, copy, timeout):
                 all_sent = False
         if not all_sent:
             raise can.CanOperationError("Could not send message to one or more recipients")

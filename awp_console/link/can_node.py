@@ -113,6 +113,10 @@ class CanEndpoint:
 
     def transmit(self, msg: can.Message) -> bool:
         """Send one frame; False (counted, reported) if the bus is down or refused it."""
+        return self._transmit(msg, owned=False)
+
+    def _transmit(self, msg: can.Message, owned: bool) -> bool:
+        """:meth:`transmit`; ``owned``: nothing else holds ``msg`` (the bus may pass it on as is)."""
         if self.read_only:
             raise LinkError(f"{self.name} is listen-only: refusing to transmit")
         if self.cut:
@@ -124,7 +128,10 @@ class CanEndpoint:
             return False
         msg.timestamp = EPOCH_S + self.clock()
         try:
-            bus.send(msg)
+            if owned:
+                bus.send_owned(msg)
+            else:
+                bus.send(msg)
         except Exception as e:  # noqa: BLE001 - any driver/socket error is a bus error
             self.stats["tx_dropped"] += 1
             self._bus_failed(e)
@@ -134,7 +141,7 @@ class CanEndpoint:
 
     def send(self, message: str, build: Callable[[int], can.Message]) -> bool:
         """Encode with the next alive counter of ``message`` (``build(alive)``) and transmit."""
-        return self.transmit(build(self.next_alive(message)))
+        return self._transmit(build(self.next_alive(message)), owned=True)  # a frame no one else holds
 
     # -- receive --------------------------------------------------------------------------------
     def handle(self, msg: can.Message, t_s: float | None = None) -> str | None:

@@ -33,7 +33,8 @@ from cantools import j1939
 
 from awp_console.config.can_map import CanMap, SignalRef, default_can_map, load_dbc
 from awp_console.errors import ConfigError, LinkError
-from awp_console.link.e2e import CRC_BYTE, CRC_SIGNAL, crc_ok, data_id, frame_crc
+from awp_console.link.e2e import CRC_BYTE, CRC_SIGNAL, TABLE, crc_lines, crc_ok, crc_seed, data_id, frame_crc
+from awp_console.link.frames import extended_frame
 from awp_console.resources import DBC_PATH  # noqa: F401  (re-exported)
 from awp_console.signals import AXES, SPN_ACCEL, SPN_READING, AccelSample, ValveDemands, ValveStatus
 
@@ -87,6 +88,17 @@ READING_KEYS = {
     "tele_stroke_m": "sensor.tele_stroke",
     "theta5_rad": "sensor.theta5",
 }
+
+
+# the typed helpers' quantities, in the order they pass them (quantity_encoder)
+_COMMAND_KEYS = (*(f"demand.{a}" for a in AXES), "demand.mode")
+_STATUS_KEYS = {
+    a: tuple(f"status.{a}.{k}" for k in ("flow", "pressure_a", "pressure_b", "fault", "state")) for a in AXES
+}
+_BOOM_KEYS = ("sensor.theta1", "sensor.l_ab", "sensor.tele_stroke", "sensor.boom_fault")
+_BASKET_KEYS = ("sensor.theta5", "sensor.basket_fault", "sensor.load")
+_ACCEL_KEYS = ("sensor.accel_x", "sensor.accel_y", "sensor.accel_z", "sensor.accel_fault")
+_ECU_KEYS = ("ecu.mode", "ecu.alarms", "ecu.rx_errors")
 
 
 class _FrameId(NamedTuple):
@@ -197,7 +209,7 @@ class _Msg:
     did: int = 0  # E2E Data ID (meaningful with a CRC)
     enc: Callable[..., bytearray | None] | None = None  # _compile's (None: no layout)
     dec: Callable[..., dict[str, float] | None] | None = None
-    encq: Callable[..., bytearray | None] | None = None  # _compile_quantities's (None: general path)
+    encq: Callable[..., can.Message | None] | None = None  # _compile_quantities's (None: general path)
 
 
 def _sig(s: Any) -> _Sig:
@@ -241,15 +253,21 @@ def _layout(m: Any) -> _Layout | None:
 def _compile(x: _Msg) -> tuple[Callable[..., bytearray | None], Callable[..., dict[str, float] | None]]:
     """The encoder and decoder of message ``x`` (it has a layout) as straight-line Python, its
     constants bound once: ``enc(signals, alive)`` gives the payload (CRC byte 0) and ``dec(data)``
-    the values, computed as :meth:`CanCodec.encode` / :meth:`CanCodec.decode_checked` compute them.
-    Either returns None for a frame that needs the general path: a value not a plain in-range
-    number (None, NaN, :data:`ERROR`, out of range: its not-available/error or the exception), a
-    counter or CRC given by the caller, a received value outside its range."""
+    the values of a received payload, computed as :meth:`CanCodec.encode` /
+    :meth:`CanCodec.decode_checked` compute them, the length and CRC checked first. Either
+    returns None for a frame that needs the general path: a value not a plain in-range number
+    (None, NaN, :data:`ERROR`, out of range: its not-available/error or the exception), a counter
+    or CRC given by the caller, a received payload of another length, a wrong CRC, a received
+    value outside its range (the general path then names what is wrong)."""
     lay = x.layout
     assert lay is not None
-    ns: dict[str, Any] = {"A": _ABSENT, "NUM": (int, float), "from_bytes": int.from_bytes}
+    ns: dict[str, Any] = {"A": _ABSENT, "NUM": (int, float), "from_bytes": int.from_bytes, "T": TABLE}
+    ns["C"] = crc_seed(x.did)
     enc = ["def enc(signals, alive):", "    get = signals.get"]
-    dec = ["def dec(data):", '    v = from_bytes(data, "little")']
+    dec = ["def dec(data):", f"    if len(data) != {lay.length}: return None"]
+    if x.crc is not None:
+        dec += crc_lines("c") + ["    if c ^ 0xFF != data[7]: return None"]
+    dec.append('    v = from_bytes(data, "little")')
     terms = [f"{lay.pad}"]
     for i, (sig, sh, mk) in enumerate(zip(x.sigs, lay.shifts, lay.masks)):
         ns.update({f"S{i}": sig.scale, f"O{i}": sig.offset, f"L{i}": sig.lo_b, f"H{i}": sig.hi_b})
@@ -285,12 +303,18 @@ def _compile(x: _Msg) -> tuple[Callable[..., bytearray | None], Callable[..., di
 
 
 def _compile_quantities(
-    x: _Msg, plan: dict[str, tuple[SignalRef, _Sig | None, bool]]
-) -> Callable[..., bytearray | None] | None:
-    """``encq(quantities, alive)``: :meth:`CanCodec.signals_for` then :meth:`CanCodec.encode` of
-    message ``x`` in one straight-line function (the same arithmetic), for plain in-range numbers;
-    None (the general path) otherwise. Not compiled (None) for a mapping with a direction signal or
-    two quantities on one signal."""
+    x: _Msg,
+    plan: dict[str, tuple[SignalRef, _Sig | None, bool]],
+    keys: tuple[str, ...] | None = None,
+    slow: Callable[..., can.Message] | None = None,
+) -> Callable[..., can.Message | None] | None:
+    """:meth:`CanCodec.signals_for` then :meth:`CanCodec.encode` of message ``x`` in one
+    straight-line function (the same arithmetic), the CRC filled and the frame built, for plain
+    in-range numbers; it returns None (the general path) otherwise. ``keys`` None:
+    ``encq(quantities, alive)`` reads a dict; else ``encq(alive, *values)`` takes the quantities
+    ``keys`` in that order (a key the message does not carry is ignored, as signals_for ignores it;
+    :data:`_ABSENT`: not given) and hands anything else to ``slow(alive, *values)``. Not compiled (None) for a mapping with a direction signal or two
+    quantities on one signal."""
     lay = x.layout
     if lay is None or any(ref.direction is not None or sig is None for ref, sig, _d in plan.values()):
         return None
@@ -299,8 +323,17 @@ def _compile_quantities(
         if ref.signal in by_sig or ref.signal in (x.counter, x.crc):
             return None
         by_sig[ref.signal] = (key, ref, demand)
-    ns: dict[str, Any] = {"A": _ABSENT, "NUM": (int, float), "ERROR": ERROR}
-    code = ["def encq(quantities, alive):", "    get = quantities.get"]
+    ns: dict[str, Any] = {"A": _ABSENT, "NUM": (int, float), "ERROR": ERROR, "T": TABLE, "C": crc_seed(x.did)}
+    ns["frame"] = extended_frame
+    if keys is None:
+        code = ["def encq(quantities, alive):", "    get = quantities.get"]
+        arg = {k: f"get({k!r}, A)" for k in plan}
+        fail = "return None"
+    else:
+        args = "".join(f", q{j}" for j in range(len(keys)))
+        code = [f"def encq(alive{args}):"]
+        arg = {k: f"q{j}" for j, k in enumerate(keys) if k in plan}
+        fail, ns["slow"] = f"return slow(alive{args})", slow
     terms = [f"{lay.pad}"]
     for i, (sig, sh) in enumerate(zip(x.sigs, lay.shifts)):
         if i == x.crc_index:
@@ -310,32 +343,30 @@ def _compile_quantities(
             terms.append(f"(r{i} << {sh})")
             continue
         q = by_sig.get(sig.name)
-        if q is None:
+        if q is None or q[0] not in arg:
             terms.append(f"({sig.max_raw} << {sh})")  # signals_for gives it no value: all ones
             continue
         key, ref, demand = q
         ns.update({f"QA{i}": ref.scale, f"QB{i}": ref.offset, f"S{i}": sig.scale, f"O{i}": sig.offset})
         ns.update({f"LO{i}": sig.lo, f"HI{i}": sig.hi, f"L{i}": sig.lo_b, f"H{i}": sig.hi_b})
         code += [
-            f"    v = get({key!r}, A)",
+            f"    v = {arg[key]}",
             "    if v is A:",
             f"        r{i} = {sig.max_raw}",
             "    else:",
             "        if v is None or v is ERROR or not isinstance(v, NUM):",
-            "            return None",
+            f"            {fail}",
             f"        u = (v - QB{i}) / QA{i}",
         ]
+        lo = f"LO{i}" if sig.lo is not None else "u"
+        hi = f"HI{i}" if sig.hi is not None else "u"
         if demand:  # a demand saturates (signals_for: min(max(u, lo), hi))
-            lo = f"LO{i}" if sig.lo is not None else "u"
-            hi = f"HI{i}" if sig.hi is not None else "u"
             code.append(f"        u = min(max(u, {lo}), {hi})")
         else:  # a measurement beyond its range: the general path (error indicator)
-            lo = f"LO{i}" if sig.lo is not None else "u"
-            hi = f"HI{i}" if sig.hi is not None else "u"
-            code += [f"        if not ({lo} <= u <= {hi}):", "            return None"]
+            code += [f"        if not ({lo} <= u <= {hi}):", f"            {fail}"]
         code += [
             f"        if not (L{i} <= u <= H{i}):",
-            "            return None",
+            f"            {fail}",
             f"        r{i} = round((u - O{i}) / S{i})",
             f"        if r{i} < 0:",
             f"            r{i} = 0",
@@ -343,9 +374,12 @@ def _compile_quantities(
             f"            r{i} = {sig.max_raw}",
         ]
         terms.append(f"(r{i} << {sh})")
-    code.append(f'    return bytearray(({" | ".join(terms)}).to_bytes({lay.length}, "little"))')
+    code.append(f'    data = bytearray(({" | ".join(terms)}).to_bytes({lay.length}, "little"))')
+    if x.crc is not None:
+        code += crc_lines("c") + [f"    data[{CRC_BYTE}] = c ^ 0xFF"]
+    code.append(f"    return frame({x.frame_id}, data)")
     exec("\n".join(code), ns)  # noqa: S102 - generated from the DBC's and the mapping's numbers only
-    fn: Callable[..., bytearray | None] = ns["encq"]
+    fn: Callable[..., can.Message | None] = ns["encq"]
     return fn
 
 
@@ -440,6 +474,10 @@ class CanCodec:
             if x.layout is not None:
                 self._msgs[x.name] = dataclasses.replace(x, encq=_compile_quantities(x, self._plans[x.name]))
         self._by_key = {x.key: x for x in self._msgs.values()}
+        #: the ids we send each message with: decode's fast path (any other id: matched by PGN)
+        self._by_id = {x.frame_id: x for x in self._msgs.values() if x.dec is not None}
+        self._encoders: dict[tuple[str, tuple[str, ...]], Callable[..., can.Message]] = {}
+        self._typed: dict[str, Callable[..., can.Message]] = {}  # _typed_encoder's, by helper
 
     @staticmethod
     def _key(frame_id: int) -> tuple[int, int]:
@@ -532,6 +570,11 @@ class CanCodec:
     def decode(self, msg: can.Message) -> tuple[str, dict[str, float]]:
         """(message name, signals) of a received frame; raises FrameError naming what is wrong.
         A value sent as "not available" or "error" is NaN."""
+        x = self._by_id.get(msg.arbitration_id)
+        if x is not None and msg.is_extended_id and not msg.is_error_frame and not msg.is_remote_frame:
+            values = x.dec(msg.data)  # type: ignore[misc]  # _by_id holds messages with a decoder
+            if values is not None:
+                return x.name, values
         name, values, _invalid = self.decode_checked(msg)
         return name, values
 
@@ -638,12 +681,35 @@ class CanCodec:
         """Message ``name`` from SI quantities (plus raw ``signals`` by DBC name)."""
         x = self._msgs.get(name)
         if x is not None and x.encq is not None and not signals:
-            data = x.encq(quantities, alive)
-            if data is not None:
-                if x.crc is not None:
-                    data[CRC_BYTE] = frame_crc(x.did, data)
-                return can.Message(arbitration_id=x.frame_id, is_extended_id=True, data=data)
+            msg = x.encq(quantities, alive)
+            if msg is not None:
+                return msg
         return self.encode(name, {**self.signals_for(name, quantities), **signals}, alive)
+
+    def quantity_encoder(self, name: str, keys: tuple[str, ...]) -> Callable[..., can.Message]:
+        """``f(alive, *values)``: :meth:`encode_quantities` of message ``name`` with the quantities
+        ``keys`` (in that order), one generated function for plain in-range numbers; anything
+        else (and a mapping it does not compile for) takes the general path. Built once per
+        (message, keys): the typed helpers' per-frame path."""
+        f = self._encoders.get((name, keys))
+        if f is not None:
+            return f
+
+        def general(alive: int, *values: Any) -> can.Message:
+            return self.encode_quantities(name, {k: v for k, v in zip(keys, values) if v is not _ABSENT}, alive)
+
+        x = self._msgs.get(name)
+        fast = _compile_quantities(x, self._plans[name], keys, general) if x is not None else None
+        f = cast(Callable[..., can.Message], fast) if fast is not None else general
+        self._encoders[(name, keys)] = f
+        return f
+
+    def _typed_encoder(self, tag: str, keys: tuple[str, ...]) -> Callable[..., can.Message]:
+        """The :meth:`quantity_encoder` of a typed helper (``tag``), its message the one carrying ``keys[0]``."""
+        f = self._typed.get(tag)
+        if f is None:
+            f = self._typed[tag] = self.quantity_encoder(self.message_of(keys[0]), keys)
+        return f
 
     def si_range(self, key: str) -> tuple[float, float]:
         """The SI range quantity ``key`` can carry."""
@@ -658,10 +724,10 @@ class CanCodec:
     # -- typed messages -------------------------------------------------------------------------
     def encode_command(self, name: str, d: ValveDemands, alive: int, mode: int = MODE_FLOW) -> can.Message:
         """Command message ``name`` (one of :attr:`command_messages`) carrying ``d``."""
-        q: dict[str, Any] = dict(zip((f"demand.{a}" for a in AXES), d.as_tuple()))
-        if self.has("demand.mode"):
-            q["demand.mode"] = MODE_NEUTRAL if mode == MODE_FLOW and d.is_neutral() else mode
-        return self.encode_quantities(name, q, alive)
+        f = self._typed.get("command:" + name)
+        if f is None:
+            f = self._typed["command:" + name] = self.quantity_encoder(name, _COMMAND_KEYS)
+        return f(alive, *d.as_tuple(), MODE_NEUTRAL if mode == MODE_FLOW and d.is_neutral() else mode)
 
     def encode_demands(self, d: ValveDemands, alive: int, mode: int = MODE_FLOW) -> can.Message:
         """The first command message (the only one of the J1939 mapping) carrying ``d``; a demand
@@ -689,15 +755,10 @@ class CanCodec:
         return d
 
     def encode_valve_status(self, axis: str, v: ValveStatus, alive: int, state: int) -> can.Message:
-        k = f"status.{axis}."
-        q = {
-            k + "flow": v.flow_m3s,
-            k + "pressure_a": max(v.p_a_Pa, 0.0),
-            k + "pressure_b": max(v.p_b_Pa, 0.0),
-            k + "fault": v.fault,
-            k + "state": state,
-        }
-        return self.encode_quantities(self.message_of(k + "flow"), q, alive)
+        p_a, p_b = v.p_a_Pa, v.p_b_Pa  # clamped at 0 as max(p, 0.0) clamps (NaN stays NaN)
+        return self._typed_encoder(axis, _STATUS_KEYS[axis])(
+            alive, v.flow_m3s, 0.0 if 0.0 > p_a else p_a, 0.0 if 0.0 > p_b else p_b, v.fault, state
+        )
 
     def valve_status(self, values: dict[str, float], t_s: float, axis: str = "slew") -> ValveStatus:
         k = f"status.{axis}."
@@ -714,25 +775,18 @@ class CanCodec:
         self, theta1: float | None, l_ab: float | None, stroke: float | None, alive: int, fault: int = 0
     ) -> can.Message:
         """Boom node: slew encoder, lift laser, tele laser (None: not available)."""
-        q = {"sensor.theta1": theta1, "sensor.l_ab": l_ab, "sensor.tele_stroke": stroke, "sensor.boom_fault": fault}
-        return self.encode_quantities(self.message_of("sensor.theta1"), q, alive)
+        return self._typed_encoder("boom", _BOOM_KEYS)(alive, theta1, l_ab, stroke, fault)
 
     def encode_basket(
         self, theta5: float | None, alive: int, fault: int = 0, load_kg: float | None = None
     ) -> can.Message:
         """Basket node: yaw encoder and (if fitted) the load cell, clamped at 0 kg (noise); no load
         cell: not available."""
-        q = {
-            "sensor.theta5": theta5,
-            "sensor.basket_fault": fault,
-            "sensor.load": max(load_kg, 0.0) if load_kg is not None else None,
-        }
-        return self.encode_quantities(self.message_of("sensor.theta5"), q, alive)
+        load = None if load_kg is None else 0.0 if 0.0 > load_kg else load_kg  # max(load_kg, 0.0)
+        return self._typed_encoder("basket", _BASKET_KEYS)(alive, theta5, fault, load)
 
     def encode_accel(self, a: AccelSample, alive: int, fault: int = 0) -> can.Message:
-        q = {"sensor.accel_x": a.ax_mps2, "sensor.accel_y": a.ay_mps2, "sensor.accel_z": a.az_mps2}
-        q["sensor.accel_fault"] = fault
-        return self.encode_quantities(self.message_of("sensor.accel_x"), q, alive)
+        return self._typed_encoder("accel", _ACCEL_KEYS)(alive, a.ax_mps2, a.ay_mps2, a.az_mps2, fault)
 
     def accel(self, values: dict[str, float], t_s: float) -> AccelSample:
         return AccelSample(
@@ -763,8 +817,7 @@ class CanCodec:
         )
 
     def encode_ecu_status(self, mode: int, alarm_bits: int, rx_errors: int, alive: int) -> can.Message:
-        q = {"ecu.mode": mode, "ecu.alarms": alarm_bits & 0xFFFF, "ecu.rx_errors": min(rx_errors, 64255)}
-        return self.encode_quantities(self.message_of("ecu.mode"), q, alive)
+        return self._typed_encoder("ecu", _ECU_KEYS)(alive, mode, alarm_bits & 0xFFFF, min(rx_errors, 64255))
 
     def encode_dm1(
         self,

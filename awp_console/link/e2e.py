@@ -60,12 +60,12 @@ def _table() -> tuple[int, ...]:
     return tuple(out)
 
 
-_TABLE = _table()
+TABLE = _table()  # also read by the codec's generated functions (crc_lines)
 
 
 def crc8_sae_j1850(data: bytes | bytearray, crc: int = 0xFF) -> int:
     """CRC-8/SAE-J1850 (poly 0x1D, init 0xFF, xorout 0xFF) of ``data``."""
-    t = _TABLE
+    t = TABLE
     for b in data:
         crc = t[crc ^ b]
     return crc ^ 0xFF
@@ -76,10 +76,23 @@ def data_id(frame_id: int) -> int:
     return (frame_id >> 8) & 0xFFFF
 
 
+def crc_seed(did: int) -> int:
+    """The CRC register after the initial value and Data ID ``did``: a message's constant start."""
+    return TABLE[TABLE[0xFF ^ (did & 0xFF)] ^ (did >> 8)]
+
+
+def crc_lines(target: str, data: str = "data", table: str = "T", seed: str = "C") -> list[str]:
+    """Python lines that leave in ``target`` the CRC register over bytes 0..6 of ``data`` (the
+    codec's generated functions: ``table`` is :data:`TABLE`, ``seed`` the message's :func:`crc_seed`;
+    the CRC byte is then ``target ^ 0xFF``)."""
+    first = f"    {target} = {table}[{seed} ^ {data}[0]]"
+    return [first] + [f"    {target} = {table}[{target} ^ {data}[{i}]]" for i in range(1, CRC_BYTE)]
+
+
 def frame_crc(did: int, data: bytes | bytearray) -> int:
     """The CRC byte of a frame with Data ID ``did`` and payload ``data`` (bytes 0..6 used)."""
-    t = _TABLE
-    c = t[t[0xFF ^ (did & 0xFF)] ^ (did >> 8)]
+    t = TABLE
+    c = crc_seed(did)
     # bytes 0..CRC_BYTE-1 (= 6), unrolled: one table step each
     c = t[c ^ data[0]]
     c = t[c ^ data[1]]
