@@ -118,20 +118,38 @@ def max_zv_delay(
     import numpy as np
 
     grid = table_grid(table)
-    xs = np.array(_samples(grid.xs, samples_per_segment))[:, None, None]
-    ps = np.array(_samples(grid.ps, payload_samples))[None, :, None]
-    es = np.array(_samples(grid.es, elevation_samples))[None, None, :]
-    i, f = _segments(grid.xs, xs)
-    j, g = _segments(grid.ps, ps)
-    k, h = _segments(grid.es, es)
+    i, f = _segments(grid.xs, np.array(_samples(grid.xs, samples_per_segment)))
+    j, g = _segments(grid.ps, np.array(_samples(grid.ps, payload_samples)))
+    k, h = _segments(grid.es, np.array(_samples(grid.es, elevation_samples)))
     out = []
     for field in (grid.w, grid.z):
-        v = np.array(field)  # [payload][elevation][l3]
-        first = _bilerp_array(v, j, k, h, i, f)
-        second = _bilerp_array(v, np.minimum(j + 1, v.shape[0] - 1), k, h, i, f)
-        out.append(np.where(g != 0.0, first + g * (second - first), first))
+        out.append(_trilerp_samples(np.array(field), i, f, j, g, k, h))
     omega, zeta = out
     return float(np.max(math.pi / (omega * np.sqrt(1.0 - zeta * zeta))))
+
+
+def _trilerp_samples(
+    v: np.ndarray, i: np.ndarray, f: np.ndarray, j: np.ndarray, g: np.ndarray, k: np.ndarray, h: np.ndarray
+) -> np.ndarray:
+    """The table ``v`` ([payload][elevation][l3]) at every (payload j, g; elevation k, h; l3 i, f)
+    sample, an array (payloads, elevations, lengths): :meth:`TableGrid.at`'s operations (along
+    l3, then elevation, then payload; a zero weight takes the node's value), each step done once
+    on the nodes it needs rather than on the whole sample grid (about 30 times fewer
+    operations than blending every sample from the corners)."""
+    import numpy as np
+
+    row_i = v[:, :, i]
+    row_i1 = v[:, :, np.minimum(i + 1, v.shape[2] - 1)]
+    along_l3 = np.where(f == 0.0, row_i, row_i + f * (row_i1 - row_i))  # (P, E, lengths)
+    lo = along_l3[:, k, :]
+    hi = along_l3[:, np.minimum(k + 1, v.shape[1] - 1), :]
+    hk = h[:, None]
+    along_e = np.where(hk == 0.0, lo, lo + hk * (hi - lo))  # (P, elevations, lengths)
+    lo = along_e[j]
+    hi = along_e[np.minimum(j + 1, v.shape[0] - 1)]
+    gj = g[:, None, None]
+    out: np.ndarray = np.where(gj != 0.0, lo + gj * (hi - lo), lo)
+    return out
 
 
 def _segments(axis: list[float], x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -145,21 +163,6 @@ def _segments(axis: list[float], x: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     with np.errstate(invalid="ignore", divide="ignore"):
         f = np.where(inside, (x - a[i]) / (a[i1] - a[i]), 0.0)
     return np.where(x >= a[-1], len(axis) - 1, np.where(inside, i, 0)), f
-
-
-def _bilerp_array(
-    v: np.ndarray, j: np.ndarray, k: np.ndarray, h: np.ndarray, i: np.ndarray, f: np.ndarray
-) -> np.ndarray:
-    """:func:`_bilerp` of the payload blocks ``v[j]`` on arrays."""
-    import numpy as np
-
-    def lerp(kk: np.ndarray) -> np.ndarray:
-        row_i: np.ndarray = v[j, kk, i]
-        row_i1: np.ndarray = v[j, kk, np.minimum(i + 1, v.shape[2] - 1)]
-        return np.where(f == 0.0, row_i, row_i + f * (row_i1 - row_i))
-
-    first = lerp(k)
-    return np.where(h == 0.0, first, first + h * (lerp(np.minimum(k + 1, v.shape[1] - 1)) - first))
 
 
 __all__ = ["HALF_PI", "TableGrid", "design_for_l3", "max_zv_delay", "segment", "table_grid"]
