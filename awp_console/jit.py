@@ -87,13 +87,38 @@ def compile_functions(*fns: Callable, **names: Callable) -> dict[str, Callable]:
 def entry_point(fn: Callable, *args) -> Callable:
     """``fn`` (a kernel) for arguments of exactly the types of ``args``: compiled, the compiled
     version's entry point (no per-call type dispatch, about 1 us a call; call it with arguments
-    of those types only), else ``fn`` itself."""
+    of those types only), else ``fn`` itself. Looked up by :func:`_type_key` of the arguments
+    (numba's own typing and signature lookup took half of building a controller)."""
     compile_ = getattr(fn, "compile", None)
     if compile_ is None:
         return fn
-    import numba
+    key = (fn, *map(_type_key, args))
+    found = _entry_points.get(key) if None not in key else None
+    if found is None:
+        import numba
 
-    return compile_(tuple(numba.typeof(a) for a in args))
+        found = compile_(tuple(numba.typeof(a) for a in args))
+        if None not in key:
+            _entry_points[key] = found
+    return found
+
+
+_entry_points: dict[tuple, Callable] = {}  # (kernel, the arguments' type keys) -> entry point
+
+
+def _type_key(a: Any) -> Any:
+    """What numba's type of ``a`` depends on: a float's, bool's or (int64) int's class; an array's dtype, dimensions, layout, alignment and writability (numba types it as
+    Array(dtype, ndim, layout, readonly, aligned)); None for anything else (typed each time:
+    a tuple's or list's type depends on its items)."""
+    t = type(a)
+    if t is float or t is bool:
+        return t
+    if t is int:
+        return t if -(2**63) <= a < 2**63 else None  # int64 (beyond: uint64 or refused)
+    if t.__module__ == "numpy" and t.__name__ == "ndarray":
+        f = a.flags
+        return (a.dtype.str, a.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned)
+    return None
 
 
 __all__ = ["cache_named", "compile_functions", "entry_point", "njit_cached", "sources_digest"]
