@@ -12,6 +12,7 @@ import pytest
 import yaml
 
 from awp_console.config import MACHINES_DIR, load_machine, read_yaml
+from awp_console.config.yaml_loader import LOADERS, PythonLoader, Refused, load_yaml
 from awp_console.errors import ConfigError
 
 LAUGHS = "\n".join(  # 9 levels of 9 aliases: 9**9 strings if expanded
@@ -178,3 +179,47 @@ def test_cli_prints_one_line_for_a_bad_machine_file(tmp_path):
     assert r.returncode == 1 and r.stdout == ""
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and str(p) in lines[0] and "EI_lift_Nm2" in lines[0], r.stderr
+
+
+def test_libyaml_is_the_default_and_both_loaders_read_the_shipped_files_alike():
+    """The C loader (libyaml, what PyYAML's wheels carry) parses; the Python one is the fallback
+    and the reference: every shipped YAML file (machines, calibration, CAN maps, exercises)
+    reads the same through both."""
+    assert len(LOADERS) == 2 and LOADERS[-1] is PythonLoader
+    files = sorted(MACHINES_DIR.parent.glob("*/*.yaml"))
+    assert len(files) >= 5
+    for f in files:
+        text = f.read_text()
+        assert load_yaml(text) == load_yaml(text, PythonLoader), f
+    assert load_yaml("a: 1e8\nb: 2\n") == {"a": 1e8, "b": 2}  # YAML 1.1 would read "1e8" as a string
+
+
+HOSTILE = {
+    "laughs": (LAUGHS, ("aliases", "expands")),
+    "doubling": (
+        "\n".join(["a0: &a0 [1, 1]"] + [f"a{i}: &a{i} [*a{i - 1}, *a{i - 1}]" for i in range(1, 21)]),
+        ("expands",),
+    ),
+    "deep flow": ("x: " + "[" * 5000 + "]" * 5000, ("nested deeper than 40",)),
+    "deep flow, under libyaml's bound": ("x: " + "[" * 500 + "]" * 500, ("nested deeper than 40",)),
+    "deep block": ("x:\n" + "".join("  " * (i + 1) + f"k{i}:\n" for i in range(200)), ("nested deeper than 40",)),
+    "many aliases": ("a: &a 1\nb: [" + ", ".join(["*a"] * 101) + "]", ("more than 100 aliases",)),
+    "a cycle": ("a: &a [1, *a]\n", None),
+    "duplicate": ("a: 1\nb: 2\na: 3\n", ("duplicate key 'a' (first at line 1)",)),
+}
+
+
+@pytest.mark.parametrize("name", HOSTILE)
+@pytest.mark.parametrize("loader", LOADERS, ids=lambda c: c.__name__)
+def test_both_loaders_refuse_the_same_files_with_the_same_words(loader, name):
+    text, words = HOSTILE[name]
+    if words is None:  # a self-referencing list: allowed by YAML, refused by neither
+        data = load_yaml(text, loader)
+        assert data["a"][1] is data["a"]
+        return
+    t0 = time.thread_time()
+    with pytest.raises(Refused) as e:
+        load_yaml(text, loader)
+    assert time.thread_time() - t0 < 1.0
+    assert any(w in e.value.problem for w in words), e.value.problem
+    assert e.value.problem_mark is not None and "lol" not in e.value.problem

@@ -7,13 +7,13 @@ the schema (``awp``: :class:`AwpMachine`; ``fbtb``: the thesis test bed).
 from __future__ import annotations
 
 import importlib
-import re
 from pathlib import Path
 from typing import Any
 
 import yaml
 
 from awp_console.config.schema import build
+from awp_console.config.yaml_loader import MAX_FILE_BYTES, load_yaml
 from awp_console.errors import ConfigError
 from awp_console.resources import ASSETS_DIR, MACHINES_DIR  # noqa: F401  (re-exported)
 
@@ -44,84 +44,6 @@ def machine_path(name_or_path: str | Path) -> Path:
     return shipped
 
 
-#: Limits on a machine file (the shipped ones are ~10 kB, nest 6 deep, use no aliases): a file
-#: beyond them is refused before (or while) it is parsed, never expanded
-MAX_FILE_BYTES = 1 << 20
-MAX_DEPTH = 40
-MAX_ALIASES = 100
-MAX_NODES = 200_000  # after alias expansion
-
-
-class _Loader(yaml.SafeLoader):
-    """SafeLoader for machine files: ``1e8`` is a float (YAML 1.1 needs ``1.55e+8``), duplicate keys
-    are refused, and nesting depth, alias count and the expanded size are bounded ("billion
-    laughs" stops at the limit, without building or printing the expansion)."""
-
-    def __init__(self, stream: str):
-        super().__init__(stream)
-        self._depth = 0
-        self._aliases = 0
-        self._sizes: dict[int, int] = {}  # id(node) -> node count once aliases are expanded
-
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        if self.check_event(yaml.AliasEvent):
-            self._aliases += 1
-            if self._aliases > MAX_ALIASES:
-                raise _Refused(self.peek_event().start_mark, f"more than {MAX_ALIASES} aliases (*name)")  # type: ignore[no-untyped-call]
-            return super().compose_node(parent, index)
-        self._depth += 1
-        if self._depth > MAX_DEPTH:
-            raise _Refused(self.peek_event().start_mark, f"nested deeper than {MAX_DEPTH} levels")  # type: ignore[no-untyped-call]
-        try:
-            node = super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
-        if node is None:
-            return node
-        size = 1
-        if isinstance(node, yaml.SequenceNode):
-            size += sum(self._sizes.get(id(v), 1) for v in node.value)
-        elif isinstance(node, yaml.MappingNode):
-            size += sum(self._sizes.get(id(k), 1) + self._sizes.get(id(v), 1) for k, v in node.value)
-        if size > MAX_NODES:
-            raise _Refused(node.start_mark, f"expands to more than {MAX_NODES} values (aliases of aliases?)")
-        self._sizes[id(node)] = size
-        return node
-
-    def construct_mapping(self, node: Any, deep: bool = False) -> Any:
-        if isinstance(node, yaml.MappingNode):
-            seen: dict[Any, Any] = {}
-            for key_node, _value in node.value:
-                key = self.construct_object(key_node, deep=deep)
-                try:
-                    first = seen.get(key)
-                except TypeError:
-                    continue  # unhashable key: the base class reports it
-                if first is not None:
-                    raise _Refused(key_node.start_mark, f"duplicate key {_short(key)} (first at line {first.line + 1})")
-                seen[key] = key_node.start_mark
-        return super().construct_mapping(node, deep=deep)
-
-
-_Loader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"""^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)$""", re.X),
-    list("-+0123456789"),
-)
-
-
-class _Refused(yaml.YAMLError):
-    def __init__(self, mark: Any, problem: str):
-        super().__init__(problem)
-        self.problem_mark = mark
-        self.problem = problem
-
-
-def _short(value: Any, n: int = 60) -> str:
-    text = repr(value)
-    return text if len(text) <= n else text[: n - 3] + "..."
-
-
 def read_text(path: Path) -> str:
     """A config file's text: size-limited, UTF-8; every failure a ConfigError naming the file."""
     try:
@@ -149,7 +71,7 @@ def read_yaml(path: Path) -> Any:
     """Parse a YAML file; any error becomes a ConfigError naming the file (and line)."""
     text = read_text(path)
     try:
-        return yaml.load(text, Loader=_Loader)
+        return load_yaml(text)
     except yaml.YAMLError as e:
         mark = getattr(e, "problem_mark", None)
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
