@@ -35,7 +35,9 @@ the lift-plane deflection is along d(tip)/d(theta2), the slew-plane one along d(
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
+import operator
 
 import numpy as np
 
@@ -70,9 +72,12 @@ class _FrameDraft(SensorFrame):
     __delattr__ = object.__delattr__
 
 
-# what the ECU sees (sim.plant_step.poll), then the sample record each latency group shows
-_VIS = slice(L.VIS, L.VIS_SEQ + len(L.VIS_GROUPS))
-_LOAD_SEQ = L.VIS_SEQ + L.VIS_GROUPS.index("load_cell") - L.VIS
+# what the frame reads: what the ECU sees (sim.plant_step.poll), then what sim.plant_step.stage_frame
+# staged after it (its places in the slice below: the time, the load cell's record, the accelerometer's window)
+_FRAME = slice(L.VIS, L.FRAME_ACC + L.FRAME_ACC_CAP * L.ACC_OUT)
+_T, _LOAD_SEQ, _FIRST, _DUE, _ACC = (
+    i - L.VIS for i in (L.FRAME_T, L.FRAME_LOAD_SEQ, L.FRAME_FIRST, L.FRAME_DUE, L.FRAME_ACC)
+)
 
 
 class LazyTruth(Truth):
@@ -128,7 +133,7 @@ class AwpPlant(StateView, PlantBase):
         self._initial = initial
         self.reset(initial, self._payload0)
         # compiled: the step's entry point for the arena, loaded (or compiled) now, not in the first run_steps
-        self._run = entry_point(self._k.run, np.empty(0), 0, 0) if self.compiled else None
+        self._run = entry_point(self._k.run, np.empty(0), 0, 0.0) if self.compiled else None
 
     # -- the state vector's set-up --------------------------------------------------------
     def _invalidate_modal(self) -> None:
@@ -264,7 +269,7 @@ class AwpPlant(StateView, PlantBase):
         self._acc_q = np.zeros(L.ACC_Q_LEN) if self.compiled else [0.0] * L.ACC_Q_LEN  # (sim.plant_step.queue_accel)
         self._acc_q[L.ACC_LAT] = acc.latency
         self._views()
-        self._acc_r = self._acc_d = 0  # the queue's first sample to hand out, its first not due
+        self._acc_r = 0.0  # the accelerometer records handed out (a count: the queue's first to hand out)
         self._load_seq, self._load = None, None  # the load cell's last reading in a frame, its record
         self._every_accel, self._every_sample = prm.every[1], prm.every[2]
         self.noise.ensure(1)
@@ -272,6 +277,7 @@ class AwpPlant(StateView, PlantBase):
         self._k.sample(S, self.P, self.noise.Z, self.noise.H, self.n)
         self.noise.used(1)
         self._k0 = self.n  # the step count the noise streams' account is kept to
+        self._k.stage_frame(S, self._acc_q, self.t_s, 0, 0)
         self._stale()  # new noise streams and queue
 
     def _buffers(self, n: int) -> None:
@@ -297,11 +303,12 @@ class AwpPlant(StateView, PlantBase):
             self._prepare(n)
         self._n_ok -= n
         if self._run is not None:
-            self._acc_r, self._acc_d = self._run(self._arena, n, self._acc_r)
-        else:  # the Python step, on the plant's lists
-            S = self.S
-            na = self._k.advance(S, self.P, self.TL, self.TS, n, self._EA, self.noise.Z, self.noise.H)[0]
-            self._acc_r, self._acc_d = self._k.queue_accel(self._acc_q, self._EA, na, S[L.N] * self.dt, self._acc_r)
+            self._run(self._arena, n, self._acc_r)
+        else:  # the Python step, on the plant's lists (sim.plant_arena.run's calls)
+            S, k = self.S, self._k
+            na = k.advance(S, self.P, self.TL, self.TS, n, self._EA, self.noise.Z, self.noise.H)[0]
+            now = S[L.N] * self.dt
+            k.stage_frame(S, self._acc_q, now, *k.queue_accel(self._acc_q, self._EA, na, now, int(self._acc_r)))
         if self.faults.active:  # (the dict, not PlantFaults.__bool__: one call less per tick)
             self.faults.after_steps(self, n * self.dt)
 
@@ -328,29 +335,40 @@ class AwpPlant(StateView, PlantBase):
         self._views()
 
     def _views(self) -> None:
-        """What the per-tick reads index, S and the accelerometer's queue: compiled, memoryviews
-        (an element as a float, a slice's tolist, each at about half numpy's cost)."""
+        """What the per-tick reads take: ``_frame_values()``, S[_FRAME] as a list (compiled, a
+        memoryview's tolist: half numpy's cost), and the accelerometer's queue (compiled, a
+        memoryview: an element as a float, a slice's tolist)."""
         if self.compiled:
-            self._sv, self._qv = memoryview(self.S), memoryview(self._acc_q)
+            self._frame_values, self._qv = memoryview(self.S)[_FRAME].tolist, memoryview(self._acc_q)
         else:
-            self._sv, self._qv = self.S, self._acc_q
+            self._frame_values, self._qv = functools.partial(operator.getitem, self.S, _FRAME), self._acc_q
 
     def accel_due(self) -> tuple[AccelSample, ...]:
         """The accelerometer samples whose latency is over now, taken from the queue (what
         :meth:`sensor_frame` reports as ``accel``; a sample is reported once)."""
-        r, d = self._acc_r, self._acc_d
-        if r == d:
+        return self._accel_due(self._frame_values())
+
+    def _accel_due(self, v: list[float]) -> tuple[AccelSample, ...]:
+        """:meth:`accel_due` from the frame's values ``v``: the queue's window the step staged, its
+        records from there (or, when it staged none, from the queue)."""
+        d = v[_DUE]
+        if d == self._acc_r:  # handed out already (or none due)
             return ()
         self._acc_r = d
-        o = L.ACC_RING + (r % L.ACC_CAP) * L.ACC_OUT
-        rec = self._qv[o : o + (d - r) * L.ACC_OUT]
-        if self.compiled:
-            rec = rec.tolist()
+        r = v[_FIRST]  # (later than the count handed out when the queue dropped records)
         if d - r == 2:  # a 200 Hz accelerometer read at 100 Hz: written out, half the cost of the loop
+            a = _ACC
             return (
-                _new(AccelSample, (rec[0], rec[1], rec[2], rec[3])),
-                _new(AccelSample, (rec[4], rec[5], rec[6], rec[7])),
+                _new(AccelSample, (v[a], v[a + 1], v[a + 2], v[a + 3])),
+                _new(AccelSample, (v[a + 4], v[a + 5], v[a + 6], v[a + 7])),
             )
+        if d - r <= L.FRAME_ACC_CAP:
+            rec = v[_ACC : _ACC + int(d - r) * L.ACC_OUT]
+        else:
+            o = L.ACC_RING + (int(r) % L.ACC_CAP) * L.ACC_OUT
+            rec = self._qv[o : o + int(d - r) * L.ACC_OUT]
+            if self.compiled:
+                rec = rec.tolist()
         return tuple(
             [_new(AccelSample, (rec[i], rec[i + 1], rec[i + 2], rec[i + 3])) for i in range(0, len(rec), L.ACC_OUT)]
         )
@@ -363,12 +381,8 @@ class AwpPlant(StateView, PlantBase):
     def sensor_frame(self) -> SensorFrame:
         """What the ECU sees now: the readings the step's latency queues show
         (:func:`sim.plant_step.poll`), the accelerometer samples due since the last call."""
-        S = self._sv
-        now, v = S[L.N] * self.dt, S[_VIS]  # (now: t_s's arithmetic, without its call)
-        if self.compiled:
-            v = v.tolist()
-        acc = self.accel_due()
-        ts = v[10]
+        v = self._frame_values()
+        now, acc, ts = v[_T], self._accel_due(v), v[10]
         new = _new  # the named tuples made without their Python-level __new__ (every field given)
         f = _object_new(_FrameDraft)
         f.t_s = now

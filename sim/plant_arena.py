@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 
 from awp_console.sim.plant_layout import DT, N
-from awp_console.sim.plant_step import advance, queue_accel
+from awp_console.sim.plant_step import advance, queue_accel, stage_frame
 
 #: the parts, in the arena's order: sim.plant_step.advance's arrays, then the accelerometer's queue
 PARTS = ("S", "P", "TL", "TS", "EA", "Z", "H", "Q")
@@ -40,16 +40,18 @@ def pack(parts: tuple[np.ndarray, ...]) -> tuple[np.ndarray, tuple[np.ndarray, .
     return A, tuple(views)
 
 
-def run(A, n: int, r: int) -> tuple[int, int]:
+def run(A, n: int, r: float) -> None:
     """``n`` plant steps (:func:`sim.plant_step.advance`) on the arena ``A``; the accelerometer's
     records then join its queue (:func:`sim.plant_step.queue_accel`, at the plant's time after
-    them, ``r`` records handed out)."""
+    them, ``r`` records handed out) and the frame's values are staged (:func:`sim.plant_step.stage_frame`)."""
     s, p, tl, ts, ea, z, h, q, end = (
         int(A[0]), int(A[1]), int(A[2]), int(A[3]), int(A[4]), int(A[5]), int(A[6]), int(A[7]), int(A[8])
     )  # fmt: skip
-    S, P, EA = A[s:p], A[p:tl], A[ea:z]
+    S, P, EA, Q = A[s:p], A[p:tl], A[ea:z], A[q:end]
     TL = A[tl:ts].reshape((int(A[TL_SHAPE]), int(A[TL_SHAPE + 1]), int(A[TL_SHAPE + 2])))
     TS = A[ts:ea].reshape((int(A[TS_SHAPE]), int(A[TS_SHAPE + 1]), int(A[TS_SHAPE + 2])))
     Z = A[z:h].reshape((int(A[Z_SHAPE]), int(A[Z_SHAPE + 1])))
     na = advance(S, P, TL, TS, n, EA, Z, A[h:q].view(np.int64))[0]
-    return queue_accel(A[q:end], EA, na, S[N] * P[DT], r)
+    now = S[N] * P[DT]
+    first, due = queue_accel(Q, EA, na, now, int(r))
+    stage_frame(S, Q, now, first, due)

@@ -23,6 +23,7 @@ class Kernels(NamedTuple):
     sample: Callable
     poll: Callable
     queue_accel: Callable
+    stage_frame: Callable
     run: Callable | None  # the step on the plant's arena (sim.plant_arena); None: the Python step, on lists
     noise_refill: Callable | None  # None: the noise streams are drawn as Python
     compiled: bool
@@ -34,6 +35,7 @@ PYTHON = Kernels(
     plant_step.sample,
     plant_step.poll,
     plant_step.queue_accel,
+    plant_step.stage_frame,
     None,
     None,
     False,
@@ -73,10 +75,11 @@ def compiled() -> Kernels | None:
     sample = jit(plant_step.sample, _reading=reading, poll=poll)
     advance = jit(plant_step.advance, refresh=refresh, stroke_increment=stroke, sample=sample, poll=poll)
     queue = jit(plant_step.queue_accel)
-    run = jit(plant_arena.run, advance=advance, queue_accel=queue)
+    stage = jit(plant_step.stage_frame)
+    run = jit(plant_arena.run, advance=advance, queue_accel=queue, stage_frame=stage)
     genrand = jit(noise_streams.genrand, _twist=jit(noise_streams._twist, _mix=jit(noise_streams._mix)))
     draw = jit(noise_streams.draw, uniform=jit(noise_streams.uniform, genrand=genrand))
-    return Kernels(advance, refresh, sample, poll, queue, run, jit(noise_streams.refill, draw=draw), True)
+    return Kernels(advance, refresh, sample, poll, queue, stage, run, jit(noise_streams.refill, draw=draw), True)
 
 
 def kernels(jit: bool | None = None) -> Kernels:

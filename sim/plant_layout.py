@@ -14,6 +14,12 @@ from dataclasses import dataclass
 
 from awp_console.sim.sensors import AccelChannel
 
+# -- event records written by the step -----------------------------------------------------------
+ACC_REC = 6  # t, ax, ay, az (turntable frame, noise-free), theta1, theta5 at the sample
+ACC_OUT = 4  # t, ax, ay, az: the accelerometer's readings (basket frame, noise, quantisation)
+SAMPLE_REC = 19  # t, lift, tele, slew, yaw readings, load sampled (0/1), load, 4 flows, 4 x (p_a, p_b)
+TRUE_REC = 18  # noise-free: t, l_AB, tele, slew, yaw, 4 flows, 4 x (p_a, p_b), n (the reference step)
+
 # -- state vector S -----------------------------------------------------------------------------
 U = 0  # 4 demand fractions after deadband and saturation, AXES order
 Y = 4  # 4 spool positions (flow fractions)
@@ -47,7 +53,16 @@ YAW_HIST = 97  # basket heading theta1 + theta5 two and one accelerometer sample
 VIS = 99  # (value, t) of slew, lift, tele, yaw, load; then the valve status: t, 4 flows, 4 x (p_a, p_b)
 VIS_VALVE = VIS + 10
 VIS_LEN = 23
-VIS_SEQ = VIS + VIS_LEN  # per VIS_GROUPS entry: the ring record it shows (-1: the initial reading)
+# ... then the rest of what AwpPlant.sensor_frame reads, right after (one slice from VIS, written by
+# sim.plant_step.stage_frame): the plant's time, the load cell's VIS_SEQ entry, the accelerometer's
+# records to hand out (from the first, up to the first not due: counts) and, when they are at most
+# FRAME_ACC_CAP (a 200 Hz accelerometer read at 100 Hz), those records (ACC_OUT each)
+FRAME_T = VIS + VIS_LEN
+FRAME_LOAD_SEQ, FRAME_FIRST, FRAME_DUE, FRAME_ACC = FRAME_T + 1, FRAME_T + 2, FRAME_T + 3, FRAME_T + 4
+FRAME_ACC_CAP = 2
+VIS_SEQ = (
+    FRAME_ACC + FRAME_ACC_CAP * ACC_OUT
+)  # per VIS_GROUPS entry: the ring record it shows (-1: the initial reading)
 RING_N = VIS_SEQ + 6  # sample records pushed since the reset
 RING = RING_N + 1  # ... and the last RING_CAP sample records (SAMPLE_REC each), oldest overwritten
 RING_CAP = 16
@@ -96,12 +111,6 @@ C_ACCEL = 9  # the accelerometer's stream (three deviates per accelerometer samp
 
 # -- latency groups: the readings each takes from a sample record (VIS order) ----------------------
 VIS_GROUPS = ("slew_encoder", "lift_laser", "tele_laser", "yaw_encoder", "load_cell", "valve_status")
-
-# -- event records written by the step -----------------------------------------------------------
-ACC_REC = 6  # t, ax, ay, az (turntable frame, noise-free), theta1, theta5 at the sample
-ACC_OUT = 4  # t, ax, ay, az: the accelerometer's readings (basket frame, noise, quantisation)
-SAMPLE_REC = 19  # t, lift, tele, slew, yaw readings, load sampled (0/1), load, 4 flows, 4 x (p_a, p_b)
-TRUE_REC = 18  # noise-free: t, l_AB, tele, slew, yaw, 4 flows, 4 x (p_a, p_b), n (the reference step)
 
 # -- the accelerometer's latency queue Q (sim.plant_step.queue_accel) ------------------------------
 # counts of records since the reset: pushed, due by the plant's time (the count handed out is the

@@ -50,6 +50,12 @@ from awp_console.sim.plant_layout import (
     EVERY_LOAD,
     EVERY_REFRESH,
     EVERY_SAMPLE,
+    FRAME_ACC,
+    FRAME_ACC_CAP,
+    FRAME_DUE,
+    FRAME_FIRST,
+    FRAME_LOAD_SEQ,
+    FRAME_T,
     GAINS,
     GAML,
     GAMS,
@@ -209,6 +215,17 @@ def queue_accel(Q, EA, na: int, now: float, r: int) -> tuple[int, int]:
         d += 1
     Q[ACC_W], Q[ACC_D] = w, d
     return r, d
+
+
+def stage_frame(S, Q, now: float, r: int, d: int) -> None:
+    """What the plant's frame reads besides VIS, after it (:data:`~sim.plant_layout.FRAME_T` ...):
+    the time ``now``, the load cell's VIS_SEQ entry, the accelerometer's records to hand out, [r, d)
+    of its queue ``Q``, and the records themselves when they are at most FRAME_ACC_CAP."""
+    S[FRAME_T], S[FRAME_LOAD_SEQ], S[FRAME_FIRST], S[FRAME_DUE] = now, S[VIS_SEQ + 4], r, d
+    if d - r <= FRAME_ACC_CAP:
+        o = ACC_RING + (r % ACC_CAP) * ACC_OUT
+        for j in range((d - r) * ACC_OUT):
+            S[FRAME_ACC + j] = Q[o + j]
 
 
 def advance(S, P, TL, TS, n, EA, Z, H):

@@ -123,3 +123,26 @@ def test_frames_load_reading_is_the_one_the_ecu_sees(machine, jit):
             plant.reset(payload_kg=0.0)
         plant.step(0.01)
         assert repr(plant.sensor_frame().load_kg.value) == repr(plant.reading_value(4))
+
+
+@pytest.mark.parametrize("jit", [True, False])
+def test_staged_accel_samples_are_handed_out_once(machine, jit):
+    """The step stages the frame's accelerometer window (sim.plant_step.stage_frame; the samples
+    themselves when they are two at most): a plant read through accel_due hands out, in order,
+    the samples one read through sensor_frame does, and neither hands a sample out twice, for
+    windows of 0 .. 6 samples (more than two steps' worth before a read: from the queue)."""
+    v = machine.hardware.valves
+    by_accel, by_frame = AwpPlant(machine, seed=9, jit=jit), AwpPlant(machine, seed=9, jit=jit)
+    for p in (by_accel, by_frame):
+        p.set_demands(ValveDemands(0.5 * v.slew.max_flow_m3s, 0.3 * v.lift.max_flow_m3s))
+    sizes = set()
+    for steps in [[0.01]] * 5 + [[0.01, 0.01]] * 3 + [[0.003], [0.002], [0.005], [], [0.02, 0.01], [0.01]]:
+        for p in (by_accel, by_frame):
+            for dt in steps:
+                p.step(dt)
+        acc = by_accel.accel_due()
+        assert by_accel.sensor_frame().accel == () and by_accel.accel_due() == ()
+        frame = by_frame.sensor_frame()
+        assert repr(acc) == repr(frame.accel) and by_frame.sensor_frame().accel == ()
+        sizes.add(len(acc))
+    assert sizes == {0, 1, 2, 4, 6}
