@@ -95,8 +95,15 @@ def test_moves_in_worker_processes_equal_the_serial_ones(machine):
         Move("slew", 18.0, math.radians(60.0), 1.0, 227.0, "none", after_s=2.0, max_settle_s=0.0),
         Move("slew", 10.0, 0.0, 1.0, 100.0, "zvd", extend=True, after_s=2.5, max_settle_s=0.0),
     ]
+    import gc
+
+    from awp_console import collector
+
+    held = collector.holders()
     serial = run_all(machine, moves, 1.0, jobs=1)
     pooled = run_all(machine, moves, 1.0, jobs=2)
+    # the heap was frozen while the cases ran (pool._heap_held), and given back after
+    assert collector.holders() == held and (held > 0 or gc.get_freeze_count() == 0)
     # another thread running (a console, a test session's servers): spawned workers, which do not
     # inherit a lock that thread may hold; the same numbers again
     stop = threading.Event()

@@ -10,9 +10,11 @@ imports) is built once in the parent; forked workers inherit it and numba's on-d
 from __future__ import annotations
 
 import argparse
-from collections.abc import Callable
+import contextlib
+from collections.abc import Callable, Iterator
 from typing import TYPE_CHECKING
 
+from awp_console import collector
 from awp_console.errors import InputError
 
 if TYPE_CHECKING:
@@ -62,6 +64,7 @@ def _init_worker(machine: AwpMachine, warm: Callable[[AwpMachine], None]) -> Non
     note the machine); spawned ones build it here, once per worker rather than once per case."""
     _worker["machine"] = machine
     warm(machine)
+    collector.hold()  # see pool_map (a forked worker inherits the parent's hold: it only freezes)
 
 
 def warm_closed_loop(machine: AwpMachine) -> None:
@@ -105,7 +108,8 @@ def pool_map(
 
     jobs = jobs or cpu_count()
     if jobs <= 1 or len(work) <= 1:
-        return [fn(w) for w in track(work, "runs")]
+        with _heap_held():
+            return [fn(w) for w in track(work, "runs")]
     warm(machine)  # built once here; forked workers inherit the caches
     ctx = multiprocessing.get_context(start_method())
     workers = min(jobs, len(work))
@@ -113,7 +117,23 @@ def pool_map(
     for w in work:
         cut = isinstance(w, tuple) and len(w) > 0 and w[0] is machine
         sent.append((fn, cut, w[1:] if cut else w))
-    with ProcessPoolExecutor(
-        max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(machine, warm)
-    ) as ex:
+    with (
+        _heap_held(),
+        ProcessPoolExecutor(
+            max_workers=workers, mp_context=ctx, initializer=_init_worker, initargs=(machine, warm)
+        ) as ex,
+    ):
         return list(track(ex.map(_call, sent, chunksize=1), "runs", total=len(work)))
+
+
+@contextlib.contextmanager
+def _heap_held() -> Iterator[None]:
+    """What is alive now (modules, the machine, the warm caches) kept out of the collector's
+    passes while the cases run (:func:`awp_console.collector.hold`): a case makes its twin and
+    controller afresh, and the passes their objects set off walked the whole heap, some 7 % of
+    a case's CPU time (1-2 % frozen). Forked workers inherit the frozen heap."""
+    collector.hold()
+    try:
+        yield
+    finally:
+        collector.release()
