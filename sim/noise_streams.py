@@ -4,7 +4,7 @@ drawn ahead into a buffer the step reads with a cursor.
 
 As Python, the uniform numbers come from ``rng.random()``. Compiled, every channel is refilled
 in one call (:func:`refill`) from a copy of its generator's Mersenne Twister state, taken at the
-start: :func:`genrand` is CPython's ``genrand_uint32`` (the words ``rng.random()`` takes, two a
+start: :func:`word` is CPython's ``genrand_uint32`` (the words ``rng.random()`` takes, two a
 number, in the same order), so the stream is ``rng.gauss``'s either way; the generators
 themselves are not drawn from again. (The words from ``rng.getrandbits``, through a Python int,
 and a compiled call per channel took a refill 1.8x as long: ~2 us of the twin's 10 ms tick.)
@@ -30,6 +30,14 @@ def _mix(a: int, b: int, c: int) -> int:
     return c ^ (y >> 1) ^ (MT_MATRIX if y & 1 else 0)
 
 
+def temper(y):
+    """CPython's genrand_uint32 output of the state word ``y`` (its tempering)."""
+    y = y ^ (y >> 11)
+    y = y ^ ((y << 7) & 0x9D2C5680)
+    y = y ^ ((y << 15) & 0xEFC60000)
+    return y ^ (y >> 18)
+
+
 def _twist(mt) -> None:
     """The next MT_N state words at once, in place (CPython's three loops: no index wraps)."""
     for kk in range(MT_N - MT_M):
@@ -39,33 +47,52 @@ def _twist(mt) -> None:
     mt[MT_N - 1] = _mix(mt[MT_N - 1], mt[0], mt[MT_M - 1])
 
 
-def genrand(mt) -> int:
-    """The next 32-bit word of the Mersenne Twister state ``mt`` (MT_N words, then the index, as
-    ``random.Random.getstate()[1]`` holds them; int64), as CPython's genrand_uint32."""
-    i = mt[MT_N]
+def word(mt, i: int) -> tuple[int, int]:
+    """Word ``i`` of the Mersenne Twister state ``mt`` (MT_N words, then the index, as
+    ``random.Random.getstate()[1]`` holds them; int64) as CPython's genrand_uint32 gives it, and
+    the index of the next (the state twisted first when ``i`` is past its end). The caller keeps
+    the index and stores it back (mt[MT_N]) when done."""
     if i >= MT_N:
         _twist(mt)
         i = 0
-    mt[MT_N] = i + 1
-    y = mt[i]
-    y ^= y >> 11
-    y ^= (y << 7) & 0x9D2C5680
-    y ^= (y << 15) & 0xEFC60000
-    return y ^ (y >> 18)
+    return temper(mt[i]), i + 1
 
 
-def uniform(mt) -> float:
-    """random.random()'s number from the state ``mt``: a 53-bit fraction from two words."""
-    return ((genrand(mt) >> 5) * 67108864.0 + (genrand(mt) >> 6)) * (1.0 / 9007199254740992.0)
+def fraction(a: int, b: int) -> float:
+    """random.random()'s number from two successive words: a 53-bit fraction."""
+    return ((a >> 5) * 67108864.0 + (b >> 6)) * (1.0 / 9007199254740992.0)
+
+
+def fractions(mt, out, o: int, k: int) -> None:
+    """out[o : o + k] = the next k random() numbers of ``mt``'s stream: a loop over the words
+    left before each twist, without the twist's test a word, and no libm call beside it (draw's
+    transform comes after: a deviate 51 -> 34 ns); a number whose two words lie either side of a
+    twist word by word."""
+    i, j, end = mt[MT_N], o, o + k
+    while j < end:
+        if i >= MT_N - 1:
+            a, i = word(mt, i)
+            b, i = word(mt, i)
+            out[j] = fraction(a, b)
+            j += 1
+            continue
+        m = min((MT_N - i) // 2, end - j)
+        for q in range(m):
+            out[j + q] = fraction(temper(mt[i + 2 * q]), temper(mt[i + 2 * q + 1]))
+        i += 2 * m
+        j += m
+    mt[MT_N] = i
 
 
 def draw(mt, out, o: int, k: int) -> None:
-    """out[o : o + k] = the next k (even) deviates of ``mt``'s stream (random.gauss's arithmetic)."""
-    for i in range(k // 2):
-        x2pi = uniform(mt) * TWOPI
-        g2rad = sqrt(-2.0 * log(1.0 - uniform(mt)))
-        out[o + 2 * i] = cos(x2pi) * g2rad
-        out[o + 2 * i + 1] = sin(x2pi) * g2rad
+    """out[o : o + k] = the next k (even) deviates of ``mt``'s stream (random.gauss's arithmetic,
+    each pair from two random() numbers): the numbers first, then the pairs from them in place."""
+    fractions(mt, out, o, k)
+    for n in range(o, o + k, 2):
+        x2pi = out[n] * TWOPI
+        g2rad = sqrt(-2.0 * log(1.0 - out[n + 1]))
+        out[n] = cos(x2pi) * g2rad
+        out[n + 1] = sin(x2pi) * g2rad
 
 
 def refill(Z, H, fill, MT, k) -> None:

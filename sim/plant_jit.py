@@ -77,8 +77,10 @@ def compiled() -> Kernels | None:
     queue = jit(plant_step.queue_accel)
     stage = jit(plant_step.stage_frame)
     run = jit(plant_arena.run, advance=advance, queue_accel=queue, stage_frame=stage)
-    genrand = jit(noise_streams.genrand, _twist=jit(noise_streams._twist, _mix=jit(noise_streams._mix)))
-    draw = jit(noise_streams.draw, uniform=jit(noise_streams.uniform, genrand=genrand))
+    temper = jit(noise_streams.temper)
+    word = jit(noise_streams.word, _twist=jit(noise_streams._twist, _mix=jit(noise_streams._mix)), temper=temper)
+    fraction = jit(noise_streams.fraction)
+    draw = jit(noise_streams.draw, fractions=jit(noise_streams.fractions, word=word, fraction=fraction, temper=temper))
     return Kernels(advance, refresh, sample, poll, queue, stage, run, jit(noise_streams.refill, draw=draw), True)
 
 
