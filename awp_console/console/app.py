@@ -400,7 +400,7 @@ class Console(ServedConsole):
             # messages for 1/60 s after each window (and again after a poll that fell inside a
             # frame's atomic block): frames went out 17-35 ms after they were made, and two
             # frames shared one window a few times a minute (29.8 windows/s at 30 Hz)
-            self.server.flush()
+            self.display.window.flush()
             self._show_knobs()
             self.frames += 1
 

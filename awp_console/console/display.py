@@ -14,6 +14,7 @@ import numpy as np
 from awp_console.console import choices as ch
 from awp_console.console import distances, page_layout, plots
 from awp_console.console import panels as pn
+from awp_console.console.frame_window import FrameWindow
 from awp_console.console.pacing import next_slot
 from awp_console.console.scene_frame import bending_only
 from awp_console.console.telemetry import actual_tip
@@ -81,6 +82,7 @@ class Display:
         self._payload_warn = False
         self._results_seen = 0
         self.time_plots = plots.TimePlots()  # a flat plot is not re-sent
+        self.window = FrameWindow(console.server)  # a frame that queues nothing wakes no sender
 
     def push_frame(self, n: int) -> bool:
         """One frame; False if the machine has no status yet."""
@@ -89,7 +91,7 @@ class Display:
         if snap is None or snap.status is None:
             return False
         if c.training is not None and c.training.replay_frame(n):  # the trace drives the view
-            with c.server.atomic():
+            with self.window.atomic():
                 self._push_alarm(snap)
             return True
         st, tel, ui = snap.status, c.telemetry, c.ui
@@ -100,7 +102,7 @@ class Display:
         # not viser's clients: those are listed after their first camera message only, and every
         # connection gets the broadcast scene before)
         watched = bool(c.server._websock_server._live_connections)
-        with c.server.atomic():
+        with self.window.atomic():
             if watched:
                 self._push_scene(snap, tip)
             if watched and n % PLOTS_EVERY == 0:
