@@ -149,7 +149,10 @@ class MachineLoop:
         *,
         source: CommandSource | None = None,
         clock: Callable[[], float] = time.monotonic,
+        truth: bool = True,
     ):
+        """``truth``: each snapshot carries the twin's ground truth (``link.truth()``; None on a
+        real machine); False leaves it None, for a batch that reads the twin itself."""
         self.machine = machine
         self.link = link
         self.controller = controller or Controller(machine)
@@ -178,9 +181,8 @@ class MachineLoop:
         self._holds_heap = False  # this loop holds the heap frozen (collector.hold) while paced
         self._policy = realtime.NORMAL  # the scheduling policy of its own pacer thread (realtime.py)
         self.max_late_s = 0.0  # the latest start of a paced tick seen, s
-        truth = getattr(link, "truth", None)  # the twin's ground truth (a real machine has none)
-        self._truth: Callable[[], Any] | None = truth if callable(truth) else None
-        self._has_truth = self._truth is not None
+        truth_of = getattr(link, "truth", None)  # the twin's ground truth (a real machine has none)
+        self._truth: Callable[[], Any] | None = truth_of if truth and callable(truth_of) else None
         self._group: LoopGroup | None = None  # set by LoopGroup.add: paced by the group's thread
         self._in_group = False  # joined the group's pacer (started)
         self._last_start_s: float | None = None  # the group pacer's start of this loop's last tick

@@ -106,6 +106,17 @@ def test_run_for_ticks_as_run_does_and_keeps_only_the_last_snapshot():
     assert last["run"].demands == last["run_for"].demands and last["run_for"].status.reason == "command stale"
 
 
+def test_a_loop_without_truth_leaves_it_out_of_its_snapshots_and_ticks_alike():
+    snaps = {}
+    for truth in (True, False):
+        link = TwinLink(MACHINE, seed=5)
+        lp = MachineLoop(MACHINE, link, Controller(MACHINE, shaper="none"), truth=truth)
+        snaps[truth] = lp.run(0.5, LIFT)
+        link.close()
+    assert all(s.truth is not None for s in snaps[True]) and all(s.truth is None for s in snaps[False])
+    assert [s.demands for s in snaps[True]] == [s.demands for s in snaps[False]]
+
+
 def test_a_stale_command_that_is_not_enabled_is_plain_neutral(loop):
     loop.set_command(OperatorCommand("open_loop"))
     s = loop.run(1.0)[-1]

@@ -158,9 +158,12 @@ def rows(x, width: int):
     return np.asarray(x, dtype=float).reshape(-1, width)
 
 
-def twin_loop(machine: AwpMachine, joints, payload_kg: float, controller_payload_kg: float | None = None):
+def twin_loop(
+    machine: AwpMachine, joints, payload_kg: float, controller_payload_kg: float | None = None, truth: bool = True
+):
     """A fresh twin at rest at ``joints`` with ``payload_kg`` in the basket, and its control loop.
-    The controller keeps its own payload estimate unless ``controller_payload_kg`` is given."""
+    The controller keeps its own payload estimate unless ``controller_payload_kg`` is given;
+    ``truth``: the loop's snapshots carry the twin's truth (MachineLoop's ``truth``)."""
     from awp_console.control.controller import Controller
     from awp_console.link.twin import TwinLink
     from awp_console.runtime import MachineLoop
@@ -169,7 +172,7 @@ def twin_loop(machine: AwpMachine, joints, payload_kg: float, controller_payload
     ctrl = Controller(machine, shaper="none")
     if controller_payload_kg is not None:
         ctrl.set_payload(controller_payload_kg)
-    return MachineLoop(machine, link, ctrl)
+    return MachineLoop(machine, link, ctrl, truth=truth)
 
 
 def start_joints(machine: AwpMachine, l3: float, elevation_rad: float):
@@ -189,7 +192,8 @@ def run_move(machine: AwpMachine, mv: Move) -> Record:
         raise InputError(f"--axis {mv.axis!r} is not one of {', '.join(AXIS_INDEX)}")
     if mv.shaper not in SHAPERS:
         raise InputError(f"shaper {mv.shaper!r} is not one of {', '.join(SHAPERS)}")
-    loop = twin_loop(machine, start_joints(machine, mv.l3_m, mv.elevation_rad), mv.payload_kg)
+    # the record reads the twin through its TruthProbe: the snapshots need no truth
+    loop = twin_loop(machine, start_joints(machine, mv.l3_m, mv.elevation_rad), mv.payload_kg, truth=False)
     loop.controller.set_shaper("zv" if mv.shaper == "fixed_zv" else mv.shaper)
     ax = AXIS_INDEX[mv.axis]
     sticks = [0.0, 0.0, 1.0 if mv.extend else 0.0, 0.0]
