@@ -115,3 +115,37 @@ def test_a_seeded_runs_frames_are_the_dbcs_bytes() -> None:
         again = x.db.encode(raw, scaling=False, strict=False, padding=True)
         assert again == bytes(f.data), name  # every bit of the payload is cantools' layout
     assert len(frames) > 2500 and len(names) >= 9
+
+
+def test_frames_sent_and_drained_in_one_call_keep_order_filters_and_limits() -> None:
+    ch = f"path-{next(_channels)}"
+    tx, a, b = _virtual(ch), _virtual(ch), _virtual(ch)
+    filtered = GuardedBus(
+        can.Bus(interface="virtual", channel=ch, can_filters=[{"can_id": 0x18FF0102, "can_mask": 0x1FFFFFFF}])
+    )
+    try:
+        sent = [extended_frame(0x18FF0100 + i, bytearray([i] * 8)) for i in range(5)]
+        assert tx.send_owned_all(sent)
+        got_a, got_b = a.recv_all(100), b.recv_all(3)
+        assert got_a is not None and got_b is not None
+        assert [m.arbitration_id for m in got_a] == [m.arbitration_id for m in sent]
+        assert [m.arbitration_id for m in got_b] == [m.arbitration_id for m in sent[:3]]  # at most the limit
+        assert all(m.is_rx and m.channel == ch for m in got_a + got_b)
+        rest_b = b.recv_all(100) or []
+        assert len({id(m) for m in got_a + got_b + rest_b}) == 10 and len(rest_b) == 2  # no frame object shared
+        assert [m.arbitration_id for m in filtered.recv_all(100) or []] == [0x18FF0102]
+    finally:
+        for bus in (tx, a, b, filtered):
+            bus.shutdown()
+    assert not tx.send_owned_all([extended_frame(0x18FF0100, bytearray(8))])  # closed: the one-by-one path says so
+
+
+def test_a_bounded_queue_takes_frames_one_by_one() -> None:
+    ch = f"path-{next(_channels)}"
+    tx, small = _virtual(ch), _virtual(ch, rx_queue_size=4)
+    try:
+        assert not tx.send_owned_all([extended_frame(0x18FF0100, bytearray(8))])  # nothing sent
+        assert small.recv_all(10) is None and small.recv_now() is None
+    finally:
+        tx.shutdown()
+        small.shutdown()

@@ -20,7 +20,7 @@ import logging
 import queue
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import can
@@ -111,12 +111,17 @@ def _put(q: queue.Queue[can.Message], msg: can.Message, timeout: float | None) -
         except queue.Full:
             return False
         return True
+    _append(q, (msg,))
+    return True
+
+
+def _append(q: queue.Queue[can.Message], msgs: Sequence[can.Message]) -> None:
+    """``msgs`` onto unbounded queue ``q`` under its lock, waking its receiver if it waits."""
     with q.mutex:
-        q.queue.append(msg)
-        q.unfinished_tasks += 1
+        q.queue.extend(msgs)
+        q.unfinished_tasks += len(msgs)
         if q.not_empty._waiters:  # type: ignore[attr-defined]
             q.not_empty.notify()
-    return True
 
 
 class GuardedBus(can.BusABC):
@@ -180,8 +185,59 @@ class GuardedBus(can.BusABC):
                 self._spins = 0
                 return msg
 
+    def recv_all(self, limit: int) -> list[can.Message] | None:
+        """The frames already waiting (at most ``limit``) that pass the filters, in order, in one
+        call; None where that is not the ``virtual`` interface's unbounded queue (:meth:`recv_now`)."""
+        if not self._virtual:
+            return None
+        inner: Any = self.inner
+        inner._check_if_open()
+        q = inner.queue
+        if q.maxsize > 0:
+            return None
+        pop, filters = q.queue.popleft, self.filters
+        out: list[can.Message] = []
+        while len(out) < limit:
+            try:
+                msg: can.Message = pop()
+            except IndexError:
+                break
+            if not filters or self._matches_filters(msg):
+                out.append(msg)
+        if out:
+            self._spins = 0
+        return out
+
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self._send(msg, timeout, owned=False)
+
+    def send_owned_all(self, msgs: list[can.Message]) -> bool:
+        """:meth:`send_owned` of every frame of ``msgs``, in order, the channel's queues each
+        locked once; False (nothing sent) where that cannot be done in one go: not the
+        ``virtual`` interface, the bus closed, a bounded queue (the caller sends one by one)."""
+        if not self._virtual:
+            return False
+        inner: Any = self.inner
+        try:
+            inner._check_if_open()
+        except can.CanError:
+            return False
+        own = inner.queue
+        to = [q for q in inner.channel if q is not own or inner.receive_own_messages]
+        if any(q.maxsize > 0 for q in to):
+            return False
+        if not inner.preserve_timestamps:
+            for m in msgs:
+                m.timestamp = time.time()  # one stamp a frame, every recipient's
+        channel_id = inner.channel_id
+        for i, bus_queue in enumerate(to):
+            copies = msgs if i == len(to) - 1 else [copy_frame(m) for m in msgs]
+            rx = bus_queue is not own
+            for c in copies:
+                c.channel = channel_id
+                c.is_rx = rx
+            _append(bus_queue, copies)
+        return True
 
     def send_owned(self, msg: can.Message) -> None:
         """:meth:`send` of a frame the caller gives up (it keeps no reference and never changes

@@ -87,6 +87,9 @@ _KIND_ALARMS = {
 }
 
 
+_NO_STATUS = ValveStatus(0.0, 0.0, 0.0, 0, NEVER)  # a valve section not heard from yet
+
+
 class SensorAssembler:
     """Latest decoded messages -> :class:`SensorFrame` (shared by the CAN link and replay).
 
@@ -131,10 +134,21 @@ class SensorAssembler:
         self._status_msgs = {axis: c.message_of(f"status.{axis}.flow") for axis in AXES}
         self._joy_msg = c.message_of("joystick.axis1") if c.has("joystick.axis1") else None
         self._ecu_msg = c.message_of("ecu.mode")
+        self._handled = frozenset((self._accel_msg, *c.command_messages, self._joy_msg, DM1, self._ecu_msg))
         self._last_good = {name: sum(c.si_range(key)) / 2 for name, (key, _m) in self._readings.items()}
         self.required = tuple(dict.fromkeys(m for _k, m in self._readings.values()))
+        #: frame()'s readings in SensorFrame order: (name, quantity, message, fault quantity, latency)
+        self._plan = tuple(
+            (name, key, msg, self._faults[key][0] if key in self._faults else None, self._lat[name])
+            for name, (key, msg) in self._readings.items()
+        )
+        self._load_msg = c.message_of("sensor.load") if c.has("sensor.load") else None
+        load = (self._load_msg,) if self._load_msg is not None else ()
+        self._checked = tuple(dict.fromkeys((*self.required, *self._status_msgs.values(), *load)))
 
     def on_message(self, name: str, values: dict[str, float], t_s: float) -> None:
+        if name not in self._handled:
+            return  # a reading's message: frame() reads it from the latest
         if name == self._accel_msg:
             self._accel_raw.append((values, t_s))
         elif name in self.codec.command_messages:
@@ -166,57 +180,58 @@ class SensorAssembler:
 
     def _accel(self) -> tuple[AccelSample, ...]:
         raw, self._accel_raw = self._accel_raw, []
+        if not raw:
+            return ()
         out = []
-        for i, (v, t) in enumerate(raw):
+        accel, lat, dt = self.codec.accel, self._accel_lat, self._accel_dt
+        later: dict[float, int] = {}  # arrival time -> samples after this one with that time
+        for v, t in reversed(raw):
             # samples drained in one batch share an arrival time; spread them back at the rate
-            same_after = sum(1 for _, t2 in raw[i + 1 :] if t2 == t)
-            a = self.codec.accel(v, t - self._accel_lat - same_after * self._accel_dt)
+            same_after = later[t] = later.get(t, -1) + 1
+            a = accel(v, t - lat - same_after * dt)
             if a.ax_mps2 == a.ax_mps2 and a.ay_mps2 == a.ay_mps2 and a.az_mps2 == a.az_mps2:
                 out.append(a)  # a sample with a not-available or error axis is dropped
+        out.reverse()
         return tuple(out)
-
-    def _reading(self, name: str, latest: _Latest, valid: Callable[[str], bool] | None) -> Reading:
-        key, msg = self._readings[name]
-        values, t = latest[msg]
-        v = self.codec.si(key, values)
-        ok = v == v and (valid is None or valid(msg))
-        fault = self._faults.get(key)
-        if ok and fault is not None:
-            ok = self.codec.si(fault[0], values) != 1  # the node flags the sensor faulty
-        if not ok:
-            return Reading(self._last_good[name], NEVER)
-        self._last_good[name] = v
-        return Reading(v, t - self._lat[name])
 
     def frame(self, latest: _Latest, now_s: float, valid: Callable[[str], bool] | None = None) -> SensorFrame | None:
         """The frame from the latest accepted messages; ``valid(name)`` False (E2E invalid)
         gives that message's readings no valid time (``t_s = -inf``)."""
-        if any(m not in latest for m in self.required):
-            return None
-        r = {name: self._reading(name, latest, valid) for name in READING_KEYS}
-        valves = []
-        for axis in AXES:
-            name = self._status_msgs[axis]
-            v = latest.get(name)
-            if v is None:
-                valves.append(ValveStatus(0.0, 0.0, 0.0, 0, NEVER))
+        for m in self.required:
+            if m not in latest:
+                return None
+        ok = {m: True for m in self._checked} if valid is None else {m: valid(m) for m in self._checked}
+        si, last_good = self.codec.si, self._last_good
+        r = []
+        for name, key, msg, fault, lat in self._plan:
+            values, t = latest[msg]
+            v = si(key, values)
+            good = v == v and ok[msg]
+            if good and fault is not None:
+                good = si(fault, values) != 1  # the node flags the sensor faulty
+            if good:
+                last_good[name] = v
+                r.append(Reading(v, t - lat))
             else:
-                t = v[1] - self._valve_lat if valid is None or valid(name) else NEVER
-                st = self.codec.valve_status(v[0], t, axis)
+                r.append(Reading(last_good[name], NEVER))
+        valves = []
+        for axis, name in self._status_msgs.items():
+            e = latest.get(name)
+            if e is None:
+                valves.append(_NO_STATUS)
+            else:
+                st = self.codec.valve_status(e[0], e[1] - self._valve_lat if ok[name] else NEVER, axis)
                 if st.flow_m3s != st.flow_m3s:  # not available / error: no valid time
                     st = ValveStatus(0.0, 0.0, 0.0, st.fault, NEVER)
                 valves.append(st)
         load = None
-        if self.codec.has("sensor.load"):
-            lm = latest.get(self.codec.message_of("sensor.load"))
+        if self._load_msg is not None:
+            lm = latest.get(self._load_msg)
             if lm is not None:
-                kg = self.codec.si("sensor.load", lm[0])
-                ok = kg == kg and (valid is None or valid(self.codec.message_of("sensor.load")))
+                kg = si("sensor.load", lm[0])
                 # the load cell's latency is plant knowledge, not in the ECU's sensor list: arrival time
-                load = Reading(kg, lm[1]) if ok else None
-        return SensorFrame(
-            now_s, r["theta1_rad"], r["l_ab_m"], r["tele_stroke_m"], r["theta5_rad"], self._accel(), tuple(valves), load
-        )
+                load = Reading(kg, lm[1]) if kg == kg and ok[self._load_msg] else None
+        return SensorFrame(now_s, r[0], r[1], r[2], r[3], self._accel(), tuple(valves), load)
 
 
 class CanLink(MachineLink):

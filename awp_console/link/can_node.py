@@ -84,6 +84,7 @@ class CanEndpoint:
         self.events: deque[tuple[float, str]] = deque(maxlen=200)
         self.latest: dict[str, tuple[dict[str, float], float]] = {}
         self.e2e = {name: E2eReceiver(self.codec.cycle_s(name) or 1.0) for name in self.codec.messages}
+        self._counters = {name: self.codec.counter(name) for name in self.codec.messages}
         self._alive_tx: dict[str, int] = {}
         self._lock = threading.Lock()
         self.keeper = BusKeeper(cfg, self.report) if cfg is not None else None  # None: no bus (replay)
@@ -139,6 +140,22 @@ class CanEndpoint:
         self.stats["tx"] += 1
         return True
 
+    def send_built(self, msgs: list[can.Message]) -> None:
+        """Transmit frames built with :meth:`next_alive` (nothing else holds them), in order: in
+        one call on the ``virtual`` interface, else one by one (each counted, reported)."""
+        if self.read_only:
+            raise LinkError(f"{self.name} is listen-only: refusing to transmit")
+        bus = self.keeper.bus if self.keeper else None
+        if msgs and not self.cut and bus is not None:
+            t = EPOCH_S + self.clock()
+            for m in msgs:
+                m.timestamp = t
+            if bus.send_owned_all(msgs):
+                self.stats["tx"] += len(msgs)
+                return
+        for m in msgs:
+            self._transmit(m, owned=True)
+
     def send(self, message: str, build: Callable[[int], can.Message]) -> bool:
         """Encode with the next alive counter of ``message`` (``build(alive)``) and transmit."""
         return self._transmit(build(self.next_alive(message)), owned=True)  # a frame no one else holds
@@ -173,9 +190,10 @@ class CanEndpoint:
             return None
         with self._lock:
             rx = self.e2e[name]
-            counter = self.codec.counter(name)
+            counter = self._counters[name]
             wrong = rx.accept(int(values[counter]), t) if counter is not None else None
-            stored = wrong is None and rx.valid(t)  # while the signal is invalid no frame counts as data
+            # while the signal is invalid no frame counts as data (no bad frame in the window: valid)
+            stored = wrong is None and (not rx.bad_t or rx.valid(t))
             if wrong is None:
                 self.stats["rx"] += 1
             if stored:
@@ -199,6 +217,11 @@ class CanEndpoint:
             return 0
         n = 0
         try:
+            frames = None if timeout_s else bus.recv_all(limit)
+            if frames is not None:  # drained in one call (the virtual interface), then handled
+                for frame in frames:
+                    self.handle(frame)
+                return len(frames)
             msg = bus.recv(timeout_s) if timeout_s else bus.recv_now()
             while msg is not None and n < limit:
                 self.handle(msg)
@@ -223,6 +246,8 @@ class CanEndpoint:
 
     def signal_valid(self, name: str, t_s: float | None = None) -> bool:
         """False while message ``name`` had too many bad frames in its window (E2E)."""
+        if not self.e2e[name].bad_t:
+            return True  # no bad frame in the window (read without the lock: a deque's length)
         with self._lock:
             return self.e2e[name].valid(self.clock() if t_s is None else t_s)
 

@@ -250,6 +250,59 @@ def _layout(m: Any) -> _Layout | None:
     return lay
 
 
+def _physical(sig: _Sig) -> Callable[[int], float]:
+    """Raw -> value as the general decode computes it (offset, then the resolution grid)."""
+    scale, offset = sig.scale, sig.offset
+    if sig.snap:
+        return lambda r: round((r * scale + offset) / scale) * scale
+    return lambda r: r * scale + offset
+
+
+def _raw_bounds(sig: _Sig, mask: int) -> tuple[int, int]:
+    """The raw values whose decoded value passes the range check: [first, last] (a value is
+    monotonic in its raw value, so they are one interval; empty: first > last)."""
+    f = _physical(sig)
+
+    def first(ok: Callable[[int], bool]) -> int:  # the first raw in 0..mask+1 with ok (monotonic)
+        a, b = 0, mask + 1
+        while a < b:
+            m = (a + b) // 2
+            a, b = (a, m) if ok(m) else (m + 1, b)
+        return a
+
+    if sig.scale > 0:
+        return first(lambda r: f(r) >= sig.lo_b), first(lambda r: f(r) > sig.hi_b) - 1
+    return first(lambda r: f(r) <= sig.hi_b), first(lambda r: f(r) < sig.lo_b) - 1
+
+
+def _decode_lines(i: int, sig: _Sig, sh: int, mk: int) -> list[str]:
+    """The generated decoder's lines for signal ``i``: its raw value checked against the raw
+    bounds of its range (the same test as the value's, :func:`_raw_bounds`), then its value
+    ``a{i}`` as the general path computes it; on the resolution grid, ``round((r * S + O) / S) * S``
+    is ``(r + K) * S`` with K the offset in steps (checked on the bounds and a spread of raws)."""
+    lo, hi = _raw_bounds(sig, mk)
+    out = [f"    r{i} = (v >> {sh}) & {mk}"]
+    if lo > 0 and hi < mk:
+        out.append(f"    if not ({lo} <= r{i} <= {hi}): return None")
+    elif lo > 0:
+        out.append(f"    if r{i} < {lo}: return None")
+    elif hi < mk:
+        out.append(f"    if r{i} > {hi}: return None")
+    scale, offset = sig.scale, sig.offset
+    f = _physical(sig)
+    k = round(offset / scale)
+    probe = {0, 1, mk, max(lo, 0), min(max(hi, 0), mk), *range(0, mk + 1, max(1, mk // 997))}
+    if not sig.snap:
+        value = f"r{i} * {scale!r} + {offset!r}"
+    elif any(repr((r + k) * scale) != repr(f(r)) for r in probe):
+        value = f"round((r{i} * {scale!r} + {offset!r}) / {scale!r}) * {scale!r}"
+    elif k == 0 and type(scale) is int and scale == 1:
+        value = f"r{i}"
+    else:
+        value = f"(r{i} + {k}) * {scale!r}" if k else f"r{i} * {scale!r}"
+    return [*out, f"    a{i} = {value}"]
+
+
 def _compile(x: _Msg) -> tuple[Callable[..., bytearray | None], Callable[..., dict[str, float] | None]]:
     """The encoder and decoder of message ``x`` (it has a layout) as straight-line Python, its
     constants bound once: ``enc(signals, alive)`` gives the payload (CRC byte 0) and ``dec(data)``
@@ -292,14 +345,44 @@ def _compile(x: _Msg) -> tuple[Callable[..., bytearray | None], Callable[..., di
                 f"            r{i} = {sig.max_raw}",
             ]
             terms.append(f"(r{i} << {sh})")
-        dec.append(f"    a{i} = ((v >> {sh}) & {mk}) * S{i} + O{i}")
-        if sig.snap:
-            dec.append(f"    a{i} = round(a{i} / S{i}) * S{i}")
-        dec.append(f"    if not (L{i} <= a{i} <= H{i}): return None")
+        dec += _decode_lines(i, sig, sh, mk)
     enc.append(f'    return bytearray(({" | ".join(terms)}).to_bytes({lay.length}, "little"))')
     dec.append("    return {" + ", ".join(f"{s.name!r}: a{i}" for i, s in enumerate(x.sigs)) + "}")
     exec("\n".join(enc) + "\n\n" + "\n".join(dec), ns)  # noqa: S102 - generated from the DBC's numbers only
     return ns["enc"], ns["dec"]
+
+
+def _quantity_lines(i: int, ref: SignalRef, sig: _Sig, demand: bool, fail: str) -> list[str]:
+    """The generated quantity encoder's lines for a given value ``v`` of signal ``i``: raw ``r{i}``
+    as :meth:`CanCodec.signals_for` then :meth:`CanCodec.encode` compute it, or ``fail`` (the
+    general path: None, :data:`ERROR`, not a number, NaN, a measurement beyond its range). Steps
+    that cannot change the result are left out: the quantity's scale 1 and offset 0, the range
+    check of encode() after the measurement's own, the clamp to the raw field when the ends of
+    the range already round into it."""
+    out = ["if type(v) is not float and (v is None or v is ERROR or not isinstance(v, NUM)):", f"    {fail}"]
+    if ref.scale == 1 and ref.offset == 0:
+        out.append("u = v")  # (v - 0) / 1 is v (an int's value as a float's, exactly, in range)
+    else:
+        out.append(f"u = (v - {ref.offset!r}) / {ref.scale!r}")
+    lo = repr(sig.lo) if sig.lo is not None else "u"
+    hi = repr(sig.hi) if sig.hi is not None else "u"
+    bounded = sig.lo is not None and sig.hi is not None and sig.lo <= sig.hi
+    if demand and bounded:  # saturates as min(max(u, lo), hi) does (NaN stays NaN: the general path)
+        out += [f"if u < {lo}:", f"    u = {lo}", f"elif u > {hi}:", f"    u = {hi}", "elif u != u:", f"    {fail}"]
+    elif demand:
+        out.append(f"u = min(max(u, {lo}), {hi})")
+    else:  # a measurement beyond its range: the general path (error indicator)
+        out += [f"if not ({lo} <= u <= {hi}):", f"    {fail}"]
+    if not bounded:  # else implied (lo_b <= lo <= u <= hi <= hi_b) or NaN, handled above
+        out += [f"if not ({sig.lo_b!r} <= u <= {sig.hi_b!r}):", f"    {fail}"]
+    out.append(f"r{i} = round((u - {sig.offset!r}) / {sig.scale!r})")
+
+    def raw(u: float) -> int:
+        return round((u - sig.offset) / sig.scale)
+
+    if not (bounded and sig.scale > 0 and 0 <= raw(sig.lo) and raw(sig.hi) <= sig.max_raw):  # type: ignore[arg-type]
+        out += [f"if r{i} < 0:", f"    r{i} = 0", f"elif r{i} > {sig.max_raw}:", f"    r{i} = {sig.max_raw}"]
+    return out
 
 
 def _compile_quantities(
@@ -347,32 +430,8 @@ def _compile_quantities(
             terms.append(f"({sig.max_raw} << {sh})")  # signals_for gives it no value: all ones
             continue
         key, ref, demand = q
-        ns.update({f"QA{i}": ref.scale, f"QB{i}": ref.offset, f"S{i}": sig.scale, f"O{i}": sig.offset})
-        ns.update({f"LO{i}": sig.lo, f"HI{i}": sig.hi, f"L{i}": sig.lo_b, f"H{i}": sig.hi_b})
-        code += [
-            f"    v = {arg[key]}",
-            "    if v is A:",
-            f"        r{i} = {sig.max_raw}",
-            "    else:",
-            "        if v is None or v is ERROR or not isinstance(v, NUM):",
-            f"            {fail}",
-            f"        u = (v - QB{i}) / QA{i}",
-        ]
-        lo = f"LO{i}" if sig.lo is not None else "u"
-        hi = f"HI{i}" if sig.hi is not None else "u"
-        if demand:  # a demand saturates (signals_for: min(max(u, lo), hi))
-            code.append(f"        u = min(max(u, {lo}), {hi})")
-        else:  # a measurement beyond its range: the general path (error indicator)
-            code += [f"        if not ({lo} <= u <= {hi}):", f"            {fail}"]
-        code += [
-            f"        if not (L{i} <= u <= H{i}):",
-            f"            {fail}",
-            f"        r{i} = round((u - O{i}) / S{i})",
-            f"        if r{i} < 0:",
-            f"            r{i} = 0",
-            f"        elif r{i} > {sig.max_raw}:",
-            f"            r{i} = {sig.max_raw}",
-        ]
+        code += [f"    v = {arg[key]}", "    if v is A:", f"        r{i} = {sig.max_raw}", "    else:"]
+        code += [f"        {line}" for line in _quantity_lines(i, ref, sig, demand, fail)]
         terms.append(f"(r{i} << {sh})")
     code.append(f'    data = bytearray(({" | ".join(terms)}).to_bytes({lay.length}, "little"))')
     if x.crc is not None:
@@ -478,6 +537,11 @@ class CanCodec:
         self._by_id = {x.frame_id: x for x in self._msgs.values() if x.dec is not None}
         self._encoders: dict[tuple[str, tuple[str, ...]], Callable[..., can.Message]] = {}
         self._typed: dict[str, Callable[..., can.Message]] = {}  # _typed_encoder's, by helper
+        #: si's look-ups, once: quantity -> (signal, scale, offset) of those without a direction
+        self._linear = {k: (r.signal, r.scale, r.offset) for k, r in q.items() if r.direction is None}
+        demand = [f"demand.{a}" for a in AXES]
+        self._demand_keys = tuple((k, q[k].message) for k in demand) if all(k in q for k in demand) else None
+        self._mode = (q["demand.mode"].message, q["demand.mode"].signal) if "demand.mode" in q else None
 
     @staticmethod
     def _key(frame_id: int) -> tuple[int, int]:
@@ -634,6 +698,9 @@ class CanCodec:
 
     def si(self, key: str, values: dict[str, float]) -> float:
         """Quantity ``key`` in SI from its message's decoded ``values`` (NaN: not available / error)."""
+        lin = self._linear.get(key)
+        if lin is not None:
+            return lin[1] * values[lin[0]] + lin[2]
         ref = self.q.get(key)
         if ref is None:
             raise LinkError(f"the CAN mapping carries no {key}")
@@ -737,16 +804,16 @@ class CanCodec:
     def demands_of(self, latest: dict[str, dict[str, float]], t_s: float) -> ValveDemands | None:
         """The valve demands from the latest values of each command message (None: one missing;
         a NaN demand: not available or error)."""
-        if any(n not in latest for n in self.command_messages):
-            return None
-        if (
-            self.has("demand.mode")
-            and latest[self.message_of("demand.mode")][self.q["demand.mode"].signal] == MODE_NEUTRAL
-        ):
+        for n in self.command_messages:
+            if n not in latest:
+                return None
+        keys = self._demand_keys
+        if keys is None:
+            raise LinkError("the CAN mapping carries no valve demands")
+        mode = self._mode
+        if mode is not None and latest[mode[0]][mode[1]] == MODE_NEUTRAL:
             return ValveDemands(t_s=t_s)
-        return ValveDemands.from_tuple(
-            [self.si(f"demand.{a}", latest[self.message_of(f"demand.{a}")]) for a in AXES], t_s
-        )
+        return ValveDemands.from_tuple([self.si(key, latest[m]) for key, m in keys], t_s)
 
     def demands(self, values: dict[str, float], t_s: float) -> ValveDemands:
         """The demands of a single-message command (the J1939 mapping's ValveCommand)."""

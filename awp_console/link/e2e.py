@@ -117,7 +117,7 @@ class E2eReceiver:
     last_ok_s: float = -math.inf  # when the last frame counted
     _chain: int | None = None  # last counter of a candidate re-sync chain
     _chain_len: int = 0
-    _bad_t: deque[float] = field(default_factory=deque)  # times of the recent bad frames, s
+    bad_t: deque[float] = field(default_factory=deque)  # times of the recent bad frames, s (empty: valid)
 
     def accept(self, counter: int, t_s: float) -> str | None:
         """Check a frame whose CRC matched; None if it counts, else what was wrong."""
@@ -127,7 +127,9 @@ class E2eReceiver:
             return None
         delta = (counter - prev) % COUNTER_MODULO
         if 1 <= delta <= MAX_DELTA:
-            self._take(counter, t_s)
+            self.last_counter, self.last_ok_s = counter, t_s  # _take, inline (every frame)
+            if self._chain is not None:
+                self._chain, self._chain_len = None, 0
             return None
         # out of sequence: maybe a restarted sender; re-sync only on a clean chain of its own
         if self._chain is not None and counter == (self._chain + 1) % COUNTER_MODULO:
@@ -157,20 +159,20 @@ class E2eReceiver:
 
     def bad(self, t_s: float) -> None:
         """Record a bad frame (wrong CRC or counter) at ``t_s``."""
-        self._bad_t.append(t_s)
+        self.bad_t.append(t_s)
         self._expire(t_s)
 
     def _expire(self, t_s: float) -> None:
-        b = self._bad_t
+        b = self.bad_t
         while b and b[0] < t_s - WINDOW_CYCLES * self.cycle_s:
             b.popleft()
 
     def valid(self, t_s: float) -> bool:
         """False while BAD_LIMIT or more bad frames fell within the last window."""
-        if not self._bad_t:
+        if not self.bad_t:
             return True
         self._expire(t_s)
-        return len(self._bad_t) < BAD_LIMIT
+        return len(self.bad_t) < BAD_LIMIT
 
     def reset(self) -> None:
         """Forget the counter (a reconnect, a replay restarting); the bad-frame window stays."""

@@ -131,19 +131,27 @@ class VehicleNode:
         t = self.time_s
         now = self.node.clock()
         names = self.codec.command_messages
-        self.command_invalid = not all(self.node.signal_valid(n, now) for n in names)
-        got = [self.node.latest.get(n) for n in names]
-        cmds = [c for c in got if c is not None]
-        if len(cmds) < len(got):
+        latest, valid = self.node.latest, self.node.signal_valid
+        self.command_invalid = False
+        cmds: dict[str, dict[str, float]] = {}
+        stale = False
+        for n in names:
+            if not valid(n, now):
+                self.command_invalid = True
+            c = latest.get(n)
+            if c is not None:
+                cmds[n] = c[0]
+                stale = stale or now - c[1] > self.cmd_stale_s + 1e-9
+        if len(cmds) < len(names):
             self.command_stale = self._ever_commanded
             if self._ever_commanded:
                 self.failsafe = True
             return ValveDemands(t_s=t)
         self._ever_commanded = True
-        self.command_stale = any(now - t_rx > self.cmd_stale_s + 1e-9 for _v, t_rx in cmds)
-        d = self.codec.demands_of({n: v for n, (v, _t) in zip(names, cmds)}, t)
-        if d is None or any(q != q for q in d.as_tuple()):  # a demand sent as not available / error
-            self.command_invalid = True
+        self.command_stale = stale
+        d = self.codec.demands_of(cmds, t)
+        if d is None or not (d[0] == d[0] and d[1] == d[1] and d[2] == d[2] and d[3] == d[3]):
+            self.command_invalid = True  # a demand sent as not available / error (NaN)
         if self.command_stale or self.command_invalid or d is None:
             self.failsafe = True
             return ValveDemands(t_s=t)
@@ -169,12 +177,13 @@ class VehicleNode:
         self.publish(self.plant.sensor_frame())
 
     def publish(self, f: SensorFrame) -> None:
+        """The frames that fell due, built with their alive counters and sent in one go."""
         self.frame = f
-        t, c, muted, send = self.time_s, self.codec, self.muted, self.node.send
+        t, c, muted, alive = self.time_s, self.codec, self.muted, self.node.next_alive
         boom, basket, accel = self.boom_msg, self.basket_msg, self.accel_msg
-        for a in f.accel:
-            if accel not in muted:
-                send(accel, lambda al: c.encode_accel(a, al))  # built at once (send calls it)
+        out = []
+        if f.accel and accel not in muted:
+            out += [c.encode_accel(a, alive(accel)) for a in f.accel]
         due = [name for name, t_due in self._due.items() if t + 1e-9 >= t_due]
         for name in due:
             self._due[name] = max(self._due[name] + self._cycles[name], t)
@@ -187,10 +196,10 @@ class VehicleNode:
             th1 = value(READING_KEYS["theta1_rad"], f.theta1_rad.value)
             l_ab = value(READING_KEYS["l_ab_m"], f.l_ab_m.value)
             stroke = value(READING_KEYS["tele_stroke_m"], f.tele_stroke_m.value)
-            send(boom, lambda al: c.encode_boom(th1, l_ab, stroke, al))
+            out.append(c.encode_boom(th1, l_ab, stroke, alive(boom)))
         if basket in due and basket not in muted:
             load = f.load_kg.value if f.load_kg is not None else None
-            send(basket, lambda al: c.encode_basket(value("sensor.theta5", f.theta5_rad.value), al, load_kg=load))
+            out.append(c.encode_basket(value("sensor.theta5", f.theta5_rad.value), alive(basket), load_kg=load))
         bits = (VALVE_FAULT_STALE if self.command_stale else VALVE_FAULT_NONE) | (
             VALVE_FAULT_INVALID if self.command_invalid else VALVE_FAULT_NONE
         )
@@ -200,7 +209,8 @@ class VehicleNode:
             if name in due and name not in muted:
                 # the measured flow the section delivers, its own fault bits plus the node's
                 v = ValveStatus(v.flow_m3s, v.p_a_Pa, v.p_b_Pa, v.fault | bits, v.t_s)
-                send(name, lambda al: c.encode_valve_status(axis, v, al, state))
+                out.append(c.encode_valve_status(axis, v, alive(name), state))
+        self.node.send_built(out)
 
     # -- own process ----------------------------------------------------------------------------
     def run(self, seconds: float | None = None, dt_s: float = 0.002, stop: threading.Event | None = None) -> None:
