@@ -145,25 +145,30 @@ class NoiseStreams:
         if samples <= self.budget and accels <= self.budget_accel:
             return
         want, want_a = max(samples, BLOCK // 4), max(accels, BLOCK // 4)
-        k = self._counts(want, want_a)
+        rest = (
+            [int(f) - int(h) for f, h in zip(self.fill, self.H)]
+            if self.refill is None
+            else (self.fill - self.H).tolist()
+        )
+        k = self._counts(want, want_a, rest)
         if self.refill is None:
             self._draw_python(k)
         else:
-            self._draw_compiled(k)
+            self._draw_compiled(k, rest)
         self.budget, self.budget_accel = want, want_a
 
-    def _counts(self, want: int, want_a: int) -> list[int]:
+    def _counts(self, want: int, want_a: int, rest: list[int]) -> list[int]:
         """Deviates to draw per channel for ``want`` sample and ``want_a`` accelerometer events
-        (-1: the channel takes none): a block more than they need, in pairs; none if the buffer
-        holds that already (the load cell's channel, read on one sample event in ten, keeps a long
-        rest after a long step)."""
+        (-1: the channel takes none), its buffer holding ``rest`` unread: a block more than they
+        need, in pairs; none if the buffer holds that already (the load cell's channel, read on one
+        sample event in ten, keeps a long rest after a long step)."""
         out = []
         for c, rng in enumerate(self.rngs):
             need = want * self.per_sample[c] + want_a * self.per_accel[c]
             if rng is None or need == 0:
                 out.append(-1)
                 continue
-            k = max(0, need - (int(self.fill[c]) - int(self.H[c])) + BLOCK)
+            k = max(0, need - rest[c] + BLOCK)
             out.append(k + k % 2)
         return out
 
@@ -180,14 +185,13 @@ class NoiseStreams:
                 z.append(sin(x2pi) * g2rad)
             self.Z[c], self.H[c], self.fill[c] = z, 0, len(z)
 
-    def _draw_compiled(self, k: list[int]) -> None:
-        ka = np.array(k, dtype=np.int64)
-        width = int(np.max(self.fill - self.H + ka))
+    def _draw_compiled(self, k: list[int], rest: list[int]) -> None:
+        width = max(r + n for r, n in zip(rest, k))
         if width > self.Z.shape[1]:  # a larger buffer (the plant's arena follows: sim.awp)
             Z = np.zeros((self.Z.shape[0], 2 * width))
             Z[:, : self.Z.shape[1]] = self.Z
             self.Z = Z
-        self.refill(self.Z, self.H, self.fill, self.MT, ka)
+        self.refill(self.Z, self.H, self.fill, self.MT, np.array(k, dtype=np.int64))
 
     def used(self, samples: int, accels: int = 0) -> None:
         self.budget -= samples
