@@ -107,6 +107,27 @@ def test_float_frame_matches_the_numpy_geometry(machine):
             assert abs(_rotate(f.lift_wxyz, (0, 1, 0))[2]) < 1e-9
 
 
+def test_the_compiled_boom_segments_are_the_python_ones_exactly(machine):
+    """The frame's boom segments run compiled (numba is a dependency) and give the plain
+    function's floats bit for bit."""
+    from awp_console.console import boom_kernel as bk
+
+    shape = _shape(machine)
+    compiled = bk.segments()
+    assert compiled is not bk.boom_segments
+    rng = np.random.default_rng(5)
+    looks = np.array(geo.SECTION_LOOK, dtype=float)
+    for _ in range(20):
+        l3 = rng.uniform(shape.l3_min_m, machine.limits.joints.l3_m.max)
+        spans = np.array(geo.section_spans(shape.lengths_m, shape.l3_min_m, l3), dtype=float)
+        args = (looks, geo.SEGMENTS_PER_SECTION, *rng.uniform(-1, 1, 8).tolist(), l3, *rng.normal(0, 0.2, 3).tolist())
+        a, b = (np.full(len(spans) * geo.SEGMENTS_PER_SECTION * bk.PER_SEGMENT, np.nan) for _ in range(2))
+        compiled(a, spans, *args)
+        bk.boom_segments(b, spans, *args)
+        assert not np.isnan(a).any()
+        assert a.tobytes() == b.tobytes()
+
+
 def _state(k: int, step: float):
     """A slow or fast move: every joint and the deflection change by ``step`` times a sine."""
     s = math.sin(0.05 * k) * k * step

@@ -1,16 +1,22 @@
-"""The twin's moving parts for one display frame, in plain floats (no numpy, no viser).
+"""The twin's moving parts for one display frame, as tuples of plain floats (no viser).
 
 The same shapes as :mod:`awp_console.console.geometry` (``boom_pose``, ``boom_instances``,
 ``lift_pins``; the numpy reference, tested against this module) computed with ``math`` on
-tuples: a frame is a few hundred float operations, which many small numpy calls made cost
-milliseconds of the display thread per frame (issue 15).
+floats: a frame is a few hundred float operations, which many small numpy calls made cost
+milliseconds of the display thread per frame (issue 15); the boom's segments, most of them,
+by a compiled kernel (:mod:`.boom_kernel`).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
+import numpy as np
+
+from awp_console.console import boom_kernel
+from awp_console.console.boom_kernel import quat_from_frame
 from awp_console.console.geometry import SECTION_LOOK, SEGMENTS_PER_SECTION, section_spans
 
 Vec = tuple[float, float, float]
@@ -57,16 +63,6 @@ def wxyz_z(angle: float) -> Quat:
     return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
 
 
-def quat_from_frame(x: Vec, y: Vec, z: Vec) -> Quat:
-    """wxyz of the rotation matrix with columns x, y, z (as geometry._quat_from_frames)."""
-    m00, m11, m22 = x[0], y[1], z[2]
-    w = math.sqrt(max(0.0, 1 + m00 + m11 + m22)) / 2
-    qx = math.copysign(math.sqrt(max(0.0, 1 + m00 - m11 - m22)) / 2, y[2] - z[1])
-    qy = math.copysign(math.sqrt(max(0.0, 1 - m00 + m11 - m22)) / 2, z[0] - x[2])
-    qz = math.copysign(math.sqrt(max(0.0, 1 - m00 - m11 + m22)) / 2, x[1] - y[0])
-    return (w, qx, qy, qz)
-
-
 def segment(a: Vec, b: Vec) -> Part:
     """A unit-x box from ``a`` to ``b`` (y horizontal unless the segment is near vertical)."""
     d = (b[0] - a[0], b[1] - a[1], b[2] - a[2])
@@ -92,6 +88,19 @@ def lift_pins(shape: BoomShape, theta1: float, theta2: float) -> tuple[Vec, Vec]
     return ((L + ra) * c1, (L + ra) * s1, za), ((L + rb) * c1, (L + rb) * s1, zb)
 
 
+_LOOKS = np.array(SECTION_LOOK, dtype=float)
+
+
+@functools.lru_cache(maxsize=1)
+def _segments():
+    """The compiled :func:`boom_kernel.boom_segments`' entry point for frame_pose's argument
+    types (no per-call dispatch), or the plain function."""
+    from awp_console.jit import entry_point
+
+    out, spans = np.zeros(boom_kernel.PER_SEGMENT), np.zeros((1, 2))
+    return entry_point(boom_kernel.segments(), out, spans, _LOOKS, 1, *[0.0] * 12)
+
+
 def frame_pose(shape: BoomShape, theta1: float, theta2: float, l3: float, theta5: float, d: Vec) -> FramePose:
     """The moving parts for joints (rad, rad, m, rad) and the drawn tip deflection ``d`` (O0, m)."""
     e = theta2 + math.pi / 2
@@ -99,43 +108,20 @@ def frame_pose(shape: BoomShape, theta1: float, theta2: float, l3: float, theta5
     px, py = shape.L01_m * c1, shape.L01_m * s1
     ax, ay, az = ce * c1, ce * s1, se
     dx, dy, dz = d
-    pos: list[float] = []
-    quats: list[float] = []
-    scales: list[float] = []
-    n = SEGMENTS_PER_SECTION
     nx, ny, nz = cross((ax, ay, az), (-s1, c1, 0.0))
-    for k, (a, b) in enumerate(section_spans(shape.lengths_m, shape.l3_min_m, l3)):
-        h, w = SECTION_LOOK[min(k, len(SECTION_LOOK) - 1)]
-        step = (b - a) / n
-        x0 = y0 = z0 = 0.0
-        for i in range(n + 1):
-            s = a + i * step if i < n else b  # as np.linspace(a, b, n + 1)
-            u = max(0.0, s / l3)
-            f = 0.5 * (3 * u * u - u * u * u)  # the cantilever's shape (geometry.bend)
-            x1, y1, z1 = px + s * ax + f * dx, py + s * ay + f * dy, s * az + f * dz
-            if i:
-                vx, vy, vz = x1 - x0, y1 - y0, z1 - z0
-                length = math.sqrt(vx * vx + vy * vy + vz * vz)
-                vx, vy, vz = vx / length, vy / length, vz / length
-                # y = normal x v (normalised), z = v x y: the segment's frame
-                wx, wy, wz = ny * vz - nz * vy, nz * vx - nx * vz, nx * vy - ny * vx
-                r = math.sqrt(wx * wx + wy * wy + wz * wz)
-                wx, wy, wz = wx / r, wy / r, wz / r
-                pos += (0.5 * (x1 + x0), 0.5 * (y1 + y0), 0.5 * (z1 + z0))
-                quats += quat_from_frame(
-                    (vx, vy, vz), (wx, wy, wz), (vy * wz - vz * wy, vz * wx - vx * wz, vx * wy - vy * wx)
-                )
-                scales += (length * 1.02, w, h)
-            x0, y0, z0 = x1, y1, z1
+    spans = np.array(section_spans(shape.lengths_m, shape.l3_min_m, l3), dtype=float)
+    m = len(spans) * SEGMENTS_PER_SECTION
+    out = np.empty(m * boom_kernel.PER_SEGMENT)
+    _segments()(out, spans, _LOOKS, SEGMENTS_PER_SECTION, px, py, ax, ay, az, nx, ny, nz, l3, dx, dy, dz)
     a_pin, b_pin = lift_pins(shape, theta1, theta2)
     ab = (b_pin[0] - a_pin[0], b_pin[1] - a_pin[1], b_pin[2] - a_pin[2])
     lab = math.sqrt(ab[0] * ab[0] + ab[1] * ab[1] + ab[2] * ab[2])
     tip = (px + l3 * ax + dx, py + l3 * ay + dy, l3 * az + dz)
     return FramePose(
         turntable_wxyz=wxyz_z(theta1),
-        boom_positions=tuple(pos),
-        boom_wxyzs=tuple(quats),
-        boom_scales=tuple(scales),
+        boom_positions=tuple(out[: 3 * m].tolist()),
+        boom_wxyzs=tuple(out[3 * m : 7 * m].tolist()),
+        boom_scales=tuple(out[7 * m :].tolist()),
         lift_pin_a=a_pin,
         lift_wxyz=segment(a_pin, b_pin).wxyz,
         lift_ab_m=lab,
