@@ -115,13 +115,11 @@ class Display:
                 self._push_spectrum(st)
             self._push_alarm(snap)
             if n % TEXT_EVERY == 0:
-                ui.status.content = pn.status_markdown(snap, c.enable_state.reason, c.kin)
-                ui.scenario_text.content = c.scenarios.text()
-                ui.distances.content = distances.describe(tel.laser, tip, c.building)
+                pn.show_text(ui.status, pn.status_markdown(snap, c.enable_state.reason, c.kin))
+                pn.show_text(ui.scenario_text, c.scenarios.text())
+                pn.show_text(ui.distances, distances.describe(tel.laser, tip, c.building))
                 self._freeze_last_test(now)
-                text = c.input_quality_text()
-                if c.ui_input_quality.content != text:
-                    c.ui_input_quality.content = text
+                pn.show_text(c.ui_input_quality, c.input_quality_text())
                 c._refresh_roles()
                 self.tracker.update()
                 if c.training is not None:

@@ -595,8 +595,7 @@ class FbtbConsole(ServedConsole):
                 self.status.content = self._status_text(st)
                 with self.lock:
                     md = moves_markdown(self.move_log)
-                if md != self.moves_md.content:
-                    self.moves_md.content = md
+                pn.show_text(self.moves_md, md)
                 faults = (self.loop_fault,) if self.loop_fault else ()
                 html = pn.alarm_html((), faults, self.estop_latched, 0.0, 1.0)  # e-stop: valve closed
                 self.alarm.content = html

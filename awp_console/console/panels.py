@@ -234,6 +234,13 @@ def place_hud(client, cp: ClientPanels) -> None:
         cp.bases[name].scale = (cp.travel + KNOB_RADIUS * half_h, cp.travel + KNOB_RADIUS * half_h, 1.0)
 
 
+def show_text(handle, text: str) -> None:
+    """``handle.content = text`` unless it shows that text already (viser parses the markdown
+    on every assignment, then sends nothing for an unchanged one)."""
+    if handle.content != text:
+        handle.content = text
+
+
 def knob_position(
     rest: tuple[float, float, float], value: tuple[float, float], travel: float
 ) -> tuple[float, float, float]:

@@ -18,6 +18,8 @@ import logging
 import time
 from collections.abc import Callable
 
+from awp_console.console import panels as pn
+
 log = logging.getLogger("awp_console.console")
 
 #: distinct tracebacks logged per fault text (a listener failing every tick logs once)
@@ -137,15 +139,17 @@ class ServedConsole:
 
     def _refresh_roles(self) -> None:
         name = self.arbiter.holder_name()
-        self._holder_md.content = (
+        pn.show_text(
+            self._holder_md,
             f"**control**: {name or 'nobody'} ({len(self.arbiter.clients)} connected)"
-            f"  \n{self.arbiter.access.describe()}"
+            f"  \n{self.arbiter.access.describe()}",
         )
         for cid, cp in list(self.clients.items()):
-            cp.role.content = (
+            pn.show_text(
+                cp.role,
                 "**you hold control**"
                 if cid == self.arbiter.holder
-                else f"watching (read-only); control: {name or 'nobody'}"
+                else f"watching (read-only); control: {name or 'nobody'}",
             )
 
     def _wire_access(self, client, cp) -> None:

@@ -12,6 +12,7 @@ routine goes through the machine loop, so it runs on the twin and over CAN alike
 
 from __future__ import annotations
 
+from awp_console.console import panels as pn
 from awp_console.control.mode_tracker import CalibrationScript
 from awp_console.control.payload_estimate import describe as describe_load
 
@@ -60,13 +61,11 @@ class TrackerPanel:
         notice = tracker.notice()
         head = "**calibrating**: hold ENABLE  \n" if calibrating else ""
         text = head + tracker.describe() + (f"  \n**{notice}**" if notice else "")
-        if self.text.content != text:
-            self.text.content = text
+        pn.show_text(self.text, text)
         est = c.telemetry.payload
         if est is not None:
             load = describe_load(est.value, c.telemetry.load_cell_kg, est.why)
-            if self.load.content != load:
-                self.load.content = load
+            pn.show_text(self.load, load)
         if notice and notice != self._notice:
             for client in list(c.server.get_clients().values()):
                 client.add_notification("mode drift", notice, color="yellow", auto_close_seconds=10.0)
