@@ -108,6 +108,9 @@ class LazyTruth(Truth):
         return getattr(full, name)
 
 
+_set_src = LazyTruth._src.__set__  # type: ignore[attr-defined]  # (its slot: LazyTruth is frozen)
+
+
 class AwpPlant(StateView, PlantBase):
     """The 24 m AWP twin. See the module docstring for the API and the model.
 
@@ -170,12 +173,11 @@ class AwpPlant(StateView, PlantBase):
     @property
     def t_s(self) -> float:
         """Plant time, s: n * dt (S[N] holds the step count n exactly, so no int() is needed)."""
-        S = self.S
-        return (S.item(L.N) if self.compiled else S[L.N]) * self.dt
+        return self._sv[L.N] * self.dt
 
     def set_demands(self, d) -> None:
         """PlantBase.set_demands, stored straight into the state vector."""
-        S = self.S
+        S = self._sv
         S[L.U], S[L.U + 1], S[L.U + 2], S[L.U + 3] = self._valve_fractions(d)
 
     # -- outputs --------------------------------------------------------------------------
@@ -185,10 +187,9 @@ class AwpPlant(StateView, PlantBase):
 
     def truth_later(self) -> Truth:
         """:meth:`truth` of now, computed when one of its fields is first read (:class:`LazyTruth`)."""
-        t = LazyTruth.__new__(LazyTruth)
+        t = _object_new(LazyTruth)
         # a copy, the plant steps on (compiled: as bytes, one object, half an array copy's cost)
-        state = self.S[: L.CORE_LEN].tobytes() if self.compiled else self.S[: L.CORE_LEN]
-        object.__setattr__(t, "_src", (self, state, self.t_s))
+        _set_src(t, (self, self._core_copy(), self._sv[L.N] * self.dt))  # (t_s's arithmetic)
         return t
 
     def tips_of(self, s) -> tuple[float, tuple[float, float, float], tuple[float, float, float]]:
@@ -335,13 +336,17 @@ class AwpPlant(StateView, PlantBase):
         self._views()
 
     def _views(self) -> None:
-        """What the per-tick reads take: ``_frame_values()``, S[_FRAME] as a list (compiled, a
-        memoryview's tolist: half numpy's cost), and the accelerometer's queue (compiled, a
-        memoryview: an element as a float, a slice's tolist)."""
+        """What the per-tick reads and writes take: ``_sv``, S (compiled, a memoryview of it: an
+        element read or written at about half numpy's cost); ``_frame_values()``, S[_FRAME] as a
+        list; ``_core_copy()``, a copy of S[:CORE_LEN] (compiled, as bytes); ``_qv``, the
+        accelerometer's queue (compiled, a memoryview)."""
         if self.compiled:
-            self._frame_values, self._qv = memoryview(self.S)[_FRAME].tolist, memoryview(self._acc_q)
+            self._sv, self._qv = memoryview(self.S), memoryview(self._acc_q)
+            self._frame_values, self._core_copy = self._sv[_FRAME].tolist, self._sv[: L.CORE_LEN].tobytes
         else:
-            self._frame_values, self._qv = functools.partial(operator.getitem, self.S, _FRAME), self._acc_q
+            self._sv, self._qv = self.S, self._acc_q
+            self._frame_values = functools.partial(operator.getitem, self.S, _FRAME)
+            self._core_copy = functools.partial(operator.getitem, self.S, slice(0, L.CORE_LEN))
 
     def accel_due(self) -> tuple[AccelSample, ...]:
         """The accelerometer samples whose latency is over now, taken from the queue (what
