@@ -13,7 +13,7 @@ import pytest
 from cantools import j1939
 
 from awp_console.config.can_map import load_can_map, mapping_path
-from awp_console.link.codec import ERROR, MODE_FLOW, MODE_NEUTRAL, MODE_STOP, CanCodec, FrameError, _pgn_key
+from awp_console.link.codec import _ABSENT, ERROR, MODE_FLOW, MODE_NEUTRAL, MODE_STOP, CanCodec, FrameError, _pgn_key
 from awp_console.link.e2e import frame_crc
 from awp_console.signals import AXES, AccelSample, ValveDemands, ValveStatus
 
@@ -192,3 +192,13 @@ def test_typed_encoders_match_the_general_path(mapping: str) -> None:
             rng.setstate(state_rng)  # the same draws for the cantools path
             b = _outcome(lambda: case(slow))
             assert a == b
+
+
+def test_a_quantity_not_given_is_left_out_as_encode_quantities_leaves_it() -> None:
+    codec = _codec("awp_j1939.yaml")
+    keys = ("sensor.theta1", "sensor.l_ab", "sensor.tele_stroke", "sensor.boom_fault")
+    f = codec.quantity_encoder(codec.message_of("sensor.theta1"), keys)
+    for values in ((0.5, _ABSENT, 1.0, 0), (_ABSENT, _ABSENT, _ABSENT, _ABSENT), (0.5, 2.5, _ABSENT, 1)):
+        q = {k: v for k, v in zip(keys, values) if v is not _ABSENT}
+        want = codec.encode_quantities(codec.message_of("sensor.theta1"), q, 5)
+        assert bytes(f(5, *values).data) == bytes(want.data)

@@ -88,6 +88,7 @@ _KIND_ALARMS = {
 
 
 _NO_STATUS = ValveStatus(0.0, 0.0, 0.0, 0, NEVER)  # a valve section not heard from yet
+_tuple_new = tuple.__new__  # a named tuple from one tuple, without its __new__'s keyword frame
 
 
 class SensorAssembler:
@@ -211,9 +212,9 @@ class SensorAssembler:
                 good = si(fault, values) != 1  # the node flags the sensor faulty
             if good:
                 last_good[name] = v
-                r.append(Reading(v, t - lat))
+                r.append(_tuple_new(Reading, (v, t - lat)))
             else:
-                r.append(Reading(last_good[name], NEVER))
+                r.append(_tuple_new(Reading, (last_good[name], NEVER)))
         valves = []
         for axis, name in self._status_msgs.items():
             e = latest.get(name)

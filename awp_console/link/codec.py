@@ -90,6 +90,8 @@ READING_KEYS = {
 }
 
 
+_tuple_new = tuple.__new__  # a named tuple from one tuple, without its __new__'s keyword frame
+
 # the typed helpers' quantities, in the order they pass them (quantity_encoder)
 _COMMAND_KEYS = (*(f"demand.{a}" for a in AXES), "demand.mode")
 _STATUS_KEYS = {
@@ -396,8 +398,8 @@ def _compile_quantities(
     in-range numbers; it returns None (the general path) otherwise. ``keys`` None:
     ``encq(quantities, alive)`` reads a dict; else ``encq(alive, *values)`` takes the quantities
     ``keys`` in that order (a key the message does not carry is ignored, as signals_for ignores it;
-    :data:`_ABSENT`: not given) and hands anything else to ``slow(alive, *values)``. Not compiled (None) for a mapping with a direction signal or two
-    quantities on one signal."""
+    :data:`_ABSENT`: not given) and hands anything else (_ABSENT too) to ``slow(alive, *values)``.
+    Not compiled (None) for a mapping with a direction signal or two quantities on one signal."""
     lay = x.layout
     if lay is None or any(ref.direction is not None or sig is None for ref, sig, _d in plan.values()):
         return None
@@ -430,8 +432,11 @@ def _compile_quantities(
             terms.append(f"({sig.max_raw} << {sh})")  # signals_for gives it no value: all ones
             continue
         key, ref, demand = q
-        code += [f"    v = {arg[key]}", "    if v is A:", f"        r{i} = {sig.max_raw}", "    else:"]
-        code += [f"        {line}" for line in _quantity_lines(i, ref, sig, demand, fail)]
+        if keys is None:
+            code += [f"    v = {arg[key]}", "    if v is A:", f"        r{i} = {sig.max_raw}", "    else:"]
+            code += [f"        {line}" for line in _quantity_lines(i, ref, sig, demand, fail)]
+        else:  # not given (_ABSENT) is not a number: slow() then leaves it out
+            code += [f"    v = {arg[key]}"] + [f"    {line}" for line in _quantity_lines(i, ref, sig, demand, fail)]
         terms.append(f"(r{i} << {sh})")
     code.append(f'    data = bytearray(({" | ".join(terms)}).to_bytes({lay.length}, "little"))')
     if x.crc is not None:
@@ -828,15 +833,11 @@ class CanCodec:
         )
 
     def valve_status(self, values: dict[str, float], t_s: float, axis: str = "slew") -> ValveStatus:
-        k = f"status.{axis}."
-        fault = self.si(k + "fault", values)
-        return ValveStatus(
-            self.si(k + "flow", values),
-            self.si(k + "pressure_a", values),
-            self.si(k + "pressure_b", values),
-            int(fault) if fault == fault else VALVE_FAULT_INVALID,
-            t_s,
-        )
+        flow, p_a, p_b, fault_key, _state = _STATUS_KEYS[axis]
+        si = self.si
+        fault = si(fault_key, values)
+        fault_code = int(fault) if fault == fault else VALVE_FAULT_INVALID
+        return _tuple_new(ValveStatus, (si(flow, values), si(p_a, values), si(p_b, values), fault_code, t_s))
 
     def encode_boom(
         self, theta1: float | None, l_ab: float | None, stroke: float | None, alive: int, fault: int = 0
@@ -856,9 +857,9 @@ class CanCodec:
         return self._typed_encoder("accel", _ACCEL_KEYS)(alive, a.ax_mps2, a.ay_mps2, a.az_mps2, fault)
 
     def accel(self, values: dict[str, float], t_s: float) -> AccelSample:
-        return AccelSample(
-            t_s, self.si("sensor.accel_x", values), self.si("sensor.accel_y", values), self.si("sensor.accel_z", values)
-        )
+        si = self.si
+        a = (t_s, si("sensor.accel_x", values), si("sensor.accel_y", values), si("sensor.accel_z", values))
+        return _tuple_new(AccelSample, a)
 
     def encode_joystick(self, j: Joystick, alive: int) -> can.Message:
         s = j.sticks
