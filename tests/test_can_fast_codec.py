@@ -13,7 +13,17 @@ import pytest
 from cantools import j1939
 
 from awp_console.config.can_map import load_can_map, mapping_path
-from awp_console.link.codec import _ABSENT, ERROR, MODE_FLOW, MODE_NEUTRAL, MODE_STOP, CanCodec, FrameError, _pgn_key
+from awp_console.link.codec import (
+    _ABSENT,
+    ERROR,
+    MODE_FLOW,
+    MODE_NEUTRAL,
+    MODE_STOP,
+    VALVE_FAULT_INVALID,
+    CanCodec,
+    FrameError,
+    _pgn_key,
+)
 from awp_console.link.e2e import frame_crc
 from awp_console.signals import AXES, AccelSample, ValveDemands, ValveStatus
 
@@ -202,3 +212,22 @@ def test_a_quantity_not_given_is_left_out_as_encode_quantities_leaves_it() -> No
         q = {k: v for k, v in zip(keys, values) if v is not _ABSENT}
         want = codec.encode_quantities(codec.message_of("sensor.theta1"), q, 5)
         assert bytes(f(5, *values).data) == bytes(want.data)
+
+
+@pytest.mark.parametrize("mapping", MAPPINGS)
+def test_valve_status_is_si_of_each_quantity(mapping: str) -> None:
+    codec = _codec(mapping)
+    rng = random.Random(5)
+    for axis in AXES:
+        k = f"status.{axis}."
+        name = codec.message_of(k + "flow")
+        for _ in range(50):
+            msg = codec.encode_valve_status(axis, ValveStatus(rng.uniform(-3e-3, 3e-3), 1e7, 0.0, 0), 3, 1)
+            values = codec.decode(msg)[1]
+            values = {s: (math.nan if rng.random() < 0.1 else v) for s, v in values.items()}
+            fault = codec.si(k + "fault", values)
+            want = [codec.si(k + q, values) for q in ("flow", "pressure_a", "pressure_b")]
+            got = codec.valve_status(values, 2.0, axis)
+            assert repr(got) == repr(ValveStatus(*want, int(fault) if fault == fault else VALVE_FAULT_INVALID, 2.0)), (
+                name
+            )

@@ -292,6 +292,7 @@ class CanLink(MachineLink):
         self.stale_dtcs: tuple[Dtc, ...] = ()  # this link's own: stale readings
         self.controller_faults: tuple[Fault, ...] = ()  # the latest report_faults
         self.dm1_set: tuple[Dtc, ...] = ()  # what DM1 broadcasts
+        self._dm1_from: tuple[Dtc, ...] | None = None  # the stale DTCs the set was last made with
         self._dtc_count: dict[tuple[int, int], int] = {}
         self._valid = self.node.signal_valid
 
@@ -371,7 +372,10 @@ class CanLink(MachineLink):
         self._housekeeping(stale, now)
 
     def _report_faults(self, faults: tuple[Fault, ...]) -> None:
-        self.controller_faults = tuple(faults)
+        faults = tuple(faults)
+        if faults == self.controller_faults and self._dm1_from is self.stale_dtcs and len(self.dm1_set) < DM1_MAX_DTCS:
+            return  # the same DTCs as the set was made of (every tick, mostly none): the same set
+        self.controller_faults = faults
         self._update_dm1_set(self.time_s)
 
     def _update_stale(self, stale: list[str], now: float) -> None:
@@ -402,6 +406,7 @@ class CanLink(MachineLink):
 
     def _update_dm1_set(self, now: float) -> None:
         """The DM1 set: this link's DTCs, then the controller's (one per SPN/FMI, at most 15)."""
+        self._dm1_from = self.stale_dtcs
         out = list(self.stale_dtcs)
         keys = {(d.spn, d.fmi) for d in out}
         old = {(d.spn, d.fmi): d for d in self.dm1_set}

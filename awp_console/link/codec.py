@@ -544,6 +544,11 @@ class CanCodec:
         self._typed: dict[str, Callable[..., can.Message]] = {}  # _typed_encoder's, by helper
         #: si's look-ups, once: quantity -> (signal, scale, offset) of those without a direction
         self._linear = {k: (r.signal, r.scale, r.offset) for k, r in q.items() if r.direction is None}
+        lin = self._linear
+        #: valve_status's si look-ups: per axis the (signal, scale, offset) of flow, pressures, fault
+        self._status_linear = {
+            a: tuple(lin[k] for k in keys[:4]) for a, keys in _STATUS_KEYS.items() if all(k in lin for k in keys[:4])
+        }
         demand = [f"demand.{a}" for a in AXES]
         self._demand_keys = tuple((k, q[k].message) for k in demand) if all(k in q for k in demand) else None
         self._mode = (q["demand.mode"].message, q["demand.mode"].signal) if "demand.mode" in q else None
@@ -833,11 +838,17 @@ class CanCodec:
         )
 
     def valve_status(self, values: dict[str, float], t_s: float, axis: str = "slew") -> ValveStatus:
-        flow, p_a, p_b, fault_key, _state = _STATUS_KEYS[axis]
-        si = self.si
-        fault = si(fault_key, values)
+        lin = self._status_linear.get(axis)
+        if lin is None:
+            flow, p_a, p_b, fault_key, _state = _STATUS_KEYS[axis]
+            si = self.si
+            q = (si(flow, values), si(p_a, values), si(p_b, values), si(fault_key, values))
+        else:  # si of each, inline
+            (s0, a0, b0), (s1, a1, b1), (s2, a2, b2), (s3, a3, b3) = lin
+            q = (a0 * values[s0] + b0, a1 * values[s1] + b1, a2 * values[s2] + b2, a3 * values[s3] + b3)
+        fault = q[3]
         fault_code = int(fault) if fault == fault else VALVE_FAULT_INVALID
-        return _tuple_new(ValveStatus, (si(flow, values), si(p_a, values), si(p_b, values), fault_code, t_s))
+        return _tuple_new(ValveStatus, (q[0], q[1], q[2], fault_code, t_s))
 
     def encode_boom(
         self, theta1: float | None, l_ab: float | None, stroke: float | None, alive: int, fault: int = 0
