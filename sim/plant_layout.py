@@ -59,7 +59,7 @@ VIS_LEN = 23
 # FRAME_ACC_CAP (a 200 Hz accelerometer read at 100 Hz), those records (ACC_OUT each)
 FRAME_T = VIS + VIS_LEN
 FRAME_LOAD_SEQ, FRAME_FIRST, FRAME_DUE, FRAME_ACC = FRAME_T + 1, FRAME_T + 2, FRAME_T + 3, FRAME_T + 4
-FRAME_ACC_CAP = 2
+FRAME_ACC_CAP = 2  # (at least 2: AwpPlant._accel_due writes the pair out from here)
 VIS_SEQ = (
     FRAME_ACC + FRAME_ACC_CAP * ACC_OUT
 )  # per VIS_GROUPS entry: the ring record it shows (-1: the initial reading)

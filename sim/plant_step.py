@@ -221,7 +221,7 @@ def stage_frame(S, Q, now: float, r: int, d: int) -> None:
     """What the plant's frame reads besides VIS, after it (:data:`~sim.plant_layout.FRAME_T` ...):
     the time ``now``, the load cell's VIS_SEQ entry, the accelerometer's records to hand out, [r, d)
     of its queue ``Q``, and the records themselves when they are at most FRAME_ACC_CAP."""
-    S[FRAME_T], S[FRAME_LOAD_SEQ], S[FRAME_FIRST], S[FRAME_DUE] = now, S[VIS_SEQ + 4], r, d
+    S[FRAME_T], S[FRAME_LOAD_SEQ], S[FRAME_FIRST], S[FRAME_DUE] = now, S[VIS_SEQ + 4], r, d  # (4: poll's load cell)
     if d - r <= FRAME_ACC_CAP:
         o = ACC_RING + (r % ACC_CAP) * ACC_OUT
         for j in range((d - r) * ACC_OUT):
