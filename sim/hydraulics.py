@@ -9,6 +9,7 @@ their coefficients; the spool lag is discretised exactly (zero-order hold) once 
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -33,13 +34,20 @@ class SpoolZoh:
 
     @classmethod
     def build(cls, bandwidth_hz: float, zeta: float, dt: float) -> SpoolZoh:
-        import numpy as np
-        import scipy.linalg
+        return cls(*_spool_zoh(float(bandwidth_hz), float(zeta), float(dt)))
 
-        wn = spool_natural_frequency(bandwidth_hz, zeta)
-        A = np.array([[0.0, 1.0, 0.0], [-wn * wn, -2 * zeta * wn, wn * wn], [0.0, 0.0, 0.0]])
-        E = scipy.linalg.expm(A * dt)
-        return cls(float(E[0, 0]), float(E[0, 1]), float(E[1, 0]), float(E[1, 1]), float(E[0, 2]), float(E[1, 2]))
+
+@functools.lru_cache(maxsize=32)
+def _spool_zoh(bandwidth_hz: float, zeta: float, dt: float) -> tuple[float, ...]:
+    """SpoolZoh's coefficients, cached: every plant a process builds (a shaping case, a
+    classroom station) has the same valves and step, and expm was 40 % of building one."""
+    import numpy as np
+    import scipy.linalg
+
+    wn = spool_natural_frequency(bandwidth_hz, zeta)
+    A = np.array([[0.0, 1.0, 0.0], [-wn * wn, -2 * zeta * wn, wn * wn], [0.0, 0.0, 0.0]])
+    E = scipy.linalg.expm(A * dt)
+    return float(E[0, 0]), float(E[0, 1]), float(E[1, 0]), float(E[1, 1]), float(E[0, 2]), float(E[1, 2])
 
 
 def deadband(u: float, band: float) -> float:
