@@ -41,7 +41,7 @@ def _realtime_factor(seconds: float = 5.0) -> tuple[float, float]:
         loop = MachineLoop(m, link)
         t0, c0 = time.perf_counter(), time.process_time()
         for d, cmd in maneuver_commands(seconds):
-            loop.run(d, cmd)
+            loop.run_for(d, cmd)  # the snapshots are not read: none kept
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         return link.time_s / wall, link.time_s / cpu
     finally:
