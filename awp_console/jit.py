@@ -107,9 +107,11 @@ _entry_points: dict[tuple, Callable] = {}  # (kernel, the arguments' type keys) 
 
 
 def _type_key(a: Any) -> Any:
-    """What numba's type of ``a`` depends on: a float's, bool's or (int64) int's class; an array's dtype, dimensions, layout, alignment and writability (numba types it as
-    Array(dtype, ndim, layout, readonly, aligned)); None for anything else (typed each time:
-    a tuple's or list's type depends on its items)."""
+    """What numba's type of ``a`` depends on (None: typed each time).
+
+    A float's, bool's or (int64) int's class; an array's dtype, dimensions, layout, alignment
+    and writability (numba types it as Array(dtype, ndim, layout, readonly, aligned)); None for
+    anything else (a tuple's or list's type depends on its items)."""
     t = type(a)
     if t is float or t is bool:
         return t

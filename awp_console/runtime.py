@@ -50,7 +50,8 @@ import threading
 import time
 import traceback
 import weakref
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
@@ -359,25 +360,21 @@ class MachineLoop:
     def run(self, seconds: float, command: OperatorCommand | None = None) -> list[Snapshot]:
         """Batch: ``seconds`` of link time as fast as possible; returns every snapshot.
         With ``command``: hold it for those seconds (set again, freshly stamped, every tick)."""
-        n = int(round(seconds / self.dt_s))
-        if command is None:
-            return [self.step() for _ in range(n)]
-        out = []
-        for _ in range(n):
-            self.set_command(command)
-            out.append(self.step())
-        return out
+        return list(self._ticks(seconds, command))
 
     def run_for(self, seconds: float, command: OperatorCommand | None = None) -> Snapshot | None:
         """:meth:`run` keeping none of the snapshots but the last (None: no tick): for a batch
         that reads them through its listeners. Every tick's snapshot kept alive costs a tick
         about 12 % more (a frame, a status and a truth each, never freed while the run lasts)."""
-        snap = None
+        last = deque(self._ticks(seconds, command), maxlen=1)
+        return last[0] if last else None
+
+    def _ticks(self, seconds: float, command: OperatorCommand | None) -> Iterator[Snapshot]:
+        """The batch's ticks, each one's snapshot as it is made (``command`` set before each)."""
         for _ in range(int(round(seconds / self.dt_s))):
             if command is not None:
                 self.set_command(command)
-            snap = self.step()
-        return snap
+            yield self.step()
 
     # -- real-time pacing -------------------------------------------------------------------
     def start(self) -> None:
