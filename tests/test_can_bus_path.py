@@ -14,7 +14,9 @@ import pytest
 from test_can_fast_codec import _slow as cantools_only
 
 from awp_console.config import load_machine
+from awp_console.config.awp import AwpMachine
 from awp_console.link.can_bus import GuardedBus
+from awp_console.link.can_link import CanLink
 from awp_console.link.frames import copy_frame, extended_frame
 from awp_console.link.vehicle_node import virtual_rig
 from awp_console.recording import maneuver_commands
@@ -88,22 +90,28 @@ def test_a_waiting_receiver_is_woken_and_a_full_queue_refuses() -> None:
             bus.shutdown()
 
 
-def test_a_seeded_runs_frames_are_the_dbcs_bytes() -> None:
-    m = load_machine("awp24")
+def seeded_frames(machine: AwpMachine, seed: int, seconds: float) -> tuple[list[can.Message], CanLink]:
+    """Every frame of a seeded closed-loop run through the maneuver (a third bus on the channel
+    hears both nodes), in order, and the run's (closed) link."""
     ch = f"path-{next(_channels)}"
-    tap = _virtual(ch)  # a third bus on the channel hears both nodes
-    link, node = virtual_rig(m, ch, seed=7)
+    tap = _virtual(ch)
+    link, node = virtual_rig(machine, ch, seed=seed)
     try:
-        loop = MachineLoop(m, link)
-        for d, cmd in maneuver_commands(3.0):
-            loop.run(d, cmd)
+        loop = MachineLoop(machine, link)
+        for d, cmd in maneuver_commands(seconds):
+            loop.run_for(d, cmd)
         frames = []
         while (f := tap.recv_now()) is not None:
             frames.append(f)
+        return frames, link
     finally:
         link.close()
         node.close()
         tap.shutdown()
+
+
+def test_a_seeded_runs_frames_are_the_dbcs_bytes() -> None:
+    frames, link = seeded_frames(load_machine("awp24"), seed=7, seconds=3.0)
     fast, slow = link.codec, cantools_only(link.codec)
     names = set()
     for f in frames:

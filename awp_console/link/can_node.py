@@ -27,7 +27,7 @@ import can
 from awp_console.errors import LinkError
 from awp_console.link.can_bus import BusKeeper
 from awp_console.link.codec import ALIVE_MODULO, CanCodec, FrameError
-from awp_console.link.e2e import E2eReceiver
+from awp_console.link.e2e import COUNTER_MODULO, MAX_DELTA, E2eReceiver
 
 log = logging.getLogger(__name__)
 
@@ -85,6 +85,12 @@ class CanEndpoint:
         self.latest: dict[str, tuple[dict[str, float], float]] = {}
         self.e2e = {name: E2eReceiver(self.codec.cycle_s(name) or 1.0) for name in self.codec.messages}
         self._counters = {name: self.codec.counter(name) for name in self.codec.messages}
+        #: handle_all's fast path: frame id -> (message, generated decoder, its receiver, counter)
+        self._fast: dict[int, tuple[str, Callable[[bytearray], dict[str, float] | None], E2eReceiver, str]] = {}
+        for fid, (name, dec) in self.codec.decoders().items():
+            counter = self._counters[name]
+            if counter is not None:
+                self._fast[fid] = (name, dec, self.e2e[name], counter)
         self._alive_tx: dict[str, int] = {}
         self._lock = threading.Lock()
         self.keeper = BusKeeper(cfg, self.report) if cfg is not None else None  # None: no bus (replay)
@@ -188,6 +194,10 @@ class CanEndpoint:
                     self.e2e[known].bad(t)
             self._count(e.kind, str(e))
             return None
+        return self._accept(name, values, t)
+
+    def _accept(self, name: str, values: dict[str, float], t: float) -> str | None:
+        """The E2E check and the store of a decoded frame of ``name`` (:meth:`handle`'s rest)."""
         with self._lock:
             rx = self.e2e[name]
             counter = self._counters[name]
@@ -207,6 +217,55 @@ class CanEndpoint:
             self.on_message(name, values, t)
         return name
 
+    def handle_all(self, frames: list[can.Message]) -> None:
+        """:meth:`handle` of each frame, in order. A frame under one of the ids we send with whose
+        generated decoder takes it (:meth:`CanCodec.decoders`) and whose counter is the next in
+        sequence of a receiver with no bad frame in its window is checked and stored here, inline
+        (the receive path of every frame of a lockstep rig); anything else goes through
+        :meth:`handle` (or its E2E part, :meth:`_accept`), which then decides as before."""
+        if self.cut or self.raw_listeners or self.wall_stamps:
+            for msg in frames:
+                self.handle(msg)
+            return
+        fast, clock, lock, latest, stats, on_message = (
+            self._fast,
+            self.clock,
+            self._lock,
+            self.latest,
+            self.stats,
+            self.on_message,
+        )
+        for msg in frames:
+            e = fast.get(msg.arbitration_id)
+            if e is None or not msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
+                self.handle(msg)
+                continue
+            name, dec, rx, counter = e
+            values = dec(msg.data)
+            if values is None:
+                self.handle(msg)  # the general decode names what is wrong
+                continue
+            t = clock()
+            lock.acquire()
+            prev = rx.last_counter
+            if prev is None or rx.bad_t:
+                lock.release()
+                self._accept(name, values, t)
+                continue
+            c = int(values[counter])
+            if not 1 <= (c - prev) % COUNTER_MODULO <= MAX_DELTA:
+                lock.release()
+                self._accept(name, values, t)
+                continue
+            rx.last_counter, rx.last_ok_s = c, t  # E2eReceiver.accept's in-sequence case
+            if rx._chain is not None:
+                rx._chain, rx._chain_len = None, 0
+            stats["rx"] += 1
+            latest[name] = (values, t)
+            lock.release()
+            if on_message is not None:
+                on_message(name, values, t)
+
     def poll(self, timeout_s: float = 0.0, limit: int = 100000) -> int:
         """Drain the bus (waiting up to ``timeout_s`` for the first frame); frames handled."""
         if self.threaded:
@@ -219,8 +278,7 @@ class CanEndpoint:
         try:
             frames = None if timeout_s else bus.recv_all(limit)
             if frames is not None:  # drained in one call (the virtual interface), then handled
-                for frame in frames:
-                    self.handle(frame)
+                self.handle_all(frames)
                 return len(frames)
             msg = bus.recv(timeout_s) if timeout_s else bus.recv_now()
             while msg is not None and n < limit:

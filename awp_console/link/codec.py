@@ -94,12 +94,12 @@ _tuple_new = tuple.__new__  # a named tuple from one tuple, without its __new__'
 
 # the typed helpers' quantities, in the order they pass them (quantity_encoder)
 _COMMAND_KEYS = (*(f"demand.{a}" for a in AXES), "demand.mode")
-_STATUS_KEYS = {
+STATUS_KEYS = {
     a: tuple(f"status.{a}.{k}" for k in ("flow", "pressure_a", "pressure_b", "fault", "state")) for a in AXES
 }
-_BOOM_KEYS = ("sensor.theta1", "sensor.l_ab", "sensor.tele_stroke", "sensor.boom_fault")
-_BASKET_KEYS = ("sensor.theta5", "sensor.basket_fault", "sensor.load")
-_ACCEL_KEYS = ("sensor.accel_x", "sensor.accel_y", "sensor.accel_z", "sensor.accel_fault")
+BOOM_KEYS = ("sensor.theta1", "sensor.l_ab", "sensor.tele_stroke", "sensor.boom_fault")
+BASKET_KEYS = ("sensor.theta5", "sensor.basket_fault", "sensor.load")
+ACCEL_KEYS = ("sensor.accel_x", "sensor.accel_y", "sensor.accel_z", "sensor.accel_fault")
 _ECU_KEYS = ("ecu.mode", "ecu.alarms", "ecu.rx_errors")
 
 
@@ -547,7 +547,7 @@ class CanCodec:
         lin = self._linear
         #: valve_status's si look-ups: per axis the (signal, scale, offset) of flow, pressures, fault
         self._status_linear = {
-            a: tuple(lin[k] for k in keys[:4]) for a, keys in _STATUS_KEYS.items() if all(k in lin for k in keys[:4])
+            a: tuple(lin[k] for k in keys[:4]) for a, keys in STATUS_KEYS.items() if all(k in lin for k in keys[:4])
         }
         demand = [f"demand.{a}" for a in AXES]
         self._demand_keys = tuple((k, q[k].message) for k in demand) if all(k in q for k in demand) else None
@@ -588,6 +588,12 @@ class CanCodec:
             return None
         x = self._by_key.get(self._key(msg.arbitration_id))
         return x.name if x is not None else None
+
+    def decoders(self) -> dict[int, tuple[str, Callable[[bytes | bytearray], dict[str, float] | None]]]:
+        """frame id -> (message, its generated decoder) for the ids we send each message with:
+        ``dec(data)`` is :meth:`decode`'s values of an extended data frame under that id, or None
+        where :meth:`decode_checked` has to decide (and name what is wrong)."""
+        return {fid: (x.name, x.dec) for fid, x in self._by_id.items() if x.dec is not None}
 
     def cycle_s(self, name: str) -> float:
         """GenMsgCycleTime of message ``name``, s."""
@@ -781,6 +787,40 @@ class CanCodec:
         self._encoders[(name, keys)] = f
         return f
 
+    def kernel_rows(self, name: str, keys: tuple[str, ...]) -> tuple[int, int, int | None, int, list[Any]] | None:
+        """What :mod:`awp_console.link.frame_kernel` needs to encode :meth:`quantity_encoder`'s
+        frames of message ``name`` with quantities ``keys``: (frame id, payload length, CRC seed
+        or None, padding, per signal (kind, bit position, largest raw, value index, (quantity
+        offset, scale, minimum, maximum, signal offset, scale, demand))); None where the
+        generated encoder is not compiled for it (a direction signal, two quantities on one
+        signal) or a quantity's signal has no finite range or a raw value beyond 2**53."""
+        x = self._msgs.get(name)
+        plan = self._plans.get(name, {})
+        if x is None or x.layout is None or x.encq is None or x.layout.length > 8:
+            return None
+        by_sig: dict[str, tuple[int, SignalRef, bool]] = {}
+        for j, key in enumerate(keys):
+            p = plan.get(key)
+            if p is not None:
+                by_sig[p[0].signal] = (j, p[0], p[2])
+        rows: list[Any] = []
+        for i, (sig, sh) in enumerate(zip(x.sigs, x.layout.shifts)):
+            nothing = (0.0, 1.0, 0.0, 0.0, 0.0, 1.0, 0.0)
+            if i == x.crc_index:
+                rows.append((2, sh, 0, 0, nothing))
+            elif i == x.counter_index:
+                rows.append((1, sh, sig.max_raw, 0, nothing))
+            elif sig.name not in by_sig:
+                rows.append((0, sh, sig.max_raw, 0, nothing))
+            else:
+                j, ref, demand = by_sig[sig.name]
+                if sig.lo is None or sig.hi is None or not sig.lo <= sig.hi or sig.max_raw >= 1 << 53 or not ref.scale:
+                    return None
+                floats = (ref.offset, ref.scale, sig.lo, sig.hi, sig.offset, sig.scale, float(demand))
+                rows.append((3, sh, sig.max_raw, j, tuple(float(f) for f in floats)))
+        seed = crc_seed(x.did) if x.crc is not None else None
+        return x.frame_id, x.layout.length, seed, x.layout.pad, rows
+
     def _typed_encoder(self, tag: str, keys: tuple[str, ...]) -> Callable[..., can.Message]:
         """The :meth:`quantity_encoder` of a typed helper (``tag``), its message the one carrying ``keys[0]``."""
         f = self._typed.get(tag)
@@ -833,14 +873,14 @@ class CanCodec:
 
     def encode_valve_status(self, axis: str, v: ValveStatus, alive: int, state: int) -> can.Message:
         p_a, p_b = v.p_a_Pa, v.p_b_Pa  # clamped at 0 as max(p, 0.0) clamps (NaN stays NaN)
-        return self._typed_encoder(axis, _STATUS_KEYS[axis])(
+        return self._typed_encoder(axis, STATUS_KEYS[axis])(
             alive, v.flow_m3s, 0.0 if 0.0 > p_a else p_a, 0.0 if 0.0 > p_b else p_b, v.fault, state
         )
 
     def valve_status(self, values: dict[str, float], t_s: float, axis: str = "slew") -> ValveStatus:
         lin = self._status_linear.get(axis)
         if lin is None:
-            flow, p_a, p_b, fault_key, _state = _STATUS_KEYS[axis]
+            flow, p_a, p_b, fault_key, _state = STATUS_KEYS[axis]
             si = self.si
             q = (si(flow, values), si(p_a, values), si(p_b, values), si(fault_key, values))
         else:  # si of each, inline
@@ -854,7 +894,7 @@ class CanCodec:
         self, theta1: float | None, l_ab: float | None, stroke: float | None, alive: int, fault: int = 0
     ) -> can.Message:
         """Boom node: slew encoder, lift laser, tele laser (None: not available)."""
-        return self._typed_encoder("boom", _BOOM_KEYS)(alive, theta1, l_ab, stroke, fault)
+        return self._typed_encoder("boom", BOOM_KEYS)(alive, theta1, l_ab, stroke, fault)
 
     def encode_basket(
         self, theta5: float | None, alive: int, fault: int = 0, load_kg: float | None = None
@@ -862,10 +902,10 @@ class CanCodec:
         """Basket node: yaw encoder and (if fitted) the load cell, clamped at 0 kg (noise); no load
         cell: not available."""
         load = None if load_kg is None else 0.0 if 0.0 > load_kg else load_kg  # max(load_kg, 0.0)
-        return self._typed_encoder("basket", _BASKET_KEYS)(alive, theta5, fault, load)
+        return self._typed_encoder("basket", BASKET_KEYS)(alive, theta5, fault, load)
 
     def encode_accel(self, a: AccelSample, alive: int, fault: int = 0) -> can.Message:
-        return self._typed_encoder("accel", _ACCEL_KEYS)(alive, a.ax_mps2, a.ay_mps2, a.az_mps2, fault)
+        return self._typed_encoder("accel", ACCEL_KEYS)(alive, a.ax_mps2, a.ay_mps2, a.az_mps2, fault)
 
     def accel(self, values: dict[str, float], t_s: float) -> AccelSample:
         si = self.si

@@ -32,16 +32,21 @@ from awp_console import collector
 from awp_console.link.can_bus import bus_config
 from awp_console.link.can_node import CanEndpoint
 from awp_console.link.codec import (
+    ACCEL_KEYS,
+    BASKET_KEYS,
+    BOOM_KEYS,
     READING_KEYS,
     STATE_FAILSAFE,
     STATE_FLOW,
     STATE_NEUTRAL,
+    STATUS_KEYS,
     VALVE_FAULT_INVALID,
     VALVE_FAULT_NONE,
     VALVE_FAULT_STALE,
     codec_for,
 )
-from awp_console.signals import AXES, NEUTRAL, SensorFrame, ValveDemands, ValveStatus
+from awp_console.link.frame_batch import FrameBatch
+from awp_console.signals import AXES, NEUTRAL, SensorFrame, ValveDemands
 
 if TYPE_CHECKING:
     import threading
@@ -110,6 +115,11 @@ class VehicleNode:
         self.applied_steps = 0  # steps that applied a non-neutral demand
         self._ever_commanded = False
         self.frame: SensorFrame | None = None
+        self._status_names = tuple(self.status_msgs[axis] for axis in AXES)
+        #: publish's frames: accel, boom, basket, then the valve statuses in AXES order
+        specs = [(self.accel_msg, ACCEL_KEYS), (self.boom_msg, BOOM_KEYS), (self.basket_msg, BASKET_KEYS)]
+        specs += [(self.status_msgs[axis], STATUS_KEYS[axis]) for axis in AXES]
+        self._batch = FrameBatch(c, specs)
         self.publish(self.plant.sensor_frame())  # a machine on the bus publishes before any ECU asks
 
     @property
@@ -177,40 +187,44 @@ class VehicleNode:
         self.publish(self.plant.sensor_frame())
 
     def publish(self, f: SensorFrame) -> None:
-        """The frames that fell due, built with their alive counters and sent in one go."""
+        """The frames that fell due, built with their alive counters (in one call: FrameBatch)
+        and sent in one go."""
         self.frame = f
-        t, c, muted, alive = self.time_s, self.codec, self.muted, self.node.next_alive
+        t, muted, alive = self.time_s, self.muted, self.node.next_alive
         boom, basket, accel = self.boom_msg, self.basket_msg, self.accel_msg
-        out = []
+        req: list[int] = []  # frame_kernel.REQ ints a frame: spec (see _SPECS), alive, first value, 0
+        vals: list[Any] = []
         if f.accel and accel not in muted:
-            out += [c.encode_accel(a, alive(accel)) for a in f.accel]
+            for a in f.accel:
+                req += (0, alive(accel), len(vals), 0)
+                vals += (a.ax_mps2, a.ay_mps2, a.az_mps2, 0)
         due = [name for name, t_due in self._due.items() if t + 1e-9 >= t_due]
         for name in due:
             self._due[name] = max(self._due[name] + self._cycles[name], t)
         na = self.not_available
-
-        def value(key: str, v: float) -> float | None:
-            return None if key in na else v
-
         if boom in due and boom not in muted:
-            th1 = value(READING_KEYS["theta1_rad"], f.theta1_rad.value)
-            l_ab = value(READING_KEYS["l_ab_m"], f.l_ab_m.value)
-            stroke = value(READING_KEYS["tele_stroke_m"], f.tele_stroke_m.value)
-            out.append(c.encode_boom(th1, l_ab, stroke, alive(boom)))
+            req += (1, alive(boom), len(vals), 0)
+            vals += (f.theta1_rad.value, f.l_ab_m.value, f.tele_stroke_m.value, 0)
+            if na:
+                keys = (READING_KEYS["theta1_rad"], READING_KEYS["l_ab_m"], READING_KEYS["tele_stroke_m"])
+                vals[-4:-1] = [None if k in na else v for k, v in zip(keys, vals[-4:-1])]
         if basket in due and basket not in muted:
             load = f.load_kg.value if f.load_kg is not None else None
-            out.append(c.encode_basket(value("sensor.theta5", f.theta5_rad.value), alive(basket), load_kg=load))
+            theta5 = None if "sensor.theta5" in na else f.theta5_rad.value
+            req += (2, alive(basket), len(vals), 0)  # the load clamped at 0 kg (noise), as encode_basket does
+            vals += (theta5, 0, None if load is None else 0.0 if 0.0 > load else load)
         bits = (VALVE_FAULT_STALE if self.command_stale else VALVE_FAULT_NONE) | (
             VALVE_FAULT_INVALID if self.command_invalid else VALVE_FAULT_NONE
         )
         state = STATE_FAILSAFE if bits or self.failsafe else STATE_NEUTRAL if self.demands.is_neutral() else STATE_FLOW
-        for axis, v in zip(AXES, f.valves):
-            name = self.status_msgs[axis]
+        for spec, (name, v) in enumerate(zip(self._status_names, f.valves), 3):
             if name in due and name not in muted:
-                # the measured flow the section delivers, its own fault bits plus the node's
-                v = ValveStatus(v.flow_m3s, v.p_a_Pa, v.p_b_Pa, v.fault | bits, v.t_s)
-                out.append(c.encode_valve_status(axis, v, alive(name), state))
-        self.node.send_built(out)
+                # the measured flow the section delivers (pressures clamped at 0, as
+                # encode_valve_status does), its own fault bits plus the node's
+                p_a, p_b = v.p_a_Pa, v.p_b_Pa
+                req += (spec, alive(name), len(vals), 0)
+                vals += (v.flow_m3s, 0.0 if 0.0 > p_a else p_a, 0.0 if 0.0 > p_b else p_b, v.fault | bits, state)
+        self.node.send_built(self._batch.encode(req, vals))
 
     # -- own process ----------------------------------------------------------------------------
     def run(self, seconds: float | None = None, dt_s: float = 0.002, stop: threading.Event | None = None) -> None:

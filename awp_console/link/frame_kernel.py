@@ -1,0 +1,84 @@
+"""The payloads of a batch of frames from SI quantities in one call: the kernel of
+:class:`awp_console.link.frame_batch.FrameBatch`, compiled with numba (:mod:`awp_console.jit`).
+
+Written on flat arrays, table-driven (the tables are the codec's layouts and the mapping's
+scalings, :mod:`awp_console.link.frame_batch`), it computes what the codec's generated quantity
+encoders compute (``codec._quantity_lines``: the quantity's scaling, a demand's saturation or a
+measurement's range check, the raw value rounded half to even and clamped to its field, the
+fields or-ed over the padding, the E2E CRC), the same bytes; a value it does not take (NaN: the
+encoders' None, NaN or a measurement beyond its range) marks its frame for the general path.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+KIND_CONST, KIND_COUNTER, KIND_CRC, KIND_VALUE = 0, 1, 2, 3  # sig_i[:, 0]
+REQ = 4  # a request's fields: message spec, alive counter, first value, status (out: 1 = general path)
+
+
+def pack(msg_i, sig_i, sig_f, req, n, vals, crc_table, out):  # type: ignore[no-untyped-def]
+    """Payload ``k`` of the first ``n`` requests ``req`` (``REQ`` ints each) into
+    ``out[8k : 8k + length]``.
+
+    ``msg_i[m]``: first and end row of message spec ``m``'s signals, payload length, 1 if it
+    carries the E2E CRC in byte 7, the CRC's seed, the padding's low and high 32 bits.
+    ``sig_i[s]``: kind, bit position, largest raw value, value index (``KIND_VALUE``: the value is
+    ``vals[first value + index]``); ``sig_f[s]``: the quantity's offset and scale, the signal's
+    minimum and maximum, offset and scale, 1.0 for a demand (saturates; else a measurement out of
+    range goes to the general path). Returns the number of requests marked for the general path
+    (status 1, their payload left as it was)."""
+    failed = 0
+    for k in range(n):
+        m = req[REQ * k]
+        alive = req[REQ * k + 1]
+        first = req[REQ * k + 2]
+        v = np.uint64(msg_i[m, 5]) | (np.uint64(msg_i[m, 6]) << np.uint64(32))
+        ok = True
+        for s in range(msg_i[m, 0], msg_i[m, 1]):
+            kind = sig_i[s, 0]
+            if kind == KIND_CRC:
+                continue
+            if kind == KIND_CONST:
+                r = sig_i[s, 2]
+            elif kind == KIND_COUNTER:
+                r = alive % 16
+            else:
+                x = vals[first + sig_i[s, 3]]
+                if x != x:
+                    ok = False
+                    break
+                u = (x - sig_f[s, 0]) / sig_f[s, 1]
+                lo = sig_f[s, 2]
+                hi = sig_f[s, 3]
+                if sig_f[s, 6] != 0.0:
+                    if u < lo:
+                        u = lo
+                    elif u > hi:
+                        u = hi
+                elif not (lo <= u <= hi):
+                    ok = False
+                    break
+                f = np.rint((u - sig_f[s, 4]) / sig_f[s, 5])
+                top = sig_i[s, 2]
+                if f < 0.0:
+                    r = 0
+                elif f > top:
+                    r = top
+                else:
+                    r = np.int64(f)
+            v |= np.uint64(r) << np.uint64(sig_i[s, 1])
+        if not ok:
+            req[REQ * k + 3] = 1
+            failed += 1
+            continue
+        req[REQ * k + 3] = 0
+        b = 8 * k
+        for j in range(msg_i[m, 2]):
+            out[b + j] = np.uint8((v >> np.uint64(8 * j)) & np.uint64(0xFF))
+        if msg_i[m, 3] != 0:
+            c = np.int64(msg_i[m, 4])
+            for j in range(7):
+                c = np.int64(crc_table[c ^ np.int64(out[b + j])])
+            out[b + 7] = np.uint8(c ^ 0xFF)
+    return failed
