@@ -135,20 +135,36 @@ class SensorAssembler:
         self._status_msgs = {axis: c.message_of(f"status.{axis}.flow") for axis in AXES}
         self._joy_msg = c.message_of("joystick.axis1") if c.has("joystick.axis1") else None
         self._ecu_msg = c.message_of("ecu.mode")
-        self._handled = frozenset((self._accel_msg, *c.command_messages, self._joy_msg, DM1, self._ecu_msg))
+        #: the messages on_message acts on (a reading's is read from the latest by frame())
+        self.handled = frozenset(
+            n for n in (self._accel_msg, *c.command_messages, self._joy_msg, DM1, self._ecu_msg) if n is not None
+        )
         self._last_good = {name: sum(c.si_range(key)) / 2 for name, (key, _m) in self._readings.items()}
         self.required = tuple(dict.fromkeys(m for _k, m in self._readings.values()))
-        #: frame()'s readings in SensorFrame order: (name, quantity, message, fault quantity, latency)
+        #: frame()'s readings in SensorFrame order: (name, message, its read, its fault's read or
+        #: None, latency); a read is (quantity, signal, scale, offset): si's, inline (signal None: si)
         self._plan = tuple(
-            (name, key, msg, self._faults[key][0] if key in self._faults else None, self._lat[name])
+            (
+                name,
+                msg,
+                self._read(key),
+                self._read(self._faults[key][0]) if key in self._faults else None,
+                self._lat[name],
+            )
             for name, (key, msg) in self._readings.items()
         )
+        self._accel_reads = tuple(self._read(f"sensor.accel_{x}") for x in "xyz")
         self._load_msg = c.message_of("sensor.load") if c.has("sensor.load") else None
         load = (self._load_msg,) if self._load_msg is not None else ()
-        self._checked = tuple(dict.fromkeys((*self.required, *self._status_msgs.values(), *load)))
+        #: the messages frame() reads (their E2E validity)
+        self.checked = tuple(dict.fromkeys((*self.required, *self._status_msgs.values(), *load)))
+
+    def _read(self, key: str) -> tuple[str, str | None, float, float]:
+        lin = self.codec.linear(key)
+        return (key, None, 0.0, 0.0) if lin is None else (key, *lin)
 
     def on_message(self, name: str, values: dict[str, float], t_s: float) -> None:
-        if name not in self._handled:
+        if name not in self.handled:
             return  # a reading's message: frame() reads it from the latest
         if name == self._accel_msg:
             self._accel_raw.append((values, t_s))
@@ -184,14 +200,17 @@ class SensorAssembler:
         if not raw:
             return ()
         out = []
-        accel, lat, dt = self.codec.accel, self._accel_lat, self._accel_dt
+        si, lat, dt = self.codec.si, self._accel_lat, self._accel_dt
+        (kx, sx, cx, ox), (ky, sy, cy, oy), (kz, sz, cz, oz) = self._accel_reads
         later: dict[float, int] = {}  # arrival time -> samples after this one with that time
         for v, t in reversed(raw):
             # samples drained in one batch share an arrival time; spread them back at the rate
             same_after = later[t] = later.get(t, -1) + 1
-            a = accel(v, t - lat - same_after * dt)
-            if a.ax_mps2 == a.ax_mps2 and a.ay_mps2 == a.ay_mps2 and a.az_mps2 == a.az_mps2:
-                out.append(a)  # a sample with a not-available or error axis is dropped
+            ax = cx * v[sx] + ox if sx is not None else si(kx, v)  # codec.accel: si of each, inline
+            ay = cy * v[sy] + oy if sy is not None else si(ky, v)
+            az = cz * v[sz] + oz if sz is not None else si(kz, v)
+            if ax == ax and ay == ay and az == az:  # a sample with a not-available or error axis is dropped
+                out.append(_tuple_new(AccelSample, (t - lat - same_after * dt, ax, ay, az)))
         out.reverse()
         return tuple(out)
 
@@ -201,27 +220,29 @@ class SensorAssembler:
         for m in self.required:
             if m not in latest:
                 return None
-        ok = {m: True for m in self._checked} if valid is None else {m: valid(m) for m in self._checked}
+        bad = () if valid is None else {m for m in self.checked if not valid(m)}
         si, last_good = self.codec.si, self._last_good
         r = []
-        for name, key, msg, fault, lat in self._plan:
+        for name, msg, (key, sig, scale, offset), fault, lat in self._plan:
             values, t = latest[msg]
-            v = si(key, values)
-            good = v == v and ok[msg]
-            if good and fault is not None:
-                good = si(fault, values) != 1  # the node flags the sensor faulty
+            v = scale * values[sig] + offset if sig is not None else si(key, values)
+            good = v == v and msg not in bad
+            if good and fault is not None:  # the node flags the sensor faulty
+                fkey, fsig, fscale, foffset = fault
+                good = (fscale * values[fsig] + foffset if fsig is not None else si(fkey, values)) != 1
             if good:
                 last_good[name] = v
                 r.append(_tuple_new(Reading, (v, t - lat)))
             else:
                 r.append(_tuple_new(Reading, (last_good[name], NEVER)))
         valves = []
+        status = self.codec.valve_status
         for axis, name in self._status_msgs.items():
             e = latest.get(name)
             if e is None:
                 valves.append(_NO_STATUS)
             else:
-                st = self.codec.valve_status(e[0], e[1] - self._valve_lat if ok[name] else NEVER, axis)
+                st = status(e[0], e[1] - self._valve_lat if name not in bad else NEVER, axis)
                 if st.flow_m3s != st.flow_m3s:  # not available / error: no valid time
                     st = ValveStatus(0.0, 0.0, 0.0, st.fault, NEVER)
                 valves.append(st)
@@ -231,7 +252,7 @@ class SensorAssembler:
             if lm is not None:
                 kg = si("sensor.load", lm[0])
                 # the load cell's latency is plant knowledge, not in the ECU's sensor list: arrival time
-                load = Reading(kg, lm[1]) if kg == kg and ok[self._load_msg] else None
+                load = _tuple_new(Reading, (kg, lm[1])) if kg == kg and self._load_msg not in bad else None
         return SensorFrame(now_s, r[0], r[1], r[2], r[3], self._accel(), tuple(valves), load)
 
 
@@ -279,6 +300,7 @@ class CanLink(MachineLink):
             threaded=threaded,
             read_only=self.read_only,
             on_message=self.sensors.on_message,
+            notify=self.sensors.handled,
             raw_listeners=tuple(raw_listeners),
             name="ecu",
             wall_stamps=wall,
@@ -359,7 +381,10 @@ class CanLink(MachineLink):
     def _receive(self, timeout_s: float | None) -> SensorFrame | None:
         self.node.poll(timeout_s or 0.0)
         now = self.time_s
-        return self.sensors.frame(self.node.latest, now, lambda name: self._valid(name, now))
+        node = self.node
+        if node.clean(self.sensors.checked):  # no bad frame in any window: every signal valid
+            return self.sensors.frame(node.latest, now)
+        return self.sensors.frame(node.latest, now, lambda name: self._valid(name, now))
 
     def _send(self, demands: ValveDemands) -> None:
         frame = self._last_frame

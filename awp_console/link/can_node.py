@@ -64,6 +64,7 @@ class CanEndpoint:
         threaded: bool = False,
         read_only: bool = False,
         on_message: Callable[[str, dict[str, float], float], None] | None = None,
+        notify: frozenset[str] | None = None,
         raw_listeners: tuple[Callable[[can.Message], None], ...] = (),
         name: str = "node",
         wall_stamps: bool = False,
@@ -76,6 +77,7 @@ class CanEndpoint:
         self.clock = clock
         self.read_only = read_only
         self.on_message = on_message
+        self.notify = notify  # the messages on_message is called for (None: every one)
         self.raw_listeners = list(raw_listeners)
         self.stats = dict.fromkeys(STAT_KEYS, 0)
         #: the link is cut (an injected fault, sim/faults.py): every frame is dropped both ways
@@ -213,7 +215,7 @@ class CanEndpoint:
             return None
         if not stored:
             return None
-        if self.on_message is not None:
+        if self.on_message is not None and (self.notify is None or name in self.notify):
             self.on_message(name, values, t)
         return name
 
@@ -235,17 +237,18 @@ class CanEndpoint:
             self.stats,
             self.on_message,
         )
+        notify = self.notify
+        t = clock()  # frames drained in one call arrive together
         for msg in frames:
             e = fast.get(msg.arbitration_id)
             if e is None or not msg.is_extended_id or msg.is_error_frame or msg.is_remote_frame:
-                self.handle(msg)
+                self.handle(msg, t)
                 continue
             name, dec, rx, counter = e
             values = dec(msg.data)
             if values is None:
-                self.handle(msg)  # the general decode names what is wrong
+                self.handle(msg, t)  # the general decode names what is wrong
                 continue
-            t = clock()
             lock.acquire()
             prev = rx.last_counter
             if prev is None or rx.bad_t:
@@ -263,7 +266,7 @@ class CanEndpoint:
             stats["rx"] += 1
             latest[name] = (values, t)
             lock.release()
-            if on_message is not None:
+            if on_message is not None and (notify is None or name in notify):
                 on_message(name, values, t)
 
     def poll(self, timeout_s: float = 0.0, limit: int = 100000) -> int:
@@ -308,6 +311,15 @@ class CanEndpoint:
             return True  # no bad frame in the window (read without the lock: a deque's length)
         with self._lock:
             return self.e2e[name].valid(self.clock() if t_s is None else t_s)
+
+    def clean(self, names: tuple[str, ...]) -> bool:
+        """True when none of the messages ``names`` had a bad frame in its window (each
+        :meth:`signal_valid` then, read the same way, without the lock)."""
+        e2e = self.e2e
+        for n in names:
+            if e2e[n].bad_t:
+                return False
+        return True
 
     def last_counter(self, name: str) -> int | None:
         """The counter of the last accepted frame of ``name`` (None: none since start/reset)."""

@@ -712,6 +712,11 @@ class CanCodec:
             raise LinkError(f"the CAN mapping carries no {key}")
         return ref
 
+    def linear(self, key: str) -> tuple[str, float, float] | None:
+        """(signal, scale, offset) of quantity ``key`` when :meth:`si` is ``scale * values[signal]
+        + offset`` (no direction signal); None otherwise (or not mapped)."""
+        return self._linear.get(key)
+
     def si(self, key: str, values: dict[str, float]) -> float:
         """Quantity ``key`` in SI from its message's decoded ``values`` (NaN: not available / error)."""
         lin = self._linear.get(key)
