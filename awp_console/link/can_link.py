@@ -392,9 +392,12 @@ class CanLink(MachineLink):
         stale = self.stale_signals(frame, now) if frame is not None else []
         self._update_stale(stale, now)
         mode = MODE_STOP if any(d.red_stop for d in self.dm1_set) else MODE_FLOW
-        for name in self.codec.command_messages:
-            self.node.send(name, lambda a: self.codec.encode_command(name, demands, a, mode))  # built at once
-        self._housekeeping(stale, now)
+        node, encode = self.node, self.codec.encode_command
+        node.send_built([encode(name, demands, node.next_alive(name), mode) for name in self.codec.command_messages])
+        out: list[can.Message] = []
+        self._housekeeping(stale, now, out)  # after the commands: EcuStatus counts what their sending did
+        if out:
+            node.send_built(out)
 
     def _report_faults(self, faults: tuple[Fault, ...]) -> None:
         faults = tuple(faults)
@@ -446,8 +449,10 @@ class CanLink(MachineLink):
             self.dm1_set = tuple(out)
             self._next_dm1 = now  # a change goes out at once
 
-    def _housekeeping(self, stale: list[str], now: float) -> None:
+    def _housekeeping(self, stale: list[str], now: float, out: list[can.Message]) -> None:
+        """EcuStatus and DM1 onto ``out`` when they fall due (built with their alive counters)."""
         t = now
+        alive = self.node.next_alive
         if t + 1e-9 >= self._next_status:
             self._next_status = t + self._status_every
             c = self.node.counts
@@ -457,16 +462,15 @@ class CanLink(MachineLink):
                     bits |= ALARM_BITS[alarm]
             errors = c["unknown"] + c["malformed"] + c["checksum"] + c["out_of_range"] + c["alive"]
             mode = ECU_MODE_STOP if self.dm1_set else ECU_MODE_OPEN_LOOP
-            self.node.send(self._status_msg, lambda a: self.codec.encode_ecu_status(mode, bits, errors, a))
+            out.append(self.codec.encode_ecu_status(mode, bits, errors, alive(self._status_msg)))
         if t + 1e-9 >= self._next_dm1:
             self._next_dm1 = t + self._dm1_every
             dtcs = self.dm1_set
             if not dtcs:
-                self.node.send(DM1, lambda a: self.codec.encode_dm1(None, a))
+                out.append(self.codec.encode_dm1(None, alive(DM1)))
                 return
             red, amber = any(d.red_stop for d in dtcs), any(not d.red_stop for d in dtcs)
-            for i, d in enumerate(dtcs):
-                self.node.send(DM1, lambda a: self.codec.encode_dm1(d, a, i, len(dtcs), red, amber))  # built at once
+            out += [self.codec.encode_dm1(d, alive(DM1), i, len(dtcs), red, amber) for i, d in enumerate(dtcs)]
 
     def _advance(self, dt_s: float) -> None:
         if self.clock == "link":
