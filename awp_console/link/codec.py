@@ -22,6 +22,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
+import struct
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -277,13 +279,50 @@ def _raw_bounds(sig: _Sig, mask: int) -> tuple[int, int]:
     return first(lambda r: f(r) <= sig.hi_b), first(lambda r: f(r) < sig.lo_b) - 1
 
 
-def _decode_lines(i: int, sig: _Sig, sh: int, mk: int) -> list[str]:
+_FIELD_FORMATS = {8: "B", 16: "H", 32: "I", 64: "Q"}
+
+
+def _fields(lay: _Layout) -> tuple[str, list[str]] | None:
+    """The payload as ``struct`` fields: (format, per signal the expression of its raw value on
+    the unpacked names ``f{byte}``): a byte-aligned signal of 8, 16, 32 or 64 bits is a field of
+    its own, one inside a single byte a part of that byte's field, the bytes no signal uses
+    skipped; None for a layout with a signal across byte boundaries otherwise (the one-integer
+    decoding stays). Unpacking a few small fields is cheaper than shifting one 64-bit integer."""
+    kind: dict[int, int] = {}  # first byte -> field width in bits (8: one byte, maybe shared)
+    raw: list[str] = []
+    for sh, mk in zip(lay.shifts, lay.masks):
+        width, byte = mk.bit_length(), sh // 8
+        if sh % 8 == 0 and width in _FIELD_FORMATS and width > 8:
+            if byte in kind or any(b in kind for b in range(byte, byte + width // 8)):
+                return None
+            kind[byte] = width
+            raw.append(f"f{byte}")
+        elif (sh + width - 1) // 8 == byte:
+            if kind.get(byte, 8) != 8:
+                return None
+            kind[byte] = 8
+            raw.append(f"f{byte}" if width == 8 else f"(f{byte} >> {sh % 8}) & {mk}" if sh % 8 else f"f{byte} & {mk}")
+        else:
+            return None
+    fmt, byte = "<", 0
+    while byte < lay.length:
+        if byte not in kind:
+            fmt, byte = fmt + "x", byte + 1
+            continue
+        n = kind[byte] // 8
+        if any(b in kind for b in range(byte + 1, byte + n)) or byte + n > lay.length:
+            return None
+        fmt, byte = fmt + _FIELD_FORMATS[8 * n], byte + n
+    return fmt, raw
+
+
+def _decode_lines(i: int, sig: _Sig, sh: int, mk: int, raw: str | None = None) -> list[str]:
     """The generated decoder's lines for signal ``i``: its raw value checked against the raw
     bounds of its range (the same test as the value's, :func:`_raw_bounds`), then its value
     ``a{i}`` as the general path computes it; on the resolution grid, ``round((r * S + O) / S) * S``
     is ``(r + K) * S`` with K the offset in steps (checked on the bounds and a spread of raws)."""
     lo, hi = _raw_bounds(sig, mk)
-    out = [f"    r{i} = (v >> {sh}) & {mk}"]
+    out = [f"    r{i} = {raw if raw is not None else f'(v >> {sh}) & {mk}'}"]
     if lo > 0 and hi < mk:
         out.append(f"    if not ({lo} <= r{i} <= {hi}): return None")
     elif lo > 0:
@@ -322,7 +361,14 @@ def _compile(x: _Msg) -> tuple[Callable[..., bytearray | None], Callable[..., di
     dec = ["def dec(data):", f"    if len(data) != {lay.length}: return None"]
     if x.crc is not None:
         dec += crc_lines("c") + ["    if c ^ 0xFF != data[7]: return None"]
-    dec.append('    v = from_bytes(data, "little")')
+    fields = _fields(lay)
+    if fields is None:
+        dec.append('    v = from_bytes(data, "little")')
+    else:  # the fields that hold a signal, unpacked by name
+        fmt, raws = fields
+        ns["unpack"] = struct.Struct(fmt).unpack
+        names = sorted({int(n) for r in raws for n in re.findall(r"f(\d+)", r)})
+        dec.append(f"    {', '.join(f'f{b}' for b in names)}{',' if len(names) == 1 else ''} = unpack(data)")
     terms = [f"{lay.pad}"]
     for i, (sig, sh, mk) in enumerate(zip(x.sigs, lay.shifts, lay.masks)):
         ns.update({f"S{i}": sig.scale, f"O{i}": sig.offset, f"L{i}": sig.lo_b, f"H{i}": sig.hi_b})
@@ -347,7 +393,7 @@ def _compile(x: _Msg) -> tuple[Callable[..., bytearray | None], Callable[..., di
                 f"            r{i} = {sig.max_raw}",
             ]
             terms.append(f"(r{i} << {sh})")
-        dec += _decode_lines(i, sig, sh, mk)
+        dec += _decode_lines(i, sig, sh, mk, None if fields is None else fields[1][i])
     enc.append(f'    return bytearray(({" | ".join(terms)}).to_bytes({lay.length}, "little"))')
     dec.append("    return {" + ", ".join(f"{s.name!r}: a{i}" for i, s in enumerate(x.sigs)) + "}")
     exec("\n".join(enc) + "\n\n" + "\n".join(dec), ns)  # noqa: S102 - generated from the DBC's numbers only
