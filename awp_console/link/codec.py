@@ -588,6 +588,7 @@ class CanCodec:
         self._by_id = {x.frame_id: x for x in self._msgs.values() if x.dec is not None}
         self._encoders: dict[tuple[str, tuple[str, ...]], Callable[..., can.Message]] = {}
         self._typed: dict[str, Callable[..., can.Message]] = {}  # _typed_encoder's, by helper
+        self._commands: dict[str, Callable[..., can.Message]] = {}  # encode_command's, by message
         #: si's look-ups, once: quantity -> (signal, scale, offset) of those without a direction
         self._linear = {k: (r.signal, r.scale, r.offset) for k, r in q.items() if r.direction is None}
         lin = self._linear
@@ -892,10 +893,13 @@ class CanCodec:
     # -- typed messages -------------------------------------------------------------------------
     def encode_command(self, name: str, d: ValveDemands, alive: int, mode: int = MODE_FLOW) -> can.Message:
         """Command message ``name`` (one of :attr:`command_messages`) carrying ``d``."""
-        f = self._typed.get("command:" + name)
+        f = self._commands.get(name)
         if f is None:
-            f = self._typed["command:" + name] = self.quantity_encoder(name, _COMMAND_KEYS)
-        return f(alive, *d.as_tuple(), MODE_NEUTRAL if mode == MODE_FLOW and d.is_neutral() else mode)
+            f = self._commands[name] = self.quantity_encoder(name, _COMMAND_KEYS)
+        s, li, te, y = d[0], d[1], d[2], d[3]  # d.is_neutral(), inline
+        if mode == MODE_FLOW and s == 0.0 and li == 0.0 and te == 0.0 and y == 0.0:
+            mode = MODE_NEUTRAL
+        return f(alive, s, li, te, y, mode)
 
     def encode_demands(self, d: ValveDemands, alive: int, mode: int = MODE_FLOW) -> can.Message:
         """The first command message (the only one of the J1939 mapping) carrying ``d``; a demand
