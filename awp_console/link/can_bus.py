@@ -195,15 +195,16 @@ class GuardedBus(can.BusABC):
         q = inner.queue
         if q.maxsize > 0:
             return None
-        pop, filters = q.queue.popleft, self.filters
-        out: list[can.Message] = []
-        while len(out) < limit:
-            try:
+        dq, filters = q.queue, self.filters
+        pop = dq.popleft  # this bus is the queue's one consumer: what is there now can be popped
+        if not filters:
+            out: list[can.Message] = [pop() for _ in range(min(len(dq), limit))]
+        else:
+            out = []
+            while len(out) < limit and dq:
                 msg: can.Message = pop()
-            except IndexError:
-                break
-            if not filters or self._matches_filters(msg):
-                out.append(msg)
+                if self._matches_filters(msg):
+                    out.append(msg)
         if out:
             self._spins = 0
         return out
@@ -222,16 +223,19 @@ class GuardedBus(can.BusABC):
             inner._check_if_open()
         except can.CanError:
             return False
-        own = inner.queue
-        to = [q for q in inner.channel if q is not own or inner.receive_own_messages]
-        if any(q.maxsize > 0 for q in to):
-            return False
+        own, to_own = inner.queue, inner.receive_own_messages
+        to = []
+        for q in inner.channel:
+            if q is not own or to_own:
+                if q.maxsize > 0:
+                    return False
+                to.append(q)
         if not inner.preserve_timestamps:
             for m in msgs:
                 m.timestamp = time.time()  # one stamp a frame, every recipient's
-        channel_id = inner.channel_id
+        channel_id, last = inner.channel_id, len(to) - 1
         for i, bus_queue in enumerate(to):
-            copies = msgs if i == len(to) - 1 else [copy_frame(m) for m in msgs]
+            copies = msgs if i == last else [copy_frame(m) for m in msgs]
             rx = bus_queue is not own
             for c in copies:
                 c.channel = channel_id
