@@ -18,7 +18,7 @@ from test_can_fast_codec import _slow as cantools_only
 from awp_console.config import load_machine
 from awp_console.link import frame_batch
 from awp_console.link.can_node import CanEndpoint
-from awp_console.link.codec import ACCEL_KEYS, BASKET_KEYS, BOOM_KEYS, STATUS_KEYS
+from awp_console.link.codec import ACCEL_KEYS, BASKET_KEYS, BOOM_KEYS, ERROR, STATUS_KEYS
 from awp_console.link.frame_batch import FrameBatch
 from awp_console.link.frames import extended_frame
 from awp_console.signals import AXES
@@ -37,6 +37,8 @@ def _value(rng: random.Random, codec, key: str) -> object:
     ref = codec.q[key]
     sig = next(s for s in codec._msgs[ref.message].sigs if s.name == ref.signal)
     r = rng.random()
+    if r < 0.005:
+        return ERROR  # not a number: the whole batch the general way, the counters going on
     if r < 0.04:
         return None
     if r < 0.07:
@@ -65,6 +67,7 @@ def test_the_frame_kernel_gives_the_cantools_bytes(mapping: str) -> None:
     assert batch.compiled
     rng = random.Random(31)
     kernel_frames = 0
+    alive = dict.fromkeys((name for name, _keys in specs), 0)  # each message's next counter
     for _ in range(600):
         req: list[int] = []
         vals: list[object] = []
@@ -72,14 +75,14 @@ def test_the_frame_kernel_gives_the_cantools_bytes(mapping: str) -> None:
         for _ in range(rng.randrange(1, 12)):
             spec = rng.randrange(len(specs))
             name, keys = specs[spec]
-            alive = rng.randrange(40)
             v = [_value(rng, codec, k) if codec.has(k) else rng.uniform(-1, 1) for k in keys]
-            req += (spec, alive, len(vals), 0)
+            req.append(spec)
             vals += v
-            want.append(reference[spec](alive, *v))
+            want.append(reference[spec](alive[name], *v))
+            alive[name] = (alive[name] + 1) % 16
         got = batch.encode(req, vals)
         assert [(m.arbitration_id, bytes(m.data)) for m in got] == [(m.arbitration_id, bytes(m.data)) for m in want]
-        kernel_frames += sum(s == 0 for s in batch._req[3 : len(req) : 4].tolist())
+        kernel_frames += sum(a >= 0 for a in batch._sent[: len(req)].tolist())
     assert kernel_frames > 1000  # the kernel took these, not the general path
 
 

@@ -149,7 +149,7 @@ class CanEndpoint:
         return True
 
     def send_built(self, msgs: list[can.Message]) -> None:
-        """Transmit frames built with :meth:`next_alive` (nothing else holds them), in order: in
+        """Transmit frames built with their alive counters (nothing else holds them), in order: in
         one call on the ``virtual`` interface, else one by one (each counted, reported)."""
         if self.read_only:
             raise LinkError(f"{self.name} is listen-only: refusing to transmit")

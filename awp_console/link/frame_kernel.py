@@ -14,25 +14,29 @@ from __future__ import annotations
 import numpy as np
 
 KIND_CONST, KIND_COUNTER, KIND_CRC, KIND_VALUE = 0, 1, 2, 3  # sig_i[:, 0]
-REQ = 4  # a request's fields: message spec, alive counter, first value, status (out: 1 = general path)
 
 
-def pack(msg_i, sig_i, sig_f, req, n, vals, crc_table, out):  # type: ignore[no-untyped-def]
-    """Payload ``k`` of the first ``n`` requests ``req`` (``REQ`` ints each) into
-    ``out[8k : 8k + length]``.
+def pack(msg_i, sig_i, sig_f, req, n, vals, crc_table, out, alive_next, sent):  # type: ignore[no-untyped-def]
+    """Payload ``k`` of the first ``n`` requests (``req[k]``: a message spec) into
+    ``out[8k : 8k + length]``, request ``k``'s values following those of the requests before it
+    in ``vals``.
 
     ``msg_i[m]``: first and end row of message spec ``m``'s signals, payload length, 1 if it
-    carries the E2E CRC in byte 7, the CRC's seed, the padding's low and high 32 bits.
-    ``sig_i[s]``: kind, bit position, largest raw value, value index (``KIND_VALUE``: the value is
-    ``vals[first value + index]``); ``sig_f[s]``: the quantity's offset and scale, the signal's
-    minimum and maximum, offset and scale, 1.0 for a demand (saturates; else a measurement out of
-    range goes to the general path). Returns the number of requests marked for the general path
-    (status 1, their payload left as it was)."""
+    carries the E2E CRC in byte 7, the CRC's seed, the padding's low and high 32 bits, its
+    number of values, its alive counter's slot in ``alive_next`` (each frame takes the slot's
+    value and moves it on by 1 mod 16, sent or not). ``sig_i[s]``: kind, bit position, largest
+    raw value, value index (``KIND_VALUE``: the value is ``vals[first value + index]``);
+    ``sig_f[s]``: the quantity's offset and scale, the signal's minimum and maximum, offset and
+    scale, 1.0 for a demand (saturates; else a measurement out of range goes to the general
+    path). ``sent[k]``: the alive counter request ``k`` took, or ``-1 - counter`` for a request
+    marked for the general path (its payload left as it was). Returns how many were marked."""
     failed = 0
+    first = 0
     for k in range(n):
-        m = req[REQ * k]
-        alive = req[REQ * k + 1]
-        first = req[REQ * k + 2]
+        m = req[k]
+        slot = msg_i[m, 8]
+        alive = alive_next[slot]
+        alive_next[slot] = (alive + 1) % 16
         v = np.uint64(msg_i[m, 5]) | (np.uint64(msg_i[m, 6]) << np.uint64(32))
         ok = True
         for s in range(msg_i[m, 0], msg_i[m, 1]):
@@ -68,11 +72,12 @@ def pack(msg_i, sig_i, sig_f, req, n, vals, crc_table, out):  # type: ignore[no-
                 else:
                     r = np.int64(f)
             v |= np.uint64(r) << np.uint64(sig_i[s, 1])
+        first += msg_i[m, 7]
         if not ok:
-            req[REQ * k + 3] = 1
+            sent[k] = -1 - alive
             failed += 1
             continue
-        req[REQ * k + 3] = 0
+        sent[k] = alive
         b = 8 * k
         for j in range(msg_i[m, 2]):
             out[b + j] = np.uint8((v >> np.uint64(8 * j)) & np.uint64(0xFF))

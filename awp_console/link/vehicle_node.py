@@ -187,23 +187,23 @@ class VehicleNode:
         self.publish(self.plant.sensor_frame())
 
     def publish(self, f: SensorFrame) -> None:
-        """The frames that fell due, built with their alive counters (in one call: FrameBatch)
-        and sent in one go."""
+        """The frames that fell due, built in one call (FrameBatch: it keeps their alive
+        counters) and sent in one go."""
         self.frame = f
-        t, muted, alive = self.time_s, self.muted, self.node.next_alive
+        t, muted = self.time_s, self.muted
         boom, basket, accel = self.boom_msg, self.basket_msg, self.accel_msg
-        req: list[int] = []  # frame_kernel.REQ ints a frame: spec (see _SPECS), alive, first value, 0
+        req: list[int] = []  # a spec (see __init__'s specs) a frame, its values in vals
         vals: list[Any] = []
         if f.accel and accel not in muted:
             for a in f.accel:
-                req += (0, alive(accel), len(vals), 0)
+                req.append(0)
                 vals += (a.ax_mps2, a.ay_mps2, a.az_mps2, 0)
         due = [name for name, t_due in self._due.items() if t + 1e-9 >= t_due]
         for name in due:
             self._due[name] = max(self._due[name] + self._cycles[name], t)
         na = self.not_available
         if boom in due and boom not in muted:
-            req += (1, alive(boom), len(vals), 0)
+            req.append(1)
             vals += (f.theta1_rad.value, f.l_ab_m.value, f.tele_stroke_m.value, 0)
             if na:
                 keys = (READING_KEYS["theta1_rad"], READING_KEYS["l_ab_m"], READING_KEYS["tele_stroke_m"])
@@ -211,7 +211,7 @@ class VehicleNode:
         if basket in due and basket not in muted:
             load = f.load_kg.value if f.load_kg is not None else None
             theta5 = None if "sensor.theta5" in na else f.theta5_rad.value
-            req += (2, alive(basket), len(vals), 0)  # the load clamped at 0 kg (noise), as encode_basket does
+            req.append(2)  # the load clamped at 0 kg (noise), as encode_basket does
             vals += (theta5, 0, None if load is None else 0.0 if 0.0 > load else load)
         bits = (VALVE_FAULT_STALE if self.command_stale else VALVE_FAULT_NONE) | (
             VALVE_FAULT_INVALID if self.command_invalid else VALVE_FAULT_NONE
@@ -222,7 +222,7 @@ class VehicleNode:
                 # the measured flow the section delivers (pressures clamped at 0, as
                 # encode_valve_status does), its own fault bits plus the node's
                 p_a, p_b = v.p_a_Pa, v.p_b_Pa
-                req += (spec, alive(name), len(vals), 0)
+                req.append(spec)
                 vals += (v.flow_m3s, 0.0 if 0.0 > p_a else p_a, 0.0 if 0.0 > p_b else p_b, v.fault | bits, state)
         self.node.send_built(self._batch.encode(req, vals))
 
