@@ -154,6 +154,8 @@ class SensorAssembler:
             for name, (key, msg) in self._readings.items()
         )
         self._accel_reads = tuple(self._read(f"sensor.accel_{x}") for x in "xyz")
+        self._status_plan = tuple(self._status_msgs.items())
+        self._load_read = self._read("sensor.load")
         self._load_msg = c.message_of("sensor.load") if c.has("sensor.load") else None
         load = (self._load_msg,) if self._load_msg is not None else ()
         #: the messages frame() reads (their E2E validity)
@@ -236,13 +238,13 @@ class SensorAssembler:
             else:
                 r.append(_tuple_new(Reading, (last_good[name], NEVER)))
         valves = []
-        status = self.codec.valve_status
-        for axis, name in self._status_msgs.items():
+        status, valve_lat = self.codec.valve_status, self._valve_lat
+        for axis, name in self._status_plan:
             e = latest.get(name)
             if e is None:
                 valves.append(_NO_STATUS)
             else:
-                st = status(e[0], e[1] - self._valve_lat if name not in bad else NEVER, axis)
+                st = status(e[0], e[1] - valve_lat if name not in bad else NEVER, axis)
                 if st.flow_m3s != st.flow_m3s:  # not available / error: no valid time
                     st = ValveStatus(0.0, 0.0, 0.0, st.fault, NEVER)
                 valves.append(st)
@@ -250,7 +252,8 @@ class SensorAssembler:
         if self._load_msg is not None:
             lm = latest.get(self._load_msg)
             if lm is not None:
-                kg = si("sensor.load", lm[0])
+                key, sig, scale, offset = self._load_read
+                kg = scale * lm[0][sig] + offset if sig is not None else si(key, lm[0])
                 # the load cell's latency is plant knowledge, not in the ECU's sensor list: arrival time
                 load = _tuple_new(Reading, (kg, lm[1])) if kg == kg and self._load_msg not in bad else None
         return SensorFrame(now_s, r[0], r[1], r[2], r[3], self._accel(), tuple(valves), load)
@@ -391,7 +394,7 @@ class CanLink(MachineLink):
         now = self.time_s
         stale = self.stale_signals(frame, now) if frame is not None else []
         self._update_stale(stale, now)
-        mode = MODE_STOP if any(d.red_stop for d in self.dm1_set) else MODE_FLOW
+        mode = MODE_STOP if self.dm1_set and any(d.red_stop for d in self.dm1_set) else MODE_FLOW
         node, encode = self.node, self.codec.encode_command
         node.send_built([encode(name, demands, node.next_alive(name), mode) for name in self.codec.command_messages])
         out: list[can.Message] = []
@@ -408,6 +411,8 @@ class CanLink(MachineLink):
 
     def _update_stale(self, stale: list[str], now: float) -> None:
         before = self.stale_dtcs
+        if not stale and not before:
+            return  # nothing stale, as before (every tick, mostly)
         spns = [SPN[name] for name in stale]
         if [d.spn for d in before] == spns:
             return

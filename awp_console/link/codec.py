@@ -599,6 +599,12 @@ class CanCodec:
         demand = [f"demand.{a}" for a in AXES]
         self._demand_keys = tuple((k, q[k].message) for k in demand) if all(k in q for k in demand) else None
         self._mode = (q["demand.mode"].message, q["demand.mode"].signal) if "demand.mode" in q else None
+        #: demands_of's si look-ups: per axis (message, signal, scale, offset), None: a direction
+        self._demand_reads = (
+            tuple((m, *lin[k]) for k, m in self._demand_keys)
+            if self._demand_keys is not None and all(k in lin for k, _m in self._demand_keys)
+            else None
+        )
 
     @staticmethod
     def _key(frame_id: int) -> tuple[int, int]:
@@ -918,6 +924,11 @@ class CanCodec:
         mode = self._mode
         if mode is not None and latest[mode[0]][mode[1]] == MODE_NEUTRAL:
             return ValveDemands(t_s=t_s)
+        reads = self._demand_reads
+        if reads is not None:  # si of each, inline
+            (m0, s0, a0, b0), (m1, s1, a1, b1), (m2, s2, a2, b2), (m3, s3, a3, b3) = reads
+            q = [a0 * latest[m0][s0] + b0, a1 * latest[m1][s1] + b1, a2 * latest[m2][s2] + b2, a3 * latest[m3][s3] + b3]
+            return ValveDemands.from_tuple(q, t_s)
         return ValveDemands.from_tuple([self.si(key, latest[m]) for key, m in keys], t_s)
 
     def demands(self, values: dict[str, float], t_s: float) -> ValveDemands:

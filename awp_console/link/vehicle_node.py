@@ -141,13 +141,13 @@ class VehicleNode:
         t = self.time_s
         now = self.node.clock()
         names = self.codec.command_messages
-        latest, valid = self.node.latest, self.node.signal_valid
-        self.command_invalid = False
+        node = self.node
+        latest = node.latest
+        # no bad frame in any window: every command signal valid (else each asked, its window expired)
+        self.command_invalid = not node.clean(names) and not all([node.signal_valid(n, now) for n in names])
         cmds: dict[str, dict[str, float]] = {}
         stale = False
         for n in names:
-            if not valid(n, now):
-                self.command_invalid = True
             c = latest.get(n)
             if c is not None:
                 cmds[n] = c[0]
