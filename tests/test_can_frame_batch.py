@@ -147,5 +147,8 @@ def test_the_batched_receive_stores_counts_and_reports_as_each_frame_alone() -> 
         assert [one.signal_valid(n, t[0]) for n in one.e2e] == [many.signal_valid(n, t[0]) for n in many.e2e]
         t[0] += 0.5 if rng.random() < 0.05 else 0.01
         assert _state(one) == _state(many)
+        names = tuple(many.e2e)
+        for e in (one, many):  # clean's short cut: no bad frame in any window
+            assert e.clean(names) == (not any(r.bad_t for r in e.e2e.values()))
     assert seen[0] == seen[1] and len(seen[0]) > 1000
     assert many.stats["checksum"] and many.stats["alive"] and many.stats["other_nodes"] and many.stats["malformed"]

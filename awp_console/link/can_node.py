@@ -94,6 +94,7 @@ class CanEndpoint:
             if counter is not None:
                 self._fast[fid] = (name, dec, self.e2e[name], counter)
         self._alive_tx: dict[str, int] = {}
+        self._had_bad = False  # a receiver of e2e recorded a bad frame (clean()'s short cut)
         self._lock = threading.Lock()
         self.keeper = BusKeeper(cfg, self.report) if cfg is not None else None  # None: no bus (replay)
         self.threaded = threaded
@@ -194,6 +195,7 @@ class CanEndpoint:
             if known is not None:  # a bad frame under one of our ids counts against that signal
                 with self._lock:
                     self.e2e[known].bad(t)
+                    self._had_bad = True
             self._count(e.kind, str(e))
             return None
         return self._accept(name, values, t)
@@ -206,6 +208,8 @@ class CanEndpoint:
             wrong = rx.accept(int(values[counter]), t) if counter is not None else None
             # while the signal is invalid no frame counts as data (no bad frame in the window: valid)
             stored = wrong is None and (not rx.bad_t or rx.valid(t))
+            if wrong is not None:
+                self._had_bad = True  # accept() recorded it as a bad frame
             if wrong is None:
                 self.stats["rx"] += 1
             if stored:
@@ -315,6 +319,8 @@ class CanEndpoint:
     def clean(self, names: tuple[str, ...]) -> bool:
         """True when none of the messages ``names`` had a bad frame in its window (each
         :meth:`signal_valid` then, read the same way, without the lock)."""
+        if not self._had_bad:
+            return True  # no receiver ever recorded a bad frame (handle and _accept say when one does)
         e2e = self.e2e
         for n in names:
             if e2e[n].bad_t:
