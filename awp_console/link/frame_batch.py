@@ -3,10 +3,11 @@
 :class:`FrameBatch` is built for a list of specs ``(message, quantity keys)``, each what
 :meth:`CanCodec.quantity_encoder` encodes (``f(alive, *values)``): the codec's layout of the
 message and the mapping's scaling of each key become the kernel's tables. :meth:`FrameBatch.encode`
-takes the step's requests (spec, alive counter, its values) and returns the frames, every one the
-bytes its quantity encoder gives (tests/test_can_bus_path.py runs a seeded rig both ways); a frame
-whose values the kernel does not take (None, NaN, a measurement beyond its range, not a number)
-is built by that encoder, which then decides as before.
+takes the step's requests (a spec each, their values one after the other) and returns the frames,
+every one the bytes its quantity encoder gives (tests/test_can_frame_batch.py: against cantools,
+and a seeded rig both ways); a frame whose values the kernel does not take (None, NaN, a
+measurement beyond its range, not a number) is built by that encoder, which then decides as
+before. The batch keeps the alive counter of each of its messages (+1 mod 16 a frame built).
 
 Compiled unless ``AWP_LINK_JIT`` is "0" or numba is missing (or a spec has a layout the kernel
 does not take: :meth:`CanCodec.kernel_rows`): then each frame is its quantity encoder's.
