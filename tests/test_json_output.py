@@ -82,6 +82,9 @@ def test_stdout_is_one_json_document(name, tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     doc = json.loads(r.stdout)  # the whole of stdout: one document, nothing before or after
     assert isinstance(doc, dict) and doc
+    if name == "bench":  # the machine's own speed before and after the figures (bench/machine.py)
+        assert doc["controller_tick_us_median"] > 0
+        assert 0 < doc["machine_ref_loop_ns"] < 1e5 and 0 < doc["machine_ref_loop_ns_end"] < 1e5
     if name == "shaping-with-report":
         assert Path(doc["report"]).is_absolute() or (tmp_path / doc["report"]).is_file()
 

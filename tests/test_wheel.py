@@ -116,7 +116,8 @@ def test_commands_work_from_another_folder(installed):
     assert r.returncode == 0 and (cwd / "awp24.urdf").stat().st_size > 1000, r.stderr
     r = _run([exe, "bench", "--only", "controller_tick", "--json"], cwd, env)
     assert r.returncode == 0, r.stderr
-    assert json.loads(r.stdout)["controller_tick_us_median"] > 0
+    doc = json.loads(r.stdout)
+    assert doc["controller_tick_us_median"] > 0 and doc["machine_ref_loop_ns_end"] > 0  # bench/machine.py ships
     assert sorted(p.name for p in cwd.iterdir()) == ["awp24.urdf", "run.log"]  # nothing else written here
 
 

@@ -1,7 +1,8 @@
 """``awp-console bench [--json] [--only MODULE ...]``: run the benchmarks in ``bench/``.
 
 Each module in :data:`BENCHES` exposes ``run() -> dict[str, float]``; the command merges the dicts
-(one JSON object) and prints them. Figures, not pass/fail: targets are in the issues and README.
+(one JSON object) and prints them, with the machine's own speed measured before and after them
+(``machine_ref_loop_ns`` and ``_end``, :mod:`awp_console.bench.machine`). Figures, not pass/fail: targets are in the issues and README.
 While the benchmarks run, anything they (or viser's server thread) print goes to stderr, so with
 ``--json`` stdout holds the one JSON object only.
 """
@@ -46,7 +47,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "bench",
         help="run the benchmarks and print their figures",
-        description="Run the benchmarks (controller tick, twin real-time factor, console "
+        description="Run the benchmarks (the machine's own speed at the start and the end, "
+        "controller tick, twin real-time factor, console "
         "update rate and input latency in headless Chromium, CAN latency, the "
         f"thesis's Table 1) and print their figures. Modules: {names}.",
     )
@@ -66,9 +68,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(
             f"--only {' '.join(unknown)}: unknown bench module; expected one or more of {', '.join(known)}"
         )
-    results: dict[str, Any] = {}
+    machine = import_if_present("awp_console.bench.machine")
+    ref = machine.reference_ns if machine is not None else None  # the machine's own speed (bench/machine.py)
     out = sys.stdout
     with output_to_stderr():
+        results: dict[str, Any] = {"machine_ref_loop_ns": ref()} if ref else {}
         for name in BENCHES:
             short = short_name(name)
             if args.only and short not in args.only:
@@ -79,6 +83,8 @@ def run(args: argparse.Namespace) -> int:
             if not args.json:
                 print(f"# {short} ...", flush=True)
             results.update(module.run())
+        if ref:
+            results["machine_ref_loop_ns_end"] = ref()  # did the machine's speed change meanwhile?
     if args.json:
         print(json.dumps(results, indent=2), file=out)
     else:
