@@ -71,3 +71,32 @@ def test_read_only_link_refuses_demands(machine):
     link = open_link("twin", machine, read_only=True)
     with pytest.raises(LinkError):
         link.send_demands(ValveDemands())
+
+
+def test_stale_signals_names_each_reading_past_its_horizon(machine):
+    # the quick answer for a healthy frame and the per-reading one agree at every edge: a reading
+    # past its horizon is stale, one within it is not, a NaN stamp is not, a -inf one is
+    import dataclasses
+
+    from awp_console.config.awp import stale_horizons_s
+
+    link = open_link("twin", machine)
+    link.advance(1.0)
+    f, now = link.read_sensors(), 5.0
+    h = stale_horizons_s(machine)
+    fresh = {name: r._replace(t_s=now) for name, r in f.readings().items()}
+    assert link.stale_signals(dataclasses.replace(f, **fresh), now) == []
+    for name in fresh:
+        edge = now - h[name]  # (now - edge is h give or take a rounding: the comparison decides)
+        cases = (
+            (edge, now - edge > h[name]),
+            (edge - 1e-6, True),
+            (edge + 1e-6, False),
+            (math.nan, False),
+            (-math.inf, True),
+        )
+        for t_s, stale in cases:
+            g = dataclasses.replace(f, **{**fresh, name: fresh[name]._replace(t_s=t_s)})
+            assert link.stale_signals(g, now) == ([name] if stale else []), (name, t_s)
+    every = {name: r._replace(t_s=-math.inf) for name, r in fresh.items()}
+    assert link.stale_signals(dataclasses.replace(f, **every), now) == list(fresh)

@@ -33,6 +33,8 @@ class MachineLink(ABC):
         self._closed = False
         self.stale_cycles = machine.controller.safety.stale_cycles
         self._stale_after_s = stale_horizons_s(machine)
+        sa = self._stale_after_s  # the four readings' horizons in SensorFrame's order (stale_signals)
+        self._stale_h = (sa["theta1_rad"], sa["l_ab_m"], sa["tele_stroke_m"], sa["theta5_rad"])
 
     # -- public API -------------------------------------------------------------------------
     def send_demands(self, demands: ValveDemands) -> None:
@@ -57,6 +59,14 @@ class MachineLink(ABC):
     def stale_signals(self, frame: SensorFrame, now_s: float | None = None) -> list[str]:
         """Names of the readings in ``frame`` older than ``stale_cycles`` of their rate."""
         now = self.time_s if now_s is None else now_s
+        h1, h2, h3, h4 = self._stale_h
+        if (
+            now - frame.theta1_rad[1] <= h1
+            and now - frame.l_ab_m[1] <= h2
+            and now - frame.tele_stroke_m[1] <= h3
+            and now - frame.theta5_rad[1] <= h4
+        ):  # none stale (every tick of a healthy link): no dict of the readings built
+            return []
         return [name for name, r in frame.readings().items() if now - r.t_s > self._stale_after_s[name]]
 
     def report_faults(self, faults: tuple[Fault, ...]) -> None:
