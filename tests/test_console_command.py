@@ -6,17 +6,28 @@ about one tick: what the operator's state says before a tick is what that tick c
 of lag); a scripted exercise driver replaces the operator's command whatever order the listeners
 run in, and E-STOP beats it; a command stored anywhere else (``loop.set_command``) moves nothing;
 a handler that holds the input state never blocks the loop, and its command then expires.
+
+The tick's listener (issue 15): the loop thread queues each tick for the display's buffers and the
+display thread records the queue at the start of each frame (awp_console.console.telemetry). What a
+frame reads is what recording every tick as it came gives; a scenario reads each tick as it comes;
+a console whose frames are not built keeps a bounded queue; the ticks before a path clear stay out
+of the paths; an exception recording a queued tick stops motion as one in the listener did.
 """
 
+import contextlib
+import math
 import threading
 import time
 
+import numpy as np
 import pytest
 
 from awp_console.config import load_machine
+from awp_console.console import telemetry as tm
 from awp_console.control.controller import OperatorCommand
 from awp_console.link import open_link
 from awp_console.training.autopilot import autopilot
+from awp_console.training.scenarios import load_building
 
 OPERATOR = 7  # a client id that holds control (no browser needed: the arbiter's own API)
 
@@ -52,6 +63,26 @@ def deflect(c, value) -> None:
     with c.lock:
         c.sticks["left"].value = value
         c.arbiter.enable_hold(OPERATOR, time.monotonic())
+
+
+@contextlib.contextmanager
+def held_input_state(c):
+    """An input handler stuck while holding the console's input state (``c.lock``)."""
+    held, release = threading.Event(), threading.Event()
+
+    def handler() -> None:
+        with c.lock:
+            held.set()
+            release.wait(10)
+
+    th = threading.Thread(target=handler, daemon=True)
+    th.start()
+    assert held.wait(5)
+    try:
+        yield
+    finally:
+        release.set()
+        th.join(5)
 
 
 def test_the_tick_after_an_input_change_commands_it(console):
@@ -111,17 +142,7 @@ def test_a_held_input_state_never_blocks_the_loop_and_its_command_expires(consol
     deflect(c, (0.0, 0.5))
     c.loop.step()
     assert c.loop.command.enable
-    held, release = threading.Event(), threading.Event()
-
-    def handler() -> None:  # an input handler stuck while holding the state
-        with c.lock:
-            held.set()
-            release.wait(10)
-
-    th = threading.Thread(target=handler, daemon=True)
-    th.start()
-    assert held.wait(5)
-    try:
+    with held_input_state(c):
         timeout_s = c.m.controller.safety.deadman_timeout_s
         ramp_s = c.m.controller.safety.stop_ramp_s
         n = int(round((timeout_s + ramp_s + 0.2) / c.loop.dt_s))  # stale, then the stop ramp to zero
@@ -131,7 +152,134 @@ def test_a_held_input_state_never_blocks_the_loop_and_its_command_expires(consol
         assert per_tick_s < 0.1, f"a tick waited {per_tick_s:.3f} s for the input state"
         assert snaps[0].command.enable  # the last command, still young
         assert "stale" in snaps[-1].status.reason and snaps[-1].demands.is_neutral()
-        assert c.ticks_unrecorded >= n  # the console's own listener did not wait either
-    finally:
-        release.set()
-        th.join(5)
+        # the console's own listener did not wait either: it needs no input state to queue the
+        # ticks for the display (with a scenario it does: the last test of this file)
+        assert c.telemetry.ticks.n + len(c.telemetry._pending) >= n
+
+
+# -- the tick's listener: the telemetry queue ------------------------------------------------
+def drive(c, value=(0.6, 0.6)) -> None:
+    """Engage (ENABLE held, the sticks centred: one tick), then deflect the left stick."""
+    hold_enable(c)
+    c.loop.step()
+    deflect(c, value)
+
+
+def step(c, n: int, snaps: list) -> None:
+    for _ in range(n):
+        snaps.append(c.loop.step())
+
+
+def same(a: tm.Telemetry, b: tm.Telemetry) -> None:
+    for name in ("accel", "ticks", "path_d", "path_a"):
+        ra, rb = getattr(a, name), getattr(b, name)
+        assert ra.n == rb.n, name
+        np.testing.assert_array_equal(ra.t, rb.t, err_msg=name)
+        np.testing.assert_array_equal(ra.v, rb.v, err_msg=name)
+    assert a._snap is b._snap
+    assert (a.accel_mag, a.load_cell_kg) == (b.accel_mag, b.load_cell_kg)
+    assert a.payload is not None and b.payload is not None
+    assert a.payload.value == b.payload.value or (math.isnan(a.payload.value) and math.isnan(b.payload.value))
+
+
+def reference(machine, snaps) -> tm.Telemetry:
+    """Every tick recorded as it came (what the loop thread did before the queue)."""
+    ref = tm.Telemetry(machine, load_building())
+    for s in snaps:
+        ref.record(s)
+        ref.record_flows(s, math.nan)
+    return ref
+
+
+def test_a_frame_reads_what_recording_every_tick_as_it_came_gives(console, machine):
+    c = console
+    snaps: list = []
+    c.loop.add_listener(snaps.append)  # every tick's snapshot, after the console's listener
+    drive(c)
+    c.display.push_frame(0)
+    n0 = c.telemetry.accel.n
+    step(c, 3, [])  # a frame's worth of ticks: queued, not yet recorded
+    assert c.telemetry._snap is not snaps[-1] and c.telemetry.accel.n == n0
+    c.display.push_frame(1)  # the frame records them first
+    same(c.telemetry, reference(machine, snaps))
+
+
+def test_a_long_run_between_frames_is_recorded_whole_and_in_order(console, machine):
+    """More ticks than the queue holds (no frame built meanwhile): the loop thread records the
+    queue itself, and the frame after it the rest; the buffers as if every tick was recorded."""
+    c = console
+    snaps: list = []
+    c.loop.add_listener(snaps.append)
+    drive(c)
+    step(c, 5 * tm.PENDING_MAX + 7, [])
+    assert len(c.telemetry._pending) < tm.PENDING_MAX  # bounded
+    assert c.telemetry.accel.n > 0  # the loop thread recorded some
+    c.display.push_frame(0)
+    assert not c.telemetry._pending
+    same(c.telemetry, reference(machine, snaps))
+    assert c.telemetry.accel.n > 4 * tm.PENDING_MAX  # every tick's samples (two a tick at 200 Hz)
+
+
+def test_a_scenario_reads_each_tick_as_it_comes(console):
+    """While a scenario runs the loop thread records each tick at once (the vibration test and
+    the edge score take the tick's acceleration and laser dot)."""
+    c = console
+    drive(c)
+    snaps: list = []
+    step(c, 5, snaps)
+    c.start_scenario("edge")
+    for _ in range(10):
+        snap = c.loop.step()
+        assert not c.telemetry._pending
+        assert c.telemetry._snap is snap
+        assert c.telemetry.ticks.t[(c.telemetry.ticks.n - 1) % c.telemetry.ticks.capacity] == snap.t_s
+
+
+def test_the_ticks_before_a_path_clear_stay_out_of_the_paths(console):
+    c = console
+    drive(c)
+    snaps: list = []
+    step(c, 4 * tm.PATH_EVERY + 1, snaps)
+    assert c.telemetry._pending
+    c.telemetry.clear_paths()
+    c.display.push_frame(0)
+    assert c.telemetry.path_a.n == 0 and c.telemetry.path_d.n == 0
+    step(c, tm.PATH_EVERY, snaps)
+    c.display.push_frame(1)
+    assert c.telemetry.path_a.n == 1
+
+
+def test_an_exception_recording_a_queued_tick_stops_motion(console, monkeypatch):
+    """As an exception in the tick listener did: the command goes neutral, every browser is told."""
+    c = console
+    drive(c)
+    step(c, 30, [])
+    assert not c.loop.latest.demands.is_neutral()
+
+    def broken(snap):
+        raise ValueError("broken buffer")
+
+    monkeypatch.setattr(c.telemetry, "record", broken)
+    step(c, 2, [])
+    c.display.push_frame(0)
+    assert any("broken buffer" in f for f in c.input_faults)
+    for _ in range(300):
+        c.loop.step()
+        if c.loop.latest.demands.is_neutral():
+            break
+    assert c.loop.latest.demands.is_neutral() and not c.loop.command.enable
+
+
+def test_a_scenario_tick_never_waits_for_a_held_input_state(console):
+    """A scenario's tick needs the input state; an input handler stuck holding it costs the
+    scenario that tick (counted), never the loop's time."""
+    c = console
+    drive(c)
+    c.start_scenario("edge")
+    step(c, 3, [])
+    with held_input_state(c):
+        n0 = c.ticks_unrecorded
+        t0 = time.monotonic()
+        step(c, 20, [])
+        assert (time.monotonic() - t0) / 20 < 0.1
+        assert c.ticks_unrecorded >= n0 + 20

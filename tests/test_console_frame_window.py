@@ -115,3 +115,77 @@ def test_a_message_waiting_from_before_the_frame_is_not_stranded(served):
         assert not wait_for(lambda: w.windows > windows, 0.2)
     assert wait_for(lambda: w.windows > windows, 2)
     assert wait_for(lambda: _drained(server), 5)
+
+
+def _client_buffer(server):
+    """The watcher's own buffer (each connection has one: its browser's GUI and scene)."""
+    states = tuple(server._websock_server._client_state_from_id.values())
+    assert len(states) == 1
+    return states[0].message_buffer
+
+
+def test_a_frame_with_broadcast_and_per_browser_messages_wakes_the_sender_once(served):
+    from viser import _messages
+
+    server, fw, w, wakes = served
+    frame = server.scene.add_frame("/g", show_axes=False)
+    assert wait_for(lambda: _drained(server), 10)
+    fw.flush()
+    client = _client_buffer(server)
+    windows = w.windows
+    wakes.clear()
+    with fw.frame():
+        frame.position = (2.0, 0.0, 0.0)
+        with fw.atomic():  # the display's own block inside the frame's
+            frame.wxyz = (0.0, 1.0, 0.0, 0.0)
+        client.push(_messages.RunJavascriptMessage(source="void 0;"))  # a browser's own message
+        client.push(_messages.RunJavascriptMessage(source="void 1;"))
+        assert wakes == []  # nothing leaves inside the frame
+    assert len(wakes) == 1  # one wake: both buffers' events, flushed
+    assert wait_for(lambda: w.windows >= windows + 2, 5)  # the broadcast window and the browser's
+    assert _drained(server)
+    assert client.atomic_counter == 0 and server._websock_server._broadcast_buffer.atomic_counter == 0
+
+
+def test_a_frame_that_queues_nothing_wakes_no_sender_for_any_buffer(served):
+    server, fw, _, wakes = served
+    assert wait_for(lambda: _drained(server), 10)
+    client = _client_buffer(server)
+    with fw.frame():
+        pass
+    wakes.clear()
+    for _ in range(5):
+        with fw.frame():
+            with fw.atomic():
+                pass
+    assert wakes == []
+    assert client.atomic_counter == 0
+
+
+def test_a_per_browser_message_queued_by_another_thread_during_the_frame_goes_out(served):
+    from viser import _messages
+
+    server, fw, w, _ = served
+    assert wait_for(lambda: _drained(server), 10)
+    client = _client_buffer(server)
+    windows = w.windows
+    with fw.frame():
+        t = threading.Thread(target=lambda: client.push(_messages.RunJavascriptMessage(source="void 2;")))
+        t.start()
+        t.join()
+        assert not wait_for(lambda: w.windows > windows, 0.1)  # held by the frame
+    assert wait_for(lambda: w.windows > windows, 5)
+
+
+def test_an_exception_inside_the_frame_releases_every_buffer_and_sends(served):
+    server, fw, w, _ = served
+    frame = server.scene.add_frame("/h", show_axes=False)
+    assert wait_for(lambda: _drained(server), 10)
+    client = _client_buffer(server)
+    windows = w.windows
+    with pytest.raises(ZeroDivisionError):
+        with fw.frame():
+            frame.position = (3.0, 0.0, 0.0)
+            raise ZeroDivisionError("a failed frame")
+    assert client.atomic_counter == 0 and server._websock_server._broadcast_buffer.atomic_counter == 0
+    assert wait_for(lambda: w.windows > windows, 5)

@@ -369,23 +369,45 @@ class Console(ServedConsole):
 
     # -- the loop thread -----------------------------------------------------------------
     def _on_tick(self, snap) -> None:
-        """After each 100 Hz tick: buffer data, run the scenario. Keep it cheap."""
+        """After each 100 Hz tick: buffer data, run the scenario. Keep it cheap: the display
+        thread records the tick (telemetry.py) unless a scenario runs, which reads it now."""
         tel = self.telemetry
-        tel.record(snap)
         now = time.monotonic()
-        if self.lock.acquire(timeout=SOURCE_LOCK_WAIT_S):  # the loop thread never waits on a handler
-            try:
-                self._loop_t_s = snap.t_s
-                tel.record_flows(snap, self.scenarios.edge_error(snap.t_s, lambda: tel.laser, tel.accel_mag))
-                self.scenarios.tick(snap.t_s, self.enable_state.enabled, tel.accel_mag)
-            finally:
-                self.lock.release()
+        if self.scenarios.active is None:
+            self._loop_t_s = snap.t_s
+            if tel.defer(snap):  # nobody builds frames: record the queue here
+                self._record_now(tel, None)
         else:
-            self.ticks_unrecorded += 1  # the scenario and the flow plot miss this tick
+            self._record_now(tel, snap)
         d = snap.demands.as_tuple()
         if d != self._last_demands:
             self._last_demands = d
             self.last_demand_change_s = now
+
+    def _record_now(self, tel: Telemetry, snap) -> None:
+        """Record the queued ticks, then ``snap`` (if given) with the scenario's step (the loop
+        thread; it waits for neither lock longer than :data:`SOURCE_LOCK_WAIT_S`)."""
+        if not tel.lock.acquire(timeout=SOURCE_LOCK_WAIT_S):
+            if snap is not None:  # the display records the queue: this tick waits its turn there
+                tel.defer(snap)
+                self.ticks_unrecorded += 1  # the scenario misses this tick
+            return
+        try:
+            tel.drain_locked()
+            if snap is None:
+                return
+            tel.record(snap)
+            if self.lock.acquire(timeout=SOURCE_LOCK_WAIT_S):  # the loop thread never waits on a handler
+                try:
+                    self._loop_t_s = snap.t_s
+                    tel.record_flows(snap, self.scenarios.edge_error(snap.t_s, lambda: tel.laser, tel.accel_mag))
+                    self.scenarios.tick(snap.t_s, self.enable_state.enabled, tel.accel_mag)
+                finally:
+                    self.lock.release()
+            else:
+                self.ticks_unrecorded += 1  # the scenario and the flow plot miss this tick
+        finally:
+            tel.lock.release()
 
     # -- the display thread --------------------------------------------------------------
     def push_frame(self, n: int) -> None:
@@ -395,13 +417,17 @@ class Console(ServedConsole):
         self.rate.update(stall, now, self.loop_lag.recent_max(now))
         if not self.rate.due(now):
             return
-        if self.display.push_frame(self.frames):
-            # the frame is complete: out now, in a window of its own. viser otherwise windows
-            # messages for 1/60 s after each window (and again after a poll that fell inside a
-            # frame's atomic block): frames went out 17-35 ms after they were made, and two
-            # frames shared one window a few times a minute (29.8 windows/s at 30 Hz)
-            self.display.window.flush()
-            self._show_knobs()
+        # the frame, every browser's part of it included (its plots, the holder's knobs), goes
+        # out when complete, in a window of its own, with one wake of viser's sender
+        # (FrameWindow.frame flushes). viser otherwise windows messages for 1/60 s after each
+        # window (and again after a poll that fell inside a frame's atomic block): frames went
+        # out 17-35 ms after they were made, and two frames shared one window a few times a
+        # minute (29.8 windows/s at 30 Hz)
+        with self.display.window.frame():
+            pushed = self.display.push_frame(self.frames)
+            if pushed:
+                self._show_knobs()
+        if pushed:
             self.frames += 1
 
     def _pace_stall(self, now: float) -> float | None:
@@ -435,11 +461,8 @@ class Console(ServedConsole):
         if self._knobs_shown.get(cid) == values:
             return
         self._knobs_shown[cid] = values
-        for name, knob in cp.knobs.items():
+        for name, knob in cp.knobs.items():  # this browser's scene: its own buffer, out with the frame
             knob.position = pn.knob_position(cp.rests[name], self.sticks[name].value, cp.travel)
-        client = self.server.get_clients().get(cid)
-        if client is not None:  # the knobs are this browser's scene: its own buffer, out now
-            client.flush()
 
 
 def run_console(opts: ServeOptions, *, ready=None) -> int:

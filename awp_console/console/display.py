@@ -74,6 +74,11 @@ class AdaptiveRate:
         return True
 
 
+def _drain(tel) -> None:
+    """Record the queued ticks; an exception is the tick listener's (motion stops, shown)."""
+    tel.drain()
+
+
 class Display:
     def __init__(self, console):
         self.c = console
@@ -87,6 +92,7 @@ class Display:
     def push_frame(self, n: int) -> bool:
         """One frame; False if the machine has no status yet."""
         c = self.c
+        c.guard_listener(_drain)(c.telemetry)  # the ticks since the last frame (queued by the loop thread)
         snap = c.loop.latest
         if snap is None or snap.status is None:
             return False

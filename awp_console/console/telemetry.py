@@ -1,9 +1,21 @@
-"""What the machine loop thread buffers for the display after each tick: accelerometer and
-tracking rings, tip paths, the laser ray. Written by the loop thread, read by the display."""
+"""What the machine loop buffers for the display after each tick: accelerometer and tracking
+rings, tip paths, the laser ray, the mode tracker's and the payload estimate's feed.
+
+The loop thread only queues each tick's snapshot (:meth:`Telemetry.defer`); the display thread
+records the queued ticks, in order, at the start of each frame (:meth:`Telemetry.drain`), before
+it reads the buffers (issue 15). A tick that runs 10 ms after the last one finds its caches cold
+on this VM: recording it there took about 100 us of the loop thread's CPU a tick (10 us when it
+follows another), a few ticks in a row in the display thread take a fraction of that. The loop
+thread records the ticks itself while a scenario runs (the scenario reads each tick's
+acceleration and laser dot as it comes) and when :data:`PENDING_MAX` are queued (a console whose
+frames are not built: a classroom station nobody watches).
+"""
 
 from __future__ import annotations
 
 import math
+import threading
+from collections import deque
 
 import numpy as np
 
@@ -15,6 +27,8 @@ from awp_console.control.payload_estimate import PayloadEstimator
 from awp_console.training.scenarios import building_face, laser_ray
 
 PATH_EVERY = 5  # ticks per tip-path sample (20 Hz)
+#: ticks queued at most before the loop thread records them itself
+PENDING_MAX = 32
 
 
 def actual_tip(snap) -> np.ndarray | None:
@@ -50,10 +64,35 @@ class Telemetry:
         self.load_cell_kg: float | None = None
         #: the building face (a point, the normal) as floats, for the laser every tick
         self._face = building_face(building)
+        self._pending: deque = deque()  # ticks' snapshots queued by the loop thread, oldest first
+        #: held while queued ticks are recorded (by one thread at a time, in order)
+        self.lock = threading.Lock()
 
     def clear_paths(self) -> None:
-        self.path_d.clear()
-        self.path_a.clear()
+        with self.lock:  # the ticks before the clear first
+            self.drain_locked()
+            self.path_d.clear()
+            self.path_a.clear()
+
+    # -- the queue -----------------------------------------------------------------------------
+    def defer(self, snap) -> bool:
+        """Queue a tick's snapshot (the loop thread); True when :data:`PENDING_MAX` are queued."""
+        pending = self._pending
+        pending.append(snap)
+        return len(pending) >= PENDING_MAX
+
+    def drain(self) -> None:
+        """Record the queued ticks, oldest first (the display thread, before it reads)."""
+        with self.lock:
+            self.drain_locked()
+
+    def drain_locked(self) -> None:
+        """:meth:`drain` with :attr:`lock` held by the caller."""
+        pending = self._pending
+        while pending:
+            snap = pending.popleft()
+            self.record(snap)
+            self.record_flows(snap, math.nan)  # no scenario ran: no laser-to-edge error
 
     def record(self, snap) -> None:
         """Accelerometer samples, tracking error and paths of one tick. The tip (on the twin its
