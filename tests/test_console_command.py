@@ -99,6 +99,42 @@ def test_the_tick_after_an_input_change_commands_it(console):
     assert c.loop.command.sticks == (0.0,) * 4
 
 
+def test_the_command_follows_every_field_of_the_input_state(console):
+    """The console makes a command only when a field changed (a neutral-stick command is made
+    once and pulled again): each tick's command has the state's mode, enable, E-STOP and speed."""
+    c = console
+    c.loop.step()
+    first = c.loop.command
+    c.loop.step()
+    assert c.loop.command == first and not first.enable
+    hold_enable(c)
+    c.loop.step()
+    assert c.loop.command.enable and c.loop.command.sticks == (0.0,) * 4
+    c.set_speed("creep")
+    c.loop.step()
+    assert c.loop.command.speed == 0.25 and c.loop.command.enable
+    with c.lock:
+        c._mode = "cartesian"
+    c.loop.step()
+    assert c.loop.command.mode == "cartesian"
+    with c.lock:
+        c.arbiter.estop(OPERATOR)
+    c.loop.step()
+    assert c.loop.command.estop and not c.loop.command.enable
+    with c.lock:
+        c.arbiter.reset(OPERATOR)
+        c.arbiter.enable_release(OPERATOR, time.monotonic())
+        c._mode = "open_loop"
+    c.set_speed("normal")
+    c.loop.step()
+    assert c.loop.command == first  # the neutral command of the first tick's fields again
+    hold_enable(c)
+    c.loop.step()
+    deflect(c, (0.0, 0.5))
+    c.loop.step()
+    assert c.loop.command.sticks != (0.0,) * 4
+
+
 def test_a_command_stored_in_the_loops_slot_moves_nothing(console):
     """The console's source is the only way in: a stray ``set_command`` (a bug elsewhere, a
     script) cannot enable motion that the operator's state does not."""

@@ -480,3 +480,37 @@ def test_a_ctrl_c_while_starting_or_right_after_the_banner_still_stops_the_serve
     assert calls[-1] == "stop" and calls.count("stop") == 1
     assert calls[: calls.index("stop")] == (["start"] if at == "start" else ["start", "banner"])
     assert "stopping" in capsys.readouterr().out
+
+
+def _bits(v: tuple[float, ...]) -> tuple[str, ...]:
+    return tuple(x.hex() + ("-" if math.copysign(1.0, x) < 0 else "+") for x in v)  # the zero's sign too
+
+
+def test_command_sticks_are_combine_of_read_bit_for_bit():
+    """The command's sticks from the knobs and the jog sum (its fast path for centred knobs and
+    no jog included): the same floats, zeros' signs too, as ``combine(read(...).sticks, jog)``."""
+    from awp_console.console.joystick import ZERO, command_sticks, read
+
+    rng = np.random.default_rng(5)
+    jog = Jog(0.5)
+    values = [(0.0, 0.0), (-0.0, 0.0), (0.0, -0.0), (1.0, 0.0), (-0.6, 0.8)]
+    values += [tuple(v) for v in rng.uniform(-0.7, 0.7, (20, 2))]
+    jogs = [ZERO, (0.0, 0.0, 0.0, 0.0), (1.0, 0.0, -1.0, 0.0), (0.0, -0.5, 0.0, 0.5)]
+    seen_fast = 0
+    for mode in ("open_loop", "cartesian"):
+        for lv in values:
+            for rv in values[:6]:
+                for j in jogs:
+                    left, right = Stick("left"), Stick("right")
+                    left.value, right.value = lv, rv
+                    got = command_sticks(left, right, mode, j)
+                    want = combine(read(left, right, mode).sticks, j)
+                    assert _bits(got) == _bits(want), (mode, lv, rv, j)
+                    seen_fast += got is ZERO
+    assert seen_fast > 0
+    assert jog.sticks(0.0) is ZERO  # nothing pressed
+    jog.hold(1, 0, -1, 0.0)
+    jog.release(1, 0, -1)
+    assert _bits(jog.sticks(0.0)) == _bits((0.0,) * 4)
+    with pytest.raises(InputError):
+        command_sticks(Stick("left"), Stick("right"), "sideways", ZERO)

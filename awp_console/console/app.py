@@ -35,7 +35,7 @@ from awp_console.console import panels as pn
 from awp_console.console.arbitration import Access, Arbiter
 from awp_console.console.can_input import CanJoystickDriver
 from awp_console.console.display import AdaptiveRate, Display
-from awp_console.console.joystick import JOG_LABELS, SPEED_RANGES, Jog, Stick, combine, read
+from awp_console.console.joystick import JOG_LABELS, SPEED_RANGES, ZERO, Jog, Stick, command_sticks
 from awp_console.console.loop_lag import LoopLag
 from awp_console.console.options import DISPLAY_HZ, ServeOptions, check_display_hz, check_port, open_machine_link
 from awp_console.console.page_driver import PageDriver
@@ -109,6 +109,7 @@ class Console(ServedConsole):
         self._loop_t_s = 0.0
         self._input_fault: str | None = None
         self._pulled: StampedCommand | None = None  # the command the loop pulled last
+        self._made: tuple | None = None  # (fields, command) of the last neutral-stick command made
         self.ticks_unrecorded = 0  # ticks whose scenario step was skipped: a handler held the state
         self._knobs_shown: dict[int, tuple] = {}
         self.eye_clients: set[int] = set()  # browsers whose camera rides in the basket
@@ -330,22 +331,28 @@ class Console(ServedConsole):
         """The operator's command at monotonic time ``now`` from the arbiter, sticks, jog and
         scenario (call under ``self.lock``). The one place a command is made."""
         mode = self._mode
-        reading = read(self.sticks["left"], self.sticks["right"], mode)
-        sticks = combine(reading.sticks, self.jog.sticks(now))
+        sticks = command_sticks(self.sticks["left"], self.sticks["right"], mode, self.jog.sticks(now))
         joy = self.can_joystick.update(now) if self.can_joystick is not None else None
         if joy is not None:  # the CAN joystick holds control: its sticks and mode
             sticks, mode = joy.sticks, joy.mode or mode
-        neutral = all(v == 0.0 for v in sticks)
+        neutral = sticks is ZERO or all(v == 0.0 for v in sticks)
         self.enable_state = self.arbiter.update(now, neutral or self.scenarios.scripted)
-        sticks = self.scenarios.sticks(self._loop_t_s, self.enable_state.enabled, sticks)
-        cmd = OperatorCommand(
-            mode=mode,
-            sticks=sticks,
-            enable=self.enable_state.enabled,
-            estop=self.arbiter.estop_latched,
-            speed=self._speed,
-        )
+        enabled = self.enable_state.enabled
+        sticks = self.scenarios.sticks(self._loop_t_s, enabled, sticks)
+        cmd = self._made_command(mode, sticks, enabled, self.arbiter.estop_latched, self._speed)
         return cmd if self.training is None else self.training.command(cmd)  # replay, scripted driver
+
+    def _made_command(self, mode: str, sticks: tuple, enable: bool, estop: bool, speed: float) -> OperatorCommand:
+        """``OperatorCommand(...)`` of these fields; the last one again when it had the same
+        fields and every stick at zero (most ticks: a command is immutable, and building and
+        checking one each tick took a sixth of the console's share of a cold tick)."""
+        key = (mode, enable, estop, speed)
+        made = self._made
+        if sticks is ZERO and made is not None and made[0] == key:
+            return made[1]
+        cmd = OperatorCommand(mode=mode, sticks=sticks, enable=enable, estop=estop, speed=speed)
+        self._made = (key, cmd) if sticks is ZERO else None
+        return cmd
 
     def command_source(self) -> StampedCommand:
         """The loop's command source, pulled at the start of every tick (the loop thread).

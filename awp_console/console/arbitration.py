@@ -50,6 +50,14 @@ class EnableState:
     reason: str  # why not (or "enabled")
 
 
+#: the states of a fixed reason, made once (immutable; :meth:`Arbiter.update` runs every tick)
+NOBODY = EnableState(False, "nobody holds control")
+HEARTBEAT_LOST = EnableState(False, "joystick heartbeat lost: flows ramp to zero")
+RELEASED = EnableState(False, "enable released")
+CENTRE_TO_ENGAGE = EnableState(False, "centre the sticks to engage")
+ENABLED = EnableState(True, "enabled")
+
+
 class Arbiter:
     """Control ownership, deadman and e-stop latch. All times are explicit (seconds)."""
 
@@ -174,7 +182,7 @@ class Arbiter:
             return EnableState(False, self.access.describe())
         if self.holder is None:
             self._engaged = False
-            return EnableState(False, "nobody holds control")
+            return NOBODY
         if self.estop_latched:
             self._engaged = False
             return EnableState(False, f"e-stop latched ({self.estop_by}): reset to continue")
@@ -184,13 +192,13 @@ class Arbiter:
         if not (held or triggered or jogging):
             self._engaged = False
             if not self._hold_released or self._trigger or self._jog:  # a stream stopped unreleased
-                return EnableState(False, "joystick heartbeat lost: flows ramp to zero")
-            return EnableState(False, "enable released")
+                return HEARTBEAT_LOST
+            return RELEASED
         if not self._engaged:
             if not sticks_neutral:
-                return EnableState(False, "centre the sticks to engage")
+                return CENTRE_TO_ENGAGE
             self._engaged = True
-        return EnableState(True, "enabled")
+        return ENABLED
 
 
 def _pin_matches(pin: object, expected: str) -> bool:

@@ -31,6 +31,9 @@ FULL_SCALE_SCREEN = 0.08
 #: speed ranges offered to the operator: fraction of the axis limits (OperatorCommand.speed)
 SPEED_RANGES = {"creep": 0.25, "normal": 1.0}
 MODES = ("open_loop", "cartesian")
+#: a centred stick, and the controller's four axes all at zero (every zero positive)
+CENTRE = (0.0, 0.0)
+ZERO = (0.0, 0.0, 0.0, 0.0)
 
 
 def deflection(
@@ -219,6 +222,8 @@ class Jog:
         return any(p[2] for p in self._press.values())
 
     def sticks(self, t_s: float) -> tuple[float, float, float, float]:
+        if not self._press:  # nothing pressed (most ticks): what the sum below gives then
+            return ZERO
         out = [0.0, 0.0, 0.0, 0.0]
         for axis, sign in self.running(t_s):
             out[axis] += sign * self.level
@@ -228,3 +233,13 @@ class Jog:
 def combine(a: tuple[float, ...], b: tuple[float, ...]) -> tuple[float, float, float, float]:
     """Knob sticks plus jog buttons, clamped to [-1, 1] per axis."""
     return tuple(max(-1.0, min(1.0, x + y)) for x, y in zip(a, b))
+
+
+def command_sticks(left: Stick, right: Stick, mode: str, jog: tuple[float, ...]) -> tuple[float, float, float, float]:
+    """``combine(read(left, right, mode).sticks, jog)``: the controller's sticks from the knobs
+    and the jog buttons' sum. Centred knobs and no jog (most ticks) give :data:`ZERO` without the
+    arithmetic (it gives the same: -0.0 + 0.0 is 0.0); an unknown mode raises as ``read`` does."""
+    lv, rv = left.value, right.value
+    if lv == CENTRE and rv == CENTRE and jog == ZERO and mode in MODES:
+        return ZERO
+    return combine(stick_axes(lv, rv, mode), jog)
