@@ -249,7 +249,7 @@ class PlausibilityMonitor:
         # larger step (or a first sample after a gap) is judged on the samples' own times
         allow = self._tick_allowance
         for j, r in enumerate(readings):
-            d = r[0] - st[pk.LAST_V + j]
+            d = r[0] - float(st[pk.LAST_V + j])  # (a float: inf - inf is NaN without numpy's warning)
             if d > allow[2 * j] or d < allow[2 * j + 1]:
                 faults = self._jump(j, r, faults)
             st[pk.LAST_V + j], st[pk.LAST_T + j] = r[0], r[1]
