@@ -175,7 +175,11 @@ class TwinScene:
             lim.cartesian.reach_max_m,
         )
         s.add_line_segments(
-            "/turntable/envelope", points=np.stack([env[:-1], env[1:]], axis=1), colors=(120, 170, 255), line_width=1.5
+            "/turntable/envelope",
+            points=np.stack([env[:-1], env[1:]], axis=1),
+            colors=(120, 170, 255),
+            thickness=1.5,
+            thickness_units="screen",
         )
         pose = geo.boom_pose(self.L01, 0.0, -math.pi / 2, self.l3_min)
         p, q, sc, col = geo.boom_instances(pose, self.lengths, self.l3_min, np.zeros(3))
@@ -229,7 +233,11 @@ class TwinScene:
         )
         pts = b.edge_path - np.array([0.02, 0, 0])
         s.add_line_segments(
-            "/building/edge", points=np.stack([pts[:-1], pts[1:]], axis=1), colors=(20, 20, 20), line_width=4.0
+            "/building/edge",
+            points=np.stack([pts[:-1], pts[1:]], axis=1),
+            colors=(20, 20, 20),
+            thickness=4.0,
+            thickness_units="screen",
         )
         s.add_icosphere("/building/start", radius=0.25, color=(0, 200, 0), position=tuple(pts[0]))
         s.add_icosphere("/building/end", radius=0.25, color=(220, 0, 0), position=tuple(pts[-1]))
