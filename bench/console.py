@@ -139,17 +139,22 @@ def _snapshot(seq: int, mouse: dict | None = None) -> dict:
     return {"seq": seq, "jog": [], "enable": False, "mouse": mouse or {}, "keys": [], "pad": None, "stall_ms": 1.0}
 
 
-def _server_latency(c, n: int = 5) -> float | None:
-    """A page snapshot (knob pushed) handed to the console as the channel does -> first changed demand."""
+def _server_latency(c, n: int = 20) -> dict[str, float | None]:
+    """A page snapshot (knob pushed) handed to the console as the channel does -> first changed
+    demand: its median and largest of ``n``. Most of it is the wait for the next 100 Hz tick, so
+    the inputs arrive at phases spread over a tick (the i-th 0.37 i tick periods, mod 1, later
+    than a 0.2 s rhythm): 5 inputs 0.2 s apart all met the tick at one phase, and read 8-9 ms or
+    a few ms as that phase fell."""
     from awp_console.console.browser import wait_for
 
     cid = -1
     out, seq = [], 0
+    period = c.loop.dt_s
     with _holding(c, cid, "bench"):
-        for _ in range(n):
+        for i in range(n):
             seq += 1
             c._on_page_message(cid, _snapshot(seq, {"left": [[0.2, 0.8], [0.2, 0.8]]}), time.monotonic())
-            time.sleep(0.2)
+            time.sleep(0.2 + period * ((0.37 * i) % 1.0))
             seq += 1
             t0 = time.monotonic()
             c._on_page_message(cid, _snapshot(seq, {"left": [[0.2, 0.8], [0.2, 0.72]]}), t0)
@@ -158,7 +163,10 @@ def _server_latency(c, n: int = 5) -> float | None:
             seq += 1
             c._on_page_message(cid, _snapshot(seq), time.monotonic())
             wait_for(lambda: c.loop.latest.demands.is_neutral(), 5)
-    return _median(out)
+    return {
+        "console_input_latency_server_ms": _median(out),
+        "console_input_latency_server_ms_max": round(max(out), 2) if out else None,
+    }
 
 
 def _jog_latency(c, page, n: int = 5) -> dict[str, float | None]:
@@ -237,10 +245,12 @@ def _browser(c, suffix: str = "") -> dict[str, float | None]:
         wait_for(lambda: len(c.clients) > n0, 60)
         cid = max(c.clients)
         # a loading page slows the display (AdaptiveRate), which then climbs back by doublings
-        # every 2 s: measure at the full rate only, the rate the page is served at for good
-        wait_for(lambda: c.page.live(cid, time.monotonic()), 60)
+        # every 2 s: measure at the full rate only, the rate the page is served at for good, once
+        # the page draws (a page that holds no control sends no snapshots: waiting for its
+        # channel to be live ran out its 60 s every time)
+        page.wait_for_selector("canvas", state="attached", timeout=60_000)
         wait_for(lambda: c.rate.hz >= c.rate.max_hz, 60)
-        time.sleep(2.0)
+        time.sleep(5.0)
         t0, w0, f0 = time.process_time(), time.monotonic(), c.frames
         time.sleep(SECONDS)
         wall = time.monotonic() - w0
@@ -293,7 +303,7 @@ def run() -> dict[str, float | None]:
         "console_display_hz": round(pushed, 2),
         "console_display_hz_10_clients": round(pushed_10, 2),
         **browser,
-        "console_input_latency_server_ms": lat_server,
+        **lat_server,
         "console_update_hz_10_clients": round(ten, 1),
         "console_update_hz_busy": round(one_busy, 1),
         **browser_busy,
