@@ -175,11 +175,19 @@ class PlantBase:
         """The demands as valve fractions: saturated, deadband, then the injected faults."""
         db = self.deadband
         m0, m1, m2, m3 = self.qmax
-        out = []
         # float(): a numpy scalar demand would slow the whole step; saturation, then deadband()
-        for f in (float(d.slew_m3s) / m0, float(d.lift_m3s) / m1, float(d.tele_m3s) / m2, float(d.yaw_m3s) / m3):
-            f = 1.0 if f > 1.0 else -1.0 if f < -1.0 else f
-            out.append(0.0 if -db <= f <= db else f)
+        # (the four axes written out: every tick of the closed loop)
+        f0, f1, f2, f3 = float(d.slew_m3s) / m0, float(d.lift_m3s) / m1, float(d.tele_m3s) / m2, float(d.yaw_m3s) / m3
+        f0 = 1.0 if f0 > 1.0 else -1.0 if f0 < -1.0 else f0
+        f1 = 1.0 if f1 > 1.0 else -1.0 if f1 < -1.0 else f1
+        f2 = 1.0 if f2 > 1.0 else -1.0 if f2 < -1.0 else f2
+        f3 = 1.0 if f3 > 1.0 else -1.0 if f3 < -1.0 else f3
+        out = [
+            0.0 if -db <= f0 <= db else f0,
+            0.0 if -db <= f1 <= db else f1,
+            0.0 if -db <= f2 <= db else f2,
+            0.0 if -db <= f3 <= db else f3,
+        ]
         return self.faults.valves(out) if self.faults.active else out
 
     # -- stepping -------------------------------------------------------------------------

@@ -54,6 +54,38 @@ def test_saturation_and_deadband(machine):
     assert p2.joints().theta1 == th0
 
 
+@pytest.mark.parametrize("axis", range(4))
+def test_valve_fractions_saturate_then_apply_the_deadband_per_axis(machine, axis):
+    # each axis on its own: the demand over its valve's max flow, clamped to [-1, 1], zero inside
+    # the deadband (its edges included), NaN passed on for the loop's checks to name
+    p = AwpPlant(machine)
+    q, db = p.qmax[axis], p.deadband
+    cases = [
+        (0.0, 0.0),
+        (-0.0, 0.0),
+        (db * q, 0.0),
+        (-db * q, 0.0),
+        (2 * db * q, 2 * db),
+        (-2 * db * q, -2 * db),
+        (0.5 * q, 0.5),
+        (3 * q, 1.0),
+        (-3 * q, -1.0),
+        (math.inf, 1.0),
+        (-math.inf, -1.0),
+    ]
+    for demand, want in cases:
+        u = [0.0] * 4
+        flows = [0.0] * 4
+        flows[axis] = demand
+        u[axis] = want
+        got = p._valve_fractions(ValveDemands(*flows))
+        assert got == pytest.approx(u, rel=1e-12, abs=0.0), (demand, got)
+        assert math.copysign(1.0, got[axis]) == math.copysign(1.0, want) or want == 0.0
+    flows = [0.0] * 4
+    flows[axis] = math.nan
+    assert math.isnan(p._valve_fractions(ValveDemands(*flows))[axis])
+
+
 def test_end_stop_tele_no_blow_up(machine):
     v = machine.hardware.valves
     p = AwpPlant(machine)
