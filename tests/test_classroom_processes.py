@@ -202,8 +202,15 @@ def test_a_killed_worker_is_lost_and_refused_at_once_and_stop_leaves_no_child(ca
         assert str(e.value) == "station 2 (ben): its process does not answer"
         assert h.live_text() == LOST
         assert "control:" in r.handles[0].live_text()  # the parent's station runs on
-        lost = [rec for rec in caplog.records if "ended" in rec.getMessage()]
-        assert len(lost) == 1 and "2 (ben)" in lost[0].getMessage()
+
+        # the worker is marked lost before its line is logged (the refusal comes first): the
+        # line follows from the thread that noticed, once, however late that thread runs
+        def lost():
+            return [rec for rec in caplog.records if "ended" in rec.getMessage()]
+
+        assert wait_for(lambda: lost(), 3), "the lost worker was not logged"
+        time.sleep(0.2)
+        assert len(lost()) == 1 and "2 (ben)" in lost()[0].getMessage()
     finally:
         r.stop()
     assert station_children() == before

@@ -23,6 +23,8 @@ import numpy as np
 import pytest
 
 from awp_console.config import load_machine
+from awp_console.console import choices as ch
+from awp_console.console import instructor_actions
 from awp_console.console import telemetry as tm
 from awp_console.control.controller import OperatorCommand
 from awp_console.link import open_link
@@ -319,3 +321,47 @@ def test_a_scenario_tick_never_waits_for_a_held_input_state(console):
         step(c, 20, [])
         assert (time.monotonic() - t0) / 20 < 0.1
         assert c.ticks_unrecorded >= n0 + 20
+
+
+def _change_mode(c) -> None:
+    """The mode dropdown changed (viser runs its callback on its own thread)."""
+    other = "cartesian" if c.mode == "open_loop" else "open_loop"
+    c.ui.mode.value = ch.MODE_LABELS[other]
+
+
+def _reset_twin(c) -> None:
+    threading.Thread(target=instructor_actions.reset_twin, args=(c,), daemon=True).start()
+
+
+@pytest.mark.parametrize("change", [_change_mode, _reset_twin], ids=["mode dropdown", "instructor's twin reset"])
+def test_a_handler_waiting_for_a_held_input_state_never_holds_up_a_tick(console, change):
+    """The locks' order is the input state, then the loop's: a handler that waits for the input
+    state waits outside the loop's lock (once, the mode dropdown's waited inside it and the loop
+    stood still for as long as the other handler held the state: 10 s here)."""
+    c = console
+    drive(c)
+    step(c, 3, [])
+    mode0 = c.mode
+    with held_input_state(c):
+        change(c)
+        time.sleep(0.3)  # the handler runs and waits for the input state
+        t0 = time.monotonic()
+        step(c, 20, [])
+        assert (time.monotonic() - t0) / 20 < 0.1
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and c.mode == mode0 and change is _change_mode:
+        time.sleep(0.01)
+    if change is _change_mode:
+        assert c.mode != mode0  # the change landed once the state was let go
+
+
+def test_a_tick_after_a_change_between_ticks_never_reuses_the_command_made_before_it(console):
+    c = console
+    drive(c)
+    step(c, 30, [])
+    assert not c.loop.latest.demands.is_neutral()
+    with c.between_ticks():
+        pass
+    with held_input_state(c):  # the next tick cannot make a command: it gets a neutral one
+        c.loop.step()
+        assert not c.loop.command.enable

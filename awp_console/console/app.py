@@ -23,6 +23,7 @@ before it.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 import threading
@@ -96,7 +97,11 @@ class Console(ServedConsole):
         self.page = PageDriver(self.arbiter, self.jog, self.sticks, timeout_s)
         self.quality = InputQuality()  # the holder's page
         self._page_stall: dict[int, tuple[float, float]] = {}  # client -> (arrival, stall) of its last snapshot
-        self.lock = threading.Lock()  # arbiter, sticks, jog, page driver and scenario state
+        # arbiter, sticks, jog, page driver and scenario state. The locks' order: this one, then
+        # the loop's (:meth:`between_ticks`), then the telemetry's. The loop thread holds the
+        # loop's during a tick and takes the others only with a timeout (SOURCE_LOCK_WAIT_S), so
+        # a handler that holds this one, however long, never holds up a tick
+        self.lock = threading.Lock()
         self.enable_state = self.arbiter.update(0.0, True)
         self.building = load_building()
         self.scenarios = ScenarioRun(self.building)
@@ -180,6 +185,16 @@ class Console(ServedConsole):
     @property
     def _status_md(self):
         return self.ui.status
+
+    @contextlib.contextmanager
+    def between_ticks(self):
+        """Hold the input state and the loop (no tick runs), in that order: for a change to
+        both, such as an e-stop reset. A tick that starts as they are let go cannot reuse a
+        command made before the change: it gets a neutral one."""
+        with self.lock:
+            with self.loop.locked():
+                yield
+            self._pulled = None
 
     def _drop_inputs(self) -> None:
         for s in self.sticks.values():

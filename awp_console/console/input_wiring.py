@@ -41,8 +41,8 @@ def wire_shared(c) -> None:
 
     @ui.reset.on_click
     async def _(event) -> None:
-        # between ticks (loop lock), and no command computed before the reset may follow it
-        with c.loop.locked(), c.lock:
+        # between ticks, and no command computed before the reset may follow it
+        with c.between_ticks():
             ok, msg = c.arbiter.reset(event.client_id)
             if ok:
                 ctl.reset_estop()
@@ -50,7 +50,10 @@ def wire_shared(c) -> None:
         if not ok and event.client is not None:
             event.client.add_notification("reset refused", msg, color="red", auto_close_seconds=4.0)
 
-    def setting(handle, apply):
+    def setting(handle, apply, machine: bool):
+        """``apply`` the handle's new value: a ``machine`` setting (the controller's, the plant's)
+        between ticks; the console's own take its input state themselves (never inside the
+        loop's lock: the order is input state, then loop)."""
         state = {"value": handle.value, "reverting": False}
 
         @handle.on_update
@@ -68,15 +71,18 @@ def wire_shared(c) -> None:
                     )
                 return
             state["value"] = handle.value
+            if not machine:
+                apply(handle.value)
+                return
             with c.loop.locked():
                 apply(handle.value)
 
-    setting(ui.shaper, lambda v: ctl.set_shaper(ch.internal(ch.SHAPER_LABELS, v, "shaper")))
-    setting(ui.sdc, ctl.set_sdc)
-    setting(ui.payload, c.set_payload)
-    setting(ui.mode, c.set_mode)
-    setting(ui.jog_level, c.set_jog_level)
-    setting(ui.speed, c.set_speed)
+    setting(ui.shaper, lambda v: ctl.set_shaper(ch.internal(ch.SHAPER_LABELS, v, "shaper")), machine=True)
+    setting(ui.sdc, ctl.set_sdc, machine=True)
+    setting(ui.payload, c.set_payload, machine=True)
+    setting(ui.mode, c.set_mode, machine=False)
+    setting(ui.jog_level, c.set_jog_level, machine=False)
+    setting(ui.speed, c.set_speed, machine=False)
 
     @ui.track.on_update
     async def _(event) -> None:

@@ -91,7 +91,7 @@ def reset_twin(c, joints=None) -> str:
     reset = getattr(c.loop.link, "reset", None)
     if not callable(reset):
         raise InputError(f"station {c.station.index}: this link cannot be reset (not a twin)")
-    with c.loop.locked(), c.lock:
+    with c.between_ticks():
         reset(joints)
         c.loop.controller.reset()
         c.scenarios.start("free", c.loop.controller.shaper_kind)
