@@ -26,6 +26,8 @@ from awp_console.config import load_machine
 from awp_console.console import choices as ch
 from awp_console.console import instructor_actions
 from awp_console.console import telemetry as tm
+from awp_console.console.browser import wait_for
+from awp_console.console.joystick import JOG_LABELS
 from awp_console.control.controller import OperatorCommand
 from awp_console.link import open_link
 from awp_console.training.autopilot import autopilot
@@ -353,6 +355,9 @@ def test_a_handler_waiting_for_a_held_input_state_never_holds_up_a_tick(console,
         time.sleep(0.01)
     if change is _change_mode:
         assert c.mode != mode0  # the change landed once the state was let go
+        # and its handler ended (the jog buttons relabelled) before the console stops
+        labels = JOG_LABELS[c.mode]
+        assert wait_for(lambda: all(b.label == labels[a][s > 0] for (a, s), b in c.ui.jog.items()), 5)
 
 
 def test_a_tick_after_a_change_between_ticks_never_reuses_the_command_made_before_it(console):

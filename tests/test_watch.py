@@ -67,8 +67,9 @@ def test_watch_prints_json_lines_at_10_hz_and_sees_the_holder_move_the_boom(cons
     assert max(row["demands"]["lift_m3s"] for row in rows) > 0  # lifting
     th2 = [row["joints"]["theta2_deg"] for row in rows]
     assert abs(th2[-1] - th2[0]) > 0.05  # the boom moved (deg)
-    # watching never takes control
-    assert c.arbiter.holder is None
+    # watching never takes control: once the holder's connection has gone (its close reaches
+    # the server a moment later), nobody holds it
+    assert wait_for(lambda: c.arbiter.holder is None, 5), c.arbiter.holder
 
 
 def test_watch_live_line_without_json(console):
