@@ -372,6 +372,49 @@ def test_event_loop_lag_probe_measures_a_blocked_loop():
     assert blocked is not None and blocked > 0.3
 
 
+def test_event_loop_busy_spans_read_a_blocked_loop_whole_between_probes():
+    """The busy spans (the loop's selector timed): a probe asleep for 10 s sees nothing, the
+    spans read a 0.4 s callback while it runs and after, whole; the loop still serves its
+    readers through the wrapped selector."""
+    import asyncio
+    import socket
+    import threading
+    import time as _time
+
+    from awp_console.console.loop_lag import LoopLag
+
+    loop = asyncio.new_event_loop()
+    th = threading.Thread(target=loop.run_forever, daemon=True)
+    th.start()
+    lag = LoopLag(period_s=10.0)
+    a, b = socket.socketpair()
+    got = threading.Event()
+    try:
+        lag.start(loop)
+        _time.sleep(0.2)
+        lag.add(_time.monotonic(), 0.0)  # as if the probe had reported (it sleeps 10 s)
+        assert lag.spans
+        quiet = lag.recent_max(_time.monotonic())
+        loop.call_soon_threadsafe(loop.add_reader, a.fileno(), got.set)
+        _time.sleep(0.05)
+        b.send(b"x")
+        assert got.wait(2)  # a reader through the wrapped selector
+        loop.call_soon_threadsafe(_time.sleep, 0.4)
+        _time.sleep(0.25)
+        during = lag.recent_max(_time.monotonic())
+        _time.sleep(0.4)
+        after = lag.recent_max(_time.monotonic())
+    finally:
+        lag.stop()
+        loop.call_soon_threadsafe(loop.stop)
+        th.join(2)
+        a.close()
+        b.close()
+    assert quiet is not None and quiet < 0.05
+    assert during is not None and 0.15 < during < 0.45
+    assert after is not None and 0.39 < after < 0.6
+
+
 def test_display_deadlines_stay_on_their_grid_and_skip_missed_slots():
     """The pacer's deadlines: start + k * period after late wakes (no drift), a slot missed by
     a long stall is skipped (no burst of catch-up frames)."""

@@ -39,6 +39,7 @@ from awp_console.console.display import AdaptiveRate, Display
 from awp_console.console.joystick import JOG_LABELS, SPEED_RANGES, ZERO, Jog, Stick, command_sticks
 from awp_console.console.loop_lag import LoopLag
 from awp_console.console.options import DISPLAY_HZ, ServeOptions, check_display_hz, check_port, open_machine_link
+from awp_console.console.pacing import TickWake
 from awp_console.console.page_driver import PageDriver
 from awp_console.console.page_input import KEYS, MAX_MESSAGE_BYTES, SEND_PERIOD_S, InputQuality, parse
 from awp_console.console.scenario_run import ScenarioRun
@@ -161,6 +162,7 @@ class Console(ServedConsole):
         self.loop.add_listener(self.guard_listener(self._on_tick))
         self.training = TrainingPanel(self)  # its driver's command reaches the loop through current_command
         self._stop = threading.Event()
+        self.tick_wake = TickWake()  # the tick past a frame's slot wakes the display (_on_tick)
         self._display = threading.Thread(target=self._display_loop, name="console-display", daemon=True)
 
     # -- lifecycle -----------------------------------------------------------------------
@@ -170,6 +172,7 @@ class Console(ServedConsole):
 
     def stop(self) -> None:
         self._stop.set()
+        self.tick_wake.release()
         if self._display.is_alive():
             self._display.join(timeout=2.0)
         self.loop.stop()
@@ -405,6 +408,7 @@ class Console(ServedConsole):
         if d != self._last_demands:
             self._last_demands = d
             self.last_demand_change_s = now
+        self.tick_wake.tick()
 
     def _record_now(self, tel: Telemetry, snap) -> None:
         """Record the queued ticks, then ``snap`` (if given) with the scenario's step (the loop

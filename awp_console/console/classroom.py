@@ -47,12 +47,6 @@ MAX_TRAINEES = 40
 #: 12 stations: the pacer's busy share of the wall clock 0.78 at 5 ms, 0.48 at 1 ms, its latest
 #: tick 370 ms late vs 28 ms). 1 ms bounds that at a few hundred extra switches a second.
 SWITCH_INTERVAL_S = 0.001
-#: each station's event-loop lag probe sleeps this long (a single console's: 20 ms). A wake of
-#: an idle event loop costs about 0.1 ms of CPU on the 2-core test machine, so 50 probes a
-#: second cost each station 4-5 ms of CPU a second (40 stations: a fifth of the one core the
-#: classroom's interpreter runs on); at 50 ms they cost 2.5 times less, and a lag reads at most 50 ms
-#: short (the display still backs off for a stalled event loop: AdaptiveRate.LAG_HIGH_S).
-LAG_PROBE_S = 0.05
 NAME_MAX_CHARS = 40
 
 
@@ -139,7 +133,6 @@ class Classroom:
                     st = stations[k] = replace(st, port=c.port)  # --port 0: any free port will do
                     self.stations = tuple(stations)
                 c.station = st
-                c.loop_lag.period_s = LAG_PROBE_S
                 self.pacer.add(c.loop)
                 c.server.gui.add_markdown(f"**station {st.index}: {st.name}**", order=-200.0)
             self.display = SharedDisplay(self.consoles, self.consoles[0].display_hz if n else 1.0, pacer=self.pacer)

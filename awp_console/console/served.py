@@ -182,11 +182,17 @@ class ServedConsole:
                 self._drop_inputs()
             self._refresh_roles()
 
+    #: woken by the machine's tick past each frame's slot (a subclass whose tick listener calls
+    #: ``tick_wake.tick()``); None: on the display's own timer
+    tick_wake = None
+    #: a frame waits this long past its slot for a tick, then comes on the timer
+    TICK_WAKE_MARGIN_S = 0.02
+
     def _display_loop(self) -> None:
         from awp_console.console.pacing import next_slot
 
         period = 1.0 / self.display_hz
-        next_t = time.perf_counter()
+        next_t = time.monotonic()
         n = 0
         while not self._stop.is_set():
             try:
@@ -197,9 +203,12 @@ class ServedConsole:
                 except Exception:  # noqa: BLE001
                     pass
             n += 1
-            now = time.perf_counter()
+            now = time.monotonic()
             next_t = next_slot(next_t, period, now)  # absolute deadlines: no drift, no burst
-            self._stop.wait(next_t - now)
+            if self.tick_wake is not None:
+                self.tick_wake.wait(next_t, self.TICK_WAKE_MARGIN_S)
+            else:
+                self._stop.wait(next_t - now)
 
 
 class SharedDisplay:
