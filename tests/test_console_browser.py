@@ -218,6 +218,41 @@ def test_one_browser_holds_control_a_second_watches_read_only(env):
     assert abs(env.true_theta2() - e0) < 0.05 * DEG
 
 
+def test_a_watching_page_reports_at_the_idle_rate_the_holder_at_the_full_rate(env):
+    """The channel tells each page whether it holds control: the holder's worker sends every
+    50 ms; a watcher's, with nothing held and its main thread keeping up (stall < 100 ms), never
+    sooner than the idle period (250 ms) after its last snapshot, by the page's own clock, and
+    often enough to stay fresh for the display's pacing (1 s)."""
+    from awp_console.console.page_input import IDLE_SEND_PERIOD_S, SEND_PERIOD_S, STALL_REPORT_S
+
+    c = env.c
+    assert c.arbiter.holder == env.op_id and env.watcher_id is not None
+    seen: dict[int, list[tuple[float, float, float]]] = {env.op_id: [], env.watcher_id: []}
+    plain = c.channel.on_message
+
+    def counted(cid, obj, now):
+        if cid in seen:
+            seen[cid].append((now, float(obj.get("sent_ms", 0.0)), float(obj.get("stall_ms", 0.0))))
+        return plain(cid, obj, now)
+
+    c.channel.on_message = counted
+    try:
+        time.sleep(4.0)
+    finally:
+        c.channel.on_message = plain
+    held, watching = seen[env.op_id], seen[env.watcher_id]
+    assert len(held) >= 40, len(held)  # 20 a second (with a core busy: timers slip a little)
+    assert len(watching) >= 8, len(watching)
+    assert max(b[0] - a[0] for a, b in zip(watching, watching[1:])) < 1.0
+    quick = [
+        (b[1] - a[1], b[2])
+        for a, b in zip(watching, watching[1:])
+        if b[2] < 1000 * STALL_REPORT_S and b[1] - a[1] < 1000 * (IDLE_SEND_PERIOD_S - SEND_PERIOD_S / 2) - 1.0
+    ]
+    assert not quick, quick  # (gap ms, stall ms) of idle snapshots sent too soon
+    assert len(watching) < 0.6 * len(held), (len(watching), len(held))
+
+
 def test_input_quality_is_shown_on_the_page(env):
     assert wait_for(lambda: "input channel:" in env.text(env.op), 60), env.text(env.op)[-600:]
     s = env.c.quality.stats(time.monotonic())

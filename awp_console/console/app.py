@@ -41,7 +41,15 @@ from awp_console.console.loop_lag import LoopLag
 from awp_console.console.options import DISPLAY_HZ, ServeOptions, check_display_hz, check_port, open_machine_link
 from awp_console.console.pacing import TickWake
 from awp_console.console.page_driver import PageDriver
-from awp_console.console.page_input import KEYS, MAX_MESSAGE_BYTES, SEND_PERIOD_S, InputQuality, parse
+from awp_console.console.page_input import (
+    IDLE_SEND_PERIOD_S,
+    KEYS,
+    MAX_MESSAGE_BYTES,
+    SEND_PERIOD_S,
+    STALL_REPORT_S,
+    InputQuality,
+    parse,
+)
 from awp_console.console.scenario_run import ScenarioRun
 from awp_console.console.served import ServedConsole, run_until_interrupt
 from awp_console.console.telemetry import Telemetry, actual_tip
@@ -140,6 +148,8 @@ class Console(ServedConsole):
             self.server,
             {
                 "period_ms": 1000 * SEND_PERIOD_S,
+                "idle_period_ms": 1000 * IDLE_SEND_PERIOD_S,
+                "stall_report_ms": 1000 * STALL_REPORT_S,
                 "labels": labels,
                 "enable_label": ENABLE_LABEL,
                 "keys": sorted(KEYS),
@@ -150,6 +160,7 @@ class Console(ServedConsole):
             self._on_page_close,
             self._on_page_error,
             MAX_MESSAGE_BYTES,
+            holds=lambda cid: cid == self.arbiter.holder,
         )
         self.display = Display(self)
         self.rate = AdaptiveRate(self.display_hz)

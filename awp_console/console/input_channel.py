@@ -9,6 +9,11 @@ version is pinned: another viser refuses to import with a clear error.
 
 Snapshots are parsed by :func:`awp_console.console.page_input.parse`; a bad one is refused and
 logged and counts as silence (the deadman runs), never an exception in viser's loop.
+
+The channel tells each page whether it holds control (``{"fast": true|false}``, once after its
+hello and again with the answer to the first snapshot after a change): the holder's worker sends
+every period, a watching page's only every idle period unless something is held on it or its
+main thread stalls (``awp_input.js``; :data:`awp_console.console.page_input.IDLE_SEND_PERIOD_S`).
 """
 
 from __future__ import annotations
@@ -56,13 +61,22 @@ def same_origin(origin: str | None, host: str | None) -> bool:
 class InputChannel:
     """``on_message(client_id, obj, t_s)`` gets each decoded snapshot (viser's event loop);
     ``on_close(client_id, t_s)`` when a client's channel closes; ``on_error(client_id, text)``
-    when a message is refused."""
+    when a message is refused; ``holds(client_id)``: that client holds control (its page sends
+    at the full rate; None: every page does)."""
 
     def __init__(
-        self, server, config: dict, on_message: Callable, on_close: Callable, on_error: Callable, max_bytes: int
+        self,
+        server,
+        config: dict,
+        on_message: Callable,
+        on_close: Callable,
+        on_error: Callable,
+        max_bytes: int,
+        holds: Callable[[int], bool] | None = None,
     ):
         self.server, self.config = server, dict(config, path=PATH)
         self.on_message, self.on_close, self.on_error = on_message, on_close, on_error
+        self.holds = holds
         self.max_bytes = max_bytes
         self._tokens: dict[str, int] = {}
         self._lock = threading.Lock()
@@ -122,7 +136,9 @@ class InputChannel:
             self._refuse(None, "unknown token")
             await connection.close(1008, "token")
             return
+        told: bool | None = None  # what this page was told of its rate
         try:
+            told = await self._tell_rate(connection, cid, told)
             async for raw in connection:
                 now = time.monotonic()
                 if not isinstance(raw, str) or len(raw) > self.max_bytes:
@@ -140,10 +156,18 @@ class InputChannel:
                 except Exception as e:  # noqa: BLE001 - a bug between input and command: stop, show
                     log.exception("page input from browser %s failed", cid)
                     self._refuse(cid, f"internal error {type(e).__name__}: {e}")
+                told = await self._tell_rate(connection, cid, told)
         except Exception:  # noqa: BLE001 - the socket went away; the close below releases
             pass
         finally:
             self.on_close(cid, time.monotonic())
+
+    async def _tell_rate(self, connection, cid: int, told: bool | None) -> bool:
+        """Tell the page whether it sends at the full rate, if that changed; what it was told."""
+        fast = True if self.holds is None else bool(self.holds(cid))
+        if fast != told:
+            await connection.send(json.dumps({"fast": fast}))
+        return fast
 
     def _refuse(self, cid: int | None, text: str) -> None:
         self.refused += 1

@@ -28,8 +28,15 @@ from awp_console.errors import InputError
 #: (the worker keeps its steady beat while a slow renderer holds the main thread: measured gaps
 #: up to 1.4 s on a loaded 2-core PC; a frozen renderer process stops the worker too)
 PAGE_STALL_LIMIT_S = 2.0
-#: the worker's send period
+#: the worker's send period (the holder's page, and any page while something is held on it)
 SEND_PERIOD_S = 0.05
+#: a page that does not hold control, with nothing held on it, sends this often (issue 15): its
+#: snapshots only carry its main thread's stall, which paces the display while nobody drives,
+#: and at 20 a second a watching page cost the server's event loop 20 wakes a second (0.4 % of a
+#: core of the console's 10). It is fresh for the pacing (1 s) and the channel (the deadman's 0.5 s)
+IDLE_SEND_PERIOD_S = 0.25
+#: ... unless its main thread stalls this long: a stalling page reports at the full period
+STALL_REPORT_S = 0.1
 #: gamepad stick deadband (pads rest a few percent off centre)
 PAD_DEADBAND = 0.1
 PAD_TRIGGER_THRESHOLD = 0.5

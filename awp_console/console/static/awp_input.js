@@ -6,35 +6,49 @@
 // snapshot every period from its own timer: a slow renderer holds up the main thread, not the
 // worker, so the heartbeat stays steady. Each snapshot says how long ago the main thread last
 // confirmed it (stall_ms); the server refuses stale ones. A frozen renderer process stops
-// both, and the server's deadman stops the boom.
+// both, and the server's deadman stops the boom. The server tells the worker whether its page
+// holds control ({fast: bool}); a page that does not, with nothing held on it and its main
+// thread keeping up, sends every idle period only (its snapshots then only pace the display).
 (function () {
   "use strict";
   const CFG = __AWP_CONFIG__;
 
   function workerMain() {
     let cfg = null, ws = null, state = null, lastMain = 0, seq = 0, timer = null, stopped = false;
+    let fast = false, lastSent = -Infinity;
     function connect() {
       if (stopped) return;
       ws = new WebSocket(cfg.url);
+      fast = false;
       ws.onopen = () => ws.send(JSON.stringify({ hello: cfg.token }));
+      ws.onmessage = (e) => {
+        try { const m = JSON.parse(e.data); if (typeof m.fast === "boolean") fast = m.fast; } catch (err) { /* not ours */ }
+      };
       ws.onclose = () => { ws = null; if (!stopped) setTimeout(connect, 500); };
       ws.onerror = () => {};
     }
-    function send() {
+    function held(s) {
+      return s.enable || s.jog.length > 0 || s.keys.length > 0 || s.pad !== null || Object.keys(s.mouse).length > 0;
+    }
+    function send(urgent) {
       if (ws === null || ws.readyState !== 1 || state === null) return;
-      seq += 1;
       const now = performance.now();
-      const msg = Object.assign({}, state, { seq: seq, stall_ms: Math.max(0, now - lastMain), sent_ms: now });
+      const stall = Math.max(0, now - lastMain);
+      const idle = !fast && !held(state) && stall < cfg.stall_report_ms;
+      if (!urgent && idle && now - lastSent < cfg.idle_period_ms - 0.5 * cfg.period_ms) return;
+      seq += 1;
+      lastSent = now;
+      const msg = Object.assign({}, state, { seq: seq, stall_ms: stall, sent_ms: now });
       ws.send(JSON.stringify(msg));
     }
     onmessage = (e) => {
       const d = e.data;
       if (d.type === "start") {
         cfg = d.cfg; lastMain = performance.now(); connect();
-        timer = setInterval(send, cfg.period_ms);
+        timer = setInterval(() => send(false), cfg.period_ms);
       } else if (d.type === "state") {
         state = d.state; lastMain = performance.now();
-        if (d.urgent) send();
+        if (d.urgent) send(true);
       } else if (d.type === "alive") {
         lastMain = performance.now();
       } else if (d.type === "stop") {
@@ -47,7 +61,8 @@
   const blob = new Blob(["(" + workerMain.toString() + ")()"], { type: "text/javascript" });
   const worker = new Worker(URL.createObjectURL(blob));
   const url = (location.protocol === "https:" ? "wss://" : "ws://") + location.host + CFG.path;
-  worker.postMessage({ type: "start", cfg: { url: url, token: CFG.token, period_ms: CFG.period_ms } });
+  worker.postMessage({ type: "start", cfg: { url: url, token: CFG.token, period_ms: CFG.period_ms,
+                                             idle_period_ms: CFG.idle_period_ms, stall_report_ms: CFG.stall_report_ms } });
 
   const labels = new Set(CFG.labels);
   const keyCodes = new Set(CFG.keys);
