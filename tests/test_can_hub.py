@@ -273,3 +273,59 @@ def test_dead_socketcand_server_is_detected_and_the_link_reconnects():
         link.close()
         peer.shutdown()
         hub.stop()
+
+
+def test_a_frame_forwarded_to_a_peer_closed_meanwhile_raises_nothing():
+    """A peer's socket closed by its own thread while another client's frame is forwarded to it
+    (its fd is then -1: select raised ValueError and killed the sender's receive thread, seen
+    once in a CI run): the frame is dropped for it, and its threads close it."""
+    from awp_console.link.can_hub import _Client
+
+    a, b = socket.socketpair()
+    try:
+        peer = _Client(a, ("127.0.0.1", 1), queue_frames=8, bus_fps=1000.0)
+        assert peer.try_direct("< frame 123 0.0 11 >")  # an open socket takes it
+        assert b.recv(100) == b"< frame 123 0.0 11 >"
+        a.close()
+        assert peer.try_direct("< frame 123 0.0 22 >")  # closed meanwhile: dropped, no exception
+    finally:
+        a.close()
+        b.close()
+
+
+def test_a_peer_that_fails_is_closed_and_the_sender_and_the_others_go_on(caplog, monkeypatch):
+    """Any exception forwarding to one peer closes that peer (logged); the sender keeps its
+    connection and the other peers get the frame."""
+    from awp_console.link import can_hub
+
+    hub = CanHub(port=0).start()
+    socks = []
+    try:
+        for _ in range(3):
+            s = socket.create_connection(("127.0.0.1", hub.port), timeout=5)
+            socks.append(s)
+            assert s.recv(100).startswith(b"< hi >")
+            s.sendall(b"< open can0 >< rawmode >")
+        time.sleep(JOIN_DELAY_S + 0.2)
+        for s in socks:
+            s.recv(100)  # "< ok >< ok >"
+        with hub._lock:
+            bad = next(c for c in hub._clients if c.sock.getpeername() == socks[1].getsockname())
+        broken = can_hub._Client.try_direct
+
+        def try_direct(self, text):
+            if self is bad:
+                raise RuntimeError("broken peer")
+            return broken(self, text)
+
+        monkeypatch.setattr(can_hub._Client, "try_direct", try_direct)
+        socks[0].sendall(b"< send 123 1 aa >")
+        assert b"< frame 123" in socks[2].recv(100)
+        assert wait_for(lambda: bad.closed, 5)
+        assert any("forwarding to" in r.getMessage() and r.exc_info is not None for r in caplog.records)
+        socks[0].sendall(b"< send 124 1 bb >")  # the sender's connection is still served
+        assert b"< frame 124" in socks[2].recv(100)
+    finally:
+        for s in socks:
+            s.close()
+        hub.stop()

@@ -146,7 +146,7 @@ class _Client:
                 n = self.sock.send(data, socket.MSG_DONTWAIT)
             except (TimeoutError, BlockingIOError, InterruptedError):
                 return False
-            except OSError:
+            except (OSError, ValueError):  # (ValueError: closed meanwhile by its own thread, fd -1)
                 return True  # the writer or reader notices the dead socket and closes the client
             if n < len(data):  # the kernel took part: the rest goes first, ahead of the queue
                 self.partial = data[n:]
@@ -406,8 +406,12 @@ class CanHub:
                 peers = [p for p in self._clients if p is not c and p.channel == c.channel and now >= p.live_after]
             prio = can_id & 0x1FFFFFFF  # arbitration on the 29 id bits (a DBC's bit 31 flags "extended")
             for p in peers:
-                if not p.try_direct(text):
-                    p.enqueue(prio, text)
+                try:
+                    if not p.try_direct(text):
+                        p.enqueue(prio, text)
+                except Exception:  # noqa: BLE001 - one peer's failure is its own: it is closed, the sender goes on
+                    log.exception("can hub: forwarding to %s:%s failed; closing it", *p.addr[:2])
+                    self._close_client(p)
             return True
         else:
             self.rejected += 1  # (an "< error >" reply would read as an error frame at the client)
