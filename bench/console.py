@@ -7,7 +7,7 @@
   console_update_hz_10_clients: the slowest of 10 watcher clients; console_display_hz (and
   _10_clients): display frames the server pushed per second over the same seconds;
 - console_server_cpu_pct: CPU of this process (the server: machine loop, display, websocket)
-  over ``SECONDS`` of real time with one real headless Chromium page connected, once the display
+  over ``CPU_SECONDS`` of real time with one real headless Chromium page connected, once the display
   serves it at the full 30 Hz (console_server_cpu_display_hz: the frames pushed in that window;
   a page still loading is served slower for its first ~10 s, which read 9.3 % instead of 13-15),
   the machine at rest; console_server_cpu_pct_moving: the same while the boom slews;
@@ -35,6 +35,9 @@ import threading
 import time
 
 SECONDS = 6.0
+#: the CPU windows (at rest, moving): in 6 s windows the same code read 9.1-9.8 % where 20 s
+#: windows told two heads 1.4 points apart (three alternating pairs each, stop 29)
+CPU_SECONDS = 20.0
 LATE_S = 0.15
 
 
@@ -252,14 +255,14 @@ def _browser(c, suffix: str = "") -> dict[str, float | None]:
         wait_for(lambda: c.rate.hz >= c.rate.max_hz, 60)
         time.sleep(5.0)
         t0, w0, f0 = time.process_time(), time.monotonic(), c.frames
-        time.sleep(SECONDS)
+        time.sleep(CPU_SECONDS)
         wall = time.monotonic() - w0
         cpu = 100.0 * (time.process_time() - t0) / wall
         cpu_hz = (c.frames - f0) / wall
         with _Operator(c):  # the same with the boom slewing: every frame sends the moved parts
             time.sleep(1.0)
             t0, w0 = time.process_time(), time.monotonic()
-            time.sleep(SECONDS)
+            time.sleep(CPU_SECONDS)
             cpu_moving = 100.0 * (time.process_time() - t0) / (time.monotonic() - w0)
         for _ in range(20):  # the access panel is built after connect: click until granted
             click_button(page, "take control", 60)
