@@ -216,6 +216,7 @@ class Worker:
         self.stopping = False
         self._seq = 0
         self._lock = threading.Lock()
+        self._lost_lock = threading.Lock()  # one thread marks the worker lost (and logs it)
         self._quiet_until = 0.0
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(
@@ -246,9 +247,10 @@ class Worker:
         return value
 
     def mark_lost(self) -> None:
-        if self.lost or self.stopping:
-            return
-        self.lost = True
+        with self._lost_lock:  # (a request and the monitor may notice at once: one line)
+            if self.lost or self.stopping:
+                return
+            self.lost = True
         code = self.proc.exitcode
         log.error(
             "classroom: the process of stations %s ended (exit code %s): their twins are gone", self.names(), code
