@@ -1,6 +1,11 @@
 """Console state without a browser: arbitration, deadman/heartbeat, joystick mapping, geometry, plots."""
 
+import asyncio
+import contextlib
 import math
+import socket
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -346,28 +351,31 @@ def test_display_rate_backs_off_while_the_server_event_loop_lags():
     assert r.hz == 30.0
 
 
-def test_event_loop_lag_probe_measures_a_blocked_loop():
-    import asyncio
-    import threading
-    import time as _time
-
-    from awp_console.console.loop_lag import LoopLag
-
+@contextlib.contextmanager
+def lag_on_a_loop(lag):
+    """``lag`` started on an asyncio loop running in its own thread; yields the loop."""
     loop = asyncio.new_event_loop()
     th = threading.Thread(target=loop.run_forever, daemon=True)
     th.start()
-    lag = LoopLag()
     try:
         lag.start(loop)
-        _time.sleep(0.3)
-        quiet = lag.recent_max(_time.monotonic())
-        loop.call_soon_threadsafe(_time.sleep, 0.4)  # a callback that blocks the loop
-        _time.sleep(0.7)
-        blocked = lag.recent_max(_time.monotonic())
+        yield loop
     finally:
         lag.stop()
         loop.call_soon_threadsafe(loop.stop)
         th.join(2)
+
+
+def test_event_loop_lag_probe_measures_a_blocked_loop():
+    from awp_console.console.loop_lag import LoopLag
+
+    lag = LoopLag()
+    with lag_on_a_loop(lag) as loop:
+        time.sleep(0.3)
+        quiet = lag.recent_max(time.monotonic())
+        loop.call_soon_threadsafe(time.sleep, 0.4)  # a callback that blocks the loop
+        time.sleep(0.7)
+        blocked = lag.recent_max(time.monotonic())
     assert quiet is not None and quiet < 0.2
     assert blocked is not None and blocked > 0.3
 
@@ -376,38 +384,27 @@ def test_event_loop_busy_spans_read_a_blocked_loop_whole_between_probes():
     """The busy spans (the loop's selector timed): a probe asleep for 10 s sees nothing, the
     spans read a 0.4 s callback while it runs and after, whole; the loop still serves its
     readers through the wrapped selector."""
-    import asyncio
-    import socket
-    import threading
-    import time as _time
-
     from awp_console.console.loop_lag import LoopLag
 
-    loop = asyncio.new_event_loop()
-    th = threading.Thread(target=loop.run_forever, daemon=True)
-    th.start()
     lag = LoopLag(period_s=10.0)
     a, b = socket.socketpair()
     got = threading.Event()
     try:
-        lag.start(loop)
-        _time.sleep(0.2)
-        lag.add(_time.monotonic(), 0.0)  # as if the probe had reported (it sleeps 10 s)
-        assert lag.spans
-        quiet = lag.recent_max(_time.monotonic())
-        loop.call_soon_threadsafe(loop.add_reader, a.fileno(), got.set)
-        _time.sleep(0.05)
-        b.send(b"x")
-        assert got.wait(2)  # a reader through the wrapped selector
-        loop.call_soon_threadsafe(_time.sleep, 0.4)
-        _time.sleep(0.25)
-        during = lag.recent_max(_time.monotonic())
-        _time.sleep(0.4)
-        after = lag.recent_max(_time.monotonic())
+        with lag_on_a_loop(lag) as loop:
+            time.sleep(0.2)
+            lag.add(time.monotonic(), 0.0)  # as if the probe had reported (it sleeps 10 s)
+            assert lag.spans
+            quiet = lag.recent_max(time.monotonic())
+            loop.call_soon_threadsafe(loop.add_reader, a.fileno(), got.set)
+            time.sleep(0.05)
+            b.send(b"x")
+            assert got.wait(2)  # a reader through the wrapped selector
+            loop.call_soon_threadsafe(time.sleep, 0.4)
+            time.sleep(0.25)
+            during = lag.recent_max(time.monotonic())
+            time.sleep(0.4)
+            after = lag.recent_max(time.monotonic())
     finally:
-        lag.stop()
-        loop.call_soon_threadsafe(loop.stop)
-        th.join(2)
         a.close()
         b.close()
     assert quiet is not None and quiet < 0.05

@@ -1,9 +1,12 @@
 """The display frame woken by the machine tick past its slot (awp_console.console.pacing.TickWake):
 a console whose loop runs builds its frames right after a tick, on the display's grid at its
-full rate; one whose loop stopped (the instructor's pause) gets its frames on the timer alone."""
+full rate; one whose loop stopped (the instructor's pause) gets its frames on the timer alone.
+One core is busy elsewhere (a busy-loop subprocess), as on an ordinary loaded PC."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 
 import pytest
@@ -16,6 +19,7 @@ from awp_console.link import open_link
 def console():
     from awp_console.console.app import Console, ServeOptions
 
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])
     m = load_machine("awp24")
     c = Console(m, open_link("twin", m), ServeOptions(port=0), port=0)
     c.start()
@@ -23,6 +27,8 @@ def console():
         yield c
     finally:
         c.stop()
+        busy.kill()
+        busy.wait()
 
 
 def _frames_over(c, seconds: float) -> tuple[float, int, int]:

@@ -206,9 +206,11 @@ class Console(ServedConsole):
         both, such as an e-stop reset. A tick that starts as they are let go cannot reuse a
         command made before the change: it gets a neutral one."""
         with self.lock:
-            with self.loop.locked():
-                yield
-            self._pulled = None
+            try:
+                with self.loop.locked():
+                    yield
+            finally:  # (a change that failed half-way too)
+                self._pulled = None
 
     def _drop_inputs(self) -> None:
         for s in self.sticks.values():

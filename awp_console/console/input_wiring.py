@@ -9,6 +9,7 @@ count), so one slow stream can never mark a press lost that the other keeps aliv
 
 from __future__ import annotations
 
+import contextlib
 import time
 
 from awp_console.console import cameras
@@ -71,10 +72,7 @@ def wire_shared(c) -> None:
                     )
                 return
             state["value"] = handle.value
-            if not machine:
-                apply(handle.value)
-                return
-            with c.loop.locked():
+            with c.loop.locked() if machine else contextlib.nullcontext():
                 apply(handle.value)
 
     setting(ui.shaper, lambda v: ctl.set_shaper(ch.internal(ch.SHAPER_LABELS, v, "shaper")), machine=True)

@@ -4,6 +4,8 @@ skips the slots it missed and never catches up in a burst."""
 from __future__ import annotations
 
 import math
+import threading
+import time
 
 
 def next_slot(deadline_s: float, period_s: float, now_s: float) -> float:
@@ -30,9 +32,6 @@ class TickWake:
     """
 
     def __init__(self, clock=None):
-        import threading
-        import time
-
         self.clock = clock or time.monotonic
         self._event = threading.Event()
         self._slot_s: float | None = None  # the display's next slot; None: nobody waits
