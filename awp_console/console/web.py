@@ -2,7 +2,7 @@
 
 viser 1.1.1 starts ``websockets.asyncio.server.serve`` in ``viser/infra/_infra.py`` with no
 ``origins=``, decodes every incoming message in ``_infra._message_consumer`` and applies a GUI
-update to its handle *before* any callback runs (and broadcasts it to the other browsers). Four
+update to its handle *before* any callback runs (and broadcasts it to the other browsers). Five
 version-pinned patch points, installed once per process (:func:`install`) and refused on any
 other viser version:
 
@@ -20,6 +20,8 @@ other viser version:
 4. viser's own error printers for scene (drag/click) callbacks, tasks and thread-pool callbacks
    (``print_awaited_callback_error``, ``print_task_error``, ``print_threadpool_errors`` as imported
    by its modules) also report to the console.
+5. ``AsyncMessageBuffer._window_loop``, each connection's sender, takes a buffer's messages as
+   they come, without viser's 1/60 s wait after every window (:mod:`.send_window`).
 
 Sites are found by the local port of the connection; a connection to a port with no site yet
 (the instant between viser binding and the console registering) is refused (503).
@@ -34,7 +36,7 @@ import threading
 import traceback
 from collections.abc import Callable
 
-from awp_console.console import guard, page_boot, state_api
+from awp_console.console import guard, page_boot, send_window, state_api
 from awp_console.console.access import OriginPolicy
 from awp_console.errors import AwpError
 
@@ -84,6 +86,7 @@ def install() -> None:
         _infra.websockets = _View(websockets, asyncio=_View(websockets.asyncio, server=server_mod))
         _infra._message_consumer = _consumer
         _hook_callback_errors()
+        send_window.install()
         _installed = True
 
 
