@@ -54,6 +54,7 @@ __all__ = ["AwpPlant", "G", "LazyTruth", "PlantJoints", "Truth"]
 
 _new = tuple.__new__
 _TRUTH_FIELDS = tuple(f.name for f in dataclasses.fields(Truth))
+_TIP_FIELDS = ("tip", "tip_rigid")  # what LazyTruth computes alone (AwpPlant.tips_of)
 _object_new = object.__new__
 _FRAME_FIELDS = tuple(f.name for f in dataclasses.fields(SensorFrame))
 if _FRAME_FIELDS != (
@@ -97,10 +98,14 @@ class LazyTruth(Truth):
             raise AttributeError(name)
         plant, state, t_s = src
         s = np.frombuffer(state).tolist() if plant.compiled else state
-        if name == "tip":  # the console's telemetry reads only the tip on most ticks: that alone
-            tip = plant.tips_of(s)[2]  # (the other fields stay lazy; _truth_of's tip is this one)
+        if name in _TIP_FIELDS:
+            # the console reads only the tips of most ticks (its telemetry the tip, each display
+            # frame the rigid one too): those two alone, the other fields stay lazy (_truth_of's
+            # tips are these)
+            _, rigid, tip = plant.tips_of(s)
             object.__setattr__(self, "tip", tip)
-            return tip
+            object.__setattr__(self, "tip_rigid", rigid)
+            return tip if name == "tip" else rigid
         full = plant._truth_of(s, t_s)
         for f in _TRUTH_FIELDS:
             object.__setattr__(self, f, getattr(full, f))

@@ -148,7 +148,11 @@ def test_lazy_truth_tip_alone_then_every_field(machine, jit):
     lazy, full = p.truth_later(), p.truth()
     assert lazy.tip == full.tip
     assert all(type(v) is float for v in lazy.tip)
+    rigid_first = p.truth_later()  # a display frame reads the rigid tip first
+    assert rigid_first.tip_rigid == full.tip_rigid and rigid_first.tip == full.tip
+    assert object.__getattribute__(rigid_first, "_src") is not None  # the other fields still lazy
     p.step(0.2)  # the plant moves on
     assert p.truth().tip != full.tip
     names = [f.name for f in dataclasses.fields(full)]
     assert [getattr(lazy, n) for n in names] == [getattr(full, n) for n in names]
+    assert [getattr(rigid_first, n) for n in names] == [getattr(full, n) for n in names]

@@ -142,13 +142,15 @@ class Display:
     def _push_scene(self, snap, tip) -> None:
         """The 3D twin: the sensed joints, the drawn deflection (bending only), payload, laser."""
         c, st, tr = self.c, snap.status, snap.truth
-        if tr is not None and getattr(tr, "tip_rigid", None) is not None:
-            defl = tip - np.asarray(tr.tip_rigid, dtype=float)
+        rigid = None if tr is None else getattr(tr, "tip_rigid", None)
+        if rigid is not None and tip is not None:  # the twin: plain floats, as tip's own values
+            t0, t1, t2 = tip.tolist()
+            d = (t0 - rigid[0], t1 - rigid[1], t2 - rigid[2])
         else:  # real machine: the controller's sag estimate
-            rigid = c.kin.fk(st.joints)
-            defl = np.zeros(3) if tip is None else tip - np.array([rigid.x, rigid.y, rigid.z])
+            r = c.kin.fk(st.joints)
+            d = (0.0, 0.0, 0.0) if tip is None else tuple((tip - np.array([r.x, r.y, r.z])).tolist())
         j = st.joints
-        defl = bending_only(tuple(defl.tolist()), j.theta1, j.theta2)  # no axial part
+        defl = bending_only(d, j.theta1, j.theta2)  # no axial part
         c.scene.update(j, defl, st.payload_kg, c.telemetry.laser)
 
     def _push_alarm(self, snap) -> None:
