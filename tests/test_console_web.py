@@ -527,3 +527,44 @@ def test_serve_pin_and_origin_options_fail_in_one_line():
     assert r.returncode == 1 and len(lines) == 2 and "process list" in lines[0] and "4..64" in lines[1]
     r = serve(env={"AWP_OPERATOR_PIN": "12é"})
     assert r.returncode == 1 and r.stderr.count("\n") == 1 and "AWP_OPERATOR_PIN" in r.stderr
+
+
+def test_a_write_to_a_departed_browser_s_page_is_dropped_without_viser_s_warning(console):
+    """The console writes a browser's own handles from several threads and the browser can
+    leave between any check and the write (CI saw viser's "Queued a ... on a closed connection"
+    from the page build and the role refresh): for a console's connection that write is
+    sanctioned; without the scope it is what viser warns of."""
+    import warnings
+
+    c = console
+    cl, cid = join(c)
+    cp = c.clients[cid]
+    client = c.server.get_clients()[cid]
+    buf = client._websock_connection.get_message_buffer()
+    cl.close()
+    assert wait_for(lambda: buf.done and cid not in c.clients, 10)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        cp.role.content = "written after the browser left"
+    assert not [w for w in seen if "closed connection" in str(w.message)]
+    buf._sanctioned_dead_writes -= 1  # the scope the site took at connect, given back
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        cp.role.content = "and again, unsanctioned"
+    assert [w for w in seen if "closed connection" in str(w.message)]
+
+
+def test_a_write_after_the_console_stopped_is_dropped_without_viser_s_warning(machine):
+    """A browser's connect callback can still be running while the console stops (CI saw the
+    warning at a test's teardown, from the role refresh of a page build): the stopped server's
+    broadcast writes are sanctioned too."""
+    import warnings
+
+    c = make_console(machine)
+    c.stop()
+    buf = c.server._websock_server.get_message_buffer()
+    assert buf.done
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        c.ui.holder_text.content = "written after the stop"
+    assert not [w for w in seen if "closed connection" in str(w.message)]

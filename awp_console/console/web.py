@@ -119,6 +119,23 @@ def _hook_callback_errors() -> None:
                 setattr(mod, name, wrap(getattr(mod, name)))
 
 
+def writes_may_outlive(client) -> None:
+    """This browser's own handles may be written after its connection closed, without viser's
+    "Queued a ... on a closed connection" warning.
+
+    The console writes a browser's page (its plots, role line, knobs) from the display thread,
+    from input callbacks and while it builds the page at connect, and a browser can leave
+    between any check and the write: a page closed while it loads got the warning from the page
+    build, another browser's departure from the role refresh. Such a write goes to the closed
+    connection's own buffer, which viser drops with the connection; the console forgets the
+    browser's handles at disconnect (``Console._on_disconnect``), so nothing accumulates.
+    viser's own scope for this (``sanctioned_dead_writes``) is held for the connection's life;
+    every site's connect (:meth:`Site._on_connect`) takes it, before the console's own."""
+    buf = client._websock_connection.get_message_buffer()
+    with buf.buffer_lock:
+        buf._sanctioned_dead_writes += 1
+
+
 def _callback_failed(exc: Exception) -> None:
     """A callback failed somewhere in viser: the console of the running event loop (else every
     console in this process) stops motion."""
@@ -227,12 +244,18 @@ class Site:
         return self._ws._background_event_loop
 
     def close(self) -> None:
+        """The console is stopping (its server stops next): a callback of a browser that is
+        still connecting writes to a closed server, dropped with it, without viser's warning."""
         if _sites.get(self.port) is self:
             del _sites[self.port]
+        buf = self._ws.get_message_buffer()  # the broadcast buffer
+        with buf.buffer_lock:
+            buf._sanctioned_dead_writes += 1
 
     async def _on_connect(self, client) -> None:
         conn = client._websock_connection
         conn._handle_incoming_message = self._guarded(conn._handle_incoming_message)
+        writes_may_outlive(client)  # the page may close while the console builds it, or any time after
 
     # -- handshake and HTTP -------------------------------------------------------------
     def process_request(self, connection, request):
