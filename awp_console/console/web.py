@@ -131,7 +131,11 @@ def writes_may_outlive(client) -> None:
     browser's handles at disconnect (``Console._on_disconnect``), so nothing accumulates.
     viser's own scope for this (``sanctioned_dead_writes``) is held for the connection's life;
     every site's connect (:meth:`Site._on_connect`) takes it, before the console's own."""
-    buf = client._websock_connection.get_message_buffer()
+    _sanction_dead_writes(client._websock_connection.get_message_buffer())
+
+
+def _sanction_dead_writes(buf) -> None:
+    """Enter viser's ``sanctioned_dead_writes`` scope of ``buf`` for good (under its lock)."""
     with buf.buffer_lock:
         buf._sanctioned_dead_writes += 1
 
@@ -248,9 +252,7 @@ class Site:
         still connecting writes to a closed server, dropped with it, without viser's warning."""
         if _sites.get(self.port) is self:
             del _sites[self.port]
-        buf = self._ws.get_message_buffer()  # the broadcast buffer
-        with buf.buffer_lock:
-            buf._sanctioned_dead_writes += 1
+        _sanction_dead_writes(self._ws.get_message_buffer())  # the broadcast buffer
 
     async def _on_connect(self, client) -> None:
         conn = client._websock_connection
