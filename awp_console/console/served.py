@@ -62,7 +62,7 @@ class ServedConsole:
         self.input_faults = ()
         self._fault_seen: dict[str, int] = {}
         self._fault_line = self._make_fault_line()
-        self.web = Site(self.server, policy, self.state, self._on_refused, self._on_fault)
+        self.web = Site(self.server, policy, self.state, self._on_refused, self._on_fault, self.display_hz)
 
     def _make_fault_line(self):
         """The (hidden) INPUT FAULT line at the top of the panel."""

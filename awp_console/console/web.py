@@ -229,12 +229,15 @@ class Site:
         state: Callable[[], dict],
         on_refused: Callable[[int | None, str, str], None],
         on_fault: Callable[[int | None, str, str], None],
+        display_hz: float = page_boot.DISPLAY_HZ,
     ):
+        """``display_hz``: the console's display rate, which caps a software renderer's frames
+        (:func:`page_boot.frame_cap_hz`)."""
         install()
         self.server, self.policy, self.state = server, policy, state
         self.on_refused, self.on_fault = on_refused, on_fault
         self.port = server.get_port()
-        self._boot_tag = page_boot.boot_tag()
+        self._boot_tag = page_boot.boot_tag(max_hz=page_boot.frame_cap_hz(display_hz))
         self.refused = 0  # messages refused (tests)
         self.denied = 0  # handshakes refused (tests)
         self._ws = server._websock_server

@@ -9,7 +9,12 @@
 //    own "fixedDpr" setting, given in the address unless the user set one);
 //  - duty: after a frame that took d ms, the next waits at least d / DUTY - d ms, so frames take
 //    at most DUTY of the main thread whatever the machine; a fast GPU (d ~ 2 ms) is unaffected.
-// window.__awpRender reports what it did (frames, busy time, the last frame's cost, software).
+// And a software renderer draws at most max_hz frames a second, the console's display rate: the
+// twin moves only when a frame of the console arrives, so a draw in between (at 60 Hz, every
+// other one) showed the same boom and cost a core's SwiftShader as much again (46 -> 28 % of a
+// core at rest, one page); a camera the user turns moves at that rate too.
+// window.__awpRender reports what it did (callbacks run, frames drawn, busy time, the last
+// frame's cost, software, the cap in Hz or 0).
 (function () {
   "use strict";
   const CFG = __AWP_BOOT_CONFIG__;
@@ -28,8 +33,16 @@
     }
   }
 
-  const stats = { software: softwareRenderer(), frames: 0, busy_ms: 0, last_ms: 0, scale: 1 };
+  const stats = { software: softwareRenderer(), frames: 0, draws: 0, busy_ms: 0, last_ms: 0, scale: 1, max_hz: 0 };
   window.__awpRender = stats;
+  // the browser's frame times are the display's vsyncs: the next draw is asked for a little
+  // before its period is up, so at 30 Hz on a 60 Hz display it comes on every other vsync
+  const VSYNC_SLACK_MS = 4;
+  let minPeriodMs = 0;
+  if (stats.software && CFG.max_hz > 0) {
+    stats.max_hz = CFG.max_hz;
+    minPeriodMs = 1000 / CFG.max_hz - VSYNC_SLACK_MS;
+  }
 
   if (stats.software) {
     const url = new URL(window.location.href);
@@ -42,43 +55,77 @@
 
   const raf = window.requestAnimationFrame.bind(window);
   const caf = window.cancelAnimationFrame.bind(window);
-  let nextAt = 0; // performance.now() before which no frame starts
+  // Every callback asked for goes into one queue that a single browser frame runs, as the
+  // browser itself does: all callbacks asked for before a frame run in it, with its time, and
+  // those asked for while it runs wait for the next. The next frame is asked for once the
+  // governor allows it (nextAt), so a page's several loops (the scene, a plot) stay together.
+  let nextAt = 0; // performance.now() before which no frame starts (the duty)
+  let nextFrameT = 0; // the frame time before which no frame runs (the cap)
   let nextId = 1;
-  const waiting = new Map(); // our id -> {timer} or {raf}
+  let queue = new Map(); // our id -> callback, in the order asked
+  let timer = null; // waiting for nextAt
+  let asked = null; // the browser frame asked for
+  let due = new Map(); // the callbacks of the frame running (one cancelled in it does not run)
+  let running = false; // a frame runs: what it asks for is scheduled when it ends
 
-  function run(id, cb, t) {
-    waiting.delete(id);
+  function frame(t) {
+    asked = null;
+    if (queue.size === 0) return; // all cancelled
+    if (t < nextFrameT) {
+      // a frame time from before the cap's period ended (the browser's frame began before the
+      // timer asked for it): the one after it, which runs no sooner than the period allows
+      asked = raf(frame);
+      return;
+    }
+    due = queue;
+    queue = new Map();
+    running = true;
     const start = performance.now();
     try {
-      cb(t);
+      for (const cb of due.values()) {
+        try {
+          cb(t);
+        } catch (err) {
+          setTimeout(() => {
+            throw err;
+          }); // reported as the browser would, the other callbacks still run
+        }
+        stats.frames += 1;
+      }
     } finally {
+      due = new Map();
+      running = false;
       const end = performance.now();
       const d = end - start;
-      stats.frames += 1;
+      stats.draws += 1;
       stats.busy_ms += d;
       stats.last_ms = d;
-      nextAt = Math.max(nextAt, end + d * (1 / CFG.duty - 1));
+      nextAt = end + d * (1 / CFG.duty - 1);
+      nextFrameT = t + minPeriodMs;
+      if (queue.size > 0) schedule();
+    }
+  }
+  function schedule() {
+    if (timer !== null || asked !== null || running) return;
+    const wait = Math.max(nextAt, nextFrameT) - performance.now();
+    if (wait <= 0) {
+      asked = raf(frame);
+    } else {
+      timer = setTimeout(() => {
+        timer = null;
+        asked = raf(frame);
+      }, wait);
     }
   }
   window.requestAnimationFrame = function (cb) {
     const id = nextId++;
-    const wait = nextAt - performance.now();
-    if (wait <= 0) {
-      waiting.set(id, { raf: raf((t) => run(id, cb, t)) });
-    } else {
-      const timer = setTimeout(() => {
-        waiting.set(id, { raf: raf((t) => run(id, cb, t)) });
-      }, wait);
-      waiting.set(id, { timer: timer });
-    }
+    queue.set(id, cb);
+    schedule();
     return id;
   };
   window.cancelAnimationFrame = function (id) {
-    const w = waiting.get(id);
-    if (w === undefined) return;
-    waiting.delete(id);
-    if (w.timer !== undefined) clearTimeout(w.timer);
-    if (w.raf !== undefined) caf(w.raf);
+    queue.delete(id);
+    due.delete(id);
   };
   // the page input script keeps its "alive" beat on the browser's own frames
   window.__awpRawFrames = { request: raf, cancel: caf };
