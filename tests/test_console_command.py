@@ -240,7 +240,35 @@ def test_a_frame_reads_what_recording_every_tick_as_it_came_gives(console, machi
     n0 = c.telemetry.accel.n
     step(c, 3, [])  # a frame's worth of ticks: queued, not yet recorded
     assert c.telemetry._snap is not snaps[-1] and c.telemetry.accel.n == n0
-    c.display.push_frame(1)  # the frame records them first
+    c.display.push_frame(3)  # a frame that reads the buffers records them first
+    same(c.telemetry, reference(machine, snaps))
+
+
+def test_only_a_frame_that_reads_the_buffers_records_the_queue(console, machine):
+    """The frames between two that read (plots, texts, spectrum, paths) draw the scene from their
+    own snapshot and leave the queue; the next reading frame records it whole, in order; a queue
+    of DRAIN_AT ticks is recorded by any frame."""
+    from awp_console.console import display as dp
+
+    c = console
+    snaps: list = []
+    c.loop.add_listener(snaps.append)
+    drive(c)
+    c.display.push_frame(0)
+    readers = [n for n in range(1, 31) if dp.reads_telemetry(n)]
+    assert readers == [3, 6, 9, 12, 15, 18, 21, 24, 27, 30], readers  # a third of the frames
+    step(c, 3, [])
+    c.display.push_frame(1)
+    step(c, 3, [])
+    c.display.push_frame(2)
+    assert c.telemetry.queued() == 6
+    step(c, 3, [])
+    c.display.push_frame(3)
+    assert c.telemetry.queued() == 0
+    same(c.telemetry, reference(machine, snaps))
+    step(c, tm.DRAIN_AT, [])
+    c.display.push_frame(4)  # reads nothing, but the queue is long
+    assert c.telemetry.queued() == 0
     same(c.telemetry, reference(machine, snaps))
 
 
@@ -285,7 +313,7 @@ def test_the_ticks_before_a_path_clear_stay_out_of_the_paths(console):
     c.display.push_frame(0)
     assert c.telemetry.path_a.n == 0 and c.telemetry.path_d.n == 0
     step(c, tm.PATH_EVERY, snaps)
-    c.display.push_frame(1)
+    c.display.push_frame(3)
     assert c.telemetry.path_a.n == 1
 
 

@@ -14,6 +14,7 @@ import numpy as np
 from awp_console.console import choices as ch
 from awp_console.console import distances, page_layout, plots
 from awp_console.console import panels as pn
+from awp_console.console import telemetry as tm
 from awp_console.console.frame_window import FrameWindow
 from awp_console.console.pacing import next_slot
 from awp_console.console.scene_frame import bending_only
@@ -21,9 +22,19 @@ from awp_console.console.telemetry import actual_tip
 from awp_console.console.tracker_panel import TrackerPanel
 
 PLOTS_EVERY = 3  # display frames per time-plot update (10 Hz at 30 Hz)
-SPECTRUM_EVERY = 8  # display frames per spectrum update
+#: display frames per spectrum update (2 Hz at 30 Hz: each one adds 5 % new data to its 10 s
+#: window; at 3.75 Hz it was a third of a point of the console's CPU at rest, issue 15)
+SPECTRUM_EVERY = 15
 TEXT_EVERY = 6  # display frames per status text update
 PATHS_EVERY = 15  # display frames per tip-path update
+
+
+def reads_telemetry(n: int) -> bool:
+    """Frame ``n`` reads the telemetry buffers (plots, spectrum, texts, paths): it records the
+    queued ticks first. The others draw the scene from the frame's own snapshot: the ticks wait
+    for the next frame that reads (recording ten ticks in a row costs about what three do, the
+    first of a batch 78 us and the next ones 16-28 us)."""
+    return n % PLOTS_EVERY == 0 or n % SPECTRUM_EVERY == 0 or n % TEXT_EVERY == 0 or n % PATHS_EVERY == 0
 
 
 class AdaptiveRate:
@@ -92,7 +103,9 @@ class Display:
     def push_frame(self, n: int) -> bool:
         """One frame; False if the machine has no status yet."""
         c = self.c
-        c.guard_listener(_drain)(c.telemetry)  # the ticks since the last frame (queued by the loop thread)
+        tel = c.telemetry
+        if reads_telemetry(n) or tel.queued() >= tm.DRAIN_AT:  # (a slow display: no long queue)
+            c.guard_listener(_drain)(tel)  # the ticks since the last drain (queued by the loop thread)
         snap = c.loop.latest
         if snap is None or snap.status is None:
             return False
@@ -100,7 +113,7 @@ class Display:
             with self.window.atomic():
                 self._push_alarm(snap)
             return True
-        st, tel, ui = snap.status, c.telemetry, c.ui
+        st, ui = snap.status, c.ui
         tip = actual_tip(snap)
         now = snap.t_s
         # no websocket connected: no scene and no plots to build. One that connects gets the
@@ -123,7 +136,7 @@ class Display:
             if n % TEXT_EVERY == 0:
                 pn.show_text(ui.status, pn.status_markdown(snap, c.enable_state.reason, c.kin))
                 pn.show_text(ui.scenario_text, c.scenarios.text())
-                pn.show_text(ui.distances, distances.describe(tel.laser, tip, c.building))
+                pn.show_text(ui.distances, distances.describe(tel.laser_of(snap), tip, c.building))
                 self._freeze_last_test(now)
                 pn.show_text(c.ui_input_quality, c.input_quality_text())
                 c._refresh_roles()
@@ -151,7 +164,7 @@ class Display:
             d = (0.0, 0.0, 0.0) if tip is None else tuple((tip - np.array([r.x, r.y, r.z])).tolist())
         j = st.joints
         defl = bending_only(d, j.theta1, j.theta2)  # no axial part
-        c.scene.update(j, defl, st.payload_kg, c.telemetry.laser)
+        c.scene.update(j, defl, st.payload_kg, c.telemetry.laser_of(snap))
 
     def _push_alarm(self, snap) -> None:
         """The red banner (only sent when it changes) and a notification when an alarm starts."""

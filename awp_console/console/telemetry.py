@@ -2,8 +2,9 @@
 rings, tip paths, the laser ray, the mode tracker's and the payload estimate's feed.
 
 The loop thread only queues each tick's snapshot (:meth:`Telemetry.defer`); the display thread
-records the queued ticks, in order, at the start of each frame (:meth:`Telemetry.drain`), before
-it reads the buffers (issue 15). A tick that runs 10 ms after the last one finds its caches cold
+records the queued ticks, in order, at the start of each frame that reads the buffers (a third of
+them, ``display.reads_telemetry``, or any frame once :data:`DRAIN_AT` are queued;
+:meth:`Telemetry.drain`), before it reads them (issue 15). A tick that runs 10 ms after the last one finds its caches cold
 on this VM: recording it there took about 100 us of the loop thread's CPU a tick (10 us when it
 follows another), a few ticks in a row in the display thread take a fraction of that. The loop
 thread records the ticks itself while a scenario runs (the scenario reads each tick's
@@ -29,6 +30,8 @@ from awp_console.training.scenarios import building_face, laser_ray
 PATH_EVERY = 5  # ticks per tip-path sample (20 Hz)
 #: ticks queued at most before the loop thread records them itself
 PENDING_MAX = 32
+#: ticks queued from which any display frame records them (one that reads no buffer included)
+DRAIN_AT = PENDING_MAX // 2
 
 
 def actual_tip(snap) -> np.ndarray | None:
@@ -81,6 +84,10 @@ class Telemetry:
         pending.append(snap)
         return len(pending) >= PENDING_MAX
 
+    def queued(self) -> int:
+        """Ticks queued, not yet recorded."""
+        return len(self._pending)
+
     def drain(self) -> None:
         """Record the queued ticks, oldest first (the display thread, before it reads)."""
         with self.lock:
@@ -129,11 +136,14 @@ class Telemetry:
 
     @property
     def laser(self):
-        """The laser ray of the latest tick (:meth:`laser_ray`), computed when first read (by the
-        display at its rate, by the edge scenario every tick while it runs); None before a tick."""
+        """The laser ray of the latest tick recorded (:meth:`laser_of`; the edge scenario's, every
+        tick while it runs); None before a tick."""
         snap = self._snap
-        if snap is None:
-            return None
+        return None if snap is None else self.laser_of(snap)
+
+    def laser_of(self, snap):
+        """The laser ray of a tick's snapshot with a status (:meth:`laser_ray`), computed when
+        first read for it (the display's frame reads its own snapshot's)."""
         seen, ray = self._laser_of
         if seen is not snap:
             ray = self.laser_ray(snap.status.joints, actual_tip(snap))
