@@ -11,6 +11,8 @@
   serves it at the full 30 Hz (console_server_cpu_display_hz: the frames pushed in that window;
   a page still loading is served slower for its first ~10 s, which read 9.3 % instead of 13-15),
   the machine at rest; console_server_cpu_pct_moving: the same while the boom slews;
+  console_server_cpu_machine_ref_ns and _end: the machine's own speed (bench/machine.py) just
+  before and after that window, which moves the same code's figure by a third on this VM;
 - console_input_latency_ms: median time from a ground-control jog button pressed in that
   Chromium page (the mouse-down dispatched) to the first changed valve demand at the server;
 - console_jog_hold_interval_ms / _max_ms / console_jog_hold_late: median and longest interval
@@ -239,6 +241,8 @@ def _knob_latency(c, page, n: int = 3) -> float | None:
 def _browser(c, suffix: str = "") -> dict[str, float | None]:
     from awp_console.console.browser import CHROMIUM, chromium, click_button, wait_for
 
+    from . import machine  # (bench/machine.py, awp_console.bench.machine in a wheel)
+
     if not os.path.exists(CHROMIUM):
         return {"console_server_cpu_pct" + suffix: float("nan")}
     with chromium() as (pw, ctx):
@@ -254,11 +258,14 @@ def _browser(c, suffix: str = "") -> dict[str, float | None]:
         page.wait_for_selector("canvas", state="attached", timeout=60_000)
         wait_for(lambda: c.rate.hz >= c.rate.max_hz, 60)
         time.sleep(5.0)
+        ref = machine.reference_ns()  # the machine's speed just before the window
+        time.sleep(1.0)
         t0, w0, f0 = time.process_time(), time.monotonic(), c.frames
         time.sleep(CPU_SECONDS)
         wall = time.monotonic() - w0
         cpu = 100.0 * (time.process_time() - t0) / wall
         cpu_hz = (c.frames - f0) / wall
+        ref_end = machine.reference_ns()
         with _Operator(c):  # the same with the boom slewing: every frame sends the moved parts
             time.sleep(1.0)
             t0, w0 = time.process_time(), time.monotonic()
@@ -272,6 +279,8 @@ def _browser(c, suffix: str = "") -> dict[str, float | None]:
         out = {
             "console_server_cpu_pct": round(cpu, 1),
             "console_server_cpu_display_hz": round(cpu_hz, 2),
+            "console_server_cpu_machine_ref_ns": round(ref, 1),
+            "console_server_cpu_machine_ref_ns_end": round(ref_end, 1),
             "console_server_cpu_pct_moving": round(cpu_moving, 1),
             **_jog_latency(c, page),
             "console_input_latency_knob_ms": _knob_latency(c, page),
