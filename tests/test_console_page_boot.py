@@ -1,4 +1,5 @@
-"""The page's boot script (``static/awp_boot.js``) in real headless Chromium, on its own page: a
+"""The page's boot script (``static/awp_boot.js``) in real headless Chromium, on its own page, with
+one core busy elsewhere (a busy-loop subprocess for the whole module): a
 software renderer draws at most the console's frame cap (issue 15: the 3D view at 60 Hz drew
 every other frame for nothing), every frame's callbacks still run together, a cancelled one
 never runs; and the cap's arguments, checked."""
@@ -6,6 +7,8 @@ never runs; and the cap's arguments, checked."""
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 
 import pytest
 
@@ -27,8 +30,13 @@ needs_chromium = pytest.mark.skipif(not os.path.exists(CHROMIUM), reason="Debian
 
 @pytest.fixture(scope="module")
 def ctx():
-    with chromium() as (pw, context):
-        yield context
+    busy = subprocess.Popen([sys.executable, "-c", "while True: pass"])  # one core busy elsewhere
+    try:
+        with chromium() as (pw, context):
+            yield context
+    finally:
+        busy.kill()
+        busy.wait()
 
 
 def _open(ctx, max_hz: float):

@@ -11,8 +11,8 @@
 //    at most DUTY of the main thread whatever the machine; a fast GPU (d ~ 2 ms) is unaffected.
 // And a software renderer draws at most max_hz frames a second, the console's display rate: the
 // twin moves only when a frame of the console arrives, so a draw in between (at 60 Hz, every
-// other one) showed the same boom and cost a core's SwiftShader as much again (46 -> 28 % of a
-// core at rest, one page); a camera the user turns moves at that rate too.
+// other one) showed the same boom at SwiftShader's cost (Chromium at rest, one page: 66 -> 46 %
+// of a core with the cap); a camera the user turns moves at that rate too.
 // window.__awpRender reports what it did (callbacks run, frames drawn, busy time, the last
 // frame's cost, software, the cap in Hz or 0).
 (function () {
