@@ -5,6 +5,7 @@ a machine that does not move (beyond the thresholds) sends the browsers nothing.
 from __future__ import annotations
 
 import math
+import struct
 import time
 
 import numpy as np
@@ -203,6 +204,185 @@ def test_a_still_machine_sends_no_scene_messages(machine, twin):
         client.close()
 
 
+def _bitwise(a, b) -> bool:
+    """``a`` and ``b`` hold the same values bit for bit (arrays: dtype, shape, bytes; NaN too)."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return (
+            isinstance(a, np.ndarray)
+            and isinstance(b, np.ndarray)
+            and a.dtype == b.dtype
+            and a.shape == b.shape
+            and a.tobytes() == b.tobytes()
+        )
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_bitwise(a[k], b[k]) for k in a)
+    if isinstance(a, (tuple, list)):
+        return type(a) is type(b) and len(a) == len(b) and all(_bitwise(x, y) for x, y in zip(a, b))
+    if isinstance(a, float):
+        return type(b) is float and struct.pack("<d", a) == struct.pack("<d", b)
+    return type(a) is type(b) and a == b
+
+
+class _PythonRules:
+    """The scene's per-frame rules as plain Python on :func:`scene_frame.frame_pose`, as they ran
+    before the compiled step (:mod:`awp_console.console.scene_kernel`), on a TwinScene's handles:
+    a position, scale or batch moved when its largest coordinate change (Python's ``max``)
+    reaches the position threshold, an orientation when a quaternion of it turned by the angle
+    threshold or more (a NaN turned); what was sent is recorded in ``sent``."""
+
+    ONE = (1.0, 0.0, 0.0, 0.0)
+
+    def __init__(self, scene: TwinScene):
+        self.s = scene
+        self.sent: dict[str, tuple[float, ...]] = {}
+
+    @staticmethod
+    def moved(new, old, tol) -> bool:
+        return old is None or len(new) != len(old) or max(abs(a - b) for a, b in zip(new, old)) >= tol
+
+    @staticmethod
+    def turned(new, old, tol_rad) -> bool:
+        if old is None or len(new) != len(old):
+            return True
+        cos_half = math.cos(tol_rad / 2)
+        for i in range(0, len(new), 4):
+            dot = new[i] * old[i] + new[i + 1] * old[i + 1] + new[i + 2] * old[i + 2] + new[i + 3] * old[i + 3]
+            if not abs(dot) > cos_half:
+                return True
+        return False
+
+    def changed(self, key, value, tol, moved=None) -> bool:
+        if not (moved or self.moved)(value, self.sent.get(key), tol):
+            return False
+        self.sent[key] = value
+        return True
+
+    def pose(self, key, handle, position, wxyz) -> None:
+        from awp_console.console import scene_send as send
+
+        if position is not None and self.changed(key + ".position", position, POSITION_TOL_M):
+            send.set_position(handle, position)
+            self.sent[key + ".position"] = tuple(handle.position.tolist())
+        if wxyz is not None and self.changed(key + ".wxyz", wxyz, ANGLE_TOL_RAD, self.turned):
+            send.set_wxyz(handle, wxyz)
+            self.sent[key + ".wxyz"] = tuple(handle.wxyz.tolist())
+
+    def place(self, key, handle, part) -> None:
+        from awp_console.console import scene_send as send
+
+        self.pose(key, handle, part.position, part.wxyz)
+        if self.changed(key + ".scale", (part.length_m, 1.0, 1.0), POSITION_TOL_M):
+            send.set_prop(handle, "scale", (part.length_m, 1.0, 1.0))
+
+    def update(self, joints, tip_deflection, payload_kg: float, laser) -> None:
+        from awp_console.console import scene_send as send
+
+        s = self.s
+        k = s.exaggeration
+        dx, dy, dz = (float(v) * k for v in tip_deflection)
+        f = sf.frame_pose(s.shape, joints.theta1, joints.theta2, joints.l3, joints.theta5, (dx, dy, dz))
+        self.pose("turntable", s.turntable, None, f.turntable_wxyz)
+        if self.changed("boom.positions", f.boom_positions, POSITION_TOL_M):
+            send.set_array(s.boom, "batched_positions", np.array(f.boom_positions, dtype=np.float32).reshape(-1, 3))
+        if self.changed("boom.wxyzs", f.boom_wxyzs, ANGLE_TOL_RAD, self.turned):
+            send.set_array(s.boom, "batched_wxyzs", np.array(f.boom_wxyzs, dtype=np.float32).reshape(-1, 4))
+        if self.changed("boom.scales", f.boom_scales, POSITION_TOL_M):
+            send.set_array(s.boom, "batched_scales", np.array(f.boom_scales, dtype=np.float32).reshape(-1, 3))
+        self.pose("lift", s.lift, f.lift_pin_a, f.lift_wxyz)
+        lab = f.lift_ab_m
+        self.place("barrel", s.barrel, sf.Part((0.5 * f.barrel_m, 0.0, 0.0), self.ONE, f.barrel_m))
+        self.place("rod", s.rod, sf.Part((0.65 * lab, 0.0, 0.0), self.ONE, 0.7 * lab))
+        self.pose("basket", s.basket, f.basket_position, f.basket_wxyz)
+        size = (1.0, 1.0, min(2.0, max(0.05, payload_kg / s.m.rated_payload_kg)))
+        if self.changed("payload.scale", size, POSITION_TOL_M):
+            send.set_prop(s.payload, "scale", size)
+        s.payload.visible = payload_kg > 0
+        if laser is None:
+            s.laser_dot.visible = s.laser_beam.visible = False
+        else:
+            origin, hit = (tuple(float(v) for v in p) for p in laser)
+            self.pose("laser_dot", s.laser_dot, hit, None)
+            self.place("laser_beam", s.laser_beam, sf.segment(origin, hit))
+            s.laser_dot.visible = s.laser_beam.visible = True
+
+
+def _frames(n: int):
+    """Inputs a scene meets: dither around the thresholds at rest, creep below them per frame,
+    moves, jumps, NaN readings, the payload coming and going, the laser on and off."""
+    rng = np.random.default_rng(11)
+    j = np.array([0.3, -0.7, 12.0, 0.1])
+    d = np.array([0.01, -0.02, -0.05])
+    payload = 80.0
+    for k in range(n):
+        phase = (k // 50) % 4
+        if phase == 0:  # rest: sensor dither at about the thresholds
+            jj = j + rng.normal(0, [4e-4, 4e-4, 3e-3, 4e-4])
+            dd = d + rng.normal(0, 2e-3, 3)
+        elif phase == 1:  # creep: a fraction of a threshold a frame
+            j = j + [1e-4, -1e-4, 1e-3, 2e-4]
+            jj, dd = j, d + 1e-4 * k
+        elif phase == 2:  # moving
+            j = j + [0.01, 0.005, 0.05, -0.01]
+            jj, dd = j, d * math.cos(0.2 * k)
+        else:  # jumps
+            jj = j + rng.uniform(-0.5, 0.5, 4) * [1, 0.3, 4, 1] if k % 7 == 0 else j
+            dd = d
+        jj = jj.copy()
+        if k % 37 == 5:
+            jj[k % 4] = math.nan
+        if k % 41 == 9:
+            dd = dd.copy()
+            dd[1] = math.nan
+        if k % 60 == 30:
+            payload = 0.0 if payload else 120.0 + k
+        joints = Joints(*(float(v) for v in jj))
+        tip = geo.boom_pose(12.0 * math.cos(0), 0.3, -0.7, 12.0).tip
+        laser = None if (k // 23) % 3 == 0 else (tip + (0.9, 0.0, -0.3), tip + (5.0, 0.01 * (k % 9), -0.3))
+        yield joints, dd, payload + 1e-3 * k, laser
+
+
+def test_the_compiled_frame_sends_what_the_python_rules_sent(machine):
+    """Frame for frame, the scene's compiled step queues the same scene messages, in the same
+    order, and leaves every handle as the Python rules did: over dither, creep, moves, jumps,
+    NaN readings, the payload and the laser coming and going (900 frames)."""
+    import viser
+
+    from awp_console.console import scene_kernel
+    from awp_console.console.access import OriginPolicy
+    from awp_console.console.web import Site
+
+    assert scene_kernel.kernels()["scene_step"] is not scene_kernel.scene_step  # compiled (numba is a dependency)
+    servers, scenes, logs, sites = [], [], [], []
+    try:
+        for _ in range(2):
+            server = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+            servers.append(server)
+            sites.append(Site(server, OriginPolicy.for_console("127.0.0.1", server.get_port()), dict, _ignore, _ignore))
+            scenes.append(TwinScene(server.scene, machine, load_building()))
+            log: list = []
+            ws = server._websock_server
+            ws.queue_message = (lambda q, log: lambda m: (log.append(m), q(m))[1])(ws.queue_message, log)
+            logs.append(log)
+        new, ref = scenes[0], _PythonRules(scenes[1])
+        sends = 0
+        for n, (joints, d, payload, laser) in enumerate(_frames(900)):
+            for log in logs:
+                log.clear()
+            new.update(joints, d, payload, laser)
+            ref.update(joints, d, payload, laser)
+            a = [(type(m).__name__, vars(m)) for m in logs[0]]
+            b = [(type(m).__name__, vars(m)) for m in logs[1]]
+            assert len(a) == len(b) and all(_bitwise(x, y) for x, y in zip(a, b)), f"frame {n}: {a} != {b}"
+            assert _bitwise(new.sent(), ref.sent), f"frame {n}"
+            sends += len(a)
+        assert sends > 2000, sends  # (most frames of the moves sent something)
+    finally:
+        for site in sites:
+            site.close()
+        for server in servers:
+            server.stop()
+
+
 def _same(a, b) -> bool:
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         return isinstance(a, np.ndarray) and isinstance(b, np.ndarray) and a.dtype == b.dtype and np.array_equal(a, b)
@@ -294,9 +474,9 @@ def test_a_resting_twin_s_sensor_dither_sends_almost_no_scene_messages(machine):
         for k in range(1500):  # 15 s at 100 Hz, a frame every third tick (30 Hz)
             c.loop.step()
             if k % 3 == 0:
-                before = dict(c.scene._sent)
+                before = c.scene.sent()
                 c.display._push_scene(c.loop.latest, actual_tip(c.loop.latest))  # as a watched frame
-                sent += sum(1 for key, v in c.scene._sent.items() if before.get(key) != v)
+                sent += sum(1 for key, v in c.scene.sent().items() if before.get(key) != v)
                 frames += 1
         assert sent / frames < 0.3, f"{sent} scene values sent in {frames} frames of a machine at rest"
     finally:
@@ -314,12 +494,12 @@ def test_a_console_nobody_watches_builds_no_scene(machine):
         c.loop.step()
         c.loop.link.set_payload(100.0)  # the payload box would be resent
         assert not c.server._websock_server._live_connections
-        before = dict(c.scene._sent)
+        before = c.scene.sent()
         for n in range(30):
             for _ in range(3):
                 c.loop.step()
             assert c.display.push_frame(n)
-        assert c.scene._sent == before
+        assert c.scene.sent() == before
         assert c.ui.status.content  # the status text was built
     finally:
         c.server.stop()
@@ -342,11 +522,11 @@ def test_a_bare_websocket_connection_counts_as_watching(machine):
         c.server.flush()
         assert wait_for(lambda: w.messages > 0, 10)
         c.loop.link.set_payload(60.0)  # the payload box shrinks: a scene message
-        before = dict(c.scene._sent)
+        before = c.scene.sent()
         for _ in range(200):  # the load cell and the payload shown follow within 2 s
             c.loop.step()
         c.display.push_frame(1)
-        assert c.scene._sent != before, "the scene was not built for a connected watcher"
+        assert c.scene.sent() != before, "the scene was not built for a connected watcher"
     finally:
         w.stop()
         c.server.stop()

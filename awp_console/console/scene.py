@@ -1,9 +1,11 @@
-"""The 3D twin in viser: handles created once, assigned per frame (style.md 9).
+"""The 3D twin in viser: handles created once, assigned per frame.
 
 Shared by every browser (``server.scene``). Per frame only the moving parts are assigned: the
 turntable's rotation, the boom's batched box instances, the lift cylinder, the basket, the laser
 dot and (at a lower rate) the tip paths. The static geometry comes from
-:mod:`awp_console.console.geometry`, the per-frame poses from :mod:`.scene_frame` (plain floats).
+:mod:`awp_console.console.geometry`; the per-frame poses, and which parts moved, from one compiled
+call (:mod:`.scene_kernel`: the floats of :mod:`.scene_frame`, 3 us a frame where the same in
+Python took 300 us of the display thread).
 
 A value is sent only when it moved by more than the screen shows (``POSITION_TOL_M``,
 ``ANGLE_TOL_RAD``) from what was last sent, so the browser is never further off than that and a
@@ -13,12 +15,12 @@ still machine costs no scene messages (issue 15).
 from __future__ import annotations
 
 import math
-from operator import sub
 
 import numpy as np
 
 from awp_console.console import geometry as geo
 from awp_console.console import scene_frame as sf
+from awp_console.console import scene_kernel
 from awp_console.console import scene_send as send
 
 UNIT_BOX_V = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)], dtype=np.float32)
@@ -50,24 +52,6 @@ POSITION_TOL_M = 5e-3
 #: the same for orientations, the rotation between the shown and the new orientation (theta2's
 #: dither at rest spans 5e-4 rad): 20 mm at a 20 m boom's end, half a pixel at the home view
 ANGLE_TOL_RAD = 1e-3
-ONE = (1.0, 0.0, 0.0, 0.0)  # wxyz of no rotation
-
-
-def _moved(new: tuple[float, ...], old: tuple[float, ...] | None, tol: float) -> bool:
-    return old is None or len(new) != len(old) or max(map(abs, map(sub, new, old))) >= tol
-
-
-def _turned(new: tuple[float, ...], old: tuple[float, ...] | None, tol_rad: float) -> bool:
-    """Some unit quaternion of ``new`` (wxyz after wxyz) is ``tol_rad`` or more from ``old``'s
-    (the rotation between them is 2 acos |q_old . q_new|)."""
-    if old is None or len(new) != len(old):
-        return True
-    cos_half = math.cos(tol_rad / 2)
-    for i in range(0, len(new), 4):
-        dot = new[i] * old[i] + new[i + 1] * old[i + 1] + new[i + 2] * old[i + 2] + new[i + 3] * old[i + 3]
-        if not abs(dot) > cos_half:  # (a NaN turned)
-            return True
-    return False
 
 
 class TwinScene:
@@ -85,8 +69,21 @@ class TwinScene:
         self.shape = sf.BoomShape(
             self.L01, self.lengths, self.l3_min, self.mount, machine.hardware.lift_cylinder.closed_length_m
         )
-        self._sent: dict[str, tuple[float, ...]] = {}  # what the browsers were last sent, per part
+        self._rated_kg = machine.rated_payload_kg
+        #: the frame's moving parts and what the browsers hold of them
+        self._frame = scene_kernel.SentFrame(self.shape, POSITION_TOL_M, ANGLE_TOL_RAD)
         self._build_static()
+        self._nodes = {
+            "turntable": self.turntable,
+            "boom": self.boom,
+            "lift": self.lift,
+            "barrel": self.barrel,
+            "rod": self.rod,
+            "basket": self.basket,
+            "payload": self.payload,
+            "laser_dot": self.laser_dot,
+            "laser_beam": self.laser_beam,
+        }
 
     # -- once ---------------------------------------------------------------------------
     def _build_static(self) -> None:
@@ -251,58 +248,51 @@ class TwinScene:
             w.position = (self._rear_x, side * track / 2, self._wheel_z)
 
     # -- per frame ------------------------------------------------------------------------
-    def _changed(self, key: str, value: tuple[float, ...], tol: float, moved=_moved) -> bool:
-        """``value`` moved by ``tol`` or more from what was last sent under ``key`` (``moved``
-        tells; then it is recorded as sent: the caller assigns it)."""
-        if not moved(value, self._sent.get(key), tol):
-            return False
-        self._sent[key] = value
-        return True
-
-    def _pose(self, key: str, handle, position: sf.Vec | None, wxyz: sf.Quat | None) -> None:
-        """Assign a node's pose parts that moved. viser's pose setters (:mod:`.scene_send`)
-        skip a value within its ``np.allclose`` of the last one, so what it holds (what was
-        sent) is recorded."""
-        if position is not None and self._changed(key + ".position", position, POSITION_TOL_M):
-            send.set_position(handle, position)
-            self._sent[key + ".position"] = tuple(handle.position.tolist())
-        if wxyz is not None and self._changed(key + ".wxyz", wxyz, ANGLE_TOL_RAD, _turned):
-            send.set_wxyz(handle, wxyz)
-            self._sent[key + ".wxyz"] = tuple(handle.wxyz.tolist())
-
-    def _place(self, key: str, handle, part: sf.Part) -> None:
-        self._pose(key, handle, part.position, part.wxyz)
-        if self._changed(key + ".scale", (part.length_m, 1.0, 1.0), POSITION_TOL_M):
-            send.set_prop(handle, "scale", (part.length_m, 1.0, 1.0))
-
     def update(self, joints, tip_deflection: np.ndarray, payload_kg: float, laser: tuple | None) -> None:
-        """Assign the moving parts. ``joints`` is a Joints; deflection in O0, m (not exaggerated)."""
+        """Assign the moving parts that moved (:mod:`.scene_kernel`). ``joints`` is a Joints;
+        deflection in O0, m (not exaggerated); ``laser``: (origin, hit) in O0, m, or None."""
         k = self.exaggeration
         dx, dy, dz = (float(v) * k for v in tip_deflection)
-        f = sf.frame_pose(self.shape, joints.theta1, joints.theta2, joints.l3, joints.theta5, (dx, dy, dz))
-        self._pose("turntable", self.turntable, None, f.turntable_wxyz)
-        if self._changed("boom.positions", f.boom_positions, POSITION_TOL_M):
-            send.set_array(self.boom, "batched_positions", np.array(f.boom_positions, dtype=np.float32).reshape(-1, 3))
-        if self._changed("boom.wxyzs", f.boom_wxyzs, ANGLE_TOL_RAD, _turned):
-            send.set_array(self.boom, "batched_wxyzs", np.array(f.boom_wxyzs, dtype=np.float32).reshape(-1, 4))
-        if self._changed("boom.scales", f.boom_scales, POSITION_TOL_M):
-            send.set_array(self.boom, "batched_scales", np.array(f.boom_scales, dtype=np.float32).reshape(-1, 3))
-        self._pose("lift", self.lift, f.lift_pin_a, f.lift_wxyz)
-        lab = f.lift_ab_m
-        self._place("barrel", self.barrel, sf.Part((0.5 * f.barrel_m, 0.0, 0.0), ONE, f.barrel_m))
-        self._place("rod", self.rod, sf.Part((0.65 * lab, 0.0, 0.0), ONE, 0.7 * lab))  # from 0.3 |AB| to B
-        self._pose("basket", self.basket, f.basket_position, f.basket_wxyz)
-        size = (1.0, 1.0, min(2.0, max(0.05, payload_kg / self.m.rated_payload_kg)))
-        if self._changed("payload.scale", size, POSITION_TOL_M):
-            send.set_prop(self.payload, "scale", size)
+        fr = self._frame
+        share = payload_kg / self._rated_kg
+        moved = (
+            fr.moved()
+            if fr.step(joints.theta1, joints.theta2, joints.l3, joints.theta5, dx, dy, dz, share, laser)
+            else ()
+        )
+        for p in moved:
+            if p == fr.laser_first:
+                break
+            self._send_part(p, fr.value(p))
         self.payload.visible = payload_kg > 0
-        if laser is None:
-            self.laser_dot.visible = self.laser_beam.visible = False
-        else:
-            origin, hit = (tuple(float(v) for v in p) for p in laser)
-            self._pose("laser_dot", self.laser_dot, hit, None)
-            self._place("laser_beam", self.laser_beam, sf.segment(origin, hit))
-            self.laser_dot.visible = self.laser_beam.visible = True
+        for p in moved:
+            if p >= fr.laser_first:
+                self._send_part(p, fr.value(p))
+        self.laser_dot.visible = self.laser_beam.visible = laser is not None
+
+    def _send_part(self, p: int, value: np.ndarray) -> None:
+        """Send part ``p`` of the frame (:func:`scene_kernel.parts`) and record what the browsers
+        hold of it now. viser's pose setters (:mod:`.scene_send`) skip a value within its
+        ``np.allclose`` of the one held, so what a pose handle holds is recorded."""
+        node, attr = self._frame.parts[p].key.split(".")
+        handle = self._nodes[node]
+        if attr == "position":
+            send.set_position(handle, tuple(value.tolist()))
+            self._frame.record(p, handle.position)
+        elif attr == "wxyz":
+            send.set_wxyz(handle, tuple(value.tolist()))
+            self._frame.record(p, handle.wxyz)
+        elif attr == "scale":
+            send.set_prop(handle, "scale", tuple(value.tolist()))
+            self._frame.record(p, value)
+        else:  # the boom's batched positions, orientations, scales
+            width = 4 if attr == "wxyzs" else 3
+            send.set_array(handle, "batched_" + attr, value.astype(np.float32).reshape(-1, width))
+            self._frame.record(p, value)
+
+    def sent(self) -> dict[str, tuple[float, ...]]:
+        """What the browsers were last sent of each moving part (``node.attribute``)."""
+        return self._frame.sent()
 
     def update_paths(self, desired: np.ndarray, actual: np.ndarray) -> None:
         for h, pts in ((self.path_d, desired), (self.path_a, actual)):
