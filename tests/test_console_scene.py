@@ -258,7 +258,7 @@ class _PythonRules:
         return True
 
     def pose(self, key, handle, position, wxyz) -> None:
-        from awp_console.console import scene_send as send
+        from awp_console.console import viser_setters as send
 
         if position is not None and self.changed(key + ".position", position, POSITION_TOL_M):
             send.set_position(handle, position)
@@ -268,14 +268,14 @@ class _PythonRules:
             self.sent[key + ".wxyz"] = tuple(handle.wxyz.tolist())
 
     def place(self, key, handle, part) -> None:
-        from awp_console.console import scene_send as send
+        from awp_console.console import viser_setters as send
 
         self.pose(key, handle, part.position, part.wxyz)
         if self.changed(key + ".scale", (part.length_m, 1.0, 1.0), POSITION_TOL_M):
             send.set_prop(handle, "scale", (part.length_m, 1.0, 1.0))
 
     def update(self, joints, tip_deflection, payload_kg: float, laser) -> None:
-        from awp_console.console import scene_send as send
+        from awp_console.console import viser_setters as send
 
         s = self.s
         k = s.exaggeration
@@ -393,10 +393,56 @@ def _same(a, b) -> bool:
     return type(a) is type(b) and a == b
 
 
+@pytest.mark.filterwarnings("ignore:No `image_root` provided")  # (viser's, on both paths)
+def test_the_fast_gui_setters_hold_and_queue_what_visers_own_setters_do(twin):
+    """viser_setters' plot data and markdown setters against viser's: the same values held, the
+    same update messages queued (an unchanged text: none), for plots of every length and texts
+    with and without an inlined image; a removed handle refuses both."""
+    from awp_console.console import viser_setters as send
+
+    server, _ = twin
+    gui = server.gui
+    ws = gui._websock_interface
+    queued: list = []
+    ws.queue_message = lambda m, orig=ws.queue_message: (queued.append(m), orig(m))[1]
+    plots_ = [gui.add_uplot(data=(np.zeros(2), np.zeros(2)), series=({"label": "t"}, {"label": "a"})) for _ in range(2)]
+    texts = [gui.add_markdown("start") for _ in range(2)]
+    try:
+        rng = np.random.default_rng(21)
+        for k in range(60):
+            n = (2, 10, 300, 0)[k % 4]
+            data = (np.arange(n, dtype=np.float32) * 0.1,) + tuple(rng.standard_normal(n) for _ in range(1 + k % 3))
+            text = ("same", f"**{k}** m/s^2", "![dot](data:image/png;base64,AAAA) x")[k % 3] if k % 5 else "same"
+            for fast, handle, h_text in ((True, plots_[0], texts[0]), (False, plots_[1], texts[1])):
+                before = len(queued)
+                if fast:
+                    send.set_plot_data(handle, tuple(a.copy() for a in data))
+                    send.set_markdown(h_text, text)
+                else:
+                    handle.data = tuple(a.copy() for a in data)
+                    h_text.content = text
+                msgs = [(type(m).__name__, m.updates) for m in queued[before:]]
+                if fast:
+                    fast_msgs = msgs
+            assert len(fast_msgs) == len(msgs) and all(_same(a, b) for a, b in zip(fast_msgs, msgs)), f"step {k}"
+            assert _same(plots_[0].data, plots_[1].data) and all(a.dtype == np.float64 for a in plots_[0].data)
+            assert texts[0].content == texts[1].content and texts[0]._markdown == texts[1]._markdown
+        plots_[0].remove()
+        texts[0].remove()
+        with pytest.raises(RuntimeError, match="removed"):
+            send.set_plot_data(plots_[0], (np.zeros(2), np.zeros(2)))
+        with pytest.raises(RuntimeError, match="removed"):
+            send.set_markdown(texts[0], "x")
+    finally:
+        del ws.queue_message
+        for h in (plots_[1], texts[1]):
+            h.remove()
+
+
 def test_the_fast_setters_hold_and_queue_what_visers_own_setters_do(twin):
-    """scene_send's setters against viser's: the same skips (np.allclose, equal values), the same
+    """viser_setters's setters against viser's: the same skips (np.allclose, equal values), the same
     state held, the same messages queued, for steps from exact repeats to large moves."""
-    from awp_console.console import scene_send as send
+    from awp_console.console import viser_setters as send
 
     server, _ = twin
     s = server.scene

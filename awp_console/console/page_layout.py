@@ -22,6 +22,7 @@ import json
 import threading
 
 from awp_console.console import cameras, plots
+from awp_console.console import viser_setters as send
 
 PRODUCT_NAME = "AWP console: 24 m boom lift trainer"
 #: a screen at least this wide docks the plot panel beside the 3D view (CSS px)
@@ -94,11 +95,11 @@ def add_safety_panel(gui):
 
 class Fan:
     """One GUI element shown in each browser's own panel: setting ``attr`` (``data`` of a plot,
-    ``content`` of a markdown) sends it to every copy; a browser connecting later gets the last
-    value. Copies are made by ``make(gui)``."""
+    ``content`` of a markdown) sends it to every copy with ``assign(handle, value)``; a browser
+    connecting later gets the last value. Copies are made by ``make(gui)``."""
 
-    def __init__(self, make, attr: str, initial):
-        self._make, self._attr = make, attr
+    def __init__(self, make, attr: str, initial, assign):
+        self._make, self._attr, self._assign = make, attr, assign
         self._value = initial
         self._copies: dict[int, object] = {}
         self._lock = threading.Lock()
@@ -122,20 +123,20 @@ class Fan:
             self._value = value
             copies = list(self._copies.values())
         for h in copies:
-            setattr(h, self._attr, value)
+            self._assign(h, value)
 
 
 class PlotFan(Fan):
     def __init__(self, spec: plots.PlotSpec):
         self.spec = spec
-        super().__init__(lambda gui: plots.add_uplot(gui, spec), "data", plots.empty_data(spec))
+        super().__init__(lambda gui: plots.add_uplot(gui, spec), "data", plots.empty_data(spec), send.set_plot_data)
 
     data = property(Fan._get, Fan._set)
 
 
 class TextFan(Fan):
     def __init__(self, initial: str):
-        super().__init__(lambda gui: gui.add_markdown(initial), "content", initial)
+        super().__init__(lambda gui: gui.add_markdown(initial), "content", initial, send.set_markdown)
 
     content = property(Fan._get, Fan._set)
 

@@ -12,8 +12,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from viser import GuiMarkdownHandle
+
 from awp_console.console import choices as ch
 from awp_console.console import plots
+from awp_console.console import viser_setters as send
 from awp_console.console.joystick import JOG_LABELS, MODES, SPEED_RANGES
 from awp_console.control.controller import SHAPER_KINDS
 from awp_console.training.scenarios import SCENARIOS
@@ -236,9 +239,13 @@ def place_hud(client, cp: ClientPanels) -> None:
 
 def show_text(handle, text: str) -> None:
     """``handle.content = text`` unless it shows that text already (viser parses the markdown
-    on every assignment, then sends nothing for an unchanged one)."""
+    on every assignment, then sends nothing for an unchanged one); a markdown element's through
+    :func:`viser_setters.set_markdown`."""
     if handle.content != text:
-        handle.content = text
+        if isinstance(handle, GuiMarkdownHandle):
+            send.set_markdown(handle, text)
+        else:
+            handle.content = text
 
 
 def knob_position(

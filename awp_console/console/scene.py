@@ -21,7 +21,7 @@ import numpy as np
 from awp_console.console import geometry as geo
 from awp_console.console import scene_frame as sf
 from awp_console.console import scene_kernel
-from awp_console.console import scene_send as send
+from awp_console.console import viser_setters as send
 
 UNIT_BOX_V = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)], dtype=np.float32)
 UNIT_BOX_F = np.array(
@@ -272,7 +272,7 @@ class TwinScene:
 
     def _send_part(self, p: int, value: np.ndarray) -> None:
         """Send part ``p`` of the frame (:func:`scene_kernel.parts`) and record what the browsers
-        hold of it now. viser's pose setters (:mod:`.scene_send`) skip a value within its
+        hold of it now. viser's pose setters (:mod:`.viser_setters`) skip a value within its
         ``np.allclose`` of the one held, so what a pose handle holds is recorded."""
         node, attr = self._frame.parts[p].key.split(".")
         handle = self._nodes[node]

@@ -1,7 +1,11 @@
-"""viser 1.1.1's scene-node setters without their per-call numpy and typing overhead.
+"""viser 1.1.1's scene-node and GUI setters without their per-call numpy and typing overhead.
 
 ``handle.position = v`` runs ``np.allclose`` on a 3-vector and ``handle.scale = v`` resolves
 numpy generic aliases on every call: about half of a display frame's cost went there (issue 15).
+A plot's ``data`` and a markdown's ``content`` pay the same aliases for every array and every
+text: a uPlot's assignment (four 300-point series) took 106 us, :func:`set_plot_data` 15; a
+markdown's 28 us, :func:`set_markdown` 14 (warm, this VM). Each browser has its own copy of
+every plot, so a classroom's ten pages pay it ten times.
 The scene (:mod:`.scene`) has already decided to send each value, so these do the same thing
 in plain floats: the handle holds the same state afterwards and the same message is queued
 (the same skip test: viser's ``np.allclose`` defaults, the same cast, the same message class),
@@ -15,6 +19,7 @@ from typing import Any
 
 import numpy as np
 from viser import _messages
+from viser._gui_handles import _parse_markdown
 from viser._scene_api import cast_vector
 
 #: ``np.allclose``'s defaults: viser's pose setters skip a value within them of the one held
@@ -76,6 +81,28 @@ def set_array(handle, name: str, value: np.ndarray) -> bool:
     handle._queue_update(name, value)
     handle._on_prop_assigned(name)
     return True
+
+
+def set_plot_data(handle, data: tuple) -> None:
+    """``handle.data = data`` for a uPlot: a tuple of 1-D arrays, each cast to float64 as
+    viser's hint ``Tuple[NDArray[float64], ...]`` casts it (a copy); anything else through
+    viser's own setter."""
+    if not isinstance(data, tuple):
+        handle.data = data
+        return
+    _check_live(handle, "data")
+    value = tuple(np.asarray(a).astype(np.float64) for a in data)
+    handle._impl.props.data = value  # (viser never skips a tuple of arrays)
+    handle._queue_update("data", value)
+    handle._on_prop_assigned("data")
+
+
+def set_markdown(handle, text: str) -> bool:
+    """``handle.content = text`` for a markdown element (its images inlined as viser does);
+    True if a message was queued (viser sends nothing for an unchanged text)."""
+    _check_live(handle, "content")
+    object.__setattr__(handle, "_content", text)
+    return set_prop(handle, "_markdown", _parse_markdown(text, handle._image_root))
 
 
 def _check_live(handle, name: str) -> None:
