@@ -238,6 +238,27 @@ def _knob_latency(c, page, n: int = 3) -> float | None:
     return _median(lat)
 
 
+def _settled(c, cid: int, hold_s: float = 3.0, timeout_s: float = 90.0) -> None:
+    """Wait until the page ``cid`` reports its main thread (its snapshots arrive) and the display
+    has served it at the full rate for ``hold_s``. Before its first report the full rate can
+    show for a moment: the page then stalls as it finishes loading, the display halves its rate
+    down to 2-4 Hz and climbs back over 6-8 s, inside the CPU window (seen in 3 of 6 runs)."""
+    from awp_console.console.browser import wait_for
+
+    def full_and_reporting() -> bool:
+        t, _ = c._page_stall.get(cid, (-float("inf"), 0.0))
+        return c.rate.hz >= c.rate.max_hz and t >= time.monotonic() - 1.0
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        wait_for(full_and_reporting, max(0.1, deadline - time.monotonic()))
+        since = time.monotonic()
+        while full_and_reporting() and time.monotonic() - since < hold_s:
+            time.sleep(0.1)
+        if time.monotonic() - since >= hold_s:
+            return
+
+
 def _browser(c, suffix: str = "") -> dict[str, float | None]:
     from awp_console.console.browser import CHROMIUM, chromium, click_button, wait_for
 
@@ -256,7 +277,7 @@ def _browser(c, suffix: str = "") -> dict[str, float | None]:
         # the page draws (a page that holds no control sends no snapshots: waiting for its
         # channel to be live ran out its 60 s every time)
         page.wait_for_selector("canvas", state="attached", timeout=60_000)
-        wait_for(lambda: c.rate.hz >= c.rate.max_hz, 60)
+        _settled(c, cid)
         time.sleep(5.0)
         ref = machine.reference_ns()  # the machine's speed just before the window
         time.sleep(1.0)
