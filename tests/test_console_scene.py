@@ -84,28 +84,61 @@ def _quat_angles(qs, ps) -> float:
     return max(_angle(q, p) for q, p in zip(qs, ps))
 
 
-def test_float_frame_matches_the_numpy_geometry(machine):
+def _parts(frame, t1, t2, l3, t5, d, share=0.5, laser=None) -> dict[str, np.ndarray]:
+    """The scene kernel's parts for these joints, deflection, payload share and laser, by key."""
+    frame.step(t1, t2, l3, t5, *(float(v) for v in d), share, laser)
+    return {part.key: frame.value(p).copy() for p, part in enumerate(frame.parts)}
+
+
+def _wxyz_z(angle: float) -> tuple[float, float, float, float]:
+    return (math.cos(angle / 2), 0.0, 0.0, math.sin(angle / 2))
+
+
+def test_the_frames_parts_match_the_numpy_geometry(machine):
+    """The compiled frame (scene_kernel) against geometry.py's numpy reference: the boom's bent
+    segments, the basket, the lift cylinder's frame, barrel and rod, the turntable, the payload
+    box and the laser's beam."""
+    from awp_console.console.scene_kernel import SentFrame, kernels, scene_step
+
+    assert kernels()["scene_step"] is not scene_step  # compiled (numba is a dependency)
     shape = _shape(machine)
+    frame = SentFrame(shape, POSITION_TOL_M, ANGLE_TOL_RAD)
     rng = np.random.default_rng(3)
     for _ in range(50):
         t1, t2 = rng.uniform(-math.pi, math.pi), rng.uniform(-1.4, 0.2)
         l3, t5 = rng.uniform(shape.l3_min_m, machine.limits.joints.l3_m.max), rng.uniform(-1, 1)
         d = rng.normal(0, 0.2, 3)
-        f = sf.frame_pose(shape, t1, t2, l3, t5, tuple(d))
+        share = rng.uniform(0, 3)
+        origin, hit = rng.normal(0, 5, 3), rng.normal(0, 5, 3)
+        f = _parts(frame, t1, t2, l3, t5, d, share, (origin, hit))
         pose = geo.boom_pose(shape.L01_m, t1, t2, l3)
         p, q, sc, _ = geo.boom_instances(pose, shape.lengths_m, shape.l3_min_m, d)
-        assert np.allclose(np.reshape(f.boom_positions, (-1, 3)), p, atol=1e-9)
-        assert np.allclose(np.reshape(f.boom_wxyzs, (-1, 4)), q, atol=1e-9)
-        assert np.allclose(np.reshape(f.boom_scales, (-1, 3)), sc, atol=1e-9)
-        assert np.allclose(f.basket_position, pose.tip + d, atol=1e-9)
+        assert np.allclose(f["boom.positions"].reshape(-1, 3), p, atol=1e-9)
+        assert np.allclose(f["boom.wxyzs"].reshape(-1, 4), q, atol=1e-9)
+        assert np.allclose(f["boom.scales"].reshape(-1, 3), sc, atol=1e-9)
+        assert np.allclose(f["basket.position"], pose.tip + d, atol=1e-9)
+        assert _angle(f["basket.wxyz"], _wxyz_z(t1 + t5)) < 1e-9  # level, turned by theta1 + theta5
+        assert _angle(f["turntable.wxyz"], _wxyz_z(t1)) < 1e-9
         assert np.allclose(sf.bending_only(tuple(d), t1, t2), d - (d @ pose.axis) * pose.axis, atol=1e-12)
         a, b = geo.lift_pins(shape.L01_m, t1, t2, *shape.mount)
-        assert np.allclose(f.lift_pin_a, a, atol=1e-9)
-        assert f.lift_ab_m == pytest.approx(float(np.linalg.norm(b - a)), abs=1e-9)
-        x = _rotate(f.lift_wxyz, (1, 0, 0))
-        assert np.allclose(x, (b - a) / np.linalg.norm(b - a), atol=1e-9)  # the frame points A -> B
+        lab = float(np.linalg.norm(b - a))
+        assert np.allclose(f["lift.position"], a, atol=1e-9)
+        x = _rotate(f["lift.wxyz"], (1, 0, 0))
+        assert np.allclose(x, (b - a) / lab, atol=1e-9)  # the frame points A -> B
         if abs(x[2]) < 0.9:  # its y stays horizontal (unless the cylinder stands near vertical)
-            assert abs(_rotate(f.lift_wxyz, (0, 1, 0))[2]) < 1e-9
+            assert abs(_rotate(f["lift.wxyz"], (0, 1, 0))[2]) < 1e-9
+        barrel = min(lab, 0.95 * shape.closed_m)
+        assert np.allclose(f["barrel.scale"], (barrel, 1, 1), atol=1e-9)
+        assert np.allclose(f["barrel.position"], (0.5 * barrel, 0, 0), atol=1e-9)  # from A
+        assert np.allclose(f["rod.scale"], (0.7 * lab, 1, 1), atol=1e-9)  # from 0.3 |AB| to B
+        assert np.allclose(f["rod.position"], (0.65 * lab, 0, 0), atol=1e-9)
+        assert f["barrel.wxyz"].tolist() == f["rod.wxyz"].tolist() == [1.0, 0.0, 0.0, 0.0]
+        assert f["payload.scale"].tolist() == [1.0, 1.0, min(2.0, max(0.05, share))]
+        beam = hit - origin
+        assert np.allclose(f["laser_dot.position"], hit, atol=1e-12)
+        assert np.allclose(f["laser_beam.position"], (origin + hit) / 2, atol=1e-12)
+        assert f["laser_beam.scale"][0] == pytest.approx(float(np.linalg.norm(beam)), abs=1e-9)
+        assert np.allclose(_rotate(f["laser_beam.wxyz"], (1, 0, 0)), beam / np.linalg.norm(beam), atol=1e-9)
 
 
 def test_the_compiled_boom_segments_are_the_python_ones_exactly(machine):
@@ -148,8 +181,8 @@ def _check_browser_copy(machine, scene: TwinScene, joints, d, laser) -> None:
     assert np.abs(b.batched_scales - sc).max() <= POSITION_TOL_M + F32 * np.abs(sc).max()
     assert _quat_angles(b.batched_wxyzs, q) <= ANGLE_TOL_RAD + 4 * F32
     assert np.allclose(scene.basket.position, pose.tip + d, rtol=VISER_RTOL, atol=POSITION_TOL_M)
-    assert _angle(scene.basket.wxyz, sf.wxyz_z(t1 + t5)) <= ANGLE_TOL_RAD + 1e-12
-    assert _angle(scene.turntable.wxyz, sf.wxyz_z(t1)) <= ANGLE_TOL_RAD + 1e-12
+    assert _angle(scene.basket.wxyz, _wxyz_z(t1 + t5)) <= ANGLE_TOL_RAD + 1e-12
+    assert _angle(scene.turntable.wxyz, _wxyz_z(t1)) <= ANGLE_TOL_RAD + 1e-12
     # the lift cylinder: its rod's far end (in the lift frame) lands on pin B
     a_pin, b_pin = geo.lift_pins(shape.L01_m, t1, t2, *shape.mount)
     lab = float(np.linalg.norm(b_pin - a_pin))
@@ -224,17 +257,19 @@ def _bitwise(a, b) -> bool:
 
 
 class _PythonRules:
-    """The scene's per-frame rules as plain Python on :func:`scene_frame.frame_pose`, as they ran
-    before the compiled step (:mod:`awp_console.console.scene_kernel`), on a TwinScene's handles:
-    a position, scale or batch moved when its largest coordinate change (Python's ``max``)
-    reaches the position threshold, an orientation when a quaternion of it turned by the angle
-    threshold or more (a NaN turned); what was sent is recorded in ``sent``."""
-
-    ONE = (1.0, 0.0, 0.0, 0.0)
+    """The scene's per-frame rules as plain Python, as they ran before the compiled test
+    (:func:`scene_kernel.moved_parts`), on a TwinScene's handles and the parts' floats (from a
+    kernel frame of its own: the floats are held to the numpy geometry above): a position,
+    scale or batch moved when its largest coordinate change (Python's ``max``) reaches the
+    position threshold, an orientation when a quaternion of it turned by the angle threshold or
+    more (a NaN turned); what was sent is recorded in ``sent``."""
 
     def __init__(self, scene: TwinScene):
+        from awp_console.console.scene_kernel import SentFrame
+
         self.s = scene
         self.sent: dict[str, tuple[float, ...]] = {}
+        self.frame = SentFrame(scene.shape, POSITION_TOL_M, ANGLE_TOL_RAD)
 
     @staticmethod
     def moved(new, old, tol) -> bool:
@@ -267,42 +302,45 @@ class _PythonRules:
             send.set_wxyz(handle, wxyz)
             self.sent[key + ".wxyz"] = tuple(handle.wxyz.tolist())
 
-    def place(self, key, handle, part) -> None:
+    def place(self, key, handle, position, wxyz, scale) -> None:
         from awp_console.console import viser_setters as send
 
-        self.pose(key, handle, part.position, part.wxyz)
-        if self.changed(key + ".scale", (part.length_m, 1.0, 1.0), POSITION_TOL_M):
-            send.set_prop(handle, "scale", (part.length_m, 1.0, 1.0))
+        self.pose(key, handle, position, wxyz)
+        if self.changed(key + ".scale", scale, POSITION_TOL_M):
+            send.set_prop(handle, "scale", scale)
 
     def update(self, joints, tip_deflection, payload_kg: float, laser) -> None:
         from awp_console.console import viser_setters as send
 
         s = self.s
         k = s.exaggeration
-        dx, dy, dz = (float(v) * k for v in tip_deflection)
-        f = sf.frame_pose(s.shape, joints.theta1, joints.theta2, joints.l3, joints.theta5, (dx, dy, dz))
-        self.pose("turntable", s.turntable, None, f.turntable_wxyz)
-        if self.changed("boom.positions", f.boom_positions, POSITION_TOL_M):
-            send.set_array(s.boom, "batched_positions", np.array(f.boom_positions, dtype=np.float32).reshape(-1, 3))
-        if self.changed("boom.wxyzs", f.boom_wxyzs, ANGLE_TOL_RAD, self.turned):
-            send.set_array(s.boom, "batched_wxyzs", np.array(f.boom_wxyzs, dtype=np.float32).reshape(-1, 4))
-        if self.changed("boom.scales", f.boom_scales, POSITION_TOL_M):
-            send.set_array(s.boom, "batched_scales", np.array(f.boom_scales, dtype=np.float32).reshape(-1, 3))
-        self.pose("lift", s.lift, f.lift_pin_a, f.lift_wxyz)
-        lab = f.lift_ab_m
-        self.place("barrel", s.barrel, sf.Part((0.5 * f.barrel_m, 0.0, 0.0), self.ONE, f.barrel_m))
-        self.place("rod", s.rod, sf.Part((0.65 * lab, 0.0, 0.0), self.ONE, 0.7 * lab))
-        self.pose("basket", s.basket, f.basket_position, f.basket_wxyz)
-        size = (1.0, 1.0, min(2.0, max(0.05, payload_kg / s.m.rated_payload_kg)))
-        if self.changed("payload.scale", size, POSITION_TOL_M):
-            send.set_prop(s.payload, "scale", size)
+        d = tuple(float(v) * k for v in tip_deflection)
+        share = payload_kg / s.m.rated_payload_kg
+        f = _parts(self.frame, joints.theta1, joints.theta2, joints.l3, joints.theta5, d, share, laser)
+
+        def v(key):
+            return tuple(f[key].tolist())
+
+        self.pose("turntable", s.turntable, None, v("turntable.wxyz"))
+        if self.changed("boom.positions", v("boom.positions"), POSITION_TOL_M):
+            send.set_array(s.boom, "batched_positions", f["boom.positions"].astype(np.float32).reshape(-1, 3))
+        if self.changed("boom.wxyzs", v("boom.wxyzs"), ANGLE_TOL_RAD, self.turned):
+            send.set_array(s.boom, "batched_wxyzs", f["boom.wxyzs"].astype(np.float32).reshape(-1, 4))
+        if self.changed("boom.scales", v("boom.scales"), POSITION_TOL_M):
+            send.set_array(s.boom, "batched_scales", f["boom.scales"].astype(np.float32).reshape(-1, 3))
+        self.pose("lift", s.lift, v("lift.position"), v("lift.wxyz"))
+        for name in ("barrel", "rod"):
+            self.place(name, getattr(s, name), v(name + ".position"), v(name + ".wxyz"), v(name + ".scale"))
+        self.pose("basket", s.basket, v("basket.position"), v("basket.wxyz"))
+        if self.changed("payload.scale", v("payload.scale"), POSITION_TOL_M):
+            send.set_prop(s.payload, "scale", v("payload.scale"))
         s.payload.visible = payload_kg > 0
         if laser is None:
             s.laser_dot.visible = s.laser_beam.visible = False
         else:
-            origin, hit = (tuple(float(v) for v in p) for p in laser)
-            self.pose("laser_dot", s.laser_dot, hit, None)
-            self.place("laser_beam", s.laser_beam, sf.segment(origin, hit))
+            self.pose("laser_dot", s.laser_dot, v("laser_dot.position"), None)
+            beam = ("laser_beam.position", "laser_beam.wxyz", "laser_beam.scale")
+            self.place("laser_beam", s.laser_beam, *map(v, beam))
             s.laser_dot.visible = s.laser_beam.visible = True
 
 

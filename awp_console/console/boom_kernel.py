@@ -2,8 +2,8 @@
 
 The bent sections' segments (18 unit boxes: centre, orientation, size) are the bulk of a frame's
 arithmetic: about 200 us a frame as Python floats, a few us compiled. The same plain function
-runs as Python without numba (:mod:`awp_console.jit`). :func:`awp_console.console.scene_frame.
-frame_pose` calls it; ``tests/test_console_scene.py`` holds it to the numpy geometry.
+runs as Python without numba (:mod:`awp_console.jit`). :func:`awp_console.console.scene_kernel.
+frame_parts` calls it; ``tests/test_console_scene.py`` holds it to the numpy geometry.
 """
 
 from __future__ import annotations

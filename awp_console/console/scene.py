@@ -4,8 +4,8 @@ Shared by every browser (``server.scene``). Per frame only the moving parts are 
 turntable's rotation, the boom's batched box instances, the lift cylinder, the basket, the laser
 dot and (at a lower rate) the tip paths. The static geometry comes from
 :mod:`awp_console.console.geometry`; the per-frame poses, and which parts moved, from one compiled
-call (:mod:`.scene_kernel`: the floats of :mod:`.scene_frame`, 3 us a frame where the same in
-Python took 300 us of the display thread).
+call (:mod:`.scene_kernel`: 3 us a frame, where the same in Python floats took 300 us of the
+display thread).
 
 A value is sent only when it moved by more than the screen shows (``POSITION_TOL_M``,
 ``ANGLE_TOL_RAD``) from what was last sent, so the browser is never further off than that and a

@@ -1,17 +1,17 @@
 """The twin's moving parts for one display frame as one flat vector, and which of them moved
 by more than the screen shows since they were last sent: one compiled call (issue 15).
 
-:func:`frame_parts` computes what :func:`awp_console.console.scene_frame.frame_pose` computes
-(the same float operations in the same order, so the same floats: ``tests/test_console_scene.py``
-holds them equal bit for bit), plus the parts the scene derives from it, into ``out`` laid out
-part after part (:data:`PARTS`). :func:`moved_parts` then tells each part whether it moved from
+:func:`frame_parts` computes the parts (the turntable, the boom's segments, the lift cylinder,
+the basket, the payload box, the laser) into ``out``, part after part (:func:`parts`);
+``tests/test_console_scene.py`` holds them to the numpy geometry of
+:mod:`awp_console.console.geometry`. :func:`moved_parts` then tells each part whether it moved from
 what the browsers were last sent: a position, a scale or a batch of them when its largest
 coordinate change reaches the position threshold (as Python's ``max`` reads it, a NaN
 included), an orientation when some quaternion of it turned by the angle threshold or more, a
 NaN included. ``tests/test_console_scene.py`` holds the scene's messages, frame for frame, to
-those rules written in Python on ``frame_pose``, which is how the scene ran before: about 300 us
-of the display thread a frame at rest (one page), where this call takes 3 us warm and 20-30 us
-in the display's cold wake (display thread 3.3 -> 2.8 % of a core at rest).
+those rules written in Python. The scene ran in Python floats and those rules before: about
+300 us of the display thread a frame at rest (one page), where this call takes 3 us warm and
+20-30 us in the display's cold wake (display thread 3.3 -> 2.8 % of a core at rest).
 The plain functions run as Python without numba (:mod:`awp_console.jit`).
 """
 
@@ -70,8 +70,7 @@ LASER_PARTS = 4  # the last parts: the laser's dot and beam
 
 
 def segment_frame(a0, a1, a2, b0, b1, b2):
-    """wxyz and length of a unit-x box from a to b, y horizontal unless it stands near vertical
-    (scene_frame.segment)."""
+    """wxyz and length of a unit-x box from a to b, y horizontal unless it stands near vertical."""
     d0, d1, d2 = b0 - a0, b1 - a1, b2 - a2
     dn = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
     x0, x1, x2 = d0 / dn, d1 / dn, d2 / dn
@@ -106,7 +105,7 @@ def frame_parts(
         shape[5],
         shape[6],
     )
-    # the sections' spans (geometry.section_spans)
+    # the sections' spans (as geometry.section_spans)
     ns = lengths.shape[0]
     x = max(0.0, l3 - l3_min) / max(1, ns - 1)
     for k in range(ns):
@@ -114,9 +113,9 @@ def frame_parts(
         spans[k, 0] = end - lengths[k]
         spans[k, 1] = end
     m = ns * n
-    # the turntable (scene_frame.wxyz_z)
+    # the turntable: theta1 about z
     out[0], out[1], out[2], out[3] = math.cos(theta1 / 2), 0.0, 0.0, math.sin(theta1 / 2)
-    # the boom (scene_frame.frame_pose)
+    # the boom: its axis, the bending plane's normal, its bent segments (geometry.boom_instances)
     e = theta2 + math.pi / 2
     c1, s1, ce, se = math.cos(theta1), math.sin(theta1), math.cos(e), math.sin(e)
     px, py = L01 * c1, L01 * s1
@@ -125,7 +124,7 @@ def frame_parts(
     nx, ny, nz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
     boom_segments(out[4 : 4 + m * PER_SEGMENT], spans, looks, n, px, py, ax, ay, az, nx, ny, nz, l3, dx, dy, dz)
     i = 4 + m * PER_SEGMENT
-    # the lift cylinder's pins (scene_frame.lift_pins)
+    # the lift cylinder's pins (as geometry.lift_pins)
     c1, s1 = math.cos(theta1), math.sin(theta1)
     alpha = math.pi + angle_O0O1A
     beta = theta2 + math.pi / 2 + angle_BO1O3
@@ -137,7 +136,7 @@ def frame_parts(
     # its frame: x from A to B, y horizontal
     w, qx, qy, qz, _ = segment_frame(a0, a1, a2, b0, b1, b2)
     out[i + 3], out[i + 4], out[i + 5], out[i + 6] = w, qx, qy, qz
-    # |AB| (scene_frame.frame_pose's lift_ab_m), the barrel and the rod (scene.update)
+    # |AB|; the barrel (from A, at most 95 % of the closed length) and the rod (from 0.3 |AB| to B)
     ab0, ab1, ab2 = b0 - a0, b1 - a1, b2 - a2
     lab = math.sqrt(ab0 * ab0 + ab1 * ab1 + ab2 * ab2)
     barrel = min(lab, closed * 0.95)
