@@ -18,8 +18,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from viser import _messages
-from viser._gui_handles import _parse_markdown
+from viser import _gui_handles, _messages
 from viser._scene_api import cast_vector
 
 #: ``np.allclose``'s defaults: viser's pose setters skip a value within them of the one held
@@ -102,7 +101,8 @@ def set_markdown(handle, text: str) -> bool:
     True if a message was queued (viser sends nothing for an unchanged text)."""
     _check_live(handle, "content")
     object.__setattr__(handle, "_content", text)
-    return set_prop(handle, "_markdown", _parse_markdown(text, handle._image_root))
+    # (looked up on viser's module at each call: the parser viser's own setter calls, patched or not)
+    return set_prop(handle, "_markdown", _gui_handles._parse_markdown(text, handle._image_root))
 
 
 def _check_live(handle, name: str) -> None:
