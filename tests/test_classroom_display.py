@@ -43,6 +43,33 @@ class Station:
         self.pushed_at.append(time.perf_counter())
 
 
+def test_a_station_whose_frame_raises_is_stopped_and_the_others_get_their_frames():
+    """One station's display frame raising: that station's display_fault (motion stops, shown:
+    tests/test_console_command.py holds it on a real console) at each failing frame; the other
+    stations keep their rate."""
+
+    class Broken(Station):
+        def __init__(self) -> None:
+            super().__init__()
+            self.faults: list[str] = []
+
+        def push_frame(self, n: int) -> None:
+            raise ValueError("broken scene")
+
+        def display_fault(self, e: Exception) -> None:
+            self.faults.append(str(e))
+
+    broken, good = Broken(), Station()
+    d = SharedDisplay([broken, good], 20.0)
+    d.start()
+    try:
+        time.sleep(1.0)
+    finally:
+        d.stop()
+    assert len(broken.faults) >= 3 and set(broken.faults) == {"broken scene"}
+    assert 12 <= good.frames <= 24, good.frames
+
+
 def test_the_rate_fits_the_cpu_budget_between_the_floor_and_the_top():
     d = SharedDisplay([Station() for _ in range(20)], 30.0, cpu_share=0.3)
     # 1 ms a frame, twice that with viser's sending, 20 stations: 0.3 / 0.04 = 7.5 Hz < the floor

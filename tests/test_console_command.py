@@ -338,6 +338,42 @@ def test_an_exception_recording_a_queued_tick_stops_motion(console, monkeypatch)
     assert c.loop.latest.demands.is_neutral() and not c.loop.command.enable
 
 
+def test_an_exception_in_a_display_frame_stops_motion_and_the_display_runs_on(console, monkeypatch):
+    """The view no longer follows the machine: the command goes neutral as for an input fault,
+    every browser gets the alarm line and the status says why; the display thread stays up and,
+    while its frames keep raising, a fresh enable is stopped again."""
+    c = console
+    drive(c)
+    step(c, 30, [])
+    assert not c.loop.latest.demands.is_neutral()
+    frames: list[int] = []
+
+    def broken(snap):
+        frames.append(1)
+        raise ValueError("broken scene")
+
+    monkeypatch.setattr(c.display, "_push_alarm", broken)
+    th = threading.Thread(target=c._display_loop, daemon=True)
+    th.start()
+    try:
+        assert wait_for(lambda: len(frames) >= 3, 5)
+        assert any("display error: ValueError: broken scene" in f for f in c.input_faults)
+        assert "broken scene" in c._status_md.content
+        for _ in range(300):
+            c.loop.step()
+            if c.loop.latest.demands.is_neutral():
+                break
+        assert c.loop.latest.demands.is_neutral() and not c.loop.command.enable
+        n = len(frames)
+        assert wait_for(lambda: len(frames) >= n + 3, 5) and th.is_alive()
+        with c.lock:  # ENABLE released (a fresh hold would count again) while every frame still raises
+            c.arbiter.enable_release(OPERATOR, time.monotonic())
+        assert wait_for(lambda: c.arbiter._need_release, 5)  # the next frame stopped it again
+    finally:
+        c._stop.set()
+        th.join(5)
+
+
 def test_a_scenario_tick_never_waits_for_a_held_input_state(console):
     """A scenario's tick needs the input state; an input handler stuck holding it costs the
     scenario that tick (counted), never the loop's time."""

@@ -8,7 +8,8 @@ before use (:mod:`.guard`, via :mod:`.web`); a refusal is logged with the client
 name and shown as one line to that client. An exception in any GUI/drag callback or in the tick
 listener (:meth:`guard_listener`) stops motion at once (:meth:`input_fault`): the command goes
 neutral, every stick centres, every held jog button needs a new press, the enable disengages; the
-traceback is logged and an alarm line shows in every browser until the holder resets.
+traceback is logged and an alarm line shows in every browser until the holder resets. An exception
+in a display frame does the same (:meth:`display_fault`).
 """
 
 from __future__ import annotations
@@ -107,6 +108,22 @@ class ServedConsole:
 
         return run
 
+    def display_fault(self, e: Exception) -> None:
+        """A display frame raised: motion stops as for an input fault (nobody may drive a view that
+        no longer follows the machine), shown in every browser and in the status; the display
+        thread carries on (a frame that raises every time keeps the machine stopped)."""
+        import traceback
+
+        text = f"display error: {type(e).__name__}: {e}"
+        try:
+            self.input_fault(text, traceback.format_exc())
+        except Exception:  # noqa: BLE001 - the alarm line may be what failed (the stop comes first)
+            log.exception("%s; showing it failed", text)
+        try:
+            self._status_md.content = text
+        except Exception:  # noqa: BLE001 - the status line may be what failed
+            pass
+
     def input_fault(self, text: str, tb: str = "") -> None:
         """Stop motion now, log ``tb``, show ``text`` in every browser (until the holder resets)."""
         with self.lock:  # the state the loop's next pull reads: sticks centred, enable dropped
@@ -197,11 +214,8 @@ class ServedConsole:
         while not self._stop.is_set():
             try:
                 self.push_frame(n)
-            except Exception as e:  # noqa: BLE001 - the display must not die; show why
-                try:
-                    self._status_md.content = f"display error: {type(e).__name__}: {e}"
-                except Exception:  # noqa: BLE001
-                    pass
+            except Exception as e:  # noqa: BLE001 - the display must not die; motion stops, shown
+                self.display_fault(e)
             n += 1
             now = time.monotonic()
             next_t = next_slot(next_t, period, now)  # absolute deadlines: no drift, no burst
@@ -342,10 +356,7 @@ class SharedDisplay:
         try:
             c.push_frame(self.rounds)
         except Exception as e:  # noqa: BLE001 - one station's display must not stop the others
-            try:
-                c._status_md.content = f"display error: {type(e).__name__}: {e}"
-            except Exception:  # noqa: BLE001
-                pass
+            c.display_fault(e)
         cpu, wall = time.thread_time() - c0, time.perf_counter() - now_s
         self.cpu_s += cpu
         if c.frames <= frames:  # held back by the station's own rate (a slow browser)
