@@ -73,17 +73,10 @@ class TwinScene:
         #: the frame's moving parts and what the browsers hold of them
         self._frame = scene_kernel.SentFrame(self.shape, POSITION_TOL_M, ANGLE_TOL_RAD)
         self._build_static()
-        self._nodes = {
-            "turntable": self.turntable,
-            "boom": self.boom,
-            "lift": self.lift,
-            "barrel": self.barrel,
-            "rod": self.rod,
-            "basket": self.basket,
-            "payload": self.payload,
-            "laser_dot": self.laser_dot,
-            "laser_beam": self.laser_beam,
-        }
+        #: each part's handle and attribute (``node.attribute`` of :func:`scene_kernel.parts`)
+        self._targets = tuple(
+            (getattr(self, node), attr) for node, attr in (part.key.split(".") for part in self._frame.parts)
+        )
 
     # -- once ---------------------------------------------------------------------------
     def _build_static(self) -> None:
@@ -274,8 +267,7 @@ class TwinScene:
         """Send part ``p`` of the frame (:func:`scene_kernel.parts`) and record what the browsers
         hold of it now. viser's pose setters (:mod:`.viser_setters`) skip a value within its
         ``np.allclose`` of the one held, so what a pose handle holds is recorded."""
-        node, attr = self._frame.parts[p].key.split(".")
-        handle = self._nodes[node]
+        handle, attr = self._targets[p]
         if attr == "position":
             send.set_position(handle, tuple(value.tolist()))
             self._frame.record(p, handle.position)
